@@ -1,0 +1,99 @@
+"""Errors of the mission language: one base class, one subclass per kind.
+
+Every error carries the source position it is about and one plain sentence. Only the CLI
+prints them (with the source line and a caret); the library raises.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class SourceSpan:
+    """Where a piece of mission text is: file, 1-based line and column, and its end."""
+
+    file: str
+    line: int
+    column: int
+    end_line: int
+    end_column: int
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.column}"
+
+
+class MissionError(Exception):
+    """A problem with a mission, at a place in its text."""
+
+    def __init__(self, span: SourceSpan | None, message: str, hint: str | None = None):
+        super().__init__(message)
+        self.span = span
+        self.message = message
+        self.hint = hint
+
+    def __str__(self) -> str:
+        where = f"{self.span}: " if self.span is not None else ""
+        hint = f" ({self.hint})" if self.hint else ""
+        return f"{where}error: {self.message}{hint}"
+
+
+class MissionSyntaxError(MissionError):
+    """The text does not follow the grammar."""
+
+
+class UnknownNameError(MissionError):
+    """A name is used that is not declared (a param, region, frame, predicate, signal)."""
+
+
+class DuplicateNameError(MissionError):
+    """A name is declared twice."""
+
+
+class UnitMismatchError(MissionError):
+    """A number has a missing or wrong unit, or two sides of an operation disagree."""
+
+
+class IntervalError(MissionError):
+    """A time interval is reversed, negative or off the sample grid."""
+
+
+class HorizonError(MissionError):
+    """The formula looks further ahead than the mission's trajectory."""
+
+
+class RegionError(MissionError):
+    """A region is empty or malformed."""
+
+
+class TypeMismatchError(MissionError):
+    """A formula is used where a number is expected, or the other way round."""
+
+
+class ParamOverrideError(MissionError):
+    """A parameter override from the CLI or a sweep names no param or has the wrong unit."""
+
+
+class MissionFileError(MissionError):
+    """A mission, include or vehicle file cannot be read."""
+
+
+class MissionErrors(MissionError):
+    """Several errors found in one pass, sorted by position; the first is the message."""
+
+    def __init__(self, errors: list[MissionError]):
+        ordered = sorted(
+            errors,
+            key=lambda e: (e.span.file, e.span.line, e.span.column) if e.span else ("", 0, 0),
+        )
+        first = ordered[0]
+        super().__init__(first.span, first.message, first.hint)
+        self.errors = ordered
+
+
+def raise_collected(errors: list[MissionError]) -> None:
+    """Raise nothing, the single error, or all of them together."""
+    if len(errors) == 1:
+        raise errors[0]
+    if errors:
+        raise MissionErrors(errors)

@@ -1,0 +1,327 @@
+"""The mission IR: small, typed and immutable.
+
+Expressions (`Expr`) are arithmetic over signals with every constant in SI units.
+Formulas (`Formula`) are STL over predicates. Intervals are `TimeInterval` (seconds) as
+the front end writes them and `StepInterval` (sample indices) after normalisation; the
+backends only accept steps. Source positions are carried for messages but never take
+part in equality, so ``parse(print(ir)) == ir``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .errors import SourceSpan
+from .units import Dimension
+
+# ----------------------------------------------------------------------------- expressions
+
+
+@dataclass(frozen=True, slots=True)
+class Const:
+    """A constant in SI units; ``dimension`` is kept for printing and checking."""
+
+    value: float
+    dimension: Dimension
+
+
+@dataclass(frozen=True, slots=True)
+class SignalRef:
+    """A signal of the vehicle (or a plain monitored signal); ``component`` selects one
+    entry of a vector signal: 0..2 for x, y, z, or a rotor index 0..N_p-1."""
+
+    name: str
+    component: int | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Binary:
+    """``lhs op rhs`` with op one of + - * /."""
+
+    op: str
+    lhs: Expr
+    rhs: Expr
+
+
+@dataclass(frozen=True, slots=True)
+class Negate:
+    arg: Expr
+
+
+@dataclass(frozen=True, slots=True)
+class Call:
+    """A pointwise function: abs, wrap (angle into (-pi, pi]), sqrt, norm, sin, cos."""
+
+    function: str
+    args: tuple[Expr, ...]
+
+
+Expr = Const | SignalRef | Binary | Negate | Call
+
+# ----------------------------------------------------------------------------- intervals
+
+
+@dataclass(frozen=True, slots=True)
+class TimeInterval:
+    """A closed time interval [lo, hi] in seconds, as written in the mission."""
+
+    lo: float
+    hi: float
+
+
+@dataclass(frozen=True, slots=True)
+class StepInterval:
+    """A closed interval [lo, hi] of sample steps (lo, hi >= 0)."""
+
+    lo: int
+    hi: int
+
+
+Interval = TimeInterval | StepInterval
+
+# ----------------------------------------------------------------------------- predicates
+
+
+@dataclass(frozen=True, slots=True)
+class Compare:
+    """``lhs >= rhs`` or ``lhs <= rhs`` (strict forms mean the same for robustness).
+
+    Robustness: (lhs - rhs) / scale for >=, (rhs - lhs) / scale for <=; a vector side is
+    compared componentwise and the minimum taken.
+    """
+
+    lhs: Expr
+    op: str
+    rhs: Expr
+    scale: float = 1.0
+    name: str | None = None
+    span: SourceSpan | None = field(default=None, compare=False, repr=False)
+
+
+@dataclass(frozen=True, slots=True)
+class InRange:
+    """``expr in [lo, hi]``: robustness min(expr - lo, hi - expr) / scale, componentwise."""
+
+    expr: Expr
+    lo: Expr
+    hi: Expr
+    scale: float = 1.0
+    name: str | None = None
+    span: SourceSpan | None = field(default=None, compare=False, repr=False)
+
+
+@dataclass(frozen=True, slots=True)
+class InRegion:
+    """``expr in region`` for a 3-vector: signed distance to the faces, positive inside,
+    in metres divided by ``scale``. ``outside`` is ``Not(InRegion(...))``."""
+
+    expr: Expr
+    region: str
+    scale: float = 1.0
+    name: str | None = None
+    span: SourceSpan | None = field(default=None, compare=False, repr=False)
+
+
+Predicate = Compare | InRange | InRegion
+
+# ----------------------------------------------------------------------------- formulas
+
+
+@dataclass(frozen=True, slots=True)
+class TrueF:
+    pass
+
+
+@dataclass(frozen=True, slots=True)
+class FalseF:
+    pass
+
+
+@dataclass(frozen=True, slots=True)
+class Not:
+    arg: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class And:
+    args: tuple[Formula, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class Or:
+    args: tuple[Formula, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class Implies:
+    lhs: Formula
+    rhs: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Always:
+    interval: Interval
+    arg: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Eventually:
+    interval: Interval
+    arg: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Until:
+    """``lhs until[a, b] rhs``: max over k' in [k+a, k+b] of min(rhs(k'), min over
+    k'' in [k, k'] of lhs(k'')) (the inclusive window of the paper)."""
+
+    interval: Interval
+    lhs: Formula
+    rhs: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Release:
+    """The dual of until, produced by negation normal form: ``not (a until b)`` is
+    ``(not a) release (not b)``: min over k' in [k+a, k+b] of max(rhs(k'), max over
+    k'' in [k, k'] of lhs(k''))."""
+
+    interval: Interval
+    lhs: Formula
+    rhs: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Next:
+    """The value one sample step later."""
+
+    arg: Formula
+
+
+Formula = (
+    TrueF | FalseF | Not | And | Or | Implies | Always | Eventually | Until | Release | Next
+    | Predicate
+)
+
+PREDICATE_TYPES = (Compare, InRange, InRegion)
+
+# ----------------------------------------------------------------------------- declarations
+
+
+@dataclass(frozen=True, slots=True)
+class Param:
+    """A named number (SI value and dimension) or a choice among names."""
+
+    name: str
+    value: float | str
+    dimension: Dimension | None = None
+    choices: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    """A named frame: origin [m] and roll, pitch, yaw [rad] (ZYX) in the world frame."""
+
+    name: str
+    position: tuple[float, float, float]
+    rpy: tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class Box:
+    """An axis-aligned box from ``lo`` to ``hi`` [m] (in its region's frame)."""
+
+    lo: tuple[float, float, float]
+    hi: tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class Polytope:
+    """{p : normal_i . p <= offset_i for all i}; normals are unit vectors, offsets in m."""
+
+    normals: tuple[tuple[float, float, float], ...]
+    offsets: tuple[float, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class Region:
+    name: str
+    shape: Box | Polytope
+    frame: str | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class StartState:
+    """The vehicle's initial pose: position [m] and roll, pitch, yaw [rad]; at rest."""
+
+    position: tuple[float, float, float]
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class PlanSpec:
+    """The plan block: minimise energy_weight * energy - robustness, subject to
+    robustness >= kappa; ``smoothing`` is lambda of the smooth method."""
+
+    energy_weight: float = 0.0
+    kappa: float = 0.0
+    smoothing: float = 10.0
+    method: str = "exact"
+
+
+@dataclass(frozen=True, slots=True)
+class Definition:
+    """A named formula of the mission (``name := ...``), kept for per-predicate reports."""
+
+    name: str
+    formula: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Mission:
+    """A checked mission. ``spec`` is the formula; ``critical`` its safety-critical part."""
+
+    name: str
+    horizon: float
+    step: float
+    spec: Formula
+    vehicle: str | None = None
+    extend_hold: bool = False
+    params: tuple[Param, ...] = ()
+    frames: tuple[Frame, ...] = ()
+    regions: tuple[Region, ...] = ()
+    definitions: tuple[Definition, ...] = ()
+    critical: Formula | None = None
+    start: StartState | None = None
+    plan: PlanSpec = PlanSpec()
+    source: str = field(default="", compare=False, repr=False)
+    rotor_count: int = field(default=0, compare=False, repr=False)
+
+    @property
+    def steps(self) -> int:
+        """N: the trajectory has samples k = 0..N."""
+        return round(self.horizon / self.step)
+
+    def definition(self, name: str) -> Formula:
+        for definition in self.definitions:
+            if definition.name == name:
+                return definition.formula
+        raise KeyError(name)
+
+    def region(self, name: str) -> Region:
+        for region in self.regions:
+            if region.name == name:
+                return region
+        raise KeyError(name)
+
+    def frame(self, name: str) -> Frame:
+        for frame in self.frames:
+            if frame.name == name:
+                return frame
+        raise KeyError(name)
+
+    def param(self, name: str) -> Param:
+        for param in self.params:
+            if param.name == name:
+                return param
+        raise KeyError(name)

@@ -1,0 +1,332 @@
+"""Robustness of STL formulas over sampled signals, vectorised over a batch axis.
+
+One walk of the IR (`_Evaluator`) serves two algebras: `EXACT` (min/max, sliding
+windows by SciPy's O(N) min/max filters) and `SmoothSemantics` (the paper's smooth
+min = -(1/l) log sum exp(-l r), smooth max = Boltzmann mean sum r e^{l r} / sum e^{l r}).
+Both under-approximate on any formula in negation normal form, so smooth <= exact.
+
+Arrays: a trace has shape (K, L); signals have shape (K, L, width). Windows that reach
+past the last sample see the last sample held (``extend hold``); the checker rejects
+formulas that need that unless the mission asks for it, so at k = 0 it never matters.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+from . import ir
+from .geometry import FramePose, region_faces
+from .horizon import formula_horizon
+
+
+class Semantics(Protocol):
+    """The algebra a robustness walk uses: n-ary min/max and forward windows."""
+
+    def minimum(self, traces: Sequence[np.ndarray]) -> np.ndarray: ...
+    def maximum(self, traces: Sequence[np.ndarray]) -> np.ndarray: ...
+    def window_min(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray: ...
+    def window_max(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray: ...
+
+
+def _shift(trace: np.ndarray, lo: int) -> np.ndarray:
+    """out[:, k] = trace[:, min(k + lo, L - 1)] (last sample held)."""
+    if lo == 0:
+        return trace
+    length = trace.shape[1]
+    index = np.minimum(np.arange(length) + lo, length - 1)
+    return trace[:, index]
+
+
+class ExactSemantics:
+    """Exact robustness: min and max, windows by van Herk/Gil-Werman filters (SciPy)."""
+
+    def minimum(self, traces: Sequence[np.ndarray]) -> np.ndarray:
+        out = traces[0]
+        for trace in traces[1:]:
+            out = np.minimum(out, trace)
+        return out
+
+    def maximum(self, traces: Sequence[np.ndarray]) -> np.ndarray:
+        out = traces[0]
+        for trace in traces[1:]:
+            out = np.maximum(out, trace)
+        return out
+
+    def window_min(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        width = hi - lo + 1
+        if width > 1:
+            trace = minimum_filter1d(trace, width, axis=1, mode="nearest", origin=-(width // 2))
+        return _shift(trace, lo)
+
+    def window_max(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        width = hi - lo + 1
+        if width > 1:
+            trace = maximum_filter1d(trace, width, axis=1, mode="nearest", origin=-(width // 2))
+        return _shift(trace, lo)
+
+
+@dataclass(frozen=True, slots=True)
+class SmoothSemantics:
+    """The paper's smooth robustness with parameter ``smoothing`` (lambda > 0)."""
+
+    smoothing: float
+
+    def minimum(self, traces: Sequence[np.ndarray]) -> np.ndarray:
+        return self._soft_min(np.stack(traces, axis=-1))
+
+    def maximum(self, traces: Sequence[np.ndarray]) -> np.ndarray:
+        return self._soft_max(np.stack(traces, axis=-1))
+
+    def window_min(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        return self._soft_min(self._windows(trace, lo, hi))
+
+    def window_max(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        return self._soft_max(self._windows(trace, lo, hi))
+
+    @staticmethod
+    def _windows(trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        padded = np.concatenate([trace, np.repeat(trace[:, -1:], hi, axis=1)], axis=1)
+        return sliding_window_view(padded, hi - lo + 1, axis=1)[:, lo : lo + trace.shape[1]]
+
+    def _soft_min(self, values: np.ndarray) -> np.ndarray:
+        l = self.smoothing
+        # log-sum-exp, shifted by the true min for numerical safety
+        low = values.min(axis=-1, keepdims=True)
+        safe = np.where(np.isfinite(low), low, 0.0)
+        total = np.exp(-l * (values - safe)).sum(axis=-1)
+        return safe[..., 0] - np.log(total) / l
+
+    def _soft_max(self, values: np.ndarray) -> np.ndarray:
+        l = self.smoothing
+        high = values.max(axis=-1, keepdims=True)
+        safe = np.where(np.isfinite(high), high, 0.0)
+        weights = np.exp(l * (values - safe))
+        finite = np.where(np.isfinite(values), values, 0.0)
+        return (finite * weights).sum(axis=-1) / weights.sum(axis=-1)
+
+
+EXACT = ExactSemantics()
+
+
+class MonitorError(ValueError):
+    """Signals that do not fit the formula (missing, wrong shape, unnormalised)."""
+
+
+def robustness(
+    formula: ir.Formula,
+    signals: Mapping[str, np.ndarray],
+    *,
+    regions: Sequence[ir.Region] = (),
+    frames: Mapping[str, FramePose] | None = None,
+    trace: bool = False,
+    semantics: Semantics = EXACT,
+) -> float | np.ndarray:
+    """Robustness of ``formula`` (intervals in steps) on sampled signals.
+
+    Args:
+        formula: an IR formula whose intervals are `StepInterval` (see `normalize`).
+        signals: name -> samples, shape (N+1,) or (K, N+1) for a scalar signal, or
+            (K, N+1, width) for a vector signal (position, rotor speeds...).
+        regions: the regions the formula's `in region` predicates name.
+        frames: the pose of each named frame; a pose may carry a batch of K poses.
+        trace: return the robustness at every k = 0..N, not only at k = 0.
+        semantics: `EXACT` (default) or `SmoothSemantics(lambda)`.
+
+    Returns:
+        A float (one trace, k = 0), an array (K,) for a batch, or with ``trace`` the
+        arrays (N+1,) or (K, N+1).
+    """
+    batched = any(np.ndim(v) >= 2 for v in signals.values())
+    values = {name: _as_signal(name, v) for name, v in signals.items()}
+    out = evaluate(formula, values, regions=regions, frames=frames, trace=trace,
+                   semantics=semantics)
+    if not batched and out.shape[0] == 1:
+        out = out[0]
+    if not trace and np.ndim(out) == 0:
+        return float(out)
+    return out
+
+
+def evaluate(
+    formula: ir.Formula,
+    signals: Mapping[str, np.ndarray],
+    *,
+    regions: Sequence[ir.Region] = (),
+    frames: Mapping[str, FramePose] | None = None,
+    trace: bool = False,
+    semantics: Semantics = EXACT,
+) -> np.ndarray:
+    """Like `robustness`, on signals already shaped (K, N+1, width); returns (K,) or
+    (K, N+1)."""
+    if not signals:
+        raise MonitorError("no signals given")
+    lengths = {v.shape[1] for v in signals.values()}
+    batches = {v.shape[0] for v in signals.values()} - {1}
+    if len(lengths) != 1 or len(batches) > 1:
+        raise MonitorError("all signals must have the same number of samples and traces")
+    length = lengths.pop()
+    batch = batches.pop() if batches else 1
+    horizon = formula_horizon(formula, 1.0)
+    pad = horizon if trace else max(0, horizon - (length - 1))
+    padded = {
+        name: np.broadcast_to(_hold(v, pad), (batch, length + pad, v.shape[2]))
+        for name, v in signals.items()
+    }
+    evaluator = _Evaluator(padded, {r.name: r for r in regions}, dict(frames or {}), semantics)
+    out = evaluator.formula(formula)
+    out = np.broadcast_to(out, (batch, length + pad))
+    return np.array(out[:, :length]) if trace else np.array(out[:, 0])
+
+
+def _as_signal(name: str, value) -> np.ndarray:
+    array = np.asarray(value, dtype=float)
+    if array.ndim == 1:
+        return array[None, :, None]
+    if array.ndim == 2:
+        return array[:, :, None]
+    if array.ndim == 3:
+        return array
+    raise MonitorError(f"signal '{name}' has {array.ndim} dimensions; expected 1 to 3")
+
+
+def _hold(signal: np.ndarray, pad: int) -> np.ndarray:
+    if pad == 0:
+        return signal
+    return np.concatenate([signal, np.repeat(signal[:, -1:, :], pad, axis=1)], axis=1)
+
+
+class _Evaluator:
+    """One walk of the IR; ``semantics`` decides min/max and windows."""
+
+    def __init__(self, signals, regions, frames, semantics: Semantics):
+        self.signals = signals
+        self.regions = regions
+        self.frames = frames
+        self.semantics = semantics
+        self.length = next(iter(signals.values())).shape[1]
+        self.batch = next(iter(signals.values())).shape[0]
+
+    def formula(self, f: ir.Formula) -> np.ndarray:
+        sem = self.semantics
+        if isinstance(f, ir.TrueF):
+            return np.full((self.batch, self.length), np.inf)
+        if isinstance(f, ir.FalseF):
+            return np.full((self.batch, self.length), -np.inf)
+        if isinstance(f, ir.Not):
+            return -self.formula(f.arg)
+        if isinstance(f, ir.And):
+            return sem.minimum([self.formula(a) for a in f.args])
+        if isinstance(f, ir.Or):
+            return sem.maximum([self.formula(a) for a in f.args])
+        if isinstance(f, ir.Implies):
+            return sem.maximum([-self.formula(f.lhs), self.formula(f.rhs)])
+        if isinstance(f, ir.Always):
+            lo, hi = _steps(f.interval)
+            return sem.window_min(self.formula(f.arg), lo, hi)
+        if isinstance(f, ir.Eventually):
+            lo, hi = _steps(f.interval)
+            return sem.window_max(self.formula(f.arg), lo, hi)
+        if isinstance(f, ir.Until):
+            return self._until(f.interval, self.formula(f.lhs), self.formula(f.rhs))
+        if isinstance(f, ir.Release):
+            return -self._until(f.interval, -self.formula(f.lhs), -self.formula(f.rhs))
+        if isinstance(f, ir.Next):
+            return _shift(self.formula(f.arg), 1)
+        return self.predicate(f)
+
+    def _until(self, interval: ir.Interval, lhs: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """max over k' in [k+a, k+b] of min(rhs(k'), min over [k, k'] of lhs).
+
+        With a = 0: U_0 = min(lhs, rhs), U_j(k) = min(lhs(k), max(rhs(k), U_{j-1}(k+1))).
+        With a > 0 the first a steps only constrain lhs: min(G[0, a-1] lhs, U'(k + a)).
+        """
+        sem = self.semantics
+        lo, hi = _steps(interval)
+        out = sem.minimum([lhs, rhs])
+        for _ in range(hi - lo):
+            out = sem.minimum([lhs, sem.maximum([rhs, _shift(out, 1)])])
+        if lo > 0:
+            out = sem.minimum([sem.window_min(lhs, 0, lo - 1), _shift(out, lo)])
+        return out
+
+    def predicate(self, p: ir.Predicate) -> np.ndarray:
+        if isinstance(p, ir.Compare):
+            lhs, rhs = self.expr(p.lhs), self.expr(p.rhs)
+            margin = lhs - rhs if p.op == ">=" else rhs - lhs
+            return self._min_components(margin) / p.scale
+        if isinstance(p, ir.InRange):
+            value = self.expr(p.expr)
+            margin = np.minimum(value - self.expr(p.lo), self.expr(p.hi) - value)
+            return self._min_components(margin) / p.scale
+        if isinstance(p, ir.InRegion):
+            position = self.expr(p.expr)
+            if p.region not in self.regions:
+                raise MonitorError(f"no region '{p.region}' given to the evaluator")
+            normals, offsets = region_faces(self.regions[p.region], self.frames)
+            # distances[k, t, f] = offset_f - normal_f . p(t); positive inside
+            if normals.ndim == 2:
+                distances = offsets - position @ normals.T
+            else:
+                distances = offsets[:, None, :] - np.einsum("ktj,kfj->ktf", position, normals)
+            return np.broadcast_to(distances.min(axis=-1), (self.batch, self.length)) / p.scale
+        raise MonitorError(f"cannot evaluate {type(p).__name__}")
+
+    @staticmethod
+    def _min_components(margin: np.ndarray) -> np.ndarray:
+        return margin.min(axis=-1) if margin.shape[-1] > 1 else margin[..., 0]
+
+    def expr(self, e: ir.Expr) -> np.ndarray:
+        """Values of shape (K, L, width) (or broadcastable to it)."""
+        if isinstance(e, ir.Const):
+            return np.full((1, 1, 1), e.value)
+        if isinstance(e, ir.SignalRef):
+            if e.name not in self.signals:
+                raise MonitorError(f"the formula needs signal '{e.name}', which is not given")
+            value = self.signals[e.name]
+            if e.component is None:
+                return value
+            if e.component >= value.shape[2]:
+                raise MonitorError(
+                    f"signal '{e.name}' has {value.shape[2]} components; the formula uses "
+                    f"component {e.component + 1}"
+                )
+            return value[:, :, e.component : e.component + 1]
+        if isinstance(e, ir.Negate):
+            return -self.expr(e.arg)
+        if isinstance(e, ir.Binary):
+            lhs, rhs = self.expr(e.lhs), self.expr(e.rhs)
+            if e.op == "+":
+                return lhs + rhs
+            if e.op == "-":
+                return lhs - rhs
+            if e.op == "*":
+                return lhs * rhs
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return lhs / rhs
+        if isinstance(e, ir.Call):
+            arg = self.expr(e.args[0])
+            if e.function == "abs":
+                return np.abs(arg)
+            if e.function == "wrap":
+                return np.mod(arg + np.pi, 2 * np.pi) - np.pi
+            if e.function == "sqrt":
+                return np.sqrt(np.maximum(arg, 0.0))
+            if e.function == "norm":
+                return np.linalg.norm(arg, axis=-1, keepdims=True)
+            if e.function == "sin":
+                return np.sin(arg)
+            if e.function == "cos":
+                return np.cos(arg)
+        raise MonitorError(f"cannot evaluate {e!r}")
+
+
+def _steps(interval: ir.Interval) -> tuple[int, int]:
+    if not isinstance(interval, ir.StepInterval):
+        raise MonitorError("the formula's intervals are in seconds: normalise it first")
+    return interval.lo, interval.hi

@@ -1,0 +1,123 @@
+"""The signals a mission may talk about: their dimension and width.
+
+Vehicle signals come from the planned or flown trajectory (see `trajectory_signals`);
+plain monitored signals (``parse_formula(..., signals=[...])``) are dimensionless scalars.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from .units import (
+    ANGLE,
+    ANGULAR_VELOCITY,
+    DIMENSIONLESS,
+    FORCE,
+    FREQUENCY,
+    LENGTH,
+    VELOCITY,
+    Dimension,
+)
+
+ROTORS = -1  # width placeholder: one entry per rotor of the vehicle
+
+
+@dataclass(frozen=True, slots=True)
+class SignalKind:
+    dimension: Dimension
+    width: int  # 1 for a scalar, 3 for a vector in space, ROTORS per rotor
+
+
+VEHICLE_SIGNALS: dict[str, SignalKind] = {
+    "position": SignalKind(LENGTH, 3),
+    "velocity": SignalKind(VELOCITY, 3),
+    "speed": SignalKind(VELOCITY, 1),
+    "euler": SignalKind(ANGLE, 3),
+    "roll": SignalKind(ANGLE, 1),
+    "pitch": SignalKind(ANGLE, 1),
+    "yaw": SignalKind(ANGLE, 1),
+    "angular_velocity": SignalKind(ANGULAR_VELOCITY, 3),
+    "course": SignalKind(ANGLE, 1),
+    "rotor_force": SignalKind(FORCE, ROTORS),
+    "rotor_speed": SignalKind(FREQUENCY, ROTORS),
+}
+
+PLAIN_SIGNAL = SignalKind(DIMENSIONLESS, 1)
+
+AXES = {"x": 0, "y": 1, "z": 2}
+
+# Trajectory table columns (see README "Trajectory tables").
+POSITION_COLUMNS = ("p_x", "p_y", "p_z")
+EULER_COLUMNS = ("roll", "pitch", "yaw")
+VELOCITY_COLUMNS = ("v_x", "v_y", "v_z")
+ANGULAR_VELOCITY_COLUMNS = ("omega_x", "omega_y", "omega_z")
+
+
+def rotor_columns(prefix: str, rotor_count: int) -> tuple[str, ...]:
+    """Column names of a per-rotor quantity, numbered from 1 like the vehicle file."""
+    return tuple(f"{prefix}_{i}" for i in range(1, rotor_count + 1))
+
+
+class TrajectoryError(ValueError):
+    """A trajectory lacks a column the formula needs, or columns disagree in shape."""
+
+
+def trajectory_signals(
+    columns: Mapping[str, np.ndarray],
+    names: set[str],
+    rotor_count: int,
+    force_coefficient: float | None,
+) -> dict[str, np.ndarray]:
+    """Vehicle signals of shape (K, N+1, width) from trajectory columns.
+
+    Columns are arrays of shape (N+1,) or (K, N+1). ``names`` are the signals the formula
+    uses. Derived signals: speed = |v|; course = atan2(v_y, v_x) [rad] (0 at rest,
+    NumPy's convention); rotor_speed = sqrt(xi / c_f) [Hz] when no rotor_speed_i
+    columns are given (c_f in N/Hz^2 from the vehicle file).
+    """
+
+    def stack(column_names: tuple[str, ...]) -> np.ndarray:
+        missing = [c for c in column_names if c not in columns]
+        if missing:
+            raise TrajectoryError(
+                f"the trajectory has no column {', '.join(repr(m) for m in missing)}"
+            )
+        arrays = [np.atleast_2d(np.asarray(columns[c], dtype=float)) for c in column_names]
+        return np.stack(arrays, axis=-1)
+
+    out: dict[str, np.ndarray] = {}
+    for name in names:
+        if name == "position":
+            out[name] = stack(POSITION_COLUMNS)
+        elif name == "velocity":
+            out[name] = stack(VELOCITY_COLUMNS)
+        elif name == "speed":
+            out[name] = np.linalg.norm(stack(VELOCITY_COLUMNS), axis=-1, keepdims=True)
+        elif name == "euler":
+            out[name] = stack(EULER_COLUMNS)
+        elif name in EULER_COLUMNS:
+            out[name] = stack((name,))
+        elif name == "angular_velocity":
+            out[name] = stack(ANGULAR_VELOCITY_COLUMNS)
+        elif name == "course":
+            v = stack(VELOCITY_COLUMNS[:2])
+            out[name] = np.arctan2(v[..., 1], v[..., 0])[..., None]
+        elif name == "rotor_force":
+            out[name] = stack(rotor_columns("xi", rotor_count))
+        elif name == "rotor_speed":
+            speed_columns = rotor_columns("rotor_speed", rotor_count)
+            if all(c in columns for c in speed_columns):
+                out[name] = stack(speed_columns)
+            elif force_coefficient is None:
+                raise TrajectoryError(
+                    "rotor_speed needs rotor_speed_i columns or a vehicle with c_f"
+                )
+            else:
+                forces = stack(rotor_columns("xi", rotor_count))
+                out[name] = np.sqrt(np.maximum(forces, 0.0) / force_coefficient)
+        else:
+            raise TrajectoryError(f"unknown vehicle signal '{name}'")
+    return out

@@ -1,0 +1,176 @@
+"""Physical dimensions and units of the mission language.
+
+A dimension is a vector of integer exponents over the base quantities length, time,
+angle and mass. Angle is kept as its own base (rather than dimensionless, as SI does)
+so that a predicate comparing a yaw in radians with a distance in metres is caught.
+Values are always stored in SI (metres, seconds, radians, kilograms); a unit only says
+how a literal is scaled into SI and how a value is printed back.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class Dimension:
+    """Exponents of length [m], time [s], angle [rad] and mass [kg]."""
+
+    length: int = 0
+    time: int = 0
+    angle: int = 0
+    mass: int = 0
+
+    def __mul__(self, other: Dimension) -> Dimension:
+        return Dimension(
+            self.length + other.length,
+            self.time + other.time,
+            self.angle + other.angle,
+            self.mass + other.mass,
+        )
+
+    def __truediv__(self, other: Dimension) -> Dimension:
+        return self * other ** -1
+
+    def __pow__(self, exponent: int) -> Dimension:
+        return Dimension(
+            self.length * exponent,
+            self.time * exponent,
+            self.angle * exponent,
+            self.mass * exponent,
+        )
+
+    @property
+    def is_dimensionless(self) -> bool:
+        return self == DIMENSIONLESS
+
+    def describe(self) -> str:
+        """A plain word for the dimension ("a time", "a length"), else its SI unit."""
+        name = _DIMENSION_NAMES.get(self)
+        if name is not None:
+            return name
+        return f"a quantity in {si_unit(self)}"
+
+
+DIMENSIONLESS = Dimension()
+LENGTH = Dimension(length=1)
+TIME = Dimension(time=1)
+ANGLE = Dimension(angle=1)
+MASS = Dimension(mass=1)
+VELOCITY = LENGTH / TIME
+ACCELERATION = LENGTH / TIME**2
+FREQUENCY = TIME**-1
+ANGULAR_VELOCITY = ANGLE / TIME
+FORCE = MASS * LENGTH / TIME**2
+
+_DIMENSION_NAMES: dict[Dimension, str] = {
+    DIMENSIONLESS: "a plain number",
+    LENGTH: "a length",
+    TIME: "a time",
+    ANGLE: "an angle",
+    MASS: "a mass",
+    VELOCITY: "a velocity",
+    ACCELERATION: "an acceleration",
+    FREQUENCY: "a frequency",
+    ANGULAR_VELOCITY: "an angular velocity",
+    FORCE: "a force",
+}
+
+# Unit symbol -> (dimension, factor into SI). The printer uses the first symbol listed
+# for a dimension as its canonical unit.
+UNIT_SYMBOLS: dict[str, tuple[Dimension, float]] = {
+    "m": (LENGTH, 1.0),
+    "cm": (LENGTH, 0.01),
+    "mm": (LENGTH, 0.001),
+    "s": (TIME, 1.0),
+    "ms": (TIME, 0.001),
+    "min": (TIME, 60.0),
+    "rad": (ANGLE, 1.0),
+    "deg": (ANGLE, math.pi / 180.0),
+    "kg": (MASS, 1.0),
+    "Hz": (FREQUENCY, 1.0),
+    "N": (FORCE, 1.0),
+}
+
+_CANONICAL_UNITS: dict[Dimension, str] = {
+    LENGTH: "m",
+    TIME: "s",
+    ANGLE: "rad",
+    MASS: "kg",
+    VELOCITY: "m/s",
+    ACCELERATION: "m/s^2",
+    FREQUENCY: "Hz",
+    ANGULAR_VELOCITY: "rad/s",
+    FORCE: "N",
+}
+
+_FACTOR = re.compile(r"([A-Za-z]+)(?:\^(-?\d+))?")
+
+
+class UnitError(ValueError):
+    """A unit symbol or unit expression the language does not know."""
+
+
+def parse_unit(text: str) -> tuple[Dimension, float]:
+    """Dimension and SI factor of a unit expression such as ``m/s^2`` or ``deg``."""
+    numerator, _, denominator = text.partition("/")
+    dimension, factor = _product(numerator, text)
+    if denominator:
+        den_dimension, den_factor = _product(denominator, text)
+        dimension, factor = dimension / den_dimension, factor / den_factor
+    return dimension, factor
+
+
+def _product(text: str, whole: str) -> tuple[Dimension, float]:
+    dimension, factor = DIMENSIONLESS, 1.0
+    for part in text.split("*"):
+        match = _FACTOR.fullmatch(part.strip())
+        if match is None or match.group(1) not in UNIT_SYMBOLS:
+            raise UnitError(f"unknown unit '{whole}'")
+        base, base_factor = UNIT_SYMBOLS[match.group(1)]
+        exponent = int(match.group(2) or 1)
+        dimension = dimension * base**exponent
+        factor *= base_factor**exponent
+    return dimension, factor
+
+
+def si_unit(dimension: Dimension) -> str:
+    """The canonical SI unit text of a dimension, '' for a plain number."""
+    if dimension in _CANONICAL_UNITS:
+        return _CANONICAL_UNITS[dimension]
+    parts_num: list[str] = []
+    parts_den: list[str] = []
+    for symbol, exponent in (
+        ("kg", dimension.mass),
+        ("m", dimension.length),
+        ("rad", dimension.angle),
+        ("s", dimension.time),
+    ):
+        if exponent == 0:
+            continue
+        target = parts_num if exponent > 0 else parts_den
+        power = abs(exponent)
+        target.append(symbol if power == 1 else f"{symbol}^{power}")
+    if not parts_num and not parts_den:
+        return ""
+    text = "*".join(parts_num) or "1"
+    if parts_den:
+        text += "/" + "*".join(parts_den)
+    return text
+
+
+def format_quantity(value: float, dimension: Dimension) -> str:
+    """Mission-language text of an SI value, e.g. ``0.4 m/s``.
+
+    Values print in SI units with ``repr`` precision (angles in rad, not deg) so that
+    parsing the text back gives the identical float.
+    """
+    unit = si_unit(dimension)
+    return f"{_number(value)} {unit}" if unit else _number(value)
+
+
+def _number(value: float) -> str:
+    text = repr(float(value))
+    return text[:-2] if text.endswith(".0") else text

@@ -1,0 +1,102 @@
+"""The `stlmission` command line. The only place that prints errors and exits.
+
+Subcommands register themselves from their own modules (``register(subparsers)``);
+a mission error prints ``file:line:col: error: message``, the source line and a caret,
+and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from stlmission.compiler.errors import MissionError, MissionErrors
+
+# Modules that add subcommands; each has `register(subparsers)`.
+COMMAND_MODULES = (
+    "stlmission.experiments.check_command",
+    "stlmission.experiments.plan_command",
+    "stlmission.experiments.risk_command",
+    "stlmission.experiments.simulate_command",
+    "stlmission.experiments.sweep_command",
+)
+
+EXIT_MISSION_ERROR = 2
+
+
+class UsageError(Exception):
+    """A problem with the command line or an input file that is not a mission."""
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not hasattr(args, "run"):
+        parser.print_help()
+        return EXIT_MISSION_ERROR
+    try:
+        return int(args.run(args) or 0)
+    except MissionError as error:
+        errors = error.errors if isinstance(error, MissionErrors) else [error]
+        for each in errors:
+            print(render_error(each), file=sys.stderr)
+        return EXIT_MISSION_ERROR
+    except UsageError as error:
+        print(f"stlmission: error: {error}", file=sys.stderr)
+        return EXIT_MISSION_ERROR
+    except KeyboardInterrupt:
+        print("stlmission: interrupted", file=sys.stderr)
+        return 130
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="stlmission",
+        description="Plan, verify and stress-test STL missions for aerial robots.",
+    )
+    subparsers = parser.add_subparsers(title="commands")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as error:
+            if error.name == name:  # that command is not part of this build
+                continue
+            raise
+        module.register(subparsers)
+    return parser
+
+
+def render_error(error: MissionError) -> str:
+    """``file:line:col: error: message``, the source line and a caret under the span."""
+    text = str(error)
+    span = error.span
+    if span is None:
+        return text
+    try:
+        lines = Path(span.file).read_text().splitlines()
+    except OSError:
+        return text
+    if not 1 <= span.line <= len(lines):
+        return text
+    source = lines[span.line - 1]
+    width = span.end_column - span.column if span.end_line == span.line else 1
+    caret = " " * (span.column - 1) + "^" + "~" * max(width - 1, 0)
+    return f"{text}\n    {source}\n    {caret}"
+
+
+def parse_overrides(items: Sequence[str] | None) -> dict[str, str]:
+    """``["v_max=0.3 m/s", "w=0"]`` -> {"v_max": "0.3 m/s", "w": "0"}."""
+    overrides: dict[str, str] = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise UsageError(f"--set expects name=value, got '{item}'")
+        overrides[name.strip()] = value.strip()
+    return overrides
+
+
+if __name__ == "__main__":
+    sys.exit(main())

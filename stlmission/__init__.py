@@ -1,0 +1,1 @@
+"""stlmission: STL missions for aerial robots."""

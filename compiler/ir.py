@@ -228,6 +228,19 @@ class Frame:
 
 
 @dataclass(frozen=True, slots=True)
+class FrameUncertainty:
+    """A Gaussian pose of a frame: position [m] and roll, pitch, yaw [rad] drawn
+    independently per axis with these means (world frame; the nominal pose where not
+    given) and variances [m^2], [rad^2]. Risk analysis samples it."""
+
+    frame: str
+    position_mean: tuple[float, float, float]
+    position_variance: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy_mean: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy_variance: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
 class Box:
     """An axis-aligned box from ``lo`` to ``hi`` [m] (in its region's frame)."""
 
@@ -292,6 +305,7 @@ class Mission:
     regions: tuple[Region, ...] = ()
     definitions: tuple[Definition, ...] = ()
     critical: Formula | None = None
+    uncertainties: tuple[FrameUncertainty, ...] = ()
     start: StartState | None = None
     plan: PlanSpec = PlanSpec()
     source: str = field(default="", compare=False, repr=False)

@@ -20,7 +20,39 @@ from . import ir
 from .geometry import FramePose
 from .horizon import formula_horizon
 from .normalize import intervals_to_steps
-from .robustness import EXACT, _Evaluator
+from .robustness import EXACT, _Evaluator, _hold
+
+
+def witness_masks(
+    formula: ir.Formula,
+    signals: Mapping[str, np.ndarray],
+    regions,
+    frames: Mapping[str, FramePose],
+) -> dict[ir.Formula, np.ndarray]:
+    """For each subformula of ``formula`` (intervals in steps), the boolean mask over
+    k = 0..N of the times the exact robustness at k = 0 depends on it, following the
+    best choice of every `or`, `eventually` and `until` on this trajectory (K = 1).
+
+    On a formula in negation normal form this is the discrete choice the exact planner
+    fixes: with it, the robustness is the minimum of each predicate's margin over its
+    mask (a `Not(p)` node: of -p's margin).
+    """
+    length = next(iter(signals.values())).shape[2]
+    pad = formula_horizon(formula, 1.0)
+    padded = {k: _hold(v, pad) for k, v in signals.items()}
+    evaluator = _Evaluator(padded, {r.name: r for r in regions}, dict(frames), EXACT)
+    walk = _Witness(evaluator)
+    walk.visit(formula, np.eye(1, length + pad, 0, dtype=bool)[0], positive=True)
+    return {f: m[:length] | _tail(m, length)
+            for f, m in walk.masks.items()}
+
+
+def _tail(mask: np.ndarray, length: int) -> np.ndarray:
+    """Times past the end (held last sample) count as the last sample."""
+    out = np.zeros(length, dtype=bool)
+    if mask[length:].any():
+        out[-1] = True
+    return out
 
 
 def definition_margins(
@@ -28,10 +60,9 @@ def definition_margins(
 ) -> dict[str, float]:
     """Margin of each named definition of ``mission`` on one trajectory (K = 1)."""
     spec = intervals_to_steps(mission.spec, mission.step)
-    length = next(iter(signals.values())).shape[1]
+    length = next(iter(signals.values())).shape[2]
     pad = formula_horizon(spec, 1.0)
-    padded = {k: np.concatenate([v, np.repeat(v[:, -1:], pad, axis=1)], axis=1)
-              for k, v in signals.items()}
+    padded = {k: _hold(v, pad) for k, v in signals.items()}
     evaluator = _Evaluator(padded, {r.name: r for r in mission.regions}, dict(frames), EXACT)
     walk = _Witness(evaluator)
     walk.visit(spec, np.eye(1, length + pad, 0, dtype=bool)[0], positive=True)

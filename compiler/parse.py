@@ -138,6 +138,9 @@ class _ToSyntax(Transformer):
     def start_decl(self, meta, c):
         return self._decl("start", meta, None, c[0], extra=c[1])
 
+    def uncertainty_decl(self, meta, c):
+        return self._decl("uncertainty", meta, c[0], (str(c[1]), c[2], c[3]))
+
     def def_decl(self, meta, c):
         return self._decl("def", meta, c[0], c[1])
 
@@ -317,6 +320,8 @@ def _syntax_error(error: UnexpectedInput, text: str, file: str) -> MissionSyntax
                 f"expected `{closer}` to close the {what} opened at {open_line}:{open_column}",
             )
     span = SourceSpan(file, line, column, line, column + max(len(token_text) - 2, 1))
+    if {"NAME", "NUMBER"} <= expected:
+        return MissionSyntaxError(span, f"unexpected {token_text}; expected a formula or a number")
     words = sorted({_TERMINAL_WORDS.get(t, _keyword(t)) for t in expected})
     words = [w for w in words if w]
     if words and len(words) <= 6:

@@ -146,6 +146,7 @@ class _Resolver:
     regions: dict[str, s.Declaration] = field(default_factory=dict)
     frames: dict[str, s.Declaration] = field(default_factory=dict)
     in_progress: set[str] = field(default_factory=set)
+    uncertainty_declarations: list[s.Declaration] = field(default_factory=list)
 
     # -- collection -------------------------------------------------------------------
     def mission(self) -> ir.Mission:
@@ -163,6 +164,8 @@ class _Resolver:
                 self._unique(self.regions, declaration.name, declaration, "region")
             elif kind == "frame":
                 self._unique(self.frames, declaration.name, declaration, "frame")
+            elif kind == "uncertainty":
+                self.uncertainty_declarations.append(declaration)
         self._check_overrides()
         everywhere = SourceSpan(self.file, 1, 1, 1, 2)
 
@@ -184,6 +187,7 @@ class _Resolver:
             is_formula = value is not None and not isinstance(value, Typed)
             if is_formula and def_name not in {"spec", "critical"}:
                 definitions.append(ir.Definition(def_name, value))
+        uncertainties = self._guard(self._uncertainties) or ()
         start = self._guard(lambda: self._start(singles.get("start")))
         plan = self._guard(lambda: self._plan(singles.get("plan"))) or ir.PlanSpec()
 
@@ -205,6 +209,7 @@ class _Resolver:
             regions=tuple(r for r in regions if r is not None),
             definitions=tuple(definitions),
             critical=critical,
+            uncertainties=uncertainties,
             start=start,
             plan=plan,
             source=self.file,
@@ -549,6 +554,35 @@ class _Resolver:
             if value.dimension == DIMENSIONLESS:
                 return value.value * factor
         return self._quantity(node, LENGTH, f"the bounds of {what}")
+
+    def _uncertainties(self) -> tuple[ir.FrameUncertainty, ...]:
+        found: dict[str, dict[str, tuple[float, ...]]] = {}
+        seen: dict[tuple[str, str], s.Declaration] = {}
+        for declaration in self.uncertainty_declarations:
+            frame = declaration.name
+            part, mean, variance = declaration.value
+            if frame not in self.frames:
+                raise self._unknown(frame, declaration.name_span, "frame", self.frames)
+            if (frame, part) in seen:
+                first = seen[(frame, part)].span
+                raise DuplicateNameError(
+                    declaration.span,
+                    f"the {part} uncertainty of '{frame}' is already declared at "
+                    f"{first.line}:{first.column}",
+                )
+            seen[(frame, part)] = declaration
+            base = LENGTH if part == "position" else ANGLE
+            nominal = self._frame(frame)
+            entry = found.setdefault(frame, {
+                "position_mean": nominal.position, "rpy_mean": nominal.rpy,
+            })
+            if mean is not None:
+                entry[f"{part}_mean"] = self._vector(mean, base, f"the {part} mean of '{frame}'")
+            values = self._vector(variance, base**2, f"the {part} variance of '{frame}'")
+            if any(v < 0 for v in values):
+                raise UnitMismatchError(variance.span, "a variance cannot be negative")
+            entry[f"{part}_variance"] = values
+        return tuple(ir.FrameUncertainty(frame, **entry) for frame, entry in found.items())
 
     def _start(self, declaration) -> ir.StartState | None:
         if declaration is None:

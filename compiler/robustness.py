@@ -5,7 +5,8 @@ windows by SciPy's O(N) min/max filters) and `SmoothSemantics` (the paper's smoo
 min = -(1/l) log sum exp(-l r), smooth max = Boltzmann mean sum r e^{l r} / sum e^{l r}).
 Both under-approximate on any formula in negation normal form, so smooth <= exact.
 
-Arrays: a trace has shape (K, L); signals have shape (K, L, width). Windows that reach
+Arrays: a trace has shape (K, L); internally a signal has shape (width, K, L) so that
+each component is one contiguous (K, L) block. Windows that reach
 past the last sample see the last sample held (``extend hold``); the checker rejects
 formulas that need that unless the mission asks for it, so at k = 0 it never matters.
 """
@@ -39,8 +40,11 @@ def _shift(trace: np.ndarray, lo: int) -> np.ndarray:
     if lo == 0:
         return trace
     length = trace.shape[1]
-    index = np.minimum(np.arange(length) + lo, length - 1)
-    return trace[:, index]
+    out = np.empty_like(trace)
+    lo = min(lo, length - 1)
+    out[:, : length - lo] = trace[:, lo:]
+    out[:, length - lo :] = trace[:, -1:]
+    return out
 
 
 class ExactSemantics:
@@ -162,22 +166,19 @@ def evaluate(
     trace: bool = False,
     semantics: Semantics = EXACT,
 ) -> np.ndarray:
-    """Like `robustness`, on signals already shaped (K, N+1, width); returns (K,) or
+    """Like `robustness`, on signals already shaped (width, K, N+1); returns (K,) or
     (K, N+1)."""
     if not signals:
         raise MonitorError("no signals given")
-    lengths = {v.shape[1] for v in signals.values()}
-    batches = {v.shape[0] for v in signals.values()} - {1}
+    lengths = {v.shape[2] for v in signals.values()}
+    batches = {v.shape[1] for v in signals.values()} - {1}
     if len(lengths) != 1 or len(batches) > 1:
         raise MonitorError("all signals must have the same number of samples and traces")
     length = lengths.pop()
     batch = batches.pop() if batches else 1
     horizon = formula_horizon(formula, 1.0)
     pad = horizon if trace else max(0, horizon - (length - 1))
-    padded = {
-        name: np.broadcast_to(_hold(v, pad), (batch, length + pad, v.shape[2]))
-        for name, v in signals.items()
-    }
+    padded = {name: _hold(v, pad) for name, v in signals.items()}
     evaluator = _Evaluator(padded, {r.name: r for r in regions}, dict(frames or {}), semantics)
     out = evaluator.formula(formula)
     out = np.broadcast_to(out, (batch, length + pad))
@@ -187,18 +188,19 @@ def evaluate(
 def _as_signal(name: str, value) -> np.ndarray:
     array = np.asarray(value, dtype=float)
     if array.ndim == 1:
-        return array[None, :, None]
+        return array[None, None, :]
     if array.ndim == 2:
-        return array[:, :, None]
-    if array.ndim == 3:
-        return array
+        return array[None, :, :]
+    if array.ndim == 3:  # (K, N+1, width) as the user gives it
+        return np.ascontiguousarray(np.moveaxis(array, 2, 0))
     raise MonitorError(f"signal '{name}' has {array.ndim} dimensions; expected 1 to 3")
 
 
 def _hold(signal: np.ndarray, pad: int) -> np.ndarray:
+    """(width, K, L) -> (width, K, L + pad), the last sample held."""
     if pad == 0:
         return signal
-    return np.concatenate([signal, np.repeat(signal[:, -1:, :], pad, axis=1)], axis=1)
+    return np.concatenate([signal, np.repeat(signal[:, :, -1:], pad, axis=2)], axis=2)
 
 
 class _Evaluator:
@@ -209,8 +211,8 @@ class _Evaluator:
         self.regions = regions
         self.frames = frames
         self.semantics = semantics
-        self.length = next(iter(signals.values())).shape[1]
-        self.batch = next(iter(signals.values())).shape[0]
+        self.length = max(v.shape[2] for v in signals.values())
+        self.batch = max(v.shape[1] for v in signals.values())
 
     def formula(self, f: ir.Formula) -> np.ndarray:
         sem = self.semantics
@@ -235,7 +237,7 @@ class _Evaluator:
         if isinstance(f, ir.Until):
             return self._until(f.interval, self.formula(f.lhs), self.formula(f.rhs))
         if isinstance(f, ir.Release):
-            return -self._until(f.interval, -self.formula(f.lhs), -self.formula(f.rhs))
+            return self._release(f.interval, self.formula(f.lhs), self.formula(f.rhs))
         if isinstance(f, ir.Next):
             return _shift(self.formula(f.arg), 1)
         return self.predicate(f)
@@ -255,34 +257,77 @@ class _Evaluator:
             out = sem.minimum([sem.window_min(lhs, 0, lo - 1), _shift(out, lo)])
         return out
 
+    def _release(self, interval: ir.Interval, lhs: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """The dual recursion, written with the algebra's own min/max (not as -until(-.),
+        which would turn the smooth under-approximation into an over-approximation):
+        R_0 = max(lhs, rhs), R_j(k) = max(lhs(k), min(rhs(k), R_{j-1}(k+1))), and with
+        a > 0: max(F[0, a-1] lhs, R'(k + a))."""
+        sem = self.semantics
+        lo, hi = _steps(interval)
+        out = sem.maximum([lhs, rhs])
+        for _ in range(hi - lo):
+            out = sem.maximum([lhs, sem.minimum([rhs, _shift(out, 1)])])
+        if lo > 0:
+            out = sem.maximum([sem.window_max(lhs, 0, lo - 1), _shift(out, lo)])
+        return out
+
     def predicate(self, p: ir.Predicate) -> np.ndarray:
         if isinstance(p, ir.Compare):
             lhs, rhs = self.expr(p.lhs), self.expr(p.rhs)
             margin = lhs - rhs if p.op == ">=" else rhs - lhs
             return self._min_components(margin) / p.scale
         if isinstance(p, ir.InRange):
-            value = self.expr(p.expr)
-            margin = np.minimum(value - self.expr(p.lo), self.expr(p.hi) - value)
+            value, lo, hi = self.expr(p.expr), self.expr(p.lo), self.expr(p.hi)
+            if lo.size == 1 and hi.size == 1:
+                # constant bounds: min(v - lo, hi - v) = half-width - |v - centre|
+                centre, half = (lo + hi) / 2, (hi - lo) / 2
+                margin = value - centre
+                np.abs(margin, out=margin)
+                np.subtract(half, margin, out=margin)
+            else:
+                margin = np.minimum(value - lo, hi - value)
             return self._min_components(margin) / p.scale
         if isinstance(p, ir.InRegion):
-            position = self.expr(p.expr)
-            if p.region not in self.regions:
-                raise MonitorError(f"no region '{p.region}' given to the evaluator")
-            normals, offsets = region_faces(self.regions[p.region], self.frames)
-            # distances[k, t, f] = offset_f - normal_f . p(t); positive inside
-            if normals.ndim == 2:
-                distances = offsets - position @ normals.T
-            else:
-                distances = offsets[:, None, :] - np.einsum("ktj,kfj->ktf", position, normals)
-            return np.broadcast_to(distances.min(axis=-1), (self.batch, self.length)) / p.scale
+            return self._region_distance(p) / p.scale
         raise MonitorError(f"cannot evaluate {type(p).__name__}")
 
-    @staticmethod
-    def _min_components(margin: np.ndarray) -> np.ndarray:
-        return margin.min(axis=-1) if margin.shape[-1] > 1 else margin[..., 0]
+    def _region_distance(self, p: ir.InRegion) -> np.ndarray:
+        """min over faces of offset_f - normal_f . position: positive inside [m]."""
+        position = self.expr(p.expr)
+        if p.region not in self.regions:
+            raise MonitorError(f"no region '{p.region}' given to the evaluator")
+        region = self.regions[p.region]
+        box = _axis_aligned_box(region, self.frames)
+        if box is not None:  # half-width - |p - centre| per axis, then the min over axes
+            centre, half = box
+            out = None
+            for axis in range(3):
+                margin = position[axis] - centre[axis]
+                np.abs(margin, out=margin)
+                np.subtract(half[axis], margin, out=margin)
+                out = margin if out is None else np.minimum(out, margin, out=out)
+            return np.broadcast_to(out, (self.batch, self.length))
+        normals, offsets = region_faces(region, self.frames)
+        out = None
+        for f in range(normals.shape[-2]):
+            if normals.ndim == 2:  # one pose: skip zero coefficients (boxes touch one axis)
+                distance = np.full((1, 1), offsets[f])
+                for axis in range(3):
+                    if normals[f, axis] != 0.0:
+                        distance = distance - normals[f, axis] * position[axis]
+            else:  # a batch of K poses
+                distance = offsets[:, f, None] - sum(
+                    normals[:, f, axis, None] * position[axis] for axis in range(3)
+                )
+            out = distance if out is None else np.minimum(out, distance)
+        return np.broadcast_to(out, (self.batch, self.length))
+
+    def _min_components(self, margin: np.ndarray) -> np.ndarray:
+        out = np.minimum.reduce(margin, axis=0) if margin.shape[0] > 1 else margin[0]
+        return np.broadcast_to(out, (self.batch, self.length))
 
     def expr(self, e: ir.Expr) -> np.ndarray:
-        """Values of shape (K, L, width) (or broadcastable to it)."""
+        """Values of shape (width, K, L) (or broadcastable to it)."""
         if isinstance(e, ir.Const):
             return np.full((1, 1, 1), e.value)
         if isinstance(e, ir.SignalRef):
@@ -291,12 +336,12 @@ class _Evaluator:
             value = self.signals[e.name]
             if e.component is None:
                 return value
-            if e.component >= value.shape[2]:
+            if e.component >= value.shape[0]:
                 raise MonitorError(
-                    f"signal '{e.name}' has {value.shape[2]} components; the formula uses "
+                    f"signal '{e.name}' has {value.shape[0]} components; the formula uses "
                     f"component {e.component + 1}"
                 )
-            return value[:, :, e.component : e.component + 1]
+            return value[e.component : e.component + 1]
         if isinstance(e, ir.Negate):
             return -self.expr(e.arg)
         if isinstance(e, ir.Binary):
@@ -318,12 +363,28 @@ class _Evaluator:
             if e.function == "sqrt":
                 return np.sqrt(np.maximum(arg, 0.0))
             if e.function == "norm":
-                return np.linalg.norm(arg, axis=-1, keepdims=True)
+                return np.sqrt(np.sum(arg * arg, axis=0, keepdims=True))
             if e.function == "sin":
                 return np.sin(arg)
             if e.function == "cos":
                 return np.cos(arg)
         raise MonitorError(f"cannot evaluate {e!r}")
+
+
+def _axis_aligned_box(region: ir.Region, frames) -> tuple[np.ndarray, np.ndarray] | None:
+    """Centre and half-widths [m] in the world of a box whose frame (if any) has one
+    unrotated pose; None otherwise."""
+    if not isinstance(region.shape, ir.Box):
+        return None
+    lo, hi = np.array(region.shape.lo), np.array(region.shape.hi)
+    if region.frame is not None:
+        pose = frames.get(region.frame)
+        if pose is None or np.ndim(pose.rotation) != 2 or not np.array_equal(
+            pose.rotation, np.eye(3)
+        ):
+            return None
+        lo, hi = lo + pose.position, hi + pose.position
+    return (lo + hi) / 2, (hi - lo) / 2
 
 
 def _steps(interval: ir.Interval) -> tuple[int, int]:

@@ -71,7 +71,7 @@ def trajectory_signals(
     rotor_count: int,
     force_coefficient: float | None,
 ) -> dict[str, np.ndarray]:
-    """Vehicle signals of shape (K, N+1, width) from trajectory columns.
+    """Vehicle signals of shape (width, K, N+1) from trajectory columns.
 
     Columns are arrays of shape (N+1,) or (K, N+1). ``names`` are the signals the formula
     uses. Derived signals: speed = |v|; course = atan2(v_y, v_x) [rad] (0 at rest,
@@ -86,7 +86,7 @@ def trajectory_signals(
                 f"the trajectory has no column {', '.join(repr(m) for m in missing)}"
             )
         arrays = [np.atleast_2d(np.asarray(columns[c], dtype=float)) for c in column_names]
-        return np.stack(arrays, axis=-1)
+        return np.stack(arrays, axis=0)
 
     out: dict[str, np.ndarray] = {}
     for name in names:
@@ -95,7 +95,8 @@ def trajectory_signals(
         elif name == "velocity":
             out[name] = stack(VELOCITY_COLUMNS)
         elif name == "speed":
-            out[name] = np.linalg.norm(stack(VELOCITY_COLUMNS), axis=-1, keepdims=True)
+            v = stack(VELOCITY_COLUMNS)
+            out[name] = np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)[None]
         elif name == "euler":
             out[name] = stack(EULER_COLUMNS)
         elif name in EULER_COLUMNS:
@@ -104,7 +105,7 @@ def trajectory_signals(
             out[name] = stack(ANGULAR_VELOCITY_COLUMNS)
         elif name == "course":
             v = stack(VELOCITY_COLUMNS[:2])
-            out[name] = np.arctan2(v[..., 1], v[..., 0])[..., None]
+            out[name] = np.arctan2(v[1], v[0])[None]
         elif name == "rotor_force":
             out[name] = stack(rotor_columns("xi", rotor_count))
         elif name == "rotor_speed":

@@ -26,6 +26,11 @@ def unparse(mission: ir.Mission) -> str:
     for frame in mission.frames:
         lines.append(f"frame {frame.name} at {_vector(frame.position, LENGTH)} "
                      f"rpy {_vector(frame.rpy, ANGLE)}")
+    for u in mission.uncertainties:
+        lines.append(f"uncertainty {u.frame} position mean {_vector(u.position_mean, LENGTH)} "
+                     f"variance {_vector(u.position_variance, LENGTH**2)}")
+        lines.append(f"uncertainty {u.frame} rpy mean {_vector(u.rpy_mean, ANGLE)} "
+                     f"variance {_vector(u.rpy_variance, ANGLE**2)}")
     if mission.start is not None:
         lines.append(f"start position {_vector(mission.start.position, LENGTH)} "
                      f"rpy {_vector(mission.start.rpy, ANGLE)}")
@@ -58,8 +63,9 @@ def _number(value: float) -> str:
 
 
 def _vector(values, dimension) -> str:
-    unit = format_quantity(1.0, dimension).split(" ", 1)[1]
-    return "(" + ", ".join(_number(v) for v in values) + f") {unit}"
+    text = format_quantity(1.0, dimension)
+    unit = f" {text.split(' ', 1)[1]}" if " " in text else ""
+    return "(" + ", ".join(_number(v) for v in values) + f"){unit}"
 
 
 def _region(region: ir.Region) -> str:
@@ -68,7 +74,7 @@ def _region(region: ir.Region) -> str:
         text = f"box from {_vector(shape.lo, LENGTH)} to {_vector(shape.hi, LENGTH)}"
     else:
         faces = ", ".join(
-            f"{_vector(n, DIMENSIONLESS).rstrip()} <= {format_quantity(b, LENGTH)}"
+            f"{_vector(n, DIMENSIONLESS)} <= {format_quantity(b, LENGTH)}"
             for n, b in zip(shape.normals, shape.offsets, strict=True)
         )
         text = f"polytope {faces}"

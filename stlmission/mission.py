@@ -80,7 +80,7 @@ class Mission:
 
     # -- robustness ---------------------------------------------------------------------
     def signals(self, trajectory) -> tuple[dict[str, np.ndarray], bool]:
-        """Vehicle signals (K, N+1, width) from a trajectory table or dict of arrays;
+        """Vehicle signals (width, K, N+1) from a trajectory table or dict of arrays;
         also whether the input was a batch."""
         columns = _columns(trajectory)
         batched = any(np.ndim(v) >= 2 for v in columns.values())
@@ -120,7 +120,7 @@ class Mission:
 
         values, _ = self.signals(trajectory)
         return definition_margins(
-            self.ir, {k: v[:1] for k, v in values.items()}, self.frame_poses()
+            self.ir, {k: v[:, :1] for k, v in values.items()}, self.frame_poses()
         )
 
 

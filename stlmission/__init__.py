@@ -1,1 +1,14 @@
-"""stlmission: STL missions for aerial robots."""
+"""stlmission: plan, verify and stress-test STL missions for aerial robots.
+
+The public entry points: `load_mission` (a `.stl` file -> `Mission`), `parse_formula` and
+`robustness` for monitoring plain signals.
+"""
+
+from stlmission.compiler.errors import MissionError
+from stlmission.compiler.frontend import parse_formula
+from stlmission.compiler.robustness import SmoothSemantics, robustness
+from stlmission.mission import Mission, load_mission
+
+__version__ = "0.1.0"
+__all__ = ["Mission", "MissionError", "SmoothSemantics", "load_mission", "parse_formula",
+           "robustness", "__version__"]

@@ -110,3 +110,18 @@ def test_normalize_is_idempotent(atom, op, a, b):
     lo, hi = sorted((a, b))
     f = parse_formula(f"not {op}[{lo} s, {hi} s] ({atom} -> y <= 3)", ["x", "y"])
     assert normalize(f, 1.0) == f
+
+
+def test_public_api_from_the_readme(specs):
+    import numpy as np
+    import pandas as pd
+
+    import stlmission
+
+    mission = stlmission.load_mission(specs / "handover.stl", params={"approach": "left"})
+    flight = pd.read_csv(specs / "examples" / "handover_trajectory.csv")
+    assert mission.robustness(flight) > 0
+    batch = {c: np.stack([flight[c].to_numpy()] * 3) for c in flight.columns}
+    np.testing.assert_allclose(mission.robustness(batch), [mission.robustness(flight)] * 3)
+    margins = mission.margins(flight)
+    assert min(margins.values()) == pytest.approx(mission.robustness(flight))

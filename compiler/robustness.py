@@ -250,9 +250,12 @@ class _Evaluator:
         """
         sem = self.semantics
         lo, hi = _steps(interval)
-        out = sem.minimum([lhs, rhs])
-        for _ in range(hi - lo):
-            out = sem.minimum([lhs, sem.maximum([rhs, _shift(out, 1)])])
+        if isinstance(sem, ExactSemantics):
+            out = _exact_until(lhs, rhs, hi - lo)
+        else:
+            out = sem.minimum([lhs, rhs])
+            for _ in range(hi - lo):
+                out = sem.minimum([lhs, sem.maximum([rhs, _shift(out, 1)])])
         if lo > 0:
             out = sem.minimum([sem.window_min(lhs, 0, lo - 1), _shift(out, lo)])
         return out
@@ -369,6 +372,36 @@ class _Evaluator:
             if e.function == "cos":
                 return np.cos(arg)
         raise MonitorError(f"cannot evaluate {e!r}")
+
+
+def _exact_until(lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
+    """Exact ``lhs until[0, width] rhs`` in O(log width) passes.
+
+    U_d(k) = max over k' in [k, k+d] of min(rhs(k'), min over [k, k'] of lhs). Two
+    windows join exactly: U_{c+d}(k) = max(U_c(k), min(G[0, c-1] lhs (k), U_d(k + c))),
+    so from U_0, U_1, U_3, U_7, ... (U_{2d+1} joins U_d with itself) U_width is built by
+    the binary digits of width + 1 (joining widths c and d gives c + d + 1).
+    """
+    exact = EXACT
+    power, power_width = np.minimum(lhs, rhs), 0  # U_0
+    result, result_width = None, 0
+    remaining = width + 1
+    while True:
+        if remaining & 1:
+            if result is None:
+                result, result_width = power, power_width
+            else:
+                prefix = exact.window_min(lhs, 0, result_width)
+                joined = np.minimum(prefix, _shift(power, result_width + 1))
+                result = np.maximum(result, joined)
+                result_width += power_width + 1
+        remaining >>= 1
+        if not remaining:
+            break
+        prefix = exact.window_min(lhs, 0, power_width)
+        power = np.maximum(power, np.minimum(prefix, _shift(power, power_width + 1)))
+        power_width = 2 * power_width + 1
+    return result
 
 
 def _axis_aligned_box(region: ir.Region, frames) -> tuple[np.ndarray, np.ndarray] | None:

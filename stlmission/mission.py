@@ -101,6 +101,7 @@ class Mission:
         batch of operator poses for risk analysis).
         """
         values, batched = self.signals(trajectory)
+        batched = batched or any(np.ndim(pose.position) == 2 for pose in (frames or {}).values())
         out = evaluate(
             formula if formula is not None else self.formula,
             values,

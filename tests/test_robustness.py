@@ -182,3 +182,36 @@ def test_smooth_gap_closes_as_smoothing_grows():
     assert all(g >= -1e-9 for g in gaps)
     assert gaps == sorted(gaps, reverse=True)
     assert gaps[-1] < 0.01
+
+
+def _until_by_definition(lhs, rhs, lo, hi):
+    """Straight from the paper: max over k' in [k+lo, k+hi] of min(rhs(k'), min over
+    k'' in [k, k'] of lhs(k'')), with the last sample held past the end."""
+    n = len(lhs)
+    held = lambda a, i: a[min(i, n - 1)]  # noqa: E731
+    out = []
+    for k in range(n):
+        out.append(max(min(held(rhs, kp), min(held(lhs, j) for j in range(k, kp + 1)))
+                       for kp in range(k + lo, k + hi + 1)))
+    return np.array(out)
+
+
+@settings(max_examples=120, deadline=None)
+@given(arrays(np.float64, (2, 30), elements=st.floats(-1, 1, width=32)),
+       st.integers(0, 12), st.integers(0, 20))
+def test_until_matches_the_definition(values, lo, width):
+    hi = lo + width
+    f = parse_formula(f"(x >= 0) until[{lo} s, {hi} s] (y >= 0)", ["x", "y"])
+    trace = robustness(f, {"x": values[0], "y": values[1]}, trace=True)
+    np.testing.assert_allclose(trace, _until_by_definition(values[0], values[1], lo, hi))
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.float64, 30, elements=st.floats(-1, 1, width=32)),
+       st.integers(0, 12), st.integers(0, 20))
+def test_always_matches_the_definition(values, lo, width):
+    hi = lo + width
+    trace = robustness(parse_formula(f"always[{lo} s, {hi} s] (x >= 0)", ["x"]),
+                       {"x": values}, trace=True)
+    expected = [min(values[min(j, 29)] for j in range(k + lo, k + hi + 1)) for k in range(30)]
+    np.testing.assert_allclose(trace, expected)

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
 from stlmission.compiler.geometry import FramePose
 from stlmission.experiments.risk import (
     analyse_risk,
@@ -31,7 +32,6 @@ from stlmission.experiments.risk import (
     piecewise_linear_trajectory,
     sample_frame_poses,
 )
-
 from stlmission.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]

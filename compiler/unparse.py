@@ -38,11 +38,7 @@ def unparse(mission: ir.Mission) -> str:
         lines.append(_region(region))
     names = {d.formula: d.name for d in mission.definitions}
     for definition in mission.definitions:
-        if isinstance(definition.formula, ir.PREDICATE_TYPES):
-            body = _predicate(definition.formula, named=False)
-        else:
-            body = _Printer(names, skip=definition.formula).formula(definition.formula, 0)
-        lines.append(f"{definition.name} := {body}")
+        lines.append(f"{definition.name} := {definition_text(definition.formula, names)}")
     lines.append(f"spec := {formula_text(mission.spec, names)}")
     if mission.critical is not None:
         lines.append(f"critical := {formula_text(mission.critical, names)}")
@@ -80,6 +76,13 @@ def _region(region: ir.Region) -> str:
         text = f"polytope {faces}"
     frame = f" in {region.frame}" if region.frame else ""
     return f"region {region.name} = {text}{frame}"
+
+
+def definition_text(f: ir.Formula, names: dict[ir.Formula, str]) -> str:
+    """The body of a named definition, other definitions by their names."""
+    if isinstance(f, ir.PREDICATE_TYPES):
+        return _predicate(f, named=False)
+    return _Printer(names, skip=f).formula(f, 0)
 
 
 def formula_text(f: ir.Formula, names: dict[ir.Formula, str] | None = None) -> str:

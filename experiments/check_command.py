@@ -6,11 +6,12 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+
 from stlmission.compiler.horizon import formula_horizon
-from stlmission.compiler.unparse import formula_text
+from stlmission.compiler.normalize import normalize
+from stlmission.compiler.unparse import definition_text, formula_text
 from stlmission.experiments.cli import UsageError, parse_overrides
 from stlmission.experiments.trajectory_io import read_trajectory
-
 from stlmission.mission import Mission, load_mission
 
 
@@ -38,6 +39,8 @@ def run_check(args: argparse.Namespace) -> int:
 def describe(mission: Mission) -> str:
     m = mission.ir
     horizon = formula_horizon(mission.formula, m.step)
+    names = {normalize(d.formula, m.step): d.name for d in m.definitions}
+    names.update({d.formula: d.name for d in m.definitions})
     lines = [
         f"mission {m.name}  ({mission.path}, hash {mission.content_hash})",
         f"trajectory: {m.steps + 1} samples, step {m.step:g} s, horizon {m.horizon:g} s"
@@ -46,14 +49,14 @@ def describe(mission: Mission) -> str:
         "params: " + ", ".join(f"{p.name}={_param_value(p)}" for p in m.params),
         "",
         "normalised formula (negation normal form, intervals in steps):",
-        "  " + formula_text(mission.formula),
+        "  " + formula_text(mission.formula, names),
         "",
         "predicates:",
     ]
-    lines += [f"  {d.name} := {formula_text(d.formula)}" for d in m.definitions]
+    lines += [f"  {d.name} := {definition_text(d.formula, names)}" for d in m.definitions]
     lines.append("")
     if mission.critical is not None:
-        lines.append("critical: " + formula_text(mission.critical))
+        lines.append("critical: " + formula_text(mission.critical, names))
     else:
         lines.append("critical: (none)")
     plan = m.plan

@@ -55,6 +55,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pandas as pd
 from scipy.optimize import linprog
+
 from stlmission.compiler import ir
 from stlmission.compiler.geometry import FramePose, rotation_matrices, shape_faces
 from stlmission.compiler.horizon import formula_horizon
@@ -72,7 +73,6 @@ from stlmission.experiments.risk_measures import (
     risk_table,
     violation_probability,
 )
-
 from stlmission.mission import Mission
 
 __all__ = [

@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 import pandas as pd
+
 from stlmission.compiler import ir
 from stlmission.experiments.cli import UsageError, parse_overrides
 from stlmission.experiments.risk import (
@@ -18,7 +19,6 @@ from stlmission.experiments.risk import (
     with_position_variance,
 )
 from stlmission.experiments.trajectory_io import read_trajectory, write_table_atomic
-
 from stlmission.mission import Mission, load_mission
 
 

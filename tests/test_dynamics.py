@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
+
 from stlmission.compiler.dynamics import (
     ABA_ARTIFACT,
     ANGULAR_VELOCITY,

@@ -8,9 +8,9 @@ never a traceback.
 from pathlib import Path
 
 import pytest
+
 from stlmission.compiler.errors import MissionError
 from stlmission.experiments.cli import main
-
 from stlmission.mission import load_mission
 
 BAD = Path(__file__).parent / "fixtures" / "bad"

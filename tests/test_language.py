@@ -3,13 +3,13 @@
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from stlmission.compiler import ir
 from stlmission.compiler.frontend import parse_formula, parse_mission_ir
 from stlmission.compiler.horizon import formula_horizon
 from stlmission.compiler.normalize import normalize
 from stlmission.compiler.unparse import formula_text, unparse
 from stlmission.compiler.walk import subformulas
-
 from stlmission.mission import load_mission
 
 MISSIONS = ["handover.stl", "examples/reach_avoid.stl", "examples/sequence.stl",

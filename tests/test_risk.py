@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+
 from stlmission.compiler import ir
 from stlmission.compiler.geometry import FramePose, rotation_matrices, rotation_matrix
 from stlmission.compiler.robustness import SmoothSemantics
@@ -21,7 +22,6 @@ from stlmission.experiments.risk import (
     sample_frame_poses,
 )
 from stlmission.experiments.risk_measures import conditional_value_at_risk_bounds, dkw_epsilon
-
 from stlmission.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -5,6 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+
 from stlmission.compiler import ir
 from stlmission.compiler.frontend import parse_formula
 from stlmission.compiler.geometry import FramePose, rotation_matrix

@@ -11,6 +11,7 @@ import pinocchio
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from stlmission.compiler.rigid_body import BODY_FRAME_NAME, build_model, rotor_frame_name
 from stlmission.compiler.vehicle import (
     Rotor,

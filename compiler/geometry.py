@@ -49,7 +49,7 @@ def frame_pose(frame: ir.Frame) -> FramePose:
 def shape_faces(shape: ir.Box | ir.Polytope) -> tuple[np.ndarray, np.ndarray]:
     """Unit outward normals (F, 3) and offsets (F,) with inside = normals @ p <= offsets."""
     if isinstance(shape, ir.Box):
-        eye = np.eye(3)
+        eye = np.eye(len(shape.lo))
         normals = np.vstack([eye, -eye])
         offsets = np.concatenate([np.array(shape.hi), -np.array(shape.lo)])
         return normals, offsets

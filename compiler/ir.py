@@ -244,8 +244,8 @@ class FrameUncertainty:
 class Box:
     """An axis-aligned box from ``lo`` to ``hi`` [m] (in its region's frame)."""
 
-    lo: tuple[float, float, float]
-    hi: tuple[float, float, float]
+    lo: tuple[float, ...]  # 3 entries, or 2 for a planar mission
+    hi: tuple[float, ...]
 
 
 @dataclass(frozen=True, slots=True)
@@ -310,6 +310,7 @@ class Mission:
     plan: PlanSpec = PlanSpec()
     source: str = field(default="", compare=False, repr=False)
     rotor_count: int = field(default=0, compare=False, repr=False)
+    dimension: int = field(default=3, compare=False, repr=False)
 
     @property
     def steps(self) -> int:

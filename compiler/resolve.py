@@ -33,7 +33,15 @@ from .errors import (
 )
 from .horizon import formula_horizon
 from .parse import parse_formula_text, parse_mission_text
-from .signals import AXES, PLAIN_SIGNAL, ROTORS, VEHICLE_SIGNALS, SignalKind
+from .signals import (
+    AXES,
+    PLAIN_SIGNAL,
+    PLANNED_KINDS,
+    ROTORS,
+    VEHICLE_SIGNALS,
+    SignalKind,
+    kind_signals,
+)
 from .units import (
     ANGLE,
     DIMENSIONLESS,
@@ -138,6 +146,7 @@ class _Resolver:
     signals: dict[str, SignalKind] = field(default_factory=dict)
     plain_signals: bool = False
     rotor_count: int = 0
+    dimension: int = 3  # of the space the vehicle moves in: 2 (planar) or 3
     errors: list[MissionError] = field(default_factory=list)
     params: dict[str, s.Declaration] = field(default_factory=dict)
     param_values: dict[str, Quantity | str] = field(default_factory=dict)
@@ -214,6 +223,7 @@ class _Resolver:
             plan=plan,
             source=self.file,
             rotor_count=self.rotor_count,
+            dimension=self.dimension,
         )
 
     def _flatten(self, items) -> list[s.Declaration]:
@@ -339,6 +349,9 @@ class _Resolver:
             self.errors.append(MissionFileError(declaration.span, f"vehicle file: {error}"))
             return
         self.rotor_count = len(document.get("rotor", []))
+        kind = document.get("kind", "multirotor")
+        if kind in PLANNED_KINDS:
+            self.signals, self.dimension = kind_signals(kind, document, str(path))
 
     # -- params -----------------------------------------------------------------------
     def _param(self, name: str, span: SourceSpan) -> Quantity | str:
@@ -496,13 +509,22 @@ class _Resolver:
         if frame_ref is not None and frame_ref.name not in self.frames:
             raise self._unknown(frame_ref.name, frame_ref.span, "frame", self.frames)
         shape = self._shape(declaration.value, name)
+        if frame_ref is not None and self.dimension != 3:
+            raise RegionError(frame_ref.span, "frames are for missions in 3-D space")
         return ir.Region(name, shape, frame_ref.name if frame_ref else None)
 
     def _shape(self, shape: s.Shape, name: str) -> ir.Box | ir.Polytope:
         what = f"region '{name}'"
         if isinstance(shape, s.BoxAxes):
             bounds = []
-            for axis, interval in zip("xyz", (shape.x, shape.y, shape.z), strict=True):
+            axes = [(a, r) for a, r in zip("xyz", (shape.x, shape.y, shape.z), strict=True)
+                    if r is not None]
+            if len(axes) != self.dimension:
+                raise RegionError(
+                    shape.span, f"{what} has {len(axes)} axes but the vehicle moves in "
+                    f"{self.dimension}-D space"
+                )
+            for axis, interval in axes:
                 lo = self._box_bound(interval.lo, shape.unit, what)
                 hi = self._box_bound(interval.hi, shape.unit, what)
                 if lo >= hi:
@@ -515,9 +537,9 @@ class _Resolver:
             return ir.Box(tuple(b[0] for b in bounds), tuple(b[1] for b in bounds))
         if isinstance(shape, s.BoxCorners | s.BoxCenter):
             first = self._vector(shape.lo if isinstance(shape, s.BoxCorners) else shape.center,
-                                 LENGTH, f"the corner of {what}")
+                                 LENGTH, f"the corner of {what}", self.dimension)
             second = self._vector(shape.hi if isinstance(shape, s.BoxCorners) else shape.size,
-                                  LENGTH, f"the corner of {what}")
+                                  LENGTH, f"the corner of {what}", self.dimension)
             if isinstance(shape, s.BoxCenter):
                 lo = tuple(c - d / 2 for c, d in zip(first, second, strict=True))
                 hi = tuple(c + d / 2 for c, d in zip(first, second, strict=True))
@@ -532,7 +554,7 @@ class _Resolver:
         normals, offsets = [], []
         for halfspace in shape.halfspaces:
             normal = np.array(self._vector(halfspace.normal, DIMENSIONLESS,
-                                           f"a face normal of {what}"))
+                                           f"a face normal of {what}", self.dimension))
             length = float(np.linalg.norm(normal))
             if length == 0:
                 raise RegionError(halfspace.normal.span, f"a face normal of {what} is zero")
@@ -785,9 +807,10 @@ class _Resolver:
         region = node.target.name
         if region not in self.regions:
             raise self._unknown(region, node.target.span, "region", self.regions)
-        if value.width != 3 or value.dimension not in (LENGTH, None):
+        if value.width != self.dimension or value.dimension not in (LENGTH, None):
             raise TypeMismatchError(
-                node.expr.span, "only a position (a 3-vector of lengths) can be in a region"
+                node.expr.span,
+                f"only a position (a {self.dimension}-vector of lengths) can be in a region",
             )
         predicate = ir.InRegion(value.expr, region, self._scale(node.scale, LENGTH),
                                 span=node.span)
@@ -829,9 +852,10 @@ class _Resolver:
             return self._name_expr(node)
         if isinstance(node, s.Attribute):
             base = self._expr(node.base)
-            if not isinstance(base.expr, ir.SignalRef) or base.width != 3:
-                raise TypeMismatchError(node.span, f"`.{node.attribute}` needs a 3-vector signal")
-            if node.attribute not in AXES or base.expr.component is not None:
+            if not isinstance(base.expr, ir.SignalRef) or base.width not in (2, 3):
+                raise TypeMismatchError(node.span, f"`.{node.attribute}` needs a vector signal")
+            if (node.attribute not in AXES or base.expr.component is not None
+                    or AXES[node.attribute] >= base.width):
                 raise UnknownNameError(node.span, f"unknown component `.{node.attribute}`; "
                                        "use .x, .y or .z")
             return Typed(ir.SignalRef(base.expr.name, AXES[node.attribute]), base.dimension, 1)
@@ -1010,11 +1034,13 @@ def _check_polytope(normals, offsets, span: SourceSpan, what: str) -> None:
     A = np.array(normals)
     b = np.array(offsets)
     # variables (p, t): maximise t s.t. A p + t <= b, t <= 1
-    cost = np.array([0.0, 0.0, 0.0, -1.0])
+    dimension = A.shape[1]
+    cost = np.zeros(dimension + 1)
+    cost[-1] = -1.0
     A_ub = np.hstack([A, np.ones((len(b), 1))])
-    result = linprog(cost, A_ub=A_ub, b_ub=b, bounds=[(None, None)] * 3 + [(None, 1.0)],
-                     method="highs")
-    if result.status != 0 or result.x[3] <= 1e-9:
+    result = linprog(cost, A_ub=A_ub, b_ub=b,
+                     bounds=[(None, None)] * dimension + [(None, 1.0)], method="highs")
+    if result.status != 0 or result.x[-1] <= 1e-9:
         raise RegionError(span, f"{what} is empty: its faces enclose no volume")
 
 

@@ -304,7 +304,7 @@ class _Evaluator:
         if box is not None:  # half-width - |p - centre| per axis, then the min over axes
             centre, half = box
             out = None
-            for axis in range(3):
+            for axis in range(len(centre)):
                 margin = position[axis] - centre[axis]
                 np.abs(margin, out=margin)
                 np.subtract(half[axis], margin, out=margin)
@@ -315,7 +315,7 @@ class _Evaluator:
         for f in range(normals.shape[-2]):
             if normals.ndim == 2:  # one pose: skip zero coefficients (boxes touch one axis)
                 distance = np.full((1, 1), offsets[f])
-                for axis in range(3):
+                for axis in range(normals.shape[-1]):
                     if normals[f, axis] != 0.0:
                         distance = distance - normals[f, axis] * position[axis]
             else:  # a batch of K poses

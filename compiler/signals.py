@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .units import (
+    ACCELERATION,
     ANGLE,
     ANGULAR_VELOCITY,
     DIMENSIONLESS,
@@ -47,6 +48,34 @@ VEHICLE_SIGNALS: dict[str, SignalKind] = {
 
 PLAIN_SIGNAL = SignalKind(DIMENSIONLESS, 1)
 
+# Vehicle kinds besides the multirotor: planar or spatial integrators and the unicycle.
+PLANNED_KINDS = ("single_integrator", "double_integrator", "unicycle")
+
+
+class VehicleKindError(ValueError):
+    """A vehicle file of a non-multirotor kind lacks or misstates its dimension."""
+
+
+def kind_signals(kind: str, document: dict, source: str) -> tuple[dict[str, SignalKind], int]:
+    """The signals of a vehicle kind and the dimension of the space it moves in."""
+    if kind == "unicycle":
+        dimension = 2
+        signals = {"position": SignalKind(LENGTH, 2), "heading": SignalKind(ANGLE, 1),
+                   "speed": SignalKind(VELOCITY, 1),
+                   "turn_rate": SignalKind(ANGULAR_VELOCITY, 1)}
+        return signals, dimension
+    dimension = document.get("dimension")
+    if dimension not in (2, 3):
+        raise VehicleKindError(f"{source}: dimension: a {kind} moves in 2 or 3 dimensions")
+    signals = {"position": SignalKind(LENGTH, dimension)}
+    if kind == "double_integrator":
+        signals["velocity"] = SignalKind(VELOCITY, dimension)
+        signals["speed"] = SignalKind(VELOCITY, 1)
+        signals["acceleration"] = SignalKind(ACCELERATION, dimension)
+    else:
+        signals["velocity"] = SignalKind(VELOCITY, dimension)
+    return signals, dimension
+
 AXES = {"x": 0, "y": 1, "z": 2}
 
 # Trajectory table columns (see README "Trajectory tables").
@@ -70,11 +99,14 @@ def trajectory_signals(
     names: set[str],
     rotor_count: int,
     force_coefficient: float | None,
+    dimension: int = 3,
 ) -> dict[str, np.ndarray]:
     """Vehicle signals of shape (width, K, N+1) from trajectory columns.
 
     Columns are arrays of shape (N+1,) or (K, N+1). ``names`` are the signals the formula
-    uses. Derived signals: speed = |v|; course = atan2(v_y, v_x) [rad] (0 at rest,
+    uses; ``dimension`` 2 reads only the x and y columns of position, velocity and
+    acceleration (a_x, a_y). A unicycle's speed and turn rate are its `speed` and
+    `turn_rate` columns, its heading the `heading` column. Derived signals: speed = |v|; course = atan2(v_y, v_x) [rad] (0 at rest,
     NumPy's convention); rotor_speed = sqrt(xi / c_f) [Hz] when no rotor_speed_i
     columns are given (c_f in N/Hz^2 from the vehicle file).
     """
@@ -91,12 +123,16 @@ def trajectory_signals(
     out: dict[str, np.ndarray] = {}
     for name in names:
         if name == "position":
-            out[name] = stack(POSITION_COLUMNS)
+            out[name] = stack(POSITION_COLUMNS[:dimension])
         elif name == "velocity":
-            out[name] = stack(VELOCITY_COLUMNS)
+            out[name] = stack(VELOCITY_COLUMNS[:dimension])
+        elif name == "acceleration":
+            out[name] = stack(("a_x", "a_y", "a_z")[:dimension])
+        elif name in ("heading", "turn_rate") or (name == "speed" and "speed" in columns):
+            out[name] = stack((name,))
         elif name == "speed":
-            v = stack(VELOCITY_COLUMNS)
-            out[name] = np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)[None]
+            v = stack(VELOCITY_COLUMNS[:dimension])
+            out[name] = np.sqrt(sum(component**2 for component in v))[None]
         elif name == "euler":
             out[name] = stack(EULER_COLUMNS)
         elif name in EULER_COLUMNS:

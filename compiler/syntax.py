@@ -124,7 +124,7 @@ class VectorSyntax:
 class BoxAxes:
     x: RangeSyntax
     y: RangeSyntax
-    z: RangeSyntax
+    z: RangeSyntax | None  # None for a planar (2-D) region
     unit: str | None
     span: SourceSpan
 

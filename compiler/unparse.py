@@ -66,7 +66,11 @@ def _vector(values, dimension) -> str:
 
 def _region(region: ir.Region) -> str:
     shape = region.shape
-    if isinstance(shape, ir.Box):
+    if isinstance(shape, ir.Box) and len(shape.lo) == 2:
+        text = " ".join(f"{axis} [{_number(a)}, {_number(b)}]"
+                        for axis, a, b in zip("xy", shape.lo, shape.hi, strict=True)) + " m"
+        text = f"box {text}"
+    elif isinstance(shape, ir.Box):
         text = f"box from {_vector(shape.lo, LENGTH)} to {_vector(shape.hi, LENGTH)}"
     else:
         faces = ", ".join(

@@ -70,7 +70,8 @@ class Mission:
         if self.vehicle_path is None:
             return None
         with self.vehicle_path.open("rb") as handle:
-            return float(tomllib.load(handle)["c_f"])
+            document = tomllib.load(handle)
+        return float(document["c_f"]) if "c_f" in document else None
 
     def frame_poses(self, overrides: Mapping[str, FramePose] | None = None
                     ) -> dict[str, FramePose]:
@@ -87,7 +88,8 @@ class Mission:
         names = signal_names(self.ir.spec)
         if self.ir.critical is not None:
             names |= signal_names(self.ir.critical)
-        values = trajectory_signals(columns, names, self.ir.rotor_count, self.force_coefficient)
+        values = trajectory_signals(columns, names, self.ir.rotor_count,
+                                    self.force_coefficient, self.ir.dimension)
         return values, batched
 
     def robustness(self, trajectory, *, formula: ir.Formula | None = None, trace: bool = False,

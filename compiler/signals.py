@@ -106,9 +106,10 @@ def trajectory_signals(
     Columns are arrays of shape (N+1,) or (K, N+1). ``names`` are the signals the formula
     uses; ``dimension`` 2 reads only the x and y columns of position, velocity and
     acceleration (a_x, a_y). A unicycle's speed and turn rate are its `speed` and
-    `turn_rate` columns, its heading the `heading` column. Derived signals: speed = |v|; course = atan2(v_y, v_x) [rad] (0 at rest,
-    NumPy's convention); rotor_speed = sqrt(xi / c_f) [Hz] when no rotor_speed_i
-    columns are given (c_f in N/Hz^2 from the vehicle file).
+    `turn_rate` columns, its heading the `heading` column. Derived signals: speed = |v|;
+    course = atan2(v_y, v_x) [rad] (0 at rest, NumPy's convention); rotor_speed =
+    sqrt(xi / c_f) [Hz] when no rotor_speed_i columns are given (c_f in N/Hz^2 from the
+    vehicle file).
     """
 
     def stack(column_names: tuple[str, ...]) -> np.ndarray:

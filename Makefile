@@ -18,6 +18,7 @@ setup: $(BIN)/.installed
 demo: setup
 	$(BIN)/stlmission check specs/handover.stl
 	$(BIN)/stlmission robustness specs/handover.stl --trajectory specs/examples/handover_trajectory.csv
+	$(BIN)/stlmission risk specs/handover.stl --trajectory specs/examples/handover_trajectory.csv --levels paper --out $(OUT)/demo/risk
 
 test: setup
 	$(BIN)/ruff check .

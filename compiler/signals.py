@@ -36,6 +36,7 @@ VEHICLE_SIGNALS: dict[str, SignalKind] = {
     "position": SignalKind(LENGTH, 3),
     "velocity": SignalKind(VELOCITY, 3),
     "speed": SignalKind(VELOCITY, 1),
+    "horizontal_speed": SignalKind(VELOCITY, 1),
     "euler": SignalKind(ANGLE, 3),
     "roll": SignalKind(ANGLE, 1),
     "pitch": SignalKind(ANGLE, 1),
@@ -134,6 +135,9 @@ def trajectory_signals(
         elif name == "speed":
             v = stack(VELOCITY_COLUMNS[:dimension])
             out[name] = np.sqrt(sum(component**2 for component in v))[None]
+        elif name == "horizontal_speed":
+            v = stack(VELOCITY_COLUMNS[:2])
+            out[name] = np.sqrt(v[0] ** 2 + v[1] ** 2)[None]
         elif name == "euler":
             out[name] = stack(EULER_COLUMNS)
         elif name in EULER_COLUMNS:

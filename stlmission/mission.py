@@ -117,6 +117,15 @@ class Mission:
             return float(out) if not trace else out
         return out
 
+    def plan(self, method: str | None = None, energy_weight: float | None = None,
+             kappa: float | None = None, smoothing: float | None = None):
+        """Plan a dynamically feasible trajectory (see `compiler.planner`); None takes
+        the mission's plan block. Returns a `Plan` (verified robustness, margins,
+        energy, the trajectory as a DataFrame, a one-row `summary`)."""
+        from stlmission.compiler.planner import plan_mission
+
+        return plan_mission(self, method, energy_weight, kappa, smoothing)
+
     def margins(self, trajectory) -> dict[str, float]:
         """Margin of every named predicate where the spec needs it (see `witness`)."""
         from stlmission.compiler.margins import definition_margins
@@ -138,7 +147,9 @@ def _columns(trajectory) -> dict[str, np.ndarray]:
     if hasattr(trajectory, "to_pandas"):  # pyarrow Table
         trajectory = trajectory.to_pandas()
     if hasattr(trajectory, "columns"):
+        from pandas.api.types import is_numeric_dtype
+
         return {str(c): trajectory[c].to_numpy(dtype=float) for c in trajectory.columns
-                if np.issubdtype(trajectory[c].dtype, np.number)}
+                if is_numeric_dtype(trajectory[c].dtype)}
     raise TypeError("a trajectory is a DataFrame, a pyarrow Table or a dict of arrays")
 

@@ -52,7 +52,7 @@ def test_approach_choice_swaps_corridors_only(specs):
 def test_param_override_changes_bounds(specs):
     mission = load_mission(specs / "handover.stl", {"v_max": "0.3 m/s", "T_ho": "2 s"})
     vel = mission.ir.definition("vel")
-    assert vel.hi == ir.Const(0.3, ir.Dimension(length=1, time=-1))
+    assert vel.rhs == ir.Const(0.3, ir.Dimension(length=1, time=-1))
     assert "always[0 s, 2 s] ho" in formula_text(mission.ir.spec, {})
 
 

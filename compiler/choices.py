@@ -1,0 +1,572 @@
+"""The exact method's discrete choices, found by the tool (no hand-made guess).
+
+Method (documented in the README of the planner too):
+
+1. **Point-mass MILP** (`point_mass_guess`, cvxpy + HiGHS). The vehicle is a point mass
+   p_{k+1} = p_k + Ts v_k + Ts^2/2 a_k, v_{k+1} = v_k + Ts a_k with |a_i| <= a_max and
+   |v_i| <= v_cap, starting at rest at the mission's start. ``a_max`` is
+   ``ACCELERATION_FRACTION`` of the vehicle's vertical thrust margin
+   (sum of the rotors' max force along body z minus the weight, over the mass), a
+   conservative share so the full dynamics can follow. The formula is encoded with the
+   standard one-sided big-M encoding (Raman et al. 2014): every atom occurrence at a time
+   gets a binary z (z = 1 implies its margin >= r), and/or/always/eventually/until/next
+   nodes get continuous z in [0, 1] bounded by their children (z <= child for a
+   conjunction, z <= sum of children for a disjunction, the until by its recursion).
+   With atoms binary this is sound: a node with z > 0 is satisfied with margin r. The top
+   node has z = 1; the MILP maximises the common margin r (capped at ``MARGIN_CAP``) minus
+   a small L1 penalty on acceleration (smooth warm starts).
+   Atoms encoded: `position in/outside region` (one binary per face for outside), affine
+   comparisons of position / velocity components, and `speed` against constants
+   (speed >= c as "some |v_i| >= c", speed <= c as "every |v_i| <= c / sqrt 3": inner,
+   i.e. sound, polyhedral approximations). Any other atom (rotor speed, attitude,
+   heading/course) is left unconstrained (treated as satisfiable): yaw is free to follow
+   the course and hover rotor speeds meet the paper's band, and the exact NLP enforces
+   them anyway.
+2. **Warm start**: the MILP positions and velocities, yaw following the course of motion
+   (held when slower than 2 cm/s), level attitude, hover rotor forces.
+3. **Masks** (`atom_choices`): `margins.witness_masks` on that warm start gives, for every
+   atom, the times it is needed under the best choice of every or/eventually/until; an
+   outside-a-region atom also needs a face per time (the one with the largest margin on
+   the warm start). The exact NLP (`transcribe`) then keeps every margin >= t.
+4. After the solve, `transcribe.plan` re-takes the masks from the verified solution and
+   re-solves warm while the verified exact robustness improves.
+
+If HiGHS finds no incumbent within its time limit the warm start is hover at the start.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import casadi
+import cvxpy as cp
+import numpy as np
+
+from . import ir
+from .casadi_predicates import predicate_components, state_signals
+from .geometry import FramePose, region_faces
+from .margins import witness_masks
+
+ACCELERATION_FRACTION = 0.1  # share of the vertical thrust margin the MILP may use [-]
+VELOCITY_CAP = 1.0  # [m/s] per axis in the MILP
+POSITION_BOUND = 20.0  # [m] per axis in the MILP (only for big-M constants)
+MARGIN_CAP = 1.0  # the MILP's common margin is capped here (scaled units)
+ACCELERATION_PENALTY = 1e-3  # weight of mean |a| [s^2/m] in the MILP objective
+MILP_TIME_LIMIT = 4.0  # [s]
+YAW_SPEED = 0.02  # [m/s] below this the warm start holds its yaw
+MIN_COARSE_STEPS = 15  # the MILP's clock is coarsened while it keeps this many steps
+
+
+@dataclass(frozen=True)
+class AtomChoice:
+    """One atom (predicate or negated predicate) with the times it is needed and, per
+    time, which of its components must hold: ``component[j] = -1`` means all (a
+    conjunction: predicate in NNF), ``i >= 0`` means component i (negated predicate: a
+    disjunction of its negated components)."""
+
+    atom: ir.Formula
+    times: np.ndarray
+    component: np.ndarray
+
+
+@dataclass(frozen=True)
+class Guess:
+    """A warm start: states (12+N_p) x (N+1); how it was found; MILP statistics."""
+
+    states: np.ndarray
+    source: str
+    milp_status: str
+    milp_time: float
+    milp_margin: float
+
+
+def atoms_of(f: ir.Formula) -> list[ir.Formula]:
+    """Distinct atom nodes (predicates and negated predicates) of an NNF formula."""
+    out: list[ir.Formula] = []
+
+    def visit(g: ir.Formula) -> None:
+        if isinstance(g, ir.PREDICATE_TYPES) or (
+                isinstance(g, ir.Not) and isinstance(g.arg, ir.PREDICATE_TYPES)):
+            if g not in out:
+                out.append(g)
+            return
+        for child in _children(g):
+            visit(child)
+
+    visit(f)
+    return out
+
+
+def _children(g: ir.Formula) -> tuple[ir.Formula, ...]:
+    if isinstance(g, ir.And | ir.Or):
+        return g.args
+    if isinstance(g, ir.Always | ir.Eventually | ir.Next | ir.Not):
+        return (g.arg,)
+    if isinstance(g, ir.Until | ir.Release | ir.Implies):
+        return (g.lhs, g.rhs)
+    return ()
+
+
+def numeric_components(atom_pred: ir.Predicate, states: np.ndarray, rotor_count: int,
+                       force_coefficient: float, regions, frames) -> np.ndarray:
+    """Component margins (C, N+1) of a predicate on a numeric state matrix."""
+    signals = state_signals(casadi.DM(states), rotor_count, force_coefficient)
+    rows = predicate_components(atom_pred, signals, regions, frames, states.shape[1])
+    return np.vstack([np.array(casadi.DM(r)).reshape(1, -1) for r in rows])
+
+
+def atom_choices(mission, states: np.ndarray, trajectory) -> list[AtomChoice]:
+    """The exact decomposition's choices on a trajectory (see the module docstring).
+
+    ``trajectory`` is the same trajectory as a table (for `witness_masks`' signals).
+    """
+    signals = mission.signals(trajectory)[0]  # one trajectory: K = 1
+    frames = mission.frame_poses()
+    masks = witness_masks(mission.formula, signals, mission.ir.regions, frames)
+    regions = {r.name: r for r in mission.ir.regions}
+    out = []
+    for atom in atoms_of(mission.formula):
+        mask = masks.get(atom)
+        if mask is None or not mask.any():
+            continue
+        times = np.flatnonzero(mask)
+        if isinstance(atom, ir.Not):
+            comps = numeric_components(atom.arg, states, mission.ir.rotor_count,
+                                       mission.force_coefficient, regions, frames)
+            component = np.argmax(-comps[:, times], axis=0)
+        else:
+            component = np.full(times.size, -1)
+        out.append(AtomChoice(atom, times, component))
+    return out
+
+
+# ----------------------------------------------------------------------------- the MILP
+
+
+def _affine(e: ir.Expr, p, v):
+    """cvxpy row (length L) or float for an affine expression of position/velocity
+    components; None otherwise."""
+    if isinstance(e, ir.Const):
+        return float(e.value)
+    if isinstance(e, ir.SignalRef) and e.component is not None:
+        if e.name == "position":
+            return p[e.component, :]
+        if e.name == "velocity":
+            return v[e.component, :]
+        return None
+    if isinstance(e, ir.Negate):
+        inner = _affine(e.arg, p, v)
+        return None if inner is None else -inner
+    if isinstance(e, ir.Binary):
+        lhs, rhs = _affine(e.lhs, p, v), _affine(e.rhs, p, v)
+        if lhs is None or rhs is None:
+            return None
+        if e.op == "+":
+            return lhs + rhs
+        if e.op == "-":
+            return lhs - rhs
+        if e.op == "*" and (isinstance(lhs, float) or isinstance(rhs, float)):
+            return lhs * rhs
+        if e.op == "/" and isinstance(rhs, float):
+            return lhs / rhs
+    return None
+
+
+class _MilpEncoder:
+    def __init__(self, mission, a_max: float):
+        m = mission.ir
+        self.mission = mission
+        self.L = m.steps + 1
+        self.step = m.step
+        self.p = cp.Variable((3, self.L))
+        self.v = cp.Variable((3, self.L))
+        self.a = cp.Variable((3, self.L - 1))
+        self.r = cp.Variable()
+        self.frames = mission.frame_poses()
+        self.regions = {r.name: r for r in m.regions}
+        self.constraints: list = []
+        self.z: dict[ir.Formula, cp.Variable] = {}
+        self.times: dict[ir.Formula, set[int]] = {}
+        self.a_max = a_max
+
+    # -- needed times, top-down -----------------------------------------------------------
+    def support(self, f: ir.Formula, times: set[int]) -> None:
+        new = times - self.times.get(f, set())
+        if not new:
+            return
+        self.times.setdefault(f, set()).update(new)
+        last = self.L - 1
+        if isinstance(f, ir.And | ir.Or):
+            for arg in f.args:
+                self.support(arg, new)
+        elif isinstance(f, ir.Always | ir.Eventually):
+            lo, hi = f.interval.lo, f.interval.hi
+            self.support(f.arg, {min(k + j, last) for k in new for j in range(lo, hi + 1)})
+        elif isinstance(f, ir.Next):
+            self.support(f.arg, {min(k + 1, last) for k in new})
+        elif isinstance(f, ir.Until):
+            lo, hi = f.interval.lo, f.interval.hi
+            self.support(f.lhs, {min(k + j, last) for k in new for j in range(0, hi + 1)})
+            self.support(f.rhs, {min(k + j, last) for k in new for j in range(lo, hi + 1)})
+
+    def var(self, f: ir.Formula) -> cp.Variable:
+        if f not in self.z:
+            atom = isinstance(f, (*ir.PREDICATE_TYPES, ir.Not))
+            self.z[f] = cp.Variable(self.L, boolean=atom)
+            if not atom:
+                self.constraints += [self.z[f] >= 0, self.z[f] <= 1]
+        return self.z[f]
+
+    def clip(self, idx: np.ndarray) -> np.ndarray:
+        return np.minimum(idx, self.L - 1)
+
+    def encode(self) -> None:
+        for f, times in self.times.items():
+            T = np.array(sorted(times))
+            z = self.var(f)
+            if isinstance(f, ir.And):
+                self.constraints += [z[T] <= self.var(a)[T] for a in f.args]
+            elif isinstance(f, ir.Or):
+                self.constraints.append(z[T] <= sum(self.var(a)[T] for a in f.args))
+            elif isinstance(f, ir.Always):
+                c = self.var(f.arg)
+                self.constraints += [z[T] <= c[self.clip(T + j)]
+                                     for j in range(f.interval.lo, f.interval.hi + 1)]
+            elif isinstance(f, ir.Eventually):
+                c = self.var(f.arg)
+                self.constraints.append(z[T] <= sum(
+                    c[self.clip(T + j)] for j in range(f.interval.lo, f.interval.hi + 1)))
+            elif isinstance(f, ir.Next):
+                self.constraints.append(z[T] <= self.var(f.arg)[self.clip(T + 1)])
+            elif isinstance(f, ir.Until):
+                self._until(f, T, z)
+            elif isinstance(f, (*ir.PREDICATE_TYPES, ir.Not)):
+                self._atom(f, T, z)
+            # Release, true/false and anything else: unconstrained (see docstring)
+
+    def _until(self, f: ir.Until, T: np.ndarray, z) -> None:
+        lo, hi = f.interval.lo, f.interval.hi
+        lhs, rhs = self.var(f.lhs), self.var(f.rhs)
+        previous = None
+        for j in range(0, hi - lo + 1):  # level j: window of j remaining steps
+            S = self.clip(T + hi - j)
+            level = cp.Variable(self.L)
+            self.constraints += [level >= 0, level <= 1, level[S] <= lhs[S]]
+            if previous is None:
+                self.constraints.append(level[S] <= rhs[S])
+            else:
+                self.constraints.append(level[S] <= rhs[S] + previous[self.clip(S + 1)])
+            previous = level
+        self.constraints.append(z[T] <= previous[self.clip(T + lo)])
+        for j in range(lo):
+            self.constraints.append(z[T] <= lhs[self.clip(T + j)])
+
+    # -- atoms: z = 1 implies margin >= r -------------------------------------------------
+    def _bound(self, row, constant: float) -> float:
+        """A big-M for an affine row: |row| is at most ~ the variable bounds."""
+        del row
+        return POSITION_BOUND * 3 + abs(constant) + MARGIN_CAP + 10.0
+
+    def _implies(self, margin_rows: list, scale_bound: float, T: np.ndarray, z) -> None:
+        M = scale_bound
+        for row in margin_rows:
+            self.constraints.append(row[T] >= self.r - M * (1 - z[T]))
+
+    def _any(self, margin_rows: list, M: float, T: np.ndarray, z) -> None:
+        pick = cp.Variable((len(margin_rows), self.L), boolean=True)
+        self.constraints.append(cp.sum(pick[:, T], axis=0) >= z[T])
+        for i, row in enumerate(margin_rows):
+            self.constraints.append(row[T] >= self.r - M * (1 - pick[i, T]))
+
+    def _atom(self, f: ir.Formula, T: np.ndarray, z) -> None:
+        negated = isinstance(f, ir.Not)
+        pred = f.arg if negated else f
+        rows = self._pred_rows(pred)
+        if rows is None:
+            return  # not linear: unconstrained
+        conj, disj, M = rows
+        if negated:  # not(all of conj) = any of -conj; not(any of disj) = all of -disj
+            conj, disj = [-r for r in disj], [-r for r in conj]
+        if conj:
+            self._implies(conj, M, T, z)
+        if disj:
+            self._any(disj, M, T, z)
+
+    def _pred_rows(self, pred: ir.Predicate):
+        """(rows that must all hold, rows of which one must hold, big-M) of a predicate,
+        each row a scaled margin; None when not linear."""
+        M = POSITION_BOUND * 3 + MARGIN_CAP + 10.0
+        if isinstance(pred, ir.InRegion):
+            if not (isinstance(pred.expr, ir.SignalRef) and pred.expr.name == "position"
+                    and pred.expr.component is None):
+                return None
+            normals, offsets = region_faces(self.regions[pred.region], self.frames)
+            rows = [(float(b) - n @ self.p) / pred.scale for n, b in zip(normals, offsets,
+                                                                         strict=True)]
+            return rows, [], (M + float(np.abs(offsets).max())) / pred.scale
+        sides: list[tuple[ir.Expr, ir.Expr]] = []  # each (big, small): big >= small
+        if isinstance(pred, ir.Compare):
+            sides = [(pred.lhs, pred.rhs)] if pred.op == ">=" else [(pred.rhs, pred.lhs)]
+        elif isinstance(pred, ir.InRange):
+            sides = [(pred.expr, pred.lo), (pred.hi, pred.expr)]
+        else:
+            return None
+        conj: list = []
+        disj: list = []
+        for big, small in sides:
+            if _is_speed(big) and isinstance(small, ir.Const):  # speed >= c
+                if disj:
+                    return None
+                c = small.value
+                disj = [(s * self.v[i, :] - c) / pred.scale for i in range(3) for s in (1, -1)]
+            elif _is_speed(small) and isinstance(big, ir.Const):  # speed <= c
+                c = big.value
+                conj += [(c - np.sqrt(3) * s * self.v[i, :]) / pred.scale
+                         for i in range(3) for s in (1, -1)]
+            else:
+                a, b = _affine(big, self.p, self.v), _affine(small, self.p, self.v)
+                if a is None or b is None or (isinstance(a, float) and isinstance(b, float)):
+                    return None
+                conj.append((a - b) / pred.scale)
+        if disj and conj:
+            return None  # "speed in [lo, hi]" with both sides is fine only as pure conj
+        return conj, disj, M / pred.scale
+
+    def problem(self, start: np.ndarray) -> cp.Problem:
+        h = self.step
+        p, v, a = self.p, self.v, self.a
+        cons = self.constraints + [
+            p[:, 0] == start, v[:, 0] == 0,
+            p[:, 1:] == p[:, :-1] + h * v[:, :-1] + h**2 / 2 * a,
+            v[:, 1:] == v[:, :-1] + h * a,
+            cp.abs(a) <= self.a_max, cp.abs(v) <= VELOCITY_CAP,
+            cp.abs(p) <= POSITION_BOUND, self.r <= MARGIN_CAP,
+        ]
+        objective = self.r - ACCELERATION_PENALTY * cp.sum(cp.abs(a)) / (self.L - 1)
+        return cp.Problem(cp.Maximize(objective), cons)
+
+
+def _is_speed(e: ir.Expr) -> bool:
+    return isinstance(e, ir.SignalRef) and e.name == "speed"
+
+
+def thrust_acceleration_margin(vehicle) -> float:
+    """(sum of max rotor forces along body z - m g) / m [m/s^2]."""
+    axes_z = np.array([rotor.axis[2] for rotor in vehicle.rotors])
+    return float((vehicle.force_max * axes_z.sum() - vehicle.mass * vehicle.gravity)
+                 / vehicle.mass)
+
+
+def milp_point_mass_guess(mission, vehicle, x0: np.ndarray, time_limit: float = MILP_TIME_LIMIT
+                     ) -> Guess:
+    """Warm start from the point-mass MILP (module docstring); hover if it fails."""
+    from .dynamics import hover_state
+
+    started = time.perf_counter()
+    a_max = ACCELERATION_FRACTION * thrust_acceleration_margin(vehicle)
+    encoder = _MilpEncoder(mission, a_max)
+    encoder.support(mission.formula, {0})
+    encoder.encode()
+    top = encoder.var(mission.formula)
+    encoder.constraints.append(top[0] == 1)
+    problem = encoder.problem(np.asarray(x0[0:3], dtype=float))
+    status = "not run"
+    try:
+        problem.solve(solver=cp.HIGHS, time_limit=time_limit, mip_rel_gap=0.02)
+        status = str(problem.status)
+    except cp.error.SolverError as error:
+        status = f"solver error: {error}"
+    elapsed = time.perf_counter() - started
+    N = mission.ir.steps
+    if encoder.p.value is None:
+        states = np.column_stack([x0] * (N + 1))
+        return Guess(states, "hover (MILP found no solution)", status, elapsed, float("nan"))
+    p, v = encoder.p.value, encoder.v.value
+    states = np.column_stack([hover_state(vehicle, p[:, k], 0.0) for k in range(N + 1)])
+    states[3:5, :] = x0[3:5, None]
+    states[6:9, :] = v
+    states[5, :] = _follow_course(v, float(x0[5]))
+    return Guess(states, "point-mass MILP", status, elapsed, float(encoder.r.value))
+
+
+def _follow_course(v: np.ndarray, yaw0: float) -> np.ndarray:
+    """Yaw [rad] along the course of motion, held while slow, unwrapped from yaw0."""
+    yaw = np.empty(v.shape[1])
+    current = yaw0
+    for k in range(v.shape[1]):
+        if np.hypot(v[0, k], v[1, k]) > YAW_SPEED:
+            course = np.arctan2(v[1, k], v[0, k])
+            current = current + np.arctan2(np.sin(course - current), np.cos(course - current))
+        yaw[k] = current
+    return yaw
+
+
+def frames_for(mission) -> Mapping[str, FramePose]:
+    """Nominal frame poses (alias, for symmetry with `atom_choices`)."""
+    return mission.frame_poses()
+
+
+# ----------------------------------------------------------------- smooth point-mass guess
+
+
+def smooth_point_mass_guess(mission, vehicle, x0: np.ndarray, smoothing: float = 10.0
+                            ) -> Guess:
+    """Warm start from the smooth robustness on the point-mass model (default method).
+
+    Maximise the lifted smooth robustness (`smooth_casadi`) of the mission over the
+    point mass p, v with |a_i| <= a_max (as the MILP) and a free yaw row whose rate is
+    bounded by ``YAW_RATE`` [rad/s]; attitude level and rotor forces at hover, so
+    attitude / rotor-speed atoms see hover values. IPOPT, MUMPS pivot order AMD.
+    """
+    from .dynamics import hover_state
+    from .horizon import formula_horizon
+    from .smooth_casadi import SmoothRobustness, hold
+
+    started = time.perf_counter()
+    m = mission.ir
+    N, h = m.steps, m.step
+    L = N + 1
+    a_max = ACCELERATION_FRACTION * thrust_acceleration_margin(vehicle)
+    opti = casadi.Opti()
+    p = opti.variable(3, L)
+    v = opti.variable(3, L)
+    a = opti.variable(3, N)
+    yaw = opti.variable(1, L)
+    opti.subject_to(p[:, 0] == x0[0:3])
+    opti.subject_to(v[:, 0] == 0)
+    opti.subject_to(yaw[0] == float(x0[5]))
+    opti.subject_to(p[:, 1:] == p[:, :-1] + h * v[:, :-1] + h**2 / 2 * a)
+    opti.subject_to(v[:, 1:] == v[:, :-1] + h * a)
+    opti.subject_to(opti.bounded(-a_max, casadi.vec(a), a_max))
+    opti.subject_to(opti.bounded(-VELOCITY_CAP, casadi.vec(v), VELOCITY_CAP))
+    opti.subject_to(opti.bounded(-YAW_RATE * h, casadi.vec(yaw[1:] - yaw[:-1]), YAW_RATE * h))
+    hover = hover_state(vehicle, np.zeros(3))[12:]
+    states = casadi.vertcat(p, casadi.DM.zeros(2, L), yaw, v, casadi.DM.zeros(3, L),
+                            casadi.repmat(casadi.DM(hover), 1, L))
+    signals = hold(state_signals(states, m.rotor_count, mission.force_coefficient),
+                   max(0, formula_horizon(mission.formula, 1.0) - N))
+    lifted = []
+
+    def lift(row):
+        y = opti.variable(1, row.shape[1])
+        opti.subject_to(y == row)
+        lifted.append((y, row))
+        return y
+
+    walk = SmoothRobustness(signals, {r.name: r for r in m.regions}, mission.frame_poses(),
+                            smoothing, lift)
+    rho = walk.formula(mission.formula)[0, 0]
+    opti.minimize(-rho + ACCELERATION_PENALTY * casadi.sumsqr(a) / N)
+    # warm start: hover at the start; lifted rows evaluated in build order
+    opti.set_initial(p, np.repeat(x0[0:3, None], L, axis=1))
+    opti.set_initial(yaw, float(x0[5]))
+    opti.solver("ipopt", {"print_time": False},
+                {"print_level": 0, "mumps_pivot_order": 0, "max_iter": 150, "sb": "yes"})
+    for y, row in lifted:
+        opti.set_initial(y, opti.debug.value(row, opti.initial()))
+    try:
+        solution = opti.solve()
+        status = solution.stats()["return_status"]
+        value = solution.value
+    except RuntimeError:
+        status = opti.stats()["return_status"]
+        value = opti.debug.value
+    elapsed = time.perf_counter() - started
+    P, V, Y = np.array(value(p)), np.array(value(v)), np.array(value(yaw)).reshape(-1)
+    out = np.column_stack([hover_state(vehicle, P[:, k], 0.0) for k in range(L)])
+    out[6:9, :] = V
+    out[5, :] = Y
+    return Guess(out, "smooth point mass", status, elapsed, float(value(rho)))
+
+
+YAW_RATE = 1.0  # [rad/s] yaw rate bound of the point-mass guess
+
+
+# ----------------------------------------------------------------- the MILP on a coarse grid
+
+
+@dataclass(frozen=True)
+class _CoarseIR:
+    steps: int
+    step: float
+    regions: tuple
+
+
+class _CoarseMission:
+    """The parts of a mission the MILP reads, on a grid ``factor`` times coarser."""
+
+    def __init__(self, mission, factor: int):
+        self.ir = _CoarseIR(mission.ir.steps // factor, mission.ir.step * factor,
+                            mission.ir.regions)
+        self.formula = _coarsen(mission.formula, factor)
+        self.frame_poses = mission.frame_poses
+
+
+def _interval_bounds(f: ir.Formula) -> list[int]:
+    out: list[int] = []
+    if isinstance(f, ir.Always | ir.Eventually | ir.Until | ir.Release):
+        out += [f.interval.lo, f.interval.hi]
+    for child in _children(f):
+        out += _interval_bounds(child)
+    return out
+
+
+def coarse_factor(mission, min_steps: int = MIN_COARSE_STEPS) -> int:
+    """The largest divisor of N and of every interval bound that leaves at least
+    ``min_steps`` coarse steps (1 when there is none): the MILP then sees the same
+    formula on a coarser clock, exactly."""
+    from math import gcd
+
+    g = mission.ir.steps
+    for bound in _interval_bounds(mission.formula):
+        g = gcd(g, bound)
+    for factor in range(g, 0, -1):
+        if g % factor == 0 and mission.ir.steps // factor >= min_steps:
+            return factor
+    return 1
+
+
+def _coarsen(f: ir.Formula, factor: int) -> ir.Formula:
+    from dataclasses import replace
+
+    if isinstance(f, ir.Always | ir.Eventually | ir.Until | ir.Release):
+        f = replace(f, interval=ir.StepInterval(f.interval.lo // factor,
+                                                f.interval.hi // factor))
+    if isinstance(f, ir.And | ir.Or):
+        return type(f)(tuple(_coarsen(a, factor) for a in f.args))
+    if isinstance(f, ir.Not | ir.Next | ir.Always | ir.Eventually):
+        return replace(f, arg=_coarsen(f.arg, factor))
+    if isinstance(f, ir.Until | ir.Release):
+        return replace(f, lhs=_coarsen(f.lhs, factor), rhs=_coarsen(f.rhs, factor))
+    return f
+
+
+def coarse_milp_guess(mission, vehicle, x0: np.ndarray, time_limit: float = MILP_TIME_LIMIT
+                      ) -> Guess:
+    """The point-mass MILP on the coarsest exact clock (`coarse_factor`), its positions
+    and velocities interpolated back to the mission's samples; yaw follows the course."""
+    from .dynamics import hover_state
+
+    factor = coarse_factor(mission)
+    coarse = milp_point_mass_guess(_CoarseMission(mission, factor), vehicle, x0, time_limit)
+    if factor == 1 or coarse.source.startswith("hover"):
+        if coarse.source.startswith("hover"):
+            N = mission.ir.steps
+            return Guess(np.column_stack([x0] * (N + 1)), coarse.source, coarse.milp_status,
+                         coarse.milp_time, coarse.milp_margin)
+        return coarse
+    N = mission.ir.steps
+    fine = np.arange(N + 1) / factor
+    coarse_t = np.arange(coarse.states.shape[1])
+    p = np.vstack([np.interp(fine, coarse_t, coarse.states[i]) for i in range(3)])
+    v = np.gradient(p, mission.ir.step, axis=1)
+    v[:, 0] = 0.0
+    states = np.column_stack([hover_state(vehicle, p[:, k], 0.0) for k in range(N + 1)])
+    states[3:5, :] = x0[3:5, None]
+    states[6:9, :] = v
+    states[5, :] = _follow_course(v, float(x0[5]))
+    return Guess(states, f"point-mass MILP on a {factor}x coarser clock", coarse.milp_status,
+                 coarse.milp_time, coarse.milp_margin)
+

@@ -1,0 +1,275 @@
+"""The planner's NLP (paper eq. optimizationProblem / optimizationProblemSmooth) and its
+verification.
+
+Transcription: multiple shooting, CasADi MX, the one-step RK4 dynamics
+(`dynamics.discrete_dynamics`, an SX Function) applied to all steps at once by
+``F.map(N)``; x_0 fixed at the mission's start in level hover (hover rotor forces);
+rotor forces bounded by the vehicle's [force_min, force_max] [N] as variable bounds;
+the last sample at rest and level (zero v, omega, roll, pitch);
+|roll|, |pitch| <= ``TILT_LIMIT`` rad (Euler angles are singular at 90 deg). IPOPT with
+MUMPS pivot order AMD (``mumps_pivot_order 0``) and default tolerances.
+
+Energy (eq. energyTermMotionPlanner): per sample
+``l_k = sum_i c_f Omega_i^{3/2} + 1/2 m |v|^2 + 1/2 omega^T J omega`` with
+Omega_i = xi_i / c_f the squared rotor speed [Hz^2]; ``energy = sum_k l_k`` (paper
+units). The objective uses the *normalised* energy ``L = energy / ((N+1) l_hover)``
+(1 for hovering the whole horizon), so ``w`` trades a fraction of the hover energy
+against one unit of (scaled, dimensionless) robustness: w = 0.5 values 1 % less energy as
+much as 0.005 robustness. A regulariser ``U_REGULARISATION * mean(u^2)`` [(N/s)^-2]
+keeps w = 0 well posed.
+
+Methods:
+- ``exact``: with the discrete choices fixed (`choices.AtomChoice`), every needed margin
+  component is a constraint ``c >= t``, ``t >= kappa``; objective ``w L - t``. The
+  optimum t is the exact robustness of the decomposition.
+- ``smooth``: the lifted smooth robustness (`smooth_casadi`) rho~, objective
+  ``w L - rho~``, constraint ``rho~ >= kappa`` (sound: smooth <= exact).
+
+Verification (`verify`): the inputs u are re-simulated from x_0 with RK4 at
+``VERIFY_SUBSTEPS`` substeps per sample and scored by `Mission.robustness` (exact).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi
+import numpy as np
+import pandas as pd
+
+from . import ir
+from .casadi_predicates import predicate_components, state_signals
+from .choices import AtomChoice
+from .dynamics import discrete_dynamics, hover_state
+from .horizon import formula_horizon
+from .signals import rotor_columns
+from .smooth_casadi import SmoothRobustness, hold
+from .vehicle import Vehicle, load_vehicle
+
+TILT_LIMIT = 1.2  # [rad] bound on |roll| and |pitch|
+U_REGULARISATION = 1e-6  # weight of mean(u^2), u in N/s
+VERIFY_SUBSTEPS = 4
+NLP_SUBSTEPS = 2
+MAX_ITER = 1000
+MAP_PARALLELISM = "thread"  # the N one-step dynamics evaluated on MAP_THREADS threads
+MAP_THREADS = 2
+IPOPT_OPTIONS = {"print_level": 0, "mumps_pivot_order": 0, "sb": "yes"}
+SMOOTH_IPOPT_OPTIONS = {"hessian_approximation": "limited-memory", "max_iter": 400}
+
+
+@lru_cache(maxsize=8)
+def vehicle_of(path: str) -> Vehicle:
+    return load_vehicle(path)
+
+
+@lru_cache(maxsize=8)
+def _dynamics(path: str, step: float, substeps: int) -> casadi.Function:
+    return discrete_dynamics(vehicle_of(path), step, substeps)
+
+
+def initial_state(mission, vehicle: Vehicle) -> np.ndarray:
+    """x_0: the mission's start, at rest, hover rotor forces (level: roll, pitch from
+    the start are kept only for the attitude state)."""
+    start = mission.ir.start or ir.StartState((0.0, 0.0, 0.0))
+    x0 = hover_state(vehicle, np.array(start.position, dtype=float), start.rpy[2])
+    x0[3:5] = start.rpy[0:2]
+    return x0
+
+
+def stage_energy(states, vehicle: Vehicle):
+    """l_k per column of a state matrix (CasADi or NumPy), see the module docstring."""
+    lib = casadi if isinstance(states, casadi.MX | casadi.SX | casadi.DM) else np
+    xi = states[12:12 + vehicle.n_rotors, :]
+    v = states[6:9, :]
+    w = states[9:12, :]
+    J = np.diag(vehicle.inertia_matrix)
+    rotor = lib.sum1(vehicle.c_f * (lib.fmax(xi, 0) / vehicle.c_f) ** 1.5) \
+        if lib is casadi else np.sum(vehicle.c_f * (np.maximum(xi, 0) / vehicle.c_f) ** 1.5,
+                                     axis=0)
+    kinetic_v = 0.5 * vehicle.mass * (lib.sum1(v**2) if lib is casadi else np.sum(v**2, 0))
+    Jw = casadi.DM(J) * w**2 if lib is casadi else J[:, None] * w**2
+    kinetic_w = 0.5 * (lib.sum1(Jw) if lib is casadi else np.sum(Jw, 0))
+    return rotor + kinetic_v + kinetic_w
+
+
+def hover_stage_energy(vehicle: Vehicle) -> float:
+    x = hover_state(vehicle, np.zeros(3))
+    return float(stage_energy(x[:, None], vehicle)[0])
+
+
+@dataclass
+class SolveResult:
+    """Raw NLP outcome: states (nx, N+1), inputs (nu, N), IPOPT status, timings [s]."""
+
+    states: np.ndarray
+    inputs: np.ndarray
+    status: str
+    success: bool
+    iterations: int
+    build_time: float
+    solve_time: float
+    objective_robustness: float
+
+
+def solve(mission, method: str, energy_weight: float, kappa: float, smoothing: float,
+          guess_states: np.ndarray, guess_inputs: np.ndarray | None = None,
+          choices: list[AtomChoice] | None = None, max_iter: int = MAX_ITER) -> SolveResult:
+    """Build and solve one NLP (exact needs ``choices``)."""
+    started = time.perf_counter()
+    m = mission.ir
+    vehicle = vehicle_of(str(mission.vehicle_path))
+    N, nx, nu = m.steps, 12 + vehicle.n_rotors, vehicle.n_rotors
+    F = _dynamics(str(mission.vehicle_path), m.step, NLP_SUBSTEPS)
+    X = casadi.MX.sym("X", nx, N + 1)
+    U = casadi.MX.sym("U", nu, N)
+    variables = [casadi.vec(X), casadi.vec(U)]
+    lbx = [np.full((nx, N + 1), -np.inf), np.full(nu * N, -np.inf)]
+    ubx = [np.full((nx, N + 1), np.inf), np.full(nu * N, np.inf)]
+    x0 = initial_state(mission, vehicle)
+    lbx[0][:, 0] = ubx[0][:, 0] = x0
+    lbx[0][12:, 1:] = vehicle.force_min
+    ubx[0][12:, 1:] = vehicle.force_max
+    lbx[0][3:5, 1:] = -TILT_LIMIT
+    ubx[0][3:5, 1:] = TILT_LIMIT
+    # the plan ends at rest and level: nothing after the formula's last need may be
+    # traded for energy (e.g. cutting the rotors once the handover hold is over)
+    lbx[0][3:5, N] = ubx[0][3:5, N] = 0.0
+    lbx[0][6:12, N] = ubx[0][6:12, N] = 0.0
+    lbx[0] = lbx[0].ravel(order="F")
+    ubx[0] = ubx[0].ravel(order="F")
+    init = [guess_states.ravel(order="F"),
+            (np.zeros(nu * N) if guess_inputs is None else guess_inputs.ravel(order="F"))]
+    g = [casadi.vec(F.map(N, MAP_PARALLELISM, MAP_THREADS)(X[:, :-1], U) - X[:, 1:])]
+    lbg = [np.zeros(nx * N)]
+    ubg = [np.zeros(nx * N)]
+    energy = casadi.sum2(stage_energy(X, vehicle)) / ((N + 1) * hover_stage_energy(vehicle))
+    regular = U_REGULARISATION * casadi.sumsqr(U) / N
+    signals = state_signals(X, m.rotor_count, mission.force_coefficient)
+    regions = {r.name: r for r in m.regions}
+    frames = mission.frame_poses()
+    lifted_rows = []
+    if method == "exact":
+        t = casadi.MX.sym("t")
+        variables.append(t)
+        lbx.append(np.array([kappa]))
+        ubx.append(np.array([np.inf]))
+        margins = []
+        for choice in choices or []:
+            pred = choice.atom.arg if isinstance(choice.atom, ir.Not) else choice.atom
+            comps = predicate_components(pred, signals, regions, frames, N + 1)
+            if isinstance(choice.atom, ir.Not):
+                for i in np.unique(choice.component):
+                    idx = choice.times[choice.component == i]
+                    margins.append(-comps[int(i)][:, idx.tolist()])
+            else:
+                idx = choice.times.tolist()
+                margins += [c[:, idx] for c in comps]
+        stacked = casadi.horzcat(*margins).T
+        g.append(stacked - t)
+        lbg.append(np.zeros(stacked.shape[0]))
+        ubg.append(np.full(stacked.shape[0], np.inf))
+        numeric = np.array(casadi.Function("margins", [X], [stacked])(guess_states))
+        init.append(np.array([max(float(numeric.min()), kappa)]))
+        objective = energy_weight * energy - t + regular
+        rho = t
+    else:
+        pad = max(0, formula_horizon(mission.formula, 1.0) - N)
+        padded = hold(signals, pad)
+
+        def lift(row):
+            y = casadi.MX.sym(f"y{len(lifted_rows)}", 1, row.shape[1])
+            lifted_rows.append((y, row))
+            return y
+
+        walk = SmoothRobustness(padded, regions, frames, smoothing, lift)
+        rho = walk.formula(mission.formula)[0, 0]
+        for y, row in lifted_rows:
+            variables.append(casadi.vec(y))
+            g.append(casadi.vec(y - row))
+            lbg.append(np.zeros(row.numel()))
+            ubg.append(np.zeros(row.numel()))
+            lbx.append(np.full(row.numel(), -np.inf))
+            ubx.append(np.full(row.numel(), np.inf))
+        g.append(rho)
+        lbg.append(np.array([kappa]))
+        ubg.append(np.array([np.inf]))
+        # initial values of the lifted rows, in build order (each row only reads earlier ys)
+        values = {}
+        for y, row in lifted_rows:
+            f = casadi.Function("f", [X] + [yy for yy, _ in lifted_rows], [row])
+            args = [guess_states] + [values.get(id(yy), np.zeros(yy.shape))
+                                     for yy, _ in lifted_rows]
+            values[id(y)] = np.array(f(*args))
+            init.append(values[id(y)].ravel(order="F"))
+        objective = energy_weight * energy - rho + regular
+    w = casadi.vertcat(*variables)
+    nlp = {"x": w, "f": objective, "g": casadi.vertcat(*g)}
+    options = {**IPOPT_OPTIONS, "max_iter": max_iter}
+    if method == "smooth":
+        # the lifted log-sum-exp rows make the exact Hessian costly; quasi-Newton is the
+        # affordable choice for the paper's method (the exact method keeps exact Hessians)
+        options.update(SMOOTH_IPOPT_OPTIONS)
+    solver = casadi.nlpsol("planner", "ipopt", nlp, {"print_time": False, "ipopt": options})
+    build_time = time.perf_counter() - started
+    started = time.perf_counter()
+    out = solver(x0=np.concatenate(init), lbx=np.concatenate(lbx), ubx=np.concatenate(ubx),
+                 lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
+    solve_time = time.perf_counter() - started
+    stats = solver.stats()
+    sol = np.array(out["x"]).ravel()
+    states = sol[: nx * (N + 1)].reshape((nx, N + 1), order="F")
+    inputs = sol[nx * (N + 1): nx * (N + 1) + nu * N].reshape((nu, N), order="F")
+    rho_value = float(casadi.Function("rho", [w], [rho])(sol))
+    return SolveResult(states, inputs, str(stats.get("return_status")),
+                       bool(stats.get("success")), int(stats.get("iter_count", 0)),
+                       build_time, solve_time, rho_value)
+
+
+def simulate(mission, inputs: np.ndarray, substeps: int = VERIFY_SUBSTEPS) -> np.ndarray:
+    """Re-simulate ``inputs`` (nu, N) from x_0 with RK4; states (nx, N+1)."""
+    vehicle = vehicle_of(str(mission.vehicle_path))
+    F = _dynamics(str(mission.vehicle_path), mission.ir.step, substeps)
+    x0 = initial_state(mission, vehicle)
+    rollout = F.mapaccum(inputs.shape[1])
+    states = np.array(rollout(x0, inputs))
+    return np.column_stack([x0, states])
+
+
+def trajectory_table(mission, states: np.ndarray, inputs: np.ndarray) -> pd.DataFrame:
+    """The trajectory columns (README "Trajectory tables") of a state/input sequence."""
+    vehicle = vehicle_of(str(mission.vehicle_path))
+    n = vehicle.n_rotors
+    N = states.shape[1] - 1
+    names = ["p_x", "p_y", "p_z", "roll", "pitch", "yaw", "v_x", "v_y", "v_z",
+             "omega_x", "omega_y", "omega_z"]
+    table = {"t": np.arange(N + 1) * mission.ir.step}
+    table.update({name: states[i] for i, name in enumerate(names)})
+    xi = states[12:12 + n]
+    for i, name in enumerate(rotor_columns("xi", n)):
+        table[name] = xi[i]
+    speeds = np.sqrt(np.maximum(xi, 0.0) / vehicle.c_f)
+    for i, name in enumerate(rotor_columns("rotor_speed", n)):
+        table[name] = speeds[i]
+    u = np.column_stack([inputs, np.zeros((n, 1))])  # u_N is not used: 0
+    for i, name in enumerate(rotor_columns("u", n)):
+        table[name] = u[i]
+    return pd.DataFrame(table)
+
+
+def stage_summary(mission, states: np.ndarray) -> dict[str, float]:
+    """Energy (paper units and normalised), peak rotor speed [Hz], peak speed [m/s] and
+    path length [m] of a state sequence."""
+    vehicle = vehicle_of(str(mission.vehicle_path))
+    energy = float(np.sum(stage_energy(states, vehicle)))
+    xi = states[12:12 + vehicle.n_rotors]
+    speeds = np.sqrt(np.maximum(xi, 0.0) / vehicle.c_f)
+    steps = np.diff(states[0:3], axis=1)
+    return {
+        "energy": energy,
+        "energy_normalised": energy / (states.shape[1] * hover_stage_energy(vehicle)),
+        "peak_rotor_speed": float(speeds.max()),
+        "peak_speed": float(np.linalg.norm(states[6:9], axis=0).max()),
+        "path_length": float(np.linalg.norm(steps, axis=0).sum()),
+    }

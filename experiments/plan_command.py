@@ -1,0 +1,79 @@
+"""`stlmission plan`: plan, verify, print the summary, write Parquet and a figure."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from stlmission.experiments.cli import parse_overrides
+from stlmission.experiments.trajectory_io import write_table_atomic
+from stlmission.mission import load_mission
+
+
+def register(subparsers) -> None:
+    plan = subparsers.add_parser("plan", help="plan a verified trajectory for a mission")
+    plan.add_argument("mission", type=Path)
+    plan.add_argument("--method", choices=("exact", "smooth"), default=None,
+                      help="default: the mission's plan block (exact)")
+    plan.add_argument("--energy-weight", "-w", type=float, default=None,
+                      help="w of `minimize w * energy - robustness` (default: the mission's)")
+    plan.add_argument("--kappa", type=float, default=None, help="robustness >= kappa")
+    plan.add_argument("--set", action="append", metavar="NAME=VALUE",
+                      help="override a param, e.g. --set approach=front")
+    plan.add_argument("--out", type=Path, default=None,
+                      help="output folder (default: out/<mission name>)")
+    plan.add_argument("--no-figure", action="store_true", help="skip plan.png")
+    plan.set_defaults(run=run_plan)
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    mission = load_mission(args.mission, parse_overrides(args.set))
+    plan = mission.plan(method=args.method, energy_weight=args.energy_weight,
+                        kappa=args.kappa)
+    out = args.out or Path("out") / mission.name
+    out.mkdir(parents=True, exist_ok=True)
+    summary = plan.summary
+    summary["mission"] = str(mission.path)
+    summary["plan_id"] = f"{mission.content_hash}-{plan.method}-w{plan.energy_weight:g}"
+    trajectory = plan.trajectory.copy()
+    trajectory["plan_id"] = summary["plan_id"].iloc[0]
+    write_table_atomic(trajectory, out / "trajectory.parquet")
+    write_table_atomic(summary, out / "plan.parquet")
+    print(describe(plan))
+    written = [out / "trajectory.parquet", out / "plan.parquet"]
+    if not args.no_figure:
+        from stlmission.experiments.plan_figure import plan_figure
+
+        plan_figure(mission, plan.trajectory, out / "plan.png")
+        written.append(out / "plan.png")
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0 if plan.success else 1
+
+
+def describe(plan) -> str:
+    """The plan summary as text."""
+    lines = [
+        f"method {plan.method}: {plan.status}, {plan.iterations} iterations in "
+        f"{plan.solves} solve(s); {plan.message}",
+        f"time: build {plan.build_time:.2f} s, solve {plan.solve_time:.2f} s, "
+        f"total {plan.total_time:.2f} s  (warm start: {plan.guess})",
+        f"robustness: verified exact {plan.robustness:.4f}, optimiser "
+        f"{plan.optimizer_robustness:.4f}, smooth {plan.smooth_robustness:.4f}  "
+        f"(kappa {plan.kappa:g})",
+        f"energy {plan.energy:.1f} ({plan.energy_normalised:.4f} of hovering), peak rotor "
+        f"speed {plan.peak_rotor_speed:.1f} Hz, peak speed {plan.peak_speed:.3f} m/s, "
+        f"path {plan.path_length:.2f} m",
+        "margins:",
+    ]
+    width = max((len(n) for n in plan.margins), default=0)
+    for name, margin in plan.margins.items():
+        shown = "not needed" if not math.isfinite(margin) else f"{margin:.4f}"
+        flag = "  <- fails" if math.isfinite(margin) and margin <= 0 else ""
+        lines.append(f"  {name:<{width}}  {shown}{flag}")
+    return "\n".join(lines)
+
+
+def summary_json(plan) -> str:
+    return json.dumps({k: v for k, v in plan.summary.iloc[0].items()}, default=str)

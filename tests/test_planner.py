@@ -1,0 +1,98 @@
+"""The planner: smooth robustness in CasADi, real IPOPT solves verified by the exact
+evaluator, failure reporting, and the plan command's files."""
+
+import casadi
+import numpy as np
+import pandas as pd
+import pytest
+
+from stlmission.compiler import transcribe
+from stlmission.compiler.casadi_predicates import state_signals
+from stlmission.compiler.choices import coarse_factor
+from stlmission.compiler.robustness import SmoothSemantics
+from stlmission.compiler.smooth_casadi import SmoothRobustness, hold
+from stlmission.experiments.cli import main
+from stlmission.mission import load_mission
+
+
+def _random_states(mission, seed: int) -> np.ndarray:
+    """A smooth random state sequence near the example flight (for evaluation only)."""
+    flight = pd.read_csv("specs/examples/handover_trajectory.csv")
+    rng = np.random.default_rng(seed)
+    names = ["p_x", "p_y", "p_z", "roll", "pitch", "yaw", "v_x", "v_y", "v_z",
+             "omega_x", "omega_y", "omega_z"] + [f"xi_{i}" for i in range(1, 7)]
+    states = np.vstack([flight[n].to_numpy() for n in names])
+    return states + 0.2 * rng.standard_normal((states.shape[0], 1))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_casadi_smooth_robustness_equals_numpy(specs, seed):
+    mission = load_mission(specs / "handover.stl")
+    states = _random_states(mission, seed)
+    signals = state_signals(casadi.DM(states), mission.ir.rotor_count,
+                            mission.force_coefficient)
+    walk = SmoothRobustness(hold(signals, 0), {r.name: r for r in mission.ir.regions},
+                            mission.frame_poses(), 10.0, lambda row: row)
+    symbolic = float(walk.formula(mission.formula)[0, 0])
+    table = transcribe.trajectory_table(mission, states, np.zeros((6, states.shape[1] - 1)))
+    numeric = mission.robustness(table, semantics=SmoothSemantics(10.0))
+    exact = mission.robustness(table)
+    # equal up to the NLP's regularisations: |v| with a 1e-12 m^2/s^2 floor and the
+    # heading angle with a 1e-3 m/s floor (casadi_predicates), well below 1e-4 here
+    assert symbolic == pytest.approx(numeric, abs=1e-4)
+    assert symbolic <= exact + 1e-9
+
+
+def test_the_milp_clock_is_the_coarsest_exact_one(specs):
+    assert coarse_factor(load_mission(specs / "handover.stl")) == 10  # gcd of 170, 50, 40, 30
+    assert coarse_factor(load_mission(specs / "examples" / "reach_avoid.stl")) == 5
+
+
+def test_exact_plan_of_reach_avoid_is_verified(specs):
+    mission = load_mission(specs / "examples" / "reach_avoid.stl")
+    plan = mission.plan()
+    assert plan.success, plan.message
+    # verified independently: re-simulated with finer RK4, scored by the exact evaluator
+    assert plan.robustness == pytest.approx(mission.robustness(plan.trajectory))
+    assert plan.robustness >= plan.kappa
+    assert plan.robustness > 0.25  # the goal's half-width is 0.3 m: the optimum
+    xi = plan.trajectory[[f"xi_{i}" for i in range(1, 7)]].to_numpy()
+    assert xi.min() >= 0.29 - 1e-6 and xi.max() <= 11.5 + 1e-6
+    assert plan.summary.shape[0] == 1 and "mission_hash" in plan.summary
+
+
+def test_unreachable_kappa_is_reported_with_status_and_failing_predicates(tmp_path, specs):
+    text = (specs / "examples" / "reach_avoid.stl").read_text()
+    text = text.replace('"../vehicles/', f'"{specs}/vehicles/').replace(
+        "robustness >= 0.05", "robustness >= 5")
+    path = tmp_path / "greedy.stl"
+    path.write_text(text)
+    plan = load_mission(path).plan()
+    assert not plan.success
+    assert plan.robustness < 5
+    assert "solver status" in plan.message or "LOUD FAILURE" in plan.message
+    assert len(plan.trajectory) == 101  # what was found is still returned
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("approach", ["left", "front", "above"])
+def test_handover_exact_plan_reaches_kappa(specs, approach):
+    mission = load_mission(specs / "handover.stl", {"approach": approach})
+    plan = mission.plan()
+    assert plan.success, plan.message
+    assert plan.robustness >= 0.2
+
+
+def test_plan_command_writes_its_files(specs, tmp_path, capsys):
+    out = tmp_path / "plan"
+    code = main(["plan", str(specs / "examples" / "reach_avoid.stl"), "--out", str(out)])
+    printed = capsys.readouterr().out
+    assert code == 0, printed
+    assert "verified exact" in printed and "iterations" in printed
+    for name in ("trajectory.parquet", "plan.parquet", "plan.png"):
+        assert (out / name).stat().st_size > 0
+    summary = pd.read_parquet(out / "plan.parquet")
+    trajectory = pd.read_parquet(out / "trajectory.parquet")
+    assert summary["success"].iloc[0]
+    assert load_mission(specs / "examples" / "reach_avoid.stl").robustness(trajectory) == \
+        pytest.approx(summary["robustness"].iloc[0])

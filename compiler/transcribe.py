@@ -5,7 +5,8 @@ Transcription: multiple shooting, CasADi MX, the one-step RK4 dynamics
 (`dynamics.discrete_dynamics`, an SX Function) applied to all steps at once by
 ``F.map(N)``; x_0 fixed at the mission's start in level hover (hover rotor forces);
 rotor forces bounded by the vehicle's [force_min, force_max] [N] as variable bounds;
-the last sample at rest and level (zero v, omega, roll, pitch);
+the last sample at rest, level and in equilibrium (zero v, omega, roll, pitch and zero
+accelerations under its rotor forces);
 |roll|, |pitch| <= ``TILT_LIMIT`` rad (Euler angles are singular at 90 deg). IPOPT with
 MUMPS pivot order AMD (``mumps_pivot_order 0``) and default tolerances.
 
@@ -42,7 +43,7 @@ import pandas as pd
 from . import ir
 from .casadi_predicates import predicate_components, state_signals
 from .choices import AtomChoice
-from .dynamics import discrete_dynamics, hover_state
+from .dynamics import continuous_dynamics, discrete_dynamics, hover_state
 from .horizon import formula_horizon
 from .signals import rotor_columns
 from .smooth_casadi import SmoothRobustness, hold
@@ -144,6 +145,12 @@ def solve(mission, method: str, energy_weight: float, kappa: float, smoothing: f
     g = [casadi.vec(F.map(N, MAP_PARALLELISM, MAP_THREADS)(X[:, :-1], U) - X[:, 1:])]
     lbg = [np.zeros(nx * N)]
     ubg = [np.zeros(nx * N)]
+    # ... and the last rotor forces hold it there (zero linear and angular acceleration),
+    # so a controller can keep hovering after the plan ends
+    final_rates = continuous_dynamics(vehicle)(X[:, N], casadi.DM.zeros(nu))[6:12]
+    g.append(final_rates)
+    lbg.append(np.zeros(6))
+    ubg.append(np.zeros(6))
     energy = casadi.sum2(stage_energy(X, vehicle)) / ((N + 1) * hover_stage_energy(vehicle))
     regular = U_REGULARISATION * casadi.sumsqr(U) / N
     signals = state_signals(X, m.rotor_count, mission.force_coefficient)

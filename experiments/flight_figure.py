@@ -1,0 +1,104 @@
+"""Figures of a flight: nominal vs flown vs replanned paths with the critical regions (the
+paper's Fig. replanner3D, as a top view and a side view), and a box plot of the recovery
+solve times (the paper's Fig. replanningTimes)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from stlmission.runtime.monitor import CriticalSet  # noqa: E402
+from stlmission.runtime.simulate import Flight  # noqa: E402
+
+__all__ = ["plot_flight", "plot_solve_times"]
+
+
+def _box_outline(normals: np.ndarray, offsets: np.ndarray, axes: tuple[int, int]
+                 ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Outline of a box given by its 6 world faces: the bottom face in a top view (x-y),
+    the bounding rectangle of the corners in other views; None for other polytopes."""
+    if normals.shape[0] != 6:
+        return None
+    A, b = normals[:3], offsets[:3]
+    lo_A, lo_b = -normals[3:], -offsets[3:]
+    try:
+        hi = np.linalg.solve(A, b)
+        lo = np.linalg.solve(lo_A, lo_b)
+    except np.linalg.LinAlgError:
+        return None
+    # the box's own axes are its face normals: R = A^T maps box to world coordinates
+    R = A.T
+    local_lo, local_hi = R.T @ lo, R.T @ hi
+    corners = np.array([R @ np.array([local_hi[0] if i & 1 else local_lo[0],
+                                      local_hi[1] if i & 2 else local_lo[1],
+                                      local_hi[2] if i & 4 else local_lo[2]]) for i in range(8)])
+    i, j = axes
+    bottom = corners[[0, 1, 3, 2]]
+    if axes == (0, 1):
+        ring = bottom[[0, 1, 2, 3, 0]]
+        return ring[:, i], ring[:, j]
+    pts = corners[:, [i, j]]
+    return (np.array([pts[:, 0].min(), pts[:, 0].max(), pts[:, 0].max(), pts[:, 0].min(),
+                      pts[:, 0].min()]),
+            np.array([pts[:, 1].min(), pts[:, 1].min(), pts[:, 1].max(), pts[:, 1].max(),
+                      pts[:, 1].min()]))
+
+
+def plot_flight(flight: Flight, mission, path: Path) -> None:
+    """Top (x-y) and side (x-z) views: nominal (dashed), flown (black), replanned segments
+    (red), trigger points (red dots), critical regions (workspace green, avoided red)."""
+    critical = CriticalSet.from_mission(mission)
+    frames = mission.frame_poses()
+    table = flight.table
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
+    for ax, (i, j), labels in zip(axes, [(0, 1), (0, 2)], [("x", "y"), ("x", "z")],
+                                  strict=True):
+        for term, (normals, offsets) in zip(critical.terms, critical.faces(frames),
+                                            strict=True):
+            outline = _box_outline(normals, offsets, (i, j))
+            if outline is not None:
+                ax.plot(*outline, color="green" if term.inside else "red", lw=1,
+                        label=f"{'in' if term.inside else 'outside'} {term.region.name}")
+        nominal = flight.nominal.states
+        ax.plot(nominal[:, i], nominal[:, j], "--", color="gray", label="nominal")
+        cols = ["p_x", "p_y", "p_z"]
+        ax.plot(table[cols[i]], table[cols[j]], color="black", lw=1.2, label="flown")
+        for k, recovery in enumerate(flight.recoveries.values()):
+            ax.plot(recovery.states[:, i], recovery.states[:, j], color="red", lw=1.5,
+                    label="replanned" if k == 0 else None)
+        for event in flight.events:
+            row = table.iloc[int(np.searchsorted(table["t"].to_numpy(), event.time))
+                             if event.time < table["t"].iloc[-1] else -1]
+            ax.plot(row[cols[i]], row[cols[j]], "o", color="red", ms=5)
+        ax.set_xlabel(f"{labels[0]} [m]")
+        ax.set_ylabel(f"{labels[1]} [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7, loc="best")
+    fig.suptitle(f"{mission.name}: nominal, flown and replanned paths")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_solve_times(solve_times_s: list[float] | np.ndarray, path: Path,
+                     title: str = "Recovery solve times") -> None:
+    """Box plot of solve times [s] (shown in ms)."""
+    fig, ax = plt.subplots(figsize=(4, 5))
+    values = 1e3 * np.asarray(solve_times_s, dtype=float)
+    if values.size:
+        ax.boxplot(values, whis=1.5)
+    ax.set_ylabel("solve time [ms]")
+    ax.set_xticks([1], ["replanning"])
+    ax.set_title(f"{title} (n = {values.size})", fontsize=9)
+    ax.grid(True, axis="y", alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

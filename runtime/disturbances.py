@@ -1,0 +1,423 @@
+"""Disturbances of a flight: gusts, impulses, wind, rotor faults, the worker moving.
+
+Kinds (SI units; forces in the world frame, torques in the body frame):
+
+- ``gust``: force ``force`` [N] (and optional ``torque`` [N m]) from ``start`` [s] for
+  ``duration`` [s]; ``shape = "step"`` (default) or ``"smooth"`` (1 - cos rise and fall).
+- ``impulse``: ``impulse`` [N s] (optional ``angular`` [N m s]) at ``time`` [s]: an
+  instantaneous change of velocity.
+- ``wind``: air velocity ``velocity + amplitude sin(2 pi frequency t + phase)`` [m/s] from
+  ``start`` for ``duration`` (default: the whole flight) acting through linear drag:
+  force = ``drag`` [N s/m] (air velocity - vehicle velocity).
+- ``rotor_loss``: rotor ``rotor`` (1-based, as column ``xi_<rotor>``) keeps ``efficiency``
+  in [0, 1] of its force from ``start`` [s] on, reached linearly over ``ramp`` [s].
+- ``worker``: frame ``frame`` (default "operator") moves by ``offset`` [m] (world) and
+  ``yaw`` [rad] about its origin, from ``start`` [s], as a jump (``duration = 0``) or a
+  linear drift over ``duration`` [s]; the regions in that frame move with it.
+
+A disturbance file is TOML with one array of tables per kind (``[[gust]]``, ...); see
+``specs/disturbances/``. Errors are `DisturbanceError`: ``file: key: plain sentence``.
+Seeded random families for sweeps: `random_gusts`, `random_impulses`, `random_wind`,
+`random_rotor_loss`, `random_worker`; their ranges are in ``specs/runtime.toml``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stlmission.compiler.geometry import FramePose, rotation_matrix
+
+__all__ = [
+    "DisturbanceError",
+    "Disturbances",
+    "Gust",
+    "Impulse",
+    "RotorLoss",
+    "Wind",
+    "WorkerMove",
+    "load_disturbances",
+    "random_gusts",
+    "random_impulses",
+    "random_rotor_loss",
+    "random_wind",
+    "random_worker",
+]
+
+
+class DisturbanceError(ValueError):
+    """A disturbance file or description is malformed: ``file: key: sentence``."""
+
+
+@dataclass(frozen=True)
+class Gust:
+    """Force [N, world] and torque [N m, body] on [start, start + duration) [s]."""
+
+    force: tuple[float, float, float]
+    start: float
+    duration: float
+    torque: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    shape: str = "step"
+
+    def factor(self, t: float) -> float:
+        """The gust's strength at t [s], in [0, 1]."""
+        s = (t - self.start) / self.duration
+        if s < 0.0 or s >= 1.0:
+            return 0.0
+        return 1.0 if self.shape == "step" else 0.5 * (1.0 - math.cos(2.0 * math.pi * s))
+
+
+@dataclass(frozen=True)
+class Impulse:
+    """Impulse [N s, world] and angular impulse [N m s, body] at ``time`` [s]."""
+
+    impulse: tuple[float, float, float]
+    time: float
+    angular: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Wind:
+    """Air velocity [m/s] (mean + sinusoid) through linear drag [N s/m] on [start, end)."""
+
+    velocity: tuple[float, float, float]
+    drag: float
+    amplitude: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    frequency: float = 0.0
+    phase: float = 0.0
+    start: float = 0.0
+    duration: float = math.inf
+
+    def force(self, t: float, vehicle_velocity: np.ndarray) -> np.ndarray:
+        """Drag force [N, world] at t [s] on a vehicle moving at ``vehicle_velocity`` [m/s]."""
+        if not self.start <= t < self.start + self.duration:
+            return np.zeros(3)
+        air = np.array(self.velocity) + np.array(self.amplitude) * math.sin(
+            2.0 * math.pi * self.frequency * t + self.phase)
+        return self.drag * (air - vehicle_velocity)
+
+
+@dataclass(frozen=True)
+class RotorLoss:
+    """Rotor ``rotor`` (1-based) at ``efficiency`` from ``start`` [s], ramped over ``ramp``."""
+
+    rotor: int
+    efficiency: float
+    start: float
+    ramp: float = 0.0
+
+    def factor(self, t: float) -> float:
+        """The rotor's efficiency at t [s]."""
+        if t < self.start:
+            return 1.0
+        if self.ramp <= 0.0 or t >= self.start + self.ramp:
+            return self.efficiency
+        return 1.0 + (self.efficiency - 1.0) * (t - self.start) / self.ramp
+
+
+@dataclass(frozen=True)
+class WorkerMove:
+    """Frame ``frame`` shifted by ``offset`` [m] and turned by ``yaw`` [rad] from ``start``
+    [s], as a jump (duration 0) or a linear drift over ``duration`` [s]."""
+
+    frame: str
+    start: float
+    offset: tuple[float, float, float]
+    yaw: float = 0.0
+    duration: float = 0.0
+
+    def fraction(self, t: float) -> float:
+        """How much of the move has happened at t [s], in [0, 1]."""
+        if t < self.start:
+            return 0.0
+        if self.duration <= 0.0:
+            return 1.0
+        return min(1.0, (t - self.start) / self.duration)
+
+
+@dataclass
+class Disturbances:
+    """All disturbances of a flight (any mix of the kinds)."""
+
+    gusts: list[Gust] = field(default_factory=list)
+    impulses: list[Impulse] = field(default_factory=list)
+    winds: list[Wind] = field(default_factory=list)
+    rotor_losses: list[RotorLoss] = field(default_factory=list)
+    workers: list[WorkerMove] = field(default_factory=list)
+    sources: list[str] = field(default_factory=list)
+
+    def __add__(self, other: Disturbances) -> Disturbances:
+        return Disturbances(self.gusts + other.gusts, self.impulses + other.impulses,
+                            self.winds + other.winds, self.rotor_losses + other.rotor_losses,
+                            self.workers + other.workers, self.sources + other.sources)
+
+    def is_empty(self) -> bool:
+        """True when nothing disturbs the flight."""
+        return not (self.gusts or self.impulses or self.winds or self.rotor_losses
+                    or self.workers)
+
+    def wrench(self, t: float, vehicle_velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """External force [N, world] and torque [N m, body] at t [s]."""
+        force = np.zeros(3)
+        torque = np.zeros(3)
+        for gust in self.gusts:
+            factor = gust.factor(t)
+            if factor:
+                force += factor * np.array(gust.force)
+                torque += factor * np.array(gust.torque)
+        for wind in self.winds:
+            force += wind.force(t, vehicle_velocity)
+        return force, torque
+
+    def impulses_in(self, t0: float, t1: float) -> list[Impulse]:
+        """Impulses with ``t0 <= time < t1`` [s]."""
+        return [i for i in self.impulses if t0 <= i.time < t1]
+
+    def efficiency(self, t: float, n_rotors: int) -> np.ndarray:
+        """Per-rotor efficiency at t [s], shape (N_p,)."""
+        out = np.ones(n_rotors)
+        for loss in self.rotor_losses:
+            out[loss.rotor - 1] *= loss.factor(t)
+        return out
+
+    def frame_poses(self, t: float, nominal: Mapping[str, FramePose]) -> dict[str, FramePose]:
+        """Frame poses at t [s]: the nominal ones moved by the worker disturbances."""
+        poses = dict(nominal)
+        for move in self.workers:
+            s = move.fraction(t)
+            if s == 0.0 or move.frame not in poses:
+                continue
+            pose = poses[move.frame]
+            turn = rotation_matrix(0.0, 0.0, s * move.yaw)
+            poses[move.frame] = FramePose(
+                np.asarray(pose.position) + s * np.array(move.offset),
+                turn @ np.asarray(pose.rotation))
+        return poses
+
+    def check_against(self, frame_names: Sequence[str], n_rotors: int) -> None:
+        """Raises DisturbanceError for a worker frame the mission lacks or a rotor index
+        the vehicle lacks."""
+        where = self.sources[0] if self.sources else "disturbances"
+        for i, move in enumerate(self.workers):
+            if move.frame not in frame_names:
+                raise DisturbanceError(
+                    f"{where}: worker[{i}].frame: the mission has no frame '{move.frame}' "
+                    f"(frames: {', '.join(frame_names) or 'none'})")
+        for i, loss in enumerate(self.rotor_losses):
+            if not 1 <= loss.rotor <= n_rotors:
+                raise DisturbanceError(
+                    f"{where}: rotor_loss[{i}].rotor: the vehicle has rotors 1..{n_rotors}, "
+                    f"got {loss.rotor}")
+
+
+# --- files ----------------------------------------------------------------------------
+
+_KINDS: dict[str, dict[str, tuple[str, bool]]] = {
+    # key -> (type, required); types: vec, num, pos (> 0), nonneg, int, str, frac (0..1)
+    "gust": {"force": ("vec", True), "start": ("nonneg", True), "duration": ("pos", True),
+             "torque": ("vec", False), "shape": ("str", False)},
+    "impulse": {"impulse": ("vec", True), "time": ("nonneg", True), "angular": ("vec", False)},
+    "wind": {"velocity": ("vec", True), "drag": ("pos", True), "amplitude": ("vec", False),
+             "frequency": ("nonneg", False), "phase": ("num", False),
+             "start": ("nonneg", False), "duration": ("pos", False)},
+    "rotor_loss": {"rotor": ("int", True), "efficiency": ("frac", True),
+                   "start": ("nonneg", True), "ramp": ("nonneg", False)},
+    "worker": {"frame": ("str", False), "start": ("nonneg", True), "offset": ("vec", True),
+               "yaw": ("num", False), "duration": ("nonneg", False)},
+}
+_SHAPES = ("step", "smooth")
+DEFAULT_WORKER_FRAME = "operator"
+
+
+def load_disturbances(path: str | Path) -> Disturbances:
+    """Reads a disturbance file (see the module docstring).
+
+    Raises:
+        DisturbanceError: The file cannot be read or parsed, or a key is unknown, missing
+            or has a wrong value; the message names the file and the key.
+    """
+    source = str(path)
+    try:
+        with open(path, "rb") as stream:
+            table = tomllib.load(stream)
+    except OSError as error:
+        raise DisturbanceError(f"{source}: cannot read disturbance file: {error.strerror}"
+                               ) from None
+    except tomllib.TOMLDecodeError as error:
+        raise DisturbanceError(f"{source}: invalid TOML: {error}") from None
+    return disturbances_from_table(table, source)
+
+
+def disturbances_from_table(table: Mapping[str, Any], source: str) -> Disturbances:
+    """Disturbances from a parsed TOML table; ``source`` names it in errors."""
+    if not table:
+        raise DisturbanceError(
+            f"{source}: the file describes no disturbance; add e.g. a [[gust]] table")
+    out = Disturbances(sources=[source])
+    for kind, entries in table.items():
+        if kind not in _KINDS:
+            close = difflib.get_close_matches(kind, list(_KINDS), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise DisturbanceError(f"{source}: {kind}: unknown disturbance kind{hint}; "
+                                   f"known kinds are {', '.join(_KINDS)}")
+        if not isinstance(entries, list):
+            raise DisturbanceError(f"{source}: {kind}: write it as an array of tables, "
+                                   f"[[{kind}]]")
+        for index, entry in enumerate(entries):
+            values = _entry(kind, index, entry, source)
+            if kind == "gust":
+                out.gusts.append(Gust(**values))
+            elif kind == "impulse":
+                out.impulses.append(Impulse(**values))
+            elif kind == "wind":
+                out.winds.append(Wind(**values))
+            elif kind == "rotor_loss":
+                out.rotor_losses.append(RotorLoss(**values))
+            else:
+                values.setdefault("frame", DEFAULT_WORKER_FRAME)
+                out.workers.append(WorkerMove(**values))
+    return out
+
+
+def _entry(kind: str, index: int, entry: Any, source: str) -> dict[str, Any]:
+    prefix = f"{kind}[{index}]"
+    if not isinstance(entry, Mapping):
+        raise DisturbanceError(f"{source}: {prefix}: expected a table")
+    spec = _KINDS[kind]
+    for key in entry:
+        if key not in spec:
+            close = difflib.get_close_matches(key, list(spec), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise DisturbanceError(f"{source}: {prefix}.{key}: unknown key{hint}")
+    values: dict[str, Any] = {}
+    for key, (kind_of, required) in spec.items():
+        where = f"{source}: {prefix}.{key}"
+        if key not in entry:
+            if required:
+                raise DisturbanceError(f"{where}: missing key")
+            continue
+        raw = entry[key]
+        if kind_of == "vec":
+            if (not isinstance(raw, list) or len(raw) != 3
+                    or not all(_is_number(v) for v in raw)):
+                raise DisturbanceError(f"{where}: expected 3 numbers, got {raw!r}")
+            values[key] = tuple(float(v) for v in raw)
+        elif kind_of == "str":
+            if not isinstance(raw, str) or not raw:
+                raise DisturbanceError(f"{where}: expected a non-empty string, got {raw!r}")
+            if key == "shape" and raw not in _SHAPES:
+                raise DisturbanceError(f"{where}: expected one of {list(_SHAPES)}, got {raw!r}")
+            values[key] = raw
+        elif kind_of == "int":
+            if isinstance(raw, bool) or not isinstance(raw, int) or raw < 1:
+                raise DisturbanceError(f"{where}: expected a rotor number 1, 2, ..., got {raw!r}")
+            values[key] = raw
+        else:
+            if not _is_number(raw):
+                raise DisturbanceError(f"{where}: expected a number, got {raw!r}")
+            number = float(raw)
+            if kind_of == "pos" and number <= 0.0:
+                raise DisturbanceError(f"{where}: must be positive, got {raw}")
+            if kind_of == "nonneg" and number < 0.0:
+                raise DisturbanceError(f"{where}: must not be negative, got {raw}")
+            if kind_of == "frac" and not 0.0 <= number <= 1.0:
+                raise DisturbanceError(f"{where}: must be between 0 and 1, got {raw}")
+            values[key] = number
+    return values
+
+
+def _is_number(value: Any) -> bool:
+    return (not isinstance(value, bool) and isinstance(value, int | float)
+            and math.isfinite(float(value)))
+
+
+# --- seeded random families -----------------------------------------------------------
+
+
+def _ranges(family: str, ranges: Mapping[str, float] | None) -> Mapping[str, float]:
+    if ranges is not None:
+        return ranges
+    from .config import load_runtime_config
+
+    return load_runtime_config().random[family]
+
+
+def _horizontal_direction(rng: np.random.Generator, vertical_max: float) -> np.ndarray:
+    angle = rng.uniform(0.0, 2.0 * math.pi)
+    vertical = rng.uniform(-vertical_max, vertical_max)
+    horizontal = math.sqrt(1.0 - vertical * vertical)
+    return np.array([horizontal * math.cos(angle), horizontal * math.sin(angle), vertical])
+
+
+def random_gusts(seed: int, count: int = 1, ranges: Mapping[str, float] | None = None
+                 ) -> Disturbances:
+    """``count`` step gusts: magnitude, mostly horizontal direction, start and duration
+    uniform within ``ranges`` (default ``[random_gusts]`` of specs/runtime.toml)."""
+    r = _ranges("gusts", ranges)
+    rng = np.random.default_rng(seed)
+    gusts = []
+    for _ in range(count):
+        magnitude = rng.uniform(r["force_min"], r["force_max"])
+        force = magnitude * _horizontal_direction(rng, r["vertical_max"])
+        gusts.append(Gust(tuple(float(f) for f in force),  # type: ignore[arg-type]
+                          float(rng.uniform(r["start_min"], r["start_max"])),
+                          float(rng.uniform(r["duration_min"], r["duration_max"]))))
+    return Disturbances(gusts=gusts, sources=[f"random_gusts(seed={seed}, count={count})"])
+
+
+def random_impulses(seed: int, count: int = 1, ranges: Mapping[str, float] | None = None
+                    ) -> Disturbances:
+    """``count`` horizontal impulses with magnitude and time uniform within ``ranges``."""
+    r = _ranges("impulses", ranges)
+    rng = np.random.default_rng(seed)
+    impulses = []
+    for _ in range(count):
+        magnitude = rng.uniform(r["impulse_min"], r["impulse_max"])
+        vector = magnitude * _horizontal_direction(rng, 0.0)
+        impulses.append(Impulse(tuple(float(f) for f in vector),  # type: ignore[arg-type]
+                                float(rng.uniform(r["start_min"], r["start_max"]))))
+    return Disturbances(impulses=impulses,
+                        sources=[f"random_impulses(seed={seed}, count={count})"])
+
+
+def random_wind(seed: int, ranges: Mapping[str, float] | None = None) -> Disturbances:
+    """One horizontal wind: mean speed, sinusoidal amplitude and frequency within ``ranges``."""
+    r = _ranges("wind", ranges)
+    rng = np.random.default_rng(seed)
+    direction = _horizontal_direction(rng, 0.0)
+    wind = Wind(tuple(float(v) for v in rng.uniform(r["speed_min"], r["speed_max"]) * direction),
+                r["drag"],
+                amplitude=tuple(float(v) for v in rng.uniform(0.0, r["amplitude_max"]) * direction),
+                frequency=float(rng.uniform(0.0, r["frequency_max"])),
+                phase=float(rng.uniform(0.0, 2.0 * math.pi)))  # type: ignore[arg-type]
+    return Disturbances(winds=[wind], sources=[f"random_wind(seed={seed})"])
+
+
+def random_rotor_loss(seed: int, n_rotors: int, ranges: Mapping[str, float] | None = None
+                      ) -> Disturbances:
+    """One rotor losing efficiency: rotor, efficiency and start uniform within ``ranges``."""
+    r = _ranges("rotor_loss", ranges)
+    rng = np.random.default_rng(seed)
+    loss = RotorLoss(int(rng.integers(1, n_rotors + 1)),
+                     float(rng.uniform(r["efficiency_min"], r["efficiency_max"])),
+                     float(rng.uniform(r["start_min"], r["start_max"])))
+    return Disturbances(rotor_losses=[loss], sources=[f"random_rotor_loss(seed={seed})"])
+
+
+def random_worker(seed: int, frame: str = DEFAULT_WORKER_FRAME,
+                  ranges: Mapping[str, float] | None = None) -> Disturbances:
+    """The worker's frame jumping by a random horizontal offset and yaw within ``ranges``."""
+    r = _ranges("worker", ranges)
+    rng = np.random.default_rng(seed)
+    offset = rng.uniform(0.0, r["offset_max"]) * _horizontal_direction(rng, 0.0)
+    move = WorkerMove(frame, float(rng.uniform(r["start_min"], r["start_max"])),
+                      tuple(float(v) for v in offset),  # type: ignore[arg-type]
+                      float(rng.uniform(-r["yaw_max"], r["yaw_max"])))
+    return Disturbances(workers=[move], sources=[f"random_worker(seed={seed})"])

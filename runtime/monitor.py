@@ -1,0 +1,201 @@
+"""The event monitor and the critical margin rho_hat_crit.
+
+**rho_hat_crit.** The paper (Section "Event-driven replanner") defines the surrogate
+``rho_hat = min_i min_j (b_ij - a_ij . p)`` over the faces ``a_ij . p <= b_ij`` of the
+safety-critical regions. Taken literally that is right for a region the vehicle must stay
+*in* (the workspace: the smallest distance to a wall) but wrong for one it must stay *out*
+of (the obstacle, the region behind the worker): outside a box some faces are violated by
+construction, so the literal min is negative everywhere. Made correct, an avoided region
+contributes ``max_j (a_ij . p - b_ij)``, the largest face separation (positive exactly
+when p is outside). With that, rho_hat_crit is the *exact* robustness of the mission's
+``critical`` formula at the current state (``Mission.robustness(..., formula=critical)``
+on one sample), which `tests/test_runtime_monitor.py` checks. Regions in a moving frame
+(the worker's) use the frame's current pose. Margins are divided by each predicate's
+declared scale (1 m in the handover mission), so kappa_crit is in metres there.
+
+`CriticalSet` supports critical formulas that are conjunctions (optionally under ``always``)
+of ``position in R`` and ``position outside R``, which is what safety-critical sets are
+(workspace containment, obstacle avoidance, no approach from behind).
+
+**Monitor.** Every T_e it compares the measured position with the active reference and
+evaluates rho_hat_crit at the measured state; it triggers when
+``|p - p*| > zeta`` or ``rho_hat_crit < kappa_crit`` (paper eq. above
+eventDrivenProblem) and logs each check that triggers.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from stlmission.compiler import ir
+from stlmission.compiler.geometry import FramePose, region_faces
+
+from .config import MonitorConfig
+
+__all__ = ["Check", "CriticalSet", "CriticalTerm", "Monitor"]
+
+LOG = logging.getLogger("stlmission.runtime.monitor")
+
+
+@dataclass(frozen=True)
+class CriticalTerm:
+    """One critical predicate: ``position in region`` (inside=True) or ``outside``."""
+
+    region: ir.Region
+    inside: bool
+    scale: float
+
+
+class CriticalSet:
+    """The critical predicates of a mission as half-space faces (see the module docstring).
+
+    Args:
+        terms: The predicates.
+    """
+
+    def __init__(self, terms: list[CriticalTerm]):
+        if not terms:
+            raise ValueError("the mission's critical formula has no region predicates")
+        self.terms = terms
+
+    @classmethod
+    def from_mission(cls, mission) -> CriticalSet:
+        """From ``mission.critical`` (normalised).
+
+        Raises:
+            ValueError: The mission has no ``critical :=`` formula, or it is not a
+                conjunction of ``position in/outside R`` predicates.
+        """
+        formula = mission.critical
+        if formula is None:
+            raise ValueError(f"{mission.path}: the mission declares no 'critical :=' formula, "
+                             "which the replanner needs")
+        regions = {r.name: r for r in mission.ir.regions}
+        terms: list[CriticalTerm] = []
+
+        def visit(f: ir.Formula) -> None:
+            if isinstance(f, ir.And):
+                for arg in f.args:
+                    visit(arg)
+            elif isinstance(f, ir.Always):
+                visit(f.arg)
+            elif isinstance(f, ir.TrueF):
+                return
+            elif isinstance(f, ir.InRegion) and _is_position(f.expr):
+                terms.append(CriticalTerm(regions[f.region], True, f.scale))
+            elif (isinstance(f, ir.Not) and isinstance(f.arg, ir.InRegion)
+                  and _is_position(f.arg.expr)):
+                terms.append(CriticalTerm(regions[f.arg.region], False, f.arg.scale))
+            else:
+                raise ValueError(
+                    f"{mission.path}: critical: the replanner supports conjunctions of "
+                    f"'position in R' and 'position outside R' only, got {type(f).__name__}")
+
+        visit(formula)
+        return cls(terms)
+
+    def faces(self, frames: Mapping[str, FramePose]) -> list[tuple[np.ndarray, np.ndarray]]:
+        """World faces (normals (F, 3), offsets (F,)) of every term at the given frame poses."""
+        return [region_faces(term.region, frames) for term in self.terms]
+
+    def term_margins(self, position: np.ndarray, frames: Mapping[str, FramePose]) -> np.ndarray:
+        """Margin of each term [scaled units]: inside ``min_j (b_j - a_j.p)``, outside
+        ``max_j (a_j.p - b_j)``."""
+        out = np.empty(len(self.terms))
+        for i, (term, (normals, offsets)) in enumerate(
+                zip(self.terms, self.faces(frames), strict=True)):
+            slack = offsets - normals @ position
+            out[i] = (slack.min() if term.inside else (-slack).max()) / term.scale
+        return out
+
+    def margin(self, position: np.ndarray, frames: Mapping[str, FramePose]) -> float:
+        """rho_hat_crit at ``position`` [m]: the min over the terms."""
+        return float(self.term_margins(np.asarray(position, dtype=float), frames).min())
+
+    def margins_along(self, positions: np.ndarray, frames: Mapping[str, FramePose]
+                      ) -> np.ndarray:
+        """rho_hat_crit at each row of ``positions`` (K, 3)."""
+        return np.array([self.margin(p, frames) for p in positions])
+
+    def linear_rows(self, points: np.ndarray, frames: Mapping[str, FramePose]
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """The margin as affine rows ``c . p + d`` with the discrete choice fixed: every
+        face of an inside region, and for an avoided region the one face that ``points``
+        (one point (3,) or a few (M, 3)) are together farthest beyond (max over faces of
+        the min over the points of the separation).
+
+        Returns:
+            C (R, 3), d (R,); ``C q + d >= kappa`` at a point q implies rho_hat(q) >= kappa.
+        """
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        rows_c, rows_d = [], []
+        for term, (normals, offsets) in zip(self.terms, self.faces(frames), strict=True):
+            if term.inside:
+                rows_c.append(-normals / term.scale)
+                rows_d.append(offsets / term.scale)
+            else:
+                separation = points @ normals.T - offsets  # (M, F)
+                j = int(np.argmax(separation.min(axis=0)))
+                rows_c.append(normals[j:j + 1] / term.scale)
+                rows_d.append(-offsets[j:j + 1] / term.scale)
+        return np.vstack(rows_c), np.concatenate(rows_d)
+
+    def row_count(self) -> int:
+        """Number of rows `linear_rows` returns (fixed per mission)."""
+        return sum(
+            (len(_face_count(t.region)) if t.inside else 1) for t in self.terms)
+
+
+def _face_count(region: ir.Region) -> list[int]:
+    if isinstance(region.shape, ir.Box):
+        return list(range(6))
+    return list(range(len(region.shape.offsets)))
+
+
+def _is_position(expr: ir.Expr) -> bool:
+    return isinstance(expr, ir.SignalRef) and expr.name == "position" and expr.component is None
+
+
+@dataclass(frozen=True)
+class Check:
+    """One monitor check at ``time`` [s]: deviation [m], rho_hat [m], and whether and why it
+    triggered (``reason`` is "deviation", "robustness", "deviation+robustness" or "")."""
+
+    time: float
+    deviation: float
+    rho_hat: float
+    triggered: bool
+    reason: str
+
+
+class Monitor:
+    """Checks the trigger condition (see the module docstring).
+
+    Args:
+        critical: The critical predicates.
+        config: zeta [m], T_e [s], kappa_crit [m].
+    """
+
+    def __init__(self, critical: CriticalSet, config: MonitorConfig):
+        self.critical = critical
+        self.config = config
+
+    def check(self, time: float, position: np.ndarray, reference_position: np.ndarray,
+              frames: Mapping[str, FramePose]) -> Check:
+        """Evaluates the trigger at ``time`` [s] for the measured and reference positions [m]."""
+        deviation = float(np.linalg.norm(np.asarray(position) - np.asarray(reference_position)))
+        rho = self.critical.margin(position, frames)
+        reasons = []
+        if deviation > self.config.zeta:
+            reasons.append("deviation")
+        if rho < self.config.kappa_crit:
+            reasons.append("robustness")
+        check = Check(time, deviation, rho, bool(reasons), "+".join(reasons))
+        if check.triggered:
+            LOG.info("t=%.2f s: trigger (%s): deviation %.3f m, rho_hat_crit %.3f",
+                     time, check.reason, deviation, rho)
+        return check

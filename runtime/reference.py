@@ -1,0 +1,171 @@
+"""References for the tracking controller: a plan's trajectory table, and the spliced
+reference (nominal plan + recovery segments + fallback holds) that the flight follows.
+
+A `Trajectory` holds samples of the paper state x (``compiler.dynamics``: p [m], eta [rad],
+v world [m/s], omega body [rad/s], xi [N]) and input u = d xi/dt [N/s] and interpolates them
+linearly in time (yaw unwrapped first). Past its last sample it holds the last pose at rest
+(zero velocity, zero angular velocity, zero u, the last rotor forces); before its first
+sample it holds the first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from stlmission.compiler.dynamics import hover_state
+
+__all__ = [
+    "STATE_COLUMNS",
+    "Reference",
+    "Segment",
+    "Trajectory",
+    "hold_trajectory",
+    "input_columns",
+    "state_columns",
+    "trajectory_table",
+]
+
+RIGID_COLUMNS = ("p_x", "p_y", "p_z", "roll", "pitch", "yaw", "v_x", "v_y", "v_z",
+                 "omega_x", "omega_y", "omega_z")
+STATE_COLUMNS = RIGID_COLUMNS
+
+
+def state_columns(n_rotors: int) -> list[str]:
+    """Trajectory-table columns of the paper state, in state order."""
+    return [*RIGID_COLUMNS, *(f"xi_{i + 1}" for i in range(n_rotors))]
+
+
+def input_columns(n_rotors: int) -> list[str]:
+    """Trajectory-table columns of the input u [N/s]."""
+    return [f"u_{i + 1}" for i in range(n_rotors)]
+
+
+@dataclass
+class Trajectory:
+    """Samples ``times`` (K,) [s], ``states`` (K, 12 + N_p), ``inputs`` (K, N_p)."""
+
+    times: np.ndarray
+    states: np.ndarray
+    inputs: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.times = np.asarray(self.times, dtype=float)
+        self.states = np.array(self.states, dtype=float)
+        self.inputs = np.asarray(self.inputs, dtype=float)
+        self.states[:, 5] = np.unwrap(self.states[:, 5])
+        self._rest = self.states[-1].copy()
+        self._rest[6:12] = 0.0
+
+    @classmethod
+    def from_table(cls, table: pd.DataFrame, n_rotors: int) -> Trajectory:
+        """From a trajectory table (README "Trajectory tables"); missing ``u_i`` columns are
+        the finite differences of ``xi_i``."""
+        missing = [c for c in ["t", *state_columns(n_rotors)] if c not in table.columns]
+        if missing:
+            raise ValueError(f"trajectory table lacks columns {missing}")
+        times = table["t"].to_numpy(dtype=float)
+        states = table[state_columns(n_rotors)].to_numpy(dtype=float)
+        if all(c in table.columns for c in input_columns(n_rotors)):
+            inputs = table[input_columns(n_rotors)].to_numpy(dtype=float)
+        else:
+            inputs = np.zeros((times.size, n_rotors))
+            inputs[:-1] = np.diff(states[:, 12:], axis=0) / np.diff(times)[:, None]
+        return cls(times, states, inputs)
+
+    @property
+    def start(self) -> float:
+        """First sample time [s]."""
+        return float(self.times[0])
+
+    @property
+    def end(self) -> float:
+        """Last sample time [s]."""
+        return float(self.times[-1])
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(x, u) at time t [s] (see the module docstring for times outside the samples)."""
+        times = self.times
+        if t >= times[-1]:
+            if t == times[-1]:
+                return self.states[-1].copy(), self.inputs[-1].copy()
+            return self._rest.copy(), np.zeros(self.inputs.shape[1])
+        if t <= times[0]:
+            return self.states[0].copy(), self.inputs[0].copy()
+        k = int(np.searchsorted(times, t, side="right")) - 1
+        s = (t - times[k]) / (times[k + 1] - times[k])
+        x = self.states[k] + s * (self.states[k + 1] - self.states[k])
+        u = self.inputs[k] + s * (self.inputs[k + 1] - self.inputs[k])
+        return x, u
+
+    def sample_many(self, ts: np.ndarray) -> np.ndarray:
+        """States at many times, shape (len(ts), 12 + N_p)."""
+        return np.array([self.sample(float(t))[0] for t in ts])
+
+
+def hold_trajectory(vehicle, position: np.ndarray, yaw: float, time: float) -> Trajectory:
+    """A single hover sample at ``position`` [m] with heading ``yaw`` [rad] from ``time`` [s]
+    on: level, at rest, hover rotor forces (the replanner's safe fallback)."""
+    x = hover_state(vehicle, np.asarray(position, dtype=float), yaw)
+    return Trajectory(np.array([time]), x[None, :], np.zeros((1, vehicle.n_rotors)))
+
+
+@dataclass
+class Segment:
+    """``trajectory`` replaces the reference on [start, end) [s]; ``kind`` is "recovery"
+    or "fallback"; ``event`` indexes the event that made it."""
+
+    start: float
+    end: float
+    trajectory: Trajectory
+    kind: str
+    event: int
+
+
+@dataclass
+class Reference:
+    """The reference the flight follows: the nominal plan, overridden by the most recent
+    segment that covers the time."""
+
+    nominal: Trajectory
+    segments: list[Segment] = field(default_factory=list)
+
+    def add(self, segment: Segment) -> None:
+        """Splice a segment in; it cuts any earlier segment short at its start."""
+        for previous in self.segments:
+            if previous.end > segment.start:
+                previous.end = segment.start
+        self.segments.append(segment)
+
+    def active(self, t: float) -> Segment | None:
+        """The segment in force at t [s], or None for the nominal plan."""
+        for segment in reversed(self.segments):
+            if segment.start <= t < segment.end:
+                return segment
+        return None
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, str]:
+        """(x*, u*, kind) at t [s]; kind is "nominal", "recovery" or "fallback"."""
+        segment = self.active(t)
+        if segment is None:
+            x, u = self.nominal.sample(t)
+            return x, u, "nominal"
+        x, u = segment.trajectory.sample(t)
+        return x, u, segment.kind
+
+
+def trajectory_table(times: np.ndarray, states: np.ndarray, inputs: np.ndarray,
+                     c_f: float) -> pd.DataFrame:
+    """A trajectory table (columns t, p_x .. omega_z, xi_i, rotor_speed_i [Hz], u_i) from
+    samples; c_f [N/Hz^2] gives rotor speeds sqrt(xi / c_f)."""
+    n = states.shape[1] - 12
+    table: dict[str, np.ndarray] = {"t": np.asarray(times, dtype=float)}
+    for i, name in enumerate(state_columns(n)):
+        table[name] = states[:, i]
+    for i in range(n):
+        table[f"rotor_speed_{i + 1}"] = np.sqrt(np.maximum(states[:, 12 + i], 0.0) / c_f)
+    for i, name in enumerate(input_columns(n)):
+        table[name] = inputs[:, i]
+    return pd.DataFrame(table)

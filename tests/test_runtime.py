@@ -1,0 +1,176 @@
+"""Closed-loop runtime: plant physics, tracking, monitor, disturbances, replanner, fallback."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.ndimage import gaussian_filter1d
+
+from stlmission.compiler.dynamics import hover_state
+from stlmission.compiler.vehicle import load_vehicle
+from stlmission.mission import load_mission
+from stlmission.runtime.config import RuntimeConfigError, load_runtime_config
+from stlmission.runtime.disturbances import (
+    DisturbanceError,
+    Disturbances,
+    Gust,
+    load_disturbances,
+    random_gusts,
+    random_worker,
+)
+from stlmission.runtime.monitor import CriticalSet
+from stlmission.runtime.plant import Plant, from_paper_state
+from stlmission.runtime.simulate import record_reference, simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+SPECS = ROOT / "specs"
+
+
+@pytest.fixture(scope="module")
+def mission():
+    return load_mission(SPECS / "handover.stl")
+
+
+@pytest.fixture(scope="module")
+def config():
+    return load_runtime_config()
+
+
+@pytest.fixture(scope="module")
+def reference(mission, config):
+    """A dynamically consistent stand-in for a plan: the example path (yaw smoothed)
+    flown by the controller on the plant and recorded."""
+    table = pd.read_csv(SPECS / "examples" / "handover_trajectory.csv")
+    table["yaw"] = gaussian_filter1d(np.unwrap(table["yaw"]), 5, mode="nearest")
+    return record_reference(mission, table, config)
+
+
+@pytest.fixture(scope="module")
+def vehicle(mission):
+    return load_vehicle(mission.vehicle_path)
+
+
+def test_free_fall_follows_gravity(vehicle, config):
+    plant = Plant(vehicle, config.plant, from_paper_state(hover_state(vehicle, np.zeros(3)), 6))
+    plant.state.xi[:] = 0.0
+    plant.step(np.zeros(6), steps=1000)  # commands clip to force_min: subtract that thrust
+    x = plant.paper_state()
+    assert x[8] < 0
+    # with rotors at force_min the net acceleration is -g + 6 force_min cos20 / m
+    a = -vehicle.gravity + 6 * vehicle.force_min * np.cos(np.radians(20)) / vehicle.mass
+    # first-order lag from 0 to force_min: small correction only
+    assert x[8] == pytest.approx(a * 1.0, rel=0.02)
+    assert x[2] == pytest.approx(0.5 * a, rel=0.03)
+    assert np.allclose(x[3:6], 0.0, atol=1e-9)
+
+
+def test_hover_stays_put(vehicle, config):
+    x0 = hover_state(vehicle, np.array([0.0, 0.0, 1.0]), 0.3)
+    plant = Plant(vehicle, config.plant, from_paper_state(x0, 6))
+    plant.step(x0[12:], steps=2000)
+    assert np.allclose(plant.paper_state()[:12], x0[:12], atol=1e-9)
+
+
+def test_rotor_lag_and_saturation(vehicle, config):
+    plant = Plant(vehicle, config.plant, from_paper_state(hover_state(vehicle, np.zeros(3)), 6))
+    plant.step(np.full(6, 100.0), steps=round(config.plant.rotor_time_constant / 0.001))
+    xi = plant.state.xi
+    hover = hover_state(vehicle, np.zeros(3))[12]
+    expected = vehicle.force_max + (hover - vehicle.force_max) * np.exp(-1)
+    assert np.allclose(xi, expected, rtol=1e-3)
+
+
+def test_rho_hat_is_exact_critical_robustness(mission, reference):
+    critical = CriticalSet.from_mission(mission)
+    frames = mission.frame_poses()
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        p = rng.uniform([-3.8, -3, -0.2], [3.8, 3, 2.7])
+        row = reference.iloc[:1].copy()
+        row[["p_x", "p_y", "p_z"]] = p
+        exact = mission.robustness(row, formula=mission.critical)
+        assert critical.margin(p, frames) == pytest.approx(exact, abs=1e-12)
+
+
+def test_no_disturbance_no_trigger_and_close_tracking(mission, reference, config):
+    flight = simulate(mission, reference, None, 0, config)
+    assert flight.events == []
+    assert flight.summary["tracking_error_max"] < 0.02  # m
+    assert flight.summary["collisions"] == 0
+
+
+def test_gust_toward_obstacle_triggers_on_rho_and_recovers(mission, reference, config):
+    gust = load_disturbances(SPECS / "disturbances" / "gust_toward_obstacle.toml")
+    flight = simulate(mission, reference, gust, 0, config)
+    first = flight.events[0]
+    assert "robustness" in first.reason
+    assert first.deviation < config.monitor.zeta
+    assert not first.fallback and first.success
+    kappa = config.monitor.kappa_crit
+    assert first.rho_hat_after >= kappa - 1e-6  # the replanned segment keeps the margin
+    assert flight.summary["min_rho_hat_recovered"] >= kappa  # and so does the flight
+    assert first.reconnection_error < 0.2
+    assert first.solve_time <= config.replanner.t_c
+
+
+def test_fallback_when_budget_is_tiny(mission, reference):
+    config = load_runtime_config(overrides={"replanner.t_c": "1e-4"})
+    gust = Disturbances(gusts=[Gust((8.0, 0.0, 0.0), 0.3, 1.0)])
+    flight = simulate(mission, reference, gust, 0, config)
+    assert flight.events and all(e.fallback for e in flight.events)
+    assert "t_c" in flight.events[0].fallback_reason or "failed" in flight.events[0].fallback_reason
+    assert (flight.table["segment"] == "fallback").any()
+    # holding the last safe point keeps the vehicle out of the critical regions afterwards
+    after = flight.table[flight.table["t"] > flight.events[0].t_start + 2.0]
+    assert after["rho_hat"].min() > 0.0
+
+
+def test_disturbance_file_errors(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[[gust]]\nforce = [1, 2]\nstart = 1\nduration = 1\n")
+    with pytest.raises(DisturbanceError, match=r"bad.toml: gust\[0\].force: expected 3 numbers"):
+        load_disturbances(bad)
+    bad.write_text("[[gust]]\nforce = [1, 2, 3]\nstart = 1\nduraton = 1\n")
+    with pytest.raises(DisturbanceError, match="did you mean 'duration'"):
+        load_disturbances(bad)
+    bad.write_text("[[gusts]]\nforce = [1, 2, 3]\n")
+    with pytest.raises(DisturbanceError, match="unknown disturbance kind"):
+        load_disturbances(bad)
+    bad.write_text("[[rotor_loss]]\nrotor = 2\nefficiency = 1.5\nstart = 1\n")
+    with pytest.raises(DisturbanceError, match="between 0 and 1"):
+        load_disturbances(bad)
+    with pytest.raises(DisturbanceError, match="cannot read"):
+        load_disturbances(tmp_path / "missing.toml")
+    bad.write_text("[[worker]]\nframe = \"boss\"\nstart = 1\noffset = [0, 1, 0]\n")
+    with pytest.raises(DisturbanceError, match="no frame 'boss'"):
+        load_disturbances(bad).check_against(["operator"], 6)
+
+
+def test_shipped_disturbances_load():
+    for name in ("gust_toward_obstacle", "rotor_loss", "worker_steps_aside"):
+        assert not load_disturbances(SPECS / "disturbances" / f"{name}.toml").is_empty()
+
+
+def test_random_families_are_seeded():
+    assert random_gusts(3, 2).gusts == random_gusts(3, 2).gusts
+    assert random_gusts(3, 2).gusts != random_gusts(4, 2).gusts
+    assert random_worker(1).workers == random_worker(1).workers
+
+
+def test_worker_move_moves_regions(mission):
+    critical = CriticalSet.from_mission(mission)
+    moved = load_disturbances(SPECS / "disturbances" / "worker_steps_aside.toml")
+    p = np.array([-0.5, 1.2, 1.0])  # 0.4 m beside the region behind the worker
+    before = critical.margin(p, moved.frame_poses(0.0, mission.frame_poses()))
+    after = critical.margin(p, moved.frame_poses(5.0, mission.frame_poses()))
+    assert before > 0.3 and after < before
+
+
+def test_runtime_config_errors():
+    with pytest.raises(RuntimeConfigError, match="no such key"):
+        load_runtime_config(overrides={"replanner.t_cc": "0.1"})
+    with pytest.raises(RuntimeConfigError, match="must be shorter than"):
+        load_runtime_config(overrides={"replanner.t_c": "0.6"})

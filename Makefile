@@ -18,7 +18,9 @@ setup: $(BIN)/.installed
 demo: setup
 	$(BIN)/stlmission check specs/handover.stl
 	$(BIN)/stlmission robustness specs/handover.stl --trajectory specs/examples/handover_trajectory.csv
-	$(BIN)/stlmission risk specs/handover.stl --trajectory specs/examples/handover_trajectory.csv --levels paper --out $(OUT)/demo/risk
+	$(BIN)/stlmission plan specs/handover.stl --out $(OUT)/handover
+	$(BIN)/stlmission risk specs/handover.stl --plan $(OUT)/handover --levels paper --out $(OUT)/handover/risk
+	$(BIN)/stlmission simulate specs/handover.stl --plan $(OUT)/handover --disturbance specs/disturbances/gust_toward_obstacle.toml --out $(OUT)/handover/flight
 
 test: setup
 	$(BIN)/ruff check .

@@ -1,0 +1,78 @@
+"""Benchmark: plan the handover for each approach preference with both methods.
+
+Per approach and method: build time, solve time, IPOPT iterations, optimiser and verified
+exact robustness, end-to-end planning time (warm start + NLP + verification; the
+command's Python start-up is measured once, separately). Medians over ``repeats``.
+Run: python -m benchmarks.bench_planner [--repeats 3] [--no-smooth]
+(writes benchmarks/results/planner.json)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from stlmission.mission import load_mission
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results" / "planner.json"
+APPROACHES = ("left", "front", "above")
+
+
+def start_up_time() -> float:
+    """Seconds for `python -c "import stlmission.compiler.planner"` (the CLI's imports)."""
+    started = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import stlmission.compiler.planner, "
+                    "stlmission.experiments.plan_command"], check=True)
+    return time.perf_counter() - started
+
+
+def run(repeats: int = 3, smooth: bool = True) -> dict:
+    rows = []
+    for approach in APPROACHES:
+        mission = load_mission(ROOT / "specs" / "handover.stl", {"approach": approach})
+        for method in ("exact", "smooth") if smooth else ("exact",):
+            plans = [mission.plan(method=method) for _ in range(repeats if method == "exact"
+                                                                else 1)]
+            rows.append({
+                "approach": approach,
+                "method": method,
+                "repeats": len(plans),
+                "success": all(p.success for p in plans),
+                "status": plans[-1].status,
+                "build_s": statistics.median(p.build_time for p in plans),
+                "solve_s": statistics.median(p.solve_time for p in plans),
+                "total_s": statistics.median(p.total_time for p in plans),
+                "iterations": statistics.median(p.iterations for p in plans),
+                "optimizer_robustness": plans[-1].optimizer_robustness,
+                "verified_robustness": plans[-1].robustness,
+                "smooth_robustness": plans[-1].smooth_robustness,
+                "warm_start": plans[-1].guess,
+            })
+            print(json.dumps(rows[-1]))
+    figures = {"start_up_s": start_up_time(), "rows": rows,
+               "targets": {"exact_total_s": 5.0, "smooth_total_s": 20.0,
+                           "exact_verified_min": 0.2}}
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(json.dumps(figures, indent=2))
+    return figures
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--no-smooth", action="store_true")
+    options = parser.parse_args()
+    result = run(options.repeats, not options.no_smooth)
+    print(f"python start-up {result['start_up_s']:.2f} s")
+    for row in result["rows"]:
+        print(f"{row['approach']:>5} {row['method']:>6}: {row['status']}, "
+              f"{row['iterations']:.0f} it, build {row['build_s']:.2f} s, solve "
+              f"{row['solve_s']:.2f} s, total {row['total_s']:.2f} s, robustness optimiser "
+              f"{row['optimizer_robustness']:.3f} verified {row['verified_robustness']:.3f}")
+    print(f"written to {RESULTS}")

@@ -20,7 +20,7 @@ demo: setup
 	$(BIN)/stlmission robustness specs/handover.stl --trajectory specs/examples/handover_trajectory.csv
 	$(BIN)/stlmission plan specs/handover.stl --out $(OUT)/handover
 	$(BIN)/stlmission risk specs/handover.stl --plan $(OUT)/handover --levels paper --out $(OUT)/handover/risk
-	$(BIN)/stlmission simulate specs/handover.stl --plan $(OUT)/handover --disturbance specs/disturbances/gust_toward_obstacle.toml --out $(OUT)/handover/flight
+	$(BIN)/stlmission simulate specs/handover.stl --plan $(OUT)/handover --disturbance specs/disturbances/gust_toward_worker.toml --out $(OUT)/handover/flight
 
 test: setup
 	$(BIN)/ruff check .

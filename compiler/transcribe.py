@@ -51,13 +51,16 @@ from .vehicle import Vehicle, load_vehicle
 
 TILT_LIMIT = 1.2  # [rad] bound on |roll| and |pitch|
 U_REGULARISATION = 1e-6  # weight of mean(u^2), u in N/s
+# w = 0 leaves a plateau of equally robust plans on which IPOPT wanders (270 iterations
+# on the handover); a tiny energy weight picks one: 1 % of hover energy = 1e-4 robustness
+TIE_BREAK_WEIGHT = 0.01
 VERIFY_SUBSTEPS = 4
 NLP_SUBSTEPS = 2
 MAX_ITER = 1000
 MAP_PARALLELISM = "thread"  # the N one-step dynamics evaluated on MAP_THREADS threads
 MAP_THREADS = 2
 IPOPT_OPTIONS = {"print_level": 0, "mumps_pivot_order": 0, "sb": "yes"}
-SMOOTH_IPOPT_OPTIONS = {"hessian_approximation": "limited-memory", "max_iter": 400}
+SMOOTH_IPOPT_OPTIONS = {"hessian_approximation": "limited-memory", "max_iter": 150}
 
 
 @lru_cache(maxsize=8)
@@ -179,7 +182,7 @@ def solve(mission, method: str, energy_weight: float, kappa: float, smoothing: f
         ubg.append(np.full(stacked.shape[0], np.inf))
         numeric = np.array(casadi.Function("margins", [X], [stacked])(guess_states))
         init.append(np.array([max(float(numeric.min()), kappa)]))
-        objective = energy_weight * energy - t + regular
+        objective = max(energy_weight, TIE_BREAK_WEIGHT) * energy - t + regular
         rho = t
     else:
         pad = max(0, formula_horizon(mission.formula, 1.0) - N)
@@ -210,7 +213,7 @@ def solve(mission, method: str, energy_weight: float, kappa: float, smoothing: f
                                      for yy, _ in lifted_rows]
             values[id(y)] = np.array(f(*args))
             init.append(values[id(y)].ravel(order="F"))
-        objective = energy_weight * energy - rho + regular
+        objective = max(energy_weight, TIE_BREAK_WEIGHT) * energy - rho + regular
     w = casadi.vertcat(*variables)
     nlp = {"x": w, "f": objective, "g": casadi.vertcat(*g)}
     options = {**IPOPT_OPTIONS, "max_iter": max_iter}

@@ -119,8 +119,18 @@ def trajectory_signals(
             raise TrajectoryError(
                 f"the trajectory has no column {', '.join(repr(m) for m in missing)}"
             )
-        arrays = [np.atleast_2d(np.asarray(columns[c], dtype=float)) for c in column_names]
+        arrays = components(column_names)
+        if len(arrays) == 1:
+            return arrays[0][None]  # a view, no copy
         return np.stack(arrays, axis=0)
+
+    def components(column_names: tuple[str, ...]) -> list[np.ndarray]:
+        missing = [c for c in column_names if c not in columns]
+        if missing:
+            raise TrajectoryError(
+                f"the trajectory has no column {', '.join(repr(m) for m in missing)}"
+            )
+        return [np.atleast_2d(np.asarray(columns[c], dtype=float)) for c in column_names]
 
     out: dict[str, np.ndarray] = {}
     for name in names:
@@ -132,12 +142,9 @@ def trajectory_signals(
             out[name] = stack(("a_x", "a_y", "a_z")[:dimension])
         elif name in ("heading", "turn_rate") or (name == "speed" and "speed" in columns):
             out[name] = stack((name,))
-        elif name == "speed":
-            v = stack(VELOCITY_COLUMNS[:dimension])
+        elif name in ("speed", "horizontal_speed"):
+            v = components(VELOCITY_COLUMNS[: dimension if name == "speed" else 2])
             out[name] = np.sqrt(sum(component**2 for component in v))[None]
-        elif name == "horizontal_speed":
-            v = stack(VELOCITY_COLUMNS[:2])
-            out[name] = np.sqrt(v[0] ** 2 + v[1] ** 2)[None]
         elif name == "euler":
             out[name] = stack(EULER_COLUMNS)
         elif name in EULER_COLUMNS:
@@ -145,7 +152,7 @@ def trajectory_signals(
         elif name == "angular_velocity":
             out[name] = stack(ANGULAR_VELOCITY_COLUMNS)
         elif name == "course":
-            v = stack(VELOCITY_COLUMNS[:2])
+            v = components(VELOCITY_COLUMNS[:2])
             out[name] = np.arctan2(v[1], v[0])[None]
         elif name == "rotor_force":
             out[name] = stack(rotor_columns("xi", rotor_count))

@@ -97,3 +97,8 @@ def raise_collected(errors: list[MissionError]) -> None:
         raise errors[0]
     if errors:
         raise MissionErrors(errors)
+
+
+class PlanningError(ValueError):
+    """The mission cannot be planned as given (no vehicle, a vehicle kind the planner
+    does not support yet, no start state). Not about a place in the text."""

@@ -30,6 +30,7 @@ import pandas as pd
 
 from . import transcribe
 from .choices import atom_choices, coarse_milp_guess
+from .errors import PlanningError
 from .robustness import SmoothSemantics
 
 ROUNDS = 3  # NLP solves of the exact method at most
@@ -90,7 +91,14 @@ def plan_mission(mission, method: str | None = None, energy_weight: float | None
     kappa = spec.kappa if kappa is None else kappa
     smoothing = spec.smoothing if smoothing is None else smoothing
     if method not in ("exact", "smooth"):
-        raise ValueError(f"unknown method '{method}': use exact or smooth")
+        raise PlanningError(f"unknown method '{method}': use exact or smooth")
+    if mission.vehicle_path is None:
+        raise PlanningError("the mission has no `vehicle` line; planning needs a vehicle")
+    if mission.ir.start is None:
+        raise PlanningError("the mission has no `start position ...`; planning needs one")
+    if mission.ir.rotor_count == 0:
+        raise PlanningError("the planner supports multirotor vehicles only (so far); "
+                            f"'{mission.ir.vehicle}' has no rotors")
     vehicle = transcribe.vehicle_of(str(mission.vehicle_path))
     x0 = transcribe.initial_state(mission, vehicle)
     guess = coarse_milp_guess(mission, vehicle, x0)

@@ -13,7 +13,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from stlmission.compiler.errors import MissionError, MissionErrors
+from stlmission.compiler.errors import MissionError, MissionErrors, PlanningError
+from stlmission.compiler.signals import TrajectoryError
+from stlmission.compiler.vehicle import VehicleError
 
 # Modules that add subcommands; each has `register(subparsers)`.
 COMMAND_MODULES = (
@@ -44,7 +46,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for each in errors:
             print(render_error(each), file=sys.stderr)
         return EXIT_MISSION_ERROR
-    except UsageError as error:
+    except (UsageError, VehicleError, PlanningError, TrajectoryError) as error:
         print(f"stlmission: error: {error}", file=sys.stderr)
         return EXIT_MISSION_ERROR
     except KeyboardInterrupt:

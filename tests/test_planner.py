@@ -96,3 +96,13 @@ def test_plan_command_writes_its_files(specs, tmp_path, capsys):
     assert summary["success"].iloc[0]
     assert load_mission(specs / "examples" / "reach_avoid.stl").robustness(trajectory) == \
         pytest.approx(summary["robustness"].iloc[0])
+
+
+def test_a_mission_without_vehicle_is_a_plain_error(tmp_path, capsys):
+    path = tmp_path / "novehicle.stl"
+    path.write_text("mission m\nhorizon 5 s\nstep 0.1 s\n"
+                    "region goal = box center (1, 0, 1) m size (1, 1, 1) m\n"
+                    "spec := eventually[0 s, 5 s] (position in goal)\n")
+    assert main(["plan", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "no `vehicle` line" in err and "Traceback" not in err

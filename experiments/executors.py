@@ -12,8 +12,9 @@ uses, so the sweep does not care where a cell runs:
 * ``cancel()``: on Ctrl-C, drop what has not started and stop the workers;
 * ``close()`` (also as a context manager).
 
-`ProcessPoolExecutor` (default) uses ``concurrent.futures`` with the ``spawn`` start
-method (CasADi and threads do not mix with ``fork``) and workers that ignore SIGINT, so
+`ProcessPoolExecutor` (default) uses ``concurrent.futures`` with the ``forkserver`` start
+method (a plain ``fork`` of the threaded driver does not mix with CasADi; the fork server
+is single-threaded and preloads the cell code) and workers that ignore SIGINT, so
 Ctrl-C reaches only the driver, which then stops them. `DaskExecutor` connects to an
 existing scheduler (``address``) or starts a `distributed.LocalCluster`. With a remote
 cluster every worker must see the output folder and the plan cache at the same paths
@@ -37,6 +38,10 @@ CellFunction = Callable[[Cell], dict[str, Any]]
 # Thread pools of numerical libraries, limited to one per worker process (inherited by the
 # spawned workers; Dask's nanny does the same for its workers).
 _THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+# Modules the fork server imports once for all workers.
+WORKER_PRELOAD = ("stlmission.experiments.sweep", "stlmission.experiments.sweep_stages",
+                  "stlmission.experiments.risk", "stlmission.compiler.planner",
+                  "stlmission.runtime.simulate")
 
 
 def _broken_row(cell: Cell, error: BaseException) -> dict[str, Any]:
@@ -89,9 +94,13 @@ class ProcessPoolExecutor:
         self.workers = workers
         for name in _THREAD_VARIABLES:  # one thread per worker: N workers use N cores
             os.environ.setdefault(name, "1")
+        # forkserver: a clean server process (no threads, unlike the driver) imports the
+        # cell code once and forks each worker from it, so a worker starts in
+        # milliseconds instead of re-importing CasADi, cvxpy and Pinocchio (~2 s each)
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(list(WORKER_PRELOAD))
         self._pool = cf.ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-            initializer=_ignore_sigint)
+            max_workers=workers, mp_context=context, initializer=_ignore_sigint)
         self._cells: dict[cf.Future, Cell] = {}
 
     def submit_all(self, function: CellFunction, cells: Sequence[Cell]) -> list[cf.Future]:

@@ -135,9 +135,13 @@ def plan_mission(mission, method: str | None = None, energy_weight: float | None
         message = (f"LOUD FAILURE: the solver reports success but the verified exact "
                    f"robustness {rho:.4f} is below kappa {kappa:g}")
     else:
-        failing = [k for k, v in margins.items() if v <= 0]
-        message = f"solver status {result.status}; failing predicates: " + (
-            ", ".join(failing) if failing else "none below 0 (below kappa only)")
+        failing = [k for k, v in margins.items() if v < kappa]
+        if rho >= kappa:
+            message = (f"solver status {result.status}: not converged, although what it "
+                       f"found verifies at robustness {rho:.4f} >= kappa")
+        else:
+            message = f"solver status {result.status}; predicates below kappa: " + (
+                ", ".join(failing) if failing else "(none named)")
     stats = transcribe.stage_summary(mission, simulated)
     return Plan(
         method=method, status=result.status, success=success, message=message,

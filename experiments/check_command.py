@@ -10,23 +10,18 @@ import numpy as np
 from stlmission.compiler.horizon import formula_horizon
 from stlmission.compiler.normalize import normalize
 from stlmission.compiler.unparse import definition_text, formula_text
-from stlmission.experiments.cli import UsageError, parse_overrides
+from stlmission.experiments.cli import UsageError, add_mission_command, parse_overrides
 from stlmission.experiments.trajectory_io import read_trajectory
 from stlmission.mission import Mission, load_mission
 
 
 def register(subparsers) -> None:
-    check = subparsers.add_parser("check", help="check a mission and show its normal form")
-    check.add_argument("mission", type=Path)
-    check.add_argument("--set", action="append", metavar="NAME=VALUE",
-                       help="override a param, e.g. --set v_max='0.3 m/s'")
+    check = add_mission_command(subparsers, "check", "check a mission and show its normal form")
     check.set_defaults(run=run_check)
 
-    score = subparsers.add_parser("robustness", help="exact robustness of a trajectory")
-    score.add_argument("mission", type=Path)
+    score = add_mission_command(subparsers, "robustness", "exact robustness of a trajectory")
     score.add_argument("--trajectory", type=Path, required=True,
                        help="a trajectory table (.parquet or .csv)")
-    score.add_argument("--set", action="append", metavar="NAME=VALUE")
     score.set_defaults(run=run_robustness)
 
 

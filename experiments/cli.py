@@ -17,14 +17,18 @@ from stlmission.compiler.errors import MissionError, MissionErrors, PlanningErro
 from stlmission.compiler.signals import TrajectoryError
 from stlmission.compiler.vehicle import VehicleError
 
-# Modules that add subcommands; each has `register(subparsers)`.
-COMMAND_MODULES = (
-    "stlmission.experiments.check_command",
-    "stlmission.experiments.plan_command",
-    "stlmission.experiments.risk_command",
-    "stlmission.experiments.simulate_command",
-    "stlmission.experiments.sweep_command",
-)
+# Subcommand -> the module that registers it (`register(subparsers)`). Only the module of
+# the command being run is imported, so `stlmission check` does not load CasADi,
+# Pinocchio or Dask; `--help` imports them all.
+COMMANDS = {
+    "check": "stlmission.experiments.check_command",
+    "robustness": "stlmission.experiments.check_command",
+    "plan": "stlmission.experiments.plan_command",
+    "risk": "stlmission.experiments.risk_command",
+    "simulate": "stlmission.experiments.simulate_command",
+    "sweep": "stlmission.experiments.sweep_command",
+    "report": "stlmission.experiments.sweep_command",
+}
 
 EXIT_MISSION_ERROR = 2
 
@@ -34,7 +38,9 @@ class UsageError(Exception):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    command = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(command)
     args = parser.parse_args(argv)
     if not hasattr(args, "run"):
         parser.print_help()
@@ -54,13 +60,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser with ``command``'s subcommand, or with all of them."""
     parser = argparse.ArgumentParser(
         prog="stlmission",
         description="Plan, verify and stress-test STL missions for aerial robots.",
     )
     subparsers = parser.add_subparsers(title="commands")
-    for name in COMMAND_MODULES:
+    modules = [COMMANDS[command]] if command in COMMANDS else dict.fromkeys(COMMANDS.values())
+    for name in modules:
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as error:
@@ -87,6 +95,15 @@ def render_error(error: MissionError) -> str:
     width = span.end_column - span.column if span.end_line == span.line else 1
     caret = " " * (span.column - 1) + "^" + "~" * max(width - 1, 0)
     return f"{text}\n    {source}\n    {caret}"
+
+
+def add_mission_command(subparsers, name: str, help: str) -> argparse.ArgumentParser:
+    """A subcommand taking a mission file and ``--set NAME=VALUE`` param overrides."""
+    command = subparsers.add_parser(name, help=help)
+    command.add_argument("mission", type=Path)
+    command.add_argument("--set", action="append", metavar="NAME=VALUE",
+                         help="override a param, e.g. --set v_max='0.3 m/s'")
+    return command
 
 
 def parse_overrides(items: Sequence[str] | None) -> dict[str, str]:

@@ -7,21 +7,18 @@ import json
 import math
 from pathlib import Path
 
-from stlmission.experiments.cli import parse_overrides
+from stlmission.experiments.cli import add_mission_command, parse_overrides
 from stlmission.experiments.trajectory_io import write_table_atomic
 from stlmission.mission import load_mission
 
 
 def register(subparsers) -> None:
-    plan = subparsers.add_parser("plan", help="plan a verified trajectory for a mission")
-    plan.add_argument("mission", type=Path)
+    plan = add_mission_command(subparsers, "plan", "plan a verified trajectory for a mission")
     plan.add_argument("--method", choices=("exact", "smooth"), default=None,
                       help="default: the mission's plan block (exact)")
     plan.add_argument("--energy-weight", "-w", type=float, default=None,
                       help="w of `minimize w * energy - robustness` (default: the mission's)")
     plan.add_argument("--kappa", type=float, default=None, help="robustness >= kappa")
-    plan.add_argument("--set", action="append", metavar="NAME=VALUE",
-                      help="override a param, e.g. --set approach=front")
     plan.add_argument("--out", type=Path, default=None,
                       help="output folder (default: out/<mission name>)")
     plan.add_argument("--no-figure", action="store_true", help="skip plan.png")

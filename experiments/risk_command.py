@@ -10,7 +10,7 @@ from pathlib import Path
 import pandas as pd
 
 from stlmission.compiler import ir
-from stlmission.experiments.cli import UsageError, parse_overrides
+from stlmission.experiments.cli import UsageError, add_mission_command, parse_overrides
 from stlmission.experiments.risk import (
     RiskLevel,
     RiskResult,
@@ -24,9 +24,8 @@ from stlmission.mission import Mission, load_mission
 
 def register(subparsers) -> None:
     """Add the ``risk`` subcommand."""
-    risk = subparsers.add_parser(
-        "risk", help="VaR/CVaR of a plan's robustness under frame-pose uncertainty")
-    risk.add_argument("mission", type=Path)
+    risk = add_mission_command(
+        subparsers, "risk", "VaR/CVaR of a plan's robustness under frame-pose uncertainty")
     source = risk.add_mutually_exclusive_group(required=True)
     source.add_argument("--plan", type=Path, metavar="DIR",
                         help="a plan directory (trajectory.parquet, plan.parquet)")
@@ -47,8 +46,6 @@ def register(subparsers) -> None:
     risk.add_argument("--smooth", action="store_true", help="also the smooth robustness")
     risk.add_argument("--margins", action="store_true",
                       help="per-predicate margins per realisation in samples.parquet")
-    risk.add_argument("--set", action="append", metavar="NAME=VALUE",
-                      help="override a param, e.g. --set sigma2_xy='0.5 m^2'")
     risk.add_argument("--out", type=Path, default=Path("risk_out"), metavar="DIR")
     risk.set_defaults(run=run_risk)
 

@@ -28,6 +28,7 @@ import casadi
 import numpy as np
 
 from . import ir
+from .arithmetic import BINARY_OPERATIONS
 from .geometry import FramePose, region_faces
 
 SPEED_EPSILON = 1e-12  # [m^2/s^2] keeps d|v|/dv finite at rest
@@ -92,13 +93,7 @@ def expr_value(e: ir.Expr, signals: Mapping[str, Symbolic]) -> Symbolic:
         lhs, rhs = expr_value(e.lhs, signals), expr_value(e.rhs, signals)
         if lhs.shape != rhs.shape and lhs.numel() > 1 and rhs.numel() > 1:
             lhs, rhs = _broadcast(lhs, rhs)
-        if e.op == "+":
-            return lhs + rhs
-        if e.op == "-":
-            return lhs - rhs
-        if e.op == "*":
-            return lhs * rhs
-        return lhs / rhs
+        return BINARY_OPERATIONS[e.op](lhs, rhs)
     if isinstance(e, ir.Call):
         if e.function == "wrap":
             heading = _heading_difference(e.args[0], signals)

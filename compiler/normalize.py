@@ -12,6 +12,7 @@ from dataclasses import replace
 from functools import partial
 
 from . import ir
+from .arithmetic import BINARY_OPERATIONS
 
 
 def remove_implications(f: ir.Formula) -> ir.Formula:
@@ -109,8 +110,7 @@ def fold_expr(e: ir.Expr) -> ir.Expr:
         if isinstance(lhs, ir.Const) and isinstance(rhs, ir.Const) and not (
             e.op == "/" and rhs.value == 0
         ):
-            a, b = lhs.value, rhs.value
-            value = {"+": a + b, "-": a - b, "*": a * b, "/": a / b if b else 0.0}[e.op]
+            value = BINARY_OPERATIONS[e.op](lhs.value, rhs.value)
             if e.op in "+-":
                 dimension = lhs.dimension
             elif e.op == "*":

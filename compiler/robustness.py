@@ -22,6 +22,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
 from . import ir
+from .arithmetic import BINARY_OPERATIONS
 from .geometry import FramePose, region_faces
 from .horizon import formula_horizon
 
@@ -349,14 +350,8 @@ class _Evaluator:
             return -self.expr(e.arg)
         if isinstance(e, ir.Binary):
             lhs, rhs = self.expr(e.lhs), self.expr(e.rhs)
-            if e.op == "+":
-                return lhs + rhs
-            if e.op == "-":
-                return lhs - rhs
-            if e.op == "*":
-                return lhs * rhs
             with np.errstate(divide="ignore", invalid="ignore"):
-                return lhs / rhs
+                return BINARY_OPERATIONS[e.op](lhs, rhs)
         if isinstance(e, ir.Call):
             arg = self.expr(e.args[0])
             if e.function == "abs":

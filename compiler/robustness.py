@@ -254,12 +254,8 @@ class _Evaluator:
         if isinstance(sem, ExactSemantics):
             out = _exact_until(lhs, rhs, hi - lo)
         else:
-            out = sem.minimum([lhs, rhs])
-            for _ in range(hi - lo):
-                out = sem.minimum([lhs, sem.maximum([rhs, _shift(out, 1)])])
-        if lo > 0:
-            out = sem.minimum([sem.window_min(lhs, 0, lo - 1), _shift(out, lo)])
-        return out
+            out = _window_recursion(lhs, rhs, hi - lo, sem.minimum, sem.maximum)
+        return _after_delay(out, lhs, lo, sem.minimum, sem.window_min)
 
     def _release(self, interval: ir.Interval, lhs: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         """The dual recursion, written with the algebra's own min/max (not as -until(-.),
@@ -268,12 +264,8 @@ class _Evaluator:
         a > 0: max(F[0, a-1] lhs, R'(k + a))."""
         sem = self.semantics
         lo, hi = _steps(interval)
-        out = sem.maximum([lhs, rhs])
-        for _ in range(hi - lo):
-            out = sem.maximum([lhs, sem.minimum([rhs, _shift(out, 1)])])
-        if lo > 0:
-            out = sem.maximum([sem.window_max(lhs, 0, lo - 1), _shift(out, lo)])
-        return out
+        out = _window_recursion(lhs, rhs, hi - lo, sem.maximum, sem.minimum)
+        return _after_delay(out, lhs, lo, sem.maximum, sem.window_max)
 
     def predicate(self, p: ir.Predicate) -> np.ndarray:
         if isinstance(p, ir.Compare):
@@ -367,6 +359,22 @@ class _Evaluator:
             if e.function == "cos":
                 return np.cos(arg)
         raise MonitorError(f"cannot evaluate {e!r}")
+
+
+def _window_recursion(lhs, rhs, width: int, outer, inner) -> np.ndarray:
+    """W_0 = outer(lhs, rhs), W_j(k) = outer(lhs(k), inner(rhs(k), W_{j-1}(k+1))): until
+    with (outer, inner) = (min, max), release with (max, min), in any algebra."""
+    out = outer([lhs, rhs])
+    for _ in range(width):
+        out = outer([lhs, inner([rhs, _shift(out, 1)])])
+    return out
+
+
+def _after_delay(out, lhs, lo: int, outer, window) -> np.ndarray:
+    """An interval starting at lo > 0: the first lo steps constrain only lhs."""
+    if lo == 0:
+        return out
+    return outer([window(lhs, 0, lo - 1), _shift(out, lo)])
 
 
 def _exact_until(lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:

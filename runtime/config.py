@@ -236,13 +236,19 @@ def _config_from_table(table: Mapping[str, Any], source: str) -> RuntimeConfig:
     return RuntimeConfig(**sections, random=random, source=source)
 
 
+def reject_unknown_keys(table: Mapping[str, Any], known, where: str,
+                        error: type[Exception]) -> None:
+    """Raise ``error("where.key: unknown key (did you mean ...?)")`` for a key not known."""
+    for key in table:
+        if key not in known:
+            close = difflib.get_close_matches(key, list(known), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise error(f"{where}.{key}: unknown key{hint}")
+
+
 def _dataclass_from(cls: type, table: Mapping[str, Any], source: str, prefix: str) -> Any:
     fields = {f.name: f for f in dataclasses.fields(cls)}
-    for key in table:
-        if key not in fields:
-            close = difflib.get_close_matches(key, list(fields), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            raise RuntimeConfigError(f"{source}: {prefix}.{key}: unknown key{hint}")
+    reject_unknown_keys(table, fields, f"{source}: {prefix}", RuntimeConfigError)
     values: dict[str, Any] = {}
     for name, spec in fields.items():
         where = f"{prefix}.{name}"

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from stlmission.compiler.geometry import FramePose, rotation_matrix
+from stlmission.runtime.config import reject_unknown_keys
 
 __all__ = [
     "DisturbanceError",
@@ -291,11 +292,7 @@ def _entry(kind: str, index: int, entry: Any, source: str) -> dict[str, Any]:
     if not isinstance(entry, Mapping):
         raise DisturbanceError(f"{source}: {prefix}: expected a table")
     spec = _KINDS[kind]
-    for key in entry:
-        if key not in spec:
-            close = difflib.get_close_matches(key, list(spec), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            raise DisturbanceError(f"{source}: {prefix}.{key}: unknown key{hint}")
+    reject_unknown_keys(entry, spec, f"{source}: {prefix}", DisturbanceError)
     values: dict[str, Any] = {}
     for key, (kind_of, required) in spec.items():
         where = f"{source}: {prefix}.{key}"

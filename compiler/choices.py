@@ -36,6 +36,7 @@ If HiGHS finds no incumbent within its time limit the warm start is hover at the
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -43,10 +44,11 @@ from dataclasses import dataclass
 import casadi
 import cvxpy as cp
 import numpy as np
+from scipy.optimize import linprog
 
 from . import ir
 from .casadi_predicates import predicate_components, state_signals
-from .geometry import FramePose, region_faces
+from .geometry import region_faces
 from .margins import witness_masks
 
 ACCELERATION_FRACTION = 0.1  # share of the vertical thrust margin the MILP may use [-]
@@ -57,6 +59,8 @@ ACCELERATION_PENALTY = 1e-3  # weight of mean |a| [s^2/m] in the MILP objective
 MILP_TIME_LIMIT = 4.0  # [s]
 YAW_SPEED = 0.02  # [m/s] below this the warm start holds its yaw
 MIN_COARSE_STEPS = 15  # the MILP's clock is coarsened while it keeps this many steps
+AIM_TOLERANCE = 1e-7  # the MILP first asks for r >= cap - this (scaled units)
+UNBOUNDED_MARGIN = 1e6  # "no floor" on r (scaled units)
 
 
 @dataclass(frozen=True)
@@ -109,23 +113,27 @@ def _children(g: ir.Formula) -> tuple[ir.Formula, ...]:
     return ()
 
 
-def numeric_components(atom_pred: ir.Predicate, states: np.ndarray, rotor_count: int,
-                       force_coefficient: float, regions, frames) -> np.ndarray:
-    """Component margins (C, N+1) of a predicate on a numeric state matrix."""
-    signals = state_signals(casadi.DM(states), rotor_count, force_coefficient)
-    rows = predicate_components(atom_pred, signals, regions, frames, states.shape[1])
+def numeric_components(atom_pred: ir.Predicate, signals: Mapping[str, casadi.DM], regions,
+                       frames, length: int) -> np.ndarray:
+    """Component margins (C, L) of a predicate on numeric signals (width, L)."""
+    rows = predicate_components(atom_pred, signals, regions, frames, length)
     return np.vstack([np.array(casadi.DM(r)).reshape(1, -1) for r in rows])
 
 
-def atom_choices(mission, states: np.ndarray, trajectory) -> list[AtomChoice]:
+def atom_choices(mission, states: np.ndarray, trajectory,
+                 signals: Mapping[str, casadi.DM] | None = None) -> list[AtomChoice]:
     """The exact decomposition's choices on a trajectory (see the module docstring).
 
-    ``trajectory`` is the same trajectory as a table (for `witness_masks`' signals).
+    ``trajectory`` is the same trajectory as a table (for `witness_masks`' signals);
+    ``signals`` its NLP-side signals (default: a multirotor's, from ``states``).
     """
-    signals = mission.signals(trajectory)[0]  # one trajectory: K = 1
-    frames = mission.frame_poses()
-    masks = witness_masks(mission.formula, signals, mission.ir.regions, frames)
+    if signals is None:
+        signals = state_signals(casadi.DM(states), mission.ir.rotor_count,
+                                mission.force_coefficient)
+    masks = witness_masks(mission.formula, mission.signals(trajectory)[0],
+                          mission.ir.regions, mission.frame_poses())
     regions = {r.name: r for r in mission.ir.regions}
+    frames = mission.frame_poses()
     out = []
     for atom in atoms_of(mission.formula):
         mask = masks.get(atom)
@@ -133,8 +141,7 @@ def atom_choices(mission, states: np.ndarray, trajectory) -> list[AtomChoice]:
             continue
         times = np.flatnonzero(mask)
         if isinstance(atom, ir.Not):
-            comps = numeric_components(atom.arg, states, mission.ir.rotor_count,
-                                       mission.force_coefficient, regions, frames)
+            comps = numeric_components(atom.arg, signals, regions, frames, states.shape[1])
             component = np.argmax(-comps[:, times], axis=0)
         else:
             component = np.full(times.size, -1)
@@ -175,21 +182,28 @@ def _affine(e: ir.Expr, p, v):
 
 
 class _MilpEncoder:
-    def __init__(self, mission, a_max: float):
+    """The big-M encoding of a mission's formula over position and velocity expressions
+    ``p``, ``v`` (dimension x L, cvxpy); the caller adds the vehicle model."""
+
+    def __init__(self, mission, p, v, cap: float = 1.0,
+                 position_bounds: tuple[np.ndarray, np.ndarray] | None = None):
         m = mission.ir
         self.mission = mission
         self.L = m.steps + 1
         self.step = m.step
-        self.p = cp.Variable((3, self.L))
-        self.v = cp.Variable((3, self.L))
-        self.a = cp.Variable((3, self.L - 1))
+        self.p, self.v = p, v
+        self.dimension = p.shape[0]
+        self.cap = cap
+        if position_bounds is None:
+            position_bounds = (np.full(self.dimension, -POSITION_BOUND),
+                               np.full(self.dimension, POSITION_BOUND))
+        self.position_bounds = position_bounds
         self.r = cp.Variable()
         self.frames = mission.frame_poses()
         self.regions = {r.name: r for r in m.regions}
         self.constraints: list = []
         self.z: dict[ir.Formula, cp.Variable] = {}
         self.times: dict[ir.Formula, set[int]] = {}
-        self.a_max = a_max
 
     # -- needed times, top-down -----------------------------------------------------------
     def support(self, f: ir.Formula, times: set[int]) -> None:
@@ -264,21 +278,18 @@ class _MilpEncoder:
             self.constraints.append(z[T] <= lhs[self.clip(T + j)])
 
     # -- atoms: z = 1 implies margin >= r -------------------------------------------------
-    def _bound(self, row, constant: float) -> float:
-        """A big-M for an affine row: |row| is at most ~ the variable bounds."""
-        del row
-        return POSITION_BOUND * 3 + abs(constant) + MARGIN_CAP + 10.0
+    # A row is (expression, lo, hi): lo <= expression <= hi wherever the vehicle may be. Its
+    # big-M is cap - lo, the least that makes `row >= r - M (1 - z)` void at z = 0; tight
+    # constants keep the LP relaxation (and so HiGHS's bound) close to the true optimum.
+    def _implies(self, rows: list, T: np.ndarray, z) -> None:
+        for row, lo, _ in rows:
+            self.constraints.append(row[T] >= self.r - (self.cap - lo) * (1 - z[T]))
 
-    def _implies(self, margin_rows: list, scale_bound: float, T: np.ndarray, z) -> None:
-        M = scale_bound
-        for row in margin_rows:
-            self.constraints.append(row[T] >= self.r - M * (1 - z[T]))
-
-    def _any(self, margin_rows: list, M: float, T: np.ndarray, z) -> None:
-        pick = cp.Variable((len(margin_rows), self.L), boolean=True)
+    def _any(self, rows: list, T: np.ndarray, z) -> None:
+        pick = cp.Variable((len(rows), self.L), boolean=True)
         self.constraints.append(cp.sum(pick[:, T], axis=0) >= z[T])
-        for i, row in enumerate(margin_rows):
-            self.constraints.append(row[T] >= self.r - M * (1 - pick[i, T]))
+        for i, (row, lo, _) in enumerate(rows):
+            self.constraints.append(row[T] >= self.r - (self.cap - lo) * (1 - pick[i, T]))
 
     def _atom(self, f: ir.Formula, T: np.ndarray, z) -> None:
         negated = isinstance(f, ir.Not)
@@ -286,26 +297,63 @@ class _MilpEncoder:
         rows = self._pred_rows(pred)
         if rows is None:
             return  # not linear: unconstrained
-        conj, disj, M = rows
+        conj, disj = rows
         if negated:  # not(all of conj) = any of -conj; not(any of disj) = all of -disj
-            conj, disj = [-r for r in disj], [-r for r in conj]
+            conj, disj = ([(-r, -hi, -lo) for r, lo, hi in disj],
+                          [(-r, -hi, -lo) for r, lo, hi in conj])
         if conj:
-            self._implies(conj, M, T, z)
+            self._implies(conj, T, z)
         if disj:
-            self._any(disj, M, T, z)
+            self._any(disj, T, z)
+
+    def robustness_bound(self, f: ir.Formula) -> float:
+        """An upper bound on the robustness of ``f`` anywhere in the position box: the
+        deepest point of a region (a small LP), the farthest of its faces for `outside`,
+        min over `and`, max over `or`; unknown atoms give +inf. It caps r, and with it the
+        big-Ms, so HiGHS proves an optimum as soon as it reaches, e.g., half a goal's width.
+        """
+        if isinstance(f, ir.And):
+            return min(self.robustness_bound(a) for a in f.args)
+        if isinstance(f, ir.Or):
+            return max(self.robustness_bound(a) for a in f.args)
+        if isinstance(f, ir.Always | ir.Eventually | ir.Next):
+            return self.robustness_bound(f.arg)
+        if isinstance(f, ir.Until):
+            return self.robustness_bound(f.rhs)
+        if isinstance(f, ir.Release):
+            return max(self.robustness_bound(f.lhs), self.robustness_bound(f.rhs))
+        negated = isinstance(f, ir.Not)
+        pred = f.arg if negated else f
+        if not (isinstance(pred, ir.InRegion) and isinstance(pred.expr, ir.SignalRef)
+                and pred.expr.name == "position" and pred.expr.component is None):
+            return math.inf
+        normals, offsets = region_faces(self.regions[pred.region], self.frames)
+        rows = self._face_rows(normals, offsets, pred.scale)
+        if negated:
+            return max(-lo for _, lo, _ in rows)
+        return _deepest_margin(normals / pred.scale, offsets / pred.scale,
+                               self.position_bounds)
+
+    def _face_rows(self, normals: np.ndarray, offsets: np.ndarray, scale: float) -> list:
+        """(b - n p) / scale per face, bounded over the position box."""
+        lo, hi = self.position_bounds
+        rows = []
+        for n, b in zip(normals, offsets, strict=True):
+            reach = np.maximum(n * lo, n * hi).sum(), np.minimum(n * lo, n * hi).sum()
+            rows.append(((float(b) - n @ self.p) / scale, (float(b) - reach[0]) / scale,
+                         (float(b) - reach[1]) / scale))
+        return rows
 
     def _pred_rows(self, pred: ir.Predicate):
-        """(rows that must all hold, rows of which one must hold, big-M) of a predicate,
-        each row a scaled margin; None when not linear."""
-        M = POSITION_BOUND * 3 + MARGIN_CAP + 10.0
+        """(rows that must all hold, rows of which one must hold) of a predicate, each
+        row (scaled margin, lo, hi); None when not linear."""
+        M = (POSITION_BOUND * 3 + MARGIN_CAP + 10.0) / pred.scale  # generic row bound
         if isinstance(pred, ir.InRegion):
             if not (isinstance(pred.expr, ir.SignalRef) and pred.expr.name == "position"
                     and pred.expr.component is None):
                 return None
             normals, offsets = region_faces(self.regions[pred.region], self.frames)
-            rows = [(float(b) - n @ self.p) / pred.scale for n, b in zip(normals, offsets,
-                                                                         strict=True)]
-            return rows, [], (M + float(np.abs(offsets).max())) / pred.scale
+            return self._face_rows(normals, offsets, pred.scale), []
         sides: list[tuple[ir.Expr, ir.Expr]] = []  # each (big, small): big >= small
         if isinstance(pred, ir.Compare):
             sides = [(pred.lhs, pred.rhs)] if pred.op == ">=" else [(pred.rhs, pred.lhs)]
@@ -320,32 +368,63 @@ class _MilpEncoder:
                 if disj:
                     return None
                 c = small.value
-                disj = [(s * self.v[i, :] - c) / pred.scale for i in range(3) for s in (1, -1)]
+                disj = [((s * self.v[i, :] - c) / pred.scale, -M, M)
+                        for i in range(self.dimension) for s in (1, -1)]
             elif _is_speed(small) and isinstance(big, ir.Const):  # speed <= c
                 c = big.value
-                conj += [(c - np.sqrt(3) * s * self.v[i, :]) / pred.scale
-                         for i in range(3) for s in (1, -1)]
+                conj += [((c - np.sqrt(self.dimension) * s * self.v[i, :]) / pred.scale, -M, M)
+                         for i in range(self.dimension) for s in (1, -1)]
             else:
                 a, b = _affine(big, self.p, self.v), _affine(small, self.p, self.v)
                 if a is None or b is None or (isinstance(a, float) and isinstance(b, float)):
                     return None
-                conj.append((a - b) / pred.scale)
+                bound = M + abs(b if isinstance(b, float) else 0.0) / pred.scale
+                conj.append(((a - b) / pred.scale, -bound, bound))
         if disj and conj:
             return None  # "speed in [lo, hi]" with both sides is fine only as pure conj
-        return conj, disj, M / pred.scale
+        return conj, disj
 
-    def problem(self, start: np.ndarray) -> cp.Problem:
-        h = self.step
-        p, v, a = self.p, self.v, self.a
-        cons = self.constraints + [
-            p[:, 0] == start, v[:, 0] == 0,
-            p[:, 1:] == p[:, :-1] + h * v[:, :-1] + h**2 / 2 * a,
-            v[:, 1:] == v[:, :-1] + h * a,
-            cp.abs(a) <= self.a_max, cp.abs(v) <= VELOCITY_CAP,
-            cp.abs(p) <= POSITION_BOUND, self.r <= MARGIN_CAP,
-        ]
-        objective = self.r - ACCELERATION_PENALTY * cp.sum(cp.abs(a)) / (self.L - 1)
-        return cp.Problem(cp.Maximize(objective), cons)
+    def solve(self, model: list, penalty, time_limit: float, gap: float) -> str:
+        """Maximise r (<= the cap) minus ``penalty`` with the formula true at 0 under the
+        ``model`` constraints; the cvxpy status (or the solver error).
+
+        First aims at the cap itself (a feasibility problem: HiGHS stops at the first
+        trajectory with r >= cap - ``AIM_TOLERANCE``, or proves there is none, typically in
+        a fraction of the optimisation's time); only when that fails is r optimised.
+        """
+        self.cap = min(self.cap, self.robustness_bound(self.mission.formula))
+        self.support(self.mission.formula, {0})
+        self.encode()
+        self.constraints.append(self.var(self.mission.formula)[0] == 1)
+        floor = cp.Parameter()
+        problem = cp.Problem(cp.Maximize(self.r - penalty), self.constraints + model + [
+            self.r <= self.cap, self.r >= floor])
+        status = "not run"
+        # a bounded floor: cvxpy parameters take no infinities
+        for value in ([self.cap - AIM_TOLERANCE] if math.isfinite(self.cap) else []) + [
+                -UNBOUNDED_MARGIN]:
+            floor.value = value
+            try:
+                problem.solve(solver=cp.HIGHS, time_limit=time_limit, mip_rel_gap=gap)
+            except cp.error.SolverError as error:
+                status = f"solver error: {error}"
+                continue
+            status = str(problem.status)
+            if self.r.value is not None and status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+                break
+        return status
+
+
+def _deepest_margin(normals: np.ndarray, offsets: np.ndarray,
+                    bounds: tuple[np.ndarray, np.ndarray]) -> float:
+    """max over lo <= p <= hi of min_i (b_i - n_i p): an LP in (p, s)."""
+    d = normals.shape[1]
+    cost = np.zeros(d + 1)
+    cost[-1] = -1.0
+    rows = np.hstack([normals, np.ones((normals.shape[0], 1))])  # n p + s <= b
+    box = [(float(lo), float(hi)) for lo, hi in zip(*bounds, strict=True)] + [(None, None)]
+    result = linprog(cost, A_ub=rows, b_ub=offsets, bounds=box, method="highs")
+    return float(-result.fun) if result.status == 0 else math.inf
 
 
 def _is_speed(e: ir.Expr) -> bool:
@@ -366,18 +445,17 @@ def milp_point_mass_guess(mission, vehicle, x0: np.ndarray, time_limit: float = 
 
     started = time.perf_counter()
     a_max = ACCELERATION_FRACTION * thrust_acceleration_margin(vehicle)
-    encoder = _MilpEncoder(mission, a_max)
-    encoder.support(mission.formula, {0})
-    encoder.encode()
-    top = encoder.var(mission.formula)
-    encoder.constraints.append(top[0] == 1)
-    problem = encoder.problem(np.asarray(x0[0:3], dtype=float))
-    status = "not run"
-    try:
-        problem.solve(solver=cp.HIGHS, time_limit=time_limit, mip_rel_gap=0.02)
-        status = str(problem.status)
-    except cp.error.SolverError as error:
-        status = f"solver error: {error}"
+    L, h = mission.ir.steps + 1, mission.ir.step
+    p, v, a = cp.Variable((3, L)), cp.Variable((3, L)), cp.Variable((3, L - 1))
+    encoder = _MilpEncoder(mission, p, v, MARGIN_CAP)
+    model = [
+        p[:, 0] == np.asarray(x0[0:3], dtype=float), v[:, 0] == 0,
+        p[:, 1:] == p[:, :-1] + h * v[:, :-1] + h**2 / 2 * a,
+        v[:, 1:] == v[:, :-1] + h * a,
+        cp.abs(a) <= a_max, cp.abs(v) <= VELOCITY_CAP, cp.abs(p) <= POSITION_BOUND,
+    ]
+    status = encoder.solve(model, ACCELERATION_PENALTY * cp.sum(cp.abs(a)) / (L - 1),
+                           time_limit, gap=0.02)
     elapsed = time.perf_counter() - started
     N = mission.ir.steps
     if encoder.p.value is None:
@@ -401,87 +479,6 @@ def _follow_course(v: np.ndarray, yaw0: float) -> np.ndarray:
             current = current + np.arctan2(np.sin(course - current), np.cos(course - current))
         yaw[k] = current
     return yaw
-
-
-def frames_for(mission) -> Mapping[str, FramePose]:
-    """Nominal frame poses (alias, for symmetry with `atom_choices`)."""
-    return mission.frame_poses()
-
-
-# ----------------------------------------------------------------- smooth point-mass guess
-
-
-def smooth_point_mass_guess(mission, vehicle, x0: np.ndarray, smoothing: float = 10.0
-                            ) -> Guess:
-    """Warm start from the smooth robustness on the point-mass model (default method).
-
-    Maximise the lifted smooth robustness (`smooth_casadi`) of the mission over the
-    point mass p, v with |a_i| <= a_max (as the MILP) and a free yaw row whose rate is
-    bounded by ``YAW_RATE`` [rad/s]; attitude level and rotor forces at hover, so
-    attitude / rotor-speed atoms see hover values. IPOPT, MUMPS pivot order AMD.
-    """
-    from .dynamics import hover_state
-    from .horizon import formula_horizon
-    from .smooth_casadi import SmoothRobustness, hold
-
-    started = time.perf_counter()
-    m = mission.ir
-    N, h = m.steps, m.step
-    L = N + 1
-    a_max = ACCELERATION_FRACTION * thrust_acceleration_margin(vehicle)
-    opti = casadi.Opti()
-    p = opti.variable(3, L)
-    v = opti.variable(3, L)
-    a = opti.variable(3, N)
-    yaw = opti.variable(1, L)
-    opti.subject_to(p[:, 0] == x0[0:3])
-    opti.subject_to(v[:, 0] == 0)
-    opti.subject_to(yaw[0] == float(x0[5]))
-    opti.subject_to(p[:, 1:] == p[:, :-1] + h * v[:, :-1] + h**2 / 2 * a)
-    opti.subject_to(v[:, 1:] == v[:, :-1] + h * a)
-    opti.subject_to(opti.bounded(-a_max, casadi.vec(a), a_max))
-    opti.subject_to(opti.bounded(-VELOCITY_CAP, casadi.vec(v), VELOCITY_CAP))
-    opti.subject_to(opti.bounded(-YAW_RATE * h, casadi.vec(yaw[1:] - yaw[:-1]), YAW_RATE * h))
-    hover = hover_state(vehicle, np.zeros(3))[12:]
-    states = casadi.vertcat(p, casadi.DM.zeros(2, L), yaw, v, casadi.DM.zeros(3, L),
-                            casadi.repmat(casadi.DM(hover), 1, L))
-    signals = hold(state_signals(states, m.rotor_count, mission.force_coefficient),
-                   max(0, formula_horizon(mission.formula, 1.0) - N))
-    lifted = []
-
-    def lift(row):
-        y = opti.variable(1, row.shape[1])
-        opti.subject_to(y == row)
-        lifted.append((y, row))
-        return y
-
-    walk = SmoothRobustness(signals, {r.name: r for r in m.regions}, mission.frame_poses(),
-                            smoothing, lift)
-    rho = walk.formula(mission.formula)[0, 0]
-    opti.minimize(-rho + ACCELERATION_PENALTY * casadi.sumsqr(a) / N)
-    # warm start: hover at the start; lifted rows evaluated in build order
-    opti.set_initial(p, np.repeat(x0[0:3, None], L, axis=1))
-    opti.set_initial(yaw, float(x0[5]))
-    opti.solver("ipopt", {"print_time": False},
-                {"print_level": 0, "mumps_pivot_order": 0, "max_iter": 150, "sb": "yes"})
-    for y, row in lifted:
-        opti.set_initial(y, opti.debug.value(row, opti.initial()))
-    try:
-        solution = opti.solve()
-        status = solution.stats()["return_status"]
-        value = solution.value
-    except RuntimeError:
-        status = opti.stats()["return_status"]
-        value = opti.debug.value
-    elapsed = time.perf_counter() - started
-    P, V, Y = np.array(value(p)), np.array(value(v)), np.array(value(yaw)).reshape(-1)
-    out = np.column_stack([hover_state(vehicle, P[:, k], 0.0) for k in range(L)])
-    out[6:9, :] = V
-    out[5, :] = Y
-    return Guess(out, "smooth point mass", status, elapsed, float(value(rho)))
-
-
-YAW_RATE = 1.0  # [rad/s] yaw rate bound of the point-mass guess
 
 
 # ----------------------------------------------------------------- the MILP on a coarse grid

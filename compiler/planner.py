@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+import tomllib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,9 +32,13 @@ import pandas as pd
 from . import transcribe
 from .choices import atom_choices, coarse_milp_guess
 from .errors import PlanningError
+from .kinematic_planner import Guess, KinematicModel
 from .robustness import SmoothSemantics
+from .signals import PLANNED_KINDS
 
 ROUNDS = 3  # NLP solves of the exact method at most
+# IPOPT meets constraints to ~1e-8; a verified robustness this close to kappa meets it
+KAPPA_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -60,6 +65,8 @@ class Plan:
     peak_speed: float  # [m/s]
     path_length: float  # [m]
     guess: str
+    guess_robustness: float  # the warm start's own margin (the MILP's r)
+    global_optimum: bool  # the MILP proved r the largest robustness of the vehicle's model
     solves: int
     mission_hash: str
     params: dict = field(repr=False)
@@ -74,7 +81,7 @@ class Plan:
             "solve_time", "total_time", "robustness", "optimizer_robustness",
             "smooth_robustness", "kappa", "energy_weight", "smoothing", "energy",
             "energy_normalised", "peak_rotor_speed", "peak_speed", "path_length", "guess",
-            "solves", "mission_hash")}
+            "guess_robustness", "global_optimum", "solves", "mission_hash")}
         row.update({f"margin_{k}": v for k, v in self.margins.items()})
         row.update({f"param_{k}": str(v) for k, v in self.params.items()})
         return pd.DataFrame([row])
@@ -96,13 +103,11 @@ def plan_mission(mission, method: str | None = None, energy_weight: float | None
         raise PlanningError("the mission has no `vehicle` line; planning needs a vehicle")
     if mission.ir.start is None:
         raise PlanningError("the mission has no `start position ...`; planning needs one")
-    if mission.ir.rotor_count == 0:
-        raise PlanningError("the planner supports multirotor vehicles only (so far); "
-                            f"'{mission.ir.vehicle}' has no rotors")
-    vehicle = transcribe.vehicle_of(str(mission.vehicle_path))
-    x0 = transcribe.initial_state(mission, vehicle)
-    guess = coarse_milp_guess(mission, vehicle, x0)
-    states, inputs = guess.states, None
+    model = planning_model(mission)
+    guess = model.guess(smoothing)
+    states, inputs = guess.states, guess.inputs
+    guess_rho = float(mission.robustness(model.table(
+        states, model.zero_inputs() if inputs is None else inputs)))
     best = None
     iterations = solves = 0
     build = solve_time = 0.0
@@ -110,58 +115,112 @@ def plan_mission(mission, method: str | None = None, energy_weight: float | None
         rounds = 1
     floor = -math.inf if method == "exact" else kappa
     for _ in range(rounds):
-        table = transcribe.trajectory_table(mission, states, _zeros_or(inputs, vehicle, mission))
-        choices = atom_choices(mission, states, table) if method == "exact" else None
-        result = transcribe.solve(mission, method, w, floor, smoothing, states, inputs, choices)
+        choices = None
+        if method == "exact":
+            table = model.table(states, model.zero_inputs() if inputs is None else inputs)
+            choices = atom_choices(mission, states, table, model.choice_signals(states, inputs))
+        result = model.solve(method, w, floor, smoothing, states, inputs, choices)
         solves += 1
         iterations += result.iterations
         build += result.build_time
         solve_time += result.solve_time
-        verified = _verify(mission, result, smoothing)
+        verified = _verify(model, mission, result, smoothing)
         if best is None or verified[0] > best[1][0] + 1e-6:
             best = (result, verified)
-        if method == "smooth" or best[1][0] >= kappa:
+        if method == "smooth" or best[1][0] >= kappa - KAPPA_TOLERANCE:
             break
-        # below kappa: re-take the choices from the best verified trajectory and insist
-        # on t >= kappa, warm
+        # below kappa (the energy term won): insist on t >= kappa, with the choices of the
+        # more robust of the warm start and the best verified trajectory
         floor = kappa
-        states, inputs = best[1][2], best[0].inputs
+        if guess_rho > best[1][0]:
+            states, inputs = guess.states, guess.inputs
+        else:
+            states, inputs = best[1][2], best[0].inputs
     result, (rho, smooth, simulated, table) = best
     margins = mission.margins(table)
-    success = bool(result.success and rho >= kappa)
-    if success:
-        message = "verified"
-    elif result.success:
-        message = (f"LOUD FAILURE: the solver reports success but the verified exact "
-                   f"robustness {rho:.4f} is below kappa {kappa:g}")
-    else:
-        failing = [k for k, v in margins.items() if v < kappa]
-        if rho >= kappa:
-            message = (f"solver status {result.status}: not converged, although what it "
-                       f"found verifies at robustness {rho:.4f} >= kappa")
-        else:
-            message = f"solver status {result.status}; predicates below kappa: " + (
-                ", ".join(failing) if failing else "(none named)")
-    stats = transcribe.stage_summary(mission, simulated)
+    success = bool(result.success and rho >= kappa - KAPPA_TOLERANCE)
+    message = _message(result, rho, kappa, margins, guess) if not success else "verified"
+    stats = model.summary(simulated, result.inputs)
     return Plan(
         method=method, status=result.status, success=success, message=message,
         iterations=iterations, build_time=build, solve_time=solve_time,
         total_time=time.perf_counter() - started, robustness=rho,
         optimizer_robustness=result.objective_robustness, smooth_robustness=smooth,
         kappa=kappa, energy_weight=w, smoothing=smoothing, guess=guess.source,
+        guess_robustness=guess.milp_robustness, global_optimum=guess.global_optimum,
         solves=solves, mission_hash=mission.content_hash, params=mission.params,
         margins=margins, trajectory=table, **stats,
     )
 
 
-def _zeros_or(inputs, vehicle, mission) -> np.ndarray:
-    return np.zeros((vehicle.n_rotors, mission.ir.steps)) if inputs is None else inputs
+def _message(result, rho: float, kappa: float, margins: dict[str, float], guess) -> str:
+    """Why a plan is not a success: a verification that contradicts the optimiser (loud),
+    a solve that did not converge, or no plan reaching kappa (with the MILP's proof)."""
+    failing = [k for k, v in margins.items() if v < kappa]
+    below = "predicates below kappa: " + (", ".join(failing) if failing else "(none named)")
+    if result.success and result.objective_robustness >= kappa - KAPPA_TOLERANCE:
+        return (f"LOUD FAILURE: the solver reports success at robustness "
+                f"{result.objective_robustness:.4f} but the verified exact robustness "
+                f"{rho:.4f} is below kappa {kappa:g}; {below}")
+    if rho >= kappa - KAPPA_TOLERANCE:
+        return (f"solver status {result.status}: not converged, although what it found "
+                f"verifies at robustness {rho:.4f} >= kappa")
+    proof = ""
+    if guess.global_optimum and guess.milp_robustness < kappa:
+        proof = (f"; the MILP proves that no trajectory of this vehicle has robustness above "
+                 f"{guess.milp_robustness:.4f}")
+    return (f"solver status {result.status}: the best verified robustness {rho:.4f} is below "
+            f"kappa {kappa:g}; {below}{proof}")
 
 
-def _verify(mission, result, smoothing: float):
+def planning_model(mission):
+    """The vehicle model the planner works with: a multirotor's full dynamics
+    (`transcribe`) or a kinematic vehicle's (`kinematic_planner`)."""
+    with mission.vehicle_path.open("rb") as handle:
+        kind = tomllib.load(handle).get("kind", "multirotor")
+    if kind in PLANNED_KINDS:
+        return KinematicModel(mission)
+    return MultirotorModel(mission)
+
+
+class MultirotorModel:
+    """The planner's view of a multirotor: point-mass MILP warm start, full-dynamics NLP."""
+
+    def __init__(self, mission):
+        self.mission = mission
+        self.vehicle = transcribe.vehicle_of(str(mission.vehicle_path))
+        self.x0 = transcribe.initial_state(mission, self.vehicle)
+
+    def guess(self, smoothing: float) -> Guess:
+        del smoothing  # the point-mass MILP needs none
+        found = coarse_milp_guess(self.mission, self.vehicle, self.x0)
+        return Guess(found.states, None, found.source, found.milp_status, found.milp_margin)
+
+    def zero_inputs(self) -> np.ndarray:
+        return np.zeros((self.vehicle.n_rotors, self.mission.ir.steps))
+
+    def choice_signals(self, states: np.ndarray, inputs) -> None:
+        del states, inputs  # `atom_choices` reads a multirotor's signals from its states
+
+    def solve(self, method, energy_weight, kappa, smoothing, states, inputs, choices):
+        return transcribe.solve(self.mission, method, energy_weight, kappa, smoothing, states,
+                                inputs, choices)
+
+    def simulate(self, inputs: np.ndarray) -> np.ndarray:
+        return transcribe.simulate(self.mission, inputs)
+
+    def table(self, states: np.ndarray, inputs: np.ndarray) -> pd.DataFrame:
+        return transcribe.trajectory_table(self.mission, states, inputs)
+
+    def summary(self, states: np.ndarray, inputs: np.ndarray) -> dict[str, float]:
+        del inputs
+        return transcribe.stage_summary(self.mission, states)
+
+
+def _verify(model, mission, result, smoothing: float):
     """(exact, smooth robustness, states, table) of the re-simulated inputs."""
-    simulated = transcribe.simulate(mission, result.inputs)
-    table = transcribe.trajectory_table(mission, simulated, result.inputs)
+    simulated = model.simulate(result.inputs)
+    table = model.table(simulated, result.inputs)
     exact = mission.robustness(table)
     smooth = mission.robustness(table, semantics=SmoothSemantics(smoothing))
     return float(exact), float(smooth), simulated, table

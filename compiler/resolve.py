@@ -609,7 +609,8 @@ class _Resolver:
     def _start(self, declaration) -> ir.StartState | None:
         if declaration is None:
             return None
-        position = self._vector(declaration.value, LENGTH, "the start position")
+        position = self._vector(declaration.value, LENGTH, "the start position",
+                                self.dimension)
         rpy = (0.0, 0.0, 0.0)
         if declaration.extra is not None:
             rpy = self._vector(declaration.extra, ANGLE, "the start roll, pitch, yaw")

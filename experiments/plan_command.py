@@ -55,13 +55,11 @@ def describe(plan) -> str:
         f"method {plan.method}: {plan.status}, {plan.iterations} iterations in "
         f"{plan.solves} solve(s); {plan.message}",
         f"time: build {plan.build_time:.2f} s, solve {plan.solve_time:.2f} s, "
-        f"total {plan.total_time:.2f} s  (warm start: {plan.guess})",
+        f"total {plan.total_time:.2f} s  (warm start: {plan.guess}{_optimum(plan)})",
         f"robustness: verified exact {plan.robustness:.4f}, optimiser "
         f"{plan.optimizer_robustness:.4f}, smooth {plan.smooth_robustness:.4f}  "
         f"(kappa {plan.kappa:g})",
-        f"energy {plan.energy:.1f} ({plan.energy_normalised:.4f} of hovering), peak rotor "
-        f"speed {plan.peak_rotor_speed:.1f} Hz, peak speed {plan.peak_speed:.3f} m/s, "
-        f"path {plan.path_length:.2f} m",
+        _energy(plan) + f"peak speed {plan.peak_speed:.3f} m/s, path {plan.path_length:.2f} m",
         "margins:",
     ]
     width = max((len(n) for n in plan.margins), default=0)
@@ -70,6 +68,19 @@ def describe(plan) -> str:
         flag = "  <- fails" if math.isfinite(margin) and margin <= 0 else ""
         lines.append(f"  {name:<{width}}  {shown}{flag}")
     return "\n".join(lines)
+
+
+def _optimum(plan) -> str:
+    if plan.global_optimum:
+        return f"; its robustness {plan.guess_robustness:.4f} is the proven global optimum"
+    return ""
+
+
+def _energy(plan) -> str:
+    if math.isnan(plan.peak_rotor_speed):  # no rotors: the quadratic running cost
+        return f"energy (running cost) {plan.energy:.4f}, "
+    return (f"energy {plan.energy:.1f} ({plan.energy_normalised:.4f} of hovering), peak rotor "
+            f"speed {plan.peak_rotor_speed:.1f} Hz, ")
 
 
 def summary_json(plan) -> str:

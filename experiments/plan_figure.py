@@ -1,5 +1,6 @@
 """The plan figure: 3-D path with the regions, and the time series of the paper's
-Fig. simulationResults (position, attitude, velocities, rotor speeds, speed)."""
+Fig. simulationResults (position, attitude, velocities, rotor speeds, speed); for a planar
+vehicle the path in the plane with its boxes, and the time series of its states and inputs."""
 
 from __future__ import annotations
 
@@ -40,6 +41,9 @@ def draw_regions(ax, mission) -> None:
 
 
 def plan_figure(mission, trajectory: pd.DataFrame, path: Path) -> None:
+    if "p_z" not in trajectory:
+        planar_plan_figure(mission, trajectory, path)
+        return
     t = trajectory["t"].to_numpy()
     fig = plt.figure(figsize=(13, 8))
     ax = fig.add_subplot(2, 3, 1, projection="3d")
@@ -87,3 +91,40 @@ def _shade_windows(ax, mission, trajectory) -> None:
             trajectory, formula=ir.InRegion(ir.SignalRef("position"), name), trace=True) > 0
         ax.fill_between(t, 0, 1, where=inside, color=colour, alpha=0.12,
                         transform=ax.get_xaxis_transform(), linewidth=0)
+
+
+def planar_plan_figure(mission, trajectory: pd.DataFrame, path: Path) -> None:
+    """Path in the plane with the mission's boxes, and every other column over time."""
+    t = trajectory["t"].to_numpy()
+    columns = [c for c in trajectory.columns if c not in ("t", "p_x", "p_y", "plan_id")]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.5))
+    ax = axes[0]
+    for region in mission.ir.regions:
+        if isinstance(region.shape, ir.Box) and len(region.shape.lo) == 2:
+            (x0, y0), (x1, y1) = region.shape.lo, region.shape.hi
+            ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, alpha=0.3,
+                                       color=_planar_colour(region.name)))
+            ax.annotate(region.name, ((x0 + x1) / 2, (y0 + y1) / 2), fontsize=6,
+                        ha="center", va="center")
+    ax.plot(trajectory["p_x"], trajectory["p_y"], "o-", color="tab:purple", markersize=3)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(f"{mission.name}: path")
+    ax = axes[1]
+    for column in columns:
+        ax.plot(t, trajectory[column], label=column, linewidth=1)
+    ax.set_xlabel("t [s]")
+    ax.set_title("states and inputs")
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _planar_colour(name: str) -> str:
+    for word, colour in (("obstacle", "black"), ("wall", "black"), ("door", "red"),
+                         ("goal", "green"), ("key", "tab:blue"), ("target", "tab:blue")):
+        if word in name:
+            return colour
+    return "tab:gray"

@@ -1,0 +1,242 @@
+"""Planning for the vehicles of `kinematics`: integrators and the unicycle.
+
+Same method as the multirotor (`planner`), with the vehicle's own model everywhere:
+
+1. Warm start. A linear vehicle (the integrators) gets the mixed-integer program of the
+   whole formula on its *exact* model (`choices` big-M encoding; cvxpy + HiGHS, relative
+   gap ``MILP_GAP``): with only linear predicates the MILP's optimum is the largest exact
+   robustness any trajectory of the vehicle can have (``Guess.global_optimum``). A unicycle
+   (or a linear vehicle whose MILP finds nothing) starts from the smooth NLP below, from
+   rest at the start.
+2. The exact NLP: the witness of the warm start fixes the discrete choices
+   (`choices.atom_choices`); IPOPT maximises t subject to every margin >= t, the dynamics,
+   the state and input bounds, minus ``w * energy`` (`kinematics` module docstring). For an
+   integrator with linear predicates this is a convex QP, solved to its global optimum.
+3. Verification: the inputs are rolled out by the same discrete model from x_0 and scored by
+   the exact evaluator.
+
+The smooth method maximises the lifted smooth robustness (`smooth_casadi`) instead.
+Variables are CasADi SX: these problems are small (tens of steps, a few states).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi
+import cvxpy as cp
+import numpy as np
+import pandas as pd
+
+from . import ir
+from .casadi_predicates import predicate_components
+from .choices import POSITION_BOUND, AtomChoice, _MilpEncoder
+from .horizon import formula_horizon
+from .kinematics import KinematicVehicle, load_kinematic_vehicle
+from .smooth_casadi import SmoothRobustness, hold
+
+MILP_GAP = 1e-4  # relative optimality gap of HiGHS: "optimal" means within 0.01 %
+MILP_TIME_LIMIT = 30.0  # [s]
+MILP_INPUT_PENALTY = 0.0  # weight of mean |u| in the MILP objective: a calm warm start
+# w = 0 leaves a plateau of equally robust plans; this energy weight picks a calm one
+TIE_BREAK_WEIGHT = 1e-3
+IPOPT_OPTIONS = {"print_level": 0, "sb": "yes", "mumps_pivot_order": 0, "max_iter": 1000}
+
+
+@dataclass(frozen=True)
+class Guess:
+    """A warm start: states (nx, N+1), inputs (nu, N), how it was found."""
+
+    states: np.ndarray
+    inputs: np.ndarray
+    source: str
+    milp_status: str = ""
+    milp_robustness: float = float("nan")
+    global_optimum: bool = False
+
+
+@dataclass
+class Solution:
+    """Raw NLP outcome: states (nx, N+1), inputs (nu, N), IPOPT status, timings [s]."""
+
+    states: np.ndarray
+    inputs: np.ndarray
+    status: str
+    success: bool
+    iterations: int
+    build_time: float
+    solve_time: float
+    objective_robustness: float
+
+
+class KinematicModel:
+    """The planner's view of a kinematic vehicle (same interface as the multirotor's)."""
+
+    def __init__(self, mission):
+        self.mission = mission
+        self.vehicle: KinematicVehicle = load_kinematic_vehicle(mission.vehicle_path)
+        start = mission.ir.start
+        self.x0 = self.vehicle.start_state(start.position, start.rpy[2])
+        self.step = mission.ir.step
+        self.steps = mission.ir.steps
+
+    # -- warm start -----------------------------------------------------------------------
+    def guess(self, smoothing: float) -> Guess:
+        if self.vehicle.linear:
+            found = self.milp_guess()
+            if found is not None:
+                return found
+        rest = np.zeros((self.vehicle.nu, self.steps))
+        states = self.vehicle.rollout(self.x0, rest, self.step)
+        smooth = self.solve("smooth", 0.0, -np.inf, smoothing, states, rest, None)
+        return Guess(smooth.states, smooth.inputs, "smooth NLP on the vehicle's model")
+
+    def milp_guess(self) -> Guess | None:
+        """The MILP of the formula on the exact linear model (module docstring)."""
+        v = self.vehicle
+        A, B = v.linear_model(self.step)
+        X = cp.Variable((v.nx, self.steps + 1))
+        U = cp.Variable((v.nu, self.steps))
+        d = v.dimension
+        position = X[:d, :]
+        if v.kind == "double_integrator":
+            velocity = X[d:, :]
+        else:
+            velocity = cp.hstack([U, np.zeros((v.nu, 1))])
+        model = [X[:, 0] == self.x0, X[:, 1:] == A @ X[:, :-1] + B @ U,
+                 cp.abs(position) <= POSITION_BOUND]
+        model += _box(X[:, 1:], v.state_lower, v.state_upper)
+        model += _box(U, v.input_lower, v.input_upper)
+        bounds = (np.maximum(v.state_lower[:d], -POSITION_BOUND),
+                  np.minimum(v.state_upper[:d], POSITION_BOUND))
+        # no margin of a point in the workspace exceeds its diagonal: a valid cap on r
+        cap = float(np.linalg.norm(bounds[1] - bounds[0]))
+        encoder = _MilpEncoder(self.mission, position, velocity, cap, bounds)
+        penalty = MILP_INPUT_PENALTY * cp.sum(cp.abs(U)) / max(1, self.steps)
+        status = encoder.solve(model, penalty, MILP_TIME_LIMIT, MILP_GAP)
+        if X.value is None:
+            return None
+        return Guess(np.array(X.value), np.array(U.value), "MILP on the vehicle's model",
+                     status, float(encoder.r.value), status == "optimal")
+
+    # -- the NLP --------------------------------------------------------------------------
+    def solve(self, method: str, energy_weight: float, kappa: float, smoothing: float,
+              guess_states: np.ndarray, guess_inputs: np.ndarray | None,
+              choices: list[AtomChoice] | None) -> Solution:
+        """Build and solve one NLP (``exact`` needs ``choices``)."""
+        started = time.perf_counter()
+        v, m = self.vehicle, self.mission.ir
+        N = self.steps
+        X = casadi.SX.sym("X", v.nx, N + 1)
+        U = casadi.SX.sym("U", v.nu, N)
+        lbx = [np.repeat(v.state_lower[:, None], N + 1, 1), np.repeat(v.input_lower[:, None], N, 1)]
+        ubx = [np.repeat(v.state_upper[:, None], N + 1, 1), np.repeat(v.input_upper[:, None], N, 1)]
+        lbx[0][:, 0] = ubx[0][:, 0] = self.x0
+        variables = [casadi.vec(X), casadi.vec(U)]
+        lbx = [b.ravel(order="F") for b in lbx]
+        ubx = [b.ravel(order="F") for b in ubx]
+        inputs0 = np.zeros((v.nu, N)) if guess_inputs is None else guess_inputs
+        init = [guess_states.ravel(order="F"), inputs0.ravel(order="F")]
+        g = [casadi.vec(v.step(X[:, :-1], U, self.step) - X[:, 1:])]
+        lbg, ubg = [np.zeros(v.nx * N)], [np.zeros(v.nx * N)]
+        signals = v.signals(X, U)
+        regions = {r.name: r for r in m.regions}
+        frames = self.mission.frame_poses()
+        energy = v.energy(X, U)
+        if method == "exact":
+            t = casadi.SX.sym("t")
+            variables.append(t)
+            lbx.append(np.array([kappa]))
+            ubx.append(np.array([np.inf]))
+            stacked = choice_margins(choices or [], signals, regions, frames, N + 1)
+            g.append(stacked - t)
+            lbg.append(np.zeros(stacked.shape[0]))
+            ubg.append(np.full(stacked.shape[0], np.inf))
+            numeric = casadi.Function("margins", [X, U], [stacked])(guess_states, inputs0)
+            init.append(np.array([max(float(np.array(numeric).min()), kappa)]))
+            rho = t
+        else:
+            pad = max(0, formula_horizon(self.mission.formula, 1.0) - N)
+            walk = SmoothRobustness(hold(signals, pad), regions, frames, smoothing)
+            rho = walk.formula(self.mission.formula)[0, 0]
+            g.append(rho)
+            lbg.append(np.array([kappa]))
+            ubg.append(np.array([np.inf]))
+        objective = max(energy_weight, TIE_BREAK_WEIGHT) * energy - rho
+        w = casadi.vertcat(*variables)
+        solver = casadi.nlpsol("kinematic", "ipopt", {"x": w, "f": objective,
+                                                      "g": casadi.vertcat(*g)},
+                               {"print_time": False, "ipopt": IPOPT_OPTIONS})
+        build = time.perf_counter() - started
+        started = time.perf_counter()
+        out = solver(x0=np.concatenate(init), lbx=np.concatenate(lbx),
+                     ubx=np.concatenate(ubx), lbg=np.concatenate(lbg),
+                     ubg=np.concatenate(ubg))
+        elapsed = time.perf_counter() - started
+        stats = solver.stats()
+        sol = np.array(out["x"]).ravel()
+        states = sol[: v.nx * (N + 1)].reshape((v.nx, N + 1), order="F")
+        inputs = sol[v.nx * (N + 1): v.nx * (N + 1) + v.nu * N].reshape((v.nu, N), order="F")
+        value = float(casadi.Function("rho", [w], [rho])(sol))
+        return Solution(states, inputs, str(stats.get("return_status")),
+                        bool(stats.get("success")), int(stats.get("iter_count", 0)), build,
+                        elapsed, value)
+
+    # -- tables and verification ----------------------------------------------------------
+    def simulate(self, inputs: np.ndarray) -> np.ndarray:
+        return self.vehicle.rollout(self.x0, inputs, self.step)
+
+    def zero_inputs(self) -> np.ndarray:
+        return np.zeros((self.vehicle.nu, self.steps))
+
+    def choice_signals(self, states: np.ndarray, inputs: np.ndarray) -> dict:
+        return self.vehicle.signals(casadi.DM(states), casadi.DM(inputs))
+
+    def table(self, states: np.ndarray, inputs: np.ndarray) -> pd.DataFrame:
+        """Trajectory columns: t, the state's and the input's (u_N = 0)."""
+        v = self.vehicle
+        table = {"t": np.arange(states.shape[1]) * self.step}
+        table.update({name: states[i] for i, name in enumerate(v.state_columns)})
+        padded = np.hstack([inputs, np.zeros((v.nu, 1))])
+        table.update({name: padded[i] for i, name in enumerate(v.input_columns)})
+        return pd.DataFrame(table)
+
+    def summary(self, states: np.ndarray, inputs: np.ndarray) -> dict[str, float]:
+        """Energy (quadratic cost), peak speed [m/s], path length [m]; no rotors."""
+        d = self.vehicle.dimension
+        steps = np.diff(states[:d], axis=1)
+        return {"energy": self.vehicle.energy(states, inputs),
+                "energy_normalised": float("nan"), "peak_rotor_speed": float("nan"),
+                "peak_speed": float(self.vehicle.speeds(states, inputs).max()),
+                "path_length": float(np.linalg.norm(steps, axis=0).sum())}
+
+
+def _box(x, lower: np.ndarray, upper: np.ndarray) -> list:
+    """cvxpy row bounds for the finite entries of lower <= x <= upper (per row)."""
+    out = []
+    for i in range(lower.size):
+        if np.isfinite(lower[i]):
+            out.append(x[i, :] >= lower[i])
+        if np.isfinite(upper[i]):
+            out.append(x[i, :] <= upper[i])
+    return out
+
+
+def choice_margins(choices: list[AtomChoice], signals, regions, frames, length: int):
+    """Every margin component the exact decomposition needs, stacked into a column:
+    all components of a predicate at its times, the chosen one of a negated predicate."""
+    margins = []
+    for choice in choices:
+        negated = isinstance(choice.atom, ir.Not)
+        pred = choice.atom.arg if negated else choice.atom
+        comps = predicate_components(pred, signals, regions, frames, length)
+        if negated:
+            for i in np.unique(choice.component):
+                idx = choice.times[choice.component == i]
+                margins.append(-comps[int(i)][:, idx.tolist()])
+        else:
+            margins += [c[:, choice.times.tolist()] for c in comps]
+    if not margins:
+        return casadi.SX.zeros(0, 1)
+    return casadi.horzcat(*margins).T

@@ -11,7 +11,8 @@ the parameters of its examples, with every solver of it that runs here:
 - the Drake solvers when ``pydrake`` imports (stlpy 0.3.0's `stlpy.solvers` package fails
   to import with a recent Drake, so each solver module is imported on its own).
 
-Both tools' trajectories are scored by stlmission's exact evaluator on the same mission
+Before timing, each tool solves ReachAvoid once untimed (imports, solver plugins). Both
+tools' trajectories are scored by stlmission's exact evaluator on the same mission
 (stlpy's own reported robustness is recorded too; its scipy rollout writes the last output
 sample from the wrong state, see README). A result counts as solved when its exact
 robustness is > 0; whether it keeps the vehicle's bounds is reported beside it (stlpy's
@@ -189,7 +190,14 @@ def _table(vehicle, x: np.ndarray, u: np.ndarray, step: float) -> pd.DataFrame:
     return pd.DataFrame(table)
 
 
+def warm_up() -> None:
+    """One untimed solve per tool, so no timed row pays for first imports and plugins."""
+    stlmission_row(SCENARIOS[0], 1)
+    stlpy_rows(SCENARIOS[0], 1)
+
+
 def run(names: list[str] | None = None, repeats: int = 1, out: Path = RESULTS) -> dict:
+    warm_up()
     rows = []
     for scenario in SCENARIOS:
         if names and scenario.name not in names:

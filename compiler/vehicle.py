@@ -32,6 +32,8 @@ import numpy as np
 from scipy.linalg import null_space
 from scipy.optimize import minimize
 
+from .signals import PLANNED_KINDS
+
 __all__ = [
     "Rotor",
     "Vehicle",
@@ -295,6 +297,9 @@ def _is_casadi(value: Any) -> bool:
 
 
 def _vehicle_from_table(table: Mapping[str, Any], source: str) -> Vehicle:
+    if table.get("kind") in PLANNED_KINDS:  # compiler.kinematics reads those
+        raise VehicleError(f"{source}: kind: a {table['kind']} has no rotors; this needs a "
+                           "multirotor (only planning and robustness take kinematic vehicles)")
     _reject_unknown_keys(table, TOP_LEVEL_KEYS, source, prefix="")
 
     name = _require(table, "name", source)

@@ -176,3 +176,11 @@ def test_random_scenarios_have_stlpys_geometry(specs):
         for j, (x0, x1, y0, y1) in enumerate(group, start=1):
             box = mission.ir.region(f"target_{g}_{j}").shape
             assert (box.lo, box.hi) == ((x0, y0), (x1, y1))
+
+
+def test_flying_a_kinematic_vehicle_is_a_clear_error(specs, tmp_path, capsys):
+    out = tmp_path / "plan"
+    mission = str(specs / "benchmarks" / "reach_avoid.stl")
+    assert main(["plan", mission, "--out", str(out), "--no-figure"]) == 0
+    assert main(["simulate", mission, "--plan", str(out), "--out", str(tmp_path / "f")]) == 2
+    assert "a double_integrator has no rotors" in capsys.readouterr().err

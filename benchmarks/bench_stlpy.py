@@ -16,8 +16,9 @@ tools' trajectories are scored by stlmission's exact evaluator on the same missi
 (stlpy's own reported robustness is recorded too; its scipy rollout writes the last output
 sample from the wrong state, see README). A result counts as solved when its exact
 robustness is > 0; whether it keeps the vehicle's bounds is reported beside it (stlpy's
-scipy solver cannot take them, so they are not held against it). Per scenario and solver the benchmark
-prints and writes: exact robustness, solve time [s], iterations, success, bounds kept.
+scipy solver cannot take them, so they are not held against it). Per scenario and solver
+the benchmark prints and writes: exact robustness, solve time [s], iterations, success,
+bounds kept.
 
 Run: python -m benchmarks.bench_stlpy [--scenarios reach_avoid,either_or] [--repeats 1]
 (writes benchmarks/results/stlpy.json)
@@ -220,6 +221,10 @@ def run(names: list[str] | None = None, repeats: int = 1, out: Path = RESULTS) -
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(figures, indent=2, default=float))
     print(_summary(rows))
+    for name, verdict in verdicts.items():
+        print(f"{name}: stlmission {'solved' if verdict['stlmission_success'] else 'FAILED'}; "
+              f"fastest successful stlpy solver {verdict['stlpy_fastest_success_s']:.3g} s; "
+              f"stlmission no slower: {verdict['no_slower_than_stlpy']}")
     return figures
 
 

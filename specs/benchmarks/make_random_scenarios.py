@@ -3,11 +3,12 @@
 stlpy's `RandomMultitarget(num_obstacles, num_groups, targets_per_group, T, seed)` and
 `SteppingStones(num_stones, T, seed)` call ``np.random.seed(seed)`` and then draw corners
 with ``np.random.uniform(0, 9)`` in the order reproduced below (obstacles 2 m, targets and
-stones 1 m wide). Parameters are those of stlpy's examples (multitarget.py: 1 obstacle,
-5 groups of 2, seed 0, x0 = (5, 2); T = 25 as in stlpy's current example, the pySTL-era
-T = 15 admits no satisfying trajectory: its MILP optimum is -0.005; stepping_stones.py: 15 stones, T = 20, seed 1,
-x0 = (2, 1.3)). Run ``python specs/benchmarks/make_random_scenarios.py`` to rewrite them;
-tests/test_kinematic.py checks that the shipped files equal this output.
+stones 1 m wide). Parameters are those of stlpy's examples: multitarget.py, 1 obstacle,
+5 groups of 2, seed 0, x0 = (5, 2) and T = 25 as in stlpy's current example (at the
+pySTL-era T = 15 no trajectory satisfies it: its MILP optimum is -0.005); stepping_stones.py,
+15 stones, T = 20, seed 1, x0 = (2, 1.3). Run
+``python specs/benchmarks/make_random_scenarios.py`` to rewrite them; tests/test_kinematic.py
+checks that the shipped files equal this output.
 """
 
 from __future__ import annotations

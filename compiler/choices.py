@@ -384,7 +384,8 @@ class _MilpEncoder:
             return None  # "speed in [lo, hi]" with both sides is fine only as pure conj
         return conj, disj
 
-    def solve(self, model: list, penalty, time_limit: float, gap: float) -> str:
+    def solve(self, model: list, penalty, time_limit: float, gap: float,
+              aim: bool = True) -> str:
         """Maximise r (<= the cap) minus ``penalty`` with the formula true at 0 under the
         ``model`` constraints; the cvxpy status (or the solver error).
 
@@ -401,8 +402,8 @@ class _MilpEncoder:
             self.r <= self.cap, self.r >= floor])
         status = "not run"
         # a bounded floor: cvxpy parameters take no infinities
-        for value in ([self.cap - AIM_TOLERANCE] if math.isfinite(self.cap) else []) + [
-                -UNBOUNDED_MARGIN]:
+        aims = [self.cap - AIM_TOLERANCE] if aim and math.isfinite(self.cap) else []
+        for value in [*aims, -UNBOUNDED_MARGIN]:
             floor.value = value
             try:
                 problem.solve(solver=cp.HIGHS, time_limit=time_limit, mip_rel_gap=gap)

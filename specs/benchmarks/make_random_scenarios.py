@@ -20,6 +20,13 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 
 
+def _header(comment: list[str], name: str, samples: int, start: str) -> list[str]:
+    """Comment, name, the stlpy double integrator, its clock and the start position."""
+    return [*(f"# {line}" for line in comment), f"mission {name}",
+            'vehicle "vehicles/double_integrator.toml"', f"horizon {samples - 1} s",
+            "step 1 s", "extend hold", f"start position {start} m", ""]
+
+
 def _box(name: str, x: float, y: float, size: float) -> str:
     return f"region {name} = box x [{x!r}, {x + size!r}] y [{y!r}, {y + size!r}] m"
 
@@ -32,15 +39,12 @@ def random_multitarget(num_obstacles: int = 1, num_groups: int = 5,
                  for _ in range(num_obstacles)]
     groups = [[(np.random.uniform(0, 9), np.random.uniform(0, 9))
                for _ in range(targets_per_group)] for _ in range(num_groups)]
-    lines = [
-        "# stlpy's RandomMultitarget benchmark (examples/multitarget.py), written by",
-        "# make_random_scenarios.py with stlpy's draws (np.random.seed(0)): visit one target of",
-        "# every group, avoid the obstacle. T = 25 samples at 1 s (stlpy's current example;",
-        "# at the pySTL-era T = 15 no trajectory satisfies it), windows clipped.",
-        "mission stlpy_random_multitarget",
-        'vehicle "vehicles/double_integrator.toml"',
-        f"horizon {samples - 1} s", "step 1 s", "extend hold", "start position (5, 2) m", "",
-    ]
+    lines = _header([
+        "stlpy's RandomMultitarget benchmark (examples/multitarget.py), written by",
+        "make_random_scenarios.py with stlpy's draws (np.random.seed(0)): visit one target of",
+        "every group, avoid the obstacle. T = 25 samples at 1 s (stlpy's current example;",
+        "at the pySTL-era T = 15 no trajectory satisfies it), windows clipped.",
+    ], "stlpy_random_multitarget", samples, "(5, 2)")
     lines += [_box(f"obstacle_{i + 1}", x, y, 2.0) for i, (x, y) in enumerate(obstacles)]
     for g, group in enumerate(groups):
         lines += [_box(f"target_{g + 1}_{j + 1}", x, y, 1.0) for j, (x, y) in enumerate(group)]
@@ -61,14 +65,11 @@ def stepping_stones(num_stones: int = 15, samples: int = 20, seed: int = 1) -> s
     """The SteppingStones mission text."""
     np.random.seed(seed)
     stones = [(np.random.uniform(0, 9), np.random.uniform(0, 9)) for _ in range(num_stones)]
-    lines = [
-        "# stlpy's SteppingStones benchmark (examples/stepping_stones.py), written by",
-        "# make_random_scenarios.py with stlpy's draws (np.random.seed(1)): always stand on",
-        "# some stone, reach the last one. T = 20 samples at 1 s, windows clipped; no cost.",
-        "mission stlpy_stepping_stones",
-        'vehicle "vehicles/double_integrator.toml"',
-        f"horizon {samples - 1} s", "step 1 s", "extend hold", "start position (2, 1.3) m", "",
-    ]
+    lines = _header([
+        "stlpy's SteppingStones benchmark (examples/stepping_stones.py), written by",
+        "make_random_scenarios.py with stlpy's draws (np.random.seed(1)): always stand on",
+        "some stone, reach the last one. T = 20 samples at 1 s, windows clipped; no cost.",
+    ], "stlpy_stepping_stones", samples, "(2, 1.3)")
     lines += [_box(f"stone_{i + 1}", x, y, 1.0) for i, (x, y) in enumerate(stones)]
     lines.append("")
     anywhere = "\n    or ".join(f"position in stone_{i + 1}" for i in range(num_stones))

@@ -35,6 +35,7 @@ from .choices import POSITION_BOUND, AtomChoice, _MilpEncoder
 from .horizon import formula_horizon
 from .kinematics import KinematicVehicle, load_kinematic_vehicle
 from .smooth_casadi import SmoothRobustness, hold
+from .transcribe import SolveResult
 
 MILP_GAP = 1e-4  # relative optimality gap of HiGHS: "optimal" means within 0.01 %
 MILP_TIME_LIMIT = 30.0  # [s]
@@ -54,20 +55,6 @@ class Guess:
     milp_status: str = ""
     milp_robustness: float = float("nan")
     global_optimum: bool = False
-
-
-@dataclass
-class Solution:
-    """Raw NLP outcome: states (nx, N+1), inputs (nu, N), IPOPT status, timings [s]."""
-
-    states: np.ndarray
-    inputs: np.ndarray
-    status: str
-    success: bool
-    iterations: int
-    build_time: float
-    solve_time: float
-    objective_robustness: float
 
 
 class KinematicModel:
@@ -123,7 +110,7 @@ class KinematicModel:
     # -- the NLP --------------------------------------------------------------------------
     def solve(self, method: str, energy_weight: float, kappa: float, smoothing: float,
               guess_states: np.ndarray, guess_inputs: np.ndarray | None,
-              choices: list[AtomChoice] | None) -> Solution:
+              choices: list[AtomChoice] | None) -> SolveResult:
         """Build and solve one NLP (``exact`` needs ``choices``)."""
         started = time.perf_counter()
         v, m = self.vehicle, self.mission.ir
@@ -179,7 +166,7 @@ class KinematicModel:
         states = sol[: v.nx * (N + 1)].reshape((v.nx, N + 1), order="F")
         inputs = sol[v.nx * (N + 1): v.nx * (N + 1) + v.nu * N].reshape((v.nu, N), order="F")
         value = float(casadi.Function("rho", [w], [rho])(sol))
-        return Solution(states, inputs, str(stats.get("return_status")),
+        return SolveResult(states, inputs, str(stats.get("return_status")),
                         bool(stats.get("success")), int(stats.get("iter_count", 0)), build,
                         elapsed, value)
 

@@ -184,3 +184,30 @@ def test_flying_a_kinematic_vehicle_is_a_clear_error(specs, tmp_path, capsys):
     assert main(["plan", mission, "--out", str(out), "--no-figure"]) == 0
     assert main(["simulate", mission, "--plan", str(out), "--out", str(tmp_path / "f")]) == 2
     assert "a double_integrator has no rotors" in capsys.readouterr().err
+
+
+SPATIAL = """mission spatial
+vehicle "vehicle.toml"
+horizon 10 s
+step 0.5 s
+start position (0, 0, 0) m
+region goal = box x [2, 3] y [1, 2] z [1, 1.5] m
+region wall = box x [0.8, 1.2] y [-20, 20] z [-20, 3] m
+spec := eventually[0 s, 9 s] always[0 s, 1 s] (position in goal)
+    and always[0 s, 10 s] (position outside wall)
+plan
+  minimize 0.01 * energy - robustness
+"""
+
+
+def test_a_spatial_single_integrator_plans_over_a_wall(tmp_path):
+    _vehicle_file(tmp_path, 'kind = "single_integrator"\ndimension = 3\n'
+                  "velocity_bounds = [-1, 1]\ninput_cost = [1, 1, 1]\n")
+    path = tmp_path / "spatial.stl"
+    path.write_text(SPATIAL)
+    plan = load_mission(path).plan()
+    assert plan.success, plan.message
+    # the goal's z extent (0.5 m) caps the robustness at 0.25; the MILP proves it reachable
+    assert plan.global_optimum and plan.guess_robustness == pytest.approx(0.25, abs=1e-6)
+    assert 0 < plan.robustness <= 0.25 + 1e-9
+    assert (plan.trajectory["p_z"] > 3.0).any()  # the only way past the wall is over it

@@ -76,9 +76,13 @@ class ReplannerConfig:
     solver: str
     qpsol: str
     compiled_dynamics: bool
-    ipopt: Mapping[str, Any]
     predict_step: float
     deviation_weights: DeviationWeights
+    # extra options of each solver plugin; an absent table means none
+    ipopt: Mapping[str, Any] = field(default_factory=dict)
+    sqpmethod: Mapping[str, Any] = field(default_factory=dict)
+    hpipm: Mapping[str, Any] = field(default_factory=dict)
+    fatrop: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -151,7 +155,7 @@ POSITIVE = {
     "controller": ("period",),
     "simulation": ("record_step",),
 }
-SOLVERS = ("ipopt", "sqpmethod")
+SOLVERS = ("sqpmethod", "fatrop", "ipopt")
 
 
 def load_runtime_config(
@@ -252,6 +256,8 @@ def _dataclass_from(cls: type, table: Mapping[str, Any], source: str, prefix: st
     values: dict[str, Any] = {}
     for name, spec in fields.items():
         where = f"{prefix}.{name}"
+        if name not in table and spec.default_factory is not dataclasses.MISSING:
+            continue  # an optional table (solver options)
         if name not in table:
             raise RuntimeConfigError(f"{source}: {where}: missing key")
         raw = table[name]

@@ -30,10 +30,40 @@ below kappa_crit (a trigger on rho_hat fires below it by definition) climb back 
 within ``margin_ramp_time``; from then on the margin holds exactly. When the start is safe,
 s = 0 at the optimum and every step keeps rho_hat_crit >= kappa_crit.
 
-Solver: IPOPT (MUMPS, pivot order AMD, ``max_wall_time = t_c``) or ``sqpmethod`` with
-``qrqp``, chosen by ``[replanner] solver``. Each solve is warm-started from the previous
-solution shifted onto the new grid when there is one, else from the reference offset by
-the initial error, decaying to zero at the reconnection.
+Stage-wise form. The solvers see the same problem as an optimal-control problem in stages:
+stage k holds ``z_k = (X_k, t_k, s_k)`` and ``U_k``, the decision vector is ordered
+``z_0, U_0, z_1, U_1, ..., z_N``, and the constraints ``z_{k+1} - (RK4(X_k, U_k, h), t_k,
+s_k) = 0`` and the margin rows of stage k follow each other stage by stage. Carrying t and s
+along as constant states (instead of two variables shared by every stage) is what makes the
+Jacobian and the Hessian block-banded, so that Riccati-based solvers apply; the optimum is
+the same. The Hessian is Gauss-Newton: the objective's (constant) Hessian, the
+constraints' curvature ignored (the dynamics over one short step are nearly linear), so
+every Newton system is convex and the Hessian is a constant.
+
+Solver (``[replanner] solver``):
+
+- ``sqpmethod`` with ``qpsol = "hpipm"`` (default): CasADi's SQP with line search; each
+  QP is solved by HPIPM, an interior point method whose Newton steps are Riccati recursions
+  over the stages (cost linear in N_r). With the warm start below, 2-4 SQP iterations.
+  Options in ``[replanner.sqpmethod]`` and ``[replanner.hpipm]``. The other QP solvers
+  (``osqp``, ``highs``, ``proxqp``, ``qrqp``) ignore the structure and take seconds per
+  recovery (osqp about 10 s), far beyond t_c: they are there for comparison only.
+- ``fatrop``: a structure-exploiting interior point method for the whole NLP (Riccati
+  steps like HPIPM, but about 15 iterations, each needing a new Jacobian); options in
+  ``[replanner.fatrop]``.
+- ``ipopt``: IPOPT with MUMPS (pivot order AMD), ``max_wall_time = t_c``; options in
+  ``[replanner.ipopt]``.
+
+With ``compiled_dynamics`` the NLP's functions (objective, constraints, their derivatives
+and the Gauss-Newton Hessian) are generated as C, compiled once per solver with the system
+compiler (about 40 s) and cached on disk (`cache_directory`); otherwise CasADi's virtual
+machine evaluates them, several times slower, and ``fatrop`` then uses the exact Hessian
+(it takes no user Hessian). A solve that fails or takes longer than t_c is reported as such
+(``success``, ``solve_time``); the caller then falls back to holding the last safe point.
+
+Each solve is warm-started from the previous solution shifted onto the new grid when there
+is one, else from the reference offset by the initial error, decaying to zero at the
+reconnection.
 """
 
 from __future__ import annotations
@@ -82,18 +112,18 @@ def cache_directory() -> Path:
     return base / "replanner"
 
 
-def compiled_function(function: casadi.Function) -> casadi.Function | None:
-    """``function`` and its Jacobian as generated C, compiled once with the system C
-    compiler and cached on disk by the hash of the source; None (with a warning) when no
-    compiler works, and the caller keeps the SX function."""
+def compiled_library(name: str, functions: list[casadi.Function]) -> Path | None:
+    """``functions`` as one generated C file, compiled once with the system C compiler
+    (``$CC``, default gcc) and cached on disk by the hash of the source; None (with a
+    warning) when no compiler works."""
     directory = cache_directory()
     try:
         directory.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=directory) as scratch:
-            generator = casadi.CodeGenerator(f"{function.name()}.c")
-            generator.add(function)
-            generator.add(function.jacobian())
-            source_path = Path(scratch) / f"{function.name()}.c"
+            generator = casadi.CodeGenerator(f"{name}.c")
+            for function in functions:
+                generator.add(function)
+            source_path = Path(scratch) / f"{name}.c"
             previous = os.getcwd()
             os.chdir(scratch)  # CodeGenerator writes into the working directory
             try:
@@ -101,16 +131,16 @@ def compiled_function(function: casadi.Function) -> casadi.Function | None:
             finally:
                 os.chdir(previous)
             digest = hashlib.sha256(source_path.read_bytes()).hexdigest()[:16]
-            library = directory / f"{function.name()}_{digest}.so"
+            library = directory / f"{name}_{digest}.so"
             if not library.exists():
                 compiler = os.environ.get("CC", "gcc")
                 built = Path(scratch) / library.name
                 subprocess.run([compiler, "-O2", "-fPIC", "-shared", str(source_path), "-o",
                                 str(built)], check=True, capture_output=True)
                 os.replace(built, library)
-        return casadi.external(function.name(), str(library))
+        return library
     except (OSError, subprocess.CalledProcessError, RuntimeError) as error:
-        warnings.warn(f"recovery dynamics not compiled ({error}); using CasADi's virtual "
+        warnings.warn(f"recovery problem not compiled ({error}); using CasADi's virtual "
                       "machine, which is slower", RuntimeWarning, stacklevel=2)
         return None
 
@@ -165,6 +195,7 @@ class RecoveryProblem:
         nx = self.nx = state_size(vehicle)
         nu = self.nu = vehicle.n_rotors
         R = self.rows = critical.row_count()
+        nz = self.nz = nx + 2  # stage state: X_k, then t_k and s_k carried along
 
         f = continuous_dynamics(vehicle)
         xs, us, hs = casadi.SX.sym("x", nx), casadi.SX.sym("u", nu), casadi.SX.sym("h")
@@ -174,16 +205,12 @@ class RecoveryProblem:
         k4 = f(xs + hs * k3, us)
         rk4 = casadi.Function("recovery_rk4", [xs, us, hs],
                               [xs + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
-        self.compiled = False
-        if config.compiled_dynamics:
-            compiled = compiled_function(rk4)
-            if compiled is not None:
-                rk4, self.compiled = compiled, True
-
-        X = casadi.MX.sym("X", nx, N + 1)
-        U = casadi.MX.sym("U", nu, N)
-        t = casadi.MX.sym("t")
-        s = casadi.MX.sym("s")
+        # stage-wise decision vector w = [z_0, U_0, z_1, U_1, ..., z_{N-1}, U_{N-1}, z_N]
+        stages = casadi.MX.sym("w", nz + nu, N)
+        z_last = casadi.MX.sym("zN", nz)
+        Z = casadi.horzcat(stages[:nz, :], z_last)
+        U = stages[nz:, :]
+        X, t, s = Z[:nx, :], Z[nx, :], Z[nx + 1, :]
         P_ref = casadi.MX.sym("ref", nx, N + 1)
         P_h = casadi.MX.sym("h")
         P_C = [casadi.MX.sym(f"C{axis}", R, N) for axis in "xyz"]
@@ -199,44 +226,99 @@ class RecoveryProblem:
         deviation = casadi.sum1(casadi.sum2(W * error[:, 1:] ** 2)) / N
         terminal = casadi.sum1(W * error[:, N] ** 2) * weights.terminal
         effort = casadi.sumsqr(U / config.input_scale) / N
-        objective = (config.w_r * (deviation + terminal) + config.w_u * effort - t
-                     + config.slack_weight * s)
+        objective = (config.w_r * (deviation + terminal) + config.w_u * effort - t[0]
+                     + config.slack_weight * s[0])
 
-        dynamics = rk4.map(N)(X[:, :-1], U, casadi.repmat(P_h, 1, N)) - X[:, 1:]
-        margins = P_d + casadi.repmat(s * P_decay - t, R, 1)
+        step = rk4.map(N)(X[:, :-1], U, casadi.repmat(P_h, 1, N))
+        gaps = Z[:, 1:] - casadi.vertcat(step, Z[nx:, :-1])  # x_{k+1} - F(x_k, u_k)
+        if config.solver == "sqpmethod" and config.qpsol == "hpipm":
+            gaps = -gaps  # HPIPM wants F(x_k, u_k) - x_{k+1}, fatrop the other sign
+        margins = P_d + casadi.repmat(s[1:] * P_decay - t[1:], R, 1)
         for axis in range(3):
             margins = margins + P_C[axis] * casadi.repmat(X[axis, 1:], R, 1)
-        g = casadi.vertcat(casadi.vec(dynamics), casadi.vec(margins))
-        self._n_dyn = nx * N
-        self._n_margin = R * N
-        variables = casadi.vertcat(casadi.vec(X), casadi.vec(U), t, s)
+        # rows ordered by stage: gap 0, then (gap k, margins k) for k = 1..N-1, margins N
+        g = casadi.vertcat(gaps[:, 0], casadi.vec(casadi.vertcat(gaps[:, 1:], margins[:, :-1])),
+                           margins[:, -1])
+        self._equality = np.concatenate(
+            [np.ones(nz), np.tile(np.r_[np.ones(nz), np.zeros(R)], N - 1), np.zeros(R)]
+        ).astype(bool)
+        variables = casadi.vertcat(casadi.vec(stages), z_last)
         parameters = casadi.vertcat(casadi.vec(P_ref), P_h, *(casadi.vec(c) for c in P_C),
                                     casadi.vec(P_d), casadi.vec(P_decay))
         nlp = {"x": variables, "f": objective, "g": g, "p": parameters}
-        # Gauss-Newton Hessian: the objective's (constant) Hessian, the constraints'
-        # curvature ignored; the dynamics over one short step are nearly linear.
-        lam_f = casadi.MX.sym("lam_f")
-        lam_g = casadi.MX.sym("lam_g", g.shape[0])
-        hessian = casadi.triu(casadi.hessian(objective, variables)[0])
-        hess_lag = casadi.Function("nlp_hess_l", [variables, parameters, lam_f, lam_g],
-                                   [lam_f * hessian], ["x", "p", "lam_f", "lam_g"],
-                                   ["hess_gamma_x_x"])
-        if config.solver == "ipopt":
-            options = {"print_time": False, "expand": False, "hess_lag": hess_lag, "ipopt": {
-                "print_level": 0, "sb": "yes", "mumps_pivot_order": 0,
-                "max_iter": config.max_iter, "max_wall_time": config.t_c,
-                **dict(config.ipopt)}}
-        else:
-            options = {"print_time": False, "expand": False, "hess_lag": hess_lag,
-                       "print_header": False, "print_iteration": False, "print_status": False,
-                       "qpsol": config.qpsol, "max_iter": config.max_iter,
-                       "qpsol_options": QPSOL_OPTIONS.get(config.qpsol, {}),
-                       "error_on_fail": False}
-        self.solver = casadi.nlpsol("recovery", config.solver, nlp, options)
-        self._lbg = np.concatenate([np.zeros(self._n_dyn), np.zeros(self._n_margin)])
-        self._ubg = np.concatenate([np.zeros(self._n_dyn), np.full(self._n_margin, np.inf)])
+        self.solver, self.compiled = self._nlpsol(nlp)
+        self._lbg = np.zeros(g.shape[0])
+        self._ubg = np.where(self._equality, 0.0, np.inf)
         self._previous: RecoveryResult | None = None
         self.build_time = time.perf_counter() - started
+
+    def _nlpsol(self, nlp: dict) -> tuple[casadi.Function, bool]:
+        """The solver of ``nlp`` chosen by ``[replanner] solver`` with the Gauss-Newton
+        Hessian, and whether its functions run as compiled C."""
+        c = self.config
+        x, p, f, g = nlp["x"], nlp["p"], nlp["f"], nlp["g"]
+        lam_f = casadi.MX.sym("lam_f")
+        lam_g = casadi.MX.sym("lam_g", g.shape[0])
+        hessian = lam_f * casadi.hessian(f, x)[0]
+        lagrangian = lam_f * f + casadi.dot(lam_g, g)
+        inputs, names = [x, p, lam_f, lam_g], ["x", "p", "lam_f", "lam_g"]
+        structure = {"N": self.N, "nx": [self.nz] * (self.N + 1),
+                     "nu": [self.nu] * self.N + [0], "ng": [0] + [self.rows] * self.N}
+        # the derivative functions each plugin asks its oracle for, by name and signature
+        jac_g = casadi.jacobian(g, x)
+        functions = [
+            casadi.Function("nlp", [x, p], [f, g], ["x", "p"], ["f", "g"]),
+            casadi.Function("nlp_grad", inputs, [f, g, casadi.gradient(lagrangian, x),
+                                                 casadi.gradient(lagrangian, p)],
+                            names, ["f", "g", "grad_gamma_x", "grad_gamma_p"])]
+        if c.solver == "sqpmethod":
+            hess_l = casadi.Function("nlp_hess_l", inputs, [hessian], names,
+                                     ["hess_gamma_x_x"])
+            functions += [
+                casadi.Function("nlp_fg", [x, p], [f, g], ["x", "p"], ["f", "g"]),
+                casadi.Function("nlp_jac_fg", [x, p], [f, casadi.gradient(f, x), g, jac_g],
+                                ["x", "p"], ["f", "grad_f_x", "g", "jac_g_x"])]
+            qpsol_options = dict(QPSOL_OPTIONS.get(c.qpsol, {}))
+            if c.qpsol == "hpipm":
+                hpipm = dict(c.hpipm)
+                qpsol_options = {"error_on_fail": False, **structure,
+                                 "inf": hpipm.pop("inf", 1e8), "hpipm": hpipm}
+            options: dict = {"print_header": False, "print_iteration": False,
+                             "print_status": False, "qpsol": c.qpsol, "max_iter": c.max_iter,
+                             "qpsol_options": qpsol_options, "error_on_fail": False,
+                             **dict(c.sqpmethod)}
+        else:
+            if c.solver == "fatrop":
+                # fatrop reads the Lagrangian's gradient and the full Hessian from nlp_hess_l
+                hess_l = casadi.Function("nlp_hess_l", inputs,
+                                         [casadi.gradient(lagrangian, x), hessian],
+                                         names, ["grad_gamma_x", "hess_gamma_x_x"])
+                grad_f = casadi.Function("nlp_grad_f", [x, p], [casadi.gradient(f, x)],
+                                         ["x", "p"], ["grad_f_x"])
+                options = {"structure_detection": "manual", **structure,
+                           "fatrop": {"print_level": 0, "max_iter": c.max_iter,
+                                      **dict(c.fatrop)}}
+            else:
+                hess_l = casadi.Function("nlp_hess_l", inputs, [casadi.triu(hessian)], names,
+                                         ["triu_hess_gamma_x_x"])
+                grad_f = casadi.Function("nlp_grad_f", [x, p], [f, casadi.gradient(f, x)],
+                                         ["x", "p"], ["f", "grad_f_x"])
+                options = {"ipopt": {"print_level": 0, "sb": "yes", "mumps_pivot_order": 0,
+                                     "max_iter": c.max_iter, "max_wall_time": c.t_c,
+                                     **dict(c.ipopt)}}
+            functions += [
+                casadi.Function("nlp_f", [x, p], [f], ["x", "p"], ["f"]),
+                casadi.Function("nlp_g", [x, p], [g], ["x", "p"], ["g"]),
+                grad_f,
+                casadi.Function("nlp_jac_g", [x, p], [g, jac_g], ["x", "p"], ["g", "jac_g_x"])]
+        options["print_time"] = False
+        library = (compiled_library(f"recovery_{c.solver}", [*functions, hess_l])
+                   if c.compiled_dynamics else None)
+        if library is not None:
+            return casadi.nlpsol("recovery", c.solver, str(library), options), True
+        if c.solver != "fatrop":  # fatrop takes no user Hessian: the exact one then
+            options["hess_lag"] = hess_l
+        return casadi.nlpsol("recovery", c.solver, nlp, options), False
 
     def set_budget(self, seconds: float) -> None:
         """Rebuilds the solver with a new wall-time budget [s] (tests use a tiny one)."""
@@ -245,6 +327,17 @@ class RecoveryProblem:
 
             self.__init__(self.vehicle, self.critical,  # type: ignore[misc]
                           dataclasses.replace(self.config, t_c=seconds))
+
+    def _pack(self, Z: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """The stage-wise decision vector from Z (nz, N + 1) and U (nu, N)."""
+        return np.concatenate([np.vstack([Z[:, :-1], U]).ravel(order="F"), Z[:, -1]])
+
+    def _unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Z (nz, N + 1) and U (nu, N) from the stage-wise decision vector."""
+        nz, N = self.nz, self.N
+        stages = w[: (nz + self.nu) * N].reshape((nz + self.nu, N), order="F")
+        Z = np.hstack([stages[:nz], w[(nz + self.nu) * N:, None]])
+        return Z, stages[nz:]
 
     def solve(self, x0: np.ndarray, t0: float, nominal: Trajectory,
               frames: Mapping[str, FramePose], kappa_crit: float) -> RecoveryResult:
@@ -270,6 +363,8 @@ class RecoveryProblem:
         x0 = np.array(x0, dtype=float)
         # align the heading with the reference's unwrapped yaw
         x0[5] += 2.0 * math.pi * round((reference[0, 5] - x0[5]) / (2.0 * math.pi))
+        # the fixed x0 may sit a hair outside the force bounds after saturation
+        x0[12:] = np.clip(x0[12:], self.vehicle.force_min, self.vehicle.force_max)
 
         C = np.empty((3, R, N))
         d = np.empty((R, N))
@@ -282,24 +377,21 @@ class RecoveryProblem:
 
         guess_X, guess_U = self._guess(x0, times, reference, ref_inputs)
         margin0 = float(np.min(C[:, :, 0].T @ guess_X[0:3, 1] + d[:, 0]))
-        guess = np.concatenate([guess_X.ravel(order="F"), guess_U.ravel(order="F"),
-                                [min(kappa_crit, margin0)], [max(0.0, kappa_crit - margin0)]])
+        guess_Z = np.vstack([guess_X, np.full((1, N + 1), min(kappa_crit, margin0)),
+                             np.full((1, N + 1), max(0.0, kappa_crit - margin0))])
+        guess = self._pack(guess_Z, guess_U)
 
-        lbx_X = np.full((nx, N + 1), -np.inf)
-        ubx_X = np.full((nx, N + 1), np.inf)
-        lbx_X[:, 0] = ubx_X[:, 0] = x0
-        lbx_X[12:, 1:] = self.vehicle.force_min
-        ubx_X[12:, 1:] = self.vehicle.force_max
-        lbx_X[3:5, 1:] = -c.tilt_limit
-        ubx_X[3:5, 1:] = c.tilt_limit
-        lbx = np.concatenate([lbx_X.ravel(order="F"), np.full(nu * N, -np.inf), [kappa_crit], [0]])
-        ubx = np.concatenate([ubx_X.ravel(order="F"), np.full(nu * N, np.inf), [np.inf], [np.inf]])
-        # the fixed x0 may sit a hair outside the force bounds after saturation
-        lbx_X0 = x0[12:]
-        if np.any(lbx_X0 < self.vehicle.force_min) or np.any(lbx_X0 > self.vehicle.force_max):
-            x0[12:] = np.clip(x0[12:], self.vehicle.force_min, self.vehicle.force_max)
-            lbx[12:nx] = ubx[12:nx] = x0[12:]
-            guess[12:nx] = x0[12:]
+        lb_Z = np.full((self.nz, N + 1), -np.inf)
+        ub_Z = np.full((self.nz, N + 1), np.inf)
+        lb_Z[:nx, 0] = ub_Z[:nx, 0] = x0
+        lb_Z[12:nx, 1:] = self.vehicle.force_min
+        ub_Z[12:nx, 1:] = self.vehicle.force_max
+        lb_Z[3:5, 1:] = -c.tilt_limit
+        ub_Z[3:5, 1:] = c.tilt_limit
+        lb_Z[nx, 0] = kappa_crit  # t_k = t_0 and s_k = s_0 through the stage "dynamics"
+        lb_Z[nx + 1, 0] = 0.0
+        free_U = np.full((nu, N), np.inf)
+        lbx, ubx = self._pack(lb_Z, -free_U), self._pack(ub_Z, free_U)
         parameters = np.concatenate([reference.T.ravel(order="F"), [h],
                                      *(C[axis].ravel(order="F") for axis in range(3)),
                                      d.ravel(order="F"), decay])
@@ -309,15 +401,14 @@ class RecoveryProblem:
                           p=parameters)
         solve_time = time.perf_counter() - started
         stats = self.solver.stats()
-        solution = np.array(out["x"]).ravel()
-        X = solution[: nx * (N + 1)].reshape((nx, N + 1), order="F")
-        U = solution[nx * (N + 1): nx * (N + 1) + nu * N].reshape((nu, N), order="F")
+        Z, U = self._unpack(np.array(out["x"]).ravel())
+        X = Z[:nx]
         status = str(stats.get("return_status", stats.get("unified_return_status", "")))
         success = bool(stats.get("success", False))
         inputs = np.vstack([U.T, U.T[-1:]])
         result = RecoveryResult(Trajectory(times, X.T, inputs), success, status,
                                 int(stats.get("iter_count", 0)), solve_time, t0, t_g, h,
-                                float(solution[-2]), float(solution[-1]))
+                                float(Z[nx, 0]), float(Z[nx + 1, 0]))
         if success:
             self._previous = result
         return result

@@ -23,6 +23,8 @@ from stlmission.runtime.disturbances import (
 )
 from stlmission.runtime.monitor import CriticalSet
 from stlmission.runtime.plant import Plant, from_paper_state
+from stlmission.runtime.reference import Trajectory
+from stlmission.runtime.replanner import RecoveryProblem
 from stlmission.runtime.simulate import record_reference, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -174,3 +176,48 @@ def test_runtime_config_errors():
         load_runtime_config(overrides={"replanner.t_cc": "0.1"})
     with pytest.raises(RuntimeConfigError, match="must be shorter than"):
         load_runtime_config(overrides={"replanner.t_c": "0.6"})
+
+
+def test_runtime_config_solvers():
+    assert load_runtime_config().replanner.solver == "sqpmethod"
+    fatrop = load_runtime_config(overrides={"replanner.solver": "fatrop"}).replanner
+    assert fatrop.solver == "fatrop" and fatrop.fatrop["tol"] > 0
+    with pytest.raises(RuntimeConfigError, match="expected one of"):
+        load_runtime_config(overrides={"replanner.solver": "snopt"})
+
+
+def test_solver_option_tables_are_optional(tmp_path):
+    text = (SPECS / "runtime.toml").read_text()
+    for table in ("sqpmethod", "hpipm", "fatrop", "ipopt"):
+        start = text.index(f"[replanner.{table}]")
+        text = text[:start] + text[text.index("\n[", start + 1) + 1:]
+    path = tmp_path / "runtime.toml"
+    path.write_text(text)
+    replanner = load_runtime_config(path).replanner
+    assert dict(replanner.hpipm) == {} and dict(replanner.ipopt) == {}
+
+
+@pytest.mark.slow  # builds and compiles the recovery problem once per solver (~40 s each cold)
+def test_recovery_solvers_agree(mission, reference, config, vehicle):
+    """sqpmethod + HPIPM, fatrop and IPOPT solve the same recovery to the same optimum."""
+    nominal = Trajectory.from_table(reference, vehicle.n_rotors)
+    critical, frames = CriticalSet.from_mission(mission), mission.frame_poses()
+    kappa = config.monitor.kappa_crit
+    t0 = 5.0
+    x0 = nominal.sample(t0)[0].copy()
+    x0[1] += 0.3  # 0.3 m off the plan sideways, moving away from it
+    x0[7] += 0.3
+    assert critical.margin(x0[0:3], frames) > kappa  # a safe start: no slack needed
+    solutions = {}
+    for solver in ("sqpmethod", "fatrop", "ipopt"):
+        settings = load_runtime_config(overrides={"replanner.solver": solver}).replanner
+        result = RecoveryProblem(vehicle, critical, settings).solve(x0, t0, nominal, frames,
+                                                                    kappa)
+        assert result.success, (solver, result.status)
+        assert result.slack == pytest.approx(0.0, abs=1e-6)
+        states = result.trajectory.states
+        assert np.allclose(states[0, :12], x0[:12])
+        assert critical.margins_along(states[1:, 0:3], frames).min() >= kappa - 1e-6
+        solutions[solver] = states
+    for solver in ("fatrop", "ipopt"):
+        assert np.abs(solutions[solver][:, 0:3] - solutions["sqpmethod"][:, 0:3]).max() < 0.01

@@ -39,11 +39,13 @@ class RuntimeConfigError(ValueError):
 
 @dataclass(frozen=True)
 class MonitorConfig:
-    """Event monitor: zeta [m], T_e [s], kappa_crit [m] (paper Table tableParamters)."""
+    """Event monitor: zeta [m], T_e [s], kappa_crit [m] (paper Table tableParamters) and the
+    lookahead [s] of the predicted-margin check (0: the paper's check only)."""
 
     zeta: float
     T_e: float
     kappa_crit: float
+    lookahead: float
 
 
 @dataclass(frozen=True)

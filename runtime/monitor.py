@@ -21,6 +21,14 @@ of ``position in R`` and ``position outside R``, which is what safety-critical s
 evaluates rho_hat_crit at the measured state; it triggers when
 ``|p - p*| > zeta`` or ``rho_hat_crit < kappa_crit`` (paper eq. above
 eventDrivenProblem) and logs each check that triggers.
+
+**Predicted margin** (ours; ``[monitor] lookahead`` tau, 0 turns it off). A gust that
+pushes the vehicle toward an obstacle between two checks can put it inside before the next
+check and the recovery (which starts t_c after its trigger) can act. So each check also
+extrapolates the *tracking error* over tau: ``p_pred = p*(t + tau) + e + tau de/dt`` with
+``e = p - p*``, and triggers ("predicted") when ``rho_hat_crit(p_pred) < kappa_crit``. On
+the plan (e = 0, de/dt = 0) the prediction is the plan itself, which keeps its margin, so
+undisturbed flights never trigger; tau = T_e + t_c covers the time until a recovery acts.
 """
 
 from __future__ import annotations
@@ -184,9 +192,20 @@ class Monitor:
         self.critical = critical
         self.config = config
 
+    def predicted_position(self, position: np.ndarray, velocity: np.ndarray,
+                           reference: np.ndarray, reference_velocity: np.ndarray,
+                           reference_ahead: np.ndarray) -> np.ndarray | None:
+        """p*(t + tau) + e + tau de/dt [m] (module docstring); None when tau = 0."""
+        tau = self.config.lookahead
+        if tau <= 0:
+            return None
+        return reference_ahead + (position - reference) + tau * (velocity - reference_velocity)
+
     def check(self, time: float, position: np.ndarray, reference_position: np.ndarray,
-              frames: Mapping[str, FramePose]) -> Check:
-        """Evaluates the trigger at ``time`` [s] for the measured and reference positions [m]."""
+              frames: Mapping[str, FramePose], predicted_position: np.ndarray | None = None
+              ) -> Check:
+        """Evaluates the trigger at ``time`` [s] for the measured and reference positions [m]
+        and, when given, the position predicted ``lookahead`` ahead (module docstring)."""
         deviation = float(np.linalg.norm(np.asarray(position) - np.asarray(reference_position)))
         rho = self.critical.margin(position, frames)
         reasons = []
@@ -194,6 +213,9 @@ class Monitor:
             reasons.append("deviation")
         if rho < self.config.kappa_crit:
             reasons.append("robustness")
+        elif (predicted_position is not None
+              and self.critical.margin(predicted_position, frames) < self.config.kappa_crit):
+            reasons.append("predicted")
         check = Check(time, deviation, rho, bool(reasons), "+".join(reasons))
         if check.triggered:
             LOG.info("t=%.2f s: trigger (%s): deviation %.3f m, rho_hat_crit %.3f",

@@ -7,8 +7,9 @@ Timeline of one flight (all times in seconds from the plan's start):
   spliced with recovery segments and fallback holds, `reference.Reference`); the plant
   integrates with the disturbances' wrench, rotor efficiencies and impulses;
 - every T_e the monitor checks ``|p - p*| > zeta`` (p* the active reference) or
-  ``rho_hat_crit < kappa_crit`` at the measured state, with the worker's frame where the
-  disturbances put it now;
+  ``rho_hat_crit < kappa_crit`` at the measured state and at the state its tracking error
+  predicts ``lookahead`` ahead (`monitor`), with the worker's frame where the disturbances
+  put it now;
 - on a trigger at t_l, the state at ``t_0 = t_l + t_c`` is predicted by flying a copy of
   the plant and controller (no disturbances: the ground station does not know them) for
   t_c; the recovery problem is solved from it (`replanner.RecoveryProblem`). The solve is
@@ -193,7 +194,10 @@ def simulate(mission, plan_trajectory: pd.DataFrame,
         if t >= next_check - 1e-9:
             next_check += config.monitor.T_e
             x_ref = reference.sample(t)[0]
-            check = monitor.check(t, x[0:3], x_ref[0:3], frames)
+            ahead = reference.sample(t + config.monitor.lookahead)[0]
+            predicted = monitor.predicted_position(x[0:3], x[6:9], x_ref[0:3], x_ref[6:9],
+                                                   ahead[0:3])
+            check = monitor.check(t, x[0:3], x_ref[0:3], frames, predicted)
             checks.append(check)
             if not check.triggered:
                 last_safe = x[0:3].copy()

@@ -104,11 +104,16 @@ def test_no_disturbance_no_trigger_and_close_tracking(mission, reference, config
     assert flight.summary["collisions"] == 0
 
 
-def test_gust_toward_obstacle_triggers_on_rho_and_recovers(mission, reference, config):
+@pytest.mark.parametrize(("lookahead", "reason"), [("0", "robustness"), (None, "predicted")])
+def test_gust_toward_obstacle_triggers_on_rho_and_recovers(mission, reference, lookahead,
+                                                           reason):
+    # lookahead 0: the paper's trigger on the measured margin; default: the predicted margin
+    config = load_runtime_config(
+        overrides={"monitor.lookahead": lookahead} if lookahead else None)
     gust = load_disturbances(SPECS / "disturbances" / "gust_toward_obstacle.toml")
     flight = simulate(mission, reference, gust, 0, config)
     first = flight.events[0]
-    assert "robustness" in first.reason
+    assert reason in first.reason
     assert first.deviation < config.monitor.zeta
     assert not first.fallback and first.success
     kappa = config.monitor.kappa_crit
@@ -116,6 +121,15 @@ def test_gust_toward_obstacle_triggers_on_rho_and_recovers(mission, reference, c
     assert flight.summary["min_rho_hat_recovered"] >= kappa  # and so does the flight
     assert first.reconnection_error < 0.2
     assert first.solve_time <= config.replanner.t_c
+
+
+def test_the_predicted_margin_triggers_before_the_measured_one(mission, reference):
+    gust = load_disturbances(SPECS / "disturbances" / "gust_toward_obstacle.toml")
+    paper = simulate(mission, reference, gust, 0,
+                     load_runtime_config(overrides={"monitor.lookahead": "0"}))
+    ours = simulate(mission, reference, gust, 0, load_runtime_config())
+    assert ours.events[0].time < paper.events[0].time
+    assert ours.events[0].rho_hat_before > paper.events[0].rho_hat_before
 
 
 def test_fallback_when_budget_is_tiny(mission, reference):

@@ -29,6 +29,11 @@ must bound |pitch| well below that.
 
 from __future__ import annotations
 
+import hashlib
+import os
+import subprocess
+import tempfile
+import warnings
 from functools import lru_cache
 from pathlib import Path
 
@@ -44,11 +49,13 @@ __all__ = [
     "POSITION",
     "VELOCITY",
     "aba_inertial_parameters",
+    "compiled_with_derivatives",
     "continuous_dynamics",
     "discrete_dynamics",
     "euler_rates_matrix",
     "hover_state",
     "load_aba_function",
+    "planner_cache_directory",
     "newton_euler_dynamics",
     "quaternion_from_euler",
     "rotation_from_euler",
@@ -198,6 +205,63 @@ def discrete_dynamics(vehicle: Vehicle, step: float, substeps: int = 1) -> casad
         k4 = f(x_next + h * k3, u)
         x_next = x_next + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return casadi.Function("F", [x, u], [x_next], ["x", "u"], ["x_next"])
+
+
+def planner_cache_directory() -> Path:
+    """Where compiled planner dynamics are cached: ``$STLMISSION_CACHE/planner``, else
+    ``~/.cache/stlmission/planner``."""
+    root = os.environ.get("STLMISSION_CACHE")
+    base = Path(root) if root else Path.home() / ".cache" / "stlmission"
+    return base / "planner"
+
+
+COMPILER_FLAGS = ("-O1", "-fPIC", "-shared")  # -O2 compiles ~2x longer for ~10 % speed
+
+
+def compiled_with_derivatives(function: casadi.Function) -> casadi.Function | None:
+    """``function`` as generated C with the derivatives an exact-Hessian NLP asks of it.
+
+    The library holds ``name``, ``jac_name`` (Jacobian), ``adj1_name`` (reverse mode) and
+    ``jac_adj1_name`` (its Jacobian: the Hessian of a Lagrangian), which is CasADi's
+    naming convention for an external's derivatives, so ``.map(N)`` of the result inside
+    an MX NLP evaluates compiled code for the Jacobian and the Hessian instead of the
+    virtual machine (about 8x faster for the RK4 of the ABA). Compiled once with the
+    system C compiler (``$CC``, else ``gcc``; tens of seconds) and cached in
+    `planner_cache_directory` by a hash of the function; None (with a warning) when no
+    compiler works, and the caller keeps the SX function.
+    """
+    if os.environ.get("STLMISSION_NO_COMPILE"):
+        return None
+    name = function.name()
+    digest = hashlib.sha256(
+        (function.serialize() + casadi.__version__ + " ".join(COMPILER_FLAGS)).encode()
+    ).hexdigest()[:16]
+    directory = planner_cache_directory()
+    library = directory / f"{name}_{digest}.so"
+    try:
+        if not library.exists():
+            directory.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=directory) as scratch:
+                generator = casadi.CodeGenerator(f"{name}.c")
+                adjoint = function.reverse(1)
+                for part in (function, function.jacobian(), adjoint, adjoint.jacobian()):
+                    generator.add(part)
+                previous = os.getcwd()
+                os.chdir(scratch)  # CodeGenerator writes into the working directory
+                try:
+                    generator.generate()
+                finally:
+                    os.chdir(previous)
+                built = Path(scratch) / library.name
+                compiler = os.environ.get("CC", "gcc")
+                subprocess.run([compiler, *COMPILER_FLAGS, str(Path(scratch) / f"{name}.c"),
+                                "-o", str(built)], check=True, capture_output=True)
+                os.replace(built, library)  # atomic: concurrent planners never see half
+        return casadi.external(name, str(library))
+    except (OSError, subprocess.CalledProcessError, RuntimeError) as error:
+        warnings.warn(f"planner dynamics not compiled ({error}); using CasADi's virtual "
+                      "machine, which is slower", RuntimeWarning, stacklevel=2)
+        return None
 
 
 def hover_state(

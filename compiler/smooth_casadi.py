@@ -30,6 +30,7 @@ from .casadi_predicates import Symbolic, exact_max, exact_min, predicate_compone
 from .geometry import FramePose
 
 Lift = Callable[[Symbolic], Symbolic]
+DIRECT_WINDOW = 4  # [samples] windows up to this wide are one row of shifted copies
 
 
 def hold(signals: Mapping[str, Symbolic], pad: int) -> dict[str, Symbolic]:
@@ -67,6 +68,28 @@ def soft_max_rows(rows: list[Symbolic], smoothing: float) -> Symbolic:
         numerator = numerator + row * weight
         denominator = denominator + weight
     return numerator / denominator
+
+
+def _soft_max_pairs(pairs: list[tuple[Symbolic, Symbolic]], smoothing: float
+                    ) -> tuple[Symbolic, Symbolic]:
+    """Boltzmann mean of a union of sets from each set's (mean m, log-sum-exp max s).
+
+    With ``s = (1/l) log sum e^{l r}`` the union's s is the log-sum-exp of the parts'
+    and its mean ``sum_i e^{l (s_i - s)} m_i``: exact, so a window's Boltzmann mean can
+    be assembled from those of its blocks.
+    """
+    if len(pairs) == 1:
+        return pairs[0]
+    means, sums = [m for m, _ in pairs], [s for _, s in pairs]
+    high = exact_max(sums)
+    total = 0
+    for value in sums:
+        total = total + casadi.exp(smoothing * (value - high))
+    union = high + casadi.log(total) / smoothing
+    mean = 0
+    for m, value in zip(means, sums, strict=True):
+        mean = mean + casadi.exp(smoothing * (value - union)) * m
+    return mean, union
 
 
 def shift(row: Symbolic, lo: int) -> Symbolic:
@@ -109,10 +132,8 @@ class SmoothRobustness:
         if isinstance(f, ir.Or):
             return self.lift(soft_max_rows([self.formula(a) for a in f.args], l))
         if isinstance(f, ir.Always | ir.Eventually):
-            row = self.formula(f.arg)
-            window = [shift(row, j) for j in range(f.interval.lo, f.interval.hi + 1)]
-            combine = soft_min_rows if isinstance(f, ir.Always) else soft_max_rows
-            return self.lift(combine(window, l))
+            return self._window(self.formula(f.arg), f.interval.lo, f.interval.hi,
+                                isinstance(f, ir.Always))
         if isinstance(f, ir.Until):
             return self._until(f.interval, self.formula(f.lhs), self.formula(f.rhs))
         if isinstance(f, ir.Release):
@@ -132,10 +153,51 @@ class SmoothRobustness:
             inner = soft_max_rows([rhs, shift(out, 1)], l)
             out = self.lift(soft_min_rows([lhs, inner], l))
         if interval.lo > 0:
-            window = [shift(lhs, j) for j in range(0, interval.lo)]
-            out = self.lift(soft_min_rows([soft_min_rows(window, l), shift(out, interval.lo)],
-                                          l))
+            window = self._window(lhs, 0, interval.lo - 1, True)
+            out = self.lift(soft_min_rows([window, shift(out, interval.lo)], l))
         return out
+
+    def _window(self, row: Symbolic, lo: int, hi: int, minimum: bool) -> Symbolic:
+        """out[k] = smooth min (``minimum``) or Boltzmann max of row[min(k + j, L - 1)],
+        j = lo..hi: the values of `shift(row, j)`, each counted once.
+
+        Windows wider than ``DIRECT_WINDOW`` are assembled from lifted blocks of 2^p
+        consecutive samples (a sparse table: level p combines two blocks of level p-1),
+        exact because log-sum-exp and the Boltzmann mean (with its log-sum-exp, see
+        `_soft_max_pairs`) combine over disjoint sets. Each lifted entry then reads two
+        others, where a direct window row reads all W of its samples: the NLP's Jacobian
+        gets O(L log W) entries instead of O(L W) dense triangles, whose fill made every
+        factorisation of the KKT matrix cost seconds.
+        """
+        l = self.smoothing
+        width = hi - lo + 1
+        if width <= DIRECT_WINDOW:
+            window = [shift(row, j) for j in range(lo, hi + 1)]
+            return self.lift((soft_min_rows if minimum else soft_max_rows)(window, l))
+        length = row.shape[1]
+        base = shift(row, lo)
+        # the held signal, long enough that block [k, k + width) exists for every k < L
+        extended = casadi.horzcat(base, casadi.repmat(base[:, -1], 1, width - 1))
+        levels = [(extended, extended)]  # level p: (value, log-sum-exp) of 2^p samples
+        while 2 ** len(levels) <= width:
+            value, lse = levels[-1]
+            half, size = 2 ** (len(levels) - 1), value.shape[1] - 2 ** (len(levels) - 1)
+            if minimum:
+                block = self.lift(soft_min_rows([value[:, :size], value[:, half:]], l))
+                levels.append((block, block))
+            else:
+                mean, union = _soft_max_pairs([(value[:, :size], lse[:, :size]),
+                                               (value[:, half:], lse[:, half:])], l)
+                levels.append((self.lift(mean), self.lift(union)))
+        parts, start = [], 0
+        for p in reversed(range(len(levels))):
+            if width & (1 << p):
+                value, lse = levels[p]
+                parts.append((value[:, start:start + length], lse[:, start:start + length]))
+                start += 1 << p
+        if minimum:
+            return self.lift(soft_min_rows([value for value, _ in parts], l))
+        return self.lift(_soft_max_pairs(parts, l)[0])
 
 
 def smooth_robustness_function(formula: ir.Formula, rotor_count: int, force_coefficient: float,

@@ -3,7 +3,13 @@ verification.
 
 Transcription: multiple shooting, CasADi MX, the one-step RK4 dynamics
 (`dynamics.discrete_dynamics`, an SX Function) applied to all steps at once by
-``F.map(N)``; x_0 fixed at the mission's start in level hover (hover rotor forces);
+``F.map(N)``. F is generated C with its Jacobian and Lagrangian-Hessian parts
+(`dynamics.compiled_with_derivatives`, compiled once and cached under
+``~/.cache/stlmission/planner``; the SX function when no C compiler works): the exact
+method's Jacobian and Hessian evaluations were 90 % of its solve time in CasADi's virtual
+machine. Everything else (energy, final equilibrium, margins or lifted smooth rows, rho)
+is one SX function `StlTerms` of (X, U, extra variables) called once in the MX graph.
+x_0 fixed at the mission's start in level hover (hover rotor forces);
 rotor forces bounded by the vehicle's [force_min, force_max] [N] as variable bounds;
 the last sample at rest, level and in equilibrium (zero v, omega, roll, pitch and zero
 accelerations under its rotor forces);
@@ -23,8 +29,10 @@ Methods:
 - ``exact``: with the discrete choices fixed (`choices.AtomChoice`), every needed margin
   component is a constraint ``c >= t``, ``t >= kappa``; objective ``w L - t``. The
   optimum t is the exact robustness of the decomposition.
-- ``smooth``: the lifted smooth robustness (`smooth_casadi`) rho~, objective
-  ``w L - rho~``, constraint ``rho~ >= kappa`` (sound: smooth <= exact).
+- ``smooth``: the lifted smooth robustness (`smooth_casadi`; wide windows from lifted
+  2^p blocks) rho~, objective ``w L - rho~``, constraint ``rho~ >= kappa`` (sound:
+  smooth <= exact); L-BFGS Hessian, at most ``SMOOTH_IPOPT_OPTIONS["max_iter"]``
+  iterations (the exact Hessian is ill-conditioned here: speed predicates at rest).
 
 Verification (`verify`): the inputs u are re-simulated from x_0 with RK4 at
 ``VERIFY_SUBSTEPS`` substeps per sample and scored by `Mission.robustness` (exact).
@@ -43,7 +51,7 @@ import pandas as pd
 from . import ir
 from .casadi_predicates import predicate_components, state_signals
 from .choices import AtomChoice
-from .dynamics import continuous_dynamics, discrete_dynamics, hover_state
+from .dynamics import compiled_with_derivatives, continuous_dynamics, discrete_dynamics, hover_state
 from .horizon import formula_horizon
 from .signals import rotor_columns
 from .smooth_casadi import SmoothRobustness, hold
@@ -59,6 +67,7 @@ NLP_SUBSTEPS = 2
 MAX_ITER = 1000
 MAP_PARALLELISM = "thread"  # the N one-step dynamics evaluated on MAP_THREADS threads
 MAP_THREADS = 2
+COMPILED_DYNAMICS = True  # generated C for the NLP's dynamics and derivatives, cached
 IPOPT_OPTIONS = {"print_level": 0, "mumps_pivot_order": 0, "sb": "yes"}
 SMOOTH_IPOPT_OPTIONS = {"hessian_approximation": "limited-memory", "max_iter": 150}
 
@@ -71,6 +80,16 @@ def vehicle_of(path: str) -> Vehicle:
 @lru_cache(maxsize=8)
 def _dynamics(path: str, step: float, substeps: int) -> casadi.Function:
     return discrete_dynamics(vehicle_of(path), step, substeps)
+
+
+@lru_cache(maxsize=8)
+def _nlp_dynamics(path: str, step: float, substeps: int) -> casadi.Function:
+    """The NLP's one-step dynamics: compiled with its derivatives when possible
+    (`dynamics.compiled_with_derivatives`), else the SX function."""
+    F = _dynamics(path, step, substeps)
+    if not COMPILED_DYNAMICS:
+        return F
+    return compiled_with_derivatives(F) or F
 
 
 def initial_state(mission, vehicle: Vehicle) -> np.ndarray:
@@ -120,53 +139,110 @@ class SolveResult:
 def solve(mission, method: str, energy_weight: float, kappa: float, smoothing: float,
           guess_states: np.ndarray, guess_inputs: np.ndarray | None = None,
           choices: list[AtomChoice] | None = None, max_iter: int = MAX_ITER) -> SolveResult:
-    """Build and solve one NLP (exact needs ``choices``)."""
+    """Build and solve one NLP (exact needs ``choices``); see the module docstring."""
     started = time.perf_counter()
     m = mission.ir
     vehicle = vehicle_of(str(mission.vehicle_path))
     N, nx, nu = m.steps, 12 + vehicle.n_rotors, vehicle.n_rotors
-    F = _dynamics(str(mission.vehicle_path), m.step, NLP_SUBSTEPS)
-    X = casadi.MX.sym("X", nx, N + 1)
-    U = casadi.MX.sym("U", nu, N)
-    variables = [casadi.vec(X), casadi.vec(U)]
-    lbx = [np.full((nx, N + 1), -np.inf), np.full(nu * N, -np.inf)]
-    ubx = [np.full((nx, N + 1), np.inf), np.full(nu * N, np.inf)]
+    F = _nlp_dynamics(str(mission.vehicle_path), m.step, NLP_SUBSTEPS)
     x0 = initial_state(mission, vehicle)
-    lbx[0][:, 0] = ubx[0][:, 0] = x0
-    lbx[0][12:, 1:] = vehicle.force_min
-    ubx[0][12:, 1:] = vehicle.force_max
-    lbx[0][3:5, 1:] = -TILT_LIMIT
-    ubx[0][3:5, 1:] = TILT_LIMIT
+    lbx = np.full((nx, N + 1), -np.inf)
+    ubx = np.full((nx, N + 1), np.inf)
+    lbx[:, 0] = ubx[:, 0] = x0
+    lbx[12:, 1:] = vehicle.force_min
+    ubx[12:, 1:] = vehicle.force_max
+    lbx[3:5, 1:] = -TILT_LIMIT
+    ubx[3:5, 1:] = TILT_LIMIT
     # the plan ends at rest and level: nothing after the formula's last need may be
     # traded for energy (e.g. cutting the rotors once the handover hold is over)
-    lbx[0][3:5, N] = ubx[0][3:5, N] = 0.0
-    lbx[0][6:12, N] = ubx[0][6:12, N] = 0.0
-    lbx[0] = lbx[0].ravel(order="F")
-    ubx[0] = ubx[0].ravel(order="F")
-    init = [guess_states.ravel(order="F"),
-            (np.zeros(nu * N) if guess_inputs is None else guess_inputs.ravel(order="F"))]
-    g = [casadi.vec(F.map(N, MAP_PARALLELISM, MAP_THREADS)(X[:, :-1], U) - X[:, 1:])]
-    lbg = [np.zeros(nx * N)]
-    ubg = [np.zeros(nx * N)]
-    # ... and the last rotor forces hold it there (zero linear and angular acceleration),
+    lbx[3:5, N] = ubx[3:5, N] = 0.0
+    lbx[6:12, N] = ubx[6:12, N] = 0.0
+    terms = _stl_terms(mission, method, energy_weight, kappa, smoothing, guess_states,
+                       choices or [])
+
+    X = casadi.MX.sym("X", nx, N + 1)
+    U = casadi.MX.sym("U", nu, N)
+    E = casadi.MX.sym("E", terms.extra_init.size)
+    objective, g_terms, rho = terms.function(X, U, E)
+    dynamics = casadi.vec(F.map(N, MAP_PARALLELISM, MAP_THREADS)(X[:, :-1], U) - X[:, 1:])
+    w = casadi.vertcat(casadi.vec(X), casadi.vec(U), E)
+    nlp = {"x": w, "f": objective, "g": casadi.vertcat(dynamics, g_terms)}
+    options = {**IPOPT_OPTIONS, "max_iter": max_iter}
+    if method == "smooth":
+        # the exact Hessian of the smooth rows carries the speed predicates' 1/|v|
+        # curvature at rest (every predicate at every step, unlike the exact method's
+        # chosen ones): IPOPT regularises it heavily (lg(rg) 5-7) and crawls; L-BFGS
+        options.update(SMOOTH_IPOPT_OPTIONS)
+    solver = casadi.nlpsol("planner", "ipopt", nlp, {"print_time": False, "ipopt": options})
+    build_time = time.perf_counter() - started
+    init = np.concatenate([guess_states.ravel(order="F"),
+                           np.zeros(nu * N) if guess_inputs is None
+                           else guess_inputs.ravel(order="F"), terms.extra_init])
+    started = time.perf_counter()
+    out = solver(x0=init,
+                 lbx=np.concatenate([lbx.ravel(order="F"), np.full(nu * N, -np.inf),
+                                     terms.extra_lower]),
+                 ubx=np.concatenate([ubx.ravel(order="F"), np.full(nu * N, np.inf),
+                                     terms.extra_upper]),
+                 lbg=np.concatenate([np.zeros(nx * N), terms.g_lower]),
+                 ubg=np.concatenate([np.zeros(nx * N), terms.g_upper]))
+    solve_time = time.perf_counter() - started
+    stats = solver.stats()
+    sol = np.array(out["x"]).ravel()
+    states = sol[: nx * (N + 1)].reshape((nx, N + 1), order="F")
+    inputs = sol[nx * (N + 1): nx * (N + 1) + nu * N].reshape((nu, N), order="F")
+    rho_value = float(terms.function(states, inputs, sol[nx * (N + 1) + nu * N:])[2])
+    return SolveResult(states, inputs, str(stats.get("return_status")),
+                       bool(stats.get("success")), int(stats.get("iter_count", 0)),
+                       build_time, solve_time, rho_value)
+
+
+@dataclass
+class StlTerms:
+    """Everything of the NLP but the dynamics, as one SX function.
+
+    ``function(X (nx, N+1), U (nu, N), E) -> (objective, g, rho)``: E are the method's
+    extra variables (exact: the epigraph t; smooth: the lifted rows), g the constraints
+    other than the dynamics, with bounds ``g_lower``/``g_upper``, and rho the optimiser's
+    robustness (t or the smooth robustness at k = 0).
+    """
+
+    function: casadi.Function
+    extra_init: np.ndarray
+    extra_lower: np.ndarray
+    extra_upper: np.ndarray
+    g_lower: np.ndarray
+    g_upper: np.ndarray
+
+
+def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothing: float,
+               guess_states: np.ndarray, choices: list[AtomChoice]) -> StlTerms:
+    """The objective, the final-equilibrium, margin or smooth-robustness rows and rho.
+
+    Built on SX symbols so that CasADi's virtual machine runs each of them, and their
+    derivatives, as one function of a few thousand scalar instructions: as MX, the lifted
+    smooth rows were thousands of tiny 1 x L slicing nodes whose Jacobian cost 0.6 s per
+    evaluation.
+    """
+    m = mission.ir
+    vehicle = vehicle_of(str(mission.vehicle_path))
+    N, nx, nu = m.steps, 12 + vehicle.n_rotors, vehicle.n_rotors
+    X = casadi.SX.sym("X", nx, N + 1)
+    U = casadi.SX.sym("U", nu, N)
+    # the last rotor forces hold the final state (zero linear and angular acceleration),
     # so a controller can keep hovering after the plan ends
-    final_rates = continuous_dynamics(vehicle)(X[:, N], casadi.DM.zeros(nu))[6:12]
-    g.append(final_rates)
-    lbg.append(np.zeros(6))
-    ubg.append(np.zeros(6))
+    g = [continuous_dynamics(vehicle)(X[:, N], casadi.DM.zeros(nu))[6:12]]
+    lbg, ubg = [np.zeros(6)], [np.zeros(6)]
     energy = casadi.sum2(stage_energy(X, vehicle)) / ((N + 1) * hover_stage_energy(vehicle))
     regular = U_REGULARISATION * casadi.sumsqr(U) / N
     signals = state_signals(X, m.rotor_count, mission.force_coefficient)
     regions = {r.name: r for r in m.regions}
     frames = mission.frame_poses()
-    lifted_rows = []
     if method == "exact":
-        t = casadi.MX.sym("t")
-        variables.append(t)
-        lbx.append(np.array([kappa]))
-        ubx.append(np.array([np.inf]))
+        t = casadi.SX.sym("t")
+        extra = [t]
         margins = []
-        for choice in choices or []:
+        for choice in choices:
             pred = choice.atom.arg if isinstance(choice.atom, ir.Not) else choice.atom
             comps = predicate_components(pred, signals, regions, frames, N + 1)
             if isinstance(choice.atom, ir.Not):
@@ -181,60 +257,45 @@ def solve(mission, method: str, energy_weight: float, kappa: float, smoothing: f
         lbg.append(np.zeros(stacked.shape[0]))
         ubg.append(np.full(stacked.shape[0], np.inf))
         numeric = np.array(casadi.Function("margins", [X], [stacked])(guess_states))
-        init.append(np.array([max(float(numeric.min()), kappa)]))
-        objective = max(energy_weight, TIE_BREAK_WEIGHT) * energy - t + regular
+        extra_init = np.array([max(float(numeric.min()), kappa)])
+        extra_lower, extra_upper = np.array([kappa]), np.array([np.inf])
         rho = t
     else:
         pad = max(0, formula_horizon(mission.formula, 1.0) - N)
-        padded = hold(signals, pad)
+        lifted = []
 
         def lift(row):
-            y = casadi.MX.sym(f"y{len(lifted_rows)}", 1, row.shape[1])
-            lifted_rows.append((y, row))
+            y = casadi.SX.sym(f"y{len(lifted)}", 1, row.shape[1])
+            lifted.append((y, row))
             return y
 
-        walk = SmoothRobustness(padded, regions, frames, smoothing, lift)
-        rho = walk.formula(mission.formula)[0, 0]
-        for y, row in lifted_rows:
-            variables.append(casadi.vec(y))
-            g.append(casadi.vec(y - row))
-            lbg.append(np.zeros(row.numel()))
-            ubg.append(np.zeros(row.numel()))
-            lbx.append(np.full(row.numel(), -np.inf))
-            ubx.append(np.full(row.numel(), np.inf))
-        g.append(rho)
-        lbg.append(np.array([kappa]))
-        ubg.append(np.array([np.inf]))
-        # initial values of the lifted rows, in build order (each row only reads earlier ys)
-        values = {}
-        for y, row in lifted_rows:
-            f = casadi.Function("f", [X] + [yy for yy, _ in lifted_rows], [row])
-            args = [guess_states] + [values.get(id(yy), np.zeros(yy.shape))
-                                     for yy, _ in lifted_rows]
-            values[id(y)] = np.array(f(*args))
-            init.append(values[id(y)].ravel(order="F"))
-        objective = max(energy_weight, TIE_BREAK_WEIGHT) * energy - rho + regular
-    w = casadi.vertcat(*variables)
-    nlp = {"x": w, "f": objective, "g": casadi.vertcat(*g)}
-    options = {**IPOPT_OPTIONS, "max_iter": max_iter}
-    if method == "smooth":
-        # the lifted log-sum-exp rows make the exact Hessian costly; quasi-Newton is the
-        # affordable choice for the paper's method (the exact method keeps exact Hessians)
-        options.update(SMOOTH_IPOPT_OPTIONS)
-    solver = casadi.nlpsol("planner", "ipopt", nlp, {"print_time": False, "ipopt": options})
-    build_time = time.perf_counter() - started
-    started = time.perf_counter()
-    out = solver(x0=np.concatenate(init), lbx=np.concatenate(lbx), ubx=np.concatenate(ubx),
-                 lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
-    solve_time = time.perf_counter() - started
-    stats = solver.stats()
-    sol = np.array(out["x"]).ravel()
-    states = sol[: nx * (N + 1)].reshape((nx, N + 1), order="F")
-    inputs = sol[nx * (N + 1): nx * (N + 1) + nu * N].reshape((nu, N), order="F")
-    rho_value = float(casadi.Function("rho", [w], [rho])(sol))
-    return SolveResult(states, inputs, str(stats.get("return_status")),
-                       bool(stats.get("success")), int(stats.get("iter_count", 0)),
-                       build_time, solve_time, rho_value)
+        rho = SmoothRobustness(hold(signals, pad), regions, frames, smoothing,
+                               lift).formula(mission.formula)[0, 0]
+        extra = [casadi.vec(y) for y, _ in lifted]
+        g += [casadi.vec(y - row) for y, row in lifted] + [rho]
+        size = sum(row.numel() for _, row in lifted)
+        lbg += [np.zeros(size), np.array([kappa])]
+        ubg += [np.zeros(size), np.array([np.inf])]
+        # initial values of the lifted rows: the same walk on the numbers of the guess
+        # calls ``lift`` in the same order, so its rows are the ys' values
+        values = []
+
+        def record(row):
+            values.append(np.array(row).ravel(order="F"))
+            return row
+
+        numeric_signals = state_signals(casadi.DM(guess_states), m.rotor_count,
+                                        mission.force_coefficient)
+        SmoothRobustness(hold(numeric_signals, pad), regions, frames, smoothing,
+                         record).formula(mission.formula)
+        extra_init = np.concatenate(values) if values else np.zeros(0)
+        extra_lower, extra_upper = np.full(size, -np.inf), np.full(size, np.inf)
+    objective = max(energy_weight, TIE_BREAK_WEIGHT) * energy - rho + regular
+    E = casadi.vertcat(*extra)
+    function = casadi.Function("stl_terms", [X, U, E],
+                               [objective, casadi.vertcat(*g), rho])
+    return StlTerms(function, extra_init, extra_lower, extra_upper,
+                    np.concatenate(lbg), np.concatenate(ubg))
 
 
 def simulate(mission, inputs: np.ndarray, substeps: int = VERIFY_SUBSTEPS) -> np.ndarray:

@@ -106,3 +106,37 @@ def test_a_mission_without_vehicle_is_a_plain_error(tmp_path, capsys):
     assert main(["plan", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "no `vehicle` line" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(("lo", "hi"), [(0, 4), (0, 5), (2, 37), (0, 170), (3, 200)])
+def test_windows_from_lifted_blocks_equal_direct_windows(lo, hi):
+    # the NLP assembles wide windows from 2^p blocks (sparse Jacobian); the value must be
+    # the direct window's: smooth min and Boltzmann max of every shifted copy
+    from stlmission.compiler.smooth_casadi import shift, soft_max_rows, soft_min_rows
+
+    rng = np.random.default_rng(lo + hi)
+    row = casadi.DM(rng.standard_normal((1, 60)))
+    walk = SmoothRobustness({"position": casadi.DM.zeros(3, 60)}, {}, {}, 10.0)
+    window = [shift(row, j) for j in range(lo, hi + 1)]
+    for minimum, direct in ((True, soft_min_rows), (False, soft_max_rows)):
+        blocks = np.array(walk._window(row, lo, hi, minimum)).ravel()
+        assert blocks == pytest.approx(np.array(direct(window, 10.0)).ravel(), abs=1e-12)
+
+
+def test_compiled_nlp_dynamics_equal_the_sx_function(specs, monkeypatch):
+    mission = load_mission(specs / "examples" / "reach_avoid.stl")
+    path, step = str(mission.vehicle_path), mission.ir.step
+    reference = transcribe._dynamics(path, step, transcribe.NLP_SUBSTEPS)
+    compiled = transcribe._nlp_dynamics(path, step, transcribe.NLP_SUBSTEPS)
+    rng = np.random.default_rng(3)
+    x, u = 0.1 * rng.standard_normal(18), rng.standard_normal(6)
+    x[12:] += 5.0
+    assert np.array(compiled(x, u)) == pytest.approx(np.array(reference(x, u)), abs=1e-12)
+    jac, jac_ref = compiled.jacobian()(x, u, 0), reference.jacobian()(x, u, 0)
+    for a, b in zip(jac, jac_ref, strict=True):
+        assert np.array(a) == pytest.approx(np.array(b), abs=1e-10)
+    # without a compiler (or when told not to compile) the planner keeps the SX function
+    from stlmission.compiler.dynamics import compiled_with_derivatives
+
+    monkeypatch.setenv("STLMISSION_NO_COMPILE", "1")
+    assert compiled_with_derivatives(reference) is None

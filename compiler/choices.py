@@ -186,7 +186,8 @@ class _MilpEncoder:
     ``p``, ``v`` (dimension x L, cvxpy); the caller adds the vehicle model."""
 
     def __init__(self, mission, p, v, cap: float = 1.0,
-                 position_bounds: tuple[np.ndarray, np.ndarray] | None = None):
+                 position_bounds: tuple[np.ndarray, np.ndarray] | None = None,
+                 tight: bool = True):
         m = mission.ir
         self.mission = mission
         self.L = m.steps + 1
@@ -194,6 +195,10 @@ class _MilpEncoder:
         self.p, self.v = p, v
         self.dimension = p.shape[0]
         self.cap = cap
+        # tight: least big-Ms, the robustness cap and the aim at it (exact vehicle models);
+        # loose: one generic big-M and the given cap, whose arbitrary optimal point-mass
+        # paths warm-start the multirotor NLP better (handover above: 42 vs 740 iterations)
+        self.tight = tight
         if position_bounds is None:
             position_bounds = (np.full(self.dimension, -POSITION_BOUND),
                                np.full(self.dimension, POSITION_BOUND))
@@ -335,9 +340,14 @@ class _MilpEncoder:
                                self.position_bounds)
 
     def _face_rows(self, normals: np.ndarray, offsets: np.ndarray, scale: float) -> list:
-        """(b - n p) / scale per face, bounded over the position box."""
+        """(b - n p) / scale per face, bounded over the position box (loosely: by a
+        generic bound, see `__init__`)."""
         lo, hi = self.position_bounds
         rows = []
+        if not self.tight:
+            M = (POSITION_BOUND * 3 + MARGIN_CAP + 10.0 + float(np.abs(offsets).max())) / scale
+            return [((float(b) - n @ self.p) / scale, self.cap - M, M - self.cap)
+                    for n, b in zip(normals, offsets, strict=True)]
         for n, b in zip(normals, offsets, strict=True):
             reach = np.maximum(n * lo, n * hi).sum(), np.minimum(n * lo, n * hi).sum()
             rows.append(((float(b) - n @ self.p) / scale, (float(b) - reach[0]) / scale,
@@ -393,7 +403,8 @@ class _MilpEncoder:
         trajectory with r >= cap - ``AIM_TOLERANCE``, or proves there is none, typically in
         a fraction of the optimisation's time); only when that fails is r optimised.
         """
-        self.cap = min(self.cap, self.robustness_bound(self.mission.formula))
+        if self.tight:
+            self.cap = min(self.cap, self.robustness_bound(self.mission.formula))
         self.support(self.mission.formula, {0})
         self.encode()
         self.constraints.append(self.var(self.mission.formula)[0] == 1)
@@ -402,7 +413,8 @@ class _MilpEncoder:
             self.r <= self.cap, self.r >= floor])
         status = "not run"
         # a bounded floor: cvxpy parameters take no infinities
-        aims = [self.cap - AIM_TOLERANCE] if aim and math.isfinite(self.cap) else []
+        aims = ([self.cap - AIM_TOLERANCE]
+                if aim and self.tight and math.isfinite(self.cap) else [])
         for value in [*aims, -UNBOUNDED_MARGIN]:
             floor.value = value
             try:
@@ -448,7 +460,7 @@ def milp_point_mass_guess(mission, vehicle, x0: np.ndarray, time_limit: float = 
     a_max = ACCELERATION_FRACTION * thrust_acceleration_margin(vehicle)
     L, h = mission.ir.steps + 1, mission.ir.step
     p, v, a = cp.Variable((3, L)), cp.Variable((3, L)), cp.Variable((3, L - 1))
-    encoder = _MilpEncoder(mission, p, v, MARGIN_CAP)
+    encoder = _MilpEncoder(mission, p, v, MARGIN_CAP, tight=False)
     model = [
         p[:, 0] == np.asarray(x0[0:3], dtype=float), v[:, 0] == 0,
         p[:, 1:] == p[:, :-1] + h * v[:, :-1] + h**2 / 2 * a,

@@ -29,10 +29,7 @@ must bound |pitch| well below that.
 
 from __future__ import annotations
 
-import hashlib
 import os
-import subprocess
-import tempfile
 import warnings
 from functools import lru_cache
 from pathlib import Path
@@ -40,6 +37,7 @@ from pathlib import Path
 import casadi
 import numpy as np
 
+from .codegen import compiled_library
 from .vehicle import Vehicle, allocation_matrix, hover_forces
 
 __all__ = [
@@ -55,7 +53,6 @@ __all__ = [
     "euler_rates_matrix",
     "hover_state",
     "load_aba_function",
-    "planner_cache_directory",
     "newton_euler_dynamics",
     "quaternion_from_euler",
     "rotation_from_euler",
@@ -207,14 +204,6 @@ def discrete_dynamics(vehicle: Vehicle, step: float, substeps: int = 1) -> casad
     return casadi.Function("F", [x, u], [x_next], ["x", "u"], ["x_next"])
 
 
-def planner_cache_directory() -> Path:
-    """Where compiled planner dynamics are cached: ``$STLMISSION_CACHE/planner``, else
-    ``~/.cache/stlmission/planner``."""
-    root = os.environ.get("STLMISSION_CACHE")
-    base = Path(root) if root else Path.home() / ".cache" / "stlmission"
-    return base / "planner"
-
-
 COMPILER_FLAGS = ("-O1", "-fPIC", "-shared")  # -O2 compiles ~2x longer for ~10 % speed
 
 
@@ -227,39 +216,24 @@ def compiled_with_derivatives(function: casadi.Function) -> casadi.Function | No
     an MX NLP evaluates compiled code for the Jacobian and the Hessian instead of the
     virtual machine (about 8x faster for the RK4 of the ABA). Compiled once with the
     system C compiler (``$CC``, else ``gcc``; tens of seconds) and cached in
-    `planner_cache_directory` by a hash of the function; None (with a warning) when no
+    `codegen.cache_directory` ("planner") by a hash of the function; None (with a warning) when no
     compiler works, and the caller keeps the SX function.
     """
     if os.environ.get("STLMISSION_NO_COMPILE"):
         return None
     name = function.name()
-    digest = hashlib.sha256(
-        (function.serialize() + casadi.__version__ + " ".join(COMPILER_FLAGS)).encode()
-    ).hexdigest()[:16]
-    directory = planner_cache_directory()
-    library = directory / f"{name}_{digest}.so"
+
+    def parts() -> list[casadi.Function]:
+        adjoint = function.reverse(1)
+        return [function, function.jacobian(), adjoint, adjoint.jacobian()]
+
+    library = compiled_library(name, parts, function.serialize(), "planner", COMPILER_FLAGS)
+    if library is None:
+        return None
     try:
-        if not library.exists():
-            directory.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=directory) as scratch:
-                generator = casadi.CodeGenerator(f"{name}.c")
-                adjoint = function.reverse(1)
-                for part in (function, function.jacobian(), adjoint, adjoint.jacobian()):
-                    generator.add(part)
-                previous = os.getcwd()
-                os.chdir(scratch)  # CodeGenerator writes into the working directory
-                try:
-                    generator.generate()
-                finally:
-                    os.chdir(previous)
-                built = Path(scratch) / library.name
-                compiler = os.environ.get("CC", "gcc")
-                subprocess.run([compiler, *COMPILER_FLAGS, str(Path(scratch) / f"{name}.c"),
-                                "-o", str(built)], check=True, capture_output=True)
-                os.replace(built, library)  # atomic: concurrent planners never see half
         return casadi.external(name, str(library))
-    except (OSError, subprocess.CalledProcessError, RuntimeError) as error:
-        warnings.warn(f"planner dynamics not compiled ({error}); using CasADi's virtual "
+    except RuntimeError as error:
+        warnings.warn(f"planner dynamics not loaded ({error}); using CasADi's virtual "
                       "machine, which is slower", RuntimeWarning, stacklevel=2)
         return None
 

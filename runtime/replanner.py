@@ -56,7 +56,7 @@ Solver (``[replanner] solver``):
 
 With ``compiled_dynamics`` the NLP's functions (objective, constraints, their derivatives
 and the Gauss-Newton Hessian) are generated as C, compiled once per solver with the system
-compiler (about 40 s) and cached on disk (`cache_directory`); otherwise CasADi's virtual
+compiler (about 40 s) and cached on disk (`compiler.codegen`); otherwise CasADi's virtual
 machine evaluates them, several times slower, and ``fatrop`` then uses the exact Hessian
 (it takes no user Hessian). A solve that fails or takes longer than t_c is reported as such
 (``success``, ``solve_time``); the caller then falls back to holding the last safe point.
@@ -68,20 +68,15 @@ reconnection.
 
 from __future__ import annotations
 
-import hashlib
 import math
-import os
-import subprocess
-import tempfile
 import time
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 
 import casadi
 import numpy as np
 
+from stlmission.compiler.codegen import compiled_library
 from stlmission.compiler.dynamics import continuous_dynamics, state_size
 from stlmission.compiler.geometry import FramePose
 from stlmission.compiler.vehicle import Vehicle
@@ -93,6 +88,7 @@ from .reference import Trajectory
 __all__ = ["RecoveryProblem", "RecoveryResult", "reconnection_time"]
 
 
+COMPILER_FLAGS = ("-O2", "-fPIC", "-shared")
 QPSOL_OPTIONS: dict[str, dict] = {
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False,
              "error_on_fail": False},
@@ -102,47 +98,6 @@ QPSOL_OPTIONS: dict[str, dict] = {
     "highs": {"highs": {"output_flag": False}, "error_on_fail": False},
     "proxqp": {"error_on_fail": False},
 }
-
-
-def cache_directory() -> Path:
-    """Where compiled recovery dynamics are cached: ``$STLMISSION_CACHE/replanner``, else
-    ``~/.cache/stlmission/replanner``."""
-    root = os.environ.get("STLMISSION_CACHE")
-    base = Path(root) if root else Path.home() / ".cache" / "stlmission"
-    return base / "replanner"
-
-
-def compiled_library(name: str, functions: list[casadi.Function]) -> Path | None:
-    """``functions`` as one generated C file, compiled once with the system C compiler
-    (``$CC``, default gcc) and cached on disk by the hash of the source; None (with a
-    warning) when no compiler works."""
-    directory = cache_directory()
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=directory) as scratch:
-            generator = casadi.CodeGenerator(f"{name}.c")
-            for function in functions:
-                generator.add(function)
-            source_path = Path(scratch) / f"{name}.c"
-            previous = os.getcwd()
-            os.chdir(scratch)  # CodeGenerator writes into the working directory
-            try:
-                generator.generate()
-            finally:
-                os.chdir(previous)
-            digest = hashlib.sha256(source_path.read_bytes()).hexdigest()[:16]
-            library = directory / f"{name}_{digest}.so"
-            if not library.exists():
-                compiler = os.environ.get("CC", "gcc")
-                built = Path(scratch) / library.name
-                subprocess.run([compiler, "-O2", "-fPIC", "-shared", str(source_path), "-o",
-                                str(built)], check=True, capture_output=True)
-                os.replace(built, library)
-        return library
-    except (OSError, subprocess.CalledProcessError, RuntimeError) as error:
-        warnings.warn(f"recovery problem not compiled ({error}); using CasADi's virtual "
-                      "machine, which is slower", RuntimeWarning, stacklevel=2)
-        return None
 
 
 def reconnection_time(t0: float, config: ReplannerConfig) -> float:
@@ -312,8 +267,10 @@ class RecoveryProblem:
                 grad_f,
                 casadi.Function("nlp_jac_g", [x, p], [g, jac_g], ["x", "p"], ["g", "jac_g_x"])]
         options["print_time"] = False
-        library = (compiled_library(f"recovery_{c.solver}", [*functions, hess_l])
-                   if c.compiled_dynamics else None)
+        every = [*functions, hess_l]
+        library = (compiled_library(f"recovery_{c.solver}", lambda: every,
+                                    "".join(f.serialize() for f in every), "replanner",
+                                    COMPILER_FLAGS) if c.compiled_dynamics else None)
         if library is not None:
             return casadi.nlpsol("recovery", c.solver, str(library), options), True
         if c.solver != "fatrop":  # fatrop takes no user Hessian: the exact one then

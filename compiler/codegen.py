@@ -1,0 +1,65 @@
+"""Generated C for CasADi functions, compiled once with the system C compiler and cached.
+
+The planner's dynamics derivatives (`dynamics.compiled_with_derivatives`) and the
+replanner's recovery problem (`runtime.replanner`) are evaluated by compiled code instead
+of CasADi's virtual machine. A library is keyed by a hash of what it computes (the
+functions' serialisation, the CasADi version and the compiler flags), built in a scratch
+folder and moved into place atomically, so concurrent processes (sweep workers) never load
+half a file. Without a working compiler the caller gets None and a warning, and keeps the
+uncompiled functions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import tempfile
+import warnings
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import casadi
+
+__all__ = ["cache_directory", "compiled_library"]
+
+
+def cache_directory(kind: str) -> Path:
+    """``$STLMISSION_CACHE/<kind>``, else ``~/.cache/stlmission/<kind>``."""
+    root = os.environ.get("STLMISSION_CACHE")
+    base = Path(root) if root else Path.home() / ".cache" / "stlmission"
+    return base / kind
+
+
+def compiled_library(name: str, functions: Callable[[], Sequence[casadi.Function]],
+                     key: str, kind: str, flags: Sequence[str]) -> Path | None:
+    """The shared library of ``functions()`` (built only when not cached; the callable
+    defers costly derivative construction), cached under `cache_directory` ``kind`` by
+    ``key``; None with a warning when it cannot be built. ``$CC`` names the compiler (gcc)."""
+    digest = hashlib.sha256(
+        (key + casadi.__version__ + " ".join(flags)).encode()).hexdigest()[:16]
+    directory = cache_directory(kind)
+    library = directory / f"{name}_{digest}.so"
+    if library.exists():
+        return library
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=directory) as scratch:
+            generator = casadi.CodeGenerator(f"{name}.c")
+            for function in functions():
+                generator.add(function)
+            previous = os.getcwd()
+            os.chdir(scratch)  # CodeGenerator writes into the working directory
+            try:
+                generator.generate()
+            finally:
+                os.chdir(previous)
+            built = Path(scratch) / library.name
+            subprocess.run([os.environ.get("CC", "gcc"), *flags, str(Path(scratch) / f"{name}.c"),
+                            "-o", str(built)], check=True, capture_output=True)
+            os.replace(built, library)  # atomic: a concurrent process never sees half
+        return library
+    except (OSError, subprocess.CalledProcessError, RuntimeError) as error:
+        warnings.warn(f"{name} not compiled ({error}); using CasADi's virtual machine, which "
+                      "is slower", RuntimeWarning, stacklevel=3)
+        return None

@@ -39,7 +39,6 @@ from .transcribe import SolveResult
 
 MILP_GAP = 1e-4  # relative optimality gap of HiGHS: "optimal" means within 0.01 %
 MILP_TIME_LIMIT = 30.0  # [s]
-MILP_INPUT_PENALTY = 0.0  # weight of mean |u| in the MILP objective: a calm warm start
 # w = 0 leaves a plateau of equally robust plans; this energy weight picks a calm one
 TIE_BREAK_WEIGHT = 1e-3
 IPOPT_OPTIONS = {"print_level": 0, "sb": "yes", "mumps_pivot_order": 0, "max_iter": 1000}
@@ -100,8 +99,9 @@ class KinematicModel:
         # no margin of a point in the workspace exceeds its diagonal: a valid cap on r
         cap = float(np.linalg.norm(bounds[1] - bounds[0]))
         encoder = _MilpEncoder(self.mission, position, velocity, cap, bounds)
-        penalty = MILP_INPUT_PENALTY * cp.sum(cp.abs(U)) / max(1, self.steps)
-        status = encoder.solve(model, penalty, MILP_TIME_LIMIT, MILP_GAP)
+        # r alone: any effort term would have to be optimised to the gap too (slow); the
+        # NLP that follows trades the running cost
+        status = encoder.solve(model, 0.0, MILP_TIME_LIMIT, MILP_GAP)
         if X.value is None:
             return None
         return Guess(np.array(X.value), np.array(U.value), "MILP on the vehicle's model",

@@ -1,6 +1,10 @@
 """Planning a mission: warm start, discrete choices, NLP, independent verification.
 
-The exact method (default):
+The vehicle's model (`planning_model`) supplies the warm start, the NLP, the re-simulation
+and the trajectory table: `MultirotorModel` (full dynamics, steps below) or
+`kinematic_planner.KinematicModel` (integrators, unicycle: the MILP on the exact model).
+
+The exact method (default), for a multirotor:
 1. `choices.coarse_milp_guess`: a point-mass MILP (cvxpy + HiGHS, big-M) of the whole
    formula on the coarsest clock on which every interval bound is still exact; it picks
    route and timing globally and maximises a common margin. Its path, interpolated to the
@@ -11,8 +15,9 @@ The exact method (default):
 3. `transcribe.solve`: the full-dynamics NLP maximises t subject to every margin >= t
    (t >= kappa when the first solve ends below kappa), minus the energy term.
 4. The inputs are re-simulated with RK4 at finer substeps and scored by the exact
-   evaluator; the masks are re-taken from the verified trajectory and the NLP re-solved
-   warm while the verified robustness improves (at most ``ROUNDS`` solves).
+   evaluator. When that ends below kappa (the energy term traded it away), the choices are
+   re-taken from the more robust of the warm start and the verified trajectory and the NLP
+   re-solved warm with t >= kappa (at most ``ROUNDS`` solves).
 
 The smooth method (the paper's) solves eq. optimizationProblemSmooth from the same warm
 start. Either way a solver "success" whose verified exact robustness is below kappa is

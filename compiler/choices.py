@@ -77,13 +77,18 @@ class AtomChoice:
 
 @dataclass(frozen=True)
 class Guess:
-    """A warm start: states (12+N_p) x (N+1); how it was found; MILP statistics."""
+    """A warm start: states (nx, N+1) and inputs (nu, N) (None: a multirotor starts from
+    zero rotor-force rates); how it was found; MILP statistics: status, time [s], its
+    common margin r, and whether r is proven the largest robustness of the vehicle's model.
+    """
 
     states: np.ndarray
     source: str
-    milp_status: str
-    milp_time: float
-    milp_margin: float
+    milp_status: str = ""
+    milp_time: float = math.nan
+    milp_margin: float = math.nan
+    inputs: np.ndarray | None = None
+    global_optimum: bool = False
 
 
 def atoms_of(f: ir.Formula) -> list[ir.Formula]:
@@ -147,6 +152,25 @@ def atom_choices(mission, states: np.ndarray, trajectory,
             component = np.full(times.size, -1)
         out.append(AtomChoice(atom, times, component))
     return out
+
+
+def choice_margins(choices: list[AtomChoice], signals, regions, frames, length: int):
+    """Every margin component the exact decomposition needs, stacked into a column (CasADi):
+    all components of a predicate at its times, the chosen one of a negated predicate."""
+    margins = []
+    for choice in choices:
+        negated = isinstance(choice.atom, ir.Not)
+        pred = choice.atom.arg if negated else choice.atom
+        comps = predicate_components(pred, signals, regions, frames, length)
+        if negated:
+            for i in np.unique(choice.component):
+                idx = choice.times[choice.component == i]
+                margins.append(-comps[int(i)][:, idx.tolist()])
+        else:
+            margins += [c[:, choice.times.tolist()] for c in comps]
+    if not margins:
+        return casadi.SX.zeros(0, 1)
+    return casadi.horzcat(*margins).T
 
 
 # ----------------------------------------------------------------------------- the MILP
@@ -394,8 +418,7 @@ class _MilpEncoder:
             return None  # "speed in [lo, hi]" with both sides is fine only as pure conj
         return conj, disj
 
-    def solve(self, model: list, penalty, time_limit: float, gap: float,
-              aim: bool = True) -> str:
+    def solve(self, model: list, penalty, time_limit: float, gap: float) -> str:
         """Maximise r (<= the cap) minus ``penalty`` with the formula true at 0 under the
         ``model`` constraints; the cvxpy status (or the solver error).
 
@@ -413,8 +436,7 @@ class _MilpEncoder:
             self.r <= self.cap, self.r >= floor])
         status = "not run"
         # a bounded floor: cvxpy parameters take no infinities
-        aims = ([self.cap - AIM_TOLERANCE]
-                if aim and self.tight and math.isfinite(self.cap) else [])
+        aims = [self.cap - AIM_TOLERANCE] if self.tight and math.isfinite(self.cap) else []
         for value in [*aims, -UNBOUNDED_MARGIN]:
             floor.value = value
             try:

@@ -22,16 +22,13 @@ Variables are CasADi SX: these problems are small (tens of steps, a few states).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import casadi
 import cvxpy as cp
 import numpy as np
 import pandas as pd
 
-from . import ir
-from .casadi_predicates import predicate_components
-from .choices import POSITION_BOUND, AtomChoice, _MilpEncoder
+from .choices import POSITION_BOUND, AtomChoice, Guess, _MilpEncoder, choice_margins
 from .horizon import formula_horizon
 from .kinematics import KinematicVehicle, load_kinematic_vehicle
 from .smooth_casadi import SmoothRobustness, hold
@@ -42,18 +39,6 @@ MILP_TIME_LIMIT = 30.0  # [s]
 # w = 0 leaves a plateau of equally robust plans; this energy weight picks a calm one
 TIE_BREAK_WEIGHT = 1e-3
 IPOPT_OPTIONS = {"print_level": 0, "sb": "yes", "mumps_pivot_order": 0, "max_iter": 1000}
-
-
-@dataclass(frozen=True)
-class Guess:
-    """A warm start: states (nx, N+1), inputs (nu, N), how it was found."""
-
-    states: np.ndarray
-    inputs: np.ndarray
-    source: str
-    milp_status: str = ""
-    milp_robustness: float = float("nan")
-    global_optimum: bool = False
 
 
 class KinematicModel:
@@ -76,10 +61,11 @@ class KinematicModel:
         rest = np.zeros((self.vehicle.nu, self.steps))
         states = self.vehicle.rollout(self.x0, rest, self.step)
         smooth = self.solve("smooth", 0.0, -np.inf, smoothing, states, rest, None)
-        return Guess(smooth.states, smooth.inputs, "smooth NLP on the vehicle's model")
+        return Guess(smooth.states, "smooth NLP on the vehicle's model", inputs=smooth.inputs)
 
     def milp_guess(self) -> Guess | None:
         """The MILP of the formula on the exact linear model (module docstring)."""
+        started = time.perf_counter()
         v = self.vehicle
         A, B = v.linear_model(self.step)
         X = cp.Variable((v.nx, self.steps + 1))
@@ -104,8 +90,9 @@ class KinematicModel:
         status = encoder.solve(model, 0.0, MILP_TIME_LIMIT, MILP_GAP)
         if X.value is None:
             return None
-        return Guess(np.array(X.value), np.array(U.value), "MILP on the vehicle's model",
-                     status, float(encoder.r.value), status == "optimal")
+        return Guess(np.array(X.value), "MILP on the vehicle's model", status,
+                     time.perf_counter() - started, float(encoder.r.value),
+                     inputs=np.array(U.value), global_optimum=status == "optimal")
 
     # -- the NLP --------------------------------------------------------------------------
     def solve(self, method: str, energy_weight: float, kappa: float, smoothing: float,
@@ -208,22 +195,3 @@ def _box(x, lower: np.ndarray, upper: np.ndarray) -> list:
         if np.isfinite(upper[i]):
             out.append(x[i, :] <= upper[i])
     return out
-
-
-def choice_margins(choices: list[AtomChoice], signals, regions, frames, length: int):
-    """Every margin component the exact decomposition needs, stacked into a column:
-    all components of a predicate at its times, the chosen one of a negated predicate."""
-    margins = []
-    for choice in choices:
-        negated = isinstance(choice.atom, ir.Not)
-        pred = choice.atom.arg if negated else choice.atom
-        comps = predicate_components(pred, signals, regions, frames, length)
-        if negated:
-            for i in np.unique(choice.component):
-                idx = choice.times[choice.component == i]
-                margins.append(-comps[int(i)][:, idx.tolist()])
-        else:
-            margins += [c[:, choice.times.tolist()] for c in comps]
-    if not margins:
-        return casadi.SX.zeros(0, 1)
-    return casadi.horzcat(*margins).T

@@ -40,6 +40,7 @@ from pathlib import Path
 import casadi
 import numpy as np
 
+from .casadi_predicates import SPEED_EPSILON
 from .signals import PLANNED_KINDS
 from .vehicle import VehicleError
 
@@ -47,7 +48,6 @@ __all__ = ["KinematicVehicle", "load_kinematic_vehicle"]
 
 KEYS = ("name", "kind", "dimension", "position_bounds", "velocity_bounds", "input_bounds",
         "heading_bounds", "speed_bounds", "turn_rate_bounds", "state_cost", "input_cost")
-SPEED_EPSILON = 1e-12  # [m^2/s^2] keeps d|v|/dv finite at rest
 AXES = "xyz"
 
 

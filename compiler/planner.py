@@ -35,9 +35,9 @@ import numpy as np
 import pandas as pd
 
 from . import transcribe
-from .choices import atom_choices, coarse_milp_guess
+from .choices import Guess, atom_choices, coarse_milp_guess
 from .errors import PlanningError
-from .kinematic_planner import Guess, KinematicModel
+from .kinematic_planner import KinematicModel
 from .robustness import SmoothSemantics
 from .signals import PLANNED_KINDS
 
@@ -152,7 +152,7 @@ def plan_mission(mission, method: str | None = None, energy_weight: float | None
         total_time=time.perf_counter() - started, robustness=rho,
         optimizer_robustness=result.objective_robustness, smooth_robustness=smooth,
         kappa=kappa, energy_weight=w, smoothing=smoothing, guess=guess.source,
-        guess_robustness=guess.milp_robustness, global_optimum=guess.global_optimum,
+        guess_robustness=guess.milp_margin, global_optimum=guess.global_optimum,
         solves=solves, mission_hash=mission.content_hash, params=mission.params,
         margins=margins, trajectory=table, **stats,
     )
@@ -171,9 +171,9 @@ def _message(result, rho: float, kappa: float, margins: dict[str, float], guess)
         return (f"solver status {result.status}: not converged, although what it found "
                 f"verifies at robustness {rho:.4f} >= kappa")
     proof = ""
-    if guess.global_optimum and guess.milp_robustness < kappa:
+    if guess.global_optimum and guess.milp_margin < kappa:
         proof = (f"; the MILP proves that no trajectory of this vehicle has robustness above "
-                 f"{guess.milp_robustness:.4f}")
+                 f"{guess.milp_margin:.4f}")
     return (f"solver status {result.status}: the best verified robustness {rho:.4f} is below "
             f"kappa {kappa:g}; {below}{proof}")
 
@@ -198,8 +198,7 @@ class MultirotorModel:
 
     def guess(self, smoothing: float) -> Guess:
         del smoothing  # the point-mass MILP needs none
-        found = coarse_milp_guess(self.mission, self.vehicle, self.x0)
-        return Guess(found.states, None, found.source, found.milp_status, found.milp_margin)
+        return coarse_milp_guess(self.mission, self.vehicle, self.x0)
 
     def zero_inputs(self) -> np.ndarray:
         return np.zeros((self.vehicle.n_rotors, self.mission.ir.steps))

@@ -49,8 +49,8 @@ import numpy as np
 import pandas as pd
 
 from . import ir
-from .casadi_predicates import predicate_components, state_signals
-from .choices import AtomChoice
+from .casadi_predicates import state_signals
+from .choices import AtomChoice, choice_margins
 from .dynamics import compiled_with_derivatives, continuous_dynamics, discrete_dynamics, hover_state
 from .horizon import formula_horizon
 from .signals import rotor_columns
@@ -241,18 +241,7 @@ def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothi
     if method == "exact":
         t = casadi.SX.sym("t")
         extra = [t]
-        margins = []
-        for choice in choices:
-            pred = choice.atom.arg if isinstance(choice.atom, ir.Not) else choice.atom
-            comps = predicate_components(pred, signals, regions, frames, N + 1)
-            if isinstance(choice.atom, ir.Not):
-                for i in np.unique(choice.component):
-                    idx = choice.times[choice.component == i]
-                    margins.append(-comps[int(i)][:, idx.tolist()])
-            else:
-                idx = choice.times.tolist()
-                margins += [c[:, idx] for c in comps]
-        stacked = casadi.horzcat(*margins).T
+        stacked = choice_margins(choices, signals, regions, frames, N + 1)
         g.append(stacked - t)
         lbg.append(np.zeros(stacked.shape[0]))
         ubg.append(np.full(stacked.shape[0], np.inf))

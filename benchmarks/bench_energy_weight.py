@@ -13,6 +13,7 @@ import argparse
 import json
 from pathlib import Path
 
+from benchmarks.figures import write_figures
 from stlmission.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,8 +34,7 @@ def run(approach: str = "left", out: Path = RESULTS) -> dict:
                      "iterations": plan.iterations, "total_s": plan.total_time})
         print(json.dumps(rows[-1]))
     figures = {"rows": rows}
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(figures, indent=2))
+    write_figures(out, figures)
     return figures
 
 

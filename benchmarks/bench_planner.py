@@ -17,6 +17,7 @@ import sys
 import time
 from pathlib import Path
 
+from benchmarks.figures import write_figures
 from stlmission.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,8 +59,7 @@ def run(repeats: int = 3, smooth: bool = True) -> dict:
     figures = {"start_up_s": start_up_time(), "rows": rows,
                "targets": {"exact_total_s": 5.0, "smooth_total_s": 20.0,
                            "exact_verified_min": 0.2}}
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(figures, indent=2))
+    write_figures(RESULTS, figures)
     return figures
 
 

@@ -16,7 +16,7 @@ solved within t_c and whose segments keep rho_hat_crit >= kappa_crit from t_0 +
 margin_ramp_time on, and ``triggers_starting_below_kappa`` says how many triggers started
 below it (predicted state at t_0).
 
-Run: ``.venv/bin/python benchmarks/bench_replanner.py [--runs 50] [--set KEY=VALUE ...]
+Run: ``.venv/bin/python -m benchmarks.bench_replanner [--runs 50] [--set KEY=VALUE ...]
 [--out FILE]``; writes ``benchmarks/results/replanner.json`` by default. ``--set`` overrides
 ``specs/runtime.toml`` like ``stlmission simulate --set``, e.g. ``--set
 replanner.solver=ipopt`` to measure another solver.
@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmarks.figures import write_figures
 from stlmission.mission import load_mission
 from stlmission.runtime.config import load_runtime_config
 from stlmission.runtime.disturbances import random_gusts
@@ -131,8 +132,7 @@ def run(runs: int = 50, out: Path = RESULTS,
     }
     result["meets_targets"] = bool(times.size and result["solve_time_median_s"] <= TARGET_MEDIAN_S
                                    and result["solve_time_max_s"] <= TARGET_MAX_S)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2))
+    write_figures(out, result)
     print(json.dumps({k: v for k, v in result.items() if k != "per_run"}, indent=2))
     return result
 

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmarks.figures import write_figures
 from stlmission.compiler.geometry import FramePose
 from stlmission.experiments.risk import (
     analyse_risk,
@@ -105,8 +106,7 @@ def run(samples: int = 15_000, repeats: int = 5, loop_subset: int = 300,
         "numpy": np.__version__,
     }
     if write:
-        RESULTS.parent.mkdir(parents=True, exist_ok=True)
-        RESULTS.write_text(json.dumps(figures, indent=2) + "\n")
+        write_figures(RESULTS, figures)
     return figures
 
 

@@ -8,7 +8,6 @@ Run: python -m benchmarks.bench_robustness  (writes benchmarks/results/robustnes
 
 from __future__ import annotations
 
-import json
 import statistics
 import time
 from pathlib import Path
@@ -16,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmarks.figures import write_figures
 from stlmission.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,8 +65,7 @@ def run(samples: int = 15_000, repeats: int = 5, loop_subset: int = 300) -> dict
         "satisfied_fraction": float(np.mean(values > 0)),
         "target_s": 0.5,
     }
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(figures, indent=2))
+    write_figures(RESULTS, figures)
     return figures
 
 

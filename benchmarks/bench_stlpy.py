@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmarks.figures import write_figures
 from stlmission.compiler.kinematics import load_kinematic_vehicle
 from stlmission.mission import load_mission
 
@@ -218,8 +219,7 @@ def run(names: list[str] | None = None, repeats: int = 1, out: Path = RESULTS) -
                           "stlpy_fastest_success_s": fastest,
                           "no_slower_than_stlpy": ours["solve_s"] <= fastest}
     figures = {"rows": rows, "verdicts": verdicts, "repeats": repeats}
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(figures, indent=2, default=float))
+    write_figures(out, figures)
     print(_summary(rows))
     for name, verdict in verdicts.items():
         print(f"{name}: stlmission {'solved' if verdict['stlmission_success'] else 'FAILED'}; "

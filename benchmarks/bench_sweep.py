@@ -40,6 +40,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from benchmarks.figures import write_figures
 from stlmission.experiments.executors import DaskExecutor, ProcessPoolExecutor
 from stlmission.experiments.sweep import run_sweep
 from stlmission.experiments.sweep_config import Cell, expand_cells, load_sweep_config
@@ -199,8 +200,7 @@ def run(write: bool = True) -> dict[str, Any]:
         "machine": platform.platform(),
     }
     if write:
-        RESULTS.parent.mkdir(parents=True, exist_ok=True)
-        RESULTS.write_text(json.dumps(figures, indent=2) + "\n")
+        write_figures(RESULTS, figures)
     return figures
 
 

@@ -74,7 +74,9 @@ def plan_figure(mission, trajectory: pd.DataFrame, path: Path) -> None:
     ax.set_title("speed [m/s]")
     ax.set_xlabel("t [s]")
     _shade_windows(ax, mission, trajectory)
-    fig.tight_layout()
+    # fixed margins: tight_layout measured every tick label once more (0.6 s of 1.4 s)
+    fig.subplots_adjust(left=0.05, right=0.98, bottom=0.07, top=0.95, wspace=0.25,
+                        hspace=0.3)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

@@ -28,7 +28,14 @@ import cvxpy as cp
 import numpy as np
 import pandas as pd
 
-from .choices import POSITION_BOUND, AtomChoice, Guess, _MilpEncoder, choice_margins
+from .choices import (
+    POSITION_BOUND,
+    AtomChoice,
+    Guess,
+    _MilpEncoder,
+    choice_margins,
+    sliced_components,
+)
 from .horizon import formula_horizon
 from .kinematics import KinematicVehicle, load_kinematic_vehicle
 from .smooth_casadi import SmoothRobustness, hold
@@ -123,7 +130,8 @@ class KinematicModel:
             variables.append(t)
             lbx.append(np.array([kappa]))
             ubx.append(np.array([np.inf]))
-            stacked = choice_margins(choices or [], signals, regions, frames, N + 1)
+            stacked = choice_margins(choices or [],
+                                     sliced_components(signals, regions, frames, N + 1))
             g.append(stacked - t)
             lbg.append(np.zeros(stacked.shape[0]))
             ubg.append(np.full(stacked.shape[0], np.inf))

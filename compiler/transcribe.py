@@ -50,7 +50,7 @@ import pandas as pd
 
 from . import ir
 from .casadi_predicates import state_signals
-from .choices import AtomChoice, choice_margins
+from .choices import AtomChoice, choice_margins, mapped_components
 from .dynamics import compiled_with_derivatives, continuous_dynamics, discrete_dynamics, hover_state
 from .horizon import formula_horizon
 from .signals import rotor_columns
@@ -219,16 +219,19 @@ def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothi
                guess_states: np.ndarray, choices: list[AtomChoice]) -> StlTerms:
     """The objective, the final-equilibrium, margin or smooth-robustness rows and rho.
 
-    Built on SX symbols so that CasADi's virtual machine runs each of them, and their
-    derivatives, as one function of a few thousand scalar instructions: as MX, the lifted
-    smooth rows were thousands of tiny 1 x L slicing nodes whose Jacobian cost 0.6 s per
-    evaluation.
+    The smooth rows are built on SX symbols so that CasADi's virtual machine runs them,
+    and their derivatives, as one function of a few thousand scalar instructions: as MX,
+    the lifted smooth rows were thousands of tiny 1 x L slicing nodes whose Jacobian cost
+    0.6 s per evaluation. The exact margins are MX: one mapped one-sample function per
+    predicate (`mapped_components`), which CasADi differentiates 3x faster than the same
+    margins as one SX graph over the trajectory.
     """
     m = mission.ir
     vehicle = vehicle_of(str(mission.vehicle_path))
     N, nx, nu = m.steps, 12 + vehicle.n_rotors, vehicle.n_rotors
-    X = casadi.SX.sym("X", nx, N + 1)
-    U = casadi.SX.sym("U", nu, N)
+    symbol = casadi.MX if method == "exact" else casadi.SX
+    X = symbol.sym("X", nx, N + 1)
+    U = symbol.sym("U", nu, N)
     # the last rotor forces hold the final state (zero linear and angular acceleration),
     # so a controller can keep hovering after the plan ends
     g = [continuous_dynamics(vehicle)(X[:, N], casadi.DM.zeros(nu))[6:12]]
@@ -239,9 +242,11 @@ def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothi
     regions = {r.name: r for r in m.regions}
     frames = mission.frame_poses()
     if method == "exact":
-        t = casadi.SX.sym("t")
+        t = symbol.sym("t")
         extra = [t]
-        stacked = choice_margins(choices, signals, regions, frames, N + 1)
+        stacked = choice_margins(choices, mapped_components(
+            X, lambda x: state_signals(x, m.rotor_count, mission.force_coefficient),
+            regions, frames))
         g.append(stacked - t)
         lbg.append(np.zeros(stacked.shape[0]))
         ubg.append(np.full(stacked.shape[0], np.inf))

@@ -69,6 +69,9 @@ MAP_PARALLELISM = "thread"  # the N one-step dynamics evaluated on MAP_THREADS t
 MAP_THREADS = 2
 COMPILED_DYNAMICS = True  # generated C for the NLP's dynamics and derivatives, cached
 IPOPT_OPTIONS = {"print_level": 0, "mumps_pivot_order": 0, "sb": "yes"}
+# the free (Mehrotra-like) barrier update: 43/42/35 -> 25/26/25 iterations on the
+# handover's left/front/above approaches against IPOPT's default monotone one
+EXACT_IPOPT_OPTIONS = {"mu_strategy": "adaptive"}
 SMOOTH_IPOPT_OPTIONS = {"hessian_approximation": "limited-memory", "max_iter": 150}
 
 
@@ -173,6 +176,8 @@ def solve(mission, method: str, energy_weight: float, kappa: float, smoothing: f
         # curvature at rest (every predicate at every step, unlike the exact method's
         # chosen ones): IPOPT regularises it heavily (lg(rg) 5-7) and crawls; L-BFGS
         options.update(SMOOTH_IPOPT_OPTIONS)
+    else:
+        options.update(EXACT_IPOPT_OPTIONS)
     solver = casadi.nlpsol("planner", "ipopt", nlp, {"print_time": False, "ipopt": options})
     build_time = time.perf_counter() - started
     init = np.concatenate([guess_states.ravel(order="F"),

@@ -106,6 +106,7 @@ class ControllerConfig:
     integral_limit: float
     attitude_gain: float
     rate_gain: float
+    observer_gain: float
 
 
 @dataclass(frozen=True)

@@ -4,14 +4,17 @@ multirotor, with the plan's states and inputs as feed-forward.
 Given the measured paper state x (``compiler.dynamics``) and the reference state and input
 ``(x*, u*)`` at the same time:
 
-- force (world frame) ``f = R* G_f xi* + m (K_p e_p + K_d e_v + K_i int e_p)``, where
+- force (world frame) ``f = R* G_f xi* - (f_hat - f*) + m (K_p e_p + K_d e_v + K_i int e_p)``,
+  where ``f_hat`` is the external force estimated by `ForceObserver` (``[controller]
+  observer_gain``) and ``f*`` the one the reference was planned against (zero on the
+  nominal plan; a recovery planned in a gust assumes the estimate at its trigger), and
   ``R* G_f xi*`` is the reference's own thrust (its acceleration minus gravity, so the plan's
   rotor forces are the feed-forward) and ``e_p = p* - p``, ``e_v = v* - v``; the integral is
   clipped to ``integral_limit`` [m s] per axis (anti-windup);
-- attitude target: the reference attitude with its z axis turned toward
-  ``R* e_z + (f - R* G_f xi*) / (m g)`` (heading kept, `tilted_attitude`): without feedback
-  it is the plan's attitude; a large correction (a gust) is produced by tilting the thrust,
-  as on any multirotor, since the tilted rotors give little lateral force;
+- attitude target: the reference attitude turned by the smallest rotation that takes the
+  reference's force ``R* G_f xi*`` onto ``f`` (heading kept, `tilted_attitude`): without
+  feedback it is the plan's attitude; a large correction (a gust) is produced by tilting
+  the thrust, as on any multirotor, since the tilted rotors give little lateral force;
 - torque (body) ``tau = G_tau xi* - w* x J w* + w x J w - J (K_R e_R + K_w e_w)`` with the
   geometric errors of Lee et al. (2010): ``e_R = vee(R*^T R - R^T R*) / 2``,
   ``e_w = w - R^T R* w*``;
@@ -38,7 +41,7 @@ from stlmission.compiler.vehicle import Vehicle, allocation_matrix, hover_forces
 from .config import ControllerConfig
 from .plant import rotation_from_euler
 
-__all__ = ["TrackingController", "attitude_error"]
+__all__ = ["ForceObserver", "TrackingController", "attitude_error"]
 
 
 def _vee(S: np.ndarray) -> np.ndarray:
@@ -50,11 +53,30 @@ def attitude_error(R: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
     return 0.5 * _vee(R_ref.T @ R - R.T @ R_ref)
 
 
-def tilted_attitude(R_ref: np.ndarray, correction: np.ndarray) -> np.ndarray:
-    """R_ref with its z axis turned toward ``R_ref e_z + correction`` keeping its heading
-    (x axis projected); ``correction`` is dimensionless (acceleration / g)."""
-    b3 = R_ref[:, 2] + correction
-    b3 = b3 / np.linalg.norm(b3)
+def tilted_attitude(R_ref: np.ndarray, force_ref: np.ndarray, force: np.ndarray
+                    ) -> np.ndarray:
+    """R_ref turned by the rotation that takes the reference's force ``force_ref`` [N,
+    world] onto the commanded ``force`` [N, world] (smallest rotation), keeping its
+    heading (x axis projected).
+
+    Rotating the whole vehicle rotates the force its rotors give with it, so this is the
+    attitude that gives ``force``'s direction with the reference's rotor-force pattern.
+    Turning the z axis toward ``R_ref e_z + (force - force_ref) / (m g)`` instead is the
+    same for a level reference but wrong for a tilted one (a recovery planned leaning into
+    a gust whose force then vanishes: it over-corrects by the ratio of thrust to weight).
+    """
+    norms = np.linalg.norm(force_ref), np.linalg.norm(force)
+    if min(norms) < 1e-6:  # no thrust to turn (a free-falling reference or command)
+        return R_ref
+    a, b = force_ref / norms[0], force / norms[1]
+    axis = np.cross(a, b)
+    sin, cos = np.linalg.norm(axis), float(a @ b)
+    if sin < 1e-9:
+        return R_ref
+    k = axis / sin
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    turn = np.eye(3) + sin * K + (1.0 - cos) * K @ K  # Rodrigues
+    b3 = turn @ R_ref[:, 2]
     b2 = np.cross(b3, R_ref[:, 0])
     norm = np.linalg.norm(b2)
     if norm < 1e-6:
@@ -83,13 +105,21 @@ class TrackingController:
         self.integral = np.zeros(3)
         self.hover = hover_forces(vehicle)
         self.hover_force = self.G[:3] @ self.hover
+        self.observer = ForceObserver(vehicle.mass, vehicle.gravity, self.G[:3],
+                                      config.observer_gain)
+
+    @property
+    def force_estimate(self) -> np.ndarray:
+        """The observer's current estimate of the external force [N, world]."""
+        return self.observer.estimate
 
     def reset(self) -> None:
-        """Forget the integral of the position error."""
+        """Forget the integral of the position error and the force estimate."""
         self.integral = np.zeros(3)
+        self.observer.reset()
 
-    def command(self, x: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, dt: float
-                ) -> np.ndarray:
+    def command(self, x: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, dt: float,
+                assumed_force: np.ndarray | None = None) -> np.ndarray:
         """Rotor force commands [N] for one control period.
 
         Args:
@@ -97,6 +127,8 @@ class TrackingController:
             x_ref: Reference paper state at the same time.
             u_ref: Reference rotor force rates [N/s].
             dt: Control period [s] (integrates the position error).
+            assumed_force: External force [N, world] the reference was planned against
+                (a recovery segment's); only the rest of the estimate is cancelled.
 
         Returns:
             xi_cmd [N], shape (N_p,), within the vehicle's force limits.
@@ -110,13 +142,17 @@ class TrackingController:
         e_p = x_ref[0:3] - x[0:3]
         e_v = x_ref[6:9] - x[6:9]
         self.integral = np.clip(self.integral + e_p * dt, -c.integral_limit, c.integral_limit)
+        disturbance = self.observer.update(x[6:9], R, x[12:12 + n], dt)
+        if assumed_force is not None:
+            disturbance = disturbance - assumed_force
         wrench_ref = self.G @ xi_ref
-        force = R_ref @ wrench_ref[:3] + m * (
+        # the estimated external force is cancelled outright (feed-forward): the feedback
+        # then only sees the estimate's lag, not the whole gust
+        force = R_ref @ wrench_ref[:3] - disturbance + m * (
             c.position_gain * e_p + c.velocity_gain * e_v + c.integral_gain * self.integral)
-        # tilt the reference attitude by the feedback acceleration (in units of g), so that
+        # tilt the reference attitude so that its thrust points along the commanded force:
         # a large correction is produced by tilting the thrust, as on any multirotor
-        correction = (force - R_ref @ wrench_ref[:3]) / (m * self.vehicle.gravity)
-        R_ref = tilted_attitude(R_ref, correction)
+        R_ref = tilted_attitude(R_ref, R_ref @ wrench_ref[:3], force)
         omega, omega_ref = x[9:12], x_ref[9:12]
         e_R = attitude_error(R, R_ref)
         e_w = omega - R.T @ R_ref @ omega_ref
@@ -145,6 +181,55 @@ class TrackingController:
         for direction in stages:
             xi = xi + _largest_scale(xi, direction, lo, hi) * direction
         return np.clip(xi + lag_feedforward, lo, hi)
+
+
+class ForceObserver:
+    """Momentum-based estimate of the external force on the vehicle [N, world frame].
+
+    The vehicle's linear momentum obeys ``m dv/dt = R G_f xi - m g e_z + f_ext``; with
+    ``I(t) = integral of (R G_f xi - m g e_z + f_hat) dt`` the estimate
+    ``f_hat = L (m (v - v_0) - I)`` satisfies ``d f_hat / dt = L (f_ext - f_hat)``: a
+    first-order low-pass of the true external force with bandwidth ``L`` [1/s]
+    (``[controller] observer_gain``; 0 turns it off), from measured velocity, attitude and
+    rotor forces only (no acceleration is differentiated). It sees gusts, wind drag and the
+    force lost by a weak rotor alike. The rotor-force integrand uses the trapezoid rule over
+    the control period because the rotors move within it (20 ms lag vs 5 ms period).
+
+    Args:
+        mass: m [kg]. gravity: g [m/s^2].
+        force_matrix: G_f (3, N_p), body force per unit rotor force.
+        gain: L [1/s].
+    """
+
+    def __init__(self, mass: float, gravity: float, force_matrix: np.ndarray, gain: float):
+        self.mass = mass
+        self.weight = np.array([0.0, 0.0, -mass * gravity])
+        self.G_f = force_matrix
+        self.gain = gain
+        self.reset()
+
+    def reset(self) -> None:
+        """Start again: zero estimate, momentum reference taken at the next update."""
+        self.estimate = np.zeros(3)
+        self._momentum0: np.ndarray | None = None
+        self._integral = np.zeros(3)
+        self._last_force: np.ndarray | None = None
+
+    def update(self, velocity: np.ndarray, R: np.ndarray, xi: np.ndarray, dt: float
+               ) -> np.ndarray:
+        """The estimate [N] after one control period ``dt`` [s] ending at the measured
+        world velocity [m/s], attitude R and rotor forces xi [N]."""
+        if self.gain <= 0.0:
+            return self.estimate
+        force = R @ (self.G_f @ xi) + self.weight
+        momentum = self.mass * np.asarray(velocity, dtype=float)
+        if self._momentum0 is None:
+            self._momentum0 = momentum.copy()
+        else:
+            self._integral += 0.5 * dt * (force + self._last_force) + dt * self.estimate
+        self._last_force = force
+        self.estimate = self.gain * (momentum - self._momentum0 - self._integral)
+        return self.estimate
 
 
 def _largest_scale(base: np.ndarray, direction: np.ndarray, lo: float, hi: float) -> float:

@@ -25,10 +25,13 @@ eventDrivenProblem) and logs each check that triggers.
 **Predicted margin** (ours; ``[monitor] lookahead`` tau, 0 turns it off). A gust that
 pushes the vehicle toward an obstacle between two checks can put it inside before the next
 check and the recovery (which starts t_c after its trigger) can act. So each check also
-extrapolates the *tracking error* over tau: ``p_pred = p*(t + tau) + e + tau de/dt`` with
-``e = p - p*``, and triggers ("predicted") when ``rho_hat_crit(p_pred) < kappa_crit``. On
-the plan (e = 0, de/dt = 0) the prediction is the plan itself, which keeps its margin, so
-undisturbed flights never trigger; tau = T_e + t_c covers the time until a recovery acts.
+extrapolates the *tracking error* over tau: ``p_pred(s) = p*(t + s) + e + s de/dt`` with
+``e = p - p*``, and triggers ("predicted") when ``rho_hat_crit(p_pred(s)) < kappa_crit``
+at any s on a grid of ``PREDICTION_SAMPLES`` points in (0, tau] (not only at s = tau: the
+tracking controller brings a pushed vehicle back, so the least margin of a gust's push
+usually comes well before tau). On the plan (e = 0, de/dt = 0) the prediction is the plan
+itself, which keeps its margin, so undisturbed flights never trigger; tau = T_e + t_c
+covers the time until a recovery acts.
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ from .config import MonitorConfig
 __all__ = ["Check", "CriticalSet", "CriticalTerm", "Monitor"]
 
 LOG = logging.getLogger("stlmission.runtime.monitor")
+PREDICTION_SAMPLES = 9  # points of the predicted path checked, evenly in (0, lookahead]
 
 
 @dataclass(frozen=True)
@@ -192,20 +196,34 @@ class Monitor:
         self.critical = critical
         self.config = config
 
+    def prediction_offsets(self) -> np.ndarray:
+        """The look-ahead times s [s] of the predicted path (empty when tau = 0)."""
+        tau = self.config.lookahead
+        if tau <= 0:
+            return np.zeros(0)
+        return tau * np.arange(1, PREDICTION_SAMPLES + 1) / PREDICTION_SAMPLES
+
     def predicted_position(self, position: np.ndarray, velocity: np.ndarray,
                            reference: np.ndarray, reference_velocity: np.ndarray,
                            reference_ahead: np.ndarray) -> np.ndarray | None:
-        """p*(t + tau) + e + tau de/dt [m] (module docstring); None when tau = 0."""
-        tau = self.config.lookahead
-        if tau <= 0:
+        """The predicted path p*(t + s) + e + s de/dt [m] (module docstring), one row per
+        s of `prediction_offsets` (``reference_ahead`` holds p*(t + s) row by row, or one
+        position for a single s = tau); None when tau = 0."""
+        offsets = self.prediction_offsets()
+        if offsets.size == 0:
             return None
-        return reference_ahead + (position - reference) + tau * (velocity - reference_velocity)
+        ahead = np.atleast_2d(reference_ahead)
+        if ahead.shape[0] == 1:
+            offsets = offsets[-1:]
+        return (ahead + (position - reference)
+                + offsets[:, None] * (velocity - reference_velocity))
 
     def check(self, time: float, position: np.ndarray, reference_position: np.ndarray,
               frames: Mapping[str, FramePose], predicted_position: np.ndarray | None = None
               ) -> Check:
         """Evaluates the trigger at ``time`` [s] for the measured and reference positions [m]
-        and, when given, the position predicted ``lookahead`` ahead (module docstring)."""
+        and, when given, the predicted path (one position or rows of positions [m],
+        `predicted_position`)."""
         deviation = float(np.linalg.norm(np.asarray(position) - np.asarray(reference_position)))
         rho = self.critical.margin(position, frames)
         reasons = []
@@ -214,7 +232,8 @@ class Monitor:
         if rho < self.config.kappa_crit:
             reasons.append("robustness")
         elif (predicted_position is not None
-              and self.critical.margin(predicted_position, frames) < self.config.kappa_crit):
+              and self.critical.margins_along(np.atleast_2d(predicted_position), frames).min()
+              < self.config.kappa_crit):
             reasons.append("predicted")
         check = Check(time, deviation, rho, bool(reasons), "+".join(reasons))
         if check.triggered:

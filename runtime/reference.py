@@ -115,13 +115,16 @@ def hold_trajectory(vehicle, position: np.ndarray, yaw: float, time: float) -> T
 @dataclass
 class Segment:
     """``trajectory`` replaces the reference on [start, end) [s]; ``kind`` is "recovery"
-    or "fallback"; ``event`` indexes the event that made it."""
+    or "fallback"; ``event`` indexes the event that made it; ``force`` [N, world] is the
+    external force the segment was planned against (its rotor forces already push
+    against it, so the controller must not cancel it a second time)."""
 
     start: float
     end: float
     trajectory: Trajectory
     kind: str
     event: int
+    force: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 @dataclass
@@ -145,6 +148,12 @@ class Reference:
             if segment.start <= t < segment.end:
                 return segment
         return None
+
+    def assumed_force(self, t: float) -> np.ndarray:
+        """The external force [N, world] the reference in force at t [s] was planned
+        against (zero for the nominal plan and fallback holds)."""
+        segment = self.active(t)
+        return np.zeros(3) if segment is None else segment.force
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, str]:
         """(x*, u*, kind) at t [s]; kind is "nominal", "recovery" or "fallback"."""

@@ -13,9 +13,18 @@ Problem (decision variables X (nx, N_r + 1), U (nu, N_r), t, s)::
 
     min   w_r [ mean_k |X_k - X*_k|^2_W + terminal |X_N - X*_N|^2_W ]
           + w_u mean_k |U_k / input_scale|^2 - t + slack_weight s
-    s.t.  X_0 = x_0,  X_{k+1} = RK4(X_k, U_k, h),
+    s.t.  X_0 = x_0,  X_{k+1} = RK4(X_k, U_k, h; f_ext),
           C_k p_k + d_k + s decay_k >= t  (k = 1..N_r),   t >= kappa_crit,   s >= 0,
           force_min <= xi_k <= force_max,   |roll|, |pitch| <= tilt_limit.
+
+``f_ext`` [N, world] is an external force held constant over the horizon: the caller
+passes the tracking controller's estimate at the trigger (`controller.ForceObserver`), so
+the recovery starts from the state the vehicle really has while leaning into a gust (its
+attitude and rotor forces include the compensation) and plans forces it can really give;
+the controller then cancels only the part of its estimate the segment does not already
+assume (``Segment.force``). With no estimate (observer off) f_ext = 0, the paper's
+problem. The tilt bound is ``max(tilt_limit, |roll_0|)`` (and pitch): a vehicle already
+leaning further into a gust may stay that tilted.
 
 ``|.|^2_W`` weighs position, attitude, velocity, angular velocity and rotor forces by
 ``[replanner.deviation_weights]`` (the paper writes an unweighted norm of the whole state,
@@ -152,13 +161,18 @@ class RecoveryProblem:
         R = self.rows = critical.row_count()
         nz = self.nz = nx + 2  # stage state: X_k, then t_k and s_k carried along
 
-        f = continuous_dynamics(vehicle)
         xs, us, hs = casadi.SX.sym("x", nx), casadi.SX.sym("u", nu), casadi.SX.sym("h")
-        k1 = f(xs, us)
-        k2 = f(xs + hs / 2 * k1, us)
-        k3 = f(xs + hs / 2 * k2, us)
-        k4 = f(xs + hs * k3, us)
-        rk4 = casadi.Function("recovery_rk4", [xs, us, hs],
+        fs = casadi.SX.sym("force", 3)
+        # the vehicle's dynamics with a constant external force [N, world] on the CoM: it
+        # only adds fs / m to the world acceleration (rows 6:9 of x_dot)
+        nominal_f = continuous_dynamics(vehicle)
+        push = casadi.vertcat(casadi.SX.zeros(6), fs / vehicle.mass, casadi.SX.zeros(nx - 9))
+        f = casadi.Function("f_forced", [xs, us, fs], [nominal_f(xs, us) + push])
+        k1 = f(xs, us, fs)
+        k2 = f(xs + hs / 2 * k1, us, fs)
+        k3 = f(xs + hs / 2 * k2, us, fs)
+        k4 = f(xs + hs * k3, us, fs)
+        rk4 = casadi.Function("recovery_rk4", [xs, us, hs, fs],
                               [xs + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
         # stage-wise decision vector w = [z_0, U_0, z_1, U_1, ..., z_{N-1}, U_{N-1}, z_N]
         stages = casadi.MX.sym("w", nz + nu, N)
@@ -168,6 +182,7 @@ class RecoveryProblem:
         X, t, s = Z[:nx, :], Z[nx, :], Z[nx + 1, :]
         P_ref = casadi.MX.sym("ref", nx, N + 1)
         P_h = casadi.MX.sym("h")
+        P_force = casadi.MX.sym("force", 3)
         P_C = [casadi.MX.sym(f"C{axis}", R, N) for axis in "xyz"]
         P_d = casadi.MX.sym("d", R, N)
         P_decay = casadi.MX.sym("decay", 1, N)
@@ -184,7 +199,7 @@ class RecoveryProblem:
         objective = (config.w_r * (deviation + terminal) + config.w_u * effort - t[0]
                      + config.slack_weight * s[0])
 
-        step = rk4.map(N)(X[:, :-1], U, casadi.repmat(P_h, 1, N))
+        step = rk4.map(N)(X[:, :-1], U, casadi.repmat(P_h, 1, N), casadi.repmat(P_force, 1, N))
         gaps = Z[:, 1:] - casadi.vertcat(step, Z[nx:, :-1])  # x_{k+1} - F(x_k, u_k)
         if config.solver == "sqpmethod" and config.qpsol == "hpipm":
             gaps = -gaps  # HPIPM wants F(x_k, u_k) - x_{k+1}, fatrop the other sign
@@ -199,7 +214,7 @@ class RecoveryProblem:
         ).astype(bool)
         variables = casadi.vertcat(casadi.vec(stages), z_last)
         parameters = casadi.vertcat(casadi.vec(P_ref), P_h, *(casadi.vec(c) for c in P_C),
-                                    casadi.vec(P_d), casadi.vec(P_decay))
+                                    casadi.vec(P_d), casadi.vec(P_decay), P_force)
         nlp = {"x": variables, "f": objective, "g": g, "p": parameters}
         self.solver, self.compiled = self._nlpsol(nlp)
         self._lbg = np.zeros(g.shape[0])
@@ -297,7 +312,8 @@ class RecoveryProblem:
         return Z, stages[nz:]
 
     def solve(self, x0: np.ndarray, t0: float, nominal: Trajectory,
-              frames: Mapping[str, FramePose], kappa_crit: float) -> RecoveryResult:
+              frames: Mapping[str, FramePose], kappa_crit: float,
+              force: np.ndarray | None = None) -> RecoveryResult:
         """Solves one recovery.
 
         Args:
@@ -306,6 +322,8 @@ class RecoveryProblem:
             nominal: The nominal plan x* (sampled on the recovery grid).
             frames: Frame poses (the worker's current pose) for the critical regions.
             kappa_crit: Required margin [m].
+            force: External force [N, world] assumed constant over the horizon (the
+                controller's estimate at the trigger); default none.
 
         Returns:
             The result; ``success`` is False when the solver failed or ran out of time.
@@ -318,6 +336,7 @@ class RecoveryProblem:
         reference = np.array([nominal.sample(float(t))[0] for t in times])
         ref_inputs = np.array([nominal.sample(float(t))[1] for t in times[:-1]])
         x0 = np.array(x0, dtype=float)
+        force_world = np.zeros(3) if force is None else np.asarray(force, dtype=float)
         # align the heading with the reference's unwrapped yaw
         x0[5] += 2.0 * math.pi * round((reference[0, 5] - x0[5]) / (2.0 * math.pi))
         # the fixed x0 may sit a hair outside the force bounds after saturation
@@ -332,7 +351,8 @@ class RecoveryProblem:
             d[:, k - 1] = rows_d
         decay = np.maximum(0.0, 1.0 - h * np.arange(1, N + 1) / c.margin_ramp_time)
 
-        guess_X, guess_U = self._guess(x0, times, reference, ref_inputs)
+        guess_X, guess_U = self._guess(x0, times, reference, ref_inputs,
+                                       bool(np.any(force_world)))
         margin0 = float(np.min(C[:, :, 0].T @ guess_X[0:3, 1] + d[:, 0]))
         guess_Z = np.vstack([guess_X, np.full((1, N + 1), min(kappa_crit, margin0)),
                              np.full((1, N + 1), max(0.0, kappa_crit - margin0))])
@@ -343,15 +363,18 @@ class RecoveryProblem:
         lb_Z[:nx, 0] = ub_Z[:nx, 0] = x0
         lb_Z[12:nx, 1:] = self.vehicle.force_min
         ub_Z[12:nx, 1:] = self.vehicle.force_max
-        lb_Z[3:5, 1:] = -c.tilt_limit
-        ub_Z[3:5, 1:] = c.tilt_limit
+        # a vehicle leaning into a gust may already be tilted beyond tilt_limit: it may
+        # stay as tilted as it starts (per axis), not more
+        tilt = np.maximum(c.tilt_limit, np.abs(x0[3:5]))
+        lb_Z[3:5, 1:] = -tilt[:, None]
+        ub_Z[3:5, 1:] = tilt[:, None]
         lb_Z[nx, 0] = kappa_crit  # t_k = t_0 and s_k = s_0 through the stage "dynamics"
         lb_Z[nx + 1, 0] = 0.0
         free_U = np.full((nu, N), np.inf)
         lbx, ubx = self._pack(lb_Z, -free_U), self._pack(ub_Z, free_U)
         parameters = np.concatenate([reference.T.ravel(order="F"), [h],
                                      *(C[axis].ravel(order="F") for axis in range(3)),
-                                     d.ravel(order="F"), decay])
+                                     d.ravel(order="F"), decay, force_world])
 
         started = time.perf_counter()
         out = self.solver(x0=guess, lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg,
@@ -371,19 +394,25 @@ class RecoveryProblem:
         return result
 
     def _guess(self, x0: np.ndarray, times: np.ndarray, reference: np.ndarray,
-               ref_inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+               ref_inputs: np.ndarray, forced: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Warm start: the previous solution where it overlaps the new grid (offset to start
-        at x0), else the reference offset by the initial error decaying to zero."""
+        at x0), else the reference offset by the initial error decaying to zero. Under an
+        external force (``forced``) the roll, pitch and rotor-force offsets are kept
+        instead of decaying: x0 already leans into the force, and so must the whole
+        recovery (this halves the SQP iterations of a strong gust's recovery)."""
         N = self.N
-        fade = 1.0 - np.arange(N + 1) / N
+        fade = np.tile((1.0 - np.arange(N + 1) / N)[:, None], (1, self.nx))
+        if forced:
+            fade[:, 3:5] = 1.0
+            fade[:, 12:] = 1.0
         previous = self._previous
         if previous is not None and previous.t0 < times[0] < previous.t_g:
             shifted = np.array([previous.trajectory.sample(float(t))[0] for t in times])
             inside = times <= previous.t_g
             X = np.where(inside[:, None], shifted, reference)
-            X = X + np.outer(fade, x0 - X[0])
+            X = X + fade * (x0 - X[0])
         else:
-            X = reference + np.outer(fade, x0 - reference[0])
+            X = reference + fade * (x0 - reference[0])
         X[0] = x0
         X[:, 12:] = np.clip(X[:, 12:], self.vehicle.force_min, self.vehicle.force_max)
         return X.T, ref_inputs.T

@@ -11,8 +11,14 @@ Timeline of one flight (all times in seconds from the plan's start):
   predicts ``lookahead`` ahead (`monitor`), with the worker's frame where the disturbances
   put it now;
 - on a trigger at t_l, the state at ``t_0 = t_l + t_c`` is predicted by flying a copy of
-  the plant and controller (no disturbances: the ground station does not know them) for
-  t_c; the recovery problem is solved from it (`replanner.RecoveryProblem`). The solve is
+  the plant and controller for t_c with the controller's current estimate of the external
+  force held constant (the ground station knows that estimate, not the disturbances
+  themselves; the estimate is what the controller cancels, so a prediction without it
+  would fly the cancelling force against nothing); the recovery problem is solved from it
+  (`replanner.RecoveryProblem`) with the same force estimate acting over its horizon, so
+  that its start state (leaning into the gust) and its rotor forces are consistent; the
+  segment records that force and the controller cancels only the difference between its
+  running estimate and it (`controller`). The solve is
   run synchronously but treated as if it ran on the ground station during [t_l, t_0]:
   until t_0 the vehicle keeps its reference; at t_0 the recovery segment takes over until
   the reconnection waypoint t_g, then the nominal plan again;
@@ -194,9 +200,10 @@ def simulate(mission, plan_trajectory: pd.DataFrame,
         if t >= next_check - 1e-9:
             next_check += config.monitor.T_e
             x_ref = reference.sample(t)[0]
-            ahead = reference.sample(t + config.monitor.lookahead)[0]
+            ahead = np.array([reference.sample(t + s)[0][0:3]
+                              for s in monitor.prediction_offsets()])
             predicted = monitor.predicted_position(x[0:3], x[6:9], x_ref[0:3], x_ref[6:9],
-                                                   ahead[0:3])
+                                                   ahead)
             check = monitor.check(t, x[0:3], x_ref[0:3], frames, predicted)
             checks.append(check)
             if not check.triggered:
@@ -212,7 +219,7 @@ def simulate(mission, plan_trajectory: pd.DataFrame,
             elif check.triggered:
                 events.append(_unplanned_event(len(events), t, check))
         x_ref, u_ref, kind = reference.sample(t)
-        command = controller.command(x, x_ref, u_ref, period)
+        command = controller.command(x, x_ref, u_ref, period, reference.assumed_force(t))
         plant.efficiency = disturbances.efficiency(t, n)
         for impulse in disturbances.impulses_in(t, t + period):
             plant.apply_impulse(np.array(impulse.impulse), np.array(impulse.angular))
@@ -245,9 +252,10 @@ def _replan(index: int, t_l: float, x: np.ndarray, check: Check, plant: Plant,
             in_fallback: bool) -> Event:
     t_c = config.replanner.t_c
     t0 = t_l + t_c
+    force = controller.force_estimate.copy()
     x_pred = _predict(plant.state, t_l, t0, controller, predictor, reference, config)
     rho_pred = critical.margin(x_pred[0:3], frames)
-    result = problem.solve(x_pred, t0, nominal, frames, config.monitor.kappa_crit)
+    result = problem.solve(x_pred, t0, nominal, frames, config.monitor.kappa_crit, force)
     reason = check.reason if check.triggered else "resume"
     overran = result.solve_time > t_c
     fallback = overran or not result.success
@@ -261,7 +269,7 @@ def _replan(index: int, t_l: float, x: np.ndarray, check: Check, plant: Plant,
         t_reconnect = math.nan
     else:
         why = ""
-        reference.add(Segment(t0, result.t_g, result.trajectory, "recovery", index))
+        reference.add(Segment(t0, result.t_g, result.trajectory, "recovery", index, force))
         rho_after = float(critical.margins_along(result.trajectory.states[1:, 0:3],
                                                  frames).min())
         t_reconnect = result.t_g
@@ -278,17 +286,20 @@ def _unplanned_event(index: int, t: float, check: Check) -> Event:
 def _predict(state: PlantState, t_l: float, t0: float, controller: TrackingController,
              predictor: Plant, reference: Reference, config: RuntimeConfig) -> np.ndarray:
     """The state at t0 predicted by flying copies of the plant and controller from t_l
-    without disturbances."""
+    with the controller's external-force estimate [N, world] at t_l as the only
+    disturbance (held constant; zero when the observer is off)."""
     predictor.set_state(state, t_l)
     predictor.efficiency = np.ones_like(predictor.efficiency)
     shadow = copy.deepcopy(controller)
+    force = controller.force_estimate.copy()
     dt = config.replanner.predict_step
     steps = max(1, round((t0 - t_l) / dt))
     for _ in range(steps):
         t = predictor.time
         x = predictor.paper_state()
         x_ref, u_ref, _ = reference.sample(t)
-        predictor.step(shadow.command(x, x_ref, u_ref, dt))
+        predictor.step(shadow.command(x, x_ref, u_ref, dt, reference.assumed_force(t)),
+                       force if force.any() else None)
     return predictor.paper_state()
 
 

@@ -13,6 +13,7 @@ from stlmission.compiler.dynamics import hover_state
 from stlmission.compiler.vehicle import load_vehicle
 from stlmission.mission import load_mission
 from stlmission.runtime.config import RuntimeConfigError, load_runtime_config
+from stlmission.runtime.controller import TrackingController, tilted_attitude
 from stlmission.runtime.disturbances import (
     DisturbanceError,
     Disturbances,
@@ -22,7 +23,7 @@ from stlmission.runtime.disturbances import (
     random_worker,
 )
 from stlmission.runtime.monitor import CriticalSet
-from stlmission.runtime.plant import Plant, from_paper_state
+from stlmission.runtime.plant import Plant, from_paper_state, rotation_from_euler
 from stlmission.runtime.reference import Trajectory
 from stlmission.runtime.replanner import RecoveryProblem
 from stlmission.runtime.simulate import record_reference, simulate
@@ -85,6 +86,49 @@ def test_rotor_lag_and_saturation(vehicle, config):
     assert np.allclose(xi, expected, rtol=1e-3)
 
 
+def test_force_observer_estimates_a_steady_gust_and_holds_position(vehicle, config):
+    # hovering at a point under a constant 15 N side force: the observer's estimate
+    # converges to it (first order, 1 / observer_gain = 50 ms) and the hold error stays small
+    x0 = hover_state(vehicle, np.array([0.0, 0.0, 1.0]))
+    plant = Plant(vehicle, config.plant, from_paper_state(x0, 6))
+    controller = TrackingController(vehicle, config.controller,
+                                    config.plant.rotor_time_constant)
+    gust = np.array([0.0, 15.0, 0.0])
+    period = config.controller.period
+    worst = 0.0
+    for _ in range(round(3.0 / period)):
+        x = plant.paper_state()
+        worst = max(worst, float(np.linalg.norm(x[0:3] - x0[0:3])))
+        command = controller.command(x, x0, np.zeros(6), period)
+        plant.step(command, gust, steps=round(period / config.plant.step))
+    assert controller.force_estimate == pytest.approx(gust, abs=0.05)  # N
+    assert np.linalg.norm(plant.paper_state()[0:3] - x0[0:3]) < 0.02  # m, after 3 s
+    assert worst < 0.25  # m, the transient while the vehicle tilts (about 0.6 rad)
+
+
+def test_tilted_attitude_turns_the_reference_force_onto_the_command():
+    # a reference leaning 0.8 rad into a gust; the command asks for the weight only (the
+    # gust is gone): the target attitude gives the command's direction with the same
+    # body-frame force, i.e. it comes back level, instead of over-correcting
+    R_ref = rotation_from_euler(np.array([0.8, 0.0, 0.4]))
+    body_force = np.array([0.0, 0.0, 30.0])
+    command = np.array([0.0, 0.0, 22.0])
+    R = tilted_attitude(R_ref, R_ref @ body_force, command)
+    direction = R @ body_force
+    assert direction / np.linalg.norm(direction) == pytest.approx(command / 22.0, abs=1e-9)
+    assert np.allclose(R.T @ R, np.eye(3), atol=1e-12)
+    assert tilted_attitude(R_ref, R_ref @ body_force, R_ref @ body_force) == pytest.approx(R_ref)
+
+
+def test_force_observer_rejects_gusts_better_than_feedback_alone(mission, reference):
+    gust = Disturbances(gusts=[Gust((0.0, 15.0, 0.0), 2.0, 1.5)])
+    off = load_runtime_config(overrides={"controller.observer_gain": "0"})
+    flights = [simulate(mission, reference, gust, 0, c, replan=False)
+               for c in (off, load_runtime_config())]
+    errors = [f.summary["tracking_error_max"] for f in flights]
+    assert errors[1] < 0.5 * errors[0]
+
+
 def test_rho_hat_is_exact_critical_robustness(mission, reference):
     critical = CriticalSet.from_mission(mission)
     frames = mission.frame_poses()
@@ -117,8 +161,17 @@ def test_gust_toward_obstacle_triggers_on_rho_and_recovers(mission, reference, l
     assert first.deviation < config.monitor.zeta
     assert not first.fallback and first.success
     kappa = config.monitor.kappa_crit
-    assert first.rho_hat_after >= kappa - 1e-6  # the replanned segment keeps the margin
+    # the replanned segment keeps the margin: at every step when it starts safe, else (the
+    # gust's push already took the predicted start below kappa) from the end of its ramp
+    if first.rho_hat_predicted >= kappa:
+        assert first.rho_hat_after >= kappa - 1e-6
+    segment = flight.recoveries[first.index]
+    later = segment.times >= first.t_start + config.replanner.margin_ramp_time - 1e-9
+    critical = CriticalSet.from_mission(mission)
+    frames = mission.frame_poses()
+    assert critical.margins_along(segment.states[later, 0:3], frames).min() >= kappa - 1e-6
     assert flight.summary["min_rho_hat_recovered"] >= kappa  # and so does the flight
+    assert flight.summary["collisions"] == 0
     assert first.reconnection_error < 0.2
     assert first.solve_time <= config.replanner.t_c
 
@@ -134,7 +187,7 @@ def test_the_predicted_margin_triggers_before_the_measured_one(mission, referenc
 
 def test_fallback_when_budget_is_tiny(mission, reference):
     config = load_runtime_config(overrides={"replanner.t_c": "1e-4"})
-    gust = Disturbances(gusts=[Gust((8.0, 0.0, 0.0), 0.3, 1.0)])
+    gust = load_disturbances(SPECS / "disturbances" / "gust_toward_obstacle.toml")
     flight = simulate(mission, reference, gust, 0, config)
     assert flight.events and all(e.fallback for e in flight.events)
     assert "t_c" in flight.events[0].fallback_reason or "failed" in flight.events[0].fallback_reason

@@ -16,9 +16,18 @@ solved within t_c and whose segments keep rho_hat_crit >= kappa_crit from t_0 +
 margin_ramp_time on, and ``triggers_starting_below_kappa`` says how many triggers started
 below it (predicted state at t_0).
 
+Baseline: the same seeds flown again with the tracking controller's force observer off
+(``controller.observer_gain = 0``: feedback and integral action only, everything else
+equal), reported under ``baseline``; ``--no-baseline`` skips it. The observer is what keeps
+most of these gusts from triggering at all (12-20 N against a 22 N weight; the vehicle can
+push back about 40 N sideways when tilted, ``lateral_authority_n``, so every gust of the
+family is within its authority), which is why few runs trigger. ``--set
+random_gusts.force_max=30`` and the like fly a harsher family (still within authority) to
+exercise the replanner more.
+
 Run: ``.venv/bin/python -m benchmarks.bench_replanner [--runs 50] [--set KEY=VALUE ...]
-[--out FILE]``; writes ``benchmarks/results/replanner.json`` by default. ``--set`` overrides
-``specs/runtime.toml`` like ``stlmission simulate --set``, e.g. ``--set
+[--out FILE] [--no-baseline]``; writes ``benchmarks/results/replanner.json`` by default.
+``--set`` overrides ``specs/runtime.toml`` like ``stlmission simulate --set``, e.g. ``--set
 replanner.solver=ipopt`` to measure another solver.
 """
 
@@ -34,6 +43,7 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.figures import write_figures
+from stlmission.compiler.vehicle import load_vehicle
 from stlmission.mission import load_mission
 from stlmission.runtime.config import load_runtime_config
 from stlmission.runtime.disturbances import random_gusts
@@ -62,21 +72,46 @@ def nominal_plan(mission) -> tuple[pd.DataFrame, str]:
     return record_reference(mission, table), "recorded example path"
 
 
+def lateral_authority(vehicle, max_tilt: float = 1.0, directions: int = 12,
+                      tilts: int = 21) -> float:
+    """The least, over horizontal directions, of the largest steady horizontal force [N]
+    the vehicle can push with while holding its weight and zero torque, tilted toward that
+    direction by at most ``max_tilt`` [rad]: the strongest steady gust any controller could
+    reject (a linear program over the rotor forces within their limits per attitude)."""
+    from scipy.optimize import linprog
+
+    from stlmission.compiler.vehicle import allocation_matrix
+    from stlmission.runtime.plant import rotation_from_euler
+
+    G = allocation_matrix(vehicle)
+    weight = vehicle.mass * vehicle.gravity
+    bounds = [(vehicle.force_min, vehicle.force_max)] * vehicle.n_rotors
+    least = np.inf
+    for angle in np.linspace(0.0, 2.0 * np.pi, directions, endpoint=False):
+        d = np.array([np.cos(angle), np.sin(angle), 0.0])
+        across = np.array([-d[1], d[0], 0.0])
+        best = 0.0
+        for tilt in np.linspace(0.0, max_tilt, tilts):
+            # roll about x leans the thrust toward -y, pitch about y toward +x
+            world = rotation_from_euler(np.array([-tilt * d[1], tilt * d[0], 0.0])) @ G[:3]
+            lp = linprog(-(d @ world), A_eq=np.vstack([world[2], across @ world, G[3:]]),
+                         b_eq=np.r_[weight, 0.0, 0.0, 0.0, 0.0], bounds=bounds)
+            if lp.success:
+                best = max(best, -lp.fun)
+        least = min(least, best)
+    return float(least)
+
+
 def _least_margin_after(segment, t_from: float, critical: CriticalSet, frames) -> float:
     """Least rho_hat_crit [m] of a replanned segment's states at or after ``t_from`` [s]."""
     later = segment.states[segment.times >= t_from - 1e-9, 0:3]
     return float(critical.margins_along(later, frames).min()) if len(later) else float("inf")
 
 
-def run(runs: int = 50, out: Path = RESULTS,
-        overrides: dict[str, str] | None = None) -> dict:
-    """Runs the benchmark with ``overrides`` of the runtime config and writes ``out``."""
-    mission = load_mission(ROOT / "specs" / "handover.stl")
-    config = load_runtime_config(overrides=overrides)
-    plan, source = nominal_plan(mission)
-    started = time.perf_counter()
-    problem = recovery_problem(mission, config)
-    build = time.perf_counter() - started
+def fly_family(mission, plan: pd.DataFrame, config, problem, runs: int,
+               label: str = "") -> dict:
+    """Flies seeds 0 .. runs - 1 of the random gust family with ``config``; the counts,
+    solve-time percentiles [s] and one row per run (see the module docstring)."""
     kappa = config.monitor.kappa_crit
     critical, frames = CriticalSet.from_mission(mission), mission.frame_poses()
     ramp = config.replanner.margin_ramp_time
@@ -84,8 +119,8 @@ def run(runs: int = 50, out: Path = RESULTS,
     iterations: list[int] = []
     rows: list[dict] = []
     for seed in range(runs):
-        flight = simulate(mission, plan, random_gusts(seed, 1, config.random["gusts"]), seed,
-                          config, replanner=problem)
+        gusts = random_gusts(seed, 1, config.random["gusts"])
+        flight = simulate(mission, plan, gusts, seed, config, replanner=problem)
         events = [e for e in flight.events if e.status != "monitor only"]
         solve_times += [e.solve_time for e in events]
         iterations += [e.iterations for e in events]
@@ -93,18 +128,51 @@ def run(runs: int = 50, out: Path = RESULTS,
         after_ramp = all(not e.fallback and _least_margin_after(
             flight.recoveries[e.index], e.t_start + ramp, critical, frames) >= kappa - 1e-6
             for e in events)
-        rows.append({"seed": seed, "triggers": len(events), "recovered": recovered,
+        gust = gusts.gusts[0]
+        rows.append({"seed": seed, "gust_force_n": float(np.linalg.norm(gust.force)),
+                     "gust_start_s": gust.start, "gust_duration_s": gust.duration,
+                     "triggers": len(events), "recovered": recovered,
                      "recovered_after_ramp": after_ramp,
                      "starting_below_kappa": sum(e.rho_hat_predicted < kappa for e in events),
                      "fallbacks": sum(e.fallback for e in events),
                      "collisions": flight.summary["collisions"],
-                     "min_rho_hat": flight.summary["min_rho_hat"]})
-        print(f"seed {seed:2d}: {len(events)} triggers, recovered={recovered} "
-              f"(after ramp {after_ramp}), "
+                     "min_rho_hat": flight.summary["min_rho_hat"],
+                     "tracking_error_max": flight.summary["tracking_error_max"]})
+        print(f"{label}seed {seed:2d}: {np.linalg.norm(gust.force):4.1f} N, {len(events)} "
+              f"triggers, recovered={recovered} (after ramp {after_ramp}), "
               f"collisions={flight.summary['collisions']}, "
-              f"min rho_hat {flight.summary['min_rho_hat']:.3f} m")
+              f"min rho_hat {flight.summary['min_rho_hat']:.3f} m, "
+              f"max deviation {flight.summary['tracking_error_max']:.2f} m")
     times = np.array(solve_times)
     triggered = [r for r in rows if r["triggers"]]
+    return {
+        "triggered_runs": len(triggered),
+        "recovered_runs": sum(r["recovered"] for r in triggered),
+        "recovered_runs_after_ramp": sum(r["recovered_after_ramp"] for r in triggered),
+        "triggers_starting_below_kappa": sum(r["starting_below_kappa"] for r in rows),
+        "runs_with_collision": sum(r["collisions"] > 0 for r in rows),
+        "min_rho_hat": float(min(r["min_rho_hat"] for r in rows)),
+        "tracking_error_max_median": float(np.median([r["tracking_error_max"] for r in rows])),
+        "solves": int(times.size),
+        "solve_time_median_s": float(np.median(times)) if times.size else None,
+        "solve_time_p90_s": float(np.percentile(times, 90)) if times.size else None,
+        "solve_time_max_s": float(times.max()) if times.size else None,
+        "iterations_median": float(np.median(iterations)) if iterations else None,
+        "per_run": rows,
+    }
+
+
+def run(runs: int = 50, out: Path = RESULTS,
+        overrides: dict[str, str] | None = None, baseline: bool = True) -> dict:
+    """Runs the benchmark with ``overrides`` of the runtime config and writes ``out``;
+    ``baseline`` also flies the same gusts with the force observer off (``baseline``)."""
+    mission = load_mission(ROOT / "specs" / "handover.stl")
+    config = load_runtime_config(overrides=overrides)
+    plan, source = nominal_plan(mission)
+    started = time.perf_counter()
+    problem = recovery_problem(mission, config)
+    build = time.perf_counter() - started
+    family = fly_family(mission, plan, config, problem, runs)
     result = {
         "runs": runs,
         "plan": source,
@@ -113,27 +181,32 @@ def run(runs: int = 50, out: Path = RESULTS,
         "solver": config.replanner.solver,
         "qpsol": config.replanner.qpsol if config.replanner.solver == "sqpmethod" else None,
         "compiled_dynamics": problem.compiled,
-        "triggered_runs": len(triggered),
-        "recovered_runs": sum(r["recovered"] for r in triggered),
-        "recovered_runs_after_ramp": sum(r["recovered_after_ramp"] for r in triggered),
-        "triggers_starting_below_kappa": sum(r["starting_below_kappa"] for r in rows),
-        "runs_with_collision": sum(r["collisions"] > 0 for r in rows),
-        "solves": int(times.size),
-        "solve_time_median_s": float(np.median(times)) if times.size else None,
-        "solve_time_p90_s": float(np.percentile(times, 90)) if times.size else None,
-        "solve_time_max_s": float(times.max()) if times.size else None,
-        "iterations_median": float(np.median(iterations)) if iterations else None,
+        "gust_range_n": [config.random["gusts"]["force_min"],
+                         config.random["gusts"]["force_max"]],
+        "lateral_authority_n": lateral_authority(load_vehicle(mission.vehicle_path)),
+        **{k: v for k, v in family.items() if k != "per_run"},
         "target_median_s": TARGET_MEDIAN_S,
         "target_max_s": TARGET_MAX_S,
         "paper_median_s": PAPER_MEDIAN_S,
         "paper_max_s": PAPER_MAX_S,
         "machine": platform.platform(),
-        "per_run": rows,
+        "per_run": family["per_run"],
     }
-    result["meets_targets"] = bool(times.size and result["solve_time_median_s"] <= TARGET_MEDIAN_S
+    result["meets_targets"] = bool(family["solves"]
+                                   and result["solve_time_median_s"] <= TARGET_MEDIAN_S
                                    and result["solve_time_max_s"] <= TARGET_MAX_S)
+    if baseline:
+        # the same gusts without the disturbance estimate (feedback and integral only):
+        # what the observer buys; the recovery problem is the same one
+        off = load_runtime_config(overrides={**(overrides or {}),
+                                             "controller.observer_gain": "0"})
+        result["baseline"] = {"controller": "observer_gain = 0",
+                              **fly_family(mission, plan, off, problem, runs, "baseline ")}
     write_figures(out, result)
-    print(json.dumps({k: v for k, v in result.items() if k != "per_run"}, indent=2))
+    summary = {k: v for k, v in result.items() if k not in ("per_run", "baseline")}
+    if baseline:
+        summary["baseline"] = {k: v for k, v in result["baseline"].items() if k != "per_run"}
+    print(json.dumps(summary, indent=2))
     return result
 
 
@@ -143,6 +216,8 @@ if __name__ == "__main__":
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a runtime config entry, e.g. replanner.solver=ipopt")
     parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--no-baseline", action="store_true",
+                        help="skip the second pass with the force observer off")
     arguments = parser.parse_args()
     settings = dict(item.split("=", 1) for item in arguments.set)
-    run(arguments.runs, arguments.out, settings)
+    run(arguments.runs, arguments.out, settings, not arguments.no_baseline)

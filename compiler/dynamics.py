@@ -37,6 +37,7 @@ from pathlib import Path
 import casadi
 import numpy as np
 
+from . import ir
 from .codegen import compiled_library
 from .vehicle import Vehicle, allocation_matrix, hover_forces
 
@@ -261,6 +262,15 @@ def hover_state(
     x[ATTITUDE] = (0.0, 0.0, yaw)
     x[rotor_force_slice(vehicle)] = hover_forces(vehicle) if forces is None else forces
     return x
+
+
+def initial_state(mission, vehicle: Vehicle) -> np.ndarray:
+    """x_0 of a mission (`stlmission.Mission`): its start, at rest, hover rotor forces
+    (level: roll, pitch from the start are kept only for the attitude state)."""
+    start = mission.ir.start or ir.StartState((0.0, 0.0, 0.0))
+    x0 = hover_state(vehicle, np.array(start.position, dtype=float), start.rpy[2])
+    x0[3:5] = start.rpy[0:2]
+    return x0
 
 
 def newton_euler_dynamics(vehicle: Vehicle, x: np.ndarray, u: np.ndarray) -> np.ndarray:

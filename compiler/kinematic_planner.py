@@ -3,11 +3,11 @@
 Same method as the multirotor (`planner`), with the vehicle's own model everywhere:
 
 1. Warm start. A linear vehicle (the integrators) gets the mixed-integer program of the
-   whole formula on its *exact* model (`choices` big-M encoding; cvxpy + HiGHS, relative
-   gap ``MILP_GAP``): with only linear predicates the MILP's optimum is the largest exact
-   robustness any trajectory of the vehicle can have (``Guess.global_optimum``). A unicycle
-   (or a linear vehicle whose MILP finds nothing) starts from the smooth NLP below, from
-   rest at the start.
+   whole formula on its *exact* model (`milp.linear_vehicle_guess`: big-M encoding; cvxpy +
+   HiGHS, relative gap ``milp.EXACT_MODEL_GAP``): with only linear predicates the MILP's
+   optimum is the largest exact robustness any trajectory of the vehicle can have
+   (``Guess.global_optimum``). A unicycle (or a linear vehicle whose MILP finds nothing)
+   starts from the smooth NLP below, from rest at the start.
 2. The exact NLP: the witness of the warm start fixes the discrete choices
    (`choices.atom_choices`); IPOPT maximises t subject to every margin >= t, the dynamics,
    the state and input bounds, minus ``w * energy`` (`kinematics` module docstring). For an
@@ -24,25 +24,15 @@ from __future__ import annotations
 import time
 
 import casadi
-import cvxpy as cp
 import numpy as np
 import pandas as pd
 
-from .choices import (
-    POSITION_BOUND,
-    AtomChoice,
-    Guess,
-    _MilpEncoder,
-    choice_margins,
-    sliced_components,
-)
+from .choices import AtomChoice, Guess, choice_margins, sliced_components
 from .horizon import formula_horizon
 from .kinematics import KinematicVehicle, load_kinematic_vehicle
 from .smooth_casadi import SmoothRobustness, hold
 from .transcribe import SolveResult
 
-MILP_GAP = 1e-4  # relative optimality gap of HiGHS: "optimal" means within 0.01 %
-MILP_TIME_LIMIT = 30.0  # [s]
 # w = 0 leaves a plateau of equally robust plans; this energy weight picks a calm one
 TIE_BREAK_WEIGHT = 1e-3
 IPOPT_OPTIONS = {"print_level": 0, "sb": "yes", "mumps_pivot_order": 0, "max_iter": 1000}
@@ -62,44 +52,17 @@ class KinematicModel:
     # -- warm start -----------------------------------------------------------------------
     def guess(self, smoothing: float) -> Guess:
         if self.vehicle.linear:
-            found = self.milp_guess()
+            # cvxpy loads only when a MILP runs (`milp`)
+            from .milp import linear_vehicle_guess
+
+            found = linear_vehicle_guess(self.mission, self.vehicle, self.x0, self.step,
+                                         self.steps)
             if found is not None:
                 return found
         rest = np.zeros((self.vehicle.nu, self.steps))
         states = self.vehicle.rollout(self.x0, rest, self.step)
         smooth = self.solve("smooth", 0.0, -np.inf, smoothing, states, rest, None)
         return Guess(smooth.states, "smooth NLP on the vehicle's model", inputs=smooth.inputs)
-
-    def milp_guess(self) -> Guess | None:
-        """The MILP of the formula on the exact linear model (module docstring)."""
-        started = time.perf_counter()
-        v = self.vehicle
-        A, B = v.linear_model(self.step)
-        X = cp.Variable((v.nx, self.steps + 1))
-        U = cp.Variable((v.nu, self.steps))
-        d = v.dimension
-        position = X[:d, :]
-        if v.kind == "double_integrator":
-            velocity = X[d:, :]
-        else:
-            velocity = cp.hstack([U, np.zeros((v.nu, 1))])
-        model = [X[:, 0] == self.x0, X[:, 1:] == A @ X[:, :-1] + B @ U,
-                 cp.abs(position) <= POSITION_BOUND]
-        model += _box(X[:, 1:], v.state_lower, v.state_upper)
-        model += _box(U, v.input_lower, v.input_upper)
-        bounds = (np.maximum(v.state_lower[:d], -POSITION_BOUND),
-                  np.minimum(v.state_upper[:d], POSITION_BOUND))
-        # no margin of a point in the workspace exceeds its diagonal: a valid cap on r
-        cap = float(np.linalg.norm(bounds[1] - bounds[0]))
-        encoder = _MilpEncoder(self.mission, position, velocity, cap, bounds)
-        # r alone: any effort term would have to be optimised to the gap too (slow); the
-        # NLP that follows trades the running cost
-        status = encoder.solve(model, 0.0, MILP_TIME_LIMIT, MILP_GAP)
-        if X.value is None:
-            return None
-        return Guess(np.array(X.value), "MILP on the vehicle's model", status,
-                     time.perf_counter() - started, float(encoder.r.value),
-                     inputs=np.array(U.value), global_optimum=status == "optimal")
 
     # -- the NLP --------------------------------------------------------------------------
     def solve(self, method: str, energy_weight: float, kappa: float, smoothing: float,
@@ -192,14 +155,3 @@ class KinematicModel:
                 "energy_normalised": float("nan"), "peak_rotor_speed": float("nan"),
                 "peak_speed": float(self.vehicle.speeds(states, inputs).max()),
                 "path_length": float(np.linalg.norm(steps, axis=0).sum())}
-
-
-def _box(x, lower: np.ndarray, upper: np.ndarray) -> list:
-    """cvxpy row bounds for the finite entries of lower <= x <= upper (per row)."""
-    out = []
-    for i in range(lower.size):
-        if np.isfinite(lower[i]):
-            out.append(x[i, :] >= lower[i])
-        if np.isfinite(upper[i]):
-            out.append(x[i, :] <= upper[i])
-    return out

@@ -5,7 +5,7 @@ and the trajectory table: `MultirotorModel` (full dynamics, steps below) or
 `kinematic_planner.KinematicModel` (integrators, unicycle: the MILP on the exact model).
 
 The exact method (default), for a multirotor:
-1. `choices.coarse_milp_guess`: a point-mass MILP (cvxpy + HiGHS, big-M) of the whole
+1. `milp.coarse_milp_guess`: a point-mass MILP (cvxpy + HiGHS, big-M) of the whole
    formula on the coarsest clock on which every interval bound is still exact; it picks
    route and timing globally and maximises a common margin. Its path, interpolated to the
    mission's samples, is the warm start.
@@ -28,18 +28,19 @@ from __future__ import annotations
 
 import math
 import time
-import tomllib
 from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
 from . import transcribe
-from .choices import Guess, atom_choices, coarse_milp_guess
+from .choices import Guess, atom_choices
+from .dynamics import initial_state
 from .errors import PlanningError
 from .kinematic_planner import KinematicModel
 from .robustness import SmoothSemantics
 from .signals import PLANNED_KINDS
+from .vehicle import vehicle_kind
 
 ROUNDS = 3  # NLP solves of the exact method at most
 # IPOPT meets constraints to ~1e-8; a verified robustness this close to kappa meets it
@@ -94,8 +95,10 @@ class Plan:
 
 def plan_mission(mission, method: str | None = None, energy_weight: float | None = None,
                  kappa: float | None = None, smoothing: float | None = None,
-                 rounds: int = ROUNDS) -> Plan:
-    """Plan ``mission`` (a `stlmission.Mission`); None takes the mission's plan block."""
+                 rounds: int = ROUNDS, warm_start: Guess | None = None) -> Plan:
+    """Plan ``mission`` (a `stlmission.Mission`); None takes the mission's plan block.
+    ``warm_start``: the vehicle model's warm start computed elsewhere (e.g. in a forked
+    process, `experiments.warm_start`); None computes it here."""
     started = time.perf_counter()
     spec = mission.ir.plan
     method = method or spec.method
@@ -109,7 +112,7 @@ def plan_mission(mission, method: str | None = None, energy_weight: float | None
     if mission.ir.start is None:
         raise PlanningError("the mission has no `start position ...`; planning needs one")
     model = planning_model(mission)
-    guess = model.guess(smoothing)
+    guess = warm_start if warm_start is not None else model.guess(smoothing)
     states, inputs = guess.states, guess.inputs
     guess_rho = float(mission.robustness(model.table(
         states, model.zero_inputs() if inputs is None else inputs)))
@@ -181,9 +184,7 @@ def _message(result, rho: float, kappa: float, margins: dict[str, float], guess)
 def planning_model(mission):
     """The vehicle model the planner works with: a multirotor's full dynamics
     (`transcribe`) or a kinematic vehicle's (`kinematic_planner`)."""
-    with mission.vehicle_path.open("rb") as handle:
-        kind = tomllib.load(handle).get("kind", "multirotor")
-    if kind in PLANNED_KINDS:
+    if vehicle_kind(mission.vehicle_path) in PLANNED_KINDS:
         return KinematicModel(mission)
     return MultirotorModel(mission)
 
@@ -194,10 +195,14 @@ class MultirotorModel:
     def __init__(self, mission):
         self.mission = mission
         self.vehicle = transcribe.vehicle_of(str(mission.vehicle_path))
-        self.x0 = transcribe.initial_state(mission, self.vehicle)
+        self.x0 = initial_state(mission, self.vehicle)
 
     def guess(self, smoothing: float) -> Guess:
         del smoothing  # the point-mass MILP needs none
+        # cvxpy loads only when a MILP runs (`milp`): `stlmission plan` imports the rest
+        # while a forked process runs it (`experiments.warm_start`)
+        from .milp import coarse_milp_guess
+
         return coarse_milp_guess(self.mission, self.vehicle, self.x0)
 
     def zero_inputs(self) -> np.ndarray:

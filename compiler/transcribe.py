@@ -48,10 +48,15 @@ import casadi
 import numpy as np
 import pandas as pd
 
-from . import ir
 from .casadi_predicates import state_signals
 from .choices import AtomChoice, choice_margins, mapped_components
-from .dynamics import compiled_with_derivatives, continuous_dynamics, discrete_dynamics, hover_state
+from .dynamics import (
+    compiled_with_derivatives,
+    continuous_dynamics,
+    discrete_dynamics,
+    hover_state,
+    initial_state,
+)
 from .horizon import formula_horizon
 from .signals import rotor_columns
 from .smooth_casadi import SmoothRobustness, hold
@@ -93,15 +98,6 @@ def _nlp_dynamics(path: str, step: float, substeps: int) -> casadi.Function:
     if not COMPILED_DYNAMICS:
         return F
     return compiled_with_derivatives(F) or F
-
-
-def initial_state(mission, vehicle: Vehicle) -> np.ndarray:
-    """x_0: the mission's start, at rest, hover rotor forces (level: roll, pitch from
-    the start are kept only for the attitude state)."""
-    start = mission.ir.start or ir.StartState((0.0, 0.0, 0.0))
-    x0 = hover_state(vehicle, np.array(start.position, dtype=float), start.rpy[2])
-    x0[3:5] = start.rpy[0:2]
-    return x0
 
 
 def stage_energy(states, vehicle: Vehicle):

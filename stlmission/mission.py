@@ -118,13 +118,16 @@ class Mission:
         return out
 
     def plan(self, method: str | None = None, energy_weight: float | None = None,
-             kappa: float | None = None, smoothing: float | None = None):
+             kappa: float | None = None, smoothing: float | None = None,
+             warm_start=None):
         """Plan a dynamically feasible trajectory (see `compiler.planner`); None takes
         the mission's plan block. Returns a `Plan` (verified robustness, margins,
-        energy, the trajectory as a DataFrame, a one-row `summary`)."""
+        energy, the trajectory as a DataFrame, a one-row `summary`). ``warm_start``: a
+        `compiler.choices.Guess` computed beforehand (default: computed here)."""
         from stlmission.compiler.planner import plan_mission
 
-        return plan_mission(self, method, energy_weight, kappa, smoothing)
+        return plan_mission(self, method, energy_weight, kappa, smoothing,
+                            warm_start=warm_start)
 
     def margins(self, trajectory) -> dict[str, float]:
         """Margin of every named predicate where the spec needs it (see `witness`)."""

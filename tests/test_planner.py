@@ -8,7 +8,7 @@ import pytest
 
 from stlmission.compiler import transcribe
 from stlmission.compiler.casadi_predicates import state_signals
-from stlmission.compiler.choices import coarse_factor
+from stlmission.compiler.milp import coarse_factor
 from stlmission.compiler.robustness import SmoothSemantics
 from stlmission.compiler.smooth_casadi import SmoothRobustness, hold
 from stlmission.experiments.cli import main

@@ -58,7 +58,7 @@ class Plan:
     iterations: int
     build_time: float
     solve_time: float
-    total_time: float
+    total_time: float  # warm start (also when computed beforehand) + NLPs + verification
     robustness: float  # verified: exact robustness of the re-simulated trajectory
     optimizer_robustness: float
     smooth_robustness: float
@@ -71,6 +71,7 @@ class Plan:
     peak_speed: float  # [m/s]
     path_length: float  # [m]
     guess: str
+    guess_time: float  # [s] the MILP warm start's, wherever it ran (0: no MILP)
     guess_robustness: float  # the warm start's own margin (the MILP's r)
     global_optimum: bool  # the MILP proved r the largest robustness of the vehicle's model
     solves: int
@@ -87,7 +88,7 @@ class Plan:
             "solve_time", "total_time", "robustness", "optimizer_robustness",
             "smooth_robustness", "kappa", "energy_weight", "smoothing", "energy",
             "energy_normalised", "peak_rotor_speed", "peak_speed", "path_length", "guess",
-            "guess_robustness", "global_optimum", "solves", "mission_hash")}
+            "guess_time", "guess_robustness", "global_optimum", "solves", "mission_hash")}
         row.update({f"margin_{k}": v for k, v in self.margins.items()})
         row.update({f"param_{k}": str(v) for k, v in self.params.items()})
         return pd.DataFrame([row])
@@ -152,13 +153,19 @@ def plan_mission(mission, method: str | None = None, energy_weight: float | None
     return Plan(
         method=method, status=result.status, success=success, message=message,
         iterations=iterations, build_time=build, solve_time=solve_time,
-        total_time=time.perf_counter() - started, robustness=rho,
+        total_time=time.perf_counter() - started + (
+            _finite(guess.milp_time) if warm_start is not None else 0.0), robustness=rho,
         optimizer_robustness=result.objective_robustness, smooth_robustness=smooth,
         kappa=kappa, energy_weight=w, smoothing=smoothing, guess=guess.source,
+        guess_time=_finite(guess.milp_time),
         guess_robustness=guess.milp_margin, global_optimum=guess.global_optimum,
         solves=solves, mission_hash=mission.content_hash, params=mission.params,
         margins=margins, trajectory=table, **stats,
     )
+
+
+def _finite(seconds: float) -> float:
+    return seconds if math.isfinite(seconds) else 0.0
 
 
 def _message(result, rho: float, kappa: float, margins: dict[str, float], guess) -> str:

@@ -61,7 +61,8 @@ def describe(plan) -> str:
         f"method {plan.method}: {plan.status}, {plan.iterations} iterations in "
         f"{plan.solves} solve(s); {plan.message}",
         f"time: build {plan.build_time:.2f} s, solve {plan.solve_time:.2f} s, "
-        f"total {plan.total_time:.2f} s  (warm start: {plan.guess}{_optimum(plan)})",
+        f"total {plan.total_time:.2f} s  (warm start: {plan.guess}, {plan.guess_time:.2f} s"
+        f"{_optimum(plan)})",
         f"robustness: verified exact {plan.robustness:.4f}, optimiser "
         f"{plan.optimizer_robustness:.4f}, smooth {plan.smooth_robustness:.4f}  "
         f"(kappa {plan.kappa:g})",

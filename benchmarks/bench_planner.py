@@ -1,8 +1,10 @@
 """Benchmark: plan the handover for each approach preference with both methods.
 
 Per approach and method: build time, solve time, IPOPT iterations, optimiser and verified
-exact robustness, end-to-end planning time (warm start + NLP + verification; the
-command's Python start-up is measured once, separately). Medians over ``repeats``.
+exact robustness, end-to-end planning time (warm start + NLP + verification), and for the
+exact method the wall time of the whole command `stlmission plan specs/handover.stl --set
+approach=...` (process start to exit: imports, planning, Parquet and the figure written),
+the issue's "from command start to plan written". Medians over ``repeats``.
 Run: python -m benchmarks.bench_planner [--repeats 3] [--no-smooth]
 (writes benchmarks/results/planner.json)
 """
@@ -14,6 +16,7 @@ import json
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -30,6 +33,16 @@ def start_up_time() -> float:
     started = time.perf_counter()
     subprocess.run([sys.executable, "-c", "import stlmission.compiler.planner, "
                     "stlmission.experiments.plan_command"], check=True)
+    return time.perf_counter() - started
+
+
+def command_time(approach: str, out: Path) -> float:
+    """Wall seconds of one `stlmission plan` process for ``approach`` (exit status 0)."""
+    command = [str(Path(sys.executable).with_name("stlmission")), "plan",
+               str(ROOT / "specs" / "handover.stl"), "--set", f"approach={approach}",
+               "--out", str(out)]
+    started = time.perf_counter()
+    subprocess.run(command, check=True, capture_output=True)
     return time.perf_counter() - started
 
 
@@ -55,6 +68,11 @@ def run(repeats: int = 3, smooth: bool = True) -> dict:
                 "smooth_robustness": plans[-1].smooth_robustness,
                 "warm_start": plans[-1].guess,
             })
+            if method == "exact":
+                with tempfile.TemporaryDirectory() as out:
+                    walls = [command_time(approach, Path(out)) for _ in range(repeats)]
+                rows[-1]["command_s"] = statistics.median(walls)
+                rows[-1]["command_all_s"] = walls
             print(json.dumps(rows[-1]))
     figures = {"start_up_s": start_up_time(), "rows": rows,
                "targets": {"exact_total_s": 5.0, "smooth_total_s": 20.0,
@@ -74,5 +92,6 @@ if __name__ == "__main__":
         print(f"{row['approach']:>5} {row['method']:>6}: {row['status']}, "
               f"{row['iterations']:.0f} it, build {row['build_s']:.2f} s, solve "
               f"{row['solve_s']:.2f} s, total {row['total_s']:.2f} s, robustness optimiser "
-              f"{row['optimizer_robustness']:.3f} verified {row['verified_robustness']:.3f}")
+              f"{row['optimizer_robustness']:.3f} verified {row['verified_robustness']:.3f}"
+              + (f"; command {row['command_s']:.2f} s" if "command_s" in row else ""))
     print(f"written to {RESULTS}")

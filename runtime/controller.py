@@ -29,7 +29,13 @@ and the lateral force comes from the tilted rotors.
 
 Measured tracking without disturbances (``tests/test_runtime.py``, bound asserted 2 cm): on
 the handover stand-in reference (example path flown and recorded), max position error
-5 mm, median 0.24 mm, at a 5 ms control period and 1 ms plant step.
+5 mm, median 0.13 mm, at a 5 ms control period and 1 ms plant step.
+
+Gust rejection (``benchmarks/bench_replanner.py``, 50 random step gusts of 12-20 N on the
+planned handover): largest deviation per flight median 0.16 m, at most 0.24 m; without the
+observer (``observer_gain = 0``) median 0.71 m, at most 0.90 m. What remains is the time
+the vehicle takes to lean into the gust (about 0.6 rad for 20 N; its level lateral
+authority is only about 4 N): the attitude loop (K_R, K_omega) bounds it, not the observer.
 """
 
 from __future__ import annotations

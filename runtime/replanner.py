@@ -292,6 +292,12 @@ class RecoveryProblem:
             options["hess_lag"] = hess_l
         return casadi.nlpsol("recovery", c.solver, nlp, options), False
 
+    def forget(self) -> None:
+        """Drop the previous solution, so that the next solve does not warm-start from it
+        (a new flight: the last recovery belongs to another one, even when its times
+        overlap)."""
+        self._previous = None
+
     def set_budget(self, seconds: float) -> None:
         """Rebuilds the solver with a new wall-time budget [s] (tests use a tiny one)."""
         if seconds != self.config.t_c:

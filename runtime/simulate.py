@@ -170,6 +170,8 @@ def simulate(mission, plan_trajectory: pd.DataFrame,
     critical = CriticalSet.from_mission(mission)
     monitor = Monitor(critical, config.monitor)
     problem = (replanner or recovery_problem(mission, config)) if replan else None
+    if problem is not None:
+        problem.forget()  # one flight's recoveries warm-start each other, not the next's
     start_state = nominal.states[0].copy()
     start_state[6:12] = 0.0
     plant = Plant(vehicle, config.plant, from_paper_state(start_state, n))

@@ -176,6 +176,20 @@ def test_gust_toward_obstacle_triggers_on_rho_and_recovers(mission, reference, l
     assert first.solve_time <= config.replanner.t_c
 
 
+def test_recovery_planned_in_a_gust_reconnects_after_the_gust_ends(mission, reference):
+    # the recovery leans into the 28 N estimate of its trigger (t = 1.0 s) but the gust
+    # ends at 1.2 s, before the recovery starts (1.4 s): the controller must remove the
+    # segment's own lean (it cancels estimate - assumed force) and still reconnect
+    config = load_runtime_config(overrides={"monitor.lookahead": "0"})
+    gust = Disturbances(gusts=[Gust((28.0, 0.0, 0.0), 0.2, 1.0)])
+    flight = simulate(mission, reference, gust, 0, config)
+    first = flight.events[0]
+    assert not first.fallback and first.t_start > 1.2
+    assert np.linalg.norm(flight.recoveries[first.index].states[0, 3:5]) > 0.5  # leaning
+    assert first.reconnection_error < 0.15  # m (0.45 m with the old tilt law)
+    assert flight.summary["collisions"] == 0
+
+
 def test_the_predicted_margin_triggers_before_the_measured_one(mission, reference):
     gust = load_disturbances(SPECS / "disturbances" / "gust_toward_obstacle.toml")
     paper = simulate(mission, reference, gust, 0,

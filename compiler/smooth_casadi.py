@@ -9,11 +9,13 @@ components (box faces, vector components) is the exact min: only the formula's o
 are smoothed.
 
 Size: every per-step row of a temporal subformula (always, eventually, each level of the
-until recursion, next) and of every and/or can be *lifted* into an auxiliary decision
-variable y with the equality ``y == row`` (callback ``lift``). A window then reads W
-lifted values per step, so the whole expression has O(|formula| x N x W) nodes with W the
-largest window, and the Hessian stays sparse; nested windows are never expanded into one
-dense expression. Without ``lift`` (evaluation, tests) the same rows are built directly.
+until recursion) and of every and/or can be *lifted* into auxiliary decision variables y
+with the equality ``y == row`` (callback ``lift``), on the samples that are ever read
+(`needed_columns`: for the NLP, those that reach the root at k = 0). Wide windows are
+van Herk prefix/suffix chains (`SmoothRobustness._window`), so every lifted entry reads
+a few others and the NLP's Jacobian and Hessian stay sparse and banded in time; nested
+windows are never expanded into one dense expression. Without ``lift`` (evaluation,
+tests) the same rows are built directly.
 
 Rows are 1 x L with L = N + 1 + pad; signals past the last sample hold it (`hold`), as in
 `robustness.evaluate`.
@@ -29,7 +31,9 @@ from . import ir
 from .casadi_predicates import Symbolic, exact_max, exact_min, predicate_components
 from .geometry import FramePose
 
-Lift = Callable[[Symbolic], Symbolic]
+Columns = tuple[int, int]  # (first, last) sample index k, inclusive
+# lift(row, first, last): a row whose entries first..last equal row's (as variables)
+Lift = Callable[[Symbolic, int, int], Symbolic]
 DIRECT_WINDOW = 4  # [samples] windows up to this wide are one row of shifted copies
 
 
@@ -39,6 +43,50 @@ def hold(signals: Mapping[str, Symbolic], pad: int) -> dict[str, Symbolic]:
         return dict(signals)
     return {name: casadi.horzcat(value, casadi.repmat(value[:, -1], 1, pad))
             for name, value in signals.items()}
+
+
+def _hull(a: Columns | None, b: Columns) -> Columns:
+    return b if a is None else (min(a[0], b[0]), max(a[1], b[1]))
+
+
+def needed_columns(root: ir.Formula, length: int, columns: Columns,
+                   needed: dict[ir.Formula, Columns] | None = None
+                   ) -> dict[ir.Formula, Columns]:
+    """For every subformula of ``root``, the hull of the samples k at which its row is
+    read when ``root`` is needed at ``columns``.
+
+    An operator at k reads its arguments at k + j (j in its window, clipped to the last
+    sample as `shift` does): ``always[a, b]`` needed on [s, e] reads its argument on
+    [s + a, e + b]. Rows outside these hulls never reach the root's value, so the NLP
+    neither lifts nor constrains them: for the handover the approach predicates (speed,
+    heading) are read only while the approach can happen (k in [50, 140]), not at rest
+    before it or during the hold after it.
+    """
+    needed = {} if needed is None else needed
+    last = length - 1
+
+    def visit(f: ir.Formula, cols: Columns) -> None:
+        merged = _hull(needed.get(f), cols)
+        if needed.get(f) == merged:
+            return
+        needed[f] = merged
+        s, e = merged
+        if isinstance(f, ir.Not):
+            visit(f.arg, merged)
+        elif isinstance(f, ir.And | ir.Or):
+            for arg in f.args:
+                visit(arg, merged)
+        elif isinstance(f, ir.Always | ir.Eventually):
+            visit(f.arg, (min(s + f.interval.lo, last), min(e + f.interval.hi, last)))
+        elif isinstance(f, ir.Until | ir.Release):
+            reach = (s, min(e + f.interval.hi, last))
+            visit(f.lhs, reach)
+            visit(f.rhs, (min(s + f.interval.lo, last), reach[1]))
+        elif isinstance(f, ir.Next):
+            visit(f.arg, (min(s + 1, last), min(e + 1, last)))
+
+    visit(root, columns)
+    return needed
 
 
 def _stack(rows: list[Symbolic]) -> Symbolic:
@@ -103,41 +151,54 @@ def shift(row: Symbolic, lo: int) -> Symbolic:
 
 
 class SmoothRobustness:
-    """Walks an NNF formula (intervals in steps) into smooth robustness rows."""
+    """Walks an NNF formula (intervals in steps) into smooth robustness rows.
+
+    ``columns`` are the samples at which the root formula is wanted (all by default; the
+    NLP wants k = 0 only). Each subformula is then built and lifted only on the samples
+    its parents read (`needed_columns`); its row's other entries are whatever ``lift``
+    puts there and are never read.
+    """
 
     def __init__(self, signals: Mapping[str, Symbolic], regions: Mapping[str, ir.Region],
-                 frames: Mapping[str, FramePose], smoothing: float, lift: Lift | None = None):
+                 frames: Mapping[str, FramePose], smoothing: float, lift: Lift | None = None,
+                 columns: Columns | None = None):
         self.signals = signals
         self.regions = regions
         self.frames = frames
         self.smoothing = smoothing
         self.length = next(iter(signals.values())).shape[1]
-        self.lift = lift or (lambda row: row)
+        self.lift = lift or (lambda row, first, last: row)
+        self.columns = columns or (0, self.length - 1)
+        self.needed: dict[ir.Formula, Columns] = {}
         self.cache: dict[ir.Formula, Symbolic] = {}
 
     def formula(self, f: ir.Formula) -> Symbolic:
         """The smooth robustness row (1 x L) of ``f``; shared subformulas built once."""
+        if f not in self.needed:
+            needed_columns(f, self.length, self.columns, self.needed)
         if f not in self.cache:
-            self.cache[f] = self._build(f)
+            self.cache[f] = self._build(f, self.needed[f])
         return self.cache[f]
 
-    def _build(self, f: ir.Formula) -> Symbolic:
+    def _build(self, f: ir.Formula, cols: Columns) -> Symbolic:
         l = self.smoothing
         if isinstance(f, ir.TrueF | ir.FalseF):
             raise ValueError("true/false inside a formula: fold constants first")
         if isinstance(f, ir.Not):
             return -self.formula(f.arg)
         if isinstance(f, ir.And):
-            return self.lift(soft_min_rows([self.formula(a) for a in f.args], l))
+            return self.lift(soft_min_rows([self.formula(a) for a in f.args], l), *cols)
         if isinstance(f, ir.Or):
-            return self.lift(soft_max_rows([self.formula(a) for a in f.args], l))
+            return self.lift(soft_max_rows([self.formula(a) for a in f.args], l), *cols)
         if isinstance(f, ir.Always | ir.Eventually):
             return self._window(self.formula(f.arg), f.interval.lo, f.interval.hi,
-                                isinstance(f, ir.Always))
+                                isinstance(f, ir.Always), cols)
         if isinstance(f, ir.Until):
-            return self._until(f.interval, self.formula(f.lhs), self.formula(f.rhs))
+            return self._recursion(f.interval, self.formula(f.lhs), self.formula(f.rhs),
+                                   True, cols)
         if isinstance(f, ir.Release):
-            return -self._until(f.interval, -self.formula(f.lhs), -self.formula(f.rhs))
+            return self._recursion(f.interval, self.formula(f.lhs), self.formula(f.rhs),
+                                   False, cols)
         if isinstance(f, ir.Next):
             return shift(self.formula(f.arg), 1)
         if isinstance(f, ir.Implies):
@@ -145,59 +206,115 @@ class SmoothRobustness:
         comps = predicate_components(f, self.signals, self.regions, self.frames, self.length)
         return exact_min(comps)
 
-    def _until(self, interval: ir.StepInterval, lhs: Symbolic, rhs: Symbolic) -> Symbolic:
-        """The recursion of `robustness._Evaluator._until`, one lifted row per level."""
+    def floor_rows(self, f: ir.Formula, cols: Columns | None = None) -> list[Symbolic]:
+        """Rows (1 x n) such that every entry >= kappa implies exact robustness of ``f``
+        >= kappa on ``cols`` (default: the walk's columns): the robustness floor of
+        DESIGN.md, kept soundly and with the least conservatism the formula allows.
+
+        Conjunctions and ``always`` decompose exactly into their arguments' rows at the
+        samples they read, and a predicate into its components (the exact min of
+        `predicate_components`); anything else (or, eventually, until, an avoided box)
+        contributes its smooth row, an under-approximation of its exact robustness
+        (smooth <= exact on the NNF). The paper constrains the smooth value of the whole
+        formula instead, whose log-sum-exp over the 171 samples of ``always[0, T_N]``
+        alone costs up to log(171)/10 = 0.51 of margin.
+        """
+        s, e = cols or self.columns
+        last = self.length - 1
+        if isinstance(f, ir.And):
+            return [row for arg in f.args for row in self.floor_rows(arg, (s, e))]
+        if isinstance(f, ir.Always):
+            lo, hi = f.interval.lo, f.interval.hi
+            return self.floor_rows(f.arg, (min(s + lo, last), min(e + hi, last)))
+        if isinstance(f, ir.Predicate):
+            comps = predicate_components(f, self.signals, self.regions, self.frames,
+                                         self.length)
+            return [comp[:, s:e + 1] for comp in comps]
+        return [self.formula(f)[:, s:e + 1]]
+
+    def _recursion(self, interval: ir.StepInterval, lhs: Symbolic, rhs: Symbolic,
+                   until: bool, cols: Columns) -> Symbolic:
+        """Until (``until``) or release: the recursion of `robustness._window_recursion`
+        and `_after_delay`, one lifted row per level, each on the samples the next level
+        reads. Release uses the algebra's own max/min (not -until(-.), which would turn
+        the under-approximation into an over-approximation), as the NumPy evaluator."""
         l = self.smoothing
-        out = self.lift(soft_min_rows([lhs, rhs], l))
-        for _ in range(interval.hi - interval.lo):
-            inner = soft_max_rows([rhs, shift(out, 1)], l)
-            out = self.lift(soft_min_rows([lhs, inner], l))
-        if interval.lo > 0:
-            window = self._window(lhs, 0, interval.lo - 1, True)
-            out = self.lift(soft_min_rows([window, shift(out, interval.lo)], l))
-        return out
+        outer, inner = (soft_min_rows, soft_max_rows) if until else (soft_max_rows,
+                                                                    soft_min_rows)
+        last, width = self.length - 1, interval.hi - interval.lo
+        first_out = (min(cols[0] + interval.lo, last), min(cols[1] + interval.lo, last))
 
-    def _window(self, row: Symbolic, lo: int, hi: int, minimum: bool) -> Symbolic:
+        def level_cols(j: int) -> Columns:  # level j is read W - j samples later
+            return (min(first_out[0] + width - j, last), min(first_out[1] + width - j, last))
+
+        out = self.lift(outer([lhs, rhs], l), *level_cols(0))
+        for j in range(1, width + 1):
+            out = self.lift(outer([lhs, inner([rhs, shift(out, 1)], l)], l), *level_cols(j))
+        if interval.lo == 0:
+            return out
+        window = self._window(lhs, 0, interval.lo - 1, until, cols)
+        return self.lift(outer([window, shift(out, interval.lo)], l), *cols)
+
+    def _window(self, row: Symbolic, lo: int, hi: int, minimum: bool,
+                cols: Columns | None = None) -> Symbolic:
         """out[k] = smooth min (``minimum``) or Boltzmann max of row[min(k + j, L - 1)],
-        j = lo..hi: the values of `shift(row, j)`, each counted once.
+        j = lo..hi: the values of `shift(row, j)`, each counted once; needed on ``cols``.
 
-        Windows wider than ``DIRECT_WINDOW`` are assembled from lifted blocks of 2^p
-        consecutive samples (a sparse table: level p combines two blocks of level p-1),
-        exact because log-sum-exp and the Boltzmann mean (with its log-sum-exp, see
-        `_soft_max_pairs`) combine over disjoint sets. Each lifted entry then reads two
-        others, where a direct window row reads all W of its samples: the NLP's Jacobian
-        gets O(L log W) entries instead of O(L W) dense triangles, whose fill made every
-        factorisation of the KKT matrix cost seconds.
+        Windows wider than ``DIRECT_WINDOW`` are assembled as in van Herk / Gil-Werman's
+        sliding-window algorithm: the held signal is cut into blocks of W = hi - lo + 1
+        samples; within each block a lifted prefix chain P[i] (block start .. i) and
+        suffix chain S[i] (i .. block end) each add one sample per entry, and the window
+        at k is S[k] combined with P[k + W - 1] (two disjoint sets covering it). Exact,
+        because log-sum-exp and the Boltzmann mean with its log-sum-exp
+        (`_soft_max_pairs`) combine over disjoint sets. Every lifted entry reads two
+        others that are at most W samples apart, so the KKT matrix keeps the banded
+        structure of the dynamics: a direct window (W dense entries per output) or a
+        sparse table of 2^p blocks (links 2^p apart, a butterfly graph) made MUMPS'
+        factors 2.3 M entries and each factorisation cost seconds.
         """
         l = self.smoothing
+        cols = cols or (0, row.shape[1] - 1)
         width = hi - lo + 1
         if width <= DIRECT_WINDOW:
             window = [shift(row, j) for j in range(lo, hi + 1)]
-            return self.lift((soft_min_rows if minimum else soft_max_rows)(window, l))
-        length = row.shape[1]
+            return self.lift((soft_min_rows if minimum else soft_max_rows)(window, l), *cols)
+        first, last = cols
         base = shift(row, lo)
-        # the held signal, long enough that block [k, k + width) exists for every k < L
+        # the held signal, long enough that the window at k exists for every k < L
         extended = casadi.horzcat(base, casadi.repmat(base[:, -1], 1, width - 1))
-        levels = [(extended, extended)]  # level p: (value, log-sum-exp) of 2^p samples
-        while 2 ** len(levels) <= width:
-            value, lse = levels[-1]
-            half, size = 2 ** (len(levels) - 1), value.shape[1] - 2 ** (len(levels) - 1)
+
+        def sample(i: int) -> tuple[Symbolic, Symbolic]:  # (value, log-sum-exp)
+            value = extended[:, i]
+            return value, value
+
+        def join(a: tuple[Symbolic, Symbolic], b: tuple[Symbolic, Symbolic]
+                 ) -> tuple[Symbolic, Symbolic]:
             if minimum:
-                block = self.lift(soft_min_rows([value[:, :size], value[:, half:]], l))
-                levels.append((block, block))
+                value = self.lift(soft_min_rows([a[0], b[0]], l), 0, 0)
+                return value, value
+            mean, union = _soft_max_pairs([a, b], l)
+            return self.lift(mean, 0, 0), self.lift(union, 0, 0)
+
+        prefix: dict[int, tuple[Symbolic, Symbolic]] = {}
+        suffix: dict[int, tuple[Symbolic, Symbolic]] = {}
+        starts = [k for k in range(first, last + 1) if k % width]
+        if starts:  # prefixes needed up to k + W - 1 for the windows not block-aligned
+            for i in range(starts[0] + width - 1 - (starts[0] + width - 1) % width,
+                           starts[-1] + width):
+                prefix[i] = sample(i) if i % width == 0 else join(prefix[i - 1], sample(i))
+        end_block = last - last % width + width - 1
+        for i in range(end_block, first - 1, -1):
+            if i % width == width - 1 or i + 1 not in suffix:
+                suffix[i] = sample(i)
             else:
-                mean, union = _soft_max_pairs([(value[:, :size], lse[:, :size]),
-                                               (value[:, half:], lse[:, half:])], l)
-                levels.append((self.lift(mean), self.lift(union)))
-        parts, start = [], 0
-        for p in reversed(range(len(levels))):
-            if width & (1 << p):
-                value, lse = levels[p]
-                parts.append((value[:, start:start + length], lse[:, start:start + length]))
-                start += 1 << p
-        if minimum:
-            return self.lift(soft_min_rows([value for value, _ in parts], l))
-        return self.lift(_soft_max_pairs(parts, l)[0])
+                suffix[i] = join(sample(i), suffix[i + 1])
+        entries = []
+        for k in range(first, last + 1):
+            entries.append(suffix[k][0] if k % width == 0
+                           else join(suffix[k], prefix[k + width - 1])[0])
+        length = row.shape[1]
+        out = casadi.horzcat(casadi.DM(1, first), *entries, casadi.DM(1, length - 1 - last))
+        return self.lift(out, first, last)
 
 
 def smooth_robustness_function(formula: ir.Formula, rotor_count: int, force_coefficient: float,

@@ -29,10 +29,18 @@ Methods:
 - ``exact``: with the discrete choices fixed (`choices.AtomChoice`), every needed margin
   component is a constraint ``c >= t``, ``t >= kappa``; objective ``w L - t``. The
   optimum t is the exact robustness of the decomposition.
-- ``smooth``: the lifted smooth robustness (`smooth_casadi`; wide windows from lifted
-  2^p blocks) rho~, objective ``w L - rho~``, constraint ``rho~ >= kappa`` (sound:
-  smooth <= exact); L-BFGS Hessian, at most ``SMOOTH_IPOPT_OPTIONS["max_iter"]``
-  iterations (the exact Hessian is ill-conditioned here: speed predicates at rest).
+- ``smooth`` (the paper's eq. optimizationProblemSmooth): objective ``w L - rho~`` with
+  rho~ the lifted smooth robustness at k = 0 (`smooth_casadi`: every subformula lifted
+  only on the samples its parents read, wide windows as van Herk prefix/suffix chains).
+  The kappa floor is kept on the *exact* robustness (DESIGN.md), by ``SMOOTH_FLOOR``:
+  ``"choices"`` (default): the exact method's margin components >= kappa with the
+  discrete choices taken from the warm start (`choices.atom_choices`);
+  ``"decomposed"``: top-level and/always split exactly, the rest through its smooth row
+  (`SmoothRobustness.floor_rows`); ``"smooth"``: the paper's ``rho~ >= kappa``. All are
+  sound (smooth <= exact). The paper's floor is infeasible in practice here: the exact
+  method's optimum (exact 0.596 on the left approach) has rho~ = -0.147, mostly the
+  log-sum-exp of the 31-sample hold and the 41 nested smooth levels of the until.
+  L-BFGS Hessian, at most ``SMOOTH_IPOPT_OPTIONS["max_iter"]`` iterations.
 
 Verification (`verify`): the inputs u are re-simulated from x_0 with RK4 at
 ``VERIFY_SUBSTEPS`` substeps per sample and scored by `Mission.robustness` (exact).
@@ -49,7 +57,13 @@ import numpy as np
 import pandas as pd
 
 from .casadi_predicates import state_signals
-from .choices import AtomChoice, choice_margins, mapped_components
+from .choices import (
+    AtomChoice,
+    atom_choices,
+    choice_margins,
+    mapped_components,
+    sliced_components,
+)
 from .dynamics import (
     compiled_with_derivatives,
     continuous_dynamics,
@@ -74,6 +88,9 @@ MAP_PARALLELISM = "thread"  # the N one-step dynamics evaluated on MAP_THREADS t
 MAP_THREADS = 2
 COMPILED_DYNAMICS = True  # generated C for the NLP's dynamics and derivatives, cached
 IPOPT_OPTIONS = {"print_level": 0, "mumps_pivot_order": 0, "sb": "yes"}
+# how the smooth method keeps robustness >= kappa (module docstring): choices, decomposed
+# or smooth (the paper's rho~ >= kappa)
+SMOOTH_FLOOR = "choices"
 # the free (Mehrotra-like) barrier update: 43/42/35 -> 25/26/25 iterations on the
 # handover's left/front/above approaches against IPOPT's default monotone one
 EXACT_IPOPT_OPTIONS = {"mu_strategy": "adaptive"}
@@ -168,9 +185,11 @@ def solve(mission, method: str, energy_weight: float, kappa: float, smoothing: f
     nlp = {"x": w, "f": objective, "g": casadi.vertcat(dynamics, g_terms)}
     options = {**IPOPT_OPTIONS, "max_iter": max_iter}
     if method == "smooth":
-        # the exact Hessian of the smooth rows carries the speed predicates' 1/|v|
-        # curvature at rest (every predicate at every step, unlike the exact method's
-        # chosen ones): IPOPT regularises it heavily (lg(rg) 5-7) and crawls; L-BFGS
+        # with the exact Hessian IPOPT needs 3-4 trial factorisations per iteration
+        # (inertia correction, lg(rg) climbing to 8) and did not converge in 60 s either,
+        # also with approach := pr alone (no speed/heading predicates) and with their
+        # regularisations 1e4x larger: the nonconvex smooth objective, not the 1/|v|
+        # curvature, is what it fights. L-BFGS: 0.17 s per iteration
         options.update(SMOOTH_IPOPT_OPTIONS)
     else:
         options.update(EXACT_IPOPT_OPTIONS)
@@ -259,30 +278,41 @@ def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothi
         pad = max(0, formula_horizon(mission.formula, 1.0) - N)
         lifted = []
 
-        def lift(row):
-            y = casadi.SX.sym(f"y{len(lifted)}", 1, row.shape[1])
-            lifted.append((y, row))
-            return y
+        def lift(row, first: int, last: int):
+            # entries outside [first, last] are never read (`needed_columns`): zeros
+            y = casadi.SX.sym(f"y{len(lifted)}", 1, last - first + 1)
+            lifted.append((y, row[:, first:last + 1]))
+            return casadi.horzcat(casadi.SX(1, first), y,
+                                  casadi.SX(1, row.shape[1] - 1 - last))
 
-        rho = SmoothRobustness(hold(signals, pad), regions, frames, smoothing,
-                               lift).formula(mission.formula)[0, 0]
+        walk = SmoothRobustness(hold(signals, pad), regions, frames, smoothing, lift, (0, 0))
+        rho = walk.formula(mission.formula)[0, 0]
+        if SMOOTH_FLOOR == "choices":
+            if not choices:
+                table = trajectory_table(mission, guess_states, np.zeros((nu, N)))
+                choices = atom_choices(mission, guess_states, table)
+            floor = choice_margins(choices, sliced_components(signals, regions, frames, N + 1))
+        elif SMOOTH_FLOOR == "decomposed":
+            floor = casadi.horzcat(*walk.floor_rows(mission.formula)).T
+        else:
+            floor = rho
         extra = [casadi.vec(y) for y, _ in lifted]
-        g += [casadi.vec(y - row) for y, row in lifted] + [rho]
-        size = sum(row.numel() for _, row in lifted)
-        lbg += [np.zeros(size), np.array([kappa])]
-        ubg += [np.zeros(size), np.array([np.inf])]
+        g += [casadi.vec(y - row) for y, row in lifted] + [floor]
+        size = sum(y.numel() for y, _ in lifted)
+        lbg += [np.zeros(size), np.full(floor.shape[0], kappa)]
+        ubg += [np.zeros(size), np.full(floor.shape[0], np.inf)]
         # initial values of the lifted rows: the same walk on the numbers of the guess
         # calls ``lift`` in the same order, so its rows are the ys' values
         values = []
 
-        def record(row):
-            values.append(np.array(row).ravel(order="F"))
+        def record(row, first: int, last: int):
+            values.append(np.array(row[:, first:last + 1]).ravel(order="F"))
             return row
 
         numeric_signals = state_signals(casadi.DM(guess_states), m.rotor_count,
                                         mission.force_coefficient)
         SmoothRobustness(hold(numeric_signals, pad), regions, frames, smoothing,
-                         record).formula(mission.formula)
+                         record, (0, 0)).formula(mission.formula)
         extra_init = np.concatenate(values) if values else np.zeros(0)
         extra_lower, extra_upper = np.full(size, -np.inf), np.full(size, np.inf)
     objective = max(energy_weight, TIE_BREAK_WEIGHT) * energy - rho + regular

@@ -32,7 +32,7 @@ def test_casadi_smooth_robustness_equals_numpy(specs, seed):
     signals = state_signals(casadi.DM(states), mission.ir.rotor_count,
                             mission.force_coefficient)
     walk = SmoothRobustness(hold(signals, 0), {r.name: r for r in mission.ir.regions},
-                            mission.frame_poses(), 10.0, lambda row: row)
+                            mission.frame_poses(), 10.0)
     symbolic = float(walk.formula(mission.formula)[0, 0])
     table = transcribe.trajectory_table(mission, states, np.zeros((6, states.shape[1] - 1)))
     numeric = mission.robustness(table, semantics=SmoothSemantics(10.0))
@@ -41,6 +41,31 @@ def test_casadi_smooth_robustness_equals_numpy(specs, seed):
     # heading angle with a 1e-3 m/s floor (casadi_predicates), well below 1e-4 here
     assert symbolic == pytest.approx(numeric, abs=1e-4)
     assert symbolic <= exact + 1e-9
+
+
+@pytest.mark.parametrize("approach", ["left", "above"])
+def test_rows_outside_the_needed_samples_are_never_read(specs, approach):
+    # the NLP lifts each subformula only on the samples its parents read at k = 0
+    # (`needed_columns`); every other entry here is NaN, so any read of one would show
+    mission = load_mission(specs / "handover.stl", {"approach": approach})
+    states = _random_states(mission, 4)
+    signals = hold(state_signals(casadi.DM(states), mission.ir.rotor_count,
+                                 mission.force_coefficient), 0)
+    length = states.shape[1]
+    lifted = []
+
+    def lift(row, first, last):
+        lifted.append(last - first + 1)
+        out = np.full((1, row.shape[1]), np.nan)
+        out[0, first:last + 1] = np.array(row[:, first:last + 1]).ravel()
+        return casadi.DM(out)
+
+    args = ({r.name: r for r in mission.ir.regions}, mission.frame_poses(), 10.0)
+    partial = SmoothRobustness(signals, *args, lift, (0, 0)).formula(mission.formula)
+    full = SmoothRobustness(signals, *args).formula(mission.formula)
+    assert float(partial[0, 0]) == pytest.approx(float(full[0, 0]), abs=1e-12)
+    # far fewer lifted entries than one per subformula and sample
+    assert sum(lifted) < 0.5 * len(lifted) * length
 
 
 def test_the_milp_clock_is_the_coarsest_exact_one(specs):

@@ -161,7 +161,7 @@ class SmoothRobustness:
 
     def __init__(self, signals: Mapping[str, Symbolic], regions: Mapping[str, ir.Region],
                  frames: Mapping[str, FramePose], smoothing: float, lift: Lift | None = None,
-                 columns: Columns | None = None):
+                 columns: Columns | None = None, component_smoothing: float | None = None):
         self.signals = signals
         self.regions = regions
         self.frames = frames
@@ -169,6 +169,7 @@ class SmoothRobustness:
         self.length = next(iter(signals.values())).shape[1]
         self.lift = lift or (lambda row, first, last: row)
         self.columns = columns or (0, self.length - 1)
+        self.component_smoothing = component_smoothing
         self.needed: dict[ir.Formula, Columns] = {}
         self.cache: dict[ir.Formula, Symbolic] = {}
 
@@ -185,6 +186,12 @@ class SmoothRobustness:
         if isinstance(f, ir.TrueF | ir.FalseF):
             raise ValueError("true/false inside a formula: fold constants first")
         if isinstance(f, ir.Not):
+            if self.component_smoothing and isinstance(f.arg, ir.Predicate):
+                # the Boltzmann mean of the negated components (<= their max); minus the
+                # log-sum-exp min would over-approximate
+                comps = predicate_components(f.arg, self.signals, self.regions,
+                                             self.frames, self.length)
+                return soft_max_rows([-c for c in comps], self.component_smoothing)
             return -self.formula(f.arg)
         if isinstance(f, ir.And):
             return self.lift(soft_min_rows([self.formula(a) for a in f.args], l), *cols)
@@ -204,6 +211,8 @@ class SmoothRobustness:
         if isinstance(f, ir.Implies):
             raise ValueError("implication in the formula: normalise it first")
         comps = predicate_components(f, self.signals, self.regions, self.frames, self.length)
+        if self.component_smoothing:
+            return soft_min_rows(comps, self.component_smoothing)
         return exact_min(comps)
 
     def floor_rows(self, f: ir.Formula, cols: Columns | None = None) -> list[Symbolic]:

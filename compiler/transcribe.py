@@ -91,6 +91,13 @@ IPOPT_OPTIONS = {"print_level": 0, "mumps_pivot_order": 0, "sb": "yes"}
 # how the smooth method keeps robustness >= kappa (module docstring): choices, decomposed
 # or smooth (the paper's rho~ >= kappa)
 SMOOTH_FLOOR = "choices"
+# 0: a predicate's own components (box faces) enter by their exact min, as in
+# `robustness.SmoothSemantics`; c > 0: by a log-sum-exp min at c x smoothing (the paper
+# writes boxes as conjunctions of half-spaces). Measured on the left approach, L-BFGS,
+# 150 iterations from the MILP guess: neither converges; c = 1 verifies at exact 0.50
+# (re-simulated smooth 0.142) against 0.39 (0.122) for c = 0, whose kinks at the box
+# centres the optimiser keeps crossing. Off: the NLP's rho~ stays the evaluator's.
+SMOOTH_COMPONENTS = 0.0
 # the free (Mehrotra-like) barrier update: 43/42/35 -> 25/26/25 iterations on the
 # handover's left/front/above approaches against IPOPT's default monotone one
 EXACT_IPOPT_OPTIONS = {"mu_strategy": "adaptive"}
@@ -285,7 +292,9 @@ def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothi
             return casadi.horzcat(casadi.SX(1, first), y,
                                   casadi.SX(1, row.shape[1] - 1 - last))
 
-        walk = SmoothRobustness(hold(signals, pad), regions, frames, smoothing, lift, (0, 0))
+        components = SMOOTH_COMPONENTS * smoothing if SMOOTH_COMPONENTS else None
+        walk = SmoothRobustness(hold(signals, pad), regions, frames, smoothing, lift, (0, 0),
+                                components)
         rho = walk.formula(mission.formula)[0, 0]
         if SMOOTH_FLOOR == "choices":
             if not choices:
@@ -312,7 +321,7 @@ def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothi
         numeric_signals = state_signals(casadi.DM(guess_states), m.rotor_count,
                                         mission.force_coefficient)
         SmoothRobustness(hold(numeric_signals, pad), regions, frames, smoothing,
-                         record, (0, 0)).formula(mission.formula)
+                         record, (0, 0), components).formula(mission.formula)
         extra_init = np.concatenate(values) if values else np.zeros(0)
         extra_lower, extra_upper = np.full(size, -np.inf), np.full(size, np.inf)
     objective = max(energy_weight, TIE_BREAK_WEIGHT) * energy - rho + regular

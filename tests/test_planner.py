@@ -68,6 +68,41 @@ def test_rows_outside_the_needed_samples_are_never_read(specs, approach):
     assert sum(lifted) < 0.5 * len(lifted) * length
 
 
+@pytest.mark.parametrize("seed", [0, 5])
+def test_smooth_kappa_floor_rows_bound_the_exact_robustness(specs, seed):
+    # `floor_rows` entries >= kappa must imply exact robustness >= kappa: their min is
+    # a lower bound of the exact robustness, and not below the paper's smooth value
+    mission = load_mission(specs / "handover.stl")
+    states = _random_states(mission, seed)
+    signals = hold(state_signals(casadi.DM(states), mission.ir.rotor_count,
+                                 mission.force_coefficient), 0)
+    walk = SmoothRobustness(signals, {r.name: r for r in mission.ir.regions},
+                            mission.frame_poses(), 10.0, columns=(0, 0))
+    floor = min(float(np.min(np.array(row))) for row in walk.floor_rows(mission.formula))
+    table = transcribe.trajectory_table(mission, states, np.zeros((6, states.shape[1] - 1)))
+    assert floor <= mission.robustness(table) + 1e-9
+    assert floor >= float(walk.formula(mission.formula)[0, 0]) - 1e-9
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_smoothed_predicate_components_stay_below_exact(specs, seed):
+    # the optional smoothing of a predicate's own components (boxes as conjunctions of
+    # half-spaces, as the paper writes them) lowers every predicate value, so the result
+    # stays below the exact robustness (not necessarily below the plain smooth value:
+    # the Boltzmann mean is not monotone)
+    mission = load_mission(specs / "handover.stl")
+    states = _random_states(mission, seed)
+    signals = hold(state_signals(casadi.DM(states), mission.ir.rotor_count,
+                                 mission.force_coefficient), 0)
+    args = ({r.name: r for r in mission.ir.regions}, mission.frame_poses(), 10.0)
+    plain = float(SmoothRobustness(signals, *args).formula(mission.formula)[0, 0])
+    smoothed = float(SmoothRobustness(signals, *args, component_smoothing=10.0)
+                     .formula(mission.formula)[0, 0])
+    table = transcribe.trajectory_table(mission, states, np.zeros((6, states.shape[1] - 1)))
+    exact = mission.robustness(table)
+    assert smoothed <= exact + 1e-9 and plain <= exact + 1e-9
+
+
 def test_the_milp_clock_is_the_coarsest_exact_one(specs):
     assert coarse_factor(load_mission(specs / "handover.stl")) == 10  # gcd of 170, 50, 40, 30
     assert coarse_factor(load_mission(specs / "examples" / "reach_avoid.stl")) == 5

@@ -40,6 +40,10 @@ Methods:
   sound (smooth <= exact). The paper's floor is infeasible in practice here: the exact
   method's optimum (exact 0.596 on the left approach) has rho~ = -0.147, mostly the
   log-sum-exp of the 31-sample hold and the 41 nested smooth levels of the until.
+  A predicate's own components are combined by a log-sum-exp min at the smoothing
+  parameter (``SMOOTH_COMPONENTS``), so the optimiser's rho~ differs from the plan's
+  reported smooth robustness (`robustness.SmoothSemantics`, exact component min); both
+  stay below the exact robustness.
   L-BFGS Hessian, at most ``SMOOTH_IPOPT_OPTIONS["max_iter"]`` iterations.
 
 Verification (`verify`): the inputs u are re-simulated from x_0 with RK4 at
@@ -91,13 +95,14 @@ IPOPT_OPTIONS = {"print_level": 0, "mumps_pivot_order": 0, "sb": "yes"}
 # how the smooth method keeps robustness >= kappa (module docstring): choices, decomposed
 # or smooth (the paper's rho~ >= kappa)
 SMOOTH_FLOOR = "choices"
-# 0: a predicate's own components (box faces) enter by their exact min, as in
-# `robustness.SmoothSemantics`; c > 0: by a log-sum-exp min at c x smoothing (the paper
-# writes boxes as conjunctions of half-spaces). Measured on the left approach, L-BFGS,
-# 150 iterations from the MILP guess: neither converges; c = 1 verifies at exact 0.50
-# (re-simulated smooth 0.142) against 0.39 (0.122) for c = 0, whose kinks at the box
-# centres the optimiser keeps crossing. Off: the NLP's rho~ stays the evaluator's.
-SMOOTH_COMPONENTS = 0.0
+# c > 0: a predicate's own components (box faces, both sides of a band) enter the smooth
+# robustness by a log-sum-exp min at c x smoothing, as the paper writes boxes: conjunctions
+# of half-space predicates under its smooth min; 0: by their exact min, as
+# `robustness.SmoothSemantics` (and the plan's reported smooth robustness) does. Measured,
+# L-BFGS, 150 iterations from the MILP guess, verified exact robustness left/front/above:
+# c = 1: 0.501 / 0.463 / 0.346; c = 0: 0.072 / 0.458 / 0.504 (the optimiser keeps
+# crossing the kinks of the exact min at the box centres). Neither converges in 150.
+SMOOTH_COMPONENTS = 1.0
 # the free (Mehrotra-like) barrier update: 43/42/35 -> 25/26/25 iterations on the
 # handover's left/front/above approaches against IPOPT's default monotone one
 EXACT_IPOPT_OPTIONS = {"mu_strategy": "adaptive"}

@@ -143,6 +143,18 @@ def test_handover_exact_plan_reaches_kappa(specs, approach):
     assert plan.robustness >= 0.2
 
 
+@pytest.mark.slow
+def test_smooth_plan_of_reach_avoid_keeps_the_exact_floor(specs):
+    # the paper's method: whatever IPOPT's status, the kappa floor is kept on the exact
+    # robustness (the warm start's choices), and the verification has the last word
+    mission = load_mission(specs / "examples" / "reach_avoid.stl")
+    plan = mission.plan(method="smooth")
+    assert plan.method == "smooth" and plan.iterations > 0
+    assert plan.robustness == pytest.approx(mission.robustness(plan.trajectory))
+    assert plan.smooth_robustness <= plan.robustness + 1e-9
+    assert plan.robustness >= plan.kappa or "below kappa" in plan.message
+
+
 def test_plan_command_writes_its_files(specs, tmp_path, capsys):
     out = tmp_path / "plan"
     code = main(["plan", str(specs / "examples" / "reach_avoid.stl"), "--out", str(out)])

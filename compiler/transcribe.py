@@ -198,10 +198,12 @@ def solve(mission, method: str, energy_weight: float, kappa: float, smoothing: f
     options = {**IPOPT_OPTIONS, "max_iter": max_iter}
     if method == "smooth":
         # with the exact Hessian IPOPT needs 3-4 trial factorisations per iteration
-        # (inertia correction, lg(rg) climbing to 8) and did not converge in 60 s either,
-        # also with approach := pr alone (no speed/heading predicates) and with their
-        # regularisations 1e4x larger: the nonconvex smooth objective, not the 1/|v|
-        # curvature, is what it fights. L-BFGS: 0.17 s per iteration
+        # (inertia correction, lg(rg) climbing to 8), also with approach := pr alone (no
+        # speed/heading predicates) and with their regularisations 1e4x larger: the
+        # nonconvex smooth objective, not the 1/|v| curvature, is what it fights. Exact
+        # Hessian + mu_strategy adaptive converged once (left: 210 iterations, 9 s build,
+        # 93 s solve) but front and above took 4.5-5.8 s per iteration (35 and 29 in
+        # 150 s, not converged); L-BFGS: 0.12-0.15 s per iteration
         options.update(SMOOTH_IPOPT_OPTIONS)
     else:
         options.update(EXACT_IPOPT_OPTIONS)

@@ -3,8 +3,8 @@
 Per approach and method: build time, solve time, IPOPT iterations, optimiser and verified
 exact robustness, end-to-end planning time (warm start + NLP + verification), and for the
 exact method the wall time of the whole command `stlmission plan specs/handover.stl --set
-approach=...` (process start to exit: imports, planning, Parquet and the figure written),
-the issue's "from command start to plan written". Medians over ``repeats``.
+approach=...`: from process start to the plan written (both Parquet files; the issue's
+target) and to exit (the figure written too). Medians over ``repeats``.
 Run: python -m benchmarks.bench_planner [--repeats 3] [--no-smooth]
 (writes benchmarks/results/planner.json)
 """
@@ -36,14 +36,22 @@ def start_up_time() -> float:
     return time.perf_counter() - started
 
 
-def command_time(approach: str, out: Path) -> float:
-    """Wall seconds of one `stlmission plan` process for ``approach`` (exit status 0)."""
+def command_time(approach: str, out: Path) -> tuple[float, float]:
+    """Seconds of one `stlmission plan` process for ``approach`` until the plan is written
+    (its first line of output, printed once both Parquet files are in place) and until it
+    exits (the figure written too)."""
     command = [str(Path(sys.executable).with_name("stlmission")), "plan",
                str(ROOT / "specs" / "handover.stl"), "--set", f"approach={approach}",
                "--out", str(out)]
     started = time.perf_counter()
-    subprocess.run(command, check=True, capture_output=True)
-    return time.perf_counter() - started
+    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                          text=True) as process:
+        process.stdout.readline()
+        written = time.perf_counter() - started
+        process.stdout.read()
+    if process.returncode != 0:
+        raise RuntimeError(f"stlmission plan --set approach={approach} failed")
+    return written, time.perf_counter() - started
 
 
 def run(repeats: int = 3, smooth: bool = True) -> dict:
@@ -70,9 +78,10 @@ def run(repeats: int = 3, smooth: bool = True) -> dict:
             })
             if method == "exact":
                 with tempfile.TemporaryDirectory() as out:
-                    walls = [command_time(approach, Path(out)) for _ in range(repeats)]
-                rows[-1]["command_s"] = statistics.median(walls)
-                rows[-1]["command_all_s"] = walls
+                    times = [command_time(approach, Path(out)) for _ in range(repeats)]
+                rows[-1]["plan_written_s"] = statistics.median(t[0] for t in times)
+                rows[-1]["command_s"] = statistics.median(t[1] for t in times)
+                rows[-1]["command_all_s"] = [t[1] for t in times]
             print(json.dumps(rows[-1]))
     figures = {"start_up_s": start_up_time(), "rows": rows,
                "targets": {"exact_total_s": 5.0, "smooth_total_s": 20.0,
@@ -93,5 +102,6 @@ if __name__ == "__main__":
               f"{row['iterations']:.0f} it, build {row['build_s']:.2f} s, solve "
               f"{row['solve_s']:.2f} s, total {row['total_s']:.2f} s, robustness optimiser "
               f"{row['optimizer_robustness']:.3f} verified {row['verified_robustness']:.3f}"
-              + (f"; command {row['command_s']:.2f} s" if "command_s" in row else ""))
+              + (f"; command: plan written {row['plan_written_s']:.2f} s, exit "
+                 f"{row['command_s']:.2f} s" if "command_s" in row else ""))
     print(f"written to {RESULTS}")

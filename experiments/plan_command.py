@@ -44,7 +44,7 @@ def run_plan(args: argparse.Namespace) -> int:
     trajectory["plan_id"] = summary["plan_id"].iloc[0]
     write_table_atomic(trajectory, out / "trajectory.parquet")
     write_table_atomic(summary, out / "plan.parquet")
-    print(describe(plan))
+    print(describe(plan), flush=True)  # the plan is written: say so before the figure
     written = [out / "trajectory.parquet", out / "plan.parquet"]
     if not args.no_figure:
         from stlmission.experiments.plan_figure import plan_figure

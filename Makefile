@@ -19,7 +19,7 @@ demo: setup
 	$(BIN)/stlmission check specs/handover.stl
 	$(BIN)/stlmission robustness specs/handover.stl --trajectory specs/examples/handover_trajectory.csv
 	$(BIN)/stlmission plan specs/handover.stl --out $(OUT)/handover
-	$(BIN)/stlmission simulate specs/handover.stl --plan $(OUT)/handover --disturbance specs/disturbances/gust_toward_worker.toml --out $(OUT)/handover/flight
+	$(BIN)/stlmission simulate specs/handover.stl --plan $(OUT)/handover --disturbance specs/disturbances/gust_toward_obstacle.toml --out $(OUT)/handover/flight
 	$(BIN)/stlmission sweep specs/sweeps/quick.toml --workers 2
 
 test: setup

@@ -15,6 +15,13 @@ from stlmission.experiments.cli import main
 from stlmission.mission import load_mission
 
 
+def _held_signals(mission, seed: int):
+    """Random states (`_random_states`) and their NLP-side signals, held (no padding)."""
+    states = _random_states(mission, seed)
+    return states, hold(state_signals(casadi.DM(states), mission.ir.rotor_count,
+                                      mission.force_coefficient), 0)
+
+
 def _random_states(mission, seed: int) -> np.ndarray:
     """A smooth random state sequence near the example flight (for evaluation only)."""
     flight = pd.read_csv("specs/examples/handover_trajectory.csv")
@@ -48,9 +55,7 @@ def test_rows_outside_the_needed_samples_are_never_read(specs, approach):
     # the NLP lifts each subformula only on the samples its parents read at k = 0
     # (`needed_columns`); every other entry here is NaN, so any read of one would show
     mission = load_mission(specs / "handover.stl", {"approach": approach})
-    states = _random_states(mission, 4)
-    signals = hold(state_signals(casadi.DM(states), mission.ir.rotor_count,
-                                 mission.force_coefficient), 0)
+    states, signals = _held_signals(mission, 4)
     length = states.shape[1]
     lifted = []
 
@@ -73,9 +78,7 @@ def test_smooth_kappa_floor_rows_bound_the_exact_robustness(specs, seed):
     # `floor_rows` entries >= kappa must imply exact robustness >= kappa: their min is
     # a lower bound of the exact robustness, and not below the paper's smooth value
     mission = load_mission(specs / "handover.stl")
-    states = _random_states(mission, seed)
-    signals = hold(state_signals(casadi.DM(states), mission.ir.rotor_count,
-                                 mission.force_coefficient), 0)
+    states, signals = _held_signals(mission, seed)
     walk = SmoothRobustness(signals, {r.name: r for r in mission.ir.regions},
                             mission.frame_poses(), 10.0, columns=(0, 0))
     floor = min(float(np.min(np.array(row))) for row in walk.floor_rows(mission.formula))
@@ -91,9 +94,7 @@ def test_smoothed_predicate_components_stay_below_exact(specs, seed):
     # stays below the exact robustness (not necessarily below the plain smooth value:
     # the Boltzmann mean is not monotone)
     mission = load_mission(specs / "handover.stl")
-    states = _random_states(mission, seed)
-    signals = hold(state_signals(casadi.DM(states), mission.ir.rotor_count,
-                                 mission.force_coefficient), 0)
+    states, signals = _held_signals(mission, seed)
     args = ({r.name: r for r in mission.ir.regions}, mission.frame_poses(), 10.0)
     plain = float(SmoothRobustness(signals, *args).formula(mission.formula)[0, 0])
     smoothed = float(SmoothRobustness(signals, *args, component_smoothing=10.0)

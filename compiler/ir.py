@@ -310,6 +310,8 @@ class Mission:
     plan: PlanSpec = PlanSpec()
     source: str = field(default="", compare=False, repr=False)
     rotor_count: int = field(default=0, compare=False, repr=False)
+    # the vehicle file's `kind` (multirotor, or a `signals.PLANNED_KINDS` kinematic one)
+    vehicle_kind: str = field(default="multirotor", compare=False, repr=False)
     dimension: int = field(default=3, compare=False, repr=False)
 
     @property

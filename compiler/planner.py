@@ -40,7 +40,6 @@ from .errors import PlanningError
 from .kinematic_planner import KinematicModel
 from .robustness import SmoothSemantics
 from .signals import PLANNED_KINDS
-from .vehicle import vehicle_kind
 
 ROUNDS = 3  # NLP solves of the exact method at most
 # IPOPT meets constraints to ~1e-8; a verified robustness this close to kappa meets it
@@ -124,10 +123,10 @@ def plan_mission(mission, method: str | None = None, energy_weight: float | None
         rounds = 1
     floor = -math.inf if method == "exact" else kappa
     for _ in range(rounds):
-        choices = None
-        if method == "exact":
-            table = model.table(states, model.zero_inputs() if inputs is None else inputs)
-            choices = atom_choices(mission, states, table, model.choice_signals(states, inputs))
+        # the discrete choices: the exact method's decomposition, and the multirotor smooth
+        # method's kappa floor (`transcribe.SMOOTH_FLOOR`)
+        table = model.table(states, model.zero_inputs() if inputs is None else inputs)
+        choices = atom_choices(mission, states, table, model.choice_signals(states, inputs))
         result = model.solve(method, w, floor, smoothing, states, inputs, choices)
         solves += 1
         iterations += result.iterations
@@ -191,7 +190,7 @@ def _message(result, rho: float, kappa: float, margins: dict[str, float], guess)
 def planning_model(mission):
     """The vehicle model the planner works with: a multirotor's full dynamics
     (`transcribe`) or a kinematic vehicle's (`kinematic_planner`)."""
-    if vehicle_kind(mission.vehicle_path) in PLANNED_KINDS:
+    if mission.ir.vehicle_kind in PLANNED_KINDS:
         return KinematicModel(mission)
     return MultirotorModel(mission)
 

@@ -146,6 +146,7 @@ class _Resolver:
     signals: dict[str, SignalKind] = field(default_factory=dict)
     plain_signals: bool = False
     rotor_count: int = 0
+    vehicle_kind: str = "multirotor"  # the vehicle file's `kind`
     dimension: int = 3  # of the space the vehicle moves in: 2 (planar) or 3
     errors: list[MissionError] = field(default_factory=list)
     params: dict[str, s.Declaration] = field(default_factory=dict)
@@ -223,6 +224,7 @@ class _Resolver:
             plan=plan,
             source=self.file,
             rotor_count=self.rotor_count,
+            vehicle_kind=self.vehicle_kind,
             dimension=self.dimension,
         )
 
@@ -349,9 +351,10 @@ class _Resolver:
             self.errors.append(MissionFileError(declaration.span, f"vehicle file: {error}"))
             return
         self.rotor_count = len(document.get("rotor", []))
-        kind = document.get("kind", "multirotor")
-        if kind in PLANNED_KINDS:
-            self.signals, self.dimension = kind_signals(kind, document, str(path))
+        self.vehicle_kind = str(document.get("kind", "multirotor"))
+        if self.vehicle_kind in PLANNED_KINDS:
+            self.signals, self.dimension = kind_signals(self.vehicle_kind, document,
+                                                        str(path))
 
     # -- params -----------------------------------------------------------------------
     def _param(self, name: str, span: SourceSpan) -> Quantity | str:

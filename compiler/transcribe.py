@@ -8,7 +8,8 @@ Transcription: multiple shooting, CasADi MX, the one-step RK4 dynamics
 ``~/.cache/stlmission/planner``; the SX function when no C compiler works): the exact
 method's Jacobian and Hessian evaluations were 90 % of its solve time in CasADi's virtual
 machine. Everything else (energy, final equilibrium, margins or lifted smooth rows, rho)
-is one SX function `StlTerms` of (X, U, extra variables) called once in the MX graph.
+is one function `StlTerms` of (X, U, extra variables) called once in the MX graph (MX
+with mapped per-sample margins for the exact method, SX for the smooth one).
 x_0 fixed at the mission's start in level hover (hover rotor forces);
 rotor forces bounded by the vehicle's [force_min, force_max] [N] as variable bounds;
 the last sample at rest, level and in equilibrium (zero v, omega, roll, pitch and zero
@@ -63,7 +64,6 @@ import pandas as pd
 from .casadi_predicates import state_signals
 from .choices import (
     AtomChoice,
-    atom_choices,
     choice_margins,
     mapped_components,
     sliced_components,
@@ -167,7 +167,8 @@ class SolveResult:
 def solve(mission, method: str, energy_weight: float, kappa: float, smoothing: float,
           guess_states: np.ndarray, guess_inputs: np.ndarray | None = None,
           choices: list[AtomChoice] | None = None, max_iter: int = MAX_ITER) -> SolveResult:
-    """Build and solve one NLP (exact needs ``choices``); see the module docstring."""
+    """Build and solve one NLP (``choices``: the exact method's decomposition and the
+    smooth method's kappa floor, `choices.atom_choices`); see the module docstring."""
     started = time.perf_counter()
     m = mission.ir
     vehicle = vehicle_of(str(mission.vehicle_path))
@@ -233,7 +234,7 @@ def solve(mission, method: str, energy_weight: float, kappa: float, smoothing: f
 
 @dataclass
 class StlTerms:
-    """Everything of the NLP but the dynamics, as one SX function.
+    """Everything of the NLP but the dynamics, as one CasADi function (see `_stl_terms`).
 
     ``function(X (nx, N+1), U (nu, N), E) -> (objective, g, rho)``: E are the method's
     extra variables (exact: the epigraph t; smooth: the lifted rows), g the constraints
@@ -272,7 +273,6 @@ def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothi
     lbg, ubg = [np.zeros(6)], [np.zeros(6)]
     energy = casadi.sum2(stage_energy(X, vehicle)) / ((N + 1) * hover_stage_energy(vehicle))
     regular = U_REGULARISATION * casadi.sumsqr(U) / N
-    signals = state_signals(X, m.rotor_count, mission.force_coefficient)
     regions = {r.name: r for r in m.regions}
     frames = mission.frame_poses()
     if method == "exact":
@@ -289,6 +289,7 @@ def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothi
         extra_lower, extra_upper = np.array([kappa]), np.array([np.inf])
         rho = t
     else:
+        signals = state_signals(X, m.rotor_count, mission.force_coefficient)
         pad = max(0, formula_horizon(mission.formula, 1.0) - N)
         lifted = []
 
@@ -304,9 +305,6 @@ def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothi
                                 components)
         rho = walk.formula(mission.formula)[0, 0]
         if SMOOTH_FLOOR == "choices":
-            if not choices:
-                table = trajectory_table(mission, guess_states, np.zeros((nu, N)))
-                choices = atom_choices(mission, guess_states, table)
             floor = choice_margins(choices, sliced_components(signals, regions, frames, N + 1))
         elif SMOOTH_FLOOR == "decomposed":
             floor = casadi.horzcat(*walk.floor_rows(mission.formula)).T

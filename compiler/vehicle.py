@@ -150,12 +150,6 @@ class Vehicle:
         return np.array([0.0, 0.0, -self.gravity])
 
 
-def vehicle_kind(path: str | Path) -> str:
-    """The ``kind`` of a vehicle file (default ``multirotor``), without loading it."""
-    with Path(path).open("rb") as handle:
-        return str(tomllib.load(handle).get("kind", "multirotor"))
-
-
 def load_vehicle(path: str | Path) -> Vehicle:
     """Reads and validates a vehicle file.
 

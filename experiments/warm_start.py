@@ -13,8 +13,6 @@ import threading
 from collections.abc import Callable
 from multiprocessing.connection import Connection
 
-from stlmission.compiler.vehicle import vehicle_kind
-
 # [s] an answer later than this means a stuck child: the planner computes the warm start
 # (the MILP's own time limit is 4 s, its imports about 1 s)
 ANSWER_TIMEOUT = 60.0
@@ -31,7 +29,7 @@ def start_warm_start(mission) -> Callable[[], object | None]:
     of them held (an import's, a logger's) would never be released in the child.
     """
     if (mission.vehicle_path is None or mission.ir.start is None
-            or vehicle_kind(mission.vehicle_path) != "multirotor"
+            or mission.ir.vehicle_kind != "multirotor"
             or "fork" not in multiprocessing.get_all_start_methods()
             or threading.active_count() > 1):
         return lambda: None

@@ -5,7 +5,7 @@ Steps 1-2 (the warm start) live in `milp`; this module has the warm-start record
 
 Method (documented in the README of the planner too):
 
-1. **Point-mass MILP** (`milp.coarse_milp_guess`, cvxpy + HiGHS). The vehicle is a point mass
+1. **Point-mass MILP** (`milp.coarse_milp_guess`, HiGHS). The vehicle is a point mass
    p_{k+1} = p_k + Ts v_k + Ts^2/2 a_k, v_{k+1} = v_k + Ts a_k with |a_i| <= a_max and
    |v_i| <= v_cap, starting at rest at the mission's start. ``a_max`` is
    ``ACCELERATION_FRACTION`` of the vehicle's vertical thrust margin

@@ -3,7 +3,7 @@
 Same method as the multirotor (`planner`), with the vehicle's own model everywhere:
 
 1. Warm start. A linear vehicle (the integrators) gets the mixed-integer program of the
-   whole formula on its *exact* model (`milp.linear_vehicle_guess`: big-M encoding; cvxpy +
+   whole formula on its *exact* model (`milp.linear_vehicle_guess`: big-M encoding;
    HiGHS, relative gap ``milp.EXACT_MODEL_GAP``): with only linear predicates the MILP's
    optimum is the largest exact robustness any trajectory of the vehicle can have
    (``Guess.global_optimum``). A unicycle (or a linear vehicle whose MILP finds nothing)
@@ -52,7 +52,7 @@ class KinematicModel:
     # -- warm start -----------------------------------------------------------------------
     def guess(self, smoothing: float) -> Guess:
         if self.vehicle.linear:
-            # cvxpy loads only when a MILP runs (`milp`)
+            # highspy loads only when a MILP runs (`milp`)
             from .milp import linear_vehicle_guess
 
             found = linear_vehicle_guess(self.mission, self.vehicle, self.x0, self.step,

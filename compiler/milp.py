@@ -1,7 +1,11 @@
 """The point-mass MILP warm start of the planner (steps 1-2 of `choices`' method).
 
-The only module of the planner that imports cvxpy, so that `stlmission plan` can run it
-in a forked process (`experiments.warm_start`) while the NLP's libraries load.
+The MILPs are written in HiGHS's own modelling layer (`highspy`: variable arrays with
+NumPy-style expressions) and solved by HiGHS. cvxpy wrote the same big-M encoding for the
+same solver, but its import (0.55 s: it loads scipy.stats) and canonicalisation (0.2 s)
+were a quarter of `stlmission plan`'s wait for the warm start; highspy imports in 0.1 s.
+`stlmission plan` runs this module in a forked process (`experiments.warm_start`) while
+the NLP's libraries load.
 """
 
 from __future__ import annotations
@@ -10,9 +14,8 @@ import math
 import time
 from dataclasses import dataclass
 
-import cvxpy as cp
+import highspy
 import numpy as np
-from scipy.optimize import linprog
 
 from . import ir
 from .choices import Guess, _children
@@ -27,7 +30,6 @@ MILP_TIME_LIMIT = 4.0  # [s]
 YAW_SPEED = 0.02  # [m/s] below this the warm start holds its yaw
 MIN_COARSE_STEPS = 15  # the MILP's clock is coarsened while it keeps this many steps
 AIM_TOLERANCE = 1e-7  # the MILP first asks for r >= cap - this (scaled units)
-UNBOUNDED_MARGIN = 1e6  # "no floor" on r (scaled units)
 # the MILP on a kinematic vehicle's exact model: "optimal" means within 0.01 %
 EXACT_MODEL_GAP = 1e-4
 EXACT_MODEL_TIME_LIMIT = 30.0  # [s]
@@ -38,8 +40,8 @@ EXACT_MODEL_TIME_LIMIT = 30.0  # [s]
 
 
 def _affine(e: ir.Expr, p, v):
-    """cvxpy row (length L) or float for an affine expression of position/velocity
-    components; None otherwise."""
+    """HiGHS expression row (length L) or float for an affine expression of
+    position/velocity components; None otherwise."""
     if isinstance(e, ir.Const):
         return float(e.value)
     if isinstance(e, ir.SignalRef) and e.component is not None:
@@ -67,13 +69,15 @@ def _affine(e: ir.Expr, p, v):
 
 
 class _MilpEncoder:
-    """The big-M encoding of a mission's formula over position and velocity expressions
-    ``p``, ``v`` (dimension x L, cvxpy); the caller adds the vehicle model."""
+    """The big-M encoding of a mission's formula into the HiGHS ``model``, over position
+    and velocity expressions ``p``, ``v`` (dimension x L, highspy arrays of the same
+    model); the caller adds the vehicle model."""
 
-    def __init__(self, mission, p, v, cap: float = 1.0,
+    def __init__(self, model: highspy.Highs, mission, p, v, cap: float = 1.0,
                  position_bounds: tuple[np.ndarray, np.ndarray] | None = None,
                  tight: bool = True):
         m = mission.ir
+        self.model = model
         self.mission = mission
         self.L = m.steps + 1
         self.step = m.step
@@ -88,11 +92,10 @@ class _MilpEncoder:
             position_bounds = (np.full(self.dimension, -POSITION_BOUND),
                                np.full(self.dimension, POSITION_BOUND))
         self.position_bounds = position_bounds
-        self.r = cp.Variable()
+        self.r = model.addVariable(lb=-math.inf, ub=math.inf, name="r")
         self.frames = mission.frame_poses()
         self.regions = {r.name: r for r in m.regions}
-        self.constraints: list = []
-        self.z: dict[ir.Formula, cp.Variable] = {}
+        self.z: dict[ir.Formula, object] = {}  # formula -> its L indicator variables
         self.times: dict[ir.Formula, set[int]] = {}
 
     # -- needed times, top-down -----------------------------------------------------------
@@ -115,13 +118,23 @@ class _MilpEncoder:
             self.support(f.lhs, {min(k + j, last) for k in new for j in range(0, hi + 1)})
             self.support(f.rhs, {min(k + j, last) for k in new for j in range(lo, hi + 1)})
 
-    def var(self, f: ir.Formula) -> cp.Variable:
+    def var(self, f: ir.Formula):
+        """The indicators of ``f`` at the L samples: binary for atoms, in [0, 1] else."""
         if f not in self.z:
             atom = isinstance(f, (*ir.PREDICATE_TYPES, ir.Not))
-            self.z[f] = cp.Variable(self.L, boolean=atom)
-            if not atom:
-                self.constraints += [self.z[f] >= 0, self.z[f] <= 1]
+            self.z[f] = self.indicators(self.L, binary=atom)
         return self.z[f]
+
+    def indicators(self, *shape: int, binary: bool = False):
+        kind = highspy.HighsVarType.kInteger if binary else highspy.HighsVarType.kContinuous
+        return self.model.addVariables(*shape, lb=0.0, ub=1.0, type=kind)
+
+    def add(self, constraints) -> None:
+        """Add a highspy array (or one expression) of constraints to the model."""
+        if isinstance(constraints, np.ndarray):
+            self.model.addConstrs(*constraints.ravel())
+        else:
+            self.model.addConstr(constraints)
 
     def clip(self, idx: np.ndarray) -> np.ndarray:
         return np.minimum(idx, self.L - 1)
@@ -131,19 +144,20 @@ class _MilpEncoder:
             T = np.array(sorted(times))
             z = self.var(f)
             if isinstance(f, ir.And):
-                self.constraints += [z[T] <= self.var(a)[T] for a in f.args]
+                for a in f.args:
+                    self.add(z[T] <= self.var(a)[T])
             elif isinstance(f, ir.Or):
-                self.constraints.append(z[T] <= sum(self.var(a)[T] for a in f.args))
+                self.add(z[T] <= sum(self.var(a)[T] for a in f.args))
             elif isinstance(f, ir.Always):
                 c = self.var(f.arg)
-                self.constraints += [z[T] <= c[self.clip(T + j)]
-                                     for j in range(f.interval.lo, f.interval.hi + 1)]
+                for j in range(f.interval.lo, f.interval.hi + 1):
+                    self.add(z[T] <= c[self.clip(T + j)])
             elif isinstance(f, ir.Eventually):
                 c = self.var(f.arg)
-                self.constraints.append(z[T] <= sum(
+                self.add(z[T] <= sum(
                     c[self.clip(T + j)] for j in range(f.interval.lo, f.interval.hi + 1)))
             elif isinstance(f, ir.Next):
-                self.constraints.append(z[T] <= self.var(f.arg)[self.clip(T + 1)])
+                self.add(z[T] <= self.var(f.arg)[self.clip(T + 1)])
             elif isinstance(f, ir.Until):
                 self._until(f, T, z)
             elif isinstance(f, (*ir.PREDICATE_TYPES, ir.Not)):
@@ -156,16 +170,16 @@ class _MilpEncoder:
         previous = None
         for j in range(0, hi - lo + 1):  # level j: window of j remaining steps
             S = self.clip(T + hi - j)
-            level = cp.Variable(self.L)
-            self.constraints += [level >= 0, level <= 1, level[S] <= lhs[S]]
+            level = self.indicators(self.L)
+            self.add(level[S] <= lhs[S])
             if previous is None:
-                self.constraints.append(level[S] <= rhs[S])
+                self.add(level[S] <= rhs[S])
             else:
-                self.constraints.append(level[S] <= rhs[S] + previous[self.clip(S + 1)])
+                self.add(level[S] <= rhs[S] + previous[self.clip(S + 1)])
             previous = level
-        self.constraints.append(z[T] <= previous[self.clip(T + lo)])
+        self.add(z[T] <= previous[self.clip(T + lo)])
         for j in range(lo):
-            self.constraints.append(z[T] <= lhs[self.clip(T + j)])
+            self.add(z[T] <= lhs[self.clip(T + j)])
 
     # -- atoms: z = 1 implies margin >= r -------------------------------------------------
     # A row is (expression, lo, hi): lo <= expression <= hi wherever the vehicle may be. Its
@@ -173,13 +187,13 @@ class _MilpEncoder:
     # constants keep the LP relaxation (and so HiGHS's bound) close to the true optimum.
     def _implies(self, rows: list, T: np.ndarray, z) -> None:
         for row, lo, _ in rows:
-            self.constraints.append(row[T] >= self.r - (self.cap - lo) * (1 - z[T]))
+            self.add(row[T] + (self.cap - lo) * (1 - z[T]) >= self.r)
 
     def _any(self, rows: list, T: np.ndarray, z) -> None:
-        pick = cp.Variable((len(rows), self.L), boolean=True)
-        self.constraints.append(cp.sum(pick[:, T], axis=0) >= z[T])
+        pick = self.indicators(len(rows), self.L, binary=True)
+        self.add(pick[:, T].sum(axis=0) >= z[T])
         for i, (row, lo, _) in enumerate(rows):
-            self.constraints.append(row[T] >= self.r - (self.cap - lo) * (1 - pick[i, T]))
+            self.add(row[T] + (self.cap - lo) * (1 - pick[i, T]) >= self.r)
 
     def _atom(self, f: ir.Formula, T: np.ndarray, z) -> None:
         negated = isinstance(f, ir.Not)
@@ -279,9 +293,11 @@ class _MilpEncoder:
             return None  # "speed in [lo, hi]" with both sides is fine only as pure conj
         return conj, disj
 
-    def solve(self, model: list, penalty, time_limit: float, gap: float) -> str:
-        """Maximise r (<= the cap) minus ``penalty`` with the formula true at 0 under the
-        ``model`` constraints; the cvxpy status (or the solver error).
+    def solve(self, penalty, time_limit: float, gap: float) -> str:
+        """Maximise r (<= the cap) minus ``penalty`` (a highspy expression or 0) with the
+        formula true at 0, under the vehicle model the caller added; the status: "optimal"
+        (within ``gap``), "feasible (<limit>)" when a limit stopped HiGHS with a solution,
+        else HiGHS's model status. The solution is then in `value`.
 
         First aims at the cap itself (a feasibility problem: HiGHS stops at the first
         trajectory with r >= cap - ``AIM_TOLERANCE``, or proves there is none, typically in
@@ -291,29 +307,56 @@ class _MilpEncoder:
             self.cap = min(self.cap, self.robustness_bound(self.mission.formula))
         self.support(self.mission.formula, {0})
         self.encode()
-        self.constraints.append(self.var(self.mission.formula)[0] == 1)
-        floor = cp.Parameter()
-        problem = cp.Problem(cp.Maximize(self.r - penalty), self.constraints + model + [
-            self.r <= self.cap, self.r >= floor])
+        self.add(self.var(self.mission.formula)[0] == 1)
+        model = self.model
+        model.setOptionValue("time_limit", float(time_limit))
+        model.setOptionValue("mip_rel_gap", float(gap))
+        self.solution = None
         status = "not run"
-        # a bounded floor: cvxpy parameters take no infinities
         aims = [self.cap - AIM_TOLERANCE] if self.tight and math.isfinite(self.cap) else []
-        for value in [*aims, -UNBOUNDED_MARGIN]:
-            floor.value = value
-            try:
-                problem.solve(solver=cp.HIGHS, time_limit=time_limit, mip_rel_gap=gap)
-            except cp.error.SolverError as error:
-                status = f"solver error: {error}"
-                continue
-            status = str(problem.status)
-            if self.r.value is not None and status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        for floor in [*aims, -math.inf]:
+            model.changeColBounds(self.r.index, floor, self.cap)
+            model.maximize(self.r - penalty)
+            status = _status(model)
+            if status == "optimal" or status.startswith("feasible"):
+                self.solution = np.asarray(model.getSolution().col_value)
                 break
         return status
+
+    def value(self, variables) -> np.ndarray | float | None:
+        """The solution's values of highspy variables (an array or one); None without one."""
+        if self.solution is None:
+            return None
+        if isinstance(variables, np.ndarray):
+            index = np.vectorize(lambda x: x.index, otypes=[int])(variables)
+            return self.solution[index]
+        return float(self.solution[variables.index])
+
+
+def _silent_model() -> highspy.Highs:
+    """An empty HiGHS model that prints nothing (not even its banner)."""
+    model = highspy.Highs()
+    model.silent()
+    return model
+
+
+def _status(model: highspy.Highs) -> str:
+    """"optimal", "feasible (<HiGHS limit>)" with a solution short of optimal, else HiGHS's
+    model status in lower case (e.g. "infeasible")."""
+    status = model.getModelStatus()
+    name = model.modelStatusToString(status).lower()
+    if status == highspy.HighsModelStatus.kOptimal:
+        return "optimal"
+    if model.getInfo().primal_solution_status == 2:  # a feasible point
+        return f"feasible ({name})"
+    return name
 
 
 def _deepest_margin(normals: np.ndarray, offsets: np.ndarray,
                     bounds: tuple[np.ndarray, np.ndarray]) -> float:
     """max over lo <= p <= hi of min_i (b_i - n_i p): an LP in (p, s)."""
+    from scipy.optimize import linprog  # 0.4 s to import; the multirotor MILP needs none
+
     d = normals.shape[1]
     cost = np.zeros(d + 1)
     cost[-1] = -1.0
@@ -342,27 +385,39 @@ def milp_point_mass_guess(mission, vehicle, x0: np.ndarray, time_limit: float = 
     started = time.perf_counter()
     a_max = ACCELERATION_FRACTION * thrust_acceleration_margin(vehicle)
     L, h = mission.ir.steps + 1, mission.ir.step
-    p, v, a = cp.Variable((3, L)), cp.Variable((3, L)), cp.Variable((3, L - 1))
-    encoder = _MilpEncoder(mission, p, v, MARGIN_CAP, tight=False)
-    model = [
-        p[:, 0] == np.asarray(x0[0:3], dtype=float), v[:, 0] == 0,
-        p[:, 1:] == p[:, :-1] + h * v[:, :-1] + h**2 / 2 * a,
-        v[:, 1:] == v[:, :-1] + h * a,
-        cp.abs(a) <= a_max, cp.abs(v) <= VELOCITY_CAP, cp.abs(p) <= POSITION_BOUND,
-    ]
-    status = encoder.solve(model, ACCELERATION_PENALTY * cp.sum(cp.abs(a)) / (L - 1),
-                           time_limit, gap=0.02)
+    model = _silent_model()
+    # |p|, |v|, |a| bounded per axis; p_0 at the start, v_0 = 0
+    p_lo, p_hi = np.full((3, L), -POSITION_BOUND), np.full((3, L), POSITION_BOUND)
+    p_lo[:, 0] = p_hi[:, 0] = np.asarray(x0[0:3], dtype=float)
+    v_lo, v_hi = np.full((3, L), -VELOCITY_CAP), np.full((3, L), VELOCITY_CAP)
+    v_lo[:, 0] = v_hi[:, 0] = 0.0
+    p = model.addVariables(3, L, lb=_flat(p_lo), ub=_flat(p_hi))
+    v = model.addVariables(3, L, lb=_flat(v_lo), ub=_flat(v_hi))
+    a = model.addVariables(3, L - 1, lb=-float(a_max), ub=float(a_max))
+    effort = model.addVariables(3, L - 1, lb=0.0, ub=float(a_max))  # >= |a|
+    encoder = _MilpEncoder(model, mission, p, v, MARGIN_CAP, tight=False)
+    encoder.add(p[:, 1:] == p[:, :-1] + h * v[:, :-1] + h**2 / 2 * a)
+    encoder.add(v[:, 1:] == v[:, :-1] + h * a)
+    encoder.add(effort >= a)
+    encoder.add(effort >= -a)
+    status = encoder.solve(ACCELERATION_PENALTY / (L - 1) * effort.sum(), time_limit, gap=0.02)
     elapsed = time.perf_counter() - started
     N = mission.ir.steps
-    if encoder.p.value is None:
+    if encoder.solution is None:
         states = np.column_stack([x0] * (N + 1))
         return Guess(states, "hover (MILP found no solution)", status, elapsed, float("nan"))
-    p, v = encoder.p.value, encoder.v.value
+    p, v = encoder.value(p), encoder.value(v)
     states = np.column_stack([hover_state(vehicle, p[:, k], 0.0) for k in range(N + 1)])
     states[3:5, :] = x0[3:5, None]
     states[6:9, :] = v
     states[5, :] = _follow_course(v, float(x0[5]))
-    return Guess(states, "point-mass MILP", status, elapsed, float(encoder.r.value))
+    return Guess(states, "point-mass MILP", status, elapsed, encoder.value(encoder.r))
+
+
+def _flat(bounds: np.ndarray) -> list[float]:
+    """Bounds of a highspy variable array (row-major, as `addVariables` lists them);
+    HiGHS's infinity is inf."""
+    return np.asarray(bounds, dtype=float).ravel().tolist()
 
 
 def _follow_course(v: np.ndarray, yaw0: float) -> np.ndarray:
@@ -480,37 +535,34 @@ def linear_vehicle_guess(mission, vehicle, x0: np.ndarray, step: float, steps: i
     started = time.perf_counter()
     v = vehicle
     A, B = v.linear_model(step)
-    X = cp.Variable((v.nx, steps + 1))
-    U = cp.Variable((v.nu, steps))
     d = v.dimension
+    model = _silent_model()
+    # x_0 fixed, the vehicle's finite state and input bounds, |position| <= POSITION_BOUND
+    x_lo = np.repeat(v.state_lower[:, None], steps + 1, axis=1)
+    x_hi = np.repeat(v.state_upper[:, None], steps + 1, axis=1)
+    x_lo[:d], x_hi[:d] = (np.maximum(x_lo[:d], -POSITION_BOUND),
+                          np.minimum(x_hi[:d], POSITION_BOUND))
+    x_lo[:, 0] = x_hi[:, 0] = x0
+    X = model.addVariables(v.nx, steps + 1, lb=_flat(x_lo), ub=_flat(x_hi))
+    U = model.addVariables(v.nu, steps, lb=_flat(np.repeat(v.input_lower[:, None], steps, 1)),
+                           ub=_flat(np.repeat(v.input_upper[:, None], steps, 1)))
     position = X[:d, :]
-    velocity = (X[d:, :] if v.kind == "double_integrator"
-                else cp.hstack([U, np.zeros((v.nu, 1))]))
-    model = [X[:, 0] == x0, X[:, 1:] == A @ X[:, :-1] + B @ U,
-             cp.abs(position) <= POSITION_BOUND]
-    model += _box(X[:, 1:], v.state_lower, v.state_upper)
-    model += _box(U, v.input_lower, v.input_upper)
+    if v.kind == "double_integrator":
+        velocity = X[d:, :]
+    else:  # a single integrator's velocity is its input; none after the last step
+        velocity = np.concatenate([U, model.addVariables(v.nu, 1, lb=0.0, ub=0.0)], axis=1)
     bounds = (np.maximum(v.state_lower[:d], -POSITION_BOUND),
               np.minimum(v.state_upper[:d], POSITION_BOUND))
     # no margin of a point in the workspace exceeds its diagonal: a valid cap on r
     cap = float(np.linalg.norm(bounds[1] - bounds[0]))
-    encoder = _MilpEncoder(mission, position, velocity, cap, bounds)
+    encoder = _MilpEncoder(model, mission, position, velocity, cap, bounds)
+    encoder.add(X[:, 1:] == A @ X[:, :-1] + B @ U)
     # r alone: any effort term would have to be optimised to the gap too (slow); the
     # NLP that follows trades the running cost
-    status = encoder.solve(model, 0.0, EXACT_MODEL_TIME_LIMIT, EXACT_MODEL_GAP)
-    if X.value is None:
+    status = encoder.solve(0.0, EXACT_MODEL_TIME_LIMIT, EXACT_MODEL_GAP)
+    if encoder.solution is None:
         return None
-    return Guess(np.array(X.value), "MILP on the vehicle's model", status,
-                 time.perf_counter() - started, float(encoder.r.value),
-                 inputs=np.array(U.value), global_optimum=status == "optimal")
+    return Guess(encoder.value(X), "MILP on the vehicle's model", status,
+                 time.perf_counter() - started, encoder.value(encoder.r),
+                 inputs=encoder.value(U), global_optimum=status == "optimal")
 
-
-def _box(x, lower: np.ndarray, upper: np.ndarray) -> list:
-    """cvxpy row bounds for the finite entries of lower <= x <= upper (per row)."""
-    out = []
-    for i in range(lower.size):
-        if np.isfinite(lower[i]):
-            out.append(x[i, :] >= lower[i])
-        if np.isfinite(upper[i]):
-            out.append(x[i, :] <= upper[i])
-    return out

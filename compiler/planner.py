@@ -5,7 +5,7 @@ and the trajectory table: `MultirotorModel` (full dynamics, steps below) or
 `kinematic_planner.KinematicModel` (integrators, unicycle: the MILP on the exact model).
 
 The exact method (default), for a multirotor:
-1. `milp.coarse_milp_guess`: a point-mass MILP (cvxpy + HiGHS, big-M) of the whole
+1. `milp.coarse_milp_guess`: a point-mass MILP (HiGHS, big-M) of the whole
    formula on the coarsest clock on which every interval bound is still exact; it picks
    route and timing globally and maximises a common margin. Its path, interpolated to the
    mission's samples, is the warm start.
@@ -205,7 +205,7 @@ class MultirotorModel:
 
     def guess(self, smoothing: float) -> Guess:
         del smoothing  # the point-mass MILP needs none
-        # cvxpy loads only when a MILP runs (`milp`): `stlmission plan` imports the rest
+        # highspy loads only when a MILP runs (`milp`): `stlmission plan` imports the rest
         # while a forked process runs it (`experiments.warm_start`)
         from .milp import coarse_milp_guess
 

@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import linprog
 
 from . import ir
 from . import syntax as s
@@ -1035,6 +1034,10 @@ def _span_of(node, side: str) -> SourceSpan:
 
 def _check_polytope(normals, offsets, span: SourceSpan, what: str) -> None:
     """A polytope must have an interior: maximise the inscribed margin t by LP."""
+    # scipy.optimize takes 0.4 s to import and only polytopes need it: a mission of boxes
+    # loads without it (`stlmission plan` forks its warm start that much sooner)
+    from scipy.optimize import linprog
+
     A = np.array(normals)
     b = np.array(offsets)
     # variables (p, t): maximise t s.t. A p + t <= b, t <= 1

@@ -19,7 +19,6 @@ from typing import Protocol
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
-from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
 from . import ir
 from .arithmetic import BINARY_OPERATIONS
@@ -63,13 +62,19 @@ class ExactSemantics:
             out = np.maximum(out, trace)
         return out
 
+    # scipy.ndimage is imported where it is used: it takes 0.3 s, and loading a mission
+    # (then `stlmission plan`'s fork of its warm start) needs no evaluation
     def window_min(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        from scipy.ndimage import minimum_filter1d
+
         width = hi - lo + 1
         if width > 1:
             trace = minimum_filter1d(trace, width, axis=1, mode="nearest", origin=-(width // 2))
         return _shift(trace, lo)
 
     def window_max(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        from scipy.ndimage import maximum_filter1d
+
         width = hi - lo + 1
         if width > 1:
             trace = maximum_filter1d(trace, width, axis=1, mode="nearest", origin=-(width // 2))

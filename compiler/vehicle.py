@@ -29,8 +29,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.linalg import null_space
-from scipy.optimize import minimize
 
 from .signals import PLANNED_KINDS
 
@@ -229,6 +227,10 @@ def hover_forces(vehicle: Vehicle) -> np.ndarray:
     # Every solution is forces + N z with N a basis of the null space of G. Search z for
     # the minimum-norm point inside the box; the equality then holds by construction (and
     # SLSQP is spared G's dependent rows, e.g. the zero lateral-force rows of a flat hex).
+    # imported here: scipy.optimize takes 0.4 s, and reading a mission needs none of it
+    from scipy.linalg import null_space
+    from scipy.optimize import minimize
+
     null_basis = null_space(G)
     if null_basis.shape[1] > 0:
         lower, upper = vehicle.force_min, vehicle.force_max

@@ -96,7 +96,7 @@ class ProcessPoolExecutor:
             os.environ.setdefault(name, "1")
         # forkserver: a clean server process (no threads, unlike the driver) imports the
         # cell code once and forks each worker from it, so a worker starts in
-        # milliseconds instead of re-importing CasADi, cvxpy and Pinocchio (~2 s each)
+        # milliseconds instead of re-importing CasADi, highspy and Pinocchio (~2 s each)
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload(list(WORKER_PRELOAD))
         self._pool = cf.ProcessPoolExecutor(

@@ -8,7 +8,6 @@ import math
 from pathlib import Path
 
 from stlmission.experiments.cli import add_mission_command, parse_overrides
-from stlmission.experiments.trajectory_io import write_table_atomic
 from stlmission.experiments.warm_start import start_warm_start
 from stlmission.mission import load_mission
 
@@ -29,8 +28,9 @@ def register(subparsers) -> None:
 def run_plan(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission, parse_overrides(args.set))
     warm_start = start_warm_start(mission)
-    # the planner's and the figure's libraries load while the MILP runs
+    # the planner's, pandas' and the figure's libraries load while the MILP runs
     import stlmission.compiler.planner  # noqa: F401
+    from stlmission.experiments.trajectory_io import write_table_atomic
     if not args.no_figure:
         import stlmission.experiments.plan_figure  # noqa: F401
     plan = mission.plan(method=args.method, energy_weight=args.energy_weight,

@@ -76,3 +76,20 @@ def test_a_threaded_process_does_not_fork():
 def test_kinematic_vehicles_compute_their_warm_start_in_process():
     mission = load_mission(SPECS / "benchmarks" / "reach_avoid.stl")
     assert start_warm_start(mission)() is None
+
+
+LIGHT = f"""
+import sys
+from stlmission.mission import load_mission
+
+load_mission({str(SPECS / "handover.stl")!r})
+print(sorted(m for m in ("pandas", "scipy.optimize", "scipy.ndimage", "casadi", "cvxpy")
+             if m in sys.modules))
+"""
+
+
+def test_reading_a_mission_of_boxes_loads_no_heavy_library():
+    # `stlmission plan` forks its warm start once the mission is read: every library
+    # loaded before that delays the MILP (scipy.optimize 0.4 s, scipy.ndimage 0.3 s,
+    # pandas 0.3 s)
+    assert _run(LIGHT) == "[]"

@@ -28,7 +28,10 @@ def register(subparsers) -> None:
 def run_plan(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission, parse_overrides(args.set))
     warm_start = start_warm_start(mission)
-    # the planner's, pandas' and the figure's libraries load while the MILP runs
+    # the planner's, the exact evaluator's (its windows), pandas' and the figure's
+    # libraries load while the MILP runs
+    import scipy.ndimage  # noqa: F401
+
     import stlmission.compiler.planner  # noqa: F401
     from stlmission.experiments.trajectory_io import write_table_atomic
     if not args.no_figure:

@@ -7,15 +7,16 @@ Transcription: multiple shooting, CasADi MX, the one-step RK4 dynamics
 (`dynamics.compiled_with_derivatives`, compiled once and cached under
 ``~/.cache/stlmission/planner``; the SX function when no C compiler works): the exact
 method's Jacobian and Hessian evaluations were 90 % of its solve time in CasADi's virtual
-machine. Everything else (energy, final equilibrium, margins or lifted smooth rows, rho)
+machine. Everything else (energy, final equilibrium, margins or smooth robustness, rho)
 is one function `StlTerms` of (X, U, extra variables) called once in the MX graph (MX
-with mapped per-sample margins for the exact method, SX for the smooth one).
+with mapped per-sample margins for the exact method; SX for the smooth one, as two
+functions, objective and constraints).
 x_0 fixed at the mission's start in level hover (hover rotor forces);
 rotor forces bounded by the vehicle's [force_min, force_max] [N] as variable bounds;
 the last sample at rest, level and in equilibrium (zero v, omega, roll, pitch and zero
 accelerations under its rotor forces);
 |roll|, |pitch| <= ``TILT_LIMIT`` rad (Euler angles are singular at 90 deg). IPOPT with
-MUMPS pivot order AMD (``mumps_pivot_order 0``) and default tolerances.
+MUMPS pivot order AMD (``mumps_pivot_order 0``); default tolerances for the exact method.
 
 Energy (eq. energyTermMotionPlanner): per sample
 ``l_k = sum_i c_f Omega_i^{3/2} + 1/2 m |v|^2 + 1/2 omega^T J omega`` with
@@ -31,8 +32,10 @@ Methods:
   component is a constraint ``c >= t``, ``t >= kappa``; objective ``w L - t``. The
   optimum t is the exact robustness of the decomposition.
 - ``smooth`` (the paper's eq. optimizationProblemSmooth): objective ``w L - rho~`` with
-  rho~ the lifted smooth robustness at k = 0 (`smooth_casadi`: every subformula lifted
-  only on the samples its parents read, wide windows as van Herk prefix/suffix chains).
+  rho~ the smooth robustness at k = 0 (`smooth_casadi`: every subformula built only on
+  the samples its parents read, wide windows as van Herk prefix/suffix chains), one SX
+  graph of the trajectory with shared rows; the rows are lifted into variables only for
+  an exact Hessian (`smooth_lifted`).
   The kappa floor is kept on the *exact* robustness (DESIGN.md), by ``SMOOTH_FLOOR``:
   ``"choices"`` (default): the exact method's margin components >= kappa with the
   discrete choices taken from the warm start (`choices.atom_choices`);
@@ -45,7 +48,8 @@ Methods:
   parameter (``SMOOTH_COMPONENTS``), so the optimiser's rho~ differs from the plan's
   reported smooth robustness (`robustness.SmoothSemantics`, exact component min); both
   stay below the exact robustness.
-  L-BFGS Hessian, at most ``SMOOTH_IPOPT_OPTIONS["max_iter"]`` iterations.
+  Quasi-Newton (SR1) Hessian, stopped at IPOPT's acceptable level 1e-3
+  (Solved_To_Acceptable_Level), at most ``SMOOTH_IPOPT_OPTIONS["max_iter"]`` iterations.
 
 Verification (`verify`): the inputs u are re-simulated from x_0 with RK4 at
 ``VERIFY_SUBSTEPS`` substeps per sample and scored by `Mission.robustness` (exact).
@@ -106,7 +110,29 @@ SMOOTH_COMPONENTS = 1.0
 # the free (Mehrotra-like) barrier update: 43/42/35 -> 25/26/25 iterations on the
 # handover's left/front/above approaches against IPOPT's default monotone one
 EXACT_IPOPT_OPTIONS = {"mu_strategy": "adaptive"}
-SMOOTH_IPOPT_OPTIONS = {"hessian_approximation": "limited-memory", "max_iter": 150}
+# The smooth NLP: quasi-Newton SR1 updates on the unlifted smooth robustness
+# (`smooth_lifted`), stopped at IPOPT's acceptable level 1e-3 (primal and dual
+# infeasibility and complementarity, 3 iterations running). Measured on the handover,
+# left/front/above, same MILP warm start: BFGS (IPOPT's default update), lifted: not
+# converged in 200 iterations (verified 0.50 / 0.51 / 0.36); BFGS unlifted: its dynamics
+# defects keep jumping to 1-5, not acceptable in 150; SR1 lifted: acceptable after
+# 88 / 92 / 127 iterations, 0.16-0.23 s each; SR1 unlifted: 92 / 87 / 100, 0.05 s each,
+# verified 0.415 / 0.425 / 0.424, rho~ 0.039-0.042. Acceptable level 1e-4 is not reached in
+# 300 iterations (rho~ 0.046-0.048 by then, verified 0.42-0.46) nor IPOPT's tol 1e-8 in
+# 200 by any of the above: the tail below 1e-3 is flat, and the verification decides.
+SMOOTH_IPOPT_OPTIONS = {
+    "hessian_approximation": "limited-memory", "limited_memory_update_type": "sr1",
+    "acceptable_tol": 1e-3, "acceptable_iter": 3, "acceptable_constr_viol_tol": 1e-3,
+    "acceptable_dual_inf_tol": 1e-3, "acceptable_compl_inf_tol": 1e-3, "max_iter": 150,
+}
+
+
+def smooth_lifted() -> bool:
+    """Whether the smooth NLP lifts its rows into variables (`smooth_casadi`): only for an
+    exact Hessian, which is dense over the trajectory without them. A quasi-Newton
+    Hessian needs no second derivatives, and the lifted rows only add variables and
+    nonlinear equalities (3,469 of each on the handover) whose curvature it cannot model."""
+    return SMOOTH_IPOPT_OPTIONS.get("hessian_approximation", "exact") == "exact"
 
 
 @lru_cache(maxsize=8)
@@ -192,7 +218,10 @@ def solve(mission, method: str, energy_weight: float, kappa: float, smoothing: f
     X = casadi.MX.sym("X", nx, N + 1)
     U = casadi.MX.sym("U", nu, N)
     E = casadi.MX.sym("E", terms.extra_init.size)
-    objective, g_terms, rho = terms.function(X, U, E)
+    if terms.parts is None:
+        objective, g_terms, _ = terms.function(X, U, E)
+    else:
+        objective, g_terms = (part(X, U, E) for part in terms.parts)
     dynamics = casadi.vec(F.map(N, MAP_PARALLELISM, MAP_THREADS)(X[:, :-1], U) - X[:, 1:])
     w = casadi.vertcat(casadi.vec(X), casadi.vec(U), E)
     nlp = {"x": w, "f": objective, "g": casadi.vertcat(dynamics, g_terms)}
@@ -204,7 +233,10 @@ def solve(mission, method: str, energy_weight: float, kappa: float, smoothing: f
         # nonconvex smooth objective, not the 1/|v| curvature, is what it fights. Exact
         # Hessian + mu_strategy adaptive converged once (left: 210 iterations, 9 s build,
         # 93 s solve) but front and above took 4.5-5.8 s per iteration (35 and 29 in
-        # 150 s, not converged); L-BFGS: 0.12-0.15 s per iteration
+        # 150 s, not converged). On front, lg(rg) 2-6 fell to -5..0 with SPEED_EPSILON
+        # 1e-4 m^2/s^2 (1e8x the default: |v|'s curvature at rest does matter), but that
+        # NLP had still not converged after 170 iterations on left and front (0.42 s
+        # each, 12 s build). The quasi-Newton settings: `SMOOTH_IPOPT_OPTIONS`
         options.update(SMOOTH_IPOPT_OPTIONS)
     else:
         options.update(EXACT_IPOPT_OPTIONS)
@@ -248,6 +280,8 @@ class StlTerms:
     extra_upper: np.ndarray
     g_lower: np.ndarray
     g_upper: np.ndarray
+    # (objective, g) as separate functions of (X, U, E) for the NLP (smooth method)
+    parts: tuple[casadi.Function, casadi.Function] | None = None
 
 
 def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothing: float,
@@ -293,7 +327,11 @@ def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothi
         pad = max(0, formula_horizon(mission.formula, 1.0) - N)
         lifted = []
 
+        lifting = smooth_lifted()
+
         def lift(row, first: int, last: int):
+            if not lifting:
+                return row
             # entries outside [first, last] are never read (`needed_columns`): zeros
             y = casadi.SX.sym(f"y{len(lifted)}", 1, last - first + 1)
             lifted.append((y, row[:, first:last + 1]))
@@ -323,18 +361,26 @@ def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothi
             values.append(np.array(row[:, first:last + 1]).ravel(order="F"))
             return row
 
-        numeric_signals = state_signals(casadi.DM(guess_states), m.rotor_count,
-                                        mission.force_coefficient)
-        SmoothRobustness(hold(numeric_signals, pad), regions, frames, smoothing,
-                         record, (0, 0), components).formula(mission.formula)
+        if lifting:
+            numeric_signals = state_signals(casadi.DM(guess_states), m.rotor_count,
+                                            mission.force_coefficient)
+            SmoothRobustness(hold(numeric_signals, pad), regions, frames, smoothing,
+                             record, (0, 0), components).formula(mission.formula)
         extra_init = np.concatenate(values) if values else np.zeros(0)
         extra_lower, extra_upper = np.full(size, -np.inf), np.full(size, np.inf)
     objective = max(energy_weight, TIE_BREAK_WEIGHT) * energy - rho + regular
     E = casadi.vertcat(*extra)
     function = casadi.Function("stl_terms", [X, U, E],
                                [objective, casadi.vertcat(*g), rho])
+    parts = None
+    if method == "smooth":
+        # objective and constraints as two functions: differentiating one call with both
+        # outputs built their joint Jacobian, the objective's dense row included, and
+        # made nlpsol take 5.0 s instead of 0.5 s (unlifted handover, left)
+        parts = (casadi.Function("stl_objective", [X, U, E], [objective]),
+                 casadi.Function("stl_constraints", [X, U, E], [casadi.vertcat(*g)]))
     return StlTerms(function, extra_init, extra_lower, extra_upper,
-                    np.concatenate(lbg), np.concatenate(ubg))
+                    np.concatenate(lbg), np.concatenate(ubg), parts)
 
 
 def simulate(mission, inputs: np.ndarray, substeps: int = VERIFY_SUBSTEPS) -> np.ndarray:

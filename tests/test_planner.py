@@ -8,6 +8,7 @@ import pytest
 
 from stlmission.compiler import transcribe
 from stlmission.compiler.casadi_predicates import state_signals
+from stlmission.compiler.choices import atom_choices
 from stlmission.compiler.milp import coarse_factor
 from stlmission.compiler.robustness import SmoothSemantics
 from stlmission.compiler.smooth_casadi import SmoothRobustness, hold
@@ -142,6 +143,51 @@ def test_handover_exact_plan_reaches_kappa(specs, approach):
     plan = mission.plan()
     assert plan.success, plan.message
     assert plan.robustness >= 0.2
+
+
+def test_unlifted_smooth_terms_equal_the_lifted_ones(specs, monkeypatch):
+    # the quasi-Newton NLP builds rho~ as one SX graph (`transcribe.smooth_lifted`); the
+    # lifted NLP's rows, initialised by the numeric walk, must give the same objective,
+    # robustness and floor at the warm start and meet their own equalities there
+    mission = load_mission(specs / "handover.stl", {"approach": "above"})
+    states = _random_states(mission, 5)
+    inputs = np.zeros((6, states.shape[1] - 1))
+    table = transcribe.trajectory_table(mission, states, inputs)
+    choices = atom_choices(mission, states, table, None)
+    args = (mission, "smooth", 0.5, 0.2, 10.0, states, choices)
+    plain = transcribe._stl_terms(*args)
+    monkeypatch.setattr(transcribe, "smooth_lifted", lambda: True)
+    lifted = transcribe._stl_terms(*args)
+    assert plain.extra_init.size == 0 and lifted.extra_init.size > 1000
+
+    def values(terms):
+        objective, g, rho = terms.function(states, inputs, terms.extra_init)
+        return float(objective), np.array(g).ravel(), float(rho)
+
+    (objective, g, rho), (objective_l, g_l, rho_l) = values(plain), values(lifted)
+    assert rho_l == pytest.approx(rho, abs=1e-9)
+    assert objective_l == pytest.approx(objective, abs=1e-9)
+    floor = g.size - 6  # g: 6 final-equilibrium rows, then the kappa floor
+    assert floor > 0
+    assert np.allclose(g_l[:6], g[:6]) and np.allclose(g_l[-floor:], g[6:])
+    assert np.abs(g_l[6:-floor]).max() < 1e-9  # the lifted rows' equalities
+    # the NLP's two functions are the same objective and constraints
+    parts = [np.array(part(states, inputs, plain.extra_init)).ravel()
+             for part in plain.parts]
+    assert parts[0][0] == pytest.approx(objective) and np.allclose(parts[1], g)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("approach", ["left", "front", "above"])
+def test_handover_smooth_plan_converges_and_verifies(specs, approach):
+    # the paper's method on the handover: IPOPT's acceptable level (transcribe.
+    # SMOOTH_IPOPT_OPTIONS) and the re-simulated exact robustness >= kappa
+    mission = load_mission(specs / "handover.stl", {"approach": approach})
+    plan = mission.plan(method="smooth")
+    assert plan.success, plan.message
+    assert plan.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert plan.robustness >= plan.kappa
+    assert plan.smooth_robustness <= plan.robustness + 1e-9
 
 
 @pytest.mark.slow

@@ -106,6 +106,8 @@ SMOOTH_FLOOR = "choices"
 # L-BFGS, 150 iterations from the MILP guess, verified exact robustness left/front/above:
 # c = 1: 0.501 / 0.463 / 0.346; c = 0: 0.072 / 0.458 / 0.504 (the optimiser keeps
 # crossing the kinks of the exact min at the box centres). Neither converges in 150.
+# With `SMOOTH_IPOPT_OPTIONS` (SR1, unlifted, acceptable 1e-3): c = 1: 68 / 95 / 44
+# iterations, c = 0: 241 / 246 / 97.
 SMOOTH_COMPONENTS = 1.0
 # the free (Mehrotra-like) barrier update: 43/42/35 -> 25/26/25 iterations on the
 # handover's left/front/above approaches against IPOPT's default monotone one
@@ -120,10 +122,12 @@ EXACT_IPOPT_OPTIONS = {"mu_strategy": "adaptive"}
 # verified 0.415 / 0.425 / 0.424, rho~ 0.039-0.042. Acceptable level 1e-4 is not reached in
 # 300 iterations (rho~ 0.046-0.048 by then, verified 0.42-0.46) nor IPOPT's tol 1e-8 in
 # 200 by any of the above: the tail below 1e-3 is flat, and the verification decides.
+# The counts move with the warm start (68 / 95 / 44 from another MILP path, verified
+# 0.431 / 0.394 / 0.438). The cap: w = 0 on the front approach needs 199 (0.06 s each).
 SMOOTH_IPOPT_OPTIONS = {
     "hessian_approximation": "limited-memory", "limited_memory_update_type": "sr1",
     "acceptable_tol": 1e-3, "acceptable_iter": 3, "acceptable_constr_viol_tol": 1e-3,
-    "acceptable_dual_inf_tol": 1e-3, "acceptable_compl_inf_tol": 1e-3, "max_iter": 150,
+    "acceptable_dual_inf_tol": 1e-3, "acceptable_compl_inf_tol": 1e-3, "max_iter": 250,
 }
 
 

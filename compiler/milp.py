@@ -84,9 +84,9 @@ class _MilpEncoder:
         self.p, self.v = p, v
         self.dimension = p.shape[0]
         self.cap = cap
-        # tight: least big-Ms, the robustness cap and the aim at it (exact vehicle models);
-        # loose: one generic big-M and the given cap, whose arbitrary optimal point-mass
-        # paths warm-start the multirotor NLP better (handover above: 42 vs 740 iterations)
+        # tight: the least big-M of each row (exact vehicle models); loose: one generic
+        # big-M, whose point-mass paths warm-start the multirotor NLP better (handover
+        # above: 42 vs 740 iterations). Both cap r and aim at the cap (`solve`).
         self.tight = tight
         if position_bounds is None:
             position_bounds = (np.full(self.dimension, -POSITION_BOUND),
@@ -299,12 +299,16 @@ class _MilpEncoder:
         (within ``gap``), "feasible (<limit>)" when a limit stopped HiGHS with a solution,
         else HiGHS's model status. The solution is then in `value`.
 
-        First aims at the cap itself (a feasibility problem: HiGHS stops at the first
-        trajectory with r >= cap - ``AIM_TOLERANCE``, or proves there is none, typically in
-        a fraction of the optimisation's time); only when that fails is r optimised.
+        The cap is lowered to `robustness_bound` of the formula, and HiGHS first aims at
+        it: with r >= cap - ``AIM_TOLERANCE`` fixed, bound propagation is strong and HiGHS
+        finds a trajectory or proves there is none in a fraction of the optimisation's
+        time; only when that fails is r optimised. On the handover's point-mass MILP
+        (left/front/above) the aim takes 0.13-0.25 s; maximising r from a cap of 1 took
+        1.1-2.1 s (the LP bound stays at 0.7 through four restarts), and its paths
+        warm-started the NLP only a little better (27/28/27 against 34/38/30 IPOPT
+        iterations, verified 0.5955/0.5928/0.5962 against 0.5946/0.5889/0.5946).
         """
-        if self.tight:
-            self.cap = min(self.cap, self.robustness_bound(self.mission.formula))
+        self.cap = min(self.cap, self.robustness_bound(self.mission.formula))
         self.support(self.mission.formula, {0})
         self.encode()
         self.add(self.var(self.mission.formula)[0] == 1)
@@ -313,7 +317,7 @@ class _MilpEncoder:
         model.setOptionValue("mip_rel_gap", float(gap))
         self.solution = None
         status = "not run"
-        aims = [self.cap - AIM_TOLERANCE] if self.tight and math.isfinite(self.cap) else []
+        aims = [self.cap - AIM_TOLERANCE] if math.isfinite(self.cap) else []
         for floor in [*aims, -math.inf]:
             model.changeColBounds(self.r.index, floor, self.cap)
             model.maximize(self.r - penalty)
@@ -355,15 +359,12 @@ def _status(model: highspy.Highs) -> str:
 def _deepest_margin(normals: np.ndarray, offsets: np.ndarray,
                     bounds: tuple[np.ndarray, np.ndarray]) -> float:
     """max over lo <= p <= hi of min_i (b_i - n_i p): an LP in (p, s)."""
-    from scipy.optimize import linprog  # 0.4 s to import; the multirotor MILP needs none
-
-    d = normals.shape[1]
-    cost = np.zeros(d + 1)
-    cost[-1] = -1.0
-    rows = np.hstack([normals, np.ones((normals.shape[0], 1))])  # n p + s <= b
-    box = [(float(lo), float(hi)) for lo, hi in zip(*bounds, strict=True)] + [(None, None)]
-    result = linprog(cost, A_ub=rows, b_ub=offsets, bounds=box, method="highs")
-    return float(-result.fun) if result.status == 0 else math.inf
+    model = _silent_model()
+    p = model.addVariables(normals.shape[1], lb=_flat(bounds[0]), ub=_flat(bounds[1]))
+    s = model.addVariable(lb=-math.inf, ub=math.inf)
+    model.addConstrs(*(normals @ p + s <= offsets))
+    model.maximize(s)
+    return model.val(s) if _status(model) == "optimal" else math.inf
 
 
 def _is_speed(e: ir.Expr) -> bool:

@@ -16,7 +16,8 @@ rotor forces bounded by the vehicle's [force_min, force_max] [N] as variable bou
 the last sample at rest, level and in equilibrium (zero v, omega, roll, pitch and zero
 accelerations under its rotor forces);
 |roll|, |pitch| <= ``TILT_LIMIT`` rad (Euler angles are singular at 90 deg). IPOPT with
-MUMPS pivot order AMD (``mumps_pivot_order 0``); default tolerances for the exact method.
+MUMPS pivot order AMD (``mumps_pivot_order 0``); default tolerances for the exact method,
+with MUMPS's scaling off (``EXACT_IPOPT_OPTIONS``).
 
 Energy (eq. energyTermMotionPlanner): per sample
 ``l_k = sum_i c_f Omega_i^{3/2} + 1/2 m |v|^2 + 1/2 omega^T J omega`` with
@@ -25,7 +26,8 @@ units). The objective uses the *normalised* energy ``L = energy / ((N+1) l_hover
 (1 for hovering the whole horizon), so ``w`` trades a fraction of the hover energy
 against one unit of (scaled, dimensionless) robustness: w = 0.5 values 1 % less energy as
 much as 0.005 robustness. A regulariser ``U_REGULARISATION * mean(u^2)`` [(N/s)^-2]
-keeps w = 0 well posed.
+keeps w = 0 well posed and the inputs smooth (the handover then verifies within 0.001 of
+the optimiser's robustness).
 
 Methods:
 - ``exact``: with the discrete choices fixed (`choices.AtomChoice`), every needed margin
@@ -85,7 +87,13 @@ from .smooth_casadi import SmoothRobustness, hold
 from .vehicle import Vehicle, load_vehicle
 
 TILT_LIMIT = 1.2  # [rad] bound on |roll| and |pitch|
-U_REGULARISATION = 1e-6  # weight of mean(u^2), u in N/s
+# weight of mean(u^2), u in N/s. It keeps w = 0 well posed and the inputs smooth enough
+# that the plan survives re-simulation at finer substeps: at 1e-6 the energy term made
+# the rotor-force rates jerky (mean u^2 = 2.3 (N/s)^2) and the verified robustness fell
+# 0.005-0.011 short of the optimiser's 0.600 (left/front/above 0.5946/0.5889/0.5946); at 1e-4
+# (mean u^2 0.3) all three verify at 0.5996, for 0.007 % more energy and 2.7 Hz less peak
+# rotor speed
+U_REGULARISATION = 1e-4
 # w = 0 leaves a plateau of equally robust plans on which IPOPT wanders (270 iterations
 # on the handover); a tiny energy weight picks one: 1 % of hover energy = 1e-4 robustness
 TIE_BREAK_WEIGHT = 0.01
@@ -110,8 +118,10 @@ SMOOTH_FLOOR = "choices"
 # iterations, c = 0: 241 / 246 / 97.
 SMOOTH_COMPONENTS = 1.0
 # the free (Mehrotra-like) barrier update: 43/42/35 -> 25/26/25 iterations on the
-# handover's left/front/above approaches against IPOPT's default monotone one
-EXACT_IPOPT_OPTIONS = {"mu_strategy": "adaptive"}
+# handover's left/front/above approaches against IPOPT's default monotone one; MUMPS
+# without its own row/column scaling (the predicates are already scaled): 33/32/36 ->
+# 26/26/25 iterations, about 30 % less solve time, the same verified robustness (0.5996)
+EXACT_IPOPT_OPTIONS = {"mu_strategy": "adaptive", "mumps_scaling": 0}
 # The smooth NLP: quasi-Newton SR1 updates on the unlifted smooth robustness
 # (`smooth_lifted`), stopped at IPOPT's acceptable level 1e-3 (primal and dual
 # infeasibility and complementarity, 3 iterations running). Measured on the handover,

@@ -28,14 +28,12 @@ def register(subparsers) -> None:
 def run_plan(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission, parse_overrides(args.set))
     warm_start = start_warm_start(mission)
-    # the planner's, the exact evaluator's (its windows), pandas' and the figure's
-    # libraries load while the MILP runs
+    # the planner's, the exact evaluator's (its windows) and pandas' libraries load while
+    # the MILP runs; matplotlib (0.4 s) only once the plan is written
     import scipy.ndimage  # noqa: F401
 
     import stlmission.compiler.planner  # noqa: F401
     from stlmission.experiments.trajectory_io import write_table_atomic
-    if not args.no_figure:
-        import stlmission.experiments.plan_figure  # noqa: F401
     plan = mission.plan(method=args.method, energy_weight=args.energy_weight,
                         kappa=args.kappa, warm_start=warm_start())
     out = args.out or Path("out") / mission.name

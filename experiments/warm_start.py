@@ -1,8 +1,8 @@
 """The planner's warm start in a forked process, for `stlmission plan`.
 
-A command pays for its imports: pandas, CasADi's NLP modules, Pinocchio's model and
-matplotlib take about 1 s of a 5 s plan. The point-mass MILP (`compiler.milp`) needs only
-highspy, so `stlmission plan` forks it off as soon as the mission is read (reading it
+A command pays for its imports: pandas, SciPy's filters, CasADi's NLP modules and
+Pinocchio's model take about 1 s of a 4 s plan. The point-mass MILP (`compiler.milp`) needs
+only highspy, so `stlmission plan` forks it off as soon as the mission is read (reading it
 imports neither SciPy's optimiser and filters nor pandas) and loads the rest meanwhile, on
 the other core; the planner then starts from the MILP's `Guess` as if it had computed it.
 """

@@ -97,6 +97,7 @@ class _MilpEncoder:
         self.regions = {r.name: r for r in m.regions}
         self.z: dict[ir.Formula, object] = {}  # formula -> its L indicator variables
         self.times: dict[ir.Formula, set[int]] = {}
+        self.solution: np.ndarray | None = None  # every column's value, after `solve`
 
     # -- needed times, top-down -----------------------------------------------------------
     def support(self, f: ir.Formula, times: set[int]) -> None:
@@ -304,9 +305,10 @@ class _MilpEncoder:
         finds a trajectory or proves there is none in a fraction of the optimisation's
         time; only when that fails is r optimised. On the handover's point-mass MILP
         (left/front/above) the aim takes 0.13-0.25 s; maximising r from a cap of 1 took
-        1.1-2.1 s (the LP bound stays at 0.7 through four restarts), and its paths
-        warm-started the NLP only a little better (27/28/27 against 34/38/30 IPOPT
-        iterations, verified 0.5955/0.5928/0.5962 against 0.5946/0.5889/0.5946).
+        1.1-2.1 s (the LP bound stays at 0.7 through four restarts). Its paths warm-started
+        the NLP a little better (27/28/27 against 34/38/30 IPOPT iterations) only before
+        `transcribe`'s input regulariser and MUMPS setting; with them the NLP takes
+        26/26/25 iterations from the aim's paths.
         """
         self.cap = min(self.cap, self.robustness_bound(self.mission.formula))
         self.support(self.mission.formula, {0})

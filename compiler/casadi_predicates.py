@@ -80,28 +80,31 @@ def _broadcast(a: Symbolic, b: Symbolic) -> tuple[Symbolic, Symbolic]:
     return a, b
 
 
-def expr_value(e: ir.Expr, signals: Mapping[str, Symbolic]) -> Symbolic:
-    """CasADi value (width x L, or 1 x 1 for a constant) of an IR expression."""
+def expr_value(e: ir.Expr, signals: Mapping[str, Symbolic],
+               heading_epsilon: float | None = None) -> Symbolic:
+    """CasADi value (width x L, or 1 x 1 for a constant) of an IR expression;
+    ``heading_epsilon`` [m/s] regularises the heading angle (default ``HEADING_EPSILON``)."""
     if isinstance(e, ir.Const):
         return casadi.DM(e.value)
     if isinstance(e, ir.SignalRef):
         value = signals[e.name]
         return value if e.component is None else value[e.component, :]
     if isinstance(e, ir.Negate):
-        return -expr_value(e.arg, signals)
+        return -expr_value(e.arg, signals, heading_epsilon)
     if isinstance(e, ir.Binary):
-        lhs, rhs = expr_value(e.lhs, signals), expr_value(e.rhs, signals)
+        lhs = expr_value(e.lhs, signals, heading_epsilon)
+        rhs = expr_value(e.rhs, signals, heading_epsilon)
         if lhs.shape != rhs.shape and lhs.numel() > 1 and rhs.numel() > 1:
             lhs, rhs = _broadcast(lhs, rhs)
         return BINARY_OPERATIONS[e.op](lhs, rhs)
     if isinstance(e, ir.Call):
         if e.function == "wrap":
-            heading = _heading_difference(e.args[0], signals)
+            heading = _heading_difference(e.args[0], signals, heading_epsilon)
             if heading is not None:
                 return heading
-            arg = expr_value(e.args[0], signals)
+            arg = expr_value(e.args[0], signals, heading_epsilon)
             return casadi.atan2(casadi.sin(arg), casadi.cos(arg))
-        arg = expr_value(e.args[0], signals)
+        arg = expr_value(e.args[0], signals, heading_epsilon)
         if e.function == "abs":
             return casadi.fabs(arg)
         if e.function == "sqrt":
@@ -115,24 +118,26 @@ def expr_value(e: ir.Expr, signals: Mapping[str, Symbolic]) -> Symbolic:
     raise ValueError(f"cannot build a CasADi expression for {e!r}")
 
 
-def _heading_difference(arg: ir.Expr, signals: Mapping[str, Symbolic]) -> Symbolic | None:
+def _heading_difference(arg: ir.Expr, signals: Mapping[str, Symbolic],
+                        epsilon: float | None = None) -> Symbolic | None:
     """wrap(A - course) as the angle from the horizontal velocity to heading A."""
     if not (isinstance(arg, ir.Binary) and arg.op == "-"
             and isinstance(arg.rhs, ir.SignalRef) and arg.rhs.name == "course"):
         return None
-    angle = expr_value(arg.lhs, signals)
+    angle = expr_value(arg.lhs, signals, epsilon)
     v = signals["velocity"]
     c, s = casadi.cos(angle), casadi.sin(angle)
-    return _atan2_regular(s * v[0, :] - c * v[1, :], c * v[0, :] + s * v[1, :])
+    return _atan2_regular(s * v[0, :] - c * v[1, :], c * v[0, :] + s * v[1, :],
+                          HEADING_EPSILON if epsilon is None else epsilon)
 
 
 HEADING_EPSILON = 1e-3  # [m/s] regularises the heading angle at rest
 
 
-def _atan2_regular(y: Symbolic, x: Symbolic) -> Symbolic:
+def _atan2_regular(y: Symbolic, x: Symbolic, epsilon: float = HEADING_EPSILON) -> Symbolic:
     """atan2(y, x) as 2 atan(y / (sqrt(x^2 + y^2 + e^2) + x)): finite derivatives at
-    rest (e = HEADING_EPSILON m/s); relative error O(e^2 / |v|^2) when moving."""
-    radius = casadi.sqrt(x**2 + y**2 + HEADING_EPSILON**2)
+    rest (e = ``epsilon`` m/s); relative error O(e^2 / |v|^2) when moving."""
+    radius = casadi.sqrt(x**2 + y**2 + epsilon**2)
     return 2 * casadi.atan(y / (radius + x))
 
 
@@ -148,26 +153,29 @@ def predicate_components(
     regions: Mapping[str, ir.Region],
     frames: Mapping[str, FramePose],
     length: int,
+    heading_epsilon: float | None = None,
 ) -> list[Symbolic]:
-    """Rows (1 x L) whose minimum is the exact (scaled) margin of predicate ``p``."""
+    """Rows (1 x L) whose minimum is the exact (scaled) margin of predicate ``p``
+    (``heading_epsilon``: `expr_value`)."""
     if isinstance(p, ir.Compare):
         abs_side = p.lhs if p.op == "<=" else p.rhs
         other = p.rhs if p.op == "<=" else p.lhs
         if isinstance(abs_side, ir.Call) and abs_side.function == "abs":
-            inner = expr_value(abs_side.args[0], signals)
-            bound = expr_value(other, signals)
+            inner = expr_value(abs_side.args[0], signals, heading_epsilon)
+            bound = expr_value(other, signals, heading_epsilon)
             parts = [(bound - inner) / p.scale, (bound + inner) / p.scale]
         else:
-            lhs, rhs = expr_value(p.lhs, signals), expr_value(p.rhs, signals)
+            lhs = expr_value(p.lhs, signals, heading_epsilon)
+            rhs = expr_value(p.rhs, signals, heading_epsilon)
             parts = [(lhs - rhs if p.op == ">=" else rhs - lhs) / p.scale]
         return [row for part in parts for row in _split_rows(part, length)]
     if isinstance(p, ir.InRange):
-        value = expr_value(p.expr, signals)
-        lower = (value - expr_value(p.lo, signals)) / p.scale
-        upper = (expr_value(p.hi, signals) - value) / p.scale
+        value = expr_value(p.expr, signals, heading_epsilon)
+        lower = (value - expr_value(p.lo, signals, heading_epsilon)) / p.scale
+        upper = (expr_value(p.hi, signals, heading_epsilon) - value) / p.scale
         return _split_rows(lower, length) + _split_rows(upper, length)
     if isinstance(p, ir.InRegion):
-        position = expr_value(p.expr, signals)
+        position = expr_value(p.expr, signals, heading_epsilon)
         normals, offsets = region_faces(regions[p.region], frames)
         if normals.ndim != 2:
             raise ValueError("the planner needs one nominal pose per frame")

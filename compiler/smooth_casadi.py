@@ -156,12 +156,14 @@ class SmoothRobustness:
     ``columns`` are the samples at which the root formula is wanted (all by default; the
     NLP wants k = 0 only). Each subformula is then built and lifted only on the samples
     its parents read (`needed_columns`); its row's other entries are whatever ``lift``
-    puts there and are never read.
+    puts there and are never read. ``heading_epsilon`` [m/s]: the heading angle's
+    regularisation at rest (`casadi_predicates.expr_value`; None: its default).
     """
 
     def __init__(self, signals: Mapping[str, Symbolic], regions: Mapping[str, ir.Region],
                  frames: Mapping[str, FramePose], smoothing: float, lift: Lift | None = None,
-                 columns: Columns | None = None, component_smoothing: float | None = None):
+                 columns: Columns | None = None, component_smoothing: float | None = None,
+                 heading_epsilon: float | None = None):
         self.signals = signals
         self.regions = regions
         self.frames = frames
@@ -170,6 +172,7 @@ class SmoothRobustness:
         self.lift = lift or (lambda row, first, last: row)
         self.columns = columns or (0, self.length - 1)
         self.component_smoothing = component_smoothing
+        self.heading_epsilon = heading_epsilon
         self.needed: dict[ir.Formula, Columns] = {}
         self.cache: dict[ir.Formula, Symbolic] = {}
 
@@ -190,7 +193,7 @@ class SmoothRobustness:
                 # the Boltzmann mean of the negated components (<= their max); minus the
                 # log-sum-exp min would over-approximate
                 comps = predicate_components(f.arg, self.signals, self.regions,
-                                             self.frames, self.length)
+                                             self.frames, self.length, self.heading_epsilon)
                 return soft_max_rows([-c for c in comps], self.component_smoothing)
             return -self.formula(f.arg)
         if isinstance(f, ir.And):
@@ -210,7 +213,8 @@ class SmoothRobustness:
             return shift(self.formula(f.arg), 1)
         if isinstance(f, ir.Implies):
             raise ValueError("implication in the formula: normalise it first")
-        comps = predicate_components(f, self.signals, self.regions, self.frames, self.length)
+        comps = predicate_components(f, self.signals, self.regions, self.frames, self.length,
+                                     self.heading_epsilon)
         if self.component_smoothing:
             return soft_min_rows(comps, self.component_smoothing)
         return exact_min(comps)
@@ -237,7 +241,7 @@ class SmoothRobustness:
             return self.floor_rows(f.arg, (min(s + lo, last), min(e + hi, last)))
         if isinstance(f, ir.Predicate):
             comps = predicate_components(f, self.signals, self.regions, self.frames,
-                                         self.length)
+                                         self.length, self.heading_epsilon)
             return [comp[:, s:e + 1] for comp in comps]
         return [self.formula(f)[:, s:e + 1]]
 

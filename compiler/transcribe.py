@@ -114,9 +114,22 @@ SMOOTH_FLOOR = "choices"
 # L-BFGS, 150 iterations from the MILP guess, verified exact robustness left/front/above:
 # c = 1: 0.501 / 0.463 / 0.346; c = 0: 0.072 / 0.458 / 0.504 (the optimiser keeps
 # crossing the kinks of the exact min at the box centres). Neither converges in 150.
-# With `SMOOTH_IPOPT_OPTIONS` (SR1, unlifted, acceptable 1e-3): c = 1: 68 / 95 / 44
-# iterations, c = 0: 241 / 246 / 97.
+# With `SMOOTH_IPOPT_OPTIONS` (SR1, unlifted, acceptable 1e-3): c = 1: 47 / 48 / 33
+# iterations, c = 0: 104 / 100 / 101 (heading regularisation 1e-3: 68 / 95 / 44 against
+# 241 / 246 / 97).
 SMOOTH_COMPONENTS = 1.0
+# [m/s] the heading angle's regularisation at rest in the smooth NLP, its robustness and
+# its kappa floor (the exact method keeps `casadi_predicates.HEADING_EPSILON` = 1e-3): the
+# smooth max over "not moving or heading within gamma" crosses v = 0, where the angle's
+# curvature ~ 1/e^2 broke the quasi-Newton updates (dual infeasibility 1e10, lg(rg) 10-14).
+# Measured over 12 cases (3 approaches x 2 MILP warm starts x U_REGULARISATION 1e-4 / 1e-6),
+# converged / median / max iterations: e = 1e-3: 9 / 96 / 250 (cap); 3e-3: 12 / 96 / 131;
+# 1e-2: 12 / 48 / 75; 3e-2: 12 / 38 / 98; 1e-2 in the smooth robustness only (floor at
+# 1e-3): 12 / 90 / 160. Regularising |v| instead (SPEED_EPSILON 1e-4 m^2/s^2): 12 / 90 /
+# 248. The angle's relative error is O(e^2 / |v|^2): 4 % at the handover's v_moving = 5
+# cm/s, 0.25 % at 20 cm/s (it shrinks the angle: the floor's heading margins may be
+# optimistic by that much); the verification is exact.
+SMOOTH_HEADING_EPSILON = 1e-2
 # the free (Mehrotra-like) barrier update: 43/42/35 -> 25/26/25 iterations on the
 # handover's left/front/above approaches against IPOPT's default monotone one; MUMPS
 # without its own row/column scaling (the predicates are already scaled): 33/32/36 ->
@@ -125,15 +138,19 @@ EXACT_IPOPT_OPTIONS = {"mu_strategy": "adaptive", "mumps_scaling": 0}
 # The smooth NLP: quasi-Newton SR1 updates on the unlifted smooth robustness
 # (`smooth_lifted`), stopped at IPOPT's acceptable level 1e-3 (primal and dual
 # infeasibility and complementarity, 3 iterations running). Measured on the handover,
-# left/front/above, same MILP warm start: BFGS (IPOPT's default update), lifted: not
-# converged in 200 iterations (verified 0.50 / 0.51 / 0.36); BFGS unlifted: its dynamics
-# defects keep jumping to 1-5, not acceptable in 150; SR1 lifted: acceptable after
-# 88 / 92 / 127 iterations, 0.16-0.23 s each; SR1 unlifted: 92 / 87 / 100, 0.05 s each,
-# verified 0.415 / 0.425 / 0.424, rho~ 0.039-0.042. Acceptable level 1e-4 is not reached in
-# 300 iterations (rho~ 0.046-0.048 by then, verified 0.42-0.46) nor IPOPT's tol 1e-8 in
-# 200 by any of the above: the tail below 1e-3 is flat, and the verification decides.
+# left/front/above, same MILP warm start, heading regularisation 1e-3 (before
+# `SMOOTH_HEADING_EPSILON`, which halves the counts of SR1 unlifted): BFGS (IPOPT's
+# default update), lifted: not converged in 200 iterations (verified 0.50 / 0.51 / 0.36);
+# BFGS unlifted: its dynamics defects keep jumping to 1-5, not acceptable in 150; SR1
+# lifted: acceptable after 88 / 92 / 127 iterations, 0.16-0.23 s each; SR1 unlifted:
+# 92 / 87 / 100, 0.05 s each, verified 0.415 / 0.425 / 0.424, rho~ 0.039-0.042.
+# Acceptable level 1e-4 is not reached in 300 iterations (rho~ 0.046-0.048 by then,
+# verified 0.42-0.46) nor IPOPT's tol 1e-8 in 200 by any of the above: the tail below
+# 1e-3 is flat, and the verification decides.
 # The counts move with the warm start (68 / 95 / 44 from another MILP path, verified
-# 0.431 / 0.394 / 0.438). The cap: w = 0 on the front approach needs 199 (0.06 s each).
+# 0.431 / 0.394 / 0.438); w = 0 on the front approach needed 199 (0.06 s each). With
+# `SMOOTH_HEADING_EPSILON`: 29-75 over 12 cases, w = 0: 110 / 86 / 37. The cap bounds a
+# failing solve to about 13 s.
 SMOOTH_IPOPT_OPTIONS = {
     "hessian_approximation": "limited-memory", "limited_memory_update_type": "sr1",
     "acceptable_tol": 1e-3, "acceptable_iter": 3, "acceptable_constr_viol_tol": 1e-3,
@@ -354,10 +371,11 @@ def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothi
 
         components = SMOOTH_COMPONENTS * smoothing if SMOOTH_COMPONENTS else None
         walk = SmoothRobustness(hold(signals, pad), regions, frames, smoothing, lift, (0, 0),
-                                components)
+                                components, SMOOTH_HEADING_EPSILON)
         rho = walk.formula(mission.formula)[0, 0]
         if SMOOTH_FLOOR == "choices":
-            floor = choice_margins(choices, sliced_components(signals, regions, frames, N + 1))
+            floor = choice_margins(choices, sliced_components(signals, regions, frames, N + 1,
+                                                              SMOOTH_HEADING_EPSILON))
         elif SMOOTH_FLOOR == "decomposed":
             floor = casadi.horzcat(*walk.floor_rows(mission.formula)).T
         else:
@@ -378,8 +396,9 @@ def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothi
         if lifting:
             numeric_signals = state_signals(casadi.DM(guess_states), m.rotor_count,
                                             mission.force_coefficient)
-            SmoothRobustness(hold(numeric_signals, pad), regions, frames, smoothing,
-                             record, (0, 0), components).formula(mission.formula)
+            SmoothRobustness(hold(numeric_signals, pad), regions, frames, smoothing, record,
+                             (0, 0), components, SMOOTH_HEADING_EPSILON
+                             ).formula(mission.formula)
         extra_init = np.concatenate(values) if values else np.zeros(0)
         extra_lower, extra_upper = np.full(size, -np.inf), np.full(size, np.inf)
     objective = max(energy_weight, TIE_BREAK_WEIGHT) * energy - rho + regular

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from stlmission.compiler import transcribe
+from stlmission.compiler import ir, transcribe
 from stlmission.compiler.casadi_predicates import state_signals
 from stlmission.compiler.choices import atom_choices
 from stlmission.compiler.milp import coarse_factor
@@ -259,3 +259,36 @@ def test_compiled_nlp_dynamics_equal_the_sx_function(specs, monkeypatch):
 
     monkeypatch.setenv("STLMISSION_NO_COMPILE", "1")
     assert compiled_with_derivatives(reference) is None
+
+
+def test_heading_regularisation_of_the_smooth_nlp(specs):
+    # the smooth NLP's heading angle at rest (`transcribe.SMOOTH_HEADING_EPSILON`): it
+    # reaches the heading predicate's components and only them, shrinks the angle, and
+    # its error is O(e^2 / |v|^2) when moving
+    from stlmission.compiler import casadi_predicates as cp
+    from stlmission.compiler.walk import expressions, predicate_expressions, predicates
+
+    mission = load_mission(specs / "handover.stl")
+    states, signals = _held_signals(mission, 3)
+    regions = {r.name: r for r in mission.ir.regions}
+    frames, length = mission.frame_poses(), states.shape[1]
+    e = transcribe.SMOOTH_HEADING_EPSILON
+    for pred in predicates(mission.formula):
+        uses_course = any(isinstance(x, ir.SignalRef) and x.name == "course"
+                          for root in predicate_expressions(pred) for x in expressions(root))
+        default, regular = (
+            np.vstack([np.array(c) for c in cp.predicate_components(
+                pred, signals, regions, frames, length, eps)])
+            for eps in (None, e))
+        if not uses_course:
+            assert np.array_equal(default, regular)
+            continue
+        # components (gamma -+ angle) / scale: the angle, recovered from the two
+        angle = (default[1] - default[0]) / 2 * pred.scale
+        angle_e = (regular[1] - regular[0]) / 2 * pred.scale
+        speed = np.linalg.norm(states[6:8], axis=0)
+        assert np.all(np.abs(angle_e) <= np.abs(angle) + 1e-12)
+        moving = speed > 10 * e
+        assert moving.sum() > 10
+        assert np.all(np.abs(angle_e - angle)[moving] <= 2 * np.pi * (e / speed[moving]) ** 2)
+        assert not np.array_equal(default, regular)

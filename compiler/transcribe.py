@@ -51,7 +51,8 @@ Methods:
   reported smooth robustness (`robustness.SmoothSemantics`, exact component min); both
   stay below the exact robustness.
   Quasi-Newton (SR1) Hessian, stopped at IPOPT's acceptable level 1e-3
-  (Solved_To_Acceptable_Level), at most ``SMOOTH_IPOPT_OPTIONS["max_iter"]`` iterations.
+  (Solved_To_Acceptable_Level), at most ``SMOOTH_IPOPT_OPTIONS["max_iter"]`` iterations;
+  the heading angle regularised at rest by ``SMOOTH_HEADING_EPSILON`` (1 cm/s).
 
 Verification (`verify`): the inputs u are re-simulated from x_0 with RK4 at
 ``VERIFY_SUBSTEPS`` substeps per sample and scored by `Mission.robustness` (exact).

@@ -126,10 +126,11 @@ SMOOTH_COMPONENTS = 1.0
 # Measured over 12 cases (3 approaches x 2 MILP warm starts x U_REGULARISATION 1e-4 / 1e-6),
 # converged / median / max iterations: e = 1e-3: 9 / 96 / 250 (cap); 3e-3: 12 / 96 / 131;
 # 1e-2: 12 / 48 / 75; 3e-2: 12 / 38 / 98; 1e-2 in the smooth robustness only (floor at
-# 1e-3): 12 / 90 / 160. Regularising |v| instead (SPEED_EPSILON 1e-4 m^2/s^2): 12 / 90 /
-# 248. The angle's relative error is O(e^2 / |v|^2): 4 % at the handover's v_moving = 5
-# cm/s, 0.25 % at 20 cm/s (it shrinks the angle: the floor's heading margins may be
-# optimistic by that much); the verification is exact.
+# 1e-3): 12 / 90 / 160; BFGS updates at 1e-2: 7 / 212 / 250. Regularising |v| instead
+# (SPEED_EPSILON 1e-4 m^2/s^2): 12 / 90 / 248. The angle's relative error is
+# O(e^2 / |v|^2): 4 % at the handover's v_moving = 5 cm/s, 0.25 % at 20 cm/s (it shrinks
+# the angle: the floor's heading margins may be optimistic by that much); the
+# verification is exact.
 SMOOTH_HEADING_EPSILON = 1e-2
 # the free (Mehrotra-like) barrier update: 43/42/35 -> 25/26/25 iterations on the
 # handover's left/front/above approaches against IPOPT's default monotone one; MUMPS

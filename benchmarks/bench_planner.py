@@ -1,8 +1,8 @@
 """Benchmark: plan the handover for each approach preference with both methods.
 
 Per approach and method: build time, solve time, IPOPT iterations, optimiser and verified
-exact robustness, end-to-end planning time (warm start + NLP + verification), and for the
-exact method the wall time of the whole command `stlmission plan specs/handover.stl --set
+exact robustness, end-to-end planning time (warm start + NLP + verification), and the wall
+time of the whole command `stlmission plan specs/handover.stl --method ... --set
 approach=...`: from process start to the plan written (both Parquet files; the issue's
 target) and to exit (the figure written too). Medians over ``repeats``.
 Run: python -m benchmarks.bench_planner [--repeats 3] [--no-smooth]
@@ -36,22 +36,25 @@ def start_up_time() -> float:
     return time.perf_counter() - started
 
 
-def command_time(approach: str, out: Path) -> tuple[float, float]:
+def command_time(approach: str, out: Path, method: str = "exact"
+                 ) -> tuple[float, float, int]:
     """Seconds of one `stlmission plan` process for ``approach`` until the plan is written
     (its first line of output, printed once both Parquet files are in place) and until it
-    exits (the figure written too)."""
+    exits (the figure written too), and its exit status: 1 (a plan that is not a success)
+    is timed too."""
     command = [str(Path(sys.executable).with_name("stlmission")), "plan",
-               str(ROOT / "specs" / "handover.stl"), "--set", f"approach={approach}",
-               "--out", str(out)]
+               str(ROOT / "specs" / "handover.stl"), "--method", method,
+               "--set", f"approach={approach}", "--out", str(out)]
     started = time.perf_counter()
     with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                           text=True) as process:
         process.stdout.readline()
         written = time.perf_counter() - started
         process.stdout.read()
-    if process.returncode != 0:
-        raise RuntimeError(f"stlmission plan --set approach={approach} failed")
-    return written, time.perf_counter() - started
+    if process.returncode not in (0, 1):
+        raise RuntimeError(f"stlmission plan --method {method} --set approach={approach} "
+                           f"failed (exit status {process.returncode})")
+    return written, time.perf_counter() - started, process.returncode
 
 
 def run(repeats: int = 3, smooth: bool = True) -> dict:
@@ -59,8 +62,7 @@ def run(repeats: int = 3, smooth: bool = True) -> dict:
     for approach in APPROACHES:
         mission = load_mission(ROOT / "specs" / "handover.stl", {"approach": approach})
         for method in ("exact", "smooth") if smooth else ("exact",):
-            plans = [mission.plan(method=method) for _ in range(repeats if method == "exact"
-                                                                else 1)]
+            plans = [mission.plan(method=method) for _ in range(repeats)]
             rows.append({
                 "approach": approach,
                 "method": method,
@@ -76,12 +78,12 @@ def run(repeats: int = 3, smooth: bool = True) -> dict:
                 "smooth_robustness": plans[-1].smooth_robustness,
                 "warm_start": plans[-1].guess,
             })
-            if method == "exact":
-                with tempfile.TemporaryDirectory() as out:
-                    times = [command_time(approach, Path(out)) for _ in range(repeats)]
-                rows[-1]["plan_written_s"] = statistics.median(t[0] for t in times)
-                rows[-1]["command_s"] = statistics.median(t[1] for t in times)
-                rows[-1]["command_all_s"] = [t[1] for t in times]
+            with tempfile.TemporaryDirectory() as out:
+                times = [command_time(approach, Path(out), method) for _ in range(repeats)]
+            rows[-1]["plan_written_s"] = statistics.median(t[0] for t in times)
+            rows[-1]["command_s"] = statistics.median(t[1] for t in times)
+            rows[-1]["command_all_s"] = [t[1] for t in times]
+            rows[-1]["command_exit"] = [t[2] for t in times]
             print(json.dumps(rows[-1]))
     figures = {"start_up_s": start_up_time(), "rows": rows,
                "targets": {"exact_total_s": 5.0, "smooth_total_s": 20.0,

@@ -114,8 +114,10 @@ def plan_mission(mission, method: str | None = None, energy_weight: float | None
     model = planning_model(mission)
     guess = warm_start if warm_start is not None else model.guess(smoothing)
     states, inputs = guess.states, guess.inputs
-    guess_rho = float(mission.robustness(model.table(
-        states, model.zero_inputs() if inputs is None else inputs)))
+    # the table of the trajectory the next solve starts from (the choices are read on it)
+    table = guess_table = model.table(
+        states, model.zero_inputs() if inputs is None else inputs)
+    guess_rho = float(mission.robustness(guess_table))
     best = None
     iterations = solves = 0
     build = solve_time = 0.0
@@ -125,7 +127,6 @@ def plan_mission(mission, method: str | None = None, energy_weight: float | None
     for _ in range(rounds):
         # the discrete choices: the exact method's decomposition, and the multirotor smooth
         # method's kappa floor (`transcribe.SMOOTH_FLOOR`)
-        table = model.table(states, model.zero_inputs() if inputs is None else inputs)
         choices = atom_choices(mission, states, table, model.choice_signals(states, inputs))
         result = model.solve(method, w, floor, smoothing, states, inputs, choices)
         solves += 1
@@ -141,9 +142,9 @@ def plan_mission(mission, method: str | None = None, energy_weight: float | None
         # more robust of the warm start and the best verified trajectory
         floor = kappa
         if guess_rho > best[1][0]:
-            states, inputs = guess.states, guess.inputs
-        else:
-            states, inputs = best[1][2], best[0].inputs
+            states, inputs, table = guess.states, guess.inputs, guess_table
+        else:  # the verification's table is that of (simulated states, solved inputs)
+            states, inputs, table = best[1][2], best[0].inputs, best[1][3]
     result, (rho, smooth, simulated, table) = best
     margins = mission.margins(table)
     success = bool(result.success and rho >= kappa - KAPPA_TOLERANCE)

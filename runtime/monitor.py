@@ -207,23 +207,19 @@ class Monitor:
                            reference: np.ndarray, reference_velocity: np.ndarray,
                            reference_ahead: np.ndarray) -> np.ndarray | None:
         """The predicted path p*(t + s) + e + s de/dt [m] (module docstring), one row per
-        s of `prediction_offsets` (``reference_ahead`` holds p*(t + s) row by row, or one
-        position for a single s = tau); None when tau = 0."""
+        s of `prediction_offsets` (``reference_ahead`` holds p*(t + s) row by row); None
+        when tau = 0."""
         offsets = self.prediction_offsets()
         if offsets.size == 0:
             return None
-        ahead = np.atleast_2d(reference_ahead)
-        if ahead.shape[0] == 1:
-            offsets = offsets[-1:]
-        return (ahead + (position - reference)
+        return (np.asarray(reference_ahead) + (position - reference)
                 + offsets[:, None] * (velocity - reference_velocity))
 
     def check(self, time: float, position: np.ndarray, reference_position: np.ndarray,
               frames: Mapping[str, FramePose], predicted_position: np.ndarray | None = None
               ) -> Check:
         """Evaluates the trigger at ``time`` [s] for the measured and reference positions [m]
-        and, when given, the predicted path (one position or rows of positions [m],
-        `predicted_position`)."""
+        and, when given, the predicted path (rows of positions [m], `predicted_position`)."""
         deviation = float(np.linalg.norm(np.asarray(position) - np.asarray(reference_position)))
         rho = self.critical.margin(position, frames)
         reasons = []
@@ -232,7 +228,7 @@ class Monitor:
         if rho < self.config.kappa_crit:
             reasons.append("robustness")
         elif (predicted_position is not None
-              and self.critical.margins_along(np.atleast_2d(predicted_position), frames).min()
+              and self.critical.margins_along(predicted_position, frames).min()
               < self.config.kappa_crit):
             reasons.append("predicted")
         check = Check(time, deviation, rho, bool(reasons), "+".join(reasons))

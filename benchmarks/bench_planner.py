@@ -29,10 +29,10 @@ APPROACHES = ("left", "front", "above")
 
 
 def start_up_time() -> float:
-    """Seconds for `python -c "import stlmission.compiler.planner"` (the CLI's imports)."""
+    """Seconds for `python -c "import stlmission.compiler.planning.planner"` (the CLI's imports)."""
     started = time.perf_counter()
-    subprocess.run([sys.executable, "-c", "import stlmission.compiler.planner, "
-                    "stlmission.experiments.plan_command"], check=True)
+    subprocess.run([sys.executable, "-c", "import stlmission.compiler.planning.planner, "
+                    "stlmission.experiments.cli.plan"], check=True)
     return time.perf_counter() - started
 
 

@@ -43,7 +43,7 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.figures import write_figures
-from stlmission.compiler.vehicle import load_vehicle
+from stlmission.compiler.vehicles.multirotor import load_vehicle
 from stlmission.mission import load_mission
 from stlmission.runtime.config import load_runtime_config
 from stlmission.runtime.disturbances import random_gusts
@@ -80,7 +80,7 @@ def lateral_authority(vehicle, max_tilt: float = 1.0, directions: int = 12,
     reject (a linear program over the rotor forces within their limits per attitude)."""
     from scipy.optimize import linprog
 
-    from stlmission.compiler.vehicle import allocation_matrix
+    from stlmission.compiler.vehicles.multirotor import allocation_matrix
     from stlmission.runtime.plant import rotation_from_euler
 
     G = allocation_matrix(vehicle)

@@ -26,8 +26,8 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.figures import write_figures
-from stlmission.compiler.geometry import FramePose
-from stlmission.experiments.risk import (
+from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.experiments.risk.analysis import (
     analyse_risk,
     paper_levels,
     piecewise_linear_trajectory,

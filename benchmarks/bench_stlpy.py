@@ -40,7 +40,7 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.figures import write_figures
-from stlmission.compiler.kinematics import load_kinematic_vehicle
+from stlmission.compiler.vehicles.kinematic import load_kinematic_vehicle
 from stlmission.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -2,7 +2,7 @@
 
 Work: ``CELLS`` (>= 8) independent cells of the handover mission (distinct seeds, so
 no cell reuses another's results); each cell plans with the PLANNER STAND-IN of
-``tests/test_sweep_standins.py`` (no IPOPT: the real `Mission.plan` may not be in this
+``tests/support/sweep_standins.py`` (no IPOPT: the real `Mission.plan` may not be in this
 build, and the stand-in keeps the planning cost out of a measurement of the executor)
 and then runs the real risk analysis (`analyse_risk`) at the paper's four levels with
 ``SAMPLES`` realisations each, and writes every record (real Parquet). Figures:
@@ -41,14 +41,14 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.figures import write_figures
-from stlmission.experiments.executors import DaskExecutor, ProcessPoolExecutor
-from stlmission.experiments.sweep import run_sweep
-from stlmission.experiments.sweep_config import Cell, expand_cells, load_sweep_config
+from stlmission.experiments.sweep.config import Cell, expand_cells, load_sweep_config
+from stlmission.experiments.sweep.executors import DaskExecutor, ProcessPoolExecutor
+from stlmission.experiments.sweep.run import run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "sweep.json"
 MISSION = ROOT / "specs" / "handover.stl"
-STANDINS = ROOT / "tests" / "test_sweep_standins.py"
+STANDINS = ROOT / "tests" / "support" / "sweep_standins.py"
 CELLS = 8
 SAMPLES = 15000
 LIGHT_CELLS = 24
@@ -193,7 +193,7 @@ def run(write: bool = True) -> dict[str, Any]:
         "overhead_per_cell_pool": pool_overhead,
         "overhead_per_cell_dask": dask_overhead,
         "dask_minus_pool_per_cell": dask_overhead - pool_overhead,
-        "planner": "stand-in (tests/test_sweep_standins.py), risk analysis real",
+        "planner": "stand-in (tests/support/sweep_standins.py), risk analysis real",
         "cpu_count": os.cpu_count(),
         "load_average_before": load_before,
         "load_average_after": os.getloadavg(),

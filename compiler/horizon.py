@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from . import ir
+from stlmission.compiler import ir
 
 
 def formula_horizon(formula: ir.Formula, step: float) -> int:

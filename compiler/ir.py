@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .errors import SourceSpan
-from .units import Dimension
+from stlmission.compiler.language.errors import SourceSpan
+from stlmission.compiler.language.units import Dimension
 
 # ----------------------------------------------------------------------------- expressions
 

@@ -11,8 +11,8 @@ from collections.abc import Callable
 from dataclasses import replace
 from functools import partial
 
-from . import ir
-from .arithmetic import BINARY_OPERATIONS
+from stlmission.compiler import ir
+from stlmission.compiler.semantics.arithmetic import BINARY_OPERATIONS
 
 
 def remove_implications(f: ir.Formula) -> ir.Formula:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
-from . import ir
+from stlmission.compiler import ir
 
 
 def subformulas(f: ir.Formula) -> Iterator[ir.Formula]:

@@ -42,10 +42,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from stlmission.compiler.vehicle import Vehicle, allocation_matrix, hover_forces
-
-from .config import ControllerConfig
-from .plant import rotation_from_euler
+from stlmission.compiler.vehicles.multirotor import Vehicle, allocation_matrix, hover_forces
+from stlmission.runtime.config import ControllerConfig
+from stlmission.runtime.plant import rotation_from_euler
 
 __all__ = ["ForceObserver", "TrackingController", "attitude_error"]
 

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from stlmission.compiler.geometry import FramePose, rotation_matrix
+from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.runtime.config import reject_unknown_keys
 
 __all__ = [
@@ -341,7 +341,7 @@ def _is_number(value: Any) -> bool:
 def _ranges(family: str, ranges: Mapping[str, float] | None) -> Mapping[str, float]:
     if ranges is not None:
         return ranges
-    from .config import load_runtime_config
+    from stlmission.runtime.config import load_runtime_config
 
     return load_runtime_config().random[family]
 

@@ -43,9 +43,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from stlmission.compiler import ir
-from stlmission.compiler.geometry import FramePose, region_faces
-
-from .config import MonitorConfig
+from stlmission.compiler.semantics.geometry import FramePose, region_faces
+from stlmission.runtime.config import MonitorConfig
 
 __all__ = ["Check", "CriticalSet", "CriticalTerm", "Monitor"]
 

@@ -26,10 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio
 
-from stlmission.compiler.rigid_body import build_model
-from stlmission.compiler.vehicle import Vehicle, allocation_matrix
-
-from .config import PlantConfig
+from stlmission.compiler.vehicles.multirotor import Vehicle, allocation_matrix
+from stlmission.compiler.vehicles.rigid_body import build_model
+from stlmission.runtime.config import PlantConfig
 
 __all__ = [
     "Plant",

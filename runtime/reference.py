@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from stlmission.compiler.dynamics import hover_state
+from stlmission.compiler.vehicles.dynamics import hover_state
 
 __all__ = [
     "STATE_COLUMNS",

@@ -85,14 +85,13 @@ from dataclasses import dataclass
 import casadi
 import numpy as np
 
-from stlmission.compiler.codegen import compiled_library
-from stlmission.compiler.dynamics import continuous_dynamics, state_size
-from stlmission.compiler.geometry import FramePose
-from stlmission.compiler.vehicle import Vehicle
-
-from .config import ReplannerConfig
-from .monitor import CriticalSet
-from .reference import Trajectory
+from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.compiler.vehicles.codegen import compiled_library
+from stlmission.compiler.vehicles.dynamics import continuous_dynamics, state_size
+from stlmission.compiler.vehicles.multirotor import Vehicle
+from stlmission.runtime.config import ReplannerConfig
+from stlmission.runtime.monitor import CriticalSet
+from stlmission.runtime.reference import Trajectory
 
 __all__ = ["RecoveryProblem", "RecoveryResult", "reconnection_time"]
 

@@ -40,14 +40,13 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 
-from stlmission.compiler.vehicle import Vehicle, load_vehicle
-
-from .config import PlantConfig, RuntimeConfig, load_runtime_config
-from .controller import TrackingController
-from .disturbances import Disturbances
-from .monitor import Check, CriticalSet, Monitor
-from .plant import Plant, PlantState, from_paper_state
-from .reference import (
+from stlmission.compiler.vehicles.multirotor import Vehicle, load_vehicle
+from stlmission.runtime.config import PlantConfig, RuntimeConfig, load_runtime_config
+from stlmission.runtime.controller import TrackingController
+from stlmission.runtime.disturbances import Disturbances
+from stlmission.runtime.monitor import Check, CriticalSet, Monitor
+from stlmission.runtime.plant import Plant, PlantState, from_paper_state
+from stlmission.runtime.reference import (
     Reference,
     Segment,
     Trajectory,
@@ -55,7 +54,7 @@ from .reference import (
     state_columns,
     trajectory_table,
 )
-from .replanner import RecoveryProblem
+from stlmission.runtime.replanner import RecoveryProblem
 
 __all__ = ["Event", "Flight", "recovery_problem", "record_reference", "simulate"]
 

@@ -4,9 +4,9 @@ The public entry points: `load_mission` (a `.stl` file -> `Mission`), `parse_for
 `robustness` for monitoring plain signals.
 """
 
-from stlmission.compiler.errors import MissionError
-from stlmission.compiler.frontend import parse_formula
-from stlmission.compiler.robustness import SmoothSemantics, robustness
+from stlmission.compiler.language.errors import MissionError
+from stlmission.compiler.language.frontend import parse_formula
+from stlmission.compiler.semantics.robustness import SmoothSemantics, robustness
 from stlmission.mission import Mission, load_mission
 
 __version__ = "0.1.0"

@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 
 from stlmission.compiler import ir
-from stlmission.compiler.frontend import load_mission_ir
-from stlmission.compiler.geometry import FramePose, frame_pose
+from stlmission.compiler.language.frontend import load_mission_ir
+from stlmission.compiler.language.unparse import unparse
 from stlmission.compiler.normalize import normalize
-from stlmission.compiler.robustness import EXACT, Semantics, evaluate
-from stlmission.compiler.signals import trajectory_signals
-from stlmission.compiler.unparse import unparse
+from stlmission.compiler.semantics.geometry import FramePose, frame_pose
+from stlmission.compiler.semantics.robustness import EXACT, Semantics, evaluate
+from stlmission.compiler.semantics.signals import trajectory_signals
 from stlmission.compiler.walk import signal_names
 
 
@@ -124,14 +124,14 @@ class Mission:
         the mission's plan block. Returns a `Plan` (verified robustness, margins,
         energy, the trajectory as a DataFrame, a one-row `summary`). ``warm_start``: a
         `compiler.choices.Guess` computed beforehand (default: computed here)."""
-        from stlmission.compiler.planner import plan_mission
+        from stlmission.compiler.planning.planner import plan_mission
 
         return plan_mission(self, method, energy_weight, kappa, smoothing,
                             warm_start=warm_start)
 
     def margins(self, trajectory) -> dict[str, float]:
         """Margin of every named predicate where the spec needs it (see `witness`)."""
-        from stlmission.compiler.margins import definition_margins
+        from stlmission.compiler.semantics.margins import definition_margins
 
         values, _ = self.signals(trajectory)
         return definition_margins(

@@ -5,10 +5,11 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-# the benchmark wrappers import benchmarks.*; appended, so the installed stlmission wins
-sys.path.append(str(ROOT))
-SPECS = ROOT / "specs"
+# tests.support.* and the benchmark wrappers' benchmarks.*; appended, so the installed
+# stlmission wins
+sys.path.append(str(Path(__file__).resolve().parents[1]))
+
+from tests.support.paths import SPECS  # noqa: E402
 
 
 @pytest.fixture

@@ -1,0 +1,399 @@
+"""Text -> surface syntax. The only module that imports Lark.
+
+Lark's errors are caught here once and become `MissionSyntaxError` with a sentence a
+user understands; Lark's trees never leave this module.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from pathlib import Path
+
+from lark import Lark, Token, Transformer, v_args
+from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, VisitError
+
+from stlmission.compiler.language import syntax as s
+from stlmission.compiler.language.errors import MissionError, MissionSyntaxError, SourceSpan
+
+_GRAMMAR = Path(__file__).with_name("mission.lark")
+
+
+@cache
+def _parser() -> Lark:
+    return Lark(
+        _GRAMMAR.read_text(),
+        parser="lalr",
+        lexer="contextual",
+        start=["start", "formula_only"],
+        propagate_positions=True,
+        maybe_placeholders=True,
+    )
+
+
+def parse_mission_text(text: str, file: str) -> list[s.Declaration | s.WhenBlock]:
+    """Parse a whole mission file into its declarations."""
+    return _run(text, file, "start")
+
+
+def parse_formula_text(text: str, file: str = "<formula>") -> s.Node:
+    """Parse a lone formula (no declarations)."""
+    return _run(text, file, "formula_only")
+
+
+def _run(text: str, file: str, start: str):
+    try:
+        tree = _parser().parse(text, start=start)
+    except UnexpectedInput as error:
+        raise _syntax_error(error, text, file) from None
+    try:
+        return _ToSyntax(file).transform(tree)
+    except VisitError as error:
+        if isinstance(error.orig_exc, MissionError):
+            raise error.orig_exc from None
+        raise
+
+
+# ----------------------------------------------------------------------------- tree -> syntax
+
+
+def _span(file: str, meta) -> SourceSpan:
+    return SourceSpan(file, meta.line, meta.column, meta.end_line, meta.end_column)
+
+
+def _token_span(file: str, token: Token) -> SourceSpan:
+    return SourceSpan(file, token.line, token.column, token.end_line, token.end_column)
+
+
+@v_args(meta=True)
+class _ToSyntax(Transformer):
+    """Builds `syntax` nodes; does no checking beyond the grammar."""
+
+    def __init__(self, file: str):
+        super().__init__()
+        self.file = file
+
+    def _sp(self, meta) -> SourceSpan:
+        return _span(self.file, meta)
+
+    # declarations -------------------------------------------------------------------
+    def start(self, meta, children):
+        return list(children)
+
+    def formula_only(self, meta, children):
+        return children[0]
+
+    def _decl(self, kind, meta, name: Token | None, value, extra=None) -> s.Declaration:
+        name_span = _token_span(self.file, name) if name is not None else None
+        return s.Declaration(
+            kind, str(name) if name is not None else None, value, self._sp(meta), name_span, extra
+        )
+
+    def mission_decl(self, meta, c):
+        return self._decl("mission", meta, c[0], None)
+
+    def vehicle_decl(self, meta, c):
+        return self._decl("vehicle", meta, None, str(c[0])[1:-1])
+
+    def horizon_decl(self, meta, c):
+        return self._decl("horizon", meta, None, c[0])
+
+    def step_decl(self, meta, c):
+        return self._decl("step", meta, None, c[0])
+
+    def extend_decl(self, meta, c):
+        return self._decl("extend", meta, None, str(c[0]))
+
+    def include_decl(self, meta, c):
+        return self._decl("include", meta, None, str(c[0])[1:-1])
+
+    def param_decl(self, meta, c):
+        return self._decl("param", meta, c[0], c[1])
+
+    def choice_decl(self, meta, c):
+        default, options = c[1], c[2:]
+        return self._decl(
+            "choice",
+            meta,
+            c[0],
+            str(default),
+            extra=(
+                _token_span(self.file, default),
+                tuple(str(o) for o in options),
+            ),
+        )
+
+    def when_decl(self, meta, c):
+        return s.WhenBlock(
+            str(c[0]), str(c[1]), tuple(c[2:]), self._sp(meta), _token_span(self.file, c[1])
+        )
+
+    def frame_decl(self, meta, c):
+        return self._decl("frame", meta, c[0], c[1], extra=c[2])
+
+    def region_decl(self, meta, c):
+        frame = c[2]
+        frame_ref = s.Name(str(frame), _token_span(self.file, frame)) if frame else None
+        return self._decl("region", meta, c[0], c[1], extra=frame_ref)
+
+    def start_decl(self, meta, c):
+        return self._decl("start", meta, None, c[0], extra=c[1])
+
+    def uncertainty_decl(self, meta, c):
+        return self._decl("uncertainty", meta, c[0], (str(c[1]), c[2], c[3]))
+
+    def def_decl(self, meta, c):
+        return self._decl("def", meta, c[0], c[1])
+
+    def plan_decl(self, meta, c):
+        return self._decl("plan", meta, None, tuple(c))
+
+    def minimize(self, meta, c):
+        return s.PlanItem("minimize", c[0], self._sp(meta))
+
+    def kappa(self, meta, c):
+        return s.PlanItem("kappa", c[0], self._sp(meta))
+
+    def smoothing(self, meta, c):
+        return s.PlanItem("smoothing", c[0], self._sp(meta))
+
+    def method(self, meta, c):
+        return s.PlanItem("method", str(c[0]), self._sp(meta))
+
+    # shapes ---------------------------------------------------------------------------
+    def box_axes(self, meta, c):
+        return s.BoxAxes(c[0], c[1], c[2], str(c[3]) if c[3] else None, self._sp(meta))
+
+    def box_corners(self, meta, c):
+        return s.BoxCorners(c[0], c[1], self._sp(meta))
+
+    def box_center(self, meta, c):
+        return s.BoxCenter(c[0], c[1], self._sp(meta))
+
+    def polytope(self, meta, c):
+        return s.PolytopeSyntax(tuple(c), self._sp(meta))
+
+    def halfspace(self, meta, c):
+        return s.Halfspace(c[0], c[1], self._sp(meta))
+
+    def range(self, meta, c):
+        return s.RangeSyntax(c[0], c[1], self._sp(meta))
+
+    interval = range
+
+    def vector(self, meta, c):
+        unit = c[-1]
+        return s.VectorSyntax(tuple(c[:-1]), str(unit) if unit else None, self._sp(meta))
+
+    # expressions ----------------------------------------------------------------------
+    def number(self, meta, c):
+        return s.Number(float(c[0]), str(c[1]) if c[1] else None, self._sp(meta))
+
+    def name(self, meta, c):
+        return s.Name(str(c[0]), self._sp(meta))
+
+    def call(self, meta, c):
+        args = tuple(a for a in c[1:] if a is not None)
+        return s.CallOp(str(c[0]), args, self._sp(meta))
+
+    def true_(self, meta, c):
+        return s.Bool(True, self._sp(meta))
+
+    def false_(self, meta, c):
+        return s.Bool(False, self._sp(meta))
+
+    def binary(self, meta, c):
+        return s.BinaryOp(str(c[1]), c[0], c[2], self._sp(meta))
+
+    def negate(self, meta, c):
+        return s.UnaryOp("-", c[0], self._sp(meta))
+
+    def attribute(self, meta, c):
+        return s.Attribute(c[0], str(c[1]), self._sp(meta))
+
+    def index(self, meta, c):
+        return s.IndexOp(c[0], c[1], self._sp(meta))
+
+    def implies(self, meta, c):
+        return s.BinaryOp("->", c[0], c[1], self._sp(meta))
+
+    def or_(self, meta, c):
+        return s.BinaryOp("or", c[0], c[1], self._sp(meta))
+
+    def and_(self, meta, c):
+        return s.BinaryOp("and", c[0], c[1], self._sp(meta))
+
+    def not_(self, meta, c):
+        return s.UnaryOp("not", c[0], self._sp(meta))
+
+    def always(self, meta, c):
+        return s.Temporal("always", c[1], (c[2],), self._sp(meta))
+
+    def eventually(self, meta, c):
+        return s.Temporal("eventually", c[1], (c[2],), self._sp(meta))
+
+    def until(self, meta, c):
+        return s.Temporal("until", c[2], (c[0], c[3]), self._sp(meta))
+
+    def release(self, meta, c):
+        return s.Temporal("release", c[2], (c[0], c[3]), self._sp(meta))
+
+    def next_(self, meta, c):
+        return s.Temporal("next", None, (c[1],), self._sp(meta))
+
+    def compare(self, meta, c):
+        return s.Comparison(c[0], str(c[1]), c[2], c[3], self._sp(meta))
+
+    def scale(self, meta, c):
+        return c[0]
+
+    def in_range(self, meta, c):
+        return s.Membership(c[0], c[1], False, c[2], self._sp(meta))
+
+    def in_region(self, meta, c):
+        return s.Membership(c[0], s.Name(str(c[1]), _token_span(self.file, c[1])), False,
+                            c[2], self._sp(meta))
+
+    def outside_region(self, meta, c):
+        return s.Membership(c[0], s.Name(str(c[1]), _token_span(self.file, c[1])), True,
+                            c[2], self._sp(meta))
+
+
+# ----------------------------------------------------------------------------- syntax errors
+
+_TERMINAL_WORDS = {
+    "RSQB": "`]`",
+    "LSQB": "`[`",
+    "RPAR": "`)`",
+    "LPAR": "`(`",
+    "RBRACE": "`}`",
+    "LBRACE": "`{`",
+    "COMMA": "`,`",
+    "NAME": "a name",
+    "NUMBER": "a number",
+    "UNIT": "a unit",
+    "STRING": "a quoted file name",
+    "CMP": "a comparison (<=, >=)",
+    "ADD": "`+` or `-`",
+    "MUL": "`*` or `/`",
+    "EQUAL": "`=`",
+    "MINUS": "`-`",
+    "__ANON_0": "`:=`",
+}
+
+_CLOSERS = {"[": "]", "(": ")", "{": "}"}
+_CLOSER_TERMINALS = {"]": "RSQB", ")": "RPAR", "}": "RBRACE"}
+
+
+def _syntax_error(error: UnexpectedInput, text: str, file: str) -> MissionSyntaxError:
+    lines = text.splitlines()
+    if isinstance(error, UnexpectedCharacters):
+        line, column = error.line, error.column
+        char = text[error.pos_in_stream] if error.pos_in_stream < len(text) else ""
+        span = SourceSpan(file, line, column, line, column + 1)
+        return MissionSyntaxError(span, f"unexpected character `{char}`")
+    if isinstance(error, UnexpectedEOF):
+        offset = len(text)
+        line = max(len(lines), 1)
+        column = len(lines[-1]) + 1 if lines else 1
+        token_text = "the end of the file"
+    else:
+        token = error.token
+        if token.type == "$END":
+            offset, token_text = len(text), "the end of the file"
+            line = max(len(lines), 1)
+            column = len(lines[-1]) + 1 if lines else 1
+        else:
+            offset, line, column = token.start_pos, token.line, token.column
+            token_text = f"`{token}`"
+    expected = set(getattr(error, "expected", ()) or ())
+    opener = _unclosed_bracket(text, offset)
+    if opener is not None:
+        char, open_line, open_column, what = opener
+        closer = _CLOSERS[char]
+        if _CLOSER_TERMINALS[closer] in expected:
+            # LALR notices a missing closer only at the next token, often on a later
+            # line: point just after the previous token instead.
+            line, column = _after_previous_token(text, offset)
+            span = SourceSpan(file, line, column, line, column + 1)
+            return MissionSyntaxError(
+                span,
+                f"expected `{closer}` to close the {what} opened at {open_line}:{open_column}",
+            )
+    span = SourceSpan(file, line, column, line, column + max(len(token_text) - 2, 1))
+    if {"NAME", "NUMBER"} <= expected:
+        return MissionSyntaxError(span, f"unexpected {token_text}; expected a formula or a number")
+    words = sorted({_TERMINAL_WORDS.get(t, _keyword(t)) for t in expected})
+    words = [w for w in words if w]
+    if words and len(words) <= 6:
+        return MissionSyntaxError(span, f"unexpected {token_text}; expected {_or_list(words)}")
+    return MissionSyntaxError(span, f"unexpected {token_text} here")
+
+
+def _keyword(terminal: str) -> str:
+    if terminal in {"ALWAYS", "EVENTUALLY", "UNTIL", "NEXT", "HOLD"}:
+        return f"`{terminal.lower()}`"
+    if terminal.isupper() and terminal.isalpha():
+        return f"`{terminal.lower()}`"
+    return ""
+
+
+def _or_list(words: list[str]) -> str:
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + " or " + words[-1]
+
+
+def _unclosed_bracket(text: str, offset: int) -> tuple[str, int, int, str] | None:
+    """The innermost bracket still open at ``offset``: (char, line, column, what)."""
+    stack: list[tuple[str, int, int, str]] = []
+    line, column, i = 1, 1, 0
+    while i < offset and i < len(text):
+        char = text[i]
+        if char == "#":
+            while i < len(text) and text[i] != "\n":
+                i += 1
+            continue
+        if char == '"':
+            end = text.find('"', i + 1)
+            end = len(text) if end < 0 else end
+            column += end - i + 1
+            i = end + 1
+            continue
+        if char in _CLOSERS:
+            stack.append((char, line, column, _bracket_role(text, i)))
+        elif char in _CLOSER_TERMINALS and stack and _CLOSERS[stack[-1][0]] == char:
+            stack.pop()
+        if char == "\n":
+            line, column = line + 1, 1
+        else:
+            column += 1
+        i += 1
+    return stack[-1] if stack else None
+
+
+def _bracket_role(text: str, i: int) -> str:
+    char = text[i]
+    if char == "(":
+        return "parenthesis"
+    if char == "{":
+        return "block"
+    before = text[:i].rstrip()
+    word = before.split()[-1] if before.split() else ""
+    for keyword in ("always", "eventually", "until", "G", "F", "U"):
+        if word.endswith(keyword):
+            return "interval"
+    return "range" if word in {"in", "x", "y", "z"} else "bracket"
+
+
+def _after_previous_token(text: str, offset: int) -> tuple[int, int]:
+    """Line and column just after the last non-blank, non-comment text before offset."""
+    end = offset
+    while True:
+        while end > 0 and text[end - 1].isspace():
+            end -= 1
+        line_start = text.rfind("\n", 0, end) + 1
+        comment = text.find("#", line_start, end)
+        if comment >= 0:
+            end = comment
+            continue
+        break
+    line = text.count("\n", 0, end) + 1
+    return line, end - line_start + 1

@@ -1,0 +1,190 @@
+"""IR -> mission text. ``parse(unparse(m)) == m`` for every checked mission."""
+
+from __future__ import annotations
+
+from stlmission.compiler import ir
+from stlmission.compiler.language.units import ANGLE, DIMENSIONLESS, LENGTH, format_quantity
+
+_PRECEDENCE = {"->": 1, "or": 2, "and": 3, "until": 4, "unary": 5, "atom": 6}
+
+
+def unparse(mission: ir.Mission) -> str:
+    """Canonical text of a mission: SI values, `when` blocks resolved, named
+    predicates declared before the formula."""
+    lines = [f"mission {mission.name}"]
+    if mission.vehicle is not None:
+        lines.append(f'vehicle "{mission.vehicle}"')
+    lines.append(f"horizon {format_quantity(mission.horizon, _TIME)}")
+    lines.append(f"step {format_quantity(mission.step, _TIME)}")
+    if mission.extend_hold:
+        lines.append("extend hold")
+    for param in mission.params:
+        if param.choices:
+            lines.append(f"choice {param.name} = {param.value} of {{{', '.join(param.choices)}}}")
+        else:
+            lines.append(f"param {param.name} = {format_quantity(param.value, param.dimension)}")
+    for frame in mission.frames:
+        lines.append(f"frame {frame.name} at {_vector(frame.position, LENGTH)} "
+                     f"rpy {_vector(frame.rpy, ANGLE)}")
+    for u in mission.uncertainties:
+        lines.append(f"uncertainty {u.frame} position mean {_vector(u.position_mean, LENGTH)} "
+                     f"variance {_vector(u.position_variance, LENGTH**2)}")
+        lines.append(f"uncertainty {u.frame} rpy mean {_vector(u.rpy_mean, ANGLE)} "
+                     f"variance {_vector(u.rpy_variance, ANGLE**2)}")
+    if mission.start is not None:
+        lines.append(f"start position {_vector(mission.start.position, LENGTH)} "
+                     f"rpy {_vector(mission.start.rpy, ANGLE)}")
+    for region in mission.regions:
+        lines.append(_region(region))
+    names = {d.formula: d.name for d in mission.definitions}
+    for definition in mission.definitions:
+        lines.append(f"{definition.name} := {definition_text(definition.formula, names)}")
+    lines.append(f"spec := {formula_text(mission.spec, names)}")
+    if mission.critical is not None:
+        lines.append(f"critical := {formula_text(mission.critical, names)}")
+    plan = mission.plan
+    lines.append("plan")
+    lines.append(f"  minimize {_number(plan.energy_weight)} * energy - robustness")
+    lines.append(f"  robustness >= {_number(plan.kappa)}")
+    lines.append(f"  smoothing {_number(plan.smoothing)}")
+    lines.append(f"  method {plan.method}")
+    return "\n".join(lines) + "\n"
+
+
+_TIME = ir.Dimension(time=1)
+
+
+def _number(value: float) -> str:
+    return format_quantity(value, DIMENSIONLESS)
+
+
+def _vector(values, dimension) -> str:
+    text = format_quantity(1.0, dimension)
+    unit = f" {text.split(' ', 1)[1]}" if " " in text else ""
+    return "(" + ", ".join(_number(v) for v in values) + f"){unit}"
+
+
+def _region(region: ir.Region) -> str:
+    shape = region.shape
+    if isinstance(shape, ir.Box) and len(shape.lo) == 2:
+        text = " ".join(f"{axis} [{_number(a)}, {_number(b)}]"
+                        for axis, a, b in zip("xy", shape.lo, shape.hi, strict=True)) + " m"
+        text = f"box {text}"
+    elif isinstance(shape, ir.Box):
+        text = f"box from {_vector(shape.lo, LENGTH)} to {_vector(shape.hi, LENGTH)}"
+    else:
+        faces = ", ".join(
+            f"{_vector(n, DIMENSIONLESS)} <= {format_quantity(b, LENGTH)}"
+            for n, b in zip(shape.normals, shape.offsets, strict=True)
+        )
+        text = f"polytope {faces}"
+    frame = f" in {region.frame}" if region.frame else ""
+    return f"region {region.name} = {text}{frame}"
+
+
+def definition_text(f: ir.Formula, names: dict[ir.Formula, str]) -> str:
+    """The body of a named definition, other definitions by their names."""
+    if isinstance(f, ir.PREDICATE_TYPES):
+        return _predicate(f, named=False)
+    return _Printer(names, skip=f).formula(f, 0)
+
+
+def formula_text(f: ir.Formula, names: dict[ir.Formula, str] | None = None) -> str:
+    """Mission-language text of a formula; subformulas found in ``names`` (named
+    definitions) print as their name."""
+    return _Printer(names or {}, skip=None).formula(f, 0)
+
+
+class _Printer:
+    def __init__(self, names: dict[ir.Formula, str], skip: ir.Formula | None):
+        self.names = names
+        self.skip = skip
+
+    def formula(self, f: ir.Formula, context: int) -> str:
+        if f is not self.skip and f in self.names:
+            return self.names[f]
+        sub = self.formula
+        if isinstance(f, ir.TrueF):
+            return "true"
+        if isinstance(f, ir.FalseF):
+            return "false"
+        if isinstance(f, ir.PREDICATE_TYPES):
+            text, level = _predicate(f, named=True), _PRECEDENCE["atom"]
+            if f.name is None:
+                level = _PRECEDENCE["until"]
+        elif isinstance(f, ir.Not):
+            text, level = f"not {sub(f.arg, _PRECEDENCE['unary'])}", _PRECEDENCE["unary"]
+        elif isinstance(f, ir.And | ir.Or):
+            word = "and" if isinstance(f, ir.And) else "or"
+            level = _PRECEDENCE[word]
+            # operands one level up, so that nested and/or keep their parentheses
+            text = f" {word} ".join(sub(a, level + 1) for a in f.args)
+        elif isinstance(f, ir.Implies):
+            level = _PRECEDENCE["->"]
+            text = f"{sub(f.lhs, level + 1)} -> {sub(f.rhs, level)}"
+        elif isinstance(f, ir.Always | ir.Eventually):
+            word = "always" if isinstance(f, ir.Always) else "eventually"
+            level = _PRECEDENCE["unary"]
+            text = f"{word}{_interval(f.interval)} {sub(f.arg, level)}"
+        elif isinstance(f, ir.Until | ir.Release):
+            word = "until" if isinstance(f, ir.Until) else "release"
+            level = _PRECEDENCE["until"]
+            text = (f"{sub(f.lhs, _PRECEDENCE['unary'])} {word}{_interval(f.interval)} "
+                    f"{sub(f.rhs, _PRECEDENCE['unary'])}")
+        elif isinstance(f, ir.Next):
+            level = _PRECEDENCE["unary"]
+            text = f"next {sub(f.arg, level)}"
+        else:
+            raise TypeError(f"cannot print {f!r}")
+        return f"({text})" if level < context else text
+
+
+def _interval(interval: ir.Interval) -> str:
+    if isinstance(interval, ir.StepInterval):
+        return f"[{interval.lo} steps, {interval.hi} steps]"
+    return (f"[{format_quantity(interval.lo, _TIME)}, "
+            f"{format_quantity(interval.hi, _TIME)}]")
+
+
+def _predicate(p: ir.Predicate, named: bool) -> str:
+    if named and p.name is not None:
+        return p.name
+    if isinstance(p, ir.Compare):
+        text = f"{expr_text(p.lhs)} {p.op} {expr_text(p.rhs)}"
+        dimension = _dimension_of(p.lhs) or _dimension_of(p.rhs)
+    elif isinstance(p, ir.InRange):
+        text = f"{expr_text(p.expr)} in [{expr_text(p.lo)}, {expr_text(p.hi)}]"
+        dimension = _dimension_of(p.lo) or _dimension_of(p.hi)
+    else:
+        text = f"{expr_text(p.expr)} in {p.region}"
+        dimension = LENGTH
+    if p.scale != 1.0:
+        text += f" scale {format_quantity(p.scale, dimension or DIMENSIONLESS)}"
+    return text
+
+
+def _dimension_of(e: ir.Expr):
+    return e.dimension if isinstance(e, ir.Const) else None
+
+
+_AXIS_NAMES = ("x", "y", "z")
+_OP_LEVEL = {"+": 1, "-": 1, "*": 2, "/": 2}
+
+
+def expr_text(e: ir.Expr, context: int = 0) -> str:
+    if isinstance(e, ir.Const):
+        text = format_quantity(e.value, e.dimension)
+        return f"({text})" if e.value < 0 and context > 0 else text
+    if isinstance(e, ir.SignalRef):
+        if e.component is None:
+            return e.name
+        if e.name in {"position", "velocity", "angular_velocity", "euler"}:
+            return f"{e.name}.{_AXIS_NAMES[e.component]}"
+        return f"{e.name}[{e.component + 1}]"
+    if isinstance(e, ir.Negate):
+        return f"-{expr_text(e.arg, 3)}"
+    if isinstance(e, ir.Call):
+        return f"{e.function}({', '.join(expr_text(a) for a in e.args)})"
+    level = _OP_LEVEL[e.op]
+    text = f"{expr_text(e.lhs, level)} {e.op} {expr_text(e.rhs, level + 1)}"
+    return f"({text})" if level < context else text

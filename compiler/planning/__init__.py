@@ -1,0 +1,1 @@
+"""stlmission.compiler.planning"""

@@ -1,0 +1,162 @@
+"""Planning for the vehicles of `kinematics`: integrators and the unicycle.
+
+Same method as the multirotor (`planner`), with the vehicle's own model everywhere:
+
+1. Warm start. A linear vehicle (the integrators) gets the mixed-integer program of the
+   whole formula on its *exact* model (`milp.linear_vehicle_guess`: big-M encoding;
+   HiGHS, relative gap ``milp.EXACT_MODEL_GAP``): with only linear predicates the MILP's
+   optimum is the largest exact robustness any trajectory of the vehicle can have
+   (``Guess.global_optimum``). A unicycle (or a linear vehicle whose MILP finds nothing)
+   starts from the smooth NLP below, from rest at the start.
+2. The exact NLP: the witness of the warm start fixes the discrete choices
+   (`choices.atom_choices`); IPOPT maximises t subject to every margin >= t, the dynamics,
+   the state and input bounds, minus ``w * energy`` (`kinematics` module docstring). For an
+   integrator with linear predicates this is a convex QP, solved to its global optimum.
+3. Verification: the inputs are rolled out by the same discrete model from x_0 and scored by
+   the exact evaluator.
+
+The smooth method maximises the lifted smooth robustness (`smooth_casadi`) instead.
+Variables are CasADi SX: these problems are small (tens of steps, a few states).
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi
+import numpy as np
+import pandas as pd
+
+from stlmission.compiler.horizon import formula_horizon
+from stlmission.compiler.planning.choices import (
+    AtomChoice,
+    Guess,
+    choice_margins,
+    sliced_components,
+)
+from stlmission.compiler.planning.transcribe import SolveResult
+from stlmission.compiler.semantics.smooth_casadi import SmoothRobustness, hold
+from stlmission.compiler.vehicles.kinematic import KinematicVehicle, load_kinematic_vehicle
+
+# w = 0 leaves a plateau of equally robust plans; this energy weight picks a calm one
+TIE_BREAK_WEIGHT = 1e-3
+IPOPT_OPTIONS = {"print_level": 0, "sb": "yes", "mumps_pivot_order": 0, "max_iter": 1000}
+
+
+class KinematicModel:
+    """The planner's view of a kinematic vehicle (same interface as the multirotor's)."""
+
+    def __init__(self, mission):
+        self.mission = mission
+        self.vehicle: KinematicVehicle = load_kinematic_vehicle(mission.vehicle_path)
+        start = mission.ir.start
+        self.x0 = self.vehicle.start_state(start.position, start.rpy[2])
+        self.step = mission.ir.step
+        self.steps = mission.ir.steps
+
+    # -- warm start -----------------------------------------------------------------------
+    def guess(self, smoothing: float) -> Guess:
+        if self.vehicle.linear:
+            # highspy loads only when a MILP runs (`milp`)
+            from stlmission.compiler.planning.milp import linear_vehicle_guess
+
+            found = linear_vehicle_guess(self.mission, self.vehicle, self.x0, self.step,
+                                         self.steps)
+            if found is not None:
+                return found
+        rest = np.zeros((self.vehicle.nu, self.steps))
+        states = self.vehicle.rollout(self.x0, rest, self.step)
+        smooth = self.solve("smooth", 0.0, -np.inf, smoothing, states, rest, None)
+        return Guess(smooth.states, "smooth NLP on the vehicle's model", inputs=smooth.inputs)
+
+    # -- the NLP --------------------------------------------------------------------------
+    def solve(self, method: str, energy_weight: float, kappa: float, smoothing: float,
+              guess_states: np.ndarray, guess_inputs: np.ndarray | None,
+              choices: list[AtomChoice] | None) -> SolveResult:
+        """Build and solve one NLP (``exact`` needs ``choices``)."""
+        started = time.perf_counter()
+        v, m = self.vehicle, self.mission.ir
+        N = self.steps
+        X = casadi.SX.sym("X", v.nx, N + 1)
+        U = casadi.SX.sym("U", v.nu, N)
+        lbx = [np.repeat(v.state_lower[:, None], N + 1, 1), np.repeat(v.input_lower[:, None], N, 1)]
+        ubx = [np.repeat(v.state_upper[:, None], N + 1, 1), np.repeat(v.input_upper[:, None], N, 1)]
+        lbx[0][:, 0] = ubx[0][:, 0] = self.x0
+        variables = [casadi.vec(X), casadi.vec(U)]
+        lbx = [b.ravel(order="F") for b in lbx]
+        ubx = [b.ravel(order="F") for b in ubx]
+        inputs0 = np.zeros((v.nu, N)) if guess_inputs is None else guess_inputs
+        init = [guess_states.ravel(order="F"), inputs0.ravel(order="F")]
+        g = [casadi.vec(v.step(X[:, :-1], U, self.step) - X[:, 1:])]
+        lbg, ubg = [np.zeros(v.nx * N)], [np.zeros(v.nx * N)]
+        signals = v.signals(X, U)
+        regions = {r.name: r for r in m.regions}
+        frames = self.mission.frame_poses()
+        energy = v.energy(X, U)
+        if method == "exact":
+            t = casadi.SX.sym("t")
+            variables.append(t)
+            lbx.append(np.array([kappa]))
+            ubx.append(np.array([np.inf]))
+            stacked = choice_margins(choices or [],
+                                     sliced_components(signals, regions, frames, N + 1))
+            g.append(stacked - t)
+            lbg.append(np.zeros(stacked.shape[0]))
+            ubg.append(np.full(stacked.shape[0], np.inf))
+            numeric = casadi.Function("margins", [X, U], [stacked])(guess_states, inputs0)
+            init.append(np.array([max(float(np.array(numeric).min()), kappa)]))
+            rho = t
+        else:
+            pad = max(0, formula_horizon(self.mission.formula, 1.0) - N)
+            walk = SmoothRobustness(hold(signals, pad), regions, frames, smoothing)
+            rho = walk.formula(self.mission.formula)[0, 0]
+            g.append(rho)
+            lbg.append(np.array([kappa]))
+            ubg.append(np.array([np.inf]))
+        objective = max(energy_weight, TIE_BREAK_WEIGHT) * energy - rho
+        w = casadi.vertcat(*variables)
+        solver = casadi.nlpsol("kinematic", "ipopt", {"x": w, "f": objective,
+                                                      "g": casadi.vertcat(*g)},
+                               {"print_time": False, "ipopt": IPOPT_OPTIONS})
+        build = time.perf_counter() - started
+        started = time.perf_counter()
+        out = solver(x0=np.concatenate(init), lbx=np.concatenate(lbx),
+                     ubx=np.concatenate(ubx), lbg=np.concatenate(lbg),
+                     ubg=np.concatenate(ubg))
+        elapsed = time.perf_counter() - started
+        stats = solver.stats()
+        sol = np.array(out["x"]).ravel()
+        states = sol[: v.nx * (N + 1)].reshape((v.nx, N + 1), order="F")
+        inputs = sol[v.nx * (N + 1): v.nx * (N + 1) + v.nu * N].reshape((v.nu, N), order="F")
+        value = float(casadi.Function("rho", [w], [rho])(sol))
+        return SolveResult(states, inputs, str(stats.get("return_status")),
+                        bool(stats.get("success")), int(stats.get("iter_count", 0)), build,
+                        elapsed, value)
+
+    # -- tables and verification ----------------------------------------------------------
+    def simulate(self, inputs: np.ndarray) -> np.ndarray:
+        return self.vehicle.rollout(self.x0, inputs, self.step)
+
+    def zero_inputs(self) -> np.ndarray:
+        return np.zeros((self.vehicle.nu, self.steps))
+
+    def choice_signals(self, states: np.ndarray, inputs: np.ndarray) -> dict:
+        return self.vehicle.signals(casadi.DM(states), casadi.DM(inputs))
+
+    def table(self, states: np.ndarray, inputs: np.ndarray) -> pd.DataFrame:
+        """Trajectory columns: t, the state's and the input's (u_N = 0)."""
+        v = self.vehicle
+        table = {"t": np.arange(states.shape[1]) * self.step}
+        table.update({name: states[i] for i, name in enumerate(v.state_columns)})
+        padded = np.hstack([inputs, np.zeros((v.nu, 1))])
+        table.update({name: padded[i] for i, name in enumerate(v.input_columns)})
+        return pd.DataFrame(table)
+
+    def summary(self, states: np.ndarray, inputs: np.ndarray) -> dict[str, float]:
+        """Energy (quadratic cost), peak speed [m/s], path length [m]; no rotors."""
+        d = self.vehicle.dimension
+        steps = np.diff(states[:d], axis=1)
+        return {"energy": self.vehicle.energy(states, inputs),
+                "energy_normalised": float("nan"), "peak_rotor_speed": float("nan"),
+                "peak_speed": float(self.vehicle.speeds(states, inputs).max()),
+                "path_length": float(np.linalg.norm(steps, axis=0).sum())}

@@ -1,0 +1,172 @@
+"""The signals a mission may talk about: their dimension and width.
+
+Vehicle signals come from the planned or flown trajectory (see `trajectory_signals`);
+plain monitored signals (``parse_formula(..., signals=[...])``) are dimensionless scalars.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from stlmission.compiler.language.units import (
+    ACCELERATION,
+    ANGLE,
+    ANGULAR_VELOCITY,
+    DIMENSIONLESS,
+    FORCE,
+    FREQUENCY,
+    LENGTH,
+    VELOCITY,
+    Dimension,
+)
+
+ROTORS = -1  # width placeholder: one entry per rotor of the vehicle
+
+
+@dataclass(frozen=True, slots=True)
+class SignalKind:
+    dimension: Dimension
+    width: int  # 1 for a scalar, 3 for a vector in space, ROTORS per rotor
+
+
+VEHICLE_SIGNALS: dict[str, SignalKind] = {
+    "position": SignalKind(LENGTH, 3),
+    "velocity": SignalKind(VELOCITY, 3),
+    "speed": SignalKind(VELOCITY, 1),
+    "horizontal_speed": SignalKind(VELOCITY, 1),
+    "euler": SignalKind(ANGLE, 3),
+    "roll": SignalKind(ANGLE, 1),
+    "pitch": SignalKind(ANGLE, 1),
+    "yaw": SignalKind(ANGLE, 1),
+    "angular_velocity": SignalKind(ANGULAR_VELOCITY, 3),
+    "course": SignalKind(ANGLE, 1),
+    "rotor_force": SignalKind(FORCE, ROTORS),
+    "rotor_speed": SignalKind(FREQUENCY, ROTORS),
+}
+
+PLAIN_SIGNAL = SignalKind(DIMENSIONLESS, 1)
+
+# Vehicle kinds besides the multirotor: planar or spatial integrators and the unicycle.
+PLANNED_KINDS = ("single_integrator", "double_integrator", "unicycle")
+
+
+class VehicleKindError(ValueError):
+    """A vehicle file of a non-multirotor kind lacks or misstates its dimension."""
+
+
+def kind_signals(kind: str, document: dict, source: str) -> tuple[dict[str, SignalKind], int]:
+    """The signals of a vehicle kind and the dimension of the space it moves in."""
+    if kind == "unicycle":
+        dimension = 2
+        signals = {"position": SignalKind(LENGTH, 2), "heading": SignalKind(ANGLE, 1),
+                   "speed": SignalKind(VELOCITY, 1),
+                   "turn_rate": SignalKind(ANGULAR_VELOCITY, 1)}
+        return signals, dimension
+    dimension = document.get("dimension")
+    if dimension not in (2, 3):
+        raise VehicleKindError(f"{source}: dimension: a {kind} moves in 2 or 3 dimensions")
+    signals = {"position": SignalKind(LENGTH, dimension)}
+    if kind == "double_integrator":
+        signals["velocity"] = SignalKind(VELOCITY, dimension)
+        signals["speed"] = SignalKind(VELOCITY, 1)
+        signals["acceleration"] = SignalKind(ACCELERATION, dimension)
+    else:
+        signals["velocity"] = SignalKind(VELOCITY, dimension)
+    return signals, dimension
+
+AXES = {"x": 0, "y": 1, "z": 2}
+
+# Trajectory table columns (see README "Trajectory tables").
+POSITION_COLUMNS = ("p_x", "p_y", "p_z")
+EULER_COLUMNS = ("roll", "pitch", "yaw")
+VELOCITY_COLUMNS = ("v_x", "v_y", "v_z")
+ANGULAR_VELOCITY_COLUMNS = ("omega_x", "omega_y", "omega_z")
+
+
+def rotor_columns(prefix: str, rotor_count: int) -> tuple[str, ...]:
+    """Column names of a per-rotor quantity, numbered from 1 like the vehicle file."""
+    return tuple(f"{prefix}_{i}" for i in range(1, rotor_count + 1))
+
+
+class TrajectoryError(ValueError):
+    """A trajectory lacks a column the formula needs, or columns disagree in shape."""
+
+
+def trajectory_signals(
+    columns: Mapping[str, np.ndarray],
+    names: set[str],
+    rotor_count: int,
+    force_coefficient: float | None,
+    dimension: int = 3,
+) -> dict[str, np.ndarray]:
+    """Vehicle signals of shape (width, K, N+1) from trajectory columns.
+
+    Columns are arrays of shape (N+1,) or (K, N+1). ``names`` are the signals the formula
+    uses; ``dimension`` 2 reads only the x and y columns of position, velocity and
+    acceleration (a_x, a_y). A unicycle's speed and turn rate are its `speed` and
+    `turn_rate` columns, its heading the `heading` column. Derived signals: speed = |v|;
+    course = atan2(v_y, v_x) [rad] (0 at rest, NumPy's convention); rotor_speed =
+    sqrt(xi / c_f) [Hz] when no rotor_speed_i columns are given (c_f in N/Hz^2 from the
+    vehicle file).
+    """
+
+    def stack(column_names: tuple[str, ...]) -> np.ndarray:
+        missing = [c for c in column_names if c not in columns]
+        if missing:
+            raise TrajectoryError(
+                f"the trajectory has no column {', '.join(repr(m) for m in missing)}"
+            )
+        arrays = components(column_names)
+        if len(arrays) == 1:
+            return arrays[0][None]  # a view, no copy
+        return np.stack(arrays, axis=0)
+
+    def components(column_names: tuple[str, ...]) -> list[np.ndarray]:
+        missing = [c for c in column_names if c not in columns]
+        if missing:
+            raise TrajectoryError(
+                f"the trajectory has no column {', '.join(repr(m) for m in missing)}"
+            )
+        return [np.atleast_2d(np.asarray(columns[c], dtype=float)) for c in column_names]
+
+    out: dict[str, np.ndarray] = {}
+    for name in names:
+        if name == "position":
+            out[name] = stack(POSITION_COLUMNS[:dimension])
+        elif name == "velocity":
+            out[name] = stack(VELOCITY_COLUMNS[:dimension])
+        elif name == "acceleration":
+            out[name] = stack(("a_x", "a_y", "a_z")[:dimension])
+        elif name in ("heading", "turn_rate") or (name == "speed" and "speed" in columns):
+            out[name] = stack((name,))
+        elif name in ("speed", "horizontal_speed"):
+            v = components(VELOCITY_COLUMNS[: dimension if name == "speed" else 2])
+            out[name] = np.sqrt(sum(component**2 for component in v))[None]
+        elif name == "euler":
+            out[name] = stack(EULER_COLUMNS)
+        elif name in EULER_COLUMNS:
+            out[name] = stack((name,))
+        elif name == "angular_velocity":
+            out[name] = stack(ANGULAR_VELOCITY_COLUMNS)
+        elif name == "course":
+            v = components(VELOCITY_COLUMNS[:2])
+            out[name] = np.arctan2(v[1], v[0])[None]
+        elif name == "rotor_force":
+            out[name] = stack(rotor_columns("xi", rotor_count))
+        elif name == "rotor_speed":
+            speed_columns = rotor_columns("rotor_speed", rotor_count)
+            if all(c in columns for c in speed_columns):
+                out[name] = stack(speed_columns)
+            elif force_coefficient is None:
+                raise TrajectoryError(
+                    "rotor_speed needs rotor_speed_i columns or a vehicle with c_f"
+                )
+            else:
+                forces = stack(rotor_columns("xi", rotor_count))
+                out[name] = np.sqrt(np.maximum(forces, 0.0) / force_coefficient)
+        else:
+            raise TrajectoryError(f"unknown vehicle signal '{name}'")
+    return out

@@ -1,0 +1,441 @@
+"""Multirotor vehicle model: the vehicle file (TOML), its rotors and the allocation matrix.
+
+A vehicle file gives the rigid body (mass, inertia about the centre of mass, gravity) and
+an explicit list of rotors. All quantities are SI and expressed in the body frame, whose
+origin is the centre of mass (CoM), x forward, y left, z up.
+
+Rotor model (paper, Section "System modeling"): rotor ``i`` with squared speed
+``Omega_i`` [Hz^2] produces the force ``xi_i = c_f Omega_i`` [N] along its unit axis
+``z_i`` and the drag torque ``c_tau Omega_i`` [N m] about it. With ``xi_i`` as the rotor
+variable the body wrench about the CoM is::
+
+    force_i  = xi_i z_i
+    torque_i = (p_i x z_i + spin_i (c_tau / c_f) z_i) xi_i
+
+Spin convention: ``spin_i = +1`` means the propeller turns clockwise seen from the tip of
+``z_i`` (its angular velocity points along ``-z_i``); the motor's reaction to the
+aerodynamic drag then pushes the body along ``+z_i``. ``spin_i = -1`` is counter-clockwise
+and gives ``-z_i``. The paper folds this sign into a per-rotor ``c_tau_i``; here ``c_tau``
+is a positive magnitude and the sign lives in ``spin``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stlmission.compiler.semantics.signals import PLANNED_KINDS
+
+__all__ = [
+    "Rotor",
+    "Vehicle",
+    "VehicleError",
+    "actuation_rank",
+    "allocation_matrix",
+    "hover_forces",
+    "load_vehicle",
+    "rotor_speed_hz",
+]
+
+# An axis whose norm differs from 1 by less than this is renormalised (it is rounding in
+# the file); anything further off is rejected, because it is more likely a typo than an
+# intended direction.
+AXIS_NORM_TOLERANCE = 1e-6
+
+# Relative tolerance for symmetry of a full 3x3 inertia matrix.
+INERTIA_SYMMETRY_TOLERANCE = 1e-9
+
+# Relative tolerance on the wrench balance of a hover solution.
+HOVER_WRENCH_TOLERANCE = 1e-9
+
+VEHICLE_KINDS = ("multirotor",)
+TOP_LEVEL_KEYS = (
+    "name",
+    "kind",
+    "mass",
+    "inertia",
+    "gravity",
+    "force_min",
+    "force_max",
+    "c_f",
+    "c_tau",
+    "rotor",
+)
+ROTOR_KEYS = ("position", "axis", "spin")
+
+Vector3 = tuple[float, float, float]
+Matrix3 = tuple[Vector3, Vector3, Vector3]
+
+
+class VehicleError(ValueError):
+    """A vehicle file is malformed or describes an impossible vehicle.
+
+    The message starts with the file path and the offending key, e.g.
+    ``specs/vehicles/x.toml: rotor[2].axis: expected 3 numbers, got 2``.
+    """
+
+
+@dataclass(frozen=True, slots=True)
+class Rotor:
+    """One motor-propeller unit, in the body frame.
+
+    Attributes:
+        position: Rotor centre p_i [m] in the body frame (relative to the CoM).
+        axis: Unit thrust direction z_i [-] in the body frame.
+        spin: +1 (clockwise seen from the tip of ``axis``: drag torque on the body along
+            +axis) or -1 (counter-clockwise: along -axis).
+    """
+
+    position: Vector3
+    axis: Vector3
+    spin: int
+
+
+@dataclass(frozen=True, slots=True)
+class Vehicle:
+    """A multirotor as read from its vehicle file.
+
+    Attributes:
+        name: Vehicle name.
+        kind: Vehicle kind; only ``"multirotor"`` exists.
+        mass: m [kg].
+        inertia: J [kg m^2], 3x3 symmetric positive definite, about the CoM in body axes.
+        gravity: g [m/s^2], magnitude; the world gravity vector is (0, 0, -g).
+        force_min: Lower rotor force bound [N].
+        force_max: Upper rotor force bound [N].
+        c_f: Force coefficient [N/Hz^2]: xi = c_f Omega, Omega the squared speed [Hz^2].
+        c_tau: Drag-torque coefficient [N m/Hz^2]: torque = c_tau Omega (magnitude).
+        rotors: The rotors, in file order; rotor i drives column i of the allocation matrix.
+        source: File the vehicle came from ("" if built in code); not part of equality.
+    """
+
+    name: str
+    kind: str
+    mass: float
+    inertia: Matrix3
+    gravity: float
+    force_min: float
+    force_max: float
+    c_f: float
+    c_tau: float
+    rotors: tuple[Rotor, ...]
+    source: str = field(default="", compare=False)
+
+    @property
+    def n_rotors(self) -> int:
+        """N_p, the number of rotors."""
+        return len(self.rotors)
+
+    @property
+    def inertia_matrix(self) -> np.ndarray:
+        """J [kg m^2] as a 3x3 array."""
+        return np.array(self.inertia, dtype=float)
+
+    @property
+    def drag_ratio(self) -> float:
+        """c_tau / c_f [m]: drag torque per unit rotor force."""
+        return self.c_tau / self.c_f
+
+    @property
+    def gravity_vector(self) -> np.ndarray:
+        """World gravity acceleration (0, 0, -g) [m/s^2]."""
+        return np.array([0.0, 0.0, -self.gravity])
+
+
+def load_vehicle(path: str | Path) -> Vehicle:
+    """Reads and validates a vehicle file.
+
+    Args:
+        path: TOML vehicle file (see ``specs/vehicles/tilted_hexarotor.toml``).
+
+    Returns:
+        The validated vehicle; rotor axes are normalised to unit length.
+
+    Raises:
+        VehicleError: The file cannot be read or parsed, a key is missing, unknown or of
+            the wrong shape, or the values are physically impossible (non-positive mass,
+            inertia not symmetric positive definite or violating the triangle inequality,
+            force_min >= force_max, non-unit axis, spin not +-1, ...).
+    """
+    source = str(path)
+    try:
+        with open(path, "rb") as stream:
+            table = tomllib.load(stream)
+    except OSError as error:
+        raise VehicleError(f"{source}: cannot read vehicle file: {error.strerror}") from None
+    except tomllib.TOMLDecodeError as error:
+        raise VehicleError(f"{source}: invalid TOML: {error}") from None
+    return _vehicle_from_table(table, source)
+
+
+def allocation_matrix(vehicle: Vehicle) -> np.ndarray:
+    """The allocation matrix G mapping rotor forces to the body wrench about the CoM.
+
+    ``[f; tau] = G xi`` with f [N] and tau [N m] in the body frame and xi [N] the rotor
+    forces; column i is ``[z_i; p_i x z_i + spin_i (c_tau / c_f) z_i]``.
+
+    Returns:
+        G, shape (6, N_p); rows 0-2 are G_f (force), rows 3-5 G_tau (torque).
+    """
+    columns = []
+    for rotor in vehicle.rotors:
+        axis = np.array(rotor.axis)
+        position = np.array(rotor.position)
+        torque = np.cross(position, axis) + rotor.spin * vehicle.drag_ratio * axis
+        columns.append(np.concatenate([axis, torque]))
+    return np.column_stack(columns)
+
+
+def actuation_rank(vehicle: Vehicle) -> int:
+    """Rank of the allocation matrix: 6 is fully actuated, 4 is a flat multirotor."""
+    return int(np.linalg.matrix_rank(allocation_matrix(vehicle)))
+
+
+def hover_forces(vehicle: Vehicle) -> np.ndarray:
+    """Rotor forces xi [N] that hold the vehicle in level hover.
+
+    Solves ``G xi = (0, 0, m g, 0, 0, 0)`` (body frame, level attitude) for the
+    minimum-norm xi within ``[force_min, force_max]``. The unconstrained minimum-norm
+    solution (pseudo-inverse) is used when it is within bounds; otherwise the bounded
+    problem is solved over the null space of G.
+
+    Returns:
+        xi, shape (N_p,).
+
+    Raises:
+        VehicleError: No rotor forces within the bounds balance the weight.
+    """
+    G = allocation_matrix(vehicle)
+    weight = np.array([0.0, 0.0, vehicle.mass * vehicle.gravity, 0.0, 0.0, 0.0])
+    tolerance = HOVER_WRENCH_TOLERANCE * max(1.0, float(np.linalg.norm(weight)))
+
+    forces = np.linalg.pinv(G) @ weight
+    if np.linalg.norm(G @ forces - weight) > tolerance:
+        raise VehicleError(
+            f"{vehicle.source or vehicle.name}: rotor: the rotors cannot produce the "
+            f"hover wrench {weight.tolist()} (allocation rank {actuation_rank(vehicle)})"
+        )
+    if np.all(forces >= vehicle.force_min) and np.all(forces <= vehicle.force_max):
+        return forces
+
+    # Every solution is forces + N z with N a basis of the null space of G. Search z for
+    # the minimum-norm point inside the box; the equality then holds by construction (and
+    # SLSQP is spared G's dependent rows, e.g. the zero lateral-force rows of a flat hex).
+    # imported here: scipy.optimize takes 0.4 s, and reading a mission needs none of it
+    from scipy.linalg import null_space
+    from scipy.optimize import minimize
+
+    null_basis = null_space(G)
+    if null_basis.shape[1] > 0:
+        lower, upper = vehicle.force_min, vehicle.force_max
+        result = minimize(
+            lambda z: 0.5 * float((forces + null_basis @ z) @ (forces + null_basis @ z)),
+            np.zeros(null_basis.shape[1]),
+            jac=lambda z: null_basis.T @ (forces + null_basis @ z),
+            method="SLSQP",
+            constraints=[
+                {
+                    "type": "ineq",
+                    "fun": lambda z: np.concatenate(
+                        [forces + null_basis @ z - lower, upper - forces - null_basis @ z]
+                    ),
+                    "jac": lambda _: np.vstack([null_basis, -null_basis]),
+                }
+            ],
+            options={"ftol": 1e-14, "maxiter": 500},
+        )
+        candidate = forces + null_basis @ result.x
+        # SLSQP may end a hair outside the box; accept rounding, not a real violation.
+        slack = 1e-9 * max(1.0, upper)
+        if (
+            result.success
+            and np.all(candidate >= lower - slack)
+            and np.all(candidate <= upper + slack)
+        ):
+            return np.clip(candidate, lower, upper)
+    raise VehicleError(
+        f"{vehicle.source or vehicle.name}: force_min, force_max: no rotor forces in "
+        f"[{vehicle.force_min}, {vehicle.force_max}] N hold level hover "
+        f"(weight {vehicle.mass * vehicle.gravity:.4g} N)"
+    )
+
+
+def rotor_speed_hz(vehicle: Vehicle, xi: Any) -> Any:
+    """Rotor speed [Hz] producing force xi [N]: sqrt(xi / c_f).
+
+    Args:
+        vehicle: The vehicle (for c_f).
+        xi: Rotor forces [N]: a float, a NumPy array or a CasADi expression (the planner
+            uses the latter for speed limits).
+
+    Returns:
+        The speeds [Hz], of the same kind as ``xi``.
+
+    Raises:
+        ValueError: A numeric force is negative.
+    """
+    if _is_casadi(xi):
+        import casadi
+
+        return casadi.sqrt(xi / vehicle.c_f)
+    forces = np.asarray(xi, dtype=float)
+    if np.any(forces < 0.0):
+        raise ValueError(f"rotor forces must be non-negative, got {forces.tolist()}")
+    speeds = np.sqrt(forces / vehicle.c_f)
+    return float(speeds) if speeds.ndim == 0 else speeds
+
+
+def _is_casadi(value: Any) -> bool:
+    return type(value).__module__.startswith("casadi")
+
+
+# --- reading the TOML table -----------------------------------------------------------
+
+
+def _vehicle_from_table(table: Mapping[str, Any], source: str) -> Vehicle:
+    if table.get("kind") in PLANNED_KINDS:  # compiler.kinematics reads those
+        raise VehicleError(f"{source}: kind: a {table['kind']} has no rotors; this needs a "
+                           "multirotor (only planning and robustness take kinematic vehicles)")
+    _reject_unknown_keys(table, TOP_LEVEL_KEYS, source, prefix="")
+
+    name = _require(table, "name", source)
+    if not isinstance(name, str) or not name:
+        raise VehicleError(f"{source}: name: expected a non-empty string, got {name!r}")
+    kind = _require(table, "kind", source)
+    if kind not in VEHICLE_KINDS:
+        raise VehicleError(f"{source}: kind: expected one of {list(VEHICLE_KINDS)}, got {kind!r}")
+
+    mass = _positive(table, "mass", source)
+    gravity = _positive(table, "gravity", source)
+    inertia = _inertia(_require(table, "inertia", source), source)
+    force_min = _number(_require(table, "force_min", source), "force_min", source)
+    force_max = _number(_require(table, "force_max", source), "force_max", source)
+    if force_min < 0.0:
+        raise VehicleError(f"{source}: force_min: must be >= 0 N, got {force_min}")
+    if force_min >= force_max:
+        raise VehicleError(
+            f"{source}: force_min, force_max: force_min ({force_min} N) must be below "
+            f"force_max ({force_max} N)"
+        )
+    c_f = _positive(table, "c_f", source)
+    c_tau = _positive(table, "c_tau", source)
+
+    rotor_tables = _require(table, "rotor", source)
+    if not isinstance(rotor_tables, list) or not rotor_tables:
+        raise VehicleError(f"{source}: rotor: expected at least one [[rotor]] table")
+    rotors = tuple(_rotor(entry, index, source) for index, entry in enumerate(rotor_tables))
+
+    return Vehicle(
+        name=name,
+        kind=kind,
+        mass=mass,
+        inertia=inertia,
+        gravity=gravity,
+        force_min=force_min,
+        force_max=force_max,
+        c_f=c_f,
+        c_tau=c_tau,
+        rotors=rotors,
+        source=source,
+    )
+
+
+def _rotor(entry: Any, index: int, source: str) -> Rotor:
+    key = f"rotor[{index}]"
+    if not isinstance(entry, Mapping):
+        raise VehicleError(f"{source}: {key}: expected a table")
+    _reject_unknown_keys(entry, ROTOR_KEYS, source, prefix=f"{key}.")
+    position = _vector3(_require(entry, "position", source, key), f"{key}.position", source)
+    axis = np.array(_vector3(_require(entry, "axis", source, key), f"{key}.axis", source))
+    norm = float(np.linalg.norm(axis))
+    if abs(norm - 1.0) > AXIS_NORM_TOLERANCE:
+        raise VehicleError(f"{source}: {key}.axis: must be a unit vector, got norm {norm:.6g}")
+    axis = axis / norm
+    spin = _require(entry, "spin", source, key)
+    if isinstance(spin, bool) or spin not in (1, -1):
+        raise VehicleError(f"{source}: {key}.spin: expected +1 or -1, got {spin!r}")
+    return Rotor(
+        position=position,
+        axis=(float(axis[0]), float(axis[1]), float(axis[2])),
+        spin=int(spin),
+    )
+
+
+def _inertia(value: Any, source: str) -> Matrix3:
+    """Accepts [Jxx, Jyy, Jzz] (diagonal) or a 3x3 nested list; checks physical validity."""
+    key = "inertia"
+    if isinstance(value, list) and len(value) == 3 and all(isinstance(row, list) for row in value):
+        rows = [_vector3(row, f"{key}[{i}]", source) for i, row in enumerate(value)]
+        J = np.array(rows)
+    elif isinstance(value, list) and len(value) == 3:
+        J = np.diag(_vector3(value, key, source))
+    else:
+        raise VehicleError(
+            f"{source}: {key}: expected [Jxx, Jyy, Jzz] or a 3x3 matrix in kg m^2, got {value!r}"
+        )
+    scale = float(np.max(np.abs(J)))
+    if not np.allclose(J, J.T, rtol=0.0, atol=INERTIA_SYMMETRY_TOLERANCE * scale):
+        raise VehicleError(f"{source}: {key}: the inertia matrix must be symmetric")
+    J = 0.5 * (J + J.T)
+    eigenvalues = np.linalg.eigvalsh(J)
+    if eigenvalues[0] <= 0.0:
+        raise VehicleError(
+            f"{source}: {key}: must be positive definite, eigenvalues "
+            f"{[float(f'{e:.6g}') for e in eigenvalues]} kg m^2"
+        )
+    # A rigid body's principal moments obey the triangle inequality (each is at most the
+    # sum of the other two); a violation means a typo, not a real vehicle.
+    if eigenvalues[2] > eigenvalues[0] + eigenvalues[1] * (1.0 + 1e-12):
+        raise VehicleError(
+            f"{source}: {key}: principal moments {[float(f'{e:.6g}') for e in eigenvalues]} "
+            "kg m^2 violate the triangle inequality (no rigid body has them)"
+        )
+    return tuple(tuple(float(x) for x in row) for row in J)  # type: ignore[return-value]
+
+
+def _require(table: Mapping[str, Any], key: str, source: str, parent: str = "") -> Any:
+    if key not in table:
+        where = f"{parent}.{key}" if parent else key
+        raise VehicleError(f"{source}: {where}: missing key")
+    return table[key]
+
+
+def _reject_unknown_keys(
+    table: Mapping[str, Any], known: tuple[str, ...], source: str, prefix: str
+) -> None:
+    for key in table:
+        if key not in known:
+            close = difflib.get_close_matches(key, known, n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise VehicleError(f"{source}: {prefix}{key}: unknown key{hint}")
+
+
+def _number(value: Any, key: str, source: str) -> float:
+    # bool is an int subclass in Python; `mass = true` is a mistake, not 1 kg.
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise VehicleError(f"{source}: {key}: expected a number, got {value!r}")
+    number = float(value)
+    if not np.isfinite(number):
+        raise VehicleError(f"{source}: {key}: expected a finite number, got {value!r}")
+    return number
+
+
+def _positive(table: Mapping[str, Any], key: str, source: str) -> float:
+    number = _number(_require(table, key, source), key, source)
+    if number <= 0.0:
+        raise VehicleError(f"{source}: {key}: must be positive, got {number}")
+    return number
+
+
+def _vector3(value: Any, key: str, source: str) -> Vector3:
+    if not isinstance(value, list) or len(value) != 3:
+        got = f"{len(value)} items" if isinstance(value, list) else repr(value)
+        raise VehicleError(f"{source}: {key}: expected 3 numbers, got {got}")
+    x, y, z = (_number(item, key, source) for item in value)
+    return (x, y, z)

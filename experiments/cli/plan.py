@@ -1,0 +1,95 @@
+"""`stlmission plan`: plan, verify, print the summary, write Parquet and a figure."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from stlmission.experiments.cli.main import add_mission_command, parse_overrides
+from stlmission.experiments.cli.warm_start import start_warm_start
+from stlmission.mission import load_mission
+
+
+def register(subparsers) -> None:
+    plan = add_mission_command(subparsers, "plan", "plan a verified trajectory for a mission")
+    plan.add_argument("--method", choices=("exact", "smooth"), default=None,
+                      help="default: the mission's plan block (exact)")
+    plan.add_argument("--energy-weight", "-w", type=float, default=None,
+                      help="w of `minimize w * energy - robustness` (default: the mission's)")
+    plan.add_argument("--kappa", type=float, default=None, help="robustness >= kappa")
+    plan.add_argument("--out", type=Path, default=None,
+                      help="output folder (default: out/<mission name>)")
+    plan.add_argument("--no-figure", action="store_true", help="skip plan.png")
+    plan.set_defaults(run=run_plan)
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    mission = load_mission(args.mission, parse_overrides(args.set))
+    warm_start = start_warm_start(mission)
+    # the planner's, the exact evaluator's (its windows) and pandas' libraries load while
+    # the MILP runs; matplotlib (0.4 s) only once the plan is written
+    import scipy.ndimage  # noqa: F401
+
+    import stlmission.compiler.planning.planner  # noqa: F401
+    from stlmission.experiments.trajectory_io import write_table_atomic
+    plan = mission.plan(method=args.method, energy_weight=args.energy_weight,
+                        kappa=args.kappa, warm_start=warm_start())
+    out = args.out or Path("out") / mission.name
+    out.mkdir(parents=True, exist_ok=True)
+    summary = plan.summary
+    summary["mission"] = str(mission.path)
+    summary["plan_id"] = f"{mission.content_hash}-{plan.method}-w{plan.energy_weight:g}"
+    trajectory = plan.trajectory.copy()
+    trajectory["plan_id"] = summary["plan_id"].iloc[0]
+    write_table_atomic(trajectory, out / "trajectory.parquet")
+    write_table_atomic(summary, out / "plan.parquet")
+    print(describe(plan), flush=True)  # the plan is written: say so before the figure
+    written = [out / "trajectory.parquet", out / "plan.parquet"]
+    if not args.no_figure:
+        from stlmission.experiments.figures.plan import plan_figure
+
+        plan_figure(mission, plan.trajectory, out / "plan.png")
+        written.append(out / "plan.png")
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0 if plan.success else 1
+
+
+def describe(plan) -> str:
+    """The plan summary as text."""
+    lines = [
+        f"method {plan.method}: {plan.status}, {plan.iterations} iterations in "
+        f"{plan.solves} solve(s); {plan.message}",
+        f"time: build {plan.build_time:.2f} s, solve {plan.solve_time:.2f} s, "
+        f"total {plan.total_time:.2f} s  (warm start: {plan.guess}, {plan.guess_time:.2f} s"
+        f"{_optimum(plan)})",
+        f"robustness: verified exact {plan.robustness:.4f}, optimiser "
+        f"{plan.optimizer_robustness:.4f}, smooth {plan.smooth_robustness:.4f}  "
+        f"(kappa {plan.kappa:g})",
+        _energy(plan) + f"peak speed {plan.peak_speed:.3f} m/s, path {plan.path_length:.2f} m",
+        "margins:",
+    ]
+    width = max((len(n) for n in plan.margins), default=0)
+    for name, margin in plan.margins.items():
+        shown = "not needed" if not math.isfinite(margin) else f"{margin:.4f}"
+        flag = "  <- fails" if math.isfinite(margin) and margin <= 0 else ""
+        lines.append(f"  {name:<{width}}  {shown}{flag}")
+    return "\n".join(lines)
+
+
+def _optimum(plan) -> str:
+    if plan.global_optimum:
+        return f"; its robustness {plan.guess_robustness:.4f} is the proven global optimum"
+    return ""
+
+
+def _energy(plan) -> str:
+    if math.isnan(plan.peak_rotor_speed):  # no rotors: the quadratic running cost
+        return f"energy (running cost) {plan.energy:.4f}, "
+    return (f"energy {plan.energy:.1f} ({plan.energy_normalised:.4f} of hovering), peak rotor "
+            f"speed {plan.peak_rotor_speed:.1f} Hz, ")
+
+
+def summary_json(plan) -> str:
+    return json.dumps({k: v for k, v in plan.summary.iloc[0].items()}, default=str)

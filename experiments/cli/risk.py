@@ -1,0 +1,226 @@
+"""`stlmission risk`: VaR/CVaR of a plan's robustness under frame-pose uncertainty."""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import math
+from pathlib import Path
+
+import pandas as pd
+
+from stlmission.compiler import ir
+from stlmission.experiments.cli.main import UsageError, add_mission_command, parse_overrides
+from stlmission.experiments.risk.analysis import (
+    RiskLevel,
+    RiskResult,
+    analyse_risk,
+    paper_levels,
+    with_position_variance,
+)
+from stlmission.experiments.trajectory_io import read_trajectory, write_table_atomic
+from stlmission.mission import Mission, load_mission
+
+
+def register(subparsers) -> None:
+    """Add the ``risk`` subcommand."""
+    risk = add_mission_command(
+        subparsers, "risk", "VaR/CVaR of a plan's robustness under frame-pose uncertainty")
+    source = risk.add_mutually_exclusive_group(required=True)
+    source.add_argument("--plan", type=Path, metavar="DIR",
+                        help="a plan directory (trajectory.parquet, plan.parquet)")
+    source.add_argument("--trajectory", type=Path, metavar="FILE",
+                        help="a trajectory table (.parquet or .csv)")
+    risk.add_argument("--samples", type=int, default=15000, help="realisations K per level")
+    risk.add_argument("--seed", type=int, default=0)
+    risk.add_argument("--cov", metavar="[FRAME:]X,Y,Z",
+                      help="position variance [m^2] of the uncertain frame, e.g. 0.25,0.25,0")
+    risk.add_argument("--levels", choices=["paper"],
+                      help="the paper's four position variances (eq. humanPoses)")
+    risk.add_argument("--beta", type=float, action="append",
+                      help="risk level in (0, 1); repeat for several (default 0.7 0.8 0.9)")
+    risk.add_argument("--delta", type=float, default=0.01,
+                      help="failure probability of the confidence statements")
+    risk.add_argument("--target", type=float, default=0.8,
+                      help="success probability to certify at confidence 1 - delta")
+    risk.add_argument("--smooth", action="store_true", help="also the smooth robustness")
+    risk.add_argument("--margins", action="store_true",
+                      help="per-predicate margins per realisation in samples.parquet")
+    risk.add_argument("--out", type=Path, default=Path("risk_out"), metavar="DIR")
+    risk.set_defaults(run=run_risk)
+
+
+def _load_plan(args: argparse.Namespace) -> tuple[pd.DataFrame, str]:
+    """The trajectory and its plan id (plan.parquet's plan_id, else a file hash)."""
+    path = args.trajectory if args.trajectory is not None else args.plan / "trajectory.parquet"
+    try:
+        trajectory = read_trajectory(path)
+        file_hash = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    except (OSError, ValueError) as error:
+        raise UsageError(f"cannot read trajectory '{path}': {error}") from None
+    plan_id = file_hash
+    if args.plan is not None and (args.plan / "plan.parquet").exists():
+        try:
+            plan = pd.read_parquet(args.plan / "plan.parquet")
+        except (OSError, ValueError) as error:
+            raise UsageError(f"cannot read '{args.plan / 'plan.parquet'}': {error}") from None
+        if "plan_id" in plan.columns and len(plan):
+            plan_id = str(plan["plan_id"].iloc[0])
+    return trajectory, plan_id
+
+
+def _levels(mission: Mission, args: argparse.Namespace) -> list[RiskLevel] | None:
+    declared = {u.frame: u for u in mission.ir.uncertainties}
+    if args.levels == "paper":
+        if args.cov is not None:
+            raise UsageError("--levels paper and --cov exclude each other")
+        frames = list(declared) or [f.name for f in mission.ir.frames]
+        if len(frames) != 1:
+            raise UsageError("--levels paper needs exactly one (uncertain) frame in the mission")
+        return list(paper_levels(frames[0]))
+    if args.cov is None:
+        if not declared:
+            raise UsageError("the mission declares no uncertainty; give --cov FRAME:X,Y,Z")
+        return None
+    frame, sep, numbers = args.cov.rpartition(":")
+    try:
+        variance = [float(v) for v in numbers.split(",")]
+    except ValueError:
+        raise UsageError(f"--cov expects [FRAME:]X,Y,Z in m^2, got '{args.cov}'") from None
+    if len(variance) != 3 or not all(math.isfinite(v) and v >= 0 for v in variance):
+        raise UsageError(f"--cov needs three non-negative variances in m^2, got '{args.cov}'")
+    if not sep:
+        if len(declared) != 1:
+            raise UsageError("--cov without FRAME: needs exactly one declared uncertainty "
+                             f"(the mission declares {len(declared)})")
+        frame = next(iter(declared))
+    frames = {f.name: f for f in mission.ir.frames}
+    if frame not in frames:
+        raise UsageError(f"--cov: the mission has no frame '{frame}'")
+    base = declared.get(frame) or ir.FrameUncertainty(
+        frame, frames[frame].position, (0.0, 0.0, 0.0), frames[frame].rpy, (0.0, 0.0, 0.0))
+    chosen = with_position_variance(base, variance)
+    others = tuple(u for name, u in declared.items() if name != frame)
+    return [RiskLevel(f"cov {numbers}", (chosen, *others))]
+
+
+def run_risk(args: argparse.Namespace) -> int:
+    """Run the analysis, print the table, write risk.parquet, samples.parquet and the
+    histogram."""
+    if args.samples < 1:
+        raise UsageError(f"--samples must be a positive integer, got {args.samples}")
+    if not 0.0 < args.delta < 1.0:
+        raise UsageError(f"--delta must be in (0, 1), got {args.delta}")
+    if not 0.0 <= args.target <= 1.0:
+        raise UsageError(f"--target must be in [0, 1], got {args.target}")
+    betas = tuple(args.beta) if args.beta else (0.7, 0.8, 0.9)
+    if not all(0.0 < b < 1.0 for b in betas):
+        raise UsageError(f"--beta values must be in (0, 1), got {list(betas)}")
+    mission = load_mission(args.mission, parse_overrides(args.set))
+    trajectory, plan_id = _load_plan(args)
+    levels = _levels(mission, args)
+    try:
+        result = analyse_risk(mission, trajectory, samples=args.samples, seed=args.seed,
+                              betas=betas, delta=args.delta, levels=levels,
+                              smooth=args.smooth, margins=args.margins, target=args.target,
+                              plan_id=plan_id)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_table_atomic(result.table, args.out / "risk.parquet")
+    write_table_atomic(result.samples, args.out / "samples.parquet")
+    plot_histogram(result, args.out / "risk_histogram.png")
+    print(format_table(result, mission, plan_id))
+    print(f"wrote {args.out / 'risk.parquet'}, {args.out / 'samples.parquet'}, "
+          f"{args.out / 'risk_histogram.png'}")
+    return 0
+
+
+def format_table(result: RiskResult, mission: Mission, plan_id: str) -> str:
+    """The printed report: header with units and conventions, one line per level/beta."""
+    table = result.table
+    first = table.iloc[0]
+    lines = [
+        f"risk of mission {mission.name} (hash {mission.content_hash}), plan {plan_id}",
+        f"K = {first['K']} realisations per level, seed {first['seed']}, "
+        f"delta = {first['delta']:g} (confidence {100 * (1 - first['delta']):g} %)",
+        "conventions: robustness rho in the formula's units (metres for regions, scaled "
+        "otherwise); loss Z = -rho; violation means rho <= 0.",
+        "  VaR_b, CVaR_b are of Z, with [lower, upper] bounds holding jointly at confidence "
+        "1 - delta (DKW band).",
+        "  rho>=r: with probability >= beta the robustness is >= r (r = -VaR_b; "
+        "certified r = -VaR_upper).",
+        "  tail mean = -CVaR_b, mean robustness of the worst 1 - beta of realisations.",
+        "  uncertainty: world-frame Gaussian, position [m, variance m^2], rpy [rad, "
+        "variance rad^2].",
+    ]
+    for level in result.levels:
+        rows = table[table["level"] == level.name]
+        lines.append("")
+        for u in level.uncertainties:
+            lines.append(
+                f"level {level.name}: {u.frame} position mean {_vec(u.position_mean)} m "
+                f"variance {_vec(u.position_variance)} m^2; rpy mean {_vec(u.rpy_mean)} rad "
+                f"variance {_vec(u.rpy_variance)} rad^2")
+        for semantics, group in rows.groupby("semantics", sort=False):
+            head = group.iloc[0]
+            lines.append(
+                f"  [{semantics}] mean rho {head['mean']:.4f}, std {head['std']:.4f}; "
+                f"support of rho [{head['support_rho_min']:g}, {head['support_rho_max']:g}]; "
+                f"P(violation) {head['violation_probability']:.4f} "
+                f"[{head['violation_lower']:.4f}, {head['violation_upper']:.4f}]")
+            lines.append(f"  {'beta':>5} {'VaR':>8} {'[lower,':>9} {'upper]':>8} "
+                         f"{'CVaR':>8} {'[lower,':>9} {'upper]':>8} {'rho>=r':>8} "
+                         f"{'certified':>9} {'tail mean':>9}")
+            for _, row in group.iterrows():
+                lines.append(
+                    f"  {row['beta']:>5.2f} {row['var']:>8.4f} {row['var_lower']:>9.4f} "
+                    f"{row['var_upper']:>8.4f} {row['cvar']:>8.4f} {row['cvar_lower']:>9.4f} "
+                    f"{row['cvar_upper']:>8.4f} {row['robustness_at_least']:>8.4f} "
+                    f"{row['robustness_at_least_certified']:>9.4f} "
+                    f"{row['robustness_tail_mean']:>9.4f}")
+            lines.append(f"  {head['verdict']} (lower bound of P(success) "
+                         f"{head['success_lower_bound']:.4f})")
+    return "\n".join(lines)
+
+
+def _vec(values) -> str:
+    return "(" + ", ".join(f"{v:g}" for v in values) + ")"
+
+
+def plot_histogram(result: RiskResult, path: Path) -> None:
+    """Histogram of the robustness per level (paper Fig. histogram), VaR marked as the
+    robustness level -VaR_beta; written atomically as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    levels = [level.name for level in result.levels]
+    fig, axes = plt.subplots(len(levels), 1, figsize=(7, 2.2 * len(levels)), sharex=True,
+                             squeeze=False)
+    samples = result.samples
+    column = "smooth_robustness" if "smooth_robustness" in samples.columns else "robustness"
+    for ax, name in zip(axes[:, 0], levels, strict=True):
+        values = samples.loc[samples["level"] == name, column].to_numpy()
+        ax.hist(values, bins=80, color="tab:blue", alpha=0.75)
+        rows = result.table[(result.table["level"] == name) & (
+            result.table["semantics"] == ("smooth" if column != "robustness" else "exact"))]
+        colors = iter(["tab:orange", "tab:red", "tab:purple", "tab:brown", "tab:green"])
+        for _, row in rows.iterrows():
+            ax.axvline(-row["var"], color=next(colors, "k"), linestyle="--",
+                       label=f"-VaR$_{{{row['beta']:g}}}$ = {-row['var']:.3f}")
+        ax.axvline(0.0, color="k", linewidth=0.8)
+        ax.set_ylabel("count")
+        ax.set_title(f"{name}", fontsize=9)
+        ax.legend(fontsize=7, loc="upper left")
+    axes[-1, 0].set_xlabel(f"{column.replace('_', ' ')} (loss Z = -rho; violation at rho <= 0)")
+    fig.tight_layout()
+    temporary = path.with_suffix(".tmp.png")
+    fig.savefig(temporary, dpi=120)
+    plt.close(fig)
+    temporary.replace(path)
+
+
+__all__ = ["format_table", "plot_histogram", "register", "run_risk"]
+

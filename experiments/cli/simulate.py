@@ -1,0 +1,118 @@
+"""`stlmission simulate`: fly a plan in closed loop with disturbances and the replanner."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from stlmission.experiments.cli.main import UsageError, parse_overrides
+from stlmission.experiments.trajectory_io import read_trajectory, write_table_atomic
+from stlmission.mission import load_mission
+from stlmission.runtime.config import RuntimeConfigError, load_runtime_config
+from stlmission.runtime.disturbances import (
+    DisturbanceError,
+    Disturbances,
+    Gust,
+    load_disturbances,
+    random_gusts,
+)
+from stlmission.runtime.simulate import simulate
+
+
+def register(subparsers) -> None:
+    """Add the ``simulate`` subcommand."""
+    command = subparsers.add_parser(
+        "simulate", help="fly a plan in closed loop with disturbances and replanning")
+    command.add_argument("mission", type=Path)
+    command.add_argument("--plan", type=Path, required=True, metavar="DIR",
+                         help="a plan directory (trajectory.parquet) or a trajectory file")
+    command.add_argument("--disturbance", type=Path, action="append", metavar="FILE",
+                         help="a disturbance file (TOML, see specs/disturbances/); repeatable")
+    command.add_argument("--gust", action="append", metavar="FX,FY,FZ,START,DURATION",
+                         help="a gust [N, N, N, s, s] in the world frame; repeatable")
+    command.add_argument("--random-gusts", type=int, default=0, metavar="COUNT",
+                         help="add COUNT random gusts drawn with --seed")
+    command.add_argument("--seed", type=int, default=0)
+    command.add_argument("--config", type=Path, metavar="FILE",
+                         help="runtime config (default specs/runtime.toml)")
+    command.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                         help="override a runtime setting, e.g. --set replanner.t_c=0.2")
+    command.add_argument("--param", action="append", metavar="NAME=VALUE",
+                         help="override a mission param, e.g. --param approach=left")
+    command.add_argument("--no-replan", action="store_true",
+                         help="monitor only: log triggers, never replan")
+    command.add_argument("--no-figures", action="store_true")
+    command.add_argument("--out", type=Path, default=Path("simulate_out"), metavar="DIR")
+    command.set_defaults(run=run_simulate)
+
+
+def _gust(text: str) -> Gust:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 5 or values[4] <= 0.0 or values[3] < 0.0:
+        raise UsageError(f"--gust expects FX,FY,FZ,START,DURATION with START >= 0 and "
+                         f"DURATION > 0, got '{text}'")
+    return Gust((values[0], values[1], values[2]), values[3], values[4])
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    """Run the flight, print events and summary, write tables and figures."""
+    mission = load_mission(args.mission, parse_overrides(args.param))
+    plan_path = args.plan / "trajectory.parquet" if args.plan.is_dir() else args.plan
+    if not plan_path.exists():
+        raise UsageError(f"{plan_path}: no such plan; run `stlmission plan` first or give a "
+                         "trajectory file")
+    try:
+        plan = read_trajectory(plan_path)
+    except ValueError as error:
+        raise UsageError(f"{plan_path}: {error}") from None
+    try:
+        config = load_runtime_config(args.config, parse_overrides(args.set))
+    except RuntimeConfigError as error:
+        raise UsageError(str(error)) from None
+    disturbances = Disturbances()
+    try:
+        for path in args.disturbance or ():
+            disturbances = disturbances + load_disturbances(path)
+    except DisturbanceError as error:
+        raise UsageError(str(error)) from None
+    for text in args.gust or ():
+        disturbances = disturbances + Disturbances(gusts=[_gust(text)], sources=["--gust"])
+    if args.random_gusts < 0:
+        raise UsageError("--random-gusts must be >= 0")
+    if args.random_gusts:
+        disturbances = disturbances + random_gusts(args.seed, args.random_gusts,
+                                                   config.random.get("gusts"))
+    try:
+        flight = simulate(mission, plan, disturbances, args.seed, config,
+                          replan=not args.no_replan)
+    except (DisturbanceError, ValueError) as error:
+        raise UsageError(str(error)) from None
+
+    print(f"{mission.name}: flew {plan_path} with {flight.summary['disturbances']}")
+    for event in flight.events:
+        print("  " + event.describe())
+    if not flight.events:
+        print("  no triggers")
+    print("summary:")
+    for key, value in flight.summary.items():
+        text = f"{value:.4g}" if isinstance(value, float) and not math.isnan(value) else value
+        print(f"  {key:<26} {text}")
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_table_atomic(flight.table, args.out / "flight.parquet")
+    write_table_atomic(flight.events_table(), args.out / "replans.parquet")
+    (args.out / "summary.json").write_text(json.dumps(flight.summary, indent=2, default=str))
+    if not args.no_figures:
+        from stlmission.experiments.figures.flight import plot_flight, plot_solve_times
+
+        plot_flight(flight, mission, args.out / "flight.png")
+        plot_solve_times([e.solve_time for e in flight.events if e.status != "monitor only"],
+                         args.out / "solve_times.png")
+    print(f"wrote {args.out}/flight.parquet, replans.parquet, summary.json"
+          + ("" if args.no_figures else ", flight.png, solve_times.png"))
+    return 0

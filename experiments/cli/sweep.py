@@ -1,0 +1,108 @@
+"""`stlmission sweep CONFIG` and `stlmission report FOLDER`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from stlmission.experiments.cli.main import UsageError
+
+_SHOWN_FAILURES = 10  # failed cells listed at the end of a sweep
+
+
+def register(subparsers) -> None:
+    """Add the ``sweep`` and ``report`` subcommands."""
+    sweep = subparsers.add_parser(
+        "sweep", help="run a sweep config on a process pool or a Dask cluster")
+    sweep.add_argument("config", type=Path, help="a sweep config (.toml)")
+    sweep.add_argument("--dry-run", action="store_true", help="print the cells and stop")
+    sweep.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="local worker processes (default: CPU count; 0: in this process)")
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--cluster", metavar="ADDRESS",
+                       help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    where.add_argument("--local-cluster", type=int, metavar="N",
+                       help="start a Dask LocalCluster of N workers")
+    sweep.add_argument("--resume", action="store_true",
+                       help="skip cells whose results are already in the output folder")
+    sweep.add_argument("--retry-failed", action="store_true",
+                       help="with --resume: run failed cells again")
+    sweep.add_argument("--out", type=Path, default=None, metavar="DIR",
+                       help="output folder (default: the config's [sweep] output)")
+    sweep.add_argument("--no-report", action="store_true",
+                       help="do not write report.html at the end")
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sweep.set_defaults(run=run_sweep_command)
+
+    report = subparsers.add_parser("report", help="an HTML report of a sweep's results")
+    report.add_argument("folder", type=Path, help="a sweep output folder")
+    report.add_argument("--output", type=Path, default=None, metavar="FILE",
+                        help="the HTML file (default: FOLDER/report.html)")
+    report.set_defaults(run=run_report_command)
+
+
+def run_sweep_command(args: argparse.Namespace) -> int:
+    """Expand, then (unless --dry-run) run the cells and write the report."""
+    from stlmission.experiments.sweep.config import expand_cells, load_sweep_config
+    from stlmission.experiments.sweep.executors import make_executor
+    from stlmission.experiments.sweep.run import run_sweep
+
+    config = load_sweep_config(args.config)
+    cells = expand_cells(config, args.out)
+    out = Path(cells[0].output) if cells else (args.out or config.output)
+    if args.dry_run:
+        print(f"sweep {config.name}  (config {args.config}, hash {config.config_hash})")
+        print(f"{len(cells)} cells -> {out}")
+        for cell in cells:
+            print(cell.describe())
+        return 0
+    if args.retry_failed and not args.resume:
+        raise UsageError("--retry-failed needs --resume")
+    if args.workers is not None and args.workers < 0:
+        raise UsageError("--workers must be >= 0")
+    if args.local_cluster is not None and args.local_cluster < 1:
+        raise UsageError("--local-cluster needs at least 1 worker")
+    try:
+        executor = make_executor(args.workers, args.cluster, args.local_cluster)
+    except (OSError, ValueError) as error:
+        raise UsageError(f"cannot start the executor: {error}") from None
+    try:
+        with executor:
+            result = run_sweep(cells, out, executor, resume=args.resume,
+                               retry_failed=args.retry_failed,
+                               progress=not args.no_progress and sys.stderr.isatty())
+    except KeyboardInterrupt as interrupt:
+        done = getattr(interrupt, "sweep_result", None)
+        finished = 0 if done is None else len(done.rows)
+        print(f"stlmission: interrupted after {finished} cells of this run; finished cells "
+              f"are saved in {out}; run again with --resume", file=sys.stderr)
+        return 130
+    ran = len(result.rows)
+    print(f"sweep {config.name}: {ran} cells run, {result.failed} failed, "
+          f"{result.skipped} skipped as finished; results in {out}")
+    failed = [row for row in result.rows if row.get("status") != "ok"]
+    for row in failed[:_SHOWN_FAILURES]:
+        print(f"  cell {row.get('run_id')} ({row.get('part', 'all')}): {row.get('status')} "
+              f"at {row.get('stage')}: {row.get('error')}")
+    if len(failed) > _SHOWN_FAILURES:
+        print(f"  ... and {len(failed) - _SHOWN_FAILURES} more failed cells "
+              f"(see the runs records: status, stage, error)")
+    if not args.no_report:
+        from stlmission.experiments.sweep.report import write_report
+
+        path = write_report(out)
+        print(f"report: {path}")
+    return 0 if result.failed == 0 else 1
+
+
+def run_report_command(args: argparse.Namespace) -> int:
+    """Write the HTML report of a sweep folder."""
+    from stlmission.experiments.sweep.report import write_report
+
+    if not (args.folder / "runs").is_dir() and not any(
+            (args.folder / kind).is_dir() for kind in ("plans", "risk", "flights")):
+        raise UsageError(f"'{args.folder}' holds no sweep results (no runs/ folder)")
+    path = write_report(args.folder, args.output)
+    print(f"report: {path}")
+    return 0

@@ -1,0 +1,132 @@
+"""The plan figure: 3-D path with the regions, and the time series of the paper's
+Fig. simulationResults (position, attitude, velocities, rotor speeds, speed); for a planar
+vehicle the path in the plane with its boxes, and the time series of its states and inputs."""
+
+from __future__ import annotations
+
+from itertools import product
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from stlmission.compiler import ir  # noqa: E402
+from stlmission.compiler.semantics.geometry import frame_pose  # noqa: E402
+
+REGION_COLOURS = {"workspace": None, "obstacle": "black", "behind": "red", "stop": "orange",
+                  "handover": "green"}
+
+
+def draw_regions(ax, mission) -> None:
+    """Boxes as wire frames, in the world frame (a region's frame at its nominal pose)."""
+    for region in mission.ir.regions:
+        if not isinstance(region.shape, ir.Box) or len(region.shape.lo) != 3:
+            continue
+        colour = REGION_COLOURS.get(region.name, "tab:blue")
+        if colour is None:
+            continue
+        lo, hi = np.array(region.shape.lo), np.array(region.shape.hi)
+        corners = np.array([[(lo, hi)[b][i] for i, b in enumerate(bits)]
+                            for bits in product((0, 1), repeat=3)])
+        if region.frame is not None:
+            pose = frame_pose(mission.ir.frame(region.frame))
+            corners = corners @ pose.rotation.T + pose.position
+        for a, b in product(range(8), repeat=2):
+            if a < b and bin(a ^ b).count("1") == 1:
+                ax.plot(*corners[[a, b]].T, color=colour, linewidth=0.6, alpha=0.6)
+
+
+def plan_figure(mission, trajectory: pd.DataFrame, path: Path) -> None:
+    if "p_z" not in trajectory:
+        planar_plan_figure(mission, trajectory, path)
+        return
+    t = trajectory["t"].to_numpy()
+    fig = plt.figure(figsize=(13, 8))
+    ax = fig.add_subplot(2, 3, 1, projection="3d")
+    draw_regions(ax, mission)
+    ax.plot(trajectory["p_x"], trajectory["p_y"], trajectory["p_z"], color="tab:purple")
+    ax.scatter(*trajectory[["p_x", "p_y", "p_z"]].iloc[0], color="tab:purple", s=12)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_title(f"{mission.name}: path")
+    series = [
+        ("position [m]", ["p_x", "p_y", "p_z"]),
+        ("attitude [rad]", ["roll", "pitch", "yaw"]),
+        ("velocity [m/s]", ["v_x", "v_y", "v_z"]),
+        ("rotor speed [Hz]", [c for c in trajectory.columns if c.startswith("rotor_speed_")]),
+    ]
+    for i, (label, columns) in enumerate(series, start=2):
+        ax = fig.add_subplot(2, 3, i)
+        for column in columns:
+            ax.plot(t, trajectory[column], label=column, linewidth=1)
+        ax.set_title(label)
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=6, loc="best")
+        _shade_windows(ax, mission, trajectory)
+    ax = fig.add_subplot(2, 3, 6)
+    speed = np.linalg.norm(trajectory[["v_x", "v_y", "v_z"]].to_numpy(), axis=1)
+    ax.plot(t, speed, color="black", linewidth=1)
+    ax.set_title("speed [m/s]")
+    ax.set_xlabel("t [s]")
+    _shade_windows(ax, mission, trajectory)
+    # fixed margins: tight_layout measured every tick label once more (0.6 s of 1.4 s)
+    fig.subplots_adjust(left=0.05, right=0.98, bottom=0.07, top=0.95, wspace=0.25,
+                        hspace=0.3)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _shade_windows(ax, mission, trajectory) -> None:
+    """Shade when the vehicle is in the stop (visibility) and handover regions."""
+    t = trajectory["t"].to_numpy()
+    for name, colour in (("stop", "orange"), ("handover", "green")):
+        try:
+            mission.ir.region(name)
+        except KeyError:
+            continue
+        inside = mission.robustness(
+            trajectory, formula=ir.InRegion(ir.SignalRef("position"), name), trace=True) > 0
+        ax.fill_between(t, 0, 1, where=inside, color=colour, alpha=0.12,
+                        transform=ax.get_xaxis_transform(), linewidth=0)
+
+
+def planar_plan_figure(mission, trajectory: pd.DataFrame, path: Path) -> None:
+    """Path in the plane with the mission's boxes, and every other column over time."""
+    t = trajectory["t"].to_numpy()
+    columns = [c for c in trajectory.columns if c not in ("t", "p_x", "p_y", "plan_id")]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.5))
+    ax = axes[0]
+    for region in mission.ir.regions:
+        if isinstance(region.shape, ir.Box) and len(region.shape.lo) == 2:
+            (x0, y0), (x1, y1) = region.shape.lo, region.shape.hi
+            ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, alpha=0.3,
+                                       color=_planar_colour(region.name)))
+            ax.annotate(region.name, ((x0 + x1) / 2, (y0 + y1) / 2), fontsize=6,
+                        ha="center", va="center")
+    ax.plot(trajectory["p_x"], trajectory["p_y"], "o-", color="tab:purple", markersize=3)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(f"{mission.name}: path")
+    ax = axes[1]
+    for column in columns:
+        ax.plot(t, trajectory[column], label=column, linewidth=1)
+    ax.set_xlabel("t [s]")
+    ax.set_title("states and inputs")
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _planar_colour(name: str) -> str:
+    for word, colour in (("obstacle", "black"), ("wall", "black"), ("door", "red"),
+                         ("goal", "green"), ("key", "tab:blue"), ("target", "tab:blue")):
+        if word in name:
+            return colour
+    return "tab:gray"

@@ -1,0 +1,1 @@
+"""stlmission.experiments.sweep"""

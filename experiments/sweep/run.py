@@ -1,0 +1,196 @@
+"""Run a sweep: expand a config into cells, run them on an executor, write their records.
+
+`run_cell` is the unit of work an executor runs (a plain function of a picklable `Cell`):
+it runs the stages (`sweep_stages`), writes every record of the cell atomically as soon as
+the cell is done (the ``runs`` row last) and returns the runs row. It never raises for a
+problem of the cell itself: an exception or a failed solve becomes the cell's row with
+``status``, ``stage`` and ``error``; the records of the stages that finished before it
+(e.g. the plan and risk when a flight raised) are kept.
+
+`run_sweep` drives the executor: it skips finished cells when resuming, shows a progress
+bar (done, failed, running, time left), and on Ctrl-C cancels what has not started, waits
+for nothing else, and leaves only complete files behind.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from stlmission.experiments.sweep.config import Cell
+from stlmission.experiments.sweep.records import (
+    COMMON_COLUMNS,
+    common_columns,
+    finished_cells,
+    remove_cell,
+    write_record,
+)
+from stlmission.experiments.sweep.stages import flight_seed, resolve_stages
+
+__all__ = ["SweepResult", "run_cell", "run_sweep", "select_cells"]
+
+_COMMON = set(COMMON_COLUMNS)
+OK = "ok"
+SOLVER_FAILED = "solver_failed"
+ERROR = "error"
+
+
+def _plan_columns(outcome: Any) -> pd.DataFrame:
+    row: dict[str, Any] = {"plan_key": outcome.key, "status": outcome.status,
+                           "success": outcome.success, "robustness": outcome.robustness,
+                           "solve_time": outcome.solve_time, "cached": outcome.cached}
+    summary = outcome.summary.reset_index(drop=True).iloc[:1]
+    for column in summary.columns:
+        name = str(column)
+        if name in row or name.startswith(("_", "param_")) or name in _COMMON:
+            continue  # known already: the plan's own fields, the common columns
+        row[name] = summary[column].iloc[0] if len(summary) else None
+    return pd.DataFrame([row])
+
+
+def run_cell(cell: Cell) -> dict[str, Any]:
+    """Run every stage of ``cell``, write its records, return its runs row (never raises
+    for the cell's own problems; see the module docstring)."""
+    started = time.perf_counter()
+    started_at = datetime.now(UTC).isoformat(timespec="seconds")
+    out = Path(cell.output)
+    remove_cell(out, cell)
+    common = common_columns(cell, cell.mission_stem, "")
+    row: dict[str, Any] = {"part": cell.part, "status": OK, "error": "", "stage": "",
+                           "plan_key": "",
+                           "plan_cached": False, "plan_robustness": float("nan"),
+                           "risk_levels": 0, "flights": 0}
+    pending: list[tuple[str, pd.DataFrame]] = []
+    stage = "load"
+    try:
+        stages = resolve_stages(cell.stages)
+        mission = stages.load(cell.mission_path, cell.params_dict)
+        plan_spec = getattr(mission.ir, "plan", None)
+        common = common_columns(cell, mission.name, mission.content_hash,
+                                getattr(plan_spec, "energy_weight", None))
+        stage = "plan"
+        plan = stages.plan(mission, cell.plan_options_dict, Path(cell.plan_cache))
+        row.update(plan_key=plan.key, plan_cached=plan.cached,
+                   plan_robustness=plan.robustness)
+        if cell.writes_plan:
+            pending.append(("plans", _plan_columns(plan)))
+        if not plan.success:
+            message = (str(plan.summary["message"].iloc[0])
+                       if "message" in plan.summary and len(plan.summary) else "")
+            row.update(status=SOLVER_FAILED, stage=stage,
+                       error=f"planner did not succeed: {plan.status}"
+                       + (f" ({message})" if message else ""))
+        else:
+            if cell.writes_plan:
+                pending.append(("trajectories", plan.trajectory.assign(plan_key=plan.key)))
+            if cell.risk is not None:
+                stage = "risk"
+                table, samples = stages.risk(mission, plan.trajectory, cell.risk, cell.seed,
+                                             plan.key)
+                table = table.drop(columns=["seed"], errors="ignore").assign(plan_key=plan.key)
+                pending += [("risk", table), ("samples", samples.assign(plan_key=plan.key))]
+                row["risk_levels"] = int(table["level"].nunique()) if "level" in table else 0
+            if cell.flights is not None:
+                stage = "flights"
+                flights, replans = [], []
+                config = stages.runtime_config(cell.flights)
+                for spec in cell.flights.flights:
+                    seed = flight_seed(cell.seed, spec.ordinal)
+                    outcome = stages.fly(mission, plan.trajectory, spec, seed, config)
+                    tags = {"flight": spec.name,
+                            "disturbance": spec.scenario or spec.family or "",
+                            "flight_seed": seed, "plan_key": plan.key}
+                    flights.append(outcome.flight.assign(**tags))
+                    replans.append(outcome.replans.assign(**tags))
+                pending.append(("flights", pd.concat(flights, ignore_index=True)))
+                pending.append(("replans", pd.concat(replans, ignore_index=True)))
+                row["flights"] = len(cell.flights.flights)
+    except Exception as error:  # a cell's failure is a row, never a crashed sweep
+        row.update(status=ERROR, stage=stage,
+                   error=f"{type(error).__name__}: {error}".strip()
+                   + _where(error))
+    for kind, frame in pending:
+        if len(frame):  # no file for no rows (e.g. a flight without replanning events)
+            write_record(out, kind, cell, frame, common)
+    row.update(wall_time=time.perf_counter() - started, started_at=started_at,
+               worker=f"{socket.gethostname()}:{os.getpid()}")
+    write_record(out, "runs", cell, pd.DataFrame([row]), common)
+    return {**common, **row}
+
+
+def _where(error: BaseException) -> str:
+    frames = traceback.extract_tb(error.__traceback__)
+    if not frames:
+        return ""
+    last = frames[-1]
+    return f" (at {Path(last.filename).name}:{last.lineno})"
+
+
+def select_cells(cells: Sequence[Cell], out: Path, resume: bool,
+                 retry_failed: bool = False) -> tuple[list[Cell], int]:
+    """The cells still to run and how many were skipped as finished."""
+    if not resume:
+        return list(cells), 0
+    done = finished_cells(out)
+    if retry_failed and done:
+        runs = pd.read_parquet(Path(out) / "runs", columns=["run_id", "status"])
+        done -= set(runs.loc[runs["status"] != OK, "run_id"])
+    todo = [cell for cell in cells if cell.cell_id not in done]
+    return todo, len(cells) - len(todo)
+
+
+@dataclass
+class SweepResult:
+    """What a sweep did: the runs rows of the cells it ran, and counts."""
+
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    skipped: int = 0
+    interrupted: bool = False
+
+    @property
+    def failed(self) -> int:
+        return sum(1 for row in self.rows if row.get("status") != OK)
+
+
+def run_sweep(cells: Sequence[Cell], out: Path, executor: Any, *, resume: bool = False,
+              retry_failed: bool = False, progress: bool = True,
+              on_row: Callable[[dict[str, Any]], None] | None = None) -> SweepResult:
+    """Run ``cells`` on ``executor`` (`stlmission.experiments.sweep.executors`), writing under
+    ``out``. Raises KeyboardInterrupt after a clean stop on Ctrl-C (result attached as
+    ``error.sweep_result``)."""
+    from tqdm import tqdm
+
+    todo, skipped = select_cells(cells, out, resume, retry_failed)
+    result = SweepResult(skipped=skipped)
+    Path(out).mkdir(parents=True, exist_ok=True)
+    bar = tqdm(total=len(cells), initial=skipped, unit="cell", disable=not progress,
+               smoothing=0.1)
+    bar.set_postfix_str(f"done {skipped}, failed 0, running 0")
+    try:
+        handles = executor.submit_all(run_cell, todo)
+        for row in executor.completed(handles):
+            result.rows.append(row)
+            bar.update(1)
+            bar.set_postfix_str(
+                f"done {skipped + len(result.rows)}, failed {result.failed}, "
+                f"running {executor.running(handles)}")
+            if on_row is not None:
+                on_row(row)
+    except KeyboardInterrupt as interrupt:
+        result.interrupted = True
+        executor.cancel()
+        bar.close()
+        interrupt.sweep_result = result  # type: ignore[attr-defined]
+        raise
+    finally:
+        bar.close()
+    return result

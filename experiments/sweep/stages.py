@@ -1,0 +1,327 @@
+"""The stages of a sweep cell: load -> plan (cached) -> risk at every level -> flights.
+
+Each stage is one small method of `Stages`, so the executor and the records never see the
+planner, the risk analyser or the simulator. The default `Stages` calls the real ones:
+
+* plan:    ``Mission.plan(**options)`` (``compiler.planner.plan_mission`` where the
+           Mission has no ``plan`` method) -> a plan with ``trajectory`` (DataFrame),
+           ``summary`` (one-row DataFrame), ``robustness``, ``status``, ``success``,
+           ``solve_time``;
+* risk:    `stlmission.experiments.risk.analysis.analyse_risk`;
+* flights: ``stlmission.runtime.simulate.simulate(mission, trajectory, disturbances,
+           seed, config)`` -> a `Flight` whose ``table`` is the flight record and whose
+           ``events_table()`` the replanning events;
+           disturbances from `stlmission.runtime.disturbances` (a file, or a seeded
+           family), config from `stlmission.runtime.config.load_runtime_config`.
+
+A config may name other stages (``[sweep] stages = "module:attribute"`` or
+``"path/to/file.py:attribute"``): an object or class with the same methods.
+
+Plans are cached on disk by content: the key hashes the mission's content hash (params
+substituted), the planner options, the package version (and the class name of stages
+other than `Stages`), so every cell (and every later
+run) that needs the same plan reads it instead of solving again. A solve that failed is
+cached too (it would fail again; delete ``<cache>/<key>`` to retry it); a planner that
+raises is not. An entry is a folder ``<cache>/<key>/`` with ``trajectory.parquet`` and
+``plan.parquet`` (written last, atomically: its presence means the entry is complete).
+Cells that need a plan nobody has yet take a file lock on its key (`plan_lock`), so two
+workers never solve the same plan at once.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import importlib
+import importlib.util
+import json
+import os
+import shutil
+import sys
+import tempfile
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+import stlmission
+from stlmission.experiments.sweep.config import (
+    DECLARED,
+    PAPER,
+    FlightSettings,
+    FlightSpec,
+    LevelSpec,
+    RiskSettings,
+)
+from stlmission.mission import Mission, load_mission
+
+__all__ = ["FlightOutcome", "PlanOutcome", "Stages", "flight_seed", "plan_key",
+           "resolve_stages"]
+
+
+@dataclass
+class PlanOutcome:
+    """A plan as the sweep keeps it: enough to rebuild every record from the cache."""
+
+    key: str
+    trajectory: pd.DataFrame
+    summary: pd.DataFrame
+    robustness: float
+    status: str
+    success: bool
+    solve_time: float
+    cached: bool = False
+
+
+@dataclass
+class FlightOutcome:
+    """One closed-loop flight: its sample table and its replanning events."""
+
+    flight: pd.DataFrame
+    replans: pd.DataFrame
+
+
+def plan_key(mission: Mission, options: Mapping[str, Any], planner: str = "") -> str:
+    """Content hash of a plan: mission content hash + planner options + package version
+    (+ the planner's name when it is not the real one, so stand-ins never share)."""
+    text = json.dumps({"mission": mission.content_hash, "options": dict(options),
+                       "version": stlmission.__version__, "planner": planner},
+                      sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def flight_seed(cell_seed: int, index: int) -> int:
+    """The seed of flight ``index`` of a cell: independent streams per flight."""
+    return int(np.random.SeedSequence([int(cell_seed), int(index)]).generate_state(1)[0])
+
+
+class Stages:
+    """The real stages (module docstring); subclass or replace any method."""
+
+    # -- load ---------------------------------------------------------------------------
+    def load(self, path: str, params: Mapping[str, str]) -> Mission:
+        """The mission with the cell's param overrides."""
+        return load_mission(path, dict(params))
+
+    # -- plan ---------------------------------------------------------------------------
+    def solve(self, mission: Mission, options: Mapping[str, Any]) -> Any:
+        """One planner call; returns an object with the attributes of `PlanOutcome`."""
+        if hasattr(mission, "plan"):
+            return mission.plan(**dict(options))
+        from stlmission.compiler.planning.planner import plan_mission  # until Mission.plan exists
+
+        return plan_mission(mission, **dict(options))
+
+    def plan(self, mission: Mission, options: Mapping[str, Any], cache: Path) -> PlanOutcome:
+        """The plan of ``mission`` with ``options``, from ``cache`` when there."""
+        planner = type(self).__qualname__
+        key = plan_key(mission, options, "" if type(self) is Stages else planner)
+        cached = read_cached_plan(cache, key)
+        if cached is not None:
+            return cached
+        with plan_lock(cache, key):  # one solver per plan; the others wait, then read it
+            cached = read_cached_plan(cache, key)
+            if cached is not None:
+                return cached
+            return self._solve_and_store(mission, options, cache, key)
+
+    def _solve_and_store(self, mission: Mission, options: Mapping[str, Any], cache: Path,
+                         key: str) -> PlanOutcome:
+        plan = self.solve(mission, options)
+        summary = getattr(plan, "summary", None)
+        outcome = PlanOutcome(
+            key=key,
+            trajectory=pd.DataFrame(plan.trajectory),
+            summary=(pd.DataFrame(summary).reset_index(drop=True)
+                     if summary is not None else pd.DataFrame(index=[0])),
+            robustness=float(plan.robustness),
+            status=str(plan.status),
+            success=bool(plan.success),
+            solve_time=float(getattr(plan, "solve_time", float("nan"))),
+        )
+        write_cached_plan(cache, outcome)  # failures too: a failed solve is deterministic
+        return outcome
+
+    # -- risk ---------------------------------------------------------------------------
+    def risk(self, mission: Mission, trajectory: pd.DataFrame, settings: RiskSettings,
+             seed: int, plan_key: str) -> tuple[pd.DataFrame, pd.DataFrame]:
+        """Risk table and samples of the plan at every level of ``settings``."""
+        from stlmission.experiments.risk.analysis import analyse_risk
+
+        result = analyse_risk(
+            mission, trajectory, samples=settings.samples, seed=seed, betas=settings.betas,
+            delta=settings.delta, levels=risk_levels(mission, settings), smooth=settings.smooth,
+            target=settings.target, plan_id=plan_key,
+        )
+        return result.table, result.samples
+
+    # -- flights ------------------------------------------------------------------------
+    def disturbances(self, mission: Mission, flight: FlightSpec, seed: int) -> Any:
+        """The disturbances of one flight: a scenario file read by the runtime, or one
+        draw (seeded by ``seed``) of a random family: gust, impulse, wind, rotor_loss,
+        worker (`stlmission.runtime.disturbances`)."""
+        from stlmission.runtime import disturbances as module
+
+        if flight.scenario is not None:
+            return module.load_disturbances(Path(flight.scenario))
+        families = {
+            "gust": lambda: module.random_gusts(seed),
+            "impulse": lambda: module.random_impulses(seed),
+            "wind": lambda: module.random_wind(seed),
+            "rotor_loss": lambda: module.random_rotor_loss(seed, mission.ir.rotor_count),
+            "worker": lambda: module.random_worker(seed),
+        }
+        if flight.family not in families:
+            raise ValueError(f"unknown disturbance family '{flight.family}'; families are "
+                             f"{', '.join(families)}")
+        return families[flight.family]()
+
+    def runtime_config(self, settings: FlightSettings) -> Any:
+        """The simulator's config: the settings' file (or the runtime's default) with
+        their overrides."""
+        from stlmission.runtime.config import load_runtime_config
+
+        return load_runtime_config(settings.runtime_config, dict(settings.options))
+
+    def fly(self, mission: Mission, trajectory: pd.DataFrame, flight: FlightSpec, seed: int,
+            config: Any) -> FlightOutcome:
+        """One closed-loop flight of the plan (``config``: from `runtime_config`)."""
+        from stlmission.runtime.simulate import simulate
+
+        result = simulate(mission, trajectory, self.disturbances(mission, flight, seed), seed,
+                          config)
+        table = getattr(result, "table", None)
+        if table is None:
+            table = result.flight
+        events = getattr(result, "events_table", None)
+        replans = events() if callable(events) else getattr(result, "replans", None)
+        return FlightOutcome(pd.DataFrame(table),
+                             pd.DataFrame(replans) if replans is not None else pd.DataFrame())
+
+
+# -------------------------------------------------------------------------------- levels
+
+
+def risk_levels(mission: Mission, settings: RiskSettings) -> Sequence[Any] | None:
+    """`RiskLevel` s of ``settings`` for ``mission`` (None: the declared uncertainty)."""
+    from stlmission.compiler import ir
+    from stlmission.experiments.risk.analysis import RiskLevel, paper_levels
+
+    if settings.levels == DECLARED:
+        return None
+    if settings.levels == PAPER:
+        return paper_levels(settings.frame)
+    declared = {u.frame: u for u in mission.ir.uncertainties}
+    levels = []
+    for spec in settings.levels:
+        assert isinstance(spec, LevelSpec)
+        base = declared.get(spec.frame)
+        zero = (0.0, 0.0, 0.0)
+
+        def pick(value, attribute, base=base, zero=zero):
+            if value is not None:
+                return value
+            return getattr(base, attribute) if base is not None else zero
+
+        uncertainty = ir.FrameUncertainty(
+            spec.frame, pick(spec.position_mean, "position_mean"),
+            pick(spec.position_variance, "position_variance"),
+            pick(spec.rpy_mean, "rpy_mean"), pick(spec.rpy_variance, "rpy_variance"))
+        levels.append(RiskLevel(spec.name, (uncertainty,)))
+    return levels
+
+
+# --------------------------------------------------------------------------- plan cache
+
+
+@contextmanager
+def plan_lock(cache: Path, key: str) -> Iterator[None]:
+    """An exclusive lock on plan ``key`` (``fcntl.flock`` of ``<cache>/.<key>.lock``):
+    cells that need the same plan at the same time solve it once. The lock dies with
+    its holder, so a killed worker never blocks the others."""
+    Path(cache).mkdir(parents=True, exist_ok=True)
+    with open(Path(cache) / f".{key}.lock", "a+") as handle:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
+
+
+def read_cached_plan(cache: Path, key: str) -> PlanOutcome | None:
+    """The cached plan ``key``, or None."""
+    folder = Path(cache) / key
+    marker = folder / "plan.parquet"
+    if not marker.is_file():
+        return None
+    try:
+        row = pd.read_parquet(marker)
+        trajectory = pd.read_parquet(folder / "trajectory.parquet")
+    except (OSError, ValueError):
+        return None
+    meta = json.loads(str(row["_plan"].iloc[0]))
+    summary = row.drop(columns=["_plan"])
+    return PlanOutcome(key, trajectory, summary, float(meta["robustness"]), meta["status"],
+                       bool(meta["success"]), float(meta["solve_time"]), cached=True)
+
+
+def write_cached_plan(cache: Path, outcome: PlanOutcome) -> None:
+    """Store ``outcome`` under its key (atomic: build in a temporary folder, rename)."""
+    folder = Path(cache) / outcome.key
+    if (folder / "plan.parquet").is_file():
+        return
+    Path(cache).mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=cache, prefix=f".{outcome.key}."))
+    try:
+        outcome.trajectory.to_parquet(staging / "trajectory.parquet", index=False)
+        row = outcome.summary.reset_index(drop=True).iloc[:1].copy()
+        if row.empty:
+            row = pd.DataFrame(index=[0])
+        row["_plan"] = json.dumps({"robustness": outcome.robustness, "status": outcome.status,
+                                   "success": outcome.success,
+                                   "solve_time": outcome.solve_time})
+        row.to_parquet(staging / "plan.parquet", index=False)
+        try:
+            os.rename(staging, folder)
+        except OSError:  # another worker stored the same plan first
+            shutil.rmtree(staging, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+
+
+# ------------------------------------------------------------------------------ resolve
+
+_RESOLVED: dict[str | None, Stages] = {}
+
+
+def resolve_stages(reference: str | None) -> Stages:
+    """The stages named by a config (``module:attribute`` or ``file.py:attribute``), or
+    the real ones. A class is instantiated."""
+    if reference in _RESOLVED:
+        return _RESOLVED[reference]
+    if reference is None:
+        stages: Any = Stages()
+    else:
+        location, _, attribute = reference.rpartition(":")
+        if location.endswith(".py"):
+            name = "_sweep_stages_" + hashlib.sha256(location.encode()).hexdigest()[:8]
+            module = sys.modules.get(name)
+            if module is None:
+                spec = importlib.util.spec_from_file_location(name, location)
+                if spec is None or spec.loader is None:
+                    raise ImportError(f"cannot load stages from '{location}'")
+                module = importlib.util.module_from_spec(spec)
+                sys.modules[name] = module
+                spec.loader.exec_module(module)
+        else:
+            module = importlib.import_module(location)
+        stages = getattr(module, attribute)
+        if isinstance(stages, type):
+            stages = stages()
+    _RESOLVED[reference] = stages
+    return stages

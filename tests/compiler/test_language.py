@@ -1,0 +1,127 @@
+"""The mission language: shipped missions, overrides, reuse, printing and normal form."""
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from stlmission.compiler import ir
+from stlmission.compiler.horizon import formula_horizon
+from stlmission.compiler.language.frontend import parse_formula, parse_mission_ir
+from stlmission.compiler.language.unparse import formula_text, unparse
+from stlmission.compiler.normalize import normalize
+from stlmission.compiler.walk import subformulas
+from stlmission.mission import load_mission
+
+MISSIONS = ["handover.stl", "examples/reach_avoid.stl", "examples/sequence.stl",
+            "examples/either_or.stl"]
+
+
+@pytest.mark.parametrize("name", MISSIONS)
+def test_shipped_missions_check(specs, name):
+    mission = load_mission(specs / name)
+    assert formula_horizon(mission.formula, mission.ir.step) <= mission.ir.steps
+
+
+@pytest.mark.parametrize("name", MISSIONS)
+@pytest.mark.parametrize("approach", ["left", "front", "above"])
+def test_print_then_parse_is_identity(specs, name, approach):
+    params = {"approach": approach} if name == "handover.stl" else None
+    mission = load_mission(specs / name, params)
+    again = parse_mission_ir(unparse(mission.ir), str(specs / name))
+    assert again == mission.ir
+
+
+def test_handover_has_the_nine_predicates(specs):
+    mission = load_mission(specs / "handover.stl")
+    names = {d.name for d in mission.ir.definitions}
+    assert {"ws", "obs", "beh", "vr", "pr", "vel", "pro", "vis", "ho"} <= names
+    assert mission.ir.steps == 170 and mission.ir.step == pytest.approx(0.1)
+    assert mission.ir.start.position == (-1.8, 0.0, 1.0)
+    assert mission.ir.plan == ir.PlanSpec(energy_weight=0.5, kappa=0.2, smoothing=10.0)
+    assert formula_horizon(mission.formula, 0.1) == 170
+
+
+def test_approach_choice_swaps_corridors_only(specs):
+    left = load_mission(specs / "handover.stl")
+    front = load_mission(specs / "handover.stl", {"approach": "front"})
+    assert left.ir.region("corridor1") != front.ir.region("corridor1")
+    assert left.ir.region("handover") == front.ir.region("handover")
+    assert left.content_hash != front.content_hash
+
+
+def test_param_override_changes_bounds(specs):
+    mission = load_mission(specs / "handover.stl", {"v_max": "0.3 m/s", "T_ho": "2 s"})
+    vel = mission.ir.definition("vel")
+    assert vel.rhs == ir.Const(0.3, ir.Dimension(length=1, time=-1))
+    assert "always[0 s, 2 s] ho" in formula_text(mission.ir.spec, {})
+
+
+def test_include_brings_declarations(tmp_path):
+    (tmp_path / "common.stl").write_text(
+        "horizon 5 s\nstep 0.5 s\nregion goal = box center (1, 0, 1) m size (1, 1, 1) m\n"
+    )
+    (tmp_path / "main.stl").write_text(
+        'mission m\ninclude "common.stl"\nspec := eventually[0 s, 5 s] (position in goal)\n'
+    )
+    mission = load_mission(tmp_path / "main.stl")
+    assert mission.ir.region("goal").shape == ir.Box((0.5, -0.5, 0.5), (1.5, 0.5, 1.5))
+
+
+def test_include_cycle_is_an_error(tmp_path):
+    (tmp_path / "a.stl").write_text('include "b.stl"\n')
+    (tmp_path / "b.stl").write_text('include "a.stl"\n')
+    with pytest.raises(Exception, match="includes itself"):
+        load_mission(tmp_path / "a.stl")
+
+
+def test_short_operator_forms_equal_long_ones():
+    long = parse_formula("always[0 s, 2 s] eventually[0 s, 1 s] (x >= 0) until[0 s, 1 s] "
+                         "next (y >= 0)", ["x", "y"])
+    short = parse_formula("G[0 s, 2 s] F[0 s, 1 s] (x >= 0) U[0 s, 1 s] X (y >= 0)",
+                          ["x", "y"])
+    assert long == short
+
+
+def test_normal_form_has_no_implication_and_negation_only_on_predicates():
+    f = parse_formula("not (always[0 s, 2 s] (x >= 0 -> y <= 1) or (x >= 2 until[0 s, 1 s] "
+                      "not (y >= 3)))", ["x", "y"])
+    for node in subformulas(f):
+        assert not isinstance(node, ir.Implies)
+        if isinstance(node, ir.Not):
+            assert isinstance(node.arg, ir.PREDICATE_TYPES)
+        if isinstance(node, ir.Always | ir.Eventually | ir.Until | ir.Release):
+            assert isinstance(node.interval, ir.StepInterval)
+
+
+def test_constants_fold():
+    f = parse_formula("(x >= 1 + 2 and true) or false", ["x"])
+    assert f == ir.Compare(ir.SignalRef("x"), ">=", ir.Const(3.0, ir.Dimension()))
+
+
+def test_intervals_to_steps():
+    f = parse_formula("always[0.5 s, 1.5 s] (x >= 0)", ["x"], step=0.5)
+    assert f.interval == ir.StepInterval(1, 3)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.sampled_from(["x >= 1", "x <= 2", "y >= 0.5", "x >= y"]),
+       st.sampled_from(["always", "eventually"]), st.integers(0, 3), st.integers(0, 3))
+def test_normalize_is_idempotent(atom, op, a, b):
+    lo, hi = sorted((a, b))
+    f = parse_formula(f"not {op}[{lo} s, {hi} s] ({atom} -> y <= 3)", ["x", "y"])
+    assert normalize(f, 1.0) == f
+
+
+def test_public_api_from_the_readme(specs):
+    import numpy as np
+    import pandas as pd
+
+    import stlmission
+
+    mission = stlmission.load_mission(specs / "handover.stl", params={"approach": "left"})
+    flight = pd.read_csv(specs / "examples" / "handover_trajectory.csv")
+    assert mission.robustness(flight) > 0
+    batch = {c: np.stack([flight[c].to_numpy()] * 3) for c in flight.columns}
+    np.testing.assert_allclose(mission.robustness(batch), [mission.robustness(flight)] * 3)
+    margins = mission.margins(flight)
+    assert min(margins.values()) == pytest.approx(mission.robustness(flight))

@@ -1,0 +1,218 @@
+"""Exact and smooth robustness: hand-computed cases and properties."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from stlmission.compiler import ir
+from stlmission.compiler.language.frontend import parse_formula
+from stlmission.compiler.language.parse import parse_formula_text
+from stlmission.compiler.language.resolve import resolve_formula
+from stlmission.compiler.normalize import intervals_to_steps
+from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
+from stlmission.compiler.semantics.robustness import SmoothSemantics, robustness
+
+XS = np.array([0.6, 0.7, 0.8, 0.9, 1.5, 2.0])
+YS = np.array([-1.0, -1.0, 0.2, -1.0, -1.0, -1.0])
+
+
+def rho(text, step=1.0, **signals):
+    return robustness(parse_formula(text, list(signals), step), signals)
+
+
+def raw(text, names, step=1.0):
+    """Resolved but not normalised (intervals in steps only)."""
+    return intervals_to_steps(resolve_formula(parse_formula_text(text), names, step), step)
+
+
+# -- hand-computed, one operator at a time ---------------------------------------------
+def test_predicate_is_the_margin_at_zero():
+    assert rho("x >= 0.5", x=XS) == pytest.approx(0.1)
+    assert rho("x <= 0.5", x=XS) == pytest.approx(-0.1)
+    assert rho("x in [0.5, 0.7]", x=XS) == pytest.approx(0.1)
+    assert rho("x >= 0.5 scale 0.1", x=XS) == pytest.approx(1.0)
+
+
+def test_boolean_operators():
+    assert rho("not (x >= 0.5)", x=XS) == pytest.approx(-0.1)
+    assert rho("x >= 0.5 and y >= -2", x=XS, y=YS) == pytest.approx(0.1)
+    assert rho("x >= 0.5 or y >= -2", x=XS, y=YS) == pytest.approx(1.0)
+    assert rho("x >= 1 -> y >= 0", x=XS, y=YS) == pytest.approx(0.4)  # max(-(0.6-1), -1)
+    assert rho("true", x=XS) == np.inf and rho("false", x=XS) == -np.inf
+
+
+def test_temporal_operators():
+    assert rho("always[0 s, 2 s] (x >= 0.5)", x=XS) == pytest.approx(0.1)
+    assert rho("always[1 s, 3 s] (x >= 0.5)", x=XS) == pytest.approx(0.2)
+    assert rho("eventually[0 s, 3 s] (y >= 0)", y=YS) == pytest.approx(0.2)
+    assert rho("eventually[3 s, 5 s] (y >= 0)", y=YS) == pytest.approx(-1.0)
+    assert rho("next (x >= 0.5)", x=XS) == pytest.approx(0.2)
+    assert rho("next next (x >= 0.5)", x=XS) == pytest.approx(0.3)
+
+
+def test_until_uses_the_inclusive_window():
+    # k'=2: min(y(2)=0.2, min x<=1 on [0,2] = 0.2) = 0.2; k'=0,1: y=-1
+    assert rho("(x <= 1) until[0 s, 3 s] (y >= 0)", x=XS, y=YS) == pytest.approx(0.2)
+    # lhs fails at k'' = 2 (x = 0.8 > 0.75): min(0.2, -0.05) at k' = 2
+    assert rho("(x <= 0.75) until[0 s, 3 s] (y >= 0)", x=XS, y=YS) == pytest.approx(-0.05)
+    # a lower bound of 2 steps: k' in [2, 3]
+    assert rho("(x <= 1) until[2 s, 3 s] (y >= 0)", x=XS, y=YS) == pytest.approx(0.2)
+    assert rho("(x <= 1) until[3 s, 4 s] (y >= 0)", x=XS, y=YS) == pytest.approx(-1.0)
+
+
+def test_whole_trace_over_k():
+    f = parse_formula("always[0 s, 1 s] (x >= 0.5)", ["x"])
+    trace = robustness(f, {"x": XS}, trace=True)
+    np.testing.assert_allclose(trace, [0.1, 0.2, 0.3, 0.4, 1.0, 1.5])
+
+
+def test_issue_example():
+    f = parse_formula("always[0 s, 2 s] (x >= 0.5) and ((x <= 1) until[0 s, 3 s] (y >= 0))",
+                      signals=["x", "y"], step=1.0)
+    assert robustness(f, {"x": XS, "y": YS}) == pytest.approx(0.1)
+    batch = robustness(f, {"x": np.stack([XS, XS + 1]), "y": np.stack([YS, YS])})
+    np.testing.assert_allclose(batch, [0.1, min(1.1, -0.8)])
+
+
+def test_region_in_a_rotated_translated_frame():
+    region = ir.Region("box", ir.Box((0.0, 0.0, 0.0), (2.0, 1.0, 1.0)), frame="f")
+    f = ir.InRegion(ir.SignalRef("position"), "box")
+    pose = FramePose(np.array([1.0, 1.0, 0.0]), rotation_matrix(0.0, 0.0, np.pi / 2))
+    # frame x axis = world y: the box spans world x in [0, 1], y in [1, 3], z in [0, 1]
+    points = np.array([[0.5, 2.0, 0.5], [0.5, 1.1, 0.5], [2.0, 2.0, 0.5]])
+    values = robustness(f, {"position": points[:, None, :]}, regions=[region],
+                        frames={"f": pose})
+    np.testing.assert_allclose(values, [0.5, 0.1, -1.0])
+
+
+# -- properties ----------------------------------------------------------------------------
+ATOMS = ["x >= 0.2", "x <= 0.8", "y >= -0.3", "y <= x", "x in [0, 0.5]"]
+
+
+@st.composite
+def formulas(draw, depth=3):
+    if depth == 0 or draw(st.booleans()):
+        return draw(st.sampled_from(ATOMS))
+    a, b = sorted(draw(st.tuples(st.integers(0, 3), st.integers(0, 3))))
+    op = draw(st.sampled_from(["not", "and", "or", "->", "G", "F", "U", "X"]))
+    f = draw(formulas(depth=depth - 1))
+    if op == "not":
+        return f"not ({f})"
+    if op in {"G", "F"}:
+        return f"{op}[{a} s, {b} s] ({f})"
+    if op == "X":
+        return f"X ({f})"
+    g = draw(formulas(depth=depth - 1))
+    if op == "U":
+        return f"({f}) U[{a} s, {b} s] ({g})"
+    return f"({f}) {op} ({g})"
+
+
+signals = arrays(np.float64, (3, 12), elements=st.floats(-1, 1, width=32))
+
+
+@settings(max_examples=150, deadline=None)
+@given(formulas(), signals)
+def test_normalisation_keeps_robustness(text, values):
+    data = {"x": values[0], "y": values[1]}
+    before = robustness(raw(text, ["x", "y"]), data)
+    after = robustness(parse_formula(text, ["x", "y"]), data)
+    assert after == pytest.approx(before, abs=1e-12)
+
+
+@settings(max_examples=100, deadline=None)
+@given(formulas(), signals)
+def test_negation_flips_sign(text, values):
+    data = {"x": values[0], "y": values[1]}
+    assert rho(f"not ({text})", **data) == pytest.approx(-rho(text, **data), abs=1e-12)
+
+
+@settings(max_examples=100, deadline=None)
+@given(formulas(), signals, st.integers(0, 3), st.integers(0, 3))
+def test_always_eventually_duality(text, values, a, b):
+    a, b = sorted((a, b))
+    data = {"x": values[0], "y": values[1]}
+    g = rho(f"G[{a} s, {b} s] ({text})", **data)
+    f = rho(f"not F[{a} s, {b} s] (not ({text}))", **data)
+    assert g == pytest.approx(f, abs=1e-12)
+
+
+@settings(max_examples=100, deadline=None)
+@given(formulas(), signals, st.integers(0, 3), st.integers(0, 3), st.integers(0, 2))
+def test_widening_always_never_raises(text, values, a, b, extra):
+    a, b = sorted((a, b))
+    data = {"x": values[0], "y": values[1]}
+    narrow = rho(f"G[{a} s, {b} s] ({text})", **data)
+    wide = rho(f"G[{a} s, {b + extra} s] ({text})", **data)
+    assert wide <= narrow + 1e-12
+
+
+@settings(max_examples=50, deadline=None)
+@given(formulas(), arrays(np.float64, (4, 2, 12), elements=st.floats(-1, 1, width=32)))
+def test_batch_equals_one_by_one(text, values):
+    f = parse_formula(text, ["x", "y"])
+    batch = robustness(f, {"x": values[:, 0], "y": values[:, 1]})
+    single = [robustness(f, {"x": v[0], "y": v[1]}) for v in values]
+    np.testing.assert_allclose(batch, single, atol=1e-12)
+    traces = robustness(f, {"x": values[:, 0], "y": values[:, 1]}, trace=True)
+    assert traces.shape == (4, 12)
+    np.testing.assert_allclose(traces[:, 0], batch, atol=1e-12)
+
+
+@settings(max_examples=150, deadline=None)
+@given(formulas(), signals, st.sampled_from([1.0, 5.0, 10.0, 50.0]))
+def test_smooth_never_exceeds_exact_on_nnf(text, values, smoothing):
+    f = parse_formula(text, ["x", "y"])  # negation normal form
+    data = {"x": values[0], "y": values[1]}
+    exact = robustness(f, data)
+    smooth = robustness(f, data, semantics=SmoothSemantics(smoothing))
+    if np.isfinite(exact):
+        assert smooth <= exact + 1e-9
+
+
+def test_smooth_gap_closes_as_smoothing_grows():
+    rng = np.random.default_rng(3)
+    f = parse_formula("G[0 s, 5 s] (x >= 0.2 or y <= 0.1) and F[2 s, 6 s] (x >= y)",
+                      ["x", "y"])
+    data = {"x": rng.uniform(-1, 1, (50, 12)), "y": rng.uniform(-1, 1, (50, 12))}
+    exact = robustness(f, data)
+    gaps = [np.max(exact - robustness(f, data, semantics=SmoothSemantics(l)))
+            for l in (1.0, 10.0, 100.0, 1000.0)]
+    assert all(g >= -1e-9 for g in gaps)
+    assert gaps == sorted(gaps, reverse=True)
+    assert gaps[-1] < 0.01
+
+
+def _until_by_definition(lhs, rhs, lo, hi):
+    """Straight from the paper: max over k' in [k+lo, k+hi] of min(rhs(k'), min over
+    k'' in [k, k'] of lhs(k'')), with the last sample held past the end."""
+    n = len(lhs)
+    held = lambda a, i: a[min(i, n - 1)]  # noqa: E731
+    out = []
+    for k in range(n):
+        out.append(max(min(held(rhs, kp), min(held(lhs, j) for j in range(k, kp + 1)))
+                       for kp in range(k + lo, k + hi + 1)))
+    return np.array(out)
+
+
+@settings(max_examples=120, deadline=None)
+@given(arrays(np.float64, (2, 30), elements=st.floats(-1, 1, width=32)),
+       st.integers(0, 12), st.integers(0, 20))
+def test_until_matches_the_definition(values, lo, width):
+    hi = lo + width
+    f = parse_formula(f"(x >= 0) until[{lo} s, {hi} s] (y >= 0)", ["x", "y"])
+    trace = robustness(f, {"x": values[0], "y": values[1]}, trace=True)
+    np.testing.assert_allclose(trace, _until_by_definition(values[0], values[1], lo, hi))
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.float64, 30, elements=st.floats(-1, 1, width=32)),
+       st.integers(0, 12), st.integers(0, 20))
+def test_always_matches_the_definition(values, lo, width):
+    hi = lo + width
+    trace = robustness(parse_formula(f"always[{lo} s, {hi} s] (x >= 0)", ["x"]),
+                       {"x": values}, trace=True)
+    expected = [min(values[min(j, 29)] for j in range(k + lo, k + hi + 1)) for k in range(30)]
+    np.testing.assert_allclose(trace, expected)

@@ -1,0 +1,250 @@
+"""Uncertainty-aware risk analysis (experiments/risk.py, `stlmission risk`)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from stlmission.compiler import ir
+from stlmission.compiler.semantics.geometry import FramePose, rotation_matrices, rotation_matrix
+from stlmission.compiler.semantics.robustness import SmoothSemantics
+from stlmission.experiments.cli.main import main
+from stlmission.experiments.risk.analysis import (
+    analyse_risk,
+    batch_robustness,
+    cvar_lower_bound,
+    paper_levels,
+    piecewise_linear_trajectory,
+    robustness_support,
+    sample_frame_poses,
+)
+from stlmission.experiments.risk.measures import conditional_value_at_risk_bounds, dkw_epsilon
+from stlmission.mission import load_mission
+from tests.support.paths import ROOT
+
+HANDOVER = ROOT / "specs" / "handover.stl"
+
+# A hand-made handover plan: around the operator's left to the stop region (reached at
+# 3.5 s), a slow drift inside it, the approach through the corridors at ~0.3 m/s and a
+# slow drift inside the handover box. Nominal exact robustness 0.45 (limited by `beh`).
+WAYPOINTS = [(-1.8, 0.0, 1.0), (-1.5, 1.5, 1.2), (2.4, 2.0, 1.3), (1.9, 1.5, 1.2),
+             (1.0, 1.0, 1.0), (0.9, 0.9, 1.0)]
+TIMES = [0.0, 1.2, 3.5, 10.0, 13.5, 17.0]
+
+
+@pytest.fixture(scope="module")
+def mission():
+    return load_mission(HANDOVER)
+
+
+@pytest.fixture(scope="module")
+def trajectory() -> pd.DataFrame:
+    return piecewise_linear_trajectory(WAYPOINTS, TIMES, 0.1, 17.0)
+
+
+BOX_MISSION = """\
+mission box_in_frame
+horizon 1 s
+step 0.1 s
+frame person at (1, 2, 0) m rpy (0, 0, 90) deg
+uncertainty person position mean (1, 2, 0) m variance (0.01 m^2, 0.01 m^2, 0 m^2)
+region target = box x [0.5, 1.5] y [-0.2, 0.2] z [0, 2] m in person
+spec := always[0 s, 1 s] position in target
+"""
+
+
+@pytest.fixture(scope="module")
+def box_mission(tmp_path_factory):
+    path = tmp_path_factory.mktemp("box") / "box.stl"
+    path.write_text(BOX_MISSION)
+    return load_mission(path)
+
+
+def _still(point, n=11) -> dict[str, np.ndarray]:
+    p = np.asarray(point, float)
+    columns = {f"p_{a}": np.full(n, p[i]) for i, a in enumerate("xyz")}
+    columns.update({c: np.zeros(n) for c in ("roll", "pitch", "yaw", "v_x", "v_y", "v_z")})
+    return columns
+
+
+def test_rotated_translated_region_hand_placed_points(box_mission):
+    """person at (1, 2, 0) yawed 90 deg: frame x is world +y, frame y is world -x. The
+    target box spans frame x in [0.5, 1.5], y in [-0.2, 0.2], i.e. world x in [0.8, 1.2],
+    y in [2.5, 3.5]."""
+    centre = (1.0, 3.0, 1.0)
+    # distance to the nearest face: 0.2 (world x sides)
+    assert box_mission.robustness(_still(centre)) == pytest.approx(0.2)
+    # 0.3 beyond the far face in world y (frame x = 1.8): -0.3
+    assert box_mission.robustness(_still((1.0, 3.8, 1.0))) == pytest.approx(-0.3)
+    # batched poses: the nominal pose, and one shifted by +0.1 m in world x
+    R = rotation_matrix(0.0, 0.0, np.pi / 2)
+    poses = {"person": FramePose(np.array([[1.0, 2.0, 0.0], [1.1, 2.0, 0.0]]),
+                                 np.stack([R, R]))}
+    rho = batch_robustness(box_mission, _still(centre), poses)
+    assert rho == pytest.approx([0.2, 0.1])
+    # a pose rotated back to yaw 0 at (0, 0, 0): the box is world x [0.5, 1.5], y +-0.2
+    poses = {"person": FramePose(np.zeros((1, 3)), np.eye(3)[None])}
+    assert batch_robustness(box_mission, _still((1.0, 0.1, 1.0)), poses) == pytest.approx([0.1])
+
+
+def test_batch_equals_pose_by_pose(mission, trajectory):
+    poses = sample_frame_poses(mission.ir.uncertainties[0], 64, np.random.default_rng(3))
+    rho = batch_robustness(mission, trajectory, {"operator": poses}, chunk=16)
+    smooth = batch_robustness(mission, trajectory, {"operator": poses},
+                              semantics=SmoothSemantics(10.0))
+    for i in range(0, 64, 7):
+        one = {"operator": FramePose(poses.position[i], poses.rotation[i])}
+        assert rho[i] == pytest.approx(mission.robustness(trajectory, frames=one), abs=1e-12)
+        assert smooth[i] == pytest.approx(
+            mission.robustness(trajectory, frames=one, semantics=SmoothSemantics(10.0)),
+            abs=1e-12)
+    assert np.all(smooth <= rho + 1e-12)
+
+
+def test_sampling_statistics(mission):
+    u = ir.FrameUncertainty("operator", (0.5, -1.0, 0.0), (0.25, 0.125, 0.0),
+                            (0.07, 0.07, 0.09), (0.09, 0.09, 0.52))
+    K = 40000
+    pose = sample_frame_poses(u, K, np.random.default_rng(11))
+    pos = pose.position
+    np.testing.assert_allclose(pos.mean(axis=0), u.position_mean, atol=4 * 0.5 / np.sqrt(K))
+    np.testing.assert_allclose(pos.var(axis=0), u.position_variance, rtol=0.05, atol=1e-12)
+    assert np.all(pos[:, 2] == 0.0)
+    # the rotations are exactly Rz Ry Rx of Gaussian angles: recompute from the same stream
+    rng = np.random.default_rng(11)
+    rng.standard_normal((K, 3))
+    rpy = np.asarray(u.rpy_mean) + rng.standard_normal((K, 3)) * np.sqrt(u.rpy_variance)
+    np.testing.assert_allclose(pose.rotation, rotation_matrices(rpy))
+    np.testing.assert_allclose(rpy.mean(axis=0), u.rpy_mean, atol=4 * 0.73 / np.sqrt(K))
+    np.testing.assert_allclose(rpy.var(axis=0), u.rpy_variance, rtol=0.05)
+    with pytest.raises(ValueError):
+        sample_frame_poses(u, 0, np.random.default_rng(0))
+
+
+def test_support_is_sound(mission, trajectory):
+    rho_min, rho_max = robustness_support(mission, trajectory, ["operator"])
+    assert rho_min == -np.inf  # the plan must be inside regions that move without bound
+    # rho <= always ws = min over the trajectory of the workspace margin, and <= ho's 0.6
+    assert rho_max <= 0.6 + 1e-12
+    poses = sample_frame_poses(paper_levels()[3].uncertainties[0], 3000,
+                               np.random.default_rng(5))
+    rho = batch_robustness(mission, trajectory, {"operator": poses})
+    assert rho.max() <= rho_max
+    # with no uncertain frame the support collapses to the nominal robustness
+    nominal = mission.robustness(trajectory)
+    assert robustness_support(mission, trajectory, []) == pytest.approx((nominal, nominal))
+
+
+def test_cvar_lower_bound_matches_risk_measures():
+    rng = np.random.default_rng(2)
+    for K in (7, 100, 2000):
+        z = rng.normal(size=K)
+        for beta in (0.2, 0.7, 0.9):
+            ours = cvar_lower_bound(z, beta, dkw_epsilon(K, 0.01), -5.0)
+            theirs = conditional_value_at_risk_bounds(z, beta, 0.01, (-5.0, 5.0))[0]
+            assert ours == pytest.approx(theirs, abs=1e-10)
+
+
+def test_same_seed_same_table_other_seed_same_verdict(mission, trajectory):
+    a = analyse_risk(mission, trajectory, samples=15000, seed=1)
+    b = analyse_risk(mission, trajectory, samples=15000, seed=1)
+    c = analyse_risk(mission, trajectory, samples=15000, seed=2)
+    pd.testing.assert_frame_equal(a.table, b.table)
+    pd.testing.assert_frame_equal(a.samples, b.samples)
+    assert not np.array_equal(a.samples["robustness"], c.samples["robustness"])
+    assert list(a.table["certified"]) == list(c.table["certified"])
+    row = a.table.iloc[0]
+    assert row["K"] == 15000 and row["seed"] == 1 and row["mission_hash"] == mission.content_hash
+    assert row["operator_position_variance_x"] == 0.125
+    assert np.isinf(row["cvar_upper"]) and np.isfinite(row["cvar_lower"])
+    assert row["cvar_lower"] <= row["cvar"]
+    assert row["var_lower"] <= row["var"] <= row["var_upper"]
+    assert row["robustness_at_least"] == -row["var"]
+
+
+def test_levels_smooth_and_margins(mission, trajectory):
+    result = analyse_risk(mission, trajectory, samples=500, levels=paper_levels(),
+                          smooth=True, margins=True, betas=(0.8,))
+    table = result.table
+    assert list(table["level"].unique()) == ["p1_hum", "p2_hum", "p3_hum", "p4_hum"]
+    assert set(table["semantics"]) == {"exact", "smooth"}
+    assert list(table.loc[table["semantics"] == "exact", "operator_position_variance_y"]) == [
+        0.125, 0.25, 0.5, 0.75]
+    samples = result.samples
+    assert len(samples) == 4 * 500
+    assert {"smooth_robustness", "margin_ho", "margin_beh", "operator_x"} <= set(samples)
+    # margins are taken at the times the nominal plan needs each predicate: world-fixed
+    # predicates keep their nominal margin, moving ones vary with the pose
+    nominal = mission.margins(trajectory)
+    assert np.allclose(samples["margin_ws"], nominal["ws"])
+    assert np.allclose(samples["margin_obs"], nominal["obs"])
+    assert samples["margin_ho"].std() > 0
+
+
+def test_cli_writes_files_and_prints_table(tmp_path, trajectory, capsys):
+    path = tmp_path / "trajectory.parquet"
+    trajectory.to_parquet(path)
+    out = tmp_path / "out"
+    code = main(["risk", str(HANDOVER), "--trajectory", str(path), "--samples", "400",
+                 "--seed", "3", "--cov", "0.25,0.25,0", "--out", str(out)])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "VaR" in printed and "loss Z = -rho" in printed and "certified" in printed
+    for name in ("risk.parquet", "samples.parquet", "risk_histogram.png"):
+        assert (out / name).stat().st_size > 0
+    table = pd.read_parquet(out / "risk.parquet")
+    assert len(table) == 3 and set(table["operator_position_variance_x"]) == {0.25}
+    assert len(pd.read_parquet(out / "samples.parquet")) == 400
+    # a plan directory with a plan id
+    plan_dir = tmp_path / "plan"
+    plan_dir.mkdir()
+    trajectory.to_parquet(plan_dir / "trajectory.parquet")
+    pd.DataFrame({"plan_id": ["abc123"]}).to_parquet(plan_dir / "plan.parquet")
+    assert main(["risk", str(HANDOVER), "--plan", str(plan_dir), "--samples", "200",
+                 "--levels", "paper", "--out", str(out)]) == 0
+    table = pd.read_parquet(out / "risk.parquet")
+    assert set(table["plan_id"]) == {"abc123"} and table["level"].nunique() == 4
+
+
+@pytest.mark.parametrize("extra", [
+    ["--samples", "-5"],
+    ["--samples", "0"],
+    ["--cov", "nobody:0.1,0.1,0"],
+    ["--cov", "0.1,0.1"],
+    ["--cov", "0.1,-0.1,0"],
+    ["--delta", "1.5"],
+    ["--beta", "1.2"],
+    ["--levels", "paper", "--cov", "0.1,0.1,0"],
+])
+def test_bad_input_is_a_usage_error(tmp_path, trajectory, capsys, extra):
+    path = tmp_path / "trajectory.parquet"
+    trajectory.to_parquet(path)
+    code = main(["risk", str(HANDOVER), "--trajectory", str(path), "--out",
+                 str(tmp_path / "out"), *extra])
+    assert code == 2
+    assert "error" in capsys.readouterr().err
+
+
+def test_missing_trajectory_is_a_usage_error(tmp_path, capsys):
+    assert main(["risk", str(HANDOVER), "--trajectory", str(tmp_path / "none.parquet")]) == 2
+    assert "cannot read trajectory" in capsys.readouterr().err
+
+
+def test_cov_on_frame_without_uncertainty(tmp_path, trajectory, capsys):
+    text = HANDOVER.read_text().replace("uncertainty operator", "# uncertainty operator")
+    mission_path = tmp_path / "handover.stl"
+    mission_path.write_text(text)
+    (tmp_path / "vehicles").symlink_to(ROOT / "specs" / "vehicles")
+    path = tmp_path / "trajectory.parquet"
+    trajectory.to_parquet(path)
+    out = str(tmp_path / "out")
+    # no uncertainty declared and no --cov: nothing to sample
+    assert main(["risk", str(mission_path), "--trajectory", str(path), "--out", out]) == 2
+    # --cov without a frame name needs a declared uncertainty
+    assert main(["risk", str(mission_path), "--trajectory", str(path), "--out", out,
+                 "--cov", "0.1,0.1,0"]) == 2
+    # naming an existing frame works
+    assert main(["risk", str(mission_path), "--trajectory", str(path), "--out", out,
+                 "--samples", "100", "--cov", "operator:0.1,0.1,0"]) == 0
+    capsys.readouterr()

@@ -69,7 +69,7 @@ def nominal_plan(mission) -> tuple[pd.DataFrame, str]:
 
     table = pd.read_csv(ROOT / "specs" / "examples" / "handover_trajectory.csv")
     table["yaw"] = gaussian_filter1d(np.unwrap(table["yaw"]), 5, mode="nearest")
-    return record_reference(mission, table), "recorded example path"
+    return record_reference(mission.compiled, table), "recorded example path"
 
 
 def lateral_authority(vehicle, max_tilt: float = 1.0, directions: int = 12,
@@ -120,7 +120,7 @@ def fly_family(mission, plan: pd.DataFrame, config, problem, runs: int,
     rows: list[dict] = []
     for seed in range(runs):
         gusts = random_gusts(seed, 1, config.random["gusts"])
-        flight = simulate(mission, plan, gusts, seed, config, replanner=problem)
+        flight = simulate(mission.compiled, plan, gusts, seed, config, replanner=problem)
         events = [e for e in flight.events if e.status != "monitor only"]
         solve_times += [e.solve_time for e in events]
         iterations += [e.iterations for e in events]
@@ -170,7 +170,7 @@ def run(runs: int = 50, out: Path = RESULTS,
     config = load_runtime_config(overrides=overrides)
     plan, source = nominal_plan(mission)
     started = time.perf_counter()
-    problem = recovery_problem(mission, config)
+    problem = recovery_problem(mission.compiled, config)
     build = time.perf_counter() - started
     family = fly_family(mission, plan, config, problem, runs)
     result = {

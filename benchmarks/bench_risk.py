@@ -57,16 +57,16 @@ def run(samples: int = 15_000, repeats: int = 5, loop_subset: int = 300,
     mission = load_mission(ROOT / "specs" / "handover.stl")
     trajectory, source = handover_trajectory()
     levels = paper_levels()
-    analyse_risk(mission, trajectory, samples=200, levels=levels)  # warm caches
+    analyse_risk(mission.compiled, trajectory, samples=200, levels=levels)  # warm caches
 
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
-        result = analyse_risk(mission, trajectory, samples=samples, levels=levels)
+        result = analyse_risk(mission.compiled, trajectory, samples=samples, levels=levels)
         times.append(time.perf_counter() - start)
 
     tracemalloc.start()
-    analyse_risk(mission, trajectory, samples=samples, levels=levels)
+    analyse_risk(mission.compiled, trajectory, samples=samples, levels=levels)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
 

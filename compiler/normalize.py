@@ -13,20 +13,21 @@ from functools import partial
 
 from stlmission.compiler import ir
 from stlmission.compiler.semantics.arithmetic import BINARY_OPERATIONS
+from stlmission.compiler.walk import map_children
 
 
 def remove_implications(f: ir.Formula) -> ir.Formula:
     """a -> b becomes (not a) or b."""
     if isinstance(f, ir.Implies):
         return ir.Or((ir.Not(remove_implications(f.lhs)), remove_implications(f.rhs)))
-    return _map_children(f, remove_implications)
+    return map_children(f, remove_implications)
 
 
 def negation_normal_form(f: ir.Formula) -> ir.Formula:
     """Push every `not` down to the predicates (needs implications removed first)."""
     if isinstance(f, ir.Not):
         return _negate(f.arg)
-    return _map_children(f, negation_normal_form)
+    return map_children(f, negation_normal_form)
 
 
 def _negate(f: ir.Formula) -> ir.Formula:
@@ -62,7 +63,7 @@ def fold_constants(f: ir.Formula) -> ir.Formula:
     `a and true` is `a`; a comparison of two constants is left as it is (its robustness
     is a finite number, not +-inf).
     """
-    f = _map_children(f, fold_constants)
+    f = map_children(f, fold_constants)
     if isinstance(f, ir.And | ir.Or):
         cls = type(f)
         absorbing, neutral = (ir.FalseF, ir.TrueF) if cls is ir.And else (ir.TrueF, ir.FalseF)
@@ -134,7 +135,7 @@ def intervals_to_steps(f: ir.Formula, step: float) -> ir.Formula:
     ):
         f = replace(f, interval=ir.StepInterval(round(f.interval.lo / step),
                                                 round(f.interval.hi / step)))
-    return _map_children(f, partial(intervals_to_steps, step=step))
+    return map_children(f, partial(intervals_to_steps, step=step))
 
 
 Pass = Callable[[ir.Formula], ir.Formula]
@@ -150,18 +151,4 @@ def normalize(f: ir.Formula, step: float) -> ir.Formula:
     )
     for normalisation in passes:
         f = normalisation(f)
-    return f
-
-
-def _map_children(f: ir.Formula, fn: Callable[[ir.Formula], ir.Formula]) -> ir.Formula:
-    if isinstance(f, ir.And | ir.Or):
-        return type(f)(tuple(fn(a) for a in f.args))
-    if isinstance(f, ir.Not | ir.Next):
-        return type(f)(fn(f.arg))
-    if isinstance(f, ir.Always | ir.Eventually):
-        return type(f)(f.interval, fn(f.arg))
-    if isinstance(f, ir.Until | ir.Release):
-        return type(f)(f.interval, fn(f.lhs), fn(f.rhs))
-    if isinstance(f, ir.Implies):
-        return ir.Implies(fn(f.lhs), fn(f.rhs))
     return f

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stlmission.compiler import ir
+from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.semantics.geometry import FramePose, region_faces
 from stlmission.runtime.config import MonitorConfig
 
@@ -74,7 +75,7 @@ class CriticalSet:
         self.terms = terms
 
     @classmethod
-    def from_mission(cls, mission) -> CriticalSet:
+    def from_mission(cls, mission: CompiledMission) -> CriticalSet:
         """From ``mission.critical`` (normalised).
 
         Raises:
@@ -85,7 +86,7 @@ class CriticalSet:
         if formula is None:
             raise ValueError(f"{mission.path}: the mission declares no 'critical :=' formula, "
                              "which the replanner needs")
-        regions = {r.name: r for r in mission.ir.regions}
+        regions = mission.regions
         terms: list[CriticalTerm] = []
 
         def visit(f: ir.Formula) -> None:

@@ -40,6 +40,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 
+from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.vehicles.multirotor import Vehicle, load_vehicle
 from stlmission.runtime.config import PlantConfig, RuntimeConfig, load_runtime_config
 from stlmission.runtime.controller import TrackingController
@@ -61,7 +62,7 @@ __all__ = ["Event", "Flight", "recovery_problem", "record_reference", "simulate"
 _PROBLEMS: dict[tuple, RecoveryProblem] = {}
 
 
-def recovery_problem(mission, config: RuntimeConfig) -> RecoveryProblem:
+def recovery_problem(mission: CompiledMission, config: RuntimeConfig) -> RecoveryProblem:
     """The mission's recovery problem, built once per (mission, replanner config) in this
     process and reused (warm-started) by every flight."""
     key = (mission.content_hash, config.replanner.__repr__())
@@ -138,7 +139,7 @@ class Flight:
         return pd.DataFrame([asdict(e) for e in self.events], columns=columns)
 
 
-def simulate(mission, plan_trajectory: pd.DataFrame,
+def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
              disturbances: Disturbances | Callable[[int], Disturbances] | None = None,
              seed: int = 0, config: RuntimeConfig | None = None, *,
              replanner: RecoveryProblem | None = None, replan: bool = True) -> Flight:
@@ -163,7 +164,7 @@ def simulate(mission, plan_trajectory: pd.DataFrame,
     if callable(disturbances):
         disturbances = disturbances(seed)
     disturbances = disturbances or Disturbances()
-    disturbances.check_against([f.name for f in mission.ir.frames], n)
+    disturbances.check_against(list(mission.frames), n)
 
     nominal = Trajectory.from_table(plan_trajectory, n)
     critical = CriticalSet.from_mission(mission)
@@ -378,7 +379,8 @@ def nominal_start(table: pd.DataFrame) -> float:
     return float(table["t"].iloc[0])
 
 
-def record_reference(mission, table: pd.DataFrame, config: RuntimeConfig | None = None,
+def record_reference(mission: CompiledMission, table: pd.DataFrame,
+                     config: RuntimeConfig | None = None,
                      step: float | None = None) -> pd.DataFrame:
     """A dynamically consistent stand-in for a plan: flies ``table`` (any trajectory table,
     e.g. a hand-made path) with the tracking controller, without disturbances or
@@ -389,7 +391,7 @@ def record_reference(mission, table: pd.DataFrame, config: RuntimeConfig | None 
                       replan=False)
     vehicle = load_vehicle(mission.vehicle_path)
     n = vehicle.n_rotors
-    step = step or mission.ir.step
+    step = step or mission.step
     times = nominal_start(table) + step * np.arange(
         round((table["t"].iloc[-1] - nominal_start(table)) / step) + 1)
     flown = flight.table

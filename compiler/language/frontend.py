@@ -6,29 +6,30 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from stlmission.compiler import ir
-from stlmission.compiler.language.parse import parse_formula_text, parse_mission_text
-from stlmission.compiler.language.resolve import load_declarations, resolve_formula, resolve_mission
+from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.language.parse import parse_formula_text
+from stlmission.compiler.language.resolve import (
+    load_declarations,
+    resolve_formula,
+    resolve_mission,
+)
 from stlmission.compiler.normalize import normalize
 
 
-def load_mission_ir(path: str | Path, params: Mapping[str, str | float] | None = None
-                    ) -> ir.Mission:
-    """Read, parse and check a mission file (with its includes); ``params`` override
-    params by name, as ``{"v_max": "0.3 m/s"}`` or ``{"w": 0.0}``."""
+def compile_file(path: str | Path, params: Mapping[str, str | float] | None = None
+                 ) -> CompiledMission:
+    """Read, parse, check and compile a mission file (with its includes); ``params``
+    override params by name, as ``{"v_max": "0.3 m/s"}`` or ``{"w": 0.0}``."""
     path = Path(path)
-    declarations = load_declarations(path)
-    return resolve_mission(declarations, str(path), params, path.read_text())
+    text = path.read_text()
+    return resolve_mission(load_declarations(path, text), str(path), params, text)
 
 
-def parse_mission_ir(text: str, file: str = "<mission>",
-                     params: Mapping[str, str | float] | None = None) -> ir.Mission:
-    """Parse and check mission text; ``file`` names it in errors and anchors relative
-    paths (vehicle, includes)."""
-    declarations = parse_mission_text(text, file)
-    if any(getattr(d, "kind", None) == "include" for d in declarations):
-        return load_mission_ir(file, params) if Path(file).exists() else resolve_mission(
-            declarations, file, params, text)
-    return resolve_mission(declarations, file, params, text)
+def compile_text(text: str, file: str = "<mission>",
+                 params: Mapping[str, str | float] | None = None) -> CompiledMission:
+    """Parse, check and compile mission text; ``file`` names it in errors and anchors
+    relative paths (vehicle, includes)."""
+    return resolve_mission(load_declarations(Path(file), text), file, params, text)
 
 
 def parse_formula(text: str, signals: list[str] | tuple[str, ...], step: float = 1.0

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from stlmission.compiler import ir
-from stlmission.compiler.horizon import formula_horizon
+from stlmission.compiler.compiled import CompiledMission, compile_mission
 from stlmission.compiler.language import syntax as s
 from stlmission.compiler.language.errors import (
     DuplicateNameError,
@@ -43,6 +43,7 @@ from stlmission.compiler.language.units import (
     format_quantity,
     parse_unit,
 )
+from stlmission.compiler.semantics.geometry import deepest_margin
 from stlmission.compiler.semantics.signals import (
     AXES,
     PLAIN_SIGNAL,
@@ -52,6 +53,9 @@ from stlmission.compiler.semantics.signals import (
     SignalKind,
     kind_signals,
 )
+from stlmission.compiler.vehicles.files import load_vehicle_file
+from stlmission.compiler.vehicles.multirotor import VehicleError
+from stlmission.compiler.walk import formula_horizon
 
 FUNCTIONS = {"abs", "wrap", "sqrt", "norm", "sin", "cos"}
 GRID_TOLERANCE = 1e-9
@@ -79,9 +83,11 @@ class Typed:
 # ----------------------------------------------------------------------------- entry points
 
 
-def load_declarations(path: Path) -> list[s.Declaration | s.WhenBlock]:
-    """Parse a mission file and the files it includes, in order."""
-    return _expand_includes(path, [])
+def load_declarations(path: Path, text: str | None = None) -> list[s.Declaration | s.WhenBlock]:
+    """Parse a mission file (or ``text`` given as its contents) and the files it
+    includes, in order; includes are relative to ``path``."""
+    text = _read(path, None) if text is None else text
+    return _expand_includes(parse_mission_text(text, str(path)), path, [])
 
 
 def _read(path: Path, span: SourceSpan | None) -> str:
@@ -91,8 +97,8 @@ def _read(path: Path, span: SourceSpan | None) -> str:
         raise MissionFileError(span, f"cannot read '{path}': {error.strerror}") from None
 
 
-def _expand_includes(path: Path, chain: list[Path]) -> list[s.Declaration | s.WhenBlock]:
-    declarations = parse_mission_text(_read(path, None), str(path))
+def _expand_includes(declarations: list[s.Declaration | s.WhenBlock], path: Path,
+                     chain: list[Path]) -> list[s.Declaration | s.WhenBlock]:
     out: list[s.Declaration | s.WhenBlock] = []
     for declaration in declarations:
         if isinstance(declaration, s.Declaration) and declaration.kind == "include":
@@ -105,7 +111,8 @@ def _expand_includes(path: Path, chain: list[Path]) -> list[s.Declaration | s.Wh
                 raise MissionFileError(
                     declaration.span, f"cannot read the included file '{declaration.value}'"
                 )
-            out.extend(_expand_includes(target, [*chain, path.resolve()]))
+            included = parse_mission_text(_read(target, None), str(target))
+            out.extend(_expand_includes(included, target, [*chain, path.resolve()]))
         else:
             out.append(declaration)
     return out
@@ -116,8 +123,8 @@ def resolve_mission(
     file: str,
     overrides: Mapping[str, str | float] | None = None,
     source_text: str = "",
-) -> ir.Mission:
-    """Check the declarations of one mission and build its IR."""
+) -> CompiledMission:
+    """Check the declarations of one mission and compile it."""
     return _Resolver(declarations, file, dict(overrides or {}), source_text).mission()
 
 
@@ -146,6 +153,7 @@ class _Resolver:
     plain_signals: bool = False
     rotor_count: int = 0
     vehicle_kind: str = "multirotor"  # the vehicle file's `kind`
+    vehicle: object = None  # the vehicle file's model, read once (`vehicles.files`)
     dimension: int = 3  # of the space the vehicle moves in: 2 (planar) or 3
     errors: list[MissionError] = field(default_factory=list)
     params: dict[str, s.Declaration] = field(default_factory=dict)
@@ -158,7 +166,7 @@ class _Resolver:
     uncertainty_declarations: list[s.Declaration] = field(default_factory=list)
 
     # -- collection -------------------------------------------------------------------
-    def mission(self) -> ir.Mission:
+    def mission(self) -> CompiledMission:
         flat = self._flatten(self.declarations)
         singles: dict[str, s.Declaration] = {}
         for declaration in flat:
@@ -206,7 +214,7 @@ class _Resolver:
         if spec is not None and horizon is not None and step is not None and not extend_hold:
             self._check_horizon(spec, horizon, step)
         raise_collected(self.errors)
-        return ir.Mission(
+        return compile_mission(ir.Mission(
             name=name,
             horizon=horizon,
             step=step,
@@ -225,7 +233,7 @@ class _Resolver:
             rotor_count=self.rotor_count,
             vehicle_kind=self.vehicle_kind,
             dimension=self.dimension,
-        )
+        ), self.vehicle)
 
     def _flatten(self, items) -> list[s.Declaration]:
         """Declarations with `when` blocks kept only where their choice matches."""
@@ -338,8 +346,7 @@ class _Resolver:
             return
         path = Path(self.file).parent / vehicle
         try:
-            with path.open("rb") as handle:
-                document = tomllib.load(handle)
+            self.vehicle = load_vehicle_file(path)
         except OSError:
             self.errors.append(MissionFileError(
                 declaration.value_span if hasattr(declaration, "value_span") else declaration.span,
@@ -349,11 +356,15 @@ class _Resolver:
         except tomllib.TOMLDecodeError as error:
             self.errors.append(MissionFileError(declaration.span, f"vehicle file: {error}"))
             return
-        self.rotor_count = len(document.get("rotor", []))
-        self.vehicle_kind = str(document.get("kind", "multirotor"))
+        except VehicleError as error:
+            self.errors.append(MissionFileError(declaration.span, f"vehicle file: {error}"))
+            return
+        self.vehicle_kind = self.vehicle.kind
         if self.vehicle_kind in PLANNED_KINDS:
-            self.signals, self.dimension = kind_signals(self.vehicle_kind, document,
-                                                        str(path))
+            self.signals, self.dimension = kind_signals(
+                self.vehicle_kind, {"dimension": self.vehicle.dimension}, str(path))
+        else:
+            self.rotor_count = len(self.vehicle.rotors)
 
     # -- params -----------------------------------------------------------------------
     def _param(self, name: str, span: SourceSpan) -> Quantity | str:
@@ -1033,21 +1044,8 @@ def _span_of(node, side: str) -> SourceSpan:
 
 
 def _check_polytope(normals, offsets, span: SourceSpan, what: str) -> None:
-    """A polytope must have an interior: maximise the inscribed margin t by LP."""
-    # scipy.optimize takes 0.4 s to import and only polytopes need it: a mission of boxes
-    # loads without it (`stlmission plan` forks its warm start that much sooner)
-    from scipy.optimize import linprog
-
-    A = np.array(normals)
-    b = np.array(offsets)
-    # variables (p, t): maximise t s.t. A p + t <= b, t <= 1
-    dimension = A.shape[1]
-    cost = np.zeros(dimension + 1)
-    cost[-1] = -1.0
-    A_ub = np.hstack([A, np.ones((len(b), 1))])
-    result = linprog(cost, A_ub=A_ub, b_ub=b,
-                     bounds=[(None, None)] * dimension + [(None, 1.0)], method="highs")
-    if result.status != 0 or result.x[-1] <= 1e-9:
+    """A polytope must have an interior: a positive inscribed margin."""
+    if deepest_margin(np.array(normals), np.array(offsets)) <= 1e-9:
         raise RegionError(span, f"{what} is empty: its faces enclose no volume")
 
 

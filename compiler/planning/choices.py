@@ -47,8 +47,11 @@ import casadi
 import numpy as np
 
 from stlmission.compiler import ir
+from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.semantics.casadi_margins import predicate_components, state_signals
 from stlmission.compiler.semantics.margins import witness_masks
+from stlmission.compiler.semantics.trajectory import mission_signals
+from stlmission.compiler.walk import children
 
 # components(predicate, times) -> the predicate's component rows (1 x len(times)), CasADi
 Components = Callable[[ir.Predicate, np.ndarray], list]
@@ -92,21 +95,11 @@ def atoms_of(f: ir.Formula) -> list[ir.Formula]:
             if g not in out:
                 out.append(g)
             return
-        for child in _children(g):
+        for child in children(g):
             visit(child)
 
     visit(f)
     return out
-
-
-def _children(g: ir.Formula) -> tuple[ir.Formula, ...]:
-    if isinstance(g, ir.And | ir.Or):
-        return g.args
-    if isinstance(g, ir.Always | ir.Eventually | ir.Next | ir.Not):
-        return (g.arg,)
-    if isinstance(g, ir.Until | ir.Release | ir.Implies):
-        return (g.lhs, g.rhs)
-    return ()
 
 
 def numeric_components(atom_pred: ir.Predicate, signals: Mapping[str, casadi.DM], regions,
@@ -116,7 +109,7 @@ def numeric_components(atom_pred: ir.Predicate, signals: Mapping[str, casadi.DM]
     return np.vstack([np.array(casadi.DM(r)).reshape(1, -1) for r in rows])
 
 
-def atom_choices(mission, states: np.ndarray, trajectory,
+def atom_choices(mission: CompiledMission, states: np.ndarray, trajectory,
                  signals: Mapping[str, casadi.DM] | None = None) -> list[AtomChoice]:
     """The exact decomposition's choices on a trajectory (see the module docstring).
 
@@ -124,11 +117,11 @@ def atom_choices(mission, states: np.ndarray, trajectory,
     ``signals`` its NLP-side signals (default: a multirotor's, from ``states``).
     """
     if signals is None:
-        signals = state_signals(casadi.DM(states), mission.ir.rotor_count,
+        signals = state_signals(casadi.DM(states), mission.rotor_count,
                                 mission.force_coefficient)
-    masks = witness_masks(mission.formula, mission.signals(trajectory)[0],
-                          mission.ir.regions, mission.frame_poses())
-    regions = {r.name: r for r in mission.ir.regions}
+    masks = witness_masks(mission.formula, mission_signals(mission, trajectory)[0],
+                          mission.regions, mission.frame_poses())
+    regions = mission.regions
     frames = mission.frame_poses()
     out = []
     for atom in atoms_of(mission.formula):

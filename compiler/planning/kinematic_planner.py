@@ -27,7 +27,7 @@ import casadi
 import numpy as np
 import pandas as pd
 
-from stlmission.compiler.horizon import formula_horizon
+from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.planning.choices import (
     AtomChoice,
     Guess,
@@ -37,6 +37,7 @@ from stlmission.compiler.planning.choices import (
 from stlmission.compiler.planning.transcribe import SolveResult
 from stlmission.compiler.semantics.smooth_casadi import SmoothRobustness, hold
 from stlmission.compiler.vehicles.kinematic import KinematicVehicle, load_kinematic_vehicle
+from stlmission.compiler.walk import formula_horizon
 
 # w = 0 leaves a plateau of equally robust plans; this energy weight picks a calm one
 TIE_BREAK_WEIGHT = 1e-3
@@ -46,13 +47,13 @@ IPOPT_OPTIONS = {"print_level": 0, "sb": "yes", "mumps_pivot_order": 0, "max_ite
 class KinematicModel:
     """The planner's view of a kinematic vehicle (same interface as the multirotor's)."""
 
-    def __init__(self, mission):
+    def __init__(self, mission: CompiledMission):
         self.mission = mission
         self.vehicle: KinematicVehicle = load_kinematic_vehicle(mission.vehicle_path)
-        start = mission.ir.start
+        start = mission.start
         self.x0 = self.vehicle.start_state(start.position, start.rpy[2])
-        self.step = mission.ir.step
-        self.steps = mission.ir.steps
+        self.step = mission.step
+        self.steps = mission.steps
 
     # -- warm start -----------------------------------------------------------------------
     def guess(self, smoothing: float) -> Guess:
@@ -75,7 +76,7 @@ class KinematicModel:
               choices: list[AtomChoice] | None) -> SolveResult:
         """Build and solve one NLP (``exact`` needs ``choices``)."""
         started = time.perf_counter()
-        v, m = self.vehicle, self.mission.ir
+        v, m = self.vehicle, self.mission
         N = self.steps
         X = casadi.SX.sym("X", v.nx, N + 1)
         U = casadi.SX.sym("U", v.nu, N)
@@ -90,7 +91,7 @@ class KinematicModel:
         g = [casadi.vec(v.step(X[:, :-1], U, self.step) - X[:, 1:])]
         lbg, ubg = [np.zeros(v.nx * N)], [np.zeros(v.nx * N)]
         signals = v.signals(X, U)
-        regions = {r.name: r for r in m.regions}
+        regions = m.regions
         frames = self.mission.frame_poses()
         energy = v.energy(X, U)
         if method == "exact":

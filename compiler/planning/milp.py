@@ -12,14 +12,16 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import replace
 
 import highspy
 import numpy as np
 
 from stlmission.compiler import ir
-from stlmission.compiler.planning.choices import Guess, _children
-from stlmission.compiler.semantics.geometry import region_faces
+from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.planning.choices import Guess
+from stlmission.compiler.semantics.geometry import deepest_margin, region_faces
+from stlmission.compiler.walk import children
 
 ACCELERATION_FRACTION = 0.1  # share of the vertical thrust margin the MILP may use [-]
 VELOCITY_CAP = 1.0  # [m/s] per axis in the MILP
@@ -76,7 +78,7 @@ class _MilpEncoder:
     def __init__(self, model: highspy.Highs, mission, p, v, cap: float = 1.0,
                  position_bounds: tuple[np.ndarray, np.ndarray] | None = None,
                  tight: bool = True):
-        m = mission.ir
+        m = mission
         self.model = model
         self.mission = mission
         self.L = m.steps + 1
@@ -94,7 +96,7 @@ class _MilpEncoder:
         self.position_bounds = position_bounds
         self.r = model.addVariable(lb=-math.inf, ub=math.inf, name="r")
         self.frames = mission.frame_poses()
-        self.regions = {r.name: r for r in m.regions}
+        self.regions = m.regions
         self.z: dict[ir.Formula, object] = {}  # formula -> its L indicator variables
         self.times: dict[ir.Formula, set[int]] = {}
         self.solution: np.ndarray | None = None  # every column's value, after `solve`
@@ -236,7 +238,7 @@ class _MilpEncoder:
         rows = self._face_rows(normals, offsets, pred.scale)
         if negated:
             return max(-lo for _, lo, _ in rows)
-        return _deepest_margin(normals / pred.scale, offsets / pred.scale,
+        return deepest_margin(normals / pred.scale, offsets / pred.scale,
                                self.position_bounds)
 
     def _face_rows(self, normals: np.ndarray, offsets: np.ndarray, scale: float) -> list:
@@ -358,17 +360,6 @@ def _status(model: highspy.Highs) -> str:
     return name
 
 
-def _deepest_margin(normals: np.ndarray, offsets: np.ndarray,
-                    bounds: tuple[np.ndarray, np.ndarray]) -> float:
-    """max over lo <= p <= hi of min_i (b_i - n_i p): an LP in (p, s)."""
-    model = _silent_model()
-    p = model.addVariables(normals.shape[1], lb=_flat(bounds[0]), ub=_flat(bounds[1]))
-    s = model.addVariable(lb=-math.inf, ub=math.inf)
-    model.addConstrs(*(normals @ p + s <= offsets))
-    model.maximize(s)
-    return model.val(s) if _status(model) == "optimal" else math.inf
-
-
 def _is_speed(e: ir.Expr) -> bool:
     return isinstance(e, ir.SignalRef) and e.name == "speed"
 
@@ -380,14 +371,14 @@ def thrust_acceleration_margin(vehicle) -> float:
                  / vehicle.mass)
 
 
-def milp_point_mass_guess(mission, vehicle, x0: np.ndarray, time_limit: float = MILP_TIME_LIMIT
-                     ) -> Guess:
+def milp_point_mass_guess(mission: CompiledMission, vehicle, x0: np.ndarray,
+                          time_limit: float = MILP_TIME_LIMIT) -> Guess:
     """Warm start from the point-mass MILP (module docstring); hover if it fails."""
     from stlmission.compiler.vehicles.dynamics import hover_state
 
     started = time.perf_counter()
     a_max = ACCELERATION_FRACTION * thrust_acceleration_margin(vehicle)
-    L, h = mission.ir.steps + 1, mission.ir.step
+    L, h = mission.steps + 1, mission.step
     model = _silent_model()
     # |p|, |v|, |a| bounded per axis; p_0 at the start, v_0 = 0
     p_lo, p_hi = np.full((3, L), -POSITION_BOUND), np.full((3, L), POSITION_BOUND)
@@ -405,7 +396,7 @@ def milp_point_mass_guess(mission, vehicle, x0: np.ndarray, time_limit: float = 
     encoder.add(effort >= -a)
     status = encoder.solve(ACCELERATION_PENALTY / (L - 1) * effort.sum(), time_limit, gap=0.02)
     elapsed = time.perf_counter() - started
-    N = mission.ir.steps
+    N = mission.steps
     if encoder.solution is None:
         states = np.column_stack([x0] * (N + 1))
         return Guess(states, "hover (MILP found no solution)", status, elapsed, float("nan"))
@@ -438,49 +429,37 @@ def _follow_course(v: np.ndarray, yaw0: float) -> np.ndarray:
 # ----------------------------------------------------------------- the MILP on a coarse grid
 
 
-@dataclass(frozen=True)
-class _CoarseIR:
-    steps: int
-    step: float
-    regions: tuple
-
-
-class _CoarseMission:
-    """The parts of a mission the MILP reads, on a grid ``factor`` times coarser."""
-
-    def __init__(self, mission, factor: int):
-        self.ir = _CoarseIR(mission.ir.steps // factor, mission.ir.step * factor,
-                            mission.ir.regions)
-        self.formula = _coarsen(mission.formula, factor)
-        self.frame_poses = mission.frame_poses
+def coarse_mission(mission: CompiledMission, factor: int) -> CompiledMission:
+    """``mission`` on a clock ``factor`` times coarser (same horizon, intervals divided)."""
+    return replace(mission, source=replace(mission.source, step=mission.step * factor),
+                   formula=_coarsen(mission.formula, factor), critical=None)
 
 
 def _interval_bounds(f: ir.Formula) -> list[int]:
     out: list[int] = []
     if isinstance(f, ir.Always | ir.Eventually | ir.Until | ir.Release):
         out += [f.interval.lo, f.interval.hi]
-    for child in _children(f):
+    for child in children(f):
         out += _interval_bounds(child)
     return out
 
 
-def coarse_factor(mission, min_steps: int = MIN_COARSE_STEPS) -> int:
+def coarse_factor(mission: CompiledMission, min_steps: int = MIN_COARSE_STEPS) -> int:
     """The largest divisor of N and of every interval bound that leaves at least
     ``min_steps`` coarse steps (1 when there is none): the MILP then sees the same
     formula on a coarser clock, exactly."""
     from math import gcd
 
-    g = mission.ir.steps
+    g = mission.steps
     for bound in _interval_bounds(mission.formula):
         g = gcd(g, bound)
     for factor in range(g, 0, -1):
-        if g % factor == 0 and mission.ir.steps // factor >= min_steps:
+        if g % factor == 0 and mission.steps // factor >= min_steps:
             return factor
     return 1
 
 
 def _coarsen(f: ir.Formula, factor: int) -> ir.Formula:
-    from dataclasses import replace
 
     if isinstance(f, ir.Always | ir.Eventually | ir.Until | ir.Release):
         f = replace(f, interval=ir.StepInterval(f.interval.lo // factor,
@@ -494,7 +473,7 @@ def _coarsen(f: ir.Formula, factor: int) -> ir.Formula:
     return f
 
 
-def multirotor_warm_start(mission) -> Guess:
+def multirotor_warm_start(mission: CompiledMission) -> Guess:
     """`coarse_milp_guess` for a multirotor mission, from its vehicle file and start."""
     from stlmission.compiler.vehicles.dynamics import initial_state
     from stlmission.compiler.vehicles.multirotor import load_vehicle
@@ -503,25 +482,25 @@ def multirotor_warm_start(mission) -> Guess:
     return coarse_milp_guess(mission, vehicle, initial_state(mission, vehicle))
 
 
-def coarse_milp_guess(mission, vehicle, x0: np.ndarray, time_limit: float = MILP_TIME_LIMIT
-                      ) -> Guess:
+def coarse_milp_guess(mission: CompiledMission, vehicle, x0: np.ndarray,
+                      time_limit: float = MILP_TIME_LIMIT) -> Guess:
     """The point-mass MILP on the coarsest exact clock (`coarse_factor`), its positions
     and velocities interpolated back to the mission's samples; yaw follows the course."""
     from stlmission.compiler.vehicles.dynamics import hover_state
 
     factor = coarse_factor(mission)
-    coarse = milp_point_mass_guess(_CoarseMission(mission, factor), vehicle, x0, time_limit)
+    coarse = milp_point_mass_guess(coarse_mission(mission, factor), vehicle, x0, time_limit)
     if factor == 1 or coarse.source.startswith("hover"):
         if coarse.source.startswith("hover"):
-            N = mission.ir.steps
+            N = mission.steps
             return Guess(np.column_stack([x0] * (N + 1)), coarse.source, coarse.milp_status,
                          coarse.milp_time, coarse.milp_margin)
         return coarse
-    N = mission.ir.steps
+    N = mission.steps
     fine = np.arange(N + 1) / factor
     coarse_t = np.arange(coarse.states.shape[1])
     p = np.vstack([np.interp(fine, coarse_t, coarse.states[i]) for i in range(3)])
-    v = np.gradient(p, mission.ir.step, axis=1)
+    v = np.gradient(p, mission.step, axis=1)
     v[:, 0] = 0.0
     states = np.column_stack([hover_state(vehicle, p[:, k], 0.0) for k in range(N + 1)])
     states[3:5, :] = x0[3:5, None]
@@ -531,7 +510,7 @@ def coarse_milp_guess(mission, vehicle, x0: np.ndarray, time_limit: float = MILP
                  coarse.milp_time, coarse.milp_margin)
 
 
-def linear_vehicle_guess(mission, vehicle, x0: np.ndarray, step: float, steps: int
+def linear_vehicle_guess(mission: CompiledMission, vehicle, x0: np.ndarray, step: float, steps: int
                          ) -> Guess | None:
     """The MILP of the formula on a linear kinematic vehicle's exact model
     (`kinematic_planner`); None when HiGHS finds no trajectory."""

@@ -33,12 +33,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.language.errors import PlanningError
 from stlmission.compiler.planning import transcribe
 from stlmission.compiler.planning.choices import Guess, atom_choices
 from stlmission.compiler.planning.kinematic_planner import KinematicModel
 from stlmission.compiler.semantics.robustness import SmoothSemantics
 from stlmission.compiler.semantics.signals import PLANNED_KINDS
+from stlmission.compiler.semantics.trajectory import mission_margins, mission_robustness
 from stlmission.compiler.vehicles.dynamics import initial_state
 
 ROUNDS = 3  # NLP solves of the exact method at most
@@ -93,14 +95,15 @@ class Plan:
         return pd.DataFrame([row])
 
 
-def plan_mission(mission, method: str | None = None, energy_weight: float | None = None,
+def plan_mission(mission: CompiledMission, method: str | None = None,
+                 energy_weight: float | None = None,
                  kappa: float | None = None, smoothing: float | None = None,
                  rounds: int = ROUNDS, warm_start: Guess | None = None) -> Plan:
     """Plan ``mission`` (a `stlmission.Mission`); None takes the mission's plan block.
     ``warm_start``: the vehicle model's warm start computed elsewhere (e.g. in a forked
     process, `experiments.warm_start`); None computes it here."""
     started = time.perf_counter()
-    spec = mission.ir.plan
+    spec = mission.plan
     method = method or spec.method
     w = spec.energy_weight if energy_weight is None else energy_weight
     kappa = spec.kappa if kappa is None else kappa
@@ -109,7 +112,7 @@ def plan_mission(mission, method: str | None = None, energy_weight: float | None
         raise PlanningError(f"unknown method '{method}': use exact or smooth")
     if mission.vehicle_path is None:
         raise PlanningError("the mission has no `vehicle` line; planning needs a vehicle")
-    if mission.ir.start is None:
+    if mission.start is None:
         raise PlanningError("the mission has no `start position ...`; planning needs one")
     model = planning_model(mission)
     guess = warm_start if warm_start is not None else model.guess(smoothing)
@@ -117,7 +120,7 @@ def plan_mission(mission, method: str | None = None, energy_weight: float | None
     # the table of the trajectory the next solve starts from (the choices are read on it)
     table = guess_table = model.table(
         states, model.zero_inputs() if inputs is None else inputs)
-    guess_rho = float(mission.robustness(guess_table))
+    guess_rho = float(mission_robustness(mission, guess_table))
     best = None
     iterations = solves = 0
     build = solve_time = 0.0
@@ -146,7 +149,7 @@ def plan_mission(mission, method: str | None = None, energy_weight: float | None
         else:  # the verification's table is that of (simulated states, solved inputs)
             states, inputs, table = best[1][2], best[0].inputs, best[1][3]
     result, (rho, smooth, simulated, table) = best
-    margins = mission.margins(table)
+    margins = mission_margins(mission, table)
     success = bool(result.success and rho >= kappa - KAPPA_TOLERANCE)
     message = _message(result, rho, kappa, margins, guess) if not success else "verified"
     stats = model.summary(simulated, result.inputs)
@@ -188,10 +191,10 @@ def _message(result, rho: float, kappa: float, margins: dict[str, float], guess)
             f"kappa {kappa:g}; {below}{proof}")
 
 
-def planning_model(mission):
+def planning_model(mission: CompiledMission):
     """The vehicle model the planner works with: a multirotor's full dynamics
     (`transcribe`) or a kinematic vehicle's (`kinematic_planner`)."""
-    if mission.ir.vehicle_kind in PLANNED_KINDS:
+    if mission.vehicle_kind in PLANNED_KINDS:
         return KinematicModel(mission)
     return MultirotorModel(mission)
 
@@ -199,9 +202,9 @@ def planning_model(mission):
 class MultirotorModel:
     """The planner's view of a multirotor: point-mass MILP warm start, full-dynamics NLP."""
 
-    def __init__(self, mission):
+    def __init__(self, mission: CompiledMission):
         self.mission = mission
-        self.vehicle = transcribe.vehicle_of(str(mission.vehicle_path))
+        self.vehicle = mission.vehicle
         self.x0 = initial_state(mission, self.vehicle)
 
     def guess(self, smoothing: float) -> Guess:
@@ -213,7 +216,7 @@ class MultirotorModel:
         return coarse_milp_guess(self.mission, self.vehicle, self.x0)
 
     def zero_inputs(self) -> np.ndarray:
-        return np.zeros((self.vehicle.n_rotors, self.mission.ir.steps))
+        return np.zeros((self.vehicle.n_rotors, self.mission.steps))
 
     def choice_signals(self, states: np.ndarray, inputs) -> None:
         del states, inputs  # `atom_choices` reads a multirotor's signals from its states
@@ -237,6 +240,6 @@ def _verify(model, mission, result, smoothing: float):
     """(exact, smooth robustness, states, table) of the re-simulated inputs."""
     simulated = model.simulate(result.inputs)
     table = model.table(simulated, result.inputs)
-    exact = mission.robustness(table)
-    smooth = mission.robustness(table, semantics=SmoothSemantics(smoothing))
+    exact = mission_robustness(mission, table)
+    smooth = mission_robustness(mission, table, semantics=SmoothSemantics(smoothing))
     return float(exact), float(smooth), simulated, table

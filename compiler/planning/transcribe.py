@@ -68,7 +68,7 @@ import casadi
 import numpy as np
 import pandas as pd
 
-from stlmission.compiler.horizon import formula_horizon
+from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.planning.choices import (
     AtomChoice,
     choice_margins,
@@ -86,6 +86,7 @@ from stlmission.compiler.vehicles.dynamics import (
     initial_state,
 )
 from stlmission.compiler.vehicles.multirotor import Vehicle, load_vehicle
+from stlmission.compiler.walk import formula_horizon
 
 TILT_LIMIT = 1.2  # [rad] bound on |roll| and |pitch|
 # weight of mean(u^2), u in N/s. It keeps w = 0 well posed and the inputs smooth enough
@@ -223,14 +224,15 @@ class SolveResult:
     objective_robustness: float
 
 
-def solve(mission, method: str, energy_weight: float, kappa: float, smoothing: float,
+def solve(mission: CompiledMission, method: str, energy_weight: float, kappa: float,
+          smoothing: float,
           guess_states: np.ndarray, guess_inputs: np.ndarray | None = None,
           choices: list[AtomChoice] | None = None, max_iter: int = MAX_ITER) -> SolveResult:
     """Build and solve one NLP (``choices``: the exact method's decomposition and the
     smooth method's kappa floor, `choices.atom_choices`); see the module docstring."""
     started = time.perf_counter()
-    m = mission.ir
-    vehicle = vehicle_of(str(mission.vehicle_path))
+    m = mission
+    vehicle = mission.vehicle
     N, nx, nu = m.steps, 12 + vehicle.n_rotors, vehicle.n_rotors
     F = _nlp_dynamics(str(mission.vehicle_path), m.step, NLP_SUBSTEPS)
     x0 = initial_state(mission, vehicle)
@@ -317,7 +319,8 @@ class StlTerms:
     parts: tuple[casadi.Function, casadi.Function] | None = None
 
 
-def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothing: float,
+def _stl_terms(mission: CompiledMission, method: str, energy_weight: float, kappa: float,
+               smoothing: float,
                guess_states: np.ndarray, choices: list[AtomChoice]) -> StlTerms:
     """The objective, the final-equilibrium, margin or smooth-robustness rows and rho.
 
@@ -328,8 +331,8 @@ def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothi
     predicate (`mapped_components`), which CasADi differentiates 3x faster than the same
     margins as one SX graph over the trajectory.
     """
-    m = mission.ir
-    vehicle = vehicle_of(str(mission.vehicle_path))
+    m = mission
+    vehicle = mission.vehicle
     N, nx, nu = m.steps, 12 + vehicle.n_rotors, vehicle.n_rotors
     symbol = casadi.MX if method == "exact" else casadi.SX
     X = symbol.sym("X", nx, N + 1)
@@ -340,7 +343,7 @@ def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothi
     lbg, ubg = [np.zeros(6)], [np.zeros(6)]
     energy = casadi.sum2(stage_energy(X, vehicle)) / ((N + 1) * hover_stage_energy(vehicle))
     regular = U_REGULARISATION * casadi.sumsqr(U) / N
-    regions = {r.name: r for r in m.regions}
+    regions = m.regions
     frames = mission.frame_poses()
     if method == "exact":
         t = symbol.sym("t")
@@ -418,24 +421,26 @@ def _stl_terms(mission, method: str, energy_weight: float, kappa: float, smoothi
                     np.concatenate(lbg), np.concatenate(ubg), parts)
 
 
-def simulate(mission, inputs: np.ndarray, substeps: int = VERIFY_SUBSTEPS) -> np.ndarray:
+def simulate(mission: CompiledMission, inputs: np.ndarray,
+             substeps: int = VERIFY_SUBSTEPS) -> np.ndarray:
     """Re-simulate ``inputs`` (nu, N) from x_0 with RK4; states (nx, N+1)."""
-    vehicle = vehicle_of(str(mission.vehicle_path))
-    F = _dynamics(str(mission.vehicle_path), mission.ir.step, substeps)
+    vehicle = mission.vehicle
+    F = _dynamics(str(mission.vehicle_path), mission.step, substeps)
     x0 = initial_state(mission, vehicle)
     rollout = F.mapaccum(inputs.shape[1])
     states = np.array(rollout(x0, inputs))
     return np.column_stack([x0, states])
 
 
-def trajectory_table(mission, states: np.ndarray, inputs: np.ndarray) -> pd.DataFrame:
+def trajectory_table(mission: CompiledMission, states: np.ndarray,
+                     inputs: np.ndarray) -> pd.DataFrame:
     """The trajectory columns (README "Trajectory tables") of a state/input sequence."""
-    vehicle = vehicle_of(str(mission.vehicle_path))
+    vehicle = mission.vehicle
     n = vehicle.n_rotors
     N = states.shape[1] - 1
     names = ["p_x", "p_y", "p_z", "roll", "pitch", "yaw", "v_x", "v_y", "v_z",
              "omega_x", "omega_y", "omega_z"]
-    table = {"t": np.arange(N + 1) * mission.ir.step}
+    table = {"t": np.arange(N + 1) * mission.step}
     table.update({name: states[i] for i, name in enumerate(names)})
     xi = states[12:12 + n]
     for i, name in enumerate(rotor_columns("xi", n)):
@@ -449,10 +454,10 @@ def trajectory_table(mission, states: np.ndarray, inputs: np.ndarray) -> pd.Data
     return pd.DataFrame(table)
 
 
-def stage_summary(mission, states: np.ndarray) -> dict[str, float]:
+def stage_summary(mission: CompiledMission, states: np.ndarray) -> dict[str, float]:
     """Energy (paper units and normalised), peak rotor speed [Hz], peak speed [m/s] and
     path length [m] of a state sequence."""
-    vehicle = vehicle_of(str(mission.vehicle_path))
+    vehicle = mission.vehicle
     energy = float(np.sum(stage_energy(states, vehicle)))
     xi = states[12:12 + vehicle.n_rotors]
     speeds = np.sqrt(np.maximum(xi, 0.0) / vehicle.c_f)

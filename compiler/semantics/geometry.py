@@ -71,3 +71,27 @@ def region_faces(
     world_normals = np.einsum("...ij,fj->...fi", pose.rotation, normals)
     world_offsets = offsets + np.einsum("...fi,...i->...f", world_normals, pose.position)
     return world_normals, world_offsets
+
+
+def deepest_margin(normals: np.ndarray, offsets: np.ndarray,
+                   bounds: tuple[np.ndarray, np.ndarray] | None = None) -> float:
+    """max over p (within ``bounds`` = (lo, hi) if given) of min_i (b_i - n_i . p) [m]: for
+    unit normals the Chebyshev radius of {p : n_i . p <= b_i}; +inf when unbounded (a
+    half-space) or when HiGHS proves nothing, so a caller never relies on a bound it
+    cannot prove. A linear program in (p, s), solved by HiGHS."""
+    import highspy  # only polytopes and the MILP need it: a mission of boxes loads without
+
+    model = highspy.Highs()
+    model.silent()
+    lo, hi = bounds if bounds is not None else (None, None)
+    dimension = normals.shape[1]
+    p = model.addVariables(
+        dimension,
+        lb=[-highspy.kHighsInf] * dimension if lo is None else np.ravel(lo).tolist(),
+        ub=[highspy.kHighsInf] * dimension if hi is None else np.ravel(hi).tolist())
+    s = model.addVariable(lb=-highspy.kHighsInf, ub=highspy.kHighsInf)
+    model.addConstrs(*(normals @ p + s <= offsets))
+    model.maximize(s)
+    if model.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+        return float("inf")
+    return float(model.val(s))

@@ -17,16 +17,17 @@ from collections.abc import Mapping
 import numpy as np
 
 from stlmission.compiler import ir
-from stlmission.compiler.horizon import formula_horizon
+from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.normalize import intervals_to_steps
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.semantics.robustness import EXACT, _Evaluator, _hold
+from stlmission.compiler.walk import formula_horizon
 
 
 def witness_masks(
     formula: ir.Formula,
     signals: Mapping[str, np.ndarray],
-    regions,
+    regions: Mapping[str, ir.Region],
     frames: Mapping[str, FramePose],
 ) -> dict[ir.Formula, np.ndarray]:
     """For each subformula of ``formula`` (intervals in steps), the boolean mask over
@@ -40,7 +41,7 @@ def witness_masks(
     length = next(iter(signals.values())).shape[2]
     pad = formula_horizon(formula, 1.0)
     padded = {k: _hold(v, pad) for k, v in signals.items()}
-    evaluator = _Evaluator(padded, {r.name: r for r in regions}, dict(frames), EXACT)
+    evaluator = _Evaluator(padded, dict(regions), dict(frames), EXACT)
     walk = _Witness(evaluator)
     walk.visit(formula, np.eye(1, length + pad, 0, dtype=bool)[0], positive=True)
     return {f: m[:length] | _tail(m, length)
@@ -56,14 +57,15 @@ def _tail(mask: np.ndarray, length: int) -> np.ndarray:
 
 
 def definition_margins(
-    mission: ir.Mission, signals: Mapping[str, np.ndarray], frames: Mapping[str, FramePose]
+    mission: CompiledMission, signals: Mapping[str, np.ndarray],
+    frames: Mapping[str, FramePose]
 ) -> dict[str, float]:
     """Margin of each named definition of ``mission`` on one trajectory (K = 1)."""
-    spec = intervals_to_steps(mission.spec, mission.step)
+    spec = intervals_to_steps(mission.source.spec, mission.step)
     length = next(iter(signals.values())).shape[2]
     pad = formula_horizon(spec, 1.0)
     padded = {k: _hold(v, pad) for k, v in signals.items()}
-    evaluator = _Evaluator(padded, {r.name: r for r in mission.regions}, dict(frames), EXACT)
+    evaluator = _Evaluator(padded, dict(mission.regions), dict(frames), EXACT)
     walk = _Witness(evaluator)
     walk.visit(spec, np.eye(1, length + pad, 0, dtype=bool)[0], positive=True)
     margins: dict[str, float] = {}

@@ -21,9 +21,9 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from stlmission.compiler import ir
-from stlmission.compiler.horizon import formula_horizon
 from stlmission.compiler.semantics.arithmetic import BINARY_OPERATIONS
 from stlmission.compiler.semantics.geometry import FramePose, region_faces
+from stlmission.compiler.walk import formula_horizon
 
 
 class Semantics(Protocol):
@@ -132,7 +132,7 @@ def robustness(
     formula: ir.Formula,
     signals: Mapping[str, np.ndarray],
     *,
-    regions: Sequence[ir.Region] = (),
+    regions: Mapping[str, ir.Region] | None = None,
     frames: Mapping[str, FramePose] | None = None,
     trace: bool = False,
     semantics: Semantics = EXACT,
@@ -167,7 +167,7 @@ def evaluate(
     formula: ir.Formula,
     signals: Mapping[str, np.ndarray],
     *,
-    regions: Sequence[ir.Region] = (),
+    regions: Mapping[str, ir.Region] | None = None,
     frames: Mapping[str, FramePose] | None = None,
     trace: bool = False,
     semantics: Semantics = EXACT,
@@ -185,7 +185,7 @@ def evaluate(
     horizon = formula_horizon(formula, 1.0)
     pad = horizon if trace else max(0, horizon - (length - 1))
     padded = {name: _hold(v, pad) for name, v in signals.items()}
-    evaluator = _Evaluator(padded, {r.name: r for r in regions}, dict(frames or {}), semantics)
+    evaluator = _Evaluator(padded, dict(regions or {}), dict(frames or {}), semantics)
     out = evaluator.formula(formula)
     out = np.broadcast_to(out, (batch, length + pad))
     return np.array(out[:, :length]) if trace else np.array(out[:, 0])

@@ -38,6 +38,7 @@ import casadi
 import numpy as np
 
 from stlmission.compiler import ir
+from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.vehicles.codegen import compiled_library
 from stlmission.compiler.vehicles.multirotor import Vehicle, allocation_matrix, hover_forces
 
@@ -264,10 +265,10 @@ def hover_state(
     return x
 
 
-def initial_state(mission, vehicle: Vehicle) -> np.ndarray:
+def initial_state(mission: CompiledMission, vehicle: Vehicle) -> np.ndarray:
     """x_0 of a mission (`stlmission.Mission`): its start, at rest, hover rotor forces
     (level: roll, pitch from the start are kept only for the attitude state)."""
-    start = mission.ir.start or ir.StartState((0.0, 0.0, 0.0))
+    start = mission.start or ir.StartState((0.0, 0.0, 0.0))
     x0 = hover_state(vehicle, np.array(start.position, dtype=float), start.rpy[2])
     x0[3:5] = start.rpy[0:2]
     return x0

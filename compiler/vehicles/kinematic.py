@@ -186,9 +186,13 @@ def load_kinematic_vehicle(path: str | Path) -> KinematicVehicle:
     Raises `VehicleError` naming the file and the key for unknown keys, wrong lengths or
     empty bounds.
     """
-    source = str(path)
     with Path(path).open("rb") as handle:
         document = tomllib.load(handle)
+    return kinematic_from_table(document, str(path))
+
+
+def kinematic_from_table(document: dict, source: str) -> KinematicVehicle:
+    """A kinematic vehicle from a vehicle file's table (``source`` names it in errors)."""
     for key in document:
         if key not in KEYS:
             close = difflib.get_close_matches(key, KEYS, n=1)
@@ -233,7 +237,7 @@ def load_kinematic_vehicle(path: str | Path) -> KinematicVehicle:
         return array
 
     return KinematicVehicle(
-        name=str(document.get("name", Path(path).stem)), kind=kind, dimension=d,
+        name=str(document.get("name", Path(source).stem)), kind=kind, dimension=d,
         state_lower=lower, state_upper=upper, input_lower=input_lower,
         input_upper=input_upper, state_cost=cost("state_cost", lower.size),
         input_cost=cost("input_cost", input_lower.size))

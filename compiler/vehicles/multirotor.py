@@ -171,7 +171,7 @@ def load_vehicle(path: str | Path) -> Vehicle:
         raise VehicleError(f"{source}: cannot read vehicle file: {error.strerror}") from None
     except tomllib.TOMLDecodeError as error:
         raise VehicleError(f"{source}: invalid TOML: {error}") from None
-    return _vehicle_from_table(table, source)
+    return vehicle_from_table(table, source)
 
 
 def allocation_matrix(vehicle: Vehicle) -> np.ndarray:
@@ -298,7 +298,8 @@ def _is_casadi(value: Any) -> bool:
 # --- reading the TOML table -----------------------------------------------------------
 
 
-def _vehicle_from_table(table: Mapping[str, Any], source: str) -> Vehicle:
+def vehicle_from_table(table: Mapping[str, Any], source: str) -> Vehicle:
+    """A multirotor from a vehicle file's table (``source`` names it in errors)."""
     if table.get("kind") in PLANNED_KINDS:  # compiler.kinematics reads those
         raise VehicleError(f"{source}: kind: a {table['kind']} has no rotors; this needs a "
                            "multirotor (only planning and robustness take kinematic vehicles)")

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from stlmission.compiler.horizon import formula_horizon
 from stlmission.compiler.language.unparse import definition_text, formula_text
 from stlmission.compiler.normalize import normalize
+from stlmission.compiler.walk import formula_horizon
 from stlmission.experiments.cli.main import UsageError, add_mission_command, parse_overrides
 from stlmission.experiments.trajectory_io import read_trajectory
 from stlmission.mission import Mission, load_mission

@@ -120,7 +120,7 @@ def run_risk(args: argparse.Namespace) -> int:
     trajectory, plan_id = _load_plan(args)
     levels = _levels(mission, args)
     try:
-        result = analyse_risk(mission, trajectory, samples=args.samples, seed=args.seed,
+        result = analyse_risk(mission.compiled, trajectory, samples=args.samples, seed=args.seed,
                               betas=betas, delta=args.delta, levels=levels,
                               smooth=args.smooth, margins=args.margins, target=args.target,
                               plan_id=plan_id)

@@ -88,7 +88,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         disturbances = disturbances + random_gusts(args.seed, args.random_gusts,
                                                    config.random.get("gusts"))
     try:
-        flight = simulate(mission, plan, disturbances, args.seed, config,
+        flight = simulate(mission.compiled, plan, disturbances, args.seed, config,
                           replan=not args.no_replan)
     except (DisturbanceError, ValueError) as error:
         raise UsageError(str(error)) from None

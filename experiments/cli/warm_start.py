@@ -62,7 +62,7 @@ def _solve(mission, sender: Connection) -> None:
     try:
         from stlmission.compiler.planning.milp import multirotor_warm_start
 
-        sender.send(multirotor_warm_start(mission))
+        sender.send(multirotor_warm_start(mission.compiled))
     except Exception:  # the planner recomputes it and reports the error itself
         sender.send(None)
     finally:

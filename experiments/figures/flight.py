@@ -52,7 +52,7 @@ def _box_outline(normals: np.ndarray, offsets: np.ndarray, axes: tuple[int, int]
 def plot_flight(flight: Flight, mission, path: Path) -> None:
     """Top (x-y) and side (x-z) views: nominal (dashed), flown (black), replanned segments
     (red), trigger points (red dots), critical regions (workspace green, avoided red)."""
-    critical = CriticalSet.from_mission(mission)
+    critical = CriticalSet.from_mission(mission.compiled)
     frames = mission.frame_poses()
     table = flight.table
     fig, axes = plt.subplots(1, 2, figsize=(12, 5))

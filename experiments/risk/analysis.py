@@ -54,12 +54,15 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import linprog
 
 from stlmission.compiler import ir
-from stlmission.compiler.horizon import formula_horizon
 from stlmission.compiler.normalize import intervals_to_steps
-from stlmission.compiler.semantics.geometry import FramePose, rotation_matrices, shape_faces
+from stlmission.compiler.semantics.geometry import (
+    FramePose,
+    deepest_margin,
+    rotation_matrices,
+    shape_faces,
+)
 from stlmission.compiler.semantics.margins import witness_masks
 from stlmission.compiler.semantics.robustness import (
     EXACT,
@@ -68,6 +71,8 @@ from stlmission.compiler.semantics.robustness import (
     _Evaluator,
     _hold,
 )
+from stlmission.compiler.semantics.trajectory import mission_signals
+from stlmission.compiler.walk import formula_horizon
 from stlmission.experiments.risk.measures import (
     _clopper_pearson_lower,
     risk_table,
@@ -220,7 +225,7 @@ def trajectory_plan_id(trajectory: pd.DataFrame) -> str:
 
 
 def _signals(mission: Mission, trajectory) -> dict[str, np.ndarray]:
-    values, batched = mission.signals(trajectory)
+    values, batched = mission_signals(mission, trajectory)
     if batched:
         raise ValueError("risk analysis takes one fixed trajectory, not a batch")
     return values
@@ -257,7 +262,7 @@ def batch_robustness(
     horizon = formula_horizon(formula, 1.0)
     pad = horizon if trace else max(0, horizon - (length - 1))
     padded = {k: _hold(v, pad) for k, v in values.items()}
-    regions = {r.name: r for r in mission.ir.regions}
+    regions = mission.regions
     nominal = mission.frame_poses()
     outputs = []
     for start in range(0, K, chunk):
@@ -357,15 +362,7 @@ def _inradius(region: ir.Region) -> float:
         return 0.5 * float(np.min(np.subtract(region.shape.hi, region.shape.lo)))
     normals, offsets = shape_faces(region.shape)
     norms = np.linalg.norm(normals, axis=1)
-    normals, offsets = normals / norms[:, None], offsets / norms
-    # maximise r s.t. n_f . q + r <= b_f
-    result = linprog(c=[0, 0, 0, -1], A_ub=np.hstack([normals, np.ones((len(offsets), 1))]),
-                     b_ub=offsets, bounds=[(None, None)] * 4, method="highs")
-    if result.status == 3:  # unbounded region (a half-space): no upper bound
-        return math.inf
-    if not result.success:
-        return math.inf  # conservative: never claims a bound it cannot prove
-    return float(-result.fun)
+    return deepest_margin(normals / norms[:, None], offsets / norms)
 
 
 class _BoundEvaluator(_Evaluator):
@@ -407,7 +404,7 @@ def robustness_support(
     length = next(iter(values.values())).shape[2]
     pad = max(0, formula_horizon(formula, 1.0) - (length - 1))
     padded = {k: _hold(v, pad) for k, v in values.items()}
-    regions = {r.name: r for r in mission.ir.regions}
+    regions = mission.regions
     frames = mission.frame_poses()
     lower = _BoundEvaluator(padded, regions, frames, set(uncertain_frames), upper=False)
     upper = _BoundEvaluator(padded, regions, frames, set(uncertain_frames), upper=True)
@@ -458,13 +455,13 @@ def _definition_margins(
 ) -> dict[str, np.ndarray]:
     """Per-realisation margin of each named predicate: its minimum over the times the
     *nominal* plan's witness needs it (`compiler.margins`), +inf where never needed."""
-    step = mission.ir.step
-    spec = intervals_to_steps(mission.ir.spec, step)
-    masks = witness_masks(spec, {k: v[:, :1] for k, v in values.items()}, mission.ir.regions,
+    step = mission.step
+    spec = intervals_to_steps(mission.source.spec, step)
+    masks = witness_masks(spec, {k: v[:, :1] for k, v in values.items()}, mission.regions,
                           mission.frame_poses())
     K = next(iter(poses.values())).position.shape[0]
     out: dict[str, np.ndarray] = {}
-    for definition in mission.ir.definitions:
+    for definition in mission.definitions:
         formula = intervals_to_steps(definition.formula, step)
         mask = masks.get(formula)
         if mask is None or not mask.any():
@@ -516,13 +513,13 @@ def analyse_risk(
     if not 0.0 <= float(target) <= 1.0:
         raise ValueError(f"target must be a probability in [0, 1], got {target!r}")
     if levels is None:
-        if not mission.ir.uncertainties:
+        if not mission.uncertainties:
             raise ValueError("the mission declares no uncertainty; give levels or --cov")
-        levels = (RiskLevel("declared", tuple(mission.ir.uncertainties)),)
+        levels = (RiskLevel("declared", tuple(mission.uncertainties)),)
     levels = tuple(levels)
     if not levels:
         raise ValueError("levels is empty")
-    frame_names = {f.name for f in mission.ir.frames}
+    frame_names = set(mission.frames)
     for level in levels:
         for u in level.uncertainties:
             if u.frame not in frame_names:
@@ -532,7 +529,7 @@ def analyse_risk(
         if isinstance(trajectory, Mapping) else trajectory.to_pandas())
     plan_id = plan_id or trajectory_plan_id(frame_df)
     values = _signals(mission, trajectory)
-    smooth_sem = SmoothSemantics(mission.ir.plan.smoothing) if smooth else None
+    smooth_sem = SmoothSemantics(mission.plan.smoothing) if smooth else None
 
     children = np.random.SeedSequence(seed).spawn(len(levels))
     rows: list[dict] = []

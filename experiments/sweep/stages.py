@@ -8,7 +8,7 @@ planner, the risk analyser or the simulator. The default `Stages` calls the real
            ``summary`` (one-row DataFrame), ``robustness``, ``status``, ``success``,
            ``solve_time``;
 * risk:    `stlmission.experiments.risk.analysis.analyse_risk`;
-* flights: ``stlmission.runtime.simulate.simulate(mission, trajectory, disturbances,
+* flights: ``stlmission.runtime.simulate.simulate(mission.compiled, trajectory, disturbances,
            seed, config)`` -> a `Flight` whose ``table`` is the flight record and whose
            ``events_table()`` the replanning events;
            disturbances from `stlmission.runtime.disturbances` (a file, or a seeded
@@ -110,11 +110,7 @@ class Stages:
     # -- plan ---------------------------------------------------------------------------
     def solve(self, mission: Mission, options: Mapping[str, Any]) -> Any:
         """One planner call; returns an object with the attributes of `PlanOutcome`."""
-        if hasattr(mission, "plan"):
-            return mission.plan(**dict(options))
-        from stlmission.compiler.planning.planner import plan_mission  # until Mission.plan exists
-
-        return plan_mission(mission, **dict(options))
+        return mission.plan(**dict(options))
 
     def plan(self, mission: Mission, options: Mapping[str, Any], cache: Path) -> PlanOutcome:
         """The plan of ``mission`` with ``options``, from ``cache`` when there."""
@@ -153,7 +149,7 @@ class Stages:
         from stlmission.experiments.risk.analysis import analyse_risk
 
         result = analyse_risk(
-            mission, trajectory, samples=settings.samples, seed=seed, betas=settings.betas,
+            mission.compiled, trajectory, samples=settings.samples, seed=seed, betas=settings.betas,
             delta=settings.delta, levels=risk_levels(mission, settings), smooth=settings.smooth,
             target=settings.target, plan_id=plan_key,
         )
@@ -192,7 +188,8 @@ class Stages:
         """One closed-loop flight of the plan (``config``: from `runtime_config`)."""
         from stlmission.runtime.simulate import simulate
 
-        result = simulate(mission, trajectory, self.disturbances(mission, flight, seed), seed,
+        result = simulate(mission.compiled, trajectory, self.disturbances(mission, flight, seed),
+                          seed,
                           config)
         table = getattr(result, "table", None)
         if table is None:

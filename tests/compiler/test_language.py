@@ -5,11 +5,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stlmission.compiler import ir
-from stlmission.compiler.horizon import formula_horizon
-from stlmission.compiler.language.frontend import parse_formula, parse_mission_ir
+from stlmission.compiler.language.frontend import compile_text, parse_formula
 from stlmission.compiler.language.unparse import formula_text, unparse
 from stlmission.compiler.normalize import normalize
-from stlmission.compiler.walk import subformulas
+from stlmission.compiler.walk import formula_horizon, subformulas
 from stlmission.mission import load_mission
 
 MISSIONS = ["handover.stl", "examples/reach_avoid.stl", "examples/sequence.stl",
@@ -27,7 +26,7 @@ def test_shipped_missions_check(specs, name):
 def test_print_then_parse_is_identity(specs, name, approach):
     params = {"approach": approach} if name == "handover.stl" else None
     mission = load_mission(specs / name, params)
-    again = parse_mission_ir(unparse(mission.ir), str(specs / name))
+    again = compile_text(unparse(mission.ir), str(specs / name)).source
     assert again == mission.ir
 
 

@@ -21,7 +21,7 @@ def _held_signals(mission, seed: int):
     """Random states (`_random_states`) and their NLP-side signals, held (no padding)."""
     states = _random_states(mission, seed)
     return states, hold(state_signals(casadi.DM(states), mission.ir.rotor_count,
-                                      mission.force_coefficient), 0)
+                                      mission.compiled.force_coefficient), 0)
 
 
 def _random_states(mission, seed: int) -> np.ndarray:
@@ -39,11 +39,12 @@ def test_casadi_smooth_robustness_equals_numpy(specs, seed):
     mission = load_mission(specs / "handover.stl")
     states = _random_states(mission, seed)
     signals = state_signals(casadi.DM(states), mission.ir.rotor_count,
-                            mission.force_coefficient)
-    walk = SmoothRobustness(hold(signals, 0), {r.name: r for r in mission.ir.regions},
+                            mission.compiled.force_coefficient)
+    walk = SmoothRobustness(hold(signals, 0), mission.compiled.regions,
                             mission.frame_poses(), 10.0)
     symbolic = float(walk.formula(mission.formula)[0, 0])
-    table = transcribe.trajectory_table(mission, states, np.zeros((6, states.shape[1] - 1)))
+    table = transcribe.trajectory_table(mission.compiled, states,
+                                        np.zeros((6, states.shape[1] - 1)))
     numeric = mission.robustness(table, semantics=SmoothSemantics(10.0))
     exact = mission.robustness(table)
     # equal up to the NLP's regularisations: |v| with a 1e-12 m^2/s^2 floor and the
@@ -67,7 +68,7 @@ def test_rows_outside_the_needed_samples_are_never_read(specs, approach):
         out[0, first:last + 1] = np.array(row[:, first:last + 1]).ravel()
         return casadi.DM(out)
 
-    args = ({r.name: r for r in mission.ir.regions}, mission.frame_poses(), 10.0)
+    args = (mission.compiled.regions, mission.frame_poses(), 10.0)
     partial = SmoothRobustness(signals, *args, lift, (0, 0)).formula(mission.formula)
     full = SmoothRobustness(signals, *args).formula(mission.formula)
     assert float(partial[0, 0]) == pytest.approx(float(full[0, 0]), abs=1e-12)
@@ -81,10 +82,11 @@ def test_smooth_kappa_floor_rows_bound_the_exact_robustness(specs, seed):
     # a lower bound of the exact robustness, and not below the paper's smooth value
     mission = load_mission(specs / "handover.stl")
     states, signals = _held_signals(mission, seed)
-    walk = SmoothRobustness(signals, {r.name: r for r in mission.ir.regions},
+    walk = SmoothRobustness(signals, mission.compiled.regions,
                             mission.frame_poses(), 10.0, columns=(0, 0))
     floor = min(float(np.min(np.array(row))) for row in walk.floor_rows(mission.formula))
-    table = transcribe.trajectory_table(mission, states, np.zeros((6, states.shape[1] - 1)))
+    table = transcribe.trajectory_table(mission.compiled, states,
+                                        np.zeros((6, states.shape[1] - 1)))
     assert floor <= mission.robustness(table) + 1e-9
     assert floor >= float(walk.formula(mission.formula)[0, 0]) - 1e-9
 
@@ -97,18 +99,20 @@ def test_smoothed_predicate_components_stay_below_exact(specs, seed):
     # the Boltzmann mean is not monotone)
     mission = load_mission(specs / "handover.stl")
     states, signals = _held_signals(mission, seed)
-    args = ({r.name: r for r in mission.ir.regions}, mission.frame_poses(), 10.0)
+    args = (mission.compiled.regions, mission.frame_poses(), 10.0)
     plain = float(SmoothRobustness(signals, *args).formula(mission.formula)[0, 0])
     smoothed = float(SmoothRobustness(signals, *args, component_smoothing=10.0)
                      .formula(mission.formula)[0, 0])
-    table = transcribe.trajectory_table(mission, states, np.zeros((6, states.shape[1] - 1)))
+    table = transcribe.trajectory_table(mission.compiled, states,
+                                        np.zeros((6, states.shape[1] - 1)))
     exact = mission.robustness(table)
     assert smoothed <= exact + 1e-9 and plain <= exact + 1e-9
 
 
 def test_the_milp_clock_is_the_coarsest_exact_one(specs):
-    assert coarse_factor(load_mission(specs / "handover.stl")) == 10  # gcd of 170, 50, 40, 30
-    assert coarse_factor(load_mission(specs / "examples" / "reach_avoid.stl")) == 5
+    # gcd of 170, 50, 40, 30
+    assert coarse_factor(load_mission(specs / "handover.stl").compiled) == 10
+    assert coarse_factor(load_mission(specs / "examples" / "reach_avoid.stl").compiled) == 5
 
 
 def test_exact_plan_of_reach_avoid_is_verified(specs):
@@ -153,9 +157,9 @@ def test_unlifted_smooth_terms_equal_the_lifted_ones(specs, monkeypatch):
     mission = load_mission(specs / "handover.stl", {"approach": "above"})
     states = _random_states(mission, 5)
     inputs = np.zeros((6, states.shape[1] - 1))
-    table = transcribe.trajectory_table(mission, states, inputs)
-    choices = atom_choices(mission, states, table, None)
-    args = (mission, "smooth", 0.5, 0.2, 10.0, states, choices)
+    table = transcribe.trajectory_table(mission.compiled, states, inputs)
+    choices = atom_choices(mission.compiled, states, table, None)
+    args = (mission.compiled, "smooth", 0.5, 0.2, 10.0, states, choices)
     plain = transcribe._stl_terms(*args)
     monkeypatch.setattr(transcribe, "smooth_lifted", lambda: True)
     lifted = transcribe._stl_terms(*args)
@@ -271,7 +275,7 @@ def test_heading_regularisation_of_the_smooth_nlp(specs):
 
     mission = load_mission(specs / "handover.stl")
     states, signals = _held_signals(mission, 3)
-    regions = {r.name: r for r in mission.ir.regions}
+    regions = mission.compiled.regions
     frames, length = mission.frame_poses(), states.shape[1]
     e = transcribe.SMOOTH_HEADING_EPSILON
     for pred in predicates(mission.formula):

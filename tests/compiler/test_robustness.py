@@ -82,7 +82,7 @@ def test_region_in_a_rotated_translated_frame():
     pose = FramePose(np.array([1.0, 1.0, 0.0]), rotation_matrix(0.0, 0.0, np.pi / 2))
     # frame x axis = world y: the box spans world x in [0, 1], y in [1, 3], z in [0, 1]
     points = np.array([[0.5, 2.0, 0.5], [0.5, 1.1, 0.5], [2.0, 2.0, 0.5]])
-    values = robustness(f, {"position": points[:, None, :]}, regions=[region],
+    values = robustness(f, {"position": points[:, None, :]}, regions={region.name: region},
                         frames={"f": pose})
     np.testing.assert_allclose(values, [0.5, 0.1, -1.0])
 

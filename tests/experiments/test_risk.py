@@ -81,17 +81,18 @@ def test_rotated_translated_region_hand_placed_points(box_mission):
     R = rotation_matrix(0.0, 0.0, np.pi / 2)
     poses = {"person": FramePose(np.array([[1.0, 2.0, 0.0], [1.1, 2.0, 0.0]]),
                                  np.stack([R, R]))}
-    rho = batch_robustness(box_mission, _still(centre), poses)
+    rho = batch_robustness(box_mission.compiled, _still(centre), poses)
     assert rho == pytest.approx([0.2, 0.1])
     # a pose rotated back to yaw 0 at (0, 0, 0): the box is world x [0.5, 1.5], y +-0.2
     poses = {"person": FramePose(np.zeros((1, 3)), np.eye(3)[None])}
-    assert batch_robustness(box_mission, _still((1.0, 0.1, 1.0)), poses) == pytest.approx([0.1])
+    rho = batch_robustness(box_mission.compiled, _still((1.0, 0.1, 1.0)), poses)
+    assert rho == pytest.approx([0.1])
 
 
 def test_batch_equals_pose_by_pose(mission, trajectory):
     poses = sample_frame_poses(mission.ir.uncertainties[0], 64, np.random.default_rng(3))
-    rho = batch_robustness(mission, trajectory, {"operator": poses}, chunk=16)
-    smooth = batch_robustness(mission, trajectory, {"operator": poses},
+    rho = batch_robustness(mission.compiled, trajectory, {"operator": poses}, chunk=16)
+    smooth = batch_robustness(mission.compiled, trajectory, {"operator": poses},
                               semantics=SmoothSemantics(10.0))
     for i in range(0, 64, 7):
         one = {"operator": FramePose(poses.position[i], poses.rotation[i])}
@@ -123,17 +124,17 @@ def test_sampling_statistics(mission):
 
 
 def test_support_is_sound(mission, trajectory):
-    rho_min, rho_max = robustness_support(mission, trajectory, ["operator"])
+    rho_min, rho_max = robustness_support(mission.compiled, trajectory, ["operator"])
     assert rho_min == -np.inf  # the plan must be inside regions that move without bound
     # rho <= always ws = min over the trajectory of the workspace margin, and <= ho's 0.6
     assert rho_max <= 0.6 + 1e-12
     poses = sample_frame_poses(paper_levels()[3].uncertainties[0], 3000,
                                np.random.default_rng(5))
-    rho = batch_robustness(mission, trajectory, {"operator": poses})
+    rho = batch_robustness(mission.compiled, trajectory, {"operator": poses})
     assert rho.max() <= rho_max
     # with no uncertain frame the support collapses to the nominal robustness
     nominal = mission.robustness(trajectory)
-    assert robustness_support(mission, trajectory, []) == pytest.approx((nominal, nominal))
+    assert robustness_support(mission.compiled, trajectory, []) == pytest.approx((nominal, nominal))
 
 
 def test_cvar_lower_bound_matches_risk_measures():
@@ -147,9 +148,9 @@ def test_cvar_lower_bound_matches_risk_measures():
 
 
 def test_same_seed_same_table_other_seed_same_verdict(mission, trajectory):
-    a = analyse_risk(mission, trajectory, samples=15000, seed=1)
-    b = analyse_risk(mission, trajectory, samples=15000, seed=1)
-    c = analyse_risk(mission, trajectory, samples=15000, seed=2)
+    a = analyse_risk(mission.compiled, trajectory, samples=15000, seed=1)
+    b = analyse_risk(mission.compiled, trajectory, samples=15000, seed=1)
+    c = analyse_risk(mission.compiled, trajectory, samples=15000, seed=2)
     pd.testing.assert_frame_equal(a.table, b.table)
     pd.testing.assert_frame_equal(a.samples, b.samples)
     assert not np.array_equal(a.samples["robustness"], c.samples["robustness"])
@@ -164,7 +165,7 @@ def test_same_seed_same_table_other_seed_same_verdict(mission, trajectory):
 
 
 def test_levels_smooth_and_margins(mission, trajectory):
-    result = analyse_risk(mission, trajectory, samples=500, levels=paper_levels(),
+    result = analyse_risk(mission.compiled, trajectory, samples=500, levels=paper_levels(),
                           smooth=True, margins=True, betas=(0.8,))
     table = result.table
     assert list(table["level"].unique()) == ["p1_hum", "p2_hum", "p3_hum", "p4_hum"]

@@ -20,7 +20,7 @@ def _plan(tmp_path: Path) -> Path:
     table["yaw"] = gaussian_filter1d(np.unwrap(table["yaw"]), 5, mode="nearest")
     plan = tmp_path / "plan"
     plan.mkdir()
-    record_reference(mission, table).to_parquet(plan / "trajectory.parquet")
+    record_reference(mission.compiled, table).to_parquet(plan / "trajectory.parquet")
     return plan
 
 

@@ -23,7 +23,7 @@ from stlmission.mission import load_mission
 mission = load_mission({str(SPECS / "handover.stl")!r})
 forked = start_warm_start(mission)()
 vehicle = load_vehicle(mission.vehicle_path)
-here = milp.coarse_milp_guess(mission, vehicle, initial_state(mission, vehicle))
+here = milp.coarse_milp_guess(mission.compiled, vehicle, initial_state(mission.compiled, vehicle))
 assert forked is not None, "no warm start from the child"
 assert forked.source == here.source, (forked.source, here.source)
 # HiGHS is deterministic on the same model: the same trajectory

@@ -46,7 +46,7 @@ def reference(mission, config):
     flown by the controller on the plant and recorded."""
     table = pd.read_csv(SPECS / "examples" / "handover_trajectory.csv")
     table["yaw"] = gaussian_filter1d(np.unwrap(table["yaw"]), 5, mode="nearest")
-    return record_reference(mission, table, config)
+    return record_reference(mission.compiled, table, config)
 
 
 @pytest.fixture(scope="module")
@@ -121,14 +121,14 @@ def test_tilted_attitude_turns_the_reference_force_onto_the_command():
 def test_force_observer_rejects_gusts_better_than_feedback_alone(mission, reference):
     gust = Disturbances(gusts=[Gust((0.0, 15.0, 0.0), 2.0, 1.5)])
     off = load_runtime_config(overrides={"controller.observer_gain": "0"})
-    flights = [simulate(mission, reference, gust, 0, c, replan=False)
+    flights = [simulate(mission.compiled, reference, gust, 0, c, replan=False)
                for c in (off, load_runtime_config())]
     errors = [f.summary["tracking_error_max"] for f in flights]
     assert errors[1] < 0.5 * errors[0]
 
 
 def test_rho_hat_is_exact_critical_robustness(mission, reference):
-    critical = CriticalSet.from_mission(mission)
+    critical = CriticalSet.from_mission(mission.compiled)
     frames = mission.frame_poses()
     rng = np.random.default_rng(0)
     for _ in range(30):
@@ -140,7 +140,7 @@ def test_rho_hat_is_exact_critical_robustness(mission, reference):
 
 
 def test_no_disturbance_no_trigger_and_close_tracking(mission, reference, config):
-    flight = simulate(mission, reference, None, 0, config)
+    flight = simulate(mission.compiled, reference, None, 0, config)
     assert flight.events == []
     assert flight.summary["tracking_error_max"] < 0.02  # m
     assert flight.summary["collisions"] == 0
@@ -153,7 +153,7 @@ def test_gust_toward_obstacle_triggers_on_rho_and_recovers(mission, reference, l
     config = load_runtime_config(
         overrides={"monitor.lookahead": lookahead} if lookahead else None)
     gust = load_disturbances(SPECS / "disturbances" / "gust_toward_obstacle.toml")
-    flight = simulate(mission, reference, gust, 0, config)
+    flight = simulate(mission.compiled, reference, gust, 0, config)
     first = flight.events[0]
     assert reason in first.reason
     assert first.deviation < config.monitor.zeta
@@ -165,7 +165,7 @@ def test_gust_toward_obstacle_triggers_on_rho_and_recovers(mission, reference, l
         assert first.rho_hat_after >= kappa - 1e-6
     segment = flight.recoveries[first.index]
     later = segment.times >= first.t_start + config.replanner.margin_ramp_time - 1e-9
-    critical = CriticalSet.from_mission(mission)
+    critical = CriticalSet.from_mission(mission.compiled)
     frames = mission.frame_poses()
     assert critical.margins_along(segment.states[later, 0:3], frames).min() >= kappa - 1e-6
     assert flight.summary["min_rho_hat_recovered"] >= kappa  # and so does the flight
@@ -180,7 +180,7 @@ def test_recovery_planned_in_a_gust_reconnects_after_the_gust_ends(mission, refe
     # segment's own lean (it cancels estimate - assumed force) and still reconnect
     config = load_runtime_config(overrides={"monitor.lookahead": "0"})
     gust = Disturbances(gusts=[Gust((28.0, 0.0, 0.0), 0.2, 1.0)])
-    flight = simulate(mission, reference, gust, 0, config)
+    flight = simulate(mission.compiled, reference, gust, 0, config)
     first = flight.events[0]
     assert not first.fallback and first.t_start > 1.2
     assert np.linalg.norm(flight.recoveries[first.index].states[0, 3:5]) > 0.5  # leaning
@@ -190,9 +190,9 @@ def test_recovery_planned_in_a_gust_reconnects_after_the_gust_ends(mission, refe
 
 def test_the_predicted_margin_triggers_before_the_measured_one(mission, reference):
     gust = load_disturbances(SPECS / "disturbances" / "gust_toward_obstacle.toml")
-    paper = simulate(mission, reference, gust, 0,
+    paper = simulate(mission.compiled, reference, gust, 0,
                      load_runtime_config(overrides={"monitor.lookahead": "0"}))
-    ours = simulate(mission, reference, gust, 0, load_runtime_config())
+    ours = simulate(mission.compiled, reference, gust, 0, load_runtime_config())
     assert ours.events[0].time < paper.events[0].time
     assert ours.events[0].rho_hat_before > paper.events[0].rho_hat_before
 
@@ -200,7 +200,7 @@ def test_the_predicted_margin_triggers_before_the_measured_one(mission, referenc
 def test_fallback_when_budget_is_tiny(mission, reference):
     config = load_runtime_config(overrides={"replanner.t_c": "1e-4"})
     gust = load_disturbances(SPECS / "disturbances" / "gust_toward_obstacle.toml")
-    flight = simulate(mission, reference, gust, 0, config)
+    flight = simulate(mission.compiled, reference, gust, 0, config)
     assert flight.events and all(e.fallback for e in flight.events)
     assert "t_c" in flight.events[0].fallback_reason or "failed" in flight.events[0].fallback_reason
     assert (flight.table["segment"] == "fallback").any()
@@ -242,7 +242,7 @@ def test_random_families_are_seeded():
 
 
 def test_worker_move_moves_regions(mission):
-    critical = CriticalSet.from_mission(mission)
+    critical = CriticalSet.from_mission(mission.compiled)
     moved = load_disturbances(SPECS / "disturbances" / "worker_steps_aside.toml")
     p = np.array([-0.5, 1.2, 1.0])  # 0.4 m beside the region behind the worker
     before = critical.margin(p, moved.frame_poses(0.0, mission.frame_poses()))
@@ -280,7 +280,7 @@ def test_solver_option_tables_are_optional(tmp_path):
 def test_recovery_solvers_agree(mission, reference, config, vehicle):
     """sqpmethod + HPIPM, fatrop and IPOPT solve the same recovery to the same optimum."""
     nominal = Trajectory.from_table(reference, vehicle.n_rotors)
-    critical, frames = CriticalSet.from_mission(mission), mission.frame_poses()
+    critical, frames = CriticalSet.from_mission(mission.compiled), mission.frame_poses()
     kappa = config.monitor.kappa_crit
     t0 = 5.0
     x0 = nominal.sample(t0)[0].copy()

@@ -1,0 +1,134 @@
+"""The compiled mission: what every backend takes (evaluators, planner, runtime, risk)."""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import TYPE_CHECKING
+
+from stlmission.compiler import ir
+from stlmission.compiler.language.unparse import unparse
+from stlmission.compiler.normalize import normalize
+from stlmission.compiler.semantics.geometry import FramePose, frame_pose
+
+if TYPE_CHECKING:
+    from stlmission.compiler.vehicles.kinematic import KinematicVehicle
+    from stlmission.compiler.vehicles.multirotor import Vehicle
+
+
+@dataclass(frozen=True, eq=False)
+class CompiledMission:
+    """A checked mission, normalised and with its vehicle loaded (once).
+
+    ``source`` is the mission as written (params substituted, `when` blocks chosen);
+    ``formula`` and ``critical`` are in negation normal form with intervals in steps.
+    Lengths in m, angles in rad, times in s.
+    """
+
+    source: ir.Mission
+    formula: ir.Formula
+    critical: ir.Formula | None
+    regions: Mapping[str, ir.Region]
+    frames: Mapping[str, ir.Frame]
+    poses: Mapping[str, FramePose]  # nominal pose of each frame
+    vehicle: Vehicle | KinematicVehicle | None
+    text: str = field(repr=False)  # canonical mission text (`unparse`)
+    content_hash: str = ""  # sha256 of ``text``: equal for equal missions
+
+    # -- what the source says ---------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        return self.source.name
+
+    @property
+    def path(self) -> Path:
+        return Path(self.source.source)
+
+    @property
+    def step(self) -> float:
+        """Ts [s]."""
+        return self.source.step
+
+    @property
+    def horizon(self) -> float:
+        """[s]"""
+        return self.source.horizon
+
+    @property
+    def steps(self) -> int:
+        """N: the trajectory has samples k = 0..N."""
+        return self.source.steps
+
+    @property
+    def start(self) -> ir.StartState | None:
+        return self.source.start
+
+    @property
+    def plan(self) -> ir.PlanSpec:
+        return self.source.plan
+
+    @property
+    def uncertainties(self) -> tuple[ir.FrameUncertainty, ...]:
+        return self.source.uncertainties
+
+    @property
+    def definitions(self) -> tuple[ir.Definition, ...]:
+        return self.source.definitions
+
+    @property
+    def params(self) -> dict[str, float | str]:
+        return {p.name: p.value for p in self.source.params}
+
+    @property
+    def extend_hold(self) -> bool:
+        return self.source.extend_hold
+
+    # -- what the vehicle says ------------------------------------------------------------
+    @property
+    def vehicle_path(self) -> Path | None:
+        if self.source.vehicle is None:
+            return None
+        return (self.path.parent / self.source.vehicle).resolve()
+
+    @property
+    def vehicle_kind(self) -> str:
+        return self.source.vehicle_kind
+
+    @property
+    def rotor_count(self) -> int:
+        return self.source.rotor_count
+
+    @property
+    def dimension(self) -> int:
+        """Of the space the vehicle moves in: 2 (planar) or 3."""
+        return self.source.dimension
+
+    @property
+    def force_coefficient(self) -> float | None:
+        """c_f of a multirotor [N/Hz^2], for rotor speeds from rotor forces."""
+        return getattr(self.vehicle, "c_f", None)
+
+    def frame_poses(self, overrides: Mapping[str, FramePose] | None = None
+                    ) -> dict[str, FramePose]:
+        """The nominal frame poses, with ``overrides`` (e.g. a batch of sampled poses)."""
+        return {**self.poses, **(overrides or {})}
+
+
+def compile_mission(source: ir.Mission, vehicle: Vehicle | KinematicVehicle | None
+                    ) -> CompiledMission:
+    """Normalise a checked mission and index its regions and frames by name."""
+    text = unparse(source)
+    return CompiledMission(
+        source=source,
+        formula=normalize(source.spec, source.step),
+        critical=normalize(source.critical, source.step) if source.critical else None,
+        regions=MappingProxyType({r.name: r for r in source.regions}),
+        frames=MappingProxyType({f.name: f for f in source.frames}),
+        poses=MappingProxyType({f.name: frame_pose(f) for f in source.frames}),
+        vehicle=vehicle,
+        text=text,
+        content_hash=hashlib.sha256(text.encode()).hexdigest()[:16],
+    )

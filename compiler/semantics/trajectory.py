@@ -1,0 +1,68 @@
+"""A compiled mission's robustness and margins on trajectory tables (planned or flown)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from stlmission.compiler import ir
+from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.compiler.semantics.robustness import EXACT, Semantics, evaluate
+from stlmission.compiler.semantics.signals import trajectory_signals
+from stlmission.compiler.walk import signal_names
+
+
+def mission_signals(mission: CompiledMission, trajectory) -> tuple[dict[str, np.ndarray], bool]:
+    """Vehicle signals (width, K, N+1) from a trajectory table or dict of arrays; also
+    whether the input was a batch."""
+    columns = trajectory_columns(trajectory)
+    batched = any(np.ndim(v) >= 2 for v in columns.values())
+    names = signal_names(mission.source.spec)
+    if mission.source.critical is not None:
+        names |= signal_names(mission.source.critical)
+    values = trajectory_signals(columns, names, mission.rotor_count,
+                                mission.force_coefficient, mission.dimension)
+    return values, batched
+
+
+def mission_robustness(mission: CompiledMission, trajectory, *,
+                       formula: ir.Formula | None = None, trace: bool = False,
+                       frames: Mapping[str, FramePose] | None = None,
+                       semantics: Semantics = EXACT) -> float | np.ndarray:
+    """Exact (or ``semantics``) robustness of the spec (or ``formula``) on a trajectory;
+    ``frames`` overrides frame poses (e.g. a batch of poses). A float for one trajectory,
+    (K,) for a batch, (N+1,) or (K, N+1) with ``trace``."""
+    values, batched = mission_signals(mission, trajectory)
+    batched = batched or any(np.ndim(pose.position) == 2 for pose in (frames or {}).values())
+    out = evaluate(formula if formula is not None else mission.formula, values,
+                   regions=mission.regions, frames=mission.frame_poses(frames), trace=trace,
+                   semantics=semantics)
+    if not batched:
+        out = out[0]
+        return float(out) if not trace else out
+    return out
+
+
+def mission_margins(mission: CompiledMission, trajectory) -> dict[str, float]:
+    """Margin of every named predicate where the spec needs it (see `margins.witness_masks`)."""
+    from stlmission.compiler.semantics.margins import definition_margins
+
+    values, _ = mission_signals(mission, trajectory)
+    return definition_margins(mission, {k: v[:, :1] for k, v in values.items()},
+                              mission.frame_poses())
+
+
+def trajectory_columns(trajectory) -> dict[str, np.ndarray]:
+    """The numeric columns of a DataFrame, a pyarrow Table or a dict of arrays."""
+    if isinstance(trajectory, Mapping):
+        return {str(k): np.asarray(v, dtype=float) for k, v in trajectory.items()}
+    if hasattr(trajectory, "to_pandas"):  # pyarrow Table
+        trajectory = trajectory.to_pandas()
+    if hasattr(trajectory, "columns"):
+        from pandas.api.types import is_numeric_dtype
+
+        return {str(c): trajectory[c].to_numpy(dtype=float) for c in trajectory.columns
+                if is_numeric_dtype(trajectory[c].dtype)}
+    raise TypeError("a trajectory is a DataFrame, a pyarrow Table or a dict of arrays")

@@ -274,12 +274,14 @@ class StartState:
 @dataclass(frozen=True, slots=True)
 class PlanSpec:
     """The plan block: minimise energy_weight * energy - robustness, subject to
-    robustness >= kappa; ``smoothing`` is lambda of the smooth method."""
+    robustness >= kappa; ``smoothing`` is lambda of the smooth method; ``options`` the
+    planner options set by ``option NAME = VALUE`` lines, in their order."""
 
     energy_weight: float = 0.0
     kappa: float = 0.0
     smoothing: float = 10.0
     method: str = "exact"
+    options: tuple[tuple[str, bool | int | float | str], ...] = ()
 
 
 @dataclass(frozen=True, slots=True)

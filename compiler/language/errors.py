@@ -6,6 +6,8 @@ prints them (with the source line and a caret); the library raises.
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 
@@ -48,6 +50,10 @@ class UnknownNameError(MissionError):
 
 class DuplicateNameError(MissionError):
     """A name is declared twice."""
+
+
+class ReservedNameError(MissionError):
+    """A declaration takes a name the language keeps for itself (``energy``, ...)."""
 
 
 class UnitMismatchError(MissionError):
@@ -97,6 +103,18 @@ def raise_collected(errors: list[MissionError]) -> None:
         raise errors[0]
     if errors:
         raise MissionErrors(errors)
+
+
+def suggest(name: str, known: Iterable[str]) -> str | None:
+    """A "did you mean" hint: the closest of ``known`` to ``name``, if any is close."""
+    matches = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
+    return f"did you mean '{matches[0]}'?" if matches else None
+
+
+def unknown_name(name: str, span: SourceSpan, what: str, known: Iterable[str]
+                 ) -> UnknownNameError:
+    """The error for an undeclared ``what`` (param, region, frame, name) with a hint."""
+    return UnknownNameError(span, f"unknown {what} '{name}'", suggest(name, known))
 
 
 class PlanningError(ValueError):

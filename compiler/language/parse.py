@@ -30,7 +30,7 @@ def _parser() -> Lark:
     )
 
 
-def parse_mission_text(text: str, file: str) -> list[s.Declaration | s.WhenBlock]:
+def parse_mission_text(text: str, file: str) -> list[s.Declaration]:
     """Parse a whole mission file into its declarations."""
     return _run(text, file, "start")
 
@@ -82,45 +82,36 @@ class _ToSyntax(Transformer):
     def formula_only(self, meta, children):
         return children[0]
 
-    def _decl(self, kind, meta, name: Token | None, value, extra=None) -> s.Declaration:
-        name_span = _token_span(self.file, name) if name is not None else None
-        return s.Declaration(
-            kind, str(name) if name is not None else None, value, self._sp(meta), name_span, extra
-        )
+    def _name(self, token: Token) -> tuple[str, SourceSpan]:
+        return str(token), _token_span(self.file, token)
 
     def mission_decl(self, meta, c):
-        return self._decl("mission", meta, c[0], None)
+        return s.MissionDecl(str(c[0]), self._sp(meta), _token_span(self.file, c[0]))
 
     def vehicle_decl(self, meta, c):
-        return self._decl("vehicle", meta, None, str(c[0])[1:-1])
+        return s.VehicleDecl(str(c[0])[1:-1], self._sp(meta))
 
     def horizon_decl(self, meta, c):
-        return self._decl("horizon", meta, None, c[0])
+        return s.HorizonDecl(c[0], self._sp(meta))
 
     def step_decl(self, meta, c):
-        return self._decl("step", meta, None, c[0])
+        return s.StepDecl(c[0], self._sp(meta))
 
     def extend_decl(self, meta, c):
-        return self._decl("extend", meta, None, str(c[0]))
+        return s.ExtendDecl(self._sp(meta))
 
     def include_decl(self, meta, c):
-        return self._decl("include", meta, None, str(c[0])[1:-1])
+        return s.IncludeDecl(str(c[0])[1:-1], self._sp(meta))
 
     def param_decl(self, meta, c):
-        return self._decl("param", meta, c[0], c[1])
+        name, name_span = self._name(c[0])
+        return s.ParamDecl(name, c[1], self._sp(meta), name_span)
 
     def choice_decl(self, meta, c):
-        default, options = c[1], c[2:]
-        return self._decl(
-            "choice",
-            meta,
-            c[0],
-            str(default),
-            extra=(
-                _token_span(self.file, default),
-                tuple(str(o) for o in options),
-            ),
-        )
+        name, name_span = self._name(c[0])
+        default, default_span = self._name(c[1])
+        options = tuple(str(o) for o in c[2:])
+        return s.ChoiceDecl(name, default, options, self._sp(meta), name_span, default_span)
 
     def when_decl(self, meta, c):
         return s.WhenBlock(
@@ -128,36 +119,43 @@ class _ToSyntax(Transformer):
         )
 
     def frame_decl(self, meta, c):
-        return self._decl("frame", meta, c[0], c[1], extra=c[2])
+        name, name_span = self._name(c[0])
+        return s.FrameDecl(name, c[1], c[2], self._sp(meta), name_span)
 
     def region_decl(self, meta, c):
-        frame = c[2]
-        frame_ref = s.Name(str(frame), _token_span(self.file, frame)) if frame else None
-        return self._decl("region", meta, c[0], c[1], extra=frame_ref)
+        name, name_span = self._name(c[0])
+        frame = s.Name(*self._name(c[2])) if c[2] else None
+        return s.RegionDecl(name, c[1], frame, self._sp(meta), name_span)
 
     def start_decl(self, meta, c):
-        return self._decl("start", meta, None, c[0], extra=c[1])
+        return s.StartDecl(c[0], c[1], self._sp(meta))
 
     def uncertainty_decl(self, meta, c):
-        return self._decl("uncertainty", meta, c[0], (str(c[1]), c[2], c[3]))
+        frame, frame_span = self._name(c[0])
+        return s.UncertaintyDecl(frame, str(c[1]), c[2], c[3], self._sp(meta), frame_span)
 
     def def_decl(self, meta, c):
-        return self._decl("def", meta, c[0], c[1])
+        name, name_span = self._name(c[0])
+        return s.DefDecl(name, c[1], self._sp(meta), name_span)
 
     def plan_decl(self, meta, c):
-        return self._decl("plan", meta, None, tuple(c))
+        return s.PlanDecl(tuple(c), self._sp(meta))
 
     def minimize(self, meta, c):
-        return s.PlanItem("minimize", c[0], self._sp(meta))
+        return s.Minimize(c[0], self._sp(meta))
 
     def kappa(self, meta, c):
-        return s.PlanItem("kappa", c[0], self._sp(meta))
+        return s.Kappa(c[0], self._sp(meta))
 
     def smoothing(self, meta, c):
-        return s.PlanItem("smoothing", c[0], self._sp(meta))
+        return s.Smoothing(c[0], self._sp(meta))
 
     def method(self, meta, c):
-        return s.PlanItem("method", str(c[0]), self._sp(meta))
+        return s.Method(str(c[0]), self._sp(meta))
+
+    def option(self, meta, c):
+        name, name_span = self._name(c[0])
+        return s.OptionItem(name, c[1], self._sp(meta), name_span)
 
     # shapes ---------------------------------------------------------------------------
     def box_axes(self, meta, c):
@@ -250,12 +248,10 @@ class _ToSyntax(Transformer):
         return s.Membership(c[0], c[1], False, c[2], self._sp(meta))
 
     def in_region(self, meta, c):
-        return s.Membership(c[0], s.Name(str(c[1]), _token_span(self.file, c[1])), False,
-                            c[2], self._sp(meta))
+        return s.Membership(c[0], s.Name(*self._name(c[1])), False, c[2], self._sp(meta))
 
     def outside_region(self, meta, c):
-        return s.Membership(c[0], s.Name(str(c[1]), _token_span(self.file, c[1])), True,
-                            c[2], self._sp(meta))
+        return s.Membership(c[0], s.Name(*self._name(c[1])), True, c[2], self._sp(meta))
 
 
 # ----------------------------------------------------------------------------- syntax errors

@@ -1,7 +1,6 @@
 """The surface syntax tree: what the text says, before names and units are resolved.
 
-Built by `parse` from Lark's tree (which never leaves `parse`), consumed by `resolve`,
-which turns it into the IR. Every node has the span of its text.
+One frozen class per expression node and per declaration kind, each with its span.
 """
 
 from __future__ import annotations
@@ -159,23 +158,156 @@ class PolytopeSyntax:
 Shape = BoxAxes | BoxCorners | BoxCenter | PolytopeSyntax
 
 
-@dataclass(frozen=True, slots=True)
-class Declaration:
-    """One top-level statement. ``kind`` is the keyword (``param``, ``region``, ``def``,
-    ...); ``name`` the declared name if any; ``value`` its syntax."""
+# ----------------------------------------------------------------------------- declarations
 
-    kind: str
-    name: str | None
-    value: object
+
+@dataclass(frozen=True, slots=True)
+class MissionDecl:
+    name: str
     span: SourceSpan
-    name_span: SourceSpan | None = None
-    extra: object = None
+    name_span: SourceSpan
 
 
 @dataclass(frozen=True, slots=True)
-class PlanItem:
-    kind: str
-    value: Node | str
+class VehicleDecl:
+    path: str  # the vehicle file, relative to the mission file
+    span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class HorizonDecl:
+    value: Node
+    span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class StepDecl:
+    value: Node
+    span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class ExtendDecl:
+    """``extend hold``: the trajectory holds its last sample past the horizon."""
+
+    span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class IncludeDecl:
+    path: str  # relative to the including file
+    span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class ParamDecl:
+    name: str
+    value: Node
+    span: SourceSpan
+    name_span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class ChoiceDecl:
+    """``choice NAME = DEFAULT of {A, B, ...}``."""
+
+    name: str
+    default: str
+    options: tuple[str, ...]
+    span: SourceSpan
+    name_span: SourceSpan
+    default_span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class FrameDecl:
+    name: str
+    position: VectorSyntax
+    rpy: VectorSyntax | None
+    span: SourceSpan
+    name_span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class RegionDecl:
+    name: str
+    shape: Shape
+    frame: Name | None  # ``in FRAME``
+    span: SourceSpan
+    name_span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class StartDecl:
+    position: VectorSyntax
+    rpy: VectorSyntax | None
+    span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class UncertaintyDecl:
+    """``uncertainty FRAME position|rpy [mean V] variance V``."""
+
+    frame: str
+    part: str  # "position" or "rpy"
+    mean: VectorSyntax | None
+    variance: VectorSyntax
+    span: SourceSpan
+    name_span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class DefDecl:
+    """``NAME := expr``: a named formula or number."""
+
+    name: str
+    value: Node
+    span: SourceSpan
+    name_span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class Minimize:
+    objective: Node
+    span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class Kappa:
+    """``robustness >= value``."""
+
+    value: Node
+    span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class Smoothing:
+    value: Node
+    span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class Method:
+    method: str
+    span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class OptionItem:
+    """``option NAME = VALUE``; VALUE is a number, true/false or a bare name."""
+
+    name: str
+    value: Node
+    span: SourceSpan
+    name_span: SourceSpan
+
+
+PlanItem = Minimize | Kappa | Smoothing | Method | OptionItem
+
+
+@dataclass(frozen=True, slots=True)
+class PlanDecl:
+    items: tuple[PlanItem, ...]
     span: SourceSpan
 
 
@@ -185,6 +317,13 @@ class WhenBlock:
 
     choice: str
     value: str
-    body: tuple[Declaration | WhenBlock, ...]
+    body: tuple[Declaration, ...]
     span: SourceSpan
     value_span: SourceSpan
+
+
+Declaration = (
+    MissionDecl | VehicleDecl | HorizonDecl | StepDecl | ExtendDecl | IncludeDecl | ParamDecl
+    | ChoiceDecl | FrameDecl | RegionDecl | StartDecl | UncertaintyDecl | DefDecl | PlanDecl
+    | WhenBlock
+)

@@ -1,10 +1,5 @@
-"""Physical dimensions and units of the mission language.
-
-A dimension is a vector of integer exponents over the base quantities length, time,
-angle and mass. Angle is kept as its own base (rather than dimensionless, as SI does)
-so that a predicate comparing a yaw in radians with a distance in metres is caught.
-Values are always stored in SI (metres, seconds, radians, kilograms); a unit only says
-how a literal is scaled into SI and how a value is printed back.
+"""Physical dimensions and units of the mission language, and the dimension rules of
+arithmetic on them. Values are stored in SI; see docs/language.md ("Units").
 """
 
 from __future__ import annotations
@@ -12,6 +7,8 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
+
+from stlmission.compiler.language.errors import SourceSpan, UnitMismatchError
 
 
 @dataclass(frozen=True, slots=True)
@@ -41,10 +38,6 @@ class Dimension:
             self.angle * exponent,
             self.mass * exponent,
         )
-
-    @property
-    def is_dimensionless(self) -> bool:
-        return self == DIMENSIONLESS
 
     def describe(self) -> str:
         """A plain word for the dimension ("a time", "a length"), else its SI unit."""
@@ -174,3 +167,45 @@ def format_quantity(value: float, dimension: Dimension) -> str:
 def _number(value: float) -> str:
     text = repr(float(value))
     return text[:-2] if text.endswith(".0") else text
+
+
+# ----------------------------------------------------------------------------- dimension rules
+# ``None`` stands for a bare zero, which fits any dimension.
+
+
+def same_dimension(a: Dimension | None, b: Dimension | None, span: SourceSpan,
+                   verb: str) -> Dimension | None:
+    """The common dimension of two operands of + or -, else an error at ``span``."""
+    if a is None:
+        return b
+    if b is None or a == b:
+        return a
+    raise UnitMismatchError(span, f"cannot {verb} {a.describe()} and {b.describe()}")
+
+
+def product_dimension(a: Dimension | None, b: Dimension | None, op: str) -> Dimension | None:
+    """The dimension of ``a * b`` or ``a / b``."""
+    if a is None or b is None:
+        return None if op == "*" else a
+    return a * b if op == "*" else a / b
+
+
+def sqrt_dimension(dimension: Dimension | None, span: SourceSpan) -> Dimension | None:
+    """The dimension of a square root: every exponent halved, else an error at ``span``."""
+    if dimension is None:
+        return None
+    exponents = (dimension.length, dimension.time, dimension.angle, dimension.mass)
+    if any(e % 2 for e in exponents):
+        raise UnitMismatchError(span, f"cannot take the square root of {dimension.describe()}")
+    return Dimension(*(e // 2 for e in exponents))
+
+
+def example_unit(dimension: Dimension) -> str:
+    """A unit to suggest in an error, e.g. ``m/s`` for a velocity."""
+    text = format_quantity(1.0, dimension)
+    return text.split(" ", 1)[1] if " " in text else "(no unit)"
+
+
+def number_text(value: float) -> str:
+    """A number as error messages show it (``%g``)."""
+    return f"{value:g}"

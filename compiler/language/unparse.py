@@ -48,6 +48,7 @@ def unparse(mission: ir.Mission) -> str:
     lines.append(f"  robustness >= {_number(plan.kappa)}")
     lines.append(f"  smoothing {_number(plan.smoothing)}")
     lines.append(f"  method {plan.method}")
+    lines.extend(f"  option {name} = {_option_value(value)}" for name, value in plan.options)
     return "\n".join(lines) + "\n"
 
 
@@ -56,6 +57,12 @@ _TIME = ir.Dimension(time=1)
 
 def _number(value: float) -> str:
     return format_quantity(value, DIMENSIONLESS)
+
+
+def _option_value(value: bool | int | float | str) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return value if isinstance(value, str) else _number(value)
 
 
 def _vector(values, dimension) -> str:

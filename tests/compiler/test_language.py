@@ -1,15 +1,24 @@
-"""The mission language: shipped missions, overrides, reuse, printing and normal form."""
+"""The mission language: shipped missions, overrides, reuse, printing and normal form.
+
+tests/fixtures/normalize/<case>.stl sits next to <case>.nnf, the normalised formula as
+`stlmission check` prints it; STLMISSION_REGENERATE=1 rewrites the .nnf files.
+"""
+
+import os
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stlmission.compiler import ir
-from stlmission.compiler.language.frontend import compile_text, parse_formula
+from stlmission.compiler.language.errors import MissionError, ReservedNameError
+from stlmission.compiler.language.frontend import compile_file, compile_text, parse_formula
 from stlmission.compiler.language.unparse import formula_text, unparse
 from stlmission.compiler.normalize import normalize
+from stlmission.compiler.planning.options import PlannerOptions
 from stlmission.compiler.walk import formula_horizon, subformulas
 from stlmission.mission import load_mission
+from tests.support.paths import FIXTURES
 
 MISSIONS = ["handover.stl", "examples/reach_avoid.stl", "examples/sequence.stl",
             "examples/either_or.stl"]
@@ -124,3 +133,97 @@ def test_public_api_from_the_readme(specs):
     np.testing.assert_allclose(mission.robustness(batch), [mission.robustness(flight)] * 3)
     margins = mission.margins(flight)
     assert min(margins.values()) == pytest.approx(mission.robustness(flight))
+
+
+NORMALIZE = FIXTURES / "normalize"
+NORMAL_FORM_CASES = sorted(p.stem for p in NORMALIZE.glob("*.stl"))
+
+
+def test_there_are_enough_normal_form_cases():
+    assert len(NORMAL_FORM_CASES) >= 12
+
+
+@pytest.mark.parametrize("case", NORMAL_FORM_CASES)
+def test_normal_form_matches_its_golden_file(case):
+    text = formula_text(compile_file(NORMALIZE / f"{case}.stl").formula) + "\n"
+    golden = NORMALIZE / f"{case}.nnf"
+    if os.environ.get("STLMISSION_REGENERATE") == "1":
+        golden.write_text(text)
+    assert text == golden.read_text()
+
+
+# ----------------------------------------------------------------------------- plan options
+
+_PLANNED = ("mission m\nhorizon 10 s\nstep 0.1 s\n"
+            "region goal = box center (3, 0, 1) m size (0.6, 0.6, 0.6) m\n"
+            "spec := eventually[0 s, 8 s] (position in goal)\n"
+            "plan\n  minimize -robustness\n")
+
+
+def _plan_options(lines: str) -> tuple:
+    return compile_text(_PLANNED + lines).source.plan.options
+
+
+def test_plan_options_are_stored_with_their_types_in_order():
+    options = _plan_options("  option nlp_substeps = 3\n  option compile = false\n"
+                            "  option smooth_floor = choices\n  option milp_time_limit = 2\n")
+    assert options == (("nlp_substeps", 3), ("compile", False), ("smooth_floor", "choices"),
+                       ("milp_time_limit", 2.0))
+    assert [type(v) for _, v in options] == [int, bool, str, float]
+
+
+def test_plan_options_print_then_parse_is_identity():
+    mission = compile_text(_PLANNED + "  option tilt_limit = 0.9\n  option compile = true\n"
+                           "  option rounds = 2\n  option smooth_floor = choices\n").source
+    again = compile_text(unparse(mission), "<mission>").source
+    assert again == mission and again.plan.options == mission.plan.options
+
+
+@pytest.mark.parametrize(("line", "column", "sentence"), [
+    ("option compile = 1", 20, "option 'compile' takes true or false"),
+    ("option smooth_floor = 2", 25, "option 'smooth_floor' takes a name"),
+    ("option max_iter = fast", 21, "option 'max_iter' takes a whole number"),
+    ("option tilt_limit = 1 rad", 23, "option 'tilt_limit' must be a plain number"),
+])
+def test_wrong_typed_option_is_an_error_at_the_value(line, column, sentence):
+    with pytest.raises(MissionError, match=sentence) as caught:
+        _plan_options(f"  {line}\n")
+    assert (caught.value.span.line, caught.value.span.column) == (8, column)
+
+
+def test_unknown_option_is_an_error_at_the_name_with_a_hint():
+    with pytest.raises(MissionError, match="unknown planner option 'rouns'") as caught:
+        _plan_options("  option rouns = 2\n")
+    assert (caught.value.span.line, caught.value.span.column) == (8, 10)
+    assert caught.value.hint == "did you mean 'rounds'?"
+
+
+def test_option_set_twice_is_an_error():
+    with pytest.raises(MissionError, match="option 'rounds' is already set at 8:3"):
+        _plan_options("  option rounds = 2\n  option rounds = 3\n")
+
+
+def test_planner_options_value_error_is_reported_at_the_value(monkeypatch):
+    def refuse(self, settings):
+        raise ValueError("rounds must be at least 1")
+
+    monkeypatch.setattr(PlannerOptions, "with_settings", refuse)
+    with pytest.raises(MissionError) as caught:
+        _plan_options("  option rounds = 0\n")
+    assert caught.value.message == "rounds must be at least 1"
+    assert (caught.value.span.line, caught.value.span.column) == (8, 19)
+
+
+# ----------------------------------------------------------------------------- reserved names
+
+@pytest.mark.parametrize(("declaration", "column"), [
+    ("param robustness = 1", 7),
+    ("region energy = box center (0, 0, 1) m size (1, 1, 1) m", 8),
+    ("frame robustness at (0, 0, 0) m", 7),
+    ("energy := speed <= 1 m/s", 1),
+])
+def test_reserved_names_cannot_be_declared(declaration, column):
+    text = _PLANNED.replace("plan\n", f"{declaration}\nplan\n")
+    with pytest.raises(ReservedNameError, match="is reserved") as caught:
+        compile_text(text)
+    assert (caught.value.span.line, caught.value.span.column) == (6, column)

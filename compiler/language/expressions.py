@@ -1,0 +1,173 @@
+"""Arithmetic over signals: each expression typed with its dimension and width."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+from stlmission.compiler import ir
+from stlmission.compiler.language import syntax as s
+from stlmission.compiler.language.constants import Constants
+from stlmission.compiler.language.errors import (
+    TypeMismatchError,
+    UnitMismatchError,
+    UnknownNameError,
+    suggest,
+    unknown_name,
+)
+from stlmission.compiler.language.units import (
+    ANGLE,
+    DIMENSIONLESS,
+    Dimension,
+    product_dimension,
+    same_dimension,
+    sqrt_dimension,
+)
+from stlmission.compiler.semantics.signals import AXES, ROTORS, SignalKind
+
+FUNCTIONS = {"abs", "wrap", "sqrt", "norm", "sin", "cos"}
+
+
+@dataclass(frozen=True, slots=True)
+class Typed:
+    """A resolved arithmetic expression with its dimension and width."""
+
+    expr: ir.Expr
+    dimension: Dimension | None
+    width: int
+
+
+def give_zero(typed: Typed, dimension: Dimension | None) -> Typed:
+    """A bare 0 takes the dimension of what it is compared with."""
+    if typed.dimension is None and isinstance(typed.expr, ir.Const) and dimension is not None:
+        return Typed(ir.Const(typed.expr.value, dimension), dimension, typed.width)
+    return typed
+
+
+@dataclass
+class Expressions:
+    """Types arithmetic expressions; a named definition is looked up by ``definition``
+    (which may give a formula, an error where a number is wanted)."""
+
+    constants: Constants
+    signals: Mapping[str, SignalKind]
+    defs: Mapping[str, object]
+    regions: Mapping[str, object]
+    rotor_count: int
+    definition: Callable[[str], ir.Formula | Typed]
+
+    def expr(self, node: s.Node) -> Typed:
+        match node:
+            case s.Number():
+                return self._constant(node)
+            case s.Name():
+                return self._name(node)
+            case s.Attribute():
+                return self._attribute(node)
+            case s.IndexOp():
+                return self._index(node)
+            case s.UnaryOp(op="-", arg=arg):
+                inner = self.expr(arg)
+                return Typed(ir.Negate(inner.expr), inner.dimension, inner.width)
+            case s.BinaryOp(op="+" | "-" | "*" | "/"):
+                return self._binary(node)
+            case s.CallOp():
+                return self._call(node)
+            case s.Bool() | s.Comparison() | s.Membership() | s.Temporal() | s.BinaryOp() \
+                    | s.UnaryOp():
+                raise TypeMismatchError(node.span, "expected a number here, found a formula")
+        raise TypeMismatchError(node.span, "expected a number here")
+
+    def _constant(self, node: s.Node) -> Typed:
+        quantity = self.constants.number(node)
+        return Typed(ir.Const(quantity.value, quantity.dimension or DIMENSIONLESS),
+                     quantity.dimension, 1)
+
+    def _name(self, node: s.Name) -> Typed:
+        name = node.name
+        if name in self.defs:
+            value = self.definition(name)
+            if not isinstance(value, Typed):
+                raise TypeMismatchError(node.span, f"'{name}' is a formula, not a number")
+            return value
+        if name in self.constants.params:
+            return self._constant(node)
+        if name in self.signals:
+            kind = self.signals[name]
+            width = kind.width
+            if width == ROTORS:
+                if self.rotor_count == 0:
+                    raise UnknownNameError(
+                        node.span, f"'{name}' needs a vehicle with rotors (a `vehicle` line)"
+                    )
+                width = self.rotor_count
+            return Typed(ir.SignalRef(name), kind.dimension, width)
+        if name in self.regions:
+            raise TypeMismatchError(
+                node.span, f"'{name}' is a region: write `position in {name}`"
+            )
+        known = {**self.defs, **self.constants.params, **self.signals}
+        raise unknown_name(name, node.span, "name", known)
+
+    def _attribute(self, node: s.Attribute) -> Typed:
+        base = self.expr(node.base)
+        if not isinstance(base.expr, ir.SignalRef) or base.width not in (2, 3):
+            raise TypeMismatchError(node.span, f"`.{node.attribute}` needs a vector signal")
+        if (node.attribute not in AXES or base.expr.component is not None
+                or AXES[node.attribute] >= base.width):
+            raise UnknownNameError(node.span, f"unknown component `.{node.attribute}`; "
+                                   "use .x, .y or .z")
+        return Typed(ir.SignalRef(base.expr.name, AXES[node.attribute]), base.dimension, 1)
+
+    def _index(self, node: s.IndexOp) -> Typed:
+        base = self.expr(node.base)
+        if not isinstance(base.expr, ir.SignalRef) or base.expr.component is not None:
+            raise TypeMismatchError(node.span, "only a vector signal can be indexed")
+        index = self.constants.number(node.index)
+        if index.dimension not in (DIMENSIONLESS, None) or index.value != int(index.value):
+            raise TypeMismatchError(node.index.span, "an index must be a whole number")
+        position = int(index.value)
+        if not 1 <= position <= base.width:
+            raise TypeMismatchError(
+                node.index.span,
+                f"index {position} is out of range: '{base.expr.name}' has entries 1 to "
+                f"{base.width}",
+            )
+        return Typed(ir.SignalRef(base.expr.name, position - 1), base.dimension, 1)
+
+    def _binary(self, node: s.BinaryOp) -> Typed:
+        lhs, rhs = self.expr(node.lhs), self.expr(node.rhs)
+        if lhs.width != rhs.width and 1 not in (lhs.width, rhs.width):
+            raise TypeMismatchError(
+                node.span, f"cannot combine a {lhs.width}-vector with a {rhs.width}-vector"
+            )
+        width = max(lhs.width, rhs.width)
+        if node.op in "+-":
+            dimension = same_dimension(lhs.dimension, rhs.dimension, node.span, "add")
+            lhs, rhs = give_zero(lhs, dimension), give_zero(rhs, dimension)
+        else:
+            dimension = product_dimension(lhs.dimension, rhs.dimension, node.op)
+        return Typed(ir.Binary(node.op, lhs.expr, rhs.expr), dimension, width)
+
+    def _call(self, node: s.CallOp) -> Typed:
+        function = node.function
+        if function not in FUNCTIONS:
+            raise UnknownNameError(
+                node.span, f"unknown function '{function}'", suggest(function, FUNCTIONS)
+            )
+        if len(node.args) != 1:
+            raise TypeMismatchError(node.span, f"{function}() takes one argument")
+        arg = self.expr(node.args[0])
+        if function in {"wrap", "sin", "cos"} and arg.dimension not in (ANGLE, None):
+            raise UnitMismatchError(
+                node.args[0].span, f"{function}() needs an angle, not {arg.dimension.describe()}"
+            )
+        dimension: Dimension | None = arg.dimension
+        width = arg.width
+        if function in {"sin", "cos"}:
+            dimension = DIMENSIONLESS
+        elif function == "sqrt":
+            dimension = sqrt_dimension(arg.dimension, node.span)
+        elif function == "norm":
+            width = 1
+        return Typed(ir.Call(function, (arg.expr,)), dimension, width)

@@ -14,7 +14,6 @@ from stlmission.compiler.language.errors import (
     MissionFileError,
     ParamOverrideError,
     ReservedNameError,
-    SourceSpan,
     UnknownNameError,
     suggest,
 )
@@ -48,15 +47,15 @@ class Declarations:
 def load_declarations(path: Path, text: str | None = None) -> list[s.Declaration]:
     """Parse a mission file (or ``text`` given as its contents) and the files it
     includes, in order; includes are relative to ``path``."""
-    text = read_file(path, None) if text is None else text
+    text = _read(path) if text is None else text
     return _expand_includes(parse_mission_text(text, str(path)), path, [])
 
 
-def read_file(path: Path, span: SourceSpan | None) -> str:
+def _read(path: Path) -> str:
     try:
         return path.read_text()
     except OSError as error:
-        raise MissionFileError(span, f"cannot read '{path}': {error.strerror}") from None
+        raise MissionFileError(None, f"cannot read '{path}': {error.strerror}") from None
 
 
 def _expand_includes(declarations: list[s.Declaration], path: Path,
@@ -73,7 +72,7 @@ def _expand_includes(declarations: list[s.Declaration], path: Path,
             raise MissionFileError(
                 declaration.span, f"cannot read the included file '{declaration.path}'"
             )
-        included = parse_mission_text(read_file(target, None), str(target))
+        included = parse_mission_text(_read(target), str(target))
         out.extend(_expand_includes(included, target, [*chain, path.resolve()]))
     return out
 

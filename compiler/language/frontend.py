@@ -7,12 +7,9 @@ from pathlib import Path
 
 from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.language.declarations import load_declarations
 from stlmission.compiler.language.parse import parse_formula_text
-from stlmission.compiler.language.resolve import (
-    load_declarations,
-    resolve_formula,
-    resolve_mission,
-)
+from stlmission.compiler.language.resolve import resolve_formula, resolve_mission
 from stlmission.compiler.normalize import normalize
 
 

@@ -54,7 +54,8 @@ def resolve_mission(
     overrides: Mapping[str, str | float] | None = None,
     source_text: str = "",
 ) -> CompiledMission:
-    """Check the declarations of one mission and compile it."""
+    """Check the declarations of one mission and compile it; ``file`` anchors the vehicle
+    path. ``source_text`` is accepted for callers and not needed."""
     return _Mission(file, dict(overrides or {})).compile(declarations)
 
 

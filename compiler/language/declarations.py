@@ -93,6 +93,8 @@ def collect(items: list[s.Declaration], overrides: Mapping[str, str | float],
                 _unique(found.frames, declaration, "frame", errors)
             case s.UncertaintyDecl():
                 found.uncertainties.append(declaration)
+            case s.IncludeDecl():
+                pass  # already expanded by `load_declarations`
             case _:
                 keyword = _SINGLE_KEYWORDS[type(declaration)]
                 _unique_single(found.singles, keyword, declaration, errors)

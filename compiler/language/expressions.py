@@ -51,8 +51,8 @@ class Expressions:
 
     constants: Constants
     signals: Mapping[str, SignalKind]
-    defs: Mapping[str, object]
-    regions: Mapping[str, object]
+    defs: Mapping[str, s.DefDecl]
+    regions: Mapping[str, s.RegionDecl]
     rotor_count: int
     definition: Callable[[str], ir.Formula | Typed]
 

@@ -55,7 +55,7 @@ class Formulas:
 
     constants: Constants
     defs: Mapping[str, s.DefDecl]
-    regions: Mapping[str, object]
+    regions: Mapping[str, s.RegionDecl]
     signals: Mapping[str, SignalKind]
     step: float
     dimension: int = 3

@@ -9,7 +9,7 @@ import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission, compile_mission
@@ -43,6 +43,10 @@ from stlmission.compiler.semantics.signals import (
 from stlmission.compiler.vehicles.files import load_vehicle_file
 from stlmission.compiler.vehicles.multirotor import VehicleError
 
+if TYPE_CHECKING:
+    from stlmission.compiler.vehicles.kinematic import KinematicVehicle
+    from stlmission.compiler.vehicles.multirotor import Vehicle
+
 __all__ = ["RESERVED", "load_declarations", "resolve_formula", "resolve_mission"]
 
 T = TypeVar("T")
@@ -72,7 +76,7 @@ class _VehicleScope:
     """What the vehicle file tells the front end: its signals and space."""
 
     signals: dict[str, SignalKind] = field(default_factory=lambda: dict(VEHICLE_SIGNALS))
-    vehicle: object = None  # the vehicle file's model, read once (`vehicles.files`)
+    vehicle: Vehicle | KinematicVehicle | None = None  # read once (`vehicles.files`)
     kind: str = "multirotor"  # the vehicle file's `kind`
     dimension: int = 3  # of the space the vehicle moves in: 2 (planar) or 3
     rotor_count: int = 0
@@ -128,8 +132,9 @@ class _Mission:
         vehicle = _vehicle_scope(self.file, vehicle_declaration, self.errors)
 
         geometry = Geometry(constants, found.frames, found.regions, vehicle.dimension)
-        formulas = Formulas(constants, found.defs, found.regions, vehicle.signals,
-                            step if horizon is not None and step is not None else 0.1,
+        # without a valid horizon and step (already an error) intervals meet a 0.1 s grid
+        grid = step if horizon is not None and step is not None else 0.1
+        formulas = Formulas(constants, found.defs, found.regions, vehicle.signals, grid,
                             vehicle.dimension, vehicle.rotor_count)
         params = self._each(found.params, constants.param_ir)
         frames = self._each(found.frames, geometry.frame)

@@ -1,13 +1,5 @@
-"""Benchmark: plan the handover for each approach preference with both methods.
-
-Per approach and method: build time, solve time, IPOPT iterations, optimiser and verified
-exact robustness, end-to-end planning time (warm start + NLP + verification), and the wall
-time of the whole command `stlmission plan specs/handover.stl --method ... --set
-approach=...`: from process start to the plan written (both Parquet files; the issue's
-target) and to exit (the figure written too). Medians over ``repeats``.
-Run: python -m benchmarks.bench_planner [--repeats 3] [--no-smooth]
-(writes benchmarks/results/planner.json)
-"""
+"""Benchmark: plan the handover for each approach with both methods, in process and as
+the whole `stlmission plan` command (see README, Benchmarks)."""
 
 from __future__ import annotations
 
@@ -20,11 +12,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks.figures import write_figures
+from benchmarks.figures import RESULTS, Checks, finish
 from stlmission.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "benchmarks" / "results" / "planner.json"
+OUT = RESULTS / "planner.json"
+# verified robustness may sit this far below kappa and still meet it (IPOPT's tolerance)
+KAPPA_TOLERANCE = 1e-6
 APPROACHES = ("left", "front", "above")
 
 
@@ -57,12 +51,19 @@ def command_time(approach: str, out: Path, method: str = "exact"
     return written, time.perf_counter() - started, process.returncode
 
 
-def run(repeats: int = 3, smooth: bool = True) -> dict:
+def run(repeats: int = 3, smooth: bool = True, approaches: tuple[str, ...] = APPROACHES,
+        command: bool = True, out: Path = OUT) -> dict:
+    """Plans each of ``approaches`` ``repeats`` times per method (and runs the command as
+    often when ``command``); medians [s]. Checks every successful plan, and every exact
+    plan, verifies at robustness >= kappa, and every exact command exits with status 0."""
     rows = []
-    for approach in APPROACHES:
+    verified: list[tuple[str, bool, float, float]] = []  # method, success, rho, kappa
+    exits: list[int] = []
+    for approach in approaches:
         mission = load_mission(ROOT / "specs" / "handover.stl", {"approach": approach})
         for method in ("exact", "smooth") if smooth else ("exact",):
             plans = [mission.plan(method=method) for _ in range(repeats)]
+            verified += [(method, p.success, p.robustness, p.kappa) for p in plans]
             rows.append({
                 "approach": approach,
                 "method": method,
@@ -76,28 +77,49 @@ def run(repeats: int = 3, smooth: bool = True) -> dict:
                 "optimizer_robustness": plans[-1].optimizer_robustness,
                 "verified_robustness": plans[-1].robustness,
                 "smooth_robustness": plans[-1].smooth_robustness,
+                "kappa": plans[-1].kappa,
                 "warm_start": plans[-1].guess,
             })
-            with tempfile.TemporaryDirectory() as out:
-                times = [command_time(approach, Path(out), method) for _ in range(repeats)]
-            rows[-1]["plan_written_s"] = statistics.median(t[0] for t in times)
-            rows[-1]["command_s"] = statistics.median(t[1] for t in times)
-            rows[-1]["command_all_s"] = [t[1] for t in times]
-            rows[-1]["command_exit"] = [t[2] for t in times]
+            if command:
+                with tempfile.TemporaryDirectory() as folder:
+                    times = [command_time(approach, Path(folder), method)
+                             for _ in range(repeats)]
+                rows[-1]["plan_written_s"] = statistics.median(t[0] for t in times)
+                rows[-1]["command_s"] = statistics.median(t[1] for t in times)
+                rows[-1]["command_all_s"] = [t[1] for t in times]
+                rows[-1]["command_exit"] = [t[2] for t in times]
+                if method == "exact":
+                    exits += [t[2] for t in times]
             print(json.dumps(rows[-1]))
+    checks = Checks()
+    checks.require("exact_verified_at_least_kappa", all(
+        rho >= kappa - KAPPA_TOLERANCE for method, _, rho, kappa in verified
+        if method == "exact"), "an exact plan verified below kappa")
+    checks.require("successful_verified_at_least_kappa", all(
+        rho >= kappa - KAPPA_TOLERANCE for _, success, rho, kappa in verified if success),
+        "a plan reported success below kappa")
+    if command:
+        checks.require("exact_commands_exit_0", all(code == 0 for code in exits),
+                       f"exit statuses {exits}")
     figures = {"start_up_s": start_up_time(), "rows": rows,
                "targets": {"exact_total_s": 5.0, "smooth_total_s": 20.0,
                            "exact_verified_min": 0.2}}
-    write_figures(RESULTS, figures)
-    return figures
+    return finish(out, figures, checks)
 
 
-if __name__ == "__main__":
-    parser = argparse.ArgumentParser()
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--no-smooth", action="store_true")
-    options = parser.parse_args()
-    result = run(options.repeats, not options.no_smooth)
+    parser.add_argument("--approaches", default=",".join(APPROACHES),
+                        help="comma-separated approach preferences (default: all three)")
+    parser.add_argument("--no-command", action="store_true",
+                        help="skip timing the `stlmission plan` command")
+    parser.add_argument("--out", type=Path, default=OUT)
+    arguments = parser.parse_args()
+    result = run(arguments.repeats, not arguments.no_smooth,
+                 tuple(arguments.approaches.split(",")), not arguments.no_command,
+                 arguments.out)
     print(f"python start-up {result['start_up_s']:.2f} s")
     for row in result["rows"]:
         print(f"{row['approach']:>5} {row['method']:>6}: {row['status']}, "
@@ -106,4 +128,8 @@ if __name__ == "__main__":
               f"{row['optimizer_robustness']:.3f} verified {row['verified_robustness']:.3f}"
               + (f"; command: plan written {row['plan_written_s']:.2f} s, exit "
                  f"{row['command_s']:.2f} s" if "command_s" in row else ""))
-    print(f"written to {RESULTS}")
+    print(f"written to {arguments.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,35 +1,5 @@
-"""Replanner benchmark: 50 seeded random gusts on the handover mission.
-
-For each seed, one gust from `runtime.disturbances.random_gusts(seed)` (ranges in
-``specs/runtime.toml`` [random_gusts]) hits the vehicle flying the handover plan
-(``Mission.plan()`` when the planner is available, else the example path flown by the
-controller and recorded, `runtime.simulate.record_reference`). Reports how many flights
-triggered, how many recovered, collisions, and the recovery solve-time percentiles against
-the targets (median <= 50 ms, max <= 200 ms) and the paper (0.745 s, 2.65 s).
-
-A run *recovered* when every trigger was solved within t_c (no fallback) and the replanned
-segment keeps rho_hat_crit >= kappa_crit at every step after t_0 (``recovered_runs``). A
-recovery that starts below kappa_crit cannot meet that at the first steps (the vehicle
-cannot jump); the problem lets its margin climb back within ``margin_ramp_time`` (see
-`runtime.replanner`), so ``recovered_runs_after_ramp`` counts runs whose every trigger was
-solved within t_c and whose segments keep rho_hat_crit >= kappa_crit from t_0 +
-margin_ramp_time on, and ``triggers_starting_below_kappa`` says how many triggers started
-below it (predicted state at t_0).
-
-Baseline: the same seeds flown again with the tracking controller's force observer off
-(``controller.observer_gain = 0``: feedback and integral action only, everything else
-equal), reported under ``baseline``; ``--no-baseline`` skips it. The observer is what keeps
-most of these gusts from triggering at all (12-20 N against a 22 N weight; the vehicle can
-push back about 40 N sideways when tilted, ``lateral_authority_n``, so every gust of the
-family is within its authority), which is why few runs trigger. ``--set
-random_gusts.force_max=30`` and the like fly a harsher family (still within authority) to
-exercise the replanner more.
-
-Run: ``.venv/bin/python -m benchmarks.bench_replanner [--runs 50] [--set KEY=VALUE ...]
-[--out FILE] [--no-baseline]``; writes ``benchmarks/results/replanner.json`` by default.
-``--set`` overrides ``specs/runtime.toml`` like ``stlmission simulate --set``, e.g. ``--set
-replanner.solver=ipopt`` to measure another solver.
-"""
+"""Replanner benchmark: seeded random gusts on the planned handover, with a baseline of
+the same gusts and the force observer off (see README, Benchmarks)."""
 
 from __future__ import annotations
 
@@ -42,34 +12,19 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from benchmarks.figures import write_figures
-from stlmission.compiler.vehicles.multirotor import load_vehicle
+from benchmarks.figures import RESULTS, Checks, finish
 from stlmission.mission import load_mission
 from stlmission.runtime.config import load_runtime_config
 from stlmission.runtime.disturbances import random_gusts
 from stlmission.runtime.monitor import CriticalSet
-from stlmission.runtime.simulate import record_reference, recovery_problem, simulate
+from stlmission.runtime.simulate import recovery_problem, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "benchmarks" / "results" / "replanner.json"
+OUT = RESULTS / "replanner.json"
 TARGET_MEDIAN_S = 0.050
 TARGET_MAX_S = 0.200
 PAPER_MEDIAN_S = 0.745
 PAPER_MAX_S = 2.65
-
-
-def nominal_plan(mission) -> tuple[pd.DataFrame, str]:
-    """The plan to fly and where it came from."""
-    if hasattr(mission, "plan"):
-        try:
-            return mission.plan().trajectory, "Mission.plan()"
-        except Exception as error:  # the planner is still being finished
-            print(f"Mission.plan() failed ({error}); using the recorded example path")
-    from scipy.ndimage import gaussian_filter1d
-
-    table = pd.read_csv(ROOT / "specs" / "examples" / "handover_trajectory.csv")
-    table["yaw"] = gaussian_filter1d(np.unwrap(table["yaw"]), 5, mode="nearest")
-    return record_reference(mission.compiled, table), "recorded example path"
 
 
 def lateral_authority(vehicle, max_tilt: float = 1.0, directions: int = 12,
@@ -111,9 +66,11 @@ def _least_margin_after(segment, t_from: float, critical: CriticalSet, frames) -
 def fly_family(mission, plan: pd.DataFrame, config, problem, runs: int,
                label: str = "") -> dict:
     """Flies seeds 0 .. runs - 1 of the random gust family with ``config``; the counts,
-    solve-time percentiles [s] and one row per run (see the module docstring)."""
+    solve-time percentiles [s] and one row per run. A run *recovered* when every trigger
+    was solved within t_c (no fallback) and its segment keeps rho_hat_crit >= kappa_crit
+    after t_0; *after ramp* asks that only from t_0 + margin_ramp_time on."""
     kappa = config.monitor.kappa_crit
-    critical, frames = CriticalSet.from_mission(mission), mission.frame_poses()
+    critical, frames = CriticalSet.from_mission(mission.compiled), mission.frame_poses()
     ramp = config.replanner.margin_ramp_time
     solve_times: list[float] = []
     iterations: list[int] = []
@@ -162,20 +119,21 @@ def fly_family(mission, plan: pd.DataFrame, config, problem, runs: int,
     }
 
 
-def run(runs: int = 50, out: Path = RESULTS,
+def run(runs: int = 50, out: Path = OUT,
         overrides: dict[str, str] | None = None, baseline: bool = True) -> dict:
     """Runs the benchmark with ``overrides`` of the runtime config and writes ``out``;
-    ``baseline`` also flies the same gusts with the force observer off (``baseline``)."""
+    ``baseline`` also flies the same gusts with the force observer off (``baseline``).
+    Checks the plan verifies and every triggered run recovers with no collision."""
     mission = load_mission(ROOT / "specs" / "handover.stl")
     config = load_runtime_config(overrides=overrides)
-    plan, source = nominal_plan(mission)
+    planned = mission.plan()
     started = time.perf_counter()
     problem = recovery_problem(mission.compiled, config)
     build = time.perf_counter() - started
-    family = fly_family(mission, plan, config, problem, runs)
+    family = fly_family(mission, planned.trajectory, config, problem, runs)
     result = {
         "runs": runs,
-        "plan": source,
+        "plan": "Mission.plan()",
         "build_time_s": build,
         "overrides": dict(overrides or {}),
         "solver": config.replanner.solver,
@@ -183,7 +141,7 @@ def run(runs: int = 50, out: Path = RESULTS,
         "compiled_dynamics": problem.compiled,
         "gust_range_n": [config.random["gusts"]["force_min"],
                          config.random["gusts"]["force_max"]],
-        "lateral_authority_n": lateral_authority(load_vehicle(mission.vehicle_path)),
+        "lateral_authority_n": lateral_authority(mission.compiled.vehicle),
         **{k: v for k, v in family.items() if k != "per_run"},
         "target_median_s": TARGET_MEDIAN_S,
         "target_max_s": TARGET_MAX_S,
@@ -201,23 +159,34 @@ def run(runs: int = 50, out: Path = RESULTS,
         off = load_runtime_config(overrides={**(overrides or {}),
                                              "controller.observer_gain": "0"})
         result["baseline"] = {"controller": "observer_gain = 0",
-                              **fly_family(mission, plan, off, problem, runs, "baseline ")}
-    write_figures(out, result)
+                              **fly_family(mission, planned.trajectory, off, problem, runs,
+                                           "baseline ")}
+    checks = Checks()
+    checks.require("plan_verified", planned.success, planned.message)
+    checks.require("every_trigger_recovered",
+                   family["recovered_runs"] == family["triggered_runs"],
+                   f"{family['recovered_runs']} of {family['triggered_runs']} recovered")
+    checks.require("no_collision", family["runs_with_collision"] == 0,
+                   f"{family['runs_with_collision']} runs violated a critical predicate")
     summary = {k: v for k, v in result.items() if k not in ("per_run", "baseline")}
     if baseline:
         summary["baseline"] = {k: v for k, v in result["baseline"].items() if k != "per_run"}
     print(json.dumps(summary, indent=2))
-    return result
+    return finish(out, result, checks)
 
 
-if __name__ == "__main__":
+def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=50)
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a runtime config entry, e.g. replanner.solver=ipopt")
-    parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--out", type=Path, default=OUT)
     parser.add_argument("--no-baseline", action="store_true",
                         help="skip the second pass with the force observer off")
     arguments = parser.parse_args()
     settings = dict(item.split("=", 1) for item in arguments.set)
     run(arguments.runs, arguments.out, settings, not arguments.no_baseline)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,19 +1,10 @@
-"""Benchmark: risk analysis of a handover plan at the paper's four uncertainty levels.
-
-All four levels of eq. humanPoses at K = 15,000 operator poses each (60,000 exact
-robustness evaluations of the handover formula on one fixed 171-sample trajectory):
-median wall-clock time of `analyse_risk` (sampling, vectorised robustness, risk tables)
-over repeats and its peak traced memory (tracemalloc, NumPy allocations included), and
-in the same run the straightforward alternative: `Mission.robustness` called once per
-realisation, timed on a subset (default 300 poses of level 1) and extrapolated linearly
-to 4 x 15,000. The trajectory is the shipped example handover flight
-(specs/examples/handover_trajectory.csv) when present, else the hand-made plan of
-tests/test_risk.py.
-Run: python -m benchmarks.bench_risk  (writes benchmarks/results/risk.json)
-"""
+"""Benchmark: risk analysis of the example handover flight at the paper's four uncertainty
+levels, vectorised against `Mission.robustness` per realisation in the same run (see
+README, Benchmarks)."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
@@ -25,90 +16,93 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from benchmarks.figures import write_figures
+from benchmarks.figures import RESULTS, Checks, finish
 from stlmission.compiler.semantics.geometry import FramePose
-from stlmission.experiments.risk.analysis import (
-    analyse_risk,
-    paper_levels,
-    piecewise_linear_trajectory,
-    sample_frame_poses,
-)
+from stlmission.experiments.risk.analysis import analyse_risk, paper_levels, sample_frame_poses
+from stlmission.experiments.risk.defaults import SAMPLES
 from stlmission.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "benchmarks" / "results" / "risk.json"
+OUT = RESULTS / "risk.json"
 EXAMPLE = ROOT / "specs" / "examples" / "handover_trajectory.csv"
 
-WAYPOINTS = [(-1.8, 0.0, 1.0), (-1.5, 1.5, 1.2), (2.4, 2.0, 1.3), (1.9, 1.5, 1.2),
-             (1.0, 1.0, 1.0), (0.9, 0.9, 1.0)]
-TIMES = [0.0, 1.2, 3.5, 10.0, 13.5, 17.0]
 
-
-def handover_trajectory() -> tuple[pd.DataFrame, str]:
-    """The benchmark's trajectory and where it comes from."""
-    if EXAMPLE.exists():
-        return pd.read_csv(EXAMPLE), str(EXAMPLE.relative_to(ROOT))
-    return piecewise_linear_trajectory(WAYPOINTS, TIMES, 0.1, 17.0), "piecewise-linear"
-
-
-def run(samples: int = 15_000, repeats: int = 5, loop_subset: int = 300,
-        write: bool = True) -> dict:
-    """Time and measure; return the figures (and write them to ``RESULTS``)."""
+def run(samples: int = SAMPLES, repeats: int = 5, loop_subset: int = 300,
+        out: Path = OUT) -> dict:
+    """Times `analyse_risk` (median of ``repeats``) [s], its peak traced memory [MiB] and
+    the one-by-one loop over ``loop_subset`` poses of level 1 (extrapolated to all levels);
+    checks the loop gives the same robustness and every run the same risk table."""
     mission = load_mission(ROOT / "specs" / "handover.stl")
-    trajectory, source = handover_trajectory()
+    trajectory = pd.read_csv(EXAMPLE)
     levels = paper_levels()
     analyse_risk(mission.compiled, trajectory, samples=200, levels=levels)  # warm caches
 
-    times = []
+    times, tables = [], []
     for _ in range(repeats):
         start = time.perf_counter()
         result = analyse_risk(mission.compiled, trajectory, samples=samples, levels=levels)
         times.append(time.perf_counter() - start)
+        tables.append(result.table)
 
     tracemalloc.start()
-    analyse_risk(mission.compiled, trajectory, samples=samples, levels=levels)
+    tables.append(analyse_risk(mission.compiled, trajectory, samples=samples,
+                               levels=levels).table)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
 
-    # one by one: Mission.robustness per realisation, on a subset of level 1
-    # (the same draws as analyse_risk's level 1: seed 0, first child of the SeedSequence)
+    # one by one on a subset of level 1: the same draws as analyse_risk's level 1 (seed 0,
+    # first child of the SeedSequence)
+    subset = min(loop_subset, samples)
     poses = sample_frame_poses(levels[0].uncertainties[0], samples, np.random.default_rng(
         np.random.SeedSequence(0).spawn(len(levels))[0]))
     start = time.perf_counter()
     single = [mission.robustness(trajectory, frames={
-        "operator": FramePose(poses.position[i], poses.rotation[i])})
-        for i in range(loop_subset)]
+        "operator": FramePose(poses.position[i], poses.rotation[i])}) for i in range(subset)]
     loop_subset_s = time.perf_counter() - start
     batch_rho = result.samples.loc[result.samples["level"] == levels[0].name, "robustness"]
-    assert np.allclose(single, batch_rho.to_numpy()[:loop_subset], atol=1e-12)
-    loop_total = loop_subset_s * len(levels) * samples / loop_subset
+    loop_total = loop_subset_s * len(levels) * samples / subset
 
+    checks = Checks()
+    checks.require("vectorised_equals_loop",
+                   np.allclose(single, batch_rho.to_numpy()[:subset], atol=1e-12),
+                   "the batch and one-by-one robustness differ")
+    checks.require("tables_equal_across_runs", all(t.equals(tables[0]) for t in tables),
+                   "analyse_risk gave different risk tables for the same seed")
     exact = result.table[result.table["semantics"] == "exact"]
     figures = {
         "levels": len(levels),
         "samples_per_level": samples,
-        "trajectory": source,
+        "trajectory": str(EXAMPLE.relative_to(ROOT)),
         "trajectory_samples": int(len(trajectory)),
         "repeats": repeats,
         "vectorised_median_s": statistics.median(times),
         "vectorised_times_s": times,
         "target_s": 2.0,
         "peak_traced_memory_mib": peak / 2**20,
-        "one_by_one_subset": loop_subset,
+        "one_by_one_subset": subset,
         "one_by_one_subset_s": loop_subset_s,
         "one_by_one_extrapolated_s": loop_total,
         "speedup": loop_total / statistics.median(times),
         "violation_probability": dict(zip(exact["level"], exact["violation_probability"],
-                                          strict=False)),
+                                          strict=True)),
         "cpu_count": os.cpu_count(),
         "machine": platform.machine(),
         "python": platform.python_version(),
         "numpy": np.__version__,
     }
-    if write:
-        write_figures(RESULTS, figures)
-    return figures
+    return finish(out, figures, checks)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=SAMPLES)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--loop-subset", type=int, default=300)
+    parser.add_argument("--out", type=Path, default=OUT)
+    arguments = parser.parse_args()
+    print(json.dumps(run(arguments.samples, arguments.repeats, arguments.loop_subset,
+                         arguments.out), indent=2))
 
 
 if __name__ == "__main__":
-    print(json.dumps(run(), indent=2))
+    main()

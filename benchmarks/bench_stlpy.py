@@ -1,28 +1,6 @@
-"""Benchmark: stlpy's seven scenarios, planned by stlmission and by stlpy, in one run.
-
-stlmission plans each mission file of ``specs/benchmarks/`` (`Mission.plan()`: the MILP
-on the vehicle's exact model for the integrators, the smooth NLP for the unicycle, then the
-exact NLP; verified by re-simulation and the exact evaluator). stlpy (``pip install
-.[bench]``) solves the same scenario, built from its own `stlpy.benchmarks` classes with
-the parameters of its examples, with every solver of it that runs here:
-
-- ``ScipyGradientSolver`` (SLSQP on finite differences of its robustness plus the running
-  cost; it takes no state or input bounds, so its answer may leave them);
-- the Drake solvers when ``pydrake`` imports (stlpy 0.3.0's `stlpy.solvers` package fails
-  to import with a recent Drake, so each solver module is imported on its own).
-
-Before timing, each tool solves ReachAvoid once untimed (imports, solver plugins). Both
-tools' trajectories are scored by stlmission's exact evaluator on the same mission
-(stlpy's own reported robustness is recorded too; its scipy rollout writes the last output
-sample from the wrong state, see README). A result counts as solved when its exact
-robustness is > 0; whether it keeps the vehicle's bounds is reported beside it (stlpy's
-scipy solver cannot take them, so they are not held against it). Per scenario and solver
-the benchmark prints and writes: exact robustness, solve time [s], iterations, success,
-bounds kept.
-
-Run: python -m benchmarks.bench_stlpy [--scenarios reach_avoid,either_or] [--repeats 1]
-(writes benchmarks/results/stlpy.json)
-"""
+"""Benchmark: stlpy's seven scenarios planned by stlmission and by stlpy's solvers in one
+run, both scored by stlmission's exact evaluator (needs ``.[bench]``; see README,
+Benchmarks)."""
 
 from __future__ import annotations
 
@@ -39,13 +17,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from benchmarks.figures import write_figures
-from stlmission.compiler.vehicles.kinematic import load_kinematic_vehicle
+from benchmarks.figures import RESULTS, Checks, finish
 from stlmission.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = ROOT / "specs" / "benchmarks"
-RESULTS = ROOT / "benchmarks" / "results" / "stlpy.json"
+OUT = RESULTS / "stlpy.json"
 BOUND_TOLERANCE = 1e-6
 
 
@@ -143,7 +120,7 @@ def stlpy_solvers() -> dict[str, type]:
 
 def stlpy_rows(scenario: Scenario, repeats: int) -> list[dict]:
     mission = load_mission(SPECS / f"{scenario.name}.stl")
-    vehicle = load_kinematic_vehicle(mission.vehicle_path)
+    vehicle = mission.compiled.vehicle
     built = scenario.stlpy_scenario()
     spec, system = built.GetSpecification(), built.GetSystem()
     rows = []
@@ -198,7 +175,9 @@ def warm_up() -> None:
     stlpy_rows(SCENARIOS[0], 1)
 
 
-def run(names: list[str] | None = None, repeats: int = 1, out: Path = RESULTS) -> dict:
+def run(names: list[str] | None = None, repeats: int = 1, out: Path = OUT) -> dict:
+    """Plans each scenario of ``names`` (default all seven) with both tools, ``repeats``
+    times each (median solve time [s]); checks every stlmission plan verifies > 0."""
     warm_up()
     rows = []
     for scenario in SCENARIOS:
@@ -218,8 +197,11 @@ def run(names: list[str] | None = None, repeats: int = 1, out: Path = RESULTS) -
         verdicts[name] = {"stlmission_success": ours["success"],
                           "stlpy_fastest_success_s": fastest,
                           "no_slower_than_stlpy": ours["solve_s"] <= fastest}
-    figures = {"rows": rows, "verdicts": verdicts, "repeats": repeats}
-    write_figures(out, figures)
+    checks = Checks()
+    failed = [r["scenario"] for r in rows if r["tool"] == "stlmission" and not r["success"]]
+    checks.require("stlmission_verified_positive", not failed,
+                   f"not verified > 0: {', '.join(failed)}")
+    figures = finish(out, {"rows": rows, "verdicts": verdicts, "repeats": repeats}, checks)
     print(_summary(rows))
     for name, verdict in verdicts.items():
         print(f"{name}: stlmission {'solved' if verdict['stlmission_success'] else 'FAILED'}; "
@@ -238,8 +220,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenarios", help="comma-separated names (default: all seven)")
     parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args()
-    run(args.scenarios.split(",") if args.scenarios else None, args.repeats)
+    run(args.scenarios.split(",") if args.scenarios else None, args.repeats, args.out)
 
 
 if __name__ == "__main__":

@@ -1,34 +1,10 @@
-"""Benchmark: sweep throughput on 1 vs 2 workers, and the per-cell overhead of Dask.
-
-Work: ``CELLS`` (>= 8) independent cells of the handover mission (distinct seeds, so
-no cell reuses another's results); each cell plans with the PLANNER STAND-IN of
-``tests/support/sweep_standins.py`` (no IPOPT: the real `Mission.plan` may not be in this
-build, and the stand-in keeps the planning cost out of a measurement of the executor)
-and then runs the real risk analysis (`analyse_risk`) at the paper's four levels with
-``SAMPLES`` realisations each, and writes every record (real Parquet). Figures:
-
-* ``time_1_worker``, ``time_2_workers``: wall-clock of the whole sweep on a local process
-  pool (executor start-up, spawning and importing included), fresh output and plan cache
-  each time, median over ``REPEATS``; ``ratio = time_2 / time_1`` (target <= 0.6);
-* ``time_*_warm``, ``ratio_warm``: the same cells on a pool whose workers have already
-  started and imported stlmission (the cells' own work only);
-* ``cpu_per_wall_*``: CPU seconds the workers got per wall-clock second (2.0 would be
-  both cores): below ~1.7 with 2 workers the machine was shared and the ratio says more
-  about the other load than about the sweep;
-* ``machine_parallel_ratio``: the baseline, measured before and after in the same run:
-  two pure-Python CPU tasks on 2 processes / on 1 (0.5 idle machine; ~1 when other
-  sessions leave one core); ``ratio_over_machine_ratio`` is the sweep's ratio relative
-  to it (1.0: the sweep scales as well as the machine allows);
-* ``time_2_dask``: the same sweep on a 2-worker Dask LocalCluster (cluster start excluded);
-* ``overhead_per_cell_pool`` / ``_dask``: wall-clock per cell of ``LIGHT_CELLS`` cells
-  that do almost nothing (cached stand-in plan, no risk, no flights) on 2 workers, after
-  the workers are warm; ``dask_minus_pool_per_cell`` is the extra cost of the Dask path.
-
-Run: python -m benchmarks.bench_sweep  (writes benchmarks/results/sweep.json)
-"""
+"""Benchmark: sweep throughput on 1 vs 2 workers (local process pool, and Dask), and the
+per-cell overhead of each executor; stand-in planner, real risk analysis (see README,
+Benchmarks)."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
@@ -37,25 +13,41 @@ import shutil
 import statistics
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks.figures import write_figures
+import pandas as pd
+
+from benchmarks.figures import RESULTS, Checks, finish
+from stlmission.experiments.risk.defaults import SAMPLES
 from stlmission.experiments.sweep.config import Cell, expand_cells, load_sweep_config
 from stlmission.experiments.sweep.executors import DaskExecutor, ProcessPoolExecutor
+from stlmission.experiments.sweep.records import read_records
 from stlmission.experiments.sweep.run import run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "benchmarks" / "results" / "sweep.json"
+OUT = RESULTS / "sweep.json"
 MISSION = ROOT / "specs" / "handover.stl"
 STANDINS = ROOT / "tests" / "support" / "sweep_standins.py"
-CELLS = 8
-SAMPLES = 15000
-LIGHT_CELLS = 24
-REPEATS = 3
+
+@dataclass(frozen=True)
+class Size:
+    """How much work: ``cells`` heavy cells with ``samples`` poses per risk level, timed
+    ``repeats`` times per worker count; ``light_cells`` near-empty cells per overhead."""
+
+    cells: int = 8
+    samples: int = SAMPLES
+    repeats: int = 3
+    light_cells: int = 24
+    burn: int = 10_000_000  # pure-Python loop length of the machine calibration
 
 
-def _config(folder: Path, name: str, cells: int, risk: bool) -> Path:
+# the columns of a risk record that depend on the run (where and when), not the result
+RUN_COLUMNS = ("worker", "started_at", "wall_time", "run_id", "created_at")
+
+
+def _config(folder: Path, name: str, cells: int, samples: int | None) -> Path:
     text = f"""[sweep]
 name = "{name}"
 missions = ["{MISSION}"]
@@ -69,15 +61,16 @@ approach = "left"
 [plan]
 energy_weight = 0.5
 """
-    if risk:
-        text += f'\n[risk]\nsamples = {SAMPLES}\nlevels = "paper"\n'
+    if samples is not None:
+        text += f'\n[risk]\nsamples = {samples}\nlevels = "paper"\n'
     path = folder / f"{name}.toml"
     path.write_text(text)
     return path
 
 
-def _cells(folder: Path, name: str, cells: int, risk: bool, out: Path) -> list[Cell]:
-    return expand_cells(load_sweep_config(_config(folder, name, cells, risk)), out)
+def _cells(folder: Path, name: str, cells: int, samples: int | None, out: Path
+           ) -> list[Cell]:
+    return expand_cells(load_sweep_config(_config(folder, name, cells, samples)), out)
 
 
 def _timed(executor: Any, cells: list[Cell], out: Path) -> float:
@@ -119,61 +112,86 @@ def _children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def _pool_sweep(folder: Path, workers: int, index: int) -> tuple[float, float, float]:
+def _risk_records(out: Path) -> pd.DataFrame:
+    """The risk records under ``out`` without the run-dependent columns, in a fixed order."""
+    frame = read_records(out, "risk")
+    if frame is None:
+        return pd.DataFrame()
+    frame = frame.drop(columns=[c for c in RUN_COLUMNS if c in frame.columns])
+    return frame.sort_values(list(frame.columns)).reset_index(drop=True)
+
+
+def _pool_sweep(folder: Path, size: Size, workers: int, index: int
+                ) -> tuple[float, float, float, pd.DataFrame]:
     """Wall-clock [s] of one pool sweep (start-up included), the CPU seconds its workers
-    used, and the wall-clock of the same cells on warm workers (spawned and imported)."""
+    used, the wall-clock of the same cells on warm workers (spawned and imported), and
+    the risk records it wrote."""
     out = folder / f"pool{workers}_{index}"
-    cells = _cells(folder, "heavy", CELLS, True, out)
+    cells = _cells(folder, "heavy", size.cells, size.samples, out)
     cpu = _children_cpu()
     started = time.perf_counter()
     with ProcessPoolExecutor(workers) as executor:  # leaving joins the workers
         _timed(executor, cells, out)
     wall = time.perf_counter() - started
     used = _children_cpu() - cpu
+    records = _risk_records(out)
     with ProcessPoolExecutor(workers) as executor:
-        _timed(executor, _cells(folder, "warmup", 2 * workers, False, folder / "warmup"),
+        _timed(executor, _cells(folder, "warmup", 2 * workers, None, folder / "warmup"),
                folder / "warmup")
         warm = _timed(executor, cells, out)
-    return wall, used, warm
+    return wall, used, warm, records
 
 
-def _overhead(folder: Path, executor: Any, tag: str) -> float:
+def _overhead(folder: Path, executor: Any, tag: str, light_cells: int) -> float:
     """Seconds per near-empty cell on a warm executor."""
-    warm = _cells(folder, f"warm{tag}", 4, False, folder / f"warm_{tag}")
+    warm = _cells(folder, f"warm{tag}", 4, None, folder / f"warm_{tag}")
     _timed(executor, warm, folder / f"warm_{tag}")  # spawn, import, fill the plan cache
-    cells = _cells(folder, f"light{tag}", LIGHT_CELLS, False, folder / f"warm_{tag}")
-    return _timed(executor, cells, folder / f"warm_{tag}") / LIGHT_CELLS
+    cells = _cells(folder, f"light{tag}", light_cells, None, folder / f"warm_{tag}")
+    return _timed(executor, cells, folder / f"warm_{tag}") / light_cells
 
 
-def run(write: bool = True) -> dict[str, Any]:
-    """Measure, print nothing, return the figures (and write them to RESULTS)."""
+def run(cells: int = Size.cells, samples: int = Size.samples, repeats: int = Size.repeats,
+        light_cells: int = Size.light_cells, burn: int = Size.burn, out: Path = OUT
+        ) -> dict[str, Any]:
+    """Measures and returns the figures (times in s) for the work of `Size`; checks every
+    sweep wrote the same risk records whatever the executor and worker count."""
+    size = Size(cells, samples, repeats, light_cells, burn)
     folder = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     try:
         load_before = os.getloadavg()
-        calibration = [machine_parallel_ratio()]
+        calibration = [machine_parallel_ratio(size.burn)]
         one_runs, two_runs = [], []
-        for i in range(REPEATS):  # interleaved, so a change of load hits both alike
-            one_runs.append(_pool_sweep(folder, 1, i))
-            two_runs.append(_pool_sweep(folder, 2, i))
-        calibration.append(machine_parallel_ratio())
+        for i in range(size.repeats):  # interleaved, so a change of load hits both alike
+            one_runs.append(_pool_sweep(folder, size, 1, i))
+            two_runs.append(_pool_sweep(folder, size, 2, i))
+        calibration.append(machine_parallel_ratio(size.burn))
         one = [run[0] for run in one_runs]
         two = [run[0] for run in two_runs]
         one_warm = statistics.median(run[2] for run in one_runs)
         two_warm = statistics.median(run[2] for run in two_runs)
         with DaskExecutor(workers=2) as executor:
-            out = folder / "dask2"
-            dask_two = _timed(executor, _cells(folder, "heavy", CELLS, True, out), out)
-            dask_overhead = _overhead(folder, executor, "dask")
+            dask_out = folder / "dask2"
+            dask_two = _timed(executor, _cells(folder, "heavy", size.cells, size.samples,
+                                               dask_out), dask_out)
+            dask_records = _risk_records(dask_out)
+            dask_overhead = _overhead(folder, executor, "dask", size.light_cells)
         with ProcessPoolExecutor(2) as executor:
-            pool_overhead = _overhead(folder, executor, "pool")
+            pool_overhead = _overhead(folder, executor, "pool", size.light_cells)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
+    reference = one_runs[0][3]
+    records = [run[3] for run in one_runs + two_runs] + [dask_records]
+    checks = Checks()
+    checks.require("risk_records_written", len(reference) > 0, "no risk records")
+    checks.require("risk_records_equal_across_executors",
+                   all(r.equals(reference) for r in records),
+                   "the sweeps wrote different risk records")
     time_1, time_2 = statistics.median(one), statistics.median(two)
     figures: dict[str, Any] = {
-        "cells": CELLS,
-        "samples_per_level": SAMPLES,
+        "cells": size.cells,
+        "samples_per_level": size.samples,
         "levels": 4,
-        "repeats": REPEATS,
+        "repeats": size.repeats,
         "time_1_worker": time_1,
         "time_2_workers": time_2,
         "times_1_worker": one,
@@ -189,7 +207,7 @@ def run(write: bool = True) -> dict[str, Any]:
         "machine_parallel_ratio": calibration,
         "ratio_over_machine_ratio": (time_2 / time_1) / statistics.mean(calibration),
         "time_2_dask": dask_two,
-        "light_cells": LIGHT_CELLS,
+        "light_cells": size.light_cells,
         "overhead_per_cell_pool": pool_overhead,
         "overhead_per_cell_dask": dask_overhead,
         "dask_minus_pool_per_cell": dask_overhead - pool_overhead,
@@ -199,10 +217,20 @@ def run(write: bool = True) -> dict[str, Any]:
         "load_average_after": os.getloadavg(),
         "machine": platform.platform(),
     }
-    if write:
-        write_figures(RESULTS, figures)
-    return figures
+    return finish(out, figures, checks)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cells", type=int, default=Size.cells)
+    parser.add_argument("--samples", type=int, default=Size.samples)
+    parser.add_argument("--repeats", type=int, default=Size.repeats)
+    parser.add_argument("--light-cells", type=int, default=Size.light_cells)
+    parser.add_argument("--out", type=Path, default=OUT)
+    arguments = parser.parse_args()
+    print(json.dumps(run(arguments.cells, arguments.samples, arguments.repeats,
+                         arguments.light_cells, out=arguments.out), indent=2))
 
 
 if __name__ == "__main__":
-    print(json.dumps(run(), indent=2))
+    main()

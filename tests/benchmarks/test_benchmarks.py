@@ -1,13 +1,73 @@
-"""Benchmarks, run on demand: pytest -m benchmark -s. They print and write figures;
-they assert correctness, never wall-clock time."""
+"""Every benchmark at a small size (run with -m benchmark): its own correctness checks ran
+and held, and it wrote its results file with the documented keys. No wall-clock limits:
+the machine is shared."""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import pytest
 
 
-@pytest.mark.benchmark
-def test_robustness_benchmark():
-    from benchmarks.bench_robustness import run
+@dataclass(frozen=True)
+class Case:
+    """One benchmark: its module, its small-size arguments, the checks it must have run,
+    the keys its results file documents, and the optional packages it needs."""
 
-    figures = run()
-    print(figures)
-    assert figures["samples"] == 15_000
+    name: str
+    arguments: dict[str, Any]
+    checks: tuple[str, ...]
+    keys: tuple[str, ...]
+    needs: tuple[str, ...] = field(default=())
+
+
+CASES = (
+    Case("robustness", {"samples": 400, "repeats": 1, "loop_subset": 20},
+         ("batch_equals_loop",),
+         ("samples", "batch_median_s", "loop_extrapolated_s", "speedup",
+          "satisfied_fraction")),
+    Case("risk", {"samples": 400, "repeats": 2, "loop_subset": 20},
+         ("vectorised_equals_loop", "tables_equal_across_runs"),
+         ("levels", "samples_per_level", "vectorised_median_s", "peak_traced_memory_mib",
+          "one_by_one_extrapolated_s", "speedup", "violation_probability")),
+    Case("planner", {"repeats": 1, "smooth": False, "approaches": ("left",)},
+         ("exact_verified_at_least_kappa", "successful_verified_at_least_kappa",
+          "exact_commands_exit_0"),
+         ("start_up_s", "rows")),
+    Case("energy_weight", {}, ("every_plan_verified_at_least_kappa",), ("rows",)),
+    # the harsher gust family, so that at two runs the replanner is triggered (seed 0)
+    Case("replanner", {"runs": 2, "overrides": {"random_gusts.force_min": "20",
+                                                "random_gusts.force_max": "30"}},
+         ("plan_verified", "every_trigger_recovered", "no_collision"),
+         ("triggered_runs", "recovered_runs", "runs_with_collision", "solve_time_median_s",
+          "solve_time_max_s", "baseline", "per_run")),
+    Case("sweep", {"cells": 2, "samples": 200, "repeats": 1, "light_cells": 2,
+                   "burn": 100_000},
+         ("risk_records_written", "risk_records_equal_across_executors"),
+         ("time_1_worker", "time_2_workers", "ratio", "machine_parallel_ratio",
+          "time_2_dask", "overhead_per_cell_pool", "overhead_per_cell_dask")),
+    Case("stlpy", {"names": ["reach_avoid"]}, ("stlmission_verified_positive",),
+         ("rows", "verdicts"), needs=("stlpy",)),
+)
+
+
+@pytest.mark.benchmark
+@pytest.mark.parametrize("case", CASES, ids=[case.name for case in CASES])
+def test_benchmark_checks_hold_and_results_are_written(case: Case, tmp_path: Path) -> None:
+    for package in case.needs:
+        if importlib.util.find_spec(package) is None:
+            pytest.skip(f"bench_{case.name} needs {package}: pip install -e '.[bench]'")
+    module = importlib.import_module(f"benchmarks.bench_{case.name}")
+    out = tmp_path / f"{case.name}.json"
+
+    returned = module.run(**case.arguments, out=out)
+
+    written = json.loads(out.read_text())
+    assert written["checks"] == {name: True for name in case.checks}
+    assert set(case.keys) <= set(written)
+    assert returned["checks"] == written["checks"]

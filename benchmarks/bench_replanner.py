@@ -8,15 +8,20 @@ import json
 import platform
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from benchmarks.figures import RESULTS, Checks, finish
-from stlmission.mission import load_mission
-from stlmission.runtime.config import load_runtime_config
+from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.compiler.vehicles.multirotor import Vehicle
+from stlmission.mission import Mission, load_mission
+from stlmission.runtime.config import RuntimeConfig, load_runtime_config
 from stlmission.runtime.disturbances import random_gusts
 from stlmission.runtime.monitor import CriticalSet
+from stlmission.runtime.reference import Trajectory
+from stlmission.runtime.replanner import RecoveryProblem
 from stlmission.runtime.simulate import recovery_problem, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,7 +32,7 @@ PAPER_MEDIAN_S = 0.745
 PAPER_MAX_S = 2.65
 
 
-def lateral_authority(vehicle, max_tilt: float = 1.0, directions: int = 12,
+def lateral_authority(vehicle: Vehicle, max_tilt: float = 1.0, directions: int = 12,
                       tilts: int = 21) -> float:
     """The least, over horizontal directions, of the largest steady horizontal force [N]
     the vehicle can push with while holding its weight and zero torque, tilted toward that
@@ -57,14 +62,15 @@ def lateral_authority(vehicle, max_tilt: float = 1.0, directions: int = 12,
     return float(least)
 
 
-def _least_margin_after(segment, t_from: float, critical: CriticalSet, frames) -> float:
+def _least_margin_after(segment: Trajectory, t_from: float, critical: CriticalSet,
+                        frames: dict[str, FramePose]) -> float:
     """Least rho_hat_crit [m] of a replanned segment's states at or after ``t_from`` [s]."""
     later = segment.states[segment.times >= t_from - 1e-9, 0:3]
     return float(critical.margins_along(later, frames).min()) if len(later) else float("inf")
 
 
-def fly_family(mission, plan: pd.DataFrame, config, problem, runs: int,
-               label: str = "") -> dict:
+def fly_family(mission: Mission, plan: pd.DataFrame, config: RuntimeConfig,
+               problem: RecoveryProblem, runs: int, label: str = "") -> dict[str, Any]:
     """Flies seeds 0 .. runs - 1 of the random gust family with ``config``; the counts,
     solve-time percentiles [s] and one row per run. A run *recovered* when every trigger
     was solved within t_c (no fallback) and its segment keeps rho_hat_crit >= kappa_crit
@@ -120,7 +126,7 @@ def fly_family(mission, plan: pd.DataFrame, config, problem, runs: int,
 
 
 def run(runs: int = 50, out: Path = OUT,
-        overrides: dict[str, str] | None = None, baseline: bool = True) -> dict:
+        overrides: dict[str, str] | None = None, baseline: bool = True) -> dict[str, Any]:
     """Runs the benchmark with ``overrides`` of the runtime config and writes ``out``;
     ``baseline`` also flies the same gusts with the force observer off (``baseline``).
     Checks the plan verifies and every triggered run recovers with no collision."""

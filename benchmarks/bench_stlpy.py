@@ -13,11 +13,13 @@ import statistics
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from benchmarks.figures import RESULTS, Checks, finish
+from stlmission.compiler.vehicles.kinematic import KinematicVehicle
 from stlmission.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,7 +38,7 @@ class Scenario:
     state_cost: tuple[float, ...]  # diagonal of stlpy's Q
     input_cost: tuple[float, ...]  # diagonal of stlpy's R
 
-    def stlpy_scenario(self):
+    def stlpy_scenario(self) -> Any:
         from stlpy import benchmarks as b
 
         if self.name == "reach_avoid":
@@ -68,7 +70,7 @@ SCENARIOS = (
 )
 
 
-def stlmission_row(scenario: Scenario, repeats: int) -> dict:
+def stlmission_row(scenario: Scenario, repeats: int) -> dict[str, Any]:
     mission = load_mission(SPECS / f"{scenario.name}.stl")
     plans = [mission.plan() for _ in range(repeats)]
     plan = plans[-1]
@@ -118,7 +120,7 @@ def stlpy_solvers() -> dict[str, type]:
     return solvers
 
 
-def stlpy_rows(scenario: Scenario, repeats: int) -> list[dict]:
+def stlpy_rows(scenario: Scenario, repeats: int) -> list[dict[str, Any]]:
     mission = load_mission(SPECS / f"{scenario.name}.stl")
     vehicle = mission.compiled.vehicle
     built = scenario.stlpy_scenario()
@@ -161,7 +163,7 @@ def stlpy_rows(scenario: Scenario, repeats: int) -> list[dict]:
     return rows
 
 
-def _table(vehicle, x: np.ndarray, u: np.ndarray, step: float) -> pd.DataFrame:
+def _table(vehicle: KinematicVehicle, x: np.ndarray, u: np.ndarray, step: float) -> pd.DataFrame:
     """stlpy's x (n, T), u (m, T) as a trajectory table of our columns."""
     table = {"t": np.arange(x.shape[1]) * step}
     table.update({c: x[i] for i, c in enumerate(vehicle.state_columns)})
@@ -175,7 +177,8 @@ def warm_up() -> None:
     stlpy_rows(SCENARIOS[0], 1)
 
 
-def run(names: list[str] | None = None, repeats: int = 1, out: Path = OUT) -> dict:
+def run(names: list[str] | None = None, repeats: int = 1, out: Path = OUT
+        ) -> dict[str, Any]:
     """Plans each scenario of ``names`` (default all seven) with both tools, ``repeats``
     times each (median solve time [s]); checks every stlmission plan verifies > 0."""
     warm_up()
@@ -210,7 +213,7 @@ def run(names: list[str] | None = None, repeats: int = 1, out: Path = OUT) -> di
     return figures
 
 
-def _summary(rows: list[dict]) -> str:
+def _summary(rows: list[dict[str, Any]]) -> str:
     frame = pd.DataFrame(rows)[["scenario", "tool", "solver", "robustness", "solve_s",
                                 "iterations", "success", "bounds_kept"]]
     return frame.to_string(index=False, float_format=lambda v: f"{v:.4g}")

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-# tests.support.* and the benchmark wrappers' benchmarks.*; appended, so the installed
+# tests.support.* and the benchmark scripts' benchmarks.*; appended, so the installed
 # stlmission wins
 sys.path.append(str(Path(__file__).resolve().parents[1]))
 

@@ -99,6 +99,7 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("give the benchmark command after --")
     if (arguments.metric is None) != (arguments.results is None):
         parser.error("--metric and --results go together")
+    load_before = os.getloadavg()[0]
     old, new = compare(arguments.old.resolve(), arguments.new.resolve(), command,
                        arguments.runs, arguments.results, arguments.metric, arguments.warmup)
     what = arguments.metric or "wall-clock"
@@ -106,14 +107,19 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{side.label} ({side.root}): median {what} {side.median:.4g} s of "
               f"{', '.join(f'{v:.4g}' for v in side.values)}")
     ratio = old.median / new.median
+    load = (load_before, os.getloadavg()[0])
     print(f"speed new/old = {ratio:.3f}  (old median / new median; >= 1: new is no slower)")
+    # above the core count other work shared the machine: the ratio is noisier
+    print(f"load average (1 min) before {load[0]:.1f}, after {load[1]:.1f}, "
+          f"on {os.cpu_count()} cores")
     if arguments.out:
         arguments.out.parent.mkdir(parents=True, exist_ok=True)
         arguments.out.write_text(json.dumps({
             "command": command, "metric": what, "runs": arguments.runs,
             "old": {"root": str(old.root), "values": old.values, "median": old.median},
             "new": {"root": str(new.root), "values": new.values, "median": new.median},
-            "speed_ratio_new_over_old": ratio}, indent=2) + "\n")
+            "speed_ratio_new_over_old": ratio, "load_average_before_after": load},
+            indent=2) + "\n")
 
 
 if __name__ == "__main__":

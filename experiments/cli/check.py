@@ -58,7 +58,15 @@ def describe(mission: Mission) -> str:
     lines.append(f"plan: minimize {plan.energy_weight:g} * energy - robustness, "
                  f"robustness >= {plan.kappa:g}, smoothing {plan.smoothing:g}, "
                  f"method {plan.method}")
+    if plan.options:
+        lines.append("plan options: " + ", ".join(f"{name} = {_option_text(value)}"
+                                                  for name, value in plan.options))
     return "\n".join(lines)
+
+
+def _option_text(value: bool | int | float | str) -> str:
+    return str(value).lower() if isinstance(value, bool) else f"{value:g}" if isinstance(
+        value, float) else str(value)
 
 
 def _param_value(param) -> str:

@@ -92,15 +92,17 @@ class Mission:
 
     def plan(self, method: str | None = None, energy_weight: float | None = None,
              kappa: float | None = None, smoothing: float | None = None,
-             warm_start=None):
+             warm_start=None, options=None):
         """Plan a dynamically feasible trajectory (see `compiler.planning.planner`); None
         takes the mission's plan block. Returns a `Plan` (verified robustness, margins,
         energy, the trajectory as a DataFrame, a one-row `summary`). ``warm_start``: a
-        `compiler.planning.choices.Guess` computed beforehand (default: computed here)."""
+        `compiler.planning.choices.Guess` computed beforehand (default: computed here).
+        ``options``: planner options, a mapping name -> value applied over the plan
+        block's (`compiler.planning.options.PlannerOptions`), or complete options."""
         from stlmission.compiler.planning.planner import plan_mission
 
         return plan_mission(self.compiled, method, energy_weight, kappa, smoothing,
-                            warm_start=warm_start)
+                            warm_start=warm_start, options=options)
 
     def margins(self, trajectory) -> dict[str, float]:
         """Margin of every named predicate where the spec needs it (see `witness`)."""

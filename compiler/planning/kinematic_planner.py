@@ -1,23 +1,6 @@
-"""Planning for the vehicles of `kinematics`: integrators and the unicycle.
-
-Same method as the multirotor (`planner`), with the vehicle's own model everywhere:
-
-1. Warm start. A linear vehicle (the integrators) gets the mixed-integer program of the
-   whole formula on its *exact* model (`milp.linear_vehicle_guess`: big-M encoding;
-   HiGHS, relative gap ``milp.EXACT_MODEL_GAP``): with only linear predicates the MILP's
-   optimum is the largest exact robustness any trajectory of the vehicle can have
-   (``Guess.global_optimum``). A unicycle (or a linear vehicle whose MILP finds nothing)
-   starts from the smooth NLP below, from rest at the start.
-2. The exact NLP: the witness of the warm start fixes the discrete choices
-   (`choices.atom_choices`); IPOPT maximises t subject to every margin >= t, the dynamics,
-   the state and input bounds, minus ``w * energy`` (`kinematics` module docstring). For an
-   integrator with linear predicates this is a convex QP, solved to its global optimum.
-3. Verification: the inputs are rolled out by the same discrete model from x_0 and scored by
-   the exact evaluator.
-
-The smooth method maximises the lifted smooth robustness (`smooth_casadi`) instead.
-Variables are CasADi SX: these problems are small (tens of steps, a few states).
-"""
+"""The planner's view of a kinematic vehicle (integrators, unicycle): the MILP on its exact
+model or a smooth NLP as warm start, and its own NLP (docs/planner.md). Variables are
+CasADi SX: these problems are small (tens of steps, a few states)."""
 
 from __future__ import annotations
 
@@ -28,54 +11,51 @@ import numpy as np
 import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
-from stlmission.compiler.planning.choices import (
-    AtomChoice,
-    Guess,
-    choice_margins,
-    sliced_components,
-)
-from stlmission.compiler.planning.transcribe import SolveResult
+from stlmission.compiler.planning.choices import Guess, choice_margins, sliced_components
+from stlmission.compiler.planning.options import PlannerOptions
+from stlmission.compiler.planning.request import SolveRequest, SolveResult
 from stlmission.compiler.semantics.smooth_casadi import SmoothRobustness, hold
-from stlmission.compiler.vehicles.kinematic import KinematicVehicle, load_kinematic_vehicle
+from stlmission.compiler.vehicles.kinematic import KinematicVehicle
 from stlmission.compiler.walk import formula_horizon
 
-# w = 0 leaves a plateau of equally robust plans; this energy weight picks a calm one
-TIE_BREAK_WEIGHT = 1e-3
-IPOPT_OPTIONS = {"print_level": 0, "sb": "yes", "mumps_pivot_order": 0, "max_iter": 1000}
+IPOPT_OPTIONS = {"print_level": 0, "sb": "yes", "mumps_pivot_order": 0}
 
 
 class KinematicModel:
-    """The planner's view of a kinematic vehicle (same interface as the multirotor's)."""
+    """A `model.PlanningModel` of a kinematic vehicle's mission (``smoothing``: the
+    smooth NLP's that warm-starts a vehicle without a MILP)."""
 
-    def __init__(self, mission: CompiledMission):
+    def __init__(self, mission: CompiledMission, options: PlannerOptions, smoothing: float):
         self.mission = mission
-        self.vehicle: KinematicVehicle = load_kinematic_vehicle(mission.vehicle_path)
+        self.options = options
+        self.smoothing = smoothing
+        self.vehicle: KinematicVehicle = mission.vehicle
         start = mission.start
         self.x0 = self.vehicle.start_state(start.position, start.rpy[2])
         self.step = mission.step
         self.steps = mission.steps
 
     # -- warm start -----------------------------------------------------------------------
-    def guess(self, smoothing: float) -> Guess:
+    def guess(self) -> Guess:
         if self.vehicle.linear:
-            # highspy loads only when a MILP runs (`milp`)
-            from stlmission.compiler.planning.milp import linear_vehicle_guess
+            # highspy loads only when a MILP runs
+            from stlmission.compiler.planning.kinematic_milp import linear_vehicle_guess
 
             found = linear_vehicle_guess(self.mission, self.vehicle, self.x0, self.step,
-                                         self.steps)
+                                         self.steps, self.options.exact_milp_time_limit)
             if found is not None:
                 return found
         rest = np.zeros((self.vehicle.nu, self.steps))
         states = self.vehicle.rollout(self.x0, rest, self.step)
-        smooth = self.solve("smooth", 0.0, -np.inf, smoothing, states, rest, None)
+        smooth = self.solve(SolveRequest(self.mission, "smooth", 0.0, -np.inf, self.smoothing,
+                                         states, rest, options=self.options))
         return Guess(smooth.states, "smooth NLP on the vehicle's model", inputs=smooth.inputs)
 
     # -- the NLP --------------------------------------------------------------------------
-    def solve(self, method: str, energy_weight: float, kappa: float, smoothing: float,
-              guess_states: np.ndarray, guess_inputs: np.ndarray | None,
-              choices: list[AtomChoice] | None) -> SolveResult:
+    def solve(self, request: SolveRequest) -> SolveResult:
         """Build and solve one NLP (``exact`` needs ``choices``)."""
         started = time.perf_counter()
+        method, kappa, guess_states = request.method, request.kappa, request.states
         v, m = self.vehicle, self.mission
         N = self.steps
         X = casadi.SX.sym("X", v.nx, N + 1)
@@ -86,7 +66,7 @@ class KinematicModel:
         variables = [casadi.vec(X), casadi.vec(U)]
         lbx = [b.ravel(order="F") for b in lbx]
         ubx = [b.ravel(order="F") for b in ubx]
-        inputs0 = np.zeros((v.nu, N)) if guess_inputs is None else guess_inputs
+        inputs0 = np.zeros((v.nu, N)) if request.inputs is None else request.inputs
         init = [guess_states.ravel(order="F"), inputs0.ravel(order="F")]
         g = [casadi.vec(v.step(X[:, :-1], U, self.step) - X[:, 1:])]
         lbg, ubg = [np.zeros(v.nx * N)], [np.zeros(v.nx * N)]
@@ -99,7 +79,7 @@ class KinematicModel:
             variables.append(t)
             lbx.append(np.array([kappa]))
             ubx.append(np.array([np.inf]))
-            stacked = choice_margins(choices or [],
+            stacked = choice_margins(list(request.choices),
                                      sliced_components(signals, regions, frames, N + 1))
             g.append(stacked - t)
             lbg.append(np.zeros(stacked.shape[0]))
@@ -109,16 +89,19 @@ class KinematicModel:
             rho = t
         else:
             pad = max(0, formula_horizon(self.mission.formula, 1.0) - N)
-            walk = SmoothRobustness(hold(signals, pad), regions, frames, smoothing)
+            walk = SmoothRobustness(hold(signals, pad), regions, frames, request.smoothing)
             rho = walk.formula(self.mission.formula)[0, 0]
             g.append(rho)
             lbg.append(np.array([kappa]))
             ubg.append(np.array([np.inf]))
-        objective = max(energy_weight, TIE_BREAK_WEIGHT) * energy - rho
+        # w = 0 leaves a plateau of equally robust plans; a tiny energy weight picks a calm one
+        tie_break = self.options.kinematic_tie_break_weight
+        objective = max(request.energy_weight, tie_break) * energy - rho
         w = casadi.vertcat(*variables)
         solver = casadi.nlpsol("kinematic", "ipopt", {"x": w, "f": objective,
                                                       "g": casadi.vertcat(*g)},
-                               {"print_time": False, "ipopt": IPOPT_OPTIONS})
+                               {"print_time": False, "ipopt": {
+                                   **IPOPT_OPTIONS, "max_iter": self.options.max_iter}})
         build = time.perf_counter() - started
         started = time.perf_counter()
         out = solver(x0=np.concatenate(init), lbx=np.concatenate(lbx),
@@ -131,8 +114,8 @@ class KinematicModel:
         inputs = sol[v.nx * (N + 1): v.nx * (N + 1) + v.nu * N].reshape((v.nu, N), order="F")
         value = float(casadi.Function("rho", [w], [rho])(sol))
         return SolveResult(states, inputs, str(stats.get("return_status")),
-                        bool(stats.get("success")), int(stats.get("iter_count", 0)), build,
-                        elapsed, value)
+                           bool(stats.get("success")), int(stats.get("iter_count", 0)), build,
+                           elapsed, value)
 
     # -- tables and verification ----------------------------------------------------------
     def simulate(self, inputs: np.ndarray) -> np.ndarray:

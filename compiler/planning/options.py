@@ -1,14 +1,20 @@
-"""Planner options: how a plan is computed (not what it must achieve), with the defaults
-measured on the shipped missions (benchmarks/results/, README "Benchmarks").
+"""Planner options: how a plan is computed (not what it must achieve), with the measured
+defaults (docs/planner.md explains each).
 
-Set from a mission's plan block (``option nlp_substeps = 3``), the CLI
-(``stlmission plan --option nlp_substeps=3``) or a sweep config (``[plan] options``).
+Set, in increasing precedence, from a mission's plan block (``option nlp_substeps = 3``),
+a sweep config (``[plan] options``) or the CLI (``stlmission plan --option nlp_substeps=3``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
+
+Value = bool | int | float | str
+SMOOTH_FLOORS = ("choices", "decomposed", "smooth")
+MILP_BIG_M = ("loose", "tight")
 
 
 @dataclass(frozen=True)
@@ -17,18 +23,27 @@ class PlannerOptions:
 
     nlp_substeps: int = 2  # RK4 steps per sample in the NLP's dynamics
     verify_substeps: int = 4  # RK4 steps per sample when the plan is re-simulated
-    max_iter: int = 1000  # IPOPT iterations of the exact method
+    max_iter: int = 1000  # IPOPT iterations of the exact method (and a kinematic vehicle's)
     smooth_max_iter: int = 250  # IPOPT iterations of the smooth method
     rounds: int = 3  # NLP solves of the exact method at most
     input_regularisation: float = 1e-4  # weight of mean(u^2), u in N/s
-    tie_break_weight: float = 0.01  # energy weight used when w = 0
+    tie_break_weight: float = 0.01  # energy weight used when w = 0 (multirotor)
+    kinematic_tie_break_weight: float = 1e-3  # energy weight used when w = 0 (kinematic)
     tilt_limit: float = 1.2  # [rad] bound on |roll| and |pitch|
     compile: bool = True  # the dynamics as generated C (cached); False: CasADi's VM
-    threads: int = 2  # threads evaluating the per-sample dynamics
+    threads: int = 2  # threads evaluating the per-sample dynamics (1: serial)
     milp_time_limit: float = 4.0  # [s] the point-mass MILP warm start
+    milp_big_m: str = "loose"  # the point-mass MILP's big-M constants: loose or tight
+    exact_milp_time_limit: float = 30.0  # [s] the MILP on a linear vehicle's exact model
     smooth_floor: str = "choices"  # how the smooth method keeps robustness >= kappa
     smooth_components: float = 1.0  # log-sum-exp of a predicate's own components (0: exact)
     smooth_heading_epsilon: float = 1e-2  # [m/s] heading regularisation of the smooth NLP
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = _coerce(f.name, getattr(self, f.name))
+            _check(f.name, value)
+            object.__setattr__(self, f.name, value)  # an int where a float is asked
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
@@ -37,9 +52,100 @@ class PlannerOptions:
     @classmethod
     def kind(cls, name: str) -> type:
         """The type of option ``name``: int, float, bool or str."""
-        return {f.name: {"int": int, "float": float, "bool": bool, "str": str}[f.type]
-                for f in fields(cls)}[name]
+        _known(name)
+        return _KINDS[name]
 
-    def with_settings(self, settings: dict[str, Any]) -> PlannerOptions:
-        """These options with ``settings`` (name -> value) applied."""
-        return replace(self, **settings)
+    def with_settings(self, settings: Mapping[str, Any] | Iterable[tuple[str, Any]]
+                      ) -> PlannerOptions:
+        """These options with ``settings`` (name -> value, or (name, value) pairs) applied;
+        ValueError (one sentence) for an unknown name or a bad value."""
+        items = settings.items() if isinstance(settings, Mapping) else settings
+        changed = dict(items)
+        for name in changed:
+            _known(name)
+        return replace(self, **changed)
+
+    def with_text(self, name: str, text: str) -> PlannerOptions:
+        """These options with ``name`` set from its text (the CLI's ``NAME=VALUE``)."""
+        kind = self.kind(name)
+        text = text.strip()
+        try:
+            if kind is bool:
+                if text.lower() not in ("true", "false"):
+                    raise ValueError
+                value: Value = text.lower() == "true"
+            else:
+                value = kind(text)
+        except ValueError:
+            raise ValueError(f"planner option '{name}' takes {_ALLOWED[name]}, "
+                             f"got '{text}'") from None
+        return self.with_settings({name: value})
+
+    def changed(self) -> dict[str, Value]:
+        """The options that differ from the defaults, name -> value."""
+        defaults = asdict(PlannerOptions())
+        return {k: v for k, v in asdict(self).items() if v != defaults[k]}
+
+
+def planner_options(plan_block: Iterable[tuple[str, Value]] = (),
+                    options: PlannerOptions | Mapping[str, Any] | None = None
+                    ) -> PlannerOptions:
+    """The options of one plan: the defaults, then the mission's plan block, then
+    ``options`` (a caller's mapping, applied over the plan block, or complete options)."""
+    if isinstance(options, PlannerOptions):
+        return options
+    return PlannerOptions().with_settings(tuple(plan_block)).with_settings(options or {})
+
+
+_KINDS: dict[str, type] = {f.name: {"int": int, "float": float, "bool": bool, "str": str}[
+    str(f.type)] for f in fields(PlannerOptions)}
+_POSITIVE_INT = ("nlp_substeps", "verify_substeps", "max_iter", "smooth_max_iter", "rounds",
+                 "threads")
+_POSITIVE = ("milp_time_limit", "exact_milp_time_limit", "smooth_heading_epsilon")
+_CHOICES = {"smooth_floor": SMOOTH_FLOORS, "milp_big_m": MILP_BIG_M}
+
+
+def _allowed(name: str) -> str:
+    if name in _CHOICES:
+        return "one of " + ", ".join(_CHOICES[name])
+    if name in _POSITIVE_INT:
+        return "an integer >= 1"
+    if name in _POSITIVE:
+        return "a number > 0"
+    if name == "tilt_limit":
+        return "an angle in (0, pi/2) rad"
+    if _KINDS[name] is bool:
+        return "true or false"
+    return "a number >= 0"
+
+
+_ALLOWED = {name: _allowed(name) for name in _KINDS}
+
+
+def _known(name: str) -> None:
+    if name not in _KINDS:
+        raise ValueError(f"unknown planner option '{name}': use one of "
+                         + ", ".join(_KINDS))
+
+
+def _coerce(name: str, value: Any) -> Value:
+    """``value`` as option ``name``'s type (an int is a float where a float is asked)."""
+    kind = _KINDS[name]
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
+def _check(name: str, value: Any) -> None:
+    kind = _KINDS[name]
+    ok = isinstance(value, kind) and not (kind is not bool and isinstance(value, bool))
+    if ok and kind is float:
+        ok = math.isfinite(value) and (value > 0 if name in _POSITIVE else value >= 0)
+        if name == "tilt_limit":
+            ok = 0 < value < math.pi / 2
+    elif ok and kind is int:
+        ok = value >= 1
+    elif ok and kind is str:
+        ok = value in _CHOICES[name]
+    if not ok:
+        raise ValueError(f"planner option '{name}' takes {_ALLOWED[name]}, got {value!r}")

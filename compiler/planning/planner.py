@@ -1,49 +1,26 @@
-"""Planning a mission: warm start, discrete choices, NLP, independent verification.
-
-The vehicle's model (`planning_model`) supplies the warm start, the NLP, the re-simulation
-and the trajectory table: `MultirotorModel` (full dynamics, steps below) or
-`kinematic_planner.KinematicModel` (integrators, unicycle: the MILP on the exact model).
-
-The exact method (default), for a multirotor:
-1. `milp.coarse_milp_guess`: a point-mass MILP (HiGHS, big-M) of the whole
-   formula on the coarsest clock on which every interval bound is still exact; it picks
-   route and timing globally and maximises a common margin. Its path, interpolated to the
-   mission's samples, is the warm start.
-2. `choices.atom_choices`: the witness of the exact robustness on that warm start fixes
-   every discrete choice (which disjunct, which face of an avoided box, when each
-   eventually/until is met); the formula then decomposes into per-step margins.
-3. `transcribe.solve`: the full-dynamics NLP maximises t subject to every margin >= t
-   (t >= kappa when the first solve ends below kappa), minus the energy term.
-4. The inputs are re-simulated with RK4 at finer substeps and scored by the exact
-   evaluator. When that ends below kappa (the energy term traded it away), the choices are
-   re-taken from the more robust of the warm start and the verified trajectory and the NLP
-   re-solved warm with t >= kappa (at most ``ROUNDS`` solves).
-
-The smooth method (the paper's) solves eq. optimizationProblemSmooth from the same warm
-start. Either way a solver "success" whose verified exact robustness is below kappa is
-reported as a failure, with the predicates that fail.
-"""
+"""Planning a mission: warm start, discrete choices, NLP, independent verification
+(docs/planner.md describes the method)."""
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.language.errors import PlanningError
-from stlmission.compiler.planning import transcribe
 from stlmission.compiler.planning.choices import Guess, atom_choices
-from stlmission.compiler.planning.kinematic_planner import KinematicModel
+from stlmission.compiler.planning.model import PlanningModel, planning_model
+from stlmission.compiler.planning.options import PlannerOptions, planner_options
+from stlmission.compiler.planning.request import SolveRequest, SolveResult
 from stlmission.compiler.semantics.robustness import SmoothSemantics
-from stlmission.compiler.semantics.signals import PLANNED_KINDS
 from stlmission.compiler.semantics.trajectory import mission_margins, mission_robustness
-from stlmission.compiler.vehicles.dynamics import initial_state
 
-ROUNDS = 3  # NLP solves of the exact method at most
 # IPOPT meets constraints to ~1e-8; a verified robustness this close to kappa meets it
 KAPPA_TOLERANCE = 1e-6
 
@@ -77,13 +54,15 @@ class Plan:
     global_optimum: bool  # the MILP proved r the largest robustness of the vehicle's model
     solves: int
     mission_hash: str
+    options: dict = field(repr=False)  # the planner options that differ from the defaults
     params: dict = field(repr=False)
     margins: dict = field(repr=False)
     trajectory: pd.DataFrame = field(repr=False)
 
     @property
     def summary(self) -> pd.DataFrame:
-        """One row: every scalar of the plan, the margins as margin_<name>, the params."""
+        """One row: every scalar of the plan, the margins as margin_<name>, the planner
+        options that differ from the defaults as option_<name>, the params as param_<name>."""
         row = {k: getattr(self, k) for k in (
             "method", "status", "success", "message", "iterations", "build_time",
             "solve_time", "total_time", "robustness", "optimizer_robustness",
@@ -91,6 +70,7 @@ class Plan:
             "energy_normalised", "peak_rotor_speed", "peak_speed", "path_length", "guess",
             "guess_time", "guess_robustness", "global_optimum", "solves", "mission_hash")}
         row.update({f"margin_{k}": v for k, v in self.margins.items()})
+        row.update({f"option_{k}": v for k, v in self.options.items()})
         row.update({f"param_{k}": str(v) for k, v in self.params.items()})
         return pd.DataFrame([row])
 
@@ -98,10 +78,12 @@ class Plan:
 def plan_mission(mission: CompiledMission, method: str | None = None,
                  energy_weight: float | None = None,
                  kappa: float | None = None, smoothing: float | None = None,
-                 rounds: int = ROUNDS, warm_start: Guess | None = None) -> Plan:
-    """Plan ``mission`` (a `stlmission.Mission`); None takes the mission's plan block.
-    ``warm_start``: the vehicle model's warm start computed elsewhere (e.g. in a forked
-    process, `experiments.warm_start`); None computes it here."""
+                 warm_start: Guess | None = None,
+                 options: PlannerOptions | Mapping[str, Any] | None = None) -> Plan:
+    """Plan ``mission``; None takes the mission's plan block. ``warm_start``: the vehicle
+    model's warm start computed elsewhere (e.g. in a forked process,
+    `experiments.cli.warm_start`); None computes it here. ``options``: planner options
+    (name -> value) over the plan block's, or complete `PlannerOptions`."""
     started = time.perf_counter()
     spec = mission.plan
     method = method or spec.method
@@ -110,28 +92,33 @@ def plan_mission(mission: CompiledMission, method: str | None = None,
     smoothing = spec.smoothing if smoothing is None else smoothing
     if method not in ("exact", "smooth"):
         raise PlanningError(f"unknown method '{method}': use exact or smooth")
+    try:
+        settings = planner_options(getattr(spec, "options", ()), options)
+    except ValueError as error:
+        raise PlanningError(str(error)) from None
     if mission.vehicle_path is None:
         raise PlanningError("the mission has no `vehicle` line; planning needs a vehicle")
     if mission.start is None:
         raise PlanningError("the mission has no `start position ...`; planning needs one")
-    model = planning_model(mission)
-    guess = warm_start if warm_start is not None else model.guess(smoothing)
+    model = planning_model(mission, settings, smoothing)
+    guess = warm_start if warm_start is not None else model.guess()
     states, inputs = guess.states, guess.inputs
     # the table of the trajectory the next solve starts from (the choices are read on it)
     table = guess_table = model.table(
         states, model.zero_inputs() if inputs is None else inputs)
     guess_rho = float(mission_robustness(mission, guess_table))
+    request = SolveRequest(mission, method, w, kappa, smoothing, states, inputs,
+                           options=settings)
+    floor = -math.inf if method == "exact" else kappa
     best = None
     iterations = solves = 0
     build = solve_time = 0.0
-    if method == "smooth":
-        rounds = 1
-    floor = -math.inf if method == "exact" else kappa
-    for _ in range(rounds):
+    for _ in range(1 if method == "smooth" else settings.rounds):
         # the discrete choices: the exact method's decomposition, and the multirotor smooth
-        # method's kappa floor (`transcribe.SMOOTH_FLOOR`)
-        choices = atom_choices(mission, states, table, model.choice_signals(states, inputs))
-        result = model.solve(method, w, floor, smoothing, states, inputs, choices)
+        # method's kappa floor (option smooth_floor)
+        choices = atom_choices(mission, states, table, model.choice_signals(
+            states, model.zero_inputs() if inputs is None else inputs))
+        result = model.solve(request.warm(states, inputs, tuple(choices), floor))
         solves += 1
         iterations += result.iterations
         build += result.build_time
@@ -162,8 +149,8 @@ def plan_mission(mission: CompiledMission, method: str | None = None,
         kappa=kappa, energy_weight=w, smoothing=smoothing, guess=guess.source,
         guess_time=_finite(guess.milp_time),
         guess_robustness=guess.milp_margin, global_optimum=guess.global_optimum,
-        solves=solves, mission_hash=mission.content_hash, params=mission.params,
-        margins=margins, trajectory=table, **stats,
+        solves=solves, mission_hash=mission.content_hash, options=settings.changed(),
+        params=mission.params, margins=margins, trajectory=table, **stats,
     )
 
 
@@ -171,7 +158,8 @@ def _finite(seconds: float) -> float:
     return seconds if math.isfinite(seconds) else 0.0
 
 
-def _message(result, rho: float, kappa: float, margins: dict[str, float], guess) -> str:
+def _message(result: SolveResult, rho: float, kappa: float, margins: dict[str, float],
+             guess: Guess) -> str:
     """Why a plan is not a success: a verification that contradicts the optimiser (loud),
     a solve that did not converge, or no plan reaching kappa (with the MILP's proof)."""
     failing = [k for k, v in margins.items() if v < kappa]
@@ -191,52 +179,8 @@ def _message(result, rho: float, kappa: float, margins: dict[str, float], guess)
             f"kappa {kappa:g}; {below}{proof}")
 
 
-def planning_model(mission: CompiledMission):
-    """The vehicle model the planner works with: a multirotor's full dynamics
-    (`transcribe`) or a kinematic vehicle's (`kinematic_planner`)."""
-    if mission.vehicle_kind in PLANNED_KINDS:
-        return KinematicModel(mission)
-    return MultirotorModel(mission)
-
-
-class MultirotorModel:
-    """The planner's view of a multirotor: point-mass MILP warm start, full-dynamics NLP."""
-
-    def __init__(self, mission: CompiledMission):
-        self.mission = mission
-        self.vehicle = mission.vehicle
-        self.x0 = initial_state(mission, self.vehicle)
-
-    def guess(self, smoothing: float) -> Guess:
-        del smoothing  # the point-mass MILP needs none
-        # highspy loads only when a MILP runs (`milp`): `stlmission plan` imports the rest
-        # while a forked process runs it (`experiments.warm_start`)
-        from stlmission.compiler.planning.milp import coarse_milp_guess
-
-        return coarse_milp_guess(self.mission, self.vehicle, self.x0)
-
-    def zero_inputs(self) -> np.ndarray:
-        return np.zeros((self.vehicle.n_rotors, self.mission.steps))
-
-    def choice_signals(self, states: np.ndarray, inputs) -> None:
-        del states, inputs  # `atom_choices` reads a multirotor's signals from its states
-
-    def solve(self, method, energy_weight, kappa, smoothing, states, inputs, choices):
-        return transcribe.solve(self.mission, method, energy_weight, kappa, smoothing, states,
-                                inputs, choices)
-
-    def simulate(self, inputs: np.ndarray) -> np.ndarray:
-        return transcribe.simulate(self.mission, inputs)
-
-    def table(self, states: np.ndarray, inputs: np.ndarray) -> pd.DataFrame:
-        return transcribe.trajectory_table(self.mission, states, inputs)
-
-    def summary(self, states: np.ndarray, inputs: np.ndarray) -> dict[str, float]:
-        del inputs
-        return transcribe.stage_summary(self.mission, states)
-
-
-def _verify(model, mission, result, smoothing: float):
+def _verify(model: PlanningModel, mission: CompiledMission, result: SolveResult,
+            smoothing: float) -> tuple[float, float, np.ndarray, pd.DataFrame]:
     """(exact, smooth robustness, states, table) of the re-simulated inputs."""
     simulated = model.simulate(result.inputs)
     table = model.table(simulated, result.inputs)

@@ -8,14 +8,11 @@ value and derivatives). As in the NumPy evaluator, the min over a predicate's ow
 components (box faces, vector components) is the exact min: only the formula's operators
 are smoothed.
 
-Size: every per-step row of a temporal subformula (always, eventually, each level of the
-until recursion) and of every and/or can be *lifted* into auxiliary decision variables y
-with the equality ``y == row`` (callback ``lift``), on the samples that are ever read
-(`needed_columns`: for the NLP, those that reach the root at k = 0). Wide windows are
-van Herk prefix/suffix chains (`SmoothRobustness._window`), so every lifted entry reads
-a few others and the NLP's Jacobian and Hessian stay sparse and banded in time; nested
-windows are never expanded into one dense expression. Without ``lift`` (evaluation,
-tests) the same rows are built directly.
+Size: every subformula is built only on the samples that are ever read (`needed_columns`:
+for the NLP, those that reach the root at k = 0), and wide windows are van Herk
+prefix/suffix chains (`SmoothRobustness._window`), so nested windows are never expanded
+into one dense expression. A ``lift`` callback sees every per-step row with the samples
+read of it (and may replace it, e.g. by variables).
 
 Rows are 1 x L with L = N + 1 + pad; signals past the last sample hold it (`hold`), as in
 `robustness.evaluate`.
@@ -35,6 +32,7 @@ from stlmission.compiler.semantics.casadi_margins import (
     predicate_components,
 )
 from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.compiler.walk import read_windows
 
 Columns = tuple[int, int]  # (first, last) sample index k, inclusive
 # lift(row, first, last): a row whose entries first..last equal row's (as variables)
@@ -76,26 +74,11 @@ def needed_columns(root: ir.Formula, length: int, columns: Columns,
             return
         needed[f] = merged
         s, e = merged
-        if isinstance(f, ir.Not):
-            visit(f.arg, merged)
-        elif isinstance(f, ir.And | ir.Or):
-            for arg in f.args:
-                visit(arg, merged)
-        elif isinstance(f, ir.Always | ir.Eventually):
-            visit(f.arg, (min(s + f.interval.lo, last), min(e + f.interval.hi, last)))
-        elif isinstance(f, ir.Until | ir.Release):
-            reach = (s, min(e + f.interval.hi, last))
-            visit(f.lhs, reach)
-            visit(f.rhs, (min(s + f.interval.lo, last), reach[1]))
-        elif isinstance(f, ir.Next):
-            visit(f.arg, (min(s + 1, last), min(e + 1, last)))
+        for child, lo, hi in read_windows(f):
+            visit(child, (min(s + lo, last), min(e + hi, last)))
 
     visit(root, columns)
     return needed
-
-
-def _stack(rows: list[Symbolic]) -> Symbolic:
-    return casadi.vertcat(*rows)
 
 
 def soft_min_rows(rows: list[Symbolic], smoothing: float) -> Symbolic:
@@ -234,8 +217,8 @@ class SmoothRobustness:
         `predicate_components`); anything else (or, eventually, until, an avoided box)
         contributes its smooth row, an under-approximation of its exact robustness
         (smooth <= exact on the NNF). The paper constrains the smooth value of the whole
-        formula instead, whose log-sum-exp over the 171 samples of ``always[0, T_N]``
-        alone costs up to log(171)/10 = 0.51 of margin.
+        formula instead, whose log-sum-exp over the n samples of an ``always`` alone
+        costs up to log(n) / smoothing of margin.
         """
         s, e = cols or self.columns
         last = self.length - 1
@@ -287,8 +270,8 @@ class SmoothRobustness:
         (`_soft_max_pairs`) combine over disjoint sets. Every lifted entry reads two
         others that are at most W samples apart, so the KKT matrix keeps the banded
         structure of the dynamics: a direct window (W dense entries per output) or a
-        sparse table of 2^p blocks (links 2^p apart, a butterfly graph) made MUMPS'
-        factors 2.3 M entries and each factorisation cost seconds.
+        sparse table of 2^p blocks (links 2^p apart, a butterfly graph) fills in MUMPS'
+        factors.
         """
         l = self.smoothing
         cols = cols or (0, row.shape[1] - 1)
@@ -334,17 +317,3 @@ class SmoothRobustness:
         out = casadi.horzcat(casadi.DM(1, first), *entries, casadi.DM(1, length - 1 - last))
         return self.lift(out, first, last)
 
-
-def smooth_robustness_function(formula: ir.Formula, rotor_count: int, force_coefficient: float,
-                               steps: int, pad: int, regions, frames, smoothing: float
-                               ) -> casadi.Function:
-    """``rho(X) -> smooth robustness at k = 0`` for a state matrix X (12+N_p) x (N+1).
-
-    No lifting: for evaluation and tests (the NLP lifts, see `transcribe`).
-    """
-    from stlmission.compiler.semantics.casadi_margins import state_signals
-
-    states = casadi.SX.sym("X", 12 + rotor_count, steps + 1)
-    signals = hold(state_signals(states, rotor_count, force_coefficient), pad)
-    walk = SmoothRobustness(signals, {r.name: r for r in regions}, frames, smoothing)
-    return casadi.Function("smooth_rho", [states], [walk.formula(formula)[0, 0]])

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
-from stlmission.experiments.cli.main import add_mission_command, parse_overrides
+from stlmission.compiler.planning.options import PlannerOptions
+from stlmission.experiments.cli.main import UsageError, add_mission_command, parse_overrides
 from stlmission.experiments.cli.warm_start import start_warm_start
 from stlmission.mission import load_mission
 
@@ -19,6 +19,9 @@ def register(subparsers) -> None:
     plan.add_argument("--energy-weight", "-w", type=float, default=None,
                       help="w of `minimize w * energy - robustness` (default: the mission's)")
     plan.add_argument("--kappa", type=float, default=None, help="robustness >= kappa")
+    plan.add_argument("--option", action="append", metavar="NAME=VALUE", default=None,
+                      help="a planner option over the plan block's (repeatable; "
+                           "docs/planner.md lists them)")
     plan.add_argument("--out", type=Path, default=None,
                       help="output folder (default: out/<mission name>)")
     plan.add_argument("--no-figure", action="store_true", help="skip plan.png")
@@ -27,7 +30,8 @@ def register(subparsers) -> None:
 
 def run_plan(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission, parse_overrides(args.set))
-    warm_start = start_warm_start(mission)
+    options = planner_options(mission, args.option)
+    warm_start = start_warm_start(mission, options)
     # the planner's, the exact evaluator's (its windows) and pandas' libraries load while
     # the MILP runs; matplotlib (0.4 s) only once the plan is written
     import scipy.ndimage  # noqa: F401
@@ -35,7 +39,7 @@ def run_plan(args: argparse.Namespace) -> int:
     import stlmission.compiler.planning.planner  # noqa: F401
     from stlmission.experiments.trajectory_io import write_table_atomic
     plan = mission.plan(method=args.method, energy_weight=args.energy_weight,
-                        kappa=args.kappa, warm_start=warm_start())
+                        kappa=args.kappa, warm_start=warm_start(), options=options)
     out = args.out or Path("out") / mission.name
     out.mkdir(parents=True, exist_ok=True)
     summary = plan.summary
@@ -54,6 +58,23 @@ def run_plan(args: argparse.Namespace) -> int:
         written.append(out / "plan.png")
     print("wrote " + ", ".join(str(p) for p in written))
     return 0 if plan.success else 1
+
+
+def planner_options(mission, items: list[str] | None) -> PlannerOptions | None:
+    """The mission's planner options with the ``--option NAME=VALUE`` items applied (None
+    without any); a bad name or value is a `UsageError` of one sentence."""
+    if not items:
+        return None
+    options = PlannerOptions().with_settings(getattr(mission.compiled.plan, "options", ()))
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise UsageError(f"--option expects NAME=VALUE, got '{item}'")
+        try:
+            options = options.with_text(name.strip(), value)
+        except ValueError as error:
+            raise UsageError(str(error)) from None
+    return options
 
 
 def describe(plan) -> str:
@@ -90,6 +111,3 @@ def _energy(plan) -> str:
     return (f"energy {plan.energy:.1f} ({plan.energy_normalised:.4f} of hovering), peak rotor "
             f"speed {plan.peak_rotor_speed:.1f} Hz, ")
 
-
-def summary_json(plan) -> str:
-    return json.dumps({k: v for k, v in plan.summary.iloc[0].items()}, default=str)

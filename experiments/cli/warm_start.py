@@ -1,10 +1,10 @@
 """The planner's warm start in a forked process, for `stlmission plan`.
 
-A command pays for its imports: pandas, SciPy's filters, CasADi's NLP modules and
-Pinocchio's model take about 1 s of a 4 s plan. The point-mass MILP (`compiler.milp`) needs
-only highspy, so `stlmission plan` forks it off as soon as the mission is read (reading it
-imports neither SciPy's optimiser and filters nor pandas) and loads the rest meanwhile, on
-the other core; the planner then starts from the MILP's `Guess` as if it had computed it.
+A command pays for its imports (pandas, SciPy's filters, CasADi's NLP modules, Pinocchio's
+model). The point-mass MILP (`compiler.planning.milp`) needs only highspy, so
+`stlmission plan` forks it off as soon as the mission is read (reading it imports neither
+SciPy's optimiser and filters nor pandas) and loads the rest meanwhile, on the other core;
+the planner then starts from the MILP's `Guess` as if it had computed it.
 """
 
 from __future__ import annotations
@@ -14,17 +14,21 @@ import threading
 from collections.abc import Callable
 from multiprocessing.connection import Connection
 
+from stlmission.compiler.planning.options import PlannerOptions
+
 # [s] an answer later than this means a stuck child: the planner computes the warm start
-# (the MILP's own time limit is 4 s, its imports about 1 s)
+# (far beyond the MILP's default time limit and its imports)
 ANSWER_TIMEOUT = 60.0
 
 
-def start_warm_start(mission) -> Callable[[], object | None]:
-    """Start a multirotor mission's MILP warm start (`compiler.milp.multirotor_warm_start`)
-    in a forked process. The returned function waits for its `compiler.choices.Guess`;
-    it gives None when the vehicle is not a multirotor, the process cannot fork safely, or
-    the child failed, and the planner then computes the warm start itself (and reports
-    any error there, in the usual way).
+def start_warm_start(mission, options: PlannerOptions | None = None
+                     ) -> Callable[[], object | None]:
+    """Start a multirotor mission's MILP warm start
+    (`compiler.planning.milp.multirotor_warm_start`, with ``options``, default: the plan
+    block's) in a forked process. The returned function waits for its
+    `compiler.planning.choices.Guess`; it gives None when the vehicle is not a multirotor,
+    the process cannot fork safely, or the child failed, and the planner then computes the
+    warm start itself (and reports any error there, in the usual way).
 
     Forks only a single-threaded process: a fork copies no other thread, and a lock one
     of them held (an import's, a logger's) would never be released in the child.
@@ -37,7 +41,7 @@ def start_warm_start(mission) -> Callable[[], object | None]:
     context = multiprocessing.get_context("fork")
     receiver, sender = context.Pipe(duplex=False)
     # daemon: an interrupted command does not wait for the MILP
-    process = context.Process(target=_solve, args=(mission, sender), daemon=True)
+    process = context.Process(target=_solve, args=(mission, options, sender), daemon=True)
     process.start()
     sender.close()
 
@@ -58,11 +62,11 @@ def start_warm_start(mission) -> Callable[[], object | None]:
     return wait
 
 
-def _solve(mission, sender: Connection) -> None:
+def _solve(mission, options: PlannerOptions | None, sender: Connection) -> None:
     try:
         from stlmission.compiler.planning.milp import multirotor_warm_start
 
-        sender.send(multirotor_warm_start(mission.compiled))
+        sender.send(multirotor_warm_start(mission.compiled, options))
     except Exception:  # the planner recomputes it and reports the error itself
         sender.send(None)
     finally:

@@ -7,9 +7,13 @@ import pandas as pd
 import pytest
 
 from stlmission.compiler import ir
-from stlmission.compiler.planning import transcribe
-from stlmission.compiler.planning.choices import atom_choices
 from stlmission.compiler.planning.milp import coarse_factor
+from stlmission.compiler.planning.multirotor_trajectory import (
+    nlp_dynamics,
+    rk4_dynamics,
+    trajectory_table,
+)
+from stlmission.compiler.planning.options import PlannerOptions
 from stlmission.compiler.semantics.casadi_margins import state_signals
 from stlmission.compiler.semantics.robustness import SmoothSemantics
 from stlmission.compiler.semantics.smooth_casadi import SmoothRobustness, hold
@@ -43,7 +47,7 @@ def test_casadi_smooth_robustness_equals_numpy(specs, seed):
     walk = SmoothRobustness(hold(signals, 0), mission.compiled.regions,
                             mission.frame_poses(), 10.0)
     symbolic = float(walk.formula(mission.formula)[0, 0])
-    table = transcribe.trajectory_table(mission.compiled, states,
+    table = trajectory_table(mission.compiled, states,
                                         np.zeros((6, states.shape[1] - 1)))
     numeric = mission.robustness(table, semantics=SmoothSemantics(10.0))
     exact = mission.robustness(table)
@@ -85,7 +89,7 @@ def test_smooth_kappa_floor_rows_bound_the_exact_robustness(specs, seed):
     walk = SmoothRobustness(signals, mission.compiled.regions,
                             mission.frame_poses(), 10.0, columns=(0, 0))
     floor = min(float(np.min(np.array(row))) for row in walk.floor_rows(mission.formula))
-    table = transcribe.trajectory_table(mission.compiled, states,
+    table = trajectory_table(mission.compiled, states,
                                         np.zeros((6, states.shape[1] - 1)))
     assert floor <= mission.robustness(table) + 1e-9
     assert floor >= float(walk.formula(mission.formula)[0, 0]) - 1e-9
@@ -103,7 +107,7 @@ def test_smoothed_predicate_components_stay_below_exact(specs, seed):
     plain = float(SmoothRobustness(signals, *args).formula(mission.formula)[0, 0])
     smoothed = float(SmoothRobustness(signals, *args, component_smoothing=10.0)
                      .formula(mission.formula)[0, 0])
-    table = transcribe.trajectory_table(mission.compiled, states,
+    table = trajectory_table(mission.compiled, states,
                                         np.zeros((6, states.shape[1] - 1)))
     exact = mission.robustness(table)
     assert smoothed <= exact + 1e-9 and plain <= exact + 1e-9
@@ -132,12 +136,24 @@ def test_unreachable_kappa_is_reported_with_status_and_failing_predicates(tmp_pa
     text = (specs / "examples" / "reach_avoid.stl").read_text()
     text = text.replace('"../vehicles/', f'"{specs}/vehicles/').replace(
         "robustness >= 0.05", "robustness >= 5")
+    # named predicates, so that the report can name the failing ones
+    spec = text[text.index("spec :="):text.index("critical :=")]
+    text = text.replace(spec, (
+        "ws := position in workspace\nobs := position outside obstacle\n"
+        "reach := position in goal\nspec := always[0 s, 10 s] ws and always[0 s, 10 s] obs\n"
+        "    and eventually[0 s, 8 s] always[0 s, 2 s] reach\n"))
     path = tmp_path / "greedy.stl"
     path.write_text(text)
     plan = load_mission(path).plan()
     assert not plan.success
     assert plan.robustness < 5
-    assert "solver status" in plan.message or "LOUD FAILURE" in plan.message
+    # the solver cannot claim kappa 5 (no LOUD FAILURE): the message gives its status and
+    # names exactly the predicates whose margins are below kappa
+    failing = [name for name, margin in plan.margins.items() if margin < 5]
+    assert sorted(failing) == ["obs", "reach", "ws"]
+    assert plan.message.startswith(f"solver status {plan.status}: the best verified "
+                                   f"robustness {plan.robustness:.4f} is below kappa 5")
+    assert plan.message.endswith("predicates below kappa: " + ", ".join(failing))
     assert len(plan.trajectory) == 101  # what was found is still returned
 
 
@@ -150,43 +166,11 @@ def test_handover_exact_plan_reaches_kappa(specs, approach):
     assert plan.robustness >= 0.2
 
 
-def test_unlifted_smooth_terms_equal_the_lifted_ones(specs, monkeypatch):
-    # the quasi-Newton NLP builds rho~ as one SX graph (`transcribe.smooth_lifted`); the
-    # lifted NLP's rows, initialised by the numeric walk, must give the same objective,
-    # robustness and floor at the warm start and meet their own equalities there
-    mission = load_mission(specs / "handover.stl", {"approach": "above"})
-    states = _random_states(mission, 5)
-    inputs = np.zeros((6, states.shape[1] - 1))
-    table = transcribe.trajectory_table(mission.compiled, states, inputs)
-    choices = atom_choices(mission.compiled, states, table, None)
-    args = (mission.compiled, "smooth", 0.5, 0.2, 10.0, states, choices)
-    plain = transcribe._stl_terms(*args)
-    monkeypatch.setattr(transcribe, "smooth_lifted", lambda: True)
-    lifted = transcribe._stl_terms(*args)
-    assert plain.extra_init.size == 0 and lifted.extra_init.size > 1000
-
-    def values(terms):
-        objective, g, rho = terms.function(states, inputs, terms.extra_init)
-        return float(objective), np.array(g).ravel(), float(rho)
-
-    (objective, g, rho), (objective_l, g_l, rho_l) = values(plain), values(lifted)
-    assert rho_l == pytest.approx(rho, abs=1e-9)
-    assert objective_l == pytest.approx(objective, abs=1e-9)
-    floor = g.size - 6  # g: 6 final-equilibrium rows, then the kappa floor
-    assert floor > 0
-    assert np.allclose(g_l[:6], g[:6]) and np.allclose(g_l[-floor:], g[6:])
-    assert np.abs(g_l[6:-floor]).max() < 1e-9  # the lifted rows' equalities
-    # the NLP's two functions are the same objective and constraints
-    parts = [np.array(part(states, inputs, plain.extra_init)).ravel()
-             for part in plain.parts]
-    assert parts[0][0] == pytest.approx(objective) and np.allclose(parts[1], g)
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("approach", ["left", "front", "above"])
 def test_handover_smooth_plan_converges_and_verifies(specs, approach):
-    # the paper's method on the handover: IPOPT's acceptable level (transcribe.
-    # SMOOTH_IPOPT_OPTIONS) and the re-simulated exact robustness >= kappa
+    # the paper's method on the handover: IPOPT's acceptable level
+    # (`transcribe.SMOOTH_IPOPT_OPTIONS`) and the re-simulated exact robustness >= kappa
     mission = load_mission(specs / "handover.stl", {"approach": approach})
     plan = mission.plan(method="smooth")
     assert plan.success, plan.message
@@ -204,7 +188,7 @@ def test_smooth_plan_of_reach_avoid_keeps_the_exact_floor(specs):
     assert plan.method == "smooth" and plan.iterations > 0
     assert plan.robustness == pytest.approx(mission.robustness(plan.trajectory))
     assert plan.smooth_robustness <= plan.robustness + 1e-9
-    assert plan.robustness >= plan.kappa or "below kappa" in plan.message
+    assert plan.robustness >= plan.kappa - 1e-6
 
 
 def test_plan_command_writes_its_files(specs, tmp_path, capsys):
@@ -249,9 +233,13 @@ def test_windows_from_lifted_blocks_equal_direct_windows(lo, hi):
 
 def test_compiled_nlp_dynamics_equal_the_sx_function(specs, monkeypatch):
     mission = load_mission(specs / "examples" / "reach_avoid.stl")
-    path, step = str(mission.vehicle_path), mission.ir.step
-    reference = transcribe._dynamics(path, step, transcribe.NLP_SUBSTEPS)
-    compiled = transcribe._nlp_dynamics(path, step, transcribe.NLP_SUBSTEPS)
+    vehicle, step = mission.compiled.vehicle, mission.ir.step
+    substeps = PlannerOptions().nlp_substeps
+    reference = rk4_dynamics(vehicle, step, substeps)
+    compiled = nlp_dynamics(vehicle, step, substeps, True)
+    # option compile = false: the SX function itself, run by CasADi's virtual machine
+    assert compiled.class_name() == "External"
+    assert nlp_dynamics(vehicle, step, substeps, False) is reference
     rng = np.random.default_rng(3)
     x, u = 0.1 * rng.standard_normal(18), rng.standard_normal(6)
     x[12:] += 5.0
@@ -267,7 +255,7 @@ def test_compiled_nlp_dynamics_equal_the_sx_function(specs, monkeypatch):
 
 
 def test_heading_regularisation_of_the_smooth_nlp(specs):
-    # the smooth NLP's heading angle at rest (`transcribe.SMOOTH_HEADING_EPSILON`): it
+    # the smooth NLP's heading angle at rest (option smooth_heading_epsilon): it
     # reaches the heading predicate's components and only them, shrinks the angle, and
     # its error is O(e^2 / |v|^2) when moving
     from stlmission.compiler.semantics import casadi_margins as cp
@@ -277,7 +265,7 @@ def test_heading_regularisation_of_the_smooth_nlp(specs):
     states, signals = _held_signals(mission, 3)
     regions = mission.compiled.regions
     frames, length = mission.frame_poses(), states.shape[1]
-    e = transcribe.SMOOTH_HEADING_EPSILON
+    e = PlannerOptions().smooth_heading_epsilon
     for pred in predicates(mission.formula):
         uses_course = any(isinstance(x, ir.SignalRef) and x.name == "course"
                           for root in predicate_expressions(pred) for x in expressions(root))

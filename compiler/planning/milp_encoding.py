@@ -1,0 +1,339 @@
+"""The big-M encoding of a mission's formula as a mixed-integer program in HiGHS
+(`highspy`'s modelling layer; docs/planner.md, "Warm start"), shared by the point-mass
+(`milp`) and the exact-model (`kinematic_milp`) warm starts."""
+
+from __future__ import annotations
+
+import math
+
+import highspy
+import numpy as np
+
+from stlmission.compiler import ir
+from stlmission.compiler.semantics.geometry import deepest_margin, region_faces
+from stlmission.compiler.walk import read_windows
+
+POSITION_BOUND = 20.0  # [m] per axis in the MILP (only for big-M constants)
+MARGIN_CAP = 1.0  # the point-mass MILP's common margin is capped here (scaled units)
+AIM_TOLERANCE = 1e-7  # the MILP first asks for r >= cap - this (scaled units)
+# the "loose" big-M: a bound of every row over the position box (three axes of
+# POSITION_BOUND and the cap) with 10 m to spare, deliberately not the least one
+GENERIC_ROW_BOUND = POSITION_BOUND * 3 + MARGIN_CAP + 10.0
+
+
+def _affine(e: ir.Expr, p, v):
+    """HiGHS expression row (length L) or float for an affine expression of
+    position/velocity components; None otherwise."""
+    if isinstance(e, ir.Const):
+        return float(e.value)
+    if isinstance(e, ir.SignalRef) and e.component is not None:
+        if e.name == "position":
+            return p[e.component, :]
+        if e.name == "velocity":
+            return v[e.component, :]
+        return None
+    if isinstance(e, ir.Negate):
+        inner = _affine(e.arg, p, v)
+        return None if inner is None else -inner
+    if isinstance(e, ir.Binary):
+        lhs, rhs = _affine(e.lhs, p, v), _affine(e.rhs, p, v)
+        if lhs is None or rhs is None:
+            return None
+        if e.op == "+":
+            return lhs + rhs
+        if e.op == "-":
+            return lhs - rhs
+        if e.op == "*" and (isinstance(lhs, float) or isinstance(rhs, float)):
+            return lhs * rhs
+        if e.op == "/" and isinstance(rhs, float):
+            return lhs / rhs
+    return None
+
+
+class MilpEncoder:
+    """The big-M encoding of a mission's formula into the HiGHS ``model``, over position
+    and velocity expressions ``p``, ``v`` (dimension x L, highspy arrays of the same
+    model); the caller adds the vehicle model."""
+
+    def __init__(self, model: highspy.Highs, mission, p, v, cap: float = 1.0,
+                 position_bounds: tuple[np.ndarray, np.ndarray] | None = None,
+                 big_m: str = "tight"):
+        m = mission
+        self.model = model
+        self.mission = mission
+        self.L = m.steps + 1
+        self.step = m.step
+        self.p, self.v = p, v
+        self.dimension = p.shape[0]
+        self.cap = cap
+        # "tight": the least big-M of each row (exact vehicle models); "loose": one generic
+        # big-M (`GENERIC_ROW_BOUND`), whose point-mass paths warm-start the multirotor
+        # NLP better. Both cap r and aim at the cap (`solve`).
+        self.tight = big_m == "tight"
+        if position_bounds is None:
+            position_bounds = (np.full(self.dimension, -POSITION_BOUND),
+                               np.full(self.dimension, POSITION_BOUND))
+        self.position_bounds = position_bounds
+        self.r = model.addVariable(lb=-math.inf, ub=math.inf, name="r")
+        self.frames = mission.frame_poses()
+        self.regions = m.regions
+        self.z: dict[ir.Formula, object] = {}  # formula -> its L indicator variables
+        self.times: dict[ir.Formula, set[int]] = {}
+        self.solution: np.ndarray | None = None  # every column's value, after `solve`
+
+    # -- needed times, top-down -----------------------------------------------------------
+    def support(self, f: ir.Formula, times: set[int]) -> None:
+        """Record the samples at which ``f`` is needed, and, through `walk.read_windows`,
+        those of its subformulas; atoms and release (unconstrained) end the descent."""
+        new = times - self.times.get(f, set())
+        if not new:
+            return
+        self.times.setdefault(f, set()).update(new)
+        if isinstance(f, (*ir.PREDICATE_TYPES, ir.Not, ir.Release)):
+            return
+        last = self.L - 1
+        for child, lo, hi in read_windows(f):
+            self.support(child, {min(k + j, last) for k in new for j in range(lo, hi + 1)})
+
+    def var(self, f: ir.Formula):
+        """The indicators of ``f`` at the L samples: binary for atoms, in [0, 1] else."""
+        if f not in self.z:
+            atom = isinstance(f, (*ir.PREDICATE_TYPES, ir.Not))
+            self.z[f] = self.indicators(self.L, binary=atom)
+        return self.z[f]
+
+    def indicators(self, *shape: int, binary: bool = False):
+        kind = highspy.HighsVarType.kInteger if binary else highspy.HighsVarType.kContinuous
+        return self.model.addVariables(*shape, lb=0.0, ub=1.0, type=kind)
+
+    def add(self, constraints) -> None:
+        """Add a highspy array (or one expression) of constraints to the model."""
+        if isinstance(constraints, np.ndarray):
+            self.model.addConstrs(*constraints.ravel())
+        else:
+            self.model.addConstr(constraints)
+
+    def clip(self, idx: np.ndarray) -> np.ndarray:
+        return np.minimum(idx, self.L - 1)
+
+    def encode(self) -> None:
+        for f, times in self.times.items():
+            T = np.array(sorted(times))
+            z = self.var(f)
+            if isinstance(f, ir.And):
+                for a in f.args:
+                    self.add(z[T] <= self.var(a)[T])
+            elif isinstance(f, ir.Or):
+                self.add(z[T] <= sum(self.var(a)[T] for a in f.args))
+            elif isinstance(f, ir.Always):
+                c = self.var(f.arg)
+                for j in range(f.interval.lo, f.interval.hi + 1):
+                    self.add(z[T] <= c[self.clip(T + j)])
+            elif isinstance(f, ir.Eventually):
+                c = self.var(f.arg)
+                self.add(z[T] <= sum(
+                    c[self.clip(T + j)] for j in range(f.interval.lo, f.interval.hi + 1)))
+            elif isinstance(f, ir.Next):
+                self.add(z[T] <= self.var(f.arg)[self.clip(T + 1)])
+            elif isinstance(f, ir.Until):
+                self._until(f, T, z)
+            elif isinstance(f, (*ir.PREDICATE_TYPES, ir.Not)):
+                self._atom(f, T, z)
+            # Release, true/false and anything else: unconstrained (see docstring)
+
+    def _until(self, f: ir.Until, T: np.ndarray, z) -> None:
+        lo, hi = f.interval.lo, f.interval.hi
+        lhs, rhs = self.var(f.lhs), self.var(f.rhs)
+        previous = None
+        for j in range(0, hi - lo + 1):  # level j: window of j remaining steps
+            S = self.clip(T + hi - j)
+            level = self.indicators(self.L)
+            self.add(level[S] <= lhs[S])
+            if previous is None:
+                self.add(level[S] <= rhs[S])
+            else:
+                self.add(level[S] <= rhs[S] + previous[self.clip(S + 1)])
+            previous = level
+        self.add(z[T] <= previous[self.clip(T + lo)])
+        for j in range(lo):
+            self.add(z[T] <= lhs[self.clip(T + j)])
+
+    # -- atoms: z = 1 implies margin >= r -------------------------------------------------
+    # A row is (expression, lo, hi): lo <= expression <= hi wherever the vehicle may be. Its
+    # big-M is cap - lo, the least that makes `row >= r - M (1 - z)` void at z = 0; tight
+    # constants keep the LP relaxation (and so HiGHS's bound) close to the true optimum.
+    def _implies(self, rows: list, T: np.ndarray, z) -> None:
+        for row, lo, _ in rows:
+            self.add(row[T] + (self.cap - lo) * (1 - z[T]) >= self.r)
+
+    def _any(self, rows: list, T: np.ndarray, z) -> None:
+        pick = self.indicators(len(rows), self.L, binary=True)
+        self.add(pick[:, T].sum(axis=0) >= z[T])
+        for i, (row, lo, _) in enumerate(rows):
+            self.add(row[T] + (self.cap - lo) * (1 - pick[i, T]) >= self.r)
+
+    def _atom(self, f: ir.Formula, T: np.ndarray, z) -> None:
+        negated = isinstance(f, ir.Not)
+        pred = f.arg if negated else f
+        rows = self._pred_rows(pred)
+        if rows is None:
+            return  # not linear: unconstrained
+        conj, disj = rows
+        if negated:  # not(all of conj) = any of -conj; not(any of disj) = all of -disj
+            conj, disj = ([(-r, -hi, -lo) for r, lo, hi in disj],
+                          [(-r, -hi, -lo) for r, lo, hi in conj])
+        if conj:
+            self._implies(conj, T, z)
+        if disj:
+            self._any(disj, T, z)
+
+    def robustness_bound(self, f: ir.Formula) -> float:
+        """An upper bound on the robustness of ``f`` anywhere in the position box: the
+        deepest point of a region (a small LP), the farthest of its faces for `outside`,
+        min over `and`, max over `or`; unknown atoms give +inf. It caps r, and with it the
+        big-Ms, so HiGHS proves an optimum as soon as it reaches, e.g., half a goal's width.
+        """
+        if isinstance(f, ir.And):
+            return min(self.robustness_bound(a) for a in f.args)
+        if isinstance(f, ir.Or):
+            return max(self.robustness_bound(a) for a in f.args)
+        if isinstance(f, ir.Always | ir.Eventually | ir.Next):
+            return self.robustness_bound(f.arg)
+        if isinstance(f, ir.Until):
+            return self.robustness_bound(f.rhs)
+        if isinstance(f, ir.Release):
+            return max(self.robustness_bound(f.lhs), self.robustness_bound(f.rhs))
+        negated = isinstance(f, ir.Not)
+        pred = f.arg if negated else f
+        if not (isinstance(pred, ir.InRegion) and isinstance(pred.expr, ir.SignalRef)
+                and pred.expr.name == "position" and pred.expr.component is None):
+            return math.inf
+        normals, offsets = region_faces(self.regions[pred.region], self.frames)
+        rows = self._face_rows(normals, offsets, pred.scale)
+        if negated:
+            return max(-lo for _, lo, _ in rows)
+        return deepest_margin(normals / pred.scale, offsets / pred.scale,
+                               self.position_bounds)
+
+    def _face_rows(self, normals: np.ndarray, offsets: np.ndarray, scale: float) -> list:
+        """(b - n p) / scale per face, bounded over the position box (loosely: by a
+        generic bound, see `__init__`)."""
+        lo, hi = self.position_bounds
+        rows = []
+        if not self.tight:
+            M = (GENERIC_ROW_BOUND + float(np.abs(offsets).max())) / scale
+            return [((float(b) - n @ self.p) / scale, self.cap - M, M - self.cap)
+                    for n, b in zip(normals, offsets, strict=True)]
+        for n, b in zip(normals, offsets, strict=True):
+            reach = np.maximum(n * lo, n * hi).sum(), np.minimum(n * lo, n * hi).sum()
+            rows.append(((float(b) - n @ self.p) / scale, (float(b) - reach[0]) / scale,
+                         (float(b) - reach[1]) / scale))
+        return rows
+
+    def _pred_rows(self, pred: ir.Predicate):
+        """(rows that must all hold, rows of which one must hold) of a predicate, each
+        row (scaled margin, lo, hi); None when not linear."""
+        M = GENERIC_ROW_BOUND / pred.scale
+        if isinstance(pred, ir.InRegion):
+            if not (isinstance(pred.expr, ir.SignalRef) and pred.expr.name == "position"
+                    and pred.expr.component is None):
+                return None
+            normals, offsets = region_faces(self.regions[pred.region], self.frames)
+            return self._face_rows(normals, offsets, pred.scale), []
+        sides: list[tuple[ir.Expr, ir.Expr]] = []  # each (big, small): big >= small
+        if isinstance(pred, ir.Compare):
+            sides = [(pred.lhs, pred.rhs)] if pred.op == ">=" else [(pred.rhs, pred.lhs)]
+        elif isinstance(pred, ir.InRange):
+            sides = [(pred.expr, pred.lo), (pred.hi, pred.expr)]
+        else:
+            return None
+        conj: list = []
+        disj: list = []
+        for big, small in sides:
+            if _is_speed(big) and isinstance(small, ir.Const):  # speed >= c
+                if disj:
+                    return None
+                c = small.value
+                disj = [((s * self.v[i, :] - c) / pred.scale, -M, M)
+                        for i in range(self.dimension) for s in (1, -1)]
+            elif _is_speed(small) and isinstance(big, ir.Const):  # speed <= c
+                c = big.value
+                conj += [((c - np.sqrt(self.dimension) * s * self.v[i, :]) / pred.scale, -M, M)
+                         for i in range(self.dimension) for s in (1, -1)]
+            else:
+                a, b = _affine(big, self.p, self.v), _affine(small, self.p, self.v)
+                if a is None or b is None or (isinstance(a, float) and isinstance(b, float)):
+                    return None
+                bound = M + abs(b if isinstance(b, float) else 0.0) / pred.scale
+                conj.append(((a - b) / pred.scale, -bound, bound))
+        if disj and conj:
+            return None  # "speed in [lo, hi]" with both sides is fine only as pure conj
+        return conj, disj
+
+    def solve(self, penalty, time_limit: float, gap: float) -> str:
+        """Maximise r (<= the cap) minus ``penalty`` (a highspy expression or 0) with the
+        formula true at 0, under the vehicle model the caller added; the status: "optimal"
+        (within ``gap``), "feasible (<limit>)" when a limit stopped HiGHS with a solution,
+        else HiGHS's model status. The solution is then in `value`.
+
+        The cap is lowered to `robustness_bound` of the formula, and HiGHS first aims at
+        it: with r >= cap - ``AIM_TOLERANCE`` fixed, bound propagation is strong and HiGHS
+        finds a trajectory or proves there is none much faster than by optimising r,
+        which it does only when the aim fails.
+        """
+        self.cap = min(self.cap, self.robustness_bound(self.mission.formula))
+        self.support(self.mission.formula, {0})
+        self.encode()
+        self.add(self.var(self.mission.formula)[0] == 1)
+        model = self.model
+        model.setOptionValue("time_limit", float(time_limit))
+        model.setOptionValue("mip_rel_gap", float(gap))
+        self.solution = None
+        status = "not run"
+        aims = [self.cap - AIM_TOLERANCE] if math.isfinite(self.cap) else []
+        for floor in [*aims, -math.inf]:
+            model.changeColBounds(self.r.index, floor, self.cap)
+            model.maximize(self.r - penalty)
+            status = model_status(model)
+            if status == "optimal" or status.startswith("feasible"):
+                self.solution = np.asarray(model.getSolution().col_value)
+                break
+        return status
+
+    def value(self, variables) -> np.ndarray | float | None:
+        """The solution's values of highspy variables (an array or one); None without one."""
+        if self.solution is None:
+            return None
+        if isinstance(variables, np.ndarray):
+            index = np.vectorize(lambda x: x.index, otypes=[int])(variables)
+            return self.solution[index]
+        return float(self.solution[variables.index])
+
+
+def silent_model() -> highspy.Highs:
+    """An empty HiGHS model that prints nothing (not even its banner)."""
+    model = highspy.Highs()
+    model.silent()
+    return model
+
+
+def model_status(model: highspy.Highs) -> str:
+    """"optimal", "feasible (<HiGHS limit>)" with a solution short of optimal, else HiGHS's
+    model status in lower case (e.g. "infeasible")."""
+    status = model.getModelStatus()
+    name = model.modelStatusToString(status).lower()
+    if status == highspy.HighsModelStatus.kOptimal:
+        return "optimal"
+    if model.getInfo().primal_solution_status == 2:  # a feasible point
+        return f"feasible ({name})"
+    return name
+
+
+def _is_speed(e: ir.Expr) -> bool:
+    return isinstance(e, ir.SignalRef) and e.name == "speed"
+
+
+def flat(bounds: np.ndarray) -> list[float]:
+    """Bounds of a highspy variable array (row-major, as `addVariables` lists them);
+    HiGHS's infinity is inf."""
+    return np.asarray(bounds, dtype=float).ravel().tolist()

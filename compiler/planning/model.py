@@ -1,0 +1,63 @@
+"""The interface the planner drives a vehicle model through (`planning_model` picks one)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Protocol
+
+import casadi
+import numpy as np
+import pandas as pd
+
+from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.planning.choices import Guess
+from stlmission.compiler.planning.options import PlannerOptions
+from stlmission.compiler.planning.request import SolveRequest, SolveResult
+from stlmission.compiler.semantics.signals import PLANNED_KINDS
+
+
+class PlanningModel(Protocol):
+    """A vehicle's model as the planner uses it: warm start, NLP, re-simulation, table."""
+
+    def guess(self) -> Guess:
+        """The warm start of the first solve."""
+        ...
+
+    def zero_inputs(self) -> np.ndarray:
+        """Inputs (nu, N) of a warm start that has none."""
+        ...
+
+    def choice_signals(self, states: np.ndarray, inputs: np.ndarray
+                       ) -> Mapping[str, casadi.DM]:
+        """The NLP-side signals of a trajectory, on which the discrete choices are read."""
+        ...
+
+    def solve(self, request: SolveRequest) -> SolveResult:
+        """Build and solve one NLP."""
+        ...
+
+    def simulate(self, inputs: np.ndarray) -> np.ndarray:
+        """States (nx, N+1) of ``inputs`` re-simulated from x_0: what is verified."""
+        ...
+
+    def table(self, states: np.ndarray, inputs: np.ndarray) -> pd.DataFrame:
+        """The trajectory table (README "Trajectory tables") of states and inputs."""
+        ...
+
+    def summary(self, states: np.ndarray, inputs: np.ndarray) -> dict[str, float]:
+        """energy, energy_normalised, peak_rotor_speed [Hz], peak_speed [m/s],
+        path_length [m] of a trajectory (NaN where the vehicle has no such quantity)."""
+        ...
+
+
+def planning_model(mission: CompiledMission, options: PlannerOptions,
+                   smoothing: float) -> PlanningModel:
+    """The vehicle model the planner works with: a multirotor's full dynamics or a
+    kinematic vehicle's (``smoothing``: a kinematic smooth warm start's)."""
+    if mission.vehicle_kind in PLANNED_KINDS:
+        from stlmission.compiler.planning.kinematic_planner import KinematicModel
+
+        return KinematicModel(mission, options, smoothing)
+    from stlmission.compiler.planning.multirotor_model import MultirotorModel
+
+    return MultirotorModel(mission, options)

@@ -1,0 +1,58 @@
+"""The planner's view of a multirotor: point-mass MILP warm start, full-dynamics NLP."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import casadi
+import numpy as np
+import pandas as pd
+
+from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.planning import multirotor_trajectory, transcribe
+from stlmission.compiler.planning.choices import Guess
+from stlmission.compiler.planning.options import PlannerOptions
+from stlmission.compiler.planning.request import SolveRequest, SolveResult
+from stlmission.compiler.semantics.casadi_margins import state_signals
+from stlmission.compiler.vehicles.dynamics import initial_state
+
+
+class MultirotorModel:
+    """A `model.PlanningModel` of a multirotor mission."""
+
+    def __init__(self, mission: CompiledMission, options: PlannerOptions):
+        self.mission = mission
+        self.options = options
+        self.vehicle = mission.vehicle
+        self.x0 = initial_state(mission, self.vehicle)
+
+    def guess(self) -> Guess:
+        # highspy loads only when a MILP runs: `stlmission plan` imports the rest while a
+        # forked process runs it (`experiments.cli.warm_start`)
+        from stlmission.compiler.planning.milp import coarse_milp_guess
+
+        return coarse_milp_guess(self.mission, self.vehicle, self.x0,
+                                 self.options.milp_time_limit, self.options.milp_big_m)
+
+    def zero_inputs(self) -> np.ndarray:
+        return np.zeros((self.vehicle.n_rotors, self.mission.steps))
+
+    def choice_signals(self, states: np.ndarray, inputs: np.ndarray
+                       ) -> Mapping[str, casadi.DM]:
+        # a multirotor's signals are functions of its states (the inputs are rates)
+        return state_signals(casadi.DM(states), self.mission.rotor_count,
+                             self.mission.force_coefficient)
+
+    def solve(self, request: SolveRequest) -> SolveResult:
+        return transcribe.solve(request)
+
+    def simulate(self, inputs: np.ndarray) -> np.ndarray:
+        return multirotor_trajectory.simulate(self.mission, inputs,
+                                              self.options.verify_substeps)
+
+    def table(self, states: np.ndarray, inputs: np.ndarray) -> pd.DataFrame:
+        return multirotor_trajectory.trajectory_table(self.mission, states, inputs)
+
+    def summary(self, states: np.ndarray, inputs: np.ndarray) -> dict[str, float]:
+        # the energy of a multirotor lies in its states (rotor forces and velocities)
+        return multirotor_trajectory.stage_summary(self.mission, states)

@@ -1,41 +1,6 @@
-"""The exact method's discrete choices, found by the tool (no hand-made guess).
-
-Steps 1-2 (the warm start) live in `milp`; this module has the warm-start record
-(`Guess`) and steps 3-4 (the choices and their margins).
-
-Method (documented in the README of the planner too):
-
-1. **Point-mass MILP** (`milp.coarse_milp_guess`, HiGHS). The vehicle is a point mass
-   p_{k+1} = p_k + Ts v_k + Ts^2/2 a_k, v_{k+1} = v_k + Ts a_k with |a_i| <= a_max and
-   |v_i| <= v_cap, starting at rest at the mission's start. ``a_max`` is
-   ``ACCELERATION_FRACTION`` of the vehicle's vertical thrust margin
-   (sum of the rotors' max force along body z minus the weight, over the mass), a
-   conservative share so the full dynamics can follow. The formula is encoded with the
-   standard one-sided big-M encoding (Raman et al. 2014): every atom occurrence at a time
-   gets a binary z (z = 1 implies its margin >= r), and/or/always/eventually/until/next
-   nodes get continuous z in [0, 1] bounded by their children (z <= child for a
-   conjunction, z <= sum of children for a disjunction, the until by its recursion).
-   With atoms binary this is sound: a node with z > 0 is satisfied with margin r. The top
-   node has z = 1; the MILP maximises the common margin r (capped at ``MARGIN_CAP``) minus
-   a small L1 penalty on acceleration (smooth warm starts).
-   Atoms encoded: `position in/outside region` (one binary per face for outside), affine
-   comparisons of position / velocity components, and `speed` against constants
-   (speed >= c as "some |v_i| >= c", speed <= c as "every |v_i| <= c / sqrt 3": inner,
-   i.e. sound, polyhedral approximations). Any other atom (rotor speed, attitude,
-   heading/course) is left unconstrained (treated as satisfiable): yaw is free to follow
-   the course and hover rotor speeds meet the paper's band, and the exact NLP enforces
-   them anyway.
-2. **Warm start**: the MILP positions and velocities, yaw following the course of motion
-   (held when slower than 2 cm/s), level attitude, hover rotor forces.
-3. **Masks** (`atom_choices`): `margins.witness_masks` on that warm start gives, for every
-   atom, the times it is needed under the best choice of every or/eventually/until; an
-   outside-a-region atom also needs a face per time (the one with the largest margin on
-   the warm start). The exact NLP (`transcribe`) then keeps every margin >= t.
-4. After the solve, `planner.plan_mission` re-takes the masks from the verified solution and
-   re-solves warm while the verified exact robustness improves.
-
-If HiGHS finds no incumbent within its time limit the warm start is hover at the start.
-"""
+"""The exact method's discrete choices, read on a trajectory: for every atom the times
+it is needed under the witness of the exact robustness, and for an avoided region the
+face per time (docs/planner.md, "Discrete choices"); and the warm-start record `Guess`."""
 
 from __future__ import annotations
 
@@ -111,7 +76,7 @@ def numeric_components(atom_pred: ir.Predicate, signals: Mapping[str, casadi.DM]
 
 def atom_choices(mission: CompiledMission, states: np.ndarray, trajectory,
                  signals: Mapping[str, casadi.DM] | None = None) -> list[AtomChoice]:
-    """The exact decomposition's choices on a trajectory (see the module docstring).
+    """The exact decomposition's choices on a trajectory (docs/planner.md).
 
     ``trajectory`` is the same trajectory as a table (for `witness_masks`' signals);
     ``signals`` its NLP-side signals (default: a multirotor's, from ``states``).
@@ -174,7 +139,7 @@ def mapped_components(states, column_signals: Callable[[casadi.SX], dict], regio
 
     ``column_signals(x)`` gives the signals (width x 1) of one state column. CasADi then
     differentiates a one-sample function per predicate instead of an SX graph over the
-    whole trajectory: the handover NLP builds 3x faster (1.3 s -> 0.43 s), same solution.
+    whole trajectory, which builds the NLP faster.
     """
     x = casadi.SX.sym("x", states.shape[0])
     signals = column_signals(x)

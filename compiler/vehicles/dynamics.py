@@ -206,7 +206,7 @@ def discrete_dynamics(vehicle: Vehicle, step: float, substeps: int = 1) -> casad
     return casadi.Function("F", [x, u], [x_next], ["x", "u"], ["x_next"])
 
 
-COMPILER_FLAGS = ("-O1", "-fPIC", "-shared")  # -O2 compiles ~2x longer for ~10 % speed
+COMPILER_FLAGS = ("-O1", "-fPIC", "-shared")  # -O2 compiles much longer for little speed
 
 
 def compiled_with_derivatives(function: casadi.Function) -> casadi.Function | None:
@@ -216,10 +216,10 @@ def compiled_with_derivatives(function: casadi.Function) -> casadi.Function | No
     ``jac_adj1_name`` (its Jacobian: the Hessian of a Lagrangian), which is CasADi's
     naming convention for an external's derivatives, so ``.map(N)`` of the result inside
     an MX NLP evaluates compiled code for the Jacobian and the Hessian instead of the
-    virtual machine (about 8x faster for the RK4 of the ABA). Compiled once with the
-    system C compiler (``$CC``, else ``gcc``; tens of seconds) and cached in
-    `codegen.cache_directory` ("planner") by a hash of the function; None (with a warning) when no
-    compiler works, and the caller keeps the SX function.
+    virtual machine. Compiled once with the system C compiler (``$CC``, else ``gcc``) and
+    cached in `codegen.cache_directory` ("planner") by a hash of the function; None (with
+    a warning) when no compiler works or ``STLMISSION_NO_COMPILE`` is set, and the caller
+    keeps the SX function (the planner's option ``compile = false`` asks for it too).
     """
     if os.environ.get("STLMISSION_NO_COMPILE"):
         return None

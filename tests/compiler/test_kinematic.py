@@ -91,7 +91,7 @@ def test_every_stlpy_scenario_plans_verified_with_positive_robustness(specs, nam
     assert plan.success, plan.message
     assert plan.robustness > 0
     # the verified trajectory is the re-simulation of the inputs; it keeps the bounds
-    vehicle = load_kinematic_vehicle(mission.vehicle_path)
+    vehicle = mission.compiled.vehicle
     states = plan.trajectory[list(vehicle.state_columns)].to_numpy().T
     inputs = plan.trajectory[list(vehicle.input_columns)].to_numpy().T[:, :-1]
     assert states == pytest.approx(vehicle.rollout(states[:, 0], inputs, mission.ir.step))

@@ -185,3 +185,78 @@ def test_tilt_limit_and_threads_reach_the_nlp(specs):
         assert np.abs(result.states[3:5]).max() <= 0.02 + 1e-6
     assert results[1].objective_robustness == pytest.approx(
         results[2].objective_robustness, abs=1e-6)
+
+
+def test_milp_time_limits_bound_the_warm_starts(specs):
+    # a MILP stopped before its first incumbent leaves the fallback warm start
+    quick = PlannerOptions(milp_time_limit=1e-4, exact_milp_time_limit=1e-4)
+    multirotor = load_mission(specs / "examples" / "reach_avoid.stl").compiled
+    kinematic = load_mission(specs / "benchmarks" / "reach_avoid.stl").compiled
+    assert planning_model(multirotor, PlannerOptions(), 10.0).guess().milp_status == "optimal"
+    assert planning_model(multirotor, quick, 10.0).guess().source.startswith("hover")
+    assert planning_model(kinematic, PlannerOptions(), 10.0).guess().global_optimum
+    assert planning_model(kinematic, quick, 10.0).guess().source.startswith("smooth NLP")
+
+
+def test_objective_weights_are_the_options(specs):
+    # objective = max(w, tie_break_weight) L - t + input_regularisation mean(u^2)
+    from stlmission.compiler.planning.multirotor_trajectory import (
+        hover_stage_energy,
+        stage_energy,
+    )
+
+    mission = load_mission(specs / "examples" / "reach_avoid.stl").compiled
+    states = hover_states = np.column_stack(
+        [initial_state(mission, mission.vehicle)] * (mission.steps + 1))
+    inputs = np.random.default_rng(2).standard_normal((6, mission.steps))
+    normalised = float(np.sum(stage_energy(hover_states, mission.vehicle))) / (
+        (mission.steps + 1) * hover_stage_energy(mission.vehicle))
+    table = trajectory_table(mission, states, inputs)
+    choices = tuple(atom_choices(mission, states, table, None))
+    for settings in ({}, {"tie_break_weight": 0.5, "input_regularisation": 0.1}):
+        options = PlannerOptions().with_settings(settings)
+        request = SolveRequest(mission, "exact", 0.0, -math.inf, 10.0, states, None, choices,
+                               options)
+        terms = transcribe.stl_terms(request)
+        objective = float(terms.function(states, inputs, np.array([0.25]))[0])
+        expected = (options.tie_break_weight * normalised - 0.25
+                    + options.input_regularisation * np.mean(inputs**2) * 6)
+        assert objective == pytest.approx(expected, rel=1e-9)
+
+
+def test_nlp_substeps_are_the_nlps_dynamics(specs):
+    # the NLP's solution follows RK4 at nlp_substeps per sample (to IPOPT's tolerance)
+    mission = load_mission(specs / "examples" / "reach_avoid.stl").compiled
+    model = planning_model(mission, PlannerOptions(nlp_substeps=1), 10.0)
+    guess = model.guess()
+    table = model.table(guess.states, model.zero_inputs())
+    choices = tuple(atom_choices(mission, guess.states, table,
+                                 model.choice_signals(guess.states, model.zero_inputs())))
+    result = model.solve(SolveRequest(mission, "exact", 0.0, -math.inf, 10.0, guess.states,
+                                      None, choices, model.options))
+    assert result.success
+    assert np.abs(simulate(mission, result.inputs, 1) - result.states).max() < 1e-6
+    assert np.abs(simulate(mission, result.inputs, 4) - result.states).max() > 1e-5
+
+
+def test_iteration_limits_and_rounds_bound_the_solves(specs):
+    kinematic = load_mission(specs / "benchmarks" / "reach_avoid.stl")
+    plan = kinematic.plan(options={"max_iter": 1})
+    assert not plan.success and plan.iterations == plan.solves
+    assert plan.status == "Maximum_Iterations_Exceeded"
+    # an unreachable kappa re-solves until the rounds are spent
+    for rounds in (1, 2):
+        assert kinematic.plan(kappa=5.0, options={"rounds": rounds}).solves == rounds
+    smooth = load_mission(specs / "examples" / "reach_avoid.stl").plan(
+        method="smooth", options={"smooth_max_iter": 2})
+    assert smooth.solves == 1 and smooth.iterations == 2
+    assert smooth.status == "Maximum_Iterations_Exceeded"
+
+
+def test_kinematic_tie_break_weight_trades_energy_at_w_0(specs):
+    mission = load_mission(specs / "benchmarks" / "reach_avoid.stl")
+    calm = mission.plan(energy_weight=0.0)
+    calmer = mission.plan(energy_weight=0.0, options={"kinematic_tie_break_weight": 0.1})
+    assert calm.success and calmer.success
+    assert calmer.energy < calm.energy - 1e-6
+    assert calmer.options == {"kinematic_tie_break_weight": 0.1} and calm.options == {}

@@ -1,4 +1,4 @@
-"""`stlmission plan`'s warm start in a forked process (`experiments.warm_start`).
+"""`stlmission plan`'s warm start in a forked process (`experiments.cli.warm_start`).
 
 The fork runs only from a single-threaded process, and pytest's may hold threads of
 earlier tests (Dask's): the fork cases run in a fresh interpreter, as the command does.
@@ -15,20 +15,27 @@ from tests.support.paths import SPECS
 COMPARE = f"""
 import numpy as np
 from stlmission.compiler.planning import milp
+from stlmission.compiler.planning.options import PlannerOptions
 from stlmission.compiler.vehicles.dynamics import initial_state
-from stlmission.compiler.vehicles.multirotor import load_vehicle
 from stlmission.experiments.cli.warm_start import start_warm_start
 from stlmission.mission import load_mission
 
-mission = load_mission({str(SPECS / "handover.stl")!r})
-forked = start_warm_start(mission)()
-vehicle = load_vehicle(mission.vehicle_path)
-here = milp.coarse_milp_guess(mission.compiled, vehicle, initial_state(mission.compiled, vehicle))
-assert forked is not None, "no warm start from the child"
-assert forked.source == here.source, (forked.source, here.source)
-# HiGHS is deterministic on the same model: the same trajectory
-np.testing.assert_allclose(forked.states, here.states, atol=1e-9)
-assert forked.milp_margin == here.milp_margin
+# approach above: the loose and the tight big-M give different paths
+mission = load_mission({str(SPECS / "handover.stl")!r}, {{"approach": "above"}})
+vehicle = mission.compiled.vehicle
+x0 = initial_state(mission.compiled, vehicle)
+# the default options, and the command line's options, reach the forked MILP
+paths = []
+for options, big_m in ((None, "loose"), (PlannerOptions(milp_big_m="tight"), "tight")):
+    forked = start_warm_start(mission, options)()
+    here = milp.coarse_milp_guess(mission.compiled, vehicle, x0, 4.0, big_m)
+    assert forked is not None, "no warm start from the child"
+    assert forked.source == here.source, (forked.source, here.source)
+    # HiGHS is deterministic on the same model: the same trajectory
+    np.testing.assert_allclose(forked.states, here.states, atol=1e-9)
+    assert forked.milp_margin == here.milp_margin
+    paths.append(forked.states)
+assert not np.allclose(*paths)
 print("same")
 """
 
@@ -37,7 +44,7 @@ from stlmission.compiler.planning import milp
 from stlmission.experiments.cli.warm_start import start_warm_start
 from stlmission.mission import load_mission
 
-def broken(mission):
+def broken(mission, options=None):
     raise RuntimeError("no MILP today")
 
 milp.multirotor_warm_start = broken  # the fork copies the patched module

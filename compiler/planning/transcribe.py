@@ -29,7 +29,7 @@ from stlmission.compiler.walk import formula_horizon
 
 IPOPT_OPTIONS = {"print_level": 0, "mumps_pivot_order": 0, "sb": "yes"}
 # the free barrier update and MUMPS without its own scaling (the margins are already
-# scaled) take fewer iterations on the exact method's NLP (benchmarks/results/)
+# scaled) take fewer iterations on the exact method's NLP (docs/planner.md)
 EXACT_IPOPT_OPTIONS = {"mu_strategy": "adaptive", "mumps_scaling": 0}
 # the smooth NLP fights its nonconvex objective with an exact Hessian; quasi-Newton SR1
 # updates stopped at IPOPT's acceptable level converge, and the verification decides

@@ -33,7 +33,7 @@ def run_plan(args: argparse.Namespace) -> int:
     options = planner_options(mission, args.option)
     warm_start = start_warm_start(mission, options)
     # the planner's, the exact evaluator's (its windows) and pandas' libraries load while
-    # the MILP runs; matplotlib (0.4 s) only once the plan is written
+    # the MILP runs; matplotlib only once the plan is written
     import scipy.ndimage  # noqa: F401
 
     import stlmission.compiler.planning.planner  # noqa: F401

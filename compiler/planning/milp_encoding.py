@@ -233,42 +233,13 @@ class MilpEncoder:
     def _pred_rows(self, pred: ir.Predicate):
         """(rows that must all hold, rows of which one must hold) of a predicate, each
         row (scaled margin, lo, hi); None when not linear."""
-        M = GENERIC_ROW_BOUND / pred.scale
         if isinstance(pred, ir.InRegion):
             if not (isinstance(pred.expr, ir.SignalRef) and pred.expr.name == "position"
                     and pred.expr.component is None):
                 return None
             normals, offsets = region_faces(self.regions[pred.region], self.frames)
             return self._face_rows(normals, offsets, pred.scale), []
-        sides: list[tuple[ir.Expr, ir.Expr]] = []  # each (big, small): big >= small
-        if isinstance(pred, ir.Compare):
-            sides = [(pred.lhs, pred.rhs)] if pred.op == ">=" else [(pred.rhs, pred.lhs)]
-        elif isinstance(pred, ir.InRange):
-            sides = [(pred.expr, pred.lo), (pred.hi, pred.expr)]
-        else:
-            return None
-        conj: list = []
-        disj: list = []
-        for big, small in sides:
-            if _is_speed(big) and isinstance(small, ir.Const):  # speed >= c
-                if disj:
-                    return None
-                c = small.value
-                disj = [((s * self.v[i, :] - c) / pred.scale, -M, M)
-                        for i in range(self.dimension) for s in (1, -1)]
-            elif _is_speed(small) and isinstance(big, ir.Const):  # speed <= c
-                c = big.value
-                conj += [((c - np.sqrt(self.dimension) * s * self.v[i, :]) / pred.scale, -M, M)
-                         for i in range(self.dimension) for s in (1, -1)]
-            else:
-                a, b = _affine(big, self.p, self.v), _affine(small, self.p, self.v)
-                if a is None or b is None or (isinstance(a, float) and isinstance(b, float)):
-                    return None
-                bound = M + abs(b if isinstance(b, float) else 0.0) / pred.scale
-                conj.append(((a - b) / pred.scale, -bound, bound))
-        if disj and conj:
-            return None  # "speed in [lo, hi]" with both sides is fine only as pure conj
-        return conj, disj
+        return _comparison_rows(pred, self.p, self.v)
 
     def solve(self, penalty, time_limit: float, gap: float) -> str:
         """Maximise r (<= the cap) minus ``penalty`` (a highspy expression or 0) with the
@@ -308,6 +279,43 @@ class MilpEncoder:
             index = np.vectorize(lambda x: x.index, otypes=[int])(variables)
             return self.solution[index]
         return float(self.solution[variables.index])
+
+
+
+def _comparison_rows(pred: ir.Predicate, p, v):
+    """`MilpEncoder._pred_rows` of a comparison or range of position, velocity and speed
+    (p, v: dimension x L highspy arrays); None when not linear."""
+    M = GENERIC_ROW_BOUND / pred.scale
+    dimension = p.shape[0]
+    sides: list[tuple[ir.Expr, ir.Expr]] = []  # each (big, small): big >= small
+    if isinstance(pred, ir.Compare):
+        sides = [(pred.lhs, pred.rhs)] if pred.op == ">=" else [(pred.rhs, pred.lhs)]
+    elif isinstance(pred, ir.InRange):
+        sides = [(pred.expr, pred.lo), (pred.hi, pred.expr)]
+    else:
+        return None
+    conj: list = []
+    disj: list = []
+    for big, small in sides:
+        if _is_speed(big) and isinstance(small, ir.Const):  # speed >= c
+            if disj:
+                return None
+            c = small.value
+            disj = [((s * v[i, :] - c) / pred.scale, -M, M)
+                    for i in range(dimension) for s in (1, -1)]
+        elif _is_speed(small) and isinstance(big, ir.Const):  # speed <= c
+            c = big.value
+            conj += [((c - np.sqrt(dimension) * s * v[i, :]) / pred.scale, -M, M)
+                     for i in range(dimension) for s in (1, -1)]
+        else:
+            a, b = _affine(big, p, v), _affine(small, p, v)
+            if a is None or b is None or (isinstance(a, float) and isinstance(b, float)):
+                return None
+            bound = M + abs(b if isinstance(b, float) else 0.0) / pred.scale
+            conj.append(((a - b) / pred.scale, -bound, bound))
+    if disj and conj:
+        return None  # "speed in [lo, hi]" with both sides is fine only as pure conj
+    return conj, disj
 
 
 def silent_model() -> highspy.Highs:

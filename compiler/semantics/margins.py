@@ -19,8 +19,9 @@ import numpy as np
 from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.normalize import intervals_to_steps
+from stlmission.compiler.semantics.algebras import EXACT
+from stlmission.compiler.semantics.evaluator import Evaluator, hold
 from stlmission.compiler.semantics.geometry import FramePose
-from stlmission.compiler.semantics.robustness import EXACT, _Evaluator, _hold
 from stlmission.compiler.walk import formula_horizon
 
 
@@ -40,8 +41,8 @@ def witness_masks(
     """
     length = next(iter(signals.values())).shape[2]
     pad = formula_horizon(formula, 1.0)
-    padded = {k: _hold(v, pad) for k, v in signals.items()}
-    evaluator = _Evaluator(padded, dict(regions), dict(frames), EXACT)
+    padded = {k: hold(v, pad) for k, v in signals.items()}
+    evaluator = Evaluator(padded, dict(regions), dict(frames), EXACT)
     walk = _Witness(evaluator)
     walk.visit(formula, np.eye(1, length + pad, 0, dtype=bool)[0], positive=True)
     return {f: m[:length] | _tail(m, length)
@@ -64,8 +65,8 @@ def definition_margins(
     spec = intervals_to_steps(mission.source.spec, mission.step)
     length = next(iter(signals.values())).shape[2]
     pad = formula_horizon(spec, 1.0)
-    padded = {k: _hold(v, pad) for k, v in signals.items()}
-    evaluator = _Evaluator(padded, dict(mission.regions), dict(frames), EXACT)
+    padded = {k: hold(v, pad) for k, v in signals.items()}
+    evaluator = Evaluator(padded, dict(mission.regions), dict(frames), EXACT)
     walk = _Witness(evaluator)
     walk.visit(spec, np.eye(1, length + pad, 0, dtype=bool)[0], positive=True)
     margins: dict[str, float] = {}
@@ -83,7 +84,7 @@ def definition_margins(
 class _Witness:
     """Top-down walk marking the times each subformula is needed at."""
 
-    def __init__(self, evaluator: _Evaluator):
+    def __init__(self, evaluator: Evaluator):
         self.evaluator = evaluator
         self.masks: dict[ir.Formula, np.ndarray] = {}
         self.cache: dict[ir.Formula, np.ndarray] = {}

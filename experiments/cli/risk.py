@@ -18,6 +18,7 @@ from stlmission.experiments.risk.analysis import (
     paper_levels,
     with_position_variance,
 )
+from stlmission.experiments.risk.defaults import BETAS, DELTA, SAMPLES
 from stlmission.experiments.trajectory_io import read_trajectory, write_table_atomic
 from stlmission.mission import Mission, load_mission
 
@@ -31,15 +32,17 @@ def register(subparsers) -> None:
                         help="a plan directory (trajectory.parquet, plan.parquet)")
     source.add_argument("--trajectory", type=Path, metavar="FILE",
                         help="a trajectory table (.parquet or .csv)")
-    risk.add_argument("--samples", type=int, default=15000, help="realisations K per level")
+    risk.add_argument("--samples", type=int, default=SAMPLES,
+                      help="realisations K per level")
     risk.add_argument("--seed", type=int, default=0)
     risk.add_argument("--cov", metavar="[FRAME:]X,Y,Z",
                       help="position variance [m^2] of the uncertain frame, e.g. 0.25,0.25,0")
     risk.add_argument("--levels", choices=["paper"],
                       help="the paper's four position variances (eq. humanPoses)")
     risk.add_argument("--beta", type=float, action="append",
-                      help="risk level in (0, 1); repeat for several (default 0.7 0.8 0.9)")
-    risk.add_argument("--delta", type=float, default=0.01,
+                      help="risk level in (0, 1); repeat for several (default "
+                      f"{' '.join(f'{b:g}' for b in BETAS)})")
+    risk.add_argument("--delta", type=float, default=DELTA,
                       help="failure probability of the confidence statements")
     risk.add_argument("--target", type=float, default=0.8,
                       help="success probability to certify at confidence 1 - delta")
@@ -113,7 +116,7 @@ def run_risk(args: argparse.Namespace) -> int:
         raise UsageError(f"--delta must be in (0, 1), got {args.delta}")
     if not 0.0 <= args.target <= 1.0:
         raise UsageError(f"--target must be in [0, 1], got {args.target}")
-    betas = tuple(args.beta) if args.beta else (0.7, 0.8, 0.9)
+    betas = tuple(args.beta) if args.beta else BETAS
     if not all(0.0 < b < 1.0 for b in betas):
         raise UsageError(f"--beta values must be in (0, 1), got {list(betas)}")
     mission = load_mission(args.mission, parse_overrides(args.set))

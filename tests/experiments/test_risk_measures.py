@@ -11,17 +11,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
+from stlmission.experiments.risk.binomial import certify_success, violation_probability
 from stlmission.experiments.risk.measures import (
-    RiskRow,
-    certify_success,
     conditional_value_at_risk,
     conditional_value_at_risk_bounds,
     dkw_epsilon,
-    risk_table,
     value_at_risk,
     value_at_risk_bounds,
-    violation_probability,
 )
+from stlmission.experiments.risk.table import RiskRow, risk_table
 
 BETAS = (0.7, 0.8, 0.9, 0.95)
 

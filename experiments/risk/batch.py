@@ -1,0 +1,91 @@
+"""The robustness of one fixed trajectory under a batch of frame poses, its a-priori
+support over every pose, and each named predicate's margin per pose."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from stlmission.compiler import ir
+from stlmission.compiler.normalize import intervals_to_steps
+from stlmission.compiler.semantics.bounds import robustness_bounds
+from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.compiler.semantics.margins import witness_masks
+from stlmission.compiler.semantics.robustness import EXACT, POSE_CHUNK, Semantics, evaluate
+from stlmission.compiler.semantics.trajectory import mission_signals
+from stlmission.mission import Mission
+
+
+def fixed_signals(mission: Mission, trajectory) -> dict[str, np.ndarray]:
+    values, batched = mission_signals(mission, trajectory)
+    if batched:
+        raise ValueError("risk analysis takes one fixed trajectory, not a batch")
+    return values
+
+
+def batch_robustness(
+    mission: Mission,
+    trajectory,
+    poses: Mapping[str, FramePose],
+    *,
+    formula: ir.Formula | None = None,
+    semantics: Semantics = EXACT,
+    trace: bool = False,
+    signals: Mapping[str, np.ndarray] | None = None,
+    chunk: int = POSE_CHUNK,
+) -> np.ndarray:
+    """Robustness (K,) (or traces (K, N+1) with ``trace``) of one fixed trajectory under K
+    poses of some frames (each `FramePose` with (K, 3) position [m] and (K, 3, 3)
+    rotation, frame to world).
+
+    Frames not in ``poses`` keep their nominal pose. Vectorised over K by
+    `robustness.evaluate` (``chunk`` poses at a time); the result equals
+    `Mission.robustness` evaluated pose by pose.
+    """
+    values = dict(signals) if signals is not None else fixed_signals(mission, trajectory)
+    formula = formula if formula is not None else mission.formula
+    Ks = {np.shape(p.position)[0] for p in poses.values()}
+    if len(Ks) != 1:
+        raise ValueError("all sampled frames need the same number of realisations")
+    return evaluate(formula, values, regions=mission.regions,
+                    frames=mission.frame_poses(poses), trace=trace, semantics=semantics,
+                    chunk=chunk)
+
+
+def robustness_support(
+    mission: Mission,
+    trajectory,
+    uncertain_frames: Sequence[str],
+    formula: ir.Formula | None = None,
+) -> tuple[float, float]:
+    """Sound a-priori ``(rho_min, rho_max)`` of the exact robustness of ``trajectory`` over
+    every pose of ``uncertain_frames`` (docs/risk.md, "Support of the robustness");
+    entries may be infinite."""
+    values = fixed_signals(mission, trajectory)
+    formula = formula if formula is not None else mission.formula
+    return robustness_bounds(formula, values, mission.regions, mission.frame_poses(),
+                             set(uncertain_frames))
+
+
+def definition_margins(
+    mission: Mission, trajectory, poses: Mapping[str, FramePose], values
+) -> dict[str, np.ndarray]:
+    """Per-realisation margin of each named predicate: its minimum over the times the
+    *nominal* plan's witness needs it (`compiler.margins`), +inf where never needed."""
+    step = mission.step
+    spec = intervals_to_steps(mission.source.spec, step)
+    masks = witness_masks(spec, {k: v[:, :1] for k, v in values.items()}, mission.regions,
+                          mission.frame_poses())
+    K = next(iter(poses.values())).position.shape[0]
+    out: dict[str, np.ndarray] = {}
+    for definition in mission.definitions:
+        formula = intervals_to_steps(definition.formula, step)
+        mask = masks.get(formula)
+        if mask is None or not mask.any():
+            out[definition.name] = np.full(K, np.inf)
+            continue
+        traces = batch_robustness(mission, trajectory, poses, formula=formula, trace=True,
+                                  signals=values)
+        out[definition.name] = traces[:, mask].min(axis=1)
+    return out

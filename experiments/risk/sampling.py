@@ -1,0 +1,82 @@
+"""Uncertainty levels and seeded Gaussian draws of frame poses (position [m], roll, pitch,
+yaw [rad], independent per axis; R = Rz Ry Rx, frame to world)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from stlmission.compiler import ir
+from stlmission.compiler.semantics.geometry import FramePose, rotation_matrices
+
+# Paper eq. humanPoses: x and y position variances [m^2] of the four levels (z: 0).
+PAPER_POSITION_VARIANCES: tuple[float, ...] = (0.125, 0.25, 0.5, 0.75)
+PAPER_RPY_MEAN: tuple[float, float, float] = (0.07, 0.07, 0.09)  # [rad]
+PAPER_RPY_VARIANCE: tuple[float, float, float] = (0.09, 0.09, 0.52)  # [rad^2]
+
+
+def sample_frame_poses(
+    uncertainty: ir.FrameUncertainty, K: int, rng: np.random.Generator
+) -> FramePose:
+    """Draw K poses of ``uncertainty.frame`` from its diagonal Gaussian.
+
+    Position [m] ~ N(position_mean, diag(position_variance [m^2])) and roll, pitch, yaw
+    [rad] ~ N(rpy_mean, diag(rpy_variance [rad^2])), all independent, world frame. The
+    draw order is fixed (positions (K, 3) first, then angles (K, 3)), so a seeded
+    generator gives reproducible poses. Returns a `FramePose` with position (K, 3) and
+    rotation (K, 3, 3) = Rz Ry Rx of the drawn angles.
+    """
+    if isinstance(K, bool) or not isinstance(K, int | np.integer) or K < 1:
+        raise ValueError(f"K must be a positive integer number of realisations, got {K!r}")
+    pos_sd = _std(uncertainty.position_variance, "position variance")
+    rpy_sd = _std(uncertainty.rpy_variance, "rpy variance")
+    position = np.asarray(uncertainty.position_mean, float) + rng.standard_normal((K, 3)) * pos_sd
+    rpy = np.asarray(uncertainty.rpy_mean, float) + rng.standard_normal((K, 3)) * rpy_sd
+    return FramePose(position, rotation_matrices(rpy))
+
+
+def _std(variance: Sequence[float], what: str) -> np.ndarray:
+    values = np.asarray(variance, dtype=float)
+    if values.shape != (3,) or not np.all(np.isfinite(values)) or np.any(values < 0):
+        raise ValueError(f"the {what} must be three finite non-negative numbers, got {variance}")
+    return np.sqrt(values)
+
+
+def sample_rpy(pose: FramePose) -> np.ndarray:
+    """Recover (K, 3) roll, pitch, yaw from Rz Ry Rx rotations (|pitch| < pi/2)."""
+    R = pose.rotation
+    roll = np.arctan2(R[:, 2, 1], R[:, 2, 2])
+    pitch = -np.arcsin(np.clip(R[:, 2, 0], -1.0, 1.0))
+    yaw = np.arctan2(R[:, 1, 0], R[:, 0, 0])
+    return np.stack([roll, pitch, yaw], axis=1)
+
+
+@dataclass(frozen=True)
+class RiskLevel:
+    """One uncertainty level: a name and the frame uncertainties it samples."""
+
+    name: str
+    uncertainties: tuple[ir.FrameUncertainty, ...]
+
+
+def paper_levels(frame: str = "operator") -> tuple[RiskLevel, ...]:
+    """The paper's four levels (eq. humanPoses): x, y position variance 0.125, 0.25, 0.5,
+    0.75 m^2 (z: 0) about the origin; attitude mean (0.07, 0.07, 0.09) rad, variance
+    (0.09, 0.09, 0.52) rad^2."""
+    return tuple(
+        RiskLevel(
+            f"p{i}_hum",
+            (ir.FrameUncertainty(frame, (0.0, 0.0, 0.0), (v, v, 0.0), PAPER_RPY_MEAN,
+                                 PAPER_RPY_VARIANCE),),
+        )
+        for i, v in enumerate(PAPER_POSITION_VARIANCES, start=1)
+    )
+
+
+def with_position_variance(
+    uncertainty: ir.FrameUncertainty, variance: Sequence[float]
+) -> ir.FrameUncertainty:
+    """``uncertainty`` with its position variance [m^2] replaced."""
+    return replace(uncertainty, position_variance=tuple(float(v) for v in variance))

@@ -13,6 +13,8 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 Combine = Callable[[Sequence[np.ndarray]], np.ndarray]
 
+IN_CACHE = 1 << 16  # trace elements (512 KiB) that stay in a core's cache
+
 
 class Semantics(Protocol):
     """The algebra a robustness walk uses: negation, n-ary min/max, forward windows, and
@@ -78,11 +80,16 @@ class ExactSemantics:
         return shift(trace, lo)
 
     def fast_until(self, lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
-        return exact_until(self, lhs, rhs, width)
+        # both forms are exact: the in-place recursion's `width` passes are cheaper while
+        # a trace stays in cache and lhs varies over the batch, the doubling form's
+        # log(width) passes (windows of lhs) otherwise
+        if lhs.shape[0] < rhs.shape[0] or lhs.size > IN_CACHE:
+            return doubling_until(self, lhs, rhs, width)
+        return recursive_until(lhs, rhs, width)
 
     def fast_release(self, lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
         # exact min/max commute with negation, so release is the dual until exactly
-        return self.negate(exact_until(self, self.negate(lhs), self.negate(rhs), width))
+        return self.negate(self.fast_until(self.negate(lhs), self.negate(rhs), width))
 
 
 class BoundSemantics(ExactSemantics):
@@ -167,8 +174,24 @@ def after_delay(out: np.ndarray, lhs: np.ndarray, lo: int, outer: Combine,
     return outer([window(lhs, 0, lo - 1), shift(out, lo)])
 
 
-def exact_until(exact: ExactSemantics, lhs: np.ndarray, rhs: np.ndarray, width: int
-                ) -> np.ndarray:
+def recursive_until(lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
+    """Exact ``lhs until[0, width] rhs`` by the recursion of `window_recursion` in two
+    preallocated buffers: U_j(k) = min(lhs(k), max(rhs(k), U_{j-1}(k+1)))."""
+    shape = np.broadcast_shapes(lhs.shape, rhs.shape)
+    out = np.empty(shape)
+    np.minimum(lhs, rhs, out=out)
+    buffer = np.empty(shape)
+    for _ in range(width):
+        buffer[:, :-1] = out[:, 1:]
+        buffer[:, -1] = out[:, -1]
+        np.maximum(buffer, rhs, out=buffer)
+        np.minimum(buffer, lhs, out=buffer)
+        out, buffer = buffer, out
+    return out
+
+
+def doubling_until(exact: ExactSemantics, lhs: np.ndarray, rhs: np.ndarray, width: int
+                   ) -> np.ndarray:
     """Exact ``lhs until[0, width] rhs`` in O(log width) passes.
 
     U_d(k) = max over k' in [k, k+d] of min(rhs(k'), min over [k, k'] of lhs). Two

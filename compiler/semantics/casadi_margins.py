@@ -1,39 +1,96 @@
 """CasADi margins of IR predicates over symbolic signals (the NLP side of `robustness`).
 
-Signals are CasADi matrices of shape (width, L): one column per sample k. The margin of a
-predicate is returned as a list of *components* (rows 1 x L, same units as
-`robustness._Evaluator.predicate`: divided by the predicate's scale) whose minimum is the
-exact margin; the exact planner constrains every component separately (``c >= t``), which
-is the exact epigraph of the min, with no smoothing.
-
-Two rewrites keep the NLP well conditioned without changing the value where it matters:
-
-- ``abs(E) <= c`` is split into the two components ``(c - E)/s`` and ``(c + E)/s`` (their
-  min is ``(c - |E|)/s`` exactly);
-- ``wrap(A - course)`` (course = atan2(v_y, v_x)) is written
-  ``atan2(sin A v_x - cos A v_y, cos A v_x + sin A v_y)``, the angle between the heading
-  A and the horizontal velocity. It equals the evaluator's value whenever the horizontal
-  speed is non-zero (the only case in which the heading disjunct is ever chosen, as the
-  vehicle moves), and needs neither a wrap nor the raw course angle, so its derivatives
-  scale as 1/|v_xy| instead of jumping by 2 pi. At v_xy = 0 it differs from NumPy's
-  atan2(0, 0) = 0 convention; the verification by the exact evaluator decides.
-- other ``wrap(a)`` is ``atan2(sin a, cos a)``; ``speed`` is ``sqrt(|v|^2 + 1e-12)``.
+Signals are CasADi matrices of shape (width, L), one column per sample. A predicate's
+margin is a list of *components* (rows 1 x L, divided by the predicate's scale) whose
+minimum is the exact margin, so the exact planner constrains each (``c >= t``), the exact
+epigraph of the min. ``abs(E) <= c`` gives the two components ``(c - E)/s``, ``(c + E)/s``;
+``wrap(A - course)`` is the regularised angle from the horizontal velocity to heading A
+(equal to the exact value while moving; the exact verification decides at rest); other
+``wrap(a)`` is ``atan2(sin a, cos a)`` and ``speed`` is ``sqrt(|v|^2 + SPEED_EPSILON)``.
+The expressions and derived signals are those of `expressions`, in `CasadiAlgebra`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import casadi
-import numpy as np
 
 from stlmission.compiler import ir
 from stlmission.compiler.semantics.arithmetic import BINARY_OPERATIONS
+from stlmission.compiler.semantics.expressions import (
+    course,
+    expression_value,
+    rotor_speed,
+    speed,
+)
 from stlmission.compiler.semantics.geometry import FramePose, region_faces
 
 SPEED_EPSILON = 1e-12  # [m^2/s^2] keeps d|v|/dv finite at rest
+HEADING_EPSILON = 1e-3  # [m/s] regularises the heading angle at rest
 
 Symbolic = casadi.MX | casadi.SX | casadi.DM
+
+
+@dataclass(frozen=True, slots=True)
+class CasadiAlgebra:
+    """CasADi values (width x L, or 1 x 1 for a constant) of IR expressions;
+    ``heading_epsilon`` [m/s] regularises the heading angle at rest."""
+
+    heading_epsilon: float = HEADING_EPSILON
+
+    def constant(self, value: float) -> Symbolic:
+        return casadi.DM(value)
+
+    def signal(self, signals: Mapping[str, Symbolic], ref: ir.SignalRef) -> Symbolic:
+        value = signals[ref.name]
+        return value if ref.component is None else value[ref.component, :]
+
+    def binary(self, op: str, lhs: Symbolic, rhs: Symbolic) -> Symbolic:
+        if lhs.shape != rhs.shape and lhs.numel() > 1 and rhs.numel() > 1:
+            lhs, rhs = _broadcast(lhs, rhs)
+        return BINARY_OPERATIONS[op](lhs, rhs)
+
+    def call(self, function: str, arg: Symbolic) -> Symbolic:
+        if function == "wrap":
+            return casadi.atan2(casadi.sin(arg), casadi.cos(arg))
+        if function == "abs":
+            return casadi.fabs(arg)
+        if function == "sqrt":
+            return casadi.sqrt(casadi.fmax(arg, 0))
+        if function == "norm":
+            return casadi.sqrt(casadi.sum1(arg**2))
+        if function == "sin":
+            return casadi.sin(arg)
+        return casadi.cos(arg)
+
+    def heading_difference(self, angle: Symbolic, signals: Mapping[str, Symbolic]
+                           ) -> Symbolic:
+        """wrap(A - course) as the angle from the horizontal velocity to heading A: no
+        wrap and no raw course, so its derivatives scale as 1/|v_xy| instead of jumping."""
+        v = signals["velocity"]
+        c, s = casadi.cos(angle), casadi.sin(angle)
+        return _atan2_regular(s * v[0, :] - c * v[1, :], c * v[0, :] + s * v[1, :],
+                              self.heading_epsilon)
+
+    def sqrt(self, value: Symbolic) -> Symbolic:
+        return casadi.sqrt(value)
+
+    def atan2(self, y: Symbolic, x: Symbolic) -> Symbolic:
+        return casadi.atan2(y, x)
+
+    def fmax(self, value: Symbolic, bound: float) -> Symbolic:
+        return casadi.fmax(value, bound)
+
+    def sum_squares(self, vector: Symbolic) -> Symbolic:
+        return casadi.sum1(vector**2)
+
+    def unknown(self, e: ir.Expr) -> Exception:
+        return ValueError(f"cannot build a CasADi expression for {e!r}")
+
+
+CASADI = CasadiAlgebra()
 
 
 def state_signals(states: Symbolic, rotor_count: int, force_coefficient: float
@@ -52,12 +109,12 @@ def state_signals(states: Symbolic, rotor_count: int, force_coefficient: float
         "pitch": states[4, :],
         "yaw": states[5, :],
         "velocity": v,
-        "speed": casadi.sqrt(casadi.sum1(v**2) + SPEED_EPSILON),
-        "horizontal_speed": casadi.sqrt(casadi.sum1(v[0:2, :] ** 2) + SPEED_EPSILON),
+        "speed": speed(CASADI, v, SPEED_EPSILON),
+        "horizontal_speed": speed(CASADI, v[0:2, :], SPEED_EPSILON),
         "angular_velocity": states[9:12, :],
-        "course": casadi.atan2(v[1, :], v[0, :]),
+        "course": course(CASADI, v[0, :], v[1, :]),
         "rotor_force": xi,
-        "rotor_speed": casadi.sqrt(casadi.fmax(xi, 0) / force_coefficient),
+        "rotor_speed": rotor_speed(CASADI, xi, force_coefficient),
     }
 
 
@@ -84,54 +141,8 @@ def expr_value(e: ir.Expr, signals: Mapping[str, Symbolic],
                heading_epsilon: float | None = None) -> Symbolic:
     """CasADi value (width x L, or 1 x 1 for a constant) of an IR expression;
     ``heading_epsilon`` [m/s] regularises the heading angle (default ``HEADING_EPSILON``)."""
-    if isinstance(e, ir.Const):
-        return casadi.DM(e.value)
-    if isinstance(e, ir.SignalRef):
-        value = signals[e.name]
-        return value if e.component is None else value[e.component, :]
-    if isinstance(e, ir.Negate):
-        return -expr_value(e.arg, signals, heading_epsilon)
-    if isinstance(e, ir.Binary):
-        lhs = expr_value(e.lhs, signals, heading_epsilon)
-        rhs = expr_value(e.rhs, signals, heading_epsilon)
-        if lhs.shape != rhs.shape and lhs.numel() > 1 and rhs.numel() > 1:
-            lhs, rhs = _broadcast(lhs, rhs)
-        return BINARY_OPERATIONS[e.op](lhs, rhs)
-    if isinstance(e, ir.Call):
-        if e.function == "wrap":
-            heading = _heading_difference(e.args[0], signals, heading_epsilon)
-            if heading is not None:
-                return heading
-            arg = expr_value(e.args[0], signals, heading_epsilon)
-            return casadi.atan2(casadi.sin(arg), casadi.cos(arg))
-        arg = expr_value(e.args[0], signals, heading_epsilon)
-        if e.function == "abs":
-            return casadi.fabs(arg)
-        if e.function == "sqrt":
-            return casadi.sqrt(casadi.fmax(arg, 0))
-        if e.function == "norm":
-            return casadi.sqrt(casadi.sum1(arg**2))
-        if e.function == "sin":
-            return casadi.sin(arg)
-        if e.function == "cos":
-            return casadi.cos(arg)
-    raise ValueError(f"cannot build a CasADi expression for {e!r}")
-
-
-def _heading_difference(arg: ir.Expr, signals: Mapping[str, Symbolic],
-                        epsilon: float | None = None) -> Symbolic | None:
-    """wrap(A - course) as the angle from the horizontal velocity to heading A."""
-    if not (isinstance(arg, ir.Binary) and arg.op == "-"
-            and isinstance(arg.rhs, ir.SignalRef) and arg.rhs.name == "course"):
-        return None
-    angle = expr_value(arg.lhs, signals, epsilon)
-    v = signals["velocity"]
-    c, s = casadi.cos(angle), casadi.sin(angle)
-    return _atan2_regular(s * v[0, :] - c * v[1, :], c * v[0, :] + s * v[1, :],
-                          HEADING_EPSILON if epsilon is None else epsilon)
-
-
-HEADING_EPSILON = 1e-3  # [m/s] regularises the heading angle at rest
+    algebra = CASADI if heading_epsilon is None else CasadiAlgebra(heading_epsilon)
+    return expression_value(e, signals, algebra)
 
 
 def _atan2_regular(y: Symbolic, x: Symbolic, epsilon: float = HEADING_EPSILON) -> Symbolic:
@@ -200,14 +211,3 @@ def exact_max(rows: Sequence[Symbolic]) -> Symbolic:
     for row in rows[1:]:
         out = casadi.fmax(out, row)
     return out
-
-
-def predicate_margin(p: ir.Predicate, signals, regions, frames, length: int) -> Symbolic:
-    """The exact margin (1 x L) of a predicate: min of its components."""
-    return exact_min(predicate_components(p, signals, regions, frames, length))
-
-
-def face_numbers(region: ir.Region, frames: Mapping[str, FramePose]
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """World faces (F, 3), (F,) of a region at the nominal frame poses."""
-    return region_faces(region, frames)

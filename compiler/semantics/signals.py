@@ -22,6 +22,7 @@ from stlmission.compiler.language.units import (
     VELOCITY,
     Dimension,
 )
+from stlmission.compiler.semantics.expressions import NUMPY, course, rotor_speed, speed
 
 ROTORS = -1  # width placeholder: one entry per rotor of the vehicle
 
@@ -144,7 +145,7 @@ def trajectory_signals(
             out[name] = stack((name,))
         elif name in ("speed", "horizontal_speed"):
             v = components(VELOCITY_COLUMNS[: dimension if name == "speed" else 2])
-            out[name] = np.sqrt(sum(component**2 for component in v))[None]
+            out[name] = speed(NUMPY, v)[None]
         elif name == "euler":
             out[name] = stack(EULER_COLUMNS)
         elif name in EULER_COLUMNS:
@@ -153,7 +154,7 @@ def trajectory_signals(
             out[name] = stack(ANGULAR_VELOCITY_COLUMNS)
         elif name == "course":
             v = components(VELOCITY_COLUMNS[:2])
-            out[name] = np.arctan2(v[1], v[0])[None]
+            out[name] = course(NUMPY, v[0], v[1])[None]
         elif name == "rotor_force":
             out[name] = stack(rotor_columns("xi", rotor_count))
         elif name == "rotor_speed":
@@ -166,7 +167,7 @@ def trajectory_signals(
                 )
             else:
                 forces = stack(rotor_columns("xi", rotor_count))
-                out[name] = np.sqrt(np.maximum(forces, 0.0) / force_coefficient)
+                out[name] = rotor_speed(NUMPY, forces, force_coefficient)
         else:
             raise TrajectoryError(f"unknown vehicle signal '{name}'")
     return out

@@ -12,7 +12,12 @@ from stlmission.compiler.language.parse import parse_formula_text
 from stlmission.compiler.language.resolve import resolve_formula
 from stlmission.compiler.normalize import intervals_to_steps
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
-from stlmission.compiler.semantics.robustness import SmoothSemantics, robustness
+from stlmission.compiler.semantics.robustness import (
+    ExactSemantics,
+    SmoothSemantics,
+    evaluate,
+    robustness,
+)
 
 XS = np.array([0.6, 0.7, 0.8, 0.9, 1.5, 2.0])
 YS = np.array([-1.0, -1.0, 0.2, -1.0, -1.0, -1.0])
@@ -216,3 +221,59 @@ def test_always_matches_the_definition(values, lo, width):
                        {"x": values}, trace=True)
     expected = [min(values[min(j, 29)] for j in range(k + lo, k + hi + 1)) for k in range(30)]
     np.testing.assert_allclose(trace, expected)
+
+
+# -- the algebra's optional fast forms and batches of frame poses -------------------------
+class _NoFastForm(ExactSemantics):
+    """The exact algebra without fast until/release: the walk's recursion runs instead."""
+
+    def fast_until(self, lhs, rhs, width):
+        return None
+
+    def fast_release(self, lhs, rhs, width):
+        return None
+
+
+@settings(max_examples=80, deadline=None)
+@given(arrays(np.float64, (2, 5, 30), elements=st.floats(-1, 1, width=32)),
+       st.integers(0, 6), st.integers(0, 20), st.sampled_from(["until", "release"]),
+       st.booleans())
+def test_fast_until_and_release_equal_the_recursion(values, lo, width, op, shared):
+    # shared: lhs is one trace for the whole batch (the fast form's other branch)
+    hi = lo + width
+    f = parse_formula(f"(x >= 0) {op}[{lo} s, {hi} s] (y >= 0)", ["x", "y"])
+    data = {"x": values[0, :1] if shared else values[0], "y": values[1]}
+    fast = robustness(f, data, trace=True)
+    slow = robustness(f, data, trace=True, semantics=_NoFastForm())
+    np.testing.assert_array_equal(fast, slow)
+    if op == "until":
+        lhs = np.broadcast_to(data["x"], values[1].shape)
+        expected = [_until_by_definition(a, b, lo, hi) for a, b in zip(lhs, values[1], strict=True)]
+        np.testing.assert_allclose(fast, expected)
+
+
+def test_a_batch_of_frame_poses_equals_pose_by_pose():
+    box = ir.Region("box", ir.Box((-1.0, -0.5, 0.0), (1.0, 0.5, 2.0)), frame="f")
+    wedge = ir.Region("wedge", ir.Polytope(((1.0, 1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
+                                           (1.0, 0.5, 1.0)), frame="f")
+    position_ref = ir.SignalRef("position")
+    f = ir.And((
+        ir.Eventually(ir.StepInterval(0, 3), ir.InRegion(position_ref, "box")),
+        ir.Or((ir.InRegion(position_ref, "wedge"),
+               parse_formula("x >= 0.9", ["x"]))),
+    ))
+    rng = np.random.default_rng(1)
+    position = rng.uniform(-1, 1, (8, 3))
+    x = rng.uniform(0, 1, 8)
+    K = 7
+    poses = FramePose(rng.normal(0, 0.3, (K, 3)),
+                      np.stack([rotation_matrix(*rng.normal(0, 0.5, 3)) for _ in range(K)]))
+    regions = {"box": box, "wedge": wedge}
+    signals = {"position": position[None], "x": x[None]}
+    one_by_one = [robustness(f, signals, regions=regions,
+                             frames={"f": FramePose(poses.position[k], poses.rotation[k])})
+                  for k in range(K)]
+    batched = evaluate(f, {"position": position.T[:, None, :], "x": x[None, None, :]},
+                       regions=regions, frames={"f": poses}, chunk=3)
+    assert batched.shape == (K,)
+    np.testing.assert_allclose(batched, np.ravel(one_by_one), atol=1e-12)

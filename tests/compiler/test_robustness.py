@@ -11,6 +11,7 @@ from stlmission.compiler.language.frontend import parse_formula
 from stlmission.compiler.language.parse import parse_formula_text
 from stlmission.compiler.language.resolve import resolve_formula
 from stlmission.compiler.normalize import intervals_to_steps
+from stlmission.compiler.semantics.bounds import robustness_bounds
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.compiler.semantics.robustness import (
     ExactSemantics,
@@ -277,3 +278,20 @@ def test_a_batch_of_frame_poses_equals_pose_by_pose():
                        regions=regions, frames={"f": poses}, chunk=3)
     assert batched.shape == (K,)
     np.testing.assert_allclose(batched, np.ravel(one_by_one), atol=1e-12)
+
+
+def test_bounds_over_every_pose_of_a_frame():
+    box = ir.Region("box", ir.Box((0.0, 0.0, 0.0), (2.0, 1.0, 4.0)), frame="f")  # inradius 0.5
+    inside = ir.InRegion(ir.SignalRef("position"), "box", scale=0.5)
+    high = parse_formula("x >= 0.2", ["x"])
+    signals = {"position": np.zeros((3, 1, 4)), "x": np.full((1, 1, 4), 0.5)}
+    frames = {"f": FramePose(np.zeros(3), np.eye(3))}
+
+    def bounds(f):
+        return robustness_bounds(f, signals, {"box": box}, frames, {"f"})
+
+    assert bounds(inside) == (-np.inf, pytest.approx(1.0))
+    assert bounds(ir.Not(inside)) == (pytest.approx(-1.0), np.inf)  # negation swaps them
+    assert bounds(ir.And((high, inside))) == (-np.inf, pytest.approx(0.3))
+    assert bounds(ir.Or((high, inside))) == (pytest.approx(0.3), pytest.approx(1.0))
+    assert bounds(high) == (pytest.approx(0.3), pytest.approx(0.3))

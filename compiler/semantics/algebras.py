@@ -81,9 +81,9 @@ class ExactSemantics:
 
     def fast_until(self, lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
         # both forms are exact: the in-place recursion's `width` passes are cheaper while
-        # a trace stays in cache and lhs varies over the batch, the doubling form's
-        # log(width) passes (windows of lhs) otherwise
-        if lhs.shape[0] < rhs.shape[0] or lhs.size > IN_CACHE:
+        # lhs varies over a batch of traces that stays in cache, the doubling form's
+        # log(width) passes (windows of lhs) otherwise, and for one trace fewer calls
+        if lhs.shape[0] == 1 or lhs.shape[0] < rhs.shape[0] or lhs.size > IN_CACHE:
             return doubling_until(self, lhs, rhs, width)
         return recursive_until(lhs, rhs, width)
 

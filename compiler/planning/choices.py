@@ -125,7 +125,7 @@ def choice_margins(choices: list[AtomChoice], components: Components):
 def sliced_components(signals, regions, frames, length: int,
                       heading_epsilon: float | None = None) -> Components:
     """`choice_margins`' components from whole-trajectory signals (width x ``length``;
-    ``heading_epsilon``: `casadi_predicates.expr_value`)."""
+    ``heading_epsilon``: `casadi_margins.expr_value`)."""
     def components(pred: ir.Predicate, times: np.ndarray) -> list:
         rows = predicate_components(pred, signals, regions, frames, length, heading_epsilon)
         return [row[:, times.tolist()] for row in rows]

@@ -145,7 +145,7 @@ class SmoothRobustness:
     NLP wants k = 0 only). Each subformula is then built and lifted only on the samples
     its parents read (`needed_columns`); its row's other entries are whatever ``lift``
     puts there and are never read. ``heading_epsilon`` [m/s]: the heading angle's
-    regularisation at rest (`casadi_predicates.expr_value`; None: its default).
+    regularisation at rest (`casadi_margins.expr_value`; None: its default).
     """
 
     def __init__(self, signals: Mapping[str, Symbolic], regions: Mapping[str, ir.Region],
@@ -235,7 +235,7 @@ class SmoothRobustness:
 
     def _recursion(self, interval: ir.StepInterval, lhs: Symbolic, rhs: Symbolic,
                    until: bool, cols: Columns) -> Symbolic:
-        """Until (``until``) or release: the recursion of `robustness._window_recursion`
+        """Until (``until``) or release: the recursion of `algebras.window_recursion`
         and `_after_delay`, one lifted row per level, each on the samples the next level
         reads. Release uses the algebra's own max/min (not -until(-.), which would turn
         the under-approximation into an over-approximation), as the NumPy evaluator."""

@@ -52,7 +52,7 @@ def test_casadi_smooth_robustness_equals_numpy(specs, seed):
     numeric = mission.robustness(table, semantics=SmoothSemantics(10.0))
     exact = mission.robustness(table)
     # equal up to the NLP's regularisations: |v| with a 1e-12 m^2/s^2 floor and the
-    # heading angle with a 1e-3 m/s floor (casadi_predicates), well below 1e-4 here
+    # heading angle with a 1e-3 m/s floor (casadi_margins), well below 1e-4 here
     assert symbolic == pytest.approx(numeric, abs=1e-4)
     assert symbolic <= exact + 1e-9
 

@@ -1,21 +1,21 @@
-"""The runtime configuration (``specs/runtime.toml``): monitor, replanner, plant, controller.
+"""The runtime configuration: monitor, replanner, plant, controller, random families.
 
-Every number a user may change lives in that file (the paper's Table "tableParamters"
-values are its defaults); code never hard-codes them. ``load_runtime_config(path,
-overrides)`` reads it, checks every key and type, and applies ``section.key=value``
-overrides (the CLI's ``--set``). Errors are `RuntimeConfigError` with ``file: key: plain
-sentence``.
+The defaults ship inside the package (``runtime/runtime.toml``; ``specs/runtime.toml`` in a
+checkout is a link to it); code never hard-codes those numbers. Errors are
+`RuntimeConfigError` with ``file: key: plain sentence``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from stlmission.compiler.toml_schema import POSITIVE, did_you_mean, from_table, number, read_toml
+from stlmission.runtime.disturbances import FAMILIES
 
 __all__ = [
     "DEFAULT_CONFIG_PATH",
@@ -30,7 +30,8 @@ __all__ = [
     "load_runtime_config",
 ]
 
-DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[1] / "specs" / "runtime.toml"
+# package data, so an installed wheel finds its defaults too
+DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent / "runtime.toml"
 
 
 class RuntimeConfigError(ValueError):
@@ -42,8 +43,8 @@ class MonitorConfig:
     """Event monitor: zeta [m], T_e [s], kappa_crit [m] (paper Table tableParamters) and the
     lookahead [s] of the predicted-margin check (0: the paper's check only)."""
 
-    zeta: float
-    T_e: float
+    zeta: float = field(metadata=POSITIVE)
+    T_e: float = field(metadata=POSITIVE)
     kappa_crit: float
     lookahead: float
 
@@ -64,21 +65,21 @@ class DeviationWeights:
 class ReplannerConfig:
     """Recovery problem (paper eq. eventDrivenProblem); see ``specs/runtime.toml``."""
 
-    T_g: float
-    t_c: float
+    T_g: float = field(metadata=POSITIVE)
+    t_c: float = field(metadata=POSITIVE)
     w_r: float
     w_u: float
-    N_r: int
-    min_recovery_time: float
-    margin_ramp_time: float
+    N_r: int = field(metadata=POSITIVE)
+    min_recovery_time: float = field(metadata=POSITIVE)
+    margin_ramp_time: float = field(metadata=POSITIVE)
     slack_weight: float
-    input_scale: float
-    tilt_limit: float
-    max_iter: int
+    input_scale: float = field(metadata=POSITIVE)
+    tilt_limit: float = field(metadata=POSITIVE)
+    max_iter: int = field(metadata=POSITIVE)
     solver: str
     qpsol: str
     compiled_dynamics: bool
-    predict_step: float
+    predict_step: float = field(metadata=POSITIVE)
     deviation_weights: DeviationWeights
     # extra options of each solver plugin; an absent table means none
     ipopt: Mapping[str, Any] = field(default_factory=dict)
@@ -91,15 +92,15 @@ class ReplannerConfig:
 class PlantConfig:
     """Plant: integration step [s] and rotor time constant [s]."""
 
-    step: float
-    rotor_time_constant: float
+    step: float = field(metadata=POSITIVE)
+    rotor_time_constant: float = field(metadata=POSITIVE)
 
 
 @dataclass(frozen=True)
 class ControllerConfig:
     """Tracking controller gains and period (units per field in ``specs/runtime.toml``)."""
 
-    period: float
+    period: float = field(metadata=POSITIVE)
     position_gain: float
     velocity_gain: float
     integral_gain: float
@@ -113,7 +114,7 @@ class ControllerConfig:
 class SimulationConfig:
     """Recording period [s] of the flight table and the time [s] flown past the plan."""
 
-    record_step: float
+    record_step: float = field(metadata=POSITIVE)
     tail: float
 
 
@@ -149,15 +150,8 @@ SECTIONS: dict[str, type] = {
     "controller": ControllerConfig,
     "simulation": SimulationConfig,
 }
-RANDOM_PREFIX = "random_"
-POSITIVE = {
-    "monitor": ("zeta", "T_e"),
-    "replanner": ("T_g", "t_c", "N_r", "min_recovery_time", "margin_ramp_time", "input_scale",
-                  "tilt_limit", "max_iter", "predict_step"),
-    "plant": ("step", "rotor_time_constant"),
-    "controller": ("period",),
-    "simulation": ("record_step",),
-}
+# the random families' range tables, e.g. [random_gusts] (names from `disturbances.FAMILIES`)
+RANDOM_TABLES = {f"random_{family.ranges}": family.ranges for family in FAMILIES.values()}
 SOLVERS = ("sqpmethod", "fatrop", "ipopt")
 
 
@@ -167,7 +161,7 @@ def load_runtime_config(
     """Reads and checks a runtime config.
 
     Args:
-        path: TOML file; default ``specs/runtime.toml``.
+        path: TOML file; default `DEFAULT_CONFIG_PATH` (the packaged defaults).
         overrides: ``{"replanner.t_c": "0.2", ...}``; values are parsed as TOML values.
 
     Returns:
@@ -178,14 +172,7 @@ def load_runtime_config(
             wrong type, a value is out of range, or an override names no key.
     """
     source = str(path if path is not None else DEFAULT_CONFIG_PATH)
-    try:
-        with open(source, "rb") as stream:
-            table = tomllib.load(stream)
-    except OSError as error:
-        raise RuntimeConfigError(
-            f"{source}: cannot read runtime config: {error.strerror}") from None
-    except tomllib.TOMLDecodeError as error:
-        raise RuntimeConfigError(f"{source}: invalid TOML: {error}") from None
+    table = read_toml(source, RuntimeConfigError, "runtime config")
     for key, text in (overrides or {}).items():
         _apply_override(table, key, text, source)
     return _config_from_table(table, source)
@@ -205,24 +192,22 @@ def _apply_override(table: dict[str, Any], key: str, text: str, source: str) -> 
             raise RuntimeConfigError(f"--set {key}: {source} has no section '{part}'")
         node = node[part]
     if parts[-1] not in node:
-        close = difflib.get_close_matches(parts[-1], list(node), n=1)
-        hint = f" (did you mean '{close[0]}'?)" if close else ""
-        raise RuntimeConfigError(f"--set {key}: no such key in {source}{hint}")
+        raise RuntimeConfigError(
+            f"--set {key}: no such key in {source}{did_you_mean(parts[-1], node)}")
     node[parts[-1]] = value
 
 
 def _config_from_table(table: Mapping[str, Any], source: str) -> RuntimeConfig:
-    known = set(SECTIONS)
+    known = sorted({*SECTIONS, *RANDOM_TABLES})
     for key in table:
-        if key not in known and not key.startswith(RANDOM_PREFIX):
-            close = difflib.get_close_matches(key, sorted(known), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            raise RuntimeConfigError(f"{source}: {key}: unknown section{hint}")
+        if key not in known:
+            raise RuntimeConfigError(
+                f"{source}: {key}: unknown section{did_you_mean(key, known)}")
     sections: dict[str, Any] = {}
     for name, cls in SECTIONS.items():
         if name not in table or not isinstance(table[name], Mapping):
             raise RuntimeConfigError(f"{source}: {name}: missing section [{name}]")
-        sections[name] = _dataclass_from(cls, table[name], source, name)
+        sections[name] = from_table(cls, table[name], source, name, RuntimeConfigError)
     replanner: ReplannerConfig = sections["replanner"]
     if replanner.solver not in SOLVERS:
         raise RuntimeConfigError(
@@ -235,66 +220,10 @@ def _config_from_table(table: Mapping[str, Any], source: str) -> RuntimeConfig:
             f"the event period T_e ({monitor.T_e} s)")
     random: dict[str, dict[str, float]] = {}
     for key, value in table.items():
-        if key.startswith(RANDOM_PREFIX):
+        if key in RANDOM_TABLES:
             if not isinstance(value, Mapping):
                 raise RuntimeConfigError(f"{source}: {key}: expected a table")
-            random[key[len(RANDOM_PREFIX):]] = {
-                k: _number(v, f"{key}.{k}", source) for k, v in value.items()}
+            random[RANDOM_TABLES[key]] = {
+                k: number(v, f"{source}: {key}.{k}", RuntimeConfigError)
+                for k, v in value.items()}
     return RuntimeConfig(**sections, random=random, source=source)
-
-
-def reject_unknown_keys(table: Mapping[str, Any], known, where: str,
-                        error: type[Exception]) -> None:
-    """Raise ``error("where.key: unknown key (did you mean ...?)")`` for a key not known."""
-    for key in table:
-        if key not in known:
-            close = difflib.get_close_matches(key, list(known), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            raise error(f"{where}.{key}: unknown key{hint}")
-
-
-def _dataclass_from(cls: type, table: Mapping[str, Any], source: str, prefix: str) -> Any:
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    reject_unknown_keys(table, fields, f"{source}: {prefix}", RuntimeConfigError)
-    values: dict[str, Any] = {}
-    for name, spec in fields.items():
-        where = f"{prefix}.{name}"
-        if name not in table and spec.default_factory is not dataclasses.MISSING:
-            continue  # an optional table (solver options)
-        if name not in table:
-            raise RuntimeConfigError(f"{source}: {where}: missing key")
-        raw = table[name]
-        kind = spec.type if isinstance(spec.type, str) else getattr(spec.type, "__name__", "")
-        if kind == "DeviationWeights":
-            if not isinstance(raw, Mapping):
-                raise RuntimeConfigError(f"{source}: {where}: expected a table")
-            values[name] = _dataclass_from(DeviationWeights, raw, source, where)
-        elif kind == "int":
-            if isinstance(raw, bool) or not isinstance(raw, int):
-                raise RuntimeConfigError(f"{source}: {where}: expected an integer, got {raw!r}")
-            values[name] = raw
-        elif kind.startswith("Mapping"):
-            if not isinstance(raw, Mapping):
-                raise RuntimeConfigError(f"{source}: {where}: expected a table")
-            values[name] = dict(raw)
-        elif kind == "bool":
-            if not isinstance(raw, bool):
-                raise RuntimeConfigError(f"{source}: {where}: expected true or false, got {raw!r}")
-            values[name] = raw
-        elif kind == "str":
-            if not isinstance(raw, str):
-                raise RuntimeConfigError(f"{source}: {where}: expected a string, got {raw!r}")
-            values[name] = raw
-        else:
-            values[name] = _number(raw, where, source)
-            if values[name] < 0.0:
-                raise RuntimeConfigError(f"{source}: {where}: must be >= 0, got {raw}")
-        if name in POSITIVE.get(prefix, ()) and values[name] <= 0:
-            raise RuntimeConfigError(f"{source}: {where}: must be positive, got {raw}")
-    return cls(**values)
-
-
-def _number(value: Any, key: str, source: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise RuntimeConfigError(f"{source}: {key}: expected a number, got {value!r}")
-    return float(value)

@@ -1,41 +1,7 @@
 """Tracking controller: cascaded position / geometric attitude control of a fully actuated
-multirotor, with the plan's states and inputs as feed-forward.
-
-Given the measured paper state x (``compiler.dynamics``) and the reference state and input
-``(x*, u*)`` at the same time:
-
-- force (world frame) ``f = R* G_f xi* - (f_hat - f*) + m (K_p e_p + K_d e_v + K_i int e_p)``,
-  where ``f_hat`` is the external force estimated by `ForceObserver` (``[controller]
-  observer_gain``) and ``f*`` the one the reference was planned against (zero on the
-  nominal plan; a recovery planned in a gust assumes the estimate at its trigger), and
-  ``R* G_f xi*`` is the reference's own thrust (its acceleration minus gravity, so the plan's
-  rotor forces are the feed-forward) and ``e_p = p* - p``, ``e_v = v* - v``; the integral is
-  clipped to ``integral_limit`` [m s] per axis (anti-windup);
-- attitude target: the reference attitude turned by the smallest rotation that takes the
-  reference's force ``R* G_f xi*`` onto ``f`` (heading kept, `tilted_attitude`): without
-  feedback it is the plan's attitude; a large correction (a gust) is produced by tilting
-  the thrust, as on any multirotor, since the tilted rotors give little lateral force;
-- torque (body) ``tau = G_tau xi* - w* x J w* + w x J w - J (K_R e_R + K_w e_w)`` with the
-  geometric errors of Lee et al. (2010): ``e_R = vee(R*^T R - R^T R*) / 2``,
-  ``e_w = w - R^T R* w*``;
-- allocation through G: ``xi = pinv(G) (R^T f, tau)`` with saturation handled in priority
-  order (weight, roll/pitch torque, rest of the force, yaw torque; each stage scaled down
-  to stay within ``[force_min, force_max]`` [N], see `TrackingController.allocate`), plus
-  the rotor-lag feed-forward ``rotor_time_constant * u*`` (u* = d xi*/dt from the plan).
-
-A flat (rank-4) vehicle would need the thrust direction to follow the attitude; the
-shipped tilted hexarotor is fully actuated (rank 6), so attitude tracks the plan's attitude
-and the lateral force comes from the tilted rotors.
-
-Measured tracking without disturbances (``tests/test_runtime.py``, bound asserted 2 cm): on
-the handover stand-in reference (example path flown and recorded), max position error
-5 mm, median 0.13 mm, at a 5 ms control period and 1 ms plant step.
-
-Gust rejection (``benchmarks/bench_replanner.py``, 50 random step gusts of 12-20 N on the
-planned handover): largest deviation per flight median 0.16 m, at most 0.24 m; without the
-observer (``observer_gain = 0``) median 0.71 m, at most 0.90 m. What remains is the time
-the vehicle takes to lean into the gust (about 0.6 rad for 20 N; its level lateral
-authority is only about 4 N): the attitude loop (K_R, K_omega) bounds it, not the observer.
+multirotor, with the plan's states and inputs as feed-forward and an external-force
+observer. The control law, its allocation and its measured behaviour are in
+``docs/runtime.md``.
 """
 
 from __future__ import annotations

@@ -1,32 +1,14 @@
 """Disturbances of a flight: gusts, impulses, wind, rotor faults, the worker moving.
 
-Kinds (SI units; forces in the world frame, torques in the body frame):
-
-- ``gust``: force ``force`` [N] (and optional ``torque`` [N m]) from ``start`` [s] for
-  ``duration`` [s]; ``shape = "step"`` (default) or ``"smooth"`` (1 - cos rise and fall).
-- ``impulse``: ``impulse`` [N s] (optional ``angular`` [N m s]) at ``time`` [s]: an
-  instantaneous change of velocity.
-- ``wind``: air velocity ``velocity + amplitude sin(2 pi frequency t + phase)`` [m/s] from
-  ``start`` for ``duration`` (default: the whole flight) acting through linear drag:
-  force = ``drag`` [N s/m] (air velocity - vehicle velocity).
-- ``rotor_loss``: rotor ``rotor`` (1-based, as column ``xi_<rotor>``) keeps ``efficiency``
-  in [0, 1] of its force from ``start`` [s] on, reached linearly over ``ramp`` [s].
-- ``worker``: frame ``frame`` (default "operator") moves by ``offset`` [m] (world) and
-  ``yaw`` [rad] about its origin, from ``start`` [s], as a jump (``duration = 0``) or a
-  linear drift over ``duration`` [s]; the regions in that frame move with it.
-
-A disturbance file is TOML with one array of tables per kind (``[[gust]]``, ...); see
-``specs/disturbances/``. Errors are `DisturbanceError`: ``file: key: plain sentence``.
-Seeded random families for sweeps: `random_gusts`, `random_impulses`, `random_wind`,
-`random_rotor_loss`, `random_worker`; their ranges are in ``specs/runtime.toml``.
+A disturbance file is TOML with one array of tables per kind (``[[gust]]``, ...; the keys
+and units of each kind are in ``docs/runtime.md``). Errors are `DisturbanceError`:
+``file: key: plain sentence``. `FAMILIES` names the seeded random families of sweeps.
 """
 
 from __future__ import annotations
 
-import difflib
 import math
-import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,17 +16,20 @@ from typing import Any
 import numpy as np
 
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
-from stlmission.runtime.config import reject_unknown_keys
+from stlmission.compiler.toml_schema import did_you_mean, read_toml, reject_unknown_keys
 
 __all__ = [
+    "FAMILIES",
     "DisturbanceError",
     "Disturbances",
+    "Family",
     "Gust",
     "Impulse",
     "RotorLoss",
     "Wind",
     "WorkerMove",
     "load_disturbances",
+    "random_family",
     "random_gusts",
     "random_impulses",
     "random_rotor_loss",
@@ -233,6 +218,10 @@ _KINDS: dict[str, dict[str, tuple[str, bool]]] = {
     "worker": {"frame": ("str", False), "start": ("nonneg", True), "offset": ("vec", True),
                "yaw": ("num", False), "duration": ("nonneg", False)},
 }
+_CLASSES: dict[str, tuple[type, str]] = {  # kind -> (class, `Disturbances` list)
+    "gust": (Gust, "gusts"), "impulse": (Impulse, "impulses"), "wind": (Wind, "winds"),
+    "rotor_loss": (RotorLoss, "rotor_losses"), "worker": (WorkerMove, "workers"),
+}
 _SHAPES = ("step", "smooth")
 DEFAULT_WORKER_FRAME = "operator"
 
@@ -244,16 +233,8 @@ def load_disturbances(path: str | Path) -> Disturbances:
         DisturbanceError: The file cannot be read or parsed, or a key is unknown, missing
             or has a wrong value; the message names the file and the key.
     """
-    source = str(path)
-    try:
-        with open(path, "rb") as stream:
-            table = tomllib.load(stream)
-    except OSError as error:
-        raise DisturbanceError(f"{source}: cannot read disturbance file: {error.strerror}"
-                               ) from None
-    except tomllib.TOMLDecodeError as error:
-        raise DisturbanceError(f"{source}: invalid TOML: {error}") from None
-    return disturbances_from_table(table, source)
+    table = read_toml(path, DisturbanceError, "disturbance file")
+    return disturbances_from_table(table, str(path))
 
 
 def disturbances_from_table(table: Mapping[str, Any], source: str) -> Disturbances:
@@ -264,26 +245,18 @@ def disturbances_from_table(table: Mapping[str, Any], source: str) -> Disturbanc
     out = Disturbances(sources=[source])
     for kind, entries in table.items():
         if kind not in _KINDS:
-            close = difflib.get_close_matches(kind, list(_KINDS), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            raise DisturbanceError(f"{source}: {kind}: unknown disturbance kind{hint}; "
+            raise DisturbanceError(f"{source}: {kind}: unknown disturbance kind"
+                                   f"{did_you_mean(kind, _KINDS)}; "
                                    f"known kinds are {', '.join(_KINDS)}")
         if not isinstance(entries, list):
             raise DisturbanceError(f"{source}: {kind}: write it as an array of tables, "
                                    f"[[{kind}]]")
+        cls, attribute = _CLASSES[kind]
         for index, entry in enumerate(entries):
             values = _entry(kind, index, entry, source)
-            if kind == "gust":
-                out.gusts.append(Gust(**values))
-            elif kind == "impulse":
-                out.impulses.append(Impulse(**values))
-            elif kind == "wind":
-                out.winds.append(Wind(**values))
-            elif kind == "rotor_loss":
-                out.rotor_losses.append(RotorLoss(**values))
-            else:
+            if kind == "worker":
                 values.setdefault("frame", DEFAULT_WORKER_FRAME)
-                out.workers.append(WorkerMove(**values))
+            getattr(out, attribute).append(cls(**values))
     return out
 
 
@@ -418,3 +391,34 @@ def random_worker(seed: int, frame: str = DEFAULT_WORKER_FRAME,
                       tuple(float(v) for v in offset),  # type: ignore[arg-type]
                       float(rng.uniform(-r["yaw_max"], r["yaw_max"])))
     return Disturbances(workers=[move], sources=[f"random_worker(seed={seed})"])
+
+
+@dataclass(frozen=True)
+class Family:
+    """A seeded random family of sweeps: its ranges table (``[random_<ranges>]`` of the
+    runtime config) and its draw from (seed, the vehicle's rotor count)."""
+
+    ranges: str
+    draw: Callable[[int, int], Disturbances]
+
+
+# the one list of the family names: sweep configs, the runtime config and the sweep stages
+FAMILIES: dict[str, Family] = {
+    "gust": Family("gusts", lambda seed, rotors: random_gusts(seed)),
+    "impulse": Family("impulses", lambda seed, rotors: random_impulses(seed)),
+    "wind": Family("wind", lambda seed, rotors: random_wind(seed)),
+    "rotor_loss": Family("rotor_loss", lambda seed, rotors: random_rotor_loss(seed, rotors)),
+    "worker": Family("worker", lambda seed, rotors: random_worker(seed)),
+}
+
+
+def random_family(name: str, seed: int, rotor_count: int) -> Disturbances:
+    """One draw of the family ``name`` (a key of `FAMILIES`) seeded by ``seed``.
+
+    Raises:
+        ValueError: ``name`` is no family.
+    """
+    if name not in FAMILIES:
+        raise ValueError(f"unknown disturbance family '{name}'; families are "
+                         f"{', '.join(FAMILIES)}")
+    return FAMILIES[name].draw(seed, rotor_count)

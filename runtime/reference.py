@@ -100,10 +100,6 @@ class Trajectory:
         u = self.inputs[k] + s * (self.inputs[k + 1] - self.inputs[k])
         return x, u
 
-    def sample_many(self, ts: np.ndarray) -> np.ndarray:
-        """States at many times, shape (len(ts), 12 + N_p)."""
-        return np.array([self.sample(float(t))[0] for t in ts])
-
 
 def hold_trajectory(vehicle, position: np.ndarray, yaw: float, time: float) -> Trajectory:
     """A single hover sample at ``position`` [m] with heading ``yaw`` [rad] from ``time`` [s]

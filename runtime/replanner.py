@@ -1,78 +1,7 @@
 """The recovery problem (paper eq. eventDrivenProblem), built once per mission, solved on
-every trigger.
-
-Horizon. A trigger at t_l starts the recovery at ``t_0 = t_l + t_c`` from the state
-predicted there (the caller predicts it). The reconnection waypoint is the first time on the
-T_g grid (``g T_g``, g = 0, 1, ...) at least ``min_recovery_time`` after t_0; the paper's
-"next waypoint" with a floor so that the recovery never has to cover a metre in a tenth of a
-second. The N_r steps split ``[t_0, t_g]`` evenly: ``h = (t_g - t_0) / N_r`` [s] is a
-parameter of the problem (RK4 of ``compiler.dynamics.continuous_dynamics`` with step h),
-so one built problem serves every trigger.
-
-Problem (decision variables X (nx, N_r + 1), U (nu, N_r), t, s)::
-
-    min   w_r [ mean_k |X_k - X*_k|^2_W + terminal |X_N - X*_N|^2_W ]
-          + w_u mean_k |U_k / input_scale|^2 - t + slack_weight s
-    s.t.  X_0 = x_0,  X_{k+1} = RK4(X_k, U_k, h; f_ext),
-          C_k p_k + d_k + s decay_k >= t  (k = 1..N_r),   t >= kappa_crit,   s >= 0,
-          force_min <= xi_k <= force_max,   |roll|, |pitch| <= tilt_limit.
-
-``f_ext`` [N, world] is an external force held constant over the horizon: the caller
-passes the tracking controller's estimate at the trigger (`controller.ForceObserver`), so
-the recovery starts from the state the vehicle really has while leaning into a gust (its
-attitude and rotor forces include the compensation) and plans forces it can really give;
-the controller then cancels only the part of its estimate the segment does not already
-assume (``Segment.force``). With no estimate (observer off) f_ext = 0, the paper's
-problem. The tilt bound is ``max(tilt_limit, |roll_0|)`` (and pitch): a vehicle already
-leaning further into a gust may stay that tilted.
-
-``|.|^2_W`` weighs position, attitude, velocity, angular velocity and rotor forces by
-``[replanner.deviation_weights]`` (the paper writes an unweighted norm of the whole state,
-whose parts have different units; we use the squared, weighted norm). ``-t`` is the paper's
-``-rho_hat_crit`` term: t is the least margin over the horizon. The rows ``C_k p + d_k``
-are `CriticalSet.linear_rows` at the frame poses of t_0 with the discrete choice (which face
-of each avoided box to stay beyond) fixed per step from the straight blend between the
-current position and the nominal one, ``q_k = p_0 + (k / N_r)(p*_k - p_0)``; with it fixed,
-every margin is linear in p and ``C_k p_k + d_k >= kappa`` implies ``rho_hat_crit(p_k) >=
-kappa``. ``decay_k = max(0, 1 - k h / margin_ramp_time)`` lets a recovery that *starts*
-below kappa_crit (a trigger on rho_hat fires below it by definition) climb back linearly
-within ``margin_ramp_time``; from then on the margin holds exactly. When the start is safe,
-s = 0 at the optimum and every step keeps rho_hat_crit >= kappa_crit.
-
-Stage-wise form. The solvers see the same problem as an optimal-control problem in stages:
-stage k holds ``z_k = (X_k, t_k, s_k)`` and ``U_k``, the decision vector is ordered
-``z_0, U_0, z_1, U_1, ..., z_N``, and the constraints ``z_{k+1} - (RK4(X_k, U_k, h), t_k,
-s_k) = 0`` and the margin rows of stage k follow each other stage by stage. Carrying t and s
-along as constant states (instead of two variables shared by every stage) is what makes the
-Jacobian and the Hessian block-banded, so that Riccati-based solvers apply; the optimum is
-the same. The Hessian is Gauss-Newton: the objective's (constant) Hessian, the
-constraints' curvature ignored (the dynamics over one short step are nearly linear), so
-every Newton system is convex and the Hessian is a constant.
-
-Solver (``[replanner] solver``):
-
-- ``sqpmethod`` with ``qpsol = "hpipm"`` (default): CasADi's SQP with line search; each
-  QP is solved by HPIPM, an interior point method whose Newton steps are Riccati recursions
-  over the stages (cost linear in N_r). With the warm start below, 2-4 SQP iterations.
-  Options in ``[replanner.sqpmethod]`` and ``[replanner.hpipm]``. The other QP solvers
-  (``osqp``, ``highs``, ``proxqp``, ``qrqp``) ignore the structure and take seconds per
-  recovery (osqp about 10 s), far beyond t_c: they are there for comparison only.
-- ``fatrop``: a structure-exploiting interior point method for the whole NLP (Riccati
-  steps like HPIPM, but about 15 iterations, each needing a new Jacobian); options in
-  ``[replanner.fatrop]``.
-- ``ipopt``: IPOPT with MUMPS (pivot order AMD), ``max_wall_time = t_c``; options in
-  ``[replanner.ipopt]``.
-
-With ``compiled_dynamics`` the NLP's functions (objective, constraints, their derivatives
-and the Gauss-Newton Hessian) are generated as C, compiled once per solver with the system
-compiler (about 40 s) and cached on disk (`compiler.codegen`); otherwise CasADi's virtual
-machine evaluates them, several times slower, and ``fatrop`` then uses the exact Hessian
-(it takes no user Hessian). A solve that fails or takes longer than t_c is reported as such
-(``success``, ``solve_time``); the caller then falls back to holding the last safe point.
-
-Each solve is warm-started from the previous solution shifted onto the new grid when there
-is one, else from the reference offset by the initial error, decaying to zero at the
-reconnection.
+every trigger: a short horizon from the state predicted at ``t_0 = t_l + t_c`` back to the
+nominal plan at the next T_g waypoint, keeping the critical margins above kappa_crit. Its
+formulation, stage-wise form and solvers are described in ``docs/runtime.md``.
 """
 
 from __future__ import annotations
@@ -87,7 +16,7 @@ import numpy as np
 
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.vehicles.codegen import compiled_library
-from stlmission.compiler.vehicles.dynamics import continuous_dynamics, state_size
+from stlmission.compiler.vehicles.dynamics import continuous_dynamics, rk4_step, state_size
 from stlmission.compiler.vehicles.multirotor import Vehicle
 from stlmission.runtime.config import ReplannerConfig
 from stlmission.runtime.monitor import CriticalSet
@@ -141,7 +70,7 @@ class RecoveryResult:
 
 
 class RecoveryProblem:
-    """The recovery NLP of the module docstring, built once.
+    """The recovery NLP (``docs/runtime.md``), built once.
 
     Args:
         vehicle: The vehicle (dynamics, force limits).
@@ -167,12 +96,8 @@ class RecoveryProblem:
         nominal_f = continuous_dynamics(vehicle)
         push = casadi.vertcat(casadi.SX.zeros(6), fs / vehicle.mass, casadi.SX.zeros(nx - 9))
         f = casadi.Function("f_forced", [xs, us, fs], [nominal_f(xs, us) + push])
-        k1 = f(xs, us, fs)
-        k2 = f(xs + hs / 2 * k1, us, fs)
-        k3 = f(xs + hs / 2 * k2, us, fs)
-        k4 = f(xs + hs * k3, us, fs)
         rk4 = casadi.Function("recovery_rk4", [xs, us, hs, fs],
-                              [xs + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+                              [rk4_step(lambda x, u: f(x, u, fs), xs, us, hs)])
         # stage-wise decision vector w = [z_0, U_0, z_1, U_1, ..., z_{N-1}, U_{N-1}, z_N]
         stages = casadi.MX.sym("w", nz + nu, N)
         z_last = casadi.MX.sym("zN", nz)
@@ -230,61 +155,21 @@ class RecoveryProblem:
         lam_g = casadi.MX.sym("lam_g", g.shape[0])
         hessian = lam_f * casadi.hessian(f, x)[0]
         lagrangian = lam_f * f + casadi.dot(lam_g, g)
-        inputs, names = [x, p, lam_f, lam_g], ["x", "p", "lam_f", "lam_g"]
-        structure = {"N": self.N, "nx": [self.nz] * (self.N + 1),
-                     "nu": [self.nu] * self.N + [0], "ng": [0] + [self.rows] * self.N}
-        # the derivative functions each plugin asks its oracle for, by name and signature
-        jac_g = casadi.jacobian(g, x)
+        symbols = _Symbols(x, p, f, g, [x, p, lam_f, lam_g], ["x", "p", "lam_f", "lam_g"],
+                           hessian, lagrangian, casadi.jacobian(g, x),
+                           {"N": self.N, "nx": [self.nz] * (self.N + 1),
+                            "nu": [self.nu] * self.N + [0], "ng": [0] + [self.rows] * self.N})
         functions = [
             casadi.Function("nlp", [x, p], [f, g], ["x", "p"], ["f", "g"]),
-            casadi.Function("nlp_grad", inputs, [f, g, casadi.gradient(lagrangian, x),
-                                                 casadi.gradient(lagrangian, p)],
-                            names, ["f", "g", "grad_gamma_x", "grad_gamma_p"])]
-        if c.solver == "sqpmethod":
-            hess_l = casadi.Function("nlp_hess_l", inputs, [hessian], names,
-                                     ["hess_gamma_x_x"])
-            functions += [
-                casadi.Function("nlp_fg", [x, p], [f, g], ["x", "p"], ["f", "g"]),
-                casadi.Function("nlp_jac_fg", [x, p], [f, casadi.gradient(f, x), g, jac_g],
-                                ["x", "p"], ["f", "grad_f_x", "g", "jac_g_x"])]
-            qpsol_options = dict(QPSOL_OPTIONS.get(c.qpsol, {}))
-            if c.qpsol == "hpipm":
-                hpipm = dict(c.hpipm)
-                qpsol_options = {"error_on_fail": False, **structure,
-                                 "inf": hpipm.pop("inf", 1e8), "hpipm": hpipm}
-            options: dict = {"print_header": False, "print_iteration": False,
-                             "print_status": False, "qpsol": c.qpsol, "max_iter": c.max_iter,
-                             "qpsol_options": qpsol_options, "error_on_fail": False,
-                             **dict(c.sqpmethod)}
-        else:
-            if c.solver == "fatrop":
-                # fatrop reads the Lagrangian's gradient and the full Hessian from nlp_hess_l
-                hess_l = casadi.Function("nlp_hess_l", inputs,
-                                         [casadi.gradient(lagrangian, x), hessian],
-                                         names, ["grad_gamma_x", "hess_gamma_x_x"])
-                grad_f = casadi.Function("nlp_grad_f", [x, p], [casadi.gradient(f, x)],
-                                         ["x", "p"], ["grad_f_x"])
-                options = {"structure_detection": "manual", **structure,
-                           "fatrop": {"print_level": 0, "max_iter": c.max_iter,
-                                      **dict(c.fatrop)}}
-            else:
-                hess_l = casadi.Function("nlp_hess_l", inputs, [casadi.triu(hessian)], names,
-                                         ["triu_hess_gamma_x_x"])
-                grad_f = casadi.Function("nlp_grad_f", [x, p], [f, casadi.gradient(f, x)],
-                                         ["x", "p"], ["f", "grad_f_x"])
-                options = {"ipopt": {"print_level": 0, "sb": "yes", "mumps_pivot_order": 0,
-                                     "max_iter": c.max_iter, "max_wall_time": c.t_c,
-                                     **dict(c.ipopt)}}
-            functions += [
-                casadi.Function("nlp_f", [x, p], [f], ["x", "p"], ["f"]),
-                casadi.Function("nlp_g", [x, p], [g], ["x", "p"], ["g"]),
-                grad_f,
-                casadi.Function("nlp_jac_g", [x, p], [g, jac_g], ["x", "p"], ["g", "jac_g_x"])]
+            casadi.Function("nlp_grad", symbols.inputs,
+                            [f, g, casadi.gradient(lagrangian, x), casadi.gradient(lagrangian, p)],
+                            symbols.names, ["f", "g", "grad_gamma_x", "grad_gamma_p"])]
+        extra, hess_l, options = _ORACLES[c.solver](symbols, c)
         options["print_time"] = False
-        every = [*functions, hess_l]
-        library = (compiled_library(f"recovery_{c.solver}", lambda: every,
-                                    "".join(f.serialize() for f in every), "replanner",
-                                    COMPILER_FLAGS) if c.compiled_dynamics else None)
+        every = [*functions, *extra, hess_l]
+        library = compiled_library(f"recovery_{c.solver}", lambda: every,
+                                   "".join(f.serialize() for f in every), "replanner",
+                                   COMPILER_FLAGS, enabled=c.compiled_dynamics)
         if library is not None:
             return casadi.nlpsol("recovery", c.solver, str(library), options), True
         if c.solver != "fatrop":  # fatrop takes no user Hessian: the exact one then
@@ -296,14 +181,6 @@ class RecoveryProblem:
         (a new flight: the last recovery belongs to another one, even when its times
         overlap)."""
         self._previous = None
-
-    def set_budget(self, seconds: float) -> None:
-        """Rebuilds the solver with a new wall-time budget [s] (tests use a tiny one)."""
-        if seconds != self.config.t_c:
-            import dataclasses
-
-            self.__init__(self.vehicle, self.critical,  # type: ignore[misc]
-                          dataclasses.replace(self.config, t_c=seconds))
 
     def _pack(self, Z: np.ndarray, U: np.ndarray) -> np.ndarray:
         """The stage-wise decision vector from Z (nz, N + 1) and U (nu, N)."""
@@ -421,3 +298,79 @@ class RecoveryProblem:
         X[0] = x0
         X[:, 12:] = np.clip(X[:, 12:], self.vehicle.force_min, self.vehicle.force_max)
         return X.T, ref_inputs.T
+
+
+@dataclass(frozen=True)
+class _Symbols:
+    """The recovery NLP's expressions from which each solver's oracle functions are built."""
+
+    x: casadi.MX
+    p: casadi.MX
+    f: casadi.MX
+    g: casadi.MX
+    inputs: list
+    names: list[str]
+    hessian: casadi.MX  # Gauss-Newton: lam_f times the objective's Hessian
+    lagrangian: casadi.MX
+    jac_g: casadi.MX
+    structure: dict
+
+
+Oracle = tuple[list[casadi.Function], casadi.Function, dict]
+
+
+def _sqpmethod_oracle(s: _Symbols, c: ReplannerConfig) -> Oracle:
+    """SQP: the functions sqpmethod asks for, and its QP solver's options (HPIPM gets the
+    stage structure)."""
+    x, p, f, g = s.x, s.p, s.f, s.g
+    hess_l = casadi.Function("nlp_hess_l", s.inputs, [s.hessian], s.names, ["hess_gamma_x_x"])
+    functions = [
+        casadi.Function("nlp_fg", [x, p], [f, g], ["x", "p"], ["f", "g"]),
+        casadi.Function("nlp_jac_fg", [x, p], [f, casadi.gradient(f, x), g, s.jac_g],
+                        ["x", "p"], ["f", "grad_f_x", "g", "jac_g_x"])]
+    qpsol_options = dict(QPSOL_OPTIONS.get(c.qpsol, {}))
+    if c.qpsol == "hpipm":
+        hpipm = dict(c.hpipm)
+        qpsol_options = {"error_on_fail": False, **s.structure,
+                         "inf": hpipm.pop("inf", 1e8), "hpipm": hpipm}
+    options: dict = {"print_header": False, "print_iteration": False,
+                     "print_status": False, "qpsol": c.qpsol, "max_iter": c.max_iter,
+                     "qpsol_options": qpsol_options, "error_on_fail": False,
+                     **dict(c.sqpmethod)}
+    return functions, hess_l, options
+
+
+def _interior_functions(s: _Symbols, grad_f: casadi.Function) -> list[casadi.Function]:
+    """The functions an interior point plugin (fatrop, ipopt) asks for besides the Hessian."""
+    x, p, g = s.x, s.p, s.g
+    return [casadi.Function("nlp_f", [x, p], [s.f], ["x", "p"], ["f"]),
+            casadi.Function("nlp_g", [x, p], [g], ["x", "p"], ["g"]),
+            grad_f,
+            casadi.Function("nlp_jac_g", [x, p], [g, s.jac_g], ["x", "p"], ["g", "jac_g_x"])]
+
+
+def _fatrop_oracle(s: _Symbols, c: ReplannerConfig) -> Oracle:
+    """fatrop reads the Lagrangian's gradient and the full Hessian from nlp_hess_l."""
+    hess_l = casadi.Function("nlp_hess_l", s.inputs,
+                             [casadi.gradient(s.lagrangian, s.x), s.hessian],
+                             s.names, ["grad_gamma_x", "hess_gamma_x_x"])
+    grad_f = casadi.Function("nlp_grad_f", [s.x, s.p], [casadi.gradient(s.f, s.x)],
+                             ["x", "p"], ["grad_f_x"])
+    options = {"structure_detection": "manual", **s.structure,
+               "fatrop": {"print_level": 0, "max_iter": c.max_iter, **dict(c.fatrop)}}
+    return _interior_functions(s, grad_f), hess_l, options
+
+
+def _ipopt_oracle(s: _Symbols, c: ReplannerConfig) -> Oracle:
+    """IPOPT reads the upper triangle of the Hessian; its wall time is the budget t_c."""
+    hess_l = casadi.Function("nlp_hess_l", s.inputs, [casadi.triu(s.hessian)], s.names,
+                             ["triu_hess_gamma_x_x"])
+    grad_f = casadi.Function("nlp_grad_f", [s.x, s.p], [s.f, casadi.gradient(s.f, s.x)],
+                             ["x", "p"], ["f", "grad_f_x"])
+    options = {"ipopt": {"print_level": 0, "sb": "yes", "mumps_pivot_order": 0,
+                         "max_iter": c.max_iter, "max_wall_time": c.t_c, **dict(c.ipopt)}}
+    return _interior_functions(s, grad_f), hess_l, options
+
+
+# the oracle of each solver plugin of ``[replanner] solver`` (`config.SOLVERS`)
+_ORACLES = {"sqpmethod": _sqpmethod_oracle, "fatrop": _fatrop_oracle, "ipopt": _ipopt_oracle}

@@ -1,33 +1,6 @@
 """Closed-loop flight of a plan: plant, tracking controller, disturbances, event monitor and
-recovery replanning.
-
-Timeline of one flight (all times in seconds from the plan's start):
-
-- every control period the controller tracks the *active reference* (the nominal plan,
-  spliced with recovery segments and fallback holds, `reference.Reference`); the plant
-  integrates with the disturbances' wrench, rotor efficiencies and impulses;
-- every T_e the monitor checks ``|p - p*| > zeta`` (p* the active reference) or
-  ``rho_hat_crit < kappa_crit`` at the measured state and at the state its tracking error
-  predicts ``lookahead`` ahead (`monitor`), with the worker's frame where the disturbances
-  put it now;
-- on a trigger at t_l, the state at ``t_0 = t_l + t_c`` is predicted by flying a copy of
-  the plant and controller for t_c with the controller's current estimate of the external
-  force held constant (the ground station knows that estimate, not the disturbances
-  themselves; the estimate is what the controller cancels, so a prediction without it
-  would fly the cancelling force against nothing); the recovery problem is solved from it
-  (`replanner.RecoveryProblem`) with the same force estimate acting over its horizon, so
-  that its start state (leaning into the gust) and its rotor forces are consistent; the
-  segment records that force and the controller cancels only the difference between its
-  running estimate and it (`controller`). The solve is
-  run synchronously but treated as if it ran on the ground station during [t_l, t_0]:
-  until t_0 the vehicle keeps its reference; at t_0 the recovery segment takes over until
-  the reconnection waypoint t_g, then the nominal plan again;
-- **fallback**: a solve that fails or takes longer than t_c never leaves the vehicle
-  without a reference: from t_0 it holds *the last safe point*, the last position a check
-  found with ``rho_hat_crit >= kappa_crit`` and deviation <= zeta (the start if none), at
-  rest and level with the reference heading, with hover rotor forces. The event records
-  ``fallback = True`` and why. While holding, every check requests a new recovery (reason
-  "resume"), so a later successful solve reconnects the vehicle to the plan.
+recovery replanning (the timeline of one flight, the trigger's prediction and the fallback
+are described in ``docs/runtime.md``).
 """
 
 from __future__ import annotations

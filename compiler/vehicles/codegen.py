@@ -6,7 +6,8 @@ of CasADi's virtual machine. A library is keyed by a hash of what it computes (t
 functions' serialisation, the CasADi version and the compiler flags), built in a scratch
 folder and moved into place atomically, so concurrent processes (sweep workers) never load
 half a file. Without a working compiler the caller gets None and a warning, and keeps the
-uncompiled functions.
+uncompiled functions. `compile_enabled` is the one place that decides whether to compile:
+the caller's flag, unless ``$STLMISSION_NO_COMPILE`` is set.
 """
 
 from __future__ import annotations
@@ -21,7 +22,16 @@ from pathlib import Path
 
 import casadi
 
-__all__ = ["cache_directory", "compiled_library"]
+__all__ = ["NO_COMPILE_VARIABLE", "cache_directory", "compile_enabled", "compiled_library"]
+
+NO_COMPILE_VARIABLE = "STLMISSION_NO_COMPILE"
+
+
+def compile_enabled(requested: bool = True) -> bool:
+    """Whether to compile generated C: ``requested`` (the caller's option, e.g.
+    ``PlannerOptions.compile`` or the runtime config's ``compiled_dynamics``) and
+    ``$STLMISSION_NO_COMPILE`` unset or empty."""
+    return bool(requested) and not os.environ.get(NO_COMPILE_VARIABLE)
 
 
 def cache_directory(kind: str) -> Path:
@@ -32,10 +42,14 @@ def cache_directory(kind: str) -> Path:
 
 
 def compiled_library(name: str, functions: Callable[[], Sequence[casadi.Function]],
-                     key: str, kind: str, flags: Sequence[str]) -> Path | None:
+                     key: str, kind: str, flags: Sequence[str], *,
+                     enabled: bool = True) -> Path | None:
     """The shared library of ``functions()`` (built only when not cached; the callable
     defers costly derivative construction), cached under `cache_directory` ``kind`` by
-    ``key``; None with a warning when it cannot be built. ``$CC`` names the compiler (gcc)."""
+    ``key``; None with a warning when it cannot be built. ``$CC`` names the compiler (gcc).
+    None without a warning when `compile_enabled` ``(enabled)`` is false."""
+    if not compile_enabled(enabled):
+        return None
     digest = hashlib.sha256(
         (key + casadi.__version__ + " ".join(flags)).encode()).hexdigest()[:16]
     directory = cache_directory(kind)

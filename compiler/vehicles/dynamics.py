@@ -29,8 +29,8 @@ must bound |pitch| well below that.
 
 from __future__ import annotations
 
-import os
 import warnings
+from collections.abc import Callable
 from functools import lru_cache
 from pathlib import Path
 
@@ -52,6 +52,7 @@ __all__ = [
     "compiled_with_derivatives",
     "continuous_dynamics",
     "discrete_dynamics",
+    "rk4_step",
     "euler_rates_matrix",
     "hover_state",
     "load_aba_function",
@@ -198,12 +199,19 @@ def discrete_dynamics(vehicle: Vehicle, step: float, substeps: int = 1) -> casad
     h = step / substeps
     x_next = x
     for _ in range(substeps):
-        k1 = f(x_next, u)
-        k2 = f(x_next + h / 2 * k1, u)
-        k3 = f(x_next + h / 2 * k2, u)
-        k4 = f(x_next + h * k3, u)
-        x_next = x_next + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x_next = rk4_step(f, x_next, u, h)
     return casadi.Function("F", [x, u], [x_next], ["x", "u"], ["x_next"])
+
+
+def rk4_step(f: Callable[[Expression, Expression], Expression], x: Expression,
+             u: Expression, h: Expression | float) -> Expression:
+    """One classic RK4 step of ``x_dot = f(x, u)`` over ``h`` [s] (a number or a symbol),
+    u held constant."""
+    k1 = f(x, u)
+    k2 = f(x + h / 2 * k1, u)
+    k3 = f(x + h / 2 * k2, u)
+    k4 = f(x + h * k3, u)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
 COMPILER_FLAGS = ("-O1", "-fPIC", "-shared")  # -O2 compiles ~2x longer for ~10 % speed
@@ -221,8 +229,6 @@ def compiled_with_derivatives(function: casadi.Function) -> casadi.Function | No
     `codegen.cache_directory` ("planner") by a hash of the function; None (with a warning) when no
     compiler works, and the caller keeps the SX function.
     """
-    if os.environ.get("STLMISSION_NO_COMPILE"):
-        return None
     name = function.name()
 
     def parts() -> list[casadi.Function]:

@@ -1,69 +1,36 @@
-"""Sweep configs: a TOML file that expands to a list of independent cells.
-
-A config (``specs/sweeps/*.toml``) names the mission file(s), a parameter grid, the planner
-options, the risk settings, the flights and the output folder. Relative paths are relative
-to the config file. Every table but ``[sweep]`` is optional::
-
-    [sweep]
-    name     = "paper"                  # default: the file's stem
-    missions = ["../handover.stl"]      # one or more mission files (or `mission = "..."`)
-    output   = "../../out/paper"        # the output folder (CLI --out overrides)
-    seeds    = [0]                      # or {start = 0, count = 5}; one cell per seed
-    plan_cache = "../../out/plan_cache" # default: <output>/plan_cache
-    stages   = "pkg.module:STAGES"      # default: the real planner, risk, simulation
-    granularity = "plan"                # "plan": a cell is a plan with its risk analysis
-                                        # and all its flights; "task": the plan + risk is
-                                        # one cell and every flight another (many cells
-                                        # for a cluster; they share the plan's cache)
-
-    [params]                            # mission params: cartesian product of the lists
-    approach = ["left", "front", "above"]
-    v_max    = "0.4 m/s"                # a scalar is a one-value list
-
-    [[zip]]                             # lists whose i-th values go together (one axis)
-    T_vr = ["5 s", "4 s"]
-    T_ap = ["4 s", "5 s"]
-
-    [plan]                              # planner options; lists multiply out too
-    method        = "exact"
-    energy_weight = [0.0, 0.5]
-
-    [risk]                              # omitted: no risk stage
-    samples  = 15000                    # K realisations per level
-    betas    = [0.7, 0.8, 0.9]
-    delta    = 0.01
-    levels   = "paper"                  # "paper" | "declared" | a list of level tables:
-    # levels = [{name = "low", frame = "operator", position_variance = [0.1, 0.1, 0]}]
-    # position_variances = [0.125, 0.75]  # or: the declared uncertainty at these x, y vars
-
-    [flights]                           # omitted: no flight stage
-    scenarios = ["../disturbances/gust.toml"]   # disturbance files, one flight each
-    families  = [{kind = "gust", runs = 50}]    # seeded random families, `runs` each
-    runtime_config = "../runtime.toml"  # the simulator's config (default: the runtime's)
-    options = {"replanner.t_c" = 0.2}   # overrides of that config (also as sub-tables)
-
-Expansion: every combination of the ``[params]`` lists, the ``[[zip]]`` groups (each
-group is one axis), the ``[plan]`` lists, the missions and the seeds is one `Cell`. A cell
-runs its stages in order (plan -> risk at every level -> every flight) and the plan is
-shared through the on-disk plan cache by every cell that needs the same one.
-
-Errors are `SweepConfigError` (a `MissionError`): file, line and column of the offending
-key (tomllib gives no positions, so the key's line is found in the text) and one sentence.
+"""Sweep configs: a TOML file (``specs/sweeps/*.toml``) that names the mission files, a
+parameter grid, the planner options, the risk settings, the flights and the output folder;
+`load_sweep_config` checks it and `cells.expand_cells` expands it. The file's format is in
+``docs/sweeps.md``. Errors are `SweepConfigError` at the line and column of the key.
 """
 
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
 import re
 import tomllib
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from stlmission.compiler.language.errors import MissionError, SourceSpan
+from stlmission.compiler.language.errors import SourceSpan
+from stlmission.experiments.risk.defaults import BETAS, DELTA, SAMPLES
+from stlmission.experiments.sweep.cells import (
+    DECLARED,
+    OPTIONS,
+    PAPER,
+    Cell,
+    FlightSettings,
+    FlightSpec,
+    LevelSpec,
+    RiskSettings,
+    SweepConfig,
+    expand_cells,
+)
+from stlmission.experiments.sweep.keys import KeyLocator, SweepConfigError, position_of
+from stlmission.runtime.disturbances import FAMILIES
 
 __all__ = [
     "Cell",
@@ -75,8 +42,6 @@ __all__ = [
     "load_sweep_config",
 ]
 
-PAPER = "paper"
-DECLARED = "declared"
 _TOP_TABLES = {"sweep", "params", "zip", "plan", "risk", "flights"}
 _SWEEP_KEYS = {"name", "missions", "mission", "output", "seeds", "plan_cache", "stages",
                "granularity"}
@@ -86,216 +51,6 @@ _RISK_KEYS = {"samples", "betas", "delta", "levels", "position_variances", "fram
 _LEVEL_KEYS = {"name", "frame", "position_mean", "position_variance", "rpy_mean",
                "rpy_variance"}
 _FLIGHT_KEYS = {"scenarios", "families", "options", "runtime_config"}
-# Seeded random disturbance families of the runtime (`stlmission.runtime.disturbances`).
-FAMILIES = ("gust", "impulse", "wind", "rotor_loss", "worker")
-
-
-class SweepConfigError(MissionError):
-    """A problem in a sweep config, at the line of the key it is about."""
-
-
-# ---------------------------------------------------------------------------- settings
-
-
-@dataclass(frozen=True)
-class LevelSpec:
-    """One uncertainty level as written in the config; unset parts come from the mission's
-    declared uncertainty of ``frame`` at run time."""
-
-    name: str
-    frame: str
-    position_variance: tuple[float, float, float] | None = None
-    position_mean: tuple[float, float, float] | None = None
-    rpy_mean: tuple[float, float, float] | None = None
-    rpy_variance: tuple[float, float, float] | None = None
-
-
-@dataclass(frozen=True)
-class RiskSettings:
-    """The risk stage: K, betas, delta and the levels (``"paper"``, ``"declared"`` or
-    explicit `LevelSpec` s)."""
-
-    samples: int = 15000
-    betas: tuple[float, ...] = (0.7, 0.8, 0.9)
-    delta: float = 0.01
-    levels: str | tuple[LevelSpec, ...] = DECLARED
-    frame: str = "operator"
-    target: float = 0.8
-    smooth: bool = False
-
-
-@dataclass(frozen=True)
-class FlightSpec:
-    """One flight of a cell: a disturbance file, or member ``index`` of a seeded family."""
-
-    name: str
-    scenario: str | None = None
-    family: str | None = None
-    index: int = 0
-    ordinal: int = 0  # position in the cell's full list of flights (seeds the flight)
-
-
-@dataclass(frozen=True)
-class FlightSettings:
-    """The flight stage: the flights of every cell, the runtime config file (None: the
-    runtime's default) and its overrides as ``("section.key", TOML value text)``."""
-
-    flights: tuple[FlightSpec, ...] = ()
-    options: tuple[tuple[str, str], ...] = ()
-    runtime_config: str | None = None
-
-
-@dataclass(frozen=True)
-class Cell:
-    """One independent unit of work: a mission with param values, planner options and a
-    seed, plus the risk and flight settings its later stages use.
-
-    ``cell_id`` is a hash of everything that determines the cell's results (the mission
-    file's bytes, params, options, seed, risk and flight settings, stages), not of the
-    config as a whole: editing an unrelated part of a config keeps finished cells."""
-
-    cell_id: str
-    index: int
-    sweep: str
-    config_hash: str
-    mission_path: str
-    params: tuple[tuple[str, str], ...]
-    plan_options: tuple[tuple[str, Any], ...]
-    seed: int
-    risk: RiskSettings | None
-    flights: FlightSettings | None
-    output: str
-    plan_cache: str
-    stages: str | None
-    param_names: tuple[str, ...] = field(default=())
-    part: str = "all"
-
-    @property
-    def params_dict(self) -> dict[str, str]:
-        return dict(self.params)
-
-    @property
-    def plan_options_dict(self) -> dict[str, Any]:
-        return dict(self.plan_options)
-
-    @property
-    def mission_stem(self) -> str:
-        return Path(self.mission_path).stem
-
-    def describe(self) -> str:
-        """One line for ``--dry-run``."""
-        params = " ".join(f"{k}={v}" for k, v in self.params) or "-"
-        options = " ".join(f"{k}={v}" for k, v in self.plan_options) or "-"
-        risk = "-" if self.risk is None else (
-            f"K={self.risk.samples} levels={_levels_text(self.risk.levels)}")
-        flights = 0 if self.flights is None else len(self.flights.flights)
-        if self.part.startswith("flight"):
-            flights = self.flights.flights[0].name if self.flights else 0
-        return (f"{self.index:4d}  {self.cell_id}  {self.part:<16} {self.mission_stem}  "
-                f"params: {params}  plan: {options}  seed={self.seed}  risk: {risk}  "
-                f"flights: {flights}")
-
-    @property
-    def writes_plan(self) -> bool:
-        """Whether this cell writes the plans and trajectories records (flight-only cells
-        of ``granularity = "task"`` do not: their plan cell does)."""
-        return not self.part.startswith("flight")
-
-
-def _levels_text(levels: str | tuple[LevelSpec, ...]) -> str:
-    return levels if isinstance(levels, str) else ",".join(level.name for level in levels)
-
-
-@dataclass(frozen=True)
-class SweepConfig:
-    """A parsed config; `expand_cells` turns it into cells."""
-
-    path: Path
-    name: str
-    config_hash: str
-    missions: tuple[Path, ...]
-    output: Path
-    plan_cache: Path
-    seeds: tuple[int, ...]
-    param_axes: tuple[tuple[tuple[str, ...], tuple[tuple[str, ...], ...]], ...]
-    plan_axes: tuple[tuple[str, tuple[Any, ...]], ...]
-    risk: RiskSettings | None
-    flights: FlightSettings | None
-    stages: str | None
-    granularity: str = "plan"
-
-    @property
-    def param_names(self) -> tuple[str, ...]:
-        return tuple(name for names, _ in self.param_axes for name in names)
-
-
-# ------------------------------------------------------------------------ key positions
-
-
-class _KeyLocator:
-    """Find the line and column of a dotted key in TOML text (tables, arrays of tables,
-    dotted keys, inline tables' first level)."""
-
-    _HEADER = re.compile(r"^\s*(\[\[?)\s*([^\]]+?)\s*\]\]?")
-    _KEY = re.compile(r"^(\s*)([A-Za-z0-9_\-\"'.]+(?:\s*\.\s*[A-Za-z0-9_\-\"']+)*)\s*=")
-
-    def __init__(self, path: Path, text: str):
-        self.path = path
-        self.lines = text.splitlines()
-        self.positions: dict[str, tuple[int, int, int]] = {}
-        table: list[str] = []
-        counters: dict[str, int] = {}
-        for number, line in enumerate(self.lines, start=1):
-            stripped = line.split("#", 1)[0] if '"' not in line else line
-            header = self._HEADER.match(stripped)
-            if header:
-                parts = _split_key(header.group(2))
-                key = ".".join(parts)
-                if header.group(1) == "[[":
-                    index = counters.get(key, 0)
-                    counters[key] = index + 1
-                    table = [*parts, str(index)]
-                    self._remember(key, number, line, header.group(2))
-                else:
-                    table = parts
-                self._remember(".".join(table), number, line, header.group(2))
-                continue
-            match = self._KEY.match(stripped)
-            if match:
-                parts = _split_key(match.group(2))
-                self._remember(".".join([*table, *parts]), number, line, match.group(2))
-                rest = stripped[match.end():]
-                for inner in re.finditer(r"([A-Za-z0-9_]+)\s*=", rest):
-                    if rest.lstrip().startswith(("{", "[")):
-                        self._remember(".".join([*table, *parts, inner.group(1)]), number,
-                                       line, inner.group(1))
-
-    def _remember(self, key: str, number: int, line: str, token: str) -> None:
-        if key in self.positions:
-            return
-        column = line.find(token.strip()) + 1 or 1
-        self.positions[key] = (number, column, column + len(token.strip()))
-
-    def span(self, key: str) -> SourceSpan:
-        """The span of ``key`` or of its nearest enclosing table that appears in the text."""
-        parts = key.split(".")
-        while parts:
-            found = self.positions.get(".".join(parts))
-            if found:
-                line, column, end = found
-                return SourceSpan(str(self.path), line, column, line, end)
-            parts.pop()
-        return SourceSpan(str(self.path), 1, 1, 1, 2)
-
-    def error(self, key: str, sentence: str) -> SweepConfigError:
-        return SweepConfigError(self.span(key), f"{key}: {sentence}")
-
-
-def _split_key(text: str) -> list[str]:
-    return [part.strip().strip("\"'") for part in text.split(".")]
-
-
-# ----------------------------------------------------------------------------- parsing
 
 
 def load_sweep_config(path: str | Path) -> SweepConfig:
@@ -314,11 +69,11 @@ def load_sweep_config(path: str | Path) -> SweepConfig:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
-        line, column = _position_of(str(error), text)
+        line, column = position_of(str(error), text)
         message = str(error).split(" (at line")[0]
         raise SweepConfigError(SourceSpan(str(path), line, column, line, column + 1),
                                f"this is not valid TOML: {message}") from None
-    where = _KeyLocator(path, text)
+    where = KeyLocator(path, text)
     base = path.resolve().parent
 
     for key in data:
@@ -368,31 +123,22 @@ def load_sweep_config(path: str | Path) -> SweepConfig:
     )
 
 
-def _position_of(message: str, text: str) -> tuple[int, int]:
-    """Line and column of a tomllib error message ("at line L, column C", or "at end of
-    document": the last line)."""
-    match = re.search(r"line (\d+), column (\d+)", message)
-    if match:
-        return int(match.group(1)), int(match.group(2))
-    lines = text.rstrip("\n").splitlines() or [""]
-    return len(lines), len(lines[-1]) + 1
 
-
-def _table(data: Mapping[str, Any], key: str, where: _KeyLocator) -> dict[str, Any]:
+def _table(data: Mapping[str, Any], key: str, where: KeyLocator) -> dict[str, Any]:
     value = data.get(key, {})
     if not isinstance(value, dict):
         raise where.error(key, "must be a table")
     return value
 
 
-def _path(value: Any, key: str, where: _KeyLocator, base: Path) -> Path:
+def _path(value: Any, key: str, where: KeyLocator, base: Path) -> Path:
     if not isinstance(value, str) or not value:
         raise where.error(key, "must be a path (a non-empty string)")
     candidate = Path(value).expanduser()
     return candidate if candidate.is_absolute() else (base / candidate).resolve()
 
 
-def _missions(sweep: Mapping[str, Any], where: _KeyLocator, base: Path) -> tuple[Path, ...]:
+def _missions(sweep: Mapping[str, Any], where: KeyLocator, base: Path) -> tuple[Path, ...]:
     if "mission" in sweep and "missions" in sweep:
         raise where.error("sweep.mission", "give either 'mission' or 'missions', not both")
     key = "sweep.missions" if "missions" in sweep else "sweep.mission"
@@ -412,7 +158,7 @@ def _missions(sweep: Mapping[str, Any], where: _KeyLocator, base: Path) -> tuple
     return tuple(out)
 
 
-def _seeds(value: Any, where: _KeyLocator) -> tuple[int, ...]:
+def _seeds(value: Any, where: KeyLocator) -> tuple[int, ...]:
     if isinstance(value, dict):
         unknown = set(value) - {"start", "count"}
         if unknown or "count" not in value:
@@ -433,13 +179,13 @@ def _is_int(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
-def _param_value(value: Any, key: str, where: _KeyLocator) -> str:
+def _param_value(value: Any, key: str, where: KeyLocator) -> str:
     if isinstance(value, bool) or not isinstance(value, str | int | float):
         raise where.error(key, "a param value is a string like \"0.3 m/s\" or a number")
     return str(value)
 
 
-def _param_axes(data: Mapping[str, Any], where: _KeyLocator
+def _param_axes(data: Mapping[str, Any], where: KeyLocator
                 ) -> tuple[tuple[tuple[str, ...], tuple[tuple[str, ...], ...]], ...]:
     axes: list[tuple[tuple[str, ...], tuple[tuple[str, ...], ...]]] = []
     seen: set[str] = set()
@@ -480,7 +226,7 @@ def _param_axes(data: Mapping[str, Any], where: _KeyLocator
     return tuple(axes)
 
 
-def _plan_axes(data: Mapping[str, Any], where: _KeyLocator
+def _plan_axes(data: Mapping[str, Any], where: KeyLocator
                ) -> tuple[tuple[str, tuple[Any, ...]], ...]:
     axes = []
     for name, raw in _table(data, "plan", where).items():
@@ -488,6 +234,9 @@ def _plan_axes(data: Mapping[str, Any], where: _KeyLocator
         values = raw if isinstance(raw, list) else [raw]
         if not values:
             raise where.error(key, "is an empty list; give at least one value")
+        if name == OPTIONS:  # a table name -> value (or a list of them) for Mission.plan
+            axes.append((name, tuple(_options_table(v, key, where) for v in values)))
+            continue
         for value in values:
             if isinstance(value, dict | list):
                 raise where.error(key, "a planner option is a number, string or boolean")
@@ -501,28 +250,36 @@ def _plan_axes(data: Mapping[str, Any], where: _KeyLocator
     return tuple(axes)
 
 
-def _number_triple(value: Any, key: str, where: _KeyLocator) -> tuple[float, float, float]:
+def _options_table(value: Any, key: str, where: KeyLocator) -> tuple[tuple[str, Any], ...]:
+    """``{nlp_substeps = 3}`` as sorted (name, value) pairs (hashable, in a stable order)."""
+    if not isinstance(value, dict) or any(isinstance(v, dict | list) for v in value.values()):
+        raise where.error(key, "the planner options are a table of names and numbers, "
+                               "strings or booleans, e.g. {nlp_substeps = 3}")
+    return tuple(sorted(value.items()))
+
+
+def _number_triple(value: Any, key: str, where: KeyLocator) -> tuple[float, float, float]:
     if (not isinstance(value, list) or len(value) != 3
             or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)):
         raise where.error(key, "must be a list of three numbers (x, y, z or roll, pitch, yaw)")
     return (float(value[0]), float(value[1]), float(value[2]))
 
 
-def _risk(data: Mapping[str, Any], where: _KeyLocator) -> RiskSettings:
+def _risk(data: Mapping[str, Any], where: KeyLocator) -> RiskSettings:
     risk = _table(data, "risk", where)
     for key in risk:
         if key not in _RISK_KEYS:
             raise where.error(f"risk.{key}", f"unknown key; expected one of "
                                              f"{', '.join(sorted(_RISK_KEYS))}")
-    samples = risk.get("samples", 15000)
+    samples = risk.get("samples", SAMPLES)
     if not _is_int(samples) or samples < 1:
         raise where.error("risk.samples", f"K must be a positive integer, got {samples!r}")
-    betas = risk.get("betas", [0.7, 0.8, 0.9])
+    betas = risk.get("betas", list(BETAS))
     betas = betas if isinstance(betas, list) else [betas]
     if not betas or not all(isinstance(b, int | float) and not isinstance(b, bool)
                             and 0 < b < 1 for b in betas):
         raise where.error("risk.betas", "every beta must be a number strictly between 0 and 1")
-    delta = risk.get("delta", 0.01)
+    delta = risk.get("delta", DELTA)
     if not isinstance(delta, int | float) or isinstance(delta, bool) or not 0 < delta < 1:
         raise where.error("risk.delta", "delta must be a number strictly between 0 and 1")
     target = risk.get("target", 0.8)
@@ -582,7 +339,7 @@ def _risk(data: Mapping[str, Any], where: _KeyLocator) -> RiskSettings:
                         target=float(target), smooth=smooth)
 
 
-def _flights(data: Mapping[str, Any], where: _KeyLocator, base: Path) -> FlightSettings:
+def _flights(data: Mapping[str, Any], where: KeyLocator, base: Path) -> FlightSettings:
     table = _table(data, "flights", where)
     for key in table:
         if key not in _FLIGHT_KEYS:
@@ -605,7 +362,7 @@ def _flights(data: Mapping[str, Any], where: _KeyLocator, base: Path) -> FlightS
         if not isinstance(family, dict) or set(family) - {"kind", "runs"}:
             raise where.error("flights.families", "a family is {kind = \"gust\", runs = N}")
         kind, runs = family.get("kind"), family.get("runs", 1)
-        if kind not in FAMILIES:
+        if kind not in FAMILIES:  # the runtime's seeded families
             raise where.error(f"{key}.kind", f"{kind!r} is not a disturbance family; "
                                              f"families are {', '.join(FAMILIES)}")
         if not _is_int(runs) or runs < 1:
@@ -643,70 +400,3 @@ def _flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
         else:
             out[name] = json.dumps(value)
     return out
-
-
-# ---------------------------------------------------------------------------- expansion
-
-
-def _product(axes: Sequence[tuple[tuple[str, ...], Sequence[tuple[Any, ...]]]]
-             ) -> Iterable[tuple[tuple[str, Any], ...]]:
-    for combination in itertools.product(*(values for _, values in axes)):
-        pairs: list[tuple[str, Any]] = []
-        for (names, _), values in zip(axes, combination, strict=True):
-            pairs += list(zip(names, values, strict=True))
-        yield tuple(pairs)
-
-
-def _file_hash(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-
-
-def expand_cells(config: SweepConfig, output: Path | None = None) -> list[Cell]:
-    """All cells of ``config`` in a stable order: missions, then params (product of the
-    axes in file order, last varying fastest), then plan options, then seeds (with
-    ``granularity = "task"``: every plan cell first, then the flight cells)."""
-    out_dir = Path(output).resolve() if output is not None else config.output
-    plan_cache = config.plan_cache if output is None else (
-        config.plan_cache if config.plan_cache != config.output / "plan_cache"
-        else out_dir / "plan_cache")
-    plan_axes = [((name,), [(v,) for v in values]) for name, values in config.plan_axes]
-    cells = []
-    for mission in config.missions:
-        mission_hash = _file_hash(mission)
-        for params in _product(config.param_axes):
-            for options in _product(plan_axes):
-                for seed in config.seeds:
-                    for part, risk, flights in _parts(config):
-                        identity = json.dumps({
-                            "mission": mission_hash, "params": params, "plan": options,
-                            "seed": seed, "risk": repr(risk), "flights": repr(flights),
-                            "stages": config.stages, "part": part,
-                        }, sort_keys=True, default=str)
-                        cells.append(Cell(
-                            cell_id=hashlib.sha256(identity.encode()).hexdigest()[:16],
-                            index=len(cells), sweep=config.name,
-                            config_hash=config.config_hash, mission_path=str(mission),
-                            params=tuple((k, str(v)) for k, v in params),
-                            plan_options=tuple(options), seed=seed, risk=risk,
-                            flights=flights, output=str(out_dir),
-                            plan_cache=str(plan_cache), stages=config.stages,
-                            param_names=config.param_names, part=part,
-                        ))
-    if config.granularity == "task":  # plans first: workers solve different plans at once,
-        cells.sort(key=lambda c: c.part != "plan")  # and flights find them in the cache
-        cells = [replace(c, index=i) for i, c in enumerate(cells)]
-    return cells
-
-
-def _parts(config: SweepConfig
-           ) -> list[tuple[str, RiskSettings | None, FlightSettings | None]]:
-    """The cells of one plan point: everything in one cell (``granularity = "plan"``), or
-    the plan with its risk analysis, then one cell per flight (``"task"``)."""
-    if config.granularity == "plan" or config.flights is None:
-        return [("all", config.risk, config.flights)]
-    parts: list[tuple[str, RiskSettings | None, FlightSettings | None]] = [
-        ("plan", config.risk, None)]
-    for flight in config.flights.flights:
-        parts.append((f"flight:{flight.name}", None,
-                      replace(config.flights, flights=(flight,))))
-    return parts

@@ -30,7 +30,7 @@ import signal
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-from stlmission.experiments.sweep.config import Cell
+from stlmission.experiments.sweep.cells import Cell
 
 __all__ = ["DaskExecutor", "ProcessPoolExecutor", "SerialExecutor", "make_executor"]
 

@@ -83,7 +83,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 import stlmission
-from stlmission.experiments.sweep.config import Cell
+from stlmission.experiments.sweep.cells import Cell
 
 __all__ = [
     "COMMON_COLUMNS",

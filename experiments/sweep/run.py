@@ -26,7 +26,7 @@ from typing import Any
 
 import pandas as pd
 
-from stlmission.experiments.sweep.config import Cell
+from stlmission.experiments.sweep.cells import Cell
 from stlmission.experiments.sweep.records import (
     COMMON_COLUMNS,
     common_columns,

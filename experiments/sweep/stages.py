@@ -49,7 +49,7 @@ import numpy as np
 import pandas as pd
 
 import stlmission
-from stlmission.experiments.sweep.config import (
+from stlmission.experiments.sweep.cells import (
     DECLARED,
     PAPER,
     FlightSettings,
@@ -158,23 +158,12 @@ class Stages:
     # -- flights ------------------------------------------------------------------------
     def disturbances(self, mission: Mission, flight: FlightSpec, seed: int) -> Any:
         """The disturbances of one flight: a scenario file read by the runtime, or one
-        draw (seeded by ``seed``) of a random family: gust, impulse, wind, rotor_loss,
-        worker (`stlmission.runtime.disturbances`)."""
+        draw (seeded by ``seed``) of a random family (`runtime.disturbances.FAMILIES`)."""
         from stlmission.runtime import disturbances as module
 
         if flight.scenario is not None:
             return module.load_disturbances(Path(flight.scenario))
-        families = {
-            "gust": lambda: module.random_gusts(seed),
-            "impulse": lambda: module.random_impulses(seed),
-            "wind": lambda: module.random_wind(seed),
-            "rotor_loss": lambda: module.random_rotor_loss(seed, mission.ir.rotor_count),
-            "worker": lambda: module.random_worker(seed),
-        }
-        if flight.family not in families:
-            raise ValueError(f"unknown disturbance family '{flight.family}'; families are "
-                             f"{', '.join(families)}")
-        return families[flight.family]()
+        return module.random_family(flight.family, seed, mission.ir.rotor_count)
 
     def runtime_config(self, settings: FlightSettings) -> Any:
         """The simulator's config: the settings' file (or the runtime's default) with

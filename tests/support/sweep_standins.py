@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 
 from stlmission.experiments.risk.analysis import piecewise_linear_trajectory
-from stlmission.experiments.sweep.config import FlightSpec
+from stlmission.experiments.sweep.cells import FlightSpec
 from stlmission.experiments.sweep.stages import FlightOutcome, Stages
 from stlmission.mission import Mission
 

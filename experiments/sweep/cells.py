@@ -1,0 +1,229 @@
+"""The cells of a sweep: the parsed config (`SweepConfig`), its risk and flight settings,
+and `expand_cells`, which turns a config into independent cells."""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from stlmission.experiments.risk.defaults import BETAS, DELTA, SAMPLES
+
+__all__ = [
+    "DECLARED",
+    "PAPER",
+    "Cell",
+    "FlightSettings",
+    "FlightSpec",
+    "LevelSpec",
+    "RiskSettings",
+    "SweepConfig",
+    "expand_cells",
+]
+
+PAPER = "paper"
+DECLARED = "declared"
+# the planner-options table of ``[plan] options``, kept in a cell as sorted (name, value) pairs
+OPTIONS = "options"
+
+@dataclass(frozen=True)
+class LevelSpec:
+    """One uncertainty level as written in the config; unset parts come from the mission's
+    declared uncertainty of ``frame`` at run time."""
+
+    name: str
+    frame: str
+    position_variance: tuple[float, float, float] | None = None
+    position_mean: tuple[float, float, float] | None = None
+    rpy_mean: tuple[float, float, float] | None = None
+    rpy_variance: tuple[float, float, float] | None = None
+
+
+@dataclass(frozen=True)
+class RiskSettings:
+    """The risk stage: K, betas, delta and the levels (``"paper"``, ``"declared"`` or
+    explicit `LevelSpec` s)."""
+
+    samples: int = SAMPLES
+    betas: tuple[float, ...] = BETAS
+    delta: float = DELTA
+    levels: str | tuple[LevelSpec, ...] = DECLARED
+    frame: str = "operator"
+    target: float = 0.8
+    smooth: bool = False
+
+
+@dataclass(frozen=True)
+class FlightSpec:
+    """One flight of a cell: a disturbance file, or member ``index`` of a seeded family."""
+
+    name: str
+    scenario: str | None = None
+    family: str | None = None
+    index: int = 0
+    ordinal: int = 0  # position in the cell's full list of flights (seeds the flight)
+
+
+@dataclass(frozen=True)
+class FlightSettings:
+    """The flight stage: the flights of every cell, the runtime config file (None: the
+    runtime's default) and its overrides as ``("section.key", TOML value text)``."""
+
+    flights: tuple[FlightSpec, ...] = ()
+    options: tuple[tuple[str, str], ...] = ()
+    runtime_config: str | None = None
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One independent unit of work: a mission with param values, planner options and a
+    seed, plus the risk and flight settings its later stages use.
+
+    ``cell_id`` is a hash of everything that determines the cell's results (the mission
+    file's bytes, params, options, seed, risk and flight settings, stages), not of the
+    config as a whole: editing an unrelated part of a config keeps finished cells."""
+
+    cell_id: str
+    index: int
+    sweep: str
+    config_hash: str
+    mission_path: str
+    params: tuple[tuple[str, str], ...]
+    plan_options: tuple[tuple[str, Any], ...]
+    seed: int
+    risk: RiskSettings | None
+    flights: FlightSettings | None
+    output: str
+    plan_cache: str
+    stages: str | None
+    param_names: tuple[str, ...] = field(default=())
+    part: str = "all"
+
+    @property
+    def params_dict(self) -> dict[str, str]:
+        return dict(self.params)
+
+    @property
+    def plan_options_dict(self) -> dict[str, Any]:
+        """The keyword arguments of ``Mission.plan``; ``options`` (from ``[plan] options``)
+        is a table name -> value."""
+        return {name: dict(value) if name == OPTIONS else value
+                for name, value in self.plan_options}
+
+    @property
+    def mission_stem(self) -> str:
+        return Path(self.mission_path).stem
+
+    def describe(self) -> str:
+        """One line for ``--dry-run``."""
+        params = " ".join(f"{k}={v}" for k, v in self.params) or "-"
+        options = " ".join(f"{k}={v}" for k, v in self.plan_options) or "-"
+        risk = "-" if self.risk is None else (
+            f"K={self.risk.samples} levels={_levels_text(self.risk.levels)}")
+        flights = 0 if self.flights is None else len(self.flights.flights)
+        if self.part.startswith("flight"):
+            flights = self.flights.flights[0].name if self.flights else 0
+        return (f"{self.index:4d}  {self.cell_id}  {self.part:<16} {self.mission_stem}  "
+                f"params: {params}  plan: {options}  seed={self.seed}  risk: {risk}  "
+                f"flights: {flights}")
+
+    @property
+    def writes_plan(self) -> bool:
+        """Whether this cell writes the plans and trajectories records (flight-only cells
+        of ``granularity = "task"`` do not: their plan cell does)."""
+        return not self.part.startswith("flight")
+
+
+def _levels_text(levels: str | tuple[LevelSpec, ...]) -> str:
+    return levels if isinstance(levels, str) else ",".join(level.name for level in levels)
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """A parsed config; `expand_cells` turns it into cells."""
+
+    path: Path
+    name: str
+    config_hash: str
+    missions: tuple[Path, ...]
+    output: Path
+    plan_cache: Path
+    seeds: tuple[int, ...]
+    param_axes: tuple[tuple[tuple[str, ...], tuple[tuple[str, ...], ...]], ...]
+    plan_axes: tuple[tuple[str, tuple[Any, ...]], ...]
+    risk: RiskSettings | None
+    flights: FlightSettings | None
+    stages: str | None
+    granularity: str = "plan"
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return tuple(name for names, _ in self.param_axes for name in names)
+
+
+def _product(axes: Sequence[tuple[tuple[str, ...], Sequence[tuple[Any, ...]]]]
+             ) -> Iterable[tuple[tuple[str, Any], ...]]:
+    for combination in itertools.product(*(values for _, values in axes)):
+        pairs: list[tuple[str, Any]] = []
+        for (names, _), values in zip(axes, combination, strict=True):
+            pairs += list(zip(names, values, strict=True))
+        yield tuple(pairs)
+
+
+def _file_hash(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def expand_cells(config: SweepConfig, output: Path | None = None) -> list[Cell]:
+    """All cells of ``config`` in a stable order: missions, then params (product of the
+    axes in file order, last varying fastest), then plan options, then seeds (with
+    ``granularity = "task"``: every plan cell first, then the flight cells)."""
+    out_dir = Path(output).resolve() if output is not None else config.output
+    plan_cache = config.plan_cache if output is None else (
+        config.plan_cache if config.plan_cache != config.output / "plan_cache"
+        else out_dir / "plan_cache")
+    plan_axes = [((name,), [(v,) for v in values]) for name, values in config.plan_axes]
+    cells = []
+    for mission in config.missions:
+        mission_hash = _file_hash(mission)
+        for params in _product(config.param_axes):
+            for options in _product(plan_axes):
+                for seed in config.seeds:
+                    for part, risk, flights in _parts(config):
+                        identity = json.dumps({
+                            "mission": mission_hash, "params": params, "plan": options,
+                            "seed": seed, "risk": repr(risk), "flights": repr(flights),
+                            "stages": config.stages, "part": part,
+                        }, sort_keys=True, default=str)
+                        cells.append(Cell(
+                            cell_id=hashlib.sha256(identity.encode()).hexdigest()[:16],
+                            index=len(cells), sweep=config.name,
+                            config_hash=config.config_hash, mission_path=str(mission),
+                            params=tuple((k, str(v)) for k, v in params),
+                            plan_options=tuple(options), seed=seed, risk=risk,
+                            flights=flights, output=str(out_dir),
+                            plan_cache=str(plan_cache), stages=config.stages,
+                            param_names=config.param_names, part=part,
+                        ))
+    if config.granularity == "task":  # plans first: workers solve different plans at once,
+        cells.sort(key=lambda c: c.part != "plan")  # and flights find them in the cache
+        cells = [replace(c, index=i) for i, c in enumerate(cells)]
+    return cells
+
+
+def _parts(config: SweepConfig
+           ) -> list[tuple[str, RiskSettings | None, FlightSettings | None]]:
+    """The cells of one plan point: everything in one cell (``granularity = "plan"``), or
+    the plan with its risk analysis, then one cell per flight (``"task"``)."""
+    if config.granularity == "plan" or config.flights is None:
+        return [("all", config.risk, config.flights)]
+    parts: list[tuple[str, RiskSettings | None, FlightSettings | None]] = [
+        ("plan", config.risk, None)]
+    for flight in config.flights.flights:
+        parts.append((f"flight:{flight.name}", None,
+                      replace(config.flights, flights=(flight,))))
+    return parts

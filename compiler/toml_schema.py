@@ -19,10 +19,12 @@ from pathlib import Path
 from typing import Any
 
 __all__ = [
+    "HINT",
     "POSITIVE",
     "close_match",
     "did_you_mean",
     "from_table",
+    "number",
     "read_toml",
     "reject_unknown_keys",
 ]
@@ -50,18 +52,23 @@ def close_match(key: str, known: Iterable[str]) -> str | None:
     return close[0] if close else None
 
 
-def did_you_mean(key: str, known: Iterable[str]) -> str:
-    """`` (did you mean 'k'?)`` for the closest known key, or ``""``."""
+HINT = " (did you mean '{}'?)"
+
+
+def did_you_mean(key: str, known: Iterable[str], hint: str = HINT) -> str:
+    """`` (did you mean 'k'?)`` (``hint`` with the closest known key), or ``""``."""
     close = close_match(key, known)
-    return f" (did you mean '{close}'?)" if close else ""
+    return hint.format(close) if close else ""
 
 
 def reject_unknown_keys(table: Mapping[str, Any], known: Collection[str], where: str,
-                        error: type[Exception]) -> None:
-    """Raise ``error("where.key: unknown key (did you mean ...?)")`` for a key not known."""
+                        error: type[Exception], separator: str = ".",
+                        hint: str = HINT) -> None:
+    """Raise ``error("where.key: unknown key (did you mean ...?)")`` for a key not known
+    (``separator`` joins ``where`` and the key; ``hint`` formats the closest known key)."""
     for key in table:
         if key not in known:
-            raise error(f"{where}.{key}: unknown key{did_you_mean(key, known)}")
+            raise error(f"{where}{separator}{key}: unknown key{did_you_mean(key, known, hint)}")
 
 
 def from_table(cls: type, table: Mapping[str, Any], source: str, prefix: str,

@@ -35,12 +35,19 @@ __all__ = ["Event", "Flight", "recovery_problem", "record_reference", "simulate"
 _PROBLEMS: dict[tuple, RecoveryProblem] = {}
 
 
+def _multirotor(mission: CompiledMission) -> Vehicle:
+    """The mission's vehicle as loaded by the resolver (a kinematic one is read again, so
+    that its `VehicleError` says it has no rotors)."""
+    vehicle = mission.vehicle
+    return vehicle if isinstance(vehicle, Vehicle) else load_vehicle(mission.vehicle_path)
+
+
 def recovery_problem(mission: CompiledMission, config: RuntimeConfig) -> RecoveryProblem:
     """The mission's recovery problem, built once per (mission, replanner config) in this
     process and reused (warm-started) by every flight."""
     key = (mission.content_hash, config.replanner.__repr__())
     if key not in _PROBLEMS:
-        vehicle = load_vehicle(mission.vehicle_path)
+        vehicle = _multirotor(mission)
         _PROBLEMS[key] = RecoveryProblem(vehicle, CriticalSet.from_mission(mission),
                                          config.replanner)
     return _PROBLEMS[key]
@@ -132,7 +139,7 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
         The `Flight`.
     """
     config = config or load_runtime_config()
-    vehicle = load_vehicle(mission.vehicle_path)
+    vehicle = _multirotor(mission)
     n = vehicle.n_rotors
     if callable(disturbances):
         disturbances = disturbances(seed)
@@ -362,7 +369,7 @@ def record_reference(mission: CompiledMission, table: pd.DataFrame,
     config = config or load_runtime_config()
     flight = simulate(mission, table, None, 0, config.replace(simulation={"tail": 0.0}),
                       replan=False)
-    vehicle = load_vehicle(mission.vehicle_path)
+    vehicle = _multirotor(mission)
     n = vehicle.n_rotors
     step = step or mission.step
     times = nominal_start(table) + step * np.arange(

@@ -1,17 +1,53 @@
-"""Vehicle files (TOML): read once per file, whatever the vehicle's kind."""
+"""Vehicle files (TOML): read once per file, whatever the vehicle's kind, and the checks of
+a multirotor's table (the kinematic kinds' are in `kinematic`)."""
 
 from __future__ import annotations
 
 import tomllib
+from collections.abc import Mapping
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from stlmission.compiler.semantics.signals import PLANNED_KINDS
-from stlmission.compiler.vehicles.multirotor import Vehicle, vehicle_from_table
+from stlmission.compiler.toml_schema import read_toml, reject_unknown_keys
+from stlmission.compiler.vehicles.multirotor import (
+    Matrix3,
+    Rotor,
+    Vector3,
+    Vehicle,
+    VehicleError,
+)
 
 if TYPE_CHECKING:
     from stlmission.compiler.vehicles.kinematic import KinematicVehicle
+
+__all__ = ["load_vehicle_file", "read_multirotor", "vehicle_from_table"]
+
+# An axis whose norm differs from 1 by less than this is renormalised (it is rounding in
+# the file); anything further off is rejected, because it is more likely a typo than an
+# intended direction.
+AXIS_NORM_TOLERANCE = 1e-6
+
+# Relative tolerance for symmetry of a full 3x3 inertia matrix.
+INERTIA_SYMMETRY_TOLERANCE = 1e-9
+
+VEHICLE_KINDS = ("multirotor",)
+TOP_LEVEL_KEYS = (
+    "name",
+    "kind",
+    "mass",
+    "inertia",
+    "gravity",
+    "force_min",
+    "force_max",
+    "c_f",
+    "c_tau",
+    "rotor",
+)
+ROTOR_KEYS = ("position", "axis", "spin")
 
 
 
@@ -33,3 +69,143 @@ def _load(path: str) -> Vehicle | KinematicVehicle:
 
         return kinematic_from_table(table, path)
     return vehicle_from_table(table, path)
+
+
+def read_multirotor(path: str | Path) -> Vehicle:
+    """The multirotor of a vehicle file (`multirotor.load_vehicle`); every problem is a
+    `VehicleError` naming the file and the key."""
+    return vehicle_from_table(read_toml(path, VehicleError, "vehicle file"), str(path))
+
+
+def vehicle_from_table(table: Mapping[str, Any], source: str) -> Vehicle:
+    """A multirotor from a vehicle file's table (``source`` names it in errors)."""
+    if table.get("kind") in PLANNED_KINDS:  # compiler.kinematics reads those
+        raise VehicleError(f"{source}: kind: a {table['kind']} has no rotors; this needs a "
+                           "multirotor (only planning and robustness take kinematic vehicles)")
+    reject_unknown_keys(table, TOP_LEVEL_KEYS, f"{source}:", VehicleError, separator=" ")
+
+    name = _require(table, "name", source)
+    if not isinstance(name, str) or not name:
+        raise VehicleError(f"{source}: name: expected a non-empty string, got {name!r}")
+    kind = _require(table, "kind", source)
+    if kind not in VEHICLE_KINDS:
+        raise VehicleError(f"{source}: kind: expected one of {list(VEHICLE_KINDS)}, got {kind!r}")
+
+    mass = _positive(table, "mass", source)
+    gravity = _positive(table, "gravity", source)
+    inertia = _inertia(_require(table, "inertia", source), source)
+    force_min = _number(_require(table, "force_min", source), "force_min", source)
+    force_max = _number(_require(table, "force_max", source), "force_max", source)
+    if force_min < 0.0:
+        raise VehicleError(f"{source}: force_min: must be >= 0 N, got {force_min}")
+    if force_min >= force_max:
+        raise VehicleError(
+            f"{source}: force_min, force_max: force_min ({force_min} N) must be below "
+            f"force_max ({force_max} N)"
+        )
+    c_f = _positive(table, "c_f", source)
+    c_tau = _positive(table, "c_tau", source)
+
+    rotor_tables = _require(table, "rotor", source)
+    if not isinstance(rotor_tables, list) or not rotor_tables:
+        raise VehicleError(f"{source}: rotor: expected at least one [[rotor]] table")
+    rotors = tuple(_rotor(entry, index, source) for index, entry in enumerate(rotor_tables))
+
+    return Vehicle(
+        name=name,
+        kind=kind,
+        mass=mass,
+        inertia=inertia,
+        gravity=gravity,
+        force_min=force_min,
+        force_max=force_max,
+        c_f=c_f,
+        c_tau=c_tau,
+        rotors=rotors,
+        source=source,
+    )
+
+
+def _rotor(entry: Any, index: int, source: str) -> Rotor:
+    key = f"rotor[{index}]"
+    if not isinstance(entry, Mapping):
+        raise VehicleError(f"{source}: {key}: expected a table")
+    reject_unknown_keys(entry, ROTOR_KEYS, f"{source}: {key}", VehicleError)
+    position = _vector3(_require(entry, "position", source, key), f"{key}.position", source)
+    axis = np.array(_vector3(_require(entry, "axis", source, key), f"{key}.axis", source))
+    norm = float(np.linalg.norm(axis))
+    if abs(norm - 1.0) > AXIS_NORM_TOLERANCE:
+        raise VehicleError(f"{source}: {key}.axis: must be a unit vector, got norm {norm:.6g}")
+    axis = axis / norm
+    spin = _require(entry, "spin", source, key)
+    if isinstance(spin, bool) or spin not in (1, -1):
+        raise VehicleError(f"{source}: {key}.spin: expected +1 or -1, got {spin!r}")
+    return Rotor(
+        position=position,
+        axis=(float(axis[0]), float(axis[1]), float(axis[2])),
+        spin=int(spin),
+    )
+
+
+def _inertia(value: Any, source: str) -> Matrix3:
+    """Accepts [Jxx, Jyy, Jzz] (diagonal) or a 3x3 nested list; checks physical validity."""
+    key = "inertia"
+    if isinstance(value, list) and len(value) == 3 and all(isinstance(row, list) for row in value):
+        rows = [_vector3(row, f"{key}[{i}]", source) for i, row in enumerate(value)]
+        J = np.array(rows)
+    elif isinstance(value, list) and len(value) == 3:
+        J = np.diag(_vector3(value, key, source))
+    else:
+        raise VehicleError(
+            f"{source}: {key}: expected [Jxx, Jyy, Jzz] or a 3x3 matrix in kg m^2, got {value!r}"
+        )
+    scale = float(np.max(np.abs(J)))
+    if not np.allclose(J, J.T, rtol=0.0, atol=INERTIA_SYMMETRY_TOLERANCE * scale):
+        raise VehicleError(f"{source}: {key}: the inertia matrix must be symmetric")
+    J = 0.5 * (J + J.T)
+    eigenvalues = np.linalg.eigvalsh(J)
+    if eigenvalues[0] <= 0.0:
+        raise VehicleError(
+            f"{source}: {key}: must be positive definite, eigenvalues "
+            f"{[float(f'{e:.6g}') for e in eigenvalues]} kg m^2"
+        )
+    # A rigid body's principal moments obey the triangle inequality (each is at most the
+    # sum of the other two); a violation means a typo, not a real vehicle.
+    if eigenvalues[2] > eigenvalues[0] + eigenvalues[1] * (1.0 + 1e-12):
+        raise VehicleError(
+            f"{source}: {key}: principal moments {[float(f'{e:.6g}') for e in eigenvalues]} "
+            "kg m^2 violate the triangle inequality (no rigid body has them)"
+        )
+    return tuple(tuple(float(x) for x in row) for row in J)  # type: ignore[return-value]
+
+
+def _require(table: Mapping[str, Any], key: str, source: str, parent: str = "") -> Any:
+    if key not in table:
+        where = f"{parent}.{key}" if parent else key
+        raise VehicleError(f"{source}: {where}: missing key")
+    return table[key]
+
+
+def _number(value: Any, key: str, source: str) -> float:
+    # bool is an int subclass in Python; `mass = true` is a mistake, not 1 kg.
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise VehicleError(f"{source}: {key}: expected a number, got {value!r}")
+    number = float(value)
+    if not np.isfinite(number):
+        raise VehicleError(f"{source}: {key}: expected a finite number, got {value!r}")
+    return number
+
+
+def _positive(table: Mapping[str, Any], key: str, source: str) -> float:
+    number = _number(_require(table, key, source), key, source)
+    if number <= 0.0:
+        raise VehicleError(f"{source}: {key}: must be positive, got {number}")
+    return number
+
+
+def _vector3(value: Any, key: str, source: str) -> Vector3:
+    if not isinstance(value, list) or len(value) != 3:
+        got = f"{len(value)} items" if isinstance(value, list) else repr(value)
+        raise VehicleError(f"{source}: {key}: expected 3 numbers, got {got}")
+    x, y, z = (_number(item, key, source) for item in value)
+    return (x, y, z)

@@ -32,7 +32,6 @@ over the N+1 samples (u_N = 0), not normalised, so that ``w = 1`` is stlpy's obj
 
 from __future__ import annotations
 
-import difflib
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,6 +41,7 @@ import numpy as np
 
 from stlmission.compiler.semantics.casadi_margins import SPEED_EPSILON
 from stlmission.compiler.semantics.signals import PLANNED_KINDS
+from stlmission.compiler.toml_schema import reject_unknown_keys
 from stlmission.compiler.vehicles.multirotor import VehicleError
 
 __all__ = ["KinematicVehicle", "load_kinematic_vehicle"]
@@ -193,11 +193,8 @@ def load_kinematic_vehicle(path: str | Path) -> KinematicVehicle:
 
 def kinematic_from_table(document: dict, source: str) -> KinematicVehicle:
     """A kinematic vehicle from a vehicle file's table (``source`` names it in errors)."""
-    for key in document:
-        if key not in KEYS:
-            close = difflib.get_close_matches(key, KEYS, n=1)
-            hint = f"; did you mean '{close[0]}'?" if close else ""
-            raise VehicleError(f"{source}: {key}: unknown key{hint}")
+    reject_unknown_keys(document, KEYS, f"{source}:", VehicleError, separator=" ",
+                        hint="; did you mean '{}'?")
     kind = document.get("kind")
     if kind not in PLANNED_KINDS:
         raise VehicleError(f"{source}: kind: expected one of {list(PLANNED_KINDS)}, got {kind!r}")

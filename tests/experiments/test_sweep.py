@@ -19,7 +19,8 @@ import pandas as pd
 import pytest
 
 from stlmission.experiments.cli.main import main
-from stlmission.experiments.sweep import records
+from stlmission.experiments.risk import defaults as risk_defaults
+from stlmission.experiments.sweep import records, stages
 from stlmission.experiments.sweep.config import (
     SweepConfigError,
     expand_cells,
@@ -28,6 +29,8 @@ from stlmission.experiments.sweep.config import (
 from stlmission.experiments.sweep.executors import DaskExecutor, ProcessPoolExecutor, SerialExecutor
 from stlmission.experiments.sweep.report import write_report
 from stlmission.experiments.sweep.run import run_sweep
+from stlmission.mission import load_mission
+from stlmission.runtime.disturbances import FAMILIES
 from tests.support.paths import ROOT
 
 MISSION = ROOT / "specs" / "handover.stl"
@@ -223,6 +226,7 @@ def test_records_have_the_documented_columns(tmp_path: Path) -> None:
     cells = expand_cells(load_sweep_config(path))
     out = Path(cells[0].output)
     run_sweep(cells, out, SerialExecutor(), progress=False)
+    schema = (ROOT / "docs" / "sweeps.md").read_text().split("## Records", 1)[1]
     for kind in records.KINDS:
         frame = pd.read_parquet(out / kind)  # the documented way to read a dataset
         assert len(frame) > 0, kind
@@ -233,9 +237,9 @@ def test_records_have_the_documented_columns(tmp_path: Path) -> None:
         assert frame["mission_hash"].str.len().eq(16).all()
         assert (frame["package_version"] == __import__("stlmission").__version__).all()
         assert (frame["param_approach"] == "left").all()
-        assert kind in records.__doc__
+        assert f"\n{kind}\n" in schema, kind
     for column in records.COMMON_COLUMNS:
-        assert column in records.__doc__
+        assert f"\n{column} " in schema, column
     risk = pd.read_parquet(out / "risk")
     assert {"level", "beta", "var", "var_lower", "var_upper", "cvar", "cvar_lower",
             "cvar_upper", "K"} <= set(risk.columns)
@@ -485,3 +489,38 @@ def test_real_planner_plans_are_cached_by_content(tmp_path: Path) -> None:
     assert again.cached and again.key == first.key
     pd.testing.assert_frame_equal(again.trajectory, first.trajectory)
     assert again.robustness == first.robustness
+
+
+def test_plan_options_table_reaches_the_cell_and_the_plan_key(tmp_path: Path) -> None:
+    plain = expand_cells(load_sweep_config(write_config(tmp_path, name="a")))
+    tuned = expand_cells(load_sweep_config(write_config(
+        tmp_path, name="b", plan="energy_weight = [0.0, 0.5]\noptions = {nlp_substeps = 3}")))
+    assert len(tuned) == len(plain)
+    assert tuned[0].plan_options_dict == {"energy_weight": 0.0,
+                                          "options": {"nlp_substeps": 3}}
+    mission = load_mission(MISSION)
+    keys = {stages.plan_key(mission, cell.plan_options_dict) for cell in plain}
+    tuned_keys = {stages.plan_key(mission, cell.plan_options_dict) for cell in tuned}
+    assert len(tuned_keys) == len(keys) == 2 and not keys & tuned_keys
+    assert not {c.cell_id for c in plain} & {c.cell_id for c in tuned}
+
+
+def test_plan_options_must_be_a_table(tmp_path: Path) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(f'[sweep]\nmissions = ["{MISSION}"]\n[plan]\noptions = 3\n')
+    with pytest.raises(SweepConfigError) as caught:
+        load_sweep_config(path)
+    assert caught.value.span.line == 4 and "plan.options" in caught.value.message
+
+
+def test_risk_defaults_are_the_shared_ones(tmp_path: Path) -> None:
+    cells = expand_cells(load_sweep_config(write_config(tmp_path, risk="levels = \"paper\"")))
+    assert (cells[0].risk.samples, cells[0].risk.betas, cells[0].risk.delta) == (
+        risk_defaults.SAMPLES, risk_defaults.BETAS, risk_defaults.DELTA)
+
+
+def test_sweep_families_are_the_runtime_families(tmp_path: Path) -> None:
+    runs = ", ".join(f'{{kind = "{name}", runs = 1}}' for name in FAMILIES)
+    cells = expand_cells(load_sweep_config(write_config(
+        tmp_path, flights=f"families = [{runs}]")))
+    assert [f.family for f in cells[0].flights.flights] == list(FAMILIES)

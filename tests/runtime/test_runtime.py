@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -300,3 +302,58 @@ def test_recovery_solvers_agree(mission, reference, config, vehicle):
         solutions[solver] = states
     for solver in ("fatrop", "ipopt"):
         assert np.abs(solutions[solver][:, 0:3] - solutions["sqpmethod"][:, 0:3]).max() < 0.01
+
+
+def test_packaged_defaults_are_the_file_the_readme_names():
+    """The defaults ship inside the package; specs/runtime.toml (the README's path) is
+    the same file, so the two cannot drift apart."""
+    from importlib.resources import files
+
+    from stlmission.runtime.config import DEFAULT_CONFIG_PATH
+
+    packaged = files("stlmission.runtime").joinpath("runtime.toml")
+    assert packaged.is_file()
+    assert Path(str(packaged)).resolve() == DEFAULT_CONFIG_PATH
+    assert (SPECS / "runtime.toml").read_bytes() == packaged.read_bytes()
+    assert load_runtime_config(SPECS / "runtime.toml").replanner == (
+        load_runtime_config().replanner)
+
+
+def test_random_tables_are_the_families():
+    from stlmission.runtime.disturbances import FAMILIES, random_family
+
+    assert set(load_runtime_config().random) == {f.ranges for f in FAMILIES.values()}
+    assert random_family("gust", 3, 6).gusts == random_gusts(3).gusts
+    with pytest.raises(ValueError, match="unknown disturbance family 'hail'"):
+        random_family("hail", 0, 6)
+
+
+def test_unknown_runtime_section_suggests_the_family_table(tmp_path):
+    text = (SPECS / "runtime.toml").read_text().replace("[random_wind]", "[random_wnd]")
+    path = tmp_path / "runtime.toml"
+    path.write_text(text)
+    with pytest.raises(RuntimeConfigError,
+                       match=r"random_wnd: unknown section \(did you mean 'random_wind'\?\)"):
+        load_runtime_config(path)
+
+
+def test_no_compile_variable_disables_every_compiled_library(monkeypatch):
+    from stlmission.compiler.vehicles.codegen import compile_enabled, compiled_library
+
+    monkeypatch.delenv("STLMISSION_NO_COMPILE", raising=False)
+    assert compile_enabled(True) and not compile_enabled(False)
+    monkeypatch.setenv("STLMISSION_NO_COMPILE", "1")
+    assert not compile_enabled(True)
+
+    def never() -> list:
+        raise AssertionError("a disabled library builds nothing")
+
+    assert compiled_library("x", never, "key", "test", ()) is None
+
+
+def test_replanner_honours_the_no_compile_variable(monkeypatch, mission, config, vehicle):
+    monkeypatch.setenv("STLMISSION_NO_COMPILE", "1")
+    assert config.replanner.compiled_dynamics
+    problem = RecoveryProblem(vehicle, CriticalSet.from_mission(mission.compiled),
+                              config.replanner)
+    assert not problem.compiled

@@ -14,23 +14,57 @@ import difflib
 import math
 import tomllib
 import typing
-from collections.abc import Collection, Iterable, Mapping
+from collections.abc import Callable, Collection, Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 __all__ = [
     "HINT",
     "POSITIVE",
+    "Rule",
+    "Sentences",
     "close_match",
     "did_you_mean",
     "from_table",
     "number",
     "read_toml",
     "reject_unknown_keys",
+    "rules",
 ]
 
-# field metadata: ``field(metadata=POSITIVE)`` asks for a value > 0 (numbers default to >= 0)
-POSITIVE: Mapping[str, Any] = {"positive": True}
+@dataclass(frozen=True)
+class Rule:
+    """A check of a field's value: ``test(value)`` or the error ``sentence`` (formatted
+    with ``raw``, the value as written)."""
+
+    test: Callable[[Any], bool]
+    sentence: str
+
+
+def rules(*checks: Rule) -> Mapping[str, Any]:
+    """Field metadata: ``field(metadata=rules(...))`` checks the value after its type."""
+    return {"rules": checks}
+
+
+# a nan passes this check (it is not <= 0); the disturbance files reject it as no number
+POSITIVE = rules(Rule(lambda value: not value <= 0, "must be positive, got {raw}"))
+
+
+@dataclass(frozen=True)
+class Sentences:
+    """How one kind of file words its type errors (each formatted with ``raw``), and the
+    checks it applies to every value of a type."""
+
+    number: str = "expected a number, got {raw!r}"
+    integer: str = "expected an integer, got {raw!r}"
+    string: str = "expected a string, got {raw!r}"
+    boolean: str = "expected true or false, got {raw!r}"
+    vector: str = "expected 3 numbers, got {raw!r}"
+    table: str = "expected a table"
+    finite: bool = False  # inf and nan are no numbers
+    non_empty: bool = False  # "" is no string
+    every_float: tuple[Rule, ...] = ()  # checked on every float field before its own rules
 
 
 def read_toml(path: str | Path, error: type[Exception], what: str) -> dict[str, Any]:
@@ -72,63 +106,81 @@ def reject_unknown_keys(table: Mapping[str, Any], known: Collection[str], where:
 
 
 def from_table(cls: type, table: Mapping[str, Any], source: str, prefix: str,
-               error: type[Exception]) -> Any:
+               error: type[Exception], sentences: Sentences = Sentences(),
+               defaults: Mapping[str, Any] | None = None) -> Any:
     """An instance of the dataclass ``cls`` from ``table`` (a TOML table named ``prefix``).
 
-    A field's annotation decides its check: ``float`` (a number >= 0, > 0 with
-    `POSITIVE` metadata), ``int``, ``bool``, ``str``, a ``Mapping`` (any table, copied), or
-    another dataclass (a nested table, checked the same way). A field with a default may
-    be absent; an unknown key is an error naming the closest known one.
+    A field's annotation decides its type check: ``float``, ``int``, ``bool``, ``str``,
+    ``tuple[float, float, float]``, a ``Mapping`` (any table, copied) or another dataclass
+    (a nested table, checked the same way); its metadata (`rules`) the checks of its value.
+    A field with a default (in the dataclass or in ``defaults``) may be absent; an unknown
+    key is an error naming the closest known one. Errors are ``error("source:
+    prefix.key: sentence")``.
     """
     fields = {f.name: f for f in dataclasses.fields(cls)}
     types = typing.get_type_hints(cls)
     reject_unknown_keys(table, fields, f"{source}: {prefix}", error)
-    values: dict[str, Any] = {}
+    values: dict[str, Any] = dict(defaults or {})
     for name, spec in fields.items():
         where = f"{source}: {prefix}.{name}"
         if name not in table:
-            if (spec.default is dataclasses.MISSING
+            if (name not in values and spec.default is dataclasses.MISSING
                     and spec.default_factory is dataclasses.MISSING):
                 raise error(f"{where}: missing key")
             continue
-        values[name] = _checked(types[name], table[name], where, error)
-        if spec.metadata.get("positive") and values[name] <= 0:
-            raise error(f"{where}: must be positive, got {table[name]}")
+        raw = table[name]
+        kind = types[name]
+        if dataclasses.is_dataclass(kind):
+            if not isinstance(raw, Mapping):
+                raise error(f"{where}: {sentences.table}")
+            values[name] = from_table(kind, raw, source, f"{prefix}.{name}", error, sentences)
+            continue
+        values[name] = _typed(kind, raw, sentences, where, error)
+        checks = (*(sentences.every_float if kind is float else ()),
+                  *spec.metadata.get("rules", ()))
+        for check in checks:
+            if not check.test(values[name]):
+                raise error(f"{where}: {check.sentence.format(raw=raw)}")
     return cls(**values)
 
 
-def _checked(kind: Any, raw: Any, where: str, error: type[Exception]) -> Any:
-    if dataclasses.is_dataclass(kind):
-        if not isinstance(raw, Mapping):
-            raise error(f"{where}: expected a table")
-        source, _, prefix = where.rpartition(": ")
-        return from_table(kind, raw, source, prefix, error)
+def _typed(kind: Any, raw: Any, sentences: Sentences, where: str,
+           error: type[Exception]) -> Any:
+    """``raw`` checked against the annotation ``kind``."""
     if typing.get_origin(kind) is Mapping or kind is Mapping:
         if not isinstance(raw, Mapping):
-            raise error(f"{where}: expected a table")
+            raise error(f"{where}: {sentences.table}")
         return dict(raw)
+    if typing.get_origin(kind) is tuple:
+        if (not isinstance(raw, list) or len(raw) != len(typing.get_args(kind))
+                or not all(_is_number(v, sentences.finite) for v in raw)):
+            raise error(f"{where}: {sentences.vector.format(raw=raw)}")
+        return tuple(float(v) for v in raw)
     if kind is bool:
-        if not isinstance(raw, bool):
-            raise error(f"{where}: expected true or false, got {raw!r}")
-        return raw
-    if kind is int:
-        if isinstance(raw, bool) or not isinstance(raw, int):
-            raise error(f"{where}: expected an integer, got {raw!r}")
-        return raw
-    if kind is str:
-        if not isinstance(raw, str):
-            raise error(f"{where}: expected a string, got {raw!r}")
-        return raw
-    value = number(raw, where, error)
-    if value < 0.0:
-        raise error(f"{where}: must be >= 0, got {raw}")
-    return value
+        ok = isinstance(raw, bool)
+        sentence = sentences.boolean
+    elif kind is int:
+        ok = isinstance(raw, int) and not isinstance(raw, bool)
+        sentence = sentences.integer
+    elif kind is str:
+        ok = isinstance(raw, str) and bool(raw or not sentences.non_empty)
+        sentence = sentences.string
+    else:
+        ok = _is_number(raw, sentences.finite)
+        sentence = sentences.number
+    if not ok:
+        raise error(f"{where}: {sentence.format(raw=raw)}")
+    return float(raw) if kind is float else raw
 
 
-def number(raw: Any, where: str, error: type[Exception], finite: bool = False) -> float:
+def _is_number(raw: Any, finite: bool) -> bool:
+    return (not isinstance(raw, bool) and isinstance(raw, int | float)
+            and (not finite or math.isfinite(float(raw))))
+
+
+def number(raw: Any, where: str, error: type[Exception]) -> float:
     """``raw`` as a float; ``error("where: expected a number, got ...")`` for a non-number
-    (a boolean is not a number; with ``finite``, neither is inf or nan)."""
-    if isinstance(raw, bool) or not isinstance(raw, int | float) or (
-            finite and not math.isfinite(float(raw))):
+    (a boolean is not a number)."""
+    if not _is_number(raw, False):
         raise error(f"{where}: expected a number, got {raw!r}")
     return float(raw)

@@ -14,7 +14,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from stlmission.compiler.toml_schema import POSITIVE, did_you_mean, from_table, number, read_toml
+from stlmission.compiler.toml_schema import (
+    POSITIVE,
+    Rule,
+    Sentences,
+    did_you_mean,
+    from_table,
+    number,
+    read_toml,
+)
 from stlmission.runtime.disturbances import FAMILIES
 
 __all__ = [
@@ -153,6 +161,9 @@ SECTIONS: dict[str, type] = {
 # the random families' range tables, e.g. [random_gusts] (names from `disturbances.FAMILIES`)
 RANDOM_TABLES = {f"random_{family.ranges}": family.ranges for family in FAMILIES.values()}
 SOLVERS = ("sqpmethod", "fatrop", "ipopt")
+# every number of the runtime config is a duration, gain, weight or limit: none is negative
+SENTENCES = Sentences(
+    every_float=(Rule(lambda value: not value < 0.0, "must be >= 0, got {raw}"),))
 
 
 def load_runtime_config(
@@ -207,7 +218,8 @@ def _config_from_table(table: Mapping[str, Any], source: str) -> RuntimeConfig:
     for name, cls in SECTIONS.items():
         if name not in table or not isinstance(table[name], Mapping):
             raise RuntimeConfigError(f"{source}: {name}: missing section [{name}]")
-        sections[name] = from_table(cls, table[name], source, name, RuntimeConfigError)
+        sections[name] = from_table(cls, table[name], source, name, RuntimeConfigError,
+                                    SENTENCES)
     replanner: ReplannerConfig = sections["replanner"]
     if replanner.solver not in SOLVERS:
         raise RuntimeConfigError(

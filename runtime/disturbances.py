@@ -16,7 +16,15 @@ from typing import Any
 import numpy as np
 
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
-from stlmission.compiler.toml_schema import did_you_mean, read_toml, reject_unknown_keys
+from stlmission.compiler.toml_schema import (
+    POSITIVE,
+    Rule,
+    Sentences,
+    did_you_mean,
+    from_table,
+    read_toml,
+    rules,
+)
 
 __all__ = [
     "FAMILIES",
@@ -42,15 +50,26 @@ class DisturbanceError(ValueError):
     """A disturbance file or description is malformed: ``file: key: sentence``."""
 
 
+# the checks of a disturbance file's values (`toml_schema.from_table` reads the fields)
+_NON_NEGATIVE = rules(Rule(lambda value: value >= 0.0, "must not be negative, got {raw}"))
+_FRACTION = rules(Rule(lambda value: 0.0 <= value <= 1.0, "must be between 0 and 1, got {raw}"))
+_SHAPES = ("step", "smooth")
+_SHAPE = rules(Rule(lambda value: value in _SHAPES,
+                    f"expected one of {list(_SHAPES)}, got {{raw!r}}"))
+_ROTOR = "expected a rotor number 1, 2, ..., got {raw!r}"
+_SENTENCES = Sentences(string="expected a non-empty string, got {raw!r}", integer=_ROTOR,
+                       finite=True, non_empty=True)
+
+
 @dataclass(frozen=True)
 class Gust:
     """Force [N, world] and torque [N m, body] on [start, start + duration) [s]."""
 
     force: tuple[float, float, float]
-    start: float
-    duration: float
+    start: float = field(metadata=_NON_NEGATIVE)
+    duration: float = field(metadata=POSITIVE)
     torque: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    shape: str = "step"
+    shape: str = field(default="step", metadata=_SHAPE)
 
     def factor(self, t: float) -> float:
         """The gust's strength at t [s], in [0, 1]."""
@@ -65,7 +84,7 @@ class Impulse:
     """Impulse [N s, world] and angular impulse [N m s, body] at ``time`` [s]."""
 
     impulse: tuple[float, float, float]
-    time: float
+    time: float = field(metadata=_NON_NEGATIVE)
     angular: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
@@ -74,12 +93,12 @@ class Wind:
     """Air velocity [m/s] (mean + sinusoid) through linear drag [N s/m] on [start, end)."""
 
     velocity: tuple[float, float, float]
-    drag: float
+    drag: float = field(metadata=POSITIVE)
     amplitude: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    frequency: float = 0.0
+    frequency: float = field(default=0.0, metadata=_NON_NEGATIVE)
     phase: float = 0.0
-    start: float = 0.0
-    duration: float = math.inf
+    start: float = field(default=0.0, metadata=_NON_NEGATIVE)
+    duration: float = field(default=math.inf, metadata=POSITIVE)
 
     def force(self, t: float, vehicle_velocity: np.ndarray) -> np.ndarray:
         """Drag force [N, world] at t [s] on a vehicle moving at ``vehicle_velocity`` [m/s]."""
@@ -94,10 +113,10 @@ class Wind:
 class RotorLoss:
     """Rotor ``rotor`` (1-based) at ``efficiency`` from ``start`` [s], ramped over ``ramp``."""
 
-    rotor: int
-    efficiency: float
-    start: float
-    ramp: float = 0.0
+    rotor: int = field(metadata=rules(Rule(lambda value: value >= 1, _ROTOR)))
+    efficiency: float = field(metadata=_FRACTION)
+    start: float = field(metadata=_NON_NEGATIVE)
+    ramp: float = field(default=0.0, metadata=_NON_NEGATIVE)
 
     def factor(self, t: float) -> float:
         """The rotor's efficiency at t [s]."""
@@ -114,10 +133,10 @@ class WorkerMove:
     [s], as a jump (duration 0) or a linear drift over ``duration`` [s]."""
 
     frame: str
-    start: float
+    start: float = field(metadata=_NON_NEGATIVE)
     offset: tuple[float, float, float]
     yaw: float = 0.0
-    duration: float = 0.0
+    duration: float = field(default=0.0, metadata=_NON_NEGATIVE)
 
     def fraction(self, t: float) -> float:
         """How much of the move has happened at t [s], in [0, 1]."""
@@ -205,24 +224,10 @@ class Disturbances:
 
 # --- files ----------------------------------------------------------------------------
 
-_KINDS: dict[str, dict[str, tuple[str, bool]]] = {
-    # key -> (type, required); types: vec, num, pos (> 0), nonneg, int, str, frac (0..1)
-    "gust": {"force": ("vec", True), "start": ("nonneg", True), "duration": ("pos", True),
-             "torque": ("vec", False), "shape": ("str", False)},
-    "impulse": {"impulse": ("vec", True), "time": ("nonneg", True), "angular": ("vec", False)},
-    "wind": {"velocity": ("vec", True), "drag": ("pos", True), "amplitude": ("vec", False),
-             "frequency": ("nonneg", False), "phase": ("num", False),
-             "start": ("nonneg", False), "duration": ("pos", False)},
-    "rotor_loss": {"rotor": ("int", True), "efficiency": ("frac", True),
-                   "start": ("nonneg", True), "ramp": ("nonneg", False)},
-    "worker": {"frame": ("str", False), "start": ("nonneg", True), "offset": ("vec", True),
-               "yaw": ("num", False), "duration": ("nonneg", False)},
-}
 _CLASSES: dict[str, tuple[type, str]] = {  # kind -> (class, `Disturbances` list)
     "gust": (Gust, "gusts"), "impulse": (Impulse, "impulses"), "wind": (Wind, "winds"),
     "rotor_loss": (RotorLoss, "rotor_losses"), "worker": (WorkerMove, "workers"),
 }
-_SHAPES = ("step", "smooth")
 DEFAULT_WORKER_FRAME = "operator"
 
 
@@ -244,68 +249,22 @@ def disturbances_from_table(table: Mapping[str, Any], source: str) -> Disturbanc
             f"{source}: the file describes no disturbance; add e.g. a [[gust]] table")
     out = Disturbances(sources=[source])
     for kind, entries in table.items():
-        if kind not in _KINDS:
+        if kind not in _CLASSES:
             raise DisturbanceError(f"{source}: {kind}: unknown disturbance kind"
-                                   f"{did_you_mean(kind, _KINDS)}; "
-                                   f"known kinds are {', '.join(_KINDS)}")
+                                   f"{did_you_mean(kind, _CLASSES)}; "
+                                   f"known kinds are {', '.join(_CLASSES)}")
         if not isinstance(entries, list):
             raise DisturbanceError(f"{source}: {kind}: write it as an array of tables, "
                                    f"[[{kind}]]")
         cls, attribute = _CLASSES[kind]
         for index, entry in enumerate(entries):
-            values = _entry(kind, index, entry, source)
-            if kind == "worker":
-                values.setdefault("frame", DEFAULT_WORKER_FRAME)
-            getattr(out, attribute).append(cls(**values))
+            prefix = f"{kind}[{index}]"
+            if not isinstance(entry, Mapping):
+                raise DisturbanceError(f"{source}: {prefix}: expected a table")
+            defaults = {"frame": DEFAULT_WORKER_FRAME} if kind == "worker" else None
+            getattr(out, attribute).append(from_table(
+                cls, entry, source, prefix, DisturbanceError, _SENTENCES, defaults))
     return out
-
-
-def _entry(kind: str, index: int, entry: Any, source: str) -> dict[str, Any]:
-    prefix = f"{kind}[{index}]"
-    if not isinstance(entry, Mapping):
-        raise DisturbanceError(f"{source}: {prefix}: expected a table")
-    spec = _KINDS[kind]
-    reject_unknown_keys(entry, spec, f"{source}: {prefix}", DisturbanceError)
-    values: dict[str, Any] = {}
-    for key, (kind_of, required) in spec.items():
-        where = f"{source}: {prefix}.{key}"
-        if key not in entry:
-            if required:
-                raise DisturbanceError(f"{where}: missing key")
-            continue
-        raw = entry[key]
-        if kind_of == "vec":
-            if (not isinstance(raw, list) or len(raw) != 3
-                    or not all(_is_number(v) for v in raw)):
-                raise DisturbanceError(f"{where}: expected 3 numbers, got {raw!r}")
-            values[key] = tuple(float(v) for v in raw)
-        elif kind_of == "str":
-            if not isinstance(raw, str) or not raw:
-                raise DisturbanceError(f"{where}: expected a non-empty string, got {raw!r}")
-            if key == "shape" and raw not in _SHAPES:
-                raise DisturbanceError(f"{where}: expected one of {list(_SHAPES)}, got {raw!r}")
-            values[key] = raw
-        elif kind_of == "int":
-            if isinstance(raw, bool) or not isinstance(raw, int) or raw < 1:
-                raise DisturbanceError(f"{where}: expected a rotor number 1, 2, ..., got {raw!r}")
-            values[key] = raw
-        else:
-            if not _is_number(raw):
-                raise DisturbanceError(f"{where}: expected a number, got {raw!r}")
-            number = float(raw)
-            if kind_of == "pos" and number <= 0.0:
-                raise DisturbanceError(f"{where}: must be positive, got {raw}")
-            if kind_of == "nonneg" and number < 0.0:
-                raise DisturbanceError(f"{where}: must not be negative, got {raw}")
-            if kind_of == "frac" and not 0.0 <= number <= 1.0:
-                raise DisturbanceError(f"{where}: must be between 0 and 1, got {raw}")
-            values[key] = number
-    return values
-
-
-def _is_number(value: Any) -> bool:
-    return (not isinstance(value, bool) and isinstance(value, int | float)
-            and math.isfinite(float(value)))
 
 
 # --- seeded random families -----------------------------------------------------------

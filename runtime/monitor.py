@@ -1,37 +1,8 @@
-"""The event monitor and the critical margin rho_hat_crit.
-
-**rho_hat_crit.** The paper (Section "Event-driven replanner") defines the surrogate
-``rho_hat = min_i min_j (b_ij - a_ij . p)`` over the faces ``a_ij . p <= b_ij`` of the
-safety-critical regions. Taken literally that is right for a region the vehicle must stay
-*in* (the workspace: the smallest distance to a wall) but wrong for one it must stay *out*
-of (the obstacle, the region behind the worker): outside a box some faces are violated by
-construction, so the literal min is negative everywhere. Made correct, an avoided region
-contributes ``max_j (a_ij . p - b_ij)``, the largest face separation (positive exactly
-when p is outside). With that, rho_hat_crit is the *exact* robustness of the mission's
-``critical`` formula at the current state (``Mission.robustness(..., formula=critical)``
-on one sample), which `tests/test_runtime_monitor.py` checks. Regions in a moving frame
-(the worker's) use the frame's current pose. Margins are divided by each predicate's
-declared scale (1 m in the handover mission), so kappa_crit is in metres there.
-
-`CriticalSet` supports critical formulas that are conjunctions (optionally under ``always``)
-of ``position in R`` and ``position outside R``, which is what safety-critical sets are
-(workspace containment, obstacle avoidance, no approach from behind).
-
-**Monitor.** Every T_e it compares the measured position with the active reference and
-evaluates rho_hat_crit at the measured state; it triggers when
-``|p - p*| > zeta`` or ``rho_hat_crit < kappa_crit`` (paper eq. above
-eventDrivenProblem) and logs each check that triggers.
-
-**Predicted margin** (ours; ``[monitor] lookahead`` tau, 0 turns it off). A gust that
-pushes the vehicle toward an obstacle between two checks can put it inside before the next
-check and the recovery (which starts t_c after its trigger) can act. So each check also
-extrapolates the *tracking error* over tau: ``p_pred(s) = p*(t + s) + e + s de/dt`` with
-``e = p - p*``, and triggers ("predicted") when ``rho_hat_crit(p_pred(s)) < kappa_crit``
-at any s on a grid of ``PREDICTION_SAMPLES`` points in (0, tau] (not only at s = tau: the
-tracking controller brings a pushed vehicle back, so the least margin of a gust's push
-usually comes well before tau). On the plan (e = 0, de/dt = 0) the prediction is the plan
-itself, which keeps its margin, so undisturbed flights never trigger; tau = T_e + t_c
-covers the time until a recovery acts.
+"""The event monitor and the critical margin rho_hat_crit: every T_e it compares the measured
+position with the active reference, evaluates rho_hat_crit (the exact robustness of the
+mission's ``critical`` formula) at the measured and at the predicted state, and triggers a
+recovery. Why rho_hat_crit differs from the paper's literal surrogate, and the predicted
+margin, are explained in ``docs/runtime.md``.
 """
 
 from __future__ import annotations

@@ -1,21 +1,7 @@
-"""The simulated vehicle: Pinocchio forward dynamics, rotor lag and saturation, on SE(3).
-
-The plant's rigid-body dynamics are ``pinocchio.aba`` on the model of
-``compiler.rigid_body.build_model`` (gravity included); nothing else computes dynamics
-here. Per fixed step ``dt`` [s] (``[plant] step``, 1 ms by default):
-
-1. rotor commands ``xi_cmd`` [N] are clipped to the vehicle's ``[force_min, force_max]``;
-2. first-order rotor lag, discretised exactly: ``xi += (xi_cmd - xi)(1 - exp(-dt / tau))``
-   with ``tau = [plant] rotor_time_constant`` [s];
-3. body wrench about the CoM ``G (e * xi)`` (``e`` the per-rotor efficiency in [0, 1], 1 for
-   a healthy rotor) plus the external disturbance: a world-frame force [N] rotated into the
-   body, and a body-frame torque [N m];
-4. ``a = aba(model, data, q, v, tau)``; semi-implicit Euler on the Lie group:
-   ``v += a dt``, ``q = pinocchio.integrate(model, q, v dt)``.
-
-Pinocchio's free-flyer state is ``q = (p [m], quaternion xyzw)``, ``v = (v_body [m/s],
-omega_body [rad/s])``. `paper_state` converts to the paper's ``x = (p, eta, v_world,
-omega, xi)`` (``compiler.dynamics``) and `from_paper_state` back.
+"""The simulated vehicle: Pinocchio forward dynamics (``pinocchio.aba``), rotor lag and
+saturation, integrated on SE(3) with a fixed step; the step-by-step scheme is in
+``docs/runtime.md``. `paper_state` converts Pinocchio's free-flyer state to the paper's
+``x = (p, eta, v_world, omega, xi)`` and `from_paper_state` back.
 """
 
 from __future__ import annotations

@@ -1,31 +1,8 @@
-"""The stages of a sweep cell: load -> plan (cached) -> risk at every level -> flights.
-
-Each stage is one small method of `Stages`, so the executor and the records never see the
-planner, the risk analyser or the simulator. The default `Stages` calls the real ones:
-
-* plan:    ``Mission.plan(**options)`` (``compiler.planner.plan_mission`` where the
-           Mission has no ``plan`` method) -> a plan with ``trajectory`` (DataFrame),
-           ``summary`` (one-row DataFrame), ``robustness``, ``status``, ``success``,
-           ``solve_time``;
-* risk:    `stlmission.experiments.risk.analysis.analyse_risk`;
-* flights: ``stlmission.runtime.simulate.simulate(mission.compiled, trajectory, disturbances,
-           seed, config)`` -> a `Flight` whose ``table`` is the flight record and whose
-           ``events_table()`` the replanning events;
-           disturbances from `stlmission.runtime.disturbances` (a file, or a seeded
-           family), config from `stlmission.runtime.config.load_runtime_config`.
-
-A config may name other stages (``[sweep] stages = "module:attribute"`` or
-``"path/to/file.py:attribute"``): an object or class with the same methods.
-
-Plans are cached on disk by content: the key hashes the mission's content hash (params
-substituted), the planner options, the package version (and the class name of stages
-other than `Stages`), so every cell (and every later
-run) that needs the same plan reads it instead of solving again. A solve that failed is
-cached too (it would fail again; delete ``<cache>/<key>`` to retry it); a planner that
-raises is not. An entry is a folder ``<cache>/<key>/`` with ``trajectory.parquet`` and
-``plan.parquet`` (written last, atomically: its presence means the entry is complete).
-Cells that need a plan nobody has yet take a file lock on its key (`plan_lock`), so two
-workers never solve the same plan at once.
+"""The stages of a sweep cell: load -> plan (cached on disk by content) -> risk at every
+level -> flights, one small method of `Stages` each, so the executor and the records never
+see the planner, the risk analyser or the simulator. A config may name other stages
+(``[sweep] stages = "module:attribute"``); the contract and the plan cache's layout are in
+``docs/sweeps.md``.
 """
 
 from __future__ import annotations

@@ -237,7 +237,7 @@ def test_records_have_the_documented_columns(tmp_path: Path) -> None:
         assert frame["mission_hash"].str.len().eq(16).all()
         assert (frame["package_version"] == __import__("stlmission").__version__).all()
         assert (frame["param_approach"] == "left").all()
-        assert f"\n{kind}\n" in schema, kind
+        assert f"\n- `{kind}`: " in schema, kind
     for column in records.COMMON_COLUMNS:
         assert f"\n{column} " in schema, column
     risk = pd.read_parquet(out / "risk")

@@ -26,7 +26,9 @@ __all__ = [
     "Sentences",
     "close_match",
     "did_you_mean",
+    "first_unknown",
     "from_table",
+    "is_number",
     "number",
     "read_toml",
     "reject_unknown_keys",
@@ -95,14 +97,19 @@ def did_you_mean(key: str, known: Iterable[str], hint: str = HINT) -> str:
     return hint.format(close) if close else ""
 
 
+def first_unknown(table: Mapping[str, Any], known: Collection[str]) -> str | None:
+    """The first key of ``table`` not in ``known``, or None."""
+    return next((key for key in table if key not in known), None)
+
+
 def reject_unknown_keys(table: Mapping[str, Any], known: Collection[str], where: str,
                         error: type[Exception], separator: str = ".",
                         hint: str = HINT) -> None:
     """Raise ``error("where.key: unknown key (did you mean ...?)")`` for a key not known
     (``separator`` joins ``where`` and the key; ``hint`` formats the closest known key)."""
-    for key in table:
-        if key not in known:
-            raise error(f"{where}{separator}{key}: unknown key{did_you_mean(key, known, hint)}")
+    key = first_unknown(table, known)
+    if key is not None:
+        raise error(f"{where}{separator}{key}: unknown key{did_you_mean(key, known, hint)}")
 
 
 def from_table(cls: type, table: Mapping[str, Any], source: str, prefix: str,
@@ -171,6 +178,11 @@ def _typed(kind: Any, raw: Any, sentences: Sentences, where: str,
     if not ok:
         raise error(f"{where}: {sentence.format(raw=raw)}")
     return float(raw) if kind is float else raw
+
+
+def is_number(raw: Any, finite: bool = False) -> bool:
+    """Whether ``raw`` is a TOML number (a boolean is not; with ``finite``, nor inf or nan)."""
+    return _is_number(raw, finite)
 
 
 def _is_number(raw: Any, finite: bool) -> bool:

@@ -16,10 +16,10 @@ from pathlib import Path
 from typing import Any
 
 from stlmission.compiler.language.errors import SourceSpan
-from stlmission.experiments.risk.defaults import BETAS, DELTA, SAMPLES
+from stlmission.compiler.toml_schema import Rule, first_unknown, is_number
+from stlmission.experiments.sweep.axes import param_axes, plan_axes
 from stlmission.experiments.sweep.cells import (
     DECLARED,
-    OPTIONS,
     PAPER,
     Cell,
     FlightSettings,
@@ -76,15 +76,9 @@ def load_sweep_config(path: str | Path) -> SweepConfig:
     where = KeyLocator(path, text)
     base = path.resolve().parent
 
-    for key in data:
-        if key not in _TOP_TABLES:
-            raise where.error(key, f"unknown table or key; expected one of "
-                                   f"{', '.join(sorted(_TOP_TABLES))}")
-    sweep = _table(data, "sweep", where)
-    for key in sweep:
-        if key not in _SWEEP_KEYS:
-            raise where.error(f"sweep.{key}", f"unknown key; expected one of "
-                                              f"{', '.join(sorted(_SWEEP_KEYS))}")
+    _reject_unknown(data, _TOP_TABLES, "", where)
+    sweep = where.table(data, "sweep")
+    _reject_unknown(sweep, _SWEEP_KEYS, "sweep", where)
     name = sweep.get("name", path.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.\-]+", name):
         raise where.error("sweep.name", "must be a name of letters, digits, '_', '-' or '.'")
@@ -109,8 +103,8 @@ def load_sweep_config(path: str | Path) -> SweepConfig:
     if granularity not in GRANULARITIES:
         raise where.error("sweep.granularity", f"must be one of {', '.join(GRANULARITIES)}, "
                                                f"got {granularity!r}")
-    param_axes = _param_axes(data, where)
-    plan_axes = _plan_axes(data, where)
+    params = param_axes(data, where)
+    plan = plan_axes(data, where)
     risk = _risk(data, where) if "risk" in data else None
     flights = _flights(data, where, base) if "flights" in data else None
     canonical = json.dumps(data, sort_keys=True, default=str)
@@ -118,17 +112,10 @@ def load_sweep_config(path: str | Path) -> SweepConfig:
         path=path, name=name,
         config_hash=hashlib.sha256(canonical.encode()).hexdigest()[:16],
         missions=missions, output=output, plan_cache=plan_cache, seeds=seeds,
-        param_axes=param_axes, plan_axes=plan_axes, risk=risk, flights=flights,
+        param_axes=params, plan_axes=plan, risk=risk, flights=flights,
         stages=stages, granularity=granularity,
     )
 
-
-
-def _table(data: Mapping[str, Any], key: str, where: KeyLocator) -> dict[str, Any]:
-    value = data.get(key, {})
-    if not isinstance(value, dict):
-        raise where.error(key, "must be a table")
-    return value
 
 
 def _path(value: Any, key: str, where: KeyLocator, base: Path) -> Path:
@@ -179,85 +166,6 @@ def _is_int(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
-def _param_value(value: Any, key: str, where: KeyLocator) -> str:
-    if isinstance(value, bool) or not isinstance(value, str | int | float):
-        raise where.error(key, "a param value is a string like \"0.3 m/s\" or a number")
-    return str(value)
-
-
-def _param_axes(data: Mapping[str, Any], where: KeyLocator
-                ) -> tuple[tuple[tuple[str, ...], tuple[tuple[str, ...], ...]], ...]:
-    axes: list[tuple[tuple[str, ...], tuple[tuple[str, ...], ...]]] = []
-    seen: set[str] = set()
-    for name, raw in _table(data, "params", where).items():
-        key = f"params.{name}"
-        values = raw if isinstance(raw, list) else [raw]
-        if not values:
-            raise where.error(key, "is an empty list; give at least one value")
-        texts = tuple((_param_value(v, key, where),) for v in values)
-        if len(set(texts)) != len(texts):
-            raise where.error(key, "lists a value twice")
-        axes.append(((name,), texts))
-        seen.add(name)
-    groups = data.get("zip", [])
-    if isinstance(groups, dict):
-        groups = [groups]
-    if not isinstance(groups, list):
-        raise where.error("zip", "must be an array of tables: [[zip]]")
-    for index, group in enumerate(groups):
-        if not isinstance(group, dict) or not group:
-            raise where.error(f"zip.{index}", "a [[zip]] group is a table of equal-length lists")
-        lengths = set()
-        columns = []
-        for name, raw in group.items():
-            key = f"zip.{index}.{name}"
-            if name in seen:
-                raise where.error(key, f"param '{name}' is already swept elsewhere")
-            if not isinstance(raw, list) or not raw:
-                raise where.error(key, "must be a non-empty list")
-            lengths.add(len(raw))
-            if len(lengths) > 1:
-                raise where.error(key, f"has {len(raw)} values but the other lists of this "
-                                       f"[[zip]] group have {min(lengths - {len(raw)})}; "
-                                       f"zipped lists must have equal lengths")
-            columns.append(tuple(_param_value(v, key, where) for v in raw))
-            seen.add(name)
-        axes.append((tuple(group), tuple(zip(*columns, strict=True))))
-    return tuple(axes)
-
-
-def _plan_axes(data: Mapping[str, Any], where: KeyLocator
-               ) -> tuple[tuple[str, tuple[Any, ...]], ...]:
-    axes = []
-    for name, raw in _table(data, "plan", where).items():
-        key = f"plan.{name}"
-        values = raw if isinstance(raw, list) else [raw]
-        if not values:
-            raise where.error(key, "is an empty list; give at least one value")
-        if name == OPTIONS:  # a table name -> value (or a list of them) for Mission.plan
-            axes.append((name, tuple(_options_table(v, key, where) for v in values)))
-            continue
-        for value in values:
-            if isinstance(value, dict | list):
-                raise where.error(key, "a planner option is a number, string or boolean")
-        if name == "energy_weight" and not all(
-                isinstance(v, int | float) and not isinstance(v, bool) and v >= 0
-                for v in values):
-            raise where.error(key, "the energy weight w must be a non-negative number")
-        if name == "method" and not all(isinstance(v, str) for v in values):
-            raise where.error(key, "the method is a string such as \"exact\" or \"smooth\"")
-        axes.append((name, tuple(values)))
-    return tuple(axes)
-
-
-def _options_table(value: Any, key: str, where: KeyLocator) -> tuple[tuple[str, Any], ...]:
-    """``{nlp_substeps = 3}`` as sorted (name, value) pairs (hashable, in a stable order)."""
-    if not isinstance(value, dict) or any(isinstance(v, dict | list) for v in value.values()):
-        raise where.error(key, "the planner options are a table of names and numbers, "
-                               "strings or booleans, e.g. {nlp_substeps = 3}")
-    return tuple(sorted(value.items()))
-
-
 def _number_triple(value: Any, key: str, where: KeyLocator) -> tuple[float, float, float]:
     if (not isinstance(value, list) or len(value) != 3
             or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)):
@@ -265,32 +173,50 @@ def _number_triple(value: Any, key: str, where: KeyLocator) -> tuple[float, floa
     return (float(value[0]), float(value[1]), float(value[2]))
 
 
+_DEFAULT = RiskSettings()
+# the scalar keys of [risk] in the order they are checked: (default, check)
+_RISK_RULES: dict[str, tuple[Any, Rule]] = {
+    "samples": (_DEFAULT.samples, Rule(lambda v: _is_int(v) and v >= 1,
+                                       "K must be a positive integer, got {raw!r}")),
+    "betas": (list(_DEFAULT.betas), Rule(
+        lambda v: bool(v if isinstance(v, list) else [v]) and all(
+            is_number(b) and 0 < b < 1 for b in (v if isinstance(v, list) else [v])),
+        "every beta must be a number strictly between 0 and 1")),
+    "delta": (_DEFAULT.delta, Rule(lambda v: is_number(v) and 0 < v < 1,
+                                   "delta must be a number strictly between 0 and 1")),
+    "target": (_DEFAULT.target, Rule(lambda v: is_number(v) and 0 <= v <= 1,
+                                     "the target success rate must be in [0, 1]")),
+    "smooth": (_DEFAULT.smooth, Rule(lambda v: isinstance(v, bool), "must be true or false")),
+    "frame": (_DEFAULT.frame, Rule(lambda v: isinstance(v, str) and bool(v),
+                                   "must be a frame name")),
+}
+
+
+def _checked(table: Mapping[str, Any], name: str, default: Any, rule: Rule, prefix: str,
+             where: KeyLocator) -> Any:
+    """``table[name]`` (else ``default``) if it passes ``rule``, else the rule's error."""
+    value = table.get(name, default)
+    if not rule.test(value):
+        raise where.error(f"{prefix}.{name}", rule.sentence.format(raw=value))
+    return value
+
+
+def _reject_unknown(table: Mapping[str, Any], known: set[str], prefix: str,
+                    where: KeyLocator) -> None:
+    key = first_unknown(table, known)
+    if key is not None:
+        raise where.error(f"{prefix}.{key}" if prefix else key,
+                          f"unknown {'key' if prefix else 'table or key'}; expected one of "
+                          f"{', '.join(sorted(known))}")
+
+
 def _risk(data: Mapping[str, Any], where: KeyLocator) -> RiskSettings:
-    risk = _table(data, "risk", where)
-    for key in risk:
-        if key not in _RISK_KEYS:
-            raise where.error(f"risk.{key}", f"unknown key; expected one of "
-                                             f"{', '.join(sorted(_RISK_KEYS))}")
-    samples = risk.get("samples", SAMPLES)
-    if not _is_int(samples) or samples < 1:
-        raise where.error("risk.samples", f"K must be a positive integer, got {samples!r}")
-    betas = risk.get("betas", list(BETAS))
+    risk = where.table(data, "risk")
+    _reject_unknown(risk, _RISK_KEYS, "risk", where)
+    values = {name: _checked(risk, name, default, rule, "risk", where)
+              for name, (default, rule) in _RISK_RULES.items()}
+    samples, betas, delta, target, smooth, frame = values.values()
     betas = betas if isinstance(betas, list) else [betas]
-    if not betas or not all(isinstance(b, int | float) and not isinstance(b, bool)
-                            and 0 < b < 1 for b in betas):
-        raise where.error("risk.betas", "every beta must be a number strictly between 0 and 1")
-    delta = risk.get("delta", DELTA)
-    if not isinstance(delta, int | float) or isinstance(delta, bool) or not 0 < delta < 1:
-        raise where.error("risk.delta", "delta must be a number strictly between 0 and 1")
-    target = risk.get("target", 0.8)
-    if not isinstance(target, int | float) or isinstance(target, bool) or not 0 <= target <= 1:
-        raise where.error("risk.target", "the target success rate must be in [0, 1]")
-    smooth = risk.get("smooth", False)
-    if not isinstance(smooth, bool):
-        raise where.error("risk.smooth", "must be true or false")
-    frame = risk.get("frame", "operator")
-    if not isinstance(frame, str) or not frame:
-        raise where.error("risk.frame", "must be a frame name")
     if "levels" in risk and "position_variances" in risk:
         raise where.error("risk.position_variances",
                           "give either 'levels' or 'position_variances', not both")
@@ -316,10 +242,7 @@ def _risk(data: Mapping[str, Any], where: KeyLocator) -> RiskSettings:
                 key = f"risk.levels.{index}"
                 if not isinstance(level, dict):
                     raise where.error("risk.levels", "a level is a table {name = ..., ...}")
-                for name in level:
-                    if name not in _LEVEL_KEYS:
-                        raise where.error(f"{key}.{name}", f"unknown key; expected one of "
-                                                           f"{', '.join(sorted(_LEVEL_KEYS))}")
+                _reject_unknown(level, _LEVEL_KEYS, key, where)
                 level_name = level.get("name", f"level{index + 1}")
                 if not isinstance(level_name, str):
                     raise where.error(f"{key}.name", "must be a string")
@@ -340,11 +263,8 @@ def _risk(data: Mapping[str, Any], where: KeyLocator) -> RiskSettings:
 
 
 def _flights(data: Mapping[str, Any], where: KeyLocator, base: Path) -> FlightSettings:
-    table = _table(data, "flights", where)
-    for key in table:
-        if key not in _FLIGHT_KEYS:
-            raise where.error(f"flights.{key}", f"unknown key; expected one of "
-                                                f"{', '.join(sorted(_FLIGHT_KEYS))}")
+    table = where.table(data, "flights")
+    _reject_unknown(table, _FLIGHT_KEYS, "flights", where)
     flights: list[FlightSpec] = []
     scenarios = table.get("scenarios", [])
     if not isinstance(scenarios, list):

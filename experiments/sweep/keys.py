@@ -4,7 +4,9 @@ a dotted key are found in the text, and `SweepConfigError` points there."""
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from stlmission.compiler.language.errors import MissionError, SourceSpan
 
@@ -69,6 +71,13 @@ class KeyLocator:
                 return SourceSpan(str(self.path), line, column, line, end)
             parts.pop()
         return SourceSpan(str(self.path), 1, 1, 1, 2)
+
+    def table(self, data: Mapping[str, Any], key: str) -> dict[str, Any]:
+        """``data[key]`` (empty when absent), which must be a table."""
+        value = data.get(key, {})
+        if not isinstance(value, dict):
+            raise self.error(key, "must be a table")
+        return value
 
     def error(self, key: str, sentence: str) -> SweepConfigError:
         return SweepConfigError(self.span(key), f"{key}: {sentence}")

@@ -121,7 +121,7 @@ class Cell:
     def describe(self) -> str:
         """One line for ``--dry-run``."""
         params = " ".join(f"{k}={v}" for k, v in self.params) or "-"
-        options = " ".join(f"{k}={v}" for k, v in self.plan_options) or "-"
+        options = " ".join(f"{k}={_option_text(k, v)}" for k, v in self.plan_options) or "-"
         risk = "-" if self.risk is None else (
             f"K={self.risk.samples} levels={_levels_text(self.risk.levels)}")
         flights = 0 if self.flights is None else len(self.flights.flights)
@@ -136,6 +136,13 @@ class Cell:
         """Whether this cell writes the plans and trajectories records (flight-only cells
         of ``granularity = "task"`` do not: their plan cell does)."""
         return not self.part.startswith("flight")
+
+
+def _option_text(name: str, value: Any) -> str:
+    """A plan setting as ``--dry-run`` shows it; the options table as ``{a=1,b=2}``."""
+    if name == OPTIONS:
+        return "{" + ",".join(f"{k}={v}" for k, v in value) + "}"
+    return str(value)
 
 
 def _levels_text(levels: str | tuple[LevelSpec, ...]) -> str:

@@ -35,6 +35,7 @@ __all__ = [
     "rules",
 ]
 
+
 @dataclass(frozen=True)
 class Rule:
     """A check of a field's value: ``test(value)`` or the error ``sentence`` (formatted

@@ -1,71 +1,6 @@
-"""Sweep records: one Parquet dataset per kind of record, written one file per cell.
-
-Layout (``pandas.read_parquet(out / kind)`` reads a whole dataset)::
-
-    out/<kind>/<mission>/<cell_id>.parquet       kind in KINDS
-
-The ``<mission>`` folder is a plain name (no ``key=value``), so readers add no partition
-column; a cell's files are replaced atomically (temporary file, then rename). The
-``runs`` file of a cell is written last: it is the marker that the cell is finished. A
-kind with no rows for a cell (no replanning events, a failed plan) has no file.
-
-Common columns (every row of every kind)
-----------------------------------------
-========================  ======  ==========================================================
-run_id                    string  the cell's id: hash of the mission file, params, planner
-                                  options, seed, risk and flight settings (`Cell.cell_id`)
-sweep                     string  the config's name
-config_hash               string  sha256 prefix of the config's content
-mission                   string  mission name (from the file; the file stem if unloadable)
-mission_hash              string  `Mission.content_hash` (params substituted); "" if the
-                                  mission did not load
-param_<name>              string  value of each swept param as written (e.g. "0.3 m/s");
-                                  every param of the sweep has a column in every file
-params                    string  all swept params as a JSON object
-plan_method               string  planner method ("" when not set)
-energy_weight             double  the plan's energy weight w (the cell's, else the
-                                  mission's own; NaN if the mission did not load)
-plan_options              string  all planner options as a JSON object
-seed                      int64   the cell's seed
-package_version           string  ``stlmission.__version__``
-========================  ======  ==========================================================
-
-Kinds and their own columns
----------------------------
-runs
-    One row per cell. ``part`` (string: "all", or with ``granularity = "task"`` "plan"
-    or "flight:<name>"), ``status`` (string: "ok", "solver_failed", "error"), ``error``
-    (string, "" when ok: the exception type and message, or the solver status), ``stage``
-    (string: the stage that failed, "" when ok), ``plan_key`` (string), ``plan_cached``
-    (bool), ``plan_robustness`` (double), ``risk_levels`` / ``flights`` (int64: rows
-    written), ``wall_time`` (double, s), ``started_at`` (string, ISO time), ``worker``
-    (string, host:pid). `TIMING_COLUMNS` lists the columns that may differ between two
-    runs of one cell (times, worker, and ``plan_cached`` / ``cached``).
-plans
-    One row per cell with a plan (flight-only cells write none): ``plan_key``, ``status``
-    (the solver's), ``success`` (bool), ``robustness`` (double, exact), ``solve_time``
-    (double, s, of the solve that made the cached plan), ``cached`` (bool), then the
-    planner's one-row summary columns (e.g. method, message, iterations, energy,
-    energy_normalised, path_length, margin_<predicate>), except those already present
-    (the plan's own fields, the common columns, its ``param_*``).
-trajectories
-    The plan's trajectory table (README "Trajectory tables": t, p_x, p_y, p_z, ..., one row
-    per sample) plus ``plan_key``.
-risk
-    `stlmission.experiments.risk.analysis.analyse_risk`'s table: one row per level, semantics and
-    beta (level, K, delta, beta, var, var_lower, var_upper, cvar, cvar_lower, cvar_upper,
-    robustness_at_least, ..., violation_probability, verdict), plus ``plan_key``. The
-    common ``seed`` column replaces the analyser's own (equal).
-samples
-    One row per level and realisation: level, sample, robustness (and the sampled pose).
-flights
-    The simulator's flight table (time, flown states, references), plus ``flight`` (the
-    flight's name: scenario stem or family+index), ``disturbance`` (file or family),
-    ``flight_seed`` (int64) and ``plan_key``.
-replans
-    One row per replanning event of every flight (time, reason, deviation, rho_hat before /
-    after, solve_time, iterations, status, fallback), plus ``flight``, ``disturbance``,
-    ``flight_seed``, ``plan_key``.
+"""Sweep records: one Parquet dataset per kind of record (`KINDS`), written one file per
+cell (``out/<kind>/<mission>/<cell_id>.parquet``), atomically, the ``runs`` file last as
+the cell's finished marker. The columns of every kind are in ``docs/sweeps.md``.
 """
 
 from __future__ import annotations
@@ -83,7 +18,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 import stlmission
-from stlmission.experiments.sweep.config import Cell
+from stlmission.experiments.sweep.cells import Cell
 
 __all__ = [
     "COMMON_COLUMNS",

@@ -396,8 +396,10 @@ def test_report_of_an_empty_folder_is_a_usage_error(tmp_path: Path, capsys) -> N
 @pytest.mark.slow
 def test_real_simulator_flights_are_recorded(tmp_path: Path) -> None:
     """PLANNER STAND-IN, real risk analysis, real `runtime.simulate` with a real gust."""
-    gust = tmp_path / "push.toml"  # toward the obstacle (-y) while the vehicle is near it
-    gust.write_text("[[gust]]\nforce = [0.0, -15.0, 0.0]\nstart = 2.0\nduration = 1.5\n")
+    # 24 N toward the region behind the worker at 0.3 s: more than the force observer
+    # rejects before rho_hat_crit drops, so the monitor triggers a recovery
+    gust = tmp_path / "push.toml"
+    gust.write_text("[[gust]]\nforce = [24.0, 0.0, 0.0]\nstart = 0.3\nduration = 1.0\n")
     path = write_config(tmp_path, params='approach = "left"', plan="energy_weight = 0.5",
                         flights=f'scenarios = ["{gust}"]')
     text = path.read_text().replace(":StandInStages", ":PlannerStandIn")
@@ -429,8 +431,14 @@ def test_quick_config_end_to_end_with_the_real_stages(tmp_path: Path) -> None:
     assert f"report: {out / 'report.html'}" in result.stdout
     runs = pd.read_parquet(out / "runs")
     assert (runs["status"] == "ok").all(), runs[["status", "error"]]
-    for kind in records.KINDS:
+    # replans only where a flight triggered: quick.toml's random gusts (12-20 N) are
+    # rejected by the force observer, so its flights fly without a recovery
+    for kind in (k for k in records.KINDS if k != "replans"):
         assert len(pd.read_parquet(out / kind)) > 0, kind
+    flights = pd.read_parquet(out / "flights")
+    assert not (out / "replans").exists() or len(pd.read_parquet(out / "replans")) > 0
+    # every configured flight of every cell is in the table
+    assert flights.groupby(["run_id", "flight_seed"]).ngroups == int(runs["flights"].sum())
 
 
 def test_task_granularity_gives_the_same_rows_in_more_cells(tmp_path: Path) -> None:

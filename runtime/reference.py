@@ -1,7 +1,7 @@
 """References for the tracking controller: a plan's trajectory table, and the spliced
 reference (nominal plan + recovery segments + fallback holds) that the flight follows.
 
-A `Trajectory` holds samples of the paper state x (``compiler.dynamics``: p [m], eta [rad],
+A `Trajectory` holds samples of the paper state x (``compiler.vehicles.dynamics``: p [m], eta [rad],
 v world [m/s], omega body [rad/s], xi [N]) and input u = d xi/dt [N/s] and interpolates them
 linearly in time (yaw unwrapped first). Past its last sample it holds the last pose at rest
 (zero velocity, zero angular velocity, zero u, the last rotor forces); before its first

@@ -97,7 +97,7 @@ def state_signals(states: Symbolic, rotor_count: int, force_coefficient: float
                   ) -> dict[str, Symbolic]:
     """Vehicle signals (width x L) from a state matrix (12 + N_p) x L.
 
-    State layout of `compiler.dynamics`: p, eta, v (world), omega (body), xi [N].
+    State layout of `compiler.vehicles.dynamics`: p, eta, v (world), omega (body), xi [N].
     Rotor speed [Hz] = sqrt(xi / c_f), c_f [N/Hz^2].
     """
     v = states[6:9, :]

@@ -258,8 +258,8 @@ def hover_state(
         vehicle: The vehicle.
         position: World position [m], shape (3,).
         yaw: Heading [rad].
-        forces: Rotor forces [N]; default ``compiler.vehicle.hover_forces(vehicle)``, which makes
-            the state an equilibrium.
+        forces: Rotor forces [N]; default ``multirotor.hover_forces(vehicle)``, which
+            makes the state an equilibrium.
 
     Returns:
         x, shape (12 + N_p,).

@@ -79,7 +79,7 @@ def read_multirotor(path: str | Path) -> Vehicle:
 
 def vehicle_from_table(table: Mapping[str, Any], source: str) -> Vehicle:
     """A multirotor from a vehicle file's table (``source`` names it in errors)."""
-    if table.get("kind") in PLANNED_KINDS:  # compiler.kinematics reads those
+    if table.get("kind") in PLANNED_KINDS:  # vehicles.kinematic builds those
         raise VehicleError(f"{source}: kind: a {table['kind']} has no rotors; this needs a "
                            "multirotor (only planning and robustness take kinematic vehicles)")
     reject_unknown_keys(table, TOP_LEVEL_KEYS, f"{source}:", VehicleError, separator=" ")

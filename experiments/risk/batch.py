@@ -72,7 +72,7 @@ def definition_margins(
     mission: Mission, trajectory, poses: Mapping[str, FramePose], values
 ) -> dict[str, np.ndarray]:
     """Per-realisation margin of each named predicate: its minimum over the times the
-    *nominal* plan's witness needs it (`compiler.margins`), +inf where never needed."""
+    *nominal* plan's witness needs it (`compiler.semantics.margins`), +inf where never needed."""
     step = mission.step
     spec = intervals_to_steps(mission.source.spec, step)
     masks = witness_masks(spec, {k: v[:, :1] for k, v in values.items()}, mission.regions,

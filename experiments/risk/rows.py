@@ -34,7 +34,7 @@ def cvar_lower_bound(losses: np.ndarray, beta: float, epsilon: float, z_min: flo
     """Lower confidence bound of ``CVaR_beta(Z)`` that needs only ``z_min <= Z``.
 
     The exact CVaR of the DKW band's highest CDF (mass ``epsilon`` moved from the largest
-    samples to ``z_min``), as `risk_measures.conditional_value_at_risk_bounds` computes it,
+    samples to ``z_min``), as `measures.conditional_value_at_risk_bounds` computes it,
     by the quantile integral ``CVaR = (1/(1-beta)) int_beta^1 q(u) du`` in O(K log K).
     """
     z = np.sort(np.asarray(losses, dtype=float))

@@ -14,7 +14,7 @@ import pandas as pd
 
 STEP = 0.1  # s
 SAMPLES = 171  # k = 0..170, horizon 17 s
-HOVER_FORCE = 3.915  # N per rotor (tilted hexarotor, compiler.vehicle.hover_forces)
+HOVER_FORCE = 3.915  # N per rotor (tilted hexarotor, compiler.vehicles.multirotor.hover_forces)
 C_F = 11.5e-4  # N / Hz^2
 # (time [s], position [m]); the vehicle rests between equal consecutive waypoints.
 WAYPOINTS = [

@@ -10,6 +10,7 @@ import highspy
 import numpy as np
 
 from stlmission.compiler import ir
+from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.semantics.geometry import deepest_margin, region_faces
 from stlmission.compiler.walk import read_windows
 
@@ -55,7 +56,7 @@ class MilpEncoder:
     and velocity expressions ``p``, ``v`` (dimension x L, highspy arrays of the same
     model); the caller adds the vehicle model."""
 
-    def __init__(self, model: highspy.Highs, mission, p, v, cap: float = 1.0,
+    def __init__(self, model: highspy.Highs, mission: CompiledMission, p, v, cap: float = 1.0,
                  position_bounds: tuple[np.ndarray, np.ndarray] | None = None,
                  big_m: str = "tight"):
         m = mission

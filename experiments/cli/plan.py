@@ -9,7 +9,7 @@ from pathlib import Path
 from stlmission.compiler.planning.options import PlannerOptions
 from stlmission.experiments.cli.main import UsageError, add_mission_command, parse_overrides
 from stlmission.experiments.cli.warm_start import start_warm_start
-from stlmission.mission import load_mission
+from stlmission.mission import Mission, load_mission
 
 
 def register(subparsers) -> None:
@@ -60,7 +60,7 @@ def run_plan(args: argparse.Namespace) -> int:
     return 0 if plan.success else 1
 
 
-def planner_options(mission, items: list[str] | None) -> PlannerOptions | None:
+def planner_options(mission: Mission, items: list[str] | None) -> PlannerOptions | None:
     """The mission's planner options with the ``--option NAME=VALUE`` items applied (None
     without any); a bad name or value is a `UsageError` of one sentence."""
     if not items:

@@ -9,6 +9,11 @@ the planner then starts from the MILP's `Guess` as if it had computed it.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from stlmission.mission import Mission
+
 import multiprocessing
 import threading
 from collections.abc import Callable
@@ -21,7 +26,7 @@ from stlmission.compiler.planning.options import PlannerOptions
 ANSWER_TIMEOUT = 60.0
 
 
-def start_warm_start(mission, options: PlannerOptions | None = None
+def start_warm_start(mission: Mission, options: PlannerOptions | None = None
                      ) -> Callable[[], object | None]:
     """Start a multirotor mission's MILP warm start
     (`compiler.planning.milp.multirotor_warm_start`, with ``options``, default: the plan
@@ -62,7 +67,7 @@ def start_warm_start(mission, options: PlannerOptions | None = None
     return wait
 
 
-def _solve(mission, options: PlannerOptions | None, sender: Connection) -> None:
+def _solve(mission: Mission, options: PlannerOptions | None, sender: Connection) -> None:
     try:
         from stlmission.compiler.planning.milp import multirotor_warm_start
 

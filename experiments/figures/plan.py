@@ -4,6 +4,11 @@ vehicle the path in the plane with its boxes, and the time series of its states 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from stlmission.mission import Mission
+
 from itertools import product
 from pathlib import Path
 
@@ -40,7 +45,7 @@ def draw_regions(ax, mission) -> None:
                 ax.plot(*corners[[a, b]].T, color=colour, linewidth=0.6, alpha=0.6)
 
 
-def plan_figure(mission, trajectory: pd.DataFrame, path: Path) -> None:
+def plan_figure(mission: Mission, trajectory: pd.DataFrame, path: Path) -> None:
     if "p_z" not in trajectory:
         planar_plan_figure(mission, trajectory, path)
         return
@@ -95,7 +100,7 @@ def _shade_windows(ax, mission, trajectory) -> None:
                         transform=ax.get_xaxis_transform(), linewidth=0)
 
 
-def planar_plan_figure(mission, trajectory: pd.DataFrame, path: Path) -> None:
+def planar_plan_figure(mission: Mission, trajectory: pd.DataFrame, path: Path) -> None:
     """Path in the plane with the mission's boxes, and every other column over time."""
     t = trajectory["t"].to_numpy()
     columns = [c for c in trajectory.columns if c not in ("t", "p_x", "p_y", "plan_id")]

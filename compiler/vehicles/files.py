@@ -54,15 +54,16 @@ ROTOR_KEYS = ("position", "axis", "spin")
 def load_vehicle_file(path: str | Path) -> Vehicle | KinematicVehicle:
     """The vehicle a file describes: a `Vehicle` (multirotor) or, for the kinds of
     `signals.PLANNED_KINDS`, a `KinematicVehicle`. Raises OSError when the file cannot be
-    read, `tomllib.TOMLDecodeError` for invalid TOML and `VehicleError` for invalid content;
-    the same file is read once per process (keyed by its resolved path)."""
-    return _load(str(Path(path).resolve()))
+    read, `tomllib.TOMLDecodeError` for invalid TOML and `VehicleError` for invalid content.
+    The file is read on every call and parsed once per content, so an edited file is
+    never answered from the cache."""
+    resolved = Path(path).resolve()
+    return _parse(str(resolved), resolved.read_bytes())
 
 
 @lru_cache(maxsize=32)
-def _load(path: str) -> Vehicle | KinematicVehicle:
-    with open(path, "rb") as handle:
-        table = tomllib.load(handle)
+def _parse(path: str, content: bytes) -> Vehicle | KinematicVehicle:
+    table = tomllib.loads(content.decode())
     if table.get("kind") in PLANNED_KINDS:
         # CasADi loads with the kinematic models only: a multirotor mission's `check` skips it
         from stlmission.compiler.vehicles.kinematic import kinematic_from_table

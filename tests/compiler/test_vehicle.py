@@ -326,3 +326,15 @@ def _single_rotor_vehicle(
     position: tuple[float, float, float], axis: tuple[float, float, float], spin: int
 ) -> Vehicle:
     return _with_rotors(load_vehicle(FLAT), (Rotor(position, axis, spin),))
+
+
+def test_an_edited_vehicle_file_is_read_again(tmp_path):
+    """The vehicle cache is keyed by content: editing the file changes what loads."""
+    from stlmission.compiler.vehicles.files import load_vehicle_file
+
+    path = tmp_path / "v.toml"
+    text = (VEHICLES / "tilted_hexarotor.toml").read_text()
+    path.write_text(text)
+    before = load_vehicle_file(path)
+    path.write_text(text.replace(f"mass = {before.mass}", f"mass = {before.mass + 1.0}"))
+    assert load_vehicle_file(path).mass == before.mass + 1.0

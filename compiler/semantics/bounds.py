@@ -11,7 +11,12 @@ import numpy as np
 from stlmission.compiler import ir
 from stlmission.compiler.semantics.algebras import BOUNDS
 from stlmission.compiler.semantics.evaluator import Evaluator, hold
-from stlmission.compiler.semantics.geometry import FramePose, deepest_margin, shape_faces
+from stlmission.compiler.semantics.geometry import (
+    FramePose,
+    check_pose_lengths,
+    deepest_margin,
+    shape_faces,
+)
 from stlmission.compiler.walk import formula_horizon, predicates
 
 
@@ -39,6 +44,7 @@ def robustness_bounds(
     other predicate is known exactly, and the walk is monotone in each (NNF or not:
     negation swaps the bounds)."""
     length = next(iter(signals.values())).shape[2]
+    check_pose_lengths(frames, length)
     pad = max(0, formula_horizon(formula, 1.0) - (length - 1))
     padded = {k: hold(v, pad) for k, v in signals.items()}
     atoms = {}

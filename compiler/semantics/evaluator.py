@@ -1,7 +1,8 @@
 """One walk of the IR over sampled signals, in any `Semantics`.
 
 Signals have shape (width, B, L): each component is one contiguous (B, L) block. A frame
-pose may carry a batch of K poses ((K, 3) positions, (K, 3, 3) rotations); predicates keep
+pose may carry a batch of K poses ((K, 3) positions, (K, 3, 3) rotations) or be timed (a pose
+per sample, see `FramePose`; held past its last sample); predicates keep
 their own batch (1 when they depend on neither a batch of signals nor of poses) and the
 algebra broadcasts, so a fixed part of the formula is evaluated once.
 """
@@ -20,7 +21,12 @@ from stlmission.compiler.semantics.algebras import (
     window_recursion,
 )
 from stlmission.compiler.semantics.expressions import NUMPY, MonitorError, expression_value
-from stlmission.compiler.semantics.geometry import FramePose, region_faces, shape_faces
+from stlmission.compiler.semantics.geometry import (
+    FramePose,
+    held_pose,
+    region_faces,
+    shape_faces,
+)
 
 
 def hold(signal: np.ndarray, pad: int) -> np.ndarray:
@@ -127,7 +133,7 @@ class Evaluator:
             raise MonitorError(f"no region '{p.region}' given to the evaluator")
         region = self.regions[p.region]
         pose = self.frames.get(region.frame) if region.frame is not None else None
-        if pose is not None and np.ndim(pose.position) == 2:
+        if pose is not None and (pose.timed or pose.batch is not None):
             return _faces_distance(region.shape, self._frame_coordinates(region.frame, p.expr))
         box = _axis_aligned_box(region, self.frames)
         if box is not None:  # half-width - |p - centre| per axis, then the min over axes
@@ -152,11 +158,15 @@ class Evaluator:
 
     def _frame_coordinates(self, frame: str, expr: ir.Expr) -> list[np.ndarray]:
         """q_i[k, t] = sum_j R[k, j, i] (p[t, j] - o[k, j]): the point in each of the K
-        poses of ``frame``, as three (K, L) arrays (computed once per frame and point)."""
+        poses of ``frame``, as three (K, L) arrays (computed once per frame and point); for a
+        timed pose R and o also depend on t."""
         key = (frame, expr)
         if key not in self._coordinates:
             p = self.expr(expr)  # (3, B, L)
             pose = self.frames[frame]
+            if pose.timed:
+                self._coordinates[key] = _timed_coordinates(held_pose(pose, self.length), p)
+                return self._coordinates[key]
             R, o = pose.rotation, pose.position
             coords = []
             for i in range(3):
@@ -182,6 +192,15 @@ def _outer(weights: np.ndarray, values: np.ndarray) -> np.ndarray:
     if values.shape[0] == 1:
         return np.multiply.outer(weights, values[0])
     return weights[:, None] * values
+
+
+def _timed_coordinates(pose: FramePose, p: np.ndarray) -> list[np.ndarray]:
+    """q_i[., t] = sum_j R[., t, j, i] (p_j[., t] - o[., t, j]) for a timed pose of L samples
+    (one track, R (L, 3, 3), or K, R (K, L, 3, 3)) and a point p (3, B, L): three (B, L) or
+    (K, L) arrays."""
+    R, o = pose.rotation, pose.position
+    offsets = [p[j] - o[..., j] for j in range(3)]
+    return [sum(R[..., j, i] * offsets[j] for j in range(3)) for i in range(3)]
 
 
 def _faces_distance(shape: ir.Box | ir.Polytope, q: list[np.ndarray]) -> np.ndarray:
@@ -217,7 +236,7 @@ def _axis_aligned_box(region: ir.Region, frames: Mapping[str, FramePose]
     lo, hi = np.array(region.shape.lo), np.array(region.shape.hi)
     if region.frame is not None:
         pose = frames.get(region.frame)
-        if pose is None or not np.array_equal(pose.rotation, np.eye(3)):
+        if pose is None or pose.timed or not np.array_equal(pose.rotation, np.eye(3)):
             return None
         lo, hi = lo + pose.position, hi + pose.position
     return (lo + hi) / 2, (hi - lo) / 2

@@ -8,15 +8,116 @@ from dataclasses import dataclass
 import numpy as np
 
 from stlmission.compiler import ir
+from stlmission.compiler.semantics.expressions import MonitorError
 
 
 @dataclass(frozen=True, slots=True)
 class FramePose:
-    """Pose of a frame in the world: origin (3,) or (K, 3) [m]; rotation (3, 3) or
-    (K, 3, 3) mapping frame coordinates to world coordinates."""
+    """Pose of a frame in the world: origin [m] and rotation mapping frame coordinates to
+    world coordinates.
+
+    Untimed (``timed=False``, the common case): one pose, position (3,) and rotation
+    (3, 3), or a batch of K poses, (K, 3) and (K, 3, 3). Timed (``timed=True``): a pose per
+    sample k = 0..N of the trajectory, position (N+1, 3) and rotation (N+1, 3, 3), or a
+    batch of K such tracks, (K, N+1, 3) and (K, N+1, 3, 3); a timed pose has as many
+    samples as the trajectory it is evaluated on, and a padded horizon holds its last pose.
+    Build timed poses with `FramePose.over_time` (from a table) or `FramePose.moved_at`.
+    """
 
     position: np.ndarray
     rotation: np.ndarray
+    timed: bool = False
+
+    def __post_init__(self) -> None:
+        single = 2 if self.timed else 1
+        if np.ndim(self.position) not in (single, single + 1):
+            raise MonitorError(
+                f"a{' timed' if self.timed else 'n untimed'} frame pose has a position of "
+                f"shape {np.shape(self.position)}; expected "
+                + ("(N+1, 3) or (K, N+1, 3)" if self.timed else "(3,) or (K, 3)"))
+        if np.shape(self.rotation) != np.shape(self.position)[:-1] + (3, 3):
+            raise MonitorError(
+                f"a frame pose's rotation has shape {np.shape(self.rotation)}; its position "
+                f"{np.shape(self.position)} needs {np.shape(self.position)[:-1] + (3, 3)}")
+
+    @property
+    def batch(self) -> int | None:
+        """K for a batch of poses (or of timed tracks), None for one."""
+        return np.shape(self.position)[0] if np.ndim(self.position) == (3 if self.timed else 2) \
+            else None
+
+    @property
+    def length(self) -> int | None:
+        """N+1, the number of samples of a timed pose; None for an untimed one."""
+        return np.shape(self.position)[-2] if self.timed else None
+
+    @classmethod
+    def moved_at(cls, k: int, before: FramePose, after: FramePose, length: int) -> FramePose:
+        """A timed pose of ``length`` samples held at ``before`` on samples 0..k-1 and at
+        ``after`` from sample k on (e.g. a worker who steps aside at t = k * step). Both
+        untimed, each one pose or a batch of K poses."""
+        if before.timed or after.timed:
+            raise MonitorError("FramePose.moved_at takes two untimed poses")
+        if not 0 <= k <= length:
+            raise MonitorError(f"a pose moved at sample {k} of a trajectory of {length}")
+        moved = (np.arange(length) >= k)[:, None]
+        position = np.where(moved, np.expand_dims(after.position, -2),
+                            np.expand_dims(before.position, -2))
+        rotation = np.where(moved[..., None], np.expand_dims(after.rotation, -3),
+                            np.expand_dims(before.rotation, -3))
+        return cls(position, rotation, timed=True)
+
+    @classmethod
+    def over_time(cls, table, times: np.ndarray) -> FramePose:
+        """A timed pose on the grid ``times`` (N+1,) [s] from a table (DataFrame or dict of
+        arrays) with columns t [s], x, y, z [m], roll, pitch, yaw [rad]: at each grid time
+        the pose of the last row at or before it (held from one row to the next)."""
+        columns = {c: np.asarray(table[c], dtype=float)
+                   for c in ("t", "x", "y", "z", "roll", "pitch", "yaw")
+                   if _has_column(table, c)}
+        missing = [c for c in ("t", "x", "y", "z", "roll", "pitch", "yaw") if c not in columns]
+        if missing:
+            raise MonitorError(f"the pose table has no column {', '.join(map(repr, missing))}")
+        t = columns["t"]
+        if t.size == 0 or np.any(np.diff(t) <= 0):
+            raise MonitorError("the pose table's times t must increase strictly")
+        times = np.asarray(times, dtype=float)
+        if times[0] < t[0]:
+            raise MonitorError(
+                f"the pose table starts at t = {t[0]:g} s, after the mission's first sample "
+                f"at {times[0]:g} s")
+        # a tolerance of a thousandth of a step: a table written on the grid hits its rows
+        tolerance = 1e-3 * (float(np.min(np.diff(times))) if times.size > 1 else 1.0)
+        row = np.searchsorted(t, times + tolerance, side="right") - 1
+        position = np.stack([columns[c][row] for c in ("x", "y", "z")], axis=1)
+        rpy = np.stack([columns[c][row] for c in ("roll", "pitch", "yaw")], axis=1)
+        return cls(position, rotation_matrices(rpy), timed=True)
+
+
+def _has_column(table, name: str) -> bool:
+    return name in (table.columns if hasattr(table, "columns") else table)
+
+
+def held_pose(pose: FramePose, length: int) -> FramePose:
+    """A timed pose extended to ``length`` samples by holding its last pose (the padded
+    horizon); an untimed pose as it is."""
+    if not pose.timed or pose.length == length:
+        return pose
+    pad = length - pose.length
+    position = np.concatenate(
+        [pose.position, np.repeat(pose.position[..., -1:, :], pad, axis=-2)], axis=-2)
+    rotation = np.concatenate(
+        [pose.rotation, np.repeat(pose.rotation[..., -1:, :, :], pad, axis=-3)], axis=-3)
+    return FramePose(position, rotation, timed=True)
+
+
+def check_pose_lengths(frames: Mapping[str, FramePose], length: int) -> None:
+    """MonitorError unless every timed pose has ``length`` samples (the trajectory's)."""
+    for name, pose in frames.items():
+        if pose.timed and pose.length != length:
+            raise MonitorError(
+                f"frame '{name}' has a timed pose of {pose.length} samples; the trajectory "
+                f"has {length}")
 
 
 def rotation_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -59,8 +160,10 @@ def shape_faces(shape: ir.Box | ir.Polytope) -> tuple[np.ndarray, np.ndarray]:
 def region_faces(
     region: ir.Region, frames: Mapping[str, FramePose]
 ) -> tuple[np.ndarray, np.ndarray]:
-    """World-frame faces of a region: (F, 3), (F,) or, for a batch of poses, (K, F, 3),
-    (K, F). A face n . q <= b in frame coordinates q = R^T (p - o) becomes
+    """World-frame faces of a region: (F, 3), (F,) or, for a batch of poses or a timed
+    pose, the leading axes of its position before the faces: (K, F, 3), (K, F) for a batch,
+    (N+1, F, 3), (N+1, F) for a timed pose, (K, N+1, F, 3), (K, N+1, F) for timed tracks.
+    A face n . q <= b in frame coordinates q = R^T (p - o) becomes
     (R n) . p <= b + (R n) . o in the world."""
     normals, offsets = shape_faces(region.shape)
     if region.frame is None:

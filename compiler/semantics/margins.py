@@ -21,7 +21,7 @@ from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.normalize import intervals_to_steps
 from stlmission.compiler.semantics.algebras import EXACT
 from stlmission.compiler.semantics.evaluator import Evaluator, hold
-from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.compiler.semantics.geometry import FramePose, check_pose_lengths
 from stlmission.compiler.walk import formula_horizon
 
 
@@ -40,6 +40,7 @@ def witness_masks(
     mask (a `Not(p)` node: of -p's margin).
     """
     length = next(iter(signals.values())).shape[2]
+    check_pose_lengths(frames, length)
     pad = formula_horizon(formula, 1.0)
     padded = {k: hold(v, pad) for k, v in signals.items()}
     evaluator = Evaluator(padded, dict(regions), dict(frames), EXACT)
@@ -61,9 +62,11 @@ def definition_margins(
     mission: CompiledMission, signals: Mapping[str, np.ndarray],
     frames: Mapping[str, FramePose]
 ) -> dict[str, float]:
-    """Margin of each named definition of ``mission`` on one trajectory (K = 1)."""
+    """Margin of each named definition of ``mission`` on one trajectory (K = 1), the
+    frames at ``frames`` (one pose each, timed or not)."""
     spec = intervals_to_steps(mission.source.spec, mission.step)
     length = next(iter(signals.values())).shape[2]
+    check_pose_lengths(frames, length)
     pad = formula_horizon(spec, 1.0)
     padded = {k: hold(v, pad) for k, v in signals.items()}
     evaluator = Evaluator(padded, dict(mission.regions), dict(frames), EXACT)

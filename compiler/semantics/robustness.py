@@ -17,7 +17,7 @@ from stlmission.compiler.semantics.algebras import (
 )
 from stlmission.compiler.semantics.evaluator import Evaluator, hold
 from stlmission.compiler.semantics.expressions import MonitorError
-from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.compiler.semantics.geometry import FramePose, check_pose_lengths
 from stlmission.compiler.walk import formula_horizon
 
 __all__ = ["EXACT", "ExactSemantics", "MonitorError", "Semantics", "SmoothSemantics",
@@ -44,7 +44,8 @@ def robustness(
         signals: name -> samples, shape (N+1,) or (K, N+1) for a scalar signal, or
             (K, N+1, width) for a vector signal (position, rotor speeds...).
         regions: the regions the formula's `in region` predicates name.
-        frames: the pose of each named frame; a pose may carry a batch of K poses.
+        frames: the pose of each named frame; a pose may carry a batch of K poses, or be
+            timed (a pose per sample, as many as the signals have; see `FramePose`).
         trace: return the robustness at every k = 0..N, not only at k = 0.
         semantics: `EXACT` (default) or `SmoothSemantics(lambda)`.
 
@@ -85,7 +86,8 @@ def evaluate(
         raise MonitorError("all signals must have the same number of samples and traces")
     length = lengths.pop()
     frames = dict(frames or {})
-    poses = {np.shape(p.position)[0] for p in frames.values() if np.ndim(p.position) == 2}
+    check_pose_lengths(frames, length)
+    poses = {p.batch for p in frames.values() if p.batch is not None}
     if len(poses) > 1 or (poses and batches and poses != batches):
         raise MonitorError("all sampled frames need the same number of realisations")
     batch = max(batches | poses | {1})
@@ -108,11 +110,11 @@ def evaluate(
 
 
 def _slice(pose: FramePose, start: int, stop: int) -> FramePose:
-    """Poses start..stop-1 of a batch of poses (a single pose as it is)."""
-    if np.ndim(pose.position) != 2:
+    """Poses (or timed tracks) start..stop-1 of a batch (a single pose as it is)."""
+    if pose.batch is None:
         return pose
     return FramePose(np.asarray(pose.position[start:stop], float),
-                     np.asarray(pose.rotation[start:stop], float))
+                     np.asarray(pose.rotation[start:stop], float), timed=pose.timed)
 
 
 def _as_signal(name: str, value) -> np.ndarray:

@@ -32,10 +32,11 @@ def mission_robustness(mission: CompiledMission, trajectory, *,
                        frames: Mapping[str, FramePose] | None = None,
                        semantics: Semantics = EXACT) -> float | np.ndarray:
     """Exact (or ``semantics``) robustness of the spec (or ``formula``) on a trajectory;
-    ``frames`` overrides frame poses (e.g. a batch of poses). A float for one trajectory,
+    ``frames`` overrides frame poses (a batch of poses, a timed pose of as many samples as
+    the trajectory, or a batch of timed tracks; see `FramePose`). A float for one trajectory,
     (K,) for a batch, (N+1,) or (K, N+1) with ``trace``."""
     values, batched = mission_signals(mission, trajectory)
-    batched = batched or any(np.ndim(pose.position) == 2 for pose in (frames or {}).values())
+    batched = batched or any(pose.batch is not None for pose in (frames or {}).values())
     out = evaluate(formula if formula is not None else mission.formula, values,
                    regions=mission.regions, frames=mission.frame_poses(frames), trace=trace,
                    semantics=semantics)
@@ -45,13 +46,15 @@ def mission_robustness(mission: CompiledMission, trajectory, *,
     return out
 
 
-def mission_margins(mission: CompiledMission, trajectory) -> dict[str, float]:
-    """Margin of every named predicate where the spec needs it (see `margins.witness_masks`)."""
+def mission_margins(mission: CompiledMission, trajectory, *,
+                    frames: Mapping[str, FramePose] | None = None) -> dict[str, float]:
+    """Margin of every named predicate where the spec needs it (see `margins.witness_masks`)
+    on one trajectory, ``frames`` overriding frame poses (one pose each, timed or not)."""
     from stlmission.compiler.semantics.margins import definition_margins
 
     values, _ = mission_signals(mission, trajectory)
     return definition_margins(mission, {k: v[:, :1] for k, v in values.items()},
-                              mission.frame_poses())
+                              mission.frame_poses(frames))
 
 
 def trajectory_columns(trajectory) -> dict[str, np.ndarray]:

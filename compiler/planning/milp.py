@@ -11,6 +11,7 @@ import numpy as np
 
 from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.language.errors import PlanningError
 from stlmission.compiler.planning.choices import Guess
 from stlmission.compiler.planning.milp_encoding import (
     MARGIN_CAP,
@@ -37,42 +38,88 @@ def thrust_acceleration_margin(vehicle) -> float:
                  / vehicle.mass)
 
 
+Prefix = tuple[np.ndarray, np.ndarray]  # positions [m], velocities [m/s]: (3, j+1) each
+
+
+def checked_prefix(prefix: Prefix | None, x0: np.ndarray, samples: int) -> Prefix:
+    """The fixed samples 0..j as float arrays (3, j+1); without a prefix the start: p_0 from
+    ``x0``, v_0 = 0. PlanningError for shapes that do not fit a grid of ``samples``."""
+    if prefix is None:
+        return np.asarray(x0[0:3], dtype=float)[:, None], np.zeros((3, 1))
+    positions, velocities = (np.asarray(a, dtype=float) for a in prefix)
+    if positions.ndim != 2 or positions.shape[0] != 3 or positions.shape != velocities.shape:
+        raise PlanningError(
+            f"a MILP prefix is positions and velocities of shape (3, j+1) each; got "
+            f"{positions.shape} and {velocities.shape}")
+    if not 1 <= positions.shape[1] <= samples:
+        raise PlanningError(
+            f"a MILP prefix of {positions.shape[1]} samples on a grid of {samples}")
+    if not (np.isfinite(positions).all() and np.isfinite(velocities).all()):
+        raise PlanningError("a MILP prefix has a value that is not finite")
+    return positions, velocities
+
+
 def milp_point_mass_guess(mission: CompiledMission, vehicle, x0: np.ndarray,
                           time_limit: float = DEFAULTS.milp_time_limit,
-                          big_m: str = DEFAULTS.milp_big_m) -> Guess:
-    """Warm start from the point-mass MILP (docs/planner.md); hover if it fails."""
+                          big_m: str = DEFAULTS.milp_big_m,
+                          prefix: Prefix | None = None) -> Guess:
+    """Warm start from the point-mass MILP (docs/planner.md) on ``mission``'s own clock;
+    hover if it fails. ``prefix`` = (positions [m], velocities [m/s]), each (3, j+1): samples
+    0..j are fixed there (the past of a re-plan) and the point mass moves from sample j on,
+    so its margin r is the best the model reaches given that past. Default: p_0 at the start
+    (``x0``), v_0 = 0."""
     from stlmission.compiler.vehicles.dynamics import hover_state
 
     started = time.perf_counter()
     a_max = ACCELERATION_FRACTION * thrust_acceleration_margin(vehicle)
     L, h = mission.steps + 1, mission.step
+    positions, velocities = checked_prefix(prefix, x0, L)
+    j = positions.shape[1] - 1
     model = silent_model()
-    # |p|, |v|, |a| bounded per axis; p_0 at the start, v_0 = 0
+    # |p|, |v|, |a| bounded per axis; samples 0..j fixed at the prefix. The fixed past is
+    # data, not the point mass: no dynamics before j (a flown prefix does not obey them),
+    # and the velocity cap after j widens to |v_j| so a fast prefix stays feasible.
     p_lo, p_hi = np.full((3, L), -POSITION_BOUND), np.full((3, L), POSITION_BOUND)
-    p_lo[:, 0] = p_hi[:, 0] = np.asarray(x0[0:3], dtype=float)
-    v_lo, v_hi = np.full((3, L), -VELOCITY_CAP), np.full((3, L), VELOCITY_CAP)
-    v_lo[:, 0] = v_hi[:, 0] = 0.0
+    p_lo[:, : j + 1] = p_hi[:, : j + 1] = positions
+    cap = np.maximum(VELOCITY_CAP, np.abs(velocities[:, -1]))[:, None]
+    v_lo, v_hi = np.repeat(-cap, L, axis=1), np.repeat(cap, L, axis=1)
+    v_lo[:, : j + 1] = v_hi[:, : j + 1] = velocities
+    a_hi = np.full((3, L - 1), float(a_max))
+    a_hi[:, :j] = 0.0
     p = model.addVariables(3, L, lb=flat(p_lo), ub=flat(p_hi))
     v = model.addVariables(3, L, lb=flat(v_lo), ub=flat(v_hi))
-    a = model.addVariables(3, L - 1, lb=-float(a_max), ub=float(a_max))
-    effort = model.addVariables(3, L - 1, lb=0.0, ub=float(a_max))  # >= |a|
+    a = model.addVariables(3, L - 1, lb=flat(-a_hi), ub=flat(a_hi))
+    effort = model.addVariables(3, L - 1, lb=0.0, ub=flat(a_hi))  # >= |a|
     encoder = MilpEncoder(model, mission, p, v, MARGIN_CAP, big_m=big_m)
-    encoder.add(p[:, 1:] == p[:, :-1] + h * v[:, :-1] + h**2 / 2 * a)
-    encoder.add(v[:, 1:] == v[:, :-1] + h * a)
-    encoder.add(effort >= a)
-    encoder.add(effort >= -a)
-    status = encoder.solve(ACCELERATION_PENALTY / (L - 1) * effort.sum(), time_limit, gap=0.02)
+    if j < L - 1:
+        encoder.add(p[:, j + 1:] == p[:, j:-1] + h * v[:, j:-1] + h**2 / 2 * a[:, j:])
+        encoder.add(v[:, j + 1:] == v[:, j:-1] + h * a[:, j:])
+        encoder.add(effort >= a)
+        encoder.add(effort >= -a)
+    status = encoder.solve(ACCELERATION_PENALTY / max(L - 1, 1) * effort.sum(), time_limit,
+                           gap=0.02)
     elapsed = time.perf_counter() - started
-    N = mission.steps
     if encoder.solution is None:
-        states = np.column_stack([x0] * (N + 1))
+        states = _with_prefix(np.column_stack([x0] * L), positions, velocities)
         return Guess(states, "hover (MILP found no solution)", status, elapsed, float("nan"))
     p, v = encoder.value(p), encoder.value(v)
-    states = np.column_stack([hover_state(vehicle, p[:, k], 0.0) for k in range(N + 1)])
+    # the fixed samples exactly as given (HiGHS's values there are its bounds anyway)
+    p[:, : j + 1], v[:, : j + 1] = positions, velocities
+    states = np.column_stack([hover_state(vehicle, p[:, k], 0.0) for k in range(L)])
     states[3:5, :] = x0[3:5, None]
     states[6:9, :] = v
     states[5, :] = _follow_course(v, float(x0[5]))
     return Guess(states, "point-mass MILP", status, elapsed, encoder.value(encoder.r))
+
+
+def _with_prefix(states: np.ndarray, positions: np.ndarray, velocities: np.ndarray
+                 ) -> np.ndarray:
+    """Hover states (nx, N+1) that follow the prefix on 0..j and hold its last position."""
+    j = positions.shape[1] - 1
+    states = states.copy()
+    states[0:3, : j + 1], states[6:9, : j + 1] = positions, velocities
+    states[0:3, j + 1:] = positions[:, -1:]
+    return states
 
 
 def _follow_course(v: np.ndarray, yaw0: float) -> np.ndarray:
@@ -138,26 +185,45 @@ def multirotor_warm_start(mission: CompiledMission,
 
 def coarse_milp_guess(mission: CompiledMission, vehicle, x0: np.ndarray,
                       time_limit: float = DEFAULTS.milp_time_limit,
-                      big_m: str = DEFAULTS.milp_big_m) -> Guess:
+                      big_m: str = DEFAULTS.milp_big_m,
+                      prefix: Prefix | None = None) -> Guess:
     """The point-mass MILP on the coarsest exact clock (`coarse_factor`), its positions
-    and velocities interpolated back to the mission's samples; yaw follows the course."""
+    and velocities interpolated back to the mission's samples; yaw follows the course.
+
+    ``prefix`` = (positions [m], velocities [m/s]), each (3, j+1) on the mission's grid,
+    fixes samples 0..j (a re-plan from sample j, in the mission's ``poses``). The coarse
+    MILP fixes the prefix's coarse samples 0, f, ..., c f (c = floor(j / f), f the coarse
+    factor) and moves the point mass from c f; like every fine sample between coarse ones,
+    the prefix's samples after c f are not seen by it. The guess is the prefix exactly on
+    0..j, then runs from the prefix's sample j to the coarse samples after it. Its margin
+    r is the best the point mass reaches on the coarse clock given the fixed samples."""
     from stlmission.compiler.vehicles.dynamics import hover_state
 
-    factor = coarse_factor(mission)
-    coarse = milp_point_mass_guess(coarse_mission(mission, factor), vehicle, x0, time_limit,
-                                   big_m)
-    if factor == 1 or coarse.source.startswith("hover"):
-        if coarse.source.startswith("hover"):
-            N = mission.steps
-            return Guess(np.column_stack([x0] * (N + 1)), coarse.source, coarse.milp_status,
-                         coarse.milp_time, coarse.milp_margin)
-        return coarse
     N = mission.steps
-    fine = np.arange(N + 1) / factor
-    coarse_t = np.arange(coarse.states.shape[1])
-    p = np.vstack([np.interp(fine, coarse_t, coarse.states[i]) for i in range(3)])
+    positions, velocities = checked_prefix(prefix, x0, N + 1)
+    j = positions.shape[1] - 1
+    factor = coarse_factor(mission)
+    coarse_prefix = None if prefix is None else (positions[:, ::factor],
+                                                 velocities[:, ::factor])
+    coarse = milp_point_mass_guess(coarse_mission(mission, factor), vehicle, x0, time_limit,
+                                   big_m, coarse_prefix)
+    if coarse.source.startswith("hover"):
+        states = _with_prefix(np.column_stack([x0] * (N + 1)), positions, velocities)
+        return Guess(states, coarse.source, coarse.milp_status, coarse.milp_time,
+                     coarse.milp_margin)
+    if factor == 1:
+        return coarse
+    # knots: the prefix's last sample, then the coarse samples after it
+    coarse_k = np.arange(coarse.states.shape[1]) * factor
+    after = coarse_k > j
+    knots_k = np.concatenate([[j], coarse_k[after]])
+    p = np.empty((3, N + 1))
+    p[:, : j + 1] = positions
+    for i in range(3):
+        knots_p = np.concatenate([[positions[i, -1]], coarse.states[i, after]])
+        p[i, j + 1:] = np.interp(np.arange(j + 1, N + 1), knots_k, knots_p)
     v = np.gradient(p, mission.step, axis=1)
-    v[:, 0] = 0.0
+    v[:, : j + 1] = velocities
     states = np.column_stack([hover_state(vehicle, p[:, k], 0.0) for k in range(N + 1)])
     states[3:5, :] = x0[3:5, None]
     states[6:9, :] = v

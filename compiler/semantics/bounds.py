@@ -1,5 +1,6 @@
-"""Sound bounds of the exact robustness over every pose of some frames: the robustness walk
-in the interval algebra `BOUNDS` (see docs/risk.md, "Support of the robustness")."""
+"""Sound bounds of the exact robustness over every pose of some frames, or over every
+continuation of a fixed prefix: the robustness walk in the interval algebra `BOUNDS` (see
+docs/risk.md, "Support of the robustness")."""
 
 from __future__ import annotations
 
@@ -9,8 +10,9 @@ from collections.abc import Collection, Mapping
 import numpy as np
 
 from stlmission.compiler import ir
-from stlmission.compiler.semantics.algebras import BOUNDS
+from stlmission.compiler.semantics.algebras import BOUNDS, EXACT
 from stlmission.compiler.semantics.evaluator import Evaluator, hold
+from stlmission.compiler.semantics.expressions import MonitorError
 from stlmission.compiler.semantics.geometry import (
     FramePose,
     check_pose_lengths,
@@ -55,3 +57,45 @@ def robustness_bounds(
     out = Evaluator(padded, regions, frames, BOUNDS, atoms).formula(formula)
     out = np.broadcast_to(out, (2, length + pad))
     return float(out[0, 0]), float(out[1, 0])
+
+
+def continuation_bounds(
+    formula: ir.Formula,
+    signals: Mapping[str, np.ndarray],
+    known: int,
+    regions: Mapping[str, ir.Region],
+    frames: Mapping[str, FramePose],
+    length: int,
+) -> tuple[float, float]:
+    """(lower, upper) bound at k = 0 of the exact robustness of ``formula`` (intervals in
+    steps) over every continuation of a trajectory of ``length`` samples whose first
+    ``known`` samples are ``signals`` (width, 1, known): an upper bound <= 0 means no
+    continuation satisfies the formula (the fixed prefix already violates it).
+
+    Each predicate is its exact value on the known samples and, on the others, lies in
+    [-inf, inradius(R) / scale] for ``p in R`` (no point is deeper in R) and in
+    [-inf, +inf] otherwise; the interval walk is monotone in each (negation swaps them).
+    Timed poses in ``frames`` have ``length`` samples."""
+    if not 1 <= known <= length:
+        raise MonitorError(f"a prefix of {known} samples of a trajectory of {length}")
+    check_pose_lengths(frames, length)
+    pad = max(0, formula_horizon(formula, 1.0) - (length - 1))
+    held = {k: hold(v[:, :, :known], length - known + pad) for k, v in signals.items()}
+    exact = Evaluator(held, regions, frames, EXACT)
+    atoms = {}
+    for p in predicates(formula):
+        value = np.broadcast_to(exact.predicate(p), (1, length + pad))
+        trace = np.repeat(value, 2, axis=0)
+        trace[0, known:] = -math.inf
+        trace[1, known:] = _predicate_ceiling(p, regions)
+        atoms[p] = trace
+    out = Evaluator(held, regions, frames, BOUNDS, atoms).formula(formula)
+    out = np.broadcast_to(out, (2, length + pad))
+    return float(out[0, 0]), float(out[1, 0])
+
+
+def _predicate_ceiling(p: ir.Predicate, regions: Mapping[str, ir.Region]) -> float:
+    """An upper bound of a predicate's robustness wherever the vehicle is."""
+    if isinstance(p, ir.InRegion):
+        return inradius(regions[p.region]) / p.scale
+    return math.inf

@@ -9,7 +9,7 @@ import numpy as np
 from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.semantics.geometry import FramePose
-from stlmission.compiler.semantics.robustness import EXACT, Semantics, evaluate
+from stlmission.compiler.semantics.robustness import EXACT, MonitorError, Semantics, evaluate
 from stlmission.compiler.semantics.signals import trajectory_signals
 from stlmission.compiler.walk import signal_names
 
@@ -55,6 +55,26 @@ def mission_margins(mission: CompiledMission, trajectory, *,
     values, _ = mission_signals(mission, trajectory)
     return definition_margins(mission, {k: v[:, :1] for k, v in values.items()},
                               mission.frame_poses(frames))
+
+
+def prefix_robustness_bound(mission: CompiledMission, prefix, *,
+                            frames: Mapping[str, FramePose] | None = None) -> float:
+    """An upper bound on the exact robustness of the spec over every continuation, to the
+    mission's N+1 samples, of ``prefix`` (a trajectory table of the samples 0..j flown or
+    fixed so far), ``frames`` overriding frame poses (one pose each; a timed one has N+1
+    samples). <= 0: no continuation can satisfy the spec (e.g. the start state already
+    violates it in that pose); see `bounds.continuation_bounds`."""
+    from stlmission.compiler.semantics.bounds import continuation_bounds
+
+    values, batched = mission_signals(mission, prefix)
+    known = next(iter(values.values())).shape[2]
+    if batched and next(iter(values.values())).shape[1] != 1:
+        raise MonitorError("prefix_robustness_bound takes one prefix, not a batch")
+    if known > mission.steps + 1:
+        raise MonitorError(f"a prefix of {known} samples is longer than the mission's "
+                           f"{mission.steps + 1}")
+    return continuation_bounds(mission.formula, values, known, mission.regions,
+                               mission.frame_poses(frames), mission.steps + 1)[1]
 
 
 def trajectory_columns(trajectory) -> dict[str, np.ndarray]:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
+from types import MappingProxyType
 
 import numpy as np
 
@@ -21,6 +22,7 @@ from stlmission.compiler.planning.milp_encoding import (
     silent_model,
 )
 from stlmission.compiler.planning.options import PlannerOptions, planner_options
+from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.walk import map_children, subformulas
 
 ACCELERATION_FRACTION = 0.1  # share of the vertical thrust margin the MILP may use [-]
@@ -138,9 +140,18 @@ def _follow_course(v: np.ndarray, yaw0: float) -> np.ndarray:
 
 
 def coarse_mission(mission: CompiledMission, factor: int) -> CompiledMission:
-    """``mission`` on a clock ``factor`` times coarser (same horizon, intervals divided)."""
+    """``mission`` on a clock ``factor`` times coarser (same horizon, intervals divided,
+    timed poses at every factor-th sample)."""
+    for name, pose in mission.poses.items():
+        if pose.timed and pose.length != mission.steps + 1:
+            raise PlanningError(f"frame '{name}' has a timed pose of {pose.length} samples; "
+                                f"the MILP plans {mission.steps + 1}")
+    poses = {name: pose if not pose.timed else FramePose(
+        pose.position[..., ::factor, :], pose.rotation[..., ::factor, :, :], timed=True)
+        for name, pose in mission.poses.items()}
     return replace(mission, source=replace(mission.source, step=mission.step * factor),
-                   formula=_coarsen(mission.formula, factor), critical=None)
+                   formula=_coarsen(mission.formula, factor), critical=None,
+                   poses=MappingProxyType(poses))
 
 
 def _interval_bounds(f: ir.Formula) -> list[int]:

@@ -11,6 +11,7 @@ import numpy as np
 
 from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.language.errors import PlanningError
 from stlmission.compiler.semantics.geometry import deepest_margin, region_faces
 from stlmission.compiler.walk import read_windows
 
@@ -77,6 +78,14 @@ class MilpEncoder:
         self.position_bounds = position_bounds
         self.r = model.addVariable(lb=-math.inf, ub=math.inf, name="r")
         self.frames = mission.frame_poses()
+        for name, pose in self.frames.items():
+            if pose.batch is not None:
+                raise PlanningError(
+                    f"frame '{name}' has a batch of {pose.batch} poses; the MILP plans for one")
+            if pose.timed and pose.length != self.L:
+                raise PlanningError(
+                    f"frame '{name}' has a timed pose of {pose.length} samples; the MILP "
+                    f"plans {self.L}")
         self.regions = m.regions
         self.z: dict[ir.Formula, object] = {}  # formula -> its L indicator variables
         self.times: dict[ir.Formula, set[int]] = {}
@@ -163,15 +172,16 @@ class MilpEncoder:
     # A row is (expression, lo, hi): lo <= expression <= hi wherever the vehicle may be. Its
     # big-M is cap - lo, the least that makes `row >= r - M (1 - z)` void at z = 0; tight
     # constants keep the LP relaxation (and so HiGHS's bound) close to the true optimum.
+    # (lo, hi are floats, or arrays over the L samples for a region in a timed frame)
     def _implies(self, rows: list, T: np.ndarray, z) -> None:
         for row, lo, _ in rows:
-            self.add(row[T] + (self.cap - lo) * (1 - z[T]) >= self.r)
+            self.add(row[T] + (self.cap - _at(lo, T)) * (1 - z[T]) >= self.r)
 
     def _any(self, rows: list, T: np.ndarray, z) -> None:
         pick = self.indicators(len(rows), self.L, binary=True)
         self.add(pick[:, T].sum(axis=0) >= z[T])
         for i, (row, lo, _) in enumerate(rows):
-            self.add(row[T] + (self.cap - lo) * (1 - pick[i, T]) >= self.r)
+            self.add(row[T] + (self.cap - _at(lo, T)) * (1 - pick[i, T]) >= self.r)
 
     def _atom(self, f: ir.Formula, T: np.ndarray, z) -> None:
         negated = isinstance(f, ir.Not)
@@ -212,23 +222,37 @@ class MilpEncoder:
         normals, offsets = region_faces(self.regions[pred.region], self.frames)
         rows = self._face_rows(normals, offsets, pred.scale)
         if negated:
-            return max(-lo for _, lo, _ in rows)
-        return deepest_margin(normals / pred.scale, offsets / pred.scale,
-                               self.position_bounds)
+            return max(float(np.max(-lo)) for _, lo, _ in rows)
+        if normals.ndim == 2:
+            return deepest_margin(normals / pred.scale, offsets / pred.scale,
+                                  self.position_bounds)
+        # a timed frame: the deepest over its distinct poses (a move has a few)
+        faces = np.unique(np.concatenate([normals.reshape(self.L, -1), offsets], axis=1),
+                          axis=0)
+        F = offsets.shape[1]
+        return max(deepest_margin(face[: 3 * F].reshape(F, 3) / pred.scale,
+                                  face[3 * F:] / pred.scale, self.position_bounds)
+                   for face in faces)
 
     def _face_rows(self, normals: np.ndarray, offsets: np.ndarray, scale: float) -> list:
         """(b - n p) / scale per face, bounded over the position box (loosely: by a
-        generic bound, see `__init__`)."""
+        generic bound, see `__init__`). Faces (F, 3), (F,) of a fixed region, or (L, F, 3),
+        (L, F) of a region in a timed frame: then n, b and the bounds vary per sample."""
         lo, hi = self.position_bounds
         rows = []
-        if not self.tight:
-            M = (GENERIC_ROW_BOUND + float(np.abs(offsets).max())) / scale
-            return [((float(b) - n @ self.p) / scale, self.cap - M, M - self.cap)
-                    for n, b in zip(normals, offsets, strict=True)]
-        for n, b in zip(normals, offsets, strict=True):
-            reach = np.maximum(n * lo, n * hi).sum(), np.minimum(n * lo, n * hi).sum()
-            rows.append(((float(b) - n @ self.p) / scale, (float(b) - reach[0]) / scale,
-                         (float(b) - reach[1]) / scale))
+        timed = normals.ndim == 3
+        for f in range(normals.shape[-2]):
+            n, b = normals[..., f, :], offsets[..., f]
+            # n . p per sample: (3,) @ (3, L), or (L, 3) against (3, L) column by column
+            n_p = (n.T * self.p).sum(axis=0) if timed else n @ self.p
+            b = b if timed else float(b)
+            if not self.tight:
+                M = (GENERIC_ROW_BOUND + float(np.abs(offsets).max())) / scale
+                rows.append(((b - n_p) / scale, self.cap - M, M - self.cap))
+                continue
+            reach = (np.maximum(n * lo, n * hi).sum(axis=-1),
+                     np.minimum(n * lo, n * hi).sum(axis=-1))
+            rows.append(((b - n_p) / scale, (b - reach[0]) / scale, (b - reach[1]) / scale))
         return rows
 
     def _pred_rows(self, pred: ir.Predicate):
@@ -281,6 +305,11 @@ class MilpEncoder:
             return self.solution[index]
         return float(self.solution[variables.index])
 
+
+
+def _at(bound, T: np.ndarray):
+    """A row bound at the samples T: a float as it is, an array (L,) indexed."""
+    return bound[T] if isinstance(bound, np.ndarray) else bound
 
 
 def _comparison_rows(pred: ir.Predicate, p, v):

@@ -17,6 +17,7 @@ from stlmission.compiler.planning.milp import (
     VELOCITY_CAP,
     coarse_factor,
     coarse_milp_guess,
+    milp_point_mass_guess,
     thrust_acceleration_margin,
 )
 from stlmission.compiler.semantics.geometry import FramePose
@@ -165,3 +166,52 @@ def test_no_continuation_beats_the_prefix_bound(handover, handover_table, j, see
         continued.loc[later, column] += rng.normal(0.0, 0.3, later.sum())
     bound = prefix_robustness_bound(mission, handover_table.iloc[: j + 1])
     assert mission_robustness(mission, continued) <= bound
+
+
+# -- a timed pose in the MILP --------------------------------------------------------------
+def timed_operator(mission, k, before, after):
+    return replace(mission, poses={**mission.poses, "operator": FramePose.moved_at(
+        k, before, after, mission.steps + 1)})
+
+
+def test_a_timed_pose_that_never_moves_is_the_pose(handover):
+    mission, x0, nominal = handover
+    pose = mission.poses["operator"]
+    still = timed_operator(mission, 50, pose, pose)
+    guess = coarse_milp_guess(still, mission.vehicle, x0, TIME_LIMIT)
+    assert guess.milp_margin == pytest.approx(nominal.milp_margin, abs=1e-9)
+    np.testing.assert_allclose(guess.states, nominal.states, atol=1e-9)
+
+
+def test_the_milp_follows_a_timed_pose(handover, handover_table):
+    # the start is inside `behind` only while the worker stands at (-1.4, 0, 0), i.e. at
+    # k = 0 alone: the best margin is still -0.7, the value of the prefix bound
+    mission, x0, _ = handover
+    aside = FramePose(np.array([-1.4, 0.0, 0.0]), np.eye(3))
+    moved = timed_operator(mission, 1, aside, mission.poses["operator"])
+    guess = coarse_milp_guess(moved, mission.vehicle, x0, TIME_LIMIT)
+    assert guess.milp_status == "optimal"
+    assert guess.milp_margin == pytest.approx(-0.7, abs=MILP_GAP * 0.7)
+    assert prefix_robustness_bound(moved, handover_table.iloc[:1]) == pytest.approx(-0.7)
+
+
+def test_the_handover_re_plans_for_the_worker_who_moved_at_2_s(handover):
+    mission, x0, nominal = handover
+    j = round(2.0 / mission.step)
+    pose = mission.poses["operator"]
+    aside = FramePose(pose.position + np.array([0.0, 0.3, 0.0]), pose.rotation)
+    moved = timed_operator(mission, j, pose, aside)
+    prefix = (nominal.states[0:3, : j + 1], nominal.states[6:9, : j + 1])
+    guess = coarse_milp_guess(moved, mission.vehicle, x0, TIME_LIMIT, prefix=prefix)
+    assert guess.milp_status == "optimal" and guess.milp_margin > 0
+
+
+def test_a_timed_pose_of_another_length_is_a_planning_error(handover):
+    mission, x0, _ = handover
+    pose = mission.poses["operator"]
+    short = replace(mission, poses={**mission.poses,
+                                    "operator": FramePose.moved_at(3, pose, pose, 10)})
+    for guess in (milp_point_mass_guess, coarse_milp_guess):
+        with pytest.raises(PlanningError, match="frame 'operator' has a timed pose of 10 "
+                                                "samples; the MILP plans 171"):
+            guess(short, mission.vehicle, x0, TIME_LIMIT)

@@ -9,6 +9,7 @@ import time
 import numpy as np
 
 from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.language.errors import PlanningError
 from stlmission.compiler.planning.choices import Guess
 from stlmission.compiler.planning.milp_encoding import (
     POSITION_BOUND,
@@ -25,10 +26,13 @@ EXACT_MODEL_GAP = 1e-4
 
 def linear_vehicle_guess(mission: CompiledMission, vehicle: KinematicVehicle, x0: np.ndarray,
                          step: float, steps: int,
-                         time_limit: float = PlannerOptions().exact_milp_time_limit
-                         ) -> Guess | None:
+                         time_limit: float = PlannerOptions().exact_milp_time_limit,
+                         prefix: np.ndarray | None = None) -> Guess | None:
     """The MILP of the formula on a linear kinematic vehicle's exact model
-    (`kinematic_planner`); None when HiGHS finds no trajectory."""
+    (`kinematic_planner`); None when HiGHS finds no trajectory. ``prefix``: states
+    (nx, j+1) fixed at samples 0..j (default: x_0 alone), e.g. a previous plan's; the model
+    holds on every step, so a prefix the vehicle cannot fly has no trajectory, and an
+    optimum is the largest exact robustness of the model's trajectories with that prefix."""
     started = time.perf_counter()
     v = vehicle
     A, B = v.linear_model(step)
@@ -39,7 +43,12 @@ def linear_vehicle_guess(mission: CompiledMission, vehicle: KinematicVehicle, x0
     x_hi = np.repeat(v.state_upper[:, None], steps + 1, axis=1)
     x_lo[:d], x_hi[:d] = (np.maximum(x_lo[:d], -POSITION_BOUND),
                           np.minimum(x_hi[:d], POSITION_BOUND))
-    x_lo[:, 0] = x_hi[:, 0] = x0
+    fixed = np.asarray(x0, dtype=float)[:, None] if prefix is None else np.asarray(
+        prefix, dtype=float)
+    if fixed.ndim != 2 or fixed.shape[0] != v.nx or not 1 <= fixed.shape[1] <= steps + 1:
+        raise PlanningError(f"a MILP prefix of states has shape {fixed.shape}; expected "
+                            f"({v.nx}, j+1) with j <= {steps}")
+    x_lo[:, : fixed.shape[1]] = x_hi[:, : fixed.shape[1]] = fixed
     X = model.addVariables(v.nx, steps + 1, lb=flat(x_lo), ub=flat(x_hi))
     U = model.addVariables(v.nu, steps, lb=flat(np.repeat(v.input_lower[:, None], steps, 1)),
                            ub=flat(np.repeat(v.input_upper[:, None], steps, 1)))

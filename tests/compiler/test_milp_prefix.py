@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from stlmission.compiler.language.errors import PlanningError
 from stlmission.compiler.language.frontend import compile_file
+from stlmission.compiler.planning.kinematic_milp import linear_vehicle_guess
 from stlmission.compiler.planning.milp import (
     ACCELERATION_FRACTION,
     VELOCITY_CAP,
@@ -215,3 +216,27 @@ def test_a_timed_pose_of_another_length_is_a_planning_error(handover):
         with pytest.raises(PlanningError, match="frame 'operator' has a timed pose of 10 "
                                                 "samples; the MILP plans 171"):
             guess(short, mission.vehicle, x0, TIME_LIMIT)
+
+
+# -- a linear vehicle's exact MILP from a prefix -------------------------------------------
+def test_the_exact_milp_from_its_own_optimal_prefix_keeps_the_proven_optimum():
+    # stlpy's reach-avoid: the goal is 1 m wide, the proven optimum 0.5; from the first
+    # samples of an optimal trajectory the optimum is still 0.5, after 6 s at rest at the
+    # start it is lower, and both are proven
+    mission = compile_file(SPECS / "benchmarks" / "reach_avoid.stl")
+    vehicle = mission.vehicle
+    x0 = vehicle.start_state(mission.start.position, mission.start.rpy[2])
+    free = linear_vehicle_guess(mission, vehicle, x0, mission.step, mission.steps)
+    assert free.global_optimum and free.milp_margin == pytest.approx(0.5, abs=1e-4)
+    own = linear_vehicle_guess(mission, vehicle, x0, mission.step, mission.steps,
+                               prefix=free.states[:, :4])
+    assert own.global_optimum and own.milp_margin == pytest.approx(0.5, abs=1e-4)
+    np.testing.assert_array_equal(own.states[:, :4], free.states[:, :4])
+    rest = vehicle.rollout(x0, np.zeros((vehicle.nu, 6)), mission.step)
+    late = linear_vehicle_guess(mission, vehicle, x0, mission.step, mission.steps,
+                                prefix=rest)
+    assert late.global_optimum and late.milp_margin < 0.5 - 1e-3
+    np.testing.assert_array_equal(late.states[:, :7], rest)
+    with pytest.raises(PlanningError, match=r"shape \(2, 3\); expected \(4, j\+1\)"):
+        linear_vehicle_guess(mission, vehicle, x0, mission.step, mission.steps,
+                             prefix=np.zeros((2, 3)))

@@ -197,3 +197,20 @@ def test_mission_margins_reject_a_timed_pose_of_another_length(handover):
     with pytest.raises(MonitorError, match=f"a timed pose of 3 samples; the trajectory has "
                                            f"{len(table)}"):
         mission_margins(mission, table, frames={"operator": short})
+
+
+def test_a_batch_of_timed_tracks_on_the_handover_is_track_by_track(handover):
+    mission, table = handover
+    nominal = mission.poses["operator"]
+    aside = FramePose(nominal.position + np.array([0.0, 0.6, 0.0]),
+                      rotation_matrix(0.0, 0.0, np.radians(20.0)) @ nominal.rotation)
+    length = len(table)
+    stays = FramePose.moved_at(length, nominal, aside, length)
+    steps_aside = FramePose.moved_at(20, nominal, aside, length)
+    tracks = FramePose(np.stack([stays.position, steps_aside.position]),
+                       np.stack([stays.rotation, steps_aside.rotation]), timed=True)
+    expected = [mission_robustness(mission, table, frames={"operator": track})
+                for track in (stays, steps_aside)]
+    batch = mission_robustness(mission, table, frames={"operator": tracks})
+    np.testing.assert_allclose(batch, expected, atol=1e-12)
+    assert expected[0] == pytest.approx(mission_robustness(mission, table))

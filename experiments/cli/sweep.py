@@ -79,8 +79,10 @@ def run_sweep_command(args: argparse.Namespace) -> int:
               f"are saved in {out}; run again with --resume", file=sys.stderr)
         return 130
     ran = len(result.rows)
+    recomputed = (f", {result.recomputed} recomputed after a failed content check"
+                  if result.recomputed else "")
     print(f"sweep {config.name}: {ran} cells run, {result.failed} failed, "
-          f"{result.skipped} skipped as finished; results in {out}")
+          f"{result.skipped} skipped as finished{recomputed}; results in {out}")
     failed = [row for row in result.rows if row.get("status") != "ok"]
     for row in failed[:_SHOWN_FAILURES]:
         print(f"  cell {row.get('run_id')} ({row.get('part', 'all')}): {row.get('status')} "

@@ -1,15 +1,16 @@
 """Sweep records: one Parquet dataset per kind of record (`KINDS`), written one file per
-cell (``out/<kind>/<mission>/<cell_id>.parquet``), atomically, the ``runs`` file last as
-the cell's finished marker. The columns of every kind are in ``docs/sweeps.md``.
+cell (``out/<kind>/<mission>/<cell_id>.parquet``), atomically, the ``runs`` file last, then
+the cell's manifest (``out/manifests/<mission>/<cell_id>.json``: the sha256 of every file),
+which marks the cell finished. The columns of every kind are in ``docs/sweeps.md``.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
-import os
-import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -18,20 +19,29 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 import stlmission
+from stlmission.experiments.sweep.atomic_write import write_atomically
 from stlmission.experiments.sweep.cells import Cell
+from stlmission.experiments.sweep.manifests import ManifestError, read_manifest, write_manifest
 
 __all__ = [
     "COMMON_COLUMNS",
     "KINDS",
     "TIMING_COLUMNS",
+    "MANIFESTS",
+    "CellState",
     "cell_files",
+    "cell_state",
     "common_columns",
-    "finished_cells",
+    "finish_cell",
+    "manifest_file",
     "read_records",
+    "record_files",
     "remove_cell",
     "write_record",
 ]
 
+# the folder of the cells' manifests (next to the kinds' folders)
+MANIFESTS = "manifests"
 KINDS: tuple[str, ...] = ("runs", "plans", "trajectories", "risk", "samples", "flights",
                           "replans")
 COMMON_COLUMNS: tuple[str, ...] = (
@@ -47,7 +57,7 @@ TIMING_COLUMNS: tuple[str, ...] = (
 _STRING_COLUMNS = {"run_id", "sweep", "config_hash", "mission", "mission_hash", "params",
                    "plan_method", "plan_options", "package_version", "status", "error",
                    "stage", "plan_key", "started_at", "worker", "flight", "disturbance",
-                   "part"}
+                   "part", "recomputed"}
 _BOOL_COLUMNS = {"plan_cached", "success", "cached"}
 _INT_COLUMNS = {"seed", "risk_levels", "flights", "flight_seed"}
 _FLOAT_COLUMNS = {"energy_weight", "plan_robustness", "wall_time", "robustness",
@@ -133,51 +143,114 @@ def _missing(value: Any) -> bool:
 def write_record(out: Path, kind: str, cell: Cell, frame: pd.DataFrame,
                  common: Mapping[str, Any]) -> Path:
     """Write ``frame`` as ``cell``'s file of ``kind`` with the common columns first
-    (temporary file in the same folder, then an atomic rename)."""
+    (temporary file in the same folder, then an atomic rename; mode 0666 minus the
+    umask, like any other output)."""
     path = cell_files(out, cell)[kind]
     body = frame.drop(columns=[c for c in common if c in frame.columns])
     table = pd.DataFrame({name: [value] * len(body) for name, value in common.items()})
     table = pd.concat([table, body.reset_index(drop=True)], axis=1)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=".", suffix=".tmp")
-    os.close(handle)
-    try:
-        pq.write_table(_arrow_table(table), temporary)
-        with open(temporary, "rb") as stream:
-            os.fsync(stream.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+    arrow = _arrow_table(table)
+    return write_atomically(path, lambda temporary: pq.write_table(arrow, temporary))
+
+
+def manifest_file(out: Path, cell: Cell) -> Path:
+    """The manifest of ``cell`` (`stlmission.experiments.sweep.manifests`)."""
+    return Path(out) / MANIFESTS / cell.mission_stem / f"{cell.cell_id}.json"
+
+
+def finish_cell(out: Path, cell: Cell, status: str, written: Mapping[str, Path]) -> None:
+    """Mark ``cell`` finished: its manifest with the hash of every file it wrote."""
+    write_manifest(manifest_file(out, cell), Path(out), cell.cell_id, status, written)
 
 
 def remove_cell(out: Path, cell: Cell) -> None:
-    """Delete every file of ``cell`` (the runs marker first), before it runs again."""
+    """Delete every file of ``cell`` (the manifest first), before it runs again."""
+    manifest_file(out, cell).unlink(missing_ok=True)
     files = cell_files(out, cell)
     for kind in ("runs", *[k for k in KINDS if k != "runs"]):
         files[kind].unlink(missing_ok=True)
 
 
-def finished_cells(out: Path) -> set[str]:
-    """Ids of the cells whose runs file exists (finished, ok or failed)."""
-    runs = Path(out) / "runs"
-    if not runs.is_dir():
-        return set()
-    return {path.stem for path in runs.glob("*/*.parquet")}
+@dataclass(frozen=True)
+class CellState:
+    """What the output folder holds of a cell: ``finished`` (manifest and every record
+    intact) with its ``status``, or unfinished with the ``problem`` that makes its records
+    untrustworthy ("" when it simply never finished)."""
+
+    finished: bool
+    status: str = ""
+    problem: str = ""
+
+
+def cell_state(out: Path, cell: Cell) -> CellState:
+    """Whether ``cell`` finished and its records still match their content hashes."""
+    try:
+        manifest = read_manifest(manifest_file(out, cell))
+    except FileNotFoundError:
+        runs = cell_files(out, cell)["runs"]
+        if runs.is_file():  # a runs record without a manifest: killed just before it,
+            return CellState(False, problem=(  # or written before manifests existed
+                f"its runs record {runs} has no manifest with content hashes"))
+        return CellState(False)
+    except ManifestError as error:
+        return CellState(False, problem=str(error))
+    problem = manifest.problem(Path(out))
+    if problem is not None:
+        return CellState(False, problem=problem)
+    return CellState(True, status=manifest.status)
+
+
+def record_files(out: Path, kind: str) -> list[Path]:
+    """The record files of ``kind`` under ``out`` (complete ones: no temporary files)."""
+    folder = Path(out) / kind
+    return sorted(folder.glob("*/*.parquet")) if folder.is_dir() else []
 
 
 def read_records(out: Path, kind: str, columns: Sequence[str] | None = None,
-                 prefixes: Sequence[str] = ()) -> pd.DataFrame | None:
+                 prefixes: Sequence[str] = (),
+                 on_skipped: Callable[[Path, str], None] | None = None
+                 ) -> pd.DataFrame | None:
     """The dataset of ``kind`` under ``out`` (only ``columns`` and the columns starting
     with one of ``prefixes`` when given; missing ones are skipped), or None when there
-    is none."""
-    folder = Path(out) / kind
-    files = sorted(folder.glob("*/*.parquet")) if folder.is_dir() else []
-    if not files:
+    is none. A file that cannot be read as Parquet, or that no longer matches the hash in
+    its cell's manifest, is left out and passed to ``on_skipped(path, reason)``."""
+    frames = []
+    for path in record_files(out, kind):
+        try:
+            content = path.read_bytes()
+        except OSError as error:
+            _skip(on_skipped, path, f"cannot be read ({error.strerror or error})")
+            continue
+        expected = _recorded_sha256(Path(out), path)
+        if expected is not None and hashlib.sha256(content).hexdigest() != expected:
+            _skip(on_skipped, path, "does not match the content hash written with it "
+                                    "(edited or corrupt)")
+            continue
+        try:
+            parquet = pq.ParquetFile(pa.BufferReader(content))
+            names = parquet.schema_arrow.names
+            wanted = None if columns is None else [
+                n for n in names if n in columns or n.startswith(tuple(prefixes))]
+            frames.append(parquet.read(columns=wanted).to_pandas())
+        except (pa.ArrowException, OSError, ValueError) as error:
+            _skip(on_skipped, path, f"is not a readable Parquet file "
+                                    f"({type(error).__name__}: {error})")
+    if not frames:
         return None
-    if columns is None:
-        return pd.read_parquet(folder)
-    names = pq.read_schema(files[0]).names
-    wanted = [n for n in names if n in columns or n.startswith(tuple(prefixes))]
-    return pd.read_parquet(folder, columns=wanted)
+    return pd.concat(frames, ignore_index=True) if len(frames) > 1 else frames[0]
+
+
+def _skip(on_skipped: Callable[[Path, str], None] | None, path: Path, reason: str) -> None:
+    if on_skipped is not None:
+        on_skipped(path, reason)
+
+
+def _recorded_sha256(out: Path, path: Path) -> str | None:
+    """The hash the cell's manifest holds for record ``path`` (None: no manifest, e.g.
+    a cell still running, or the file is not listed)."""
+    relative = path.relative_to(out)
+    manifest = out / MANIFESTS / relative.parent.name / f"{path.stem}.json"
+    try:
+        return read_manifest(manifest).sha256_of(relative.as_posix())
+    except (FileNotFoundError, ManifestError):
+        return None

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import socket
+import sys
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -27,16 +28,18 @@ from typing import Any
 import pandas as pd
 
 from stlmission.experiments.sweep.cells import Cell
+from stlmission.experiments.sweep.lock import output_lock
 from stlmission.experiments.sweep.records import (
     COMMON_COLUMNS,
+    cell_state,
     common_columns,
-    finished_cells,
+    finish_cell,
     remove_cell,
     write_record,
 )
 from stlmission.experiments.sweep.stages import flight_seed, resolve_stages
 
-__all__ = ["SweepResult", "run_cell", "run_sweep", "select_cells"]
+__all__ = ["Selection", "SweepResult", "run_cell", "run_sweep", "select_cells"]
 
 _COMMON = set(COMMON_COLUMNS)
 OK = "ok"
@@ -66,7 +69,7 @@ def run_cell(cell: Cell) -> dict[str, Any]:
     remove_cell(out, cell)
     common = common_columns(cell, cell.mission_stem, "")
     row: dict[str, Any] = {"part": cell.part, "status": OK, "error": "", "stage": "",
-                           "plan_key": "",
+                           "plan_key": "", "recomputed": "",
                            "plan_cached": False, "plan_robustness": float("nan"),
                            "risk_levels": 0, "flights": 0}
     pending: list[tuple[str, pd.DataFrame]] = []
@@ -80,7 +83,8 @@ def run_cell(cell: Cell) -> dict[str, Any]:
         stage = "plan"
         plan = stages.plan(mission, cell.plan_options_dict, Path(cell.plan_cache))
         row.update(plan_key=plan.key, plan_cached=plan.cached,
-                   plan_robustness=plan.robustness)
+                   plan_robustness=plan.robustness,
+                   recomputed=str(getattr(plan, "recomputed", "") or ""))
         if cell.writes_plan:
             pending.append(("plans", _plan_columns(plan)))
         if not plan.success:
@@ -118,12 +122,13 @@ def run_cell(cell: Cell) -> dict[str, Any]:
         row.update(status=ERROR, stage=stage,
                    error=f"{type(error).__name__}: {error}".strip()
                    + _where(error))
-    for kind, frame in pending:
-        if len(frame):  # no file for no rows (e.g. a flight without replanning events)
-            write_record(out, kind, cell, frame, common)
+    written = {kind: write_record(out, kind, cell, frame, common)
+               for kind, frame in pending
+               if len(frame)}  # no file for no rows (e.g. a flight without replanning events)
     row.update(wall_time=time.perf_counter() - started, started_at=started_at,
                worker=f"{socket.gethostname()}:{os.getpid()}")
-    write_record(out, "runs", cell, pd.DataFrame([row]), common)
+    written["runs"] = write_record(out, "runs", cell, pd.DataFrame([row]), common)
+    finish_cell(out, cell, row["status"], written)
     return {**common, **row}
 
 
@@ -135,17 +140,33 @@ def _where(error: BaseException) -> str:
     return f" (at {Path(last.filename).name}:{last.lineno})"
 
 
+@dataclass(frozen=True)
+class Selection:
+    """The cells a run still has to do: ``todo``, how many were ``skipped`` as finished,
+    and the ``damaged`` ones (cell, why) whose records failed their content check, which
+    are in ``todo`` again."""
+
+    todo: list[Cell]
+    skipped: int
+    damaged: list[tuple[Cell, str]]
+
+
 def select_cells(cells: Sequence[Cell], out: Path, resume: bool,
-                 retry_failed: bool = False) -> tuple[list[Cell], int]:
-    """The cells still to run and how many were skipped as finished."""
+                 retry_failed: bool = False) -> Selection:
+    """The cells still to run: without ``resume`` all of them; with it every cell whose
+    manifest is missing, or whose records do not match their content hashes (a damaged
+    cell), and with ``retry_failed`` also the finished cells that did not end "ok"."""
     if not resume:
-        return list(cells), 0
-    done = finished_cells(out)
-    if retry_failed and done:
-        runs = pd.read_parquet(Path(out) / "runs", columns=["run_id", "status"])
-        done -= set(runs.loc[runs["status"] != OK, "run_id"])
-    todo = [cell for cell in cells if cell.cell_id not in done]
-    return todo, len(cells) - len(todo)
+        return Selection(list(cells), 0, [])
+    todo: list[Cell] = []
+    damaged: list[tuple[Cell, str]] = []
+    for cell in cells:
+        state = cell_state(out, cell)
+        if state.problem:
+            damaged.append((cell, state.problem))
+        if not state.finished or (retry_failed and state.status != OK):
+            todo.append(cell)
+    return Selection(todo, len(cells) - len(todo), damaged)
 
 
 @dataclass
@@ -155,30 +176,59 @@ class SweepResult:
     rows: list[dict[str, Any]] = field(default_factory=list)
     skipped: int = 0
     interrupted: bool = False
+    damaged: int = 0  # cells run again because their records failed the content check
 
     @property
     def failed(self) -> int:
         return sum(1 for row in self.rows if row.get("status") != OK)
 
+    @property
+    def recomputed(self) -> int:
+        """Cells recomputed after a failed content check: damaged records, or a cached
+        plan that no longer matched its hash."""
+        return self.damaged + sum(1 for row in self.rows if row.get("recomputed"))
+
+
+def _warn(line: str) -> None:
+    from tqdm import tqdm
+
+    tqdm.write(line, file=sys.stderr)  # above the progress bar, which stays intact
+
 
 def run_sweep(cells: Sequence[Cell], out: Path, executor: Any, *, resume: bool = False,
               retry_failed: bool = False, progress: bool = True,
-              on_row: Callable[[dict[str, Any]], None] | None = None) -> SweepResult:
+              on_row: Callable[[dict[str, Any]], None] | None = None,
+              warn: Callable[[str], None] = _warn) -> SweepResult:
     """Run ``cells`` on ``executor`` (`stlmission.experiments.sweep.executors`), writing under
-    ``out``. Raises KeyboardInterrupt after a clean stop on Ctrl-C (result attached as
-    ``error.sweep_result``)."""
+    ``out`` while holding its lock (`lock.output_lock`). Every cell recomputed after a
+    failed content check is one ``warn`` line. Raises KeyboardInterrupt after a clean stop
+    on Ctrl-C (result attached as ``error.sweep_result``), `lock.OutputFolderBusyError`
+    when another sweep writes into ``out``."""
+    with output_lock(Path(out), warn):
+        return _run_locked(cells, Path(out), executor, resume, retry_failed, progress,
+                           on_row, warn)
+
+
+def _run_locked(cells: Sequence[Cell], out: Path, executor: Any, resume: bool,
+                retry_failed: bool, progress: bool,
+                on_row: Callable[[dict[str, Any]], None] | None,
+                warn: Callable[[str], None]) -> SweepResult:
     from tqdm import tqdm
 
-    todo, skipped = select_cells(cells, out, resume, retry_failed)
-    result = SweepResult(skipped=skipped)
-    Path(out).mkdir(parents=True, exist_ok=True)
+    selection = select_cells(cells, out, resume, retry_failed)
+    for cell, problem in selection.damaged:
+        warn(f"stlmission: warning: cell {cell.cell_id}: {problem}; running it again")
+    skipped = selection.skipped
+    result = SweepResult(skipped=skipped, damaged=len(selection.damaged))
     bar = tqdm(total=len(cells), initial=skipped, unit="cell", disable=not progress,
                smoothing=0.1)
     bar.set_postfix_str(f"done {skipped}, failed 0, running 0")
     try:
-        handles = executor.submit_all(run_cell, todo)
+        handles = executor.submit_all(run_cell, selection.todo)
         for row in executor.completed(handles):
             result.rows.append(row)
+            if row.get("recomputed"):
+                warn(f"stlmission: warning: cell {row.get('run_id')}: {row['recomputed']}")
             bar.update(1)
             bar.set_postfix_str(
                 f"done {skipped + len(result.rows)}, failed {result.failed}, "

@@ -11,13 +11,14 @@ import fcntl
 import hashlib
 import importlib
 import importlib.util
+import io
 import json
 import os
 import shutil
 import sys
 import tempfile
 from collections.abc import Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 import stlmission
+from stlmission.experiments.sweep.atomic_write import file_sha256, new_file_mode
 from stlmission.experiments.sweep.cells import (
     DECLARED,
     PAPER,
@@ -52,6 +54,7 @@ class PlanOutcome:
     success: bool
     solve_time: float
     cached: bool = False
+    recomputed: str = ""  # why a cached copy was not used (failed its content check)
 
 
 @dataclass
@@ -93,14 +96,24 @@ class Stages:
         """The plan of ``mission`` with ``options``, from ``cache`` when there."""
         planner = type(self).__qualname__
         key = plan_key(mission, options, "" if type(self) is Stages else planner)
-        cached = read_cached_plan(cache, key)
+        try:
+            cached = read_cached_plan(cache, key)
+        except DamagedCacheEntry:
+            cached = None  # looked at again under the lock (another worker may be fixing it)
         if cached is not None:
             return cached
         with plan_lock(cache, key):  # one solver per plan; the others wait, then read it
-            cached = read_cached_plan(cache, key)
+            recomputed = ""
+            try:
+                cached = read_cached_plan(cache, key)
+            except DamagedCacheEntry as damage:
+                discard_cached_plan(cache, key)
+                recomputed = f"{damage}; solved it again"
             if cached is not None:
                 return cached
-            return self._solve_and_store(mission, options, cache, key)
+            outcome = self._solve_and_store(mission, options, cache, key)
+            outcome.recomputed = recomputed
+            return outcome
 
     def _solve_and_store(self, mission: Mission, options: Mapping[str, Any], cache: Path,
                          key: str) -> PlanOutcome:
@@ -215,27 +228,61 @@ def plan_lock(cache: Path, key: str) -> Iterator[None]:
             fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
 
 
+class DamagedCacheEntry(Exception):
+    """A cached plan whose files are missing, unreadable or no longer match the content
+    hashes written with them; the message is a sentence."""
+
+
+_PLAN_FILES = ("trajectory.parquet", "plan.parquet")
+_CACHE_MANIFEST = "manifest.json"  # {file name: sha256 of its bytes}
+
+
 def read_cached_plan(cache: Path, key: str) -> PlanOutcome | None:
-    """The cached plan ``key``, or None."""
+    """The cached plan ``key``, or None when there is none.
+
+    Raises:
+        DamagedCacheEntry: the entry exists but a file is missing, unreadable or does
+            not match its recorded sha256 (edited, truncated, corrupt).
+    """
     folder = Path(cache) / key
-    marker = folder / "plan.parquet"
-    if not marker.is_file():
+    if not folder.is_dir():
         return None
     try:
-        row = pd.read_parquet(marker)
-        trajectory = pd.read_parquet(folder / "trajectory.parquet")
-    except (OSError, ValueError):
-        return None
+        recorded = json.loads((folder / _CACHE_MANIFEST).read_text())
+        contents = {name: (folder / name).read_bytes() for name in _PLAN_FILES}
+    except FileNotFoundError as missing:
+        raise DamagedCacheEntry(f"the cached plan {folder} lacks "
+                                f"{Path(missing.filename).name}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise DamagedCacheEntry(f"the cached plan {folder} cannot be read "
+                                f"({type(error).__name__})") from None
+    for name, content in contents.items():
+        if not isinstance(recorded, dict) or recorded.get(name) != hashlib.sha256(
+                content).hexdigest():
+            raise DamagedCacheEntry(f"the cached plan {folder}: {name} does not match the "
+                                    f"content hash written with it (edited or corrupt)")
+    row = pd.read_parquet(io.BytesIO(contents["plan.parquet"]))
+    trajectory = pd.read_parquet(io.BytesIO(contents["trajectory.parquet"]))
     meta = json.loads(str(row["_plan"].iloc[0]))
     summary = row.drop(columns=["_plan"])
     return PlanOutcome(key, trajectory, summary, float(meta["robustness"]), meta["status"],
                        bool(meta["success"]), float(meta["solve_time"]), cached=True)
 
 
+def discard_cached_plan(cache: Path, key: str) -> None:
+    """Remove a damaged entry (renamed out of the way first, so no reader sees half)."""
+    folder = Path(cache) / key
+    graveyard = Path(tempfile.mkdtemp(dir=cache, prefix=f".{key}.damaged."))
+    with suppress(FileNotFoundError):
+        os.rename(folder, graveyard / key)
+    shutil.rmtree(graveyard, ignore_errors=True)
+
+
 def write_cached_plan(cache: Path, outcome: PlanOutcome) -> None:
-    """Store ``outcome`` under its key (atomic: build in a temporary folder, rename)."""
+    """Store ``outcome`` under its key with the sha256 of each file (atomic: built in a
+    temporary folder, then renamed; files and folder get the umask's modes)."""
     folder = Path(cache) / outcome.key
-    if (folder / "plan.parquet").is_file():
+    if folder.is_dir():
         return
     Path(cache).mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(dir=cache, prefix=f".{outcome.key}."))
@@ -248,6 +295,9 @@ def write_cached_plan(cache: Path, outcome: PlanOutcome) -> None:
                                    "success": outcome.success,
                                    "solve_time": outcome.solve_time})
         row.to_parquet(staging / "plan.parquet", index=False)
+        hashes = {name: file_sha256(staging / name) for name in _PLAN_FILES}
+        (staging / _CACHE_MANIFEST).write_text(json.dumps(hashes, indent=1))
+        os.chmod(staging, new_file_mode() | ((new_file_mode() & 0o444) >> 2))  # +x = +r
         try:
             os.rename(staging, folder)
         except OSError:  # another worker stored the same plan first

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 from pathlib import Path
 
 from stlmission.experiments.cli.main import UsageError
 
 _SHOWN_FAILURES = 10  # failed cells listed at the end of a sweep
+DRY_RUN_SHOWN = 200  # cells --dry-run lists (it counts them all without building them)
 
 
 def register(subparsers) -> None:
@@ -16,7 +18,8 @@ def register(subparsers) -> None:
     sweep = subparsers.add_parser(
         "sweep", help="run a sweep config on a process pool or a Dask cluster")
     sweep.add_argument("config", type=Path, help="a sweep config (.toml)")
-    sweep.add_argument("--dry-run", action="store_true", help="print the cells and stop")
+    sweep.add_argument("--dry-run", action="store_true",
+                       help=f"print the number of cells and the first {DRY_RUN_SHOWN}, and stop")
     sweep.add_argument("--workers", type=int, default=None, metavar="N",
                        help="local worker processes (default: CPU count; 0: in this process)")
     where = sweep.add_mutually_exclusive_group()
@@ -24,6 +27,14 @@ def register(subparsers) -> None:
                        help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786")
     where.add_argument("--local-cluster", type=int, metavar="N",
                        help="start a Dask LocalCluster of N workers")
+    tls = sweep.add_argument_group(
+        "TLS for --cluster", "a shared scheduler runs pickled tasks: connect only to one you "
+        "trust, over tls:// with these (distributed.security.Security)")
+    tls.add_argument("--tls-ca-file", type=Path, metavar="PEM",
+                     help="the certificate authority that signed the scheduler's certificate")
+    tls.add_argument("--tls-cert", type=Path, metavar="PEM", help="this client's certificate")
+    tls.add_argument("--tls-key", type=Path, metavar="PEM",
+                     help="this client's private key (default: in --tls-cert)")
     sweep.add_argument("--resume", action="store_true",
                        help="skip cells whose results are already in the output folder")
     sweep.add_argument("--retry-failed", action="store_true",
@@ -44,19 +55,31 @@ def register(subparsers) -> None:
 
 def run_sweep_command(args: argparse.Namespace) -> int:
     """Expand, then (unless --dry-run) run the cells and write the report."""
-    from stlmission.experiments.sweep.config import expand_cells, load_sweep_config
-    from stlmission.experiments.sweep.executors import make_executor
+    from stlmission.experiments.sweep.config import (
+        count_cells,
+        expand_cells,
+        iter_cells,
+        load_sweep_config,
+    )
+    from stlmission.experiments.sweep.executors import cluster_security, make_executor
     from stlmission.experiments.sweep.run import run_sweep
 
     config = load_sweep_config(args.config)
+    security = _security(args, cluster_security)
+    if args.dry_run:
+        total = count_cells(config)
+        out = (args.out or config.output).resolve()
+        print(f"sweep {config.name}  (config {args.config}, hash {config.config_hash})")
+        _say_code(config.stages)
+        print(f"{total} cells -> {out}")
+        for cell in itertools.islice(iter_cells(config, args.out), DRY_RUN_SHOWN):
+            print(cell.describe())
+        if total > DRY_RUN_SHOWN:
+            print(f"... and {total - DRY_RUN_SHOWN} more cells")
+        return 0
     cells = expand_cells(config, args.out)
     out = Path(cells[0].output) if cells else (args.out or config.output)
-    if args.dry_run:
-        print(f"sweep {config.name}  (config {args.config}, hash {config.config_hash})")
-        print(f"{len(cells)} cells -> {out}")
-        for cell in cells:
-            print(cell.describe())
-        return 0
+    _say_code(config.stages)
     if args.retry_failed and not args.resume:
         raise UsageError("--retry-failed needs --resume")
     if args.workers is not None and args.workers < 0:
@@ -64,7 +87,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     if args.local_cluster is not None and args.local_cluster < 1:
         raise UsageError("--local-cluster needs at least 1 worker")
     try:
-        executor = make_executor(args.workers, args.cluster, args.local_cluster)
+        executor = make_executor(args.workers, args.cluster, args.local_cluster, security)
     except (OSError, ValueError) as error:
         raise UsageError(f"cannot start the executor: {error}") from None
     try:
@@ -96,6 +119,36 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         path = write_report(out)
         print(f"report: {path}")
     return 0 if result.failed == 0 else 1
+
+
+def _say_code(stages: str | None) -> None:
+    """A config that names its own stages runs that code in every worker: say so."""
+    if stages is None:
+        return
+    location = stages.rpartition(":")[0]
+    what = f"the file {location}" if location.endswith(".py") else f"the module {location}"
+    print(f"note: this config runs code from {what} (stages = \"{stages}\"); run only "
+          f"configs you trust")
+
+
+def _security(args: argparse.Namespace, cluster_security):
+    """The TLS settings of ``--cluster`` (None without ``--tls-*``)."""
+    given = [args.tls_ca_file, args.tls_cert, args.tls_key]
+    if not any(given):
+        return None
+    if args.cluster is None:
+        raise UsageError("--tls-ca-file, --tls-cert and --tls-key are for --cluster "
+                         "tls://HOST:PORT")
+    if not args.cluster.startswith("tls://"):
+        raise UsageError(f"with --tls-* options the scheduler address must start with "
+                         f"tls://, not '{args.cluster}'")
+    if args.tls_ca_file is None or args.tls_cert is None:
+        raise UsageError("TLS needs both --tls-ca-file and --tls-cert (and --tls-key unless "
+                         "the key is in the certificate file)")
+    for path in given:
+        if path is not None and not path.is_file():
+            raise UsageError(f"TLS file '{path}' does not exist")
+    return cluster_security(args.tls_ca_file, args.tls_cert, args.tls_key)
 
 
 def run_report_command(args: argparse.Namespace) -> int:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -21,14 +21,20 @@ __all__ = [
     "FlightSpec",
     "LevelSpec",
     "RiskSettings",
+    "MAX_CELLS",
     "SweepConfig",
+    "count_cells",
     "expand_cells",
+    "iter_cells",
 ]
 
 PAPER = "paper"
 DECLARED = "declared"
 # the planner-options table of ``[plan] options``, kept in a cell as sorted (name, value) pairs
 OPTIONS = "options"
+# The most cells (and flights per plan) a config may expand to: a config is counted before
+# it is expanded, so a typo such as ``count = 100000000`` is an error, not a hung machine.
+MAX_CELLS = 1_000_000
 
 @dataclass(frozen=True)
 class LevelSpec:
@@ -159,7 +165,7 @@ class SweepConfig:
     missions: tuple[Path, ...]
     output: Path
     plan_cache: Path
-    seeds: tuple[int, ...]
+    seeds: Sequence[int]  # a tuple, or a range for {start, count}
     param_axes: tuple[tuple[tuple[str, ...], tuple[tuple[str, ...], ...]], ...]
     plan_axes: tuple[tuple[str, tuple[Any, ...]], ...]
     risk: RiskSettings | None
@@ -185,41 +191,58 @@ def _file_hash(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
 
 
+def count_cells(config: SweepConfig) -> int:
+    """How many cells ``config`` expands to, without expanding it."""
+    points = len(config.missions) * len(config.seeds)
+    for _, values in (*config.param_axes, *config.plan_axes):
+        points *= len(values)
+    return points * len(_parts(config))
+
+
 def expand_cells(config: SweepConfig, output: Path | None = None) -> list[Cell]:
-    """All cells of ``config`` in a stable order: missions, then params (product of the
-    axes in file order, last varying fastest), then plan options, then seeds (with
-    ``granularity = "task"``: every plan cell first, then the flight cells)."""
+    """All cells of ``config`` in a stable order (`iter_cells`)."""
+    return list(iter_cells(config, output))
+
+
+def iter_cells(config: SweepConfig, output: Path | None = None) -> Iterator[Cell]:
+    """The cells of ``config`` one at a time, in a stable order: missions, then params
+    (product of the axes in file order, last varying fastest), then plan options, then
+    seeds (with ``granularity = "task"``: every plan cell first, then the flight cells,
+    so workers solve different plans at once and flights find them in the cache). Only
+    the cells taken are built (``--dry-run`` of a huge config prints the first ones)."""
     out_dir = Path(output).resolve() if output is not None else config.output
     plan_cache = config.plan_cache if output is None else (
         config.plan_cache if config.plan_cache != config.output / "plan_cache"
         else out_dir / "plan_cache")
     plan_axes = [((name,), [(v,) for v in values]) for name, values in config.plan_axes]
-    cells = []
-    for mission in config.missions:
-        mission_hash = _file_hash(mission)
-        for params in _product(config.param_axes):
-            for options in _product(plan_axes):
-                for seed in config.seeds:
-                    for part, risk, flights in _parts(config):
-                        identity = json.dumps({
-                            "mission": mission_hash, "params": params, "plan": options,
-                            "seed": seed, "risk": repr(risk), "flights": repr(flights),
-                            "stages": config.stages, "part": part,
-                        }, sort_keys=True, default=str)
-                        cells.append(Cell(
-                            cell_id=hashlib.sha256(identity.encode()).hexdigest()[:16],
-                            index=len(cells), sweep=config.name,
-                            config_hash=config.config_hash, mission_path=str(mission),
-                            params=tuple((k, str(v)) for k, v in params),
-                            plan_options=tuple(options), seed=seed, risk=risk,
-                            flights=flights, output=str(out_dir),
-                            plan_cache=str(plan_cache), stages=config.stages,
-                            param_names=config.param_names, part=part,
-                        ))
-    if config.granularity == "task":  # plans first: workers solve different plans at once,
-        cells.sort(key=lambda c: c.part != "plan")  # and flights find them in the cache
-        cells = [replace(c, index=i) for i, c in enumerate(cells)]
-    return cells
+    parts = [(part, risk, flights, hashlib.sha256(f"{risk!r}{flights!r}".encode()).hexdigest())
+             for part, risk, flights in _parts(config)]
+    passes = ([parts[:1], parts[1:]] if config.granularity == "task" and len(parts) > 1
+              else [parts])
+    index = 0
+    for chosen in passes:
+        for mission in config.missions:
+            mission_hash = _file_hash(mission)
+            for params in _product(config.param_axes):
+                for options in _product(plan_axes):
+                    for seed in config.seeds:
+                        for part, risk, flights, settings in chosen:
+                            identity = json.dumps({
+                                "mission": mission_hash, "params": params, "plan": options,
+                                "seed": seed, "settings": settings,
+                                "stages": config.stages, "part": part,
+                            }, sort_keys=True, default=str)
+                            yield Cell(
+                                cell_id=hashlib.sha256(identity.encode()).hexdigest()[:16],
+                                index=index, sweep=config.name,
+                                config_hash=config.config_hash, mission_path=str(mission),
+                                params=tuple((k, str(v)) for k, v in params),
+                                plan_options=tuple(options), seed=seed, risk=risk,
+                                flights=flights, output=str(out_dir),
+                                plan_cache=str(plan_cache), stages=config.stages,
+                                param_names=config.param_names, part=part,
+                            )
+                            index += 1
 
 
 def _parts(config: SweepConfig

@@ -6,11 +6,14 @@ parameter grid, the planner options, the risk settings, the flights and the outp
 
 from __future__ import annotations
 
+import datetime
 import hashlib
+import importlib.util
 import json
+import math
 import re
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -20,6 +23,7 @@ from stlmission.compiler.toml_schema import Rule, first_unknown, is_number
 from stlmission.experiments.sweep.axes import param_axes, plan_axes
 from stlmission.experiments.sweep.cells import (
     DECLARED,
+    MAX_CELLS,
     PAPER,
     Cell,
     FlightSettings,
@@ -27,7 +31,9 @@ from stlmission.experiments.sweep.cells import (
     LevelSpec,
     RiskSettings,
     SweepConfig,
+    count_cells,
     expand_cells,
+    iter_cells,
 )
 from stlmission.experiments.sweep.keys import KeyLocator, SweepConfigError, position_of
 from stlmission.runtime.disturbances import FAMILIES
@@ -38,7 +44,9 @@ __all__ = [
     "RiskSettings",
     "SweepConfig",
     "SweepConfigError",
+    "count_cells",
     "expand_cells",
+    "iter_cells",
     "load_sweep_config",
 ]
 
@@ -75,6 +83,7 @@ def load_sweep_config(path: str | Path) -> SweepConfig:
                                f"this is not valid TOML: {message}") from None
     where = KeyLocator(path, text)
     base = path.resolve().parent
+    _reject_non_finite(data, "", where)
 
     _reject_unknown(data, _TOP_TABLES, "", where)
     sweep = where.table(data, "sweep")
@@ -98,6 +107,8 @@ def load_sweep_config(path: str | Path) -> SweepConfig:
             if not module_file.is_file():
                 raise where.error("sweep.stages", f"'{location}' does not exist")
             stages = f"{module_file}:{attribute}"
+        elif not _top_level_module_exists(location):
+            raise where.error("sweep.stages", f"no module '{location}' can be imported")
 
     granularity = sweep.get("granularity", "plan")
     if granularity not in GRANULARITIES:
@@ -108,13 +119,62 @@ def load_sweep_config(path: str | Path) -> SweepConfig:
     risk = _risk(data, where) if "risk" in data else None
     flights = _flights(data, where, base) if "flights" in data else None
     canonical = json.dumps(data, sort_keys=True, default=str)
-    return SweepConfig(
+    config = SweepConfig(
         path=path, name=name,
         config_hash=hashlib.sha256(canonical.encode()).hexdigest()[:16],
         missions=missions, output=output, plan_cache=plan_cache, seeds=seeds,
         param_axes=params, plan_axes=plan, risk=risk, flights=flights,
         stages=stages, granularity=granularity,
     )
+    _check_size(config, where)
+    return config
+
+
+def _check_size(config: SweepConfig, where: KeyLocator) -> None:
+    """At most `MAX_CELLS` cells, counted before expanding; the error points at the key
+    with the most values."""
+    total = count_cells(config)
+    if total <= MAX_CELLS:
+        return
+    sizes = {"sweep.seeds": len(config.seeds), "sweep.missions": len(config.missions)}
+    for names, values in config.param_axes:
+        key = f"params.{names[0]}" if len(names) == 1 else f"zip.{names[0]}"
+        sizes[key] = len(values)
+    sizes.update({f"plan.{name}": len(values) for name, values in config.plan_axes})
+    if config.granularity == "task" and config.flights is not None:
+        sizes["flights"] = len(config.flights.flights) + 1
+    largest = max(sizes, key=lambda key: sizes[key])
+    raise where.error(largest, f"the config expands to {total:,} cells, more than the "
+                               f"limit of {MAX_CELLS:,} (this key gives {sizes[largest]:,} "
+                               f"values); split it into several sweeps")
+
+
+def _reject_non_finite(value: Any, key: str, where: KeyLocator) -> None:
+    """No nan or inf, and no TOML dates or times, anywhere in the file."""
+    if isinstance(value, dict):
+        for name, inner in value.items():
+            _reject_non_finite(inner, f"{key}.{name}" if key else str(name), where)
+    elif isinstance(value, list):
+        for index, inner in enumerate(value):
+            # arrays of tables have positions per element ([[zip]] -> zip.0); values not
+            inner_key = f"{key}.{index}" if isinstance(inner, dict) else key
+            _reject_non_finite(inner, inner_key, where)
+    elif isinstance(value, float) and not math.isfinite(value):
+        raise where.error(key, f"{value} is not a finite number")
+    elif isinstance(value, datetime.date | datetime.time):
+        raise where.error(key, f"a date or time ({value}) is not a sweep setting")
+
+
+def _top_level_module_exists(location: str) -> bool:
+    """Whether the first package of a dotted module name can be found (without importing
+    anything: a config is read before any of its code runs)."""
+    top = location.split(".")[0]
+    if not top.isidentifier():
+        return False
+    try:
+        return importlib.util.find_spec(top) is not None
+    except (ImportError, ValueError):
+        return False
 
 
 
@@ -145,15 +205,19 @@ def _missions(sweep: Mapping[str, Any], where: KeyLocator, base: Path) -> tuple[
     return tuple(out)
 
 
-def _seeds(value: Any, where: KeyLocator) -> tuple[int, ...]:
+def _seeds(value: Any, where: KeyLocator) -> Sequence[int]:
     if isinstance(value, dict):
         unknown = set(value) - {"start", "count"}
         if unknown or "count" not in value:
             raise where.error("sweep.seeds", "a seed range is {start = S, count = N}")
         start, count = value.get("start", 0), value["count"]
-        if not _is_int(start) or not _is_int(count) or count < 1:
-            raise where.error("sweep.seeds", "start and count must be integers, count >= 1")
-        return tuple(range(start, start + count))
+        if not _is_int(start) or not _is_int(count) or count < 1 or start < 0:
+            raise where.error("sweep.seeds", "start and count must be integers, start >= 0 "
+                                             "and count >= 1")
+        if count > MAX_CELLS:
+            raise where.error("sweep.seeds", f"count = {count:,} seeds is more than the "
+                                             f"limit of {MAX_CELLS:,} cells")
+        return range(start, start + count)  # counted, not listed
     values = value if isinstance(value, list) else [value]
     if not values or not all(_is_int(v) and v >= 0 for v in values):
         raise where.error("sweep.seeds", "must be a non-negative integer or a list of them")
@@ -282,11 +346,14 @@ def _flights(data: Mapping[str, Any], where: KeyLocator, base: Path) -> FlightSe
         if not isinstance(family, dict) or set(family) - {"kind", "runs"}:
             raise where.error("flights.families", "a family is {kind = \"gust\", runs = N}")
         kind, runs = family.get("kind"), family.get("runs", 1)
-        if kind not in FAMILIES:  # the runtime's seeded families
+        if not isinstance(kind, str) or kind not in FAMILIES:  # the runtime's seeded families
             raise where.error(f"{key}.kind", f"{kind!r} is not a disturbance family; "
                                              f"families are {', '.join(FAMILIES)}")
         if not _is_int(runs) or runs < 1:
             raise where.error(f"{key}.runs", "must be a positive integer")
+        if len(flights) + runs > MAX_CELLS:
+            raise where.error(f"{key}.runs", f"{len(flights) + runs:,} flights per plan is "
+                                             f"more than the limit of {MAX_CELLS:,}")
         flights += [FlightSpec(f"{kind}{i:03d}", family=kind, index=i) for i in range(runs)]
     options = table.get("options", {})
     if not isinstance(options, dict):
@@ -301,9 +368,24 @@ def _flights(data: Mapping[str, Any], where: KeyLocator, base: Path) -> FlightSe
     if not flights:
         raise where.error("flights", "has no scenarios and no families; remove the table "
                                      "or add flights")
+    _check_runtime_options(_flatten(options), runtime_config, where)
     flights = [replace(f, ordinal=i) for i, f in enumerate(flights)]
     return FlightSettings(tuple(flights), tuple(sorted(_flatten(options).items())),
                           runtime_config)
+
+
+def _check_runtime_options(options: Mapping[str, str], runtime_config: str | None,
+                           where: KeyLocator) -> None:
+    """The simulator's config with these overrides must load (checked now, not in every
+    cell of the run)."""
+    from stlmission.runtime.config import RuntimeConfigError, load_runtime_config
+
+    try:
+        load_runtime_config(runtime_config, dict(options))
+    except RuntimeConfigError as error:
+        key = next((f"flights.options.{name}" for name in options if name in str(error)),
+                   "flights.runtime_config" if runtime_config else "flights.options")
+        raise where.error(key, str(error).replace("--set ", "")) from None
 
 
 def _flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, str]:

@@ -28,11 +28,13 @@ import multiprocessing
 import os
 import signal
 from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 from stlmission.experiments.sweep.cells import Cell
 
-__all__ = ["DaskExecutor", "ProcessPoolExecutor", "SerialExecutor", "make_executor"]
+__all__ = ["DaskExecutor", "ProcessPoolExecutor", "SerialExecutor", "cluster_security",
+           "make_executor"]
 
 CellFunction = Callable[[Cell], dict[str, Any]]
 # Thread pools of numerical libraries, limited to one per worker process (inherited by the
@@ -150,7 +152,8 @@ class DaskExecutor:
     process, for tests).
     """
 
-    def __init__(self, address: str | None = None, workers: int = 2, processes: bool = True):
+    def __init__(self, address: str | None = None, workers: int = 2, processes: bool = True,
+                 security: Any = None):
         from distributed import Client, LocalCluster
 
         self._cluster = None
@@ -159,7 +162,7 @@ class DaskExecutor:
                                          processes=processes, dashboard_address=None)
             self._client = Client(self._cluster)
         else:
-            self._client = Client(address)
+            self._client = Client(address, security=security)
         self.workers = max(1, sum(self._client.nthreads().values()))
         self._cells: dict[str, Cell] = {}
         self._futures: list[Any] = []
@@ -204,14 +207,25 @@ class DaskExecutor:
         self.close()
 
 
+def cluster_security(ca_file: Path, certificate: Path, key: Path | None = None) -> Any:
+    """The `distributed.security.Security` of a TLS client: the scheduler's certificate
+    authority, this client's certificate and key (PEM files); encryption required."""
+    from distributed.security import Security
+
+    return Security(tls_ca_file=str(ca_file), tls_client_cert=str(certificate),
+                    tls_client_key=str(key) if key is not None else None,
+                    require_encryption=True)
+
+
 def make_executor(workers: int | None = None, cluster: str | None = None,
-                  local_cluster: int | None = None) -> Any:
-    """The executor the CLI options ask for: ``--cluster ADDRESS``, ``--local-cluster N``
-    or (default) a process pool of ``--workers N`` (default: the CPU count; 0: serial)."""
+                  local_cluster: int | None = None, security: Any = None) -> Any:
+    """The executor the CLI options ask for: ``--cluster ADDRESS`` (with ``security``:
+    `cluster_security`), ``--local-cluster N`` or (default) a process pool of
+    ``--workers N`` (default: the CPU count; 0: serial)."""
     if cluster is not None and local_cluster is not None:
         raise ValueError("--cluster and --local-cluster exclude each other")
     if cluster is not None:
-        return DaskExecutor(address=cluster)
+        return DaskExecutor(address=cluster, security=security)
     if local_cluster is not None:
         return DaskExecutor(workers=local_cluster)
     if workers == 0:

@@ -183,15 +183,15 @@ def test_shipped_configs_expand(capsys) -> None:
 
 def test_flight_settings_parse_runtime_overrides(tmp_path: Path) -> None:
     runtime = tmp_path / "runtime.toml"
-    runtime.write_text("")
+    runtime.write_text((ROOT / "runtime" / "runtime.toml").read_text())
     path = write_config(tmp_path, flights=f"""runtime_config = "{runtime}"
 scenarios = []
 families = [{{kind = "worker", runs = 2}}, {{kind = "gust"}}]
-options = {{"replanner.t_c" = 0.2, monitor = {{zeta = 1}}, controller = {{on = true}}}}""")
+options = {{"replanner.t_c" = 0.2, monitor = {{zeta = 1}}, replanner = {{solver = "ipopt"}}}}""")
     flights = expand_cells(load_sweep_config(path))[0].flights
     assert [f.name for f in flights.flights] == ["worker000", "worker001", "gust000"]
     assert dict(flights.options) == {"replanner.t_c": "0.2", "monitor.zeta": "1",
-                                     "controller.on": "true"}
+                                     "replanner.solver": '"ipopt"'}
     assert flights.runtime_config == str(runtime)
 
 

@@ -49,7 +49,8 @@ def register(subparsers) -> None:
     report = subparsers.add_parser("report", help="an HTML report of a sweep's results")
     report.add_argument("folder", type=Path, help="a sweep output folder")
     report.add_argument("--output", type=Path, default=None, metavar="FILE",
-                        help="the HTML file (default: FOLDER/report.html)")
+                        help="the HTML file, or a folder for report.html in it "
+                             "(default: FOLDER/report.html)")
     report.set_defaults(run=run_report_command)
 
 
@@ -114,10 +115,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         print(f"  ... and {len(failed) - _SHOWN_FAILURES} more failed cells "
               f"(see the runs records: status, stage, error)")
     if not args.no_report:
-        from stlmission.experiments.sweep.report import write_report
-
-        path = write_report(out)
-        print(f"report: {path}")
+        _report(out, None)
     return 0 if result.failed == 0 else 1
 
 
@@ -153,11 +151,27 @@ def _security(args: argparse.Namespace, cluster_security):
 
 def run_report_command(args: argparse.Namespace) -> int:
     """Write the HTML report of a sweep folder."""
-    from stlmission.experiments.sweep.report import write_report
-
     if not (args.folder / "runs").is_dir() and not any(
             (args.folder / kind).is_dir() for kind in ("plans", "risk", "flights")):
         raise UsageError(f"'{args.folder}' holds no sweep results (no runs/ folder)")
-    path = write_report(args.folder, args.output)
-    print(f"report: {path}")
+    _report(args.folder, args.output)
     return 0
+
+
+def _report(folder: Path, output: Path | None) -> None:
+    """Write the report and print its path (and how many record files were skipped)."""
+    from stlmission.experiments.sweep.report import write_report
+
+    skipped: list[str] = []
+
+    def warn(line: str) -> None:
+        skipped.append(line)
+        print(line, file=sys.stderr)
+
+    try:
+        path = write_report(folder, output, warn)
+    except OSError as error:
+        raise UsageError(f"cannot write the report to '{output or folder}': "
+                         f"{error.strerror or error}") from None
+    note = f" ({len(skipped)} unreadable record files skipped)" if skipped else ""
+    print(f"report: {path}{note}")

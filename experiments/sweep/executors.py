@@ -15,7 +15,8 @@ uses, so the sweep does not care where a cell runs:
 `ProcessPoolExecutor` (default) uses ``concurrent.futures`` with the ``forkserver`` start
 method (a plain ``fork`` of the threaded driver does not mix with CasADi; the fork server
 is single-threaded and preloads the cell code) and workers that ignore SIGINT, so
-Ctrl-C reaches only the driver, which then stops them. `DaskExecutor` connects to an
+Ctrl-C reaches only the driver, which then stops them; workers exit within a second when
+the driver dies (even of SIGKILL). `DaskExecutor` connects to an
 existing scheduler (``address``) or starts a `distributed.LocalCluster`. With a remote
 cluster every worker must see the output folder and the plan cache at the same paths
 (a shared file system) and have stlmission installed.
@@ -24,9 +25,13 @@ cluster every worker must see the output folder and the plan cache at the same p
 from __future__ import annotations
 
 import concurrent.futures as cf
+import ctypes
 import multiprocessing
 import os
 import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -51,8 +56,45 @@ def _broken_row(cell: Cell, error: BaseException) -> dict[str, Any]:
             "error": f"{type(error).__name__}: {error}"}
 
 
-def _ignore_sigint() -> None:
+_PR_SET_PDEATHSIG = 1  # prctl(2): the signal a process gets when its parent dies
+_WATCH_PERIOD = 0.5  # [s] how often a worker checks that its driver is alive
+
+
+def _start_worker(driver: int) -> None:
+    """A pool worker's first act: ignore Ctrl-C (the driver stops the pool) and die with
+    the driver. The worker's parent is the fork server, which exits when the driver
+    does; on Linux the kernel then kills the worker (``PR_SET_PDEATHSIG``). A thread
+    also checks every `_WATCH_PERIOD` that the parent and the driver are still there, so
+    a killed driver never leaves workers writing cells (a cell cut short leaves no
+    manifest and runs again on ``--resume``)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):
+            pass  # the watchdog below still stops the worker
+    if os.getppid() != parent or not _alive(driver):  # died before prctl took effect
+        os._exit(1)
+    threading.Thread(target=_watch_driver, args=(driver, parent), daemon=True,
+                     name="stlmission-driver-watch").start()
+
+
+def _watch_driver(driver: int, parent: int) -> None:
+    while os.getppid() == parent and _alive(driver):
+        time.sleep(_WATCH_PERIOD)
+    os._exit(1)  # no cleanup: the driver is gone and nobody reads this worker's results
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else (pid reused): not our driver
+        return False
+    return True
 
 
 class SerialExecutor:
@@ -101,8 +143,11 @@ class ProcessPoolExecutor:
         # milliseconds instead of re-importing CasADi, highspy and Pinocchio (~2 s each)
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload(list(WORKER_PRELOAD))
+        # a worker runs many cells (no per-cell process), so a planner cache in the worker
+        # (one compiled NLP per mission structure) serves every cell it runs
         self._pool = cf.ProcessPoolExecutor(
-            max_workers=workers, mp_context=context, initializer=_ignore_sigint)
+            max_workers=workers, mp_context=context, initializer=_start_worker,
+            initargs=(os.getpid(),))
         self._cells: dict[cf.Future, Cell] = {}
 
     def submit_all(self, function: CellFunction, cells: Sequence[Cell]) -> list[cf.Future]:

@@ -26,11 +26,14 @@ import html
 import io
 import json
 import math
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from stlmission.experiments.sweep.atomic_write import write_atomically
 from stlmission.experiments.sweep.records import read_records
 
 __all__ = ["plan_labels", "write_report"]
@@ -278,22 +281,41 @@ td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}
 figure{margin:1em 0}img{max-width:100%}"""
 
 
-def write_report(folder: str | Path, output: str | Path | None = None) -> Path:
-    """Write ``folder/report.html`` (or ``output``) from the Parquet datasets under
-    ``folder``; returns its path."""
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr)
+
+
+def write_report(folder: str | Path, output: str | Path | None = None,
+                 warn: Callable[[str], None] = _stderr) -> Path:
+    """Write ``folder/report.html`` (or ``output``; an existing folder there gets
+    ``report.html`` inside it) from the Parquet datasets under ``folder``; returns its
+    path. A record file that cannot be read, or no longer matches its content hash, is
+    one ``warn`` line naming it and is left out (the report says how many).
+
+    Raises:
+        OSError: ``output`` cannot be written (nothing is left behind).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     folder = Path(folder)
     output = Path(output) if output is not None else folder / "report.html"
-    data = {kind: read_records(folder, kind) for kind in
+    if output.is_dir():
+        output = output / "report.html"
+    skipped: list[Path] = []
+
+    def skip(path: Path, reason: str) -> None:
+        skipped.append(path)
+        warn(f"stlmission: warning: skipped record {path}: it {reason}")
+
+    data = {kind: read_records(folder, kind, on_skipped=skip) for kind in
             ("runs", "plans", "trajectories", "risk", "replans")}
     # the big ones: only the columns the report draws
     labels = ("run_id", "mission", "energy_weight", "seed", "plan_key")
     data["samples"] = read_records(folder, "samples", (*labels, "level", "robustness"),
-                                   ("param_",))
+                                   ("param_",), on_skipped=skip)
     data["flights"] = read_records(folder, "flights", (*labels, "flight", "rho_hat"),
-                                   ("param_",))
+                                   ("param_",), on_skipped=skip)
     sections = []
     meta = {}
     runs = data["runs"]
@@ -320,6 +342,12 @@ def write_report(folder: str | Path, output: str | Path | None = None) -> Path:
             sections.append(f"<h2>replans</h2><p>could not draw: {html.escape(str(error))}</p>")
     if not sections:
         sections.append("<p>No records found.</p>")
+    if skipped:
+        items = "".join(f"<li>{html.escape(str(path))}</li>" for path in skipped)
+        sections.insert(0, f"<p><strong>{len(skipped)} record file(s) skipped</strong> "
+                           f"(unreadable or changed since the sweep wrote them; "
+                           f"<code>stlmission sweep CONFIG --resume</code> recomputes "
+                           f"their cells):</p><ul>{items}</ul>")
     header = "".join(f"<li>{html.escape(k)}: {html.escape(str(v))}</li>" for k, v in meta.items())
     text = (f"<!doctype html><html><head><meta charset='utf-8'><title>stlmission report"
             f"</title><style>{_STYLE}</style></head><body><h1>stlmission sweep report</h1>"
@@ -327,8 +355,4 @@ def write_report(folder: str | Path, output: str | Path | None = None) -> Path:
             + "".join(sections)
             + f"<script type='application/json' id='meta'>{json.dumps(meta)}</script>"
             + "</body></html>")
-    output.parent.mkdir(parents=True, exist_ok=True)
-    temporary = output.with_name(f".{output.name}.tmp")
-    temporary.write_text(text)
-    temporary.replace(output)
-    return output
+    return write_atomically(output, lambda temporary: temporary.write_text(text))

@@ -97,7 +97,7 @@ def _check(tmp_path: Path, text: str, capsys: pytest.CaptureFixture[str]) -> Non
         assert err.startswith(f"{path}:{error.span.line}:") and "Traceback" not in err
         return
     total = count_cells(config)
-    assert 0 < total
+    assert total > 0
     first = list(itertools.islice(iter_cells(config, tmp_path / "out"), 5))
     assert len(first) == min(5, total)
     assert main(["sweep", str(path), "--dry-run", "--out", str(tmp_path / "out")]) == 0
@@ -121,3 +121,76 @@ def test_mutated_configs_give_a_clear_error_or_a_valid_config(tmp_path: Path, ca
 @given(text=mutated_config())
 def test_mutated_configs_many_examples(tmp_path: Path, capsys, text: str) -> None:
     _check(tmp_path, text, capsys)
+
+
+# ------------------------------------------------------------------------- record files
+
+
+@pytest.fixture(scope="module")
+def finished_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A one-cell sweep's output folder (stand-in planner, real risk and Parquet)."""
+    from stlmission.experiments.sweep.config import expand_cells
+    from stlmission.experiments.sweep.executors import SerialExecutor
+    from stlmission.experiments.sweep.run import run_sweep
+    from tests.experiments.test_sweep import write_config
+
+    folder = tmp_path_factory.mktemp("finished")
+    cells = expand_cells(load_sweep_config(write_config(
+        folder, params='approach = "left"', plan="energy_weight = 0.5", flights=None)))
+    run_sweep(cells, Path(cells[0].output), SerialExecutor(), progress=False)
+    return Path(cells[0].output)
+
+
+@st.composite
+def damaged_bytes(draw: st.DrawFn, content: bytes) -> bytes:
+    """``content`` truncated, with bytes overwritten, or with bytes inserted."""
+    kind = draw(st.sampled_from(["truncate", "overwrite", "insert"]))
+    at = draw(st.integers(0, len(content) - 1))
+    if kind == "truncate":
+        return content[:at]
+    noise = draw(st.binary(min_size=1, max_size=16))
+    if kind == "overwrite":
+        return content[:at] + noise + content[at + len(noise):]
+    return content[:at] + noise + content[at:]
+
+
+@settings(max_examples=40, deadline=None, derandomize=True, suppress_health_check=_HEALTH)
+@given(data=st.data())
+def test_a_damaged_record_file_is_skipped_by_name_or_read(finished_folder: Path,
+                                                          tmp_path: Path, data) -> None:
+    _check_damaged(finished_folder, tmp_path, data)
+
+
+@pytest.mark.slow
+@settings(max_examples=1000, deadline=None, suppress_health_check=_HEALTH)
+@given(data=st.data())
+def test_damaged_record_files_many_examples(finished_folder: Path, tmp_path: Path,
+                                            data) -> None:
+    _check_damaged(finished_folder, tmp_path, data)
+
+
+def _check_damaged(finished_folder: Path, tmp_path: Path, data) -> None:
+    """Without its manifest only the Parquet reader can tell: a damaged file is skipped
+    with its name, or (a change in bytes Parquet does not check) read; never an
+    exception. With the manifest every change is caught."""
+    import shutil
+
+    from stlmission.experiments.sweep import records
+
+    out = tmp_path / "copy"
+    shutil.rmtree(out, ignore_errors=True)
+    shutil.copytree(finished_folder, out)
+    (target,) = (out / "risk").glob("*/*.parquet")
+    original = target.read_bytes()
+    damaged = data.draw(damaged_bytes(original))
+    target.write_bytes(damaged)
+    skipped: list[tuple[Path, str]] = []
+    frame = records.read_records(out, "risk", on_skipped=lambda p, r: skipped.append((p, r)))
+    if damaged != original:
+        assert [path for path, _ in skipped] == [target]
+        assert frame is None
+    shutil.rmtree(out / records.MANIFESTS)
+    skipped.clear()
+    frame = records.read_records(out, "risk", on_skipped=lambda p, r: skipped.append((p, r)))
+    assert (frame is None) == bool(skipped)
+    assert [path for path, _ in skipped] in ([], [target])

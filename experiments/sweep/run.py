@@ -2,14 +2,16 @@
 
 `run_cell` is the unit of work an executor runs (a plain function of a picklable `Cell`):
 it runs the stages (`sweep_stages`), writes every record of the cell atomically as soon as
-the cell is done (the ``runs`` row last) and returns the runs row. It never raises for a
+the cell is done (the ``runs`` row last, then the cell's manifest with the hash of every
+file) and returns the runs row. It never raises for a
 problem of the cell itself: an exception or a failed solve becomes the cell's row with
 ``status``, ``stage`` and ``error``; the records of the stages that finished before it
 (e.g. the plan and risk when a flight raised) are kept.
 
-`run_sweep` drives the executor: it skips finished cells when resuming, shows a progress
-bar (done, failed, running, time left), and on Ctrl-C cancels what has not started, waits
-for nothing else, and leaves only complete files behind.
+`run_sweep` drives the executor under the output folder's lock: it skips finished cells
+when resuming (runs again, and says so, a cell whose records fail their content check),
+shows a progress bar (done, failed, running, time left), and on Ctrl-C cancels what has not
+started, waits for nothing else, and leaves only complete files behind.
 """
 
 from __future__ import annotations

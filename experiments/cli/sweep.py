@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import os
 import sys
 from pathlib import Path
 
@@ -80,6 +81,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         return 0
     cells = expand_cells(config, args.out)
     out = Path(cells[0].output) if cells else (args.out or config.output)
+    _check_output_folder(out)
     _say_code(config.stages)
     if args.retry_failed and not args.resume:
         raise UsageError("--retry-failed needs --resume")
@@ -117,6 +119,17 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     if not args.no_report:
         _report(out, None)
     return 0 if result.failed == 0 else 1
+
+
+def _check_output_folder(out: Path) -> None:
+    """The output folder must be a folder this process can write into."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise UsageError(f"cannot create the output folder '{out}': "
+                         f"{error.strerror or error}") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise UsageError(f"cannot write into the output folder '{out}'")
 
 
 def _say_code(stages: str | None) -> None:

@@ -322,6 +322,16 @@ def test_a_stale_lock_of_a_dead_driver_is_taken_over(tmp_path: Path, capsys) -> 
     assert not (out / LOCK_FILE).exists()
 
 
+def test_an_output_path_that_is_a_file_is_a_usage_error(tmp_path: Path, capsys) -> None:
+    path = write_config(tmp_path, **ONE_CELL)
+    blocker = tmp_path / "blocker"
+    blocker.write_text("")
+    assert _run(path, "--out", str(blocker)) == 2
+    err = capsys.readouterr().err
+    assert f"cannot create the output folder '{blocker}'" in err and "Traceback" not in err
+    assert blocker.read_text() == ""
+
+
 # ------------------------------------------------------------------------------------ TLS
 
 

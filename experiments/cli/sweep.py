@@ -6,7 +6,9 @@ import argparse
 import itertools
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from stlmission.experiments.cli.main import UsageError
 
@@ -81,14 +83,14 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         return 0
     cells = expand_cells(config, args.out)
     out = Path(cells[0].output) if cells else (args.out or config.output)
-    _check_output_folder(out)
-    _say_code(config.stages)
     if args.retry_failed and not args.resume:
         raise UsageError("--retry-failed needs --resume")
     if args.workers is not None and args.workers < 0:
         raise UsageError("--workers must be >= 0")
     if args.local_cluster is not None and args.local_cluster < 1:
         raise UsageError("--local-cluster needs at least 1 worker")
+    _check_output_folder(out)
+    _say_code(config.stages)
     try:
         executor = make_executor(args.workers, args.cluster, args.local_cluster, security)
     except (OSError, ValueError) as error:
@@ -142,7 +144,7 @@ def _say_code(stages: str | None) -> None:
           f"configs you trust")
 
 
-def _security(args: argparse.Namespace, cluster_security):
+def _security(args: argparse.Namespace, cluster_security: Callable[..., Any]) -> Any:
     """The TLS settings of ``--cluster`` (None without ``--tls-*``)."""
     given = [args.tls_ca_file, args.tls_cert, args.tls_key]
     if not any(given):

@@ -15,7 +15,8 @@ uses, so the sweep does not care where a cell runs:
 `ProcessPoolExecutor` (default) uses ``concurrent.futures`` with the ``forkserver`` start
 method (a plain ``fork`` of the threaded driver does not mix with CasADi; the fork server
 is single-threaded and preloads the cell code) and workers that ignore SIGINT, so
-Ctrl-C reaches only the driver, which then stops them. `DaskExecutor` connects to an
+Ctrl-C reaches only the driver, which then stops them; workers exit within a second when
+the driver dies (even of SIGKILL). `DaskExecutor` connects to an
 existing scheduler (``address``) or starts a `distributed.LocalCluster`. With a remote
 cluster every worker must see the output folder and the plan cache at the same paths
 (a shared file system) and have stlmission installed.
@@ -24,15 +25,21 @@ cluster every worker must see the output folder and the plan cache at the same p
 from __future__ import annotations
 
 import concurrent.futures as cf
+import ctypes
 import multiprocessing
 import os
 import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 from stlmission.experiments.sweep.cells import Cell
 
-__all__ = ["DaskExecutor", "ProcessPoolExecutor", "SerialExecutor", "make_executor"]
+__all__ = ["DaskExecutor", "ProcessPoolExecutor", "SerialExecutor", "cluster_security",
+           "make_executor"]
 
 CellFunction = Callable[[Cell], dict[str, Any]]
 # Thread pools of numerical libraries, limited to one per worker process (inherited by the
@@ -49,8 +56,45 @@ def _broken_row(cell: Cell, error: BaseException) -> dict[str, Any]:
             "error": f"{type(error).__name__}: {error}"}
 
 
-def _ignore_sigint() -> None:
+_PR_SET_PDEATHSIG = 1  # prctl(2): the signal a process gets when its parent dies
+_WATCH_PERIOD = 0.5  # [s] how often a worker checks that its driver is alive
+
+
+def _start_worker(driver: int) -> None:
+    """A pool worker's first act: ignore Ctrl-C (the driver stops the pool) and die with
+    the driver. The worker's parent is the fork server, which exits when the driver
+    does; on Linux the kernel then kills the worker (``PR_SET_PDEATHSIG``). A thread
+    also checks every `_WATCH_PERIOD` that the parent and the driver are still there, so
+    a killed driver never leaves workers writing cells (a cell cut short leaves no
+    manifest and runs again on ``--resume``)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):
+            pass  # the watchdog below still stops the worker
+    if os.getppid() != parent or not _alive(driver):  # died before prctl took effect
+        os._exit(1)
+    threading.Thread(target=_watch_driver, args=(driver, parent), daemon=True,
+                     name="stlmission-driver-watch").start()
+
+
+def _watch_driver(driver: int, parent: int) -> None:
+    while os.getppid() == parent and _alive(driver):
+        time.sleep(_WATCH_PERIOD)
+    os._exit(1)  # no cleanup: the driver is gone and nobody reads this worker's results
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else (pid reused): not our driver
+        return False
+    return True
 
 
 class SerialExecutor:
@@ -99,8 +143,11 @@ class ProcessPoolExecutor:
         # milliseconds instead of re-importing CasADi, highspy and Pinocchio (~2 s each)
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload(list(WORKER_PRELOAD))
+        # a worker runs many cells (no per-cell process), so a planner cache in the worker
+        # (one compiled NLP per mission structure) serves every cell it runs
         self._pool = cf.ProcessPoolExecutor(
-            max_workers=workers, mp_context=context, initializer=_ignore_sigint)
+            max_workers=workers, mp_context=context, initializer=_start_worker,
+            initargs=(os.getpid(),))
         self._cells: dict[cf.Future, Cell] = {}
 
     def submit_all(self, function: CellFunction, cells: Sequence[Cell]) -> list[cf.Future]:
@@ -150,7 +197,8 @@ class DaskExecutor:
     process, for tests).
     """
 
-    def __init__(self, address: str | None = None, workers: int = 2, processes: bool = True):
+    def __init__(self, address: str | None = None, workers: int = 2, processes: bool = True,
+                 security: Any = None):
         from distributed import Client, LocalCluster
 
         self._cluster = None
@@ -159,7 +207,7 @@ class DaskExecutor:
                                          processes=processes, dashboard_address=None)
             self._client = Client(self._cluster)
         else:
-            self._client = Client(address)
+            self._client = Client(address, security=security)
         self.workers = max(1, sum(self._client.nthreads().values()))
         self._cells: dict[str, Cell] = {}
         self._futures: list[Any] = []
@@ -204,14 +252,25 @@ class DaskExecutor:
         self.close()
 
 
+def cluster_security(ca_file: Path, certificate: Path, key: Path | None = None) -> Any:
+    """The `distributed.security.Security` of a TLS client: the scheduler's certificate
+    authority, this client's certificate and key (PEM files); encryption required."""
+    from distributed.security import Security
+
+    return Security(tls_ca_file=str(ca_file), tls_client_cert=str(certificate),
+                    tls_client_key=str(key) if key is not None else None,
+                    require_encryption=True)
+
+
 def make_executor(workers: int | None = None, cluster: str | None = None,
-                  local_cluster: int | None = None) -> Any:
-    """The executor the CLI options ask for: ``--cluster ADDRESS``, ``--local-cluster N``
-    or (default) a process pool of ``--workers N`` (default: the CPU count; 0: serial)."""
+                  local_cluster: int | None = None, security: Any = None) -> Any:
+    """The executor the CLI options ask for: ``--cluster ADDRESS`` (with ``security``:
+    `cluster_security`), ``--local-cluster N`` or (default) a process pool of
+    ``--workers N`` (default: the CPU count; 0: serial)."""
     if cluster is not None and local_cluster is not None:
         raise ValueError("--cluster and --local-cluster exclude each other")
     if cluster is not None:
-        return DaskExecutor(address=cluster)
+        return DaskExecutor(address=cluster, security=security)
     if local_cluster is not None:
         return DaskExecutor(workers=local_cluster)
     if workers == 0:

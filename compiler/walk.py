@@ -49,24 +49,55 @@ def read_windows(f: ir.Formula) -> tuple[tuple[ir.Formula, int, int], ...]:
 def formula_horizon(formula: ir.Formula, step: float) -> int:
     """Steps beyond k that the robustness at k depends on (intervals in seconds or steps)."""
 
-    def reach(interval: ir.Interval) -> int:
-        if isinstance(interval, ir.StepInterval):
-            return interval.hi
-        return round(interval.hi / step)
+    def own(f: ir.Formula) -> int:
+        if isinstance(f, ir.Always | ir.Eventually | ir.Until | ir.Release):
+            interval = f.interval
+            if isinstance(interval, ir.StepInterval):
+                return interval.hi
+            return round(interval.hi / step)
+        return 1 if isinstance(f, ir.Next) else 0
 
-    own = 0
-    if isinstance(formula, ir.Always | ir.Eventually | ir.Until | ir.Release):
-        own = reach(formula.interval)
-    elif isinstance(formula, ir.Next):
-        own = 1
-    return own + max((formula_horizon(c, step) for c in children(formula)), default=0)
+    # the deepest path from the root, summed without recursion
+    deepest = 0
+    stack = [(formula, 0)]
+    while stack:
+        f, before = stack.pop()
+        reach = before + own(f)
+        deepest = max(deepest, reach)
+        stack.extend((child, reach) for child in children(f))
+    return deepest
+
+
+def formula_depth(f: ir.Formula) -> int:
+    """Levels of nesting of ``f``: each operator and predicate one, and each arithmetic
+    operation inside a predicate one (constants and signals none)."""
+    deepest = 0
+    stack: list[tuple[ir.Formula | ir.Expr, int]] = [(f, 1)]
+    while stack:
+        node, depth = stack.pop()
+        deepest = max(deepest, depth)
+        if isinstance(node, ir.PREDICATE_TYPES):
+            below: tuple = predicate_expressions(node)
+        elif isinstance(node, ir.Binary):
+            below = (node.lhs, node.rhs)
+        elif isinstance(node, ir.Negate):
+            below = (node.arg,)
+        elif isinstance(node, ir.Call):
+            below = node.args
+        else:
+            below = children(node)
+        stack.extend((child, depth + 1) for child in below
+                     if not isinstance(child, ir.Const | ir.SignalRef))
+    return deepest
 
 
 def subformulas(f: ir.Formula) -> Iterator[ir.Formula]:
     """Every node of a formula, parents before children."""
-    yield f
-    for child in children(f):
-        yield from subformulas(child)
+    stack = [f]
+    while stack:
+        node = stack.pop()
+        yield node
+        stack.extend(reversed(children(node)))
 
 
 def predicates(f: ir.Formula) -> list[ir.Predicate]:
@@ -74,15 +105,17 @@ def predicates(f: ir.Formula) -> list[ir.Predicate]:
 
 
 def expressions(e: ir.Expr) -> Iterator[ir.Expr]:
-    yield e
-    if isinstance(e, ir.Binary):
-        yield from expressions(e.lhs)
-        yield from expressions(e.rhs)
-    elif isinstance(e, ir.Negate):
-        yield from expressions(e.arg)
-    elif isinstance(e, ir.Call):
-        for arg in e.args:
-            yield from expressions(arg)
+    """Every node of an arithmetic expression, parents before children."""
+    stack = [e]
+    while stack:
+        node = stack.pop()
+        yield node
+        if isinstance(node, ir.Binary):
+            stack.extend((node.rhs, node.lhs))
+        elif isinstance(node, ir.Negate):
+            stack.append(node.arg)
+        elif isinstance(node, ir.Call):
+            stack.extend(reversed(node.args))
 
 
 def predicate_expressions(p: ir.Predicate) -> tuple[ir.Expr, ...]:

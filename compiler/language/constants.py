@@ -11,6 +11,7 @@ from stlmission.compiler import ir
 from stlmission.compiler.language import syntax as s
 from stlmission.compiler.language.errors import (
     MissionError,
+    NumberError,
     ParamOverrideError,
     TypeMismatchError,
     UnitMismatchError,
@@ -73,12 +74,14 @@ class Constants:
 
     def _override(self, name: str, declared: Quantity, declaration: s.ParamDecl) -> Quantity:
         raw = self.overrides[name]
+        if not isinstance(raw, str) and not math.isfinite(float(raw)):
+            raise NumberError(declaration.name_span, f"--set {name}={raw}: the value is not finite")
         text = raw if isinstance(raw, str) else repr(float(raw))
         try:
             value = self.number(parse_formula_text(text, f"--set {name}"))
         except MissionError as error:
             raise ParamOverrideError(
-                declaration.name_span, f"--set {name}={text}: {error.message}"
+                declaration.name_span, f"--set {name}={_shortened(text)}: {error.message}"
             ) from None
         if value.dimension is None and declared.dimension is not None:
             return Quantity(value.value, declared.dimension)
@@ -99,7 +102,17 @@ class Constants:
 
     # -- numbers ----------------------------------------------------------------------
     def number(self, node: s.Node) -> Quantity:
-        """Evaluate a constant expression (numbers, params, arithmetic) to SI."""
+        """Evaluate a constant expression (numbers, params, arithmetic) to SI; a value
+        that is not finite (an overflow) is an error at the expression."""
+        value = self._evaluate(node)
+        if not math.isfinite(value.value):
+            raise NumberError(
+                node.span, "the value of this expression is not finite: the arithmetic "
+                "overflows the largest floating-point number (about 1.8e308)",
+            )
+        return value
+
+    def _evaluate(self, node: s.Node) -> Quantity:
         match node:
             case s.Number(value=value, unit=None):
                 return Quantity(value, None if value == 0 else DIMENSIONLESS)
@@ -145,6 +158,8 @@ class Constants:
         if node.function == "abs":
             return Quantity(abs(inner.value), inner.dimension)
         if node.function == "sqrt":
+            if inner.value < 0:
+                raise TypeMismatchError(node.span, "sqrt() of a negative number")
             return Quantity(math.sqrt(inner.value), sqrt_dimension(inner.dimension, node.span))
         if inner.dimension not in (ANGLE, None):
             raise UnitMismatchError(node.span, f"{node.function}() needs an angle")
@@ -197,4 +212,11 @@ class Constants:
                               else quantity.value * factor)
             else:
                 values.append(self.quantity(item, dimension, what))
+        if not all(math.isfinite(v) for v in values):
+            raise NumberError(vector.span, f"{what} is not finite: its unit overflows it")
         return tuple(values)
+
+
+def _shortened(text: str, keep: int = 40) -> str:
+    """An override as an error quotes it: at most ``keep`` characters."""
+    return text if len(text) <= keep else text[: keep - 3] + "..."

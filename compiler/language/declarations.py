@@ -18,6 +18,7 @@ from stlmission.compiler.language.errors import (
     suggest,
 )
 from stlmission.compiler.language.parse import parse_mission_text
+from stlmission.compiler.language.source_files import read_source
 from stlmission.compiler.language.units import UNIT_SYMBOLS
 
 # Names of the plan objective's terms (`minimize w * energy - robustness`).
@@ -47,15 +48,8 @@ class Declarations:
 def load_declarations(path: Path, text: str | None = None) -> list[s.Declaration]:
     """Parse a mission file (or ``text`` given as its contents) and the files it
     includes, in order; includes are relative to ``path``."""
-    text = _read(path) if text is None else text
+    text = read_source(path, str(path)) if text is None else text
     return _expand_includes(parse_mission_text(text, str(path)), path, [])
-
-
-def _read(path: Path) -> str:
-    try:
-        return path.read_text()
-    except OSError as error:
-        raise MissionFileError(None, f"cannot read '{path}': {error.strerror}") from None
 
 
 def _expand_includes(declarations: list[s.Declaration], path: Path,
@@ -65,14 +59,18 @@ def _expand_includes(declarations: list[s.Declaration], path: Path,
         if not isinstance(declaration, s.IncludeDecl):
             out.append(declaration)
             continue
-        target = (path.parent / declaration.path).resolve()
-        if target in chain or target == path.resolve():
-            raise MissionFileError(declaration.span, f"'{declaration.path}' includes itself")
-        if not target.exists():
+        try:
+            target = (path.parent / declaration.path).resolve()
+        except (OSError, ValueError, RuntimeError):  # a NUL byte, a symlink loop
+            target = None
+        if target is None or not target.exists():
             raise MissionFileError(
                 declaration.span, f"cannot read the included file '{declaration.path}'"
             )
-        included = parse_mission_text(_read(target), str(target))
+        if target in chain or target == path.resolve():
+            raise MissionFileError(declaration.span, f"'{declaration.path}' includes itself")
+        text = read_source(target, declaration.path, declaration.span)
+        included = parse_mission_text(text, str(target))
         out.extend(_expand_includes(included, target, [*chain, path.resolve()]))
     return out
 

@@ -84,6 +84,18 @@ class MissionFileError(MissionError):
     """A mission, include or vehicle file cannot be read."""
 
 
+class NumberError(MissionError):
+    """A number is not finite, or a size (samples, an interval) is beyond the limits."""
+
+
+class FormulaDepthError(MissionError):
+    """A formula nests deeper than the documented limit (`limits.MAX_DEPTH`)."""
+
+
+class FormulaArgumentError(MissionError, ValueError):
+    """A bad argument to the Python API (``parse_formula(step=0)``); no place in a text."""
+
+
 class MissionErrors(MissionError):
     """Several errors found in one pass, sorted by position; the first is the message."""
 
@@ -98,7 +110,15 @@ class MissionErrors(MissionError):
 
 
 def raise_collected(errors: list[MissionError]) -> None:
-    """Raise nothing, the single error, or all of them together."""
+    """Raise nothing, the single error, or all of them together; an error met twice (a
+    bad param read by two declarations) is raised once."""
+    seen: set[tuple[SourceSpan | None, str]] = set()
+    unique = []
+    for error in errors:
+        if (error.span, error.message) not in seen:
+            seen.add((error.span, error.message))
+            unique.append(error)
+    errors = unique
     if len(errors) == 1:
         raise errors[0]
     if errors:

@@ -74,7 +74,7 @@ class Expressions:
             case s.CallOp():
                 return self._call(node)
             case s.Bool() | s.Comparison() | s.Membership() | s.Temporal() | s.BinaryOp() \
-                    | s.UnaryOp():
+                    | s.UnaryOp() | s.Connective():
                 raise TypeMismatchError(node.span, "expected a number here, found a formula")
         raise TypeMismatchError(node.span, "expected a number here")
 

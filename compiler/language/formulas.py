@@ -14,12 +14,14 @@ from stlmission.compiler.language.errors import (
     HorizonError,
     IntervalError,
     MissionError,
+    NumberError,
     SourceSpan,
     TypeMismatchError,
     UnitMismatchError,
     unknown_name,
 )
 from stlmission.compiler.language.expressions import Expressions, Typed, give_zero
+from stlmission.compiler.language.limits import MAX_SAMPLES
 from stlmission.compiler.language.units import (
     DIMENSIONLESS,
     LENGTH,
@@ -45,6 +47,19 @@ def check_grid(value: float, step: float, span: SourceSpan, what: str) -> None:
             f"{what} ({number_text(value)} s) is not on the {number_text(step)} s "
             f"sample grid; the nearest valid values are {number_text(round(below, 9))} s "
             f"and {number_text(round(above, 9))} s",
+        )
+
+
+def check_samples(duration: float, step: float, span: SourceSpan,
+                  what: str = "the horizon") -> None:
+    """An error if ``duration`` [s] spans more than `limits.MAX_SAMPLES` samples of
+    ``step`` [s]."""
+    samples = duration / step + 1
+    if samples > MAX_SAMPLES:
+        raise NumberError(
+            span,
+            f"{what} ({number_text(duration)} s) at a step of {number_text(step)} s spans "
+            f"{number_text(samples)} samples; the limit is {MAX_SAMPLES}",
         )
 
 
@@ -136,10 +151,9 @@ class Formulas:
                 return ir.TrueF() if value else ir.FalseF()
             case s.BinaryOp(op="->"):
                 return ir.Implies(self.formula(node.lhs), self.formula(node.rhs))
-            case s.BinaryOp(op="and" | "or"):
-                lhs, rhs = self.formula(node.lhs), self.formula(node.rhs)
-                cls = ir.And if node.op == "and" else ir.Or
-                return cls(_operands(cls, lhs) + _operands(cls, rhs))
+            case s.Connective(op=op, args=args):
+                cls = ir.And if op == "and" else ir.Or
+                return cls(tuple(a for arg in args for a in _operands(cls, self.formula(arg))))
             case s.UnaryOp(op="not", arg=arg):
                 return ir.Not(self.formula(arg))
             case s.Temporal():
@@ -177,6 +191,7 @@ class Formulas:
                 f"the `{op}` interval [{number_text(lo)} s, {number_text(hi)} s] has its "
                 "lower bound after its upper bound",
             )
+        check_samples(hi, self.step, node.hi.span, f"the upper bound of the `{op}` interval")
         check_grid(lo, self.step, node.lo.span, f"the lower bound of the `{op}` interval")
         check_grid(hi, self.step, node.hi.span, f"the upper bound of the `{op}` interval")
         return ir.TimeInterval(lo, hi)

@@ -18,6 +18,7 @@ from stlmission.compiler.language.errors import (
     UnitMismatchError,
     unknown_name,
 )
+from stlmission.compiler.language.limits import MAX_COORDINATE
 from stlmission.compiler.language.units import (
     ANGLE,
     DIMENSIONLESS,
@@ -43,6 +44,7 @@ class Geometry:
         declaration = self.frames[name]
         position = self.constants.vector(declaration.position, LENGTH,
                                          f"the origin of frame '{name}'")
+        _within(position, declaration.position.span, f"the origin of frame '{name}'")
         rpy = (0.0, 0.0, 0.0)
         if declaration.rpy is not None:
             rpy = self.constants.vector(declaration.rpy, ANGLE,
@@ -96,7 +98,8 @@ class Geometry:
         return ir.Box(tuple(b[0] for b in bounds), tuple(b[1] for b in bounds))
 
     def _corner(self, vector: s.VectorSyntax, what: str) -> tuple[float, ...]:
-        return self.constants.vector(vector, LENGTH, f"the corner of {what}", self.dimension)
+        values = self.constants.vector(vector, LENGTH, f"the corner of {what}", self.dimension)
+        return _within(values, vector.span, what)
 
     @staticmethod
     def _box(span: SourceSpan, what: str, lo: tuple[float, ...], hi: tuple[float, ...]
@@ -112,10 +115,13 @@ class Geometry:
             normal = np.array(self.constants.vector(
                 halfspace.normal, DIMENSIONLESS, f"a face normal of {what}", self.dimension))
             length = float(np.linalg.norm(normal))
+            if not np.isfinite(length):
+                raise RegionError(halfspace.normal.span, f"a face normal of {what} is too long")
             if length == 0:
                 raise RegionError(halfspace.normal.span, f"a face normal of {what} is zero")
             offset = self.constants.quantity(halfspace.offset, LENGTH,
                                              f"a face offset of {what}")
+            _within((offset / length,), halfspace.offset.span, what)
             normals.append(tuple(float(v) for v in normal / length))
             offsets.append(offset / length)
         # A polytope must have an interior: a positive inscribed margin.
@@ -124,6 +130,9 @@ class Geometry:
         return ir.Polytope(tuple(normals), tuple(offsets))
 
     def _box_bound(self, node: s.Node, unit: str | None, what: str) -> float:
+        return _within((self._box_bound_si(node, unit, what),), node.span, what)[0]
+
+    def _box_bound_si(self, node: s.Node, unit: str | None, what: str) -> float:
         value = self.constants.number(node)
         if unit is not None:
             try:
@@ -176,7 +185,20 @@ class Geometry:
             return None
         position = self.constants.vector(declaration.position, LENGTH, "the start position",
                                          self.dimension)
+        _within(position, declaration.position.span, "the start position")
         rpy = (0.0, 0.0, 0.0)
         if declaration.rpy is not None:
             rpy = self.constants.vector(declaration.rpy, ANGLE, "the start roll, pitch, yaw")
         return ir.StartState(position, rpy)
+
+
+def _within(values: tuple[float, ...], span: SourceSpan, what: str) -> tuple[float, ...]:
+    """``values`` [m], else an error if one lies beyond `limits.MAX_COORDINATE` (a
+    workspace larger than that is a typo, and the planner's solvers cannot use it)."""
+    for value in values:
+        if not abs(value) <= MAX_COORDINATE:
+            raise RegionError(
+                span, f"{what} reaches {number_text(value)} m; coordinates are limited to "
+                f"{number_text(MAX_COORDINATE)} m",
+            )
+    return values

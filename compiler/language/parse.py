@@ -1,19 +1,31 @@
 """Text -> surface syntax. The only module that imports Lark.
 
 Lark's errors are caught here once and become `MissionSyntaxError` with a sentence a
-user understands; Lark's trees never leave this module.
+user understands; Lark's trees never leave this module. The tree is turned into syntax
+without recursion, so a deep formula reaches the depth check (`depth.py`) rather than
+Python's recursion limit.
 """
 
 from __future__ import annotations
 
+import math
 from functools import cache
 from pathlib import Path
 
-from lark import Lark, Token, Transformer, v_args
+from lark import Lark, Token, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, VisitError
+from lark.visitors import Transformer_NonRecursive
 
 from stlmission.compiler.language import syntax as s
-from stlmission.compiler.language.errors import MissionError, MissionSyntaxError, SourceSpan
+from stlmission.compiler.language.depth import check_depth
+from stlmission.compiler.language.errors import (
+    MissionError,
+    MissionFileError,
+    MissionSyntaxError,
+    NumberError,
+    SourceSpan,
+)
+from stlmission.compiler.language.limits import MAX_FILE_BYTES, MAX_LINE_CHARACTERS
 
 _GRAMMAR = Path(__file__).with_name("mission.lark")
 
@@ -41,16 +53,37 @@ def parse_formula_text(text: str, file: str = "<formula>") -> s.Node:
 
 
 def _run(text: str, file: str, start: str):
+    text = text.removeprefix("\ufeff")  # a UTF-8 byte order mark says nothing
+    _check_size(text, file)
     try:
         tree = _parser().parse(text, start=start)
     except UnexpectedInput as error:
         raise _syntax_error(error, text, file) from None
     try:
-        return _ToSyntax(file).transform(tree)
+        result = _ToSyntax(file).transform(tree)
     except VisitError as error:
         if isinstance(error.orig_exc, MissionError):
             raise error.orig_exc from None
         raise
+    check_depth(result)
+    return result
+
+
+def _check_size(text: str, file: str) -> None:
+    """An error for a text beyond the size limits, before Lark spends time on it."""
+    if len(text) > MAX_FILE_BYTES:
+        raise MissionFileError(
+            SourceSpan(file, 1, 1, 1, 2),
+            f"the text has {len(text)} characters; the limit is {MAX_FILE_BYTES}",
+        )
+    for number, line in enumerate(text.split("\n"), start=1):
+        if len(line) > MAX_LINE_CHARACTERS:
+            column = MAX_LINE_CHARACTERS + 1
+            raise MissionFileError(
+                SourceSpan(file, number, column, number, column + 1),
+                f"line {number} has {len(line)} characters; the limit is "
+                f"{MAX_LINE_CHARACTERS}",
+            )
 
 
 # ----------------------------------------------------------------------------- tree -> syntax
@@ -65,7 +98,7 @@ def _token_span(file: str, token: Token) -> SourceSpan:
 
 
 @v_args(meta=True)
-class _ToSyntax(Transformer):
+class _ToSyntax(Transformer_NonRecursive):
     """Builds `syntax` nodes; does no checking beyond the grammar."""
 
     def __init__(self, file: str):
@@ -184,7 +217,14 @@ class _ToSyntax(Transformer):
 
     # expressions ----------------------------------------------------------------------
     def number(self, meta, c):
-        return s.Number(float(c[0]), str(c[1]) if c[1] else None, self._sp(meta))
+        value = float(c[0])
+        if not math.isfinite(value):
+            raise NumberError(
+                _token_span(self.file, c[0]),
+                f"the number {_shortened(str(c[0]))} is not finite: it is beyond the largest "
+                "floating-point number (about 1.8e308)",
+            )
+        return s.Number(value, str(c[1]) if c[1] else None, self._sp(meta))
 
     def name(self, meta, c):
         return s.Name(str(c[0]), self._sp(meta))
@@ -215,10 +255,10 @@ class _ToSyntax(Transformer):
         return s.BinaryOp("->", c[0], c[1], self._sp(meta))
 
     def or_(self, meta, c):
-        return s.BinaryOp("or", c[0], c[1], self._sp(meta))
+        return s.Connective("or", tuple(c), self._sp(meta))
 
     def and_(self, meta, c):
-        return s.BinaryOp("and", c[0], c[1], self._sp(meta))
+        return s.Connective("and", tuple(c), self._sp(meta))
 
     def not_(self, meta, c):
         return s.UnaryOp("not", c[0], self._sp(meta))
@@ -254,6 +294,11 @@ class _ToSyntax(Transformer):
         return s.Membership(c[0], s.Name(*self._name(c[1])), True, c[2], self._sp(meta))
 
 
+def _shortened(text: str, keep: int = 40) -> str:
+    """``text`` as an error quotes it: at most ``keep`` characters."""
+    return text if len(text) <= keep else text[: keep - 3] + "..."
+
+
 # ----------------------------------------------------------------------------- syntax errors
 
 _TERMINAL_WORDS = {
@@ -286,7 +331,8 @@ def _syntax_error(error: UnexpectedInput, text: str, file: str) -> MissionSyntax
         line, column = error.line, error.column
         char = text[error.pos_in_stream] if error.pos_in_stream < len(text) else ""
         span = SourceSpan(file, line, column, line, column + 1)
-        return MissionSyntaxError(span, f"unexpected character `{char}`")
+        shown = f"`{char}`" if char.isprintable() else f"U+{ord(char):04X}" if char else "``"
+        return MissionSyntaxError(span, f"unexpected character {shown}")
     if isinstance(error, UnexpectedEOF):
         offset = len(text)
         line = max(len(lines), 1)

@@ -22,6 +22,7 @@ from stlmission.compiler.language.declarations import (
     load_declarations,
 )
 from stlmission.compiler.language.errors import (
+    FormulaDepthError,
     IntervalError,
     MissionError,
     MissionFileError,
@@ -29,8 +30,9 @@ from stlmission.compiler.language.errors import (
     raise_collected,
 )
 from stlmission.compiler.language.expressions import Typed
-from stlmission.compiler.language.formulas import Formulas, check_grid
+from stlmission.compiler.language.formulas import Formulas, check_grid, check_samples
 from stlmission.compiler.language.geometry import Geometry
+from stlmission.compiler.language.limits import MAX_DEPTH
 from stlmission.compiler.language.plan_block import PlanBlock
 from stlmission.compiler.language.units import TIME
 from stlmission.compiler.semantics.signals import (
@@ -42,6 +44,7 @@ from stlmission.compiler.semantics.signals import (
 )
 from stlmission.compiler.vehicles.files import load_vehicle_file
 from stlmission.compiler.vehicles.multirotor import VehicleError
+from stlmission.compiler.walk import formula_depth
 
 if TYPE_CHECKING:
     from stlmission.compiler.vehicles.kinematic import KinematicVehicle
@@ -127,6 +130,7 @@ class _Mission:
         step = self._time_setting(constants, singles.get("step"), "step", everywhere)
         if horizon is not None and step is not None:
             # raised at once rather than collected, as the front end always has
+            check_samples(horizon, step, singles["horizon"].value.span)
             check_grid(horizon, step, singles["horizon"].value.span, "the horizon")
         vehicle_declaration = singles.get("vehicle")
         vehicle = _vehicle_scope(self.file, vehicle_declaration, self.errors)
@@ -191,8 +195,20 @@ class _Mission:
         """Every named formula but ``spec`` and ``critical``, each resolved once."""
         definitions: list[ir.Definition] = []
         for name in found.defs:
-            value = self._guard(lambda n=name: formulas.definition(n))
+            try:
+                value = self._guard(lambda n=name: formulas.definition(n))
+            except RecursionError:  # a chain of names, each shallow, too deep together
+                if not any(isinstance(e, FormulaDepthError) for e in self.errors):
+                    self.errors.append(_too_deep(found.defs[name].name_span, name))
+                continue
             is_formula = value is not None and not isinstance(value, Typed)
+            if is_formula and formula_depth(value) > MAX_DEPTH:
+                # shallow in the text, too deep with the definitions it names put in; the
+                # first such name is reported, the names built on it would repeat it
+                if not any(isinstance(e, FormulaDepthError) for e in self.errors):
+                    self.errors.append(
+                        _too_deep(found.defs[name].name_span, name, formula_depth(value)))
+                continue
             if is_formula and name not in {"spec", "critical"}:
                 definitions.append(ir.Definition(name, value))
         return tuple(definitions)
@@ -207,3 +223,11 @@ class _Mission:
         except MissionError as error:
             self.errors.append(error)
             return None
+
+
+def _too_deep(span: SourceSpan, name: str, depth: int | None = None) -> FormulaDepthError:
+    levels = f"{depth} levels" if depth is not None else "too many levels"
+    return FormulaDepthError(
+        span, f"'{name}' nests {levels} deep with the definitions it names; the limit is "
+        f"{MAX_DEPTH}",
+    )

@@ -25,11 +25,20 @@ class Name:
 
 @dataclass(frozen=True, slots=True)
 class BinaryOp:
-    """Arithmetic (+ - * /) or logic (and, or, ->) between two operands."""
+    """Arithmetic (+ - * /) or implication (->) between two operands."""
 
     op: str
     lhs: Node
     rhs: Node
+    span: SourceSpan
+
+
+@dataclass(frozen=True, slots=True)
+class Connective:
+    """``a and b and ...`` or ``a or b or ...``: one node for the whole chain."""
+
+    op: str
+    args: tuple[Node, ...]
     span: SourceSpan
 
 
@@ -107,8 +116,8 @@ class Temporal:
 
 
 Node = (
-    Number | Name | BinaryOp | UnaryOp | CallOp | Attribute | IndexOp | Bool | Comparison
-    | Membership | Temporal
+    Number | Name | BinaryOp | Connective | UnaryOp | CallOp | Attribute | IndexOp | Bool
+    | Comparison | Membership | Temporal
 )
 
 

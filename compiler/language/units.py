@@ -164,6 +164,21 @@ def format_quantity(value: float, dimension: Dimension) -> str:
     return f"{_number(value)} {unit}" if unit else _number(value)
 
 
+DISPLAY_DIGITS = 6  # significant digits of a value shown to a user (not for round trips)
+
+
+def display_quantity(value: float, dimension: Dimension) -> str:
+    """An SI value as a user reads it: at most ``DISPLAY_DIGITS`` significant digits,
+    angles in degrees, e.g. ``0.3 m/s`` (not ``0.30000000000000004 m/s``), ``30 deg``."""
+    if dimension == ANGLE:
+        value, unit = math.degrees(value), "deg"
+    else:
+        unit = si_unit(dimension)
+    text = f"{value:.{DISPLAY_DIGITS}g}"
+    text = "0" if text == "-0" else text
+    return f"{text} {unit}" if unit else text
+
+
 def _number(value: float) -> str:
     text = repr(float(value))
     return text[:-2] if text.endswith(".0") else text

@@ -70,11 +70,11 @@ def _option_text(value: bool | int | float | str) -> str:
 
 
 def _param_value(param) -> str:
-    from stlmission.compiler.language.units import format_quantity
+    from stlmission.compiler.language.units import display_quantity
 
     if param.choices:
         return str(param.value)
-    return format_quantity(param.value, param.dimension).replace(" ", "")
+    return display_quantity(param.value, param.dimension)
 
 
 def run_robustness(args: argparse.Namespace) -> int:

@@ -80,21 +80,36 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 
 def render_error(error: MissionError) -> str:
-    """``file:line:col: error: message``, the source line and a caret under the span."""
+    """``file:line:col: error: message``, the source line and a caret under the span; a
+    long line is cut to ``SHOWN_LINE`` characters around the caret (with ``...``)."""
     text = str(error)
     span = error.span
     if span is None:
         return text
     try:
-        lines = Path(span.file).read_text().splitlines()
+        raw = Path(span.file).read_bytes()
     except OSError:
         return text
+    # the file may not be UTF-8 (that is the error): show what can be shown
+    lines = raw.decode("utf-8", errors="replace").removeprefix("\ufeff").splitlines()
     if not 1 <= span.line <= len(lines):
         return text
     source = lines[span.line - 1]
     width = span.end_column - span.column if span.end_line == span.line else 1
-    caret = " " * (span.column - 1) + "^" + "~" * max(width - 1, 0)
-    return f"{text}\n    {source}\n    {caret}"
+    start = max(0, min(span.column - 1 - SHOWN_LINE // 2, len(source) - SHOWN_LINE))
+    end = start + SHOWN_LINE
+    shown = source[start:end]
+    column = span.column - start
+    if start > 0:
+        shown, column = "..." + shown, column + 3
+    if end < len(source):
+        shown += "..."
+    width = max(min(width, len(shown) - column + 1), 1)
+    caret = " " * (column - 1) + "^" + "~" * (width - 1)
+    return f"{text}\n    {shown}\n    {caret}"
+
+
+SHOWN_LINE = 200  # characters of a source line an error shows
 
 
 def add_mission_command(subparsers, name: str, help: str) -> argparse.ArgumentParser:

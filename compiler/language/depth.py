@@ -11,12 +11,19 @@ from stlmission.compiler.language import syntax as s
 from stlmission.compiler.language.errors import FormulaDepthError, SourceSpan
 from stlmission.compiler.language.limits import MAX_DEPTH
 
-# The nodes that make a level: operators, predicates and `when` blocks (not the numbers
-# and names at the leaves), as `walk.formula_depth` counts the IR.
+# The nodes that make a level: operators, predicates and `when` blocks, as
+# `walk.formula_depth` counts the IR; numbers, names and a signal's component
+# (`position.x`, `rotor_speed[1]`) are leaves.
 _LEVELS = (
     s.BinaryOp, s.Connective, s.UnaryOp, s.CallOp, s.Attribute, s.IndexOp, s.Comparison,
     s.Membership, s.Temporal, s.WhenBlock,
 )
+
+
+def _is_level(node: object) -> bool:
+    if isinstance(node, s.Attribute | s.IndexOp):
+        return not isinstance(node.base, s.Name)
+    return isinstance(node, _LEVELS)
 
 
 def check_depth(parsed: object, limit: int = MAX_DEPTH) -> None:
@@ -41,7 +48,7 @@ def _deepest(root: object, limit: int) -> tuple[int, object | None]:
     stack: list[tuple[object, int]] = [(root, 0)]
     while stack:
         node, depth = stack.pop()
-        if isinstance(node, _LEVELS):
+        if _is_level(node):
             depth += 1
             deepest = max(deepest, depth)
             if depth == limit + 1 and (first is None or _before(node, first)):

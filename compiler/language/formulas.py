@@ -59,7 +59,7 @@ def check_samples(duration: float, step: float, span: SourceSpan,
         raise NumberError(
             span,
             f"{what} ({number_text(duration)} s) at a step of {number_text(step)} s spans "
-            f"{number_text(samples)} samples; the limit is {MAX_SAMPLES}",
+            f"{samples:.0f} samples; the limit is {MAX_SAMPLES}",
         )
 
 

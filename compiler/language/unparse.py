@@ -39,9 +39,10 @@ def unparse(mission: ir.Mission) -> str:
     names = {d.formula: d.name for d in mission.definitions}
     for definition in mission.definitions:
         lines.append(f"{definition.name} := {definition_text(definition.formula, names)}")
-    lines.append(f"spec := {formula_text(mission.spec, names)}")
+    # as definitions: a lone predicate carries the name `spec` (`critical`) itself
+    lines.append(f"spec := {definition_text(mission.spec, names)}")
     if mission.critical is not None:
-        lines.append(f"critical := {formula_text(mission.critical, names)}")
+        lines.append(f"critical := {definition_text(mission.critical, names)}")
     plan = mission.plan
     lines.append("plan")
     lines.append(f"  minimize {_number(plan.energy_weight)} * energy - robustness")

@@ -5,11 +5,22 @@ tests/fixtures/bad/<case>.stl sits next to <case>.err, the first line the CLI pr
 never a traceback.
 """
 
+import math
+import os
 
 import pytest
 
-from stlmission.compiler.language.errors import MissionError
-from stlmission.experiments.cli.main import main
+from stlmission.compiler.language.errors import (
+    FormulaArgumentError,
+    FormulaDepthError,
+    MissionError,
+    MissionFileError,
+    NumberError,
+    ParamOverrideError,
+)
+from stlmission.compiler.language.frontend import compile_text, parse_formula
+from stlmission.compiler.language.limits import MAX_FILE_BYTES, MAX_LINE_CHARACTERS
+from stlmission.experiments.cli.main import SHOWN_LINE, main, render_error
 from stlmission.mission import load_mission
 from tests.support.paths import FIXTURES
 
@@ -77,3 +88,118 @@ def test_override_choice_not_listed(specs):
 def test_cli_override_error_exits_2(specs, capsys):
     assert main(["check", str(specs / "handover.stl"), "--set", "v_max=3 s"]) == 2
     assert "Traceback" not in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- hostile input
+# (issue 16: every malformed mission file gives a clear error, never a traceback)
+
+HEAD = ("mission m\nhorizon 10 s\nstep 0.1 s\n"
+        "region goal = box center (3, 0, 1) m size (0.6, 0.6, 0.6) m\n")
+SPEC = "spec := eventually[0 s, 8 s] (position in goal)\n"
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_every_fixture_exits_2_through_the_cli(case, capsys):
+    assert main(["check", str(BAD / f"{case}.stl")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert err.startswith(f"{BAD / case}.stl:")
+
+
+def test_a_byte_order_mark_is_accepted(tmp_path):
+    path = tmp_path / "bom.stl"
+    path.write_bytes(b"\xef\xbb\xbf" + (HEAD + SPEC).encode())
+    assert load_mission(path).ir.name == "m"
+
+
+def test_an_included_file_that_is_not_utf8_is_reported_at_its_byte(tmp_path):
+    (tmp_path / "part.stl").write_bytes(b"param a = 1\n# na\xefve\n")
+    path = tmp_path / "main.stl"
+    path.write_text(HEAD + 'include "part.stl"\n' + SPEC)
+    with pytest.raises(MissionFileError, match="not UTF-8 text: byte 0xef") as caught:
+        load_mission(path)
+    span = caught.value.span
+    assert (span.file, span.line, span.column) == (str(tmp_path / "part.stl"), 2, 5)
+
+
+def test_an_included_pipe_is_refused_at_the_include(tmp_path):
+    os.mkfifo(tmp_path / "pipe.stl")
+    path = tmp_path / "main.stl"
+    path.write_text(HEAD + 'include "pipe.stl"\n' + SPEC)
+    with pytest.raises(MissionFileError, match="'pipe.stl' is not a regular file") as caught:
+        load_mission(path)
+    assert (caught.value.span.line, caught.value.span.column) == (5, 1)
+
+
+def test_an_included_file_over_the_size_limit_is_refused_at_the_include(tmp_path):
+    (tmp_path / "big.stl").write_text("#" * MAX_FILE_BYTES + "\n")
+    path = tmp_path / "main.stl"
+    path.write_text(HEAD + 'include "big.stl"\n' + SPEC)
+    with pytest.raises(MissionFileError, match=f"has {MAX_FILE_BYTES + 1} bytes") as caught:
+        load_mission(path)
+    assert caught.value.span.line == 5
+
+
+def test_a_mission_file_over_the_size_limit_is_refused(tmp_path):
+    path = tmp_path / "big.stl"
+    path.write_text(HEAD + SPEC + "#" * MAX_FILE_BYTES + "\n")
+    with pytest.raises(MissionFileError, match=f"at most {MAX_FILE_BYTES}"):
+        load_mission(path)
+
+
+def test_a_line_over_the_length_limit_is_refused_at_the_limit(tmp_path):
+    path = tmp_path / "long.stl"
+    path.write_text(HEAD + SPEC + "#" * (MAX_LINE_CHARACTERS + 5) + "\n")
+    with pytest.raises(MissionFileError, match=f"the limit is {MAX_LINE_CHARACTERS}") as caught:
+        load_mission(path)
+    assert (caught.value.span.line, caught.value.span.column) == (6, MAX_LINE_CHARACTERS + 1)
+
+
+def test_a_missing_mission_file_is_a_mission_error(tmp_path):
+    with pytest.raises(MissionFileError, match="cannot read"):
+        load_mission(tmp_path / "absent.stl")
+
+
+def test_an_override_beyond_the_float_range_names_the_number(specs):
+    with pytest.raises(ParamOverrideError, match=r"--set T_N=1e400 s: the number 1e400 is "
+                       "not finite"):
+        load_mission(specs / "handover.stl", {"T_N": "1e400 s"})
+
+
+@pytest.mark.parametrize("value", [math.inf, -math.inf, math.nan])
+def test_a_non_finite_float_override_is_refused(specs, value):
+    with pytest.raises(NumberError, match="not finite"):
+        load_mission(specs / "handover.stl", {"w": value})
+
+
+def test_an_override_error_is_printed_once(specs, capsys):
+    assert main(["check", str(specs / "handover.stl"), "--set", "v_max=3 s"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("error:") == 1
+
+
+def test_a_long_source_line_is_cut_around_the_caret(tmp_path):
+    path = tmp_path / "long.stl"
+    padding = " and ".join(["position.x >= 1 m"] * 300)
+    path.write_text(HEAD + f"spec := {padding} and position in gaol and {padding}\n")
+    with pytest.raises(MissionError) as caught:
+        load_mission(path)
+    _, source, caret = render_error(caught.value).splitlines()
+    assert len(source) <= 4 + 3 + SHOWN_LINE + 3
+    assert source.startswith("    ...") and source.endswith("...")
+    column = caret.index("^")
+    assert source[column:column + 4] == "gaol"
+
+
+def test_a_too_deep_chain_of_names_is_a_depth_error():
+    names = "".join(f"a{i} := not a{i - 1}\n" for i in range(1, 1500))
+    with pytest.raises(FormulaDepthError, match="the limit is 100") as caught:
+        compile_text(HEAD + "a0 := position in goal\n" + names + "spec := a1499\n")
+    assert caught.value.span.line > 4
+
+
+@pytest.mark.parametrize("step", [0, 0.0, -0.1, math.nan, math.inf])
+def test_parse_formula_refuses_a_step_that_is_not_positive_and_finite(step):
+    with pytest.raises(FormulaArgumentError, match="the step must be positive and finite"):
+        parse_formula("always[0 s, 2 s] (x >= 0.5)", signals=["x"], step=step)
+    assert issubclass(FormulaArgumentError, ValueError)

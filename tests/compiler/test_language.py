@@ -6,17 +6,26 @@ tests/fixtures/normalize/<case>.stl sits next to <case>.nnf, the normalised form
 
 import os
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stlmission.compiler import ir
-from stlmission.compiler.language.errors import MissionError, ReservedNameError
+from stlmission.compiler.language.errors import (
+    FormulaDepthError,
+    MissionError,
+    ReservedNameError,
+)
 from stlmission.compiler.language.frontend import compile_file, compile_text, parse_formula
+from stlmission.compiler.language.limits import MAX_DEPTH
+from stlmission.compiler.language.units import ANGLE, DIMENSIONLESS, VELOCITY, display_quantity
 from stlmission.compiler.language.unparse import formula_text, unparse
 from stlmission.compiler.normalize import normalize
 from stlmission.compiler.planning.options import PlannerOptions
+from stlmission.compiler.semantics.trajectory import mission_margins, mission_robustness
 from stlmission.compiler.walk import formula_horizon, subformulas
+from stlmission.experiments.cli.main import main
 from stlmission.mission import load_mission
 from tests.support.paths import FIXTURES
 
@@ -227,3 +236,95 @@ def test_reserved_names_cannot_be_declared(declaration, column):
     with pytest.raises(ReservedNameError, match="is reserved") as caught:
         compile_text(text)
     assert (caught.value.span.line, caught.value.span.column) == (6, column)
+
+
+# ----------------------------------------------------------------------------- deep formulas
+# Deep formulas are legitimate up to `limits.MAX_DEPTH` levels; every backend walks them.
+
+DEEP_HEAD = ("mission deep\nhorizon 10 s\nstep 0.1 s\nextend hold\n"
+             "region goal = box center (3, 0, 1) m size (0.6, 0.6, 0.6) m\n")
+# x goes from 0 to 5 m over the 101 samples: `position.x >= 1 m` has robustness x_k - 1
+RAMP = {"p_x": np.linspace(0.0, 5.0, 101), "p_y": np.zeros(101), "p_z": np.ones(101)}
+BASE = "position.x >= 1 m"
+
+
+def _nested(prefix: str, levels: int) -> str:
+    """``levels`` operators ``prefix (`` around the base predicate (one more level)."""
+    return prefix * levels + BASE + ")" * levels
+
+
+# (formula at exactly MAX_DEPTH levels, its robustness on RAMP by hand)
+AT_THE_LIMIT = {
+    # an odd number of negations: -(x_0 - 1)
+    "not": (_nested("not (", MAX_DEPTH - 1), 1.0),
+    # next^99 reads sample 99: x_99 - 1
+    "next": (_nested("next (", MAX_DEPTH - 1), 5.0 * 99 / 100 - 1.0),
+    # each always[0, 0.1 s] widens the window by one sample; the minimum is at k = 0
+    "always": (_nested("always[0 s, 0.1 s] (", MAX_DEPTH - 1), -1.0),
+    # eventually over 99 samples: the maximum x_99 - 1
+    "eventually": (_nested("eventually[0 s, 0.1 s] (", MAX_DEPTH - 1), 5.0 * 99 / 100 - 1.0),
+    # 98 additions of 0 m inside one comparison (the comparison is the 100th level)
+    "arithmetic": ("position.x " + "+ 0 m " * (MAX_DEPTH - 1) + ">= 1 m", -1.0),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(AT_THE_LIMIT))
+def test_a_formula_at_the_depth_limit_goes_through_every_backend(kind):
+    text, expected = AT_THE_LIMIT[kind]
+    mission = compile_text(DEEP_HEAD + f"spec := {text}\ncritical := {BASE}\n")
+    assert mission_robustness(mission, RAMP) == pytest.approx(expected)
+    assert mission_margins(mission, RAMP) is not None
+    again = compile_text(unparse(mission.source), "<again>").source
+    assert again.spec == mission.source.spec
+    assert hash(normalize(again.spec, 0.1)) == hash(mission.formula)
+
+
+def test_one_level_beyond_the_limit_is_an_error_at_the_first_too_deep_operator():
+    text = _nested("not (", MAX_DEPTH)
+    with pytest.raises(FormulaDepthError) as caught:
+        compile_text(DEEP_HEAD + f"spec := {text}\n")
+    error = caught.value
+    assert error.message == f"the formula nests {MAX_DEPTH + 1} levels deep; the limit is " \
+        f"{MAX_DEPTH}"
+    # the (MAX_DEPTH + 1)-th `not`, after `spec := ` (8 characters) and MAX_DEPTH `not (`
+    assert (error.span.line, error.span.column) == (6, 9 + 5 * MAX_DEPTH)
+
+
+def test_a_flat_chain_of_500_ands_is_one_conjunction():
+    chain = " and ".join(f"position.x >= {i} m" for i in range(500))
+    mission = compile_text(DEEP_HEAD + f"spec := {chain}\n")
+    assert isinstance(mission.source.spec, ir.And) and len(mission.source.spec.args) == 500
+    # the minimum over i of x_0 - i
+    assert mission_robustness(mission, RAMP) == pytest.approx(-499.0)
+
+
+def test_a_flat_chain_of_5000_ors_is_one_disjunction():
+    chain = " or\n".join(f"position.x >= {i} m" for i in range(5000))
+    mission = compile_text(DEEP_HEAD + f"spec := {chain}\n")
+    assert isinstance(mission.source.spec, ir.Or) and len(mission.source.spec.args) == 5000
+
+
+def test_a_thousand_parentheses_are_no_nesting():
+    mission = compile_text(DEEP_HEAD + "spec := " + "(" * 1000 + BASE + ")" * 1000 + "\n")
+    assert mission_robustness(mission, RAMP) == pytest.approx(-1.0)
+
+
+# ----------------------------------------------------------------------------- display
+
+
+@pytest.mark.parametrize(("value", "dimension", "text"), [
+    (0.30000000000000004, VELOCITY, "0.3 m/s"),
+    (0.5235987755982988, ANGLE, "30 deg"),
+    (1 / 3, DIMENSIONLESS, "0.333333"),
+    (-0.0, VELOCITY, "0 m/s"),
+    (123456789.0, DIMENSIONLESS, "1.23457e+08"),
+])
+def test_values_display_with_six_significant_digits(value, dimension, text):
+    assert display_quantity(value, dimension) == text
+
+
+def test_check_prints_params_as_a_user_reads_them(specs, capsys):
+    assert main(["check", str(specs / "handover.stl"), "--set", "v_max=0.1 m/s + 0.2 m/s"]) \
+        == 0
+    out = capsys.readouterr().out
+    assert "v_max=0.3 m/s" in out and "gamma=30 deg" in out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -9,6 +10,7 @@ from stlmission.compiler import ir
 from stlmission.compiler.language import syntax as s
 from stlmission.compiler.language.constants import Constants
 from stlmission.compiler.language.errors import (
+    NumberError,
     TypeMismatchError,
     UnitMismatchError,
     UnknownNameError,
@@ -23,9 +25,26 @@ from stlmission.compiler.language.units import (
     same_dimension,
     sqrt_dimension,
 )
+from stlmission.compiler.semantics.arithmetic import BINARY_OPERATIONS
 from stlmission.compiler.semantics.signals import AXES, ROTORS, SignalKind
 
 FUNCTIONS = {"abs", "wrap", "sqrt", "norm", "sin", "cos"}
+
+
+def constant_value(e: ir.Expr) -> float | None:
+    """The value of arithmetic on constants only (as `normalize.fold_expr` will fold it),
+    None if ``e`` reads a signal or calls a function."""
+    if isinstance(e, ir.Const):
+        return e.value
+    if isinstance(e, ir.Negate):
+        inner = constant_value(e.arg)
+        return None if inner is None else -inner
+    if isinstance(e, ir.Binary):
+        lhs, rhs = constant_value(e.lhs), constant_value(e.rhs)
+        if lhs is None or rhs is None or (e.op == "/" and rhs == 0):
+            return None
+        return BINARY_OPERATIONS[e.op](lhs, rhs)
+    return None
 
 
 @dataclass(frozen=True, slots=True)
@@ -147,7 +166,16 @@ class Expressions:
             lhs, rhs = give_zero(lhs, dimension), give_zero(rhs, dimension)
         else:
             dimension = product_dimension(lhs.dimension, rhs.dimension, node.op)
-        return Typed(ir.Binary(node.op, lhs.expr, rhs.expr), dimension, width)
+        expr = ir.Binary(node.op, lhs.expr, rhs.expr)
+        if node.op == "/" and constant_value(rhs.expr) == 0:
+            raise TypeMismatchError(node.span, "division by zero")
+        value = constant_value(expr)
+        if value is not None and not math.isfinite(value):
+            raise NumberError(
+                node.span, "the value of this expression is not finite: the arithmetic "
+                "overflows the largest floating-point number (about 1.8e308)",
+            )
+        return Typed(expr, dimension, width)
 
     def _call(self, node: s.CallOp) -> Typed:
         function = node.function

@@ -21,7 +21,7 @@ from stlmission.compiler.language.errors import (
     unknown_name,
 )
 from stlmission.compiler.language.expressions import Expressions, Typed, give_zero
-from stlmission.compiler.language.limits import MAX_SAMPLES
+from stlmission.compiler.language.limits import MAX_SAMPLES, MIN_SCALE
 from stlmission.compiler.language.units import (
     DIMENSIONLESS,
     LENGTH,
@@ -210,6 +210,11 @@ class Formulas:
             )
         if value.value <= 0:
             raise UnitMismatchError(node.span, "the scale must be > 0")
+        if value.value < MIN_SCALE:  # a margin divided by it would overflow
+            raise NumberError(
+                node.span, f"the scale {number_text(value.value)} is too small; the least is "
+                f"{number_text(MIN_SCALE)} (in SI units)",
+            )
         return value.value
 
     def _comparison(self, node: s.Comparison) -> ir.Compare:

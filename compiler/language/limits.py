@@ -13,3 +13,4 @@ MAX_LINE_CHARACTERS = 100_000  # one line of a mission file [characters]
 MAX_DEPTH = 100  # nesting of one formula or expression [levels]
 MAX_SAMPLES = 1_000_000  # samples of the trajectory (horizon / step + 1)
 MAX_COORDINATE = 1e6  # |a coordinate| of a region, frame or start position [m]
+MIN_SCALE = 1e-12  # of a predicate's `scale`, in SI units (a margin is divided by it)

@@ -224,6 +224,12 @@ class _ToSyntax(Transformer_NonRecursive):
                 f"the number {_shortened(str(c[0]))} is not finite: it is beyond the largest "
                 "floating-point number (about 1.8e308)",
             )
+        mantissa = str(c[0]).lower().partition("e")[0]
+        if value == 0 and any(d in mantissa for d in "123456789"):
+            raise NumberError(
+                _token_span(self.file, c[0]),
+                f"the number {_shortened(str(c[0]))} is too small: it rounds to 0",
+            )
         return s.Number(value, str(c[1]) if c[1] else None, self._sp(meta))
 
     def name(self, meta, c):
@@ -337,11 +343,11 @@ def _syntax_error(error: UnexpectedInput, text: str, file: str) -> MissionSyntax
         offset = len(text)
         line = max(len(lines), 1)
         column = len(lines[-1]) + 1 if lines else 1
-        token_text = "the end of the file"
+        token_text = "end of the file"
     else:
         token = error.token
         if token.type == "$END":
-            offset, token_text = len(text), "the end of the file"
+            offset, token_text = len(text), "end of the file"
             line = max(len(lines), 1)
             column = len(lines[-1]) + 1 if lines else 1
         else:

@@ -33,8 +33,8 @@ def check_depth(parsed: object, limit: int = MAX_DEPTH) -> None:
     for root in roots:
         deepest, first = _deepest(root, limit)
         if first is not None:
-            what = "the `when` blocks nest" if isinstance(first, s.WhenBlock) else \
-                "the formula nests"
+            what = "the `when` blocks (with what they hold) nest" \
+                if isinstance(first, s.WhenBlock) else "the formula nests"
             raise FormulaDepthError(
                 _head(first.span),
                 f"{what} {deepest} levels deep; the limit is {limit}",

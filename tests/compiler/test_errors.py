@@ -203,3 +203,28 @@ def test_parse_formula_refuses_a_step_that_is_not_positive_and_finite(step):
     with pytest.raises(FormulaArgumentError, match="the step must be positive and finite"):
         parse_formula("always[0 s, 2 s] (x >= 0.5)", signals=["x"], step=step)
     assert issubclass(FormulaArgumentError, ValueError)
+
+
+def test_when_blocks_nested_beyond_the_limit_are_a_depth_error():
+    body = "choice c = a of {a, b}\n" + "when c = a {\n" * 150 + SPEC + "}\n" * 150
+    # 150 blocks, then `eventually` and `in`
+    with pytest.raises(FormulaDepthError, match=r"the `when` blocks \(with what they hold\) "
+                       "nest 152 levels deep") as caught:
+        compile_text(HEAD + body)
+    # the 101st block, on the 101st `when` line after the head and the choice
+    assert caught.value.span.line == 4 + 1 + 101
+
+
+def test_a_lone_formula_beyond_the_limit_is_a_depth_error():
+    with pytest.raises(FormulaDepthError, match="nests 301 levels deep"):
+        parse_formula("not (" * 300 + "x >= 0" + ")" * 300, signals=["x"])
+
+
+def test_an_include_cycle_is_an_error_at_the_include(tmp_path):
+    (tmp_path / "a.stl").write_text('include "b.stl"\n')
+    (tmp_path / "b.stl").write_text('include "a.stl"\n')
+    path = tmp_path / "main.stl"
+    path.write_text(HEAD + 'include "a.stl"\n' + SPEC)
+    with pytest.raises(MissionFileError, match="includes itself") as caught:
+        load_mission(path)
+    assert caught.value.span.file == str(tmp_path / "b.stl")

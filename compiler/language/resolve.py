@@ -34,6 +34,7 @@ from stlmission.compiler.language.formulas import Formulas, check_grid, check_sa
 from stlmission.compiler.language.geometry import Geometry
 from stlmission.compiler.language.limits import MAX_DEPTH
 from stlmission.compiler.language.plan_block import PlanBlock
+from stlmission.compiler.language.source_files import check_regular_file
 from stlmission.compiler.language.units import TIME
 from stlmission.compiler.semantics.signals import (
     PLAIN_SIGNAL,
@@ -92,14 +93,19 @@ def _vehicle_scope(file: str, declaration: s.VehicleDecl | None,
         return scope
     path = Path(file).parent / declaration.path
     try:
+        if path.exists():  # a missing file is the OSError below
+            check_regular_file(path, declaration.path, declaration.span, "a vehicle file")
         scope.vehicle = load_vehicle_file(path)
-    except OSError:
-        errors.append(MissionFileError(
-            declaration.span, f"cannot read the vehicle file '{declaration.path}'"
-        ))
+    except MissionFileError as error:
+        errors.append(error)
         return scope
     except (tomllib.TOMLDecodeError, VehicleError) as error:
         errors.append(MissionFileError(declaration.span, f"vehicle file: {error}"))
+        return scope
+    except (OSError, ValueError):  # ValueError: a NUL byte in the path
+        errors.append(MissionFileError(
+            declaration.span, f"cannot read the vehicle file '{declaration.path}'"
+        ))
         return scope
     scope.kind = scope.vehicle.kind
     if scope.kind in PLANNED_KINDS:

@@ -15,17 +15,7 @@ def read_source(path: Path, shown: str, at: SourceSpan | None = None) -> str:
     """The text of the file ``path`` (``shown`` is how the user wrote it); errors about
     the file as a whole are reported at ``at`` (an `include` line), errors in its bytes at
     their own line and column. A UTF-8 byte order mark is dropped."""
-    try:
-        info = os.stat(path)
-    except (OSError, ValueError) as error:
-        reason = getattr(error, "strerror", None) or "not a valid path"
-        raise MissionFileError(at, f"cannot read '{shown}': {reason}") from None
-    if stat.S_ISDIR(info.st_mode):
-        raise MissionFileError(at, f"'{shown}' is a directory, not a mission file")
-    if not stat.S_ISREG(info.st_mode):
-        raise MissionFileError(at, f"'{shown}' is not a regular file (a device or a pipe)")
-    if info.st_size > MAX_FILE_BYTES:
-        raise MissionFileError(at, _too_large(shown, info.st_size))
+    check_regular_file(path, shown, at)
     try:
         with open(path, "rb") as handle:
             raw = handle.read(MAX_FILE_BYTES + 1)
@@ -34,6 +24,23 @@ def read_source(path: Path, shown: str, at: SourceSpan | None = None) -> str:
     if len(raw) > MAX_FILE_BYTES:  # it grew since the stat
         raise MissionFileError(at, _too_large(shown, len(raw)))
     return decode_source(raw, str(path))
+
+
+def check_regular_file(path: Path, shown: str, at: SourceSpan | None = None,
+                       what: str = "a mission file") -> None:
+    """An error at ``at`` unless ``path`` is a regular file of at most `MAX_FILE_BYTES`
+    (not a directory, a device such as /dev/zero, or a pipe, which would never end)."""
+    try:
+        info = os.stat(path)
+    except (OSError, ValueError) as error:  # ValueError: a NUL byte in the path
+        reason = getattr(error, "strerror", None) or "not a valid path"
+        raise MissionFileError(at, f"cannot read '{shown}': {reason}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise MissionFileError(at, f"'{shown}' is a directory, not {what}")
+    if not stat.S_ISREG(info.st_mode):
+        raise MissionFileError(at, f"'{shown}' is not a regular file (a device or a pipe)")
+    if info.st_size > MAX_FILE_BYTES:
+        raise MissionFileError(at, _too_large(shown, info.st_size))
 
 
 def decode_source(raw: bytes, file: str) -> str:
@@ -52,4 +59,4 @@ def decode_source(raw: bytes, file: str) -> str:
 
 
 def _too_large(shown: str, size: int) -> str:
-    return f"'{shown}' has {size} bytes; a mission file may have at most {MAX_FILE_BYTES}"
+    return f"'{shown}' has {size} bytes; a file may have at most {MAX_FILE_BYTES}"

@@ -2,8 +2,21 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from stlmission.compiler import ir
-from stlmission.compiler.language.units import ANGLE, DIMENSIONLESS, LENGTH, format_quantity
+from stlmission.compiler.language.units import (
+    ANGLE,
+    DIMENSIONLESS,
+    LENGTH,
+    Dimension,
+    display_quantity,
+    format_quantity,
+)
+
+# How a value with its dimension is written: `format_quantity` (full precision, parses
+# back to the identical float) or `display_quantity` (what a user reads).
+Quantity = Callable[[float, Dimension], str]
 
 _PRECEDENCE = {"->": 1, "or": 2, "and": 3, "until": 4, "unary": 5, "atom": 6}
 
@@ -90,23 +103,31 @@ def _region(region: ir.Region) -> str:
     return f"region {region.name} = {text}{frame}"
 
 
-def definition_text(f: ir.Formula, names: dict[ir.Formula, str]) -> str:
-    """The body of a named definition, other definitions by their names."""
+def definition_text(f: ir.Formula, names: dict[ir.Formula, str], display: bool = False
+                    ) -> str:
+    """The body of a named definition, other definitions by their names; ``display``
+    rounds values for a reader (`units.display_quantity`) and does not parse back
+    exactly."""
+    quantity = display_quantity if display else format_quantity
     if isinstance(f, ir.PREDICATE_TYPES):
-        return _predicate(f, named=False)
-    return _Printer(names, skip=f).formula(f, 0)
+        return _predicate(f, named=False, quantity=quantity)
+    return _Printer(names, skip=f, quantity=quantity).formula(f, 0)
 
 
-def formula_text(f: ir.Formula, names: dict[ir.Formula, str] | None = None) -> str:
+def formula_text(f: ir.Formula, names: dict[ir.Formula, str] | None = None,
+                 display: bool = False) -> str:
     """Mission-language text of a formula; subformulas found in ``names`` (named
-    definitions) print as their name."""
-    return _Printer(names or {}, skip=None).formula(f, 0)
+    definitions) print as their name; ``display`` as in `definition_text`."""
+    quantity = display_quantity if display else format_quantity
+    return _Printer(names or {}, skip=None, quantity=quantity).formula(f, 0)
 
 
 class _Printer:
-    def __init__(self, names: dict[ir.Formula, str], skip: ir.Formula | None):
+    def __init__(self, names: dict[ir.Formula, str], skip: ir.Formula | None,
+                 quantity: Quantity = format_quantity):
         self.names = names
         self.skip = skip
+        self.quantity = quantity
 
     def formula(self, f: ir.Formula, context: int) -> str:
         if f is not self.skip and f in self.names:
@@ -117,7 +138,7 @@ class _Printer:
         if isinstance(f, ir.FalseF):
             return "false"
         if isinstance(f, ir.PREDICATE_TYPES):
-            text, level = _predicate(f, named=True), _PRECEDENCE["atom"]
+            text, level = _predicate(f, named=True, quantity=self.quantity), _PRECEDENCE["atom"]
             if f.name is None:
                 level = _PRECEDENCE["until"]
         elif isinstance(f, ir.Not):
@@ -133,11 +154,12 @@ class _Printer:
         elif isinstance(f, ir.Always | ir.Eventually):
             word = "always" if isinstance(f, ir.Always) else "eventually"
             level = _PRECEDENCE["unary"]
-            text = f"{word}{_interval(f.interval)} {sub(f.arg, level)}"
+            text = f"{word}{_interval(f.interval, self.quantity)} {sub(f.arg, level)}"
         elif isinstance(f, ir.Until | ir.Release):
             word = "until" if isinstance(f, ir.Until) else "release"
             level = _PRECEDENCE["until"]
-            text = (f"{sub(f.lhs, _PRECEDENCE['unary'])} {word}{_interval(f.interval)} "
+            text = (f"{sub(f.lhs, _PRECEDENCE['unary'])} {word}"
+                    f"{_interval(f.interval, self.quantity)} "
                     f"{sub(f.rhs, _PRECEDENCE['unary'])}")
         elif isinstance(f, ir.Next):
             level = _PRECEDENCE["unary"]
@@ -147,27 +169,29 @@ class _Printer:
         return f"({text})" if level < context else text
 
 
-def _interval(interval: ir.Interval) -> str:
+def _interval(interval: ir.Interval, quantity: Quantity = format_quantity) -> str:
     if isinstance(interval, ir.StepInterval):
         return f"[{interval.lo} steps, {interval.hi} steps]"
-    return (f"[{format_quantity(interval.lo, _TIME)}, "
-            f"{format_quantity(interval.hi, _TIME)}]")
+    return f"[{quantity(interval.lo, _TIME)}, {quantity(interval.hi, _TIME)}]"
 
 
-def _predicate(p: ir.Predicate, named: bool) -> str:
+def _predicate(p: ir.Predicate, named: bool, quantity: Quantity = format_quantity) -> str:
     if named and p.name is not None:
         return p.name
+    def text_of(e: ir.Expr) -> str:
+        return expr_text(e, quantity=quantity)
+
     if isinstance(p, ir.Compare):
-        text = f"{expr_text(p.lhs)} {p.op} {expr_text(p.rhs)}"
+        text = f"{text_of(p.lhs)} {p.op} {text_of(p.rhs)}"
         dimension = _dimension_of(p.lhs) or _dimension_of(p.rhs)
     elif isinstance(p, ir.InRange):
-        text = f"{expr_text(p.expr)} in [{expr_text(p.lo)}, {expr_text(p.hi)}]"
+        text = f"{text_of(p.expr)} in [{text_of(p.lo)}, {text_of(p.hi)}]"
         dimension = _dimension_of(p.lo) or _dimension_of(p.hi)
     else:
-        text = f"{expr_text(p.expr)} in {p.region}"
+        text = f"{text_of(p.expr)} in {p.region}"
         dimension = LENGTH
     if p.scale != 1.0:
-        text += f" scale {format_quantity(p.scale, dimension or DIMENSIONLESS)}"
+        text += f" scale {quantity(p.scale, dimension or DIMENSIONLESS)}"
     return text
 
 
@@ -179,9 +203,9 @@ _AXIS_NAMES = ("x", "y", "z")
 _OP_LEVEL = {"+": 1, "-": 1, "*": 2, "/": 2}
 
 
-def expr_text(e: ir.Expr, context: int = 0) -> str:
+def expr_text(e: ir.Expr, context: int = 0, quantity: Quantity = format_quantity) -> str:
     if isinstance(e, ir.Const):
-        text = format_quantity(e.value, e.dimension)
+        text = quantity(e.value, e.dimension)
         return f"({text})" if e.value < 0 and context > 0 else text
     if isinstance(e, ir.SignalRef):
         if e.component is None:
@@ -190,9 +214,9 @@ def expr_text(e: ir.Expr, context: int = 0) -> str:
             return f"{e.name}.{_AXIS_NAMES[e.component]}"
         return f"{e.name}[{e.component + 1}]"
     if isinstance(e, ir.Negate):
-        return f"-{expr_text(e.arg, 3)}"
+        return f"-{expr_text(e.arg, 3, quantity)}"
     if isinstance(e, ir.Call):
-        return f"{e.function}({', '.join(expr_text(a) for a in e.args)})"
+        return f"{e.function}({', '.join(expr_text(a, 0, quantity) for a in e.args)})"
     level = _OP_LEVEL[e.op]
-    text = f"{expr_text(e.lhs, level)} {e.op} {expr_text(e.rhs, level + 1)}"
+    text = f"{expr_text(e.lhs, level, quantity)} {e.op} {expr_text(e.rhs, level + 1, quantity)}"
     return f"({text})" if level < context else text

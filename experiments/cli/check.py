@@ -44,14 +44,15 @@ def describe(mission: Mission) -> str:
         "params: " + ", ".join(f"{p.name}={_param_value(p)}" for p in m.params),
         "",
         "normalised formula (negation normal form, intervals in steps):",
-        "  " + formula_text(mission.formula, names),
+        "  " + formula_text(mission.formula, names, display=True),
         "",
         "predicates:",
     ]
-    lines += [f"  {d.name} := {definition_text(d.formula, names)}" for d in m.definitions]
+    lines += [f"  {d.name} := {definition_text(d.formula, names, display=True)}"
+              for d in m.definitions]
     lines.append("")
     if mission.critical is not None:
-        lines.append("critical: " + formula_text(mission.critical, names))
+        lines.append("critical: " + formula_text(mission.critical, names, display=True))
     else:
         lines.append("critical: (none)")
     plan = m.plan

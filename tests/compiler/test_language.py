@@ -328,3 +328,5 @@ def test_check_prints_params_as_a_user_reads_them(specs, capsys):
         == 0
     out = capsys.readouterr().out
     assert "v_max=0.3 m/s" in out and "gamma=30 deg" in out
+    assert "vel := speed <= 0.3 m/s scale 0.1 m/s" in out
+    assert "abs(wrap(yaw - course)) <= 30 deg" in out

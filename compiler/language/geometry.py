@@ -3,6 +3,7 @@ uncertainty and the start state, in SI."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -114,7 +115,7 @@ class Geometry:
         for halfspace in shape.halfspaces:
             normal = np.array(self.constants.vector(
                 halfspace.normal, DIMENSIONLESS, f"a face normal of {what}", self.dimension))
-            length = float(np.linalg.norm(normal))
+            length = math.hypot(*normal)  # inf rather than a warning on overflow
             if not np.isfinite(length):
                 raise RegionError(halfspace.normal.span, f"a face normal of {what} is too long")
             if length == 0:

@@ -219,9 +219,19 @@ class _Mission:
                 definitions.append(ir.Definition(name, value))
         return tuple(definitions)
 
-    def _each(self, table: Mapping[str, object], build: Callable[[str], T]) -> tuple[T, ...]:
-        built = (self._guard(lambda n=name: build(n)) for name in table)
-        return tuple(b for b in built if b is not None)
+    def _each(self, table: Mapping[str, s.Declaration], build: Callable[[str], T]
+              ) -> tuple[T, ...]:
+        built: list[T] = []
+        for name in table:
+            try:
+                value = self._guard(lambda n=name: build(n))
+            except RecursionError:  # params defined through a very long chain of params
+                if not any(isinstance(e, FormulaDepthError) for e in self.errors):
+                    self.errors.append(_too_deep(table[name].name_span, name))
+                continue
+            if value is not None:
+                built.append(value)
+        return tuple(built)
 
     def _guard(self, build: Callable[[], T]) -> T | None:
         try:
@@ -232,8 +242,14 @@ class _Mission:
 
 
 def _too_deep(span: SourceSpan, name: str, depth: int | None = None) -> FormulaDepthError:
-    levels = f"{depth} levels" if depth is not None else "too many levels"
+    """The error for a name whose value, with the names it uses put in, nests ``depth``
+    levels (None: so deep that resolving it ran out of Python's recursion limit)."""
+    if depth is None:
+        return FormulaDepthError(
+            span, f"'{name}' is defined through a chain of names too long to follow; "
+            f"shorten it (formulas may nest {MAX_DEPTH} levels)",
+        )
     return FormulaDepthError(
-        span, f"'{name}' nests {levels} deep with the definitions it names; the limit is "
+        span, f"'{name}' nests {depth} levels deep with the names it uses; the limit is "
         f"{MAX_DEPTH}",
     )

@@ -228,3 +228,12 @@ def test_an_include_cycle_is_an_error_at_the_include(tmp_path):
     with pytest.raises(MissionFileError, match="includes itself") as caught:
         load_mission(path)
     assert caught.value.span.file == str(tmp_path / "b.stl")
+
+
+def test_a_chain_of_params_too_long_to_follow_is_an_error_at_its_first_name():
+    # declared last-first, so resolving the first one follows the whole chain at once
+    chain = "".join(f"param a{i} = a{i - 1} + 1 m\n" for i in range(3000, 0, -1))
+    with pytest.raises(FormulaDepthError, match="'a3000' is defined through a chain of names "
+                       "too long to follow") as caught:
+        compile_text(HEAD + chain + "param a0 = 1 m\nspec := position.x <= a3000\n")
+    assert (caught.value.span.line, caught.value.span.column) == (5, 7)

@@ -200,6 +200,7 @@ class _Mission:
                      ) -> tuple[ir.Definition, ...]:
         """Every named formula but ``spec`` and ``critical``, each resolved once."""
         definitions: list[ir.Definition] = []
+        too_deep = False
         for name in found.defs:
             try:
                 value = self._guard(lambda n=name: formulas.definition(n))
@@ -208,13 +209,12 @@ class _Mission:
                     self.errors.append(_too_deep(found.defs[name].name_span, name))
                 continue
             is_formula = value is not None and not isinstance(value, Typed)
-            if is_formula and formula_depth(value) > MAX_DEPTH:
-                # shallow in the text, too deep with the definitions it names put in; the
-                # first such name is reported, the names built on it would repeat it
-                if not any(isinstance(e, FormulaDepthError) for e in self.errors):
-                    self.errors.append(
-                        _too_deep(found.defs[name].name_span, name, formula_depth(value)))
-                continue
+            # shallow in the text, too deep with the definitions it names put in; the
+            # first such name is reported, the names built on it would repeat it
+            if is_formula and not too_deep and formula_depth(value) > MAX_DEPTH:
+                self.errors.append(
+                    _too_deep(found.defs[name].name_span, name, formula_depth(value)))
+                too_deep = True
             if is_formula and name not in {"spec", "critical"}:
                 definitions.append(ir.Definition(name, value))
         return tuple(definitions)
@@ -226,9 +226,9 @@ class _Mission:
             try:
                 value = self._guard(lambda n=name: build(n))
             except RecursionError:  # params defined through a very long chain of params
-                if not any(isinstance(e, FormulaDepthError) for e in self.errors):
-                    self.errors.append(_too_deep(table[name].name_span, name))
-                continue
+                # the rest would follow the same chain again, each as deep
+                self.errors.append(_too_deep(table[name].name_span, name))
+                break
             if value is not None:
                 built.append(value)
         return tuple(built)

@@ -193,9 +193,10 @@ def test_a_long_source_line_is_cut_around_the_caret(tmp_path):
 
 def test_a_too_deep_chain_of_names_is_a_depth_error():
     names = "".join(f"a{i} := not a{i - 1}\n" for i in range(1, 1500))
-    with pytest.raises(FormulaDepthError, match="the limit is 100") as caught:
+    with pytest.raises(FormulaDepthError, match="'a100' nests 101 levels deep with the names "
+                       "it uses; the limit is 100") as caught:
         compile_text(HEAD + "a0 := position in goal\n" + names + "spec := a1499\n")
-    assert caught.value.span.line > 4
+    assert caught.value.span.line == 5 + 100
 
 
 @pytest.mark.parametrize("step", [0, 0.0, -0.1, math.nan, math.inf])
@@ -232,8 +233,8 @@ def test_an_include_cycle_is_an_error_at_the_include(tmp_path):
 
 def test_a_chain_of_params_too_long_to_follow_is_an_error_at_its_first_name():
     # declared last-first, so resolving the first one follows the whole chain at once
-    chain = "".join(f"param a{i} = a{i - 1} + 1 m\n" for i in range(3000, 0, -1))
-    with pytest.raises(FormulaDepthError, match="'a3000' is defined through a chain of names "
+    chain = "".join(f"param a{i} = a{i - 1} + 1 m\n" for i in range(1000, 0, -1))
+    with pytest.raises(FormulaDepthError, match="'a1000' is defined through a chain of names "
                        "too long to follow") as caught:
-        compile_text(HEAD + chain + "param a0 = 1 m\nspec := position.x <= a3000\n")
+        compile_text(HEAD + chain + "param a0 = 1 m\nspec := position.x <= a1000\n")
     assert (caught.value.span.line, caught.value.span.column) == (5, 7)

@@ -19,7 +19,7 @@ from stlmission.compiler.language.errors import (
     UnitMismatchError,
     unknown_name,
 )
-from stlmission.compiler.language.limits import MAX_COORDINATE
+from stlmission.compiler.language.limits import MAX_COORDINATE, MIN_NORMAL_COMPONENT
 from stlmission.compiler.language.units import (
     ANGLE,
     DIMENSIONLESS,
@@ -123,7 +123,15 @@ class Geometry:
             offset = self.constants.quantity(halfspace.offset, LENGTH,
                                              f"a face offset of {what}")
             _within((offset / length,), halfspace.offset.span, what)
-            normals.append(tuple(float(v) for v in normal / length))
+            unit = normal / length
+            if any(0 < abs(v) < MIN_NORMAL_COMPONENT for v in unit):
+                # a solver would drop such a coefficient (or refuse it)
+                raise RegionError(
+                    halfspace.normal.span,
+                    f"a face normal of {what} mixes components too different in size (a "
+                    f"ratio beyond {number_text(1 / MIN_NORMAL_COMPONENT)})",
+                )
+            normals.append(tuple(float(v) for v in unit))
             offsets.append(offset / length)
         # A polytope must have an interior: a positive inscribed margin.
         if deepest_margin(np.array(normals), np.array(offsets)) <= 1e-9:

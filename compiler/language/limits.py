@@ -14,3 +14,4 @@ MAX_DEPTH = 100  # nesting of one formula or expression [levels]
 MAX_SAMPLES = 1_000_000  # samples of the trajectory (horizon / step + 1)
 MAX_COORDINATE = 1e6  # |a coordinate| of a region, frame or start position [m]
 MIN_SCALE = 1e-12  # of a predicate's `scale`, in SI units (a margin is divided by it)
+MIN_NORMAL_COMPONENT = 1e-9  # of a polytope's unit face normal, unless 0

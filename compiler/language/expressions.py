@@ -87,6 +87,10 @@ class Expressions:
                 return self._index(node)
             case s.UnaryOp(op="-", arg=arg):
                 inner = self.expr(arg)
+                if isinstance(inner.expr, ir.Const):
+                    # a negative constant, as a param's value is: unparse prints both alike
+                    negative = ir.Const(-inner.expr.value, inner.expr.dimension)
+                    return Typed(negative, inner.dimension, inner.width)
                 return Typed(ir.Negate(inner.expr), inner.dimension, inner.width)
             case s.BinaryOp(op="+" | "-" | "*" | "/"):
                 return self._binary(node)

@@ -56,10 +56,11 @@ def check_samples(duration: float, step: float, span: SourceSpan,
     ``step`` [s]."""
     samples = duration / step + 1
     if samples > MAX_SAMPLES:
+        count = f"{samples:.0f}" if samples < 1e15 else number_text(samples)
         raise NumberError(
             span,
             f"{what} ({number_text(duration)} s) at a step of {number_text(step)} s spans "
-            f"{samples:.0f} samples; the limit is {MAX_SAMPLES}",
+            f"{count} samples; the limit is {MAX_SAMPLES}",
         )
 
 

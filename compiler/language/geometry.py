@@ -108,7 +108,8 @@ class Geometry:
         for axis, a, b in zip("xyz", lo, hi, strict=True):
             if a >= b:
                 raise RegionError(span, f"{what} is empty: along {axis} it has no positive extent")
-        return ir.Box(lo, hi)
+        # a center and size each within the limit may still reach beyond it
+        return ir.Box(_within(lo, span, what), _within(hi, span, what))
 
     def _polytope(self, shape: s.PolytopeSyntax, what: str) -> ir.Polytope:
         normals, offsets = [], []
@@ -116,6 +117,8 @@ class Geometry:
             normal = np.array(self.constants.vector(
                 halfspace.normal, DIMENSIONLESS, f"a face normal of {what}", self.dimension))
             length = math.hypot(*normal)  # inf rather than a warning on overflow
+            if abs(length - 1.0) <= 4e-16:
+                length = 1.0  # already unit (as unparse prints it): dividing would move it
             if not np.isfinite(length):
                 raise RegionError(halfspace.normal.span, f"a face normal of {what} is too long")
             if length == 0:

@@ -330,3 +330,19 @@ def test_check_prints_params_as_a_user_reads_them(specs, capsys):
     assert "v_max=0.3 m/s" in out and "gamma=30 deg" in out
     assert "vel := speed <= 0.3 m/s scale 0.1 m/s" in out
     assert "abs(wrap(yaw - course)) <= 30 deg" in out
+
+
+@pytest.mark.parametrize("predicate", [
+    "position.x >= -1 m", "position.x >= -0 m", "position.x + -2.5 m >= 0 m",
+    "speed <= (-(-0.3 m/s))",
+])
+def test_negative_constants_print_back_to_the_same_mission(predicate):
+    mission = compile_text(DEEP_HEAD + f"spec := {predicate}\n")
+    assert compile_text(unparse(mission.source)).source == mission.source
+
+
+def test_a_polytope_with_unit_normals_prints_back_to_the_same_mission():
+    region = ("region wall = polytope (1, 1, 0) <= 1 m, (-1, 0, 0) <= 1 m, (0, -1, 0) <= 1 m, "
+              "(0, 0, 1) <= 1 m, (0, 0, -1) <= 1 m\n")
+    mission = compile_text(DEEP_HEAD + region + "spec := position outside wall\n")
+    assert compile_text(unparse(mission.source)).source == mission.source

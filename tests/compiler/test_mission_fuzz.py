@@ -4,8 +4,9 @@ Random edits of `specs/*.stl`, `specs/examples/*.stl` and `specs/benchmarks/*.st
 (lines deleted, duplicated or swapped; numbers replaced by 0, -1, 1e309, nan or huge
 ones; names replaced; characters or bytes inserted; the text truncated; the formula
 nested deep) go through the loading paths of every command (`compile_text`, the bytes
-of a file, `stlmission check`). The promise: a compiled mission, or a `MissionError`
-whose span lies inside the text with one plain sentence; never another exception.
+of a file, `stlmission check`). The promise: a compiled mission (whose canonical text
+compiles back to it), or a `MissionError` whose span lies inside the text with one plain
+sentence; never another exception.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.language.errors import MissionError, MissionErrors
 from stlmission.compiler.language.frontend import compile_text
 from stlmission.compiler.language.source_files import decode_source
+from stlmission.compiler.language.unparse import unparse
 from stlmission.experiments.cli.main import main
 from tests.support.paths import SPECS
 
@@ -111,6 +113,8 @@ def compiles_or_explains(path: Path, text: str) -> None:
         assert_clear(error, str(path), text)
     else:
         assert isinstance(mission, CompiledMission)
+        # what compiles prints back to text that compiles to the same mission
+        assert compile_text(unparse(mission.source), str(path)).source == mission.source
 
 
 FUZZ = settings(deadline=None, max_examples=150, derandomize=True, database=None,

@@ -334,10 +334,10 @@ def test_check_prints_params_as_a_user_reads_them(specs, capsys):
 
 @pytest.mark.parametrize("predicate", [
     "position.x >= -1 m", "position.x >= -0 m", "position.x + -2.5 m >= 0 m",
-    "speed <= (-(-0.3 m/s))",
+    "speed <= (-(-0.3 m/s))", "position.x >= low", "position.x * low >= -0 m^2",
 ])
 def test_negative_constants_print_back_to_the_same_mission(predicate):
-    mission = compile_text(DEEP_HEAD + f"spec := {predicate}\n")
+    mission = compile_text(DEEP_HEAD + f"param low = -1 m\nspec := {predicate}\n")
     assert compile_text(unparse(mission.source)).source == mission.source
 
 

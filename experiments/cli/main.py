@@ -82,7 +82,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 def render_error(error: MissionError) -> str:
     """``file:line:col: error: message``, the source line and a caret under the span; a
     long line is cut to ``SHOWN_LINE`` characters around the caret (with ``...``)."""
-    text = str(error)
+    text = _printable(str(error))
     span = error.span
     if span is None:
         return text
@@ -98,7 +98,9 @@ def render_error(error: MissionError) -> str:
     width = span.end_column - span.column if span.end_line == span.line else 1
     start = max(0, min(span.column - 1 - SHOWN_LINE // 2, len(source) - SHOWN_LINE))
     end = start + SHOWN_LINE
-    shown = source[start:end]
+    # one character for one, so that the caret stays under its column (a tab too)
+    shown = "".join(c if c.isprintable() else " " if c == "\t" else "\ufffd"
+                    for c in source[start:end])
     column = span.column - start
     if start > 0:
         shown, column = "..." + shown, column + 3
@@ -110,6 +112,11 @@ def render_error(error: MissionError) -> str:
 
 
 SHOWN_LINE = 200  # characters of a source line an error shows
+
+
+def _printable(text: str) -> str:
+    """``text`` with control characters (a terminal escape in a file name) escaped."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def add_mission_command(subparsers, name: str, help: str) -> argparse.ArgumentParser:

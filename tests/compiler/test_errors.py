@@ -238,3 +238,13 @@ def test_a_chain_of_params_too_long_to_follow_is_an_error_at_its_first_name():
                        "too long to follow") as caught:
         compile_text(HEAD + chain + "param a0 = 1 m\nspec := position.x <= a1000\n")
     assert (caught.value.span.line, caught.value.span.column) == (5, 7)
+
+
+def test_an_error_shows_no_control_characters_and_keeps_the_caret_under_its_column(tmp_path):
+    path = tmp_path / "tabs.stl"
+    path.write_text(HEAD + '\tinclude "\x1b[31mred"\n' + SPEC)
+    with pytest.raises(MissionError) as caught:
+        load_mission(path)
+    first, source, caret = render_error(caught.value).splitlines()
+    assert "\x1b" not in first + source and "\\x1b" in first
+    assert source[caret.index("^"):].startswith("include")

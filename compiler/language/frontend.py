@@ -8,6 +8,7 @@ depth error at the top of the text.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TypeVar
@@ -55,7 +56,7 @@ def parse_formula(text: str, signals: list[str] | tuple[str, ...], step: float =
     grid, a positive finite number (else `FormulaArgumentError`, a ValueError). Example:
     ``parse_formula("always[0 s, 2 s] (x >= 0.5)", signals=["x"])``.
     """
-    if isinstance(step, bool) or not isinstance(step, int | float) or not (
+    if isinstance(step, bool) or not isinstance(step, numbers.Real) or not (
         math.isfinite(step) and step > 0
     ):
         raise FormulaArgumentError(None, f"the step must be positive and finite, not {step!r}")

@@ -3,6 +3,7 @@ uncertainty and the start state, in SI."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -18,6 +19,7 @@ from stlmission.compiler.language.errors import (
     UnitMismatchError,
     unknown_name,
 )
+from stlmission.compiler.language.limits import MAX_COORDINATE, MIN_NORMAL_COMPONENT
 from stlmission.compiler.language.units import (
     ANGLE,
     DIMENSIONLESS,
@@ -43,6 +45,7 @@ class Geometry:
         declaration = self.frames[name]
         position = self.constants.vector(declaration.position, LENGTH,
                                          f"the origin of frame '{name}'")
+        _within(position, declaration.position.span, f"the origin of frame '{name}'")
         rpy = (0.0, 0.0, 0.0)
         if declaration.rpy is not None:
             rpy = self.constants.vector(declaration.rpy, ANGLE,
@@ -96,7 +99,8 @@ class Geometry:
         return ir.Box(tuple(b[0] for b in bounds), tuple(b[1] for b in bounds))
 
     def _corner(self, vector: s.VectorSyntax, what: str) -> tuple[float, ...]:
-        return self.constants.vector(vector, LENGTH, f"the corner of {what}", self.dimension)
+        values = self.constants.vector(vector, LENGTH, f"the corner of {what}", self.dimension)
+        return _within(values, vector.span, what)
 
     @staticmethod
     def _box(span: SourceSpan, what: str, lo: tuple[float, ...], hi: tuple[float, ...]
@@ -104,19 +108,33 @@ class Geometry:
         for axis, a, b in zip("xyz", lo, hi, strict=True):
             if a >= b:
                 raise RegionError(span, f"{what} is empty: along {axis} it has no positive extent")
-        return ir.Box(lo, hi)
+        # a center and size each within the limit may still reach beyond it
+        return ir.Box(_within(lo, span, what), _within(hi, span, what))
 
     def _polytope(self, shape: s.PolytopeSyntax, what: str) -> ir.Polytope:
         normals, offsets = [], []
         for halfspace in shape.halfspaces:
             normal = np.array(self.constants.vector(
                 halfspace.normal, DIMENSIONLESS, f"a face normal of {what}", self.dimension))
-            length = float(np.linalg.norm(normal))
+            length = math.hypot(*normal)  # inf rather than a warning on overflow
+            if abs(length - 1.0) <= 4e-16:
+                length = 1.0  # already unit (as unparse prints it): dividing would move it
+            if not np.isfinite(length):
+                raise RegionError(halfspace.normal.span, f"a face normal of {what} is too long")
             if length == 0:
                 raise RegionError(halfspace.normal.span, f"a face normal of {what} is zero")
             offset = self.constants.quantity(halfspace.offset, LENGTH,
                                              f"a face offset of {what}")
-            normals.append(tuple(float(v) for v in normal / length))
+            _within((offset / length,), halfspace.offset.span, what)
+            unit = normal / length
+            if any(0 < abs(v) < MIN_NORMAL_COMPONENT for v in unit):
+                # a solver would drop such a coefficient (or refuse it)
+                raise RegionError(
+                    halfspace.normal.span,
+                    f"a face normal of {what} mixes components too different in size (a "
+                    f"ratio beyond {number_text(1 / MIN_NORMAL_COMPONENT)})",
+                )
+            normals.append(tuple(float(v) for v in unit))
             offsets.append(offset / length)
         # A polytope must have an interior: a positive inscribed margin.
         if deepest_margin(np.array(normals), np.array(offsets)) <= 1e-9:
@@ -124,6 +142,9 @@ class Geometry:
         return ir.Polytope(tuple(normals), tuple(offsets))
 
     def _box_bound(self, node: s.Node, unit: str | None, what: str) -> float:
+        return _within((self._box_bound_si(node, unit, what),), node.span, what)[0]
+
+    def _box_bound_si(self, node: s.Node, unit: str | None, what: str) -> float:
         value = self.constants.number(node)
         if unit is not None:
             try:
@@ -176,7 +197,20 @@ class Geometry:
             return None
         position = self.constants.vector(declaration.position, LENGTH, "the start position",
                                          self.dimension)
+        _within(position, declaration.position.span, "the start position")
         rpy = (0.0, 0.0, 0.0)
         if declaration.rpy is not None:
             rpy = self.constants.vector(declaration.rpy, ANGLE, "the start roll, pitch, yaw")
         return ir.StartState(position, rpy)
+
+
+def _within(values: tuple[float, ...], span: SourceSpan, what: str) -> tuple[float, ...]:
+    """``values`` [m], else an error if one lies beyond `limits.MAX_COORDINATE` (a
+    workspace larger than that is a typo, and the planner's solvers cannot use it)."""
+    for value in values:
+        if not abs(value) <= MAX_COORDINATE:
+            raise RegionError(
+                span, f"{what} reaches {number_text(value)} m; coordinates are limited to "
+                f"{number_text(MAX_COORDINATE)} m",
+            )
+    return values

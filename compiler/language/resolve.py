@@ -22,6 +22,7 @@ from stlmission.compiler.language.declarations import (
     load_declarations,
 )
 from stlmission.compiler.language.errors import (
+    FormulaDepthError,
     IntervalError,
     MissionError,
     MissionFileError,
@@ -29,9 +30,11 @@ from stlmission.compiler.language.errors import (
     raise_collected,
 )
 from stlmission.compiler.language.expressions import Typed
-from stlmission.compiler.language.formulas import Formulas, check_grid
+from stlmission.compiler.language.formulas import Formulas, check_grid, check_samples
 from stlmission.compiler.language.geometry import Geometry
+from stlmission.compiler.language.limits import MAX_DEPTH
 from stlmission.compiler.language.plan_block import PlanBlock
+from stlmission.compiler.language.source_files import check_regular_file
 from stlmission.compiler.language.units import TIME
 from stlmission.compiler.semantics.signals import (
     PLAIN_SIGNAL,
@@ -42,6 +45,7 @@ from stlmission.compiler.semantics.signals import (
 )
 from stlmission.compiler.vehicles.files import load_vehicle_file
 from stlmission.compiler.vehicles.multirotor import VehicleError
+from stlmission.compiler.walk import formula_depth
 
 if TYPE_CHECKING:
     from stlmission.compiler.vehicles.kinematic import KinematicVehicle
@@ -89,14 +93,19 @@ def _vehicle_scope(file: str, declaration: s.VehicleDecl | None,
         return scope
     path = Path(file).parent / declaration.path
     try:
+        if path.exists():  # a missing file is the OSError below
+            check_regular_file(path, declaration.path, declaration.span, "a vehicle file")
         scope.vehicle = load_vehicle_file(path)
-    except OSError:
-        errors.append(MissionFileError(
-            declaration.span, f"cannot read the vehicle file '{declaration.path}'"
-        ))
+    except MissionFileError as error:
+        errors.append(error)
         return scope
     except (tomllib.TOMLDecodeError, VehicleError) as error:
         errors.append(MissionFileError(declaration.span, f"vehicle file: {error}"))
+        return scope
+    except (OSError, ValueError):  # ValueError: a NUL byte in the path
+        errors.append(MissionFileError(
+            declaration.span, f"cannot read the vehicle file '{declaration.path}'"
+        ))
         return scope
     scope.kind = scope.vehicle.kind
     if scope.kind in PLANNED_KINDS:
@@ -127,6 +136,7 @@ class _Mission:
         step = self._time_setting(constants, singles.get("step"), "step", everywhere)
         if horizon is not None and step is not None:
             # raised at once rather than collected, as the front end always has
+            check_samples(horizon, step, singles["horizon"].value.span)
             check_grid(horizon, step, singles["horizon"].value.span, "the horizon")
         vehicle_declaration = singles.get("vehicle")
         vehicle = _vehicle_scope(self.file, vehicle_declaration, self.errors)
@@ -190,16 +200,38 @@ class _Mission:
                      ) -> tuple[ir.Definition, ...]:
         """Every named formula but ``spec`` and ``critical``, each resolved once."""
         definitions: list[ir.Definition] = []
+        too_deep = False
         for name in found.defs:
-            value = self._guard(lambda n=name: formulas.definition(n))
+            try:
+                value = self._guard(lambda n=name: formulas.definition(n))
+            except RecursionError:  # a chain of names, each shallow, too deep together
+                if not any(isinstance(e, FormulaDepthError) for e in self.errors):
+                    self.errors.append(_too_deep(found.defs[name].name_span, name))
+                continue
             is_formula = value is not None and not isinstance(value, Typed)
+            # shallow in the text, too deep with the definitions it names put in; the
+            # first such name is reported, the names built on it would repeat it
+            if is_formula and not too_deep and formula_depth(value) > MAX_DEPTH:
+                self.errors.append(
+                    _too_deep(found.defs[name].name_span, name, formula_depth(value)))
+                too_deep = True
             if is_formula and name not in {"spec", "critical"}:
                 definitions.append(ir.Definition(name, value))
         return tuple(definitions)
 
-    def _each(self, table: Mapping[str, object], build: Callable[[str], T]) -> tuple[T, ...]:
-        built = (self._guard(lambda n=name: build(n)) for name in table)
-        return tuple(b for b in built if b is not None)
+    def _each(self, table: Mapping[str, s.Declaration], build: Callable[[str], T]
+              ) -> tuple[T, ...]:
+        built: list[T] = []
+        for name in table:
+            try:
+                value = self._guard(lambda n=name: build(n))
+            except RecursionError:  # params defined through a very long chain of params
+                # the rest would follow the same chain again, each as deep
+                self.errors.append(_too_deep(table[name].name_span, name))
+                break
+            if value is not None:
+                built.append(value)
+        return tuple(built)
 
     def _guard(self, build: Callable[[], T]) -> T | None:
         try:
@@ -207,3 +239,17 @@ class _Mission:
         except MissionError as error:
             self.errors.append(error)
             return None
+
+
+def _too_deep(span: SourceSpan, name: str, depth: int | None = None) -> FormulaDepthError:
+    """The error for a name whose value, with the names it uses put in, nests ``depth``
+    levels (None: so deep that resolving it ran out of Python's recursion limit)."""
+    if depth is None:
+        return FormulaDepthError(
+            span, f"'{name}' is defined through a chain of names too long to follow; "
+            f"shorten it (formulas may nest {MAX_DEPTH} levels)",
+        )
+    return FormulaDepthError(
+        span, f"'{name}' nests {depth} levels deep with the names it uses; the limit is "
+        f"{MAX_DEPTH}",
+    )

@@ -118,7 +118,18 @@ def _slice(pose: FramePose, start: int, stop: int) -> FramePose:
 
 
 def _as_signal(name: str, value) -> np.ndarray:
-    array = np.asarray(value, dtype=float)
+    """A user's samples as (width, K, N+1); empty or non-finite samples are refused (a NaN
+    would come back as a plausible-looking robustness)."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise MonitorError(f"signal '{name}' is not an array of numbers") from None
+    if array.size == 0:
+        raise MonitorError(f"signal '{name}' has no samples")
+    if not np.isfinite(array).all():
+        index = tuple(int(i) for i in np.argwhere(~np.isfinite(array))[0])
+        raise MonitorError(f"signal '{name}' has the non-finite value {array[index]} at "
+                           f"index {index if len(index) > 1 else index[0]}")
     if array.ndim == 1:
         return array[None, None, :]
     if array.ndim == 2:

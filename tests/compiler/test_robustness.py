@@ -15,6 +15,7 @@ from stlmission.compiler.semantics.bounds import robustness_bounds
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.compiler.semantics.robustness import (
     ExactSemantics,
+    MonitorError,
     SmoothSemantics,
     evaluate,
     robustness,
@@ -295,3 +296,18 @@ def test_bounds_over_every_pose_of_a_frame():
     assert bounds(ir.And((high, inside))) == (-np.inf, pytest.approx(0.3))
     assert bounds(ir.Or((high, inside))) == (pytest.approx(0.3), pytest.approx(1.0))
     assert bounds(high) == (pytest.approx(0.3), pytest.approx(0.3))
+
+
+# -- bad samples are refused, never scored ---------------------------------------------
+@pytest.mark.parametrize(("samples", "sentence"), [
+    (np.array([0.6, np.nan, 0.8]), "signal 'x' has the non-finite value nan at index 1"),
+    (np.array([[0.6, 0.7], [0.8, -np.inf]]),
+     "signal 'x' has the non-finite value -inf at index (1, 1)"),
+    (np.array([]), "signal 'x' has no samples"),
+    (["a", "b"], "signal 'x' is not an array of numbers"),
+])
+def test_bad_samples_are_a_monitor_error(samples, sentence):
+    formula = parse_formula("x >= 0.5", ["x"], 1.0)
+    with pytest.raises(MonitorError) as error:
+        robustness(formula, {"x": samples})
+    assert str(error.value) == sentence

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -10,8 +12,8 @@ import numpy as np
 from stlmission.compiler.language.unparse import definition_text, formula_text
 from stlmission.compiler.normalize import normalize
 from stlmission.compiler.walk import formula_horizon
-from stlmission.experiments.cli.main import UsageError, add_mission_command, parse_overrides
-from stlmission.experiments.trajectory_io import read_trajectory
+from stlmission.experiments.cli.main import add_mission_command, parse_overrides
+from stlmission.experiments.trajectory_grid import read_mission_trajectory
 from stlmission.mission import Mission, load_mission
 
 
@@ -79,15 +81,13 @@ def _param_value(param) -> str:
 
 def run_robustness(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission, parse_overrides(args.set))
-    try:
-        trajectory = read_trajectory(args.trajectory)
-    except (OSError, ValueError) as error:
-        raise UsageError(f"cannot read trajectory '{args.trajectory}': {error}") from None
-    try:
-        value = mission.robustness(trajectory)
-        margins = mission.margins(trajectory)
-    except ValueError as error:
-        raise UsageError(str(error)) from None
+    trajectory, note = read_mission_trajectory(args.trajectory, mission.compiled)
+    if note:
+        print(f"stlmission: note: {note}", file=sys.stderr)
+    value = mission.robustness(trajectory)
+    margins = mission.margins(trajectory)
+    if not math.isfinite(value):  # finite inputs give finite robustness: a bug, not input
+        raise RuntimeError(f"the robustness of {args.trajectory} is {value}")
     verdict = "satisfied" if value > 0 else "VIOLATED"
     print(f"robustness {value:.4f}  ({verdict})")
     print("margins (the smallest value each predicate has where the formula needs it):")

@@ -53,7 +53,9 @@ def test_missing_column_is_a_plain_error(specs, tmp_path, capsys):
 def test_unreadable_trajectory(specs, tmp_path, capsys):
     missing = tmp_path / "nothing.parquet"
     assert main(["robustness", str(specs / "handover.stl"), "--trajectory", str(missing)]) == 2
-    assert "cannot read trajectory" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err == (f"stlmission: error: {missing}: cannot read the trajectory: "
+                   "No such file or directory\n")
 
 
 def test_bad_set_syntax(specs, capsys):

@@ -19,6 +19,8 @@ from stlmission.compiler.vehicles.multirotor import (
     Vector3,
     Vehicle,
     VehicleError,
+    actuation_rank,
+    hover_forces,
 )
 
 if TYPE_CHECKING:
@@ -33,6 +35,9 @@ AXIS_NORM_TOLERANCE = 1e-6
 
 # Relative tolerance for symmetry of a full 3x3 inertia matrix.
 INERTIA_SYMMETRY_TOLERANCE = 1e-9
+
+# A multirotor flies only if its rotors control the thrust and the three torques.
+MIN_ACTUATION_RANK = 4
 
 VEHICLE_KINDS = ("multirotor",)
 TOP_LEVEL_KEYS = (
@@ -54,7 +59,8 @@ ROTOR_KEYS = ("position", "axis", "spin")
 def load_vehicle_file(path: str | Path) -> Vehicle | KinematicVehicle:
     """The vehicle a file describes: a `Vehicle` (multirotor) or, for the kinds of
     `signals.PLANNED_KINDS`, a `KinematicVehicle`. Raises OSError when the file cannot be
-    read, `tomllib.TOMLDecodeError` for invalid TOML and `VehicleError` for invalid content.
+    read and `VehicleError` (naming the file) for invalid TOML or content, including a
+    multirotor that cannot hover within its force bounds.
     The file is read on every call and parsed once per content, so an edited file is
     never answered from the cache."""
     resolved = Path(path).resolve()
@@ -63,7 +69,12 @@ def load_vehicle_file(path: str | Path) -> Vehicle | KinematicVehicle:
 
 @lru_cache(maxsize=32)
 def _parse(path: str, content: bytes) -> Vehicle | KinematicVehicle:
-    table = tomllib.loads(content.decode())
+    try:
+        table = tomllib.loads(content.decode())
+    except UnicodeDecodeError:
+        raise VehicleError(f"{path}: not a text (UTF-8) file") from None
+    except tomllib.TOMLDecodeError as error:
+        raise VehicleError(f"{path}: invalid TOML: {error}") from None
     if table.get("kind") in PLANNED_KINDS:
         # CasADi loads with the kinematic models only: a multirotor mission's `check` skips it
         from stlmission.compiler.vehicles.kinematic import kinematic_from_table
@@ -112,7 +123,7 @@ def vehicle_from_table(table: Mapping[str, Any], source: str) -> Vehicle:
         raise VehicleError(f"{source}: rotor: expected at least one [[rotor]] table")
     rotors = tuple(_rotor(entry, index, source) for index, entry in enumerate(rotor_tables))
 
-    return Vehicle(
+    vehicle = Vehicle(
         name=name,
         kind=kind,
         mass=mass,
@@ -125,6 +136,30 @@ def vehicle_from_table(table: Mapping[str, Any], source: str) -> Vehicle:
         rotors=rotors,
         source=source,
     )
+    _check_flyable(vehicle, source)
+    return vehicle
+
+
+def _check_flyable(vehicle: Vehicle, source: str) -> None:
+    """What the planner and the flight would otherwise find late: the weight is a finite
+    force, the rotors control thrust and three torques (allocation rank >= 4), and some
+    rotor forces within the bounds hold level hover (`multirotor.hover_forces`)."""
+    weight = vehicle.mass * vehicle.gravity
+    if not np.isfinite(weight):
+        raise VehicleError(f"{source}: mass, gravity: the weight m g is not a finite force "
+                           f"(mass {vehicle.mass} kg, gravity {vehicle.gravity} m/s^2)")
+    lift = vehicle.n_rotors * vehicle.force_max
+    if weight > lift:
+        raise VehicleError(
+            f"{source}: force_max: {vehicle.n_rotors} rotors of at most {vehicle.force_max} N "
+            f"cannot lift the weight m g = {weight:.4g} N")
+    rank = actuation_rank(vehicle)
+    if rank < MIN_ACTUATION_RANK:
+        raise VehicleError(
+            f"{source}: rotor: the {vehicle.n_rotors} rotor(s) control {rank} of the 6 "
+            f"wrench directions (allocation rank {rank}); a multirotor needs at least "
+            f"{MIN_ACTUATION_RANK}: the thrust and three torques")
+    hover_forces(vehicle)
 
 
 def _rotor(entry: Any, index: int, source: str) -> Rotor:

@@ -199,14 +199,16 @@ def kinematic_from_table(document: dict, source: str) -> KinematicVehicle:
     if kind not in PLANNED_KINDS:
         raise VehicleError(f"{source}: kind: expected one of {list(PLANNED_KINDS)}, got {kind!r}")
     d = 2 if kind == "unicycle" else document.get("dimension")
-    if d not in (2, 3):
+    if isinstance(d, bool) or not isinstance(d, int) or d not in (2, 3):
         raise VehicleError(f"{source}: dimension: a {kind} moves in 2 or 3 dimensions")
 
     def bounds(key: str, count: int) -> tuple[np.ndarray, np.ndarray]:
         value = document.get(key)
         if value is None:
             return np.full(count, -np.inf), np.full(count, np.inf)
-        array = np.asarray(value, dtype=float)
+        array = _numbers(value, key, source)
+        if np.any(np.isnan(array)):
+            raise VehicleError(f"{source}: {key}: a bound is nan")
         if array.shape == (2,):
             array = np.tile(array, (count, 1))
         if array.shape != (count, 2):
@@ -228,8 +230,8 @@ def kinematic_from_table(document: dict, source: str) -> KinematicVehicle:
     input_lower, input_upper = (np.concatenate([b[i] for b in control]) for i in (0, 1))
 
     def cost(key: str, count: int) -> np.ndarray:
-        array = np.asarray(document.get(key, np.zeros(count)), dtype=float)
-        if array.shape != (count,) or np.any(array < 0):
+        array = _numbers(document.get(key, [0.0] * count), key, source)
+        if array.shape != (count,) or not np.all((array >= 0) & np.isfinite(array)):
             raise VehicleError(f"{source}: {key}: expected {count} numbers >= 0")
         return array
 
@@ -238,3 +240,18 @@ def kinematic_from_table(document: dict, source: str) -> KinematicVehicle:
         state_lower=lower, state_upper=upper, input_lower=input_lower,
         input_upper=input_upper, state_cost=cost("state_cost", lower.size),
         input_cost=cost("input_cost", input_lower.size))
+
+
+def _numbers(value: object, key: str, source: str) -> np.ndarray:
+    """A (nested) list of TOML numbers as floats; anything else is a `VehicleError`."""
+    def numeric(item: object) -> bool:
+        if isinstance(item, list):
+            return all(numeric(each) for each in item)
+        return isinstance(item, int | float) and not isinstance(item, bool)
+
+    if not isinstance(value, list) or not numeric(value):
+        raise VehicleError(f"{source}: {key}: expected a list of numbers, got {value!r}")
+    try:
+        return np.asarray(value, dtype=float)
+    except ValueError:  # ragged lists
+        raise VehicleError(f"{source}: {key}: the lists have different lengths") from None

@@ -179,10 +179,12 @@ def hover_forces(vehicle: Vehicle) -> np.ndarray:
     """
     G = allocation_matrix(vehicle)
     weight = np.array([0.0, 0.0, vehicle.mass * vehicle.gravity, 0.0, 0.0, 0.0])
-    tolerance = HOVER_WRENCH_TOLERANCE * max(1.0, float(np.linalg.norm(weight)))
+    tolerance = HOVER_WRENCH_TOLERANCE * max(1.0, vehicle.mass * vehicle.gravity)  # |weight|
 
-    forces = np.linalg.pinv(G) @ weight
-    if np.linalg.norm(G @ forces - weight) > tolerance:
+    with np.errstate(all="ignore"):  # absurd magnitudes overflow: reported below
+        forces = np.linalg.pinv(G) @ weight
+        residual = float(np.linalg.norm(G @ forces - weight))
+    if not np.all(np.isfinite(forces)) or not residual <= tolerance:
         raise VehicleError(
             f"{vehicle.source or vehicle.name}: rotor: the rotors cannot produce the "
             f"hover wrench {weight.tolist()} (allocation rank {actuation_rank(vehicle)})"

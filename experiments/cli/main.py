@@ -2,20 +2,22 @@
 
 Subcommands register themselves from their own modules (``register(subparsers)``);
 a mission error prints ``file:line:col: error: message``, the source line and a caret,
-and exits with status 2.
+any other bad input one ``stlmission: error:`` sentence, both with exit status 2; any
+other exception one ``stlmission: internal error:`` line and status 3 (docs/cli.md).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import io
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from stlmission.compiler.language.errors import MissionError, MissionErrors, PlanningError
-from stlmission.compiler.semantics.signals import TrajectoryError
-from stlmission.compiler.vehicles.multirotor import VehicleError
+from stlmission import __version__
+from stlmission.compiler.language.errors import MissionError, MissionErrors
 
 # Subcommand -> the module that registers it (`register(subparsers)`). Only the module of
 # the command being run is imported, so `stlmission check` does not load CasADi,
@@ -30,7 +32,32 @@ COMMANDS = {
     "report": "stlmission.experiments.cli.sweep",
 }
 
-EXIT_MISSION_ERROR = 2
+EXIT_SATISFIED = 0
+EXIT_VIOLATED = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL_ERROR = 3
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for `yes | head`
+
+EXIT_CODES = """\
+exit status:
+  0  ok: the mission is well formed, the trajectory satisfies it, the plan is verified
+  1  the trajectory violates the mission, the plan is not verified, or a flight failed
+  2  bad input: the mission, a vehicle, trajectory or config file, or the command line
+  3  internal error (a bug: please report it; STLMISSION_DEBUG=1 shows the traceback)
+"""
+
+# module -> its error classes that mean bad input (one sentence, exit 2); `MissionError`
+# and its subclasses (SweepConfigError among them) print with their source line instead.
+PROJECT_ERRORS = {
+    "stlmission.compiler.semantics.signals": ("TrajectoryError", "VehicleKindError"),
+    "stlmission.compiler.semantics.expressions": ("MonitorError",),
+    "stlmission.compiler.vehicles.multirotor": ("VehicleError",),
+    "stlmission.compiler.language.errors": ("PlanningError",),
+    "stlmission.compiler.language.units": ("UnitError",),
+    "stlmission.runtime.config": ("RuntimeConfigError",),
+    "stlmission.runtime.disturbances": ("DisturbanceError",),
+    "stlmission.experiments.sweep.keys": ("SweepConfigError",),
+}
 
 
 class UsageError(Exception):
@@ -38,26 +65,76 @@ class UsageError(Exception):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    """Run one command; the exit status (`EXIT_CODES`). A pipe closed by the reader
+    (``| head``) ends the command quietly with 141, as a process killed by SIGPIPE."""
+    try:
+        code = _run(list(sys.argv[1:] if argv is None else argv))
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+        return code
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_BROKEN_PIPE
+
+
+def _run(argv: list[str]) -> int:
     command = next((a for a in argv if not a.startswith("-")), None)
     parser = build_parser(command)
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as stop:  # --help, --version (0) and argparse's usage errors (2)
+        return stop.code if isinstance(stop.code, int) else EXIT_BAD_INPUT
     if not hasattr(args, "run"):
         parser.print_help()
-        return EXIT_MISSION_ERROR
+        return EXIT_BAD_INPUT
     try:
         return int(args.run(args) or 0)
     except MissionError as error:
         errors = error.errors if isinstance(error, MissionErrors) else [error]
         for each in errors:
             print(render_error(each), file=sys.stderr)
-        return EXIT_MISSION_ERROR
-    except (UsageError, VehicleError, PlanningError, TrajectoryError) as error:
-        print(f"stlmission: error: {error}", file=sys.stderr)
-        return EXIT_MISSION_ERROR
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("stlmission: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        raise
+    except Exception as error:
+        if isinstance(error, (UsageError, *project_errors())):
+            print(f"stlmission: error: {one_line(error)}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        if os.environ.get("STLMISSION_DEBUG") == "1":
+            raise
+        print(f"stlmission: internal error: {type(error).__name__}: {one_line(error)} "
+              "(please report; rerun with STLMISSION_DEBUG=1 for the traceback)",
+              file=sys.stderr)
+        return EXIT_INTERNAL_ERROR
+
+
+def project_errors() -> tuple[type[Exception], ...]:
+    """The bad-input error classes of the modules this command has loaded (an error class
+    whose module was never imported cannot have been raised: looking them up in
+    `sys.modules` keeps `check` from importing CasADi or the runtime)."""
+    classes: list[type[Exception]] = []
+    for module, names in PROJECT_ERRORS.items():
+        loaded = sys.modules.get(module)
+        classes += [getattr(loaded, name) for name in names if hasattr(loaded, name)]
+    return tuple(classes)
+
+
+def one_line(error: BaseException) -> str:
+    """An error's message on one line (its first; the class name when it has none)."""
+    lines = str(error).strip().splitlines()
+    return lines[0] if lines else type(error).__name__
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so the interpreter's final flush into the closed pipe
+    raises nothing (the Python documentation's recipe for SIGPIPE)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, io.UnsupportedOperation):  # stdout is not a file
+        pass
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -65,7 +142,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stlmission",
         description="Plan, verify and stress-test STL missions for aerial robots.",
+        epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    parser.add_argument("--version", action="version", version=f"stlmission {__version__}")
     subparsers = parser.add_subparsers(title="commands")
     modules = [COMMANDS[command]] if command in COMMANDS else dict.fromkeys(COMMANDS.values())
     for name in modules:

@@ -228,12 +228,13 @@ def test_tilted_hover_shares_the_weight_equally(tilted: Vehicle) -> None:
     np.testing.assert_allclose(hover_forces(tilted), expected, rtol=1e-12)
 
 
-def test_hover_outside_the_force_bounds_raises(tmp_path: Path) -> None:
+def test_hover_outside_the_force_bounds_is_rejected_when_the_file_loads(tmp_path: Path) -> None:
     # 10 kg needs 98 N, more than 6 x 11.5 N.
     path = tmp_path / "heavy.toml"
     path.write_text(FLAT.read_text().replace("mass = 2.25", "mass = 10.0"))
-    with pytest.raises(VehicleError, match="no rotor forces in"):
-        hover_forces(load_vehicle(path))
+    with pytest.raises(VehicleError, match="force_max: 6 rotors of at most 11.5 N cannot "
+                                           "lift the weight m g = 98.1 N"):
+        load_vehicle(path)
     # The tilted hex's G is square and invertible, so its 3.91 N per rotor is the only
     # hover solution; a 4 N lower bound excludes it.
     lifted = tmp_path / "lifted.toml"

@@ -15,7 +15,9 @@ from __future__ import annotations
 import hashlib
 import os
 import subprocess
+import sys
 import tempfile
+import time
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -25,6 +27,9 @@ import casadi
 __all__ = ["NO_COMPILE_VARIABLE", "cache_directory", "compile_enabled", "compiled_library"]
 
 NO_COMPILE_VARIABLE = "STLMISSION_NO_COMPILE"
+
+# What a cache kind's library computes, for the one line a first (slow) build prints.
+BUILT_FOR = {"planner": "the vehicle's dynamics", "replanner": "the recovery problem"}
 
 
 def compile_enabled(requested: bool = True) -> bool:
@@ -46,7 +51,8 @@ def compiled_library(name: str, functions: Callable[[], Sequence[casadi.Function
                      enabled: bool = True) -> Path | None:
     """The shared library of ``functions()`` (built only when not cached; the callable
     defers costly derivative construction), cached under `cache_directory` ``kind`` by
-    ``key``; None with a warning when it cannot be built. ``$CC`` names the compiler (gcc).
+    ``key``; None with a warning when it cannot be built. A build prints one line to
+    stderr before and one with its time [s] after. ``$CC`` names the compiler (gcc).
     None without a warning when `compile_enabled` ``(enabled)`` is false."""
     if not compile_enabled(enabled):
         return None
@@ -56,6 +62,11 @@ def compiled_library(name: str, functions: Callable[[], Sequence[casadi.Function
     library = directory / f"{name}_{digest}.so"
     if library.exists():
         return library
+    what = BUILT_FOR.get(kind, name)
+    # a build takes about a minute: say so, or the first `plan` on a machine looks hung
+    print(f"stlmission: compiling {what} (once per machine, about a minute) ...",
+          file=sys.stderr, flush=True)
+    started = time.perf_counter()
     try:
         directory.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=directory) as scratch:
@@ -72,6 +83,8 @@ def compiled_library(name: str, functions: Callable[[], Sequence[casadi.Function
             subprocess.run([os.environ.get("CC", "gcc"), *flags, str(Path(scratch) / f"{name}.c"),
                             "-o", str(built)], check=True, capture_output=True)
             os.replace(built, library)  # atomic: a concurrent process never sees half
+        print(f"stlmission: compiled {what} in {time.perf_counter() - started:.0f} s "
+              f"(cached in {directory})", file=sys.stderr, flush=True)
         return library
     except (OSError, subprocess.CalledProcessError, RuntimeError) as error:
         warnings.warn(f"{name} not compiled ({error}); using CasADi's virtual machine, which "

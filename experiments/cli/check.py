@@ -43,7 +43,8 @@ def describe(mission: Mission) -> str:
         f"trajectory: {m.steps + 1} samples, step {m.step:g} s, horizon {m.horizon:g} s"
         + ("  (extend hold)" if m.extend_hold else ""),
         f"formula horizon: {horizon} steps ({horizon * m.step:g} s)",
-        "params: " + ", ".join(f"{p.name}={_param_value(p)}" for p in m.params),
+        *vehicle_lines(mission),
+        *param_lines(m.params),
         "",
         "normalised formula (negation normal form, intervals in steps):",
         "  " + formula_text(mission.formula, names),
@@ -71,12 +72,48 @@ def _option_text(value: bool | int | float | str) -> str:
         value, float) else str(value)
 
 
-def _param_value(param) -> str:
-    from stlmission.compiler.language.units import format_quantity
+def param_lines(params) -> list[str]:
+    """One line per param: its value in SI units (angles also in degrees), a choice with
+    its alternatives; how to override them."""
+    if not params:
+        return ["params: (none)"]
+    lines = ["params (override with --set NAME=VALUE):"]
+    width = max(len(p.name) for p in params)
+    for param in params:
+        lines.append(f"  {param.name:<{width}}  {param_value(param)}")
+    return lines
+
+
+def param_value(param) -> str:
+    """``0.4 m/s``, ``0.523599 rad (30 deg)``, ``left  (choice of left, front, above)``."""
+    from stlmission.compiler.language.units import ANGLE, si_unit
 
     if param.choices:
-        return str(param.value)
-    return format_quantity(param.value, param.dimension).replace(" ", "")
+        return f"{param.value}  (choice of {', '.join(param.choices)})"
+    unit = si_unit(param.dimension) if param.dimension is not None else ""
+    text = f"{param.value:.6g}" + (f" {unit}" if unit else "")
+    if param.dimension == ANGLE:
+        text += f" ({math.degrees(param.value):.6g} deg)"
+    return text
+
+
+def vehicle_lines(mission: Mission) -> list[str]:
+    """The vehicle file's summary: what the planner and the flight will use."""
+    vehicle = mission.compiled.vehicle
+    if vehicle is None:
+        return ["vehicle: (none; robustness only)"]
+    where = mission.vehicle_path
+    if mission.ir.vehicle_kind != "multirotor":
+        return [f"vehicle: {vehicle.name} ({where}), a {vehicle.dimension}-D {vehicle.kind}"]
+    from stlmission.compiler.vehicles.multirotor import actuation_rank, hover_forces
+
+    hover = hover_forces(vehicle)
+    return [
+        f"vehicle: {vehicle.name} ({where}), {vehicle.n_rotors} rotors, mass "
+        f"{vehicle.mass:.6g} kg, rotor force {vehicle.force_min:.6g}..{vehicle.force_max:.6g}"
+        f" N, allocation rank {actuation_rank(vehicle)}, hover {hover.min():.4g}.."
+        f"{hover.max():.4g} N per rotor",
+    ]
 
 
 def run_robustness(args: argparse.Namespace) -> int:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import tempfile
 from pathlib import Path
 
 from stlmission.compiler.planning.options import PlannerOptions
@@ -19,6 +20,8 @@ def register(subparsers) -> None:
     plan.add_argument("--energy-weight", "-w", type=float, default=None,
                       help="w of `minimize w * energy - robustness` (default: the mission's)")
     plan.add_argument("--kappa", type=float, default=None, help="robustness >= kappa")
+    plan.add_argument("--smoothing", type=float, default=None,
+                      help="the smooth robustness' sharpness k > 0 (default: the mission's)")
     plan.add_argument("--option", action="append", metavar="NAME=VALUE", default=None,
                       help="a planner option over the plan block's (repeatable; "
                            "docs/planner.md lists them)")
@@ -29,8 +32,11 @@ def register(subparsers) -> None:
 
 
 def run_plan(args: argparse.Namespace) -> int:
+    check_numbers(args)
     mission = load_mission(args.mission, parse_overrides(args.set))
     options = planner_options(mission, args.option)
+    out = args.out or Path("out") / mission.name
+    check_output_folder(out, "--out" if args.out else "the output folder")
     warm_start = start_warm_start(mission, options)
     # the planner's, the exact evaluator's (its windows) and pandas' libraries load while
     # the MILP runs; matplotlib only once the plan is written
@@ -39,8 +45,8 @@ def run_plan(args: argparse.Namespace) -> int:
     import stlmission.compiler.planning.planner  # noqa: F401
     from stlmission.experiments.trajectory_io import write_table_atomic
     plan = mission.plan(method=args.method, energy_weight=args.energy_weight,
-                        kappa=args.kappa, warm_start=warm_start(), options=options)
-    out = args.out or Path("out") / mission.name
+                        kappa=args.kappa, smoothing=args.smoothing,
+                        warm_start=warm_start(), options=options)
     out.mkdir(parents=True, exist_ok=True)
     summary = plan.summary
     summary["mission"] = str(mission.path)
@@ -58,6 +64,37 @@ def run_plan(args: argparse.Namespace) -> int:
         written.append(out / "plan.png")
     print("wrote " + ", ".join(str(p) for p in written))
     return 0 if plan.success else 1
+
+
+def check_numbers(args: argparse.Namespace) -> None:
+    """The numeric flags are finite and in range; else a `UsageError` naming the flag."""
+    checks = (("--kappa", args.kappa, None, "a finite number"),
+              ("--energy-weight", args.energy_weight, 0.0, "a finite number >= 0"),
+              ("--smoothing", args.smoothing, 0.0, "a finite number > 0"))
+    for flag, value, lowest, wanted in checks:
+        if value is None:
+            continue
+        in_range = lowest is None or (value > lowest if flag == "--smoothing"
+                                      else value >= lowest)
+        if not math.isfinite(value) or not in_range:
+            raise UsageError(f"{flag}: expected {wanted}, got {value:g}")
+
+
+def check_output_folder(out: Path, flag: str) -> None:
+    """``out`` is a folder or can be made one, and a file can be written in it: checked
+    before a solve that may take minutes (a `UsageError` naming ``flag`` otherwise)."""
+    existing = out
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if existing.exists() and not existing.is_dir():
+        what = "is a file" if existing == out else f"is under the file {existing}"
+        raise UsageError(f"{flag}: {out} {what}; give a folder for the plan's files")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as error:
+        raise UsageError(f"{flag}: cannot write in {existing}: "
+                         f"{error.strerror or error}") from None
 
 
 def planner_options(mission: Mission, items: list[str] | None) -> PlannerOptions | None:
@@ -106,8 +143,12 @@ def _optimum(plan) -> str:
 
 
 def _energy(plan) -> str:
+    """The energy with its unit: the paper's stage cost summed over the samples, in N Hz
+    (rotors: c_f Omega^1.5, Omega [Hz^2]) plus J (kinetic), or the quadratic running cost
+    of a kinematic vehicle file (no unit)."""
     if math.isnan(plan.peak_rotor_speed):  # no rotors: the quadratic running cost
-        return f"energy (running cost) {plan.energy:.4f}, "
-    return (f"energy {plan.energy:.1f} ({plan.energy_normalised:.4f} of hovering), peak rotor "
+        return (f"energy (running cost) {plan.energy:.4f} (sum of x'Qx + u'Ru, no unit), ")
+    return (f"energy {plan.energy:.1f} paper units (sum over samples of c_f Omega^1.5 [N Hz]"
+            f" + kinetic energy [J]; {plan.energy_normalised:.4f} of hovering), peak rotor "
             f"speed {plan.peak_rotor_speed:.1f} Hz, ")
 

@@ -15,7 +15,21 @@ def test_check_prints_normal_form_horizon_predicates_and_critical(specs, capsys)
     assert "always[0 steps, 170 steps]" in out
     assert "vis := " in out and "ho := position in handover" in out
     assert "critical: ws and obs and beh" in out
-    assert "approach=front" in out
+    assert "\n  approach   front  (choice of left, front, above)\n" in out
+
+
+def test_check_lists_the_params_with_units_and_the_vehicle(specs, capsys):
+    assert main(["check", str(specs / "handover.stl"), "--set", "v_max=0.3 m/s"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    start = lines.index("params (override with --set NAME=VALUE):")
+    params = dict(line.split(None, 1) for line in lines[start + 1:start + 14])
+    assert params["v_max"] == "0.3 m/s"  # not 0.30000000000000004
+    assert params["gamma"] == "0.523599 rad (30 deg)"
+    assert params["w"] == "0.5"
+    assert params["sigma2_xy"] == "0.125 m^2"
+    vehicle = next(line for line in lines if line.startswith("vehicle: "))
+    assert vehicle.endswith("6 rotors, mass 2.25 kg, rotor force 0.29..11.5 N, allocation "
+                            "rank 6, hover 3.915..3.915 N per rotor")
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
@@ -61,3 +75,159 @@ def test_unreadable_trajectory(specs, tmp_path, capsys):
 def test_bad_set_syntax(specs, capsys):
     assert main(["check", str(specs / "handover.stl"), "--set", "v_max"]) == 2
     assert "--set expects name=value" in capsys.readouterr().err
+
+
+def test_version_prints_the_package_version(capsys):
+    from stlmission import __version__
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out == f"stlmission {__version__}\n"
+
+
+def test_help_lists_the_exit_codes(capsys):
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert "exit status:\n  0  ok:" in out
+    assert "\n  1  the trajectory violates the mission" in out
+    assert "\n  2  bad input" in out
+    assert "\n  3  internal error" in out
+
+
+class ClosedPipe:
+    """stdout after the reader went away (``stlmission check ... | head -1``)."""
+
+    def write(self, text: str) -> int:
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def flush(self) -> None:
+        raise BrokenPipeError(32, "Broken pipe")
+
+
+def test_a_closed_pipe_ends_quietly_with_141(specs, monkeypatch, capsys):
+    monkeypatch.setattr("sys.stdout", ClosedPipe())
+    assert main(["check", str(specs / "handover.stl")]) == 141
+    assert capsys.readouterr().err == ""
+
+
+def test_a_closed_pipe_in_a_real_process_prints_nothing(specs):
+    import os
+    import subprocess
+    import sys
+
+    read, write = os.pipe()
+    os.close(read)  # every write into the pipe fails with EPIPE
+    try:
+        done = subprocess.run(
+            [sys.executable, "-m", "stlmission.experiments.cli.main", "check",
+             str(specs / "handover.stl")], stdout=write, stderr=subprocess.PIPE, text=True,
+            timeout=120)
+    finally:
+        os.close(write)
+    assert (done.returncode, done.stderr) == (141, "")
+
+
+def test_an_unexpected_exception_is_one_internal_error_line_and_exit_3(specs, monkeypatch,
+                                                                       capsys):
+    def broken(mission):
+        raise ZeroDivisionError("float division by zero")
+
+    monkeypatch.setattr("stlmission.experiments.cli.check.describe", broken)
+    monkeypatch.delenv("STLMISSION_DEBUG", raising=False)
+    assert main(["check", str(specs / "handover.stl")]) == 3
+    assert capsys.readouterr().err == (
+        "stlmission: internal error: ZeroDivisionError: float division by zero (please "
+        "report; rerun with STLMISSION_DEBUG=1 for the traceback)\n")
+    monkeypatch.setenv("STLMISSION_DEBUG", "1")
+    with pytest.raises(ZeroDivisionError):
+        main(["check", str(specs / "handover.stl")])
+
+
+@pytest.mark.parametrize(("module", "name"), [
+    ("stlmission.runtime.config", "RuntimeConfigError"),
+    ("stlmission.runtime.disturbances", "DisturbanceError"),
+    ("stlmission.compiler.semantics.expressions", "MonitorError"),
+    ("stlmission.compiler.language.units", "UnitError"),
+    ("stlmission.compiler.language.errors", "PlanningError"),
+    ("stlmission.compiler.vehicles.multirotor", "VehicleError"),
+    ("stlmission.compiler.semantics.signals", "TrajectoryError"),
+])
+def test_every_project_error_is_one_error_line_and_exit_2(specs, monkeypatch, capsys,
+                                                          module, name):
+    import importlib
+
+    error = getattr(importlib.import_module(module), name)
+
+    def failing(mission):
+        raise error("the input is wrong here")
+
+    monkeypatch.setattr("stlmission.experiments.cli.check.describe", failing)
+    assert main(["check", str(specs / "handover.stl")]) == 2
+    assert capsys.readouterr().err == "stlmission: error: the input is wrong here\n"
+
+
+def test_check_does_not_load_casadi_or_the_runtime(specs):
+    import subprocess
+    import sys
+
+    code = ("import sys; from stlmission.experiments.cli.main import main; "
+            f"main(['check', {str(specs / 'handover.stl')!r}]); "
+            "print(sorted(m for m in ('casadi', 'stlmission.runtime.config', 'dask') "
+            "if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert done.stdout.splitlines()[-1] == "[]"
+
+
+@pytest.mark.parametrize(("flag", "value", "expected"), [
+    ("--kappa", "nan", "--kappa: expected a finite number, got nan"),
+    ("--kappa", "inf", "--kappa: expected a finite number, got inf"),
+    ("--energy-weight", "-0.5", "--energy-weight: expected a finite number >= 0, got -0.5"),
+    ("--energy-weight", "1e999", "--energy-weight: expected a finite number >= 0, got inf"),
+    ("--smoothing", "0", "--smoothing: expected a finite number > 0, got 0"),
+    ("--smoothing", "-inf", "--smoothing: expected a finite number > 0, got -inf"),
+])
+def test_plan_refuses_a_non_finite_or_out_of_range_number(specs, tmp_path, capsys, flag, value,
+                                                          expected):
+    out = tmp_path / "plan"
+    assert main(["plan", str(specs / "handover.stl"), f"{flag}={value}", "--out", str(out)]) == 2
+    assert capsys.readouterr().err == f"stlmission: error: {expected}\n"
+    assert not out.exists()
+
+
+def test_plan_refuses_an_out_that_is_a_file_before_solving(specs, tmp_path, capsys):
+    existing = tmp_path / "notes.txt"
+    existing.write_text("mine")
+    assert main(["plan", str(specs / "handover.stl"), "--out", str(existing)]) == 2
+    assert capsys.readouterr().err == (
+        f"stlmission: error: --out: {existing} is a file; give a folder for the plan's "
+        "files\n")
+    assert existing.read_text() == "mine"
+    below = existing / "plan"
+    assert main(["plan", str(specs / "handover.stl"), "--out", str(below)]) == 2
+    assert capsys.readouterr().err == (
+        f"stlmission: error: --out: {below} is under the file {existing}; give a folder "
+        "for the plan's files\n")
+
+
+def test_plan_refuses_an_unwritable_out_before_solving(specs, capsys):
+    # /proc takes no new files, even from root
+    assert main(["plan", str(specs / "handover.stl"), "--out", "/proc/stlmission/plan"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("stlmission: error: --out: cannot write in /proc: ")
+    assert len(err.splitlines()) == 1
+
+
+def test_parquet_outputs_get_the_mode_of_a_plain_file(tmp_path):
+    import os
+
+    from stlmission.experiments.trajectory_io import write_table_atomic
+
+    previous = os.umask(0o022)
+    try:
+        write_table_atomic(pd.DataFrame({"t": [0.0, 0.1]}), tmp_path / "t.parquet")
+        plain = tmp_path / "plain.txt"
+        plain.write_text("x")
+    finally:
+        os.umask(previous)
+    assert (tmp_path / "t.parquet").stat().st_mode & 0o777 == 0o644
+    assert plain.stat().st_mode & 0o777 == 0o644

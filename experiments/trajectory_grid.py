@@ -63,6 +63,8 @@ def on_mission_grid(table: pd.DataFrame, mission: CompiledMission, source: str,
     values = {name: _numeric(table, name, source) for name in dict.fromkeys(needed)}
     for name, column in values.items():
         _check_finite(column, name, t, source)
+    for name in _forces_under_a_root(mission, table.columns):
+        _check_not_negative(values[name], name, t, source)
     step, steps = mission.step, mission.steps
     _check_times(t, step, steps, source)
     grid = np.arange(steps + 1) * step
@@ -120,14 +122,36 @@ def mission_columns(mission: CompiledMission, available: Iterable[str] = ()) -> 
     return list(dict.fromkeys(out))
 
 
+def _forces_under_a_root(mission: CompiledMission, available: Iterable[str]) -> list[str]:
+    """The rotor-force columns rotor speeds come from (sqrt(xi / c_f)): none when the
+    formula reads no rotor speed or the table has them."""
+    names = signal_names(mission.source.spec)
+    if mission.source.critical is not None:
+        names |= signal_names(mission.source.critical)
+    speeds = rotor_columns("rotor_speed", mission.rotor_count)
+    if "rotor_speed" not in names or set(available).issuperset(speeds):
+        return []
+    return list(rotor_columns("xi", mission.rotor_count))
+
+
+def _check_not_negative(column: np.ndarray, name: str, t: np.ndarray, source: str) -> None:
+    bad = np.flatnonzero(column < 0)
+    if len(bad):
+        row = int(bad[0])
+        raise TrajectoryError(
+            f"{source}: row {row + 1} (t = {t[row]:g} s): column '{name}' is "
+            f"{column[row]:g}; a rotor force is >= 0 N (its rotor speed is sqrt(xi / c_f))")
+
+
 def _require_columns(table: pd.DataFrame, names: list[str], source: str) -> None:
-    present = {str(c) for c in table.columns}
+    present = [str(c) for c in table.columns]
     missing = [n for n in dict.fromkeys(names) if n not in present]
     if missing:
-        raise TrajectoryError(
-            f"{source}: the trajectory has no column "
-            f"{', '.join(repr(m) for m in missing)} (it has {len(present)} columns: "
-            f"{', '.join(sorted(present)[:8])}{' ...' if len(present) > 8 else ''})")
+        named = ", ".join(repr(m) for m in missing[:4])
+        more = f" and {len(missing) - 4} more the mission reads" if len(missing) > 4 else ""
+        shown = ", ".join(repr(c) for c in present[:6]) + (" ..." if len(present) > 6 else "")
+        raise TrajectoryError(f"{source}: the trajectory has no column {named}{more} (its "
+                              f"{len(present)} column(s): {shown})")
 
 
 def _numeric(table: pd.DataFrame, name: str, source: str) -> np.ndarray:

@@ -27,10 +27,21 @@ def read_trajectory(path: Path) -> pd.DataFrame:
     try:
         if path.suffix == ".parquet":
             return pd.read_parquet(path)
-        return pd.read_csv(path)
+        table = pd.read_csv(path)
     except (OSError, ValueError) as error:  # pandas' and pyarrow's parse errors
         raise TrajectoryError(f"{path}: cannot read the trajectory: {_reason(error)}"
                               ) from None
+    _reject_repeated_columns(table, path)
+    return table
+
+
+def _reject_repeated_columns(table: pd.DataFrame, path: Path) -> None:
+    """pandas renames a CSV's second `p_x` column `p_x.1`: which one is the trajectory's?"""
+    names = {str(c) for c in table.columns}
+    for name in table.columns:
+        base, dot, number = str(name).rpartition(".")
+        if dot and number.isdigit() and base in names:
+            raise TrajectoryError(f"{path}: the header names column '{base}' twice")
 
 
 def _reason(error: Exception) -> str:

@@ -11,9 +11,10 @@ import numpy as np
 
 from stlmission.compiler.language.unparse import definition_text, formula_text
 from stlmission.compiler.normalize import normalize
+from stlmission.compiler.semantics.signals import TrajectoryError
 from stlmission.compiler.walk import formula_horizon
 from stlmission.experiments.cli.main import add_mission_command, parse_overrides
-from stlmission.experiments.trajectory_grid import read_mission_trajectory
+from stlmission.experiments.trajectory_grid import mission_columns, read_mission_trajectory
 from stlmission.mission import Mission, load_mission
 
 
@@ -121,16 +122,36 @@ def run_robustness(args: argparse.Namespace) -> int:
     trajectory, note = read_mission_trajectory(args.trajectory, mission.compiled)
     if note:
         print(f"stlmission: note: {note}", file=sys.stderr)
-    value = mission.robustness(trajectory)
-    margins = mission.margins(trajectory)
-    if not math.isfinite(value):  # finite inputs give finite robustness: a bug, not input
-        raise RuntimeError(f"the robustness of {args.trajectory} is {value}")
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is reported below
+        value = mission.robustness(trajectory)
+        margins = mission.margins(trajectory)
+    if not math.isfinite(value) or any(math.isnan(m) or m == -math.inf
+                                       for m in margins.values()):
+        raise overflow_error(trajectory, mission, args.trajectory)
     verdict = "satisfied" if value > 0 else "VIOLATED"
-    print(f"robustness {value:.4f}  ({verdict})")
+    print(f"robustness {score_text(value)}  ({verdict})")
     print("margins (the smallest value each predicate has where the formula needs it):")
     width = max((len(n) for n in margins), default=0)
     for name, margin in margins.items():
         flag = "" if not np.isfinite(margin) or margin > 0 else "  <- fails"
-        shown = "not needed" if not np.isfinite(margin) else f"{margin:.4f}"
+        shown = "not needed" if not np.isfinite(margin) else score_text(margin)
         print(f"  {name:<{width}}  {shown}{flag}")
     return 0 if value > 0 else 1
+
+
+def overflow_error(trajectory, mission: Mission, source: Path) -> TrajectoryError:
+    """Finite samples whose robustness is not finite: a value so large that squaring or
+    subtracting it overflows. The error names the largest one."""
+    columns = [c for c in mission_columns(mission.compiled, trajectory.columns)
+               if c in trajectory.columns]
+    magnitudes = trajectory[columns].abs()
+    column = str(magnitudes.max().idxmax())
+    row = int(magnitudes[column].to_numpy().argmax())
+    return TrajectoryError(
+        f"{source}: row {row + 1} (t = {trajectory['t'].iloc[row]:g} s): column '{column}' "
+        f"is {trajectory[column].iloc[row]:g}, too large: the robustness overflows")
+
+
+def score_text(value: float) -> str:
+    """A robustness or margin: 4 decimals, or 6 significant digits when it is huge."""
+    return f"{value:.4f}" if abs(value) < 1e6 else f"{value:.6g}"

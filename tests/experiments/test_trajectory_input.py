@@ -181,3 +181,29 @@ def test_robustness_of_nan_samples_is_an_error_not_nan(flight, tmp_path, capsys)
     assert code == 2 and "nan" not in out
     assert err == (f"stlmission: error: {path}: row 21 (t = 2 s): column 'p_x' is empty or "
                    "NaN; a trajectory's values must be finite numbers\n")
+
+
+def test_a_column_named_twice_is_refused(flight, tmp_path, capsys):
+    path = tmp_path / "twice.csv"
+    text = FLIGHT.read_text().replace(",p_y,", ",p_x,", 1)
+    path.write_text(text)
+    code, out, err = run_robustness(path, capsys)
+    assert (code, out) == (2, "")
+    assert err == f"stlmission: error: {path}: the header names column 'p_x' twice\n"
+
+
+def test_a_file_that_is_no_table_is_refused_naming_it(tmp_path, capsys):
+    path = tmp_path / "binary.parquet"
+    path.write_bytes(b"PAR1\x00\x01garbage")
+    code, out, err = run_robustness(path, capsys)
+    assert (code, out) == (2, "")
+    assert err.startswith(f"stlmission: error: {path}: cannot read the trajectory: ")
+    assert len(err.splitlines()) == 1
+
+
+def test_a_trajectory_of_another_suffix_is_refused(tmp_path, capsys):
+    path = tmp_path / "flight.json"
+    path.write_text("{}")
+    code, _, err = run_robustness(path, capsys)
+    assert code == 2
+    assert err == f"stlmission: error: {path}: a trajectory is a .parquet or .csv file\n"

@@ -20,6 +20,7 @@ from stlmission.compiler.vehicles.multirotor import (
     Vehicle,
     VehicleError,
     actuation_rank,
+    allocation_matrix,
     hover_forces,
 )
 
@@ -91,6 +92,11 @@ def read_multirotor(path: str | Path) -> Vehicle:
 
 def vehicle_from_table(table: Mapping[str, Any], source: str) -> Vehicle:
     """A multirotor from a vehicle file's table (``source`` names it in errors)."""
+    with np.errstate(all="ignore"):  # absurd magnitudes overflow: the checks say so
+        return _multirotor(table, source)
+
+
+def _multirotor(table: Mapping[str, Any], source: str) -> Vehicle:
     if table.get("kind") in PLANNED_KINDS:  # vehicles.kinematic builds those
         raise VehicleError(f"{source}: kind: a {table['kind']} has no rotors; this needs a "
                            "multirotor (only planning and robustness take kinematic vehicles)")
@@ -153,6 +159,9 @@ def _check_flyable(vehicle: Vehicle, source: str) -> None:
         raise VehicleError(
             f"{source}: force_max: {vehicle.n_rotors} rotors of at most {vehicle.force_max} N "
             f"cannot lift the weight m g = {weight:.4g} N")
+    if not np.all(np.isfinite(allocation_matrix(vehicle))):
+        raise VehicleError(f"{source}: rotor: the rotor positions and c_tau / c_f are too "
+                           "large: the allocation matrix is not finite")
     rank = actuation_rank(vehicle)
     if rank < MIN_ACTUATION_RANK:
         raise VehicleError(
@@ -199,8 +208,10 @@ def _inertia(value: Any, source: str) -> Matrix3:
     if not np.allclose(J, J.T, rtol=0.0, atol=INERTIA_SYMMETRY_TOLERANCE * scale):
         raise VehicleError(f"{source}: {key}: the inertia matrix must be symmetric")
     J = 0.5 * (J + J.T)
+    if not np.isfinite(scale) or not np.all(np.isfinite(J)):
+        raise VehicleError(f"{source}: {key}: the moments are too large")
     eigenvalues = np.linalg.eigvalsh(J)
-    if eigenvalues[0] <= 0.0:
+    if not eigenvalues[0] > 0.0:
         raise VehicleError(
             f"{source}: {key}: must be positive definite, eigenvalues "
             f"{[float(f'{e:.6g}') for e in eigenvalues]} kg m^2"

@@ -89,8 +89,9 @@ def _run(argv: list[str]) -> int:
         return int(args.run(args) or 0)
     except MissionError as error:
         errors = error.errors if isinstance(error, MissionErrors) else [error]
-        for each in errors:
-            print(render_error(each), file=sys.stderr)
+        # a bad --set value is reported at every use of the param: print each error once
+        for text in dict.fromkeys(render_error(each) for each in errors):
+            print(text, file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("stlmission: interrupted", file=sys.stderr)
@@ -100,6 +101,12 @@ def _run(argv: list[str]) -> int:
     except Exception as error:
         if isinstance(error, (UsageError, *project_errors())):
             print(f"stlmission: error: {one_line(error)}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        if isinstance(error, OSError) and error.filename is not None:
+            # a file named on the command line that cannot be read, or an output that
+            # cannot be written: the user's to fix
+            print(f"stlmission: error: {error.filename}: {error.strerror or error}",
+                  file=sys.stderr)
             return EXIT_BAD_INPUT
         if os.environ.get("STLMISSION_DEBUG") == "1":
             raise

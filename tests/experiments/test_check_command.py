@@ -1,8 +1,18 @@
 """`stlmission check` shows the plan block's options as the mission sets them."""
 
+import contextlib
+import io
+import re
+import tempfile
+from pathlib import Path
+
+import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from stlmission.experiments.cli.main import main
+from tests.support.paths import SPECS
 
 MISSION = """mission o
 horizon 2 s
@@ -136,3 +146,61 @@ def test_check_rejects_a_bad_kinematic_vehicle_naming_the_key(case, tmp_path, sp
     mission = tmp_path / "reach_avoid.stl"
     mission.write_text((benchmarks / "reach_avoid.stl").read_text())
     _check_rejects(["check", str(mission)], vehicle.resolve(), expected, capsys)
+
+
+# --- fuzz: mutated vehicle files through `check` ------------------------------------------
+
+NUMBER = re.compile(r"(?<![\w.])-?\d+(\.\d+)?(e-?\d+)?(?![\w.])")
+HEX_TEXT = (SPECS / "vehicles" / "tilted_hexarotor.toml").read_text()
+HEX_LINES = [line for line in HEX_TEXT.splitlines() if not line.lstrip().startswith("#")]
+VALUES = st.sampled_from(["nan", "inf", "-inf", "0", "-1", "1e308", "1e-308", '"x"', "true",
+                          "[]", "[1, 2]", "{}", "1e400", "3"]) | st.floats(
+    -1e3, 1e3, allow_nan=False).map(repr)
+
+
+@st.composite
+def vehicle_text(draw) -> str:
+    lines = list(HEX_LINES)
+    for _ in range(draw(st.integers(1, 3))):
+        index = draw(st.integers(0, len(lines) - 1))
+        kind = draw(st.sampled_from(["number", "drop", "duplicate", "truncate"]))
+        numbers = list(NUMBER.finditer(lines[index]))
+        if kind == "number" and numbers:
+            match = draw(st.sampled_from(numbers))
+            line = lines[index]
+            lines[index] = line[:match.start()] + draw(VALUES) + line[match.end():]
+        elif kind == "drop":
+            del lines[index]
+        elif kind == "duplicate":
+            lines.insert(index, lines[index])
+        elif kind == "truncate":
+            lines[index] = lines[index][:draw(st.integers(0, len(lines[index])))]
+    return "\n".join(lines) + "\n"
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(vehicle_text())
+def test_a_mutated_vehicle_file_is_a_clear_error_or_a_vehicle_that_hovers(text):
+    from stlmission.compiler.vehicles.files import load_vehicle_file
+    from stlmission.compiler.vehicles.multirotor import hover_forces
+
+    with tempfile.TemporaryDirectory() as folder:
+        root = Path(folder)
+        (root / "vehicles").mkdir()
+        vehicle = root / "vehicles" / "tilted_hexarotor.toml"
+        vehicle.write_text(text)
+        mission = root / "handover.stl"
+        mission.write_text((SPECS / "handover.stl").read_text())
+        out, err = io.StringIO(), io.StringIO()
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = main(["check", str(mission)])
+        assert "Traceback" not in err.getvalue()
+        assert code in (0, 2), err.getvalue()
+        if code == 2:
+            assert err.getvalue().startswith(f"{mission}:7:1: error: vehicle file: "
+                                             f"{vehicle.resolve()}: ")
+            return
+        loaded = load_vehicle_file(vehicle)
+        forces = hover_forces(loaded)
+        assert np.all(forces >= loaded.force_min - 1e-9)
+        assert np.all(forces <= loaded.force_max + 1e-9)

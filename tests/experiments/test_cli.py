@@ -231,3 +231,17 @@ def test_parquet_outputs_get_the_mode_of_a_plain_file(tmp_path):
         os.umask(previous)
     assert (tmp_path / "t.parquet").stat().st_mode & 0o777 == 0o644
     assert plain.stat().st_mode & 0o777 == 0o644
+
+
+def test_a_missing_or_directory_mission_is_bad_input(specs, tmp_path, capsys):
+    missing = tmp_path / "none.stl"
+    assert main(["check", str(missing)]) == 2
+    assert capsys.readouterr().err == f"stlmission: error: {missing}: No such file or directory\n"
+    assert main(["check", str(tmp_path)]) == 2
+    assert capsys.readouterr().err == f"stlmission: error: {tmp_path}: Is a directory\n"
+
+
+def test_a_bad_set_value_is_reported_once(specs, capsys):
+    assert main(["check", str(specs / "handover.stl"), "--set", "v_max=abc"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("--set v_max=abc") == 1

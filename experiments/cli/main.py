@@ -43,6 +43,7 @@ exit status:
   1  the trajectory violates the mission, the plan is not verified, or a flight failed
   2  bad input: the mission, a vehicle, trajectory or config file, or the command line
   3  internal error (a bug: please report it; STLMISSION_DEBUG=1 shows the traceback)
+  141  the reader of stdout went away (`| head`): the output stops quietly
 """
 
 # module -> its error classes that mean bad input (one sentence, exit 2); `MissionError`
@@ -184,7 +185,8 @@ def render_error(error: MissionError) -> str:
 
 def add_mission_command(subparsers, name: str, help: str) -> argparse.ArgumentParser:
     """A subcommand taking a mission file and ``--set NAME=VALUE`` param overrides."""
-    command = subparsers.add_parser(name, help=help)
+    command = subparsers.add_parser(name, help=help, epilog=EXIT_CODES,
+                                    formatter_class=argparse.RawDescriptionHelpFormatter)
     command.add_argument("mission", type=Path)
     command.add_argument("--set", action="append", metavar="NAME=VALUE",
                          help="override a param, e.g. --set v_max='0.3 m/s'")

@@ -65,6 +65,9 @@ def on_mission_grid(table: pd.DataFrame, mission: CompiledMission, source: str,
         _check_finite(column, name, t, source)
     for name in _forces_under_a_root(mission, table.columns):
         _check_not_negative(values[name], name, t, source)
+    # the checked numbers replace their text ("0.5" in an object column): the evaluator
+    # reads numeric columns only
+    table = table.assign(t=t, **values)
     step, steps = mission.step, mission.steps
     _check_times(t, step, steps, source)
     grid = np.arange(steps + 1) * step
@@ -161,6 +164,11 @@ def _numeric(table: pd.DataFrame, name: str, source: str) -> np.ndarray:
         raise TrajectoryError(f"{source}: the trajectory has two columns named '{name}'")
     if pd.api.types.is_bool_dtype(column.dtype):
         raise TrajectoryError(f"{source}: column '{name}' holds true/false, not numbers")
+    if pd.api.types.is_datetime64_any_dtype(column.dtype):
+        raise TrajectoryError(f"{source}: column '{name}' holds dates; give seconds from "
+                              "the start as numbers")
+    if pd.api.types.is_timedelta64_dtype(column.dtype):  # durations: seconds are meant
+        return column.dt.total_seconds().to_numpy(dtype=float)
     if pd.api.types.is_numeric_dtype(column.dtype):
         return column.to_numpy(dtype=float)
     numbers = pd.to_numeric(column, errors="coerce")

@@ -9,9 +9,11 @@ import re
 import tempfile
 from pathlib import Path
 
+import pandas as pd
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from pyarrow.lib import ArrowException
 
 from stlmission.experiments.cli.main import main
 from tests.support.paths import SPECS
@@ -132,3 +134,41 @@ def test_many_mutated_trajectories_get_a_clear_error_or_a_correct_result(data):
 @given(st.binary(max_size=300), st.sampled_from([".csv", ".parquet"]))
 def test_arbitrary_bytes_are_a_clear_error(data, suffix):
     assert_clear_error_or_correct_result(data, suffix)
+
+
+DTYPES = st.sampled_from(["keep", "float32", "str", "category", "bool", "Int64", "object",
+                          "timedelta", "datetime"])
+
+
+@st.composite
+def trajectory_table(draw) -> pd.DataFrame:
+    """A mutated table as Parquet carries it: the CSV mutations plus column types."""
+    rows = draw(cell_mutation(draw(row_mutation(ROWS))))
+    try:
+        table = pd.read_csv(io.StringIO("\n".join([draw(header_mutation()), *rows])))
+    except (ValueError, pd.errors.ParserError):
+        table = pd.read_csv(FLIGHT)
+    for _ in range(draw(st.integers(0, 2))):
+        if table.columns.empty:
+            break
+        column = draw(st.sampled_from(list(table.columns)))
+        dtype = draw(DTYPES)
+        with contextlib.suppress(ValueError, TypeError, OverflowError):
+            if dtype == "timedelta":
+                table[column] = pd.to_timedelta(table[column], unit="s")
+            elif dtype == "datetime":
+                table[column] = pd.to_datetime(table[column], unit="s")
+            elif dtype != "keep":
+                table[column] = table[column].astype(dtype)
+    return table
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(trajectory_table())
+def test_a_mutated_parquet_trajectory_gets_a_clear_error_or_a_correct_result(table):
+    buffer = io.BytesIO()
+    try:
+        table.to_parquet(buffer)
+    except (ValueError, TypeError, ArrowException):  # a table Parquet cannot hold
+        return
+    assert_clear_error_or_correct_result(buffer.getvalue(), ".parquet")

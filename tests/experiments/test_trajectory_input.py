@@ -207,3 +207,18 @@ def test_a_trajectory_of_another_suffix_is_refused(tmp_path, capsys):
     code, _, err = run_robustness(path, capsys)
     assert code == 2
     assert err == f"stlmission: error: {path}: a trajectory is a .parquet or .csv file\n"
+
+
+def test_a_duration_t_is_read_in_seconds_and_a_date_t_is_refused(mission, flight):
+    durations = flight.assign(t=pd.to_timedelta(flight["t"], unit="s"))
+    table, note = on_mission_grid(durations, mission, "f.parquet")
+    assert note is None and np.array_equal(table["t"], np.arange(171) * 0.1)
+    dates = flight.assign(t=pd.to_datetime(flight["t"], unit="s"))
+    assert refusal(dates, mission) == (
+        "f.csv: column 't' holds dates; give seconds from the start as numbers")
+
+
+def test_numbers_written_as_text_are_scored_as_numbers(mission, flight):
+    text = flight.astype({"p_x": str, "t": str})
+    table, _ = on_mission_grid(text, mission, "f.csv")
+    assert load_mission(HANDOVER).robustness(table) == pytest.approx(0.26905, abs=1e-5)

@@ -245,3 +245,25 @@ def test_a_bad_set_value_is_reported_once(specs, capsys):
     assert main(["check", str(specs / "handover.stl"), "--set", "v_max=abc"]) == 2
     err = capsys.readouterr().err
     assert err.count("--set v_max=abc") == 1
+
+
+@pytest.mark.slow
+def test_plan_prints_the_energy_with_its_unit_and_writes_plain_files(specs, tmp_path, capsys):
+    import os
+
+    out = tmp_path / "plan"
+    previous = os.umask(0o022)
+    try:
+        assert main(["plan", str(specs / "handover.stl"), "--out", str(out)]) == 0
+    finally:
+        os.umask(previous)
+    text = capsys.readouterr().out
+    energy = next(line for line in text.splitlines() if line.startswith("energy "))
+    assert " paper units (sum over samples of c_f Omega^1.5 [N Hz] + kinetic energy [J]; " \
+        in energy
+    for name in ("trajectory.parquet", "plan.parquet", "plan.png"):
+        assert (out / name).stat().st_mode & 0o777 == 0o644, name
+    # the plan scores as planned through the trajectory check
+    assert main(["robustness", str(specs / "handover.stl"), "--trajectory",
+                 str(out / "trajectory.parquet")]) == 0
+    assert capsys.readouterr().err == ""

@@ -12,14 +12,16 @@ the caller's flag, unless ``$STLMISSION_NO_COMPILE`` is set.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import casadi
@@ -29,6 +31,8 @@ __all__ = ["NO_COMPILE_VARIABLE", "cache_directory", "compile_enabled", "compile
 NO_COMPILE_VARIABLE = "STLMISSION_NO_COMPILE"
 
 # What a cache kind's library computes, for the one line a first (slow) build prints.
+PROGRESS_PERIOD = 15.0  # [s] between the "still compiling" lines of a build
+
 BUILT_FOR = {"planner": "the vehicle's dynamics", "replanner": "the recovery problem"}
 
 
@@ -46,13 +50,33 @@ def cache_directory(kind: str) -> Path:
     return base / kind
 
 
+@contextlib.contextmanager
+def _progress(what: str, started: float) -> Iterator[None]:
+    """A line on stderr every `PROGRESS_PERIOD` seconds while the block runs."""
+    done = threading.Event()
+
+    def tick() -> None:
+        while not done.wait(PROGRESS_PERIOD):
+            print(f"stlmission: still compiling {what} "
+                  f"({time.perf_counter() - started:.0f} s)", file=sys.stderr, flush=True)
+
+    ticker = threading.Thread(target=tick, name="compile-progress", daemon=True)
+    ticker.start()
+    try:
+        yield
+    finally:
+        done.set()
+        ticker.join()
+
+
 def compiled_library(name: str, functions: Callable[[], Sequence[casadi.Function]],
                      key: str, kind: str, flags: Sequence[str], *,
                      enabled: bool = True) -> Path | None:
     """The shared library of ``functions()`` (built only when not cached; the callable
     defers costly derivative construction), cached under `cache_directory` ``kind`` by
     ``key``; None with a warning when it cannot be built. A build prints one line to
-    stderr before and one with its time [s] after. ``$CC`` names the compiler (gcc).
+    stderr before, one every `PROGRESS_PERIOD` while it runs and one with its time [s]
+    after. ``$CC`` names the compiler (gcc).
     None without a warning when `compile_enabled` ``(enabled)`` is false."""
     if not compile_enabled(enabled):
         return None
@@ -67,6 +91,14 @@ def compiled_library(name: str, functions: Callable[[], Sequence[casadi.Function
     print(f"stlmission: compiling {what} (once per machine, about a minute) ...",
           file=sys.stderr, flush=True)
     started = time.perf_counter()
+    with _progress(what, started):
+        return _build(name, functions, flags, directory, library, what, started)
+
+
+def _build(name: str, functions: Callable[[], Sequence[casadi.Function]],
+           flags: Sequence[str], directory: Path, library: Path, what: str,
+           started: float) -> Path | None:
+    """Generate, compile and move the library into place (`compiled_library`)."""
     try:
         directory.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=directory) as scratch:
@@ -88,5 +120,5 @@ def compiled_library(name: str, functions: Callable[[], Sequence[casadi.Function
         return library
     except (OSError, subprocess.CalledProcessError, RuntimeError) as error:
         warnings.warn(f"{name} not compiled ({error}); using CasADi's virtual machine, which "
-                      "is slower", RuntimeWarning, stacklevel=3)
+                      "is slower", RuntimeWarning, stacklevel=4)
         return None

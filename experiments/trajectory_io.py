@@ -21,8 +21,9 @@ def read_trajectory(path: Path) -> pd.DataFrame:
     path = Path(path)
     if path.suffix not in (".parquet", ".csv"):
         raise TrajectoryError(f"{path}: a trajectory is a .parquet or .csv file")
-    if not path.is_file():
-        reason = "it is a directory" if path.is_dir() else "No such file or directory"
+    if not path.is_file():  # a device or FIFO (/dev/zero) would be read forever
+        reason = ("it is a directory" if path.is_dir() else "not a regular file"
+                  if path.exists() else "No such file or directory")
         raise TrajectoryError(f"{path}: cannot read the trajectory: {reason}")
     try:
         if path.suffix == ".parquet":

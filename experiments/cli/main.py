@@ -87,6 +87,7 @@ def _run(argv: list[str]) -> int:
         parser.print_help()
         return EXIT_BAD_INPUT
     try:
+        check_mission_file(getattr(args, "mission", None))
         return int(args.run(args) or 0)
     except MissionError as error:
         errors = error.errors if isinstance(error, MissionErrors) else [error]
@@ -115,6 +116,14 @@ def _run(argv: list[str]) -> int:
               "(please report; rerun with STLMISSION_DEBUG=1 for the traceback)",
               file=sys.stderr)
         return EXIT_INTERNAL_ERROR
+
+
+def check_mission_file(path: Path | None) -> None:
+    """A mission argument that exists is a regular file: a device or FIFO (/dev/zero)
+    would be read forever. (A missing one is reported by the reader.)"""
+    if path is not None and path.exists() and not path.is_file():
+        reason = "is a directory" if path.is_dir() else "is not a regular file"
+        raise UsageError(f"{path}: {reason}; a mission is a .stl file")
 
 
 def project_errors() -> tuple[type[Exception], ...]:

@@ -238,7 +238,11 @@ def test_a_missing_or_directory_mission_is_bad_input(specs, tmp_path, capsys):
     assert main(["check", str(missing)]) == 2
     assert capsys.readouterr().err == f"stlmission: error: {missing}: No such file or directory\n"
     assert main(["check", str(tmp_path)]) == 2
-    assert capsys.readouterr().err == f"stlmission: error: {tmp_path}: Is a directory\n"
+    assert capsys.readouterr().err == (f"stlmission: error: {tmp_path}: is a directory; a "
+                                       "mission is a .stl file\n")
+    assert main(["check", "/dev/zero"]) == 2  # not read forever
+    assert capsys.readouterr().err == ("stlmission: error: /dev/zero: is not a regular file; "
+                                       "a mission is a .stl file\n")
 
 
 def test_a_bad_set_value_is_reported_once(specs, capsys):

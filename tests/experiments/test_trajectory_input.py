@@ -222,3 +222,11 @@ def test_numbers_written_as_text_are_scored_as_numbers(mission, flight):
     text = flight.astype({"p_x": str, "t": str})
     table, _ = on_mission_grid(text, mission, "f.csv")
     assert load_mission(HANDOVER).robustness(table) == pytest.approx(0.26905, abs=1e-5)
+
+
+def test_a_device_is_refused_not_read_forever(tmp_path, capsys):
+    path = tmp_path / "zero.csv"
+    path.symlink_to("/dev/zero")
+    code, _, err = run_robustness(path, capsys)
+    assert code == 2
+    assert err == f"stlmission: error: {path}: cannot read the trajectory: not a regular file\n"

@@ -87,7 +87,11 @@ def check_output_folder(out: Path, flag: str) -> None:
     while not existing.exists() and existing != existing.parent:
         existing = existing.parent
     if existing.exists() and not existing.is_dir():
-        what = "is a file" if existing == out else f"is under the file {existing}"
+        if existing == out:
+            what = "is a file" if existing.is_file() else "is not a folder"
+        else:
+            what = (f"is under the file {existing}" if existing.is_file()
+                    else f"is under {existing}, which is not a folder")
         raise UsageError(f"{flag}: {out} {what}; give a folder for the plan's files")
     try:
         with tempfile.TemporaryFile(dir=existing):

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -38,6 +39,9 @@ from stlmission.compiler.semantics.signals import (
 )
 from stlmission.compiler.walk import signal_names
 
+if TYPE_CHECKING:
+    from stlmission.mission import Mission
+
 # [steps] a t this close to k * step is sample k (CSV files round t to a few decimals)
 GRID_TOLERANCE = 1e-3
 
@@ -46,7 +50,7 @@ GRID_TOLERANCE = 1e-3
 ANGLE_COLUMNS = (*EULER_COLUMNS, "heading")
 
 
-def on_mission_grid(table: pd.DataFrame, mission: CompiledMission, source: str,
+def on_mission_grid(table: pd.DataFrame, mission: CompiledMission | Mission, source: str,
                     columns: Iterable[str] = ()) -> tuple[pd.DataFrame, str | None]:
     """``table`` (read from ``source``, named in errors) on the mission's grid
     t_k = k * step [s], k = 0..N: N + 1 rows, `t` exactly k * step. Also a note to print
@@ -54,8 +58,10 @@ def on_mission_grid(table: pd.DataFrame, mission: CompiledMission, source: str,
 
     ``columns``: columns to check besides those the mission's formula reads (e.g. the
     state columns a flight starts from). Raises `TrajectoryError` naming ``source``, the
-    first bad row (1-based) and its t.
+    first bad row (1-based) and its t. ``mission``: a `CompiledMission` or the public
+    `stlmission.Mission` wrapping one.
     """
+    mission = getattr(mission, "compiled", mission)
     needed = [*mission_columns(mission, table.columns), *columns]
     _require_columns(table, ["t", *needed], source)
     t = _numeric(table, "t", source)
@@ -263,8 +269,8 @@ def _resample(table: pd.DataFrame, t: np.ndarray, grid: np.ndarray) -> pd.DataFr
     return pd.DataFrame(out)
 
 
-def read_mission_trajectory(path: Path, mission: CompiledMission, columns: Iterable[str] = ()
-                            ) -> tuple[pd.DataFrame, str | None]:
+def read_mission_trajectory(path: Path, mission: CompiledMission | Mission,
+                            columns: Iterable[str] = ()) -> tuple[pd.DataFrame, str | None]:
     """The trajectory file ``path`` (`.parquet` or `.csv`) on the mission's grid and the
     note of `on_mission_grid`; any problem is a `TrajectoryError` naming the file."""
     from stlmission.experiments.trajectory_io import read_trajectory

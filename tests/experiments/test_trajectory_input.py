@@ -230,3 +230,8 @@ def test_a_device_is_refused_not_read_forever(tmp_path, capsys):
     code, _, err = run_robustness(path, capsys)
     assert code == 2
     assert err == f"stlmission: error: {path}: cannot read the trajectory: not a regular file\n"
+
+
+def test_the_public_mission_is_taken_too(flight):
+    table, note = on_mission_grid(flight, load_mission(HANDOVER), "f.csv")
+    assert note is None and len(table) == 171

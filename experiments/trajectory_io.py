@@ -61,14 +61,16 @@ def write_table_atomic(table: pd.DataFrame, path: Path) -> None:
     os.close(handle)
     try:
         table.to_parquet(temporary, index=False)
-        os.chmod(temporary, FILE_MODE & ~_umask())
+        os.chmod(temporary, plain_file_mode())
         os.replace(temporary, path)
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
 
 
-def _umask() -> int:
-    current = os.umask(0)  # the only way to read it is to set it
+def plain_file_mode() -> int:
+    """The mode ``open`` gives a new file under the current umask (0644 under 022), for a
+    file made by `tempfile.mkstemp` (0600) and renamed into place."""
+    current = os.umask(0)  # the only way to read the umask is to set it
     os.umask(current)
-    return current
+    return FILE_MODE & ~current

@@ -66,7 +66,8 @@ def on_mission_grid(table: pd.DataFrame, mission: CompiledMission | Mission, sou
     _require_columns(table, ["t", *needed], source)
     t = _numeric(table, "t", source)
     _check_finite(t, "t", t, source)
-    values = {name: _numeric(table, name, source) for name in dict.fromkeys(needed)}
+    values = {name: _numeric(table, name, source) for name in dict.fromkeys(needed)
+              if name != "t"}
     for name, column in values.items():
         _check_finite(column, name, t, source)
     for name in _forces_under_a_root(mission, table.columns):

@@ -12,6 +12,10 @@ from stlmission.experiments.cli.main import UsageError, add_mission_command, par
 from stlmission.experiments.cli.warm_start import start_warm_start
 from stlmission.mission import Mission, load_mission
 
+# The smooth max exp(k * value) overflows beyond k * spread ~ 709: a sharper smoothing
+# than this is no closer to the exact robustness, only nan.
+MAX_SMOOTHING = 1e6
+
 
 def register(subparsers) -> None:
     plan = add_mission_command(subparsers, "plan", "plan a verified trajectory for a mission")
@@ -68,15 +72,14 @@ def run_plan(args: argparse.Namespace) -> int:
 
 def check_numbers(args: argparse.Namespace) -> None:
     """The numeric flags are finite and in range; else a `UsageError` naming the flag."""
-    checks = (("--kappa", args.kappa, None, "a finite number"),
-              ("--energy-weight", args.energy_weight, 0.0, "a finite number >= 0"),
-              ("--smoothing", args.smoothing, 0.0, "a finite number > 0"))
-    for flag, value, lowest, wanted in checks:
-        if value is None:
-            continue
-        in_range = lowest is None or (value > lowest if flag == "--smoothing"
-                                      else value >= lowest)
-        if not math.isfinite(value) or not in_range:
+    checks = (
+        ("--kappa", args.kappa, lambda v: True, "a finite number"),
+        ("--energy-weight", args.energy_weight, lambda v: v >= 0.0, "a finite number >= 0"),
+        ("--smoothing", args.smoothing, lambda v: 0.0 < v <= MAX_SMOOTHING,
+         f"a number in (0, {MAX_SMOOTHING:g}]"),
+    )
+    for flag, value, in_range, wanted in checks:
+        if value is not None and not (math.isfinite(value) and in_range(value)):
             raise UsageError(f"{flag}: expected {wanted}, got {value:g}")
 
 

@@ -183,8 +183,9 @@ def test_check_does_not_load_casadi_or_the_runtime(specs):
     ("--kappa", "inf", "--kappa: expected a finite number, got inf"),
     ("--energy-weight", "-0.5", "--energy-weight: expected a finite number >= 0, got -0.5"),
     ("--energy-weight", "1e999", "--energy-weight: expected a finite number >= 0, got inf"),
-    ("--smoothing", "0", "--smoothing: expected a finite number > 0, got 0"),
-    ("--smoothing", "-inf", "--smoothing: expected a finite number > 0, got -inf"),
+    ("--smoothing", "0", "--smoothing: expected a number in (0, 1e+06], got 0"),
+    ("--smoothing", "-inf", "--smoothing: expected a number in (0, 1e+06], got -inf"),
+    ("--smoothing", "1e308", "--smoothing: expected a number in (0, 1e+06], got 1e+308"),
 ])
 def test_plan_refuses_a_non_finite_or_out_of_range_number(specs, tmp_path, capsys, flag, value,
                                                           expected):

@@ -7,6 +7,7 @@ import io
 import math
 import re
 import tempfile
+import warnings
 from pathlib import Path
 
 import pandas as pd
@@ -117,7 +118,7 @@ def assert_clear_error_or_correct_result(data: bytes, suffix: str = ".csv") -> N
     assert all(line.startswith("stlmission: note: ") for line in err.splitlines()), err
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(trajectory_bytes())
 def test_a_mutated_trajectory_gets_a_clear_error_or_a_correct_result(data):
     assert_clear_error_or_correct_result(data)
@@ -153,7 +154,9 @@ def trajectory_table(draw) -> pd.DataFrame:
             break
         column = draw(st.sampled_from(list(table.columns)))
         dtype = draw(DTYPES)
-        with contextlib.suppress(ValueError, TypeError, OverflowError):
+        with contextlib.suppress(ValueError, TypeError, OverflowError), \
+                warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # pandas' conversion warnings: not under test
             if dtype == "timedelta":
                 table[column] = pd.to_timedelta(table[column], unit="s")
             elif dtype == "datetime":
@@ -163,12 +166,14 @@ def trajectory_table(draw) -> pd.DataFrame:
     return table
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(trajectory_table())
 def test_a_mutated_parquet_trajectory_gets_a_clear_error_or_a_correct_result(table):
     buffer = io.BytesIO()
     try:
-        table.to_parquet(buffer)
+        with warnings.catch_warnings():  # pandas on odd column names: not under test
+            warnings.simplefilter("ignore")
+            table.to_parquet(buffer)
     except (ValueError, TypeError, ArrowException):  # a table Parquet cannot hold
         return
     assert_clear_error_or_correct_result(buffer.getvalue(), ".parquet")

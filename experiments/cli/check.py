@@ -91,6 +91,8 @@ def param_value(param) -> str:
 
     if param.choices:
         return f"{param.value}  (choice of {', '.join(param.choices)})"
+    if isinstance(param.value, str):
+        return param.value
     unit = si_unit(param.dimension) if param.dimension is not None else ""
     text = f"{param.value:.6g}" + (f" {unit}" if unit else "")
     if param.dimension == ANGLE:

@@ -74,30 +74,30 @@ def _option_text(value: bool | int | float | str) -> str:
 
 
 def param_lines(params) -> list[str]:
-    """One line per param: its value in SI units (angles also in degrees), a choice with
-    its alternatives; how to override them."""
+    """One line per param, ``NAME=VALUE`` as `--set` takes it: a number in SI units
+    (angles in degrees), a choice with its alternatives."""
     if not params:
         return ["params: (none)"]
     lines = ["params (override with --set NAME=VALUE):"]
-    width = max(len(p.name) for p in params)
-    for param in params:
-        lines.append(f"  {param.name:<{width}}  {param_value(param)}")
+    lines += [f"  {param.name}={param_value(param)}" for param in params]
     return lines
 
 
 def param_value(param) -> str:
-    """``0.4 m/s``, ``0.523599 rad (30 deg)``, ``left  (choice of left, front, above)``."""
+    """``0.4 m/s``, ``30 deg``, ``left  (choice of left, front, above)``: six significant
+    digits, as `compiler.language.units.display_quantity` shows them."""
     from stlmission.compiler.language.units import ANGLE, si_unit
 
     if param.choices:
         return f"{param.value}  (choice of {', '.join(param.choices)})"
     if isinstance(param.value, str):
         return param.value
-    unit = si_unit(param.dimension) if param.dimension is not None else ""
-    text = f"{param.value:.6g}" + (f" {unit}" if unit else "")
+    value, unit = param.value, si_unit(param.dimension) if param.dimension else ""
     if param.dimension == ANGLE:
-        text += f" ({math.degrees(param.value):.6g} deg)"
-    return text
+        value, unit = math.degrees(value), "deg"
+    text = f"{value:.6g}"
+    text = "0" if text == "-0" else text
+    return f"{text} {unit}" if unit else text
 
 
 def vehicle_lines(mission: Mission) -> list[str]:

@@ -15,18 +15,19 @@ def test_check_prints_normal_form_horizon_predicates_and_critical(specs, capsys)
     assert "always[0 steps, 170 steps]" in out
     assert "vis := " in out and "ho := position in handover" in out
     assert "critical: ws and obs and beh" in out
-    assert "\n  approach   front  (choice of left, front, above)\n" in out
+    assert "\n  approach=front  (choice of left, front, above)\n" in out
 
 
 def test_check_lists_the_params_with_units_and_the_vehicle(specs, capsys):
     assert main(["check", str(specs / "handover.stl"), "--set", "v_max=0.3 m/s"]) == 0
     lines = capsys.readouterr().out.splitlines()
     start = lines.index("params (override with --set NAME=VALUE):")
-    params = dict(line.split(None, 1) for line in lines[start + 1:start + 14])
+    params = dict(line.strip().split("=", 1) for line in lines[start + 1:start + 14])
     assert params["v_max"] == "0.3 m/s"  # not 0.30000000000000004
-    assert params["gamma"] == "0.523599 rad (30 deg)"
+    assert params["gamma"] == "30 deg"
     assert params["w"] == "0.5"
     assert params["sigma2_xy"] == "0.125 m^2"
+    assert params["approach"] == "left  (choice of left, front, above)"
     vehicle = next(line for line in lines if line.startswith("vehicle: "))
     assert vehicle.endswith("6 rotors, mass 2.25 kg, rotor force 0.29..11.5 N, allocation "
                             "rank 6, hover 3.915..3.915 N per rotor")

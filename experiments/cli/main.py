@@ -57,6 +57,7 @@ PROJECT_ERRORS = {
     "stlmission.runtime.config": ("RuntimeConfigError",),
     "stlmission.runtime.disturbances": ("DisturbanceError",),
     "stlmission.experiments.sweep.keys": ("SweepConfigError",),
+    "stlmission.experiments.sweep.manifests": ("ManifestError",),
 }
 
 

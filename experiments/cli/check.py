@@ -149,9 +149,10 @@ def overflow_error(trajectory, mission: Mission, source: Path) -> TrajectoryErro
     magnitudes = trajectory[columns].abs()
     column = str(magnitudes.max().idxmax())
     row = int(magnitudes[column].to_numpy().argmax())
+    # at t, not a row: the table may have been resampled
     return TrajectoryError(
-        f"{source}: row {row + 1} (t = {trajectory['t'].iloc[row]:g} s): column '{column}' "
-        f"is {trajectory[column].iloc[row]:g}, too large: the robustness overflows")
+        f"{source}: at t = {trajectory['t'].iloc[row]:g} s column '{column}' is "
+        f"{trajectory[column].iloc[row]:g}, too large: the robustness overflows")
 
 
 def score_text(value: float) -> str:

@@ -235,3 +235,20 @@ def test_a_device_is_refused_not_read_forever(tmp_path, capsys):
 def test_the_public_mission_is_taken_too(flight):
     table, note = on_mission_grid(flight, load_mission(HANDOVER), "f.csv")
     assert note is None and len(table) == 171
+
+
+def test_samples_so_large_the_robustness_overflows_are_an_error(flight, tmp_path, capsys):
+    path = tmp_path / "fast.csv"
+    flight.assign(v_x=1e308, v_y=1e308).to_csv(path, index=False)  # |v| overflows
+    code, out, err = run_robustness(path, capsys)
+    assert (code, out) == (2, "")
+    assert err == (f"stlmission: error: {path}: at t = 0 s column 'v_x' is 1e+308, too "
+                   "large: the robustness overflows\n")
+
+
+def test_huge_finite_samples_give_a_huge_finite_robustness(flight, tmp_path, capsys):
+    path = tmp_path / "far.csv"
+    flight.assign(p_x=1e308).to_csv(path, index=False)
+    code, out, _ = run_robustness(path, capsys)
+    assert code == 1
+    assert out.startswith("robustness -1e+308  (VIOLATED)\n")

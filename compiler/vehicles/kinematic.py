@@ -32,7 +32,6 @@ over the N+1 samples (u_N = 0), not normalised, so that ``w = 1`` is stlpy's obj
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,7 +40,7 @@ import numpy as np
 
 from stlmission.compiler.semantics.casadi_margins import SPEED_EPSILON
 from stlmission.compiler.semantics.signals import PLANNED_KINDS
-from stlmission.compiler.toml_schema import reject_unknown_keys
+from stlmission.compiler.toml_schema import read_toml, reject_unknown_keys
 from stlmission.compiler.vehicles.multirotor import VehicleError
 
 __all__ = ["KinematicVehicle", "load_kinematic_vehicle"]
@@ -183,12 +182,10 @@ def _vertcat(*parts):
 def load_kinematic_vehicle(path: str | Path) -> KinematicVehicle:
     """Read a vehicle file of kind single_integrator, double_integrator or unicycle.
 
-    Raises `VehicleError` naming the file and the key for unknown keys, wrong lengths or
-    empty bounds.
+    Raises `VehicleError` naming the file (and the key) for an unreadable file, invalid
+    TOML, unknown keys, wrong lengths or empty bounds.
     """
-    with Path(path).open("rb") as handle:
-        document = tomllib.load(handle)
-    return kinematic_from_table(document, str(path))
+    return kinematic_from_table(read_toml(path, VehicleError, "vehicle file"), str(path))
 
 
 def kinematic_from_table(document: dict, source: str) -> KinematicVehicle:

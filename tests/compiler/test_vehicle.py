@@ -339,3 +339,14 @@ def test_an_edited_vehicle_file_is_read_again(tmp_path):
     before = load_vehicle_file(path)
     path.write_text(text.replace(f"mass = {before.mass}", f"mass = {before.mass + 1.0}"))
     assert load_vehicle_file(path).mass == before.mass + 1.0
+
+
+def test_an_unreadable_kinematic_vehicle_file_is_a_vehicle_error(tmp_path: Path) -> None:
+    from stlmission.compiler.vehicles.kinematic import load_kinematic_vehicle
+
+    with pytest.raises(VehicleError, match=r"absent\.toml: cannot read vehicle file"):
+        load_kinematic_vehicle(tmp_path / "absent.toml")
+    broken = tmp_path / "broken.toml"
+    broken.write_text('kind = "unicycle"\nname = \n')
+    with pytest.raises(VehicleError, match=r"broken\.toml: invalid TOML"):
+        load_kinematic_vehicle(broken)

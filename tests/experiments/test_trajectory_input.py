@@ -3,6 +3,8 @@
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from stlmission.compiler.semantics.signals import TrajectoryError
 from stlmission.experiments.cli.main import main
@@ -252,3 +254,19 @@ def test_huge_finite_samples_give_a_huge_finite_robustness(flight, tmp_path, cap
     code, out, _ = run_robustness(path, capsys)
     assert code == 1
     assert out.startswith("robustness -1e+308  (VIOLATED)\n")
+
+
+@settings(max_examples=30, deadline=None)
+@given(factor=st.integers(2, 7), offset=st.floats(0.0, 0.99),
+       slope=st.floats(-2.0, 2.0), intercept=st.floats(-3.0, 3.0))
+def test_any_finer_or_offset_grid_of_a_linear_trajectory_resamples_exactly(
+        mission, factor, offset, slope, intercept):
+    fine_step = 0.1 / factor
+    t = (np.arange(-1, 170 * factor + 2) + offset) * fine_step  # covers [0, 17 s]
+    table = pd.DataFrame({"t": t, "yaw": 0.0, **{f"xi_{i}": 4.0 for i in range(1, 7)}})
+    for column in ("p_x", "p_y", "p_z", "v_x", "v_y", "v_z"):
+        table[column] = slope * t + intercept
+    out, _ = on_mission_grid(table, mission, "fine.csv")
+    grid = np.arange(171) * 0.1
+    assert np.array_equal(out["t"], grid)
+    np.testing.assert_allclose(out["p_x"], slope * grid + intercept, atol=1e-9)

@@ -139,9 +139,11 @@ def project_errors() -> tuple[type[Exception], ...]:
 
 
 def one_line(error: BaseException) -> str:
-    """An error's message on one line (its first; the class name when it has none)."""
+    """An error's message on one line (its first; the class name when it has none), with
+    control characters escaped (a terminal escape in a file name is shown, not run)."""
     lines = str(error).strip().splitlines()
-    return lines[0] if lines else type(error).__name__
+    line = lines[0] if lines else type(error).__name__
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in line)
 
 
 def _silence_stdout() -> None:

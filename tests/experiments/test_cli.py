@@ -273,3 +273,10 @@ def test_plan_prints_the_energy_with_its_unit_and_writes_plain_files(specs, tmp_
     assert main(["robustness", str(specs / "handover.stl"), "--trajectory",
                  str(out / "trajectory.parquet")]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_a_control_character_in_a_file_name_is_escaped(specs, tmp_path, capsys):
+    path = tmp_path / "flight\x1b[31m.csv"
+    assert main(["robustness", str(specs / "handover.stl"), "--trajectory", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "\x1b" not in err and "flight\\x1b[31m.csv" in err

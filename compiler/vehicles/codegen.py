@@ -12,12 +12,16 @@ the caller's flag, unless ``$STLMISSION_NO_COMPILE`` is set.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import subprocess
+import sys
 import tempfile
+import threading
+import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import casadi
@@ -25,6 +29,11 @@ import casadi
 __all__ = ["NO_COMPILE_VARIABLE", "cache_directory", "compile_enabled", "compiled_library"]
 
 NO_COMPILE_VARIABLE = "STLMISSION_NO_COMPILE"
+
+# What a cache kind's library computes, for the one line a first (slow) build prints.
+PROGRESS_PERIOD = 15.0  # [s] between the "still compiling" lines of a build
+
+BUILT_FOR = {"planner": "the vehicle's dynamics", "replanner": "the recovery problem"}
 
 
 def compile_enabled(requested: bool = True) -> bool:
@@ -41,12 +50,33 @@ def cache_directory(kind: str) -> Path:
     return base / kind
 
 
+@contextlib.contextmanager
+def _progress(what: str, started: float) -> Iterator[None]:
+    """A line on stderr every `PROGRESS_PERIOD` seconds while the block runs."""
+    done = threading.Event()
+
+    def tick() -> None:
+        while not done.wait(PROGRESS_PERIOD):
+            print(f"stlmission: still compiling {what} "
+                  f"({time.perf_counter() - started:.0f} s)", file=sys.stderr, flush=True)
+
+    ticker = threading.Thread(target=tick, name="compile-progress", daemon=True)
+    ticker.start()
+    try:
+        yield
+    finally:
+        done.set()
+        ticker.join()
+
+
 def compiled_library(name: str, functions: Callable[[], Sequence[casadi.Function]],
                      key: str, kind: str, flags: Sequence[str], *,
                      enabled: bool = True) -> Path | None:
     """The shared library of ``functions()`` (built only when not cached; the callable
     defers costly derivative construction), cached under `cache_directory` ``kind`` by
-    ``key``; None with a warning when it cannot be built. ``$CC`` names the compiler (gcc).
+    ``key``; None with a warning when it cannot be built. A build prints one line to
+    stderr before, one every `PROGRESS_PERIOD` while it runs and one with its time [s]
+    after. ``$CC`` names the compiler (gcc).
     None without a warning when `compile_enabled` ``(enabled)`` is false."""
     if not compile_enabled(enabled):
         return None
@@ -56,6 +86,19 @@ def compiled_library(name: str, functions: Callable[[], Sequence[casadi.Function
     library = directory / f"{name}_{digest}.so"
     if library.exists():
         return library
+    what = BUILT_FOR.get(kind, name)
+    # a build takes about a minute: say so, or the first `plan` on a machine looks hung
+    print(f"stlmission: compiling {what} (once per machine, about a minute) ...",
+          file=sys.stderr, flush=True)
+    started = time.perf_counter()
+    with _progress(what, started):
+        return _build(name, functions, flags, directory, library, what, started)
+
+
+def _build(name: str, functions: Callable[[], Sequence[casadi.Function]],
+           flags: Sequence[str], directory: Path, library: Path, what: str,
+           started: float) -> Path | None:
+    """Generate, compile and move the library into place (`compiled_library`)."""
     try:
         directory.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=directory) as scratch:
@@ -72,8 +115,10 @@ def compiled_library(name: str, functions: Callable[[], Sequence[casadi.Function
             subprocess.run([os.environ.get("CC", "gcc"), *flags, str(Path(scratch) / f"{name}.c"),
                             "-o", str(built)], check=True, capture_output=True)
             os.replace(built, library)  # atomic: a concurrent process never sees half
+        print(f"stlmission: compiled {what} in {time.perf_counter() - started:.0f} s "
+              f"(cached in {directory})", file=sys.stderr, flush=True)
         return library
     except (OSError, subprocess.CalledProcessError, RuntimeError) as error:
         warnings.warn(f"{name} not compiled ({error}); using CasADi's virtual machine, which "
-                      "is slower", RuntimeWarning, stacklevel=3)
+                      "is slower", RuntimeWarning, stacklevel=4)
         return None

@@ -32,7 +32,6 @@ over the N+1 samples (u_N = 0), not normalised, so that ``w = 1`` is stlpy's obj
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,7 +40,7 @@ import numpy as np
 
 from stlmission.compiler.semantics.casadi_margins import SPEED_EPSILON
 from stlmission.compiler.semantics.signals import PLANNED_KINDS
-from stlmission.compiler.toml_schema import reject_unknown_keys
+from stlmission.compiler.toml_schema import read_toml, reject_unknown_keys
 from stlmission.compiler.vehicles.multirotor import VehicleError
 
 __all__ = ["KinematicVehicle", "load_kinematic_vehicle"]
@@ -183,12 +182,10 @@ def _vertcat(*parts):
 def load_kinematic_vehicle(path: str | Path) -> KinematicVehicle:
     """Read a vehicle file of kind single_integrator, double_integrator or unicycle.
 
-    Raises `VehicleError` naming the file and the key for unknown keys, wrong lengths or
-    empty bounds.
+    Raises `VehicleError` naming the file (and the key) for an unreadable file, invalid
+    TOML, unknown keys, wrong lengths or empty bounds.
     """
-    with Path(path).open("rb") as handle:
-        document = tomllib.load(handle)
-    return kinematic_from_table(document, str(path))
+    return kinematic_from_table(read_toml(path, VehicleError, "vehicle file"), str(path))
 
 
 def kinematic_from_table(document: dict, source: str) -> KinematicVehicle:
@@ -199,14 +196,16 @@ def kinematic_from_table(document: dict, source: str) -> KinematicVehicle:
     if kind not in PLANNED_KINDS:
         raise VehicleError(f"{source}: kind: expected one of {list(PLANNED_KINDS)}, got {kind!r}")
     d = 2 if kind == "unicycle" else document.get("dimension")
-    if d not in (2, 3):
+    if isinstance(d, bool) or not isinstance(d, int) or d not in (2, 3):
         raise VehicleError(f"{source}: dimension: a {kind} moves in 2 or 3 dimensions")
 
     def bounds(key: str, count: int) -> tuple[np.ndarray, np.ndarray]:
         value = document.get(key)
         if value is None:
             return np.full(count, -np.inf), np.full(count, np.inf)
-        array = np.asarray(value, dtype=float)
+        array = _numbers(value, key, source)
+        if np.any(np.isnan(array)):
+            raise VehicleError(f"{source}: {key}: a bound is nan")
         if array.shape == (2,):
             array = np.tile(array, (count, 1))
         if array.shape != (count, 2):
@@ -228,8 +227,8 @@ def kinematic_from_table(document: dict, source: str) -> KinematicVehicle:
     input_lower, input_upper = (np.concatenate([b[i] for b in control]) for i in (0, 1))
 
     def cost(key: str, count: int) -> np.ndarray:
-        array = np.asarray(document.get(key, np.zeros(count)), dtype=float)
-        if array.shape != (count,) or np.any(array < 0):
+        array = _numbers(document.get(key, [0.0] * count), key, source)
+        if array.shape != (count,) or not np.all((array >= 0) & np.isfinite(array)):
             raise VehicleError(f"{source}: {key}: expected {count} numbers >= 0")
         return array
 
@@ -238,3 +237,18 @@ def kinematic_from_table(document: dict, source: str) -> KinematicVehicle:
         state_lower=lower, state_upper=upper, input_lower=input_lower,
         input_upper=input_upper, state_cost=cost("state_cost", lower.size),
         input_cost=cost("input_cost", input_lower.size))
+
+
+def _numbers(value: object, key: str, source: str) -> np.ndarray:
+    """A (nested) list of TOML numbers as floats; anything else is a `VehicleError`."""
+    def numeric(item: object) -> bool:
+        if isinstance(item, list):
+            return all(numeric(each) for each in item)
+        return isinstance(item, int | float) and not isinstance(item, bool)
+
+    if not isinstance(value, list) or not numeric(value):
+        raise VehicleError(f"{source}: {key}: expected a list of numbers, got {value!r}")
+    try:
+        return np.asarray(value, dtype=float)
+    except ValueError:  # ragged lists
+        raise VehicleError(f"{source}: {key}: the lists have different lengths") from None

@@ -11,9 +11,9 @@ from typing import Protocol
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-Combine = Callable[[Sequence[np.ndarray]], np.ndarray]
+from stlmission.compiler.semantics import windows
 
-IN_CACHE = 1 << 16  # trace elements (512 KiB) that stay in a core's cache
+Combine = Callable[[Sequence[np.ndarray]], np.ndarray]
 
 
 class Semantics(Protocol):
@@ -44,7 +44,8 @@ def shift(trace: np.ndarray, lo: int) -> np.ndarray:
 
 
 class ExactSemantics:
-    """Exact robustness: min and max, windows by van Herk/Gil-Werman filters (SciPy)."""
+    """Exact robustness: min and max; windows, until and release in O(K L) or
+    O(K L log w) (`windows`)."""
 
     def negate(self, trace: np.ndarray) -> np.ndarray:
         return -trace
@@ -61,35 +62,17 @@ class ExactSemantics:
             out = np.maximum(out, trace)
         return out
 
-    # scipy.ndimage is imported where it is used: it takes 0.3 s, and loading a mission
-    # (then `stlmission plan`'s fork of its warm start) needs no evaluation
     def window_min(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
-        from scipy.ndimage import minimum_filter1d
-
-        width = hi - lo + 1
-        if width > 1:
-            trace = minimum_filter1d(trace, width, axis=1, mode="nearest", origin=-(width // 2))
-        return shift(trace, lo)
+        return windows.window_min(trace, lo, hi)
 
     def window_max(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
-        from scipy.ndimage import maximum_filter1d
-
-        width = hi - lo + 1
-        if width > 1:
-            trace = maximum_filter1d(trace, width, axis=1, mode="nearest", origin=-(width // 2))
-        return shift(trace, lo)
+        return windows.window_max(trace, lo, hi)
 
     def fast_until(self, lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
-        # both forms are exact: the in-place recursion's `width` passes are cheaper while
-        # lhs varies over a batch of traces that stays in cache, the doubling form's
-        # log(width) passes (windows of lhs) otherwise, and for one trace fewer calls
-        if lhs.shape[0] == 1 or lhs.shape[0] < rhs.shape[0] or lhs.size > IN_CACHE:
-            return doubling_until(self, lhs, rhs, width)
-        return recursive_until(lhs, rhs, width)
+        return windows.until_window(lhs, rhs, width)
 
     def fast_release(self, lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
-        # exact min/max commute with negation, so release is the dual until exactly
-        return self.negate(self.fast_until(self.negate(lhs), self.negate(rhs), width))
+        return windows.release_window(lhs, rhs, width)
 
 
 class BoundSemantics(ExactSemantics):
@@ -172,49 +155,3 @@ def after_delay(out: np.ndarray, lhs: np.ndarray, lo: int, outer: Combine,
     if lo == 0:
         return out
     return outer([window(lhs, 0, lo - 1), shift(out, lo)])
-
-
-def recursive_until(lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
-    """Exact ``lhs until[0, width] rhs`` by the recursion of `window_recursion` in two
-    preallocated buffers: U_j(k) = min(lhs(k), max(rhs(k), U_{j-1}(k+1)))."""
-    shape = np.broadcast_shapes(lhs.shape, rhs.shape)
-    out = np.empty(shape)
-    np.minimum(lhs, rhs, out=out)
-    buffer = np.empty(shape)
-    for _ in range(width):
-        buffer[:, :-1] = out[:, 1:]
-        buffer[:, -1] = out[:, -1]
-        np.maximum(buffer, rhs, out=buffer)
-        np.minimum(buffer, lhs, out=buffer)
-        out, buffer = buffer, out
-    return out
-
-
-def doubling_until(exact: ExactSemantics, lhs: np.ndarray, rhs: np.ndarray, width: int
-                   ) -> np.ndarray:
-    """Exact ``lhs until[0, width] rhs`` in O(log width) passes.
-
-    U_d(k) = max over k' in [k, k+d] of min(rhs(k'), min over [k, k'] of lhs). Two
-    windows join exactly: U_{c+d}(k) = max(U_c(k), min(G[0, c-1] lhs (k), U_d(k + c))),
-    so from U_0, U_1, U_3, U_7, ... (U_{2d+1} joins U_d with itself) U_width is built by
-    the binary digits of width + 1 (joining widths c and d gives c + d + 1).
-    """
-    power, power_width = np.minimum(lhs, rhs), 0  # U_0
-    result, result_width = None, 0
-    remaining = width + 1
-    while True:
-        if remaining & 1:
-            if result is None:
-                result, result_width = power, power_width
-            else:
-                prefix = exact.window_min(lhs, 0, result_width)
-                joined = np.minimum(prefix, shift(power, result_width + 1))
-                result = np.maximum(result, joined)
-                result_width += power_width + 1
-        remaining >>= 1
-        if not remaining:
-            break
-        prefix = exact.window_min(lhs, 0, power_width)
-        power = np.maximum(power, np.minimum(prefix, shift(power, power_width + 1)))
-        power_width = 2 * power_width + 1
-    return result

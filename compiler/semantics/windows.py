@@ -1,0 +1,136 @@
+"""Exact windows over (K, L) traces in O(K L) or O(K L log w) work: min/max over a forward
+window, bounded until and release. Every window reaching past the last sample sees it held.
+
+Until over [0, b] is a fold of the associative pair (A, B) = (until value, min of lhs) over
+the b + 1 samples of the window: (A1, B1) then (A2, B2) gives (max(A1, min(B1, A2)),
+min(B1, B2)). With blocks of b + 1 samples (van Herk / Gil-Werman), the window of k is a
+suffix of k's block followed by a prefix of the next one, and both are one scan per block:
+O(K L) in all, whatever b. The scans run time-major, one contiguous (blocks, K) slice per
+step, so each NumPy call vectorises over the batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+Meet = Callable[..., np.ndarray]
+
+NARROW = 4  # up to this width the recursion's few whole-array passes beat the block scans
+
+
+def window_min(trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """out[:, k] = min of trace[:, k + lo .. k + hi] (last sample held)."""
+    return _window(trace, lo, hi, np.minimum)
+
+
+def window_max(trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """out[:, k] = max of trace[:, k + lo .. k + hi] (last sample held)."""
+    return _window(trace, lo, hi, np.maximum)
+
+
+def until_window(lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
+    """Exact ``lhs until[0, width] rhs``: max over k' in [k, k + width] of
+    min(rhs(k'), min over [k, k'] of lhs); lhs and rhs (K, L) or (1, L)."""
+    return _bounded(lhs, rhs, width, np.minimum, np.maximum)
+
+
+def release_window(lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
+    """Exact ``lhs release[0, width] rhs``: min over k' in [k, k + width] of
+    max(rhs(k'), max over [k, k'] of lhs), the dual of `until_window`."""
+    return _bounded(lhs, rhs, width, np.maximum, np.minimum)
+
+
+def _window(trace: np.ndarray, lo: int, hi: int, meet: Meet) -> np.ndarray:
+    """The meet over [k + lo, k + hi] by doubling: spans 1, 2, 4, ... then two overlapping
+    spans cover the width (min and max are idempotent)."""
+    length = trace.shape[1]
+    width = hi - lo + 1
+    held = _held(trace, length + hi)[:, lo:]
+    if width == 1:
+        return np.ascontiguousarray(held[:, :length])
+    span = 1
+    while 2 * span <= width:
+        count = held.shape[1] - span
+        held = meet(held[:, :count], held[:, span : span + count])
+        span *= 2
+    return meet(held[:, :length], held[:, width - span : width - span + length])
+
+
+def _bounded(lhs: np.ndarray, rhs: np.ndarray, width: int, meet: Meet, join: Meet
+             ) -> np.ndarray:
+    """Until with (meet, join) = (min, max), release with (max, min), over [0, width]."""
+    if width <= NARROW:
+        return _recursion(lhs, rhs, width, meet, join)
+    length = max(lhs.shape[1], rhs.shape[1])
+    batch = max(lhs.shape[0], rhs.shape[0])
+    size = width + 1
+    blocks = -(-length // size)
+    # one more block: the windows of the last block reach into it (held samples)
+    left = _time_major(lhs, (blocks + 1) * size).reshape(blocks + 1, size, lhs.shape[0])
+    right = _time_major(rhs, (blocks + 1) * size).reshape(blocks + 1, size, rhs.shape[0])
+    scratch = np.empty((blocks, batch))
+
+    # prefix[:, j]: the until from the start s of blocks 1.. to s + j (a forward scan)
+    prefix = np.empty((blocks, size - 1, batch))
+    running = left[1:, 0].copy()  # meet of lhs over [s, s + j]
+    meet(running, right[1:, 0], out=prefix[:, 0])
+    for j in range(1, size - 1):
+        meet(running, left[1:, j], out=running)
+        meet(running, right[1:, j], out=scratch)
+        join(scratch, prefix[:, j - 1], out=prefix[:, j])
+
+    # backward over blocks 0..: the until from k to its block's end (suffix), the meet of
+    # lhs over the same samples, and their join with the next block's prefix
+    out = np.empty((blocks, size, batch))
+    suffix = meet(left[:blocks, -1], right[:blocks, -1])
+    if suffix.shape != scratch.shape:
+        suffix = np.broadcast_to(suffix, scratch.shape).copy()
+    running = left[:blocks, -1].copy()
+    for j in range(size - 1, 0, -1):
+        # k = block start + j: window [k, k + width] ends at the next block's j - 1
+        meet(running, prefix[:, j - 1], out=scratch)
+        join(suffix, scratch, out=out[:, j])
+        join(right[:blocks, j - 1], suffix, out=suffix)
+        meet(left[:blocks, j - 1], suffix, out=suffix)
+        meet(running, left[:blocks, j - 1], out=running)
+    out[:, 0] = suffix  # the block's own samples are the whole window
+    return np.ascontiguousarray(out.reshape(blocks * size, batch)[:length].T)
+
+
+def _recursion(lhs: np.ndarray, rhs: np.ndarray, width: int, meet: Meet, join: Meet
+               ) -> np.ndarray:
+    """W_0 = meet(lhs, rhs), W_j(k) = meet(lhs(k), join(rhs(k), W_{j-1}(k + 1)))."""
+    out = meet(lhs, rhs)
+    if width == 0:
+        return out
+    if out.shape[0] < max(lhs.shape[0], rhs.shape[0]):
+        out = np.broadcast_to(out, np.broadcast_shapes(lhs.shape, rhs.shape)).copy()
+    buffer = np.empty_like(out)
+    for _ in range(width):
+        buffer[:, :-1] = out[:, 1:]
+        buffer[:, -1] = out[:, -1]
+        join(buffer, rhs, out=buffer)
+        meet(buffer, lhs, out=buffer)
+        out, buffer = buffer, out
+    return out
+
+
+def _held(trace: np.ndarray, length: int) -> np.ndarray:
+    """(K, L) -> (K, length), the last sample held past L (or cut to length)."""
+    if trace.shape[1] >= length:
+        return trace[:, :length]
+    out = np.empty((trace.shape[0], length), dtype=trace.dtype)
+    out[:, : trace.shape[1]] = trace
+    out[:, trace.shape[1] :] = trace[:, -1:]
+    return out
+
+
+def _time_major(trace: np.ndarray, length: int) -> np.ndarray:
+    """(K, L) -> (length, K), contiguous, the last sample held past L."""
+    out = np.empty((length, trace.shape[0]), dtype=trace.dtype)
+    count = min(length, trace.shape[1])
+    out[:count] = trace[:, :count].T
+    out[count:] = trace[:, count - 1]
+    return out

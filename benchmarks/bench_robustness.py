@@ -1,9 +1,13 @@
-"""Benchmark: exact robustness of the handover formula on K perturbed 171-sample flights,
-vectorised against a per-trace loop in the same run (see README, Benchmarks)."""
+"""Benchmark: exact robustness on K perturbed 171-sample flights, of the handover formula and
+of a wide until (issue 17): vectorised against a per-trace loop, against the previous
+windows (`previous_windows`) alternating in the same run, and against RTAMT per trace when
+it is installed (see README, Benchmarks)."""
 
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
+import importlib.util
 import statistics
 import time
 from pathlib import Path
@@ -12,10 +16,20 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.figures import RESULTS, Checks, finish
-from stlmission.mission import load_mission
+from benchmarks.previous_windows import DoublingExact, RecursionExact, previous_robustness
+from stlmission.compiler import ir
+from stlmission.compiler.language.frontend import compile_text
+from stlmission.compiler.semantics.algebras import EXACT
+from stlmission.mission import Mission, load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = RESULTS / "robustness.json"
+HANDOVER = ROOT / "specs" / "handover.stl"
+# issue 17's formula: an until whose right side is an eventually-always, on the handover's
+# predicates; 6 + 6 + 5 s look exactly 17 s ahead
+WIDE_UNTIL = "spec := approach until[0 s, 6 s] (eventually[0 s, 6 s] always[0 s, 5 s] ho)\n"
+# today's, and the previous windows in the previous walk (every subformula on every sample)
+IMPLEMENTATIONS = {"blocks": EXACT, "doubling": DoublingExact(), "recursion": RecursionExact()}
 
 
 def random_trajectories(base: pd.DataFrame, count: int, seed: int) -> dict[str, np.ndarray]:
@@ -32,14 +46,91 @@ def random_trajectories(base: pd.DataFrame, count: int, seed: int) -> dict[str, 
     return out
 
 
+def wide_until_mission() -> Mission:
+    """The handover mission with its spec replaced by issue 17's wide until."""
+    text = HANDOVER.read_text()
+    return Mission(compile_text(text[: text.index("spec :=")] + WIDE_UNTIL, str(HANDOVER)))
+
+
+def compare(missions: dict[str, Mission], batch: dict[str, np.ndarray], repeats: int
+            ) -> tuple[dict, float]:
+    """Each formula under each implementation, alternating (the order rotates every
+    repeat): medians [s], the speed of today's over each previous one, and the largest
+    difference from today's values."""
+    times = {(f, i): [] for f in missions for i in IMPLEMENTATIONS}
+    values = {}
+    names = list(IMPLEMENTATIONS)
+    for repeat in range(repeats):
+        order = names[repeat % len(names):] + names[: repeat % len(names)]
+        for formula, mission in missions.items():
+            for name in order:
+                start = time.perf_counter()
+                values[formula, name] = (
+                    mission.robustness(batch) if name == "blocks"
+                    else previous_robustness(mission, batch, IMPLEMENTATIONS[name]))
+                times[formula, name].append(time.perf_counter() - start)
+    figures, difference = {}, 0.0
+    for formula in missions:
+        medians = {name: statistics.median(times[formula, name]) for name in names}
+        figures[formula] = {
+            **{f"{name}_median_s": medians[name] for name in names},
+            **{f"{name}_times_s": times[formula, name] for name in names},
+            "speed_vs_doubling": medians["doubling"] / medians["blocks"],
+            "speed_vs_recursion": medians["recursion"] / medians["blocks"],
+        }
+        for name in names:
+            difference = max(difference, float(np.max(np.abs(
+                values[formula, name] - values[formula, "blocks"]))))
+    return figures, difference
+
+
+def rtamt_per_trace(mission: Mission, batch: dict[str, np.ndarray], count: int,
+                    ours: np.ndarray) -> dict:
+    """RTAMT's discrete-time offline monitor on ``count`` traces of the wide until, given the
+    predicate traces (computed by our evaluator, untimed: RTAMT times only the temporal
+    operators): seconds per trace and the traces whose value at t = 0 differs from ours."""
+    import rtamt
+
+    formula = mission.formula
+    assert isinstance(formula, ir.Until) and isinstance(formula.rhs, ir.Eventually)
+    always = formula.rhs.arg
+    assert isinstance(always, ir.Always)
+    subset = {k: v[:count] for k, v in batch.items()}
+    lhs = mission.robustness(subset, formula=formula.lhs, trace=True)
+    rhs = mission.robustness(subset, formula=always.arg, trace=True)
+    spec = rtamt.StlDiscreteTimeSpecification()
+    spec.declare_var("a", "float")
+    spec.declare_var("h", "float")
+    u, e, g = formula.interval, formula.rhs.interval, always.interval
+    # RTAMT's until takes the min of its left side over [t, t') (ours: [t, t']), so the
+    # right side also carries the left one
+    spec.spec = (f"a until[{u.lo},{u.hi}] (a and (eventually[{e.lo},{e.hi}] "
+                 f"always[{g.lo},{g.hi}] h))")
+    spec.parse()
+    samples = list(range(lhs.shape[1]))
+    elapsed, mismatches = 0.0, 0
+    for k in range(count):
+        dataset = {"time": samples, "a": lhs[k].tolist(), "h": rhs[k].tolist()}
+        start = time.perf_counter()
+        value = spec.evaluate(dataset)[0][1]
+        elapsed += time.perf_counter() - start
+        mismatches += int(abs(value - ours[k]) > 1e-12)
+    return {"version": importlib.metadata.version("rtamt"), "traces": count,
+            "per_trace_s": elapsed / count, "mismatches": mismatches}
+
+
 def run(samples: int = 15_000, repeats: int = 5, loop_subset: int = 300,
-        out: Path = OUT) -> dict:
+        rtamt_traces: int = 20, out: Path = OUT) -> dict:
     """Times the batch (median of ``repeats``) and the loop over ``loop_subset`` traces
-    (extrapolated to ``samples``) [s]; checks both give the same robustness."""
-    mission = load_mission(ROOT / "specs" / "handover.stl")
+    (extrapolated to ``samples``) [s] on the handover; both formulas under today's and the
+    previous windows (``repeats`` each, alternating); RTAMT on ``rtamt_traces`` traces of
+    the wide until (0, or RTAMT not installed: skipped)."""
+    mission = load_mission(HANDOVER)
+    wide = wide_until_mission()
     base = pd.read_csv(ROOT / "specs" / "examples" / "handover_trajectory.csv")
     batch = random_trajectories(base, samples, seed=0)
-    mission.robustness({k: v[:10] for k, v in batch.items()})  # warm caches
+    for warm in (mission, wide):
+        warm.robustness({k: v[:10] for k, v in batch.items()})
 
     batch_times = []
     for _ in range(repeats):
@@ -52,9 +143,22 @@ def run(samples: int = 15_000, repeats: int = 5, loop_subset: int = 300,
     single = [mission.robustness({k: v[i] for k, v in batch.items()}) for i in range(subset)]
     loop_time = (time.perf_counter() - start) * samples / subset
 
+    formulas, difference = compare({"handover": mission, "wide_until": wide}, batch, repeats)
+    wide_values = wide.robustness(batch)
+    rtamt = "not installed"
+    if rtamt_traces and importlib.util.find_spec("rtamt") is not None:
+        rtamt = rtamt_per_trace(wide, batch, min(rtamt_traces, samples), wide_values)
+        per_trace = formulas["wide_until"]["blocks_median_s"] / samples
+        rtamt["speed_per_trace"] = rtamt["per_trace_s"] / per_trace
+
     checks = Checks()
     checks.require("batch_equals_loop", np.allclose(single, values[:subset]),
                    f"largest difference {np.max(np.abs(np.subtract(single, values[:subset])))}")
+    checks.require("implementations_agree", difference <= 1e-12,
+                   f"largest difference {difference}")
+    if isinstance(rtamt, dict):
+        checks.require("rtamt_agrees", rtamt["mismatches"] == 0,
+                       f"{rtamt['mismatches']} of {rtamt['traces']} traces differ")
     figures = {
         "samples": samples,
         "trajectory_samples": int(base.shape[0]),
@@ -65,6 +169,11 @@ def run(samples: int = 15_000, repeats: int = 5, loop_subset: int = 300,
         "speedup": loop_time / statistics.median(batch_times),
         "satisfied_fraction": float(np.mean(values > 0)),
         "target_s": 0.5,
+        "formulas": formulas,
+        "wide_until_formula": WIDE_UNTIL.strip(),
+        "wide_until_satisfied_fraction": float(np.mean(wide_values > 0)),
+        "rtamt": rtamt,
+        "targets": {"speed_vs_previous": 3.0, "rtamt_speed_per_trace": 6000.0},
     }
     return finish(out, figures, checks)
 
@@ -74,14 +183,29 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=15_000)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--loop-subset", type=int, default=300)
+    parser.add_argument("--rtamt-traces", type=int, default=20)
     parser.add_argument("--out", type=Path, default=OUT)
     arguments = parser.parse_args()
-    result = run(arguments.samples, arguments.repeats, arguments.loop_subset, arguments.out)
+    result = run(arguments.samples, arguments.repeats, arguments.loop_subset,
+                 arguments.rtamt_traces, arguments.out)
     print(f"exact robustness, K = {result['samples']}, {result['trajectory_samples']} samples:")
     print(f"  batch (median of {len(result['batch_times_s'])}): "
           f"{result['batch_median_s']:.3f} s   (target <= {result['target_s']} s)")
     print(f"  per-trace loop (extrapolated from {result['loop_subset']}): "
           f"{result['loop_extrapolated_s']:.1f} s   speed-up x{result['speedup']:.0f}")
+    for formula, row in result["formulas"].items():
+        print(f"  {formula}: blocks {row['blocks_median_s']:.3f} s, previous doubling "
+              f"{row['doubling_median_s']:.3f} s (x{row['speed_vs_doubling']:.2f}), "
+              f"recursion {row['recursion_median_s']:.3f} s (x{row['speed_vs_recursion']:.2f})"
+              f"   (target >= x{result['targets']['speed_vs_previous']:.0f})")
+    rtamt = result["rtamt"]
+    if isinstance(rtamt, dict):
+        print(f"  RTAMT {rtamt['version']} on {rtamt['traces']} traces of the wide until: "
+              f"{1e3 * rtamt['per_trace_s']:.0f} ms per trace, {rtamt['mismatches']} "
+              f"mismatches; per trace x{rtamt['speed_per_trace']:.0f} slower than the batch"
+              f"   (target >= x{result['targets']['rtamt_speed_per_trace']:.0f})")
+    else:
+        print(f"  RTAMT: {rtamt} (pip install -e '.[bench]')")
     print(f"  written to {arguments.out}")
 
 

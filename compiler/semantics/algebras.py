@@ -12,6 +12,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from stlmission.compiler.semantics import windows
+from stlmission.compiler.semantics.windows import shift
 
 Combine = Callable[[Sequence[np.ndarray]], np.ndarray]
 
@@ -29,18 +30,6 @@ class Semantics(Protocol):
                    ) -> np.ndarray | None: ...
     def fast_release(self, lhs: np.ndarray, rhs: np.ndarray, width: int
                      ) -> np.ndarray | None: ...
-
-
-def shift(trace: np.ndarray, lo: int) -> np.ndarray:
-    """out[:, k] = trace[:, min(k + lo, L - 1)] (last sample held)."""
-    if lo == 0:
-        return trace
-    length = trace.shape[1]
-    out = np.empty_like(trace)
-    lo = min(lo, length - 1)
-    out[:, : length - lo] = trace[:, lo:]
-    out[:, length - lo :] = trace[:, -1:]
-    return out
 
 
 class ExactSemantics:

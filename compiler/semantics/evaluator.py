@@ -38,7 +38,8 @@ def hold(signal: np.ndarray, pad: int) -> np.ndarray:
 
 class Evaluator:
     """Robustness traces of formulas on held signals; ``atoms`` fixes the trace of some
-    predicates (e.g. bounds over unknown poses)."""
+    predicates (e.g. bounds over unknown poses). ``formula(f, samples)`` computes only the
+    first ``samples`` values of f, and of each subformula only the samples they need."""
 
     def __init__(self, signals: Mapping[str, np.ndarray], regions: Mapping[str, ir.Region],
                  frames: Mapping[str, FramePose], semantics: Semantics,
@@ -50,34 +51,45 @@ class Evaluator:
         self.atoms = atoms or {}
         self.length = max(v.shape[2] for v in signals.values())
         self.batch = max(v.shape[1] for v in signals.values())
-        self._coordinates: dict[tuple[str, ir.Expr], list[np.ndarray]] = {}
+        self._coordinates: dict[tuple[str, ir.Expr, int], list[np.ndarray]] = {}
+        self._prefixes: dict[int, Mapping[str, np.ndarray]] = {self.length: signals}
+        self._samples = self.length
 
-    def formula(self, f: ir.Formula) -> np.ndarray:
+    def formula(self, f: ir.Formula, samples: int | None = None) -> np.ndarray:
+        """The first ``samples`` values (all by default) of f's trace, (B, samples)."""
+        outer = self._samples
+        self._samples = self.length if samples is None else min(samples, self.length)
+        try:
+            return self._formula(f)
+        finally:
+            self._samples = outer
+
+    def _formula(self, f: ir.Formula) -> np.ndarray:
         sem = self.semantics
+        n = self._samples
         if isinstance(f, ir.TrueF):
-            return np.full((self.batch, self.length), np.inf)
+            return np.full((self.batch, n), np.inf)
         if isinstance(f, ir.FalseF):
-            return np.full((self.batch, self.length), -np.inf)
+            return np.full((self.batch, n), -np.inf)
         if isinstance(f, ir.Not):
-            return sem.negate(self.formula(f.arg))
+            return sem.negate(self._formula(f.arg))
         if isinstance(f, ir.And):
-            return sem.minimum([self.formula(a) for a in f.args])
+            return sem.minimum([self._formula(a) for a in f.args])
         if isinstance(f, ir.Or):
-            return sem.maximum([self.formula(a) for a in f.args])
+            return sem.maximum([self._formula(a) for a in f.args])
         if isinstance(f, ir.Implies):
-            return sem.maximum([sem.negate(self.formula(f.lhs)), self.formula(f.rhs)])
-        if isinstance(f, ir.Always):
+            return sem.maximum([sem.negate(self._formula(f.lhs)), self._formula(f.rhs)])
+        if isinstance(f, ir.Always | ir.Eventually):
             lo, hi = steps(f.interval)
-            return sem.window_min(self.formula(f.arg), lo, hi)
-        if isinstance(f, ir.Eventually):
-            lo, hi = steps(f.interval)
-            return sem.window_max(self.formula(f.arg), lo, hi)
-        if isinstance(f, ir.Until):
-            return self._until(f.interval, self.formula(f.lhs), self.formula(f.rhs))
-        if isinstance(f, ir.Release):
-            return self._release(f.interval, self.formula(f.lhs), self.formula(f.rhs))
+            window = sem.window_min if isinstance(f, ir.Always) else sem.window_max
+            return window(self.formula(f.arg, n + hi), lo, hi)[:, :n]
+        if isinstance(f, ir.Until | ir.Release):
+            _, hi = steps(f.interval)
+            lhs, rhs = self.formula(f.lhs, n + hi), self.formula(f.rhs, n + hi)
+            combine = self._until if isinstance(f, ir.Until) else self._release
+            return combine(f.interval, lhs, rhs)[:, :n]
         if isinstance(f, ir.Next):
-            return shift(self.formula(f.arg), 1)
+            return shift(self.formula(f.arg, n + 1), 1)[:, :n]
         return self.predicate(f)
 
     def _until(self, interval: ir.Interval, lhs: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -106,7 +118,7 @@ class Evaluator:
 
     def predicate(self, p: ir.Predicate) -> np.ndarray:
         if self.atoms and p in self.atoms:
-            return self.atoms[p]
+            return self.atoms[p][:, : self._samples]
         if isinstance(p, ir.Compare):
             lhs, rhs = self.expr(p.lhs), self.expr(p.rhs)
             margin = lhs - rhs if p.op == ">=" else rhs - lhs
@@ -144,7 +156,7 @@ class Evaluator:
                 np.abs(margin, out=margin)
                 np.subtract(half[axis], margin, out=margin)
                 out = margin if out is None else np.minimum(out, margin, out=out)
-            return np.broadcast_to(out, (self.batch, self.length))
+            return np.broadcast_to(out, (self.batch, self._samples))
         normals, offsets = region_faces(region, self.frames)
         out = None
         for f in range(normals.shape[-2]):
@@ -154,18 +166,19 @@ class Evaluator:
                 if normals[f, axis] != 0.0:
                     distance = distance - normals[f, axis] * position[axis]
             out = distance if out is None else np.minimum(out, distance)
-        return np.broadcast_to(out, (self.batch, self.length))
+        return np.broadcast_to(out, (self.batch, self._samples))
 
     def _frame_coordinates(self, frame: str, expr: ir.Expr) -> list[np.ndarray]:
         """q_i[k, t] = sum_j R[k, j, i] (p[t, j] - o[k, j]): the point in each of the K
         poses of ``frame``, as three (K, L) arrays (computed once per frame and point); for a
         timed pose R and o also depend on t."""
-        key = (frame, expr)
+        key = (frame, expr, self._samples)
         if key not in self._coordinates:
-            p = self.expr(expr)  # (3, B, L)
+            p = self.expr(expr)  # (3, B, n)
             pose = self.frames[frame]
             if pose.timed:
-                self._coordinates[key] = _timed_coordinates(held_pose(pose, self.length), p)
+                self._coordinates[key] = _timed_coordinates(
+                    _first_samples(held_pose(pose, self.length), self._samples), p)
                 return self._coordinates[key]
             R, o = pose.rotation, pose.position
             coords = []
@@ -180,11 +193,14 @@ class Evaluator:
 
     def _min_components(self, margin: np.ndarray) -> np.ndarray:
         out = np.minimum.reduce(margin, axis=0) if margin.shape[0] > 1 else margin[0]
-        return np.broadcast_to(out, (self.batch, self.length))
+        return np.broadcast_to(out, (self.batch, self._samples))
 
     def expr(self, e: ir.Expr) -> np.ndarray:
-        """Values of shape (width, B, L) (or broadcastable to it)."""
-        return expression_value(e, self.signals, NUMPY)
+        """Values of shape (width, B, n) (or broadcastable to it) on the first n samples."""
+        n = self._samples
+        if n not in self._prefixes:
+            self._prefixes[n] = {name: v[:, :, :n] for name, v in self.signals.items()}
+        return expression_value(e, self._prefixes[n], NUMPY)
 
 
 def _outer(weights: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -192,6 +208,12 @@ def _outer(weights: np.ndarray, values: np.ndarray) -> np.ndarray:
     if values.shape[0] == 1:
         return np.multiply.outer(weights, values[0])
     return weights[:, None] * values
+
+
+def _first_samples(pose: FramePose, samples: int) -> FramePose:
+    """A timed pose's first ``samples`` poses (one track or K)."""
+    return FramePose(pose.position[..., :samples, :], pose.rotation[..., :samples, :, :],
+                     timed=True)
 
 
 def _timed_coordinates(pose: FramePose, p: np.ndarray) -> list[np.ndarray]:

@@ -103,8 +103,11 @@ def evaluate(
             name: v if v.shape[1] == 1 else v[:, start:stop] for name, v in padded.items()}
         part_frames = frames if not poses else {
             name: _slice(p, start, stop) for name, p in frames.items()}
-        out = Evaluator(part, regions, part_frames, semantics).formula(formula)
-        out = np.broadcast_to(out, (stop - start, length + pad))
+        # without the trace only the value at 0 is needed, so each subformula is computed
+        # only on the samples that value depends on
+        out = Evaluator(part, regions, part_frames, semantics).formula(
+            formula, None if trace else 1)
+        out = np.broadcast_to(out, (stop - start, out.shape[1]))
         outputs.append(np.array(out[:, :length]) if trace else np.array(out[:, 0]))
     return outputs[0] if len(outputs) == 1 else np.concatenate(outputs, axis=0)
 

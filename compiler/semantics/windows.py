@@ -20,6 +20,18 @@ Meet = Callable[..., np.ndarray]
 NARROW = 4  # up to this width the recursion's few whole-array passes beat the block scans
 
 
+def shift(trace: np.ndarray, lo: int) -> np.ndarray:
+    """out[:, k] = trace[:, min(k + lo, L - 1)] (last sample held)."""
+    if lo == 0:
+        return trace
+    length = trace.shape[1]
+    out = np.empty_like(trace)
+    lo = min(lo, length - 1)
+    out[:, : length - lo] = trace[:, lo:]
+    out[:, length - lo :] = trace[:, -1:]
+    return out
+
+
 def window_min(trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
     """out[:, k] = min of trace[:, k + lo .. k + hi] (last sample held)."""
     return _window(trace, lo, hi, np.minimum)
@@ -43,19 +55,27 @@ def release_window(lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
 
 
 def _window(trace: np.ndarray, lo: int, hi: int, meet: Meet) -> np.ndarray:
-    """The meet over [k + lo, k + hi] by doubling: spans 1, 2, 4, ... then two overlapping
+    """The meet over [k + lo, k + hi] by doubling: spans 1, 2, 4, ... clipped at the last
+    sample (a span reaching past it is the meet up to it: the hold), then two overlapping
     spans cover the width (min and max are idempotent)."""
     length = trace.shape[1]
     width = hi - lo + 1
-    held = _held(trace, length + hi)[:, lo:]
-    if width == 1:
-        return np.ascontiguousarray(held[:, :length])
-    span = 1
-    while 2 * span <= width:
-        count = held.shape[1] - span
-        held = meet(held[:, :count], held[:, span : span + count])
+    spans, span = trace, 1
+    while 2 * span <= width and span < length:
+        spans = _join_later(spans, span, meet)
         span *= 2
-    return meet(held[:, :length], held[:, width - span : width - span + length])
+    if span < length and width > span:
+        spans = _join_later(spans, width - span, meet)
+    return shift(spans, lo) if lo else np.array(spans)
+
+
+def _join_later(trace: np.ndarray, offset: int, meet: Meet) -> np.ndarray:
+    """out[:, k] = meet(trace[:, k], trace[:, min(k + offset, L - 1)])."""
+    out = np.empty_like(trace)
+    count = trace.shape[1] - offset
+    meet(trace[:, :count], trace[:, offset:], out=out[:, :count])
+    out[:, count:] = trace[:, count:]
+    return out
 
 
 def _bounded(lhs: np.ndarray, rhs: np.ndarray, width: int, meet: Meet, join: Meet
@@ -114,16 +134,6 @@ def _recursion(lhs: np.ndarray, rhs: np.ndarray, width: int, meet: Meet, join: M
         join(buffer, rhs, out=buffer)
         meet(buffer, lhs, out=buffer)
         out, buffer = buffer, out
-    return out
-
-
-def _held(trace: np.ndarray, length: int) -> np.ndarray:
-    """(K, L) -> (K, length), the last sample held past L (or cut to length)."""
-    if trace.shape[1] >= length:
-        return trace[:, :length]
-    out = np.empty((trace.shape[0], length), dtype=trace.dtype)
-    out[:, : trace.shape[1]] = trace
-    out[:, trace.shape[1] :] = trace[:, -1:]
     return out
 
 

@@ -27,10 +27,11 @@ class Case:
 
 
 CASES = (
-    Case("robustness", {"samples": 400, "repeats": 1, "loop_subset": 20},
-         ("batch_equals_loop",),
+    # RTAMT is left out here (rtamt_traces=0): whether it is installed would change the checks
+    Case("robustness", {"samples": 400, "repeats": 1, "loop_subset": 20, "rtamt_traces": 0},
+         ("batch_equals_loop", "implementations_agree"),
          ("samples", "batch_median_s", "loop_extrapolated_s", "speedup",
-          "satisfied_fraction")),
+          "satisfied_fraction", "formulas", "rtamt")),
     Case("risk", {"samples": 400, "repeats": 2, "loop_subset": 20},
          ("vectorised_equals_loop", "tables_equal_across_runs"),
          ("levels", "samples_per_level", "vectorised_median_s", "peak_traced_memory_mib",

@@ -124,3 +124,22 @@ def test_nested_until_through_robustness_equals_the_definition(signals, lo, widt
                 axis=0) for window in held], axis=1)
     expected = until_by_definition(signals[0], eventually_always, lo, lo + width)
     np.testing.assert_allclose(trace, expected, rtol=0, atol=1e-12)
+
+
+FORMULAS = st.sampled_from([
+    "(x >= 0) until[{a} s, {b} s] (eventually[0 s, {c} s] always[{a} s, {b} s] (y >= z))",
+    "(x >= 0) release[{a} s, {b} s] (next (y >= 0) or always[0 s, {c} s] (z >= 0))",
+    "always[{a} s, {b} s] ((x >= 0) -> eventually[{c} s, {d} s] (y >= z))",
+    "eventually[0 s, {c} s] ((x >= y) until[0 s, {b} s] (z >= 0)) and not (x >= 0.5)",
+])
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.float64, (3, 4, 25), elements=st.floats(-1, 1, width=32)), FORMULAS,
+       st.integers(0, 4), st.integers(0, 14), st.integers(0, 6))
+def test_the_value_at_0_equals_the_trace_at_0(signals, text, a, width, c):
+    # without a trace each subformula is computed only on the samples the value needs
+    f = parse_formula(text.format(a=a, b=a + width, c=c, d=c + width), ["x", "y", "z"])
+    values = {"x": signals[0], "y": signals[1], "z": signals[2]}
+    np.testing.assert_array_equal(robustness(f, values),
+                                  robustness(f, values, trace=True)[:, 0])

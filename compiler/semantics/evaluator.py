@@ -128,6 +128,9 @@ class Evaluator:
             if lo.size == 1 and hi.size == 1:
                 # constant bounds: min(v - lo, hi - v) = half-width - |v - centre|
                 centre, half = (lo + hi) / 2, (hi - lo) / 2
+                if value.shape[0] > 1:
+                    margin = _in_constant_range(value, centre.item(), half.item())
+                    return np.broadcast_to(margin, (self.batch, self._samples)) / p.scale
                 margin = value - centre
                 np.abs(margin, out=margin)
                 np.subtract(half, margin, out=margin)
@@ -201,6 +204,17 @@ class Evaluator:
         if n not in self._prefixes:
             self._prefixes[n] = {name: v[:, :, :n] for name, v in self.signals.items()}
         return expression_value(e, self._prefixes[n], NUMPY)
+
+
+def _in_constant_range(value: np.ndarray, centre: float, half: float) -> np.ndarray:
+    """min over components of half - |v_i - centre| for a value (width, B, L): the largest
+    |v_i - centre| is max(max v - centre, centre - min v), exactly (rounded subtraction is
+    monotone), so two reductions replace the passes over every component."""
+    high, low = np.max(value, axis=0), np.min(value, axis=0)
+    np.subtract(high, centre, out=high)
+    np.subtract(centre, low, out=low)
+    np.maximum(high, low, out=high)
+    return np.subtract(half, high, out=high)
 
 
 def _outer(weights: np.ndarray, values: np.ndarray) -> np.ndarray:

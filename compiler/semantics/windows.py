@@ -44,8 +44,8 @@ def window_max(trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
 
 
 def _in_row_chunks(trace: np.ndarray, lo: int, hi: int, meet: Meet) -> np.ndarray:
-    """`_window` on chunks of rows that stay in cache through its passes (about twice as
-    fast as whole-batch passes on 15,000 x 171 traces)."""
+    """`_window` on chunks of rows that stay in cache through its passes (on a whole
+    large batch each pass would go to memory)."""
     rows = max(1, IN_CACHE // trace.shape[1])
     if trace.shape[0] <= rows:
         return _window(trace, lo, hi, meet)

@@ -143,3 +143,12 @@ def test_the_value_at_0_equals_the_trace_at_0(signals, text, a, width, c):
     values = {"x": signals[0], "y": signals[1], "z": signals[2]}
     np.testing.assert_array_equal(robustness(f, values),
                                   robustness(f, values, trace=True)[:, 0])
+
+
+def test_windows_of_a_batch_larger_than_a_cached_chunk_equal_the_definition():
+    # 5000 traces of 40 samples are evaluated in chunks of rows
+    trace = np.random.default_rng(4).standard_normal((5000, 40))
+    held = np.concatenate([trace, np.repeat(trace[:, -1:], 12, axis=1)], axis=1)
+    windows = np.lib.stride_tricks.sliding_window_view(held[:, 3:], 10, axis=1)[:, :40]
+    np.testing.assert_array_equal(window_min(trace, 3, 12), windows.min(axis=2))
+    np.testing.assert_array_equal(window_max(trace, 3, 12), windows.max(axis=2))

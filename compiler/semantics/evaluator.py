@@ -27,6 +27,7 @@ from stlmission.compiler.semantics.geometry import (
     region_faces,
     shape_faces,
 )
+from stlmission.compiler.semantics.windows import IN_CACHE
 
 
 def hold(signal: np.ndarray, pad: int) -> np.ndarray:
@@ -151,15 +152,8 @@ class Evaluator:
         if pose is not None and (pose.timed or pose.batch is not None):
             return _faces_distance(region.shape, self._frame_coordinates(region.frame, p.expr))
         box = _axis_aligned_box(region, self.frames)
-        if box is not None:  # half-width - |p - centre| per axis, then the min over axes
-            centre, half = box
-            out = None
-            for axis in range(len(centre)):
-                margin = position[axis] - centre[axis]
-                np.abs(margin, out=margin)
-                np.subtract(half[axis], margin, out=margin)
-                out = margin if out is None else np.minimum(out, margin, out=out)
-            return np.broadcast_to(out, (self.batch, self._samples))
+        if box is not None:
+            return np.broadcast_to(_box_distance(position, *box), (self.batch, self._samples))
         normals, offsets = region_faces(region, self.frames)
         out = None
         for f in range(normals.shape[-2]):
@@ -204,6 +198,25 @@ class Evaluator:
         if n not in self._prefixes:
             self._prefixes[n] = {name: v[:, :, :n] for name, v in self.signals.items()}
         return expression_value(e, self._prefixes[n], NUMPY)
+
+
+def _box_distance(position: np.ndarray, centre: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """min over axes of half-width - |p - centre| [m] for positions (3, B, L), in chunks of
+    rows that stay in cache through the passes over the axes."""
+    rows = max(1, IN_CACHE // position.shape[2])
+    out = np.empty(position.shape[1:])
+    margin = np.empty((min(rows, position.shape[1]), position.shape[2]))
+    for start in range(0, position.shape[1], rows):
+        part = out[start : start + rows]
+        scratch = margin[: part.shape[0]]
+        for axis in range(len(centre)):
+            target = part if axis == 0 else scratch
+            np.subtract(position[axis, start : start + rows], centre[axis], out=target)
+            np.abs(target, out=target)
+            np.subtract(half[axis], target, out=target)
+            if axis > 0:
+                np.minimum(part, target, out=part)
+    return out
 
 
 def _in_constant_range(value: np.ndarray, centre: float, half: float) -> np.ndarray:

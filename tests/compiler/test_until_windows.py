@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from stlmission.compiler import ir
 from stlmission.compiler.language.frontend import parse_formula
 from stlmission.compiler.semantics.robustness import robustness
 from stlmission.compiler.semantics.windows import (
@@ -152,3 +153,14 @@ def test_windows_of_a_batch_larger_than_a_cached_chunk_equal_the_definition():
     windows = np.lib.stride_tricks.sliding_window_view(held[:, 3:], 10, axis=1)[:, :40]
     np.testing.assert_array_equal(window_min(trace, 3, 12), windows.min(axis=2))
     np.testing.assert_array_equal(window_max(trace, 3, 12), windows.max(axis=2))
+
+
+def test_box_distances_of_a_batch_larger_than_a_cached_chunk_equal_the_definition():
+    # 1000 traces of 100 samples: the box's margins are computed in chunks of rows
+    position = np.random.default_rng(5).uniform(-2, 2, (1000, 100, 3))
+    region = ir.Region("box", ir.Box((-1.0, -0.5, 0.0), (1.0, 0.5, 2.0)))
+    f = ir.Always(ir.StepInterval(0, 99), ir.InRegion(ir.SignalRef("position"), "box"))
+    centre, half = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.5, 1.0])
+    distance = np.min(half - np.abs(position - centre), axis=2)
+    np.testing.assert_array_equal(
+        robustness(f, {"position": position}, regions={"box": region}), distance.min(axis=1))

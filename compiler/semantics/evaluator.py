@@ -27,6 +27,7 @@ from stlmission.compiler.semantics.geometry import (
     region_faces,
     shape_faces,
 )
+from stlmission.compiler.semantics.windows import IN_CACHE
 
 
 def hold(signal: np.ndarray, pad: int) -> np.ndarray:
@@ -38,7 +39,8 @@ def hold(signal: np.ndarray, pad: int) -> np.ndarray:
 
 class Evaluator:
     """Robustness traces of formulas on held signals; ``atoms`` fixes the trace of some
-    predicates (e.g. bounds over unknown poses)."""
+    predicates (e.g. bounds over unknown poses). ``formula(f, samples)`` computes only the
+    first ``samples`` values of f, and of each subformula only the samples they need."""
 
     def __init__(self, signals: Mapping[str, np.ndarray], regions: Mapping[str, ir.Region],
                  frames: Mapping[str, FramePose], semantics: Semantics,
@@ -50,34 +52,45 @@ class Evaluator:
         self.atoms = atoms or {}
         self.length = max(v.shape[2] for v in signals.values())
         self.batch = max(v.shape[1] for v in signals.values())
-        self._coordinates: dict[tuple[str, ir.Expr], list[np.ndarray]] = {}
+        self._coordinates: dict[tuple[str, ir.Expr, int], list[np.ndarray]] = {}
+        self._prefixes: dict[int, Mapping[str, np.ndarray]] = {self.length: signals}
+        self._samples = self.length
 
-    def formula(self, f: ir.Formula) -> np.ndarray:
+    def formula(self, f: ir.Formula, samples: int | None = None) -> np.ndarray:
+        """The first ``samples`` values (all by default) of f's trace, (B, samples)."""
+        outer = self._samples
+        self._samples = self.length if samples is None else min(samples, self.length)
+        try:
+            return self._formula(f)
+        finally:
+            self._samples = outer
+
+    def _formula(self, f: ir.Formula) -> np.ndarray:
         sem = self.semantics
+        n = self._samples
         if isinstance(f, ir.TrueF):
-            return np.full((self.batch, self.length), np.inf)
+            return np.full((self.batch, n), np.inf)
         if isinstance(f, ir.FalseF):
-            return np.full((self.batch, self.length), -np.inf)
+            return np.full((self.batch, n), -np.inf)
         if isinstance(f, ir.Not):
-            return sem.negate(self.formula(f.arg))
+            return sem.negate(self._formula(f.arg))
         if isinstance(f, ir.And):
-            return sem.minimum([self.formula(a) for a in f.args])
+            return sem.minimum([self._formula(a) for a in f.args])
         if isinstance(f, ir.Or):
-            return sem.maximum([self.formula(a) for a in f.args])
+            return sem.maximum([self._formula(a) for a in f.args])
         if isinstance(f, ir.Implies):
-            return sem.maximum([sem.negate(self.formula(f.lhs)), self.formula(f.rhs)])
-        if isinstance(f, ir.Always):
+            return sem.maximum([sem.negate(self._formula(f.lhs)), self._formula(f.rhs)])
+        if isinstance(f, ir.Always | ir.Eventually):
             lo, hi = steps(f.interval)
-            return sem.window_min(self.formula(f.arg), lo, hi)
-        if isinstance(f, ir.Eventually):
-            lo, hi = steps(f.interval)
-            return sem.window_max(self.formula(f.arg), lo, hi)
-        if isinstance(f, ir.Until):
-            return self._until(f.interval, self.formula(f.lhs), self.formula(f.rhs))
-        if isinstance(f, ir.Release):
-            return self._release(f.interval, self.formula(f.lhs), self.formula(f.rhs))
+            window = sem.window_min if isinstance(f, ir.Always) else sem.window_max
+            return window(self.formula(f.arg, n + hi), lo, hi)[:, :n]
+        if isinstance(f, ir.Until | ir.Release):
+            _, hi = steps(f.interval)
+            lhs, rhs = self.formula(f.lhs, n + hi), self.formula(f.rhs, n + hi)
+            combine = self._until if isinstance(f, ir.Until) else self._release
+            return combine(f.interval, lhs, rhs)[:, :n]
         if isinstance(f, ir.Next):
-            return shift(self.formula(f.arg), 1)
+            return shift(self.formula(f.arg, n + 1), 1)[:, :n]
         return self.predicate(f)
 
     def _until(self, interval: ir.Interval, lhs: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -106,7 +119,7 @@ class Evaluator:
 
     def predicate(self, p: ir.Predicate) -> np.ndarray:
         if self.atoms and p in self.atoms:
-            return self.atoms[p]
+            return self.atoms[p][:, : self._samples]
         if isinstance(p, ir.Compare):
             lhs, rhs = self.expr(p.lhs), self.expr(p.rhs)
             margin = lhs - rhs if p.op == ">=" else rhs - lhs
@@ -116,6 +129,9 @@ class Evaluator:
             if lo.size == 1 and hi.size == 1:
                 # constant bounds: min(v - lo, hi - v) = half-width - |v - centre|
                 centre, half = (lo + hi) / 2, (hi - lo) / 2
+                if value.shape[0] > 1:
+                    margin = _in_constant_range(value, centre.item(), half.item())
+                    return np.broadcast_to(margin, (self.batch, self._samples)) / p.scale
                 margin = value - centre
                 np.abs(margin, out=margin)
                 np.subtract(half, margin, out=margin)
@@ -136,15 +152,8 @@ class Evaluator:
         if pose is not None and (pose.timed or pose.batch is not None):
             return _faces_distance(region.shape, self._frame_coordinates(region.frame, p.expr))
         box = _axis_aligned_box(region, self.frames)
-        if box is not None:  # half-width - |p - centre| per axis, then the min over axes
-            centre, half = box
-            out = None
-            for axis in range(len(centre)):
-                margin = position[axis] - centre[axis]
-                np.abs(margin, out=margin)
-                np.subtract(half[axis], margin, out=margin)
-                out = margin if out is None else np.minimum(out, margin, out=out)
-            return np.broadcast_to(out, (self.batch, self.length))
+        if box is not None:
+            return np.broadcast_to(_box_distance(position, *box), (self.batch, self._samples))
         normals, offsets = region_faces(region, self.frames)
         out = None
         for f in range(normals.shape[-2]):
@@ -154,18 +163,19 @@ class Evaluator:
                 if normals[f, axis] != 0.0:
                     distance = distance - normals[f, axis] * position[axis]
             out = distance if out is None else np.minimum(out, distance)
-        return np.broadcast_to(out, (self.batch, self.length))
+        return np.broadcast_to(out, (self.batch, self._samples))
 
     def _frame_coordinates(self, frame: str, expr: ir.Expr) -> list[np.ndarray]:
         """q_i[k, t] = sum_j R[k, j, i] (p[t, j] - o[k, j]): the point in each of the K
         poses of ``frame``, as three (K, L) arrays (computed once per frame and point); for a
         timed pose R and o also depend on t."""
-        key = (frame, expr)
+        key = (frame, expr, self._samples)
         if key not in self._coordinates:
-            p = self.expr(expr)  # (3, B, L)
+            p = self.expr(expr)  # (3, B, n)
             pose = self.frames[frame]
             if pose.timed:
-                self._coordinates[key] = _timed_coordinates(held_pose(pose, self.length), p)
+                self._coordinates[key] = _timed_coordinates(
+                    _first_samples(held_pose(pose, self.length), self._samples), p)
                 return self._coordinates[key]
             R, o = pose.rotation, pose.position
             coords = []
@@ -180,11 +190,44 @@ class Evaluator:
 
     def _min_components(self, margin: np.ndarray) -> np.ndarray:
         out = np.minimum.reduce(margin, axis=0) if margin.shape[0] > 1 else margin[0]
-        return np.broadcast_to(out, (self.batch, self.length))
+        return np.broadcast_to(out, (self.batch, self._samples))
 
     def expr(self, e: ir.Expr) -> np.ndarray:
-        """Values of shape (width, B, L) (or broadcastable to it)."""
-        return expression_value(e, self.signals, NUMPY)
+        """Values of shape (width, B, n) (or broadcastable to it) on the first n samples."""
+        n = self._samples
+        if n not in self._prefixes:
+            self._prefixes[n] = {name: v[:, :, :n] for name, v in self.signals.items()}
+        return expression_value(e, self._prefixes[n], NUMPY)
+
+
+def _box_distance(position: np.ndarray, centre: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """min over axes of half-width - |p - centre| [m] for positions (3, B, L), in chunks of
+    rows that stay in cache through the passes over the axes."""
+    rows = max(1, IN_CACHE // position.shape[2])
+    out = np.empty(position.shape[1:])
+    margin = np.empty((min(rows, position.shape[1]), position.shape[2]))
+    for start in range(0, position.shape[1], rows):
+        part = out[start : start + rows]
+        scratch = margin[: part.shape[0]]
+        for axis in range(len(centre)):
+            target = part if axis == 0 else scratch
+            np.subtract(position[axis, start : start + rows], centre[axis], out=target)
+            np.abs(target, out=target)
+            np.subtract(half[axis], target, out=target)
+            if axis > 0:
+                np.minimum(part, target, out=part)
+    return out
+
+
+def _in_constant_range(value: np.ndarray, centre: float, half: float) -> np.ndarray:
+    """min over components of half - |v_i - centre| for a value (width, B, L): the largest
+    |v_i - centre| is max(max v - centre, centre - min v), exactly (rounded subtraction is
+    monotone), so two reductions replace the passes over every component."""
+    high, low = np.max(value, axis=0), np.min(value, axis=0)
+    np.subtract(high, centre, out=high)
+    np.subtract(centre, low, out=low)
+    np.maximum(high, low, out=high)
+    return np.subtract(half, high, out=high)
 
 
 def _outer(weights: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -192,6 +235,12 @@ def _outer(weights: np.ndarray, values: np.ndarray) -> np.ndarray:
     if values.shape[0] == 1:
         return np.multiply.outer(weights, values[0])
     return weights[:, None] * values
+
+
+def _first_samples(pose: FramePose, samples: int) -> FramePose:
+    """A timed pose's first ``samples`` poses (one track or K)."""
+    return FramePose(pose.position[..., :samples, :], pose.rotation[..., :samples, :, :],
+                     timed=True)
 
 
 def _timed_coordinates(pose: FramePose, p: np.ndarray) -> list[np.ndarray]:

@@ -40,7 +40,10 @@ CASES = (
          ("exact_verified_at_least_kappa", "successful_verified_at_least_kappa",
           "exact_commands_exit_0"),
          ("start_up_s", "rows")),
-    Case("energy_weight", {}, ("every_plan_verified_at_least_kappa",), ("rows",)),
+    # the exact method only at the small size: the smooth plans take up to a minute each
+    Case("energy_weight", {"methods": ("exact",)},
+         ("exact_plans_verified_at_least_kappa", "figures_finite"),
+         ("tie_break_weight", "rows")),
     # the harsher gust family, so that at two runs the replanner is triggered (seed 0)
     Case("replanner", {"runs": 2, "overrides": {"random_gusts.force_min": "20",
                                                 "random_gusts.force_max": "30"}},

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import hashlib
 import math
+import sys
 from pathlib import Path
 
-import pandas as pd
-
 from stlmission.compiler import ir
+from stlmission.compiler.semantics.signals import TrajectoryError
 from stlmission.experiments.cli.main import UsageError, add_mission_command, parse_overrides
 from stlmission.experiments.risk.analysis import (
     RiskLevel,
@@ -19,7 +18,15 @@ from stlmission.experiments.risk.analysis import (
     with_position_variance,
 )
 from stlmission.experiments.risk.defaults import BETAS, DELTA, SAMPLES
-from stlmission.experiments.trajectory_io import read_trajectory, write_table_atomic
+from stlmission.experiments.risk.memory import check_means, risk_cost
+from stlmission.experiments.risk.plan_folder import (
+    PlanSource,
+    check_on_grid,
+    plan_mismatch,
+    read_plan_source,
+)
+from stlmission.experiments.risk.samples_file import SamplesFile
+from stlmission.experiments.trajectory_io import write_table_atomic
 from stlmission.mission import Mission, load_mission
 
 
@@ -49,27 +56,13 @@ def register(subparsers) -> None:
     risk.add_argument("--smooth", action="store_true", help="also the smooth robustness")
     risk.add_argument("--margins", action="store_true",
                       help="per-predicate margins per realisation in samples.parquet")
-    risk.add_argument("--out", type=Path, default=Path("risk_out"), metavar="DIR")
+    risk.add_argument("--allow-mismatch", action="store_true",
+                      help="score a plan made for other params or another mission text "
+                      "(default: an error naming the differing params)")
+    risk.add_argument("--out", type=Path, default=None, metavar="DIR",
+                      help="output folder (default: DIR/risk next to --plan DIR, else "
+                      "out/<mission name>/risk)")
     risk.set_defaults(run=run_risk)
-
-
-def _load_plan(args: argparse.Namespace) -> tuple[pd.DataFrame, str]:
-    """The trajectory and its plan id (plan.parquet's plan_id, else a file hash)."""
-    path = args.trajectory if args.trajectory is not None else args.plan / "trajectory.parquet"
-    try:
-        trajectory = read_trajectory(path)
-        file_hash = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-    except (OSError, ValueError) as error:
-        raise UsageError(f"cannot read trajectory '{path}': {error}") from None
-    plan_id = file_hash
-    if args.plan is not None and (args.plan / "plan.parquet").exists():
-        try:
-            plan = pd.read_parquet(args.plan / "plan.parquet")
-        except (OSError, ValueError) as error:
-            raise UsageError(f"cannot read '{args.plan / 'plan.parquet'}': {error}") from None
-        if "plan_id" in plan.columns and len(plan):
-            plan_id = str(plan["plan_id"].iloc[0])
-    return trajectory, plan_id
 
 
 def _levels(mission: Mission, args: argparse.Namespace) -> list[RiskLevel] | None:
@@ -91,7 +84,10 @@ def _levels(mission: Mission, args: argparse.Namespace) -> list[RiskLevel] | Non
     except ValueError:
         raise UsageError(f"--cov expects [FRAME:]X,Y,Z in m^2, got '{args.cov}'") from None
     if len(variance) != 3 or not all(math.isfinite(v) and v >= 0 for v in variance):
-        raise UsageError(f"--cov needs three non-negative variances in m^2, got '{args.cov}'")
+        # a diagonal covariance is positive semi-definite exactly when these are >= 0
+        raise UsageError(f"--cov needs three finite non-negative variances in m^2 (the "
+                         f"diagonal of a positive semi-definite covariance), got "
+                         f"'{args.cov}'")
     if not sep:
         if len(declared) != 1:
             raise UsageError("--cov without FRAME: needs exactly one declared uncertainty "
@@ -107,35 +103,81 @@ def _levels(mission: Mission, args: argparse.Namespace) -> list[RiskLevel] | Non
     return [RiskLevel(f"cov {numbers}", (chosen, *others))]
 
 
-def run_risk(args: argparse.Namespace) -> int:
-    """Run the analysis, print the table, write risk.parquet, samples.parquet and the
-    histogram."""
+def check_numbers(args: argparse.Namespace) -> tuple[float, ...]:
+    """Every number of the command line in its range (`UsageError` naming the flag);
+    returns the betas."""
     if args.samples < 1:
         raise UsageError(f"--samples must be a positive integer, got {args.samples}")
-    if not 0.0 < args.delta < 1.0:
+    if args.seed < 0:
+        raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
+    if not 0.0 < args.delta < 1.0:  # also refuses NaN
         raise UsageError(f"--delta must be in (0, 1), got {args.delta}")
     if not 0.0 <= args.target <= 1.0:
         raise UsageError(f"--target must be in [0, 1], got {args.target}")
     betas = tuple(args.beta) if args.beta else BETAS
     if not all(0.0 < b < 1.0 for b in betas):
         raise UsageError(f"--beta values must be in (0, 1), got {list(betas)}")
+    return betas
+
+
+def load_scored_plan(args: argparse.Namespace, mission: Mission) -> PlanSource:
+    """The plan of ``--plan``/``--trajectory`` on the mission's grid, made for this mission
+    (else an error naming the differing params, or a note with ``--allow-mismatch``)."""
+    source = read_plan_source(args.plan, args.trajectory)
+    check_on_grid(source.trajectory, mission.compiled, str(source.path))
+    mismatch = plan_mismatch(source.summary, mission.compiled)
+    if mismatch is not None:
+        if not args.allow_mismatch:
+            raise UsageError(f"{mismatch} (give the plan's --set values, or "
+                             "--allow-mismatch to score it anyway)")
+        print(f"stlmission: note: {mismatch}; scored anyway (--allow-mismatch)",
+              file=sys.stderr)
+    return source
+
+
+def output_folder(args: argparse.Namespace, mission: Mission) -> Path:
+    if args.out is not None:
+        return args.out
+    if args.plan is not None:
+        return args.plan / "risk"
+    return Path("out") / mission.name / "risk"
+
+
+def run_risk(args: argparse.Namespace) -> int:
+    """Run the analysis, print the table, write risk.parquet, samples.parquet and the
+    histogram."""
+    betas = check_numbers(args)
     mission = load_mission(args.mission, parse_overrides(args.set))
-    trajectory, plan_id = _load_plan(args)
+    source = load_scored_plan(args, mission)
     levels = _levels(mission, args)
+    out = output_folder(args, mission)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out '{out}' is a file, not a folder")
+    frames = (max(len(level.uncertainties) for level in levels) if levels
+              else len(mission.compiled.uncertainties))
+    cost = risk_cost(args.samples, len(levels or [None]), frames, 1 + args.smooth,
+                     len(mission.compiled.definitions) if args.margins else 0,
+                     mission.compiled.steps + 1)
+    check_means(args.samples, cost, out)
     try:
-        result = analyse_risk(mission.compiled, trajectory, samples=args.samples, seed=args.seed,
-                              betas=betas, delta=args.delta, levels=levels,
-                              smooth=args.smooth, margins=args.margins, target=args.target,
-                              plan_id=plan_id)
+        out.mkdir(parents=True, exist_ok=True)
+        with SamplesFile(out / "samples.parquet") as samples_file:
+            result = analyse_risk(mission.compiled, source.trajectory, samples=args.samples,
+                                  seed=args.seed, betas=betas, delta=args.delta,
+                                  levels=levels, smooth=args.smooth, margins=args.margins,
+                                  target=args.target, plan_id=source.plan_id,
+                                  chunk=cost.chunk, sink=samples_file.write)
+    except OSError as error:
+        raise UsageError(f"cannot write to '{out}': {error.strerror or error}") from None
     except ValueError as error:
+        if isinstance(error, TrajectoryError):
+            raise
         raise UsageError(str(error)) from None
-    args.out.mkdir(parents=True, exist_ok=True)
-    write_table_atomic(result.table, args.out / "risk.parquet")
-    write_table_atomic(result.samples, args.out / "samples.parquet")
-    plot_histogram(result, args.out / "risk_histogram.png")
-    print(format_table(result, mission, plan_id))
-    print(f"wrote {args.out / 'risk.parquet'}, {args.out / 'samples.parquet'}, "
-          f"{args.out / 'risk_histogram.png'}")
+    write_table_atomic(result.table, out / "risk.parquet")
+    plot_histogram(result, out / "risk_histogram.png")
+    print(format_table(result, mission, source.plan_id))
+    print(f"wrote {out / 'risk.parquet'}, {out / 'samples.parquet'}, "
+          f"{out / 'risk_histogram.png'}")
     return 0
 
 
@@ -202,13 +244,12 @@ def plot_histogram(result: RiskResult, path: Path) -> None:
     levels = [level.name for level in result.levels]
     fig, axes = plt.subplots(len(levels), 1, figsize=(7, 2.2 * len(levels)), sharex=True,
                              squeeze=False)
-    samples = result.samples
-    column = "smooth_robustness" if "smooth_robustness" in samples.columns else "robustness"
+    semantics = "smooth" if "smooth" in set(result.table["semantics"]) else "exact"
     for ax, name in zip(axes[:, 0], levels, strict=True):
-        values = samples.loc[samples["level"] == name, column].to_numpy()
-        ax.hist(values, bins=80, color="tab:blue", alpha=0.75)
-        rows = result.table[(result.table["level"] == name) & (
-            result.table["semantics"] == ("smooth" if column != "robustness" else "exact"))]
+        counts, edges = result.histograms[name]
+        ax.stairs(counts, edges, fill=True, color="tab:blue", alpha=0.75)
+        rows = result.table[(result.table["level"] == name)
+                            & (result.table["semantics"] == semantics)]
         colors = iter(["tab:orange", "tab:red", "tab:purple", "tab:brown", "tab:green"])
         for _, row in rows.iterrows():
             ax.axvline(-row["var"], color=next(colors, "k"), linestyle="--",
@@ -217,7 +258,8 @@ def plot_histogram(result: RiskResult, path: Path) -> None:
         ax.set_ylabel("count")
         ax.set_title(f"{name}", fontsize=9)
         ax.legend(fontsize=7, loc="upper left")
-    axes[-1, 0].set_xlabel(f"{column.replace('_', ' ')} (loss Z = -rho; violation at rho <= 0)")
+    column = "smooth robustness" if semantics == "smooth" else "robustness"
+    axes[-1, 0].set_xlabel(f"{column} (loss Z = -rho; violation at rho <= 0)")
     fig.tight_layout()
     temporary = path.with_suffix(".tmp.png")
     fig.savefig(temporary, dpi=120)
@@ -226,4 +268,3 @@ def plot_histogram(result: RiskResult, path: Path) -> None:
 
 
 __all__ = ["format_table", "plot_histogram", "register", "run_risk"]
-

@@ -6,7 +6,7 @@ table of `table` and `rows`. Conventions and the support derivation: docs/risk.m
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,11 +20,13 @@ from stlmission.experiments.risk.batch import (
     robustness_support,
 )
 from stlmission.experiments.risk.defaults import BETAS, DELTA, SAMPLES
+from stlmission.experiments.risk.memory import risk_cost
 from stlmission.experiments.risk.rows import cvar_lower_bound, level_uncertainty_columns, risk_rows
 from stlmission.experiments.risk.sampling import (
     PAPER_POSITION_VARIANCES,
     RiskLevel,
     paper_levels,
+    pose_chunks,
     sample_frame_poses,
     sample_rpy,
     with_position_variance,
@@ -60,13 +62,19 @@ class RiskResult:
         samples: one row per level and realisation (the ``samples.parquet`` table):
             level, sample, robustness, optionally smooth_robustness and margin_<name>,
             and the sampled pose of each uncertain frame (<frame>_x/_y/_z [m],
-            <frame>_roll/_pitch/_yaw [rad]).
+            <frame>_roll/_pitch/_yaw [rad]); None when the rows went to a ``sink``.
         levels: the levels analysed.
+        histograms: per level, the histogram of the robustness shown in the figure
+            (`HISTOGRAM_BINS` counts and their edges; the smooth robustness when asked).
     """
 
     table: pd.DataFrame
-    samples: pd.DataFrame
+    samples: pd.DataFrame | None
     levels: tuple[RiskLevel, ...] = field(default_factory=tuple)
+    histograms: Mapping[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+
+HISTOGRAM_BINS = 80
 
 
 def analyse_risk(
@@ -81,6 +89,8 @@ def analyse_risk(
     margins: bool = False,
     target: float = 0.8,
     plan_id: str | None = None,
+    chunk: int | None = None,
+    sink: Callable[[pd.DataFrame], None] | None = None,
 ) -> RiskResult:
     """Risk of ``mission`` failing on the fixed ``trajectory`` under pose uncertainty.
 
@@ -100,6 +110,10 @@ def analyse_risk(
         target: success probability to certify at confidence 1 - delta (one-sided
             Clopper-Pearson lower bound of P(robustness > 0) >= target).
         plan_id: identifier of the plan; default: a hash of the trajectory's content.
+        chunk: poses drawn and evaluated at a time; default: what fits
+            `memory.MEMORY_BUDGET`. The results do not depend on it.
+        sink: receives the samples table chunk by chunk instead of `RiskResult.samples`
+            (so memory stays bounded for any K).
 
     Raises:
         ValueError: bad arguments, no uncertainty to sample, or an unknown frame.
@@ -108,6 +122,8 @@ def analyse_risk(
         raise ValueError(f"samples must be a positive integer, got {samples!r}")
     if not 0.0 <= float(target) <= 1.0:
         raise ValueError(f"target must be a probability in [0, 1], got {target!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     if levels is None:
         if not mission.uncertainties:
             raise ValueError("the mission declares no uncertainty; give levels or --cov")
@@ -126,36 +142,60 @@ def analyse_risk(
     plan_id = plan_id or trajectory_plan_id(frame_df)
     values = fixed_signals(mission, trajectory)
     smooth_sem = SmoothSemantics(mission.plan.smoothing) if smooth else None
+    if chunk is None:
+        chunk = risk_cost(int(samples), len(levels),
+                          max(len(level.uncertainties) for level in levels), 1 + smooth,
+                          len(mission.definitions) if margins else 0,
+                          next(iter(values.values())).shape[-1]).chunk
 
     children = np.random.SeedSequence(seed).spawn(len(levels))
     rows: list[dict] = []
     sample_tables: list[pd.DataFrame] = []
+    histograms: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for level, child in zip(levels, children, strict=True):
         rng = np.random.default_rng(child)
-        poses = {u.frame: sample_frame_poses(u, int(samples), rng) for u in level.uncertainties}
-        rho = batch_robustness(mission, trajectory, poses, signals=values)
-        support = robustness_support(mission, trajectory, list(poses))
-        table = {"level": level.name, "sample": np.arange(samples), "robustness": rho}
+        exact_parts: list[np.ndarray] = []
+        smooth_parts: list[np.ndarray] = []
+        for start, poses in pose_chunks(level.uncertainties, int(samples), rng, int(chunk)):
+            rho = batch_robustness(mission, trajectory, poses, signals=values)
+            exact_parts.append(rho)
+            table = {"level": level.name,
+                     "sample": np.arange(start, start + rho.size, dtype=np.int64),
+                     "robustness": rho}
+            if smooth_sem is not None:
+                rho_s = batch_robustness(mission, trajectory, poses, semantics=smooth_sem,
+                                         signals=values)
+                smooth_parts.append(rho_s)
+                table["smooth_robustness"] = rho_s
+            if margins:
+                for name, margin in definition_margins(mission, trajectory, poses,
+                                                       values).items():
+                    table[f"margin_{name}"] = margin
+            for frame, pose in poses.items():
+                rpy = sample_rpy(pose)
+                for i, axis in enumerate("xyz"):
+                    table[f"{frame}_{axis}"] = pose.position[:, i]
+                for i, angle in enumerate(("roll", "pitch", "yaw")):
+                    table[f"{frame}_{angle}"] = rpy[:, i]
+            if sink is not None:
+                sink(pd.DataFrame(table))
+            else:
+                sample_tables.append(pd.DataFrame(table))
+        support = robustness_support(mission, trajectory,
+                                     [u.frame for u in level.uncertainties])
+        rho = np.concatenate(exact_parts)
         kinds: list[tuple[str, np.ndarray, tuple[float, float]]] = [("exact", rho, support)]
         if smooth_sem is not None:
-            rho_s = batch_robustness(mission, trajectory, poses, semantics=smooth_sem,
-                                     signals=values)
-            table["smooth_robustness"] = rho_s
-            kinds.append(("smooth", rho_s, (-math.inf, support[1])))
-        if margins:
-            for name, margin in definition_margins(mission, trajectory, poses, values).items():
-                table[f"margin_{name}"] = margin
-        for frame, pose in poses.items():
-            rpy = sample_rpy(pose)
-            for i, axis in enumerate("xyz"):
-                table[f"{frame}_{axis}"] = pose.position[:, i]
-            for i, angle in enumerate(("roll", "pitch", "yaw")):
-                table[f"{frame}_{angle}"] = rpy[:, i]
-        sample_tables.append(pd.DataFrame(table))
+            kinds.append(("smooth", np.concatenate(smooth_parts), (-math.inf, support[1])))
+        shown = kinds[-1][1]
+        histograms[level.name] = np.histogram(shown[np.isfinite(shown)], bins=HISTOGRAM_BINS)
         common = {"level": level.name, "K": int(samples), "delta": float(delta),
                   "seed": int(seed), "mission": mission.name,
                   "mission_hash": mission.content_hash, "plan_id": plan_id,
                   **level_uncertainty_columns(level)}
         for kind, values_k, (rho_min, rho_max) in kinds:
             rows += risk_rows(kind, values_k, rho_min, rho_max, betas, delta, target, common)
-    return RiskResult(pd.DataFrame(rows), pd.concat(sample_tables, ignore_index=True), levels)
+    table = pd.DataFrame(rows)
+    if sink is not None:
+        return RiskResult(table, None, levels, histograms)
+    return RiskResult(table, pd.concat(sample_tables, ignore_index=True), levels, histograms)

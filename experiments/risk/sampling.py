@@ -3,7 +3,8 @@ yaw [rad], independent per axis; R = Rz Ry Rx, frame to world)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import copy
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -80,3 +81,42 @@ def with_position_variance(
 ) -> ir.FrameUncertainty:
     """``uncertainty`` with its position variance [m^2] replaced."""
     return replace(uncertainty, position_variance=tuple(float(v) for v in variance))
+
+
+def pose_chunks(
+    uncertainties: Sequence[ir.FrameUncertainty], K: int, rng: np.random.Generator, chunk: int
+) -> Iterator[tuple[int, dict[str, FramePose]]]:
+    """The draws of `sample_frame_poses` for each uncertainty in turn (the stream of one
+    generator: frame 1's positions (K, 3), its angles (K, 3), then frame 2's...), ``chunk``
+    poses at a time: yields ``(first sample index, frame -> FramePose of that chunk)``.
+
+    Equal, value for value, to drawing all K at once: every block of 3K normals gets its
+    own copy of the generator, advanced to where that block starts, and consecutive draws
+    of a NumPy Generator continue one stream.
+    """
+    if isinstance(K, bool) or not isinstance(K, int | np.integer) or K < 1:
+        raise ValueError(f"K must be a positive integer number of realisations, got {K!r}")
+    if isinstance(chunk, bool) or not isinstance(chunk, int | np.integer) or chunk < 1:
+        raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
+    if chunk >= K:
+        yield 0, {u.frame: sample_frame_poses(u, int(K), rng) for u in uncertainties}
+        return
+    blocks = 2 * len(uncertainties)
+    cursors: list[np.random.Generator] = []
+    for block in range(blocks):
+        cursors.append(copy.deepcopy(rng))
+        if block + 1 < blocks:
+            for start in range(0, K, chunk):  # advance past this block, chunk by chunk
+                rng.standard_normal((min(chunk, K - start), 3))
+    spreads = [(_std(u.position_variance, "position variance"),
+                _std(u.rpy_variance, "rpy variance")) for u in uncertainties]
+    for start in range(0, K, chunk):
+        n = min(chunk, K - start)
+        poses: dict[str, FramePose] = {}
+        for i, (u, (pos_sd, rpy_sd)) in enumerate(zip(uncertainties, spreads, strict=True)):
+            position = (np.asarray(u.position_mean, float)
+                        + cursors[2 * i].standard_normal((n, 3)) * pos_sd)
+            rpy = (np.asarray(u.rpy_mean, float)
+                   + cursors[2 * i + 1].standard_normal((n, 3)) * rpy_sd)
+            poses[u.frame] = FramePose(position, rotation_matrices(rpy))
+        yield start, poses

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from stlmission.compiler import ir
@@ -21,11 +22,11 @@ from stlmission.experiments.risk.defaults import BETAS, DELTA, SAMPLES
 from stlmission.experiments.risk.memory import check_means, risk_cost
 from stlmission.experiments.risk.plan_folder import (
     PlanSource,
-    check_on_grid,
     plan_mismatch,
     read_plan_source,
 )
 from stlmission.experiments.risk.samples_file import SamplesFile
+from stlmission.experiments.trajectory_grid import on_mission_grid
 from stlmission.experiments.trajectory_io import write_table_atomic
 from stlmission.mission import Mission, load_mission
 
@@ -124,7 +125,10 @@ def load_scored_plan(args: argparse.Namespace, mission: Mission) -> PlanSource:
     """The plan of ``--plan``/``--trajectory`` on the mission's grid, made for this mission
     (else an error naming the differing params, or a note with ``--allow-mismatch``)."""
     source = read_plan_source(args.plan, args.trajectory)
-    check_on_grid(source.trajectory, mission.compiled, str(source.path))
+    table, note = on_mission_grid(source.trajectory, mission.compiled, str(source.path))
+    if note is not None:
+        print(f"stlmission: note: {note}", file=sys.stderr)
+    source = replace(source, trajectory=table)
     mismatch = plan_mismatch(source.summary, mission.compiled)
     if mismatch is not None:
         if not args.allow_mismatch:

@@ -1,7 +1,7 @@
 """The plan a risk analysis scores: a plan folder written by `stlmission plan`
-(trajectory.parquet and the one-row summary plan.parquet) or a bare trajectory table;
-its trajectory checked against the mission's grid, and its summary (mission hash,
-params) against the mission as loaded."""
+(trajectory.parquet and the one-row summary plan.parquet) or a bare trajectory table,
+and its summary (mission hash, params) checked against the mission as loaded. The
+trajectory's grid is checked by `experiments.trajectory_grid.on_mission_grid`."""
 
 from __future__ import annotations
 
@@ -10,20 +10,15 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.semantics.signals import TrajectoryError
 from stlmission.experiments.trajectory_io import read_trajectory
 
-# t may differ from k * step by this fraction of a step (rounding of a written table).
-GRID_TOLERANCE = 1e-6
-
 
 class PlanFolderError(TrajectoryError):
-    """A plan folder or trajectory that cannot be read, is off the mission's grid, or was
-    made for another mission."""
+    """A plan folder or trajectory that cannot be read."""
 
 
 @dataclass(frozen=True)
@@ -66,39 +61,6 @@ def read_plan_source(plan: Path | None, trajectory: Path | None) -> PlanSource:
     if summary is not None and "plan_id" in summary.index:
         plan_id = str(summary["plan_id"])
     return PlanSource(table, plan_id, summary, path)
-
-
-def check_on_grid(table: pd.DataFrame, mission: CompiledMission, source: str) -> pd.DataFrame:
-    """``table`` if it is sampled on the mission's grid t_k = k * step, k = 0..N [s] with
-    finite values in every numeric column; else `PlanFolderError` naming ``source`` and
-    the first bad row (1-based)."""
-    if "t" not in table.columns:
-        raise PlanFolderError(f"'{source}' has no column 't' (time [s])")
-    for column in table.columns:
-        values = pd.to_numeric(table[column], errors="coerce").to_numpy(dtype=float) \
-            if column == "t" or pd.api.types.is_numeric_dtype(table[column]) else None
-        if values is None:
-            continue
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.size:
-            row = int(bad[0])
-            raise PlanFolderError(f"'{source}' row {row + 1}: column '{column}' is "
-                                  f"{table[column].iloc[row]}, not a finite number")
-    t = table["t"].to_numpy(dtype=float)
-    N, step = mission.steps, mission.step
-    grid = np.arange(N + 1) * step
-    if t.size != N + 1:
-        last = f", its last t is {t[-1]:g} s" if t.size else ""
-        raise PlanFolderError(
-            f"'{source}' has {t.size} rows{last}; the mission's grid t = k * {step:g} s, "
-            f"k = 0..{N} (horizon {mission.horizon:g} s) has {N + 1}")
-    off = np.flatnonzero(np.abs(t - grid) > GRID_TOLERANCE * step)
-    if off.size:
-        row = int(off[0])
-        raise PlanFolderError(
-            f"'{source}' row {row + 1}: t = {t[row]:g} s, but the mission's grid has "
-            f"t = {grid[row]:g} s there (step {step:g} s, horizon {mission.horizon:g} s)")
-    return table
 
 
 def plan_mismatch(summary: pd.Series | None, mission: CompiledMission) -> str | None:

@@ -132,11 +132,11 @@ def test_cli_refuses_an_impossible_sample_count(tmp_path, trajectory, mission, c
 # -- the plan: its grid and its mission --------------------------------------------------------
 
 @pytest.mark.parametrize(("change", "message"), [
-    (lambda t: t.head(50), r"has 50 rows, its last t is 4\.9 s; .* has 171"),
-    (lambda t: t.iloc[::-1].reset_index(drop=True), r"row 1: t = 17 s, but .* t = 0 s"),
-    (lambda t: t.assign(t=t["t"] * 2), r"row 2: t = 0\.2 s, but .* t = 0\.1 s"),
-    (lambda t: t.assign(p_x=t["p_x"].where(t.index != 9)), r"row 10: column 'p_x' is nan"),
-    (lambda t: t.drop(columns="t"), r"no column 't'"),
+    (lambda t: t.head(50), r"4\.9 s.*17 s"),
+    (lambda t: t.iloc[::-1].reset_index(drop=True), r"row 2"),
+    (lambda t: t.assign(t=t["t"] * 2), r"0\.2 s"),
+    (lambda t: t.assign(p_x=t["p_x"].where(t.index != 9)), r"'p_x'.*row 10|row 10.*'p_x'"),
+    (lambda t: t.drop(columns="t"), r"'t'"),
 ])
 def test_trajectory_off_the_grid_is_refused(tmp_path, trajectory, mission, capsys, change,
                                             message):
@@ -195,7 +195,7 @@ def test_outputs_are_readable_by_all_and_go_next_to_the_plan(tmp_path, trajector
     assert main(["risk", str(HANDOVER), "--plan", str(tmp_path / "plan"),
                  "--samples", "20"]) == 0
     out = tmp_path / "plan" / "risk"
-    for name in ("samples.parquet", "risk_histogram.png"):
+    for name in ("risk.parquet", "samples.parquet", "risk_histogram.png"):
         assert stat.S_IMODE((out / name).stat().st_mode) == 0o644
     assert not list(out.glob("*.tmp"))
 

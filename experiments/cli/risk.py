@@ -11,6 +11,7 @@ from pathlib import Path
 from stlmission.compiler import ir
 from stlmission.compiler.semantics.signals import TrajectoryError
 from stlmission.experiments.cli.main import UsageError, add_mission_command, parse_overrides
+from stlmission.experiments.risk.adaptive import analyse_adaptive_risk
 from stlmission.experiments.risk.analysis import (
     RiskLevel,
     RiskResult,
@@ -18,6 +19,7 @@ from stlmission.experiments.risk.analysis import (
     paper_levels,
     with_position_variance,
 )
+from stlmission.experiments.risk.causes import CAUSES
 from stlmission.experiments.risk.defaults import BETAS, DELTA, SAMPLES
 from stlmission.experiments.risk.memory import check_means, risk_cost
 from stlmission.experiments.risk.plan_folder import (
@@ -57,6 +59,18 @@ def register(subparsers) -> None:
     risk.add_argument("--smooth", action="store_true", help="also the smooth robustness")
     risk.add_argument("--margins", action="store_true",
                       help="per-predicate margins per realisation in samples.parquet")
+    risk.add_argument("--rpy-cov", metavar="R,P,Y",
+                      help="roll, pitch, yaw variance [rad^2] of the sampled frame (e.g. "
+                      "0,0,0: the attitude at its mean)")
+    risk.add_argument("--adaptive", action="store_true",
+                      help="also the closed loop: re-plan warm from --plan for each sampled "
+                      "pose and score the re-plan against it")
+    risk.add_argument("--observe-at", type=float, default=0.0, metavar="T",
+                      help="with --adaptive: the time [s] the pose is known; the plan's "
+                      "samples before it stay (default 0: before take-off)")
+    risk.add_argument("--workers", type=int, default=None,
+                      help="with --adaptive: worker processes of the re-plans (default 2)")
+    risk.add_argument("--no-progress", action="store_true", help="no progress bar")
     risk.add_argument("--allow-mismatch", action="store_true",
                       help="score a plan made for other params or another mission text "
                       "(default: an error naming the differing params)")
@@ -67,6 +81,30 @@ def register(subparsers) -> None:
 
 
 def _levels(mission: Mission, args: argparse.Namespace) -> list[RiskLevel] | None:
+    """The levels of --levels/--cov, with --rpy-cov applied (None: the declared ones)."""
+    levels = _position_levels(mission, args)
+    if args.rpy_cov is None:
+        return levels
+    variance = _variances(args.rpy_cov, "--rpy-cov", "R,P,Y", "rad^2")
+    if levels is None:
+        levels = [RiskLevel("declared", tuple(mission.compiled.uncertainties))]
+    return [RiskLevel(level.name, tuple(replace(u, rpy_variance=tuple(variance))
+                                        for u in level.uncertainties)) for level in levels]
+
+
+def _variances(text: str, flag: str, form: str, unit: str) -> list[float]:
+    try:
+        variance = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise UsageError(f"{flag} expects {form} in {unit}, got '{text}'") from None
+    if len(variance) != 3 or not all(math.isfinite(v) and v >= 0 for v in variance):
+        # a diagonal covariance is positive semi-definite exactly when these are >= 0
+        raise UsageError(f"{flag} needs three finite non-negative variances in {unit} (the "
+                         f"diagonal of a positive semi-definite covariance), got '{text}'")
+    return variance
+
+
+def _position_levels(mission: Mission, args: argparse.Namespace) -> list[RiskLevel] | None:
     declared = {u.frame: u for u in mission.ir.uncertainties}
     if args.levels == "paper":
         if args.cov is not None:
@@ -80,15 +118,7 @@ def _levels(mission: Mission, args: argparse.Namespace) -> list[RiskLevel] | Non
             raise UsageError("the mission declares no uncertainty; give --cov FRAME:X,Y,Z")
         return None
     frame, sep, numbers = args.cov.rpartition(":")
-    try:
-        variance = [float(v) for v in numbers.split(",")]
-    except ValueError:
-        raise UsageError(f"--cov expects [FRAME:]X,Y,Z in m^2, got '{args.cov}'") from None
-    if len(variance) != 3 or not all(math.isfinite(v) and v >= 0 for v in variance):
-        # a diagonal covariance is positive semi-definite exactly when these are >= 0
-        raise UsageError(f"--cov needs three finite non-negative variances in m^2 (the "
-                         f"diagonal of a positive semi-definite covariance), got "
-                         f"'{args.cov}'")
+    variance = _variances(numbers, "--cov", "[FRAME:]X,Y,Z", "m^2")
     if not sep:
         if len(declared) != 1:
             raise UsageError("--cov without FRAME: needs exactly one declared uncertainty "
@@ -118,6 +148,12 @@ def check_numbers(args: argparse.Namespace) -> tuple[float, ...]:
     betas = tuple(args.beta) if args.beta else BETAS
     if not all(0.0 < b < 1.0 for b in betas):
         raise UsageError(f"--beta values must be in (0, 1), got {list(betas)}")
+    if not math.isfinite(args.observe_at) or args.observe_at < 0:
+        raise UsageError(f"--observe-at must be a time >= 0 s, got {args.observe_at}")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be a positive integer, got {args.workers}")
+    if (args.observe_at != 0.0 or args.workers is not None) and not args.adaptive:
+        raise UsageError("--observe-at and --workers are for --adaptive")
     return betas
 
 
@@ -163,6 +199,8 @@ def run_risk(args: argparse.Namespace) -> int:
                      len(mission.compiled.definitions) if args.margins else 0,
                      mission.compiled.steps + 1)
     check_means(args.samples, cost, out)
+    if args.adaptive:
+        return run_adaptive(args, mission, source, levels, betas, out)
     try:
         out.mkdir(parents=True, exist_ok=True)
         with SamplesFile(out / "samples.parquet") as samples_file:
@@ -183,6 +221,112 @@ def run_risk(args: argparse.Namespace) -> int:
     print(f"wrote {out / 'risk.parquet'}, {out / 'samples.parquet'}, "
           f"{out / 'risk_histogram.png'}")
     return 0
+
+
+def run_adaptive(args: argparse.Namespace, mission: Mission, source: PlanSource,
+                 levels: list[RiskLevel] | None, betas: tuple[float, ...], out: Path) -> int:
+    """The open and closed loop on the same poses: risk.parquet (``loop`` open|closed),
+    samples.parquet (both robustness values, success, cause, message), replans.parquet
+    (every re-planned trajectory) and the histogram of both."""
+    if args.plan is None or source.summary is None:
+        raise UsageError("--adaptive re-plans warm from a plan folder: give --plan DIR "
+                         "written by `stlmission plan` (with its plan.parquet)")
+    if args.observe_at >= mission.compiled.horizon:
+        raise UsageError(f"--observe-at must be before the horizon "
+                         f"{mission.compiled.horizon:g} s, got {args.observe_at:g}")
+    if levels is None:
+        levels = [RiskLevel("declared", tuple(mission.compiled.uncertainties))]
+    try:
+        result, replanned = analyse_adaptive_risk(
+            mission, source.trajectory, source.summary, levels, args.samples, seed=args.seed,
+            betas=betas, delta=args.delta, target=args.target, observe_at=args.observe_at,
+            plan_id=source.plan_id, params=parse_overrides(args.set), workers=args.workers or 2,
+            progress=not args.no_progress and sys.stderr.isatty())
+    except ValueError as error:
+        if isinstance(error, TrajectoryError):
+            raise
+        raise UsageError(str(error)) from None
+    out.mkdir(parents=True, exist_ok=True)
+    write_table_atomic(result.table, out / "risk.parquet")
+    write_table_atomic(result.samples, out / "samples.parquet")
+    write_table_atomic(replanned, out / "replans.parquet")
+    plot_loops(result, out / "risk_histogram.png")
+    print(format_loops(result, mission, source.plan_id))
+    print(f"wrote {out / 'risk.parquet'}, {out / 'samples.parquet'}, "
+          f"{out / 'replans.parquet'}, {out / 'risk_histogram.png'}")
+    return 0
+
+
+def format_loops(result: RiskResult, mission: Mission, plan_id: str) -> str:
+    """The printed report of --adaptive: open and closed loop side by side per level and
+    beta, and the causes of the closed-loop violations."""
+    table = result.table
+    first = table.iloc[0]
+    lines = [
+        f"risk of mission {mission.name} (hash {mission.content_hash}), plan {plan_id}; "
+        f"open loop: the plan as made; closed loop: re-planned for each pose known at "
+        f"t = {first['observe_at']:g} s",
+        f"K = {first['K']} poses per level, seed {first['seed']}, delta = {first['delta']:g}"
+        f" (confidence {100 * (1 - first['delta']):g} %); robustness rho, loss Z = -rho, "
+        "violation rho <= 0; VaR/CVaR of Z with DKW bounds [lower, upper].",
+    ]
+    for level in result.levels:
+        rows = table[table["level"] == level.name]
+        both = {loop: rows[rows["loop"] == loop] for loop in ("open", "closed")}
+        lines.append("")
+        for u in level.uncertainties:
+            lines.append(
+                f"level {level.name}: {u.frame} position mean {_vec(u.position_mean)} m "
+                f"variance {_vec(u.position_variance)} m^2; rpy mean {_vec(u.rpy_mean)} rad "
+                f"variance {_vec(u.rpy_variance)} rad^2")
+        for loop, group in both.items():
+            head = group.iloc[0]
+            lines.append(
+                f"  {loop:>6}: mean rho {head['mean']:.4f}, P(violation) "
+                f"{head['violation_probability']:.4f} [{head['violation_lower']:.4f}, "
+                f"{head['violation_upper']:.4f}], lower bound of P(success) "
+                f"{head['success_lower_bound']:.4f}")
+        lines.append(f"  {'beta':>5} {'open VaR':>9} {'[lower,':>8} {'upper]':>7} "
+                     f"{'CVaR':>7}   {'closed VaR':>10} {'[lower,':>8} {'upper]':>7} "
+                     f"{'CVaR':>7}")
+        for (_, o), (_, c) in zip(both["open"].iterrows(), both["closed"].iterrows(),
+                                  strict=True):
+            lines.append(
+                f"  {o['beta']:>5.2f} {o['var']:>9.4f} {o['var_lower']:>8.4f} "
+                f"{o['var_upper']:>7.4f} {o['cvar']:>7.4f}   {c['var']:>10.4f} "
+                f"{c['var_lower']:>8.4f} {c['var_upper']:>7.4f} {c['cvar']:>7.4f}")
+        closed = both["closed"].iloc[0]
+        lines.append("  closed-loop violations by cause (fraction of all poses): " + ", ".join(
+            f"{name} {closed[f'cause_{name}']:.4f}" for name in CAUSES))
+    return "\n".join(lines)
+
+
+def plot_loops(result: RiskResult, path: Path) -> None:
+    """Histograms of the open- and closed-loop robustness per level, written atomically
+    as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    levels = [level.name for level in result.levels]
+    fig, axes = plt.subplots(len(levels), 1, figsize=(7, 2.2 * len(levels)), sharex=True,
+                             squeeze=False)
+    for ax, name in zip(axes[:, 0], levels, strict=True):
+        rows = result.samples[result.samples["level"] == name]
+        for column, label, color in (("robustness", "open loop", "tab:blue"),
+                                     ("closed_robustness", "closed loop", "tab:green")):
+            ax.hist(rows[column], bins=60, alpha=0.6, color=color, label=label)
+        ax.axvline(0.0, color="k", linewidth=0.8)
+        ax.set_ylabel("count")
+        ax.set_title(name, fontsize=9)
+        ax.legend(fontsize=7, loc="upper left")
+    axes[-1, 0].set_xlabel("robustness (violation at rho <= 0)")
+    fig.tight_layout()
+    temporary = path.with_suffix(".tmp.png")
+    fig.savefig(temporary, dpi=120)
+    plt.close(fig)
+    temporary.replace(path)
 
 
 def format_table(result: RiskResult, mission: Mission, plan_id: str) -> str:

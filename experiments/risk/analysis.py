@@ -192,7 +192,7 @@ def analyse_risk(
         common = {"level": level.name, "K": int(samples), "delta": float(delta),
                   "seed": int(seed), "mission": mission.name,
                   "mission_hash": mission.content_hash, "plan_id": plan_id,
-                  **level_uncertainty_columns(level)}
+                  "loop": "open", "observe_at": math.nan, **level_uncertainty_columns(level)}
         for kind, values_k, (rho_min, rho_max) in kinds:
             rows += risk_rows(kind, values_k, rho_min, rho_max, betas, delta, target, common)
     table = pd.DataFrame(rows)

@@ -1,0 +1,93 @@
+"""The re-plans of a closed-loop risk analysis: for each sampled pose, the mission
+re-planned warm from the nominal plan with the samples before the observation time fixed,
+scored exactly against that pose; on worker processes that build the mission's problem
+once, with results that do not depend on their number."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import math
+import multiprocessing
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.experiments.risk.causes import violation_cause
+from stlmission.experiments.risk.warm_plan import PoseReplanner, ReplanRequest
+
+# Threads per worker: the pool's workers share the machine's cores.
+_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+WORKER_PRELOAD = ("stlmission.experiments.risk.replans",)
+
+
+@dataclass(frozen=True)
+class PoseReplan:
+    """One sample's re-plan: closed-loop robustness (exact, against the sampled pose),
+    whether it verified at kappa, the cause of a violation (`causes.CAUSES`, "" when
+    robustness > 0), the planner's message, its solve time [s] and trajectory."""
+
+    sample: int
+    robustness: float
+    success: bool
+    cause: str
+    message: str
+    solve_time: float
+    trajectory: pd.DataFrame
+
+
+# This process's re-planner (built once per worker by `_start_worker`).
+_REPLANNER: list[PoseReplanner] = []
+
+
+def _start_worker(request: ReplanRequest) -> None:
+    _REPLANNER[:] = [PoseReplanner(request)]
+
+
+def _replan_one(task: tuple[int, np.ndarray, np.ndarray]) -> PoseReplan:
+    sample, position, rotation = task
+    pose = FramePose(np.asarray(position, float), np.asarray(rotation, float))
+    replanner = _REPLANNER[0]
+    plan = replanner.solve(pose)
+    frames = {replanner.request.frame: pose}
+    cause = violation_cause(replanner.mission, plan, frames, replanner.prefix_steps)
+    return PoseReplan(sample, float(plan.robustness), bool(plan.success), cause,
+                      str(plan.message), float(plan.solve_time), plan.trajectory)
+
+
+def replan_poses(request: ReplanRequest, poses: FramePose, workers: int = 2,
+                 progress: bool = False) -> list[PoseReplan]:
+    """Re-plan for each of the K poses of ``request.frame`` (position (K, 3) [m],
+    rotation (K, 3, 3), frame to world) on ``workers`` processes (1: in this process);
+    in sample order."""
+    tasks = [(k, poses.position[k], poses.rotation[k]) for k in range(poses.position.shape[0])]
+    if workers <= 1:
+        _start_worker(request)
+        return list(_tracked(map(_replan_one, tasks), len(tasks), progress))
+    for name in _THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(list(WORKER_PRELOAD))
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                                initializer=_start_worker, initargs=(request,)) as pool:
+        # small chunks keep both workers busy to the end; order is kept by map
+        chunk = max(1, min(4, math.ceil(len(tasks) / (4 * workers))))
+        return list(_tracked(pool.map(_replan_one, tasks, chunksize=chunk), len(tasks),
+                             progress))
+
+
+def _tracked(results: Iterator[PoseReplan], total: int, progress: bool
+             ) -> Iterator[PoseReplan]:
+    from tqdm import tqdm
+
+    yield from tqdm(results, total=total, unit="re-plan", disable=not progress,
+                    dynamic_ncols=True)
+
+
+def replans_table(replans: Sequence[PoseReplan], level: str) -> pd.DataFrame:
+    """Every re-planned trajectory, one row per sample and time (replans.parquet)."""
+    tables = [r.trajectory.assign(level=level, sample=r.sample) for r in replans]
+    return pd.concat(tables, ignore_index=True)

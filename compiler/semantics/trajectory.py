@@ -9,7 +9,7 @@ import numpy as np
 from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.semantics.geometry import FramePose
-from stlmission.compiler.semantics.robustness import EXACT, Semantics, evaluate
+from stlmission.compiler.semantics.robustness import EXACT, MonitorError, Semantics, evaluate
 from stlmission.compiler.semantics.signals import trajectory_signals
 from stlmission.compiler.walk import signal_names
 
@@ -32,10 +32,11 @@ def mission_robustness(mission: CompiledMission, trajectory, *,
                        frames: Mapping[str, FramePose] | None = None,
                        semantics: Semantics = EXACT) -> float | np.ndarray:
     """Exact (or ``semantics``) robustness of the spec (or ``formula``) on a trajectory;
-    ``frames`` overrides frame poses (e.g. a batch of poses). A float for one trajectory,
+    ``frames`` overrides frame poses (a batch of poses, a timed pose of as many samples as
+    the trajectory, or a batch of timed tracks; see `FramePose`). A float for one trajectory,
     (K,) for a batch, (N+1,) or (K, N+1) with ``trace``."""
     values, batched = mission_signals(mission, trajectory)
-    batched = batched or any(np.ndim(pose.position) == 2 for pose in (frames or {}).values())
+    batched = batched or any(pose.batch is not None for pose in (frames or {}).values())
     out = evaluate(formula if formula is not None else mission.formula, values,
                    regions=mission.regions, frames=mission.frame_poses(frames), trace=trace,
                    semantics=semantics)
@@ -45,13 +46,35 @@ def mission_robustness(mission: CompiledMission, trajectory, *,
     return out
 
 
-def mission_margins(mission: CompiledMission, trajectory) -> dict[str, float]:
-    """Margin of every named predicate where the spec needs it (see `margins.witness_masks`)."""
+def mission_margins(mission: CompiledMission, trajectory, *,
+                    frames: Mapping[str, FramePose] | None = None) -> dict[str, float]:
+    """Margin of every named predicate where the spec needs it (see `margins.witness_masks`)
+    on one trajectory, ``frames`` overriding frame poses (one pose each, timed or not)."""
     from stlmission.compiler.semantics.margins import definition_margins
 
     values, _ = mission_signals(mission, trajectory)
     return definition_margins(mission, {k: v[:, :1] for k, v in values.items()},
-                              mission.frame_poses())
+                              mission.frame_poses(frames))
+
+
+def prefix_robustness_bound(mission: CompiledMission, prefix, *,
+                            frames: Mapping[str, FramePose] | None = None) -> float:
+    """An upper bound on the exact robustness of the spec over every continuation, to the
+    mission's N+1 samples, of ``prefix`` (a trajectory table of the samples 0..j flown or
+    fixed so far), ``frames`` overriding frame poses (one pose each; a timed one has N+1
+    samples). <= 0: no continuation can satisfy the spec (e.g. the start state already
+    violates it in that pose); see `bounds.continuation_bounds`."""
+    from stlmission.compiler.semantics.bounds import continuation_bounds
+
+    values, batched = mission_signals(mission, prefix)
+    known = next(iter(values.values())).shape[2]
+    if batched and next(iter(values.values())).shape[1] != 1:
+        raise MonitorError("prefix_robustness_bound takes one prefix, not a batch")
+    if known > mission.steps + 1:
+        raise MonitorError(f"a prefix of {known} samples is longer than the mission's "
+                           f"{mission.steps + 1}")
+    return continuation_bounds(mission.formula, values, known, mission.regions,
+                               mission.frame_poses(frames), mission.steps + 1)[1]
 
 
 def trajectory_columns(trajectory) -> dict[str, np.ndarray]:

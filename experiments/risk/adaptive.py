@@ -69,12 +69,15 @@ def analyse_adaptive_risk(
                                 frame, float(observe_at))
         replans = replan_poses(request, pose, workers=workers, progress=progress)
         closed_rho = np.array([r.robustness for r in replans])
-        causes = [r.cause for r in replans]
+        causes = [r.diagnosis.cause for r in replans]
         rpy = sample_rpy(pose)
         table = {"level": level.name, "sample": np.arange(samples, dtype=np.int64),
                  "robustness": open_rho, "closed_robustness": closed_rho,
                  "success": [r.success for r in replans], "cause": causes,
                  "message": [r.message for r in replans],
+                 "prefix_bound": [r.diagnosis.prefix_bound for r in replans],
+                 "milp_margin": [r.diagnosis.milp_margin for r in replans],
+                 "milp_optimal": [r.diagnosis.milp_optimal for r in replans],
                  "replan_time": [r.solve_time for r in replans]}
         for i, axis in enumerate("xyz"):
             table[f"{frame}_{axis}"] = pose.position[:, i]

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from stlmission.compiler.semantics.geometry import FramePose
-from stlmission.experiments.risk.causes import violation_cause
+from stlmission.experiments.risk.causes import Diagnosis, diagnose
 from stlmission.experiments.risk.warm_plan import PoseReplanner, ReplanRequest
 
 # Threads per worker: the pool's workers share the machine's cores.
@@ -27,13 +27,13 @@ WORKER_PRELOAD = ("stlmission.experiments.risk.replans",)
 @dataclass(frozen=True)
 class PoseReplan:
     """One sample's re-plan: closed-loop robustness (exact, against the sampled pose),
-    whether it verified at kappa, the cause of a violation (`causes.CAUSES`, "" when
-    robustness > 0), the planner's message, its solve time [s] and trajectory."""
+    whether it verified at kappa, why it violates (`causes.Diagnosis`), the planner's
+    message, its solve time [s] and trajectory."""
 
     sample: int
     robustness: float
     success: bool
-    cause: str
+    diagnosis: Diagnosis
     message: str
     solve_time: float
     trajectory: pd.DataFrame
@@ -52,9 +52,10 @@ def _replan_one(task: tuple[int, np.ndarray, np.ndarray]) -> PoseReplan:
     pose = FramePose(np.asarray(position, float), np.asarray(rotation, float))
     replanner = _REPLANNER[0]
     plan = replanner.solve(pose)
-    frames = {replanner.request.frame: pose}
-    cause = violation_cause(replanner.mission, plan, frames, replanner.prefix_steps)
-    return PoseReplan(sample, float(plan.robustness), bool(plan.success), cause,
+    diagnosis = diagnose(replanner.mission, float(plan.robustness),
+                         {replanner.request.frame: pose}, replanner.prefix,
+                         replanner.planner_options)
+    return PoseReplan(sample, float(plan.robustness), bool(plan.success), diagnosis,
                       str(plan.message), float(plan.solve_time), plan.trajectory)
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from stlmission.compiler.planning.options import planner_options
 from stlmission.compiler.planning.planner import Plan, plan_mission
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.mission import load_mission
@@ -55,6 +56,10 @@ class PoseReplanner:
         self.energy_weight = float(summary["energy_weight"])
         self.options = {str(k)[len("option_"):]: v for k, v in summary.items()
                         if str(k).startswith("option_")}
+        self.planner_options = planner_options(getattr(self.mission.plan, "options", ()),
+                                               self.options or None)
+        # the samples that stay as planned: 0..j (row j is where the re-plan starts)
+        self.prefix = request.trajectory.iloc[:self.prefix_steps + 1].reset_index(drop=True)
         if self.prefix_steps > 0:
             raise NotImplementedError("a later observation needs compiler.planning.replan")
 

@@ -45,9 +45,11 @@ def analyse_adaptive_risk(
 
     The poses are those `analyse_risk` draws for the same seed (level i: the i-th child
     of ``SeedSequence(seed)``), so the open-loop rows equal its rows. Each level samples
-    one frame. Returns the result (table with ``loop`` = open|closed and ``observe_at``
-    [s]; samples with open- and closed-loop robustness, success, cause, message) and the
-    re-planned trajectories (one row per level, sample and time).
+    one frame. ``workers`` > 1 processes load the mission from its file with ``params``
+    (the --set values); 1 re-plans in this process with ``mission`` itself (a sweep's
+    cell, already on a worker). Returns the result (table with ``loop`` = open|closed
+    and ``observe_at`` [s]; samples with open- and closed-loop robustness, success,
+    cause, message) and the re-planned trajectories (one row per level, sample and time).
     """
     compiled = mission.compiled
     if not 0.0 <= observe_at < compiled.horizon:
@@ -67,7 +69,8 @@ def analyse_adaptive_risk(
         open_rho = batch_robustness(compiled, trajectory, {frame: pose}, signals=values)
         request = ReplanRequest(Path(compiled.path), dict(params or {}), trajectory, summary,
                                 frame, float(observe_at))
-        replans = replan_poses(request, pose, workers=workers, progress=progress)
+        replans = replan_poses(request, pose, workers=workers, progress=progress,
+                               mission=compiled)
         closed_rho = np.array([r.robustness for r in replans])
         causes = [r.diagnosis.cause for r in replans]
         rpy = sample_rpy(pose)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.experiments.risk.causes import Diagnosis, diagnose
 from stlmission.experiments.risk.warm_plan import PoseReplanner, ReplanRequest
@@ -60,13 +61,14 @@ def _replan_one(task: tuple[int, np.ndarray, np.ndarray]) -> PoseReplan:
 
 
 def replan_poses(request: ReplanRequest, poses: FramePose, workers: int = 2,
-                 progress: bool = False) -> list[PoseReplan]:
+                 progress: bool = False, mission: CompiledMission | None = None
+                 ) -> list[PoseReplan]:
     """Re-plan for each of the K poses of ``request.frame`` (position (K, 3) [m],
-    rotation (K, 3, 3), frame to world) on ``workers`` processes (1: in this process);
-    in sample order."""
+    rotation (K, 3, 3), frame to world) on ``workers`` processes (1: in this process,
+    with ``mission`` if given instead of loading the request's); in sample order."""
     tasks = [(k, poses.position[k], poses.rotation[k]) for k in range(poses.position.shape[0])]
     if workers <= 1:
-        _start_worker(request)
+        _REPLANNER[:] = [PoseReplanner(request, mission)]
         return list(_tracked(map(_replan_one, tasks), len(tasks), progress))
     for name in _THREAD_VARIABLES:
         os.environ.setdefault(name, "1")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING
@@ -115,6 +115,16 @@ class CompiledMission:
                     ) -> dict[str, FramePose]:
         """The nominal frame poses, with ``overrides`` (e.g. a batch of sampled poses)."""
         return {**self.poses, **(overrides or {})}
+
+    def with_poses(self, overrides: Mapping[str, FramePose] | None) -> CompiledMission:
+        """This mission with other nominal frame poses (a worker who moved): the MILP, the
+        discrete choices and the verification then use them. KeyError for an unknown frame."""
+        if not overrides:
+            return self
+        unknown = [name for name in overrides if name not in self.frames]
+        if unknown:
+            raise KeyError(unknown[0])
+        return replace(self, poses=MappingProxyType(self.frame_poses(overrides)))
 
 
 def compile_mission(source: ir.Mission, vehicle: Vehicle | KinematicVehicle | None

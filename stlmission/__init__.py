@@ -6,9 +6,10 @@ The public entry points: `load_mission` (a `.stl` file -> `Mission`), `parse_for
 
 from stlmission.compiler.language.errors import MissionError
 from stlmission.compiler.language.frontend import parse_formula
+from stlmission.compiler.planning.prefix import Prefix
 from stlmission.compiler.semantics.robustness import SmoothSemantics, robustness
 from stlmission.mission import Mission, load_mission
 
 __version__ = "0.1.0"
-__all__ = ["Mission", "MissionError", "SmoothSemantics", "load_mission", "parse_formula",
+__all__ = ["Mission", "MissionError", "Prefix", "SmoothSemantics", "load_mission", "parse_formula",
            "robustness", "__version__"]

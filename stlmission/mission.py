@@ -104,6 +104,19 @@ class Mission:
         return plan_mission(self.compiled, method, energy_weight, kappa, smoothing,
                             warm_start=warm_start, options=options)
 
+    def replan(self, plan, *, frames: Mapping[str, FramePose] | None = None, prefix=None,
+               kappa: float | None = None, energy_weight: float | None = None):
+        """Re-plan the whole mission warm from ``plan`` (a `Plan` of this mission) for
+        ``frames`` (name -> `FramePose` replacing the nominal poses), from ``prefix`` (a
+        `Prefix`: samples 0..j already flown; None: from the start), with ``kappa`` and
+        ``energy_weight`` (None: the plan block's). Returns a new `Plan` verified against
+        ``frames``; ``success`` False (and ``plan`` untouched) when no plan reaches kappa.
+        The NLP is built once per mission and options (`compiler.planning.replan`)."""
+        from stlmission.compiler.planning.replan import replan
+
+        return replan(plan, self.compiled, frames=frames, prefix=prefix, kappa=kappa,
+                      energy_weight=energy_weight)
+
     def margins(self, trajectory) -> dict[str, float]:
         """Margin of every named predicate where the spec needs it (see `witness`)."""
         return mission_margins(self.compiled, trajectory)

@@ -118,8 +118,12 @@ class KinematicModel:
                            elapsed, value)
 
     # -- tables and verification ----------------------------------------------------------
-    def simulate(self, inputs: np.ndarray) -> np.ndarray:
-        return self.vehicle.rollout(self.x0, inputs, self.step)
+    def simulate(self, inputs: np.ndarray, prefix: np.ndarray | None = None) -> np.ndarray:
+        if prefix is None:
+            return self.vehicle.rollout(self.x0, inputs, self.step)
+        j = prefix.shape[1] - 1
+        rest = self.vehicle.rollout(prefix[:, j], inputs[:, j:], self.step)
+        return np.column_stack([prefix, rest[:, 1:]])
 
     def zero_inputs(self) -> np.ndarray:
         return np.zeros((self.vehicle.nu, self.steps))

@@ -36,8 +36,9 @@ class PlanningModel(Protocol):
         """Build and solve one NLP."""
         ...
 
-    def simulate(self, inputs: np.ndarray) -> np.ndarray:
-        """States (nx, N+1) of ``inputs`` re-simulated from x_0: what is verified."""
+    def simulate(self, inputs: np.ndarray, prefix: np.ndarray | None = None) -> np.ndarray:
+        """States (nx, N+1) of ``inputs`` re-simulated from x_0 (or from the last of the
+        flown states ``prefix`` (nx, j+1), which are kept): what is verified."""
         ...
 
     def table(self, states: np.ndarray, inputs: np.ndarray) -> pd.DataFrame:

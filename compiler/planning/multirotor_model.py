@@ -46,9 +46,9 @@ class MultirotorModel:
     def solve(self, request: SolveRequest) -> SolveResult:
         return transcribe.solve(request)
 
-    def simulate(self, inputs: np.ndarray) -> np.ndarray:
+    def simulate(self, inputs: np.ndarray, prefix: np.ndarray | None = None) -> np.ndarray:
         return multirotor_trajectory.simulate(self.mission, inputs,
-                                              self.options.verify_substeps)
+                                              self.options.verify_substeps, prefix)
 
     def table(self, states: np.ndarray, inputs: np.ndarray) -> pd.DataFrame:
         return multirotor_trajectory.trajectory_table(self.mission, states, inputs)

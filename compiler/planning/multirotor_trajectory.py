@@ -60,15 +60,20 @@ def hover_stage_energy(vehicle: Vehicle) -> float:
     return float(stage_energy(x[:, None], vehicle)[0])
 
 
-def simulate(mission: CompiledMission, inputs: np.ndarray, substeps: int) -> np.ndarray:
+def simulate(mission: CompiledMission, inputs: np.ndarray, substeps: int,
+             prefix: np.ndarray | None = None) -> np.ndarray:
     """Re-simulate ``inputs`` (nu, N) from x_0 with RK4 at ``substeps`` per sample;
-    states (nx, N+1)."""
+    states (nx, N+1). ``prefix``: states (nx, j+1) of samples 0..j that were flown; the
+    inputs are then simulated from its last column on."""
     vehicle = mission.vehicle
     F = rk4_dynamics(vehicle, mission.step, substeps)
-    x0 = initial_state(mission, vehicle)
-    rollout = F.mapaccum(inputs.shape[1])
-    states = np.array(rollout(x0, inputs))
-    return np.column_stack([x0, states])
+    flown = initial_state(mission, vehicle)[:, None] if prefix is None else prefix
+    j = flown.shape[1] - 1
+    if j == inputs.shape[1]:
+        return flown.copy()
+    rollout = F.mapaccum(inputs.shape[1] - j)
+    states = np.array(rollout(flown[:, j], inputs[:, j:]))
+    return np.column_stack([flown, states])
 
 
 def trajectory_table(mission: CompiledMission, states: np.ndarray,
@@ -108,3 +113,16 @@ def stage_summary(mission: CompiledMission, states: np.ndarray) -> dict[str, flo
         "peak_speed": float(np.linalg.norm(states[6:9], axis=0).max()),
         "path_length": float(np.linalg.norm(steps, axis=0).sum()),
     }
+
+
+def table_states(mission: CompiledMission, table: pd.DataFrame
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """States (nx, N+1) and inputs (nu, N) of a multirotor trajectory table (the inverse of
+    `trajectory_table`)."""
+    n = mission.vehicle.n_rotors
+    names = ["p_x", "p_y", "p_z", "roll", "pitch", "yaw", "v_x", "v_y", "v_z",
+             "omega_x", "omega_y", "omega_z", *rotor_columns("xi", n)]
+    states = np.vstack([table[name].to_numpy(dtype=float) for name in names])
+    inputs = np.vstack([table[name].to_numpy(dtype=float)
+                        for name in rotor_columns("u", n)])[:, :-1]
+    return states, inputs

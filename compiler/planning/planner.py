@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -17,7 +17,9 @@ from stlmission.compiler.language.errors import PlanningError
 from stlmission.compiler.planning.choices import Guess, atom_choices
 from stlmission.compiler.planning.model import PlanningModel, planning_model
 from stlmission.compiler.planning.options import PlannerOptions, planner_options
+from stlmission.compiler.planning.prefix import Prefix
 from stlmission.compiler.planning.request import SolveRequest, SolveResult
+from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.semantics.robustness import SmoothSemantics
 from stlmission.compiler.semantics.trajectory import mission_margins, mission_robustness
 
@@ -58,11 +60,15 @@ class Plan:
     params: dict = field(repr=False)
     margins: dict = field(repr=False)
     trajectory: pd.DataFrame = field(repr=False)
+    # name -> (x, y, z [m], roll, pitch, yaw [rad]) the plan was made (and verified) for
+    frames: dict = field(default_factory=dict, repr=False)
+    prefix_steps: int = 0  # samples 1..j were fixed (flown) before this plan; 0: from scratch
 
     @property
     def summary(self) -> pd.DataFrame:
         """One row: every scalar of the plan, the margins as margin_<name>, the planner
-        options that differ from the defaults as option_<name>, the params as param_<name>."""
+        options that differ from the defaults as option_<name>, the params as param_<name>,
+        prefix_steps and the frame poses as frame_<name>_<x|y|z|roll|pitch|yaw>."""
         row = {k: getattr(self, k) for k in (
             "method", "status", "success", "message", "iterations", "build_time",
             "solve_time", "total_time", "robustness", "optimizer_robustness",
@@ -72,6 +78,11 @@ class Plan:
         row.update({f"margin_{k}": v for k, v in self.margins.items()})
         row.update({f"option_{k}": v for k, v in self.options.items()})
         row.update({f"param_{k}": str(v) for k, v in self.params.items()})
+        row["prefix_steps"] = self.prefix_steps
+        for name, pose in self.frames.items():
+            for label, value in zip(("x", "y", "z", "roll", "pitch", "yaw"), pose,
+                                    strict=True):
+                row[f"frame_{name}_{label}"] = value
         return pd.DataFrame([row])
 
 
@@ -92,28 +103,53 @@ def plan_mission(mission: CompiledMission, method: str | None = None,
     smoothing = spec.smoothing if smoothing is None else smoothing
     if method not in ("exact", "smooth"):
         raise PlanningError(f"unknown method '{method}': use exact or smooth")
+    settings = checked_options(mission, options)
+    model = planning_model(mission, settings, smoothing)
+    guess = warm_start if warm_start is not None else model.guess()
+    return solve_plan(mission, model, method, w, kappa, smoothing, guess, settings, started,
+                      guess_elsewhere=warm_start is not None)
+
+
+def checked_options(mission: CompiledMission,
+                    options: PlannerOptions | Mapping[str, Any] | None) -> PlannerOptions:
+    """The planner options of ``mission`` (its plan block, then ``options``);
+    PlanningError for a bad option or a mission that cannot be planned."""
     try:
-        settings = planner_options(getattr(spec, "options", ()), options)
+        settings = planner_options(getattr(mission.plan, "options", ()), options)
     except ValueError as error:
         raise PlanningError(str(error)) from None
     if mission.vehicle_path is None:
         raise PlanningError("the mission has no `vehicle` line; planning needs a vehicle")
     if mission.start is None:
         raise PlanningError("the mission has no `start position ...`; planning needs one")
-    model = planning_model(mission, settings, smoothing)
-    guess = warm_start if warm_start is not None else model.guess()
+    return settings
+
+
+def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: float,
+               kappa: float, smoothing: float, guess: Guess, settings: PlannerOptions,
+               started: float, guess_elsewhere: bool = False, prefix: Prefix | None = None,
+               guesses: Callable[[], Guess] | None = None) -> Plan:
+    """The NLP rounds of one plan from ``guess``, verified against ``mission``'s poses.
+
+    ``prefix``: samples 0..j fixed (already flown). ``guesses``: a fresh warm start (the
+    MILP's choices) tried once when the rounds from ``guess`` do not reach kappa.
+    """
+    flown = None if prefix is None else prefix.states
     states, inputs = guess.states, guess.inputs
     # the table of the trajectory the next solve starts from (the choices are read on it)
     table = guess_table = model.table(
         states, model.zero_inputs() if inputs is None else inputs)
     guess_rho = float(mission_robustness(mission, guess_table))
     request = SolveRequest(mission, method, w, kappa, smoothing, states, inputs,
-                           options=settings)
+                           options=settings, prefix=prefix)
     floor = -math.inf if method == "exact" else kappa
     best = None
     iterations = solves = 0
     build = solve_time = 0.0
-    for _ in range(1 if method == "smooth" else settings.rounds):
+    rounds = 1 if method == "smooth" else settings.rounds
+    round_index = 0
+    while round_index < rounds:
+        round_index += 1
         # the discrete choices: the exact method's decomposition, and the multirotor smooth
         # method's kappa floor (option smooth_floor)
         choices = atom_choices(mission, states, table, model.choice_signals(
@@ -123,7 +159,7 @@ def plan_mission(mission: CompiledMission, method: str | None = None,
         iterations += result.iterations
         build += result.build_time
         solve_time += result.solve_time
-        verified = _verify(model, mission, result, smoothing)
+        verified = _verify(model, mission, result, smoothing, flown)
         if best is None or verified[0] > best[1][0] + 1e-6:
             best = (result, verified)
         if method == "smooth" or best[1][0] >= kappa - KAPPA_TOLERANCE:
@@ -131,7 +167,16 @@ def plan_mission(mission: CompiledMission, method: str | None = None,
         # below kappa (the energy term won): insist on t >= kappa, with the choices of the
         # more robust of the warm start and the best verified trajectory
         floor = kappa
-        if guess_rho > best[1][0]:
+        if guesses is not None and round_index == rounds:
+            # the old choices do not fit (a moved worker): re-take them from the MILP
+            guess = with_prefix(guesses(), prefix)
+            guesses = None
+            states, inputs = guess.states, guess.inputs
+            table = guess_table = model.table(
+                states, model.zero_inputs() if inputs is None else inputs)
+            guess_rho = float(mission_robustness(mission, guess_table))
+            rounds += 1
+        elif guess_rho > best[1][0]:
             states, inputs, table = guess.states, guess.inputs, guess_table
         else:  # the verification's table is that of (simulated states, solved inputs)
             states, inputs, table = best[1][2], best[0].inputs, best[1][3]
@@ -144,14 +189,46 @@ def plan_mission(mission: CompiledMission, method: str | None = None,
         method=method, status=result.status, success=success, message=message,
         iterations=iterations, build_time=build, solve_time=solve_time,
         total_time=time.perf_counter() - started + (
-            _finite(guess.milp_time) if warm_start is not None else 0.0), robustness=rho,
+            _finite(guess.milp_time) if guess_elsewhere else 0.0), robustness=rho,
         optimizer_robustness=result.objective_robustness, smooth_robustness=smooth,
         kappa=kappa, energy_weight=w, smoothing=smoothing, guess=guess.source,
         guess_time=_finite(guess.milp_time),
         guess_robustness=guess.milp_margin, global_optimum=guess.global_optimum,
         solves=solves, mission_hash=mission.content_hash, options=settings.changed(),
-        params=mission.params, margins=margins, trajectory=table, **stats,
+        params=mission.params, margins=margins, trajectory=table,
+        frames=pose_table(mission.poses), prefix_steps=0 if prefix is None else prefix.steps,
+        **stats,
     )
+
+
+def with_prefix(guess: Guess, prefix: Prefix | None) -> Guess:
+    """``guess`` with its samples 0..j (and inputs 0..j-1) replaced by the prefix's."""
+    if prefix is None:
+        return guess
+    j = prefix.steps
+    states = guess.states.copy()
+    states[:, : j + 1] = prefix.states
+    inputs = guess.inputs
+    if inputs is not None:
+        inputs = inputs.copy()
+        inputs[:, :j] = prefix.input_matrix(inputs.shape[0])
+    return replace(guess, states=states, inputs=inputs)
+
+
+def pose_table(poses: Mapping[str, FramePose]) -> dict[str, tuple[float, ...]]:
+    """name -> (x, y, z [m], roll, pitch, yaw [rad]) of constant frame poses (ZYX)."""
+    out = {}
+    for name, pose in poses.items():
+        R = np.asarray(pose.rotation, dtype=float)
+        position = np.asarray(pose.position, dtype=float)
+        if R.shape != (3, 3) or position.shape != (3,):
+            raise PlanningError(f"frame '{name}' needs one constant pose: position (3,) "
+                                f"and rotation (3, 3)")
+        pitch = math.asin(max(-1.0, min(1.0, -R[2, 0])))
+        roll = math.atan2(R[2, 1], R[2, 2])
+        yaw = math.atan2(R[1, 0], R[0, 0])
+        out[name] = (*(float(v) for v in position), roll, pitch, yaw)
+    return out
 
 
 def _finite(seconds: float) -> float:
@@ -180,9 +257,12 @@ def _message(result: SolveResult, rho: float, kappa: float, margins: dict[str, f
 
 
 def _verify(model: PlanningModel, mission: CompiledMission, result: SolveResult,
-            smoothing: float) -> tuple[float, float, np.ndarray, pd.DataFrame]:
-    """(exact, smooth robustness, states, table) of the re-simulated inputs."""
-    simulated = model.simulate(result.inputs)
+            smoothing: float, flown: np.ndarray | None = None
+            ) -> tuple[float, float, np.ndarray, pd.DataFrame]:
+    """(exact, smooth robustness, states, table) of the inputs re-simulated from x_0, or
+    from the last flown state (``flown`` (nx, j+1), kept as it is)."""
+    simulated = model.simulate(result.inputs) if flown is None else model.simulate(
+        result.inputs, flown)
     table = model.table(simulated, result.inputs)
     exact = mission_robustness(mission, table)
     smooth = mission_robustness(mission, table, semantics=SmoothSemantics(smoothing))

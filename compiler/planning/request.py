@@ -9,6 +9,7 @@ import numpy as np
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.planning.choices import AtomChoice
 from stlmission.compiler.planning.options import PlannerOptions
+from stlmission.compiler.planning.prefix import Prefix
 
 
 @dataclass(frozen=True, eq=False)
@@ -16,7 +17,8 @@ class SolveRequest:
     """One NLP of a plan: the method ("exact" or "smooth"), the energy weight w, the floor
     on the optimiser's robustness (``kappa``; -inf for none), the smooth method's
     smoothing parameter, the warm start (states (nx, N+1), inputs (nu, N) or None for
-    zero), the discrete choices (`choices.atom_choices`) and the planner options."""
+    zero), the discrete choices (`choices.atom_choices`), the planner options and the
+    fixed prefix."""
 
     mission: CompiledMission
     method: str
@@ -27,6 +29,7 @@ class SolveRequest:
     inputs: np.ndarray | None = None
     choices: tuple[AtomChoice, ...] = ()
     options: PlannerOptions = field(default_factory=PlannerOptions)
+    prefix: Prefix | None = None  # samples 0..j fixed (None: only x_0, the mission's start)
 
     def warm(self, states: np.ndarray, inputs: np.ndarray | None,
              choices: tuple[AtomChoice, ...], kappa: float) -> SolveRequest:

@@ -54,10 +54,11 @@ def solve(request: SolveRequest) -> SolveResult:
     vehicle = m.vehicle
     N, nx, nu = m.steps, 12 + vehicle.n_rotors, vehicle.n_rotors
     F = nlp_dynamics(vehicle, m.step, options.nlp_substeps, options.compile)
-    x0 = initial_state(m, vehicle)
+    prefix = request.prefix
+    j = 0 if prefix is None else prefix.steps
+    flown = initial_state(m, vehicle)[:, None] if prefix is None else prefix.states
     lbx = np.full((nx, N + 1), -np.inf)
     ubx = np.full((nx, N + 1), np.inf)
-    lbx[:, 0] = ubx[:, 0] = x0
     lbx[12:, 1:] = vehicle.force_min
     ubx[12:, 1:] = vehicle.force_max
     # Euler angles are singular at 90 deg
@@ -67,6 +68,16 @@ def solve(request: SolveRequest) -> SolveResult:
     # traded for energy (e.g. cutting the rotors once the handover hold is over)
     lbx[3:5, N] = ubx[3:5, N] = 0.0
     lbx[6:12, N] = ubx[6:12, N] = 0.0
+    # the flown samples are fixed; the dynamics between them are not asked (they were
+    # flown under disturbances the model does not know)
+    lbx[:, : j + 1] = ubx[:, : j + 1] = flown
+    lbu = np.full((nu, N), -np.inf)
+    ubu = np.full((nu, N), np.inf)
+    if prefix is not None:
+        lbu[:, :j] = ubu[:, :j] = prefix.input_matrix(nu)
+    lbd = np.zeros((nx, N))
+    ubd = np.zeros((nx, N))
+    lbd[:, :j], ubd[:, :j] = -np.inf, np.inf
     terms = stl_terms(request)
 
     X = casadi.MX.sym("X", nx, N + 1)
@@ -89,12 +100,12 @@ def solve(request: SolveRequest) -> SolveResult:
                            else request.inputs.ravel(order="F"), terms.extra_init])
     started = time.perf_counter()
     out = solver(x0=init,
-                 lbx=np.concatenate([lbx.ravel(order="F"), np.full(nu * N, -np.inf),
+                 lbx=np.concatenate([lbx.ravel(order="F"), lbu.ravel(order="F"),
                                      terms.extra_lower]),
-                 ubx=np.concatenate([ubx.ravel(order="F"), np.full(nu * N, np.inf),
+                 ubx=np.concatenate([ubx.ravel(order="F"), ubu.ravel(order="F"),
                                      terms.extra_upper]),
-                 lbg=np.concatenate([np.zeros(nx * N), terms.g_lower]),
-                 ubg=np.concatenate([np.zeros(nx * N), terms.g_upper]))
+                 lbg=np.concatenate([lbd.ravel(order="F"), terms.g_lower]),
+                 ubg=np.concatenate([ubd.ravel(order="F"), terms.g_upper]))
     solve_time = time.perf_counter() - started
     stats = solver.stats()
     sol = np.array(out["x"]).ravel()

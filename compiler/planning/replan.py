@@ -1,0 +1,125 @@
+"""The whole mission re-planned for new frame poses, a new start or an already-flown
+prefix: the exact method's NLP built once per mission structure, vehicle and options and
+solved again and again, warm (docs/planner.md, "Re-planning")."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.language.errors import PlanningError
+from stlmission.compiler.planning.choices import Guess
+from stlmission.compiler.planning.multirotor_model import MultirotorModel
+from stlmission.compiler.planning.multirotor_trajectory import table_states
+from stlmission.compiler.planning.options import PlannerOptions
+from stlmission.compiler.planning.planner import (
+    Plan,
+    checked_options,
+    solve_plan,
+    with_prefix,
+)
+from stlmission.compiler.planning.prefix import Prefix
+from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.compiler.semantics.signals import PLANNED_KINDS
+
+__all__ = ["MissionProblem", "Prefix", "mission_problem", "replan"]
+
+
+class MissionProblem:
+    """The exact method's NLP of one mission structure, vehicle and options, built once;
+    `solve` takes what changes between solves (frame poses, prefix, kappa, energy weight)."""
+
+    def __init__(self, mission: CompiledMission,
+                 options: PlannerOptions | Mapping[str, Any] | None = None):
+        self.options = checked_options(mission, options)
+        if mission.vehicle_kind in PLANNED_KINDS:
+            raise PlanningError(f"re-planning needs a multirotor mission; '{mission.name}' "
+                                f"has a {mission.vehicle_kind} vehicle")
+        self.mission = mission
+        self.nx = 12 + mission.vehicle.n_rotors
+        self.nu = mission.vehicle.n_rotors
+        self.last: Plan | None = None  # the last verified solution: the next warm start
+
+    def solve(self, *, frames: Mapping[str, FramePose] | None = None,
+              prefix: Prefix | None = None, kappa: float | None = None,
+              energy_weight: float | None = None, warm: Plan | None = None) -> Plan:
+        """The whole mission planned for ``frames`` (poses replacing the nominal ones),
+        from ``prefix`` (None: from the mission's start), with ``kappa`` and
+        ``energy_weight`` (None: the plan block's), warm from ``warm`` (default: the last
+        verified solution; none: the point-mass MILP). The plan's samples 0..j equal the
+        prefix; it is verified by exact robustness against ``frames``; ``success`` is False
+        (with a message) when it does not reach kappa. PlanningError for bad input only."""
+        started = time.perf_counter()
+        spec = self.mission.plan
+        kappa = spec.kappa if kappa is None else float(kappa)
+        w = spec.energy_weight if energy_weight is None else float(energy_weight)
+        mission = self.mission.with_poses(checked_frames(self.mission, frames))
+        if prefix is not None:
+            if not isinstance(prefix, Prefix):
+                raise PlanningError("a prefix must be a `Prefix` of states (and inputs)")
+            prefix.check(self.nx, self.nu, mission.steps)
+        model = MultirotorModel(mission, self.options)
+        warm = warm if warm is not None else self.last
+        if warm is None:
+            guess, fresh = model.guess(), None
+        else:
+            states, inputs = table_states(mission, warm.trajectory)
+            guess = Guess(states, "previous plan", inputs=inputs)
+            fresh = model.guess
+        plan = solve_plan(mission, model, "exact", w, kappa, spec.smoothing,
+                          with_prefix(guess, prefix), self.options, started,
+                          prefix=prefix, guesses=fresh)
+        if plan.success:
+            self.last = plan
+        return plan
+
+
+def checked_frames(mission: CompiledMission, frames: Mapping[str, FramePose] | None
+                   ) -> dict[str, FramePose]:
+    """``frames`` as constant float poses; PlanningError (one sentence) for a frame the
+    mission does not have or a pose that is not one finite position and rotation."""
+    out = {}
+    for name, pose in (frames or {}).items():
+        if name not in mission.frames:
+            known = ", ".join(mission.frames) or "none"
+            raise PlanningError(f"unknown frame '{name}': the mission's frames are {known}")
+        position = np.asarray(getattr(pose, "position", None), dtype=float)
+        rotation = np.asarray(getattr(pose, "rotation", None), dtype=float)
+        if position.shape != (3,) or rotation.shape != (3, 3):
+            raise PlanningError(f"frame '{name}' needs a FramePose of position (3,) and "
+                                f"rotation (3, 3)")
+        if not (np.isfinite(position).all() and np.isfinite(rotation).all()):
+            raise PlanningError(f"frame '{name}' has a pose with non-finite values")
+        out[name] = FramePose(position, rotation)
+    return out
+
+
+_PROBLEMS: dict[tuple, MissionProblem] = {}
+PROBLEM_CACHE_SIZE = 8  # problems kept per process (each holds its built NLPs)
+
+
+def mission_problem(mission: CompiledMission,
+                    options: PlannerOptions | Mapping[str, Any] | None = None
+                    ) -> MissionProblem:
+    """The process-wide cached problem for this mission, vehicle and options (sweeps,
+    risk workers): equal missions (content hash), vehicles and options share one."""
+    settings = checked_options(mission, options)
+    key = (mission.content_hash, mission.vehicle, settings)
+    problem = _PROBLEMS.get(key)
+    if problem is None:
+        if len(_PROBLEMS) >= PROBLEM_CACHE_SIZE:
+            del _PROBLEMS[next(iter(_PROBLEMS))]
+        problem = _PROBLEMS[key] = MissionProblem(mission, settings)
+    return problem
+
+
+def replan(plan: Plan, mission: CompiledMission, *,
+           frames: Mapping[str, FramePose] | None = None, prefix: Prefix | None = None,
+           kappa: float | None = None, energy_weight: float | None = None) -> Plan:
+    """Re-plan the whole mission warm from ``plan`` (`MissionProblem.solve`)."""
+    return mission_problem(mission, plan.options).solve(
+        frames=frames, prefix=prefix, kappa=kappa, energy_weight=energy_weight, warm=plan)

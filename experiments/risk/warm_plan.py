@@ -14,11 +14,11 @@ from pathlib import Path
 import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
-from stlmission.compiler.planning.choices import Guess
+from stlmission.compiler.planning.multirotor_trajectory import table_states
 from stlmission.compiler.planning.options import planner_options
-from stlmission.compiler.planning.planner import Plan, plan_mission
+from stlmission.compiler.planning.planner import Plan
+from stlmission.compiler.planning.replan import Prefix, mission_problem
 from stlmission.compiler.semantics.geometry import FramePose
-from stlmission.compiler.semantics.signals import rotor_columns
 from stlmission.mission import load_mission
 
 # The floor of the second solve when kappa is out of reach: no floor at all.
@@ -47,22 +47,27 @@ def observation_steps(observe_at: float, step: float) -> int:
     return math.ceil(observe_at / step - 1e-9)
 
 
-# The state of a multirotor trajectory table, in the planner's order (then xi_1..xi_n).
-MULTIROTOR_STATE = ("p_x", "p_y", "p_z", "roll", "pitch", "yaw", "v_x", "v_y", "v_z",
-                    "omega_x", "omega_y", "omega_z")
+def folder_plan(summary: pd.Series, trajectory: pd.DataFrame) -> Plan:
+    """The `Plan` of a plan folder (its one-row summary and trajectory): what a re-plan
+    warm-starts from."""
+    def value(name: str, default: object) -> object:
+        return summary[name] if name in summary.index else default
 
-
-def nominal_guess(mission: CompiledMission, trajectory: pd.DataFrame) -> Guess:
-    """The nominal plan's states (nx, N+1) and inputs (nu, N) as a planner warm start."""
-    vehicle = mission.vehicle
-    if hasattr(vehicle, "state_columns"):  # a kinematic vehicle
-        state, inputs = list(vehicle.state_columns), list(vehicle.input_columns)
-    else:
-        state = [*MULTIROTOR_STATE, *rotor_columns("xi", vehicle.n_rotors)]
-        inputs = list(rotor_columns("u", vehicle.n_rotors))
-    states = trajectory[state].to_numpy(float).T
-    controls = trajectory[inputs].to_numpy(float).T[:, :-1]
-    return Guess(states, "the nominal plan", inputs=controls)
+    prefixed = {key: {str(k)[len(key) + 1:]: v for k, v in summary.items()
+                      if str(k).startswith(key + "_")} for key in ("option", "param", "margin")}
+    floats = ("build_time", "solve_time", "total_time", "robustness", "optimizer_robustness",
+              "smooth_robustness", "kappa", "energy_weight", "smoothing", "energy",
+              "energy_normalised", "peak_rotor_speed", "peak_speed", "path_length",
+              "guess_time", "guess_robustness")
+    return Plan(
+        method=str(value("method", "exact")), status=str(value("status", "")),
+        success=bool(value("success", True)), message=str(value("message", "")),
+        iterations=int(value("iterations", 0)), solves=int(value("solves", 0)),
+        guess=str(value("guess", "")), global_optimum=bool(value("global_optimum", False)),
+        mission_hash=str(value("mission_hash", "")),
+        options=prefixed["option"], params=prefixed["param"], margins=prefixed["margin"],
+        trajectory=trajectory, prefix_steps=int(value("prefix_steps", 0)),
+        **{name: float(value(name, math.nan)) for name in floats})
 
 
 class PoseReplanner:
@@ -83,21 +88,25 @@ class PoseReplanner:
                                                self.options or None)
         # the samples that stay as planned: 0..j (row j is where the re-plan starts)
         self.prefix = request.trajectory.iloc[:self.prefix_steps + 1].reset_index(drop=True)
-        self.guess = nominal_guess(self.mission, request.trajectory)
+        self.warm = folder_plan(summary, request.trajectory)
+        self.problem = mission_problem(self.mission, self.options or None)
+        self.fixed = None
         if self.prefix_steps > 0:
-            raise NotImplementedError("a later observation needs compiler.planning.replan")
+            states, inputs = table_states(self.mission, request.trajectory)
+            self.fixed = Prefix(states[:, :self.prefix_steps + 1],
+                                inputs[:, :self.prefix_steps])
 
     def solve(self, pose: FramePose) -> Plan:
-        """The re-plan for ``pose``: at kappa, else the better of that and one with the
-        floor relaxed; its robustness verified exactly against ``pose``."""
-        mission = dataclasses.replace(
-            self.mission, poses={**self.mission.poses, self.request.frame: pose})
-        plan = plan_mission(mission, "exact", self.energy_weight, self.kappa,
-                            warm_start=self.guess, options=self.options or None)
+        """The re-plan for ``pose``, warm from the nominal plan (never from the previous
+        re-plan: the result does not depend on the order): at kappa, else the better of
+        that and one with the floor relaxed; verified exactly against ``pose``."""
+        frames = {self.request.frame: pose}
+        plan = self.problem.solve(frames=frames, prefix=self.fixed, kappa=self.kappa,
+                                  energy_weight=self.energy_weight, warm=self.warm)
         if plan.success:
             return plan
-        relaxed = plan_mission(mission, "exact", self.energy_weight, RELAXED_KAPPA,
-                               warm_start=self.guess, options=self.options or None)
+        relaxed = self.problem.solve(frames=frames, prefix=self.fixed, kappa=RELAXED_KAPPA,
+                                     energy_weight=self.energy_weight, warm=self.warm)
         best = relaxed if relaxed.robustness > plan.robustness else plan
         return dataclasses.replace(
             best, success=False,

@@ -34,11 +34,21 @@ class Diagnosis:
     milp_optimal: bool = False
 
 
+def continuation_bound(mission: CompiledMission, frames: Mapping[str, FramePose],
+                       prefix: pd.DataFrame) -> float:
+    """A sound upper bound of the robustness of every continuation of ``prefix`` (the
+    fixed samples 0..j, a trajectory table) under ``frames``."""
+    return float(prefix_robustness_bound(mission, prefix, frames=frames))
+
+
 def diagnose(mission: CompiledMission, robustness: float, frames: Mapping[str, FramePose],
-             prefix: pd.DataFrame, options: PlannerOptions) -> Diagnosis:
+             prefix: pd.DataFrame, options: PlannerOptions, bound: float | None = None
+             ) -> Diagnosis:
     """The diagnosis of a re-plan of exact robustness ``robustness`` against ``frames``
-    whose samples 0..j are the rows of ``prefix`` (a trajectory table)."""
-    bound = float(prefix_robustness_bound(mission, prefix, frames=frames))
+    whose samples 0..j are the rows of ``prefix`` (a trajectory table); ``bound``: its
+    `continuation_bound` if already known."""
+    if bound is None:
+        bound = continuation_bound(mission, frames, prefix)
     if robustness > 0.0:
         return Diagnosis("", bound)
     if bound <= 0.0:

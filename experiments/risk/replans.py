@@ -17,7 +17,7 @@ import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.semantics.geometry import FramePose
-from stlmission.experiments.risk.causes import Diagnosis, diagnose
+from stlmission.experiments.risk.causes import Diagnosis, continuation_bound, diagnose
 from stlmission.experiments.risk.warm_plan import PoseReplanner, ReplanRequest
 
 # Threads per worker: the pool's workers share the machine's cores.
@@ -52,10 +52,11 @@ def _replan_one(task: tuple[int, np.ndarray, np.ndarray]) -> PoseReplan:
     sample, position, rotation = task
     pose = FramePose(np.asarray(position, float), np.asarray(rotation, float))
     replanner = _REPLANNER[0]
-    plan = replanner.solve(pose)
-    diagnosis = diagnose(replanner.mission, float(plan.robustness),
-                         {replanner.request.frame: pose}, replanner.prefix,
-                         replanner.planner_options)
+    frames = {replanner.request.frame: pose}
+    bound = continuation_bound(replanner.mission, frames, replanner.prefix)
+    plan = replanner.solve(pose, bound)
+    diagnosis = diagnose(replanner.mission, float(plan.robustness), frames, replanner.prefix,
+                         replanner.planner_options, bound)
     return PoseReplan(sample, float(plan.robustness), bool(plan.success), diagnosis,
                       str(plan.message), float(plan.solve_time), plan.trajectory)
 

@@ -96,19 +96,25 @@ class PoseReplanner:
             self.fixed = Prefix(states[:, :self.prefix_steps + 1],
                                 inputs[:, :self.prefix_steps])
 
-    def solve(self, pose: FramePose) -> Plan:
+    def solve(self, pose: FramePose, bound: float = math.inf) -> Plan:
         """The re-plan for ``pose``, warm from the nominal plan (never from the previous
         re-plan: the result does not depend on the order): at kappa, else the better of
-        that and one with the floor relaxed; verified exactly against ``pose``."""
+        that and one with the floor relaxed; verified exactly against ``pose``. ``bound``:
+        a sound upper bound of any continuation's robustness; below kappa, the solve at
+        kappa is skipped (it cannot succeed)."""
         frames = {self.request.frame: pose}
-        plan = self.problem.solve(frames=frames, prefix=self.fixed, kappa=self.kappa,
-                                  energy_weight=self.energy_weight, warm=self.warm)
-        if plan.success:
-            return plan
+        plan = None
+        if bound >= self.kappa:
+            plan = self.problem.solve(frames=frames, prefix=self.fixed, kappa=self.kappa,
+                                      energy_weight=self.energy_weight, warm=self.warm)
+            if plan.success:
+                return plan
         relaxed = self.problem.solve(frames=frames, prefix=self.fixed, kappa=RELAXED_KAPPA,
                                      energy_weight=self.energy_weight, warm=self.warm)
-        best = relaxed if relaxed.robustness > plan.robustness else plan
+        best = relaxed if plan is None or relaxed.robustness > plan.robustness else plan
+        why = (f"no continuation of the fixed samples reaches kappa (bound {bound:.4f})"
+               if plan is None else plan.message)
         return dataclasses.replace(
             best, success=False,
-            message=f"kappa {self.kappa:g} not reached ({plan.message}); best re-plan "
+            message=f"kappa {self.kappa:g} not reached ({why}); best re-plan "
                     f"{best.robustness:.4f} with the floor relaxed ({relaxed.message})")

@@ -173,3 +173,23 @@ def test_cli_adaptive_writes_both_loops(nominal, tmp_path, capsys):
     assert {"robustness", "closed_robustness", "success", "cause", "message"} <= set(
         samples.columns)
     assert len(pd.read_parquet(out / "replans.parquet")) == 2 * 171
+
+
+@pytest.mark.slow
+def test_replan_for_a_pose_with_the_start_behind_the_worker(nominal, mission):
+    """The worker 0.4 m in front of the start: no re-plan can satisfy the mission; the
+    best one is kept, scored exactly (<= 0) and classified start_violates."""
+    from stlmission.experiments.risk.replans import replan_poses
+    from stlmission.experiments.risk.warm_plan import ReplanRequest
+
+    trajectory = pd.read_parquet(nominal / "trajectory.parquet")
+    summary = pd.read_parquet(nominal / "plan.parquet").iloc[0]
+    request = ReplanRequest(HANDOVER, {}, trajectory, summary, "operator", 0.0)
+    pose = _pose(-1.4, 0.0)
+    batch = FramePose(pose.position[None], pose.rotation[None])
+    (replan,) = replan_poses(request, batch, workers=1, mission=mission.compiled)
+    assert replan.robustness <= 0.0 and not replan.success
+    assert replan.diagnosis.cause == "start_violates"
+    assert mission_robustness(mission.compiled, replan.trajectory,
+                              frames={"operator": pose}) == pytest.approx(replan.robustness)
+    assert "not reached" in replan.message

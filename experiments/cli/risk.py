@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import argparse
-import hashlib
 import math
+import sys
+from dataclasses import replace
 from pathlib import Path
 
-import pandas as pd
-
 from stlmission.compiler import ir
+from stlmission.compiler.semantics.signals import TrajectoryError
 from stlmission.experiments.cli.main import UsageError, add_mission_command, parse_overrides
+from stlmission.experiments.risk.adaptive import analyse_adaptive_risk
 from stlmission.experiments.risk.analysis import (
     RiskLevel,
     RiskResult,
@@ -18,8 +19,17 @@ from stlmission.experiments.risk.analysis import (
     paper_levels,
     with_position_variance,
 )
+from stlmission.experiments.risk.causes import CAUSES
 from stlmission.experiments.risk.defaults import BETAS, DELTA, SAMPLES
-from stlmission.experiments.trajectory_io import read_trajectory, write_table_atomic
+from stlmission.experiments.risk.memory import check_means, risk_cost
+from stlmission.experiments.risk.plan_folder import (
+    PlanSource,
+    plan_mismatch,
+    read_plan_source,
+)
+from stlmission.experiments.risk.samples_file import SamplesFile
+from stlmission.experiments.trajectory_grid import on_mission_grid
+from stlmission.experiments.trajectory_io import write_table_atomic
 from stlmission.mission import Mission, load_mission
 
 
@@ -49,30 +59,52 @@ def register(subparsers) -> None:
     risk.add_argument("--smooth", action="store_true", help="also the smooth robustness")
     risk.add_argument("--margins", action="store_true",
                       help="per-predicate margins per realisation in samples.parquet")
-    risk.add_argument("--out", type=Path, default=Path("risk_out"), metavar="DIR")
+    risk.add_argument("--rpy-cov", metavar="R,P,Y",
+                      help="roll, pitch, yaw variance [rad^2] of the sampled frame (e.g. "
+                      "0,0,0: the attitude at its mean)")
+    risk.add_argument("--adaptive", action="store_true",
+                      help="also the closed loop: re-plan warm from --plan for each sampled "
+                      "pose and score the re-plan against it")
+    risk.add_argument("--observe-at", type=float, default=0.0, metavar="T",
+                      help="with --adaptive: the time [s] the pose is known; the plan's "
+                      "samples before it stay (default 0: before take-off)")
+    risk.add_argument("--workers", type=int, default=None,
+                      help="with --adaptive: worker processes of the re-plans (default 2)")
+    risk.add_argument("--no-progress", action="store_true", help="no progress bar")
+    risk.add_argument("--allow-mismatch", action="store_true",
+                      help="score a plan made for other params or another mission text "
+                      "(default: an error naming the differing params)")
+    risk.add_argument("--out", type=Path, default=None, metavar="DIR",
+                      help="output folder (default: DIR/risk next to --plan DIR, else "
+                      "out/<mission name>/risk)")
     risk.set_defaults(run=run_risk)
 
 
-def _load_plan(args: argparse.Namespace) -> tuple[pd.DataFrame, str]:
-    """The trajectory and its plan id (plan.parquet's plan_id, else a file hash)."""
-    path = args.trajectory if args.trajectory is not None else args.plan / "trajectory.parquet"
-    try:
-        trajectory = read_trajectory(path)
-        file_hash = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-    except (OSError, ValueError) as error:
-        raise UsageError(f"cannot read trajectory '{path}': {error}") from None
-    plan_id = file_hash
-    if args.plan is not None and (args.plan / "plan.parquet").exists():
-        try:
-            plan = pd.read_parquet(args.plan / "plan.parquet")
-        except (OSError, ValueError) as error:
-            raise UsageError(f"cannot read '{args.plan / 'plan.parquet'}': {error}") from None
-        if "plan_id" in plan.columns and len(plan):
-            plan_id = str(plan["plan_id"].iloc[0])
-    return trajectory, plan_id
-
-
 def _levels(mission: Mission, args: argparse.Namespace) -> list[RiskLevel] | None:
+    """The levels of --levels/--cov, with --rpy-cov applied (None: the declared ones)."""
+    levels = _position_levels(mission, args)
+    if args.rpy_cov is None:
+        return levels
+    variance = _variances(args.rpy_cov, "--rpy-cov", "R,P,Y", "rad^2")
+    if levels is None:
+        levels = [RiskLevel("declared", tuple(mission.compiled.uncertainties))]
+    return [RiskLevel(level.name, tuple(replace(u, rpy_variance=tuple(variance))
+                                        for u in level.uncertainties)) for level in levels]
+
+
+def _variances(text: str, flag: str, form: str, unit: str) -> list[float]:
+    try:
+        variance = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise UsageError(f"{flag} expects {form} in {unit}, got '{text}'") from None
+    if len(variance) != 3 or not all(math.isfinite(v) and v >= 0 for v in variance):
+        # a diagonal covariance is positive semi-definite exactly when these are >= 0
+        raise UsageError(f"{flag} needs three finite non-negative variances in {unit} (the "
+                         f"diagonal of a positive semi-definite covariance), got '{text}'")
+    return variance
+
+
+def _position_levels(mission: Mission, args: argparse.Namespace) -> list[RiskLevel] | None:
     declared = {u.frame: u for u in mission.ir.uncertainties}
     if args.levels == "paper":
         if args.cov is not None:
@@ -86,12 +118,7 @@ def _levels(mission: Mission, args: argparse.Namespace) -> list[RiskLevel] | Non
             raise UsageError("the mission declares no uncertainty; give --cov FRAME:X,Y,Z")
         return None
     frame, sep, numbers = args.cov.rpartition(":")
-    try:
-        variance = [float(v) for v in numbers.split(",")]
-    except ValueError:
-        raise UsageError(f"--cov expects [FRAME:]X,Y,Z in m^2, got '{args.cov}'") from None
-    if len(variance) != 3 or not all(math.isfinite(v) and v >= 0 for v in variance):
-        raise UsageError(f"--cov needs three non-negative variances in m^2, got '{args.cov}'")
+    variance = _variances(numbers, "--cov", "[FRAME:]X,Y,Z", "m^2")
     if not sep:
         if len(declared) != 1:
             raise UsageError("--cov without FRAME: needs exactly one declared uncertainty "
@@ -107,36 +134,199 @@ def _levels(mission: Mission, args: argparse.Namespace) -> list[RiskLevel] | Non
     return [RiskLevel(f"cov {numbers}", (chosen, *others))]
 
 
-def run_risk(args: argparse.Namespace) -> int:
-    """Run the analysis, print the table, write risk.parquet, samples.parquet and the
-    histogram."""
+def check_numbers(args: argparse.Namespace) -> tuple[float, ...]:
+    """Every number of the command line in its range (`UsageError` naming the flag);
+    returns the betas."""
     if args.samples < 1:
         raise UsageError(f"--samples must be a positive integer, got {args.samples}")
-    if not 0.0 < args.delta < 1.0:
+    if args.seed < 0:
+        raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
+    if not 0.0 < args.delta < 1.0:  # also refuses NaN
         raise UsageError(f"--delta must be in (0, 1), got {args.delta}")
     if not 0.0 <= args.target <= 1.0:
         raise UsageError(f"--target must be in [0, 1], got {args.target}")
     betas = tuple(args.beta) if args.beta else BETAS
     if not all(0.0 < b < 1.0 for b in betas):
         raise UsageError(f"--beta values must be in (0, 1), got {list(betas)}")
+    if not math.isfinite(args.observe_at) or args.observe_at < 0:
+        raise UsageError(f"--observe-at must be a time >= 0 s, got {args.observe_at}")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be a positive integer, got {args.workers}")
+    if (args.observe_at != 0.0 or args.workers is not None) and not args.adaptive:
+        raise UsageError("--observe-at and --workers are for --adaptive")
+    return betas
+
+
+def load_scored_plan(args: argparse.Namespace, mission: Mission) -> PlanSource:
+    """The plan of ``--plan``/``--trajectory`` on the mission's grid, made for this mission
+    (else an error naming the differing params, or a note with ``--allow-mismatch``)."""
+    source = read_plan_source(args.plan, args.trajectory)
+    table, note = on_mission_grid(source.trajectory, mission.compiled, str(source.path))
+    if note is not None:
+        print(f"stlmission: note: {note}", file=sys.stderr)
+    source = replace(source, trajectory=table)
+    mismatch = plan_mismatch(source.summary, mission.compiled)
+    if mismatch is not None:
+        if not args.allow_mismatch:
+            raise UsageError(f"{mismatch} (give the plan's --set values, or "
+                             "--allow-mismatch to score it anyway)")
+        print(f"stlmission: note: {mismatch}; scored anyway (--allow-mismatch)",
+              file=sys.stderr)
+    return source
+
+
+def output_folder(args: argparse.Namespace, mission: Mission) -> Path:
+    if args.out is not None:
+        return args.out
+    if args.plan is not None:
+        return args.plan / "risk"
+    return Path("out") / mission.name / "risk"
+
+
+def run_risk(args: argparse.Namespace) -> int:
+    """Run the analysis, print the table, write risk.parquet, samples.parquet and the
+    histogram."""
+    betas = check_numbers(args)
     mission = load_mission(args.mission, parse_overrides(args.set))
-    trajectory, plan_id = _load_plan(args)
+    source = load_scored_plan(args, mission)
     levels = _levels(mission, args)
+    out = output_folder(args, mission)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out '{out}' is a file, not a folder")
+    frames = (max(len(level.uncertainties) for level in levels) if levels
+              else len(mission.compiled.uncertainties))
+    cost = risk_cost(args.samples, len(levels or [None]), frames, 1 + args.smooth,
+                     len(mission.compiled.definitions) if args.margins else 0,
+                     mission.compiled.steps + 1)
+    check_means(args.samples, cost, out)
+    if args.adaptive:
+        return run_adaptive(args, mission, source, levels, betas, out)
     try:
-        result = analyse_risk(mission.compiled, trajectory, samples=args.samples, seed=args.seed,
-                              betas=betas, delta=args.delta, levels=levels,
-                              smooth=args.smooth, margins=args.margins, target=args.target,
-                              plan_id=plan_id)
+        out.mkdir(parents=True, exist_ok=True)
+        with SamplesFile(out / "samples.parquet") as samples_file:
+            result = analyse_risk(mission.compiled, source.trajectory, samples=args.samples,
+                                  seed=args.seed, betas=betas, delta=args.delta,
+                                  levels=levels, smooth=args.smooth, margins=args.margins,
+                                  target=args.target, plan_id=source.plan_id,
+                                  chunk=cost.chunk, sink=samples_file.write)
+    except OSError as error:
+        raise UsageError(f"cannot write to '{out}': {error.strerror or error}") from None
     except ValueError as error:
+        if isinstance(error, TrajectoryError):
+            raise
         raise UsageError(str(error)) from None
-    args.out.mkdir(parents=True, exist_ok=True)
-    write_table_atomic(result.table, args.out / "risk.parquet")
-    write_table_atomic(result.samples, args.out / "samples.parquet")
-    plot_histogram(result, args.out / "risk_histogram.png")
-    print(format_table(result, mission, plan_id))
-    print(f"wrote {args.out / 'risk.parquet'}, {args.out / 'samples.parquet'}, "
-          f"{args.out / 'risk_histogram.png'}")
+    write_table_atomic(result.table, out / "risk.parquet")
+    plot_histogram(result, out / "risk_histogram.png")
+    print(format_table(result, mission, source.plan_id))
+    print(f"wrote {out / 'risk.parquet'}, {out / 'samples.parquet'}, "
+          f"{out / 'risk_histogram.png'}")
     return 0
+
+
+def run_adaptive(args: argparse.Namespace, mission: Mission, source: PlanSource,
+                 levels: list[RiskLevel] | None, betas: tuple[float, ...], out: Path) -> int:
+    """The open and closed loop on the same poses: risk.parquet (``loop`` open|closed),
+    samples.parquet (both robustness values, success, cause, message), replans.parquet
+    (every re-planned trajectory) and the histogram of both."""
+    if args.plan is None or source.summary is None:
+        raise UsageError("--adaptive re-plans warm from a plan folder: give --plan DIR "
+                         "written by `stlmission plan` (with its plan.parquet)")
+    if args.observe_at >= mission.compiled.horizon:
+        raise UsageError(f"--observe-at must be before the horizon "
+                         f"{mission.compiled.horizon:g} s, got {args.observe_at:g}")
+    if levels is None:
+        levels = [RiskLevel("declared", tuple(mission.compiled.uncertainties))]
+    try:
+        result, replanned = analyse_adaptive_risk(
+            mission, source.trajectory, source.summary, levels, args.samples, seed=args.seed,
+            betas=betas, delta=args.delta, target=args.target, observe_at=args.observe_at,
+            plan_id=source.plan_id, params=parse_overrides(args.set), workers=args.workers or 2,
+            progress=not args.no_progress and sys.stderr.isatty())
+    except ValueError as error:
+        if isinstance(error, TrajectoryError):
+            raise
+        raise UsageError(str(error)) from None
+    out.mkdir(parents=True, exist_ok=True)
+    write_table_atomic(result.table, out / "risk.parquet")
+    write_table_atomic(result.samples, out / "samples.parquet")
+    write_table_atomic(replanned, out / "replans.parquet")
+    plot_loops(result, out / "risk_histogram.png")
+    print(format_loops(result, mission, source.plan_id))
+    print(f"wrote {out / 'risk.parquet'}, {out / 'samples.parquet'}, "
+          f"{out / 'replans.parquet'}, {out / 'risk_histogram.png'}")
+    return 0
+
+
+def format_loops(result: RiskResult, mission: Mission, plan_id: str) -> str:
+    """The printed report of --adaptive: open and closed loop side by side per level and
+    beta, and the causes of the closed-loop violations."""
+    table = result.table
+    first = table.iloc[0]
+    lines = [
+        f"risk of mission {mission.name} (hash {mission.content_hash}), plan {plan_id}; "
+        f"open loop: the plan as made; closed loop: re-planned for each pose known at "
+        f"t = {first['observe_at']:g} s",
+        f"K = {first['K']} poses per level, seed {first['seed']}, delta = {first['delta']:g}"
+        f" (confidence {100 * (1 - first['delta']):g} %); robustness rho, loss Z = -rho, "
+        "violation rho <= 0; VaR/CVaR of Z with DKW bounds [lower, upper].",
+    ]
+    for level in result.levels:
+        rows = table[table["level"] == level.name]
+        both = {loop: rows[rows["loop"] == loop] for loop in ("open", "closed")}
+        lines.append("")
+        for u in level.uncertainties:
+            lines.append(
+                f"level {level.name}: {u.frame} position mean {_vec(u.position_mean)} m "
+                f"variance {_vec(u.position_variance)} m^2; rpy mean {_vec(u.rpy_mean)} rad "
+                f"variance {_vec(u.rpy_variance)} rad^2")
+        for loop, group in both.items():
+            head = group.iloc[0]
+            lines.append(
+                f"  {loop:>6}: mean rho {head['mean']:.4f}, P(violation) "
+                f"{head['violation_probability']:.4f} [{head['violation_lower']:.4f}, "
+                f"{head['violation_upper']:.4f}], lower bound of P(success) "
+                f"{head['success_lower_bound']:.4f}")
+        lines.append(f"  {'beta':>5} {'open VaR':>9} {'[lower,':>8} {'upper]':>7} "
+                     f"{'CVaR':>7}   {'closed VaR':>10} {'[lower,':>8} {'upper]':>7} "
+                     f"{'CVaR':>7}")
+        for (_, o), (_, c) in zip(both["open"].iterrows(), both["closed"].iterrows(),
+                                  strict=True):
+            lines.append(
+                f"  {o['beta']:>5.2f} {o['var']:>9.4f} {o['var_lower']:>8.4f} "
+                f"{o['var_upper']:>7.4f} {o['cvar']:>7.4f}   {c['var']:>10.4f} "
+                f"{c['var_lower']:>8.4f} {c['var_upper']:>7.4f} {c['cvar']:>7.4f}")
+        closed = both["closed"].iloc[0]
+        lines.append("  closed-loop violations by cause (fraction of all poses): " + ", ".join(
+            f"{name} {closed[f'cause_{name}']:.4f}" for name in CAUSES))
+    return "\n".join(lines)
+
+
+def plot_loops(result: RiskResult, path: Path) -> None:
+    """Histograms of the open- and closed-loop robustness per level, written atomically
+    as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    levels = [level.name for level in result.levels]
+    fig, axes = plt.subplots(len(levels), 1, figsize=(7, 2.2 * len(levels)), sharex=True,
+                             squeeze=False)
+    for ax, name in zip(axes[:, 0], levels, strict=True):
+        rows = result.samples[result.samples["level"] == name]
+        for column, label, color in (("robustness", "open loop", "tab:blue"),
+                                     ("closed_robustness", "closed loop", "tab:green")):
+            ax.hist(rows[column], bins=60, alpha=0.6, color=color, label=label)
+        ax.axvline(0.0, color="k", linewidth=0.8)
+        ax.set_ylabel("count")
+        ax.set_title(name, fontsize=9)
+        ax.legend(fontsize=7, loc="upper left")
+    axes[-1, 0].set_xlabel("robustness (violation at rho <= 0)")
+    fig.tight_layout()
+    temporary = path.with_suffix(".tmp.png")
+    fig.savefig(temporary, dpi=120)
+    plt.close(fig)
+    temporary.replace(path)
 
 
 def format_table(result: RiskResult, mission: Mission, plan_id: str) -> str:
@@ -202,13 +392,12 @@ def plot_histogram(result: RiskResult, path: Path) -> None:
     levels = [level.name for level in result.levels]
     fig, axes = plt.subplots(len(levels), 1, figsize=(7, 2.2 * len(levels)), sharex=True,
                              squeeze=False)
-    samples = result.samples
-    column = "smooth_robustness" if "smooth_robustness" in samples.columns else "robustness"
+    semantics = "smooth" if "smooth" in set(result.table["semantics"]) else "exact"
     for ax, name in zip(axes[:, 0], levels, strict=True):
-        values = samples.loc[samples["level"] == name, column].to_numpy()
-        ax.hist(values, bins=80, color="tab:blue", alpha=0.75)
-        rows = result.table[(result.table["level"] == name) & (
-            result.table["semantics"] == ("smooth" if column != "robustness" else "exact"))]
+        counts, edges = result.histograms[name]
+        ax.stairs(counts, edges, fill=True, color="tab:blue", alpha=0.75)
+        rows = result.table[(result.table["level"] == name)
+                            & (result.table["semantics"] == semantics)]
         colors = iter(["tab:orange", "tab:red", "tab:purple", "tab:brown", "tab:green"])
         for _, row in rows.iterrows():
             ax.axvline(-row["var"], color=next(colors, "k"), linestyle="--",
@@ -217,7 +406,8 @@ def plot_histogram(result: RiskResult, path: Path) -> None:
         ax.set_ylabel("count")
         ax.set_title(f"{name}", fontsize=9)
         ax.legend(fontsize=7, loc="upper left")
-    axes[-1, 0].set_xlabel(f"{column.replace('_', ' ')} (loss Z = -rho; violation at rho <= 0)")
+    column = "smooth robustness" if semantics == "smooth" else "robustness"
+    axes[-1, 0].set_xlabel(f"{column} (loss Z = -rho; violation at rho <= 0)")
     fig.tight_layout()
     temporary = path.with_suffix(".tmp.png")
     fig.savefig(temporary, dpi=120)
@@ -226,4 +416,3 @@ def plot_histogram(result: RiskResult, path: Path) -> None:
 
 
 __all__ = ["format_table", "plot_histogram", "register", "run_risk"]
-

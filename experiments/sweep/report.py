@@ -1,284 +1,236 @@
 """`stlmission report FOLDER`: one self-contained HTML file from a sweep's Parquet files.
 
 The report reads only the datasets under the folder (`records`), never a mission or a
-plan, and shows whichever kinds exist:
-
-* runs: status counts and every cell (params, w, seed, status, error, wall time);
-* plans: robustness, solver status and planning time per cell; a planning-time figure;
-  the energy comparison across energy weights w (e.g. w = 0 vs 0.5) from the planner's
-  energy column (any plans column whose name contains "energy" other than the weight);
-* risk: VaR and CVaR of the loss Z = -robustness per level and beta with their
-  confidence bounds (table and figure);
-* samples: robustness histograms per level, one panel per plan;
-* flights and replans: per plan the number of flights, the smallest surrogate critical
-  robustness rho_hat flown, replanning events and fallbacks; box plots of the
-  replanning solve times;
-* trajectories: 3-D paths, one panel per approach preference (``param_approach``; one
-  panel when the sweep has no such param), one line per plan.
+plan. It opens with the findings (`findings.compute_findings`): a few sentences, then per
+plan its verified robustness and margins, the risk in the paper's layout (levels x beta:
+VaR and CVaR with their DKW bounds, P(violation) with its Clopper-Pearson interval), the
+flights' outcome and the wall time by stage; then the comparisons along what the sweep
+varies (w, each param, the level) with the change in words; then the figures (900 px wide):
+risk per level, robustness histograms, planned paths, replanning times; last the raw
+tables, folded (`<details>`), the runs table with one anchor per run id
+(``#run-<run_id>``) that the summary's run ids link to.
 
 Figures are PNG embedded as base64, so the HTML file is all one needs to share.
 """
 
 from __future__ import annotations
 
-import base64
 import html
-import io
 import json
 import math
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from stlmission.experiments.sweep.atomic_write import write_atomically
+from stlmission.experiments.sweep.findings import Findings, compute_findings, plan_labels
 from stlmission.experiments.sweep.records import read_records
+from stlmission.experiments.sweep.report_figures import (
+    comparison_figure,
+    figures_section,
+    stages_figure,
+)
 
 __all__ = ["plan_labels", "write_report"]
 
-_MAX_TABLE_ROWS = 200
+# display formats of the summary's columns (name -> (header, format))
+_COLUMNS: dict[str, tuple[str, str]] = {
+    "robustness": ("robustness [m]", ".3f"),
+    "least_margin": ("least margin [m]", ".3f"),
+    "least_margin_predicate": ("at predicate", ""),
+    "energy_normalised": ("energy [x hovering]", ".4f"),
+    "energy": ("energy [J]", ".5g"),
+    "peak_rotor_speed": ("peak rotor speed [Hz]", ".1f"),
+    "peak_speed": ("peak speed [m/s]", ".2f"),
+    "path_length": ("path length [m]", ".2f"),
+    "rotor_rate_rms": ("RMS rotor-speed rate [Hz/s]", ".1f"),
+    "acceleration_peak": ("peak acceleration [m/s^2]", ".2f"),
+    "least_rho_hat": ("least critical margin rho_hat [m]", ".3f"),
+    "solve_time_median_ms": ("recovery solve median [ms]", ".1f"),
+    "solve_time_max_ms": ("recovery solve max [ms]", ".1f"),
+    "least_mission_robustness": ("least mission robustness [m]", ".3f"),
+    "total_s": ("total [s]", ".1f"),
+    "max_s": ("longest cell [s]", ".1f"),
+}
 
 
-def _figure_html(figure, title: str) -> str:
-    import matplotlib.pyplot as plt
+def _cell(value: object, spec: str = "") -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return ""
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    if isinstance(value, (float, np.floating)):
+        if math.isinf(value):
+            return "&infin;" if value > 0 else "-&infin;"
+        return format(float(value), spec or ".4g")
+    return html.escape(str(value))
 
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=90, bbox_inches="tight")
-    plt.close(figure)
-    data = base64.b64encode(buffer.getvalue()).decode()
-    return (f'<figure><img alt="{html.escape(title)}" src="data:image/png;base64,{data}">'
-            f"<figcaption>{html.escape(title)}</figcaption></figure>")
 
-
-def _table_html(frame: pd.DataFrame) -> str:
-    shown = frame.head(_MAX_TABLE_ROWS)
-    note = (f"<p>first {_MAX_TABLE_ROWS} of {len(frame)} rows</p>"
-            if len(frame) > _MAX_TABLE_ROWS else "")
-    return shown.to_html(index=False, float_format=lambda v: f"{v:.4g}", na_rep="",
-                         border=0, classes="table") + note
+def _table_html(frame: pd.DataFrame, link_runs: bool = False,
+                anchor_runs: bool = False, float_spec: str = "") -> str:
+    """An HTML table; ``link_runs`` makes run ids links to ``#run-ID``, ``anchor_runs``
+    gives the first row of each run id the anchor ``run-ID``; ``float_spec`` formats the
+    numbers of columns without their own format (default 4 significant digits)."""
+    headers = "".join(f"<th>{html.escape(_COLUMNS.get(c, (c, ''))[0])}</th>"
+                      for c in frame.columns)
+    rows, anchored = [], set()
+    for record in frame.itertuples(index=False):
+        cells = []
+        attributes = ""
+        for column, value in zip(frame.columns, record, strict=True):
+            text = _cell(value, _COLUMNS.get(column, ("", float_spec))[1])
+            if column == "run_id" and isinstance(value, str):
+                if link_runs:
+                    text = f'<a href="#run-{text}">{text}</a>'
+                if anchor_runs and value not in anchored:
+                    anchored.add(value)
+                    attributes = f' id="run-{text}"'
+            cells.append(f"<td>{text}</td>")
+        rows.append(f"<tr{attributes}>{''.join(cells)}</tr>")
+    return (f'<table class="table"><thead><tr>{headers}</tr></thead>'
+            f"<tbody>{''.join(rows)}</tbody></table>")
 
 
 def _param_columns(frame: pd.DataFrame) -> list[str]:
     return [c for c in frame.columns if c.startswith("param_")]
 
 
-def plan_labels(frame: pd.DataFrame) -> pd.Series:
-    """A short label per row: the swept params and w (and the seed when the rows have
-    several), e.g. ``approach=left w=0.5``."""
-    params = _param_columns(frame)
-    seeds = "seed" in frame.columns and frame["seed"].nunique() > 1
-
-    def label(row: pd.Series) -> str:
-        parts = [f"{c[len('param_'):]}={row[c]}" for c in params if pd.notna(row[c])]
-        weight = row.get("energy_weight", math.nan)
-        if weight is not None and not pd.isna(weight):
-            parts.append(f"w={float(weight):g}")
-        if seeds:
-            parts.append(f"seed={row['seed']}")
-        if not parts:
-            parts.append(str(row.get("mission", "")))
-        return " ".join(parts)
-
-    return frame.apply(label, axis=1) if len(frame) else pd.Series([], dtype=str)
+# --------------------------------------------------------------------------- summary
 
 
-def _panels(count: int, width: float = 4.5, height: float = 3.2, **kwargs):
-    """A figure with ``count`` panels, at most four per row; returns (figure, axes)."""
-    import matplotlib.pyplot as plt
-
-    columns = min(count, 4)
-    rows = -(-count // columns)
-    figure, axes = plt.subplots(rows, columns, figsize=(width * columns, height * rows),
-                                squeeze=False, **kwargs)
-    flat = list(axes.ravel())
-    for axis in flat[count:]:
-        axis.set_visible(False)
-    return figure, flat[:count]
+def _interval(value: float, low: float, high: float, spec: str, scale: float = 1.0) -> str:
+    return (f"{_cell(value * scale, spec)} "
+            f"[{_cell(low * scale, spec)}, {_cell(high * scale, spec)}]")
 
 
-def _runs_section(runs: pd.DataFrame) -> str:
-    counts = runs["status"].value_counts().rename_axis("status").reset_index(name="cells")
-    columns = ["run_id", "mission", *_param_columns(runs), "energy_weight", "seed", "status",
-               "stage", "error", "wall_time"]
-    return ("<h2>Runs</h2>" + _table_html(counts)
-            + _table_html(runs[[c for c in columns if c in runs.columns]]))
+def _risk_layout(risk: pd.DataFrame) -> str:
+    """Per plan: one row per level, per beta VaR and CVaR [m] with bounds, then
+    P(violation) [%] with its interval (as in the paper's risk table)."""
+    parts = []
+    betas = sorted(risk["beta"].unique())
+    for label, part in risk.groupby("label", sort=False):
+        head = "".join(f"<th>VaR b={b:g} [m]</th><th>CVaR b={b:g} [m]</th>" for b in betas)
+        rows = []
+        for level, rows_of_level in part.groupby("level", sort=False):
+            by_beta = rows_of_level.set_index("beta")
+            cells = []
+            for b in betas:
+                if b not in by_beta.index:
+                    cells.append("<td></td><td></td>")
+                    continue
+                r = by_beta.loc[b]
+                var = _interval(r["var"], r["var_lower"], r["var_upper"], ".3f")
+                cvar = _interval(r["cvar"], r["cvar_lower"], r["cvar_upper"], ".3f")
+                cells.append(f"<td>{var}</td><td>{cvar}</td>")
+            first = rows_of_level.iloc[0]
+            violation = _interval(first["violation_probability"], first["violation_lower"],
+                                  first["violation_upper"], ".1f", 100.0)
+            rows.append(f"<tr><th>{html.escape(str(level))}</th><td>{int(first['K'])}</td>"
+                        f"{''.join(cells)}<td>{violation}</td></tr>")
+        run = html.escape(str(part["run_id"].iloc[0]))
+        parts.append(f'<h4>{html.escape(str(label))} (run <a href="#run-{run}">{run}</a>)'
+                     f'</h4><table class="table"><thead><tr><th>level</th><th>K</th>{head}'
+                     f"<th>P(violation) [%]</th></tr></thead><tbody>{''.join(rows)}"
+                     f"</tbody></table>")
+    return ("<h3>Risk of the loss Z = -robustness, per level and beta</h3><p>value "
+            "[lower, upper]: VaR and CVaR bounds hold with confidence 1 - delta (DKW band; "
+            "an infinite CVaR upper bound means the robustness has no finite lower "
+            "support), P(violation) with its Clopper-Pearson interval.</p>" + "".join(parts))
 
 
-def _energy_column(plans: pd.DataFrame) -> str | None:
-    candidates = [c for c in plans.columns if "energy" in c.lower()
-                  and c != "energy_weight" and pd.api.types.is_numeric_dtype(plans[c])]
-    preferred = [c for c in candidates if c.lower() in ("energy", "summary_energy")]
-    return (preferred or candidates or [None])[0]
+def _summary_section(findings: Findings) -> str:
+    items = "".join(f"<li>{html.escape(s)}</li>" for s in findings.sentences)
+    parts = [f'<section id="summary"><h2>Summary</h2><ul class="findings">{items}</ul>']
+    if findings.plans is not None:
+        plans = findings.plans.drop(columns=["plan_key", "status"], errors="ignore")
+        plans = plans.drop(columns=[c for c in plans if c.startswith("margin_")])
+        parts += ["<h3>Plans</h3>", _table_html(plans, link_runs=True)]
+        margins = findings.plans[["label", *[c for c in findings.plans
+                                             if c.startswith("margin_")]]]
+        if margins.shape[1] > 1:
+            margins = margins.rename(columns=lambda c: c.replace("margin_", "") + " [m]"
+                                     if c.startswith("margin_") else c)
+            parts += ["<h3>Margins per predicate [m] (verified robustness of each)</h3>",
+                      _table_html(margins, float_spec=".3f")]
+    if findings.risk is not None:
+        parts.append(_risk_layout(findings.risk))
+    if findings.flights is not None:
+        parts += ["<h3>Flights</h3>", _table_html(findings.flights)]
+    if findings.stages is not None:
+        parts += ["<h3>Wall time by stage (summed over the cells)</h3>",
+                  _table_html(findings.stages), stages_figure(findings.stages)]
+    if findings.missing:
+        notes = "".join(f"<li>{html.escape(m)}</li>" for m in findings.missing)
+        parts.append(f'<h3>Not in the records</h3><ul class="missing">{notes}</ul>')
+    return "".join(parts) + "</section>"
 
 
-def _plans_section(plans: pd.DataFrame) -> str:
-    import matplotlib.pyplot as plt
-
-    plans = plans.assign(label=plan_labels(plans))
-    columns = ["label", "seed", "plan_key", "status", "success", "robustness", "solve_time",
-               "cached"]
-    energy = _energy_column(plans)
-    if energy:
-        columns.append(energy)
-    parts = ["<h2>Plans</h2>", _table_html(plans[[c for c in columns if c in plans.columns]])]
-    unique = plans.drop_duplicates("plan_key")
-    figure, axis = plt.subplots(figsize=(max(4, 0.8 * len(unique) + 2), 3))
-    axis.bar(unique["label"], unique["solve_time"])
-    axis.set_ylabel("planning time [s]")
-    axis.tick_params(axis="x", rotation=45)
-    parts.append(_figure_html(figure, "Planning time per plan (solve of the cached plan)"))
-    good = unique[unique["success"].fillna(False).astype(bool)] if "success" in unique else unique
-    if energy and good["energy_weight"].notna().any():
-        others = [c for c in _param_columns(good)]
-        group = good.assign(
-            group=unique.apply(lambda r: " ".join(f"{c[6:]}={r[c]}" for c in others) or "all",
-                               axis=1))
-        pivot = group.pivot_table(index="group", columns="energy_weight", values=energy,
-                                  aggfunc="mean")
-        rob = group.pivot_table(index="group", columns="energy_weight", values="robustness",
-                                aggfunc="mean")
-        parts.append("<h3>Energy comparison</h3>")
-        if len(good) < len(unique):
-            parts.append(f"<p>{len(unique) - len(good)} plan(s) that did not succeed are "
-                         f"left out.</p>")
-        parts.append(_table_html(pivot.add_prefix(f"{energy} w=").join(
-            rob.add_prefix("robustness w=")).reset_index()))
-        figure, axis = plt.subplots(figsize=(6, 3))
-        pivot.plot.bar(ax=axis)
-        axis.set_ylabel(energy)
-        axis.legend(title="w")
-        axis.tick_params(axis="x", rotation=0)
-        parts.append(_figure_html(figure, f"Energy ({energy}) by energy weight w"))
-    elif not energy:
-        parts.append("<p>No energy column in the plans records: no energy comparison.</p>")
-    return "".join(parts)
+def _comparisons_section(findings: Findings) -> str:
+    if not findings.comparisons:
+        return ""
+    parts = ['<section id="comparisons"><h2>Comparisons</h2>']
+    for comparison in findings.comparisons:
+        title = {"w": "Energy comparison: energy weight w",
+                 "level": "Level vs level"}.get(comparison.axis,
+                                                f"{comparison.axis} vs {comparison.axis}")
+        sentences = "".join(f"<li>{html.escape(s)}</li>" for s in comparison.sentences)
+        parts += [f"<h3>{html.escape(title)}</h3><ul>{sentences}</ul>",
+                  _table_html(comparison.table, float_spec=".4g")]
+        if comparison.axis != "level":
+            parts.append(comparison_figure(comparison))
+    return "".join(parts) + "</section>"
 
 
-def _finite(values: pd.Series) -> np.ndarray:
-    array = values.to_numpy(dtype=float)
-    return np.where(np.isfinite(array), array, np.nan)
+# -------------------------------------------------------------------------- raw tables
 
 
-def _risk_section(risk: pd.DataFrame) -> str:
+def _raw_section(data: Mapping[str, pd.DataFrame | None]) -> str:
+    parts = ['<section id="records"><h2>Records</h2>']
 
-    risk = risk.assign(label=plan_labels(risk))
-    if "semantics" in risk:
-        risk = risk[risk["semantics"] == "exact"]
-    columns = ["label", "seed", "level", "K", "beta", "var", "var_lower", "var_upper", "cvar",
-               "cvar_lower", "cvar_upper", "robustness_at_least_certified",
-               "violation_probability", "verdict"]
-    parts = ["<h2>Risk (loss Z = -robustness)</h2>",
-             "<p>VaR and CVaR of Z at each level and beta; bounds hold with confidence "
-             "1 - delta (DKW band). An infinite CVaR upper bound means the robustness has no "
-             "finite lower support.</p>",
-             _table_html(risk[[c for c in columns if c in risk.columns]])]
-    labels = sorted(set(risk["label"]))
-    figure, axes = _panels(len(labels))
-    for axis, label in zip(axes, labels, strict=True):
-        part = risk[risk["label"] == label]
-        levels = list(dict.fromkeys(part["level"]))
-        x = np.arange(len(levels))
-        for offset, (beta, rows) in enumerate(part.groupby("beta")):
-            rows = rows.set_index("level").reindex(levels)
-            shift = (offset - 1) * 0.12
-            for name, marker in (("var", "o"), ("cvar", "s")):
-                value = _finite(rows[name])
-                low = value - _finite(rows[f"{name}_lower"])
-                high = _finite(rows[f"{name}_upper"]) - value
-                axis.errorbar(x + shift + (0.04 if name == "cvar" else 0), value,
-                              yerr=[np.nan_to_num(low), np.nan_to_num(high)], fmt=marker,
-                              capsize=3, label=f"{name.upper()} b={beta:g}")
-        axis.set_xticks(x, levels)
-        axis.set_title(label, fontsize=9)
-        axis.set_ylabel("loss Z")
-    axes[0].legend(fontsize=7)
-    figure.tight_layout()
-    parts.append(_figure_html(figure, "VaR and CVaR per level and beta with bounds"))
-    return "".join(parts)
+    def fold(title: str, frame: pd.DataFrame, anchor: bool = False) -> None:
+        parts.append(f"<details><summary>{html.escape(title)} ({len(frame)} rows)"
+                     f"</summary>{_table_html(frame, anchor_runs=anchor)}</details>")
 
-
-def _samples_section(samples: pd.DataFrame) -> str:
-
-    samples = samples.assign(label=plan_labels(samples))
-    labels = sorted(set(samples["label"]))
-    figure, axes = _panels(len(labels))
-    for axis, label in zip(axes, labels, strict=True):
-        part = samples[samples["label"] == label]
-        for level, rows in part.groupby("level", sort=False):
-            axis.hist(rows["robustness"], bins=50, alpha=0.5, label=str(level))
-        axis.axvline(0.0, color="k", linewidth=0.8)
-        axis.set_title(label, fontsize=9)
-        axis.set_xlabel("robustness")
-    axes[0].legend(fontsize=7)
-    figure.tight_layout()
-    return "<h2>Robustness under uncertainty</h2>" + _figure_html(
-        figure, "Histograms of the robustness per uncertainty level")
+    runs = data.get("runs")
+    if runs is not None and len(runs):
+        counts = runs["status"].value_counts().rename_axis("status").reset_index(name="cells")
+        parts.append("<h3>Runs</h3>" + _table_html(counts))
+        columns = ["run_id", "mission", *_param_columns(runs), "energy_weight", "seed",
+                   "part", "status", "stage", "error", "wall_time", "started_at"]
+        fold("Runs: every cell", runs[[c for c in columns if c in runs.columns]], True)
+    plans = data.get("plans")
+    if plans is not None and len(plans):
+        columns = ["run_id", "seed", "plan_key", "status", "success", "robustness",
+                   "solve_time", "cached", "iterations", "energy", "energy_normalised",
+                   "peak_rotor_speed", "peak_speed", "path_length"]
+        parts.append("<h3>Plans</h3>")
+        fold("Plans: the planner's summary", plans.assign(label=plan_labels(plans))[
+            ["label", *[c for c in columns if c in plans.columns]]])
+    risk = data.get("risk")
+    if risk is not None and len(risk):
+        columns = ["run_id", "level", "semantics", "K", "beta", "var", "var_lower",
+                   "var_upper", "cvar", "cvar_lower", "cvar_upper",
+                   "robustness_at_least_certified", "violation_probability", "verdict"]
+        fold("Risk: every level, semantics and beta", risk.assign(
+            label=plan_labels(risk))[["label", *[c for c in columns if c in risk]]])
+    replans = data.get("replans")
+    if replans is not None and len(replans):
+        columns = ["run_id", "flight", "time", "reason", "deviation", "rho_hat_before",
+                   "rho_hat_after", "solve_time", "iterations", "status", "fallback"]
+        fold("Replanning events", replans[[c for c in columns if c in replans]])
+    return "".join(parts) + "</section>"
 
 
-def _replans_section(replans: pd.DataFrame, flights: pd.DataFrame | None) -> str:
-    import matplotlib.pyplot as plt
-
-    parts = ["<h2>Flights and replanning</h2>"]
-    if flights is not None:
-        flights = flights.assign(label=plan_labels(flights))
-        table = flights.groupby("label")["flight"].nunique().rename("flights").to_frame()
-        if "rho_hat" in flights:  # the surrogate critical robustness along each flight
-            per_flight = flights.groupby(["label", "run_id", "flight"])["rho_hat"].min()
-            table["min_rho_hat"] = per_flight.groupby("label").min()
-            table["median_flight_min_rho_hat"] = per_flight.groupby("label").median()
-        if replans is not None and len(replans):
-            events = replans.assign(label=plan_labels(replans)).groupby("label")
-            table["replanning_events"] = events.size()
-            if "fallback" in replans:
-                table["fallbacks"] = events["fallback"].sum()
-        parts.append(_table_html(table.reset_index()))
-    if replans is None or replans.empty or "solve_time" not in replans:
-        parts.append("<p>No replanning events.</p>")
-        return "".join(parts)
-    replans = replans.assign(label=plan_labels(replans))
-    summary = replans.groupby("label")["solve_time"].describe(percentiles=[0.5, 0.95])
-    parts.append(_table_html(summary.reset_index()))
-    labels = list(dict.fromkeys(replans["label"]))
-    figure, axis = plt.subplots(figsize=(max(4, 1.2 * len(labels) + 2), 3.2))
-    axis.boxplot([replans.loc[replans["label"] == lab, "solve_time"].dropna() for lab in labels])
-    axis.set_xticks(range(1, len(labels) + 1), labels)
-    axis.set_ylabel("replanning solve time [s]")
-    axis.tick_params(axis="x", rotation=30)
-    parts.append(_figure_html(figure, "Replanning times"))
-    return "".join(parts)
-
-
-def _trajectories_section(trajectories: pd.DataFrame) -> str:
-
-    names = next((names for names in (("p_x", "p_y", "p_z"), ("x", "y", "z"))
-                  if set(names) <= set(trajectories.columns)), None)
-    if names is None:
-        return "<h2>Trajectories</h2><p>No position columns (p_x, p_y, p_z).</p>"
-    first = trajectories.drop_duplicates("plan_key")[["plan_key", "run_id"]]
-    trajectories = trajectories.merge(first, on=["plan_key", "run_id"])  # one run per plan
-    trajectories = trajectories.assign(
-        label=plan_labels(trajectories.drop(columns=["seed"], errors="ignore")))
-    group = "param_approach" if "param_approach" in trajectories else None
-    panels = sorted(set(trajectories[group])) if group else ["all"]
-    figure, axes = _panels(len(panels), 4.5, 4.0, subplot_kw={"projection": "3d"})
-    for axis, panel in zip(axes, panels, strict=True):
-        part = trajectories[trajectories[group] == panel] if group else trajectories
-        for (label, _), rows in part.groupby(["label", "plan_key"]):
-            axis.plot(rows[names[0]], rows[names[1]], rows[names[2]], label=label)
-        axis.set_title(f"approach {panel}" if group else "trajectories", fontsize=9)
-        axis.set_xlabel("x [m]")
-        axis.set_ylabel("y [m]")
-        axis.set_zlabel("z [m]")
-        axis.legend(fontsize=6)
-    return "<h2>Trajectories</h2>" + _figure_html(figure, "Planned 3-D paths per approach")
-
-
-_STYLE = """body{font-family:sans-serif;margin:2em;max-width:1400px}
-table{border-collapse:collapse;font-size:12px;margin:0.5em 0}
+_STYLE = """body{font-family:sans-serif;margin:2em;max-width:1400px;line-height:1.4}
+table{border-collapse:collapse;font-size:13px;margin:0.5em 0}
 td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}
-figure{margin:1em 0}img{max-width:100%}"""
+ul.findings li{margin:0.3em 0;font-size:15px}
+figure{margin:1em 0}img{max-width:100%;height:auto}
+details{margin:0.5em 0}summary{cursor:pointer;font-weight:bold}
+tr:target{background:#ffd}"""
 
 
 def _stderr(line: str) -> None:
@@ -314,8 +266,8 @@ def write_report(folder: str | Path, output: str | Path | None = None,
     labels = ("run_id", "mission", "energy_weight", "seed", "plan_key")
     data["samples"] = read_records(folder, "samples", (*labels, "level", "robustness"),
                                    ("param_",), on_skipped=skip)
-    data["flights"] = read_records(folder, "flights", (*labels, "flight", "rho_hat"),
-                                   ("param_",), on_skipped=skip)
+    data["flights"] = read_records(folder, "flights", (*labels, "flight", "t", "rho_hat"),
+                                   ("param_", "mission_"), on_skipped=skip)
     sections = []
     meta = {}
     runs = data["runs"]
@@ -324,23 +276,16 @@ def write_report(folder: str | Path, output: str | Path | None = None,
                 "config hash": ", ".join(sorted(set(runs["config_hash"]))),
                 "package version": ", ".join(sorted(set(runs["package_version"]))),
                 "cells": len(runs)}
-        sections.append(_runs_section(runs))
-    builders = (("plans", _plans_section), ("risk", _risk_section),
-                ("samples", _samples_section), ("trajectories", _trajectories_section))
-    for kind, builder in builders:
-        frame = data[kind]
-        if frame is not None and len(frame):
-            try:
-                sections.append(builder(frame))
-            except Exception as error:  # one bad section must not lose the report
-                sections.append(f"<h2>{kind}</h2><p>could not draw: "
-                                f"{html.escape(f'{type(error).__name__}: {error}')}</p>")
-    if data["flights"] is not None or data["replans"] is not None:
+    if any(frame is not None and len(frame) for frame in data.values()):
         try:
-            sections.append(_replans_section(data["replans"], data["flights"]))
-        except Exception as error:
-            sections.append(f"<h2>replans</h2><p>could not draw: {html.escape(str(error))}</p>")
-    if not sections:
+            findings = compute_findings(data)
+            sections += [_summary_section(findings), _comparisons_section(findings),
+                         figures_section(data, findings)]
+        except Exception as error:  # the raw tables must survive a summary that fails
+            sections.append(f"<h2>Summary</h2><p>could not draw: "
+                            f"{html.escape(f'{type(error).__name__}: {error}')}</p>")
+        sections.append(_raw_section(data))
+    else:
         sections.append("<p>No records found.</p>")
     if skipped:
         items = "".join(f"<li>{html.escape(str(path))}</li>" for path in skipped)

@@ -24,14 +24,19 @@ from stlmission.compiler.semantics.geometry import frame_pose  # noqa: E402
 
 REGION_COLOURS = {"workspace": None, "obstacle": "black", "behind": "red", "stop": "orange",
                   "handover": "green"}
+# the other regions (e.g. the approach corridors), one colour each in declaration order
+OTHER_COLOURS = ("tab:blue", "tab:cyan", "tab:olive", "tab:brown", "tab:pink", "tab:gray")
 
 
 def draw_regions(ax, mission) -> None:
-    """Boxes as wire frames, in the world frame (a region's frame at its nominal pose)."""
+    """Boxes as wire frames, in the world frame (a region's frame at its nominal pose),
+    each region named once in the axes' legend."""
+    named: set[str] = set()
+    others = iter(OTHER_COLOURS * (1 + len(mission.ir.regions) // len(OTHER_COLOURS)))
     for region in mission.ir.regions:
         if not isinstance(region.shape, ir.Box) or len(region.shape.lo) != 3:
             continue
-        colour = REGION_COLOURS.get(region.name, "tab:blue")
+        colour = REGION_COLOURS[region.name] if region.name in REGION_COLOURS else next(others)
         if colour is None:
             continue
         lo, hi = np.array(region.shape.lo), np.array(region.shape.hi)
@@ -42,23 +47,38 @@ def draw_regions(ax, mission) -> None:
             corners = corners @ pose.rotation.T + pose.position
         for a, b in product(range(8), repeat=2):
             if a < b and bin(a ^ b).count("1") == 1:
-                ax.plot(*corners[[a, b]].T, color=colour, linewidth=0.6, alpha=0.6)
+                label = None if region.name in named else f"region {region.name}"
+                named.add(region.name)
+                ax.plot(*corners[[a, b]].T, color=colour, linewidth=0.6, alpha=0.6,
+                        label=label)
 
 
 def plan_figure(mission: Mission, trajectory: pd.DataFrame, path: Path) -> None:
+    """Write ``plan.png``: the 3-D path with the regions, and the time series with the
+    windows the vehicle spends in the stop and handover regions shaded (both legended)."""
     if "p_z" not in trajectory:
         planar_plan_figure(mission, trajectory, path)
         return
+    fig = draw_plan(mission, trajectory)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def draw_plan(mission: Mission, trajectory: pd.DataFrame):
+    """The figure of `plan_figure` (a matplotlib Figure, not saved)."""
     t = trajectory["t"].to_numpy()
     fig = plt.figure(figsize=(13, 8))
     ax = fig.add_subplot(2, 3, 1, projection="3d")
     draw_regions(ax, mission)
-    ax.plot(trajectory["p_x"], trajectory["p_y"], trajectory["p_z"], color="tab:purple")
-    ax.scatter(*trajectory[["p_x", "p_y", "p_z"]].iloc[0], color="tab:purple", s=12)
+    ax.plot(trajectory["p_x"], trajectory["p_y"], trajectory["p_z"], color="tab:purple",
+            label="planned path")
+    ax.scatter(*trajectory[["p_x", "p_y", "p_z"]].iloc[0], color="tab:purple", s=12,
+               label="start")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
     ax.set_title(f"{mission.name}: path")
+    ax.legend(fontsize=6, loc="upper right", bbox_to_anchor=(0.0, 1.0))
     series = [
         ("position [m]", ["p_x", "p_y", "p_z"]),
         ("attitude [rad]", ["roll", "pitch", "yaw"]),
@@ -78,16 +98,31 @@ def plan_figure(mission: Mission, trajectory: pd.DataFrame, path: Path) -> None:
     ax.plot(t, speed, color="black", linewidth=1)
     ax.set_title("speed [m/s]")
     ax.set_xlabel("t [s]")
-    _shade_windows(ax, mission, trajectory)
+    windows = _shade_windows(ax, mission, trajectory)
+    if windows:  # one legend for the shading of every time series
+        fig.legend(handles=windows, loc="upper right", fontsize=8, ncol=len(windows),
+                   title="shaded: the vehicle is inside")
+    fig.suptitle(f"{mission.name}: planned trajectory (robustness "
+                 f"{_robustness_text(mission, trajectory)}): path and time series")
     # fixed margins: tight_layout measured every tick label once more (0.6 s of 1.4 s)
-    fig.subplots_adjust(left=0.05, right=0.98, bottom=0.07, top=0.95, wspace=0.25,
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.07, top=0.90, wspace=0.25,
                         hspace=0.3)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
-def _shade_windows(ax, mission, trajectory) -> None:
-    """Shade when the vehicle is in the stop (visibility) and handover regions."""
+def _robustness_text(mission, trajectory: pd.DataFrame) -> str:
+    try:
+        return f"{float(mission.robustness(trajectory)):.3f} m"
+    except Exception:  # a title must not lose the figure
+        return "not evaluated"
+
+
+def _shade_windows(ax, mission, trajectory) -> list:
+    """Shade when the vehicle is in the stop (visibility) and handover regions; returns
+    a legend handle per shaded region."""
+    from matplotlib.patches import Patch
+
+    handles = []
     t = trajectory["t"].to_numpy()
     for name, colour in (("stop", "orange"), ("handover", "green")):
         try:
@@ -98,6 +133,8 @@ def _shade_windows(ax, mission, trajectory) -> None:
             trajectory, formula=ir.InRegion(ir.SignalRef("position"), name), trace=True) > 0
         ax.fill_between(t, 0, 1, where=inside, color=colour, alpha=0.12,
                         transform=ax.get_xaxis_transform(), linewidth=0)
+        handles.append(Patch(color=colour, alpha=0.3, label=f"region {name}"))
+    return handles
 
 
 def planar_plan_figure(mission: Mission, trajectory: pd.DataFrame, path: Path) -> None:
@@ -117,7 +154,7 @@ def planar_plan_figure(mission: Mission, trajectory: pd.DataFrame, path: Path) -
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(f"{mission.name}: path")
+    ax.set_title(f"{mission.name}: path (boxes: the mission's regions, named)")
     ax = axes[1]
     for column in columns:
         ax.plot(t, trajectory[column], label=column, linewidth=1)

@@ -229,7 +229,8 @@ def test_quick_report_renders_in_headless_chromium(quick: Path, tmp_path: Path) 
     page.write_text(text.replace("</body>", probe + "</body>"))
     result = subprocess.run(
         [browser, "--headless", "--no-sandbox", "--disable-gpu", "--window-size=1400,1000",
-         "--virtual-time-budget=10000", "--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=120)
+         "--virtual-time-budget=10000", "--dump-dom", page.as_uri()],
+        capture_output=True, text=True, timeout=120)
     dom = result.stdout
     assert 'data-loaded="yes"' in dom, result.stderr[-2000:]
     assert '<section id="summary">' in dom and "Risk grows with the covariance" in dom

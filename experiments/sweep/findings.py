@@ -274,8 +274,9 @@ def _flight_sentence(table: pd.DataFrame, all_times: pd.Series) -> str:
     least = table["least_rho_hat"].min()
     margin = (f"least critical margin rho_hat {least:.3f} m" if math.isfinite(least)
               else "no critical margin rho_hat recorded")
-    text = (f"{flights} flights: {triggered} triggered a recovery ({recoveries} recoveries, "
-            f"{fallbacks} fallbacks); {intruded}; {margin}")
+    outcome = (f"{triggered} triggered a recovery ({recoveries} recoveries, {fallbacks} "
+               f"fallbacks)" if triggered else "none triggered a recovery")
+    text = f"{flights} flights: {outcome}; {intruded}; {margin}"
     if len(all_times):
         text += (f"; recovery solve time median {all_times.median() * 1e3:.1f} ms, "
                  f"max {all_times.max() * 1e3:.1f} ms")
@@ -401,10 +402,10 @@ def compute_findings(records: Mapping[str, pd.DataFrame | None]) -> Findings:
     if plans is not None and len(plans):
         plan_table = _plans(plans, trajectories)
         verified = int(plan_table["verified"].sum())
-        sentences.append(
-            f"{verified} of {len(plan_table)} plans verified (exact robustness > 0); "
-            f"robustness {plan_table['robustness'].min():.3f} to "
-            f"{plan_table['robustness'].max():.3f} m.")
+        low, high = plan_table["robustness"].min(), plan_table["robustness"].max()
+        span = f"{low:.3f} m" if f"{low:.3f}" == f"{high:.3f}" else f"{low:.3f} to {high:.3f} m"
+        sentences.append(f"{verified} of {len(plan_table)} plans verified (exact robustness "
+                         f"> 0); robustness {span}.")
         for axis, title in (("energy_weight", "w"),
                             *((c, _short(c)) for c in _param_columns(plan_table))):
             comparison = _compare(plan_table, axis, title)

@@ -169,6 +169,12 @@ def test_the_missing_failing_predicate_is_said_not_hidden() -> None:
     assert any("predicate that fails" in m for m in findings.missing)
 
 
+def test_flights_without_events_say_none_triggered() -> None:
+    flights, _ = _flights()
+    (sentence,) = compute_findings({"flights": flights}).sentences
+    assert sentence.startswith("2 flights: none triggered a recovery; 2 entries into")
+
+
 # ------------------------------------------------------------- the real quick sweep
 
 
@@ -246,3 +252,4 @@ def test_quick_report_renders_in_headless_chromium(quick: Path, tmp_path: Path) 
 def test_report_written_twice_is_the_same_summary(quick: Path, tmp_path: Path) -> None:
     again = write_report(quick, tmp_path / "again.html").read_text()
     assert _summary(again) == _summary((quick / "report.html").read_text())
+

@@ -42,6 +42,7 @@ class Comparison:
     axis: str
     table: pd.DataFrame
     sentences: tuple[str, ...]
+    overall: str = ""  # one sentence over every setting of the other axes (the summary's)
 
 
 @dataclass(frozen=True)
@@ -346,6 +347,7 @@ def _compare(plans: pd.DataFrame, axis: str, title: str) -> Comparison | None:
     if not any(m[0] == "energy_normalised" for m in metrics) and "energy" in plans:
         metrics.insert(1, ("energy", "energy", "J", 1.0, ".4g"))  # no hover reference
     rows, sentences = [], []
+    changes: dict[tuple[object, int], list[tuple[float, float]]] = {}
     groups = plans.groupby(others) if others else [((), plans)]
     for key, part in groups:
         key = key if isinstance(key, tuple) else (key,)
@@ -364,10 +366,43 @@ def _compare(plans: pd.DataFrame, axis: str, title: str) -> Comparison | None:
             words = [_change_words(name, unit, float(by.at[base, column]) * scale,
                                    float(by.at[value, column]) * scale, spec)
                      for column, name, unit, scale, spec in metrics]
+            for m, (column, _, _, scale, _) in enumerate(metrics):
+                changes.setdefault((value, m), []).append(
+                    (float(by.at[base, column]) * scale, float(by.at[value, column]) * scale))
             where = f" ({fixed})" if fixed else ""
             sentences.append(f"{_short(axis)} = {_value(value)} vs {_value(base)}{where}: "
                              + ", ".join(words) + ".")
-    return Comparison(title, pd.DataFrame(rows), tuple(sentences))
+    overall = " ".join(
+        _overall(axis, value, values[0], metrics, changes, len(groups)) for value in values[1:]
+        if any(key[0] == value for key in changes))
+    return Comparison(title, pd.DataFrame(rows), tuple(sentences), overall)
+
+
+def _overall(axis: str, value: object, base: object, metrics: list, changes: dict,
+             settings: int) -> str:
+    """One sentence for ``value`` vs ``base`` over every setting of the other axes: per
+    figure the range of the change ("lowers the energy by 0.03 to 0.04 % of hovering")."""
+    words = []
+    for m, (_, name, unit, _, spec) in enumerate(metrics):
+        pairs = [p for p in changes.get((value, m), []) if all(map(math.isfinite, p))]
+        if not pairs:
+            continue
+        deltas = [after - before for before, after in pairs]
+        low, high = min(deltas), max(deltas)
+        tiny = 0.5 * 10 ** -int(spec[1:-1])
+        if max(abs(low), abs(high)) < tiny:
+            words.append(f"leaves the {name} unchanged")
+            continue
+        if low > -tiny and high > 0 or high < tiny and low < 0:
+            verb = "raises" if high > 0 else "lowers"
+            a, b = sorted((abs(low), abs(high)))
+            amount = (f"{a:{spec}}" if f"{a:{spec}}" == f"{b:{spec}}"
+                      else f"{a:{spec}} to {b:{spec}}")
+            words.append(f"{verb} the {name} by {amount} {unit}")
+        else:
+            words.append(f"changes the {name} by {low:+{spec}} to {high:+{spec}} {unit}")
+    where = f" (in all {settings} settings of the other axes)" if settings > 1 else ""
+    return f"{_short(axis)} = {_value(value)} vs {_value(base)}{where}: " + ", ".join(words) + "."
 
 
 def duration(seconds: float) -> str:
@@ -412,8 +447,8 @@ def compute_findings(records: Mapping[str, pd.DataFrame | None]) -> Findings:
             if comparison is not None:
                 comparisons.append(comparison)
         energy = next((c for c in comparisons if c.axis == "w"), None)
-        if energy is not None:
-            sentences.extend(energy.sentences)
+        if energy is not None and energy.overall:
+            sentences.append(energy.overall)
     if risk is not None and len(risk):
         risk_table = _risk(risk)
         sentence, comparison = _risk_growth(risk_table)

@@ -82,9 +82,25 @@ def test_w_comparison_says_what_changed_and_by_how_much() -> None:
     assert "lowers the peak rotor speed by 0.1 Hz (60.5 -> 60.4)" in sentence
     assert "lowers the path length by 0.04 m" in sentence
     assert "lowers the robustness by 0.050 m" in sentence
-    assert sentence in findings.sentences  # the energy finding is in the summary
+    assert comparison.overall in findings.sentences  # the energy finding is in the summary
+    assert comparison.overall.startswith("w = 0.5 vs 0: lowers the robustness by 0.050 m, "
+                                         "lowers the energy by 0.04 % of hovering, lowers "
+                                         "the peak rotor speed by 0.1 Hz")
     energy = comparison.table.set_index("figure").loc["energy [% of hovering]"]
     assert energy["w=0"] == pytest.approx(100.20) and energy["w=0.5"] == pytest.approx(100.16)
+
+
+def test_w_over_several_approaches_is_one_sentence_with_the_range() -> None:
+    front = _plans(run_id=["f0", "f5"], plan_key=["g0", "g5"], param_approach="front",
+                   peak_rotor_speed=[60.0, 60.3], path_length=[7.0, 7.1])
+    findings = compute_findings({"plans": pd.concat([_plans(), front])})
+    comparison = next(c for c in findings.comparisons if c.axis == "w")
+    assert len(comparison.sentences) == 2  # one per approach, in the comparisons
+    assert comparison.overall.startswith("w = 0.5 vs 0 (in all 2 settings of the other "
+                                         "axes): lowers the robustness by 0.050 m, lowers "
+                                         "the energy by 0.04 % of hovering, changes the "
+                                         "peak rotor speed by -0.1 to +0.3 Hz")
+    assert "changes the path length by -0.04 to +0.10 m" in comparison.overall
 
 
 def test_plans_table_has_verified_robustness_and_least_margin() -> None:

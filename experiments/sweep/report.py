@@ -145,7 +145,9 @@ def _summary_section(findings: Findings) -> str:
     items = "".join(f"<li>{html.escape(s)}</li>" for s in findings.sentences)
     parts = [f'<section id="summary"><h2>Summary</h2><ul class="findings">{items}</ul>']
     if findings.plans is not None:
-        plans = findings.plans.drop(columns=["plan_key", "status"], errors="ignore")
+        plans = findings.plans.drop(columns=["plan_key", "status", "energy_weight"],
+                                    errors="ignore")  # the label names the swept values
+        plans = plans.drop(columns=_param_columns(plans))
         plans = plans.drop(columns=[c for c in plans if c.startswith("margin_")])
         parts += ["<h3>Plans</h3>", _table_html(plans, link_runs=True)]
         margins = findings.plans[["label", *[c for c in findings.plans

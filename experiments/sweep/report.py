@@ -180,7 +180,7 @@ def _comparisons_section(findings: Findings) -> str:
                                                 f"{comparison.axis} vs {comparison.axis}")
         sentences = "".join(f"<li>{html.escape(s)}</li>" for s in comparison.sentences)
         parts += [f"<h3>{html.escape(title)}</h3><ul>{sentences}</ul>",
-                  _table_html(comparison.table, float_spec=".4g")]
+                  _table_html(comparison.table, float_spec=".5g")]
         if comparison.axis != "level":
             parts.append(comparison_figure(comparison))
     return "".join(parts) + "</section>"

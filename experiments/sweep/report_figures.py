@@ -155,31 +155,30 @@ def _replans_section(replans: pd.DataFrame | None) -> str:
 
 def comparison_figure(comparison: Comparison) -> str:
     """The change of every plan figure from the first value of the axis to each other
-    one, in % of the first (one group of bars per fixed setting of the other axes)."""
-    import matplotlib.pyplot as plt
-
+    one, in the figure's own unit: one panel per figure, one bar per setting of the other
+    axes (so a 0.03 % energy change is as readable as a 1.5 Hz rotor-speed change)."""
     values = [c for c in comparison.table.columns if c not in ("with", "figure")]
     base, others = values[0], values[1:]
     table = comparison.table
     groups = list(dict.fromkeys(table["with"]))
     figures = list(dict.fromkeys(table["figure"]))
-    figure, axis = plt.subplots(figsize=(9, 0.5 * len(figures) * max(1, len(groups)) + 1.5))
-    height = 0.8 / max(1, len(groups) * len(others))
-    y = np.arange(len(figures))
-    for g, group in enumerate(groups):
-        part = table[table["with"] == group].set_index("figure").reindex(figures)
-        for o, other in enumerate(others):
-            change = 100 * (part[other] - part[base]) / part[base].abs()
-            axis.barh(y + (g * len(others) + o) * height, change.to_numpy(dtype=float),
-                      height, label=f"{other} vs {base}" + (f" ({group})" if group != "all"
-                                                            else ""))
-    axis.set_yticks(y + 0.4 - height / 2, figures)
-    axis.axvline(0.0, color="k", linewidth=0.8)
-    axis.set_xlabel(f"change from {base} [% of the value at {base}]")
-    axis.set_title(f"What changes with {comparison.axis}: each plan figure relative to "
-                   f"{base}")
-    axis.grid(True, axis="x", alpha=0.3)
-    axis.legend(fontsize=8)
+    bars = [(group, other) for group in groups for other in others]
+    names = [f"{other}" + (f" ({group})" if group != "all" else "") for group, other in bars]
+    figure, axes = _panels(len(figures), 4.5, 0.35 * len(bars) + 1.6, columns=3)
+    for axis, name in zip(axes, figures, strict=True):
+        rows = table[table["figure"] == name].set_index("with")
+        change = [float(rows.at[group, other] - rows.at[group, base]) for group, other in bars]
+        axis.barh(range(len(bars)), change, color=["tab:blue" if c >= 0 else "tab:orange"
+                                                    for c in change])
+        axis.set_yticks(range(len(bars)), names, fontsize=8)
+        axis.invert_yaxis()
+        axis.axvline(0.0, color="k", linewidth=0.8)
+        axis.locator_params(axis="x", nbins=4)  # long tick labels must not overlap
+        axis.set_xlabel(f"change of the {name}")
+        axis.grid(True, axis="x", alpha=0.3)
+    figure.suptitle(f"What changes with {comparison.axis}: each plan figure at {', '.join(others)}"
+                    f" minus its value at {base}")
+    figure.tight_layout()
     return _figure_html(figure, f"Change of the plan figures with {comparison.axis}")
 
 

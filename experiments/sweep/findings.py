@@ -202,6 +202,45 @@ def _risk_growth(risk: pd.DataFrame) -> tuple[str, Comparison]:
     return sentence, Comparison("level", table, (sentence,))
 
 
+# ------------------------------------------------------------------ failing predicates
+
+
+def _failing_predicates(samples: pd.DataFrame) -> pd.DataFrame | None:
+    """Per plan and level, for every predicate (samples' ``margin_<name>`` columns): how
+    many of the violating realisations (robustness <= 0) it fails in (margin <= 0) and
+    that share; the most frequent first. None if the samples carry no margins."""
+    margins = [c for c in samples.columns if c.startswith("margin_")]
+    if not margins:
+        return None
+    samples = samples.assign(label=plan_labels(samples))
+    violating = samples[samples["robustness"] <= 0.0]
+    rows = []
+    for (label, run, level), part in violating.groupby(["label", "run_id", "level"],
+                                                       sort=False):
+        for column in margins:
+            failing = int((part[column] <= 0.0).sum())
+            rows.append({"label": label, "run_id": run, "level": level,
+                         "violating": len(part), "predicate": column[len("margin_"):],
+                         "failing": failing, "share": failing / len(part)})
+    table = pd.DataFrame(rows, columns=["label", "run_id", "level", "violating",
+                                        "predicate", "failing", "share"])
+    return table.sort_values(["label", "level", "failing"], ascending=[True, True, False],
+                             kind="stable").reset_index(drop=True)
+
+
+def _failing_sentence(table: pd.DataFrame) -> str:
+    if table.empty:
+        return "No realisation violates the mission: no predicate fails."
+    by = table.groupby("predicate")[["failing"]].sum()
+    total = int(table.drop_duplicates(["run_id", "level"])["violating"].sum())
+    by = by[by["failing"] > 0].sort_values("failing", ascending=False).head(3)
+    named = ", ".join(f"{name} ({100 * row.failing / total:.0f} %)"
+                      for name, row in by.iterrows())
+    return (f"In the {total} violating realisations (all plans and levels) the predicates "
+            f"failing most often are {named} (share of the violating realisations in which "
+            f"each has margin <= 0).")
+
+
 # ---------------------------------------------------------------------------- flights
 
 
@@ -454,11 +493,15 @@ def compute_findings(records: Mapping[str, pd.DataFrame | None]) -> Findings:
         sentence, comparison = _risk_growth(risk_table)
         sentences.append(sentence)
         comparisons.append(comparison)
-    missing.append("The samples records carry each realisation's robustness and pose but "
-                   "not the predicate that fails in it, so the predicates failing most "
-                   "often in the violating realisations cannot be computed from the "
-                   "records (the risk stage would have to record a failing_predicate "
-                   "column per sample).")
+    samples = records.get("samples")
+    failing = _failing_predicates(samples) if samples is not None and len(samples) else None
+    if failing is not None:
+        sentences.append(_failing_sentence(failing))
+    else:
+        missing.append("The samples records carry no margin_<predicate> columns (the "
+                       "sweep's risk stage runs analyse_risk without margins=True), so the "
+                       "predicates failing most often in the violating realisations "
+                       "cannot be computed from the records.")
     if flights is not None and len(flights):
         flight_table = _flights(flights, replans)
         solved = replans[replans["status"] != "monitor only"] if (
@@ -482,5 +525,5 @@ def compute_findings(records: Mapping[str, pd.DataFrame | None]) -> Findings:
         missing.append("The runs records time whole cells: the risk stage's own time is "
                        "inside the plan + risk cells and is not recorded separately.")
     return Findings(tuple(sentences), plan_table, risk_table, flight_table, stage_table,
-                    wall, None, tuple(comparisons), tuple(missing))
+                    wall, failing, tuple(comparisons), tuple(missing))
 

@@ -159,6 +159,11 @@ def _summary_section(findings: Findings) -> str:
                       _table_html(margins, float_spec=".3f")]
     if findings.risk is not None:
         parts.append(_risk_layout(findings.risk))
+    if findings.failing_predicates is not None and len(findings.failing_predicates):
+        top = findings.failing_predicates.groupby(["label", "level"], sort=False).head(3)
+        parts += ["<h3>Predicates failing most often in the violating realisations</h3>",
+                  _table_html(top.assign(share=100 * top["share"]).rename(
+                      columns={"share": "share [%]"}), link_runs=True, float_spec=".1f")]
     if findings.flights is not None:
         parts += ["<h3>Flights</h3>", _table_html(findings.flights)]
     if findings.stages is not None:
@@ -267,7 +272,7 @@ def write_report(folder: str | Path, output: str | Path | None = None,
     # the big ones: only the columns the report draws
     labels = ("run_id", "mission", "energy_weight", "seed", "plan_key")
     data["samples"] = read_records(folder, "samples", (*labels, "level", "robustness"),
-                                   ("param_",), on_skipped=skip)
+                                   ("param_", "margin_"), on_skipped=skip)
     data["flights"] = read_records(folder, "flights", (*labels, "flight", "t", "rho_hat"),
                                    ("param_", "mission_"), on_skipped=skip)
     sections = []

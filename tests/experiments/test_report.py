@@ -182,7 +182,24 @@ def test_wall_time_by_stage_from_the_runs_records() -> None:
 def test_the_missing_failing_predicate_is_said_not_hidden() -> None:
     findings = compute_findings({"plans": _plans()})
     assert findings.failing_predicates is None
-    assert any("predicate that fails" in m for m in findings.missing)
+    assert any("no margin_<predicate> columns" in m for m in findings.missing)
+
+
+def test_failing_predicates_counted_in_the_violating_realisations_only() -> None:
+    samples = pd.DataFrame({
+        "run_id": "r5", "mission": "handover", "param_approach": "left",
+        "energy_weight": 0.5, "seed": 0, "level": "low",
+        "robustness": [0.2, -0.1, -0.3, -0.05],
+        "margin_ho": [0.3, -0.1, -0.3, 0.1],   # fails in 2 of the 3 violating
+        "margin_vis": [-0.5, 0.2, -0.2, 0.3],  # fails in 1 (its failure at 0.2 is not one)
+    })
+    findings = compute_findings({"samples": samples})
+    table = findings.failing_predicates
+    assert table[["predicate", "violating", "failing"]].to_dict("records") == [
+        {"predicate": "ho", "violating": 3, "failing": 2},
+        {"predicate": "vis", "violating": 3, "failing": 1}]
+    assert ("In the 3 violating realisations (all plans and levels) the predicates failing "
+            "most often are ho (67 %), vis (33 %)") in findings.sentences[0]
 
 
 def test_flights_without_events_say_none_triggered() -> None:

@@ -347,8 +347,13 @@ def _stages(runs: pd.DataFrame, plans: pd.DataFrame | None) -> tuple[pd.DataFram
         solved = plans[~plans["cached"].fillna(False).astype(bool)]
         time = "total_time" if "total_time" in solved else "solve_time"
         if time in solved and len(solved):
-            table.loc["of which planning (solver)"] = [len(solved), solved[time].sum(),
-                                                       solved[time].max()]
+            planning = pd.DataFrame({"cells": [len(solved)], "total_s": [solved[time].sum()],
+                                     "max_s": [solved[time].max()]},
+                                    index=["of which planning (solver)"])
+            at = list(table.index).index("plan + risk") + 1 if "plan + risk" in table.index \
+                else len(table)
+            table = pd.concat([table.iloc[:at], planning, table.iloc[at:]])
+            table.index.name = "stage"
     wall = math.nan
     if "started_at" in runs and runs["started_at"].notna().all():
         try:
@@ -498,10 +503,10 @@ def compute_findings(records: Mapping[str, pd.DataFrame | None]) -> Findings:
     if failing is not None:
         sentences.append(_failing_sentence(failing))
     else:
-        missing.append("The samples records carry no margin_<predicate> columns (the "
-                       "sweep's risk stage runs analyse_risk without margins=True), so the "
-                       "predicates failing most often in the violating realisations "
-                       "cannot be computed from the records.")
+        missing.append("The samples records carry no margin_<predicate> columns (written "
+                       "before the risk stage recorded them), so the predicates failing "
+                       "most often in the violating realisations cannot be computed from "
+                       "the records.")
     if flights is not None and len(flights):
         flight_table = _flights(flights, replans)
         solved = replans[replans["status"] != "monitor only"] if (

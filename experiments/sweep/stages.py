@@ -142,6 +142,7 @@ class Stages:
             mission.compiled, trajectory, samples=settings.samples, seed=seed, betas=settings.betas,
             delta=settings.delta, levels=risk_levels(mission, settings), smooth=settings.smooth,
             target=settings.target, plan_id=plan_key,
+            margins=True,  # margin_<predicate> per sample: the report's failing predicates
         )
         return result.table, result.samples
 

@@ -240,6 +240,15 @@ def test_quick_report_summary_numbers_are_the_records(quick: Path) -> None:
     assert f"least critical margin rho_hat {flights['rho_hat'].min():.3f} m" in summary
     plans = read_records(quick, "plans")
     assert f"{plans['robustness'].iloc[0]:.3f}" in summary
+    samples = read_records(quick, "samples")
+    violating = samples[samples["robustness"] <= 0]
+    margins = [c for c in samples.columns if c.startswith("margin_")]
+    assert margins, "the risk stage records each predicate's margin per sample"
+    share = (violating[margins] <= 0).mean().sort_values(ascending=False)
+    first = share.index[0].removeprefix("margin_")
+    assert (f"In the {len(violating)} violating realisations (all plans and levels) the "
+            f"predicates failing most often are {first} ({100 * share.iloc[0]:.0f} %)"
+            ) in summary
     runs = read_records(quick, "runs")
     assert f"The sweep ran {len(runs)} cells (0 failed)" in summary
     for run_id in plans["run_id"]:  # the summary's run ids link to the runs table's rows

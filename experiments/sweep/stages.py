@@ -17,6 +17,7 @@ import os
 import shutil
 import sys
 import tempfile
+import threading
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass
@@ -310,32 +311,40 @@ def write_cached_plan(cache: Path, outcome: PlanOutcome) -> None:
 
 # ------------------------------------------------------------------------------ resolve
 
+_RESOLVING = threading.Lock()
 _RESOLVED: dict[str | None, Stages] = {}
 
 
 def resolve_stages(reference: str | None) -> Stages:
     """The stages named by a config (``module:attribute`` or ``file.py:attribute``), or
     the real ones. A class is instantiated."""
-    if reference in _RESOLVED:
+    # a Dask worker runs cells on several threads: without the lock a second thread could
+    # find a file's module in sys.modules before the first has executed it
+    with _RESOLVING:
+        if reference not in _RESOLVED:
+            _RESOLVED[reference] = _load_stages(reference)
         return _RESOLVED[reference]
+
+
+def _load_stages(reference: str | None) -> Stages:
     if reference is None:
-        stages: Any = Stages()
-    else:
-        location, _, attribute = reference.rpartition(":")
-        if location.endswith(".py"):
-            name = "_sweep_stages_" + hashlib.sha256(location.encode()).hexdigest()[:8]
-            module = sys.modules.get(name)
-            if module is None:
-                spec = importlib.util.spec_from_file_location(name, location)
-                if spec is None or spec.loader is None:
-                    raise ImportError(f"cannot load stages from '{location}'")
-                module = importlib.util.module_from_spec(spec)
-                sys.modules[name] = module
+        return Stages()
+    location, _, attribute = reference.rpartition(":")
+    if location.endswith(".py"):
+        name = "_sweep_stages_" + hashlib.sha256(location.encode()).hexdigest()[:8]
+        module = sys.modules.get(name)
+        if module is None:
+            spec = importlib.util.spec_from_file_location(name, location)
+            if spec is None or spec.loader is None:
+                raise ImportError(f"cannot load stages from '{location}'")
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[name] = module  # dataclasses in the file look themselves up there
+            try:
                 spec.loader.exec_module(module)
-        else:
-            module = importlib.import_module(location)
-        stages = getattr(module, attribute)
-        if isinstance(stages, type):
-            stages = stages()
-    _RESOLVED[reference] = stages
-    return stages
+            except BaseException:
+                del sys.modules[name]
+                raise
+    else:
+        module = importlib.import_module(location)
+    stages: Any = getattr(module, attribute)
+    return stages() if isinstance(stages, type) else stages

@@ -8,6 +8,7 @@ checkout is a link to it); code never hard-codes those numbers. Errors are
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -19,23 +20,29 @@ from stlmission.compiler.toml_schema import (
     Rule,
     Sentences,
     did_you_mean,
+    first_unknown,
     from_table,
-    number,
+    is_number,
     read_toml,
+    rules,
 )
 from stlmission.runtime.disturbances import FAMILIES
+from stlmission.runtime.envelope import EnvelopeConfig
 
 __all__ = [
     "DEFAULT_CONFIG_PATH",
     "ControllerConfig",
     "DeviationWeights",
+    "EnvelopeConfig",
     "MonitorConfig",
     "PlantConfig",
     "ReplannerConfig",
     "RuntimeConfig",
     "RuntimeConfigError",
     "SimulationConfig",
+    "WorkerConfig",
     "load_runtime_config",
+    "runtime_config_from_table",
 ]
 
 # package data, so an installed wheel finds its defaults too
@@ -77,13 +84,16 @@ class ReplannerConfig:
     t_c: float = field(metadata=POSITIVE)
     w_r: float
     w_u: float
-    N_r: int = field(metadata=POSITIVE)
+    N_r: int = field(metadata=rules(Rule(lambda value: 1 <= value <= 10_000,
+                                         "must be between 1 and 10000, got {raw}")))
     min_recovery_time: float = field(metadata=POSITIVE)
     margin_ramp_time: float = field(metadata=POSITIVE)
     slack_weight: float
     input_scale: float = field(metadata=POSITIVE)
-    tilt_limit: float = field(metadata=POSITIVE)
-    max_iter: int = field(metadata=POSITIVE)
+    tilt_limit: float = field(metadata=rules(Rule(lambda value: 0.0 < value < math.pi / 2,
+                                                  "must be in (0, pi/2) rad, got {raw}")))
+    max_iter: int = field(metadata=rules(Rule(lambda value: 1 <= value <= 1_000_000,
+                                              "must be between 1 and 1000000, got {raw}")))
     solver: str
     qpsol: str
     compiled_dynamics: bool
@@ -127,6 +137,21 @@ class SimulationConfig:
 
 
 @dataclass(frozen=True)
+class WorkerConfig:
+    """The third trigger, "the worker moved" (``docs/runtime.md``): a mission re-plan when
+    the observed pose of a moving frame differs from the active plan's by more than
+    ``position_threshold`` [m] or ``angle_threshold`` [rad]; the observation carries
+    Gaussian noise of ``position_noise`` [m] and ``angle_noise`` [rad] (standard
+    deviations, per axis and on the yaw); ``replan = false`` only records the trigger."""
+
+    position_threshold: float = field(metadata=POSITIVE)
+    angle_threshold: float = field(metadata=POSITIVE)
+    position_noise: float
+    angle_noise: float
+    replan: bool
+
+
+@dataclass(frozen=True)
 class RuntimeConfig:
     """All runtime settings; ``random`` holds the seeded families' ranges by family name."""
 
@@ -135,6 +160,8 @@ class RuntimeConfig:
     plant: PlantConfig
     controller: ControllerConfig
     simulation: SimulationConfig
+    envelope: EnvelopeConfig
+    worker: WorkerConfig
     random: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     source: str = ""
 
@@ -157,23 +184,31 @@ SECTIONS: dict[str, type] = {
     "plant": PlantConfig,
     "controller": ControllerConfig,
     "simulation": SimulationConfig,
+    "envelope": EnvelopeConfig,
+    "worker": WorkerConfig,
 }
 # the random families' range tables, e.g. [random_gusts] (names from `disturbances.FAMILIES`)
 RANDOM_TABLES = {f"random_{family.ranges}": family.ranges for family in FAMILIES.values()}
+RANDOM_KEYS = {family.ranges: family.keys for family in FAMILIES.values()}
 SOLVERS = ("sqpmethod", "fatrop", "ipopt")
-# every number of the runtime config is a duration, gain, weight or limit: none is negative
+# every number of the runtime config is a duration, gain, weight or limit: none is negative,
+# none is infinite or nan
 SENTENCES = Sentences(
+    finite=True,
+    number="expected a finite number, got {raw!r}",
     every_float=(Rule(lambda value: not value < 0.0, "must be >= 0, got {raw}"),))
 
 
 def load_runtime_config(
-    path: str | Path | None = None, overrides: Mapping[str, str] | None = None
+    path: str | Path | None = None, overrides: Mapping[str, str] | None = None,
+    flag: str = "--runtime",
 ) -> RuntimeConfig:
     """Reads and checks a runtime config.
 
     Args:
         path: TOML file; default `DEFAULT_CONFIG_PATH` (the packaged defaults).
         overrides: ``{"replanner.t_c": "0.2", ...}``; values are parsed as TOML values.
+        flag: The command-line flag the overrides came from, named in their errors.
 
     Returns:
         The configuration.
@@ -185,14 +220,25 @@ def load_runtime_config(
     source = str(path if path is not None else DEFAULT_CONFIG_PATH)
     table = read_toml(source, RuntimeConfigError, "runtime config")
     for key, text in (overrides or {}).items():
-        _apply_override(table, key, text, source)
-    return _config_from_table(table, source)
+        _apply_override(table, key, text, source, flag)
+    try:
+        return runtime_config_from_table(table, source)
+    except RuntimeConfigError as error:
+        # a bad overridden value is the flag's fault, not the file's: name the flag
+        for key, text in (overrides or {}).items():
+            head = f"{source}: {key}: "
+            if str(error).startswith(head):
+                raise RuntimeConfigError(
+                    f"{flag} {key}={text}: {str(error)[len(head):]}") from None
+        raise
 
 
-def _apply_override(table: dict[str, Any], key: str, text: str, source: str) -> None:
+def _apply_override(table: dict[str, Any], key: str, text: str, source: str,
+                    flag: str) -> None:
     parts = key.split(".")
     if len(parts) < 2:
-        raise RuntimeConfigError(f"--set {key}: expected section.key=value, e.g. replanner.t_c=0.2")
+        raise RuntimeConfigError(
+            f"{flag} {key}: expected section.key=value, e.g. replanner.t_c=0.2")
     try:
         value = tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
@@ -200,15 +246,21 @@ def _apply_override(table: dict[str, Any], key: str, text: str, source: str) -> 
     node = table
     for part in parts[:-1]:
         if part not in node or not isinstance(node[part], dict):
-            raise RuntimeConfigError(f"--set {key}: {source} has no section '{part}'")
+            raise RuntimeConfigError(f"{flag} {key}: {source} has no section '{part}'"
+                                     f"{did_you_mean(part, node)}")
         node = node[part]
     if parts[-1] not in node:
         raise RuntimeConfigError(
-            f"--set {key}: no such key in {source}{did_you_mean(parts[-1], node)}")
+            f"{flag} {key}: no such key in {source}{did_you_mean(parts[-1], node)}")
     node[parts[-1]] = value
 
 
-def _config_from_table(table: Mapping[str, Any], source: str) -> RuntimeConfig:
+def runtime_config_from_table(table: Mapping[str, Any], source: str) -> RuntimeConfig:
+    """The runtime config from a parsed TOML table; ``source`` names it in errors.
+
+    Raises:
+        RuntimeConfigError: As `load_runtime_config`.
+    """
     known = sorted({*SECTIONS, *RANDOM_TABLES})
     for key in table:
         if key not in known:
@@ -230,12 +282,48 @@ def _config_from_table(table: Mapping[str, Any], source: str) -> RuntimeConfig:
         raise RuntimeConfigError(
             f"{source}: replanner.t_c: the budget t_c ({replanner.t_c} s) must be shorter than "
             f"the event period T_e ({monitor.T_e} s)")
+    _check_periods(sections, source)
     random: dict[str, dict[str, float]] = {}
     for key, value in table.items():
         if key in RANDOM_TABLES:
-            if not isinstance(value, Mapping):
-                raise RuntimeConfigError(f"{source}: {key}: expected a table")
-            random[RANDOM_TABLES[key]] = {
-                k: number(v, f"{source}: {key}.{k}", RuntimeConfigError)
-                for k, v in value.items()}
+            family = RANDOM_TABLES[key]
+            random[family] = _random_ranges(value, RANDOM_KEYS[family], f"{source}: {key}")
     return RuntimeConfig(**sections, random=random, source=source)
+
+
+def _check_periods(sections: Mapping[str, Any], source: str) -> None:
+    """The nested time steps: plant step <= control period <= event period."""
+    plant, controller = sections["plant"], sections["controller"]
+    monitor = sections["monitor"]
+    pairs = (("plant.step", plant.step, "controller.period", controller.period),
+             ("controller.period", controller.period, "monitor.T_e", monitor.T_e))
+    for name, value, bound_name, bound in pairs:
+        if value > bound:
+            raise RuntimeConfigError(f"{source}: {name}: {value} s is longer than "
+                                     f"{bound_name} ({bound} s); it must not be")
+
+
+def _random_ranges(value: Any, keys: tuple[str, ...], where: str) -> dict[str, float]:
+    """A ``[random_<family>]`` table: exactly ``keys``, finite, non-negative numbers, each
+    ``*_min`` at most its ``*_max``."""
+    if not isinstance(value, Mapping):
+        raise RuntimeConfigError(f"{where}: expected a table")
+    unknown = first_unknown(value, keys)
+    if unknown is not None:
+        raise RuntimeConfigError(f"{where}.{unknown}: unknown key{did_you_mean(unknown, keys)}")
+    missing = next((key for key in keys if key not in value), None)
+    if missing is not None:
+        raise RuntimeConfigError(f"{where}.{missing}: missing key")
+    ranges: dict[str, float] = {}
+    for key, raw in value.items():
+        if not is_number(raw, finite=True):
+            raise RuntimeConfigError(f"{where}.{key}: expected a finite number, got {raw!r}")
+        if raw < 0:
+            raise RuntimeConfigError(f"{where}.{key}: must be >= 0, got {raw}")
+        ranges[key] = float(raw)
+    for key, low in ranges.items():
+        high_key = key.removesuffix("_min") + "_max"
+        if key.endswith("_min") and high_key in ranges and low > ranges[high_key]:
+            raise RuntimeConfigError(f"{where}.{key}: {low:g} is above {high_key} "
+                                     f"({ranges[high_key]:g})")
+    return ranges

@@ -25,6 +25,7 @@ from stlmission.compiler.toml_schema import (
     read_toml,
     rules,
 )
+from stlmission.compiler.vehicles.multirotor import Vehicle
 
 __all__ = [
     "FAMILIES",
@@ -33,6 +34,7 @@ __all__ = [
     "Family",
     "Gust",
     "Impulse",
+    "PhysicalRange",
     "RotorLoss",
     "Wind",
     "WorkerMove",
@@ -58,6 +60,8 @@ _SHAPE = rules(Rule(lambda value: value in _SHAPES,
                     f"expected one of {list(_SHAPES)}, got {{raw!r}}"))
 _ROTOR = "expected a rotor number 1, 2, ..., got {raw!r}"
 _SENTENCES = Sentences(string="expected a non-empty string, got {raw!r}", integer=_ROTOR,
+                       number="expected a finite number, got {raw!r}",
+                       vector="expected 3 finite numbers, got {raw!r}",
                        finite=True, non_empty=True)
 
 
@@ -206,20 +210,95 @@ class Disturbances:
                 turn @ np.asarray(pose.rotation))
         return poses
 
-    def check_against(self, frame_names: Sequence[str], n_rotors: int) -> None:
-        """Raises DisturbanceError for a worker frame the mission lacks or a rotor index
-        the vehicle lacks."""
-        where = self.sources[0] if self.sources else "disturbances"
+    def check_against(self, frame_names: Sequence[str], vehicle: Vehicle) -> None:
+        """Raises DisturbanceError for a worker frame the mission lacks, a rotor index the
+        vehicle lacks, a value that is not finite, or one beyond the physical range of
+        `PhysicalRange` for this vehicle (the sentence names the limit and its figure)."""
+        where = "; ".join(self.sources) or "disturbances"
         for i, move in enumerate(self.workers):
             if move.frame not in frame_names:
                 raise DisturbanceError(
                     f"{where}: worker[{i}].frame: the mission has no frame '{move.frame}' "
                     f"(frames: {', '.join(frame_names) or 'none'})")
+        n_rotors = vehicle.n_rotors
         for i, loss in enumerate(self.rotor_losses):
             if not 1 <= loss.rotor <= n_rotors:
                 raise DisturbanceError(
                     f"{where}: rotor_loss[{i}].rotor: the vehicle has rotors 1..{n_rotors}, "
                     f"got {loss.rotor}")
+        for kind, attribute in ((k, a) for k, (_, a) in _CLASSES.items()):
+            for i, entry in enumerate(getattr(self, attribute)):
+                _check_finite(entry, f"{where}: {kind}[{i}]")
+        limits = PhysicalRange.of(vehicle)
+        for i, gust in enumerate(self.gusts):
+            limits.check(f"{where}: gust[{i}].force", _norm(gust.force), limits.force, "N",
+                         "10 times the vehicle's weight")
+            limits.check(f"{where}: gust[{i}].torque", _norm(gust.torque), limits.torque,
+                         "N m", "10 times its weight on its longest rotor arm")
+        for i, impulse in enumerate(self.impulses):
+            limits.check(f"{where}: impulse[{i}].impulse", _norm(impulse.impulse),
+                         limits.impulse, "N s", f"a change of speed of {SPEED_CHANGE_MAX:g} m/s")
+            limits.check(f"{where}: impulse[{i}].angular", _norm(impulse.angular),
+                         limits.angular_impulse, "N m s",
+                         f"a change of rate of {RATE_CHANGE_MAX:g} rad/s")
+        for i, wind in enumerate(self.winds):
+            air = _norm(wind.velocity) + _norm(wind.amplitude)
+            limits.check(f"{where}: wind[{i}].velocity", air, AIR_SPEED_MAX, "m/s",
+                         "the strongest hurricane (|velocity| + |amplitude|)")
+            limits.check(f"{where}: wind[{i}].drag", wind.drag * air, limits.force, "N",
+                         "10 times the vehicle's weight (drag times the air speed)")
+
+
+@dataclass(frozen=True)
+class PhysicalRange:
+    """The largest disturbance a flight accepts for one vehicle (``docs/runtime.md``):
+    force [N] and torque [N m] of 10 times the weight (on the longest rotor arm), impulses
+    that change the speed by `SPEED_CHANGE_MAX` [m/s] or the rate by `RATE_CHANGE_MAX`
+    [rad/s]. Anything within it is flown; a flight it drives out of its envelope ends as
+    diverged."""
+
+    force: float
+    torque: float
+    impulse: float
+    angular_impulse: float
+
+    @classmethod
+    def of(cls, vehicle: Vehicle) -> PhysicalRange:
+        weight = vehicle.mass * vehicle.gravity
+        arm = max((_norm(r.position) for r in vehicle.rotors), default=1.0)
+        inertia = float(np.max(np.linalg.eigvalsh(vehicle.inertia_matrix)))
+        return cls(WEIGHTS_MAX * weight, WEIGHTS_MAX * weight * arm,
+                   vehicle.mass * SPEED_CHANGE_MAX, inertia * RATE_CHANGE_MAX)
+
+    @staticmethod
+    def check(where: str, value: float, limit: float, unit: str, meaning: str) -> None:
+        """Raises DisturbanceError when ``value`` exceeds ``limit`` (both in ``unit``)."""
+        if value > limit:
+            raise DisturbanceError(
+                f"{where}: {value:.4g} {unit} is beyond the physical range of this flight, "
+                f"{limit:.4g} {unit} ({meaning})")
+
+
+WEIGHTS_MAX = 10.0  # [-] gust force / vehicle weight
+SPEED_CHANGE_MAX = 20.0  # [m/s] of one impulse
+RATE_CHANGE_MAX = 50.0  # [rad/s] of one angular impulse
+AIR_SPEED_MAX = 100.0  # [m/s] wind: beyond any hurricane gust
+
+
+def _norm(vector: Sequence[float]) -> float:
+    return math.hypot(*(float(v) for v in vector))  # no overflow warning near 1e308
+
+
+def _check_finite(entry: Any, where: str) -> None:
+    """Every number of a disturbance is finite (an infinite wind duration excepted)."""
+    for name in entry.__dataclass_fields__:
+        value = getattr(entry, name)
+        if isinstance(value, str):
+            continue
+        values = np.asarray(value, dtype=float).ravel()
+        allowed_inf = isinstance(entry, Wind) and name == "duration" and values[0] == math.inf
+        if not allowed_inf and not np.all(np.isfinite(values)):
+            raise DisturbanceError(f"{where}.{name}: expected finite numbers, got {value!r}")
 
 
 # --- files ----------------------------------------------------------------------------
@@ -355,19 +434,28 @@ def random_worker(seed: int, frame: str = DEFAULT_WORKER_FRAME,
 @dataclass(frozen=True)
 class Family:
     """A seeded random family of sweeps: its ranges table (``[random_<ranges>]`` of the
-    runtime config) and its draw from (seed, the vehicle's rotor count)."""
+    runtime config), the keys that table must have, and its draw from (seed, the vehicle's
+    rotor count)."""
 
     ranges: str
+    keys: tuple[str, ...]
     draw: Callable[[int, int], Disturbances]
 
 
 # the one list of the family names: sweep configs, the runtime config and the sweep stages
 FAMILIES: dict[str, Family] = {
-    "gust": Family("gusts", lambda seed, rotors: random_gusts(seed)),
-    "impulse": Family("impulses", lambda seed, rotors: random_impulses(seed)),
-    "wind": Family("wind", lambda seed, rotors: random_wind(seed)),
-    "rotor_loss": Family("rotor_loss", lambda seed, rotors: random_rotor_loss(seed, rotors)),
-    "worker": Family("worker", lambda seed, rotors: random_worker(seed)),
+    "gust": Family("gusts", ("force_min", "force_max", "vertical_max", "duration_min",
+                             "duration_max", "start_min", "start_max"),
+                   lambda seed, rotors: random_gusts(seed)),
+    "impulse": Family("impulses", ("impulse_min", "impulse_max", "start_min", "start_max"),
+                      lambda seed, rotors: random_impulses(seed)),
+    "wind": Family("wind", ("speed_min", "speed_max", "amplitude_max", "frequency_max",
+                            "drag"), lambda seed, rotors: random_wind(seed)),
+    "rotor_loss": Family("rotor_loss", ("efficiency_min", "efficiency_max", "start_min",
+                                        "start_max"),
+                         lambda seed, rotors: random_rotor_loss(seed, rotors)),
+    "worker": Family("worker", ("offset_max", "yaw_max", "start_min", "start_max"),
+                     lambda seed, rotors: random_worker(seed)),
 }
 
 

@@ -6,8 +6,9 @@ are described in ``docs/runtime.md``).
 from __future__ import annotations
 
 import copy
+import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -18,6 +19,7 @@ from stlmission.compiler.vehicles.multirotor import Vehicle, load_vehicle
 from stlmission.runtime.config import PlantConfig, RuntimeConfig, load_runtime_config
 from stlmission.runtime.controller import TrackingController
 from stlmission.runtime.disturbances import Disturbances
+from stlmission.runtime.envelope import Envelope
 from stlmission.runtime.monitor import Check, CriticalSet, Monitor
 from stlmission.runtime.plant import Plant, PlantState, from_paper_state
 from stlmission.runtime.reference import (
@@ -30,7 +32,8 @@ from stlmission.runtime.reference import (
 )
 from stlmission.runtime.replanner import RecoveryProblem
 
-__all__ = ["Event", "Flight", "recovery_problem", "record_reference", "simulate"]
+__all__ = ["Event", "Flight", "Outcome", "recovery_problem", "record_reference", "simulate",
+           "summary_json"]
 
 _PROBLEMS: dict[tuple, RecoveryProblem] = {}
 
@@ -102,8 +105,9 @@ class Flight:
         events: The triggers, in time order.
         checks: Every monitor check.
         recoveries: The recovery trajectory of each successful event, by event index.
-        summary: Triggers, recoveries, fallbacks, min rho_hat, collisions, reconnection
-            error, solve-time percentiles, tracking error (see `summarise`).
+        summary: status, reason and diverged_at (`Outcome`), then triggers, recoveries,
+            fallbacks, min rho_hat, collisions, reconnection error, solve-time percentiles,
+            tracking error (see `summarise`).
     """
 
     table: pd.DataFrame
@@ -144,9 +148,10 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
     if callable(disturbances):
         disturbances = disturbances(seed)
     disturbances = disturbances or Disturbances()
-    disturbances.check_against(list(mission.frames), n)
+    disturbances.check_against(list(mission.frames), vehicle)
 
     nominal = Trajectory.from_table(plan_trajectory, n)
+    envelope = Envelope.around(mission, nominal.states[:, 0:3], vehicle, config.envelope)
     critical = CriticalSet.from_mission(mission)
     monitor = Monitor(critical, config.monitor)
     problem = (replanner or recovery_problem(mission, config)) if replan else None
@@ -174,10 +179,15 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
     recoveries: dict[int, Trajectory] = {}
     rows: list[np.ndarray] = []
     tick = 0
+    outcome = Outcome()
 
     while plant.time < t_end - 1e-9:
         t = plant.time
         x = plant.paper_state()
+        why = envelope.violation(x)
+        if why is not None:
+            outcome = Outcome("diverged", why, round(t, 9))
+            break
         frames = disturbances.frame_poses(t, nominal_frames)
         if t >= next_check - 1e-9:
             next_check += config.monitor.T_e
@@ -218,13 +228,28 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
 
     table = _flight_table(rows, n, vehicle)
     _fill_flown_metrics(events, table, nominal, config)
-    summary = summarise(events, table, checks, config)
+    summary = {**outcome.summary(), **summarise(events, table, checks, config)}
     summary["seed"] = seed
     summary["disturbances"] = "; ".join(disturbances.sources) or "none"
     return Flight(table, events, checks, recoveries, summary, nominal)
 
 
 _KINDS = ("nominal", "recovery", "fallback")
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """How a flight ended: ``status`` "completed" (flown to the plan's end and its tail) or
+    "diverged" (the state left the `Envelope`: ``reason``, one sentence, at ``diverged_at``
+    [s]; the flight table stops before that sample)."""
+
+    status: str = "completed"
+    reason: str = ""
+    diverged_at: float = math.nan
+
+    def summary(self) -> dict[str, float | str]:
+        """The summary's first keys: status, reason, diverged_at [s] (nan when completed)."""
+        return {"status": self.status, "reason": self.reason, "diverged_at": self.diverged_at}
 
 
 def _replan(index: int, t_l: float, x: np.ndarray, check: Check, plant: Plant,
@@ -289,7 +314,7 @@ def _flight_table(rows: list[np.ndarray], n: int, vehicle: Vehicle) -> pd.DataFr
     states = state_columns(n)
     columns = (["t", *states, *(f"ref_{c}" for c in states), "nom_p_x", "nom_p_y", "nom_p_z",
                 "rho_hat", "deviation", "f_x", "f_y", "f_z", "segment"])
-    data = np.array(rows)
+    data = np.array(rows).reshape(len(rows), len(columns))
     table = pd.DataFrame(data, columns=columns)
     table["segment"] = [_KINDS[int(k)] for k in data[:, -1]]
     for i in range(n):
@@ -302,6 +327,8 @@ def _fill_flown_metrics(events: list[Event], table: pd.DataFrame, nominal: Traje
     t = table["t"].to_numpy()
     positions = table[["p_x", "p_y", "p_z"]].to_numpy()
     rho = table["rho_hat"].to_numpy()
+    if not t.size:
+        return
     for event in events:
         if event.fallback or not event.success or math.isnan(event.t_reconnect):
             continue
@@ -333,13 +360,14 @@ def summarise(events: list[Event], table: pd.DataFrame, checks: list[Check],
                           if not math.isnan(e.rho_hat_flown_recovery)])
     rho = table["rho_hat"].to_numpy()
     below = rho < 0.0
-    collisions = int(below[0]) + int(np.sum(below[1:] & ~below[:-1]))
+    collisions = int(below[:1].sum()) + int(np.sum(below[1:] & ~below[:-1]))
     nan = math.nan
+    deviation = table["deviation"]
     return {
         "triggers": len(events),
         "recoveries": sum(1 for e in solved if not e.fallback),
         "fallbacks": sum(1 for e in solved if e.fallback),
-        "min_rho_hat": float(rho.min()),
+        "min_rho_hat": float(rho.min()) if rho.size else nan,
         "min_rho_hat_recovered": float(recovered.min()) if recovered.size else nan,
         "collisions": collisions,
         "reconnection_error_max": float(errors.max()) if errors.size else nan,
@@ -347,11 +375,24 @@ def summarise(events: list[Event], table: pd.DataFrame, checks: list[Check],
         "solve_time_p50_ms": float(np.percentile(times, 50)) if times.size else nan,
         "solve_time_p90_ms": float(np.percentile(times, 90)) if times.size else nan,
         "solve_time_max_ms": float(times.max()) if times.size else nan,
-        "tracking_error_max": float(table["deviation"].max()),
-        "tracking_error_median": float(table["deviation"].median()),
+        "tracking_error_max": float(deviation.max()) if len(deviation) else nan,
+        "tracking_error_median": float(deviation.median()) if len(deviation) else nan,
         "kappa_crit": config.monitor.kappa_crit,
         "zeta": config.monitor.zeta,
     }
+
+
+def summary_json(summary: Mapping[str, object]) -> str:
+    """summary.json: strict JSON (a nan or infinite number, "not measured", is null)."""
+    def strict(value: object) -> object:
+        if isinstance(value, float | np.floating) and not math.isfinite(value):
+            return None
+        if isinstance(value, np.integer | np.bool_):
+            return value.item()
+        return value
+
+    return json.dumps({k: strict(v) for k, v in summary.items()}, indent=2, allow_nan=False,
+                      default=str)
 
 
 def nominal_start(table: pd.DataFrame) -> float:

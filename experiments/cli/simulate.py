@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
@@ -14,11 +13,11 @@ from stlmission.runtime.config import RuntimeConfigError, load_runtime_config
 from stlmission.runtime.disturbances import (
     DisturbanceError,
     Disturbances,
-    Gust,
+    disturbances_from_table,
     load_disturbances,
     random_gusts,
 )
-from stlmission.runtime.simulate import simulate
+from stlmission.runtime.simulate import simulate, summary_json
 
 
 def register(subparsers) -> None:
@@ -37,10 +36,13 @@ def register(subparsers) -> None:
     command.add_argument("--seed", type=int, default=0)
     command.add_argument("--config", type=Path, metavar="FILE",
                          help="runtime config (default specs/runtime.toml)")
-    command.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
-                         help="override a runtime setting, e.g. --set replanner.t_c=0.2")
-    command.add_argument("--param", action="append", metavar="NAME=VALUE",
-                         help="override a mission param, e.g. --param approach=left")
+    command.add_argument("--set", action="append", metavar="NAME=VALUE",
+                         help="override a mission param, e.g. --set approach=left "
+                              "(as in check, plan and risk)")
+    command.add_argument("--runtime", action="append", metavar="SECTION.KEY=VALUE",
+                         help="override a runtime setting, e.g. --runtime replanner.t_c=0.2")
+    # removed: its name clashed with --set of the other commands; the error points at both
+    command.add_argument("--param", action="append", help=argparse.SUPPRESS)
     command.add_argument("--no-replan", action="store_true",
                          help="monitor only: log triggers, never replan")
     command.add_argument("--no-figures", action="store_true")
@@ -48,20 +50,36 @@ def register(subparsers) -> None:
     command.set_defaults(run=run_simulate)
 
 
-def _gust(text: str) -> Gust:
+def _gust(text: str) -> Disturbances:
+    """A ``--gust`` as a disturbance file's ``[[gust]]`` table, checked the same way."""
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
         values = []
-    if len(values) != 5 or values[4] <= 0.0 or values[3] < 0.0:
-        raise UsageError(f"--gust expects FX,FY,FZ,START,DURATION with START >= 0 and "
-                         f"DURATION > 0, got '{text}'")
-    return Gust((values[0], values[1], values[2]), values[3], values[4])
+    if len(values) != 5:
+        raise UsageError(f"--gust expects 5 numbers FX,FY,FZ,START,DURATION, got '{text}'")
+    table = {"gust": [{"force": values[0:3], "start": values[3], "duration": values[4]}]}
+    return disturbances_from_table(table, f"--gust {text}")
+
+
+def _mission_overrides(args: argparse.Namespace) -> dict[str, str]:
+    """``--set`` mission params; ``--param`` (removed) and a dotted runtime key given to
+    ``--set`` are errors pointing at the right flag."""
+    if args.param:
+        raise UsageError(f"--param {args.param[0]}: that flag was removed; mission params are "
+                         "--set NAME=VALUE (as in check, plan and risk), runtime settings "
+                         "--runtime SECTION.KEY=VALUE")
+    overrides = parse_overrides(args.set)
+    for name in overrides:
+        if "." in name:
+            raise UsageError(f"--set {name}: mission params have no "
+                             f"dots; a runtime setting is --runtime {name}=VALUE")
+    return overrides
 
 
 def run_simulate(args: argparse.Namespace) -> int:
     """Run the flight, print events and summary, write tables and figures."""
-    mission = load_mission(args.mission, parse_overrides(args.param))
+    mission = load_mission(args.mission, _mission_overrides(args))
     plan_path = args.plan / "trajectory.parquet" if args.plan.is_dir() else args.plan
     if not plan_path.exists():
         raise UsageError(f"{plan_path}: no such plan; run `stlmission plan` first or give a "
@@ -71,17 +89,17 @@ def run_simulate(args: argparse.Namespace) -> int:
     except ValueError as error:
         raise UsageError(f"{plan_path}: {error}") from None
     try:
-        config = load_runtime_config(args.config, parse_overrides(args.set))
+        config = load_runtime_config(args.config, _runtime_overrides(args.runtime))
     except RuntimeConfigError as error:
         raise UsageError(str(error)) from None
     disturbances = Disturbances()
     try:
         for path in args.disturbance or ():
             disturbances = disturbances + load_disturbances(path)
+        for text in args.gust or ():
+            disturbances = disturbances + _gust(text)
     except DisturbanceError as error:
         raise UsageError(str(error)) from None
-    for text in args.gust or ():
-        disturbances = disturbances + Disturbances(gusts=[_gust(text)], sources=["--gust"])
     if args.random_gusts < 0:
         raise UsageError("--random-gusts must be >= 0")
     if args.random_gusts:
@@ -98,6 +116,9 @@ def run_simulate(args: argparse.Namespace) -> int:
         print("  " + event.describe())
     if not flight.events:
         print("  no triggers")
+    if flight.summary["status"] == "diverged":
+        print(f"  DIVERGED at t={flight.summary['diverged_at']:.2f} s: "
+              f"{flight.summary['reason']}; the flight ends there")
     print("summary:")
     for key, value in flight.summary.items():
         text = f"{value:.4g}" if isinstance(value, float) and not math.isnan(value) else value
@@ -106,7 +127,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     write_table_atomic(flight.table, args.out / "flight.parquet")
     write_table_atomic(flight.events_table(), args.out / "replans.parquet")
-    (args.out / "summary.json").write_text(json.dumps(flight.summary, indent=2, default=str))
+    (args.out / "summary.json").write_text(summary_json(flight.summary))
     if not args.no_figures:
         from stlmission.experiments.figures.flight import plot_flight, plot_solve_times
 
@@ -115,4 +136,15 @@ def run_simulate(args: argparse.Namespace) -> int:
                          args.out / "solve_times.png")
     print(f"wrote {args.out}/flight.parquet, replans.parquet, summary.json"
           + ("" if args.no_figures else ", flight.png, solve_times.png"))
-    return 0
+    return 1 if flight.summary["status"] == "diverged" else 0
+
+
+def _runtime_overrides(items: list[str] | None) -> dict[str, str]:
+    """``--runtime SECTION.KEY=VALUE`` items as a mapping."""
+    overrides: dict[str, str] = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise UsageError(f"--runtime expects section.key=value, got '{item}'")
+        overrides[name.strip()] = value.strip()
+    return overrides

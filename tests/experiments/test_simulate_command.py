@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 from scipy.ndimage import gaussian_filter1d
 
 from stlmission.experiments.cli.main import main
@@ -53,6 +55,73 @@ def test_simulate_usage_errors(tmp_path, capsys):
                  "--gust", "1,2", "--out", str(tmp_path / "o")])
     assert code == 2
     code = main(["simulate", str(SPECS / "handover.stl"), "--plan", str(plan),
-                 "--set", "replanner.nope=1", "--out", str(tmp_path / "o")])
+                 "--runtime", "replanner.nope=1", "--out", str(tmp_path / "o")])
     assert code == 2
     assert "no such key" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def plan(tmp_path_factory) -> Path:
+    return _plan(tmp_path_factory.mktemp("simulate"))
+
+
+def _simulate(plan: Path, out: Path, *extra: str) -> int:
+    return main(["simulate", str(SPECS / "handover.stl"), "--plan", str(plan), "--out",
+                 str(out), "--no-figures", *extra])
+
+
+def _strict(text: str) -> dict:
+    def refuse(constant: str) -> None:
+        raise ValueError(f"not JSON: {constant}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_a_nan_gust_is_bad_input(plan, tmp_path, capsys):
+    assert _simulate(plan, tmp_path / "o", "--gust", "nan,0,0,1,1") == 2
+    assert capsys.readouterr().err == (
+        "stlmission: error: --gust nan,0,0,1,1: gust[0].force: expected 3 finite numbers, "
+        "got [nan, 0.0, 0.0]\n")
+
+
+def test_a_gust_of_a_million_newtons_is_refused_with_the_limit(plan, tmp_path, capsys):
+    assert _simulate(plan, tmp_path / "o", "--gust", "1e6,0,0,1,1") == 2
+    err = capsys.readouterr().err
+    assert "gust[0].force: 1e+06 N is beyond the physical range of this flight, 220.7 N" in err
+
+
+def test_a_diverged_flight_fails_and_says_when(plan, tmp_path, capsys):
+    out = tmp_path / "o"
+    assert _simulate(plan, out, "--gust", "0,0,200,1,5", "--no-replan") == 1
+    assert "DIVERGED at t=1.2" in capsys.readouterr().out
+    summary = _strict((out / "summary.json").read_text())
+    assert summary["status"] == "diverged"
+    assert 1.0 < summary["diverged_at"] < 1.5
+    assert summary["reason"].startswith("the speed")
+    flight = pd.read_parquet(out / "flight.parquet")
+    assert flight["t"].max() < summary["diverged_at"]
+
+
+def test_summary_json_of_a_quiet_flight_is_strict_json(plan, tmp_path):
+    out = tmp_path / "o"
+    assert _simulate(plan, out, "--no-replan") == 0
+    summary = _strict((out / "summary.json").read_text())
+    assert summary["status"] == "completed"
+    assert summary["diverged_at"] is None and summary["solve_time_max_ms"] is None
+
+
+@pytest.mark.parametrize(("flags", "sentence"), [
+    (["--set", "nosuch=1"], "--set nosuch: the mission has no param 'nosuch'"),
+    (["--runtime", "replanner.nope=1"], "--runtime replanner.nope: no such key"),
+    (["--set", "replanner.t_c=0.2"], "--set replanner.t_c: mission params have no dots; "
+                                     "a runtime setting is --runtime replanner.t_c=VALUE"),
+    (["--param", "approach=left"], "--param approach=left: that flag was removed; mission "
+                                   "params are --set NAME=VALUE"),
+    (["--runtime", "monitor.zeta=inf"],
+     "--runtime monitor.zeta=inf: expected a finite number, got inf"),
+])
+def test_one_flag_convention(plan, tmp_path, capsys, flags, sentence):
+    assert _simulate(plan, tmp_path / "o", *flags) == 2
+    err = capsys.readouterr().err
+    assert sentence in err
+    assert err.count(flags[0] + " ") == 1

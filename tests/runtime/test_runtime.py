@@ -211,10 +211,11 @@ def test_fallback_when_budget_is_tiny(mission, reference):
     assert after["rho_hat"].min() > 0.0
 
 
-def test_disturbance_file_errors(tmp_path):
+def test_disturbance_file_errors(tmp_path, vehicle):
     bad = tmp_path / "bad.toml"
     bad.write_text("[[gust]]\nforce = [1, 2]\nstart = 1\nduration = 1\n")
-    with pytest.raises(DisturbanceError, match=r"bad.toml: gust\[0\].force: expected 3 numbers"):
+    with pytest.raises(DisturbanceError,
+                       match=r"bad.toml: gust\[0\].force: expected 3 finite numbers"):
         load_disturbances(bad)
     bad.write_text("[[gust]]\nforce = [1, 2, 3]\nstart = 1\nduraton = 1\n")
     with pytest.raises(DisturbanceError, match="did you mean 'duration'"):
@@ -229,7 +230,7 @@ def test_disturbance_file_errors(tmp_path):
         load_disturbances(tmp_path / "missing.toml")
     bad.write_text("[[worker]]\nframe = \"boss\"\nstart = 1\noffset = [0, 1, 0]\n")
     with pytest.raises(DisturbanceError, match="no frame 'boss'"):
-        load_disturbances(bad).check_against(["operator"], 6)
+        load_disturbances(bad).check_against(["operator"], vehicle)
 
 
 def test_shipped_disturbances_load():

@@ -125,8 +125,8 @@ class Segment:
 
 @dataclass
 class Reference:
-    """The reference the flight follows: the nominal plan, overridden by the most recent
-    segment that covers the time."""
+    """The reference the flight follows: the nominal plan (switched by an adopted mission
+    re-plan), overridden by the most recent segment that covers the time."""
 
     nominal: Trajectory
     segments: list[Segment] = field(default_factory=list)
@@ -137,6 +137,17 @@ class Reference:
             if previous.end > segment.start:
                 previous.end = segment.start
         self.segments.append(segment)
+
+    def switch_nominal(self, plan: Trajectory, t0: float) -> None:
+        """From ``t0`` [s] on, follow ``plan`` (a mission re-plan) as the nominal plan: the
+        old nominal is kept before t0 (its history), every segment is cut at t0."""
+        for segment in self.segments:
+            segment.end = min(segment.end, t0)
+        old, new = self.nominal, plan
+        before, after = old.times < t0 - 1e-9, new.times >= t0 - 1e-9
+        self.nominal = Trajectory(np.concatenate([old.times[before], new.times[after]]),
+                                  np.vstack([old.states[before], new.states[after]]),
+                                  np.vstack([old.inputs[before], new.inputs[after]]))
 
     def active(self, t: float) -> Segment | None:
         """The segment in force at t [s], or None for the nominal plan."""

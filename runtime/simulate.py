@@ -15,11 +15,14 @@ import numpy as np
 import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.compiler.semantics.trajectory import mission_robustness
 from stlmission.compiler.vehicles.multirotor import Vehicle, load_vehicle
 from stlmission.runtime.config import PlantConfig, RuntimeConfig, load_runtime_config
 from stlmission.runtime.controller import TrackingController
 from stlmission.runtime.disturbances import Disturbances
 from stlmission.runtime.envelope import Envelope
+from stlmission.runtime.mission_replanner import MissionReplanner
 from stlmission.runtime.monitor import Check, CriticalSet, Monitor
 from stlmission.runtime.plant import Plant, PlantState, from_paper_state
 from stlmission.runtime.reference import (
@@ -31,6 +34,7 @@ from stlmission.runtime.reference import (
     trajectory_table,
 )
 from stlmission.runtime.replanner import RecoveryProblem
+from stlmission.runtime.worker_trigger import PoseChange, WorkerTrigger
 
 __all__ = ["Event", "Flight", "Outcome", "recovery_problem", "record_reference", "simulate",
            "summary_json"]
@@ -80,9 +84,26 @@ class Event:
     t_reconnect: float
     reconnection_error: float = math.nan
     rho_hat_flown_recovery: float = math.nan
+    # "recovery" (the paper's recovery problem) or "mission" (a mission re-plan: the worker
+    # moved); a mission re-plan's frame, the pose it planned for [m, rad] and its exact
+    # robustness verified against that pose
+    kind: str = "recovery"
+    frame: str = ""
+    pose_x: float = math.nan
+    pose_y: float = math.nan
+    pose_z: float = math.nan
+    pose_yaw: float = math.nan
+    robustness: float = math.nan
 
     def describe(self) -> str:
         """One line for the terminal."""
+        if self.kind == "mission":
+            outcome = (f"adopted from t={self.t_start:.2f} s" if self.success else
+                       f"not adopted ({self.fallback_reason}): the current plan goes on")
+            return (f"t={self.time:6.2f} s  {self.reason}; mission re-plan for "
+                    f"({self.pose_x:.2f}, {self.pose_y:.2f}, {self.pose_z:.2f}) m, yaw "
+                    f"{math.degrees(self.pose_yaw):.0f} deg: robustness {self.robustness:.3f}, "
+                    f"solve {self.solve_time:.2f} s, {outcome}")
         outcome = (f"FALLBACK ({self.fallback_reason}): hold last safe point"
                    if self.fallback else
                    f"recovery {self.t_start:.2f}->{self.t_reconnect:.2f} s, plan min rho_hat "
@@ -105,6 +126,9 @@ class Flight:
         events: The triggers, in time order.
         checks: Every monitor check.
         recoveries: The recovery trajectory of each successful event, by event index.
+        nominal: The nominal plan flown (switched at each adopted mission re-plan).
+        mission_plans: Each adopted mission re-plan's trajectory, by event index.
+        final_frames: The frames' true poses at the flight's last sample.
         summary: status, reason and diverged_at (`Outcome`), then triggers, recoveries,
             fallbacks, min rho_hat, collisions, reconnection error, solve-time percentiles,
             tracking error (see `summarise`).
@@ -116,6 +140,8 @@ class Flight:
     recoveries: dict[int, Trajectory]
     summary: dict[str, float | int | str]
     nominal: Trajectory = field(repr=False)
+    mission_plans: dict[int, Trajectory] = field(default_factory=dict, repr=False)
+    final_frames: dict[str, FramePose] = field(default_factory=dict, repr=False)
 
     def events_table(self) -> pd.DataFrame:
         """replans.parquet: one row per event."""
@@ -126,7 +152,8 @@ class Flight:
 def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
              disturbances: Disturbances | Callable[[int], Disturbances] | None = None,
              seed: int = 0, config: RuntimeConfig | None = None, *,
-             replanner: RecoveryProblem | None = None, replan: bool = True) -> Flight:
+             replanner: RecoveryProblem | None = None, replan: bool = True,
+             mission_replanner: MissionReplanner | None = None) -> Flight:
     """Flies ``plan_trajectory`` in closed loop (see the module docstring).
 
     Args:
@@ -137,7 +164,11 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
         seed: Seed for a random disturbance family; recorded in the summary.
         config: Runtime settings (default ``specs/runtime.toml``).
         replanner: A built recovery problem to reuse (default: built once per mission).
-        replan: False flies the plan with monitoring only (events record no recovery).
+        replan: False flies the plan with monitoring only (events record no recovery and
+            no mission re-plan).
+        mission_replanner: The mission re-planner of the "worker moved" trigger (default:
+            `MissionReplanner`, built before the flight when a frame can move: a worker
+            disturbance or observation noise).
 
     Returns:
         The `Flight`.
@@ -166,6 +197,12 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
                                            config.plant.rotor_time_constant))
     reference = Reference(nominal)
     nominal_frames = mission.frame_poses()
+    watch = WorkerTrigger(nominal_frames, config.worker, seed)
+    if (mission_replanner is None and replan and config.worker.replan
+            and (disturbances.workers or config.worker.position_noise
+                 or config.worker.angle_noise)):
+        mission_replanner = MissionReplanner(mission)
+    active_plan = plan_trajectory
 
     period = config.controller.period
     substeps = max(1, round(period / config.plant.step))
@@ -177,6 +214,7 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
     events: list[Event] = []
     checks: list[Check] = []
     recoveries: dict[int, Trajectory] = {}
+    mission_plans: dict[int, Trajectory] = {}
     rows: list[np.ndarray] = []
     tick = 0
     outcome = Outcome()
@@ -202,14 +240,28 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
                 last_safe = x[0:3].copy()
             if (check.triggered or in_fallback) and problem is not None:
                 event = _replan(len(events), t, x, check, plant, controller, predictor,
-                                reference, nominal, problem, critical, frames, config,
-                                vehicle, last_safe, in_fallback)
+                                reference, reference.nominal, problem, critical, frames,
+                                config, vehicle, last_safe, in_fallback)
                 events.append(event)
                 in_fallback = event.fallback
                 if not event.fallback:
                     recoveries[event.index] = reference.segments[-1].trajectory
             elif check.triggered:
                 events.append(_unplanned_event(len(events), t, check))
+            change = watch.change(watch.observe(frames))
+            if change is not None:
+                flown = Flown(rows, n, reference.nominal.start)
+                event, adopted = _replan_mission(
+                    len(events), t, change, check, flown, plant, controller, predictor,
+                    reference, mission, mission_replanner if replan else None, active_plan,
+                    config)
+                watch.requested_for(change)
+                events.append(event)
+                if adopted is not None:
+                    watch.adopted(change)
+                    active_plan = adopted
+                    mission_plans[event.index] = Trajectory.from_table(adopted, n)
+                    in_fallback = False
         x_ref, u_ref, kind = reference.sample(t)
         command = controller.command(x, x_ref, u_ref, period, reference.assumed_force(t))
         plant.efficiency = disturbances.efficiency(t, n)
@@ -218,20 +270,26 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
         force, torque = disturbances.wrench(t, x[6:9])
         if tick % record_every == 0:
             rho = critical.margin(x[0:3], frames)
-            nominal_p = nominal.sample(t)[0][0:3]
+            nominal_p = reference.nominal.sample(t)[0][0:3]
             rows.append(np.concatenate([[t], x, x_ref, nominal_p, [rho],
                                         [np.linalg.norm(x[0:3] - x_ref[0:3])], force,
-                                        [_KINDS.index(kind)]]))
+                                        _pose_columns(frames, mission), [_KINDS.index(kind)]]))
         tick += 1
         plant.step(command, force if force.any() else None,
                    torque if torque.any() else None, steps=substeps)
 
-    table = _flight_table(rows, n, vehicle)
-    _fill_flown_metrics(events, table, nominal, config)
-    summary = {**outcome.summary(), **summarise(events, table, checks, config)}
+    table = _flight_table(rows, n, vehicle, list(mission.frames))
+    _fill_flown_metrics(events, table, reference.nominal, config)
+    robustness = (flown_mission_robustness(mission, table, disturbances, nominal.start)
+                  if outcome.status == "completed" else math.nan)
+    summary = {**outcome.summary(), "mission_robustness": robustness,
+               "mission_satisfied": bool(robustness > 0.0),
+               **summarise(events, table, checks, config)}
     summary["seed"] = seed
     summary["disturbances"] = "; ".join(disturbances.sources) or "none"
-    return Flight(table, events, checks, recoveries, summary, nominal)
+    last = float(table["t"].iloc[-1]) if len(table) else nominal.start
+    return Flight(table, events, checks, recoveries, summary, reference.nominal, mission_plans,
+                  disturbances.frame_poses(last, nominal_frames))
 
 
 _KINDS = ("nominal", "recovery", "fallback")
@@ -285,6 +343,98 @@ def _replan(index: int, t_l: float, x: np.ndarray, check: Check, plant: Plant,
                  fallback, why, t0, t_reconnect)
 
 
+def _replan_mission(index: int, t_l: float, change: PoseChange, check: Check, flown: Flown,
+                    plant: Plant, controller: TrackingController, predictor: Plant,
+                    reference: Reference, mission: CompiledMission,
+                    replanner: MissionReplanner | None, active_plan: pd.DataFrame,
+                    config: RuntimeConfig) -> tuple[Event, pd.DataFrame | None]:
+    """The mission re-planned for ``change.observed`` from the mission sample t0 at or
+    after t_l + t_c: the prefix is the flown states at the samples up to t_l and the
+    predicted ones after (up to t0). Adopted (the reference's nominal plan switches at t0)
+    when it verifies; returns the event and the adopted plan's table (None if not)."""
+    start, step = reference.nominal.start, mission.step
+    j = math.ceil((t_l + config.replanner.t_c - start) / step - 1e-9)
+    t0 = start + j * step
+    pose = change.observed[change.frame]
+    rotation = np.asarray(pose.rotation)
+    position = np.asarray(pose.position, dtype=float)
+
+    def event(status: str, why: str = "", solve_time: float = 0.0,
+              robustness: float = math.nan) -> Event:
+        return Event(index, t_l, change.describe(), check.deviation, check.rho_hat,
+                     math.nan, math.nan, solve_time, 0, status, not why, False, why, t0,
+                     math.nan, kind="mission", frame=change.frame, pose_x=float(position[0]),
+                     pose_y=float(position[1]), pose_z=float(position[2]),
+                     pose_yaw=math.atan2(rotation[1, 0], rotation[0, 0]),
+                     robustness=robustness)
+
+    if replanner is None:
+        return event("monitor only", "mission re-planning is off"), None
+    if j >= mission.steps:
+        return event("too late", f"t0 = {t0:.2f} s leaves no mission sample to plan"), None
+    times = start + step * np.arange(j + 1)
+    past = times <= t_l + 1e-9
+    prefix = np.empty((j + 1, plant.paper_state().size))
+    prefix[past] = flown.states_at(times[past])
+    prefix[~past] = _predict_path(plant.state, t_l, times[~past], controller, predictor,
+                                  reference, config)
+    result = replanner.solve(change.observed, prefix, active_plan)
+    if not result.success or result.trajectory is None:
+        return event("not verified", result.message or "the re-plan did not verify",
+                     result.solve_time, result.robustness), None
+    reference.switch_nominal(Trajectory.from_table(result.trajectory, prefix.shape[1] - 12), t0)
+    return event("adopted", "", result.solve_time, result.robustness), result.trajectory
+
+
+class Flown:
+    """The flight so far: its recorded rows (time, paper state, ...) as states at any time.
+
+    Args:
+        rows: The flight table's rows recorded so far.
+        n_rotors: Rotor count (the state has 12 + n_rotors entries).
+        start: The plan's first time [s].
+    """
+
+    def __init__(self, rows: list[np.ndarray], n_rotors: int, start: float):
+        data = np.array(rows)
+        self.times = data[:, 0] if len(rows) else np.array([start])
+        self.states = data[:, 1:13 + n_rotors].copy() if len(rows) else None
+        if self.states is not None:
+            self.states[:, 5] = np.unwrap(self.states[:, 5])
+
+    def states_at(self, times: np.ndarray) -> np.ndarray:
+        """The flown states (len(times), nx) at ``times`` [s], linearly interpolated."""
+        return np.column_stack([np.interp(times, self.times, column)
+                                for column in self.states.T])
+
+
+def flown_mission_robustness(mission: CompiledMission, table: pd.DataFrame,
+                             disturbances: Disturbances, start: float) -> float:
+    """The exact robustness of the flown trajectory (flight table ``table``) sampled at the
+    mission's step from ``start`` [s], against each frame's true pose at each sample (the
+    worker where they really were); nan when the flight did not cover the mission."""
+    times = start + mission.step * np.arange(mission.steps + 1)
+    t = table["t"].to_numpy()
+    if not t.size or t[-1] < times[-1] - 1e-6:
+        return math.nan
+    vehicle = _multirotor(mission)
+    columns = state_columns(vehicle.n_rotors)
+    flown = np.array(table[columns], dtype=float)
+    flown[:, 5] = np.unwrap(flown[:, 5])
+    states = np.column_stack([np.interp(times, t, column) for column in flown.T])
+    inputs = np.zeros((times.size, vehicle.n_rotors))
+    inputs[:-1] = np.diff(states[:, 12:], axis=0) / mission.step
+    sampled = trajectory_table(times, states, inputs, vehicle.c_f)
+    nominal = mission.frame_poses()
+    poses = [disturbances.frame_poses(float(tk), nominal) for tk in times]
+    frames = {name: FramePose(np.stack([np.asarray(p[name].position, dtype=float)
+                                        for p in poses]),
+                              np.stack([np.asarray(p[name].rotation, dtype=float)
+                                        for p in poses]), timed=True)
+              for name in mission.frames}
+    return float(mission_robustness(mission, sampled, frames=frames))
+
+
 def _unplanned_event(index: int, t: float, check: Check) -> Event:
     return Event(index, t, check.reason, check.deviation, check.rho_hat, math.nan, math.nan,
                  0.0, 0, "monitor only", False, False, "", math.nan, math.nan)
@@ -295,25 +445,53 @@ def _predict(state: PlantState, t_l: float, t0: float, controller: TrackingContr
     """The state at t0 predicted by flying copies of the plant and controller from t_l
     with the controller's external-force estimate [N, world] at t_l as the only
     disturbance (held constant; zero when the observer is off)."""
+    return _predict_path(state, t_l, np.array([t0]), controller, predictor, reference,
+                         config)[-1]
+
+
+def _predict_path(state: PlantState, t_l: float, times: np.ndarray,
+                  controller: TrackingController, predictor: Plant, reference: Reference,
+                  config: RuntimeConfig) -> np.ndarray:
+    """The states (len(times), nx) predicted as `_predict` does at each of the increasing
+    ``times`` [s] after t_l."""
     predictor.set_state(state, t_l)
     predictor.efficiency = np.ones_like(predictor.efficiency)
     shadow = copy.deepcopy(controller)
     force = controller.force_estimate.copy()
     dt = config.replanner.predict_step
-    steps = max(1, round((t0 - t_l) / dt))
-    for _ in range(steps):
-        t = predictor.time
-        x = predictor.paper_state()
-        x_ref, u_ref, _ = reference.sample(t)
-        predictor.step(shadow.command(x, x_ref, u_ref, dt, reference.assumed_force(t)),
-                       force if force.any() else None)
-    return predictor.paper_state()
+    out = []
+    done = 0
+    for target in times:
+        steps = max(1, round((float(target) - t_l) / dt))
+        for _ in range(steps - done):
+            t = predictor.time
+            x = predictor.paper_state()
+            x_ref, u_ref, _ = reference.sample(t)
+            predictor.step(shadow.command(x, x_ref, u_ref, dt, reference.assumed_force(t)),
+                           force if force.any() else None)
+        done = max(done, steps)
+        out.append(predictor.paper_state())
+    return np.array(out)
 
 
-def _flight_table(rows: list[np.ndarray], n: int, vehicle: Vehicle) -> pd.DataFrame:
+def _pose_columns(frames: Mapping[str, FramePose], mission: CompiledMission) -> np.ndarray:
+    """Each mission frame's true position [m] and yaw [rad] (the flight table's
+    ``frame_<name>_*`` columns)."""
+    values = []
+    for name in mission.frames:
+        pose = frames[name]
+        rotation = np.asarray(pose.rotation)
+        values += [*np.asarray(pose.position, dtype=float),
+                   math.atan2(rotation[1, 0], rotation[0, 0])]
+    return np.array(values)
+
+
+def _flight_table(rows: list[np.ndarray], n: int, vehicle: Vehicle,
+                  frames: list[str]) -> pd.DataFrame:
     states = state_columns(n)
+    poses = [f"frame_{name}_{axis}" for name in frames for axis in ("x", "y", "z", "yaw")]
     columns = (["t", *states, *(f"ref_{c}" for c in states), "nom_p_x", "nom_p_y", "nom_p_z",
-                "rho_hat", "deviation", "f_x", "f_y", "f_z", "segment"])
+                "rho_hat", "deviation", "f_x", "f_y", "f_z", *poses, "segment"])
     data = np.array(rows).reshape(len(rows), len(columns))
     table = pd.DataFrame(data, columns=columns)
     table["segment"] = [_KINDS[int(k)] for k in data[:, -1]]
@@ -346,13 +524,17 @@ def summarise(events: list[Event], table: pd.DataFrame, checks: list[Check],
               config: RuntimeConfig) -> dict[str, float | int | str]:
     """The flight's summary numbers.
 
-    Keys: triggers, recoveries (successful solves within t_c), fallbacks, min_rho_hat [m]
+    Keys: triggers (of every kind), recoveries (successful solves within t_c), fallbacks,
+    min_rho_hat [m]
     (whole flight), min_rho_hat_recovered [m] (flown, on each recovery after its margin
     ramp), collisions (entries into rho_hat < 0, i.e. leaving the workspace or entering a
     forbidden region), max/median reconnection_error [m], solve_time p50/p90/max [ms],
-    max and median tracking error [m] (deviation from the active reference).
+    max and median tracking error [m] (deviation from the active reference), mission re-plans
+    (the worker moved) requested and adopted, their largest wall-clock solve time [s].
     """
-    solved = [e for e in events if e.status != "monitor only"]
+    solved = [e for e in events if e.kind == "recovery" and e.status != "monitor only"]
+    mission_replans = [e for e in events if e.kind == "mission"]
+    replan_times = [e.solve_time for e in mission_replans if e.status != "monitor only"]
     times = np.array([e.solve_time for e in solved]) * 1e3
     errors = np.array([e.reconnection_error for e in events
                        if not math.isnan(e.reconnection_error)])
@@ -377,6 +559,9 @@ def summarise(events: list[Event], table: pd.DataFrame, checks: list[Check],
         "solve_time_max_ms": float(times.max()) if times.size else nan,
         "tracking_error_max": float(deviation.max()) if len(deviation) else nan,
         "tracking_error_median": float(deviation.median()) if len(deviation) else nan,
+        "mission_replans": len(mission_replans),
+        "mission_replans_adopted": sum(e.status == "adopted" for e in mission_replans),
+        "mission_replan_time_max_s": max(replan_times) if replan_times else nan,
         "kappa_crit": config.monitor.kappa_crit,
         "zeta": config.monitor.zeta,
     }

@@ -1,5 +1,6 @@
 """Replanner benchmark: seeded random gusts on the planned handover, with a baseline of
-the same gusts and the force observer off (see README, Benchmarks)."""
+the same gusts and the force observer off, and the random-worker family (the worker steps
+to a random place: mission re-plans in flight) (see README, Benchmarks)."""
 
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.vehicles.multirotor import Vehicle
 from stlmission.mission import Mission, load_mission
 from stlmission.runtime.config import RuntimeConfig, load_runtime_config
-from stlmission.runtime.disturbances import random_gusts
+from stlmission.runtime.disturbances import random_gusts, random_worker
 from stlmission.runtime.monitor import CriticalSet
 from stlmission.runtime.reference import Trajectory
 from stlmission.runtime.replanner import RecoveryProblem
@@ -125,8 +126,49 @@ def fly_family(mission: Mission, plan: pd.DataFrame, config: RuntimeConfig,
     }
 
 
+def fly_worker_family(mission: Mission, plan: pd.DataFrame, config: RuntimeConfig,
+                      problem: RecoveryProblem, runs: int) -> dict[str, Any]:
+    """Flies seeds 0 .. runs - 1 of the random-worker family (``[random_worker]``): a run
+    *completes* when its flown mission robustness against where the worker really was
+    reaches the mission's kappa with no collision; mission re-plan times [s] are
+    wall-clock per request."""
+    kappa = mission.compiled.plan.kappa
+    rows: list[dict] = []
+    times: list[float] = []
+    for seed in range(runs):
+        worker = random_worker(seed, ranges=config.random["worker"])
+        flight = simulate(mission.compiled, plan, worker, seed, config, replanner=problem)
+        replans = [e for e in flight.events if e.kind == "mission"]
+        times += [e.solve_time for e in replans if e.status != "monitor only"]
+        move = worker.workers[0]
+        robustness = flight.summary["mission_robustness"]
+        completed = bool(robustness >= kappa - 1e-9 and flight.summary["collisions"] == 0)
+        rows.append({"seed": seed, "offset_m": float(np.linalg.norm(move.offset)),
+                     "yaw_rad": move.yaw, "start_s": move.start,
+                     "mission_replans": len(replans),
+                     "adopted": sum(e.status == "adopted" for e in replans),
+                     "mission_robustness": robustness, "collisions": flight.summary["collisions"],
+                     "completed": completed})
+        print(f"worker seed {seed:2d}: {np.linalg.norm(move.offset):.2f} m, "
+              f"{np.degrees(move.yaw):5.1f} deg at {move.start:4.1f} s: {len(replans)} re-plans "
+              f"({rows[-1]['adopted']} adopted), mission robustness {robustness:.3f}, "
+              f"completed={completed}")
+    array = np.array(times)
+    return {
+        "runs": runs,
+        "completed_runs": sum(r["completed"] for r in rows),
+        "runs_with_collision": sum(r["collisions"] > 0 for r in rows),
+        "mission_replans": int(array.size),
+        "adopted_replans": sum(r["adopted"] for r in rows),
+        "replan_time_median_s": float(np.median(array)) if array.size else None,
+        "replan_time_max_s": float(array.max()) if array.size else None,
+        "per_run": rows,
+    }
+
+
 def run(runs: int = 50, out: Path = OUT,
-        overrides: dict[str, str] | None = None, baseline: bool = True) -> dict[str, Any]:
+        overrides: dict[str, str] | None = None, baseline: bool = True,
+        worker_runs: int = 50) -> dict[str, Any]:
     """Runs the benchmark with ``overrides`` of the runtime config and writes ``out``;
     ``baseline`` also flies the same gusts with the force observer off (``baseline``).
     Checks the plan verifies and every triggered run recovers with no collision."""
@@ -159,6 +201,9 @@ def run(runs: int = 50, out: Path = OUT,
     result["meets_targets"] = bool(family["solves"]
                                    and result["solve_time_median_s"] <= TARGET_MEDIAN_S
                                    and result["solve_time_max_s"] <= TARGET_MAX_S)
+    if worker_runs:
+        result["worker"] = fly_worker_family(mission, planned.trajectory, config, problem,
+                                             worker_runs)
     if baseline:
         # the same gusts without the disturbance estimate (feedback and integral only):
         # what the observer buys; the recovery problem is the same one
@@ -174,9 +219,10 @@ def run(runs: int = 50, out: Path = OUT,
                    f"{family['recovered_runs']} of {family['triggered_runs']} recovered")
     checks.require("no_collision", family["runs_with_collision"] == 0,
                    f"{family['runs_with_collision']} runs violated a critical predicate")
-    summary = {k: v for k, v in result.items() if k not in ("per_run", "baseline")}
-    if baseline:
-        summary["baseline"] = {k: v for k, v in result["baseline"].items() if k != "per_run"}
+    summary = {k: v for k, v in result.items() if k not in ("per_run", "baseline", "worker")}
+    for part in ("baseline", "worker"):
+        if part in result:
+            summary[part] = {k: v for k, v in result[part].items() if k != "per_run"}
     print(json.dumps(summary, indent=2))
     return finish(out, result, checks)
 
@@ -184,14 +230,18 @@ def run(runs: int = 50, out: Path = OUT,
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=50)
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a runtime config entry, e.g. replanner.solver=ipopt")
+    parser.add_argument("--runtime", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a runtime config entry, e.g. replanner.solver=ipopt "
+                             "(as `stlmission simulate --runtime`)")
+    parser.add_argument("--worker-runs", type=int, default=50,
+                        help="seeds of the random-worker family (0: skip it)")
     parser.add_argument("--out", type=Path, default=OUT)
     parser.add_argument("--no-baseline", action="store_true",
                         help="skip the second pass with the force observer off")
     arguments = parser.parse_args()
-    settings = dict(item.split("=", 1) for item in arguments.set)
-    run(arguments.runs, arguments.out, settings, not arguments.no_baseline)
+    settings = dict(item.split("=", 1) for item in arguments.runtime)
+    run(arguments.runs, arguments.out, settings, not arguments.no_baseline,
+        arguments.worker_runs)
 
 
 if __name__ == "__main__":

@@ -66,20 +66,20 @@ class Envelope:
 
     def violation(self, x: np.ndarray) -> str | None:
         """Why the paper state ``x = (p, eta, v, omega, xi)`` is outside, or None."""
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(x).all():
             name, part = next((n, part) for n, part in zip(
                 _PARTS, np.split(x, [3, 6, 9, 12]), strict=True)
                 if not np.all(np.isfinite(part)))
             values = ", ".join(f"{v:.3g}" for v in part)
             return f"the state is no longer finite (the {name} is ({values}))"
         p = x[0:3]
-        if np.any(p < np.array(self.lo)) or np.any(p > np.array(self.hi)):
+        if not all(lo <= v <= hi for v, lo, hi in zip(p, self.lo, self.hi, strict=True)):
             return (f"the position ({p[0]:.3g}, {p[1]:.3g}, {p[2]:.3g}) m left the envelope "
                     f"{_box(self.lo, self.hi)} around the mission's regions and plan")
-        speed = float(np.linalg.norm(x[6:9]))
+        speed = math.hypot(*x[6:9])
         if speed > self.speed:
             return f"the speed {speed:.3g} m/s exceeds the envelope's {self.speed:g} m/s"
-        rate = float(np.linalg.norm(x[9:12]))
+        rate = math.hypot(*x[9:12])
         if rate > self.rate:
             return f"the body rate {rate:.3g} rad/s exceeds the envelope's {self.rate:g} rad/s"
         tilt = math.acos(max(-1.0, min(1.0, math.cos(x[3]) * math.cos(x[4]))))
@@ -88,7 +88,7 @@ class Envelope:
                     f"{math.degrees(self.tilt):.0f} deg")
         xi = x[12:]
         slack = 1e-6 * max(1.0, abs(self.force_max))
-        if np.any(xi < self.force_min - slack) or np.any(xi > self.force_max + slack):
+        if xi.min() < self.force_min - slack or xi.max() > self.force_max + slack:
             return (f"a rotor force left the vehicle's bounds [{self.force_min:g}, "
                     f"{self.force_max:g}] N (got {xi.min():.3g}..{xi.max():.3g} N)")
         return None

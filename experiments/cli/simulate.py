@@ -116,6 +116,11 @@ def run_simulate(args: argparse.Namespace) -> int:
         print("  " + event.describe())
     if not flight.events:
         print("  no triggers")
+    robustness = flight.summary["mission_robustness"]
+    if not math.isnan(robustness):
+        verdict = "satisfied" if flight.summary["mission_satisfied"] else "VIOLATED"
+        print(f"  mission robustness {robustness:.4f} against where the worker really was: "
+              f"{verdict}")
     if flight.summary["status"] == "diverged":
         print(f"  DIVERGED at t={flight.summary['diverged_at']:.2f} s: "
               f"{flight.summary['reason']}; the flight ends there")

@@ -124,3 +124,35 @@ def test_mission_robustness_of_an_undisturbed_flight_is_that_of_its_samples(miss
     assert flight.summary["mission_robustness"] == pytest.approx(expected, abs=1e-6)
     assert flight.summary["mission_satisfied"] == (expected > 0)
     assert math.isfinite(expected)
+
+
+@pytest.fixture(scope="module")
+def planned(mission):
+    pytest.importorskip("stlmission.compiler.planning.replan")
+    plan = mission.plan()
+    assert plan.success
+    return plan.trajectory
+
+
+@pytest.mark.slow
+def test_worker_steps_aside_completes_at_the_new_place(mission, planned):
+    steps_aside = load_disturbances(SPECS / "disturbances" / "worker_steps_aside.toml")
+    flight = simulate(mission.compiled, planned, steps_aside, 0)
+    replans = [e for e in flight.events if e.kind == "mission"]
+    assert [e.status for e in replans] == ["adopted"]
+    assert replans[0].robustness >= mission.compiled.plan.kappa
+    summary = flight.summary
+    assert summary["status"] == "completed"
+    assert summary["mission_robustness"] >= mission.compiled.plan.kappa
+    assert summary["mission_satisfied"] and summary["collisions"] == 0
+
+
+@pytest.mark.slow
+def test_a_worker_five_metres_away_keeps_the_plan_and_records_why(mission, planned):
+    far = Disturbances(workers=[WorkerMove("operator", 2.0, (5.0, 0.0, 0.0))],
+                       sources=["test"])
+    flight = simulate(mission.compiled, planned, far, 0)
+    [event] = [e for e in flight.events if e.kind == "mission"]
+    assert not event.success and event.status == "not verified" and event.fallback_reason
+    assert np.allclose(flight.nominal.states[:, 0:3], planned[["p_x", "p_y", "p_z"]].to_numpy())
+    assert flight.summary["mission_replans_adopted"] == 0

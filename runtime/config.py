@@ -149,6 +149,10 @@ class WorkerConfig:
     position_noise: float
     angle_noise: float
     replan: bool
+    planner_max_iter: int = field(metadata=rules(Rule(lambda value: 1 <= value <= 100_000,
+                                                      "must be between 1 and 100000, got {raw}")))
+    planner_rounds: int = field(metadata=rules(Rule(lambda value: 1 <= value <= 10,
+                                                    "must be between 1 and 10, got {raw}")))
 
 
 @dataclass(frozen=True)

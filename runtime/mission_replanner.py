@@ -15,6 +15,7 @@ import pandas as pd
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.language.errors import PlanningError
 from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.runtime.config import WorkerConfig
 
 __all__ = ["MissionReplan", "MissionReplanner"]
 
@@ -45,9 +46,11 @@ class MissionReplanner:
 
     Args:
         mission: The mission flown.
+        config: ``[worker]`` of the runtime config (the re-plan's iteration and round
+            limits).
     """
 
-    def __init__(self, mission: CompiledMission):
+    def __init__(self, mission: CompiledMission, config: WorkerConfig):
         self.mission = mission
         try:
             from stlmission.compiler.planning.replan import Prefix, mission_problem
@@ -55,7 +58,8 @@ class MissionReplanner:
             self.problem = None
             self.prefix_type = None
             return
-        self.problem = mission_problem(mission)
+        self.problem = mission_problem(mission, {"max_iter": config.planner_max_iter,
+                                                 "rounds": config.planner_rounds})
         self.prefix_type = Prefix
 
     def solve(self, frames: Mapping[str, FramePose], prefix: np.ndarray,

@@ -201,7 +201,7 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
     if (mission_replanner is None and replan and config.worker.replan
             and (disturbances.workers or config.worker.position_noise
                  or config.worker.angle_noise)):
-        mission_replanner = MissionReplanner(mission)
+        mission_replanner = MissionReplanner(mission, config.worker)
     active_plan = plan_trajectory
 
     period = config.controller.period

@@ -148,7 +148,9 @@ def fly_worker_family(mission: Mission, plan: pd.DataFrame, config: RuntimeConfi
                      "mission_replans": len(replans),
                      "adopted": sum(e.status == "adopted" for e in replans),
                      "mission_robustness": robustness, "collisions": flight.summary["collisions"],
-                     "completed": completed})
+                     "completed": completed,
+                     "why_not_adopted": "; ".join(e.fallback_reason for e in replans
+                                                  if e.status != "adopted")})
         print(f"worker seed {seed:2d}: {np.linalg.norm(move.offset):.2f} m, "
               f"{np.degrees(move.yaw):5.1f} deg at {move.start:4.1f} s: {len(replans)} re-plans "
               f"({rows[-1]['adopted']} adopted), mission robustness {robustness:.3f}, "

@@ -75,6 +75,12 @@ def plan_key(mission: Mission, options: Mapping[str, Any], planner: str = "") ->
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+# The flight summary's outcome, repeated on every row of the flight's records: whether it
+# completed or diverged (and when), and how the mission fared against where the worker was
+FLIGHT_OUTCOME = ("status", "reason", "diverged_at", "mission_robustness", "mission_satisfied",
+                  "mission_replans", "mission_replans_adopted", "mission_replan_time_max_s")
+
+
 def flight_seed(cell_seed: int, index: int) -> int:
     """The seed of flight ``index`` of a cell: independent streams per flight."""
     return int(np.random.SeedSequence([int(cell_seed), int(index)]).generate_state(1)[0])
@@ -177,7 +183,9 @@ class Stages:
             table = result.flight
         events = getattr(result, "events_table", None)
         replans = events() if callable(events) else getattr(result, "replans", None)
-        return FlightOutcome(pd.DataFrame(table),
+        summary = getattr(result, "summary", None) or {}
+        outcome = {name: summary[name] for name in FLIGHT_OUTCOME if name in summary}
+        return FlightOutcome(pd.DataFrame(table).assign(**outcome),
                              pd.DataFrame(replans) if replans is not None else pd.DataFrame())
 
 

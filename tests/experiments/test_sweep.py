@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -413,6 +414,10 @@ def test_real_simulator_flights_are_recorded(tmp_path: Path) -> None:
     assert {"t", "p_x", "ref_p_x", "rho_hat", "flight", "flight_seed"} <= set(flights.columns)
     assert {"time", "reason", "solve_time", "status", "fallback"} <= set(replans.columns)
     assert (flights["flight"] == "push").all() and len(replans) > 0
+    # the flight's outcome rides on its rows: it completed, and how the mission fared
+    assert (flights["status"] == "completed").all()
+    assert flights["mission_robustness"].nunique() == 1
+    assert np.isfinite(flights["mission_robustness"]).all()
     assert "Replanning times" in write_report(out).read_text()
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
-from stlmission.compiler.planning import multirotor_trajectory, transcribe
+from stlmission.compiler.planning import exact_nlp, multirotor_trajectory, transcribe
 from stlmission.compiler.planning.choices import Guess
 from stlmission.compiler.planning.options import PlannerOptions
 from stlmission.compiler.planning.request import SolveRequest, SolveResult
@@ -44,6 +44,8 @@ class MultirotorModel:
                              self.mission.force_coefficient)
 
     def solve(self, request: SolveRequest) -> SolveResult:
+        if request.method == "exact" and self.options.reuse_nlp:
+            return exact_nlp.solve(request)
         return transcribe.solve(request)
 
     def simulate(self, inputs: np.ndarray, prefix: np.ndarray | None = None) -> np.ndarray:

@@ -38,6 +38,7 @@ class PlannerOptions:
     smooth_floor: str = "choices"  # how the smooth method keeps robustness >= kappa
     smooth_components: float = 1.0  # log-sum-exp of a predicate's own components (0: exact)
     smooth_heading_epsilon: float = 1e-2  # [m/s] heading regularisation of the smooth NLP
+    reuse_nlp: bool = True  # exact method: one parametric NLP per structure (False: rebuild)
 
     def __post_init__(self) -> None:
         for f in fields(self):

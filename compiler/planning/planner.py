@@ -14,7 +14,7 @@ import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.language.errors import PlanningError
-from stlmission.compiler.planning.choices import Guess, atom_choices
+from stlmission.compiler.planning.choices import AtomChoice, Guess, atom_choices
 from stlmission.compiler.planning.model import PlanningModel, planning_model
 from stlmission.compiler.planning.options import PlannerOptions, planner_options
 from stlmission.compiler.planning.prefix import Prefix
@@ -63,6 +63,8 @@ class Plan:
     # name -> (x, y, z [m], roll, pitch, yaw [rad]) the plan was made (and verified) for
     frames: dict = field(default_factory=dict, repr=False)
     prefix_steps: int = 0  # samples 1..j were fixed (flown) before this plan; 0: from scratch
+    # the exact method's discrete choices of the NLP that gave it (a re-plan's first)
+    choices: tuple = field(default=(), repr=False)
 
     @property
     def summary(self) -> pd.DataFrame:
@@ -128,11 +130,14 @@ def checked_options(mission: CompiledMission,
 def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: float,
                kappa: float, smoothing: float, guess: Guess, settings: PlannerOptions,
                started: float, guess_elsewhere: bool = False, prefix: Prefix | None = None,
-               guesses: Callable[[], Guess] | None = None) -> Plan:
+               guesses: Callable[[], Guess] | None = None,
+               choices: tuple[AtomChoice, ...] | None = None) -> Plan:
     """The NLP rounds of one plan from ``guess``, verified against ``mission``'s poses.
 
     ``prefix``: samples 0..j fixed (already flown). ``guesses``: a fresh warm start (the
     MILP's choices) tried once when the rounds from ``guess`` do not reach kappa.
+    ``choices``: the first round's discrete choices (a re-plan's: the warm plan's, so its
+    built NLP and IPOPT's multipliers are reused), solved warm; None: read on ``guess``.
     """
     flown = None if prefix is None else prefix.states
     states, inputs = guess.states, guess.inputs
@@ -152,9 +157,13 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
         round_index += 1
         # the discrete choices: the exact method's decomposition, and the multirotor smooth
         # method's kappa floor (option smooth_floor)
-        choices = atom_choices(mission, states, table, model.choice_signals(
-            states, model.zero_inputs() if inputs is None else inputs))
-        result = model.solve(request.warm(states, inputs, tuple(choices), floor))
+        warm = choices is not None
+        if choices is None:
+            choices = tuple(atom_choices(mission, states, table, model.choice_signals(
+                states, model.zero_inputs() if inputs is None else inputs)))
+        result = model.solve(replace(request.warm(states, inputs, choices, floor),
+                                     warm_multipliers=warm))
+        result_choices, choices = choices, None
         solves += 1
         iterations += result.iterations
         build += result.build_time
@@ -162,6 +171,7 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
         verified = _verify(model, mission, result, smoothing, flown)
         if best is None or verified[0] > best[1][0] + 1e-6:
             best = (result, verified)
+            best_choices = result_choices
         if method == "smooth" or best[1][0] >= kappa - KAPPA_TOLERANCE:
             break
         # below kappa (the energy term won): insist on t >= kappa, with the choices of the
@@ -195,7 +205,7 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
         guess_time=_finite(guess.milp_time),
         guess_robustness=guess.milp_margin, global_optimum=guess.global_optimum,
         solves=solves, mission_hash=mission.content_hash, options=settings.changed(),
-        params=mission.params, margins=margins, trajectory=table,
+        params=mission.params, margins=margins, trajectory=table, choices=best_choices,
         frames=pose_table(mission.poses), prefix_steps=0 if prefix is None else prefix.steps,
         **stats,
     )

@@ -64,15 +64,17 @@ class MissionProblem:
             prefix.check(self.nx, self.nu, mission.steps)
         model = MultirotorModel(mission, self.options)
         warm = warm if warm is not None else self.last
+        choices = None
         if warm is None:
             guess, fresh = model.guess(), None
         else:
+            choices = warm.choices or None
             states, inputs = table_states(mission, warm.trajectory)
             guess = Guess(states, "previous plan", inputs=inputs)
             fresh = model.guess
         plan = solve_plan(mission, model, "exact", w, kappa, spec.smoothing,
                           with_prefix(guess, prefix), self.options, started,
-                          prefix=prefix, guesses=fresh)
+                          prefix=prefix, guesses=fresh, choices=choices)
         if plan.success:
             self.last = plan
         return plan

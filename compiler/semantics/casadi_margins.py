@@ -25,12 +25,39 @@ from stlmission.compiler.semantics.expressions import (
     rotor_speed,
     speed,
 )
-from stlmission.compiler.semantics.geometry import FramePose, region_faces
+from stlmission.compiler.semantics.geometry import FramePose, region_faces, shape_faces
 
 SPEED_EPSILON = 1e-12  # [m^2/s^2] keeps d|v|/dv finite at rest
 HEADING_EPSILON = 1e-3  # [m/s] regularises the heading angle at rest
 
 Symbolic = casadi.MX | casadi.SX | casadi.DM
+POSE_ROWS = 12  # a frame pose as CasADi rows: origin (3) [m], then rotation (9) row-major
+
+
+@dataclass(frozen=True)
+class SymbolicPose:
+    """A frame's pose as CasADi rows (12 x L, or 12 x 1 for every sample): origin x, y, z
+    [m], then the rotation (frame to world) row by row; the NLP's pose parameters, so a
+    worker who moves, or moves sample by sample, needs no rebuild."""
+
+    rows: Symbolic
+
+    @staticmethod
+    def values(pose: FramePose, length: int) -> casadi.DM:
+        """The rows (12 x ``length``) of a numeric pose: constant (position (3,), rotation
+        (3, 3)) or per sample (position (length, 3), rotation (length, 3, 3))."""
+        import numpy as np
+
+        position = np.asarray(pose.position, dtype=float)
+        rotation = np.asarray(pose.rotation, dtype=float)
+        if position.ndim == 1:
+            column = np.concatenate([position, rotation.ravel()])[:, None]
+            return casadi.DM(np.repeat(column, length, axis=1))
+        if position.shape != (length, 3) or rotation.shape != (length, 3, 3):
+            raise ValueError(f"a pose per sample needs position ({length}, 3) and rotation "
+                             f"({length}, 3, 3)")
+        return casadi.DM(np.vstack([position.T, rotation.reshape(length, 9).T]))
+
 
 
 @dataclass(frozen=True, slots=True)
@@ -187,7 +214,10 @@ def predicate_components(
         return _split_rows(lower, length) + _split_rows(upper, length)
     if isinstance(p, ir.InRegion):
         position = expr_value(p.expr, signals, heading_epsilon)
-        normals, offsets = region_faces(regions[p.region], frames)
+        region = regions[p.region]
+        if region.frame is not None and isinstance(frames.get(region.frame), SymbolicPose):
+            return _symbolic_region_rows(region, frames[region.frame], position, p.scale)
+        normals, offsets = region_faces(region, frames)
         if normals.ndim != 2:
             raise ValueError("the planner needs one nominal pose per frame")
         rows = []
@@ -195,6 +225,23 @@ def predicate_components(
             rows.append((offset - casadi.DM(normal).T @ position) / p.scale)
         return rows
     raise ValueError(f"cannot build CasADi margins for {type(p).__name__}")
+
+
+def _symbolic_region_rows(region: ir.Region, pose: SymbolicPose, position: Symbolic,
+                          scale: float) -> list[Symbolic]:
+    """Face rows (b - n . q) / scale of a region in a frame with a symbolic pose, q =
+    R^T (p - o) the position in frame coordinates (per sample when the pose is)."""
+    normals, offsets = shape_faces(region.shape)
+    rows = pose.rows
+    difference = position - rows[0:3, :]
+    # q_i = sum_j R[j, i] (p - o)_j; R[j, i] is pose row 3 + 3 j + i
+    local = [sum(rows[3 + 3 * j + i, :] * difference[j, :] for j in range(3))
+             for i in range(3)]
+    out = []
+    for normal, offset in zip(normals, offsets, strict=True):
+        value = sum(float(normal[i]) * local[i] for i in range(3) if normal[i] != 0.0)
+        out.append((float(offset) - value) / scale)
+    return out
 
 
 def exact_min(rows: Sequence[Symbolic]) -> Symbolic:

@@ -1,0 +1,117 @@
+"""Re-plan benchmark: the whole handover re-planned after the worker moves (seeded offsets
+up to 0.6 m and 20 deg, 2 s flown), against plans made from scratch in the same run, and a
+sweep cell (another kappa or energy weight) reusing the built NLP (see README, Benchmarks).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.figures import RESULTS, Checks, finish
+from stlmission import Prefix
+from stlmission.compiler.planning.multirotor_trajectory import table_states
+from stlmission.compiler.planning.planner import plan_mission
+from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
+from stlmission.mission import load_mission
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = RESULTS / "replan.json"
+MAX_OFFSET_M = 0.6
+MAX_YAW_DEG = 20.0
+PREFIX_S = 2.0
+TARGET_MEDIAN_RATIO = 0.2
+TARGET_MAX_RATIO = 0.5
+TARGET_SWEEP_RATIO = 0.4
+KAPPA_TOLERANCE = 1e-6
+
+
+def moved_pose(rng: np.random.Generator) -> FramePose:
+    """The worker moved by a uniform distance up to MAX_OFFSET_M in a uniform horizontal
+    direction and turned by a uniform yaw up to MAX_YAW_DEG."""
+    distance, direction = rng.uniform(0.0, MAX_OFFSET_M), rng.uniform(0.0, 2.0 * np.pi)
+    yaw = np.radians(rng.uniform(-MAX_YAW_DEG, MAX_YAW_DEG))
+    return FramePose(np.array([distance * np.cos(direction), distance * np.sin(direction),
+                               0.0]), rotation_matrix(0.0, 0.0, yaw))
+
+
+def run(repeats: int = 5, seed: int = 0, out: Path = OUT) -> dict:
+    """``repeats`` plans from scratch (the NLP built afresh: option reuse_nlp = false)
+    interleaved with as many re-plans for seeded worker moves, warm from the nominal plan;
+    then sweep cells (plan_mission with another kappa, another energy weight) on the
+    cached NLP. Times [s] are wall-clock in this process."""
+    mission = load_mission(ROOT / "specs" / "handover.stl")
+    compiled = mission.compiled
+    rng = np.random.default_rng(seed)
+    nominal = mission.plan()
+    states, inputs = table_states(compiled, nominal.trajectory)
+    j = round(PREFIX_S / compiled.step)
+    prefix = Prefix(states[:, : j + 1], inputs[:, :j])
+    scratch, resolves, rows = [], [], []
+    for index in range(repeats):
+        started = time.perf_counter()
+        fresh = plan_mission(compiled, options={"reuse_nlp": False})
+        scratch.append(time.perf_counter() - started)
+        pose = moved_pose(rng)
+        started = time.perf_counter()
+        again = mission.replan(nominal, frames={"operator": pose}, prefix=prefix)
+        resolves.append(time.perf_counter() - started)
+        verified = float(mission.robustness(again.trajectory, frames={"operator": pose}))
+        kept = table_states(compiled, again.trajectory)[0][:, : j + 1]
+        rows.append({"repeat": index, "scratch_s": scratch[-1], "scratch_success":
+                     fresh.success, "resolve_s": resolves[-1], "success": again.success,
+                     "verified_new_pose": verified, "robustness": again.robustness,
+                     "iterations": again.iterations, "solves": again.solves,
+                     "offset": list(map(float, pose.position[:2])),
+                     "prefix_kept": bool(np.array_equal(kept, prefix.states))})
+        print(json.dumps(rows[-1]))
+    sweep = []
+    for settings in ({"kappa": 0.25}, {"energy_weight": 0.25}):
+        started = time.perf_counter()
+        cell = plan_mission(compiled, **settings)
+        sweep.append({**settings, "s": time.perf_counter() - started,
+                      "success": cell.success, "robustness": cell.robustness})
+        print(json.dumps(sweep[-1]))
+    median_scratch = float(np.median(scratch))
+    figures = {
+        "repeats": repeats, "seed": seed, "prefix_s": PREFIX_S,
+        "scratch_median_s": median_scratch, "scratch_max_s": float(np.max(scratch)),
+        "resolve_median_s": float(np.median(resolves)), "resolve_max_s": float(np.max(resolves)),
+        "resolve_median_ratio": float(np.median(resolves)) / median_scratch,
+        "resolve_max_ratio": float(np.max(resolves)) / median_scratch,
+        "verified_fraction": float(np.mean([r["verified_new_pose"] >= nominal.kappa
+                                            - KAPPA_TOLERANCE for r in rows])),
+        "sweep_cell_median_s": float(np.median([c["s"] for c in sweep])),
+        "sweep_cell_ratio": float(np.median([c["s"] for c in sweep])) / median_scratch,
+        "targets": {"resolve_median_ratio": TARGET_MEDIAN_RATIO,
+                    "resolve_max_ratio": TARGET_MAX_RATIO,
+                    "sweep_cell_ratio": TARGET_SWEEP_RATIO},
+        "rows": rows, "sweep": sweep,
+    }
+    print(json.dumps({k: v for k, v in figures.items() if k not in ("rows", "sweep")}))
+    checks = Checks()
+    checks.require("every_prefix_kept", all(r["prefix_kept"] for r in rows),
+                   "a re-plan changed its fixed prefix")
+    checks.require("verification_is_against_the_new_pose", all(
+        abs(r["verified_new_pose"] - r["robustness"]) < 1e-9 for r in rows),
+        "a plan's robustness is not its trajectory's on the new pose")
+    checks.require("scratch_plans_verified", all(r["scratch_success"] for r in rows)
+                   and nominal.success, "a plan from scratch failed")
+    return finish(out, figures, checks)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=OUT)
+    arguments = parser.parse_args()
+    run(arguments.repeats, arguments.seed, arguments.out)
+
+
+if __name__ == "__main__":
+    main()

@@ -26,13 +26,17 @@ class MultirotorModel:
         self.vehicle = mission.vehicle
         self.x0 = initial_state(mission, self.vehicle)
 
-    def guess(self) -> Guess:
+    def guess(self, prefix: np.ndarray | None = None) -> Guess:
+        """The point-mass MILP's warm start, from the flown states ``prefix`` (nx, j+1)
+        (their positions and velocities fixed) when given."""
         # highspy loads only when a MILP runs: `stlmission plan` imports the rest while a
         # forked process runs it (`experiments.cli.warm_start`)
         from stlmission.compiler.planning.milp import coarse_milp_guess
 
+        flown = None if prefix is None else (prefix[0:3], prefix[6:9])
         return coarse_milp_guess(self.mission, self.vehicle, self.x0,
-                                 self.options.milp_time_limit, self.options.milp_big_m)
+                                 self.options.milp_time_limit, self.options.milp_big_m,
+                                 prefix=flown)
 
     def zero_inputs(self) -> np.ndarray:
         return np.zeros((self.vehicle.n_rotors, self.mission.steps))

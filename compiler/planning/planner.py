@@ -131,11 +131,13 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
                kappa: float, smoothing: float, guess: Guess, settings: PlannerOptions,
                started: float, guess_elsewhere: bool = False, prefix: Prefix | None = None,
                guesses: Callable[[], Guess] | None = None,
-               choices: tuple[AtomChoice, ...] | None = None) -> Plan:
+               choices: tuple[AtomChoice, ...] | None = None,
+               rounds: int | None = None) -> Plan:
     """The NLP rounds of one plan from ``guess``, verified against ``mission``'s poses.
 
     ``prefix``: samples 0..j fixed (already flown). ``guesses``: a fresh warm start (the
     MILP's choices) tried once when the rounds from ``guess`` do not reach kappa.
+    ``rounds``: the exact method's NLP solves at most (default: the options').
     ``choices``: the first round's discrete choices (a re-plan's: the warm plan's, so its
     built NLP and IPOPT's multipliers are reused), solved warm; None: read on ``guess``.
     """
@@ -151,7 +153,7 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
     best = None
     iterations = solves = 0
     build = solve_time = 0.0
-    rounds = 1 if method == "smooth" else settings.rounds
+    rounds = 1 if method == "smooth" else rounds or settings.rounds
     round_index = 0
     while round_index < rounds:
         round_index += 1

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -23,8 +24,10 @@ from stlmission.compiler.planning.planner import (
     with_prefix,
 )
 from stlmission.compiler.planning.prefix import Prefix
+from stlmission.compiler.planning.request import SolveRequest, SolveResult
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.semantics.signals import PLANNED_KINDS
+from stlmission.compiler.semantics.trajectory import prefix_robustness_bound
 
 __all__ = ["MissionProblem", "Prefix", "mission_problem", "replan"]
 
@@ -63,21 +66,58 @@ class MissionProblem:
                 raise PlanningError("a prefix must be a `Prefix` of states (and inputs)")
             prefix.check(self.nx, self.nu, mission.steps)
         model = MultirotorModel(mission, self.options)
+        flown = None if prefix is None else prefix.states
         warm = warm if warm is not None else self.last
         choices = None
         if warm is None:
-            guess, fresh = model.guess(), None
+            guess, fresh = model.guess(flown), None
         else:
             choices = warm.choices or None
             states, inputs = table_states(mission, warm.trajectory)
             guess = Guess(states, "previous plan", inputs=inputs)
-            fresh = model.guess
-        plan = solve_plan(mission, model, "exact", w, kappa, spec.smoothing,
+            fresh = lambda: model.guess(flown)  # noqa: E731
+        bound = reachable_bound(mission, model, prefix)
+        rounds = None
+        solver = model
+        if bound < kappa:  # nothing can reach kappa: the warm start, verified, says where
+            rounds, fresh, solver = 1, None, Unsolved(model)
+        plan = solve_plan(mission, solver, "exact", w, kappa, spec.smoothing,
                           with_prefix(guess, prefix), self.options, started,
-                          prefix=prefix, guesses=fresh, choices=choices)
+                          prefix=prefix, guesses=fresh, choices=choices, rounds=rounds)
+        if bound < kappa:
+            plan = replace(plan, message=f"{plan.message}; the start and the flown prefix "
+                                         f"bound the robustness by {bound:.4f} < kappa "
+                                         f"{kappa:g} in these poses")
         if plan.success:
             self.last = plan
         return plan
+
+
+class Unsolved:
+    """A planning model whose NLP is not solved: its result is the warm start (for a
+    problem that provably cannot reach kappa, verified only to name what fails)."""
+
+    def __init__(self, model: MultirotorModel):
+        self.model = model
+
+    def __getattr__(self, name: str):
+        return getattr(self.model, name)
+
+    def solve(self, request: SolveRequest) -> SolveResult:
+        inputs = np.zeros((self.model.vehicle.n_rotors, request.mission.steps)) \
+            if request.inputs is None else request.inputs
+        return SolveResult(request.states, inputs, "Not_Solved_Unreachable", False, 0,
+                           0.0, 0.0, float("nan"))
+
+
+def reachable_bound(mission: CompiledMission, model: MultirotorModel,
+                    prefix: Prefix | None) -> float:
+    """An upper bound on the robustness of every continuation of the start (or of the flown
+    prefix) in the mission's poses (`trajectory.prefix_robustness_bound`)."""
+    states = model.x0[:, None] if prefix is None else prefix.states
+    inputs = np.zeros((model.vehicle.n_rotors, states.shape[1] - 1)) if prefix is None \
+        else prefix.input_matrix(model.vehicle.n_rotors)
+    return float(prefix_robustness_bound(mission, model.table(states, inputs)))
 
 
 def checked_frames(mission: CompiledMission, frames: Mapping[str, FramePose] | None

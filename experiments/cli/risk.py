@@ -19,6 +19,7 @@ from stlmission.experiments.risk.analysis import (
     paper_levels,
     with_position_variance,
 )
+from stlmission.experiments.risk.attitude import ATTITUDES, SAMPLED, attitude_levels
 from stlmission.experiments.risk.causes import CAUSES
 from stlmission.experiments.risk.defaults import BETAS, DELTA, SAMPLES
 from stlmission.experiments.risk.memory import check_means, risk_cost
@@ -56,7 +57,16 @@ def register(subparsers) -> None:
                       help="failure probability of the confidence statements")
     risk.add_argument("--target", type=float, default=0.8,
                       help="success probability to certify at confidence 1 - delta")
-    risk.add_argument("--smooth", action="store_true", help="also the smooth robustness")
+    risk.add_argument("--smooth", action="store_true",
+                      help="also the smooth robustness, beside the exact one")
+    risk.add_argument("--robustness", choices=["exact", "smooth"], default="exact",
+                      help="the robustness scored: exact (default) or smooth (the mission's "
+                      "smoothing parameter, the paper's pipeline); risk.parquet's "
+                      "'semantics' column says which")
+    risk.add_argument("--attitude", choices=list(ATTITUDES), default=SAMPLED,
+                      help="the uncertain frame's roll, pitch, yaw: sampled from each level's "
+                      "Gaussian (default, as declared), held at its mean, or held at zero; "
+                      "risk.parquet's 'attitude' column says which")
     risk.add_argument("--margins", action="store_true",
                       help="per-predicate margins per realisation in samples.parquet")
     risk.add_argument("--rpy-cov", metavar="R,P,Y",
@@ -81,8 +91,16 @@ def register(subparsers) -> None:
 
 
 def _levels(mission: Mission, args: argparse.Namespace) -> list[RiskLevel] | None:
-    """The levels of --levels/--cov, with --rpy-cov applied (None: the declared ones)."""
+    """The levels of --levels/--cov, with --rpy-cov or --attitude applied (None: the
+    declared ones)."""
     levels = _position_levels(mission, args)
+    if args.attitude != SAMPLED:
+        if args.rpy_cov is not None:
+            raise UsageError(f"--attitude {args.attitude} and --rpy-cov exclude each other "
+                             "(both set the attitude's spread)")
+        return attitude_levels(
+            levels or [RiskLevel("declared", tuple(mission.compiled.uncertainties))],
+            args.attitude)
     if args.rpy_cov is None:
         return levels
     variance = _variances(args.rpy_cov, "--rpy-cov", "R,P,Y", "rad^2")
@@ -154,6 +172,12 @@ def check_numbers(args: argparse.Namespace) -> tuple[float, ...]:
         raise UsageError(f"--workers must be a positive integer, got {args.workers}")
     if (args.observe_at != 0.0 or args.workers is not None) and not args.adaptive:
         raise UsageError("--observe-at and --workers are for --adaptive")
+    if args.robustness == "smooth" and args.smooth:
+        raise UsageError("--smooth adds the smooth robustness beside the exact one; "
+                         "--robustness smooth scores it alone: give one of them")
+    if args.robustness == "smooth" and args.adaptive:
+        raise UsageError("--adaptive scores the re-plans by their exact robustness; "
+                         "--robustness smooth is for the open loop")
     return betas
 
 
@@ -195,7 +219,8 @@ def run_risk(args: argparse.Namespace) -> int:
         raise UsageError(f"--out '{out}' is a file, not a folder")
     frames = (max(len(level.uncertainties) for level in levels) if levels
               else len(mission.compiled.uncertainties))
-    cost = risk_cost(args.samples, len(levels or [None]), frames, 1 + args.smooth,
+    smooth = args.smooth or args.robustness == "smooth"
+    cost = risk_cost(args.samples, len(levels or [None]), frames, 1 + smooth,
                      len(mission.compiled.definitions) if args.margins else 0,
                      mission.compiled.steps + 1)
     check_means(args.samples, cost, out)
@@ -206,7 +231,7 @@ def run_risk(args: argparse.Namespace) -> int:
         with SamplesFile(out / "samples.parquet") as samples_file:
             result = analyse_risk(mission.compiled, source.trajectory, samples=args.samples,
                                   seed=args.seed, betas=betas, delta=args.delta,
-                                  levels=levels, smooth=args.smooth, margins=args.margins,
+                                  levels=levels, smooth=smooth, margins=args.margins,
                                   target=args.target, plan_id=source.plan_id,
                                   chunk=cost.chunk, sink=samples_file.write)
     except OSError as error:
@@ -215,6 +240,10 @@ def run_risk(args: argparse.Namespace) -> int:
         if isinstance(error, TrajectoryError):
             raise
         raise UsageError(str(error)) from None
+    table = result.table
+    if args.robustness == "smooth":  # the exact rows were a by-product of the evaluation
+        table = table[table["semantics"] == "smooth"].reset_index(drop=True)
+    result = replace(result, table=table.assign(attitude=args.attitude))
     write_table_atomic(result.table, out / "risk.parquet")
     plot_histogram(result, out / "risk_histogram.png")
     print(format_table(result, mission, source.plan_id))
@@ -246,6 +275,7 @@ def run_adaptive(args: argparse.Namespace, mission: Mission, source: PlanSource,
         if isinstance(error, TrajectoryError):
             raise
         raise UsageError(str(error)) from None
+    result = replace(result, table=result.table.assign(attitude=args.attitude))
     out.mkdir(parents=True, exist_ok=True)
     write_table_atomic(result.table, out / "risk.parquet")
     write_table_atomic(result.samples, out / "samples.parquet")
@@ -265,7 +295,7 @@ def format_loops(result: RiskResult, mission: Mission, plan_id: str) -> str:
     lines = [
         f"risk of mission {mission.name} (hash {mission.content_hash}), plan {plan_id}; "
         f"open loop: the plan as made; closed loop: re-planned for each pose known at "
-        f"t = {first['observe_at']:g} s",
+        f"t = {first['observe_at']:g} s; attitude {_attitude_text(first['attitude'])}",
         f"K = {first['K']} poses per level, seed {first['seed']}, delta = {first['delta']:g}"
         f" (confidence {100 * (1 - first['delta']):g} %); robustness rho, loss Z = -rho, "
         "violation rho <= 0; VaR/CVaR of Z with DKW bounds [lower, upper].",
@@ -346,6 +376,9 @@ def format_table(result: RiskResult, mission: Mission, plan_id: str) -> str:
         "  tail mean = -CVaR_b, mean robustness of the worst 1 - beta of realisations.",
         "  uncertainty: world-frame Gaussian, position [m, variance m^2], rpy [rad, "
         "variance rad^2].",
+        "  paper q_b: the paper's VaR_b (eq. varIdeal) of rho itself, the beta-quantile of "
+        "rho (= -VaR_{1-b}(Z) up to one order statistic), with its DKW [lower, upper].",
+        f"  attitude: {_attitude_text(first['attitude'])}",
     ]
     for level in result.levels:
         rows = table[table["level"] == level.name]
@@ -364,17 +397,25 @@ def format_table(result: RiskResult, mission: Mission, plan_id: str) -> str:
                 f"[{head['violation_lower']:.4f}, {head['violation_upper']:.4f}]")
             lines.append(f"  {'beta':>5} {'VaR':>8} {'[lower,':>9} {'upper]':>8} "
                          f"{'CVaR':>8} {'[lower,':>9} {'upper]':>8} {'rho>=r':>8} "
-                         f"{'certified':>9} {'tail mean':>9}")
+                         f"{'certified':>9} {'tail mean':>9} {'paper q_b':>9} "
+                         f"{'[lower,':>9} {'upper]':>8}")
             for _, row in group.iterrows():
                 lines.append(
                     f"  {row['beta']:>5.2f} {row['var']:>8.4f} {row['var_lower']:>9.4f} "
                     f"{row['var_upper']:>8.4f} {row['cvar']:>8.4f} {row['cvar_lower']:>9.4f} "
                     f"{row['cvar_upper']:>8.4f} {row['robustness_at_least']:>8.4f} "
                     f"{row['robustness_at_least_certified']:>9.4f} "
-                    f"{row['robustness_tail_mean']:>9.4f}")
+                    f"{row['robustness_tail_mean']:>9.4f} {row['paper_var_rho']:>9.4f} "
+                    f"{row['paper_var_rho_lower']:>9.4f} {row['paper_var_rho_upper']:>8.4f}")
             lines.append(f"  {head['verdict']} (lower bound of P(success) "
                          f"{head['success_lower_bound']:.4f})")
     return "\n".join(lines)
+
+
+def _attitude_text(attitude: str) -> str:
+    return {"sampled": "sampled (roll, pitch, yaw drawn from each level's Gaussian)",
+            "mean": "held at its mean (rpy variance 0)",
+            "zero": "held at zero (rpy mean and variance 0)"}[attitude]
 
 
 def _vec(values) -> str:

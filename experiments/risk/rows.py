@@ -9,6 +9,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from stlmission.experiments.risk.binomial import clopper_pearson_lower, violation_probability
+from stlmission.experiments.risk.paper_quantile import (
+    robustness_quantile,
+    robustness_quantile_bounds,
+)
 from stlmission.experiments.risk.sampling import RiskLevel
 from stlmission.experiments.risk.table import risk_table
 
@@ -71,6 +75,8 @@ def risk_rows(kind: str, rho: np.ndarray, rho_min: float, rho_max: float,
                 cvar_lower = cvar_lower_bound(-rho, row.beta, row.epsilon, -rho_max)
             else:
                 cvar_lower = -math.inf
+        # the paper's eq. varIdeal: VaR_beta of rho itself (its beta-quantile), not of Z
+        paper_lower, paper_upper = robustness_quantile_bounds(rho, row.beta, delta)
         out.append({
             **common, "semantics": kind, "beta": row.beta, "epsilon": row.epsilon,
             "var": row.var, "var_lower": row.var_lower, "var_upper": row.var_upper,
@@ -82,6 +88,8 @@ def risk_rows(kind: str, rho: np.ndarray, rho_min: float, rho_max: float,
             "robustness_tail_mean": -row.cvar,
             "robustness_tail_mean_lower": -cvar_upper,
             "robustness_tail_mean_upper": -cvar_lower,
+            "paper_var_rho": robustness_quantile(rho, row.beta),
+            "paper_var_rho_lower": paper_lower, "paper_var_rho_upper": paper_upper,
             "support_rho_min": rho_min, "support_rho_max": rho_max,
             "mean": row.mean, "std": row.std,
             "violation_probability": p_viol, "violation_lower": v_lo, "violation_upper": v_hi,

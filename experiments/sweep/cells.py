@@ -52,7 +52,9 @@ class LevelSpec:
 @dataclass(frozen=True)
 class RiskSettings:
     """The risk stage: K, betas, delta and the levels (``"paper"``, ``"declared"`` or
-    explicit `LevelSpec` s)."""
+    explicit `LevelSpec` s); ``attitude`` the reading of the frame's roll, pitch, yaw
+    (`experiments.risk.attitude`); ``adaptive`` adds the closed loop, the pose known at
+    ``observe_at`` [s]."""
 
     samples: int = SAMPLES
     betas: tuple[float, ...] = BETAS
@@ -61,6 +63,9 @@ class RiskSettings:
     frame: str = "operator"
     target: float = 0.8
     smooth: bool = False
+    attitude: str = "sampled"
+    adaptive: bool = False
+    observe_at: float = 0.0
 
 
 @dataclass(frozen=True)

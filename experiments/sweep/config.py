@@ -20,6 +20,7 @@ from typing import Any
 
 from stlmission.compiler.language.errors import SourceSpan
 from stlmission.compiler.toml_schema import Rule, first_unknown, is_number
+from stlmission.experiments.risk.attitude import ATTITUDES
 from stlmission.experiments.sweep.axes import param_axes, plan_axes
 from stlmission.experiments.sweep.cells import (
     DECLARED,
@@ -55,7 +56,7 @@ _SWEEP_KEYS = {"name", "missions", "mission", "output", "seeds", "plan_cache", "
                "granularity"}
 GRANULARITIES = ("plan", "task")
 _RISK_KEYS = {"samples", "betas", "delta", "levels", "position_variances", "frame",
-              "target", "smooth"}
+              "target", "smooth", "attitude", "adaptive", "observe_at"}
 _LEVEL_KEYS = {"name", "frame", "position_mean", "position_variance", "rpy_mean",
                "rpy_variance"}
 _FLIGHT_KEYS = {"scenarios", "families", "options", "runtime_config"}
@@ -253,6 +254,11 @@ _RISK_RULES: dict[str, tuple[Any, Rule]] = {
     "smooth": (_DEFAULT.smooth, Rule(lambda v: isinstance(v, bool), "must be true or false")),
     "frame": (_DEFAULT.frame, Rule(lambda v: isinstance(v, str) and bool(v),
                                    "must be a frame name")),
+    "attitude": (_DEFAULT.attitude, Rule(lambda v: v in ATTITUDES,
+                                         f"must be one of {', '.join(ATTITUDES)}")),
+    "adaptive": (_DEFAULT.adaptive, Rule(lambda v: isinstance(v, bool), "must be true or false")),
+    "observe_at": (_DEFAULT.observe_at, Rule(lambda v: is_number(v) and v >= 0,
+                                             "must be a time >= 0 s, got {raw!r}")),
 }
 
 
@@ -279,7 +285,8 @@ def _risk(data: Mapping[str, Any], where: KeyLocator) -> RiskSettings:
     _reject_unknown(risk, _RISK_KEYS, "risk", where)
     values = {name: _checked(risk, name, default, rule, "risk", where)
               for name, (default, rule) in _RISK_RULES.items()}
-    samples, betas, delta, target, smooth, frame = values.values()
+    samples, betas, delta, target, smooth, frame, attitude, adaptive, observe_at = (
+        values.values())
     betas = betas if isinstance(betas, list) else [betas]
     if "levels" in risk and "position_variances" in risk:
         raise where.error("risk.position_variances",
@@ -323,7 +330,8 @@ def _risk(data: Mapping[str, Any], where: KeyLocator) -> RiskSettings:
                                              "list of level tables")
     return RiskSettings(samples=samples, betas=tuple(float(b) for b in betas),
                         delta=float(delta), levels=levels, frame=frame,
-                        target=float(target), smooth=smooth)
+                        target=float(target), smooth=smooth, attitude=attitude,
+                        adaptive=adaptive, observe_at=float(observe_at))
 
 
 def _flights(data: Mapping[str, Any], where: KeyLocator, base: Path) -> FlightSettings:

@@ -101,7 +101,7 @@ def run_cell(cell: Cell) -> dict[str, Any]:
             if cell.risk is not None:
                 stage = "risk"
                 table, samples = stages.risk(mission, plan.trajectory, cell.risk, cell.seed,
-                                             plan.key)
+                                             plan.key, plan.summary)
                 table = table.drop(columns=["seed"], errors="ignore").assign(plan_key=plan.key)
                 pending += [("risk", table), ("samples", samples.assign(plan_key=plan.key))]
                 row["risk_levels"] = int(table["level"].nunique()) if "level" in table else 0

@@ -134,16 +134,36 @@ class Stages:
 
     # -- risk ---------------------------------------------------------------------------
     def risk(self, mission: Mission, trajectory: pd.DataFrame, settings: RiskSettings,
-             seed: int, plan_key: str) -> tuple[pd.DataFrame, pd.DataFrame]:
-        """Risk table and samples of the plan at every level of ``settings``."""
-        from stlmission.experiments.risk.analysis import analyse_risk
+             seed: int, plan_key: str, summary: pd.DataFrame | None = None
+             ) -> tuple[pd.DataFrame, pd.DataFrame]:
+        """Risk table and samples of the plan at every level of ``settings``, the attitude
+        read as ``settings.attitude`` (column ``attitude``); with ``settings.adaptive``
+        also the closed loop, re-planned warm from the plan (``summary``: its one-row
+        summary), on this worker (``loop`` = open|closed)."""
+        from stlmission.experiments.risk.adaptive import analyse_adaptive_risk
+        from stlmission.experiments.risk.analysis import RiskLevel, analyse_risk
+        from stlmission.experiments.risk.attitude import attitude_levels
 
-        result = analyse_risk(
-            mission.compiled, trajectory, samples=settings.samples, seed=seed, betas=settings.betas,
-            delta=settings.delta, levels=risk_levels(mission, settings), smooth=settings.smooth,
-            target=settings.target, plan_id=plan_key,
-        )
-        return result.table, result.samples
+        levels = risk_levels(mission, settings)
+        if settings.adaptive or settings.attitude != "sampled":
+            levels = attitude_levels(
+                levels or [RiskLevel("declared", tuple(mission.compiled.uncertainties))],
+                settings.attitude)
+        if settings.adaptive:
+            if summary is None or summary.empty:
+                raise ValueError("adaptive risk re-plans warm from the plan: its summary is "
+                                 "missing")
+            result, _ = analyse_adaptive_risk(
+                mission, trajectory, summary.iloc[0], levels, settings.samples, seed=seed,
+                betas=settings.betas, delta=settings.delta, target=settings.target,
+                observe_at=settings.observe_at, plan_id=plan_key, workers=1)
+        else:
+            result = analyse_risk(
+                mission.compiled, trajectory, samples=settings.samples, seed=seed,
+                betas=settings.betas, delta=settings.delta, levels=levels,
+                smooth=settings.smooth, target=settings.target, plan_id=plan_key,
+            )
+        return result.table.assign(attitude=settings.attitude), result.samples
 
     # -- flights ------------------------------------------------------------------------
     def disturbances(self, mission: Mission, flight: FlightSpec, seed: int) -> Any:

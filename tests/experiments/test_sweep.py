@@ -167,14 +167,17 @@ def test_dry_run_prints_the_cells(tmp_path: Path, capsys) -> None:
 
 def test_shipped_configs_expand(capsys) -> None:
     paper = expand_cells(load_sweep_config(ROOT / "specs" / "sweeps" / "paper.toml"))
-    assert len(paper) == 6 * (1 + 50)  # a plan + risk cell and 50 flight cells per plan
+    assert len(paper) == 12 * (1 + 50)  # a plan + risk cell and 50 flight cells per plan
     plans = [c for c in paper if c.part == "plan"]
-    assert paper[:6] == plans  # plans first
-    assert {(c.params_dict["approach"], c.plan_options_dict["energy_weight"])
-            for c in plans} == {(a, w) for a in ("left", "front", "above") for w in (0.0, 0.5)}
-    assert all(c.risk.samples == 15000 and c.risk.levels == "paper" for c in plans)
+    assert paper[:12] == plans  # plans first
+    assert {(c.params_dict["approach"], c.plan_options_dict["energy_weight"],
+             c.plan_options_dict["method"]) for c in plans} == {
+        (a, w, m) for a in ("left", "front", "above") for w in (0.0, 0.5)
+        for m in ("exact", "smooth")}
+    assert all(c.risk.samples == 15000 and c.risk.levels == "paper" and c.risk.smooth
+               for c in plans)
     flights = [c.flights.flights[0] for c in paper if c.part != "plan"]
-    assert len(flights) == 300 and {f.family for f in flights} == {"gust"}
+    assert len(flights) == 600 and {f.family for f in flights} == {"gust"}
     assert len({f.ordinal for f in flights}) == 50
     quick = expand_cells(load_sweep_config(ROOT / "specs" / "sweeps" / "quick.toml"))
     assert len(quick) == 1 + 3 and quick[0].risk.samples == 2000

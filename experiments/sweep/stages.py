@@ -145,11 +145,13 @@ class Stages:
         from stlmission.experiments.risk.attitude import attitude_levels
 
         levels = risk_levels(mission, settings)
-        if settings.adaptive or settings.attitude != "sampled":
-            levels = attitude_levels(
-                levels or [RiskLevel("declared", tuple(mission.compiled.uncertainties))],
-                settings.attitude)
+        if levels is None and mission.compiled.uncertainties:
+            levels = [RiskLevel("declared", tuple(mission.compiled.uncertainties))]
+        if levels is not None:
+            levels = attitude_levels(levels, settings.attitude)
         if settings.adaptive:
+            if levels is None:
+                raise ValueError("the mission declares no uncertainty; give [risk] levels")
             if summary is None or summary.empty:
                 raise ValueError("adaptive risk re-plans warm from the plan: its summary is "
                                  "missing")

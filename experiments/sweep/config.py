@@ -393,7 +393,7 @@ def _check_runtime_options(options: Mapping[str, str], runtime_config: str | Non
     except RuntimeConfigError as error:
         key = next((f"flights.options.{name}" for name in options if name in str(error)),
                    "flights.runtime_config" if runtime_config else "flights.options")
-        raise where.error(key, str(error).replace("--set ", "")) from None
+        raise where.error(key, str(error).replace("--runtime ", "")) from None
 
 
 def _flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, str]:

@@ -232,7 +232,7 @@ def test_dry_run_and_run_say_the_config_runs_code(tmp_path: Path, capsys) -> Non
      "does not exist"),
     ("[flights]\nfamilies = [{kind = 3}]", 4, "flights.families.0.kind", "not a disturbance"),
     ("[flights]\nfamilies = [{kind = \"gust\"}]\noptions = {monitor = {zeta = \"x\"}}", 5,
-     "flights.options.monitor.zeta", "expected a number"),
+     "flights.options.monitor.zeta", 'monitor.zeta="x": expected a finite number'),
     ("[flights]\nfamilies = [{kind = \"gust\", runs = 2000000}]", 4,
      "flights.families.0.runs", "more than the limit"),
 ])

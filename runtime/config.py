@@ -153,6 +153,7 @@ class WorkerConfig:
                                                       "must be between 1 and 100000, got {raw}")))
     planner_rounds: int = field(metadata=rules(Rule(lambda value: 1 <= value <= 10,
                                                     "must be between 1 and 10, got {raw}")))
+    planner_max_wall_time: float = field(metadata=POSITIVE)
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.language.errors import PlanningError
+from stlmission.compiler.planning.prefix import Prefix
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.runtime.config import WorkerConfig
 
@@ -46,35 +47,27 @@ class MissionReplanner:
 
     Args:
         mission: The mission flown.
-        config: ``[worker]`` of the runtime config (the re-plan's iteration and round
-            limits).
+        config: ``[worker]`` of the runtime config (the re-plan's iteration, round and
+            wall-clock limits).
     """
 
     def __init__(self, mission: CompiledMission, config: WorkerConfig):
+        from stlmission.compiler.planning.replan import mission_problem
+
         self.mission = mission
-        try:
-            from stlmission.compiler.planning.replan import Prefix, mission_problem
-        except ImportError:  # a build without the mission re-planner: every request fails
-            self.problem = None
-            self.prefix_type = None
-            return
         self.problem = mission_problem(mission, {"max_iter": config.planner_max_iter,
-                                                 "rounds": config.planner_rounds})
-        self.prefix_type = Prefix
+                                                 "rounds": config.planner_rounds,
+                                                 "max_wall_time": config.planner_max_wall_time})
 
     def solve(self, frames: Mapping[str, FramePose], prefix: np.ndarray,
               warm: pd.DataFrame) -> MissionReplan:
         """The mission re-planned for ``frames`` (constant poses) from ``prefix`` (j+1, nx)
         (the flown states at the mission's samples 0..j-1 and the state predicted at
         sample j), warm-started from the active plan's table ``warm``."""
-        if self.problem is None:
-            return MissionReplan(None, math.nan, False,
-                                 "this build has no mission re-planner "
-                                 "(compiler.planning.replan)", 0.0)
         started = time.perf_counter()
         try:
             plan = self.problem.solve(frames=dict(frames),
-                                      prefix=self.prefix_type(np.asarray(prefix).T),
+                                      prefix=Prefix(np.asarray(prefix).T),
                                       warm=_WarmStart(warm))
         except PlanningError as error:
             return MissionReplan(None, math.nan, False, str(error),

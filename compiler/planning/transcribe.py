@@ -42,9 +42,11 @@ SMOOTH_IPOPT_OPTIONS = {
 
 def ipopt_options(method: str, options: PlannerOptions) -> dict:
     """IPOPT's settings for ``method``'s NLP."""
+    limit = {"max_wall_time": options.max_wall_time} if options.max_wall_time > 0 else {}
     if method == "smooth":
-        return {**IPOPT_OPTIONS, **SMOOTH_IPOPT_OPTIONS, "max_iter": options.smooth_max_iter}
-    return {**IPOPT_OPTIONS, "max_iter": options.max_iter, **EXACT_IPOPT_OPTIONS}
+        return {**IPOPT_OPTIONS, **SMOOTH_IPOPT_OPTIONS, "max_iter": options.smooth_max_iter,
+                **limit}
+    return {**IPOPT_OPTIONS, "max_iter": options.max_iter, **EXACT_IPOPT_OPTIONS, **limit}
 
 
 def solve(request: SolveRequest) -> SolveResult:

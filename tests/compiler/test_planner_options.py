@@ -198,6 +198,17 @@ def test_milp_time_limits_bound_the_warm_starts(specs):
     assert planning_model(kinematic, quick, 10.0).guess().source.startswith("smooth NLP")
 
 
+def test_max_wall_time_is_ipopts_limit_and_ends_the_solve(specs):
+    assert "max_wall_time" not in transcribe.ipopt_options("exact", PlannerOptions())
+    limited = PlannerOptions(max_wall_time=1e-3)
+    assert transcribe.ipopt_options("exact", limited)["max_wall_time"] == 1e-3
+    assert transcribe.ipopt_options("smooth", limited)["max_wall_time"] == 1e-3
+    plan = load_mission(specs / "handover.stl").plan(options={"max_wall_time": 1e-3,
+                                                              "rounds": 1})
+    assert plan.status == "Maximum_WallTime_Exceeded"
+    assert not plan.success
+
+
 def test_objective_weights_are_the_options(specs):
     # objective = max(w, tie_break_weight) L - t + input_regularisation mean(u^2)
     from stlmission.compiler.planning.multirotor_trajectory import (

@@ -35,13 +35,6 @@ class MissionReplan:
     solve_time: float
 
 
-@dataclass(frozen=True)
-class _WarmStart:
-    """What `MissionProblem.solve` reads of a warm-start plan: its trajectory table."""
-
-    trajectory: pd.DataFrame
-
-
 class MissionReplanner:
     """The mission's re-plan problem (`compiler.planning.replan.mission_problem`).
 
@@ -68,7 +61,7 @@ class MissionReplanner:
         try:
             plan = self.problem.solve(frames=dict(frames),
                                       prefix=Prefix(np.asarray(prefix).T),
-                                      warm=_WarmStart(warm))
+                                      warm=warm)
         except PlanningError as error:
             return MissionReplan(None, math.nan, False, str(error),
                                  time.perf_counter() - started)

@@ -10,6 +10,7 @@ from dataclasses import replace
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.language.errors import PlanningError
@@ -49,11 +50,13 @@ class MissionProblem:
 
     def solve(self, *, frames: Mapping[str, FramePose] | None = None,
               prefix: Prefix | None = None, kappa: float | None = None,
-              energy_weight: float | None = None, warm: Plan | None = None) -> Plan:
+              energy_weight: float | None = None, warm: Plan | pd.DataFrame | None = None
+              ) -> Plan:
         """The whole mission planned for ``frames`` (poses replacing the nominal ones),
         from ``prefix`` (None: from the mission's start), with ``kappa`` and
-        ``energy_weight`` (None: the plan block's), warm from ``warm`` (default: the last
-        verified solution; none: the point-mass MILP). The plan's samples 0..j equal the
+        ``energy_weight`` (None: the plan block's), warm from ``warm`` (a plan, or a
+        trajectory table such as the one being flown; default: the last verified solution;
+        none: the point-mass MILP). The plan's samples 0..j equal the
         prefix; it is verified by exact robustness against ``frames``; ``success`` is False
         (with a message) when it does not reach kappa. PlanningError for bad input only."""
         started = time.perf_counter()
@@ -72,8 +75,9 @@ class MissionProblem:
         if warm is None:
             guess, fresh = model.guess(flown), None
         else:
-            choices = warm.choices or None
-            states, inputs = table_states(mission, warm.trajectory)
+            table = warm if isinstance(warm, pd.DataFrame) else warm.trajectory
+            choices = None if isinstance(warm, pd.DataFrame) else warm.choices or None
+            states, inputs = table_states(mission, table)
             guess = Guess(states, "previous plan", inputs=inputs)
             fresh = lambda: model.guess(flown)  # noqa: E731
         bound = reachable_bound(mission, model, prefix)

@@ -43,6 +43,16 @@ def test_replan_at_the_nominal_pose_reproduces_the_plan(mission, plan):
     assert again.frames["operator"] == pytest.approx((0, 0, 0, 0, 0, 0), abs=1e-12)
 
 
+def test_a_flown_trajectory_table_is_a_warm_start(mission, plan):
+    # what the runtime has in flight: the active plan's table, not a Plan
+    problem = mission_problem(mission.compiled)
+    again = problem.solve(frames={"operator": mission.compiled.poses["operator"]},
+                          prefix=_prefix(mission, plan, 20), warm=plan.trajectory)
+    assert again.success
+    assert again.robustness == pytest.approx(plan.robustness, abs=0.01)
+    assert again.prefix_steps == 20
+
+
 def test_plan_records_its_frames_and_prefix(plan):
     row = plan.summary.iloc[0]
     assert row["prefix_steps"] == 0

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
+from dataclasses import replace
 
 import casadi
 import numpy as np
@@ -27,7 +28,7 @@ from stlmission.compiler.semantics.casadi_margins import (
     predicate_components,
     state_signals,
 )
-from stlmission.compiler.vehicles.dynamics import continuous_dynamics, initial_state
+from stlmission.compiler.vehicles.dynamics import continuous_dynamics
 
 CACHE_SIZE = 16  # built NLPs kept per process
 # a re-plan starts IPOPT near the last solution: its multipliers, barely pushed off the
@@ -121,28 +122,11 @@ class ExactNlp:
     def solve(self, request: SolveRequest, pose_values: dict[str, casadi.DM]) -> SolveResult:
         """Solve with the request's warm start, choices, floor, prefix and energy weight
         for the frame poses ``pose_values`` (name -> 12 x (N+1) rows)."""
-        m, options = request.mission, self.options
-        vehicle = m.vehicle
+        from stlmission.compiler.planning.transcribe import variable_bounds
+
+        options = self.options
         N, nx, nu = self.N, self.nx, self.nu
-        prefix = request.prefix
-        j = 0 if prefix is None else prefix.steps
-        flown = initial_state(m, vehicle)[:, None] if prefix is None else prefix.states
-        lbx = np.full((nx, N + 1), -np.inf)
-        ubx = np.full((nx, N + 1), np.inf)
-        lbx[12:, 1:] = vehicle.force_min
-        ubx[12:, 1:] = vehicle.force_max
-        lbx[3:5, 1:] = -options.tilt_limit  # Euler angles are singular at 90 deg
-        ubx[3:5, 1:] = options.tilt_limit
-        # the plan ends at rest and level (transcribe.solve says why)
-        lbx[3:5, N] = ubx[3:5, N] = 0.0
-        lbx[6:12, N] = ubx[6:12, N] = 0.0
-        lbx[:, : j + 1] = ubx[:, : j + 1] = flown
-        lbu = np.full((nu, N), -np.inf)
-        ubu = np.full((nu, N), np.inf)
-        if prefix is not None:
-            lbu[:, :j] = ubu[:, :j] = prefix.input_matrix(nu)
-        lbd, ubd = np.zeros((nx, N)), np.zeros((nx, N))
-        lbd[:, :j], ubd[:, :j] = -np.inf, np.inf  # flown: not asked to follow the model
+        lbx, ubx, lbu, ubu, lbd, ubd = variable_bounds(replace(request, options=options))
         poses = [pose_values[name] for name in self.frame_names]
         states = request.states
         inputs = np.zeros((nu, N)) if request.inputs is None else request.inputs

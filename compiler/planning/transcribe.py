@@ -56,30 +56,7 @@ def solve(request: SolveRequest) -> SolveResult:
     vehicle = m.vehicle
     N, nx, nu = m.steps, 12 + vehicle.n_rotors, vehicle.n_rotors
     F = nlp_dynamics(vehicle, m.step, options.nlp_substeps, options.compile)
-    prefix = request.prefix
-    j = 0 if prefix is None else prefix.steps
-    flown = initial_state(m, vehicle)[:, None] if prefix is None else prefix.states
-    lbx = np.full((nx, N + 1), -np.inf)
-    ubx = np.full((nx, N + 1), np.inf)
-    lbx[12:, 1:] = vehicle.force_min
-    ubx[12:, 1:] = vehicle.force_max
-    # Euler angles are singular at 90 deg
-    lbx[3:5, 1:] = -options.tilt_limit
-    ubx[3:5, 1:] = options.tilt_limit
-    # the plan ends at rest and level: nothing after the formula's last need may be
-    # traded for energy (e.g. cutting the rotors once the handover hold is over)
-    lbx[3:5, N] = ubx[3:5, N] = 0.0
-    lbx[6:12, N] = ubx[6:12, N] = 0.0
-    # the flown samples are fixed; the dynamics between them are not asked (they were
-    # flown under disturbances the model does not know)
-    lbx[:, : j + 1] = ubx[:, : j + 1] = flown
-    lbu = np.full((nu, N), -np.inf)
-    ubu = np.full((nu, N), np.inf)
-    if prefix is not None:
-        lbu[:, :j] = ubu[:, :j] = prefix.input_matrix(nu)
-    lbd = np.zeros((nx, N))
-    ubd = np.zeros((nx, N))
-    lbd[:, :j], ubd[:, :j] = -np.inf, np.inf
+    lbx, ubx, lbu, ubu, lbd, ubd = variable_bounds(request)
     terms = stl_terms(request)
 
     X = casadi.MX.sym("X", nx, N + 1)
@@ -117,6 +94,40 @@ def solve(request: SolveRequest) -> SolveResult:
     return SolveResult(states, inputs, str(stats.get("return_status")),
                        bool(stats.get("success")), int(stats.get("iter_count", 0)),
                        build_time, solve_time, rho_value)
+
+
+def variable_bounds(request: SolveRequest) -> tuple[np.ndarray, ...]:
+    """The NLP's bounds (lbx, ubx) of the states (nx, N+1), (lbu, ubu) of the inputs
+    (nu, N) and (lbd, ubd) of the dynamics rows (nx, N): rotor forces and tilt, the final
+    rest, the start or the flown prefix."""
+    m, options = request.mission, request.options
+    vehicle = m.vehicle
+    N, nx, nu = m.steps, 12 + vehicle.n_rotors, vehicle.n_rotors
+    prefix = request.prefix
+    j = 0 if prefix is None else prefix.steps
+    flown = initial_state(m, vehicle)[:, None] if prefix is None else prefix.states
+    lbx = np.full((nx, N + 1), -np.inf)
+    ubx = np.full((nx, N + 1), np.inf)
+    lbx[12:, 1:] = vehicle.force_min
+    ubx[12:, 1:] = vehicle.force_max
+    # Euler angles are singular at 90 deg
+    lbx[3:5, 1:] = -options.tilt_limit
+    ubx[3:5, 1:] = options.tilt_limit
+    # the plan ends at rest and level: nothing after the formula's last need may be
+    # traded for energy (e.g. cutting the rotors once the handover hold is over)
+    lbx[3:5, N] = ubx[3:5, N] = 0.0
+    lbx[6:12, N] = ubx[6:12, N] = 0.0
+    # the flown samples are fixed; the dynamics between them are not asked (they were
+    # flown under disturbances the model does not know)
+    lbx[:, : j + 1] = ubx[:, : j + 1] = flown
+    lbu = np.full((nu, N), -np.inf)
+    ubu = np.full((nu, N), np.inf)
+    if prefix is not None:
+        lbu[:, :j] = ubu[:, :j] = prefix.input_matrix(nu)
+    lbd = np.zeros((nx, N))
+    ubd = np.zeros((nx, N))
+    lbd[:, :j], ubd[:, :j] = -np.inf, np.inf
+    return lbx, ubx, lbu, ubu, lbd, ubd
 
 
 @dataclass

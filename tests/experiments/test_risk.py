@@ -15,33 +15,13 @@ from stlmission.experiments.risk.analysis import (
     batch_robustness,
     cvar_lower_bound,
     paper_levels,
-    piecewise_linear_trajectory,
     robustness_support,
     sample_frame_poses,
 )
 from stlmission.experiments.risk.measures import conditional_value_at_risk_bounds, dkw_epsilon
 from stlmission.mission import load_mission
+from tests.support.handover_plan import HANDOVER
 from tests.support.paths import ROOT
-
-HANDOVER = ROOT / "specs" / "handover.stl"
-
-# A hand-made handover plan: around the operator's left to the stop region (reached at
-# 3.5 s), a slow drift inside it, the approach through the corridors at ~0.3 m/s and a
-# slow drift inside the handover box. Nominal exact robustness 0.45 (limited by `beh`).
-WAYPOINTS = [(-1.8, 0.0, 1.0), (-1.5, 1.5, 1.2), (2.4, 2.0, 1.3), (1.9, 1.5, 1.2),
-             (1.0, 1.0, 1.0), (0.9, 0.9, 1.0)]
-TIMES = [0.0, 1.2, 3.5, 10.0, 13.5, 17.0]
-
-
-@pytest.fixture(scope="module")
-def mission():
-    return load_mission(HANDOVER)
-
-
-@pytest.fixture(scope="module")
-def trajectory() -> pd.DataFrame:
-    return piecewise_linear_trajectory(WAYPOINTS, TIMES, 0.1, 17.0)
-
 
 BOX_MISSION = """\
 mission box_in_frame

@@ -15,28 +15,12 @@ from stlmission.compiler.semantics.geometry import FramePose, rotation_matrices,
 from stlmission.compiler.semantics.trajectory import mission_robustness
 from stlmission.experiments.cli.main import main
 from stlmission.experiments.risk.adaptive import analyse_adaptive_risk, cause_split
-from stlmission.experiments.risk.analysis import analyse_risk, piecewise_linear_trajectory
+from stlmission.experiments.risk.analysis import analyse_risk
 from stlmission.experiments.risk.causes import diagnose
 from stlmission.experiments.risk.measures import value_at_risk
 from stlmission.experiments.risk.sampling import RiskLevel
 from stlmission.experiments.risk.warm_plan import observation_steps
-from stlmission.mission import load_mission
-from tests.support.paths import ROOT
-
-HANDOVER = ROOT / "specs" / "handover.stl"
-WAYPOINTS = [(-1.8, 0.0, 1.0), (-1.5, 1.5, 1.2), (2.4, 2.0, 1.3), (1.9, 1.5, 1.2),
-             (1.0, 1.0, 1.0), (0.9, 0.9, 1.0)]
-TIMES = [0.0, 1.2, 3.5, 10.0, 13.5, 17.0]
-
-
-@pytest.fixture(scope="module")
-def mission():
-    return load_mission(HANDOVER)
-
-
-@pytest.fixture(scope="module")
-def trajectory() -> pd.DataFrame:
-    return piecewise_linear_trajectory(WAYPOINTS, TIMES, 0.1, 17.0)
+from tests.support.handover_plan import HANDOVER
 
 
 def _pose(x: float, y: float, yaw: float = 0.0) -> FramePose:

@@ -23,28 +23,11 @@ from stlmission.experiments.cli.main import main
 from stlmission.experiments.risk.analysis import (
     analyse_risk,
     paper_levels,
-    piecewise_linear_trajectory,
     sample_frame_poses,
 )
 from stlmission.experiments.risk.memory import RiskRequestError, check_means, risk_cost
 from stlmission.experiments.risk.sampling import pose_chunks
-from stlmission.mission import load_mission
-from tests.support.paths import ROOT
-
-HANDOVER = ROOT / "specs" / "handover.stl"
-WAYPOINTS = [(-1.8, 0.0, 1.0), (-1.5, 1.5, 1.2), (2.4, 2.0, 1.3), (1.9, 1.5, 1.2),
-             (1.0, 1.0, 1.0), (0.9, 0.9, 1.0)]
-TIMES = [0.0, 1.2, 3.5, 10.0, 13.5, 17.0]
-
-
-@pytest.fixture(scope="module")
-def mission():
-    return load_mission(HANDOVER)
-
-
-@pytest.fixture(scope="module")
-def trajectory() -> pd.DataFrame:
-    return piecewise_linear_trajectory(WAYPOINTS, TIMES, 0.1, 17.0)
+from tests.support.handover_plan import HANDOVER
 
 
 def _plan_folder(path, trajectory, mission) -> None:

@@ -17,7 +17,6 @@ from stlmission.experiments.risk.analysis import (
     RiskLevel,
     analyse_risk,
     paper_levels,
-    piecewise_linear_trajectory,
 )
 from stlmission.experiments.risk.attitude import attitude_levels
 from stlmission.experiments.risk.measures import dkw_epsilon, value_at_risk
@@ -25,25 +24,9 @@ from stlmission.experiments.risk.paper_quantile import (
     robustness_quantile,
     robustness_quantile_bounds,
 )
-from stlmission.mission import load_mission
-from tests.support.paths import ROOT
+from tests.support.handover_plan import HANDOVER
 
-HANDOVER = ROOT / "specs" / "handover.stl"
 DECLARED_RPY = "rpy mean (0.07, 0.07, 0.09) rad variance (0.09, 0.09, 0.52) rad^2"
-# the hand-made plan of test_risk.py (nominal exact robustness 0.45)
-WAYPOINTS = [(-1.8, 0.0, 1.0), (-1.5, 1.5, 1.2), (2.4, 2.0, 1.3), (1.9, 1.5, 1.2),
-             (1.0, 1.0, 1.0), (0.9, 0.9, 1.0)]
-TIMES = [0.0, 1.2, 3.5, 10.0, 13.5, 17.0]
-
-
-@pytest.fixture(scope="module")
-def mission():
-    return load_mission(HANDOVER)
-
-
-@pytest.fixture(scope="module")
-def trajectory() -> pd.DataFrame:
-    return piecewise_linear_trajectory(WAYPOINTS, TIMES, 0.1, 17.0)
 
 
 def _mission_with_rpy(rpy: str):

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 
 from stlmission.experiments.cli.main import UsageError, parse_overrides
-from stlmission.experiments.trajectory_io import read_trajectory, write_table_atomic
+from stlmission.experiments.trajectory_grid import read_mission_trajectory
+from stlmission.experiments.trajectory_io import write_table_atomic
 from stlmission.mission import load_mission
 from stlmission.runtime.config import RuntimeConfigError, load_runtime_config
 from stlmission.runtime.disturbances import (
@@ -84,10 +86,11 @@ def run_simulate(args: argparse.Namespace) -> int:
     if not plan_path.exists():
         raise UsageError(f"{plan_path}: no such plan; run `stlmission plan` first or give a "
                          "trajectory file")
-    try:
-        plan = read_trajectory(plan_path)
-    except ValueError as error:
-        raise UsageError(f"{plan_path}: {error}") from None
+    # a plan off the mission's grid (too short, unsorted, a gap) would be flown as if it
+    # were the mission's: the shared check refuses it or resamples a finer grid
+    plan, note = read_mission_trajectory(plan_path, mission.compiled)
+    if note:
+        print(f"stlmission: note: {note}", file=sys.stderr)
     try:
         config = load_runtime_config(args.config, _runtime_overrides(args.runtime))
     except RuntimeConfigError as error:

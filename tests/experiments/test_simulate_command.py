@@ -77,6 +77,16 @@ def _strict(text: str) -> dict:
     return json.loads(text, parse_constant=refuse)
 
 
+def test_a_plan_that_ends_before_the_horizon_is_refused_before_flying(plan, tmp_path,
+                                                                      capsys):
+    short = tmp_path / "short.parquet"
+    pd.read_parquet(plan / "trajectory.parquet").iloc[:100].to_parquet(short)
+    assert _simulate(short, tmp_path / "o") == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"stlmission: error: {short}: too short")
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
 def test_a_nan_gust_is_bad_input(plan, tmp_path, capsys):
     assert _simulate(plan, tmp_path / "o", "--gust", "nan,0,0,1,1") == 2
     assert capsys.readouterr().err == (

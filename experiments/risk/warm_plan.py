@@ -70,6 +70,9 @@ def folder_plan(summary: pd.Series, trajectory: pd.DataFrame) -> Plan:
         **{name: float(value(name, math.nan)) for name in floats})
 
 
+REPLAN_WALL_TIME = 30.0  # [s] IPOPT's wall-clock limit per NLP of one pose's re-plan
+
+
 class PoseReplanner:
     """Re-plans the mission of ``request`` for one pose of its frame at a time
     (``mission``: the mission already loaded in this process; None loads it)."""
@@ -89,7 +92,10 @@ class PoseReplanner:
         # the samples that stay as planned: 0..j (row j is where the re-plan starts)
         self.prefix = request.trajectory.iloc[:self.prefix_steps + 1].reset_index(drop=True)
         self.warm = folder_plan(summary, request.trajectory)
-        self.problem = mission_problem(self.mission, self.options or None)
+        # a badly conditioned solve would otherwise hold a worker for minutes; the plan's
+        # own options come first
+        self.problem = mission_problem(self.mission,
+                                       {"max_wall_time": REPLAN_WALL_TIME, **self.options})
         self.fixed = None
         if self.prefix_steps > 0:
             states, inputs = table_states(self.mission, request.trajectory)

@@ -40,6 +40,7 @@ class PlannerOptions:
     smooth_heading_epsilon: float = 1e-2  # [m/s] heading regularisation of the smooth NLP
     reuse_nlp: bool = True  # exact method: one parametric NLP per structure (False: rebuild)
     max_wall_time: float = 0.0  # [s] IPOPT's wall-clock limit per NLP solve (0: none)
+    warm_multipliers: bool = False  # a re-plan also starts from IPOPT's last multipliers
 
     def __post_init__(self) -> None:
         for f in fields(self):

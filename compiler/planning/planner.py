@@ -159,7 +159,9 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
         round_index += 1
         # the discrete choices: the exact method's decomposition, and the multirotor smooth
         # method's kappa floor (option smooth_floor)
-        warm = choices is not None
+        # IPOPT's last multipliers as well as the warm plan's trajectory (option
+        # warm_multipliers): measured slower on moved poses, so off by default
+        warm = choices is not None and settings.warm_multipliers
         if choices is None:
             choices = tuple(atom_choices(mission, states, table, model.choice_signals(
                 states, model.zero_inputs() if inputs is None else inputs)))

@@ -38,7 +38,9 @@ class PlannerOptions:
     smooth_floor: str = "choices"  # how the smooth method keeps robustness >= kappa
     smooth_components: float = 1.0  # log-sum-exp of a predicate's own components (0: exact)
     smooth_heading_epsilon: float = 1e-2  # [m/s] heading regularisation of the smooth NLP
-    reuse_nlp: bool = True  # exact method: one parametric NLP per structure (False: rebuild)
+    # exact method: solve on the process's built parametric NLP (re-plans always do); off for
+    # plans from scratch: the literal handover mission verified 0.40 rebuilt, failed reused
+    reuse_nlp: bool = False
     max_wall_time: float = 0.0  # [s] IPOPT's wall-clock limit per NLP solve (0: none)
     warm_multipliers: bool = False  # a re-plan also starts from IPOPT's last multipliers
 

@@ -39,7 +39,8 @@ class MissionProblem:
 
     def __init__(self, mission: CompiledMission,
                  options: PlannerOptions | Mapping[str, Any] | None = None):
-        self.options = checked_options(mission, options)
+        # a re-plan always solves on the built NLP (`exact_nlp`): that is its point
+        self.options = replace(checked_options(mission, options), reuse_nlp=True)
         if mission.vehicle_kind in PLANNED_KINDS:
             raise PlanningError(f"re-planning needs a multirotor mission; '{mission.name}' "
                                 f"has a {mission.vehicle_kind} vehicle")

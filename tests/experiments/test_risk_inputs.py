@@ -204,7 +204,8 @@ def _mutated(trajectory: pd.DataFrame, kind: str, rows: int, seed: int) -> pd.Da
     if kind == "shuffle":
         return trajectory.sample(frac=1.0, random_state=abs(seed))
     if kind == "nan":
-        column = rng.choice([c for c in trajectory.columns if c != "plan_id"])
+        # a column the handover's formula reads (a NaN where nothing reads is harmless)
+        column = rng.choice(["p_x", "p_y", "p_z", "v_x", "v_y", "v_z", "yaw"])
         return trajectory.assign(**{column: trajectory[column].where(
             trajectory.index != rows % len(trajectory))})
     return trajectory

@@ -304,11 +304,7 @@ def format_loops(result: RiskResult, mission: Mission, plan_id: str) -> str:
         rows = table[table["level"] == level.name]
         both = {loop: rows[rows["loop"] == loop] for loop in ("open", "closed")}
         lines.append("")
-        for u in level.uncertainties:
-            lines.append(
-                f"level {level.name}: {u.frame} position mean {_vec(u.position_mean)} m "
-                f"variance {_vec(u.position_variance)} m^2; rpy mean {_vec(u.rpy_mean)} rad "
-                f"variance {_vec(u.rpy_variance)} rad^2")
+        lines += [_level_line(level.name, u) for u in level.uncertainties]
         for loop, group in both.items():
             head = group.iloc[0]
             lines.append(
@@ -383,11 +379,7 @@ def format_table(result: RiskResult, mission: Mission, plan_id: str) -> str:
     for level in result.levels:
         rows = table[table["level"] == level.name]
         lines.append("")
-        for u in level.uncertainties:
-            lines.append(
-                f"level {level.name}: {u.frame} position mean {_vec(u.position_mean)} m "
-                f"variance {_vec(u.position_variance)} m^2; rpy mean {_vec(u.rpy_mean)} rad "
-                f"variance {_vec(u.rpy_variance)} rad^2")
+        lines += [_level_line(level.name, u) for u in level.uncertainties]
         for semantics, group in rows.groupby("semantics", sort=False):
             head = group.iloc[0]
             lines.append(
@@ -457,3 +449,10 @@ def plot_histogram(result: RiskResult, path: Path) -> None:
 
 
 __all__ = ["format_table", "plot_histogram", "register", "run_risk"]
+
+
+def _level_line(name: str, u) -> str:
+    """One uncertainty of a risk level as the printed table's header shows it."""
+    return (f"level {name}: {u.frame} position mean {_vec(u.position_mean)} m "
+            f"variance {_vec(u.position_variance)} m^2; rpy mean {_vec(u.rpy_mean)} rad "
+            f"variance {_vec(u.rpy_variance)} rad^2")

@@ -77,6 +77,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BROKEN_PIPE
 
 
+# a file with hundreds of errors shows the first screenful, not a wall of text
+MAX_PRINTED_ERRORS = 20
+
+
 def _run(argv: list[str]) -> int:
     command = next((a for a in argv if not a.startswith("-")), None)
     parser = build_parser(command)
@@ -93,8 +97,12 @@ def _run(argv: list[str]) -> int:
     except MissionError as error:
         errors = error.errors if isinstance(error, MissionErrors) else [error]
         # a bad --set value is reported at every use of the param: print each error once
-        for text in dict.fromkeys(render_error(each) for each in errors):
+        texts = list(dict.fromkeys(render_error(each) for each in errors))
+        for text in texts[:MAX_PRINTED_ERRORS]:
             print(text, file=sys.stderr)
+        if len(texts) > MAX_PRINTED_ERRORS:
+            print(f"stlmission: {len(texts) - MAX_PRINTED_ERRORS} more errors not shown "
+                  f"(fix the first {MAX_PRINTED_ERRORS} and run again)", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("stlmission: interrupted", file=sys.stderr)

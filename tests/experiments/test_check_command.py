@@ -204,3 +204,19 @@ def test_a_mutated_vehicle_file_is_a_clear_error_or_a_vehicle_that_hovers(text):
         forces = hover_forces(loaded)
         assert np.all(forces >= loaded.force_min - 1e-9)
         assert np.all(forces <= loaded.force_max + 1e-9)
+
+
+def test_a_mission_with_many_errors_shows_the_first_twenty_and_counts_the_rest(tmp_path,
+                                                                                capsys):
+    names = "\n".join(f"p{i} := position.x >= nope{i}" for i in range(60))
+    path = tmp_path / "many.stl"
+    path.write_text(f"mission many\nhorizon 2 s\nstep 1 s\n{names}\n"
+                    "spec := always[0 s, 2 s] p0\n")
+    assert main(["check", str(path)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    shown = [line for line in err if ": error: unknown name" in line]
+    assert shown[0] == f"{path}:4:21: error: unknown name 'nope0'"
+    assert shown[-1].startswith(f"{path}:23:21: error: unknown name 'nope19'")
+    assert len(shown) == 20
+    assert err[-1] == ("stlmission: 40 more errors not shown "
+                       "(fix the first 20 and run again)")

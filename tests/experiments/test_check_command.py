@@ -216,7 +216,7 @@ def test_a_mission_with_many_errors_shows_the_first_twenty_and_counts_the_rest(t
     err = capsys.readouterr().err.splitlines()
     shown = [line for line in err if ": error: unknown name" in line]
     assert shown[0] == f"{path}:4:21: error: unknown name 'nope0'"
-    assert shown[-1].startswith(f"{path}:23:21: error: unknown name 'nope19'")
+    assert shown[-1].startswith(f"{path}:23:22: error: unknown name 'nope19'")
     assert len(shown) == 20
     assert err[-1] == ("stlmission: 40 more errors not shown "
                        "(fix the first 20 and run again)")

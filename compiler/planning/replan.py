@@ -14,6 +14,7 @@ import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.language.errors import PlanningError
+from stlmission.compiler.planning.carried import BLEND_S, carried_states, moved_frame
 from stlmission.compiler.planning.choices import Guess
 from stlmission.compiler.planning.multirotor_model import MultirotorModel
 from stlmission.compiler.planning.multirotor_trajectory import table_states
@@ -26,11 +27,12 @@ from stlmission.compiler.planning.planner import (
 )
 from stlmission.compiler.planning.prefix import Prefix
 from stlmission.compiler.planning.request import SolveRequest, SolveResult
-from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.compiler.semantics.signals import PLANNED_KINDS
 from stlmission.compiler.semantics.trajectory import prefix_robustness_bound
 
 __all__ = ["MissionProblem", "Prefix", "mission_problem", "replan"]
+
 
 
 class MissionProblem:
@@ -79,7 +81,18 @@ class MissionProblem:
             table = warm if isinstance(warm, pd.DataFrame) else warm.trajectory
             choices = None if isinstance(warm, pd.DataFrame) else warm.choices or None
             states, inputs = table_states(mission, table)
-            guess = Guess(states, "previous plan", inputs=inputs)
+            source = "previous plan"
+            moved = moved_frame(self.warm_poses(warm), mission.poses)
+            if moved is not None:
+                # the regions in the moved frame see the old plan as before; the choices
+                # are read again on it (the old plan's miss the samples the new poses make
+                # critical: kept, the first solve verified short on 3 of 5 seeded moves)
+                j = 0 if prefix is None else prefix.steps
+                junction = model.x0 if prefix is None else prefix.states[:, j]
+                states = carried_states(states, *moved, j, round(BLEND_S / mission.step),
+                                        junction)
+                source, choices = "previous plan, carried with the moved frame", None
+            guess = Guess(states, source, inputs=inputs)
             fresh = lambda: model.guess(flown)  # noqa: E731
         bound = reachable_bound(mission, model, prefix)
         rounds = None
@@ -96,6 +109,18 @@ class MissionProblem:
         if plan.success:
             self.last = plan
         return plan
+
+    def warm_poses(self, warm: Plan | pd.DataFrame) -> dict[str, FramePose]:
+        """The frame poses a warm start was planned for: a plan's own; for a table, the
+        last solution's when it is that solution's trajectory, else the nominal poses."""
+        if isinstance(warm, pd.DataFrame):
+            if self.last is None or warm is not self.last.trajectory:
+                return dict(self.mission.poses)
+            warm = self.last
+        if not warm.frames:
+            return dict(self.mission.poses)
+        return {name: FramePose(np.array(pose[:3], float), rotation_matrix(*pose[3:]))
+                for name, pose in warm.frames.items()}
 
 
 class Unsolved:

@@ -132,7 +132,7 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
                started: float, guess_elsewhere: bool = False, prefix: Prefix | None = None,
                guesses: Callable[[], Guess] | None = None,
                choices: tuple[AtomChoice, ...] | None = None,
-               rounds: int | None = None) -> Plan:
+               rounds: int | None = None, accept_verified: bool = False) -> Plan:
     """The NLP rounds of one plan from ``guess``, verified against ``mission``'s poses.
 
     ``prefix``: samples 0..j fixed (already flown). ``guesses``: a fresh warm start (the
@@ -140,6 +140,9 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
     ``rounds``: the exact method's NLP solves at most (default: the options').
     ``choices``: the first round's discrete choices (a re-plan's: the warm plan's, so its
     built NLP and IPOPT's multipliers are reused), solved warm; None: read on ``guess``.
+    ``accept_verified``: a trajectory whose verification reaches kappa is a success even
+    when IPOPT stopped before converging (at its iteration or wall-clock cap): a re-plan's,
+    whose promise is the verified robustness, not the optimum.
     """
     flown = None if prefix is None else prefix.states
     states, inputs = guess.states, guess.inputs
@@ -196,8 +199,11 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
             states, inputs, table = best[1][2], best[0].inputs, best[1][3]
     result, (rho, smooth, simulated, table) = best
     margins = mission_margins(mission, table)
-    success = bool(result.success and rho >= kappa - KAPPA_TOLERANCE)
-    message = _message(result, rho, kappa, margins, guess) if not success else "verified"
+    verified = rho >= kappa - KAPPA_TOLERANCE
+    success = bool((result.success or accept_verified) and verified)
+    message = "verified" if result.success and verified else (
+        f"verified; solver status {result.status}: stopped before converging"
+        if success else _message(result, rho, kappa, margins, guess))
     stats = model.summary(simulated, result.inputs)
     return Plan(
         method=method, status=result.status, success=success, message=message,

@@ -61,7 +61,9 @@ class MissionProblem:
         trajectory table such as the one being flown; default: the last verified solution;
         none: the point-mass MILP). The plan's samples 0..j equal the
         prefix; it is verified by exact robustness against ``frames``; ``success`` is False
-        (with a message) when it does not reach kappa. PlanningError for bad input only."""
+        (with a message) when it does not reach kappa, and True when the verification does
+        although IPOPT stopped at a cap (the message says so). PlanningError for bad input
+        only."""
         started = time.perf_counter()
         spec = self.mission.plan
         kappa = spec.kappa if kappa is None else float(kappa)
@@ -101,7 +103,8 @@ class MissionProblem:
             rounds, fresh, solver = 1, None, Unsolved(model)
         plan = solve_plan(mission, solver, "exact", w, kappa, spec.smoothing,
                           with_prefix(guess, prefix), self.options, started,
-                          prefix=prefix, guesses=fresh, choices=choices, rounds=rounds)
+                          prefix=prefix, guesses=fresh, choices=choices, rounds=rounds,
+                          accept_verified=True)
         if bound < kappa:
             plan = replace(plan, message=f"{plan.message}; the start and the flown prefix "
                                          f"bound the robustness by {bound:.4f} < kappa "

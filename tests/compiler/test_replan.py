@@ -8,8 +8,10 @@ import pytest
 
 from stlmission import Prefix
 from stlmission.compiler.language.errors import PlanningError
+from stlmission.compiler.planning.choices import Guess
 from stlmission.compiler.planning.exact_nlp import exact_nlp
 from stlmission.compiler.planning.multirotor_trajectory import table_states
+from stlmission.compiler.planning.planner import plan_mission
 from stlmission.compiler.planning.replan import mission_problem
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.mission import load_mission
@@ -88,6 +90,7 @@ def test_replan_for_a_moved_worker_keeps_the_prefix_and_moves_the_handover(missi
     assert again.prefix_steps == 20
     assert again.frames["operator"][0] == pytest.approx(0.3)
     assert again.frames["operator"][5] == pytest.approx(np.radians(10.0))
+    assert again.guess == "previous plan, carried with the moved frame"
     old = mission.robustness(again.trajectory)
     assert abs(old - again.robustness) > 0.05
 
@@ -103,6 +106,19 @@ def test_an_unreachable_pose_fails_with_the_failing_predicates_and_keeps_the_pla
     assert "beh" in again.message
     assert plan.success
     assert plan.trajectory.equals(before)
+    # the problem's next warm start is still the last verified plan, not the failure
+    assert mission_problem(mission.compiled, plan.options).last is not again
+
+
+@pytest.mark.slow
+def test_a_replan_for_a_moved_worker_reproduces_a_plan_from_scratch_for_that_pose(
+        mission, plan):
+    moved = _moved(0.25, -0.15, -12.0)
+    scratch = plan_mission(mission.compiled.with_poses({"operator": moved}))
+    again = mission.replan(plan, frames={"operator": moved})
+    assert scratch.success and again.success
+    assert again.guess == "previous plan, carried with the moved frame"
+    assert again.robustness == pytest.approx(scratch.robustness, abs=0.01)
 
 
 def test_unknown_frame_is_a_planning_error(mission):
@@ -143,3 +159,21 @@ def test_equal_missions_share_one_problem_and_other_options_or_vehicles_do_not()
     heavier = dataclasses.replace(first, vehicle=dataclasses.replace(
         first.vehicle, mass=first.vehicle.mass + 0.1))
     assert mission_problem(heavier) is not mission_problem(first)
+
+
+def test_a_replan_cut_short_by_its_cap_is_a_success_when_it_verifies_a_plan_is_not(
+        mission, plan):
+    # from the plan itself one IPOPT iteration stays well above kappa
+    again = mission_problem(mission.compiled, {"max_iter": 1}).solve(warm=plan)
+    assert again.status == "Maximum_Iterations_Exceeded"
+    assert again.robustness >= again.kappa
+    assert again.success
+    assert again.message == ("verified; solver status Maximum_Iterations_Exceeded: stopped "
+                             "before converging")
+    states, inputs = table_states(mission.compiled, plan.trajectory)
+    fresh = plan_mission(mission.compiled, warm_start=Guess(states, "the plan", inputs=inputs),
+                         options={"max_iter": 1})
+    assert fresh.robustness >= fresh.kappa
+    assert not fresh.success
+    assert fresh.message.startswith("solver status Maximum_Iterations_Exceeded: not "
+                                    "converged, although what it found verifies")

@@ -43,6 +43,9 @@ class PlannerOptions:
     reuse_nlp: bool = False
     max_wall_time: float = 0.0  # [s] IPOPT's wall-clock limit per NLP solve (0: none)
     warm_multipliers: bool = False  # a re-plan also starts from IPOPT's last multipliers
+    tol: float = 1e-8  # IPOPT's convergence tolerance of the exact method's NLP
+    # `tol` of a re-plan's NLP: its verification decides, not the optimum's last digits
+    replan_tol: float = 1e-5
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -106,7 +109,8 @@ _KINDS: dict[str, type] = {f.name: {"int": int, "float": float, "bool": bool, "s
     str(f.type)] for f in fields(PlannerOptions)}
 _POSITIVE_INT = ("nlp_substeps", "verify_substeps", "max_iter", "smooth_max_iter", "rounds",
                  "threads")
-_POSITIVE = ("milp_time_limit", "exact_milp_time_limit", "smooth_heading_epsilon")
+_POSITIVE = ("milp_time_limit", "exact_milp_time_limit", "smooth_heading_epsilon",
+             "tol", "replan_tol")
 _CHOICES = {"smooth_floor": SMOOTH_FLOORS, "milp_big_m": MILP_BIG_M}
 
 

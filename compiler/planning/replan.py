@@ -41,8 +41,12 @@ class MissionProblem:
 
     def __init__(self, mission: CompiledMission,
                  options: PlannerOptions | Mapping[str, Any] | None = None):
-        # a re-plan always solves on the built NLP (`exact_nlp`): that is its point
-        self.options = replace(checked_options(mission, options), reuse_nlp=True)
+        # a re-plan always solves on the built NLP (`exact_nlp`): that is its point; to
+        # replan_tol (IPOPT still holds the constraints to constr_viol_tol 1e-4), which cut
+        # the iterations on seeded moves from 21-39 to 9-39 (its verification decides;
+        # 1e-4 re-planned a moved pose at 0.564 where a plan from scratch reaches 0.599)
+        settings = checked_options(mission, options)
+        self.options = replace(settings, reuse_nlp=True, tol=settings.replan_tol)
         if mission.vehicle_kind in PLANNED_KINDS:
             raise PlanningError(f"re-planning needs a multirotor mission; '{mission.name}' "
                                 f"has a {mission.vehicle_kind} vehicle")

@@ -46,7 +46,8 @@ def ipopt_options(method: str, options: PlannerOptions) -> dict:
     if method == "smooth":
         return {**IPOPT_OPTIONS, **SMOOTH_IPOPT_OPTIONS, "max_iter": options.smooth_max_iter,
                 **limit}
-    return {**IPOPT_OPTIONS, "max_iter": options.max_iter, **EXACT_IPOPT_OPTIONS, **limit}
+    return {**IPOPT_OPTIONS, "max_iter": options.max_iter, "tol": options.tol,
+            **EXACT_IPOPT_OPTIONS, **limit}
 
 
 def solve(request: SolveRequest) -> SolveResult:

@@ -1,12 +1,14 @@
 """Re-plan benchmark: the whole handover re-planned after the worker moves (seeded offsets
-up to 0.6 m and 20 deg, 2 s flown), against plans made from scratch in the same run, and a
-sweep cell (another kappa or energy weight) reusing the built NLP (see README, Benchmarks).
+up to 0.6 m and 20 deg, 2 s flown), against plans made from scratch in the same run, each
+re-plan NLP capped in wall clock, and sweep cells (another kappa or energy weight) reusing
+the built NLP (see README, Benchmarks).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import platform
 import time
 from pathlib import Path
 
@@ -14,8 +16,10 @@ import numpy as np
 
 from benchmarks.figures import RESULTS, Checks, finish
 from stlmission import Prefix
+from stlmission.compiler.planning.multirotor_model import MultirotorModel
 from stlmission.compiler.planning.multirotor_trajectory import table_states
 from stlmission.compiler.planning.planner import plan_mission
+from stlmission.compiler.planning.replan import MissionProblem, reachable_bound
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.mission import load_mission
 
@@ -28,6 +32,9 @@ TARGET_MEDIAN_RATIO = 0.2
 TARGET_MAX_RATIO = 0.5
 TARGET_SWEEP_RATIO = 0.4
 KAPPA_TOLERANCE = 1e-6
+# a re-plan NLP stops at this multiple of a plan from scratch (a badly conditioned solve
+# ran for minutes); the run then completes in bounded time and says which were capped
+CAP_RATIO = 1.0
 
 
 def moved_pose(rng: np.random.Generator) -> FramePose:
@@ -39,57 +46,93 @@ def moved_pose(rng: np.random.Generator) -> FramePose:
                                0.0]), rotation_matrix(0.0, 0.0, yaw))
 
 
-def run(repeats: int = 5, seed: int = 0, out: Path = OUT) -> dict:
+def run(repeats: int = 5, seed: int = 0, out: Path = OUT,
+        cap_ratio: float = CAP_RATIO) -> dict:
     """``repeats`` plans from scratch (the NLP built afresh: option reuse_nlp = false)
-    interleaved with as many re-plans for seeded worker moves, warm from the nominal plan;
-    then sweep cells (plan_mission with another kappa, another energy weight) on the
-    cached NLP. Times [s] are wall-clock in this process."""
+    interleaved with as many re-plans for seeded worker moves, warm from the nominal plan,
+    each NLP solve of a re-plan capped at ``cap_ratio`` x the first plan from scratch of
+    wall clock (reported as capped); then sweep cells (another kappa, another energy
+    weight) on the problem's built NLP: `plan_mission` with reuse_nlp (its own MILP) and
+    `MissionProblem.solve` warm from the cell's base plan. Times [s] are wall-clock in
+    this process."""
     mission = load_mission(ROOT / "specs" / "handover.stl")
     compiled = mission.compiled
     rng = np.random.default_rng(seed)
+    started = time.perf_counter()
     nominal = mission.plan()
+    first_scratch = time.perf_counter() - started
+    cap = cap_ratio * first_scratch
     states, inputs = table_states(compiled, nominal.trajectory)
     j = round(PREFIX_S / compiled.step)
     prefix = Prefix(states[:, : j + 1], inputs[:, :j])
-    scratch, resolves, rows = [], [], []
+    problem = MissionProblem(compiled, {**nominal.options, "max_wall_time": cap})
+    scratch, resolves, rows = [first_scratch], [], []
     for index in range(repeats):
-        started = time.perf_counter()
-        fresh = plan_mission(compiled, options={"reuse_nlp": False})
-        scratch.append(time.perf_counter() - started)
+        if index:
+            started = time.perf_counter()
+            fresh = plan_mission(compiled, options={"reuse_nlp": False})
+            scratch.append(time.perf_counter() - started)
+            fresh_success = fresh.success
+        else:
+            fresh_success = nominal.success
         pose = moved_pose(rng)
         started = time.perf_counter()
-        again = mission.replan(nominal, frames={"operator": pose}, prefix=prefix)
+        again = problem.solve(frames={"operator": pose}, prefix=prefix, warm=nominal)
         resolves.append(time.perf_counter() - started)
         verified = float(mission.robustness(again.trajectory, frames={"operator": pose}))
         kept = table_states(compiled, again.trajectory)[0][:, : j + 1]
+        bound = reachable_bound(compiled.with_poses({"operator": pose}),
+                                MultirotorModel(compiled, problem.options), prefix)
         rows.append({"repeat": index, "scratch_s": scratch[-1], "scratch_success":
-                     fresh.success, "resolve_s": resolves[-1], "success": again.success,
+                     fresh_success, "resolve_s": resolves[-1], "success": again.success,
                      "verified_new_pose": verified, "robustness": again.robustness,
-                     "iterations": again.iterations, "solves": again.solves,
+                     "prefix_bound": bound, "iterations": again.iterations,
+                     "solves": again.solves, "build_s": again.build_time,
+                     "status": again.status,
+                     "capped": again.status == "Maximum_WallTime_Exceeded",
                      "offset": list(map(float, pose.position[:2])),
+                     "yaw_deg": float(np.degrees(np.arctan2(pose.rotation[1, 0],
+                                                            pose.rotation[0, 0]))),
                      "prefix_kept": bool(np.array_equal(kept, prefix.states))})
         print(json.dumps(rows[-1]))
     sweep = []
     for settings in ({"kappa": 0.25}, {"energy_weight": 0.25}):
         started = time.perf_counter()
-        cell = plan_mission(compiled, **settings)
-        sweep.append({**settings, "s": time.perf_counter() - started,
-                      "success": cell.success, "robustness": cell.robustness})
+        cell = plan_mission(compiled, **settings, options={"reuse_nlp": True})
+        sweep.append({**settings, "how": "plan_mission reuse_nlp",
+                      "s": time.perf_counter() - started, "success": cell.success,
+                      "robustness": cell.robustness})
+        print(json.dumps(sweep[-1]))
+        started = time.perf_counter()
+        cell = problem.solve(warm=nominal, **settings)
+        sweep.append({**settings, "how": "MissionProblem.solve warm",
+                      "s": time.perf_counter() - started, "success": cell.success,
+                      "robustness": cell.robustness})
         print(json.dumps(sweep[-1]))
     median_scratch = float(np.median(scratch))
+    reuse = [c["s"] for c in sweep if c["how"] == "plan_mission reuse_nlp"]
+    warm = [c["s"] for c in sweep if c["how"] == "MissionProblem.solve warm"]
     figures = {
-        "repeats": repeats, "seed": seed, "prefix_s": PREFIX_S,
+        "repeats": repeats, "seed": seed, "prefix_s": PREFIX_S, "cap_s": cap,
+        "cap_ratio": cap_ratio,
         "scratch_median_s": median_scratch, "scratch_max_s": float(np.max(scratch)),
         "resolve_median_s": float(np.median(resolves)), "resolve_max_s": float(np.max(resolves)),
         "resolve_median_ratio": float(np.median(resolves)) / median_scratch,
         "resolve_max_ratio": float(np.max(resolves)) / median_scratch,
+        "verified": sum(r["verified_new_pose"] >= nominal.kappa - KAPPA_TOLERANCE
+                        for r in rows),
         "verified_fraction": float(np.mean([r["verified_new_pose"] >= nominal.kappa
                                             - KAPPA_TOLERANCE for r in rows])),
-        "sweep_cell_median_s": float(np.median([c["s"] for c in sweep])),
-        "sweep_cell_ratio": float(np.median([c["s"] for c in sweep])) / median_scratch,
+        "capped": sum(r["capped"] for r in rows),
+        "iterations_median": float(np.median([r["iterations"] for r in rows])),
+        "sweep_cell_median_s": float(np.median(reuse)),
+        "sweep_cell_ratio": float(np.median(reuse)) / median_scratch,
+        "sweep_cell_warm_median_s": float(np.median(warm)),
+        "sweep_cell_warm_ratio": float(np.median(warm)) / median_scratch,
         "targets": {"resolve_median_ratio": TARGET_MEDIAN_RATIO,
                     "resolve_max_ratio": TARGET_MAX_RATIO,
                     "sweep_cell_ratio": TARGET_SWEEP_RATIO},
+        "machine": platform.platform(),
         "rows": rows, "sweep": sweep,
     }
     print(json.dumps({k: v for k, v in figures.items() if k not in ("rows", "sweep")}))
@@ -108,9 +151,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--cap-ratio", type=float, default=CAP_RATIO,
+                        help="each re-plan NLP's wall-clock cap, x the first plan from scratch")
     parser.add_argument("--out", type=Path, default=OUT)
     arguments = parser.parse_args()
-    run(arguments.repeats, arguments.seed, arguments.out)
+    run(arguments.repeats, arguments.seed, arguments.out, arguments.cap_ratio)
 
 
 if __name__ == "__main__":

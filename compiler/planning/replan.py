@@ -92,7 +92,7 @@ class MissionProblem:
             if moved is not None:
                 # the regions in the moved frame see the old plan as before; the choices
                 # are read again on it (the old plan's miss the samples the new poses make
-                # critical: kept, the first solve verified short on 3 of 5 seeded moves)
+                # critical: kept, the first solve verified short on 4 of 4 seeded moves)
                 j = 0 if prefix is None else prefix.steps
                 junction = model.x0 if prefix is None else prefix.states[:, j]
                 states = carried_states(states, *moved, j, round(BLEND_S / mission.step),

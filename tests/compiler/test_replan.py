@@ -177,3 +177,14 @@ def test_a_replan_cut_short_by_its_cap_is_a_success_when_it_verifies_a_plan_is_n
     assert not fresh.success
     assert fresh.message.startswith("solver status Maximum_Iterations_Exceeded: not "
                                     "converged, although what it found verifies")
+
+
+def test_a_replan_solves_to_replan_tol_and_a_plan_to_tol(mission):
+    from stlmission.compiler.planning.options import PlannerOptions
+    from stlmission.compiler.planning.transcribe import ipopt_options
+
+    problem = mission_problem(mission.compiled, {"replan_tol": 1e-6})
+    assert ipopt_options("exact", problem.options)["tol"] == 1e-6
+    assert ipopt_options("exact", PlannerOptions())["tol"] == 1e-8
+    with pytest.raises(PlanningError, match="planner option 'replan_tol' takes a number > 0"):
+        mission_problem(mission.compiled, {"replan_tol": 0.0})

@@ -31,11 +31,6 @@ from stlmission.compiler.semantics.casadi_margins import (
 from stlmission.compiler.vehicles.dynamics import continuous_dynamics
 
 CACHE_SIZE = 16  # built NLPs kept per process
-# a re-plan starts IPOPT near the last solution: its multipliers, barely pushed off the
-# bounds, and a small barrier parameter
-WARM_IPOPT_OPTIONS = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
-                      "warm_start_slack_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6,
-                      "mu_init": 1e-4}
 
 
 def structure_key(mission: CompiledMission, options: PlannerOptions) -> tuple:
@@ -80,18 +75,16 @@ class ExactNlp:
         p = casadi.vertcat(weight, *(casadi.vec(poses[name]) for name in self.frame_names))
         g = casadi.vertcat(dynamics, final, margins - t)
         self.nlp = {"x": w, "f": objective, "g": g, "p": p}
-        self.solver = self._solver({})
-        self.warm_solver: casadi.Function | None = None  # built at the first warm solve
-        self.multipliers: tuple[np.ndarray, np.ndarray] | None = None  # of the last solve
+        self.solver = self._solver()
         self.margin_values = casadi.Function(
             "margin_values", [X, *(poses[name] for name in self.frame_names)], [margins])
         self.build_time = time.perf_counter() - started
 
-    def _solver(self, warm: dict) -> casadi.Function:
+    def _solver(self) -> casadi.Function:
         from stlmission.compiler.planning.transcribe import ipopt_options
 
         return casadi.nlpsol("exact_planner", "ipopt", self.nlp, {
-            "print_time": False, "ipopt": {**ipopt_options("exact", self.options), **warm}})
+            "print_time": False, "ipopt": ipopt_options("exact", self.options)})
 
     def _margins(self, mission: CompiledMission, X: casadi.MX, poses: dict[str, casadi.MX],
                  choices: tuple[AtomChoice, ...]) -> casadi.MX:
@@ -133,14 +126,9 @@ class ExactNlp:
         numeric = np.array(self.margin_values(states, *poses)).ravel()
         t_init = max(float(numeric.min()) if numeric.size else request.kappa, request.kappa)
         weight = max(request.energy_weight, options.tie_break_weight)
-        solver, warm = self.solver, {}
-        if request.warm_multipliers and self.multipliers is not None:
-            if self.warm_solver is None:
-                self.warm_solver = self._solver(WARM_IPOPT_OPTIONS)
-            solver = self.warm_solver
-            warm = {"lam_x0": self.multipliers[0], "lam_g0": self.multipliers[1]}
+        solver = self.solver
         started = time.perf_counter()
-        out = solver(**warm,
+        out = solver(
             x0=np.concatenate([states.ravel(order="F"), inputs.ravel(order="F"), [t_init]]),
             p=np.concatenate([[weight], *(np.array(pose).ravel(order="F") for pose in poses)]),
             lbx=np.concatenate([lbx.ravel(order="F"), lbu.ravel(order="F"), [request.kappa]]),
@@ -151,7 +139,6 @@ class ExactNlp:
                                 np.full(self.margin_count, np.inf)]))
         solve_time = time.perf_counter() - started
         stats = solver.stats()
-        self.multipliers = (np.array(out["lam_x"]).ravel(), np.array(out["lam_g"]).ravel())
         sol = np.array(out["x"]).ravel()
         states = sol[: nx * (N + 1)].reshape((nx, N + 1), order="F")
         inputs = sol[nx * (N + 1): nx * (N + 1) + nu * N].reshape((nu, N), order="F")

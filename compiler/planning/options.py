@@ -42,7 +42,6 @@ class PlannerOptions:
     # plans from scratch: the literal handover mission verified 0.40 rebuilt, failed reused
     reuse_nlp: bool = False
     max_wall_time: float = 0.0  # [s] IPOPT's wall-clock limit per NLP solve (0: none)
-    warm_multipliers: bool = False  # a re-plan also starts from IPOPT's last multipliers
     tol: float = 1e-8  # IPOPT's convergence tolerance of the exact method's NLP
     # `tol` of a re-plan's NLP: its verification decides, not the optimum's last digits
     replan_tol: float = 1e-5

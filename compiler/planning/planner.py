@@ -139,7 +139,7 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
     MILP's choices) tried once when the rounds from ``guess`` do not reach kappa.
     ``rounds``: the exact method's NLP solves at most (default: the options').
     ``choices``: the first round's discrete choices (a re-plan's: the warm plan's, so its
-    built NLP and IPOPT's multipliers are reused), solved warm; None: read on ``guess``.
+    built NLP is reused), solved warm; None: read on ``guess``.
     ``accept_verified``: a trajectory whose verification reaches kappa is a success even
     when IPOPT stopped before converging (at its iteration or wall-clock cap): a re-plan's,
     whose promise is the verified robustness, not the optimum.
@@ -162,14 +162,10 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
         round_index += 1
         # the discrete choices: the exact method's decomposition, and the multirotor smooth
         # method's kappa floor (option smooth_floor)
-        # IPOPT's last multipliers as well as the warm plan's trajectory (option
-        # warm_multipliers): measured slower on moved poses, so off by default
-        warm = choices is not None and settings.warm_multipliers
         if choices is None:
             choices = tuple(atom_choices(mission, states, table, model.choice_signals(
                 states, model.zero_inputs() if inputs is None else inputs)))
-        result = model.solve(replace(request.warm(states, inputs, choices, floor),
-                                     warm_multipliers=warm))
+        result = model.solve(request.warm(states, inputs, choices, floor))
         result_choices, choices = choices, None
         solves += 1
         iterations += result.iterations

@@ -30,8 +30,6 @@ class SolveRequest:
     choices: tuple[AtomChoice, ...] = ()
     options: PlannerOptions = field(default_factory=PlannerOptions)
     prefix: Prefix | None = None  # samples 0..j fixed (None: only x_0, the mission's start)
-    # start IPOPT from the built NLP's last multipliers (a re-plan of a similar problem)
-    warm_multipliers: bool = False
 
     def warm(self, states: np.ndarray, inputs: np.ndarray | None,
              choices: tuple[AtomChoice, ...], kappa: float) -> SolveRequest:

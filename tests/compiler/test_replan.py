@@ -9,7 +9,6 @@ import pytest
 from stlmission import Prefix
 from stlmission.compiler.language.errors import PlanningError
 from stlmission.compiler.planning.choices import Guess
-from stlmission.compiler.planning.exact_nlp import exact_nlp
 from stlmission.compiler.planning.multirotor_trajectory import table_states
 from stlmission.compiler.planning.planner import plan_mission
 from stlmission.compiler.planning.replan import mission_problem
@@ -54,19 +53,6 @@ def test_a_flown_trajectory_table_is_a_warm_start(mission, plan):
     assert again.success
     assert again.robustness == pytest.approx(plan.robustness, abs=0.01)
     assert again.prefix_steps == 20
-
-
-@pytest.mark.parametrize("multipliers", [False, True])
-def test_warm_multipliers_is_the_option_that_starts_ipopt_from_its_last_multipliers(
-        mission, plan, multipliers):
-    problem = mission_problem(mission.compiled, {"warm_multipliers": multipliers})
-    problem.solve(warm=plan)  # the NLP's first solve: no multipliers yet
-    again = problem.solve(warm=plan)
-    assert again.success
-    assert again.robustness == pytest.approx(plan.robustness, abs=0.01)
-    built = exact_nlp(mission.compiled, problem.options, again.choices)[0]
-    # the second IPOPT instance, started from the multipliers, exists only when asked for
-    assert (built.warm_solver is not None) == multipliers
 
 
 def test_plan_records_its_frames_and_prefix(plan):

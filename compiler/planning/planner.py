@@ -132,14 +132,17 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
                started: float, guess_elsewhere: bool = False, prefix: Prefix | None = None,
                guesses: Callable[[], Guess] | None = None,
                choices: tuple[AtomChoice, ...] | None = None,
-               rounds: int | None = None) -> Plan:
+               rounds: int | None = None, accept_verified: bool = False) -> Plan:
     """The NLP rounds of one plan from ``guess``, verified against ``mission``'s poses.
 
     ``prefix``: samples 0..j fixed (already flown). ``guesses``: a fresh warm start (the
     MILP's choices) tried once when the rounds from ``guess`` do not reach kappa.
     ``rounds``: the exact method's NLP solves at most (default: the options').
     ``choices``: the first round's discrete choices (a re-plan's: the warm plan's, so its
-    built NLP and IPOPT's multipliers are reused), solved warm; None: read on ``guess``.
+    built NLP is reused), solved warm; None: read on ``guess``.
+    ``accept_verified``: a trajectory whose verification reaches kappa is a success even
+    when IPOPT stopped before converging (at its iteration or wall-clock cap): a re-plan's,
+    whose promise is the verified robustness, not the optimum.
     """
     flown = None if prefix is None else prefix.states
     states, inputs = guess.states, guess.inputs
@@ -159,14 +162,10 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
         round_index += 1
         # the discrete choices: the exact method's decomposition, and the multirotor smooth
         # method's kappa floor (option smooth_floor)
-        # IPOPT's last multipliers as well as the warm plan's trajectory (option
-        # warm_multipliers): measured slower on moved poses, so off by default
-        warm = choices is not None and settings.warm_multipliers
         if choices is None:
             choices = tuple(atom_choices(mission, states, table, model.choice_signals(
                 states, model.zero_inputs() if inputs is None else inputs)))
-        result = model.solve(replace(request.warm(states, inputs, choices, floor),
-                                     warm_multipliers=warm))
+        result = model.solve(request.warm(states, inputs, choices, floor))
         result_choices, choices = choices, None
         solves += 1
         iterations += result.iterations
@@ -196,8 +195,11 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
             states, inputs, table = best[1][2], best[0].inputs, best[1][3]
     result, (rho, smooth, simulated, table) = best
     margins = mission_margins(mission, table)
-    success = bool(result.success and rho >= kappa - KAPPA_TOLERANCE)
-    message = _message(result, rho, kappa, margins, guess) if not success else "verified"
+    verified = rho >= kappa - KAPPA_TOLERANCE
+    success = bool((result.success or accept_verified) and verified)
+    message = "verified" if result.success and verified else (
+        f"verified; solver status {result.status}: stopped before converging"
+        if success else _message(result, rho, kappa, margins, guess))
     stats = model.summary(simulated, result.inputs)
     return Plan(
         method=method, status=result.status, success=success, message=message,

@@ -14,6 +14,7 @@ import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.language.errors import PlanningError
+from stlmission.compiler.planning.carried import BLEND_S, carried_states, moved_frame
 from stlmission.compiler.planning.choices import Guess
 from stlmission.compiler.planning.multirotor_model import MultirotorModel
 from stlmission.compiler.planning.multirotor_trajectory import table_states
@@ -26,11 +27,12 @@ from stlmission.compiler.planning.planner import (
 )
 from stlmission.compiler.planning.prefix import Prefix
 from stlmission.compiler.planning.request import SolveRequest, SolveResult
-from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.compiler.semantics.signals import PLANNED_KINDS
 from stlmission.compiler.semantics.trajectory import prefix_robustness_bound
 
 __all__ = ["MissionProblem", "Prefix", "mission_problem", "replan"]
+
 
 
 class MissionProblem:
@@ -39,8 +41,12 @@ class MissionProblem:
 
     def __init__(self, mission: CompiledMission,
                  options: PlannerOptions | Mapping[str, Any] | None = None):
-        # a re-plan always solves on the built NLP (`exact_nlp`): that is its point
-        self.options = replace(checked_options(mission, options), reuse_nlp=True)
+        # a re-plan always solves on the built NLP (`exact_nlp`): that is its point; to
+        # replan_tol (IPOPT still holds the constraints to constr_viol_tol 1e-4), which cut
+        # the iterations on seeded moves from 21-39 to 9-39 (its verification decides;
+        # 1e-4 re-planned a moved pose at 0.564 where a plan from scratch reaches 0.599)
+        settings = checked_options(mission, options)
+        self.options = replace(settings, reuse_nlp=True, tol=settings.replan_tol)
         if mission.vehicle_kind in PLANNED_KINDS:
             raise PlanningError(f"re-planning needs a multirotor mission; '{mission.name}' "
                                 f"has a {mission.vehicle_kind} vehicle")
@@ -59,7 +65,9 @@ class MissionProblem:
         trajectory table such as the one being flown; default: the last verified solution;
         none: the point-mass MILP). The plan's samples 0..j equal the
         prefix; it is verified by exact robustness against ``frames``; ``success`` is False
-        (with a message) when it does not reach kappa. PlanningError for bad input only."""
+        (with a message) when it does not reach kappa, and True when the verification does
+        although IPOPT stopped at a cap (the message says so). PlanningError for bad input
+        only."""
         started = time.perf_counter()
         spec = self.mission.plan
         kappa = spec.kappa if kappa is None else float(kappa)
@@ -79,7 +87,18 @@ class MissionProblem:
             table = warm if isinstance(warm, pd.DataFrame) else warm.trajectory
             choices = None if isinstance(warm, pd.DataFrame) else warm.choices or None
             states, inputs = table_states(mission, table)
-            guess = Guess(states, "previous plan", inputs=inputs)
+            source = "previous plan"
+            moved = moved_frame(self.warm_poses(warm), mission.poses)
+            if moved is not None:
+                # the regions in the moved frame see the old plan as before; the choices
+                # are read again on it (the old plan's miss the samples the new poses make
+                # critical: kept, the first solve verified short on 4 of 4 seeded moves)
+                j = 0 if prefix is None else prefix.steps
+                junction = model.x0 if prefix is None else prefix.states[:, j]
+                states = carried_states(states, *moved, j, round(BLEND_S / mission.step),
+                                        junction)
+                source, choices = "previous plan, carried with the moved frame", None
+            guess = Guess(states, source, inputs=inputs)
             fresh = lambda: model.guess(flown)  # noqa: E731
         bound = reachable_bound(mission, model, prefix)
         rounds = None
@@ -88,7 +107,8 @@ class MissionProblem:
             rounds, fresh, solver = 1, None, Unsolved(model)
         plan = solve_plan(mission, solver, "exact", w, kappa, spec.smoothing,
                           with_prefix(guess, prefix), self.options, started,
-                          prefix=prefix, guesses=fresh, choices=choices, rounds=rounds)
+                          prefix=prefix, guesses=fresh, choices=choices, rounds=rounds,
+                          accept_verified=True)
         if bound < kappa:
             plan = replace(plan, message=f"{plan.message}; the start and the flown prefix "
                                          f"bound the robustness by {bound:.4f} < kappa "
@@ -96,6 +116,18 @@ class MissionProblem:
         if plan.success:
             self.last = plan
         return plan
+
+    def warm_poses(self, warm: Plan | pd.DataFrame) -> dict[str, FramePose]:
+        """The frame poses a warm start was planned for: a plan's own; for a table, the
+        last solution's when it is that solution's trajectory, else the nominal poses."""
+        if isinstance(warm, pd.DataFrame):
+            if self.last is None or warm is not self.last.trajectory:
+                return dict(self.mission.poses)
+            warm = self.last
+        if not warm.frames:
+            return dict(self.mission.poses)
+        return {name: FramePose(np.array(pose[:3], float), rotation_matrix(*pose[3:]))
+                for name, pose in warm.frames.items()}
 
 
 class Unsolved:

@@ -77,18 +77,22 @@ class ClockedProblem:
 
 @dataclass(frozen=True)
 class AimedGusts:
-    """The ranges of the aimed gust family (one step gust per seed).
+    """The ranges of the aimed gust family: up to ``count`` step gusts per seed.
 
-    A seed picks a *target*: one of the monitor's check times (multiples of T_e after the
-    plan's start) at which the plan's own rho_hat_crit is at most ``margin_max`` [m]; the
-    gust pushes from the plan's position there toward the nearest critical boundary (the
-    horizontal part of -grad rho_hat_crit, turned by at most ``spread`` [rad]) with a force
-    in [``force_min``, ``force_max``] [N], starting ``lead`` [s] before the target (the
-    tracking error peaks about 0.5 s after a step gust's onset) and lasting ``duration``
-    [s]. The forces stay below the vehicle's steady lateral authority (35.5 N tilted by up
-    to 1 rad, `lateral_authority`): every gust can be rejected by some controller.
+    Each gust has a *target*: one of the monitor's check times (multiples of T_e after the
+    plan's start) at which the plan's own rho_hat_crit is at most ``margin_max`` [m], at
+    least ``separation`` [s] from the other gusts' targets (so that each gust meets a
+    vehicle back on its plan). It pushes from the plan's position there toward the nearest
+    critical boundary (the horizontal part of -grad rho_hat_crit, turned by at most
+    ``spread`` [rad]) with a force in [``force_min``, ``force_max``] [N], starting ``lead``
+    [s] before the target (the tracking error peaks about 0.5 s after a step gust's onset)
+    and lasting ``duration`` [s]. The forces stay below the vehicle's steady lateral
+    authority (35.5 N tilted by up to 1 rad, `lateral_authority`): every gust can be
+    rejected by some controller.
     """
 
+    count: int = 3
+    separation: float = 4.0
     force_min: float = 28.0
     force_max: float = 34.0
     lead_min: float = 0.4
@@ -131,31 +135,37 @@ def toward_boundary(position: np.ndarray, critical: CriticalSet,
     return -gradient / norm
 
 
-def aimed_gust(seed: int, plan: pd.DataFrame, critical: CriticalSet,
-               frames: dict[str, FramePose], period: float,
-               ranges: AimedGusts = AimedGusts()) -> Disturbances:
+def aimed_gusts(seed: int, plan: pd.DataFrame, critical: CriticalSet,
+                frames: dict[str, FramePose], period: float,
+                ranges: AimedGusts = AimedGusts()) -> Disturbances:
     """Seed ``seed`` of the aimed gust family (`AimedGusts`) on ``plan``; ``period`` is the
     monitor's T_e [s].
 
     Raises:
         ValueError: The plan's margin never comes down to ``ranges.margin_max``.
     """
-    targets = target_times(plan, critical, frames, period, ranges.margin_max)
-    if not targets.size:
+    candidates = target_times(plan, critical, frames, period, ranges.margin_max)
+    if not candidates.size:
         raise ValueError(f"the plan's rho_hat_crit never falls to {ranges.margin_max} m at a "
                          "check: no gust can be aimed")
     rng = np.random.default_rng(seed)
-    target = float(rng.choice(targets))
-    direction = toward_boundary(plan_positions(plan, np.array([target]))[0], critical, frames)
-    turn = rng.uniform(-ranges.spread, ranges.spread)
-    cos, sin = math.cos(turn), math.sin(turn)
-    direction = np.array([cos * direction[0] - sin * direction[1],
-                          sin * direction[0] + cos * direction[1], 0.0])
-    force = rng.uniform(ranges.force_min, ranges.force_max) * direction
-    start = max(0.0, target - rng.uniform(ranges.lead_min, ranges.lead_max))
-    duration = float(rng.uniform(ranges.duration_min, ranges.duration_max))
-    gust = Gust((float(force[0]), float(force[1]), 0.0), round(start, 6), duration)
-    return Disturbances(gusts=[gust], sources=[f"aimed_gust(seed={seed}, target={target:g} s)"])
+    targets: list[float] = []
+    for candidate in rng.permutation(candidates):
+        if len(targets) < ranges.count and all(
+                abs(candidate - t) >= ranges.separation for t in targets):
+            targets.append(float(candidate))
+    gusts = []
+    for target in sorted(targets):
+        normal = toward_boundary(plan_positions(plan, np.array([target]))[0], critical, frames)
+        turn = rng.uniform(-ranges.spread, ranges.spread)
+        cos, sin = math.cos(turn), math.sin(turn)
+        force = rng.uniform(ranges.force_min, ranges.force_max) * np.array(
+            [cos * normal[0] - sin * normal[1], sin * normal[0] + cos * normal[1]])
+        start = max(0.0, target - rng.uniform(ranges.lead_min, ranges.lead_max))
+        gusts.append(Gust((float(force[0]), float(force[1]), 0.0), round(start, 6),
+                          float(rng.uniform(ranges.duration_min, ranges.duration_max))))
+    return Disturbances(gusts=gusts, sources=[
+        f"aimed_gusts(seed={seed}, targets={', '.join(f'{t:g}' for t in sorted(targets))} s)"])
 
 
 def solve_row(seed: int, event: Event, timing: tuple[float, float, float], flight: Flight,
@@ -185,10 +195,11 @@ def solve_row(seed: int, event: Event, timing: tuple[float, float, float], fligh
     }
 
 
-def gust_ends_in_recovery(gust: Gust, events: list[Event]) -> bool:
-    """The gust stopped while a recovery planned against its force was being flown."""
-    end = gust.start + gust.duration
-    return any(not e.fallback and e.t_start <= end < e.t_reconnect for e in events)
+def gust_ends_in_recovery(gusts: list[Gust], events: list[Event]) -> bool:
+    """A gust stopped while a recovery (planned against the force of its trigger) was
+    being flown."""
+    return any(not e.fallback and e.t_start <= gust.start + gust.duration < e.t_reconnect
+               for gust in gusts for e in events)
 
 
 @dataclass(frozen=True)
@@ -224,7 +235,7 @@ def fly_set(label: str, plan: pd.DataFrame, lookahead: float | None,
     rows: list[dict[str, Any]] = []
     seed = 0
     while len(rows) < solves and seed < max_flights:
-        gusts = aimed_gust(seed, plan, critical, frames, config.monitor.T_e, ranges)
+        gusts = aimed_gusts(seed, plan, critical, frames, config.monitor.T_e, ranges)
         first = len(problem.timings)
         flight = simulate(mission.compiled, plan, gusts, seed, config,
                           replanner=problem)  # type: ignore[arg-type]  # a timed RecoveryProblem
@@ -235,21 +246,24 @@ def fly_set(label: str, plan: pd.DataFrame, lookahead: float | None,
                                  f"{len(timings)} solves timed")
         rows += [solve_row(seed, e, timing, flight, critical, frames, config)
                  for e, timing in zip(events, timings, strict=True)]
-        gust = gusts.gusts[0]
         summary = flight.summary
         flights.append({
-            "seed": seed, "gust_force_n": float(np.linalg.norm(gust.force)),
-            "gust_direction_deg": math.degrees(math.atan2(gust.force[1], gust.force[0])),
-            "gust_start_s": gust.start, "gust_duration_s": gust.duration,
+            "seed": seed,
+            "gust_forces_n": [float(np.linalg.norm(g.force)) for g in gusts.gusts],
+            "gust_directions_deg": [math.degrees(math.atan2(g.force[1], g.force[0]))
+                                    for g in gusts.gusts],
+            "gust_starts_s": [g.start for g in gusts.gusts],
+            "gust_durations_s": [g.duration for g in gusts.gusts],
             "solves": len(events), "fallbacks": sum(e.fallback for e in events),
             "status": summary["status"], "min_rho_hat": summary["min_rho_hat"],
             "collisions": summary["collisions"],
             "mission_robustness": summary["mission_robustness"],
-            "gust_ends_in_recovery": gust_ends_in_recovery(gust, events),
+            "gust_ends_in_recovery": gust_ends_in_recovery(gusts.gusts, events),
         })
         times = " ".join(f"{1e3 * e.solve_time:.0f}" for e in events)
-        print(f"{label:>5} seed {seed:3d}: {np.linalg.norm(gust.force):4.1f} N at "
-              f"{gust.start:5.2f} s for {gust.duration:.2f} s: {len(events)} solves "
+        pushes = ", ".join(f"{np.linalg.norm(g.force):.1f} N at {g.start:.2f} s for "
+                           f"{g.duration:.2f} s" for g in gusts.gusts)
+        print(f"{label:>5} seed {seed:3d}: {pushes}: {len(events)} solves "
               f"({flights[-1]['fallbacks']} fallbacks) [{times}] ms, min rho_hat "
               f"{summary['min_rho_hat']:.3f} m, {summary['status']}", flush=True)
         seed += 1

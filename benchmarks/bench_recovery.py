@@ -190,6 +190,7 @@ def solve_row(seed: int, event: Event, timing: tuple[float, float, float], fligh
         "wall_ms": 1e3 * timing[1], "solver_wall_ms": 1e3 * timing[2],
         "iterations": event.iterations,
         "status": event.status, "fallback": event.fallback,
+        "solver_failed": not event.success,
         "keeps_kappa": bool(not event.fallback and event.rho_hat_after >= kappa - 1e-6),
         "keeps_kappa_after_ramp": bool(not event.fallback and after_ramp >= kappa - 1e-6),
     }
@@ -304,6 +305,7 @@ def set_figures(flights: list[dict[str, Any]], rows: list[dict[str, Any]], kappa
         "keeps_kappa": sum(r["keeps_kappa"] for r in solved),
         "keeps_kappa_after_ramp": sum(r["keeps_kappa_after_ramp"] for r in solved),
         "fallbacks": sum(r["fallback"] for r in rows),
+        "fallbacks_solver_failed": sum(r["fallback"] and r["solver_failed"] for r in rows),
         "intrusions": sum(f["min_rho_hat"] < 0.0 for f in flights),
         "intrusions_without_trigger": sum(f["min_rho_hat"] < 0.0 and not f["solves"]
                                           for f in flights),
@@ -316,6 +318,26 @@ def set_figures(flights: list[dict[str, Any]], rows: list[dict[str, Any]], kappa
         "min_rho_hat": float(min(f["min_rho_hat"] for f in flights)) if flights else None,
         "missions_satisfied": sum(bool(f["mission_robustness"] > 0.0) for f in flights),
     }
+
+
+def same_seeds(sets: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """The sets on the seeds both flew (the same gusts): per set, flights with an
+    intrusion, collisions, missions satisfied, and the median and least of the flights'
+    least rho_hat_crit [m]."""
+    count = min(len(figures["flights_per_run"]) for figures in sets.values())
+    out: dict[str, Any] = {"flights": count}
+    for name, figures in sets.items():
+        flights = figures["flights_per_run"][:count]
+        least = np.array([f["min_rho_hat"] for f in flights])
+        out[name] = {
+            "intrusions": int(np.sum(least < 0.0)),
+            "collisions": int(sum(f["collisions"] for f in flights)),
+            "missions_satisfied": sum(bool(f["mission_robustness"] > 0.0) for f in flights),
+            "min_rho_hat_median": float(np.median(least)) if count else None,
+            "min_rho_hat": float(least.min()) if count else None,
+            "solves": sum(f["solves"] for f in flights),
+        }
+    return out
 
 
 def run(solves: int = 50, out: Path = OUT, max_flights: int = 400,
@@ -362,6 +384,7 @@ def run(solves: int = 50, out: Path = OUT, max_flights: int = 400,
         "load_average_after": list(os.getloadavg()),
         "machine": platform.platform(),
         **sets,
+        "same_seeds": same_seeds(sets),
     }
     checks = Checks()
     checks.require("plan_verified", planned.success, planned.message)
@@ -372,6 +395,7 @@ def run(solves: int = 50, out: Path = OUT, max_flights: int = 400,
     checks.require("paper_set_triggers_on_paper_conditions_only", not foreign,
                    f"reasons {foreign}")
     print(summary_table(sets))
+    print("same seeds:", json.dumps(result["same_seeds"]))
     print(json.dumps({name: {k: v for k, v in figures.items() if not k.endswith("_per_run")}
                       for name, figures in sets.items()}, indent=2))
     return finish(out, result, checks)
@@ -409,14 +433,41 @@ def main() -> None:
                         help="judge the budget t_c on the solve's CPU time (default: a "
                              "shared machine stretches wall-clock time) or on wall-clock "
                              "time, as `stlmission simulate` does")
+    parser.add_argument("--family", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a range of the aimed gust family (AimedGusts), e.g. "
+                             "duration_min=4")
     parser.add_argument("--workers", type=int, default=1,
                         help="2: fly the two sets in two processes at once")
     parser.add_argument("--out", type=Path, default=OUT)
     arguments = parser.parse_args()
     settings = dict(item.split("=", 1) for item in arguments.runtime)
+    try:
+        ranges = family_ranges(dict(item.partition("=")[::2] for item in arguments.family))
+    except ValueError as error:
+        parser.error(str(error))
     run(arguments.solves, arguments.out, arguments.max_flights, settings, arguments.clock,
-        arguments.workers)
+        arguments.workers, ranges)
 
 
-if __name__ == "__main__":
-    main()
+def family_ranges(overrides: dict[str, str]) -> AimedGusts:
+    """`AimedGusts` with ``overrides`` (field name -> number as text).
+
+    Raises:
+        ValueError: A name is no field, a value no number, or a ``*_min`` above its
+            ``*_max``.
+    """
+    fields = {f.name: f.type for f in dataclasses.fields(AimedGusts)}
+    changes: dict[str, float | int] = {}
+    for key, text in overrides.items():
+        if key not in fields:
+            raise ValueError(f"--family {key}: no such range; ranges are {', '.join(fields)}")
+        try:
+            changes[key] = int(text) if fields[key] == "int" else float(text)
+        except ValueError:
+            raise ValueError(f"--family {key}={text}: expected a number") from None
+    ranges = dataclasses.replace(AimedGusts(), **changes)
+    for name in ("force", "lead", "duration"):
+        low, high = getattr(ranges, f"{name}_min"), getattr(ranges, f"{name}_max")
+        if low > high:
+            raise ValueError(f"--family: {name}_min ({low:g}) is above {name}_max ({high:g})")
+    return ranges

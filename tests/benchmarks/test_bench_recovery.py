@@ -15,8 +15,10 @@ from benchmarks.bench_recovery import (
     AimedGusts,
     ClockedProblem,
     aimed_gusts,
+    family_ranges,
     plan_positions,
     run,
+    same_seeds,
     set_figures,
     target_times,
     toward_boundary,
@@ -119,6 +121,29 @@ def test_the_family_and_the_shipped_gust_are_within_the_vehicle_s_authority(miss
     assert all(np.linalg.norm(g.force) < authority for g in shipped.gusts)
 
 
+def test_family_overrides_are_checked():
+    assert family_ranges({"duration_min": "4", "duration_max": "5", "count": "2"}) == \
+        AimedGusts(count=2, duration_min=4.0, duration_max=5.0)
+    with pytest.raises(ValueError, match="--family durat: no such range"):
+        family_ranges({"durat": "4"})
+    with pytest.raises(ValueError, match="--family lead_min=soon: expected a number"):
+        family_ranges({"lead_min": "soon"})
+    with pytest.raises(ValueError, match=r"duration_min \(4\) is above duration_max \(2.5\)"):
+        family_ranges({"duration_min": "4"})
+
+
+def test_same_seeds_compares_the_flights_both_sets_flew():
+    paper = {"flights_per_run": [flight_row(0, 1, -0.2, collisions=1), flight_row(1, 0, 0.3),
+                                 flight_row(2, 2, 0.1)]}
+    ours = {"flights_per_run": [flight_row(0, 3, 0.05), flight_row(1, 2, 0.25)]}
+    compared = same_seeds({"paper": paper, "ours": ours})
+    assert compared["flights"] == 2
+    assert compared["paper"] == {"intrusions": 1, "collisions": 1, "missions_satisfied": 1,
+                                 "min_rho_hat_median": pytest.approx(0.05),
+                                 "min_rho_hat": -0.2, "solves": 1}
+    assert compared["ours"]["intrusions"] == 0 and compared["ours"]["solves"] == 5
+
+
 def test_an_unknown_clock_is_refused():
     with pytest.raises(ValueError, match="clock: expected one of"):
         ClockedProblem(None, "sundial")  # type: ignore[arg-type]
@@ -136,7 +161,8 @@ def solve_row(seed: int, ms: float, fallback: bool, keeps: bool, after_ramp: boo
     return {"seed": seed, "reason": reason, "rho_hat_at_trigger": 0.1,
             "rho_hat_predicted_start": start, "solve_time_ms": ms, "cpu_ms": ms,
             "wall_ms": 2 * ms, "solver_wall_ms": 2 * ms - 1, "iterations": 4,
-            "fallback": fallback, "keeps_kappa": keeps, "keeps_kappa_after_ramp": after_ramp}
+            "fallback": fallback, "solver_failed": fallback, "keeps_kappa": keeps,
+            "keeps_kappa_after_ramp": after_ramp}
 
 
 def test_set_figures_by_hand():
@@ -152,7 +178,8 @@ def test_set_figures_by_hand():
     assert figures["cpu_max_ms"] == 30.0 and figures["wall_median_ms"] == 40.0
     assert figures["solve_time_p90_ms"] == pytest.approx(28.0)  # 20 + 0.8 * (30 - 20)
     assert figures["keeps_kappa"] == 1 and figures["keeps_kappa_after_ramp"] == 2
-    assert figures["fallbacks"] == 1 and figures["starting_below_kappa"] == 1
+    assert figures["fallbacks"] == 1 and figures["fallbacks_solver_failed"] == 1
+    assert figures["starting_below_kappa"] == 1
     assert figures["reasons"] == {"robustness": 2, "resume": 1}
     assert figures["intrusions"] == 2 and figures["intrusions_without_trigger"] == 1
     assert figures["collisions"] == 2 and figures["flights_below_kappa"] == 3

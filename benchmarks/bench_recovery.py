@@ -471,3 +471,7 @@ def family_ranges(overrides: dict[str, str]) -> AimedGusts:
         if low > high:
             raise ValueError(f"--family: {name}_min ({low:g}) is above {name}_max ({high:g})")
     return ranges
+
+
+if __name__ == "__main__":
+    main()

@@ -5,6 +5,8 @@ hand-made rows, and (with -m benchmark) a small run whose checks hold."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -130,6 +132,13 @@ def test_family_overrides_are_checked():
         family_ranges({"lead_min": "soon"})
     with pytest.raises(ValueError, match=r"duration_min \(4\) is above duration_max \(2.5\)"):
         family_ranges({"duration_min": "4"})
+
+
+def test_the_script_refuses_an_unknown_range_before_flying():
+    done = subprocess.run([sys.executable, "-m", "benchmarks.bench_recovery", "--family",
+                           "durat=4"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert "--family durat: no such range; ranges are count, separation" in done.stderr
 
 
 def test_same_seeds_compares_the_flights_both_sets_flew():

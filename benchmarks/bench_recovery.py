@@ -220,6 +220,17 @@ class Settings:
         return config if lookahead is None else config.replace(monitor={"lookahead": lookahead})
 
 
+def first_intrusion(table: pd.DataFrame) -> tuple[float | None, str]:
+    """The time [s] of a flight's first recorded sample with rho_hat_crit < 0 and the
+    reference it was tracking then ("nominal", "recovery" or "fallback"); (None, "")
+    when it never intruded."""
+    inside = table["rho_hat"].to_numpy() < 0.0
+    if not inside.any():
+        return None, ""
+    first = int(np.argmax(inside))
+    return float(table["t"].iloc[first]), str(table["segment"].iloc[first])
+
+
 def fly_set(label: str, plan: pd.DataFrame, lookahead: float | None,
             settings: Settings) -> dict[str, Any]:
     """Flies seeds 0, 1, ... of the aimed family on ``plan`` with the monitor's
@@ -248,6 +259,7 @@ def fly_set(label: str, plan: pd.DataFrame, lookahead: float | None,
         rows += [solve_row(seed, e, timing, flight, critical, frames, config)
                  for e, timing in zip(events, timings, strict=True)]
         summary = flight.summary
+        time_in, segment_in = first_intrusion(flight.table)
         flights.append({
             "seed": seed,
             "gust_forces_n": [float(np.linalg.norm(g.force)) for g in gusts.gusts],
@@ -260,6 +272,7 @@ def fly_set(label: str, plan: pd.DataFrame, lookahead: float | None,
             "collisions": summary["collisions"],
             "mission_robustness": summary["mission_robustness"],
             "gust_ends_in_recovery": gust_ends_in_recovery(gusts.gusts, events),
+            "intrusion_time_s": time_in, "intrusion_segment": segment_in,
         })
         times = " ".join(f"{1e3 * e.solve_time:.0f}" for e in events)
         pushes = ", ".join(f"{np.linalg.norm(g.force):.1f} N at {g.start:.2f} s for "
@@ -309,6 +322,11 @@ def set_figures(flights: list[dict[str, Any]], rows: list[dict[str, Any]], kappa
         "intrusions": sum(f["min_rho_hat"] < 0.0 for f in flights),
         "intrusions_without_trigger": sum(f["min_rho_hat"] < 0.0 and not f["solves"]
                                           for f in flights),
+        # which reference the vehicle followed when it first crossed: "nominal" means no
+        # recovery had started yet (the push was faster than T_e + t_c)
+        "intrusions_while_tracking": {kind: sum(f["intrusion_segment"] == kind
+                                                for f in flights)
+                                      for kind in ("nominal", "recovery", "fallback")},
         "flights_below_kappa": sum(f["min_rho_hat"] < kappa for f in flights),
         "collisions": int(sum(f["collisions"] for f in flights)),
         "diverged": sum(f["status"] != "completed" for f in flights),

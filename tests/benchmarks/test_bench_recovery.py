@@ -18,6 +18,7 @@ from benchmarks.bench_recovery import (
     ClockedProblem,
     aimed_gusts,
     family_ranges,
+    first_intrusion,
     plan_positions,
     run,
     same_seeds,
@@ -153,16 +154,25 @@ def test_same_seeds_compares_the_flights_both_sets_flew():
     assert compared["ours"]["intrusions"] == 0 and compared["ours"]["solves"] == 5
 
 
+def test_first_intrusion_names_the_reference_then():
+    table = pd.DataFrame({"t": [0.0, 0.01, 0.02, 0.03], "rho_hat": [0.1, 0.0, -0.01, -0.2],
+                          "segment": ["nominal", "nominal", "recovery", "fallback"]})
+    assert first_intrusion(table) == (0.02, "recovery")
+    assert first_intrusion(table.iloc[:2]) == (None, "")
+
+
 def test_an_unknown_clock_is_refused():
     with pytest.raises(ValueError, match="clock: expected one of"):
         ClockedProblem(None, "sundial")  # type: ignore[arg-type]
 
 
 def flight_row(seed: int, solves: int, min_rho_hat: float, collisions: int = 0,
-               status: str = "completed", ended_in_recovery: bool = False) -> dict:
+               status: str = "completed", ended_in_recovery: bool = False,
+               segment: str = "nominal") -> dict:
     return {"seed": seed, "solves": solves, "fallbacks": 0, "status": status,
             "min_rho_hat": min_rho_hat, "collisions": collisions,
-            "mission_robustness": min_rho_hat, "gust_ends_in_recovery": ended_in_recovery}
+            "mission_robustness": min_rho_hat, "gust_ends_in_recovery": ended_in_recovery,
+            "intrusion_segment": segment if min_rho_hat < 0.0 else ""}
 
 
 def solve_row(seed: int, ms: float, fallback: bool, keeps: bool, after_ramp: bool,
@@ -176,7 +186,8 @@ def solve_row(seed: int, ms: float, fallback: bool, keeps: bool, after_ramp: boo
 
 def test_set_figures_by_hand():
     flights = [flight_row(0, 0, -0.05), flight_row(1, 2, 0.1),
-               flight_row(2, 1, -0.3, collisions=2, ended_in_recovery=True)]
+               flight_row(2, 1, -0.3, collisions=2, ended_in_recovery=True,
+                          segment="recovery")]
     rows = [solve_row(1, 10.0, False, True, True),
             solve_row(1, 30.0, True, False, False, reason="resume"),
             solve_row(2, 20.0, False, False, True, start=0.1)]
@@ -193,6 +204,8 @@ def test_set_figures_by_hand():
     assert figures["intrusions"] == 2 and figures["intrusions_without_trigger"] == 1
     assert figures["collisions"] == 2 and figures["flights_below_kappa"] == 3
     assert figures["intrusions_when_gust_ended_in_recovery"] == 1
+    assert figures["intrusions_while_tracking"] == {"nominal": 1, "recovery": 1,
+                                                    "fallback": 0}
     assert figures["min_rho_hat"] == -0.3 and figures["missions_satisfied"] == 1
 
 

@@ -26,12 +26,40 @@ class Const:
 
 
 @dataclass(frozen=True, slots=True)
+class BodyPoint:
+    """A frame of the vehicle's rigid body (``tool`` in ``tool.position``): its name and
+    its origin's offset [m] from the centre of mass in body axes (x forward, y left, z up),
+    as the vehicle file gives it."""
+
+    name: str
+    offset: tuple[float, float, float]
+
+
+# What a frame's signal is computed from: world position p + R(eta) offset, world velocity
+# v + R(eta) (omega x offset), omega the body angular velocity.
+FRAME_SIGNAL_READS = {
+    "position": ("position", "euler"),
+    "velocity": ("velocity", "euler", "angular_velocity"),
+}
+
+
+@dataclass(frozen=True, slots=True)
 class SignalRef:
     """A signal of the vehicle (or a plain monitored signal); ``component`` selects one
-    entry of a vector signal: 0..2 for x, y, z, or a rotor index 0..N_p-1."""
+    entry of a vector signal: 0..2 for x, y, z, or a rotor index 0..N_p-1. With ``frame``
+    the signal (``position`` or ``velocity``, world axes) is that of a point of the body
+    rather than of the centre of mass."""
 
     name: str
     component: int | None = None
+    frame: BodyPoint | None = None
+
+    @property
+    def reads(self) -> tuple[str, ...]:
+        """The vehicle signals this one is computed from (itself, for a CoM signal)."""
+        if self.frame is None:
+            return (self.name,)
+        return FRAME_SIGNAL_READS[self.name]
 
 
 @dataclass(frozen=True, slots=True)

@@ -127,11 +127,13 @@ def predicate_expressions(p: ir.Predicate) -> tuple[ir.Expr, ...]:
 
 
 def signal_names(f: ir.Formula) -> set[str]:
-    """Names of the signals a formula reads."""
+    """Names of the signals a formula reads (a frame's signal reads those it is computed
+    from: `ir.SignalRef.reads`)."""
     return {
-        e.name
+        name
         for p in predicates(f)
         for root in predicate_expressions(p)
         for e in expressions(root)
         if isinstance(e, ir.SignalRef)
+        for name in e.reads
     }

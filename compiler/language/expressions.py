@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 from stlmission.compiler import ir
 from stlmission.compiler.language import syntax as s
@@ -25,6 +25,7 @@ from stlmission.compiler.language.units import (
     same_dimension,
     sqrt_dimension,
 )
+from stlmission.compiler.language.vehicle_frames import VehicleFrames
 from stlmission.compiler.semantics.arithmetic import BINARY_OPERATIONS
 from stlmission.compiler.semantics.signals import AXES, ROTORS, SignalKind
 
@@ -74,6 +75,7 @@ class Expressions:
     regions: Mapping[str, s.RegionDecl]
     rotor_count: int
     definition: Callable[[str], ir.Formula | Typed]
+    vehicle_frames: VehicleFrames = field(default_factory=lambda: VehicleFrames())
 
     def expr(self, node: s.Node) -> Typed:
         match node:
@@ -129,10 +131,17 @@ class Expressions:
             raise TypeMismatchError(
                 node.span, f"'{name}' is a region: write `position in {name}`"
             )
+        if name in self.vehicle_frames.points:
+            raise TypeMismatchError(
+                node.span, f"'{name}' is a frame of the vehicle: write `{name}.position` or "
+                f"`{name}.velocity`"
+            )
         known = {**self.defs, **self.constants.params, **self.signals}
         raise unknown_name(name, node.span, "name", known)
 
     def _attribute(self, node: s.Attribute) -> Typed:
+        if isinstance(node.base, s.Name) and self._names_a_frame(node.base.name):
+            return self.vehicle_frames.signal(node.base, node.attribute, node.span)
         base = self.expr(node.base)
         if not isinstance(base.expr, ir.SignalRef) or base.width not in (2, 3):
             raise TypeMismatchError(node.span, f"`.{node.attribute}` needs a vector signal")
@@ -140,7 +149,15 @@ class Expressions:
                 or AXES[node.attribute] >= base.width):
             raise UnknownNameError(node.span, f"unknown component `.{node.attribute}`; "
                                    "use .x, .y or .z")
-        return Typed(ir.SignalRef(base.expr.name, AXES[node.attribute]), base.dimension, 1)
+        return Typed(replace(base.expr, component=AXES[node.attribute]), base.dimension, 1)
+
+    def _names_a_frame(self, name: str) -> bool:
+        """``name.attr`` is about a frame of the vehicle: ``name`` is one, or names nothing
+        else declared (then the frame lookup reports it)."""
+        if name in self.vehicle_frames.points:
+            return True
+        return not (name in self.defs or name in self.constants.params
+                    or name in self.signals)
 
     def _index(self, node: s.IndexOp) -> Typed:
         base = self.expr(node.base)
@@ -156,7 +173,7 @@ class Expressions:
                 f"index {position} is out of range: '{base.expr.name}' has entries 1 to "
                 f"{base.width}",
             )
-        return Typed(ir.SignalRef(base.expr.name, position - 1), base.dimension, 1)
+        return Typed(replace(base.expr, component=position - 1), base.dimension, 1)
 
     def _binary(self, node: s.BinaryOp) -> Typed:
         lhs, rhs = self.expr(node.lhs), self.expr(node.rhs)

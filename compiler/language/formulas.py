@@ -30,6 +30,7 @@ from stlmission.compiler.language.units import (
     example_unit,
     number_text,
 )
+from stlmission.compiler.language.vehicle_frames import VehicleFrames
 from stlmission.compiler.semantics.signals import SignalKind
 from stlmission.compiler.walk import formula_horizon
 
@@ -76,12 +77,14 @@ class Formulas:
     step: float
     dimension: int = 3
     rotor_count: int = 0
+    vehicle_frames: VehicleFrames = field(default_factory=VehicleFrames)
     values: dict[str, ir.Formula | Typed] = field(default_factory=dict)
     expressions: Expressions = field(init=False)
 
     def __post_init__(self) -> None:
         self.expressions = Expressions(self.constants, self.signals, self.defs, self.regions,
-                                       self.rotor_count, self.definition)
+                                       self.rotor_count, self.definition,
+                                       self.vehicle_frames)
 
     # -- definitions ------------------------------------------------------------------
     def definition(self, name: str) -> ir.Formula | Typed:

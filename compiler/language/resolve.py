@@ -36,6 +36,7 @@ from stlmission.compiler.language.limits import MAX_DEPTH
 from stlmission.compiler.language.plan_block import PlanBlock
 from stlmission.compiler.language.source_files import check_regular_file
 from stlmission.compiler.language.units import TIME
+from stlmission.compiler.language.vehicle_frames import VehicleFrames
 from stlmission.compiler.semantics.signals import (
     PLAIN_SIGNAL,
     PLANNED_KINDS,
@@ -145,7 +146,8 @@ class _Mission:
         # without a valid horizon and step (already an error) intervals meet a 0.1 s grid
         grid = step if horizon is not None and step is not None else 0.1
         formulas = Formulas(constants, found.defs, found.regions, vehicle.signals, grid,
-                            vehicle.dimension, vehicle.rotor_count)
+                            vehicle.dimension, vehicle.rotor_count,
+                            VehicleFrames.of(vehicle.vehicle, frozenset(found.frames)))
         params = self._each(found.params, constants.param_ir)
         frames = self._each(found.frames, geometry.frame)
         regions = self._each(found.regions, geometry.region)

@@ -208,11 +208,12 @@ def expr_text(e: ir.Expr, context: int = 0, quantity: Quantity = format_quantity
         text = quantity(e.value, e.dimension)
         return f"({text})" if e.value < 0 and context > 0 else text
     if isinstance(e, ir.SignalRef):
+        name = e.name if e.frame is None else f"{e.frame.name}.{e.name}"
         if e.component is None:
-            return e.name
+            return name
         if e.name in {"position", "velocity", "angular_velocity", "euler"}:
-            return f"{e.name}.{_AXIS_NAMES[e.component]}"
-        return f"{e.name}[{e.component + 1}]"
+            return f"{name}.{_AXIS_NAMES[e.component]}"
+        return f"{name}[{e.component + 1}]"
     if isinstance(e, ir.Negate):
         return f"-{expr_text(e.arg, 3, quantity)}"
     if isinstance(e, ir.Call):

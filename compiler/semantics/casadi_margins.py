@@ -25,6 +25,7 @@ from stlmission.compiler.semantics.expressions import (
     rotor_speed,
     speed,
 )
+from stlmission.compiler.semantics.frame_signals import frame_signal
 from stlmission.compiler.semantics.geometry import FramePose, region_faces, shape_faces
 
 SPEED_EPSILON = 1e-12  # [m^2/s^2] keeps d|v|/dv finite at rest
@@ -71,8 +72,16 @@ class CasadiAlgebra:
         return casadi.DM(value)
 
     def signal(self, signals: Mapping[str, Symbolic], ref: ir.SignalRef) -> Symbolic:
-        value = signals[ref.name]
+        value = signals[ref.name] if ref.frame is None else frame_signal(self, signals, ref)
         return value if ref.component is None else value[ref.component, :]
+
+    def row(self, value: Symbolic, index: int) -> Symbolic:
+        """Row ``index`` (1 x L) of a vector value."""
+        return value[index, :]
+
+    def stack(self, rows: Sequence[Symbolic]) -> Symbolic:
+        """Rows (1 x L) as one vector value (width x L)."""
+        return casadi.vertcat(*rows)
 
     def binary(self, op: str, lhs: Symbolic, rhs: Symbolic) -> Symbolic:
         if lhs.shape != rhs.shape and lhs.numel() > 1 and rhs.numel() > 1:

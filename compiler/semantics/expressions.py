@@ -11,6 +11,7 @@ import numpy as np
 
 from stlmission.compiler import ir
 from stlmission.compiler.semantics.arithmetic import BINARY_OPERATIONS
+from stlmission.compiler.semantics.frame_signals import frame_signal
 
 
 class MonitorError(ValueError):
@@ -88,6 +89,8 @@ class NumpyAlgebra:
         return np.full((1, 1, 1), value)
 
     def signal(self, signals: Mapping[str, np.ndarray], ref: ir.SignalRef) -> np.ndarray:
+        if ref.frame is not None:
+            return self._frame_signal(signals, ref)
         if ref.name not in signals:
             raise MonitorError(f"the formula needs signal '{ref.name}', which is not given")
         value = signals[ref.name]
@@ -99,6 +102,25 @@ class NumpyAlgebra:
                 f"component {ref.component + 1}"
             )
         return value[ref.component : ref.component + 1]
+
+    def _frame_signal(self, signals: Mapping[str, np.ndarray], ref: ir.SignalRef
+                      ) -> np.ndarray:
+        missing = [name for name in ref.reads if name not in signals]
+        if missing:
+            raise MonitorError(f"the formula needs signal '{missing[0]}' (for "
+                               f"'{ref.frame.name}.{ref.name}'), which is not given")
+        value = frame_signal(self, signals, ref)
+        if ref.component is None:
+            return value
+        return value[ref.component : ref.component + 1]
+
+    def row(self, value: np.ndarray, index: int) -> np.ndarray:
+        """Component ``index`` of a vector value, as (B, L)."""
+        return value[index]
+
+    def stack(self, rows: Sequence[np.ndarray]) -> np.ndarray:
+        """Rows (B, L) (or broadcastable) as one vector value (width, B, L)."""
+        return np.stack(np.broadcast_arrays(*rows), axis=0)
 
     def binary(self, op: str, lhs: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -13,6 +13,7 @@ import numpy as np
 
 from stlmission.compiler.semantics.signals import PLANNED_KINDS
 from stlmission.compiler.toml_schema import read_toml, reject_unknown_keys
+from stlmission.compiler.vehicles.frames import RESERVED_FRAME_NAMES, BodyFrame, BodyFrames
 from stlmission.compiler.vehicles.multirotor import (
     Matrix3,
     Rotor,
@@ -27,7 +28,7 @@ from stlmission.compiler.vehicles.multirotor import (
 if TYPE_CHECKING:
     from stlmission.compiler.vehicles.kinematic import KinematicVehicle
 
-__all__ = ["load_vehicle_file", "read_multirotor", "vehicle_from_table"]
+__all__ = ["check_frame_name", "load_vehicle_file", "read_multirotor", "vehicle_from_table"]
 
 # An axis whose norm differs from 1 by less than this is renormalised (it is rounding in
 # the file); anything further off is rejected, because it is more likely a typo than an
@@ -52,8 +53,10 @@ TOP_LEVEL_KEYS = (
     "c_f",
     "c_tau",
     "rotor",
+    "frame",
 )
 ROTOR_KEYS = ("position", "axis", "spin")
+FRAME_KEYS = ("name", "offset")
 
 
 
@@ -128,6 +131,7 @@ def _multirotor(table: Mapping[str, Any], source: str) -> Vehicle:
     if not isinstance(rotor_tables, list) or not rotor_tables:
         raise VehicleError(f"{source}: rotor: expected at least one [[rotor]] table")
     rotors = tuple(_rotor(entry, index, source) for index, entry in enumerate(rotor_tables))
+    frames = _frames(table.get("frame", []), source)
 
     vehicle = Vehicle(
         name=name,
@@ -141,6 +145,7 @@ def _multirotor(table: Mapping[str, Any], source: str) -> Vehicle:
         c_tau=c_tau,
         rotors=rotors,
         source=source,
+        frames=frames,
     )
     _check_flyable(vehicle, source)
     return vehicle
@@ -190,6 +195,37 @@ def _rotor(entry: Any, index: int, source: str) -> Rotor:
         axis=(float(axis[0]), float(axis[1]), float(axis[2])),
         spin=int(spin),
     )
+
+
+def _frames(value: Any, source: str) -> BodyFrames:
+    """The ``[[frame]]`` tables: a name and an offset from the CoM in body axes [m]."""
+    if not isinstance(value, list):
+        raise VehicleError(f"{source}: frame: expected [[frame]] tables")
+    frames: list[BodyFrame] = []
+    for index, entry in enumerate(value):
+        key = f"frame[{index}]"
+        if not isinstance(entry, Mapping):
+            raise VehicleError(f"{source}: {key}: expected a table")
+        reject_unknown_keys(entry, FRAME_KEYS, f"{source}: {key}", VehicleError)
+        name = _require(entry, "name", source, key)
+        check_frame_name(name, source, [frame.name for frame in frames])
+        offset = _vector3(_require(entry, "offset", source, key), f"{key}.offset", source)
+        frames.append(BodyFrame(name, offset))
+    return BodyFrames(frames)
+
+
+def check_frame_name(name: Any, source: str, taken: list[str]) -> None:
+    """A body frame's name is an ASCII identifier, no vehicle signal's name (it prefixes
+    signals such as ``tool.position``) and not in ``taken``; else a `VehicleError`
+    naming the file and the frame."""
+    if not isinstance(name, str) or not (name.isascii() and name.isidentifier()):
+        raise VehicleError(f"{source}: frame {name!r}: a frame name must be an identifier "
+                           "(letters, digits, underscores)")
+    if name in RESERVED_FRAME_NAMES:
+        raise VehicleError(f"{source}: frame {name!r}: the name is a vehicle signal's; "
+                           "rename the frame")
+    if name in taken:
+        raise VehicleError(f"{source}: frame {name!r}: declared twice")
 
 
 def _inertia(value: Any, source: str) -> Matrix3:

@@ -21,13 +21,18 @@ is a positive magnitude and the sign lives in ``spin``.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from stlmission.compiler.vehicles.frames import BodyFrame, BodyFrames
+
 __all__ = [
+    "BodyFrame",
+    "BodyFrames",
     "Rotor",
     "Vehicle",
     "VehicleError",
@@ -85,6 +90,11 @@ class Vehicle:
         c_tau: Drag-torque coefficient [N m/Hz^2]: torque = c_tau Omega (magnitude).
         rotors: The rotors, in file order; rotor i drives column i of the allocation matrix.
         source: File the vehicle came from ("" if built in code); not part of equality.
+        frames: Body frames by name (`frames.BodyFrame`: offset from the CoM in body
+            axes), e.g. ``tool``; empty unless the file declares some. A mapping given
+            here is stored as an immutable `BodyFrames`.
+        urdf: The URDF file the rigid body came from ("" for a TOML-only vehicle); not
+            part of equality (the numbers are).
     """
 
     name: str
@@ -98,6 +108,13 @@ class Vehicle:
     c_tau: float
     rotors: tuple[Rotor, ...]
     source: str = field(default="", compare=False)
+    frames: Mapping[str, BodyFrame] = BodyFrames()
+    urdf: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.frames, BodyFrames):
+            # frozen: the conversion to the hashable mapping happens once, here
+            object.__setattr__(self, "frames", BodyFrames(self.frames.values()))
 
     @property
     def n_rotors(self) -> int:

@@ -26,6 +26,8 @@ def build_model(vehicle: Vehicle) -> pinocchio.Model:
     with the vehicle's mass, its CoM at the joint origin and the vehicle's inertia. Each
     rotor is an ``OP_FRAME`` named ``rotor_<i>`` at the rotor position whose z-axis is the
     rotor axis (its x-axis follows from the smallest rotation taking body z to the axis).
+    Each body frame (`Vehicle.frames`) is an ``OP_FRAME`` of its own name at its offset,
+    with its axes (the body's when it gives none).
     ``model.gravity`` is (0, 0, -g) with g from the vehicle file.
 
     Args:
@@ -53,6 +55,12 @@ def build_model(vehicle: Vehicle) -> pinocchio.Model:
             pinocchio.Frame(
                 rotor_frame_name(index), base, body_frame, placement, pinocchio.FrameType.OP_FRAME
             )
+        )
+
+    for frame in vehicle.frames.values():
+        placement = pinocchio.SE3(frame.rotation_matrix, frame.offset_vector)
+        model.addFrame(
+            pinocchio.Frame(frame.name, base, body_frame, placement, pinocchio.FrameType.OP_FRAME)
         )
 
     model.gravity = pinocchio.Motion(vehicle.gravity_vector, np.zeros(3))

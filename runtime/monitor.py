@@ -16,6 +16,7 @@ import numpy as np
 from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.semantics.geometry import FramePose, region_faces
+from stlmission.compiler.vehicles.kinematics import rotation_matrices
 from stlmission.runtime.config import MonitorConfig
 
 __all__ = ["Check", "CriticalSet", "CriticalTerm", "Monitor"]
@@ -26,11 +27,28 @@ PREDICTION_SAMPLES = 9  # points of the predicted path checked, evenly in (0, lo
 
 @dataclass(frozen=True)
 class CriticalTerm:
-    """One critical predicate: ``position in region`` (inside=True) or ``outside``."""
+    """One critical predicate: ``position in region`` (inside=True) or ``outside``, of the
+    centre of mass, or of a frame of the vehicle (``tool.position``) at ``offset`` [m] from
+    the CoM in body axes."""
 
     region: ir.Region
     inside: bool
     scale: float
+    offset: tuple[float, float, float] | None = None
+
+    def point(self, position: np.ndarray, rotation: np.ndarray | None) -> np.ndarray:
+        """Where the term's point is [m] for the CoM at ``position`` (rows (M, 3) or one
+        (3,)) and the body's rotation (3, 3), None when unknown (then the CoM)."""
+        if self.offset is None or rotation is None:
+            return position
+        return position + rotation @ np.asarray(self.offset)
+
+    def unknown_attitude_slack(self, rotation: np.ndarray | None) -> float:
+        """What the margin [m] loses when the attitude is unknown: the point is somewhere
+        within |offset| of the CoM, and a face's signed distance is 1-Lipschitz."""
+        if self.offset is None or rotation is not None:
+            return 0.0
+        return float(np.linalg.norm(self.offset))
 
 
 class CriticalSet:
@@ -69,14 +87,17 @@ class CriticalSet:
             elif isinstance(f, ir.TrueF):
                 return
             elif isinstance(f, ir.InRegion) and _is_position(f.expr):
-                terms.append(CriticalTerm(regions[f.region], True, f.scale))
+                terms.append(CriticalTerm(regions[f.region], True, f.scale,
+                                          _offset(f.expr)))
             elif (isinstance(f, ir.Not) and isinstance(f.arg, ir.InRegion)
                   and _is_position(f.arg.expr)):
-                terms.append(CriticalTerm(regions[f.arg.region], False, f.arg.scale))
+                terms.append(CriticalTerm(regions[f.arg.region], False, f.arg.scale,
+                                          _offset(f.arg.expr)))
             else:
                 raise ValueError(
                     f"{mission.path}: critical: the replanner supports conjunctions of "
-                    f"'position in R' and 'position outside R' only, got {type(f).__name__}")
+                    f"'position in R' and 'position outside R' (of the CoM or a frame of "
+                    f"the vehicle) only, got {type(f).__name__}")
 
         visit(formula)
         return cls(terms)
@@ -85,46 +106,65 @@ class CriticalSet:
         """World faces (normals (F, 3), offsets (F,)) of every term at the given frame poses."""
         return [region_faces(term.region, frames) for term in self.terms]
 
-    def term_margins(self, position: np.ndarray, frames: Mapping[str, FramePose]) -> np.ndarray:
-        """Margin of each term [scaled units]: inside ``min_j (b_j - a_j.p)``, outside
-        ``max_j (a_j.p - b_j)``."""
+    def term_margins(self, position: np.ndarray, frames: Mapping[str, FramePose],
+                     euler: np.ndarray | None = None) -> np.ndarray:
+        """Margin of each term [scaled units] at its point q: inside ``min_j (b_j - a_j.q)``,
+        outside ``max_j (a_j.q - b_j)``. A frame's point q = p + R(euler) offset needs the
+        attitude ``euler`` (roll, pitch, yaw) [rad]; without it the margin is the CoM's less
+        |offset|, a lower bound whatever the attitude."""
+        rotation = _rotation(euler)
         out = np.empty(len(self.terms))
         for i, (term, (normals, offsets)) in enumerate(
                 zip(self.terms, self.faces(frames), strict=True)):
-            slack = offsets - normals @ position
-            out[i] = (slack.min() if term.inside else (-slack).max()) / term.scale
+            slack = offsets - normals @ term.point(position, rotation)
+            margin = slack.min() if term.inside else (-slack).max()
+            out[i] = (margin - term.unknown_attitude_slack(rotation)) / term.scale
         return out
 
-    def margin(self, position: np.ndarray, frames: Mapping[str, FramePose]) -> float:
-        """rho_hat_crit at ``position`` [m]: the min over the terms."""
-        return float(self.term_margins(np.asarray(position, dtype=float), frames).min())
+    def margin(self, position: np.ndarray, frames: Mapping[str, FramePose],
+               euler: np.ndarray | None = None) -> float:
+        """rho_hat_crit at ``position`` [m] (and attitude ``euler`` [rad], `term_margins`):
+        the min over the terms."""
+        return float(self.term_margins(np.asarray(position, dtype=float), frames,
+                                       euler).min())
 
-    def margins_along(self, positions: np.ndarray, frames: Mapping[str, FramePose]
-                      ) -> np.ndarray:
-        """rho_hat_crit at each row of ``positions`` (K, 3)."""
-        return np.array([self.margin(p, frames) for p in positions])
+    def margins_along(self, positions: np.ndarray, frames: Mapping[str, FramePose],
+                      euler: np.ndarray | None = None) -> np.ndarray:
+        """rho_hat_crit at each row of ``positions`` (K, 3), at the attitude ``euler``
+        [rad] (one for every row) or, None, any attitude (`term_margins`)."""
+        return np.array([self.margin(p, frames, euler) for p in positions])
 
-    def linear_rows(self, points: np.ndarray, frames: Mapping[str, FramePose]
-                    ) -> tuple[np.ndarray, np.ndarray]:
-        """The margin as affine rows ``c . p + d`` with the discrete choice fixed: every
-        face of an inside region, and for an avoided region the one face that ``points``
-        (one point (3,) or a few (M, 3)) are together farthest beyond (max over faces of
-        the min over the points of the separation).
+    def has_frame_terms(self) -> bool:
+        """Whether a term is about a frame of the vehicle (its margin reads the attitude)."""
+        return any(term.offset is not None for term in self.terms)
+
+    def linear_rows(self, points: np.ndarray, frames: Mapping[str, FramePose],
+                    euler: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The margin as affine rows ``c . p + d`` in the CoM position p with the discrete
+        choice fixed: every face of an inside region, and for an avoided region the one
+        face that ``points`` (CoM positions, one (3,) or a few (M, 3)) are together farthest
+        beyond (max over faces of the min over the points of the separation). A frame's
+        term is affine in p at a fixed attitude ``euler`` [rad] (q = p + R offset); None
+        takes the bound over every attitude (`term_margins`).
 
         Returns:
             C (R, 3), d (R,); ``C q + d >= kappa`` at a point q implies rho_hat(q) >= kappa.
         """
         points = np.atleast_2d(np.asarray(points, dtype=float))
+        rotation = _rotation(euler)
         rows_c, rows_d = [], []
         for term, (normals, offsets) in zip(self.terms, self.faces(frames), strict=True):
+            shift = term.point(np.zeros(3), rotation)  # q - p
+            loss = term.unknown_attitude_slack(rotation)
             if term.inside:
                 rows_c.append(-normals / term.scale)
-                rows_d.append(offsets / term.scale)
+                rows_d.append((offsets - normals @ shift - loss) / term.scale)
             else:
-                separation = points @ normals.T - offsets  # (M, F)
+                separation = (points + shift) @ normals.T - offsets  # (M, F)
                 j = int(np.argmax(separation.min(axis=0)))
                 rows_c.append(normals[j:j + 1] / term.scale)
-                rows_d.append(-offsets[j:j + 1] / term.scale)
+                rows_d.append((normals[j:j + 1] @ shift - offsets[j:j + 1] - loss)
+                              / term.scale)
         return np.vstack(rows_c), np.concatenate(rows_d)
 
     def row_count(self) -> int:
@@ -140,7 +180,19 @@ def _face_count(region: ir.Region) -> list[int]:
 
 
 def _is_position(expr: ir.Expr) -> bool:
+    """The whole position of the CoM or of a frame of the vehicle."""
     return isinstance(expr, ir.SignalRef) and expr.name == "position" and expr.component is None
+
+
+def _offset(expr: ir.SignalRef) -> tuple[float, float, float] | None:
+    return None if expr.frame is None else expr.frame.offset
+
+
+def _rotation(euler: np.ndarray | None) -> np.ndarray | None:
+    """R(eta) (body to world) of roll, pitch, yaw [rad], None for None."""
+    if euler is None:
+        return None
+    return rotation_matrices(np.asarray(euler, dtype=float)[0:3])
 
 
 @dataclass(frozen=True)
@@ -187,19 +239,22 @@ class Monitor:
                 + offsets[:, None] * (velocity - reference_velocity))
 
     def check(self, time: float, position: np.ndarray, reference_position: np.ndarray,
-              frames: Mapping[str, FramePose], predicted_position: np.ndarray | None = None
-              ) -> Check:
+              frames: Mapping[str, FramePose], predicted_position: np.ndarray | None = None,
+              euler: np.ndarray | None = None) -> Check:
         """Evaluates the trigger at ``time`` [s] for the measured and reference positions [m]
-        and, when given, the predicted path (rows of positions [m], `predicted_position`)."""
+        and, when given, the predicted path (rows of positions [m], `predicted_position`).
+        ``euler``: the measured attitude (roll, pitch, yaw) [rad], which the terms on a frame
+        of the vehicle read (the predicted path keeps it); None bounds them over every
+        attitude (`CriticalSet.term_margins`)."""
         deviation = float(np.linalg.norm(np.asarray(position) - np.asarray(reference_position)))
-        rho = self.critical.margin(position, frames)
+        rho = self.critical.margin(position, frames, euler)
         reasons = []
         if deviation > self.config.zeta:
             reasons.append("deviation")
         if rho < self.config.kappa_crit:
             reasons.append("robustness")
         elif (predicted_position is not None
-              and self.critical.margins_along(predicted_position, frames).min()
+              and self.critical.margins_along(predicted_position, frames, euler).min()
               < self.config.kappa_crit):
             reasons.append("predicted")
         check = Check(time, deviation, rho, bool(reasons), "+".join(reasons))

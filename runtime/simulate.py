@@ -234,7 +234,7 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
                               for s in monitor.prediction_offsets()])
             predicted = monitor.predicted_position(x[0:3], x[6:9], x_ref[0:3], x_ref[6:9],
                                                    ahead)
-            check = monitor.check(t, x[0:3], x_ref[0:3], frames, predicted)
+            check = monitor.check(t, x[0:3], x_ref[0:3], frames, predicted, euler=x[3:6])
             checks.append(check)
             if not check.triggered:
                 last_safe = x[0:3].copy()
@@ -269,7 +269,7 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
             plant.apply_impulse(np.array(impulse.impulse), np.array(impulse.angular))
         force, torque = disturbances.wrench(t, x[6:9])
         if tick % record_every == 0:
-            rho = critical.margin(x[0:3], frames)
+            rho = critical.margin(x[0:3], frames, x[3:6])
             nominal_p = reference.nominal.sample(t)[0][0:3]
             rows.append(np.concatenate([[t], x, x_ref, nominal_p, [rho],
                                         [np.linalg.norm(x[0:3] - x_ref[0:3])], force,
@@ -319,7 +319,7 @@ def _replan(index: int, t_l: float, x: np.ndarray, check: Check, plant: Plant,
     t0 = t_l + t_c
     force = controller.force_estimate.copy()
     x_pred = _predict(plant.state, t_l, t0, controller, predictor, reference, config)
-    rho_pred = critical.margin(x_pred[0:3], frames)
+    rho_pred = critical.margin(x_pred[0:3], frames, x_pred[3:6])
     result = problem.solve(x_pred, t0, nominal, frames, config.monitor.kappa_crit, force)
     reason = check.reason if check.triggered else "resume"
     overran = result.solve_time > t_c

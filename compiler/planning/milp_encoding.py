@@ -25,7 +25,10 @@ GENERIC_ROW_BOUND = POSITION_BOUND * 3 + MARGIN_CAP + 10.0
 
 def _affine(e: ir.Expr, p, v):
     """HiGHS expression row (length L) or float for an affine expression of
-    position/velocity components; None otherwise."""
+    position/velocity components; None otherwise. A frame of the vehicle (`tool.position`)
+    reads the point mass's own position and velocity: the MILP plans the base, and the NLP
+    moves it so that the frame meets the predicate (docs/language.md, "Frames of the
+    vehicle")."""
     if isinstance(e, ir.Const):
         return float(e.value)
     if isinstance(e, ir.SignalRef) and e.component is not None:

@@ -14,7 +14,8 @@ both in world axes; tested against Pinocchio's frame placement and velocity.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import replace
 from typing import Any, Protocol
 
 from stlmission.compiler import ir
@@ -74,13 +75,29 @@ def frame_velocity(algebra: RowAlgebra, velocity: Any, euler: Any, angular_veloc
 
 
 def frame_signal(algebra: RowAlgebra, signals: Mapping[str, Any], ref: ir.SignalRef) -> Any:
-    """The whole (3-row) value of a frame's signal ``ref`` (``ref.frame`` set) from the CoM
-    signals it reads (`ir.SignalRef.reads`)."""
+    """The whole (3-row) value of a frame's signal ``ref`` (``ref.frame`` set): the table's
+    own under `frame_signal_key` if it has one, else from the CoM signals it reads
+    (`ir.SignalRef.reads`)."""
+    given = signals.get(frame_signal_key(ref))
+    if given is not None:
+        return given
     frame = ref.frame
     if ref.name == "position":
         return frame_position(algebra, signals["position"], signals["euler"], frame.offset)
     return frame_velocity(algebra, signals["velocity"], signals["euler"],
                           signals["angular_velocity"], frame.offset)
+
+
+def frame_signal_key(ref: ir.SignalRef) -> str:
+    """The name a frame's whole signal may be given under in a signal table
+    (``tool.position``), so that it is computed once per table, not once per predicate."""
+    return f"{ref.frame.name}.{ref.name}"
+
+
+def frame_references(refs: Iterable[ir.SignalRef]) -> list[ir.SignalRef]:
+    """The distinct whole frame signals (component dropped) among ``refs``."""
+    found = {replace(ref, component=None) for ref in refs if ref.frame is not None}
+    return sorted(found, key=frame_signal_key)
 
 
 def _product(row: Any, factor: float) -> Any | float:

@@ -8,10 +8,16 @@ import numpy as np
 
 from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.semantics.expressions import NUMPY
+from stlmission.compiler.semantics.frame_signals import (
+    frame_references,
+    frame_signal,
+    frame_signal_key,
+)
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.semantics.robustness import EXACT, MonitorError, Semantics, evaluate
 from stlmission.compiler.semantics.signals import trajectory_signals
-from stlmission.compiler.walk import signal_names
+from stlmission.compiler.walk import expressions, predicate_expressions, predicates, signal_names
 
 
 def mission_signals(mission: CompiledMission, trajectory) -> tuple[dict[str, np.ndarray], bool]:
@@ -24,7 +30,18 @@ def mission_signals(mission: CompiledMission, trajectory) -> tuple[dict[str, np.
         names |= signal_names(mission.source.critical)
     values = trajectory_signals(columns, names, mission.rotor_count,
                                 mission.force_coefficient, mission.dimension)
+    # each frame signal once per table, rather than once per predicate that reads it
+    for ref in frame_references(_signal_references(mission)):
+        values[frame_signal_key(ref)] = frame_signal(NUMPY, values, ref)
     return values, batched
+
+
+def _signal_references(mission: CompiledMission) -> list[ir.SignalRef]:
+    """Every signal reference of the spec and the critical formula."""
+    formulas = [mission.source.spec] + ([mission.source.critical]
+                                        if mission.source.critical is not None else [])
+    return [e for f in formulas for p in predicates(f) for root in predicate_expressions(p)
+            for e in expressions(root) if isinstance(e, ir.SignalRef)]
 
 
 def mission_robustness(mission: CompiledMission, trajectory, *,

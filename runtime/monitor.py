@@ -2,7 +2,9 @@
 position with the active reference, evaluates rho_hat_crit (the exact robustness of the
 mission's ``critical`` formula) at the measured and at the predicted state, and triggers a
 recovery. Why rho_hat_crit differs from the paper's literal surrogate, and the predicted
-margin, are explained in ``docs/runtime.md``.
+margin, are explained in ``docs/runtime.md``. A critical term on a frame of the vehicle
+(``tool.position outside behind``) is evaluated at the measured attitude where the caller
+gives it, else bounded over every attitude (docs/language.md, "Frames of the vehicle").
 """
 
 from __future__ import annotations

@@ -56,6 +56,10 @@ TOP_LEVEL_KEYS = (
     "frame",
 )
 ROTOR_KEYS = ("position", "axis", "spin")
+# A URDF gives the rigid body and its frames; the TOML gives the rest.
+URDF_TOP_LEVEL_KEYS = ("name", "kind", "urdf", "gravity", "force_min", "force_max", "c_f",
+                       "c_tau", "rotor")
+FROM_URDF = ("mass", "inertia", "frame")
 FRAME_KEYS = ("name", "offset")
 
 
@@ -68,11 +72,23 @@ def load_vehicle_file(path: str | Path) -> Vehicle | KinematicVehicle:
     The file is read on every call and parsed once per content, so an edited file is
     never answered from the cache."""
     resolved = Path(path).resolve()
-    return _parse(str(resolved), resolved.read_bytes())
+    content = resolved.read_bytes()
+    return _parse(str(resolved), content, _urdf_content(resolved, content))
+
+
+def _urdf_content(path: Path, content: bytes) -> bytes:
+    """The bytes of the URDF a vehicle file names (b"" if none or unreadable: the parse
+    reports it), so that an edited URDF is never answered from the cache either."""
+    try:
+        urdf = tomllib.loads(content.decode()).get("urdf")
+        return (path.parent / urdf).read_bytes() if isinstance(urdf, str) else b""
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError, OSError):
+        return b""
 
 
 @lru_cache(maxsize=32)
-def _parse(path: str, content: bytes) -> Vehicle | KinematicVehicle:
+def _parse(path: str, content: bytes, urdf_content: bytes) -> Vehicle | KinematicVehicle:
+    """``urdf_content`` is only part of the cache key (`_urdf_content`)."""
     try:
         table = tomllib.loads(content.decode())
     except UnicodeDecodeError:
@@ -103,7 +119,13 @@ def _multirotor(table: Mapping[str, Any], source: str) -> Vehicle:
     if table.get("kind") in PLANNED_KINDS:  # vehicles.kinematic builds those
         raise VehicleError(f"{source}: kind: a {table['kind']} has no rotors; this needs a "
                            "multirotor (only planning and robustness take kinematic vehicles)")
-    reject_unknown_keys(table, TOP_LEVEL_KEYS, f"{source}:", VehicleError, separator=" ")
+    if "urdf" in table:
+        given = [key for key in FROM_URDF if key in table]
+        if given:
+            raise VehicleError(f"{source}: {given[0]}: the URDF gives the mass, inertia and "
+                               f"frames; remove {given[0]} from the vehicle file")
+    reject_unknown_keys(table, URDF_TOP_LEVEL_KEYS if "urdf" in table else TOP_LEVEL_KEYS,
+                        f"{source}:", VehicleError, separator=" ")
 
     name = _require(table, "name", source)
     if not isinstance(name, str) or not name:
@@ -112,9 +134,7 @@ def _multirotor(table: Mapping[str, Any], source: str) -> Vehicle:
     if kind not in VEHICLE_KINDS:
         raise VehicleError(f"{source}: kind: expected one of {list(VEHICLE_KINDS)}, got {kind!r}")
 
-    mass = _positive(table, "mass", source)
     gravity = _positive(table, "gravity", source)
-    inertia = _inertia(_require(table, "inertia", source), source)
     force_min = _number(_require(table, "force_min", source), "force_min", source)
     force_max = _number(_require(table, "force_max", source), "force_max", source)
     if force_min < 0.0:
@@ -130,8 +150,13 @@ def _multirotor(table: Mapping[str, Any], source: str) -> Vehicle:
     rotor_tables = _require(table, "rotor", source)
     if not isinstance(rotor_tables, list) or not rotor_tables:
         raise VehicleError(f"{source}: rotor: expected at least one [[rotor]] table")
-    rotors = tuple(_rotor(entry, index, source) for index, entry in enumerate(rotor_tables))
-    frames = _frames(table.get("frame", []), source)
+    if "urdf" in table:
+        mass, inertia, rotors, frames = _urdf_body(table, rotor_tables, source)
+    else:
+        mass = _positive(table, "mass", source)
+        inertia = _inertia(_require(table, "inertia", source), source)
+        rotors = tuple(_rotor(entry, index, source) for index, entry in enumerate(rotor_tables))
+        frames = _frames(table.get("frame", []), source)
 
     vehicle = Vehicle(
         name=name,
@@ -146,9 +171,36 @@ def _multirotor(table: Mapping[str, Any], source: str) -> Vehicle:
         rotors=rotors,
         source=source,
         frames=frames,
+        urdf=urdf_path(table, source) if "urdf" in table else "",
     )
     _check_flyable(vehicle, source)
     return vehicle
+
+
+def urdf_path(table: Mapping[str, Any], source: str) -> str:
+    """The URDF a vehicle file names, resolved against the file's folder."""
+    urdf = table["urdf"]
+    if not isinstance(urdf, str) or not urdf:
+        raise VehicleError(f"{source}: urdf: expected a file name relative to the vehicle "
+                           f"file, got {urdf!r}")
+    return str((Path(source).parent / urdf).resolve())
+
+
+def _urdf_body(table: Mapping[str, Any], rotor_tables: list[Any], source: str
+               ) -> tuple[float, Matrix3, tuple[Rotor, ...], BodyFrames]:
+    """Mass, inertia about the CoM, rotors and frames from the URDF (`urdf`)."""
+    from stlmission.compiler.vehicles.urdf import read_rigid_body  # Pinocchio: URDFs only
+
+    path = Path(urdf_path(table, source))
+    try:
+        content = path.read_bytes()
+    except OSError as error:
+        raise VehicleError(f"{source}: urdf: cannot read {path} "
+                           f"({error.strerror or error})") from None
+    body = read_rigid_body(table, rotor_tables, source, path, content)
+    inertia = _inertia([list(row) for row in body.inertia], source,
+                       f"urdf: {path}: the links' inertia about the CoM")
+    return body.mass, inertia, body.rotors, body.frames
 
 
 def _check_flyable(vehicle: Vehicle, source: str) -> None:
@@ -180,21 +232,37 @@ def _rotor(entry: Any, index: int, source: str) -> Rotor:
     key = f"rotor[{index}]"
     if not isinstance(entry, Mapping):
         raise VehicleError(f"{source}: {key}: expected a table")
-    reject_unknown_keys(entry, ROTOR_KEYS, f"{source}: {key}", VehicleError)
+    reject_rotor_keys(entry, ROTOR_KEYS, key, source)
     position = _vector3(_require(entry, "position", source, key), f"{key}.position", source)
-    axis = np.array(_vector3(_require(entry, "axis", source, key), f"{key}.axis", source))
-    norm = float(np.linalg.norm(axis))
-    if abs(norm - 1.0) > AXIS_NORM_TOLERANCE:
-        raise VehicleError(f"{source}: {key}.axis: must be a unit vector, got norm {norm:.6g}")
-    axis = axis / norm
-    spin = _require(entry, "spin", source, key)
-    if isinstance(spin, bool) or spin not in (1, -1):
-        raise VehicleError(f"{source}: {key}.spin: expected +1 or -1, got {spin!r}")
+    axis = unit_axis(_require(entry, "axis", source, key), f"{key}.axis", source)
     return Rotor(
         position=position,
         axis=(float(axis[0]), float(axis[1]), float(axis[2])),
-        spin=int(spin),
+        spin=rotor_spin(entry, key, source),
     )
+
+
+def reject_rotor_keys(entry: Mapping[str, Any], keys: tuple[str, ...], key: str,
+                      source: str) -> None:
+    """A `VehicleError` for a key of rotor table ``key`` that is not in ``keys``."""
+    reject_unknown_keys(entry, keys, f"{source}: {key}", VehicleError)
+
+
+def unit_axis(value: Any, key: str, source: str) -> np.ndarray:
+    """A rotor axis: 3 numbers of norm 1 (to `AXIS_NORM_TOLERANCE`), renormalised."""
+    axis = np.array(_vector3(value, key, source))
+    norm = float(np.linalg.norm(axis))
+    if abs(norm - 1.0) > AXIS_NORM_TOLERANCE:
+        raise VehicleError(f"{source}: {key}: must be a unit vector, got norm {norm:.6g}")
+    return axis / norm
+
+
+def rotor_spin(entry: Mapping[str, Any], key: str, source: str) -> int:
+    """A rotor's ``spin``: +1 or -1."""
+    spin = _require(entry, "spin", source, key)
+    if isinstance(spin, bool) or spin not in (1, -1):
+        raise VehicleError(f"{source}: {key}.spin: expected +1 or -1, got {spin!r}")
+    return int(spin)
 
 
 def _frames(value: Any, source: str) -> BodyFrames:
@@ -228,9 +296,8 @@ def check_frame_name(name: Any, source: str, taken: list[str]) -> None:
         raise VehicleError(f"{source}: frame {name!r}: declared twice")
 
 
-def _inertia(value: Any, source: str) -> Matrix3:
+def _inertia(value: Any, source: str, key: str = "inertia") -> Matrix3:
     """Accepts [Jxx, Jyy, Jzz] (diagonal) or a 3x3 nested list; checks physical validity."""
-    key = "inertia"
     if isinstance(value, list) and len(value) == 3 and all(isinstance(row, list) for row in value):
         rows = [_vector3(row, f"{key}[{i}]", source) for i, row in enumerate(value)]
         J = np.array(rows)

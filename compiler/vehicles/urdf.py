@@ -190,7 +190,9 @@ def _body_frames(model: pinocchio.Model, data: pinocchio.Data, com: np.ndarray,
         check_frame_name(frame.name, f"{source}: urdf: {urdf_path}",
                          [each.name for each in frames])
         placement = data.oMf[index]
-        rotation = tuple(_triple(row) for row in placement.rotation)
+        # None, as a TOML frame has, when the link has the body's axes
+        rotation = None if np.array_equal(placement.rotation, np.eye(3)) else tuple(
+            _triple(row) for row in placement.rotation)
         frames.append(BodyFrame(frame.name, _triple(placement.translation - com),
                                 rotation))  # type: ignore[arg-type]
     return BodyFrames(frames)

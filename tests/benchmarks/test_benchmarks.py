@@ -61,6 +61,9 @@ CASES = (
          ("risk_records_written", "risk_records_equal_across_executors"),
          ("time_1_worker", "time_2_workers", "ratio", "machine_parallel_ratio",
           "time_2_dask", "overhead_per_cell_pool", "overhead_per_cell_dask")),
+    Case("urdf", {"repeats": 1, "command": False},
+         ("same_rigid_body", "plans_verified_at_least_kappa"),
+         ("load_s", "plan_s", "plan_ratio", "load_ratio")),
     Case("stlpy", {"names": ["reach_avoid"]}, ("stlmission_verified_positive",),
          ("rows", "verdicts"), needs=("stlpy",)),
 )

@@ -74,6 +74,7 @@ def test_the_shipped_urdf_vehicle_has_the_bodys_and_the_sticks_mass(tool: Vehicl
     com = STICK_MASS * STICK_CENTRE / (BODY_MASS + STICK_MASS)
     assert tool.mass == pytest.approx(BODY_MASS + STICK_MASS, abs=1e-12)
     assert list(tool.frames) == ["tool"]  # not the root link, not the rotors
+    assert tool.frames["tool"].rotation is None  # the tool link has the body's axes
     np.testing.assert_allclose(tool.frames["tool"].offset, TIP - com, atol=1e-12)
     np.testing.assert_allclose(tool.rotors[0].position, np.array([0.39, 0, 0]) - com,
                                atol=1e-12)
@@ -311,3 +312,10 @@ def test_check_prints_one_sentence_and_exits_2_for_a_bad_urdf(tmp_path: Path, ca
     err = capsys.readouterr().err
     assert "Traceback" not in err
     assert "vehicle file:" in err and "not well-formed XML" in err
+
+
+def test_a_urdf_without_mass_is_an_error(tmp_path: Path) -> None:
+    urdf = re.sub(r"<inertial>.*?</inertial>", "", TOOL_URDF.read_text(), flags=re.S)
+    path = _copy(tmp_path, urdf=urdf)
+    assert _error(path) == (f"{path}: urdf: {(tmp_path / TOOL_URDF.name).resolve()}: the "
+                            "links have no mass (total 0.0 kg)")

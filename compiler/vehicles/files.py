@@ -28,7 +28,19 @@ from stlmission.compiler.vehicles.multirotor import (
 if TYPE_CHECKING:
     from stlmission.compiler.vehicles.kinematic import KinematicVehicle
 
-__all__ = ["check_frame_name", "load_vehicle_file", "read_multirotor", "vehicle_from_table"]
+__all__ = [
+    "check_flyable",
+    "check_frame_name",
+    "load_vehicle_file",
+    "read_multirotor",
+    "reject_rotor_keys",
+    "rotor_constants",
+    "rotor_spin",
+    "rotor_table_list",
+    "unit_axis",
+    "urdf_path",
+    "vehicle_from_table",
+]
 
 # An axis whose norm differs from 1 by less than this is renormalised (it is rounding in
 # the file); anything further off is rejected, because it is more likely a typo than an
@@ -134,22 +146,8 @@ def _multirotor(table: Mapping[str, Any], source: str) -> Vehicle:
     if kind not in VEHICLE_KINDS:
         raise VehicleError(f"{source}: kind: expected one of {list(VEHICLE_KINDS)}, got {kind!r}")
 
-    gravity = _positive(table, "gravity", source)
-    force_min = _number(_require(table, "force_min", source), "force_min", source)
-    force_max = _number(_require(table, "force_max", source), "force_max", source)
-    if force_min < 0.0:
-        raise VehicleError(f"{source}: force_min: must be >= 0 N, got {force_min}")
-    if force_min >= force_max:
-        raise VehicleError(
-            f"{source}: force_min, force_max: force_min ({force_min} N) must be below "
-            f"force_max ({force_max} N)"
-        )
-    c_f = _positive(table, "c_f", source)
-    c_tau = _positive(table, "c_tau", source)
-
-    rotor_tables = _require(table, "rotor", source)
-    if not isinstance(rotor_tables, list) or not rotor_tables:
-        raise VehicleError(f"{source}: rotor: expected at least one [[rotor]] table")
+    gravity, force_min, force_max, c_f, c_tau = rotor_constants(table, source)
+    rotor_tables = rotor_table_list(table, source)
     if "urdf" in table:
         mass, inertia, rotors, frames = _urdf_body(table, rotor_tables, source)
     else:
@@ -173,8 +171,35 @@ def _multirotor(table: Mapping[str, Any], source: str) -> Vehicle:
         frames=frames,
         urdf=urdf_path(table, source) if "urdf" in table else "",
     )
-    _check_flyable(vehicle, source)
+    check_flyable(vehicle, source)
     return vehicle
+
+
+def rotor_constants(table: Mapping[str, Any], source: str
+                    ) -> tuple[float, float, float, float, float]:
+    """gravity [m/s^2], force_min, force_max [N], c_f [N/Hz^2], c_tau [N m/Hz^2] of a
+    multirotor's file, checked (positive, 0 <= force_min < force_max)."""
+    gravity = _positive(table, "gravity", source)
+    force_min = _number(_require(table, "force_min", source), "force_min", source)
+    force_max = _number(_require(table, "force_max", source), "force_max", source)
+    if force_min < 0.0:
+        raise VehicleError(f"{source}: force_min: must be >= 0 N, got {force_min}")
+    if force_min >= force_max:
+        raise VehicleError(
+            f"{source}: force_min, force_max: force_min ({force_min} N) must be below "
+            f"force_max ({force_max} N)"
+        )
+    c_f = _positive(table, "c_f", source)
+    c_tau = _positive(table, "c_tau", source)
+    return gravity, force_min, force_max, c_f, c_tau
+
+
+def rotor_table_list(table: Mapping[str, Any], source: str) -> list[Any]:
+    """The ``[[rotor]]`` tables of a multirotor's file: at least one."""
+    rotor_tables = _require(table, "rotor", source)
+    if not isinstance(rotor_tables, list) or not rotor_tables:
+        raise VehicleError(f"{source}: rotor: expected at least one [[rotor]] table")
+    return rotor_tables
 
 
 def urdf_path(table: Mapping[str, Any], source: str) -> str:
@@ -203,7 +228,7 @@ def _urdf_body(table: Mapping[str, Any], rotor_tables: list[Any], source: str
     return body.mass, inertia, body.rotors, body.frames
 
 
-def _check_flyable(vehicle: Vehicle, source: str) -> None:
+def check_flyable(vehicle: Vehicle, source: str) -> None:
     """What the planner and the flight would otherwise find late: the weight is a finite
     force, the rotors control thrust and three torques (allocation rank >= 4), and some
     rotor forces within the bounds hold level hover (`multirotor.hover_forces`)."""

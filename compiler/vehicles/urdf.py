@@ -38,7 +38,8 @@ import pinocchio
 from stlmission.compiler.vehicles.frames import BodyFrame, BodyFrames
 from stlmission.compiler.vehicles.multirotor import Rotor, VehicleError
 
-__all__ = ["URDF_ROTOR_KEYS", "RigidBody", "read_rigid_body", "urdf_model"]
+__all__ = ["URDF_ROTOR_KEYS", "RigidBody", "load_model", "read_rigid_body", "rigid_body_of",
+           "urdf_model"]
 
 URDF_ROTOR_KEYS = ("frame", "axis", "spin")
 
@@ -73,7 +74,7 @@ def urdf_model(path: str | Path, gravity: float) -> pinocchio.Model:
     link's body twist. Raises `VehicleError` (naming the URDF and the parser's reason)
     when the file does not load, and for joints other than fixed ones.
     """
-    return _load_model(Path(path), Path(path).read_bytes(), gravity, str(path))
+    return load_model(Path(path).read_bytes(), gravity, str(path))
 
 
 def read_rigid_body(table: Mapping[str, Any], rotor_tables: list[Any], source: str,
@@ -92,7 +93,14 @@ def read_rigid_body(table: Mapping[str, Any], rotor_tables: list[Any], source: s
             a rotor table is malformed; each names the file and the key or frame.
     """
     gravity = float(table["gravity"])
-    model = _load_model(urdf_path, content, gravity, f"{source}: urdf: {urdf_path}")
+    return rigid_body_of(load_model(content, gravity, f"{source}: urdf: {urdf_path}"),
+                         rotor_tables, source, urdf_path)
+
+
+def rigid_body_of(model: pinocchio.Model, rotor_tables: list[Any], source: str,
+                  urdf_path: Path) -> RigidBody:
+    """`read_rigid_body` of a loaded model with fixed joints only (e.g. an arm's model
+    with its joints locked by ``pinocchio.buildReducedModel``)."""
     data = model.createData()
     q0 = pinocchio.neutral(model)
     pinocchio.framesForwardKinematics(model, data, q0)
@@ -111,7 +119,10 @@ def read_rigid_body(table: Mapping[str, Any], rotor_tables: list[Any], source: s
                      frames=_body_frames(model, data, com, rotor_frames, source, urdf_path))
 
 
-def _load_model(path: Path, content: bytes, gravity: float, where: str) -> pinocchio.Model:
+def load_model(content: bytes, gravity: float, where: str, *, rigid: bool = True
+               ) -> pinocchio.Model:
+    """The Pinocchio model of URDF text ``content`` on a free flyer, gravity (0, 0, -g);
+    ``where`` starts every `VehicleError`. ``rigid``: refuse moving joints."""
     try:
         ElementTree.fromstring(content)
     except ElementTree.ParseError as error:
@@ -122,7 +133,7 @@ def _load_model(path: Path, content: bytes, gravity: float, where: str) -> pinoc
     except (ValueError, RuntimeError) as error:
         reason = "; ".join(reasons) or str(error)
         raise VehicleError(f"{where}: does not load as a URDF ({reason})") from None
-    if model.njoints > 2:  # the universe, the free flyer, then the URDF's moving joints
+    if rigid and model.njoints > 2:  # the universe, the free flyer, then the URDF's moving joints
         name = model.names[2]
         raise VehicleError(f"{where}: joint {name!r} is {model.joints[2].shortname()}: only "
                            "fixed joints are supported (a rigid vehicle)")

@@ -1,0 +1,344 @@
+"""Articulated multirotors (issue #18, part 3; the vehicle side only): a URDF whose root
+link carries the rotors and a tree of revolute joints (an arm).
+
+Not yet a mission vehicle: `files.load_vehicle_file` still refuses moving joints, because
+the planner, the plant and the language do not know joint states yet (docs/vehicles.md,
+"Articulated vehicles", says what they need). What is here is sound on its own and tested
+against Pinocchio: the vehicle description, the joints and their limits, and the CasADi
+dynamics over the tree from Pinocchio's own ABA (`aba_generator/generate_tree_aba.cpp`).
+
+Unlike a rigid vehicle, whose body frame sits at the fixed CoM, an articulated vehicle's
+CoM moves with the arm, so its state is about the ROOT LINK's origin::
+
+    x = (p, eta, v, omega, q, q_dot, xi)
+    p      root-link origin [m], world         eta    roll, pitch, yaw [rad] of the root link
+    v      its velocity [m/s], WORLD frame     omega  angular velocity [rad/s], BODY frame
+    q      joint angles [rad]                  q_dot  joint rates [rad/s]
+    xi     rotor forces [N]
+    u = (xi_dot [N/s], joint torques [N m])
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi
+import numpy as np
+import pinocchio
+
+from stlmission.compiler.vehicles.codegen import cache_directory
+from stlmission.compiler.vehicles.dynamics import (
+    euler_rates_matrix,
+    quaternion_from_euler,
+    rotation_from_euler,
+)
+from stlmission.compiler.vehicles.multirotor import (
+    Rotor,
+    Vehicle,
+    VehicleError,
+    allocation_matrix,
+)
+
+__all__ = [
+    "ArmJoint",
+    "ArticulatedVehicle",
+    "articulated_dynamics",
+    "load_articulated_vehicle",
+    "locked_vehicle",
+    "tree_aba_function",
+]
+
+ARTIFACTS = Path(__file__).parent / "artifacts"
+GENERATOR_BUILD = Path(__file__).parent / "aba_generator" / "build_tree.sh"
+# Pinocchio's one-angle revolute joints (about x, y, z or any axis); the continuous joint
+# (nq = 2: cos, sin) and prismatic joints are not supported yet.
+REVOLUTE_JOINTS = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
+
+
+@dataclass(frozen=True, slots=True)
+class ArmJoint:
+    """One revolute joint of the arm, in Pinocchio's joint order (parents first).
+
+    Attributes:
+        name: The URDF joint's name.
+        parent: The parent joint's index: 1 is the root body, 2 the first arm joint, ...
+        axis: Unit rotation axis in the joint frame.
+        placement: The joint frame in the parent joint's frame: R (9, row-major), t [m] (3).
+        inertia: The links the joint carries, in its frame: mass [kg], CoM [m] (3), inertia
+            about the CoM [kg m^2] (6, Pinocchio's Symmetric3 order xx, xy, yy, xz, yz, zz).
+        lower: Lowest angle [rad].
+        upper: Highest angle [rad].
+        velocity: Largest |rate| [rad/s].
+        effort: Largest |torque| [N m].
+    """
+
+    name: str
+    parent: int
+    axis: tuple[float, float, float]
+    placement: tuple[float, ...]
+    inertia: tuple[float, ...]
+    lower: float
+    upper: float
+    velocity: float
+    effort: float
+
+
+@dataclass(frozen=True, slots=True)
+class ArticulatedVehicle:
+    """A multirotor with an arm (see the module docstring for the state).
+
+    Attributes:
+        name, gravity, force_min, force_max, c_f, c_tau: As `multirotor.Vehicle`.
+        rotors: The rotors, relative to the ROOT LINK's origin in its axes.
+        root_inertia: The root body (every link fixed to it), in its frame, as
+            `ArmJoint.inertia`.
+        joints: The arm's joints.
+        source: The vehicle file; urdf: the URDF (neither is part of equality).
+    """
+
+    name: str
+    gravity: float
+    force_min: float
+    force_max: float
+    c_f: float
+    c_tau: float
+    rotors: tuple[Rotor, ...]
+    root_inertia: tuple[float, ...]
+    joints: tuple[ArmJoint, ...]
+    source: str = field(default="", compare=False)
+    urdf: str = field(default="", compare=False)
+
+    @property
+    def n_rotors(self) -> int:
+        return len(self.rotors)
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joints)
+
+    @property
+    def drag_ratio(self) -> float:
+        """c_tau / c_f [m]."""
+        return self.c_tau / self.c_f
+
+    @property
+    def state_size(self) -> int:
+        """12 + 2 n_joints + N_p."""
+        return 12 + 2 * self.n_joints + self.n_rotors
+
+    @property
+    def input_size(self) -> int:
+        """N_p + n_joints."""
+        return self.n_rotors + self.n_joints
+
+    def description(self) -> str:
+        """The input of `generate_tree_aba.cpp` (its header says the format)."""
+        lines = [str(self.n_joints), _numbers(self.root_inertia)]
+        lines += [f"{joint.parent} {_numbers(joint.axis)} {_numbers(joint.placement)} "
+                  f"{_numbers(joint.inertia)}" for joint in self.joints]
+        return "\n".join(lines) + "\n"
+
+
+def _numbers(values: tuple[float, ...]) -> str:
+    return " ".join(repr(float(value)) for value in values)  # repr: every digit, exactly
+
+
+def load_articulated_vehicle(path: str | Path) -> ArticulatedVehicle:
+    """An articulated vehicle file: the keys of a URDF vehicle file (docs/vehicles.md), its
+    URDF with revolute joints. The rotors' frames must be fixed to the root link.
+
+    Raises:
+        VehicleError: As for a URDF vehicle, and for a joint that is not revolute, a rotor
+            on an arm link, or a joint without limits.
+    """
+    from stlmission.compiler.toml_schema import read_toml, reject_unknown_keys
+    from stlmission.compiler.vehicles.files import (  # files builds on multirotor, as this
+        URDF_TOP_LEVEL_KEYS,
+        reject_rotor_keys,
+        rotor_constants,
+        rotor_spin,
+        rotor_table_list,
+        unit_axis,
+        urdf_path,
+    )
+    from stlmission.compiler.vehicles.urdf import URDF_ROTOR_KEYS, load_model
+
+    source = str(path)
+    table = read_toml(path, VehicleError, "vehicle file")
+    reject_unknown_keys(table, URDF_TOP_LEVEL_KEYS, f"{source}:", VehicleError, separator=" ")
+    gravity, force_min, force_max, c_f, c_tau = rotor_constants(table, source)
+    urdf = Path(urdf_path(table, source))
+    try:
+        content = urdf.read_bytes()
+    except OSError as error:
+        raise VehicleError(f"{source}: urdf: cannot read {urdf} "
+                           f"({error.strerror or error})") from None
+    model = load_model(content, gravity, f"{source}: urdf: {urdf}", rigid=False)
+    joints = tuple(_joint(model, index, source, urdf) for index in range(2, model.njoints))
+
+    data = model.createData()
+    pinocchio.framesForwardKinematics(model, data, pinocchio.neutral(model))
+    rotors = []
+    for index, entry in enumerate(rotor_table_list(table, source)):
+        key = f"rotor[{index}]"
+        if not isinstance(entry, Mapping):
+            raise VehicleError(f"{source}: {key}: expected a table")
+        reject_rotor_keys(entry, URDF_ROTOR_KEYS, key, source)
+        name = entry.get("frame")
+        if not isinstance(name, str) or not model.existFrame(name):
+            raise VehicleError(f"{source}: {key}.frame: the URDF {urdf} has no frame {name!r}")
+        frame = model.frames[model.getFrameId(name)]
+        if frame.parentJoint != 1:
+            raise VehicleError(f"{source}: {key}.frame: {name!r} is on the arm (joint "
+                               f"{model.names[frame.parentJoint]!r}); rotors must be fixed "
+                               "to the root link")
+        placement = data.oMf[model.getFrameId(name)]
+        axis = placement.rotation @ (unit_axis(entry["axis"], f"{key}.axis", source)
+                                     if "axis" in entry else np.array([0.0, 0.0, 1.0]))
+        rotors.append(Rotor(tuple(float(c) for c in placement.translation),  # type: ignore[arg-type]
+                            tuple(float(c) for c in axis / np.linalg.norm(axis)),  # type: ignore[arg-type]
+                            rotor_spin(entry, key, source)))
+    articulated = ArticulatedVehicle(
+        name=str(table.get("name", Path(path).stem)), gravity=gravity, force_min=force_min,
+        force_max=force_max, c_f=c_f, c_tau=c_tau, rotors=tuple(rotors),
+        root_inertia=_inertia(model.inertias[1]), joints=joints, source=source, urdf=str(urdf))
+    # the hover checks of every multirotor, with the arm at rest at its neutral angles
+    _locked(articulated, table, model, {})
+    return articulated
+
+
+def locked_vehicle(path: str | Path, angles: Mapping[str, float]) -> Vehicle:
+    """The rigid multirotor of an articulated vehicle file with the arm locked at
+    ``angles`` [rad] (a joint not named: 0; clipped to the joint's limits), built as `urdf`
+    builds a rigid URDF vehicle (body frame at the CoM, every link a body frame) and
+    checked as any vehicle (rank, lift, hover): today's planner and plant take it."""
+    from stlmission.compiler.toml_schema import read_toml
+    from stlmission.compiler.vehicles.urdf import load_model
+
+    vehicle = load_articulated_vehicle(path)
+    model = load_model(Path(vehicle.urdf).read_bytes(), vehicle.gravity,
+                       f"{vehicle.source}: urdf: {vehicle.urdf}", rigid=False)
+    return _locked(vehicle, read_toml(path, VehicleError, "vehicle file"), model, angles)
+
+
+def _locked(vehicle: ArticulatedVehicle, table: Mapping[str, object],
+            model: pinocchio.Model, angles: Mapping[str, float]) -> Vehicle:
+    from stlmission.compiler.vehicles.files import check_flyable
+    from stlmission.compiler.vehicles.urdf import rigid_body_of
+
+    q = pinocchio.neutral(model)
+    for joint in vehicle.joints:
+        angle = float(angles.get(joint.name, 0.0))
+        q[model.joints[model.getJointId(joint.name)].idx_q] = min(max(angle, joint.lower),
+                                                                  joint.upper)
+    locked = pinocchio.buildReducedModel(model, list(range(2, model.njoints)), q)
+    locked.gravity = model.gravity
+    body = rigid_body_of(locked, list(table["rotor"]),  # type: ignore[call-overload]
+                         vehicle.source, Path(vehicle.urdf))
+    rigid = Vehicle(
+        name=vehicle.name, kind="multirotor", mass=body.mass,
+        inertia=tuple(tuple(float(c) for c in row) for row in body.inertia),  # type: ignore[arg-type]
+        gravity=vehicle.gravity, force_min=vehicle.force_min, force_max=vehicle.force_max,
+        c_f=vehicle.c_f, c_tau=vehicle.c_tau, rotors=body.rotors, source=vehicle.source,
+        frames=body.frames, urdf=vehicle.urdf)
+    check_flyable(rigid, vehicle.source)
+    return rigid
+
+
+def _joint(model: pinocchio.Model, index: int, source: str, urdf: Path) -> ArmJoint:
+    joint = model.joints[index]
+    kind = joint.shortname()
+    name = model.names[index]
+    if kind not in REVOLUTE_JOINTS:
+        raise VehicleError(f"{source}: urdf: {urdf}: joint {name!r} is {kind}: only revolute "
+                           "joints with limits are supported")
+    axis = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0),
+            "JointModelRZ": (0.0, 0.0, 1.0)}.get(kind)
+    if axis is None:
+        axis = tuple(float(c) for c in joint.extract().axis)
+    placement = model.jointPlacements[index]
+    q, v = joint.idx_q, joint.idx_v
+    lower, upper = float(model.lowerPositionLimit[q]), float(model.upperPositionLimit[q])
+    if not (np.isfinite(lower) and np.isfinite(upper) and lower < upper):
+        raise VehicleError(f"{source}: urdf: {urdf}: joint {name!r}: needs a <limit> with "
+                           f"lower < upper, got [{lower}, {upper}] rad")
+    return ArmJoint(
+        name=name, parent=int(model.parents[index]), axis=axis,  # type: ignore[arg-type]
+        placement=tuple(float(c) for c in (*placement.rotation.ravel(), *placement.translation)),
+        inertia=_inertia(model.inertias[index]), lower=lower, upper=upper,
+        velocity=float(model.velocityLimit[v]), effort=float(model.effortLimit[v]))
+
+
+def _inertia(inertia: pinocchio.Inertia) -> tuple[float, ...]:
+    J = np.array(inertia.inertia)
+    return (float(inertia.mass), *(float(c) for c in inertia.lever),
+            float(J[0, 0]), float(J[0, 1]), float(J[1, 1]), float(J[0, 2]), float(J[1, 2]),
+            float(J[2, 2]))
+
+
+def tree_aba_function(vehicle: ArticulatedVehicle) -> casadi.Function:
+    """``tree_aba(q, v, tau) -> a`` for the vehicle (`generate_tree_aba.cpp`), zero gravity.
+
+    Looked up by a hash of `ArticulatedVehicle.description` in ``artifacts/`` (committed for
+    the shipped vehicles), then in the cache (`codegen.cache_directory` "tree_aba"); built
+    there by ``aba_generator/build_tree.sh`` (a C++ compiler and some minutes) otherwise.
+
+    Raises:
+        VehicleError: No artifact and the generator cannot be built or run.
+    """
+    description = vehicle.description()
+    digest = hashlib.sha256(description.encode()).hexdigest()[:16]
+    name = f"tree_aba_{digest}.casadi"
+    for candidate in (ARTIFACTS / name, cache_directory("tree_aba") / name):
+        if candidate.exists():
+            return casadi.Function.load(str(candidate))
+    target = cache_directory("tree_aba") / name
+    target.parent.mkdir(parents=True, exist_ok=True)
+    described = target.with_suffix(".txt")
+    described.write_text(description)
+    try:
+        subprocess.run(["bash", str(GENERATOR_BUILD), str(described), str(target)],
+                       check=True, capture_output=True, env=os.environ.copy())
+    except (OSError, subprocess.CalledProcessError) as error:
+        raise VehicleError(f"{vehicle.source}: the arm's dynamics could not be generated "
+                           f"({error}); see compiler/vehicles/aba_generator/build_tree.sh"
+                           ) from None
+    return casadi.Function.load(str(target))
+
+
+def articulated_dynamics(vehicle: ArticulatedVehicle,
+                         tree_aba: casadi.Function | None = None) -> casadi.Function:
+    """x_dot = f(x, u) over the tree (state and input in the module docstring).
+
+    Pinocchio's free-flyer twist is the root link's body twist ``(R^T v, omega)``; its
+    ``a[0:3]`` maps back as ``v_dot = R (a[0:3] + omega x R^T v) + g``. Gravity is added
+    here: a uniform field accelerates every body of a free-floating tree alike, so it adds
+    exactly ``g`` to ``v_dot`` and nothing to the angular or joint accelerations.
+
+    Returns:
+        ``casadi.Function("f", [x, u], [x_dot], ["x", "u"], ["x_dot"])`` (SX).
+    """
+    aba = tree_aba or tree_aba_function(vehicle)
+    n_j, n_p = vehicle.n_joints, vehicle.n_rotors
+    x = casadi.SX.sym("x", vehicle.state_size)
+    u = casadi.SX.sym("u", vehicle.input_size)
+    p, eta, v, omega = x[0:3], x[3:6], x[6:9], x[9:12]
+    q_arm, q_arm_dot = x[12:12 + n_j], x[12 + n_j:12 + 2 * n_j]
+    xi = x[12 + 2 * n_j:]
+    R = rotation_from_euler(eta)
+    v_body = R.T @ v
+    # allocation_matrix reads only the rotors and c_tau / c_f: here about the root origin
+    wrench = casadi.DM(allocation_matrix(vehicle)) @ xi  # type: ignore[arg-type]
+    a = aba(casadi.vertcat(p, quaternion_from_euler(eta), q_arm),
+            casadi.vertcat(v_body, omega, q_arm_dot), casadi.vertcat(wrench, u[n_p:]))
+    gravity = casadi.DM([0.0, 0.0, -vehicle.gravity])
+    v_dot = R @ (a[0:3] + casadi.cross(omega, v_body)) + gravity
+    x_dot = casadi.vertcat(v, euler_rates_matrix(eta) @ omega, v_dot, a[3:6], q_arm_dot,
+                           a[6:], u[:n_p])
+    return casadi.Function("f", [x, u], [x_dot], ["x", "u"], ["x_dot"])
+

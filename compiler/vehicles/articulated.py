@@ -203,51 +203,25 @@ def load_articulated_vehicle(path: str | Path) -> ArticulatedVehicle:
         rotors.append(Rotor(tuple(float(c) for c in placement.translation),  # type: ignore[arg-type]
                             tuple(float(c) for c in axis / np.linalg.norm(axis)),  # type: ignore[arg-type]
                             rotor_spin(entry, key, source)))
-    articulated = ArticulatedVehicle(
+    # the hover checks of every multirotor, with the arm at rest at angle 0 (or its limit)
+    locked_vehicle(path, {joint.name: min(max(0.0, joint.lower), joint.upper)
+                          for joint in joints})
+    return ArticulatedVehicle(
         name=str(table.get("name", Path(path).stem)), gravity=gravity, force_min=force_min,
         force_max=force_max, c_f=c_f, c_tau=c_tau, rotors=tuple(rotors),
         root_inertia=_inertia(model.inertias[1]), joints=joints, source=source, urdf=str(urdf))
-    # the hover checks of every multirotor, with the arm at rest at its neutral angles
-    _locked(articulated, table, model, {})
-    return articulated
 
 
 def locked_vehicle(path: str | Path, angles: Mapping[str, float]) -> Vehicle:
-    """The rigid multirotor of an articulated vehicle file with the arm locked at
-    ``angles`` [rad] (a joint not named: 0; clipped to the joint's limits), built as `urdf`
-    builds a rigid URDF vehicle (body frame at the CoM, every link a body frame) and
-    checked as any vehicle (rank, lift, hover): today's planner and plant take it."""
+    """The rigid multirotor of an articulated vehicle file with every joint locked at its
+    angle in ``angles`` [rad], as a vehicle file's ``[lock]`` table gives it (`urdf`): body
+    frame at the CoM, every link a body frame, checked as any vehicle (rank, lift, hover).
+    Today's planner and plant take it."""
     from stlmission.compiler.toml_schema import read_toml
-    from stlmission.compiler.vehicles.urdf import load_model
+    from stlmission.compiler.vehicles.files import vehicle_from_table
 
-    vehicle = load_articulated_vehicle(path)
-    model = load_model(Path(vehicle.urdf).read_bytes(), vehicle.gravity,
-                       f"{vehicle.source}: urdf: {vehicle.urdf}", rigid=False)
-    return _locked(vehicle, read_toml(path, VehicleError, "vehicle file"), model, angles)
-
-
-def _locked(vehicle: ArticulatedVehicle, table: Mapping[str, object],
-            model: pinocchio.Model, angles: Mapping[str, float]) -> Vehicle:
-    from stlmission.compiler.vehicles.files import check_flyable
-    from stlmission.compiler.vehicles.urdf import rigid_body_of
-
-    q = pinocchio.neutral(model)
-    for joint in vehicle.joints:
-        angle = float(angles.get(joint.name, 0.0))
-        q[model.joints[model.getJointId(joint.name)].idx_q] = min(max(angle, joint.lower),
-                                                                  joint.upper)
-    locked = pinocchio.buildReducedModel(model, list(range(2, model.njoints)), q)
-    locked.gravity = model.gravity
-    body = rigid_body_of(locked, list(table["rotor"]),  # type: ignore[call-overload]
-                         vehicle.source, Path(vehicle.urdf))
-    rigid = Vehicle(
-        name=vehicle.name, kind="multirotor", mass=body.mass,
-        inertia=tuple(tuple(float(c) for c in row) for row in body.inertia),  # type: ignore[arg-type]
-        gravity=vehicle.gravity, force_min=vehicle.force_min, force_max=vehicle.force_max,
-        c_f=vehicle.c_f, c_tau=vehicle.c_tau, rotors=body.rotors, source=vehicle.source,
-        frames=body.frames, urdf=vehicle.urdf)
-    check_flyable(rigid, vehicle.source)
-    return rigid
+    table = read_toml(path, VehicleError, "vehicle file")
+    return vehicle_from_table({**table, "lock": dict(angles)}, str(path))
 
 
 def _joint(model: pinocchio.Model, index: int, source: str, urdf: Path) -> ArmJoint:

@@ -70,7 +70,7 @@ TOP_LEVEL_KEYS = (
 ROTOR_KEYS = ("position", "axis", "spin")
 # A URDF gives the rigid body and its frames; the TOML gives the rest.
 URDF_TOP_LEVEL_KEYS = ("name", "kind", "urdf", "gravity", "force_min", "force_max", "c_f",
-                       "c_tau", "rotor")
+                       "c_tau", "rotor", "lock")
 FROM_URDF = ("mass", "inertia", "frame")
 FRAME_KEYS = ("name", "offset")
 

@@ -38,8 +38,8 @@ import pinocchio
 from stlmission.compiler.vehicles.frames import BodyFrame, BodyFrames
 from stlmission.compiler.vehicles.multirotor import Rotor, VehicleError
 
-__all__ = ["URDF_ROTOR_KEYS", "RigidBody", "load_model", "read_rigid_body", "rigid_body_of",
-           "urdf_model"]
+__all__ = ["URDF_ROTOR_KEYS", "RigidBody", "load_model", "lock_joints", "read_rigid_body",
+           "rigid_body_of", "urdf_model"]
 
 URDF_ROTOR_KEYS = ("frame", "axis", "spin")
 
@@ -93,8 +93,48 @@ def read_rigid_body(table: Mapping[str, Any], rotor_tables: list[Any], source: s
             a rotor table is malformed; each names the file and the key or frame.
     """
     gravity = float(table["gravity"])
-    return rigid_body_of(load_model(content, gravity, f"{source}: urdf: {urdf_path}"),
-                         rotor_tables, source, urdf_path)
+    where = f"{source}: urdf: {urdf_path}"
+    lock = table.get("lock")
+    if lock is None:
+        return rigid_body_of(load_model(content, gravity, where), rotor_tables, source,
+                             urdf_path)
+    if not isinstance(lock, Mapping):
+        raise VehicleError(f"{source}: lock: expected a table of joint angles [rad]")
+    model = lock_joints(load_model(content, gravity, where, rigid=False), lock, source)
+    return rigid_body_of(model, rotor_tables, source, urdf_path)
+
+
+def lock_joints(model: pinocchio.Model, angles: Mapping[str, Any], source: str
+                ) -> pinocchio.Model:
+    """``model`` with every moving joint locked at its angle in ``angles`` [rad] (Pinocchio's
+    ``buildReducedModel``: the links merge into the root body). Each moving joint must be
+    named, with a number within its limits; a `VehicleError` (key ``lock.NAME``) if not."""
+    q = pinocchio.neutral(model)
+    moving = list(model.names)[2:]
+    for name in angles:
+        if name not in moving:
+            raise VehicleError(f"{source}: lock.{name}: the URDF has no moving joint {name!r} "
+                               f"(its moving joints: {', '.join(moving) or 'none'})")
+    for name in moving:
+        joint = model.joints[model.getJointId(name)]
+        if joint.nq != 1:
+            raise VehicleError(f"{source}: lock.{name}: joint {name!r} is "
+                               f"{joint.shortname()}; only one-angle joints can be locked")
+        angle = angles.get(name)
+        if angle is None:
+            raise VehicleError(f"{source}: lock.{name}: joint {name!r} moves; give its angle "
+                               "[rad] (a rigid vehicle has every joint locked)")
+        if isinstance(angle, bool) or not isinstance(angle, int | float):
+            raise VehicleError(f"{source}: lock.{name}: expected an angle [rad], got {angle!r}")
+        lower = float(model.lowerPositionLimit[joint.idx_q])
+        upper = float(model.upperPositionLimit[joint.idx_q])
+        if not lower <= angle <= upper:
+            raise VehicleError(f"{source}: lock.{name}: {angle} rad is outside the joint's "
+                               f"limits [{lower}, {upper}] rad")
+        q[joint.idx_q] = float(angle)
+    locked = pinocchio.buildReducedModel(model, list(range(2, model.njoints)), q)
+    locked.gravity = model.gravity
+    return locked
 
 
 def rigid_body_of(model: pinocchio.Model, rotor_tables: list[Any], source: str,
@@ -136,7 +176,8 @@ def load_model(content: bytes, gravity: float, where: str, *, rigid: bool = True
     if rigid and model.njoints > 2:  # the universe, the free flyer, then the URDF's moving joints
         name = model.names[2]
         raise VehicleError(f"{where}: joint {name!r} is {model.joints[2].shortname()}: only "
-                           "fixed joints are supported (a rigid vehicle)")
+                           "fixed joints are supported (a rigid vehicle; lock moving joints "
+                           "with a [lock] table of angles)")
     model.gravity = pinocchio.Motion(np.array([0.0, 0.0, -gravity]), np.zeros(3))
     return model
 

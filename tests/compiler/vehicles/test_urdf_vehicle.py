@@ -237,7 +237,8 @@ def test_a_moving_joint_is_refused_for_now(tmp_path: Path) -> None:
     path = _copy(tmp_path, urdf=urdf)
     assert _error(path) == (f"{path}: urdf: {(tmp_path / TOOL_URDF.name).resolve()}: joint "
                             "'stick' is JointModelRY: only fixed joints are supported "
-                            "(a rigid vehicle)")
+                            "(a rigid vehicle; lock moving joints with a [lock] table of "
+                            "angles)")
 
 
 def test_a_stick_too_heavy_to_lift_is_the_hover_check(tmp_path: Path) -> None:

@@ -10,7 +10,7 @@
 # templates on casadi::SX are heavy.
 set -euo pipefail
 
-repo_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+repo_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../../.." && pwd)"
 generator_dir="${repo_root}/compiler/vehicles/aba_generator"
 artifact="${repo_root}/compiler/vehicles/artifacts/freeflyer_aba.casadi"
 

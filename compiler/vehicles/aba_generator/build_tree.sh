@@ -17,7 +17,7 @@ fi
 description="$1"
 output="$2"
 
-repo_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+repo_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../../.." && pwd)"
 generator_dir="${repo_root}/compiler/vehicles/aba_generator"
 if [[ -z "${PYTHON:-}" ]]; then
   if [[ -x "${repo_root}/.venv/bin/python" ]]; then

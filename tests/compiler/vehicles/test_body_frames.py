@@ -159,3 +159,12 @@ def test_frame_kinematics_take_a_batch_of_samples() -> None:
     # spinning about body z at 2 rad/s: the tip moves along body y at 1 m/s
     velocities = frame_velocity(np.zeros((2, 3)), euler, np.array([[0, 0, 2.0]] * 2), tool)
     np.testing.assert_allclose(velocities, [[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]], atol=1e-15)
+
+
+def test_a_vehicle_with_frames_survives_pickling(tmp_path: Path) -> None:
+    import pickle  # sweeps and risk workers receive vehicles from another process
+
+    vehicle = load_vehicle(_with_frames(tmp_path, '[[frame]]\nname = "tool"\noffset = [0.5, 0, 0]\n'))
+    copied = pickle.loads(pickle.dumps(vehicle))
+    assert copied == vehicle and hash(copied) == hash(vehicle)
+    assert copied.frames["tool"] == BodyFrame("tool", (0.5, 0.0, 0.0))

@@ -164,7 +164,8 @@ def test_frame_kinematics_take_a_batch_of_samples() -> None:
 def test_a_vehicle_with_frames_survives_pickling(tmp_path: Path) -> None:
     import pickle  # sweeps and risk workers receive vehicles from another process
 
-    vehicle = load_vehicle(_with_frames(tmp_path, '[[frame]]\nname = "tool"\noffset = [0.5, 0, 0]\n'))
+    table = '[[frame]]\nname = "tool"\noffset = [0.5, 0, 0]\n'
+    vehicle = load_vehicle(_with_frames(tmp_path, table))
     copied = pickle.loads(pickle.dumps(vehicle))
     assert copied == vehicle and hash(copied) == hash(vehicle)
     assert copied.frames["tool"] == BodyFrame("tool", (0.5, 0.0, 0.0))

@@ -10,9 +10,12 @@ import pytest
 from stlmission.compiler import ir
 from stlmission.compiler.language.errors import MissionError, UnitMismatchError
 from stlmission.compiler.language.frontend import compile_file, compile_text
+from stlmission.compiler.vehicles.multirotor import load_vehicle
 from tests.support.paths import SPECS, VEHICLES
 
-TOOL = ir.BodyPoint("tool", (0.6, 0.0, 0.0))  # specs/vehicles/tilted_hexarotor_tool.toml
+# the tool frame of specs/vehicles/tilted_hexarotor_tool.toml (its URDF's `tool` link)
+TOOL = ir.BodyPoint("tool", load_vehicle(VEHICLES / "tilted_hexarotor_tool.toml")
+                    .frames["tool"].offset)
 HEADER = (f'mission m\nvehicle "{VEHICLES / "tilted_hexarotor_tool.toml"}"\n'
           "horizon 2 s\nstep 0.1 s\nregion goal = box x [0, 2] y [0, 2] z [0, 2] m\n")
 

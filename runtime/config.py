@@ -35,6 +35,7 @@ __all__ = [
     "DeviationWeights",
     "EnvelopeConfig",
     "MonitorConfig",
+    "PLANT_BACKENDS",
     "PlantConfig",
     "ReplannerConfig",
     "RuntimeConfig",
@@ -106,12 +107,20 @@ class ReplannerConfig:
     fatrop: Mapping[str, Any] = field(default_factory=dict)
 
 
+PLANT_BACKENDS = ("compiled", "python")
+
+
 @dataclass(frozen=True)
 class PlantConfig:
-    """Plant: integration step [s] and rotor time constant [s]."""
+    """Plant: integration step [s], rotor time constant [s] and the flight loop's backend:
+    "compiled" (controller and plant as generated C, `runtime.flight_step`) or "python"
+    (`Plant.step` and `TrackingController.command` period by period, the reference)."""
 
     step: float = field(metadata=POSITIVE)
     rotor_time_constant: float = field(metadata=POSITIVE)
+    backend: str = field(default="compiled", metadata=rules(Rule(
+        lambda value: value in PLANT_BACKENDS,
+        f"expected one of {list(PLANT_BACKENDS)}, got {{raw!r}}")))
 
 
 @dataclass(frozen=True)

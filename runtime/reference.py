@@ -18,7 +18,9 @@ import pandas as pd
 from stlmission.compiler.vehicles.dynamics import hover_state
 
 __all__ = [
+    "KINDS",
     "STATE_COLUMNS",
+    "ReferenceSamples",
     "Reference",
     "Segment",
     "Trajectory",
@@ -100,6 +102,26 @@ class Trajectory:
         u = self.inputs[k] + s * (self.inputs[k + 1] - self.inputs[k])
         return x, u
 
+    def sample_many(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`sample` at each of ``times`` [s] (M,): x (M, nx) and u (M, N_p), the same
+        numbers as M calls of `sample`."""
+        t = np.asarray(times, dtype=float)
+        knots = self.times
+        x = np.empty((t.size, self.states.shape[1]))
+        u = np.empty((t.size, self.inputs.shape[1]))
+        last, after = t == knots[-1], t > knots[-1]
+        first = (t <= knots[0]) & ~last & ~after
+        inside = ~(last | after | first)
+        x[last], u[last] = self.states[-1], self.inputs[-1]
+        x[after], u[after] = self._rest, 0.0
+        x[first], u[first] = self.states[0], self.inputs[0]
+        ti = t[inside]
+        k = np.searchsorted(knots, ti, side="right") - 1
+        s = ((ti - knots[k]) / (knots[k + 1] - knots[k]))[:, None]
+        x[inside] = self.states[k] + s * (self.states[k + 1] - self.states[k])
+        u[inside] = self.inputs[k] + s * (self.inputs[k + 1] - self.inputs[k])
+        return x, u
+
 
 def hold_trajectory(vehicle, position: np.ndarray, yaw: float, time: float) -> Trajectory:
     """A single hover sample at ``position`` [m] with heading ``yaw`` [rad] from ``time`` [s]
@@ -170,6 +192,41 @@ class Reference:
             return x, u, "nominal"
         x, u = segment.trajectory.sample(t)
         return x, u, segment.kind
+
+    def sample_many(self, times: np.ndarray) -> ReferenceSamples:
+        """`sample` and `assumed_force` at each of ``times`` [s] (M,)."""
+        t = np.asarray(times, dtype=float)
+        which = np.full(t.size, -1)
+        for i, segment in enumerate(self.segments):  # a later segment wins, as in `active`
+            which[(segment.start <= t) & (t < segment.end)] = i
+        x = np.empty((t.size, self.nominal.states.shape[1]))
+        u = np.empty((t.size, self.nominal.inputs.shape[1]))
+        kind = np.zeros(t.size, dtype=int)
+        force = np.zeros((t.size, 3))
+        for i in np.unique(which):
+            rows = which == i
+            if i < 0:
+                x[rows], u[rows] = self.nominal.sample_many(t[rows])
+                continue
+            segment = self.segments[i]
+            x[rows], u[rows] = segment.trajectory.sample_many(t[rows])
+            kind[rows] = KINDS.index(segment.kind)
+            force[rows] = segment.force
+        return ReferenceSamples(x, u, kind, force)
+
+
+KINDS = ("nominal", "recovery", "fallback")  # a reference sample's kind, by index
+
+
+@dataclass(frozen=True)
+class ReferenceSamples:
+    """The reference at M times: x* (M, nx), u* (M, N_p), the kind's index in `KINDS` (M,)
+    and the external force [N, world] it was planned against (M, 3)."""
+
+    states: np.ndarray
+    inputs: np.ndarray
+    kind: np.ndarray
+    force: np.ndarray
 
 
 def trajectory_table(times: np.ndarray, states: np.ndarray, inputs: np.ndarray,

@@ -1,0 +1,220 @@
+"""The events of a flight: a trigger's recovery (or fallback), a mission re-plan when the
+worker moved, and the look-ahead that predicts where either starts (``docs/runtime.md``,
+"One flight").
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.vehicles.multirotor import Vehicle
+from stlmission.runtime.config import RuntimeConfig
+from stlmission.runtime.controller import TrackingController
+from stlmission.runtime.mission_replanner import MissionReplanner
+from stlmission.runtime.monitor import Check, CriticalSet
+from stlmission.runtime.plant import Plant, PlantState
+from stlmission.runtime.reference import Reference, Segment, Trajectory, hold_trajectory
+from stlmission.runtime.replanner import RecoveryProblem
+from stlmission.runtime.worker_trigger import PoseChange
+
+__all__ = ["Event", "Flown", "predict", "predict_path", "replan_mission", "replan_recovery",
+           "unplanned_event"]
+
+
+@dataclass
+class Event:
+    """One trigger and what the replanner did about it (one row of replans.parquet).
+
+    Times [s], distances and margins [m], solve time [s].
+    """
+
+    index: int
+    time: float
+    reason: str
+    deviation: float
+    rho_hat_before: float
+    rho_hat_predicted: float
+    rho_hat_after: float
+    solve_time: float
+    iterations: int
+    status: str
+    success: bool
+    fallback: bool
+    fallback_reason: str
+    t_start: float
+    t_reconnect: float
+    reconnection_error: float = math.nan
+    rho_hat_flown_recovery: float = math.nan
+    # "recovery" (the paper's recovery problem) or "mission" (a mission re-plan: the worker
+    # moved); a mission re-plan's frame, the pose it planned for [m, rad] and its exact
+    # robustness verified against that pose
+    kind: str = "recovery"
+    frame: str = ""
+    pose_x: float = math.nan
+    pose_y: float = math.nan
+    pose_z: float = math.nan
+    pose_yaw: float = math.nan
+    robustness: float = math.nan
+
+    def describe(self) -> str:
+        """One line for the terminal."""
+        if self.kind == "mission":
+            outcome = (f"adopted from t={self.t_start:.2f} s" if self.success else
+                       f"not adopted ({self.fallback_reason}): the current plan goes on")
+            return (f"t={self.time:6.2f} s  {self.reason}; mission re-plan for "
+                    f"({self.pose_x:.2f}, {self.pose_y:.2f}, {self.pose_z:.2f}) m, yaw "
+                    f"{math.degrees(self.pose_yaw):.0f} deg: robustness {self.robustness:.3f}, "
+                    f"solve {self.solve_time:.2f} s, {outcome}")
+        outcome = (f"FALLBACK ({self.fallback_reason}): hold last safe point"
+                   if self.fallback else
+                   f"recovery {self.t_start:.2f}->{self.t_reconnect:.2f} s, plan min rho_hat "
+                   f"{self.rho_hat_after:.3f} m, reconnection error "
+                   f"{self.reconnection_error:.3f} m")
+        return (f"t={self.time:6.2f} s  {self.reason:<20} deviation {self.deviation:.3f} m  "
+                f"rho_hat {self.rho_hat_before:.3f} m  solve {1e3 * self.solve_time:.1f} ms "
+                f"({self.iterations} it, {self.status})  {outcome}")
+
+
+def replan_recovery(index: int, t_l: float, x: np.ndarray, check: Check, plant: Plant,
+            controller: TrackingController, predictor: Plant, reference: Reference,
+            nominal: Trajectory, problem: RecoveryProblem, critical: CriticalSet, frames,
+            config: RuntimeConfig, vehicle: Vehicle, last_safe: np.ndarray,
+            in_fallback: bool) -> Event:
+    t_c = config.replanner.t_c
+    t0 = t_l + t_c
+    force = controller.force_estimate.copy()
+    x_pred = predict(plant.state, t_l, t0, controller, predictor, reference, config)
+    rho_pred = critical.margin(x_pred[0:3], frames)
+    result = problem.solve(x_pred, t0, nominal, frames, config.monitor.kappa_crit, force)
+    reason = check.reason if check.triggered else "resume"
+    overran = result.solve_time > t_c
+    fallback = overran or not result.success
+    if fallback:
+        why = (f"solve took {1e3 * result.solve_time:.0f} ms > t_c = {1e3 * t_c:.0f} ms"
+               if overran else f"solver failed: {result.status}")
+        yaw = reference.sample(t0)[0][5]
+        reference.add(Segment(t0, math.inf, hold_trajectory(vehicle, last_safe, yaw, t0),
+                              "fallback", index))
+        rho_after = critical.margin(last_safe, frames)
+        t_reconnect = math.nan
+    else:
+        why = ""
+        reference.add(Segment(t0, result.t_g, result.trajectory, "recovery", index, force))
+        rho_after = float(critical.margins_along(result.trajectory.states[1:, 0:3],
+                                                 frames).min())
+        t_reconnect = result.t_g
+    return Event(index, t_l, reason, check.deviation, check.rho_hat, rho_pred, rho_after,
+                 result.solve_time, result.iterations, result.status, result.success,
+                 fallback, why, t0, t_reconnect)
+
+
+def replan_mission(index: int, t_l: float, change: PoseChange, check: Check, flown: Flown,
+                    plant: Plant, controller: TrackingController, predictor: Plant,
+                    reference: Reference, mission: CompiledMission,
+                    replanner: MissionReplanner | None, active_plan: pd.DataFrame,
+                    config: RuntimeConfig) -> tuple[Event, pd.DataFrame | None]:
+    """The mission re-planned for ``change.observed`` from the mission sample t0 at or
+    after t_l + t_c: the prefix is the flown states at the samples up to t_l and the
+    predicted ones after (up to t0). Adopted (the reference's nominal plan switches at t0)
+    when it verifies; returns the event and the adopted plan's table (None if not)."""
+    start, step = reference.nominal.start, mission.step
+    j = math.ceil((t_l + config.replanner.t_c - start) / step - 1e-9)
+    t0 = start + j * step
+    pose = change.observed[change.frame]
+    rotation = np.asarray(pose.rotation)
+    position = np.asarray(pose.position, dtype=float)
+
+    def event(status: str, why: str = "", solve_time: float = 0.0,
+              robustness: float = math.nan) -> Event:
+        return Event(index, t_l, change.describe(), check.deviation, check.rho_hat,
+                     math.nan, math.nan, solve_time, 0, status, not why, False, why, t0,
+                     math.nan, kind="mission", frame=change.frame, pose_x=float(position[0]),
+                     pose_y=float(position[1]), pose_z=float(position[2]),
+                     pose_yaw=math.atan2(rotation[1, 0], rotation[0, 0]),
+                     robustness=robustness)
+
+    if replanner is None:
+        return event("monitor only", "mission re-planning is off"), None
+    if j >= mission.steps:
+        return event("too late", f"t0 = {t0:.2f} s leaves no mission sample to plan"), None
+    times = start + step * np.arange(j + 1)
+    past = times <= t_l + 1e-9
+    prefix = np.empty((j + 1, plant.paper_state().size))
+    prefix[past] = flown.states_at(times[past])
+    prefix[~past] = predict_path(plant.state, t_l, times[~past], controller, predictor,
+                                  reference, config)
+    result = replanner.solve(change.observed, prefix, active_plan)
+    if not result.success or result.trajectory is None:
+        return event("not verified", result.message or "the re-plan did not verify",
+                     result.solve_time, result.robustness), None
+    reference.switch_nominal(Trajectory.from_table(result.trajectory, prefix.shape[1] - 12), t0)
+    return event("adopted", "", result.solve_time, result.robustness), result.trajectory
+
+
+class Flown:
+    """The flight so far: its recorded rows (time, paper state, ...) as states at any time.
+
+    Args:
+        rows: The flight table's rows recorded so far.
+        n_rotors: Rotor count (the state has 12 + n_rotors entries).
+        start: The plan's first time [s].
+    """
+
+    def __init__(self, rows: list[np.ndarray], n_rotors: int, start: float):
+        data = np.array(rows)
+        self.times = data[:, 0] if len(rows) else np.array([start])
+        self.states = data[:, 1:13 + n_rotors].copy() if len(rows) else None
+        if self.states is not None:
+            self.states[:, 5] = np.unwrap(self.states[:, 5])
+
+    def states_at(self, times: np.ndarray) -> np.ndarray:
+        """The flown states (len(times), nx) at ``times`` [s], linearly interpolated."""
+        return np.column_stack([np.interp(times, self.times, column)
+                                for column in self.states.T])
+
+
+def unplanned_event(index: int, t: float, check: Check) -> Event:
+    return Event(index, t, check.reason, check.deviation, check.rho_hat, math.nan, math.nan,
+                 0.0, 0, "monitor only", False, False, "", math.nan, math.nan)
+
+
+def predict(state: PlantState, t_l: float, t0: float, controller: TrackingController,
+             predictor: Plant, reference: Reference, config: RuntimeConfig) -> np.ndarray:
+    """The state at t0 predicted by flying copies of the plant and controller from t_l
+    with the controller's external-force estimate [N, world] at t_l as the only
+    disturbance (held constant; zero when the observer is off)."""
+    return predict_path(state, t_l, np.array([t0]), controller, predictor, reference,
+                         config)[-1]
+
+
+def predict_path(state: PlantState, t_l: float, times: np.ndarray,
+                  controller: TrackingController, predictor: Plant, reference: Reference,
+                  config: RuntimeConfig) -> np.ndarray:
+    """The states (len(times), nx) predicted as `predict` does at each of the increasing
+    ``times`` [s] after t_l."""
+    predictor.set_state(state, t_l)
+    predictor.efficiency = np.ones_like(predictor.efficiency)
+    shadow = copy.deepcopy(controller)
+    force = controller.force_estimate.copy()
+    dt = config.replanner.predict_step
+    out = []
+    done = 0
+    for target in times:
+        steps = max(1, round((float(target) - t_l) / dt))
+        for _ in range(steps - done):
+            t = predictor.time
+            x = predictor.paper_state()
+            x_ref, u_ref, _ = reference.sample(t)
+            predictor.step(shadow.command(x, x_ref, u_ref, dt, reference.assumed_force(t)),
+                           force if force.any() else None)
+        done = max(done, steps)
+        out.append(predictor.paper_state())
+    return np.array(out)
+
+

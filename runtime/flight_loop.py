@@ -1,0 +1,302 @@
+"""The loop of one flight: Python at the monitor's rate only.
+
+The flight's control periods are fixed in advance (`flight_clock`: the same float clock the
+plant keeps, so the same periods and the same check instants). At each check the monitor,
+the worker trigger and the replanner run in Python against the plant's and the
+controller's state; the periods up to the next check are then flown in one go by a
+`Stepper` from the reference sampled for all of them (`Reference.sample_many`, fixed
+between checks: a recovery or a re-plan is spliced in only at a check): the compiled
+step (`flight_step`, the default) or the Python plant and controller period by period
+(``[plant] backend = "python"``, the reference implementation). The window's rows of the
+flight table are recorded together (`flight_rows`) and its states screened against the
+envelope.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import pandas as pd
+
+from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.compiler.vehicles.multirotor import Vehicle
+from stlmission.runtime.config import RuntimeConfig
+from stlmission.runtime.controller import TrackingController
+from stlmission.runtime.disturbances import Disturbances
+from stlmission.runtime.envelope import Envelope
+from stlmission.runtime.flight_events import (
+    Event,
+    Flown,
+    replan_mission,
+    replan_recovery,
+    unplanned_event,
+)
+from stlmission.runtime.flight_inputs import period_disturbances
+from stlmission.runtime.flight_rows import first_violation, flight_rows
+from stlmission.runtime.flight_step import FlightStep, parameters
+from stlmission.runtime.flight_summary import Outcome
+from stlmission.runtime.mission_replanner import MissionReplanner
+from stlmission.runtime.monitor import Check, CriticalSet, Monitor
+from stlmission.runtime.plant import Plant, PlantState
+from stlmission.runtime.reference import Reference, ReferenceSamples, Trajectory
+from stlmission.runtime.replanner import RecoveryProblem
+from stlmission.runtime.worker_trigger import WorkerTrigger
+
+__all__ = ["Clock", "CompiledStepper", "FlightParts", "FlightRecord", "PythonStepper",
+           "Stepper", "flight_clock", "fly"]
+
+
+@dataclass(frozen=True)
+class Clock:
+    """The start times [s] of a flight's control periods and which hold a monitor check."""
+
+    times: np.ndarray
+    checks: np.ndarray
+
+
+def flight_clock(start: float, end: float, plant_step: float, substeps: int,
+                 check_period: float) -> Clock:
+    """The periods from ``start`` while before ``end`` [s], each ``substeps`` plant steps
+    of ``plant_step`` [s] added one by one (the plant's own clock, rounding included), a
+    check at the first period at or after each multiple of ``check_period`` [s]."""
+    times, checks = [], []
+    t, next_check = start, start + check_period
+    while t < end - 1e-9:
+        times.append(t)
+        check = t >= next_check - 1e-9
+        if check:
+            next_check += check_period
+        checks.append(check)
+        for _ in range(substeps):
+            t += plant_step
+    return Clock(np.array(times), np.array(checks, dtype=bool))
+
+
+class Stepper(Protocol):
+    """Flies control periods from the plant's and the controller's current state."""
+
+    def advance(self, times: np.ndarray, samples: ReferenceSamples
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """Fly the periods starting at ``times`` [s] with the reference ``samples``; the
+        paper state at each period's start (M', nx) and the disturbance force [N, world]
+        (M', 3). M' < M when a period's start state left the envelope (the last row,
+        flown no further); the plant and controller then hold no meaningful state."""
+
+
+class PythonStepper:
+    """`TrackingController.command` and `Plant.step` period by period (the reference)."""
+
+    def __init__(self, plant: Plant, controller: TrackingController,
+                 disturbances: Disturbances, envelope: Envelope, config: RuntimeConfig):
+        self.plant, self.controller = plant, controller
+        self.disturbances, self.envelope = disturbances, envelope
+        self.period = config.controller.period
+        self.substeps = max(1, round(config.controller.period / config.plant.step))
+
+    def advance(self, times: np.ndarray, samples: ReferenceSamples
+                ) -> tuple[np.ndarray, np.ndarray]:
+        plant, disturbances, n = self.plant, self.disturbances, self.plant.vehicle.n_rotors
+        states, forces = [], []
+        for j, t in enumerate(times):
+            x = plant.paper_state()
+            states.append(x)
+            if j and self.envelope.violation(x) is not None:
+                forces.append(np.zeros(3))
+                break
+            command = self.controller.command(x, samples.states[j], samples.inputs[j],
+                                              self.period, samples.force[j])
+            plant.efficiency = disturbances.efficiency(t, n)
+            for impulse in disturbances.impulses_in(t, t + self.period):
+                plant.apply_impulse(np.array(impulse.impulse), np.array(impulse.angular))
+            force, torque = disturbances.wrench(t, x[6:9])
+            forces.append(force)
+            plant.step(command, force if force.any() else None,
+                       torque if torque.any() else None, steps=self.substeps)
+        return np.array(states), np.array(forces)
+
+
+class CompiledStepper:
+    """The compiled `FlightStep` over all the periods, then the plant's and the
+    controller's state taken from its result."""
+
+    def __init__(self, step: FlightStep, plant: Plant, controller: TrackingController,
+                 disturbances: Disturbances, config: RuntimeConfig):
+        self.step, self.plant, self.controller = step, plant, controller
+        self.disturbances = disturbances
+        self.period = config.controller.period
+        self.params = parameters(config.controller, config.plant, config.controller.period,
+                                 config.plant.step)
+
+    def carried(self) -> np.ndarray:
+        """The plant's and the controller's state as the step's carried state."""
+        state, observer = self.plant.state, self.controller.observer
+        observed = observer._momentum0 is not None
+        return np.concatenate([
+            state.q, state.v, state.xi, self.controller.integral, observer.estimate,
+            observer._momentum0 if observed else np.zeros(3), observer._integral,
+            observer._last_force if observed else np.zeros(3), [float(observed)]])
+
+    def restore(self, carried: np.ndarray) -> None:
+        """Put a carried state back into the plant and the controller."""
+        n = self.plant.vehicle.n_rotors
+        self.plant.state = PlantState(carried[0:7].copy(), carried[7:13].copy(),
+                                      carried[13:13 + n].copy())
+        ctrl = carried[13 + n:]
+        self.controller.integral = ctrl[0:3].copy()
+        observer = self.controller.observer
+        if observer.gain > 0.0 and ctrl[15]:
+            observer.estimate = ctrl[3:6].copy()
+            observer._momentum0 = ctrl[6:9].copy()
+            observer._integral = ctrl[9:12].copy()
+            observer._last_force = ctrl[12:15].copy()
+
+    def advance(self, times: np.ndarray, samples: ReferenceSamples
+                ) -> tuple[np.ndarray, np.ndarray]:
+        n = self.plant.vehicle.n_rotors
+        d = period_disturbances(self.disturbances, times, self.period, n)
+        inputs = np.hstack([samples.states, samples.inputs, samples.force, d.efficiency,
+                            d.gust_force, d.gust_torque, d.wind_push, d.wind_drag[:, None],
+                            d.impulse, d.angular_impulse])
+        after, states = self.step.advance(self.carried(), inputs, self.params)
+        self.restore(after[-1])
+        return states, d.force(states[:, 6:9])
+
+
+@dataclass(frozen=True)
+class FlightParts:
+    """Everything one flight uses, built by `simulate.simulate`."""
+
+    mission: CompiledMission
+    vehicle: Vehicle
+    config: RuntimeConfig
+    disturbances: Disturbances
+    envelope: Envelope
+    critical: CriticalSet
+    monitor: Monitor
+    problem: RecoveryProblem | None
+    plant: Plant
+    controller: TrackingController
+    predictor: Plant
+    reference: Reference
+    nominal_frames: dict[str, FramePose]
+    watch: WorkerTrigger
+    mission_replanner: MissionReplanner | None
+    plan_trajectory: pd.DataFrame
+    stepper: Stepper
+    replan: bool
+
+
+@dataclass
+class FlightRecord:
+    """What the loop produced: the flight table's rows, the events, checks, recoveries and
+    adopted mission re-plans (by event index), how it ended, and the wall time [s] of the
+    loop alone (``simulation_time``)."""
+
+    rows: np.ndarray
+    events: list[Event]
+    checks: list[Check]
+    recoveries: dict[int, Trajectory]
+    mission_plans: dict[int, Trajectory]
+    outcome: Outcome
+    simulation_time: float
+    ticks: int = field(default=0)
+
+
+def fly(parts: FlightParts) -> FlightRecord:
+    """Flies the flight of ``parts`` (see the module docstring)."""
+    p, config = parts, parts.config
+    n = p.vehicle.n_rotors
+    reference, plant = p.reference, p.plant
+    nominal = reference.nominal
+    clock = flight_clock(nominal.start, nominal.end + config.simulation.tail,
+                         config.plant.step, max(1, round(config.controller.period
+                                                         / config.plant.step)),
+                         config.monitor.T_e)
+    record_every = max(1, round(config.simulation.record_step / config.controller.period))
+    check_ticks = np.flatnonzero(clock.checks)
+    started = time.perf_counter()
+    last_safe = nominal.states[0, 0:3].copy()
+    in_fallback = False
+    events: list[Event] = []
+    checks: list[Check] = []
+    recoveries: dict[int, Trajectory] = {}
+    mission_plans: dict[int, Trajectory] = {}
+    blocks: list[np.ndarray] = []
+    active_plan = p.plan_trajectory
+    outcome = Outcome()
+    k, count = 0, clock.times.size
+    while k < count:
+        t = float(clock.times[k])
+        x = plant.paper_state()
+        why = p.envelope.violation(x)
+        if why is not None:
+            outcome = Outcome("diverged", why, round(t, 9))
+            break
+        if clock.checks[k]:
+            frames = p.disturbances.frame_poses(t, p.nominal_frames)
+            x_ref = reference.sample(t)[0]
+            ahead = np.array([reference.sample(t + s)[0][0:3]
+                              for s in p.monitor.prediction_offsets()])
+            predicted = p.monitor.predicted_position(x[0:3], x[6:9], x_ref[0:3], x_ref[6:9],
+                                                     ahead)
+            check = p.monitor.check(t, x[0:3], x_ref[0:3], frames, predicted)
+            checks.append(check)
+            if not check.triggered:
+                last_safe = x[0:3].copy()
+            if (check.triggered or in_fallback) and p.problem is not None:
+                event = replan_recovery(len(events), t, x, check, plant, p.controller,
+                                        p.predictor, reference, reference.nominal, p.problem,
+                                        p.critical, frames, config, p.vehicle, last_safe,
+                                        in_fallback)
+                events.append(event)
+                in_fallback = event.fallback
+                if not event.fallback:
+                    recoveries[event.index] = reference.segments[-1].trajectory
+            elif check.triggered:
+                events.append(unplanned_event(len(events), t, check))
+            change = p.watch.change(p.watch.observe(frames))
+            if change is not None:
+                flown = Flown(list(np.vstack(blocks)) if blocks else [], n,
+                              reference.nominal.start)
+                event, adopted = replan_mission(
+                    len(events), t, change, check, flown, plant, p.controller, p.predictor,
+                    reference, p.mission, p.mission_replanner if p.replan else None,
+                    active_plan, config)
+                p.watch.requested_for(change)
+                events.append(event)
+                if adopted is not None:
+                    p.watch.adopted(change)
+                    active_plan = adopted
+                    mission_plans[event.index] = Trajectory.from_table(adopted, n)
+                    in_fallback = False
+        later = check_ticks[check_ticks > k]
+        end = int(later[0]) if later.size else count
+        times = clock.times[k:end]
+        samples = reference.sample_many(times)
+        states, forces = p.stepper.advance(times, samples)
+        violation = first_violation(p.envelope, states[1:])
+        flown_count = len(states) if violation is None else violation[0] + 1
+        ticks = np.arange(k, k + flown_count)
+        keep = ticks % record_every == 0
+        if keep.any():
+            kept = ReferenceSamples(samples.states[:flown_count][keep],
+                                    samples.inputs[:flown_count][keep],
+                                    samples.kind[:flown_count][keep],
+                                    samples.force[:flown_count][keep])
+            blocks.append(flight_rows(times[:flown_count][keep],
+                                      states[:flown_count][keep], kept,
+                                      forces[:flown_count][keep], reference, p.critical,
+                                      p.disturbances, p.nominal_frames, p.mission))
+        if violation is not None:
+            j = violation[0] + 1
+            outcome = Outcome("diverged", violation[1], round(float(times[j]), 9))
+            k += j
+            break
+        k = end
+    rows = np.vstack(blocks) if blocks else np.zeros((0, 0))
+    return FlightRecord(rows, events, checks, recoveries, mission_plans, outcome,
+                        time.perf_counter() - started, k)

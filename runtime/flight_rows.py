@@ -1,0 +1,98 @@
+"""The flight table's rows (flight.parquet) for many control periods at once: the flown
+state, the active reference, the nominal position, rho_hat_crit, the deviation, the
+disturbance force, the frames' true poses and the reference's kind, as `flight_summary.
+flight_columns` orders them.
+
+The frames' poses change only while a worker moves, so each distinct pose is computed once
+(`Disturbances.frame_poses`) and rho_hat_crit evaluated on all its rows together from the
+critical set's faces (`monitor.CriticalSet.term_margins`, vectorised).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.runtime.disturbances import Disturbances
+from stlmission.runtime.envelope import Envelope
+from stlmission.runtime.flight_summary import pose_columns
+from stlmission.runtime.monitor import CriticalSet
+from stlmission.runtime.reference import Reference, ReferenceSamples
+
+__all__ = ["critical_margins", "first_violation", "flight_rows"]
+
+
+def critical_margins(critical: CriticalSet, positions: np.ndarray,
+                     frames: Mapping[str, FramePose]) -> np.ndarray:
+    """rho_hat_crit [m] at each row of ``positions`` (M, 3) for one set of frame poses (the
+    numbers of `CriticalSet.margin`, row by row)."""
+    out = np.full(len(positions), np.inf)
+    for term, (normals, offsets) in zip(critical.terms, critical.faces(frames), strict=True):
+        slack = offsets[None, :] - positions @ normals.T
+        margin = (slack.min(axis=1) if term.inside else (-slack).max(axis=1)) / term.scale
+        out = np.minimum(out, margin)
+    return out
+
+
+def _worker_fractions(disturbances: Disturbances, times: np.ndarray) -> np.ndarray:
+    """How far each worker move has got at each time (M, moves), `WorkerMove.fraction`."""
+    columns = []
+    for move in disturbances.workers:
+        if move.duration <= 0.0:
+            columns.append(np.where(times < move.start, 0.0, 1.0))
+        else:
+            columns.append(np.where(times < move.start, 0.0,
+                                    np.minimum(1.0, (times - move.start) / move.duration)))
+    return np.column_stack(columns) if columns else np.zeros((times.size, 0))
+
+
+def flight_rows(times: np.ndarray, states: np.ndarray, samples: ReferenceSamples,
+                forces: np.ndarray, reference: Reference, critical: CriticalSet,
+                disturbances: Disturbances, nominal_frames: Mapping[str, FramePose],
+                mission: CompiledMission) -> np.ndarray:
+    """The rows (M, columns) of the periods starting at ``times`` [s] (M,), flown
+    ``states`` (M, nx), reference ``samples`` and disturbance ``forces`` [N] (M, 3)."""
+    nominal_p = reference.nominal.sample_many(times)[0][:, 0:3]
+    deviation = np.linalg.norm(states[:, 0:3] - samples.states[:, 0:3], axis=1)
+    rho = np.empty(times.size)
+    poses = np.empty((times.size, 4 * len(mission.frames)))
+    fractions = _worker_fractions(disturbances, times)
+    if fractions.shape[1]:
+        _, first, group = np.unique(fractions, axis=0, return_index=True,
+                                    return_inverse=True)
+    else:  # no worker moves: one pose throughout
+        first, group = np.zeros(1, dtype=int), np.zeros(times.size, dtype=int)
+    for g, row in enumerate(first):
+        frames = disturbances.frame_poses(float(times[row]), nominal_frames)
+        rows = group.ravel() == g
+        rho[rows] = critical_margins(critical, states[rows, 0:3], frames)
+        poses[rows] = pose_columns(frames, mission)
+    return np.column_stack([times, states, samples.states, nominal_p, rho, deviation, forces,
+                            poses, samples.kind])
+
+
+def first_violation(envelope: Envelope, states: np.ndarray) -> tuple[int, str] | None:
+    """The first row of ``states`` (M, nx) outside the envelope and why
+    (`Envelope.violation`), or None. A vectorised screen with some slack picks the rows
+    `Envelope.violation` then decides, so the answer is its own."""
+    finite = np.isfinite(states).all(axis=1)
+    with np.errstate(invalid="ignore", over="ignore"):
+        p = states[:, 0:3]
+        outside = (p < np.array(envelope.lo) - 1e-9).any(axis=1) | (
+            p > np.array(envelope.hi) + 1e-9).any(axis=1)
+        fast = np.linalg.norm(states[:, 6:9], axis=1) > envelope.speed - 1e-9
+        spinning = np.linalg.norm(states[:, 9:12], axis=1) > envelope.rate - 1e-9
+        level = np.cos(states[:, 3]) * np.cos(states[:, 4])
+        tilted = level < np.cos(min(envelope.tilt, np.pi)) + 1e-9
+        slack = 1e-6 * max(1.0, abs(envelope.force_max))
+        xi = states[:, 12:]
+        rotors = (xi.min(axis=1) < envelope.force_min - slack + 1e-9) | (
+            xi.max(axis=1) > envelope.force_max + slack - 1e-9)
+    for row in np.flatnonzero(~finite | outside | fast | spinning | tilted | rotors):
+        why = envelope.violation(states[row])
+        if why is not None:
+            return int(row), why
+    return None

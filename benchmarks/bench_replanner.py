@@ -1,6 +1,9 @@
 """Replanner benchmark: seeded random gusts on the planned handover, with a baseline of
 the same gusts and the force observer off, and the random-worker family (the worker steps
-to a random place: mission re-plans in flight) (see README, Benchmarks)."""
+to a random place: mission re-plans in flight); each flight's real-time factor (simulated
+time over the wall time of its loop, one core), beside the Python backend
+(``[plant] backend = "python"``, the previous implementation) on the first seeds in the
+same run (see README, Benchmarks)."""
 
 from __future__ import annotations
 
@@ -28,6 +31,7 @@ from stlmission.runtime.simulate import recovery_problem, simulate
 ROOT = Path(__file__).resolve().parents[1]
 OUT = RESULTS / "replanner.json"
 TARGET_MEDIAN_S = 0.050
+TARGET_REAL_TIME_FACTOR = 50.0  # [-] median over the gust flights, per core
 TARGET_MAX_S = 0.200
 PAPER_MEDIAN_S = 0.745
 PAPER_MAX_S = 2.65
@@ -101,12 +105,15 @@ def fly_family(mission: Mission, plan: pd.DataFrame, config: RuntimeConfig,
                      "fallbacks": sum(e.fallback for e in events),
                      "collisions": flight.summary["collisions"],
                      "min_rho_hat": flight.summary["min_rho_hat"],
-                     "tracking_error_max": flight.summary["tracking_error_max"]})
+                     "tracking_error_max": flight.summary["tracking_error_max"],
+                     "simulation_time_s": flight.summary["simulation_time_s"],
+                     "real_time_factor": flight.summary["real_time_factor"]})
         print(f"{label}seed {seed:2d}: {np.linalg.norm(gust.force):4.1f} N, {len(events)} "
               f"triggers, recovered={recovered} (after ramp {after_ramp}), "
               f"collisions={flight.summary['collisions']}, "
               f"min rho_hat {flight.summary['min_rho_hat']:.3f} m, "
-              f"max deviation {flight.summary['tracking_error_max']:.2f} m")
+              f"max deviation {flight.summary['tracking_error_max']:.2f} m, "
+              f"{flight.summary['real_time_factor']:.0f}x real time")
     times = np.array(solve_times)
     triggered = [r for r in rows if r["triggers"]]
     return {
@@ -122,6 +129,51 @@ def fly_family(mission: Mission, plan: pd.DataFrame, config: RuntimeConfig,
         "solve_time_p90_s": float(np.percentile(times, 90)) if times.size else None,
         "solve_time_max_s": float(times.max()) if times.size else None,
         "iterations_median": float(np.median(iterations)) if iterations else None,
+        "real_time_factor_median": float(np.median([r["real_time_factor"] for r in rows])),
+        "simulation_time_median_s": float(np.median([r["simulation_time_s"] for r in rows])),
+        "per_run": rows,
+    }
+
+
+def compare_backends(mission: Mission, plan: pd.DataFrame, config: RuntimeConfig,
+                     problem: RecoveryProblem, runs: int) -> dict[str, Any]:
+    """Seeds 0 .. runs - 1 of the gust family flown by the Python backend and again by the
+    compiled one, alternately (the machine's load alike for both): each flight's loop wall
+    time [s] and real-time factor, their ratio, and the largest position difference [m]
+    between the two flights (recorded samples), with whether they took the same events."""
+    python = config.replace(plant={"backend": "python"})
+    rows = []
+    for seed in range(runs):
+        gusts = random_gusts(seed, 1, config.random["gusts"])
+        old = simulate(mission.compiled, plan, gusts, seed, python, replanner=problem)
+        new = simulate(mission.compiled, plan, gusts, seed, config, replanner=problem)
+        positions = ["p_x", "p_y", "p_z"]
+        same = len(old.table) == len(new.table)
+        difference = (float(np.abs(old.table[positions].to_numpy()
+                                   - new.table[positions].to_numpy()).max())
+                      if same else float("inf"))
+        keys = ["time", "reason", "status", "fallback"]
+        rows.append({"seed": seed, "python_simulation_time_s": old.simulation_time,
+                     "compiled_simulation_time_s": new.simulation_time,
+                     "python_real_time_factor": old.summary["real_time_factor"],
+                     "compiled_real_time_factor": new.summary["real_time_factor"],
+                     "speedup": old.simulation_time / new.simulation_time,
+                     "max_position_difference_m": difference,
+                     "same_events": bool(old.events_table()[keys].equals(
+                         new.events_table()[keys]))})
+        print(f"backends seed {seed:2d}: python {old.summary['real_time_factor']:5.1f}x, "
+              f"compiled {new.summary['real_time_factor']:5.0f}x real time "
+              f"({rows[-1]['speedup']:.0f}x faster), positions differ by {difference:.1e} m, "
+              f"same events {rows[-1]['same_events']}")
+    return {
+        "runs": runs,
+        "python_real_time_factor_median": float(np.median(
+            [r["python_real_time_factor"] for r in rows])),
+        "compiled_real_time_factor_median": float(np.median(
+            [r["compiled_real_time_factor"] for r in rows])),
+        "speedup_median": float(np.median([r["speedup"] for r in rows])),
+        "max_position_difference_m": float(max(r["max_position_difference_m"] for r in rows)),
+        "runs_with_the_same_events": sum(r["same_events"] for r in rows),
         "per_run": rows,
     }
 
@@ -170,10 +222,12 @@ def fly_worker_family(mission: Mission, plan: pd.DataFrame, config: RuntimeConfi
 
 def run(runs: int = 50, out: Path = OUT,
         overrides: dict[str, str] | None = None, baseline: bool = True,
-        worker_runs: int = 50) -> dict[str, Any]:
+        worker_runs: int = 50, backend_runs: int = 5) -> dict[str, Any]:
     """Runs the benchmark with ``overrides`` of the runtime config and writes ``out``;
-    ``baseline`` also flies the same gusts with the force observer off (``baseline``).
-    Checks the plan verifies and every triggered run recovers with no collision."""
+    ``baseline`` also flies the same gusts with the force observer off (``baseline``);
+    ``backend_runs`` seeds are flown by both backends (`compare_backends`). Checks the plan
+    verifies, every triggered run recovers with no collision, and the flights' median
+    real-time factor reaches `TARGET_REAL_TIME_FACTOR`."""
     mission = load_mission(ROOT / "specs" / "handover.stl")
     config = load_runtime_config(overrides=overrides)
     planned = mission.plan()
@@ -200,6 +254,10 @@ def run(runs: int = 50, out: Path = OUT,
         "machine": platform.platform(),
         "per_run": family["per_run"],
     }
+    result["target_real_time_factor"] = TARGET_REAL_TIME_FACTOR
+    if backend_runs:
+        result["backends"] = compare_backends(mission, planned.trajectory, config, problem,
+                                              backend_runs)
     result["meets_targets"] = bool(family["solves"]
                                    and result["solve_time_median_s"] <= TARGET_MEDIAN_S
                                    and result["solve_time_max_s"] <= TARGET_MAX_S)
@@ -221,8 +279,13 @@ def run(runs: int = 50, out: Path = OUT,
                    f"{family['recovered_runs']} of {family['triggered_runs']} recovered")
     checks.require("no_collision", family["runs_with_collision"] == 0,
                    f"{family['runs_with_collision']} runs violated a critical predicate")
-    summary = {k: v for k, v in result.items() if k not in ("per_run", "baseline", "worker")}
-    for part in ("baseline", "worker"):
+    checks.require("real_time_factor",
+                   family["real_time_factor_median"] >= TARGET_REAL_TIME_FACTOR,
+                   f"median {family['real_time_factor_median']:.0f}x real time, target "
+                   f"{TARGET_REAL_TIME_FACTOR:.0f}x")
+    summary = {k: v for k, v in result.items()
+               if k not in ("per_run", "baseline", "worker", "backends")}
+    for part in ("baseline", "worker", "backends"):
         if part in result:
             summary[part] = {k: v for k, v in result[part].items() if k != "per_run"}
     print(json.dumps(summary, indent=2))
@@ -237,13 +300,16 @@ def main() -> None:
                              "(as `stlmission simulate --runtime`)")
     parser.add_argument("--worker-runs", type=int, default=50,
                         help="seeds of the random-worker family (0: skip it)")
+    parser.add_argument("--backend-runs", type=int, default=5,
+                        help="seeds also flown by the Python backend, for the speed-up and "
+                             "the agreement (0: skip)")
     parser.add_argument("--out", type=Path, default=OUT)
     parser.add_argument("--no-baseline", action="store_true",
                         help="skip the second pass with the force observer off")
     arguments = parser.parse_args()
     settings = dict(item.split("=", 1) for item in arguments.runtime)
     run(arguments.runs, arguments.out, settings, not arguments.no_baseline,
-        arguments.worker_runs)
+        arguments.worker_runs, arguments.backend_runs)
 
 
 if __name__ == "__main__":

@@ -16,9 +16,10 @@ from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.vehicles.multirotor import Vehicle
 from stlmission.runtime.config import RuntimeConfig
 from stlmission.runtime.controller import TrackingController
+from stlmission.runtime.flight_step import FlightStep, carried_state, parameters
 from stlmission.runtime.mission_replanner import MissionReplanner
 from stlmission.runtime.monitor import Check, CriticalSet
-from stlmission.runtime.plant import Plant, PlantState
+from stlmission.runtime.plant import Plant, PlantState, paper_state
 from stlmission.runtime.reference import Reference, Segment, Trajectory, hold_trajectory
 from stlmission.runtime.replanner import RecoveryProblem
 from stlmission.runtime.worker_trigger import PoseChange
@@ -82,7 +83,7 @@ class Event:
 
 
 def replan_recovery(index: int, t_l: float, x: np.ndarray, check: Check, plant: Plant,
-            controller: TrackingController, predictor: Plant, reference: Reference,
+            controller: TrackingController, predictor: Plant | FlightStep, reference: Reference,
             nominal: Trajectory, problem: RecoveryProblem, critical: CriticalSet, frames,
             config: RuntimeConfig, vehicle: Vehicle, last_safe: np.ndarray,
             in_fallback: bool) -> Event:
@@ -115,7 +116,7 @@ def replan_recovery(index: int, t_l: float, x: np.ndarray, check: Check, plant: 
 
 
 def replan_mission(index: int, t_l: float, change: PoseChange, check: Check, flown: Flown,
-                    plant: Plant, controller: TrackingController, predictor: Plant,
+                    plant: Plant, controller: TrackingController, predictor: Plant | FlightStep,
                     reference: Reference, mission: CompiledMission,
                     replanner: MissionReplanner | None, active_plan: pd.DataFrame,
                     config: RuntimeConfig) -> tuple[Event, pd.DataFrame | None]:
@@ -185,28 +186,33 @@ def unplanned_event(index: int, t: float, check: Check) -> Event:
 
 
 def predict(state: PlantState, t_l: float, t0: float, controller: TrackingController,
-             predictor: Plant, reference: Reference, config: RuntimeConfig) -> np.ndarray:
+            predictor: Plant | FlightStep, reference: Reference, config: RuntimeConfig
+            ) -> np.ndarray:
     """The state at t0 predicted by flying copies of the plant and controller from t_l
     with the controller's external-force estimate [N, world] at t_l as the only
     disturbance (held constant; zero when the observer is off)."""
     return predict_path(state, t_l, np.array([t0]), controller, predictor, reference,
-                         config)[-1]
+                        config)[-1]
 
 
 def predict_path(state: PlantState, t_l: float, times: np.ndarray,
-                  controller: TrackingController, predictor: Plant, reference: Reference,
-                  config: RuntimeConfig) -> np.ndarray:
+                 controller: TrackingController, predictor: Plant | FlightStep,
+                 reference: Reference, config: RuntimeConfig) -> np.ndarray:
     """The states (len(times), nx) predicted as `predict` does at each of the increasing
-    ``times`` [s] after t_l."""
+    ``times`` [s] after t_l, by the Python plant and a copy of the controller step by
+    step, or by the compiled step (`FlightStep` of one plant step per period) in one go."""
+    dt = config.replanner.predict_step
+    counts = [max(1, round((float(target) - t_l) / dt)) for target in times]
+    force = controller.force_estimate.copy()
+    if isinstance(predictor, FlightStep):
+        return _predict_compiled(state, t_l, counts, controller, predictor, reference,
+                                 config, force)
     predictor.set_state(state, t_l)
     predictor.efficiency = np.ones_like(predictor.efficiency)
     shadow = copy.deepcopy(controller)
-    force = controller.force_estimate.copy()
-    dt = config.replanner.predict_step
     out = []
     done = 0
-    for target in times:
-        steps = max(1, round((float(target) - t_l) / dt))
+    for steps in counts:
         for _ in range(steps - done):
             t = predictor.time
             x = predictor.paper_state()
@@ -218,3 +224,22 @@ def predict_path(state: PlantState, t_l: float, times: np.ndarray,
     return np.array(out)
 
 
+def _predict_compiled(state: PlantState, t_l: float, counts: list[int],
+                      controller: TrackingController, step: FlightStep,
+                      reference: Reference, config: RuntimeConfig, force: np.ndarray
+                      ) -> np.ndarray:
+    """`predict_path` by the compiled step: the same clock (one ``predict_step`` added per
+    step), reference and held force; the state after ``counts[i]`` steps for each i."""
+    dt = config.replanner.predict_step
+    n = state.xi.size
+    total = max(counts)
+    times = np.add.accumulate(np.concatenate([[t_l], np.full(total - 1, dt)]))
+    samples = reference.sample_many(times)
+    rest = np.zeros((total, n + 3 + 3 + 3 + 1 + 3 + 3))
+    rest[:, 0:n] = 1.0  # healthy rotors
+    rest[:, n:n + 3] = force  # the held estimate, as a gust
+    inputs = np.hstack([samples.states, samples.inputs, samples.force, rest])
+    after, _ = step.advance(carried_state(state, controller), inputs,
+                            parameters(config.controller, config.plant, dt, dt))
+    return np.array([paper_state(PlantState(after[c - 1, 0:7], after[c - 1, 7:13],
+                                            after[c - 1, 13:13 + n])) for c in counts])

@@ -64,7 +64,8 @@ def period_disturbances(disturbances: Disturbances, times: np.ndarray, period: f
         if loss.ramp <= 0.0:
             factor = np.where(t < loss.start, 1.0, loss.efficiency)
         else:
-            ramp = 1.0 + (loss.efficiency - 1.0) * (t - loss.start) / loss.ramp
+            with np.errstate(over="ignore"):  # a ramp of 1e-300 s: used only inside it
+                ramp = 1.0 + (loss.efficiency - 1.0) * (t - loss.start) / loss.ramp
             factor = np.where(t < loss.start, 1.0,
                               np.where(t >= loss.start + loss.ramp, loss.efficiency, ramp))
         efficiency[:, loss.rotor - 1] *= factor

@@ -14,6 +14,7 @@ envelope.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -26,6 +27,7 @@ from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.vehicles.multirotor import Vehicle
 from stlmission.runtime.config import RuntimeConfig
 from stlmission.runtime.controller import TrackingController
+from stlmission.runtime.critical_faces import FacedCriticalSet
 from stlmission.runtime.disturbances import Disturbances
 from stlmission.runtime.envelope import Envelope
 from stlmission.runtime.flight_events import (
@@ -37,11 +39,11 @@ from stlmission.runtime.flight_events import (
 )
 from stlmission.runtime.flight_inputs import period_disturbances
 from stlmission.runtime.flight_rows import first_violation, flight_rows
-from stlmission.runtime.flight_step import FlightStep, parameters
+from stlmission.runtime.flight_step import FlightStep, carried_state, parameters, restore_state
 from stlmission.runtime.flight_summary import Outcome
 from stlmission.runtime.mission_replanner import MissionReplanner
-from stlmission.runtime.monitor import Check, CriticalSet, Monitor
-from stlmission.runtime.plant import Plant, PlantState
+from stlmission.runtime.monitor import Check, Monitor
+from stlmission.runtime.plant import Plant
 from stlmission.runtime.reference import Reference, ReferenceSamples, Trajectory
 from stlmission.runtime.replanner import RecoveryProblem
 from stlmission.runtime.worker_trigger import WorkerTrigger
@@ -63,17 +65,23 @@ def flight_clock(start: float, end: float, plant_step: float, substeps: int,
     """The periods from ``start`` while before ``end`` [s], each ``substeps`` plant steps
     of ``plant_step`` [s] added one by one (the plant's own clock, rounding included), a
     check at the first period at or after each multiple of ``check_period`` [s]."""
-    times, checks = [], []
-    t, next_check = start, start + check_period
-    while t < end - 1e-9:
-        times.append(t)
-        check = t >= next_check - 1e-9
-        if check:
-            next_check += check_period
-        checks.append(check)
-        for _ in range(substeps):
-            t += plant_step
-    return Clock(np.array(times), np.array(checks, dtype=bool))
+    # np.add.accumulate adds one step at a time, as `Plant.step` advances its clock
+    steps = int(math.ceil((end - start) / plant_step)) + 2 * substeps + 2
+    clock = np.add.accumulate(np.concatenate([[start], np.full(steps, plant_step)]))
+    times = clock[::substeps]
+    times = times[times < end - 1e-9]
+    checks = np.zeros(times.size, dtype=bool)
+    next_check = start + check_period
+    k = 0
+    while True:
+        later = np.flatnonzero(times[k:] >= next_check - 1e-9)
+        if not later.size:
+            break
+        k += int(later[0])
+        checks[k] = True
+        next_check += check_period
+        k += 1
+    return Clock(times, checks)
 
 
 class Stepper(Protocol):
@@ -131,29 +139,6 @@ class CompiledStepper:
         self.params = parameters(config.controller, config.plant, config.controller.period,
                                  config.plant.step)
 
-    def carried(self) -> np.ndarray:
-        """The plant's and the controller's state as the step's carried state."""
-        state, observer = self.plant.state, self.controller.observer
-        observed = observer._momentum0 is not None
-        return np.concatenate([
-            state.q, state.v, state.xi, self.controller.integral, observer.estimate,
-            observer._momentum0 if observed else np.zeros(3), observer._integral,
-            observer._last_force if observed else np.zeros(3), [float(observed)]])
-
-    def restore(self, carried: np.ndarray) -> None:
-        """Put a carried state back into the plant and the controller."""
-        n = self.plant.vehicle.n_rotors
-        self.plant.state = PlantState(carried[0:7].copy(), carried[7:13].copy(),
-                                      carried[13:13 + n].copy())
-        ctrl = carried[13 + n:]
-        self.controller.integral = ctrl[0:3].copy()
-        observer = self.controller.observer
-        if observer.gain > 0.0 and ctrl[15]:
-            observer.estimate = ctrl[3:6].copy()
-            observer._momentum0 = ctrl[6:9].copy()
-            observer._integral = ctrl[9:12].copy()
-            observer._last_force = ctrl[12:15].copy()
-
     def advance(self, times: np.ndarray, samples: ReferenceSamples
                 ) -> tuple[np.ndarray, np.ndarray]:
         n = self.plant.vehicle.n_rotors
@@ -161,8 +146,9 @@ class CompiledStepper:
         inputs = np.hstack([samples.states, samples.inputs, samples.force, d.efficiency,
                             d.gust_force, d.gust_torque, d.wind_push, d.wind_drag[:, None],
                             d.impulse, d.angular_impulse])
-        after, states = self.step.advance(self.carried(), inputs, self.params)
-        self.restore(after[-1])
+        after, states = self.step.advance(carried_state(self.plant.state, self.controller),
+                                          inputs, self.params)
+        self.plant.state = restore_state(after[-1], self.controller)
         return states, d.force(states[:, 6:9])
 
 
@@ -175,12 +161,12 @@ class FlightParts:
     config: RuntimeConfig
     disturbances: Disturbances
     envelope: Envelope
-    critical: CriticalSet
+    critical: FacedCriticalSet
     monitor: Monitor
     problem: RecoveryProblem | None
     plant: Plant
     controller: TrackingController
-    predictor: Plant
+    predictor: Plant | FlightStep
     reference: Reference
     nominal_frames: dict[str, FramePose]
     watch: WorkerTrigger
@@ -239,8 +225,7 @@ def fly(parts: FlightParts) -> FlightRecord:
         if clock.checks[k]:
             frames = p.disturbances.frame_poses(t, p.nominal_frames)
             x_ref = reference.sample(t)[0]
-            ahead = np.array([reference.sample(t + s)[0][0:3]
-                              for s in p.monitor.prediction_offsets()])
+            ahead = reference.sample_many(t + p.monitor.prediction_offsets()).states[:, 0:3]
             predicted = p.monitor.predicted_position(x[0:3], x[6:9], x_ref[0:3], x_ref[6:9],
                                                      ahead)
             check = p.monitor.check(t, x[0:3], x_ref[0:3], frames, predicted)

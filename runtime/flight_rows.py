@@ -4,8 +4,8 @@ disturbance force, the frames' true poses and the reference's kind, as `flight_s
 flight_columns` orders them.
 
 The frames' poses change only while a worker moves, so each distinct pose is computed once
-(`Disturbances.frame_poses`) and rho_hat_crit evaluated on all its rows together from the
-critical set's faces (`monitor.CriticalSet.term_margins`, vectorised).
+(`Disturbances.frame_poses`) and rho_hat_crit evaluated on all its rows together
+(`FacedCriticalSet.margins_along`).
 """
 
 from __future__ import annotations
@@ -16,25 +16,13 @@ import numpy as np
 
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.runtime.critical_faces import FacedCriticalSet
 from stlmission.runtime.disturbances import Disturbances
 from stlmission.runtime.envelope import Envelope
 from stlmission.runtime.flight_summary import pose_columns
-from stlmission.runtime.monitor import CriticalSet
 from stlmission.runtime.reference import Reference, ReferenceSamples
 
-__all__ = ["critical_margins", "first_violation", "flight_rows"]
-
-
-def critical_margins(critical: CriticalSet, positions: np.ndarray,
-                     frames: Mapping[str, FramePose]) -> np.ndarray:
-    """rho_hat_crit [m] at each row of ``positions`` (M, 3) for one set of frame poses (the
-    numbers of `CriticalSet.margin`, row by row)."""
-    out = np.full(len(positions), np.inf)
-    for term, (normals, offsets) in zip(critical.terms, critical.faces(frames), strict=True):
-        slack = offsets[None, :] - positions @ normals.T
-        margin = (slack.min(axis=1) if term.inside else (-slack).max(axis=1)) / term.scale
-        out = np.minimum(out, margin)
-    return out
+__all__ = ["first_violation", "flight_rows"]
 
 
 def _worker_fractions(disturbances: Disturbances, times: np.ndarray) -> np.ndarray:
@@ -50,12 +38,13 @@ def _worker_fractions(disturbances: Disturbances, times: np.ndarray) -> np.ndarr
 
 
 def flight_rows(times: np.ndarray, states: np.ndarray, samples: ReferenceSamples,
-                forces: np.ndarray, reference: Reference, critical: CriticalSet,
+                forces: np.ndarray, reference: Reference, critical: FacedCriticalSet,
                 disturbances: Disturbances, nominal_frames: Mapping[str, FramePose],
                 mission: CompiledMission) -> np.ndarray:
     """The rows (M, columns) of the periods starting at ``times`` [s] (M,), flown
     ``states`` (M, nx), reference ``samples`` and disturbance ``forces`` [N] (M, 3)."""
-    nominal_p = reference.nominal.sample_many(times)[0][:, 0:3]
+    nominal_p = (samples.states[:, 0:3] if not reference.segments  # the same samples
+                 else reference.nominal.sample_many(times)[0][:, 0:3])
     deviation = np.linalg.norm(states[:, 0:3] - samples.states[:, 0:3], axis=1)
     rho = np.empty(times.size)
     poses = np.empty((times.size, 4 * len(mission.frames)))
@@ -68,7 +57,7 @@ def flight_rows(times: np.ndarray, states: np.ndarray, samples: ReferenceSamples
     for g, row in enumerate(first):
         frames = disturbances.frame_poses(float(times[row]), nominal_frames)
         rows = group.ravel() == g
-        rho[rows] = critical_margins(critical, states[rows, 0:3], frames)
+        rho[rows] = critical.margins_along(states[rows, 0:3], frames)
         poses[rows] = pose_columns(frames, mission)
     return np.column_stack([times, states, samples.states, nominal_p, rho, deviation, forces,
                             poses, samples.kind])

@@ -31,10 +31,14 @@ from stlmission.compiler.vehicles.codegen import compiled_library
 from stlmission.compiler.vehicles.dynamics import aba_inertial_parameters, load_aba_function
 from stlmission.compiler.vehicles.multirotor import Vehicle, allocation_matrix, hover_forces
 from stlmission.runtime.config import ControllerConfig, PlantConfig
+from stlmission.runtime.controller import TrackingController
+from stlmission.runtime.plant import PlantState
 
-__all__ = ["CHUNK", "FlightStep", "Layout", "flight_step"]
+__all__ = ["CHUNK", "FlightStep", "Layout", "carried_state", "flight_step", "parameters",
+           "restore_state"]
 
-CHUNK = 50  # control periods per compiled call; a window pads its last chunk
+CHUNK = 100  # control periods per compiled call (T_e / period by default); a window
+# pads its last chunk
 COMPILER_FLAGS = ("-O2", "-fPIC", "-shared")  # a small function: -O2 compiles in seconds
 SMALL_ANGLE = 0.1  # [rad] below it the SE(3) exponential's coefficients are Taylor series
 
@@ -142,11 +146,10 @@ def _largest_scale(base: casadi.SX, direction: casadi.SX, lo: float, hi: float
     scale = casadi.SX(1.0)
     for i in range(base.numel()):
         d = direction[i]
-        up, down = d > 1e-12, d < -1e-12
-        safe = casadi.if_else(up + down, d, 1.0)
-        bound = casadi.if_else(up, (hi - base[i]) / safe,
-                               casadi.if_else(down, (lo - base[i]) / safe, 1.0))
-        scale = casadi.fmin(scale, bound)
+        moves = casadi.fabs(d) > 1e-12
+        limit = casadi.if_else(d > 0.0, hi, lo)
+        bound = (limit - base[i]) / casadi.if_else(moves, d, 1.0)
+        scale = casadi.fmin(scale, casadi.if_else(moves, bound, 1.0))
     return casadi.fmax(0.0, scale)
 
 
@@ -235,16 +238,15 @@ def _integrate(q: casadi.SX, w: casadi.SX) -> casadi.SX:
     theta2 = casadi.dot(omega, omega)
     theta = casadi.sqrt(theta2)
     safe = casadi.if_else(theta > 1e-12, theta, 1.0)
-    small = theta < SMALL_ANGLE
-    # V(omega) = I + a [omega]x + b [omega]x^2, a = (1 - cos)/theta^2, b = (theta - sin)/theta^3
-    a = casadi.if_else(small, 0.5 - theta2 / 24 + theta2 ** 2 / 720 - theta2 ** 3 / 40320,
-                       (1.0 - casadi.cos(theta)) / (safe * safe))
-    b = casadi.if_else(small, 1.0 / 6 - theta2 / 120 + theta2 ** 2 / 5040
+    # V(omega) = I + a [omega]x + b [omega]x^2, a = (1 - cos)/theta^2 = 2 (sin(theta/2)/theta)^2
+    # (no cancellation), b = (theta - sin)/theta^3 (a Taylor series for small angles)
+    half = casadi.if_else(theta > 1e-12, casadi.sin(theta / 2) / safe, 0.5)
+    a = 2.0 * half * half
+    b = casadi.if_else(theta < SMALL_ANGLE, 1.0 / 6 - theta2 / 120 + theta2 ** 2 / 5040
                        - theta2 ** 3 / 362880, (theta - casadi.sin(theta)) / (safe ** 3))
     W = _skew(omega)
     translation = w[0:3] + a * (W @ w[0:3]) + b * (W @ (W @ w[0:3]))
     R0 = _rotation_from_quaternion(q[3:7])
-    half = casadi.if_else(theta > 1e-12, casadi.sin(theta / 2) / safe, 0.5)
     dv, dw = half * omega, casadi.cos(theta / 2)
     v0, w0 = q[3:6], q[6]
     quaternion = casadi.vertcat(w0 * dv + dw * v0 + casadi.cross(v0, dv),
@@ -288,8 +290,10 @@ def control_period(vehicle: Vehicle, substeps: int) -> casadi.Function:
     force_world = gust_force + push - drag * x[6:9]
     for _ in range(substeps):
         q, v, xi = _plant_step(V, q, v, xi, command, efficiency, force_world, gust_torque, p)
-    return casadi.Function("flight_period", [s, w, p_sym], [casadi.vertcat(q, v, xi, ctrl), x],
-                           ["s", "w", "p"], ["s_next", "x"])
+    # common subexpressions (the rotation of each step is built twice) merged: same values
+    s_next, x = casadi.cse([casadi.vertcat(q, v, xi, ctrl), x])
+    return casadi.Function("flight_period", [s, w, p_sym], [s_next, x], ["s", "w", "p"],
+                           ["s_next", "x"])
 
 
 class FlightStep:
@@ -304,7 +308,15 @@ class FlightStep:
     def __init__(self, vehicle: Vehicle, substeps: int, compiled: bool = True):
         self.layout = Layout(vehicle.n_rotors)
         period = control_period(vehicle, substeps)
-        window = period.mapaccum("flight_window", CHUNK, [0], [0])
+        layout = self.layout
+        s = casadi.MX.sym("s", layout.carried)
+        w = casadi.MX.sym("w", layout.inputs, CHUNK)
+        p = casadi.MX.sym("p", len(PARAMETERS))
+        # one function of this name around the loop (mapaccum names its nested loops itself)
+        accumulated = period.mapaccum("flight_loop", CHUNK, [0], [0], {"base": CHUNK})
+        window = casadi.Function("flight_window", [s, w, p],
+                                 accumulated(s, w, casadi.repmat(p, 1, CHUNK)),
+                                 ["s", "w", "p"], ["s_next", "x"])
         library = compiled_library("flight_window", lambda: [window], window.serialize(),
                                    "flight", COMPILER_FLAGS, enabled=compiled)
         self.compiled = False
@@ -344,6 +356,31 @@ class FlightStep:
             states[begin:begin + used] = x_out.full().T[:used]
             s = after[begin + used - 1]
         return after, states
+
+
+def carried_state(state: PlantState, controller: TrackingController) -> np.ndarray:
+    """The carried state (module docstring) of a plant state and a controller."""
+    observer = controller.observer
+    observed = observer._momentum0 is not None
+    return np.concatenate([
+        state.q, state.v, state.xi, controller.integral, observer.estimate,
+        observer._momentum0 if observed else np.zeros(3), observer._integral,
+        observer._last_force if observed else np.zeros(3), [float(observed)]])
+
+
+def restore_state(carried: np.ndarray, controller: TrackingController) -> PlantState:
+    """The plant state of a carried state; the controller takes its part (`carried_state`
+    inverted)."""
+    n = controller.n
+    ctrl = carried[13 + n:]
+    controller.integral = ctrl[0:3].copy()
+    observer = controller.observer
+    if observer.gain > 0.0 and ctrl[15]:
+        observer.estimate = ctrl[3:6].copy()
+        observer._momentum0 = ctrl[6:9].copy()
+        observer._integral = ctrl[9:12].copy()
+        observer._last_force = ctrl[12:15].copy()
+    return PlantState(carried[0:7].copy(), carried[7:13].copy(), carried[13:13 + n].copy())
 
 
 _STEPS: dict[tuple[str, int, bool], FlightStep] = {}

@@ -196,6 +196,9 @@ class Reference:
     def sample_many(self, times: np.ndarray) -> ReferenceSamples:
         """`sample` and `assumed_force` at each of ``times`` [s] (M,)."""
         t = np.asarray(times, dtype=float)
+        if not self.segments:  # the nominal plan throughout
+            x, u = self.nominal.sample_many(t)
+            return ReferenceSamples(x, u, np.zeros(t.size, dtype=int), np.zeros((t.size, 3)))
         which = np.full(t.size, -1)
         for i, segment in enumerate(self.segments):  # a later segment wins, as in `active`
             which[(segment.start <= t) & (t < segment.end)] = i

@@ -20,6 +20,7 @@ from stlmission.compiler.semantics.trajectory import mission_robustness
 from stlmission.compiler.vehicles.multirotor import Vehicle, load_vehicle
 from stlmission.runtime.config import PlantConfig, RuntimeConfig, load_runtime_config
 from stlmission.runtime.controller import TrackingController
+from stlmission.runtime.critical_faces import FacedCriticalSet
 from stlmission.runtime.disturbances import Disturbances
 from stlmission.runtime.envelope import Envelope
 from stlmission.runtime.flight_events import Event
@@ -141,7 +142,7 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
 
     nominal = Trajectory.from_table(plan_trajectory, n)
     envelope = Envelope.around(mission, nominal.states[:, 0:3], vehicle, config.envelope)
-    critical = CriticalSet.from_mission(mission)
+    critical = FacedCriticalSet(CriticalSet.from_mission(mission))
     monitor = Monitor(critical, config.monitor)
     problem = (replanner or recovery_problem(mission, config)) if replan else None
     if problem is not None:
@@ -151,8 +152,10 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
     plant = Plant(vehicle, config.plant, from_paper_state(start_state, n))
     plant.time = nominal.start
     controller = TrackingController(vehicle, config.controller, config.plant.rotor_time_constant)
-    predictor = Plant(vehicle, PlantConfig(config.replanner.predict_step,
-                                           config.plant.rotor_time_constant))
+    compiled = config.plant.backend == "compiled"
+    predictor = (flight_step(vehicle, 1) if compiled else
+                 Plant(vehicle, PlantConfig(config.replanner.predict_step,
+                                            config.plant.rotor_time_constant)))
     reference = Reference(nominal)
     nominal_frames = mission.frame_poses()
     watch = WorkerTrigger(nominal_frames, config.worker, seed)
@@ -162,11 +165,10 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
         mission_replanner = MissionReplanner(mission, config.worker)
 
     stepper: Stepper = (
-        PythonStepper(plant, controller, disturbances, envelope, config)
-        if config.plant.backend == "python" else
         CompiledStepper(flight_step(vehicle, max(1, round(config.controller.period
                                                           / config.plant.step))),
-                        plant, controller, disturbances, config))
+                        plant, controller, disturbances, config)
+        if compiled else PythonStepper(plant, controller, disturbances, envelope, config))
     record = fly(FlightParts(mission, vehicle, config, disturbances, envelope, critical,
                              monitor, problem, plant, controller, predictor, reference,
                              nominal_frames, watch, mission_replanner, plan_trajectory,

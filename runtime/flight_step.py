@@ -21,6 +21,7 @@ and drag sum_w d_w [N s/m] (1), the impulses [N s, world] (3) and angular impuls
 from __future__ import annotations
 
 import math
+import threading
 import warnings
 from dataclasses import dataclass
 
@@ -328,6 +329,21 @@ class FlightStep:
                 warnings.warn(f"flight step not loaded ({error}); using CasADi's virtual "
                               "machine, which is slower", RuntimeWarning, stacklevel=2)
         self.window = window
+        # evaluated in place on these arrays (`Function.buffer`): converting 5000 numbers
+        # from and to DM per call would cost more than the flight itself. CasADi's dense
+        # matrices are column-major, so a (CHUNK, n) C-ordered array is the (n, CHUNK) matrix.
+        self._carried = np.zeros(layout.carried)
+        self._inputs = np.zeros((CHUNK, layout.inputs))
+        self._params = np.zeros(len(PARAMETERS))
+        self._after = np.zeros((CHUNK, layout.carried))
+        self._states = np.zeros((CHUNK, layout.nx))
+        buffer, self._evaluate = window.buffer()
+        for i, array in enumerate((self._carried, self._inputs, self._params)):
+            buffer.set_arg(i, memoryview(array))
+        for i, array in enumerate((self._after, self._states)):
+            buffer.set_res(i, memoryview(array))
+        self._buffer = buffer  # the arrays are bound to it: keep it
+        self._lock = threading.Lock()  # one evaluation at a time on the shared arrays
 
     def advance(self, carried: np.ndarray, inputs: np.ndarray, params: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
@@ -345,16 +361,17 @@ class FlightStep:
         count = len(inputs)
         after = np.empty((count, self.layout.carried))
         states = np.empty((count, self.layout.nx))
-        s = np.asarray(carried, dtype=float)
-        for begin in range(0, count, CHUNK):
-            block = inputs[begin:begin + CHUNK]
-            used = len(block)
-            if used < CHUNK:  # pad with the last period; its outputs are dropped
-                block = np.vstack([block, np.repeat(block[-1:], CHUNK - used, axis=0)])
-            s_out, x_out = self.window(s, block.T, params)
-            after[begin:begin + used] = s_out.full().T[:used]
-            states[begin:begin + used] = x_out.full().T[:used]
-            s = after[begin + used - 1]
+        with self._lock:
+            self._carried[:] = carried
+            self._params[:] = params
+            for begin in range(0, count, CHUNK):
+                used = min(CHUNK, count - begin)
+                self._inputs[:used] = inputs[begin:begin + used]
+                self._inputs[used:] = inputs[begin + used - 1]  # padding, its outputs dropped
+                self._evaluate()
+                after[begin:begin + used] = self._after[:used]
+                states[begin:begin + used] = self._states[:used]
+                self._carried[:] = self._after[used - 1]
         return after, states
 
 

@@ -153,7 +153,8 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
     plant.time = nominal.start
     controller = TrackingController(vehicle, config.controller, config.plant.rotor_time_constant)
     compiled = config.plant.backend == "compiled"
-    predictor = (flight_step(vehicle, 1) if compiled else
+    # the look-ahead of a re-plan: one plant step per period (built only when one can come)
+    predictor = (flight_step(vehicle, 1) if compiled and replan else
                  Plant(vehicle, PlantConfig(config.replanner.predict_step,
                                             config.plant.rotor_time_constant)))
     reference = Reference(nominal)

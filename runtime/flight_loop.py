@@ -48,7 +48,7 @@ from stlmission.runtime.reference import Reference, ReferenceSamples, Trajectory
 from stlmission.runtime.replanner import RecoveryProblem
 from stlmission.runtime.worker_trigger import WorkerTrigger
 
-__all__ = ["Clock", "CompiledStepper", "FlightParts", "FlightRecord", "PythonStepper",
+__all__ = ["Clock", "CompiledStepper", "FlightParts", "FlightRecord", "Progress", "PythonStepper",
            "Stepper", "flight_clock", "fly"]
 
 
@@ -176,11 +176,11 @@ class FlightParts:
     replan: bool
 
 
-@dataclass
+@dataclass(frozen=True)
 class FlightRecord:
     """What the loop produced: the flight table's rows, the events, checks, recoveries and
-    adopted mission re-plans (by event index), how it ended, and the wall time [s] of the
-    loop alone (``simulation_time``)."""
+    adopted mission re-plans (by event index), how it ended, the wall time [s] of the loop
+    alone (``simulation_time``) and the control periods flown (``periods``)."""
 
     rows: np.ndarray
     events: list[Event]
@@ -189,99 +189,117 @@ class FlightRecord:
     mission_plans: dict[int, Trajectory]
     outcome: Outcome
     simulation_time: float
-    ticks: int = field(default=0)
+    periods: int
+
+
+@dataclass
+class Progress:
+    """The flight so far, as the loop updates it: the last safe position [m] (the
+    fallback's hold), whether it holds it, the plan in force (a table), the events, checks,
+    recoveries, adopted re-plans and the recorded blocks of rows."""
+
+    last_safe: np.ndarray
+    active_plan: pd.DataFrame
+    in_fallback: bool = False
+    events: list[Event] = field(default_factory=list)
+    checks: list[Check] = field(default_factory=list)
+    recoveries: dict[int, Trajectory] = field(default_factory=dict)
+    mission_plans: dict[int, Trajectory] = field(default_factory=dict)
+    blocks: list[np.ndarray] = field(default_factory=list)
 
 
 def fly(parts: FlightParts) -> FlightRecord:
     """Flies the flight of ``parts`` (see the module docstring)."""
     p, config = parts, parts.config
-    n = p.vehicle.n_rotors
-    reference, plant = p.reference, p.plant
-    nominal = reference.nominal
+    nominal = p.reference.nominal
     clock = flight_clock(nominal.start, nominal.end + config.simulation.tail,
                          config.plant.step, max(1, round(config.controller.period
                                                          / config.plant.step)),
                          config.monitor.T_e)
-    record_every = max(1, round(config.simulation.record_step / config.controller.period))
     check_ticks = np.flatnonzero(clock.checks)
     started = time.perf_counter()
-    last_safe = nominal.states[0, 0:3].copy()
-    in_fallback = False
-    events: list[Event] = []
-    checks: list[Check] = []
-    recoveries: dict[int, Trajectory] = {}
-    mission_plans: dict[int, Trajectory] = {}
-    blocks: list[np.ndarray] = []
-    active_plan = p.plan_trajectory
+    progress = Progress(nominal.states[0, 0:3].copy(), p.plan_trajectory)
     outcome = Outcome()
     k, count = 0, clock.times.size
     while k < count:
         t = float(clock.times[k])
-        x = plant.paper_state()
+        x = p.plant.paper_state()
         why = p.envelope.violation(x)
         if why is not None:
             outcome = Outcome("diverged", why, round(t, 9))
             break
         if clock.checks[k]:
-            frames = p.disturbances.frame_poses(t, p.nominal_frames)
-            x_ref = reference.sample(t)[0]
-            ahead = reference.sample_many(t + p.monitor.prediction_offsets()).states[:, 0:3]
-            predicted = p.monitor.predicted_position(x[0:3], x[6:9], x_ref[0:3], x_ref[6:9],
-                                                     ahead)
-            check = p.monitor.check(t, x[0:3], x_ref[0:3], frames, predicted)
-            checks.append(check)
-            if not check.triggered:
-                last_safe = x[0:3].copy()
-            if (check.triggered or in_fallback) and p.problem is not None:
-                event = replan_recovery(len(events), t, x, check, plant, p.controller,
-                                        p.predictor, reference, reference.nominal, p.problem,
-                                        p.critical, frames, config, p.vehicle, last_safe,
-                                        in_fallback)
-                events.append(event)
-                in_fallback = event.fallback
-                if not event.fallback:
-                    recoveries[event.index] = reference.segments[-1].trajectory
-            elif check.triggered:
-                events.append(unplanned_event(len(events), t, check))
-            change = p.watch.change(p.watch.observe(frames))
-            if change is not None:
-                flown = Flown(list(np.vstack(blocks)) if blocks else [], n,
-                              reference.nominal.start)
-                event, adopted = replan_mission(
-                    len(events), t, change, check, flown, plant, p.controller, p.predictor,
-                    reference, p.mission, p.mission_replanner if p.replan else None,
-                    active_plan, config)
-                p.watch.requested_for(change)
-                events.append(event)
-                if adopted is not None:
-                    p.watch.adopted(change)
-                    active_plan = adopted
-                    mission_plans[event.index] = Trajectory.from_table(adopted, n)
-                    in_fallback = False
+            _check(p, progress, t, x)
         later = check_ticks[check_ticks > k]
         end = int(later[0]) if later.size else count
-        times = clock.times[k:end]
-        samples = reference.sample_many(times)
-        states, forces = p.stepper.advance(times, samples)
-        violation = first_violation(p.envelope, states[1:])
-        flown_count = len(states) if violation is None else violation[0] + 1
-        ticks = np.arange(k, k + flown_count)
-        keep = ticks % record_every == 0
-        if keep.any():
-            kept = ReferenceSamples(samples.states[:flown_count][keep],
-                                    samples.inputs[:flown_count][keep],
-                                    samples.kind[:flown_count][keep],
-                                    samples.force[:flown_count][keep])
-            blocks.append(flight_rows(times[:flown_count][keep],
-                                      states[:flown_count][keep], kept,
-                                      forces[:flown_count][keep], reference, p.critical,
-                                      p.disturbances, p.nominal_frames, p.mission))
-        if violation is not None:
-            j = violation[0] + 1
-            outcome = Outcome("diverged", violation[1], round(float(times[j]), 9))
-            k += j
+        k, diverged = _fly_window(p, progress, clock.times, k, end)
+        if diverged is not None:
+            outcome = diverged
             break
-        k = end
-    rows = np.vstack(blocks) if blocks else np.zeros((0, 0))
-    return FlightRecord(rows, events, checks, recoveries, mission_plans, outcome,
-                        time.perf_counter() - started, k)
+    rows = np.vstack(progress.blocks) if progress.blocks else np.zeros((0, 0))
+    return FlightRecord(rows, progress.events, progress.checks, progress.recoveries,
+                        progress.mission_plans, outcome, time.perf_counter() - started, k)
+
+
+def _check(p: FlightParts, progress: Progress, t: float, x: np.ndarray) -> None:
+    """The monitor's check at t [s] from the measured paper state x: a recovery (or a
+    fallback, or a resume) on a trigger, a mission re-plan when the worker moved."""
+    reference, config, n = p.reference, p.config, p.vehicle.n_rotors
+    frames = p.disturbances.frame_poses(t, p.nominal_frames)
+    x_ref = reference.sample(t)[0]
+    ahead = reference.sample_many(t + p.monitor.prediction_offsets()).states[:, 0:3]
+    predicted = p.monitor.predicted_position(x[0:3], x[6:9], x_ref[0:3], x_ref[6:9], ahead)
+    check = p.monitor.check(t, x[0:3], x_ref[0:3], frames, predicted)
+    progress.checks.append(check)
+    events = progress.events
+    if not check.triggered:
+        progress.last_safe = x[0:3].copy()
+    if (check.triggered or progress.in_fallback) and p.problem is not None:
+        event = replan_recovery(len(events), t, x, check, p.plant, p.controller, p.predictor,
+                                reference, reference.nominal, p.problem, p.critical, frames,
+                                config, p.vehicle, progress.last_safe, progress.in_fallback)
+        events.append(event)
+        progress.in_fallback = event.fallback
+        if not event.fallback:
+            progress.recoveries[event.index] = reference.segments[-1].trajectory
+    elif check.triggered:
+        events.append(unplanned_event(len(events), t, check))
+    change = p.watch.change(p.watch.observe(frames))
+    if change is None:
+        return
+    flown = Flown(list(np.vstack(progress.blocks)) if progress.blocks else [], n,
+                  reference.nominal.start)
+    event, adopted = replan_mission(
+        len(events), t, change, check, flown, p.plant, p.controller, p.predictor, reference,
+        p.mission, p.mission_replanner if p.replan else None, progress.active_plan, config)
+    p.watch.requested_for(change)
+    events.append(event)
+    if adopted is not None:
+        p.watch.adopted(change)
+        progress.active_plan = adopted
+        progress.mission_plans[event.index] = Trajectory.from_table(adopted, n)
+        progress.in_fallback = False
+
+
+def _fly_window(p: FlightParts, progress: Progress, clock: np.ndarray, k: int, end: int
+                ) -> tuple[int, Outcome | None]:
+    """Flies the periods k .. end - 1 (starting at ``clock`` [s]) and records their rows
+    (every ``record_step``); the next period, and the outcome when one of them left the
+    envelope (the flight stops before it)."""
+    config, reference = p.config, p.reference
+    record_every = max(1, round(config.simulation.record_step / config.controller.period))
+    times = clock[k:end]
+    samples = reference.sample_many(times)
+    states, forces = p.stepper.advance(times, samples)
+    violation = first_violation(p.envelope, states[1:])
+    flown = len(states) if violation is None else violation[0] + 1
+    keep = np.arange(k, k + flown) % record_every == 0
+    if keep.any():
+        kept = ReferenceSamples(samples.states[:flown][keep], samples.inputs[:flown][keep],
+                                samples.kind[:flown][keep], samples.force[:flown][keep])
+        progress.blocks.append(flight_rows(times[:flown][keep], states[:flown][keep], kept,
+                                           forces[:flown][keep], reference, p.critical,
+                                           p.disturbances, p.nominal_frames, p.mission))
+    if violation is None:
+        return end, None
+    return k + flown, Outcome("diverged", violation[1], round(float(times[flown]), 9))

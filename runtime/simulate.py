@@ -186,7 +186,7 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
     summary["disturbances"] = "; ".join(disturbances.sources) or "none"
     last = float(table["t"].iloc[-1]) if len(table) else nominal.start
     summary["simulation_time_s"] = record.simulation_time
-    flown = record.ticks * config.controller.period  # [s] of flight simulated
+    flown = record.periods * config.controller.period  # [s] of flight simulated
     summary["real_time_factor"] = (flown / record.simulation_time
                                    if record.simulation_time > 0 else math.nan)
     return Flight(table, events, record.checks, record.recoveries, summary, reference.nominal,

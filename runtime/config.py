@@ -35,6 +35,8 @@ __all__ = [
     "DeviationWeights",
     "EnvelopeConfig",
     "MonitorConfig",
+    "BUDGET_CLOCKS",
+    "PLANT_BACKENDS",
     "PlantConfig",
     "ReplannerConfig",
     "RuntimeConfig",
@@ -76,6 +78,9 @@ class DeviationWeights:
     terminal: float
 
 
+BUDGET_CLOCKS = ("wall", "cpu")
+
+
 @dataclass(frozen=True)
 class ReplannerConfig:
     """Recovery problem (paper eq. eventDrivenProblem); see ``specs/runtime.toml``."""
@@ -99,6 +104,11 @@ class ReplannerConfig:
     compiled_dynamics: bool
     predict_step: float = field(metadata=POSITIVE)
     deviation_weights: DeviationWeights
+    # which clock judges a solve against t_c: the wall clock (a real flight), or the
+    # process's CPU time (a loaded machine then flies as an idle one would)
+    budget_clock: str = field(default="wall", metadata=rules(Rule(
+        lambda value: value in BUDGET_CLOCKS,
+        f"expected one of {list(BUDGET_CLOCKS)}, got {{raw!r}}")))
     # extra options of each solver plugin; an absent table means none
     ipopt: Mapping[str, Any] = field(default_factory=dict)
     sqpmethod: Mapping[str, Any] = field(default_factory=dict)
@@ -106,12 +116,20 @@ class ReplannerConfig:
     fatrop: Mapping[str, Any] = field(default_factory=dict)
 
 
+PLANT_BACKENDS = ("compiled", "python")
+
+
 @dataclass(frozen=True)
 class PlantConfig:
-    """Plant: integration step [s] and rotor time constant [s]."""
+    """Plant: integration step [s], rotor time constant [s] and the flight loop's backend:
+    "compiled" (controller and plant as generated C, `runtime.flight_step`) or "python"
+    (`Plant.step` and `TrackingController.command` period by period, the reference)."""
 
     step: float = field(metadata=POSITIVE)
     rotor_time_constant: float = field(metadata=POSITIVE)
+    backend: str = field(default="compiled", metadata=rules(Rule(
+        lambda value: value in PLANT_BACKENDS,
+        f"expected one of {list(PLANT_BACKENDS)}, got {{raw!r}}")))
 
 
 @dataclass(frozen=True)

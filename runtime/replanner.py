@@ -53,6 +53,7 @@ class RecoveryResult:
         status: Solver return status.
         iterations: Solver iterations.
         solve_time: Wall time of the solver call [s].
+        cpu_time: CPU time of this process during the solver call [s].
         t0: Recovery start [s]; t_g: reconnection time [s]; step: h [s].
         least_margin: Optimal t (least linearised margin, [m]); slack: optimal s.
     """
@@ -62,6 +63,7 @@ class RecoveryResult:
     status: str
     iterations: int
     solve_time: float
+    cpu_time: float
     t0: float
     t_g: float
     step: float
@@ -258,10 +260,11 @@ class RecoveryProblem:
                                      *(C[axis].ravel(order="F") for axis in range(3)),
                                      d.ravel(order="F"), decay, force_world])
 
-        started = time.perf_counter()
+        started, cpu_started = time.perf_counter(), time.process_time()
         out = self.solver(x0=guess, lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg,
                           p=parameters)
         solve_time = time.perf_counter() - started
+        cpu_time = time.process_time() - cpu_started
         stats = self.solver.stats()
         Z, U = self._unpack(np.array(out["x"]).ravel())
         X = Z[:nx]
@@ -269,7 +272,7 @@ class RecoveryProblem:
         success = bool(stats.get("success", False))
         inputs = np.vstack([U.T, U.T[-1:]])
         result = RecoveryResult(Trajectory(times, X.T, inputs), success, status,
-                                int(stats.get("iter_count", 0)), solve_time, t0, t_g, h,
+                                int(stats.get("iter_count", 0)), solve_time, cpu_time, t0, t_g, h,
                                 float(Z[nx, 0]), float(Z[nx + 1, 0]))
         if success:
             self._previous = result

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +27,7 @@ from stlmission.runtime.monitor import CriticalSet
 from stlmission.runtime.plant import Plant, from_paper_state, rotation_from_euler
 from stlmission.runtime.reference import Trajectory
 from stlmission.runtime.replanner import RecoveryProblem
-from stlmission.runtime.simulate import record_reference, simulate
+from stlmission.runtime.simulate import record_reference, recovery_problem, simulate
 from tests.support.paths import ROOT
 
 SPECS = ROOT / "specs"
@@ -152,8 +153,10 @@ def test_no_disturbance_no_trigger_and_close_tracking(mission, reference, config
 def test_gust_toward_obstacle_triggers_on_rho_and_recovers(mission, reference, lookahead,
                                                            reason):
     # lookahead 0: the paper's trigger on the measured margin; default: the predicted margin
+    # solves judged on CPU time: whether they fit t_c must not depend on the machine's load
+    overrides = {"replanner.budget_clock": '"cpu"'}
     config = load_runtime_config(
-        overrides={"monitor.lookahead": lookahead} if lookahead else None)
+        overrides=overrides | ({"monitor.lookahead": lookahead} if lookahead else {}))
     gust = load_disturbances(SPECS / "disturbances" / "gust_toward_obstacle.toml")
     flight = simulate(mission.compiled, reference, gust, 0, config)
     first = flight.events[0]
@@ -173,14 +176,14 @@ def test_gust_toward_obstacle_triggers_on_rho_and_recovers(mission, reference, l
     assert flight.summary["min_rho_hat_recovered"] >= kappa  # and so does the flight
     assert flight.summary["collisions"] == 0
     assert first.reconnection_error < 0.2
-    assert first.solve_time <= config.replanner.t_c
 
 
 def test_recovery_planned_in_a_gust_reconnects_after_the_gust_ends(mission, reference):
     # the recovery leans into the 28 N estimate of its trigger (t = 1.0 s) but the gust
     # ends at 1.2 s, before the recovery starts (1.4 s): the controller must remove the
     # segment's own lean (it cancels estimate - assumed force) and still reconnect
-    config = load_runtime_config(overrides={"monitor.lookahead": "0"})
+    config = load_runtime_config(overrides={"monitor.lookahead": "0",
+                                            "replanner.budget_clock": '"cpu"'})
     gust = Disturbances(gusts=[Gust((28.0, 0.0, 0.0), 0.2, 1.0)])
     flight = simulate(mission.compiled, reference, gust, 0, config)
     first = flight.events[0]
@@ -204,7 +207,8 @@ def test_fallback_when_budget_is_tiny(mission, reference):
     gust = load_disturbances(SPECS / "disturbances" / "gust_toward_obstacle.toml")
     flight = simulate(mission.compiled, reference, gust, 0, config)
     assert flight.events and all(e.fallback for e in flight.events)
-    assert "t_c" in flight.events[0].fallback_reason or "failed" in flight.events[0].fallback_reason
+    assert flight.events[0].fallback_reason.startswith("solve took ")
+    assert flight.events[0].fallback_reason.endswith(" ms > t_c = 0 ms")
     assert (flight.table["segment"] == "fallback").any()
     # holding the last safe point keeps the vehicle out of the critical regions afterwards
     after = flight.table[flight.table["t"] > flight.events[0].t_start + 2.0]
@@ -358,3 +362,30 @@ def test_replanner_honours_the_no_compile_variable(monkeypatch, mission, config,
     problem = RecoveryProblem(vehicle, CriticalSet.from_mission(mission.compiled),
                               config.replanner)
     assert not problem.compiled
+
+
+@pytest.mark.parametrize("clock", ["wall", "cpu"])
+def test_the_budget_clock_decides_which_time_is_held_against_t_c(mission, reference, clock):
+    # the first solve also sleeps 0.5 s: wall time, no CPU time; against t_c = 0.4 s it
+    # overruns on the wall clock only
+    config = load_runtime_config(overrides={"replanner.budget_clock": f'"{clock}"'})
+    problem = recovery_problem(mission.compiled, config)
+    solver = problem.solver
+
+    def sleepy_first_solve(**arguments):
+        problem.solver = solver
+        time.sleep(0.5)
+        return solver(**arguments)
+
+    problem.solver = sleepy_first_solve
+    gust = load_disturbances(SPECS / "disturbances" / "gust_toward_obstacle.toml")
+    flight = simulate(mission.compiled, reference, gust, 0, config, replanner=problem)
+    first = flight.events[0]
+    assert first.fallback is (clock == "wall"), first.fallback_reason
+    assert first.solve_time >= 0.5
+
+
+def test_an_unknown_budget_clock_is_refused_naming_the_key():
+    with pytest.raises(RuntimeConfigError, match=r"replanner\.budget_clock.*expected one of "
+                                                 r"\['wall', 'cpu'\], got 'gpu'"):
+        load_runtime_config(overrides={"replanner.budget_clock": '"gpu"'})

@@ -140,8 +140,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         from stlmission.experiments.figures.flight import plot_flight, plot_solve_times
 
         plot_flight(flight, mission, args.out / "flight.png")
-        plot_solve_times([e.solve_time for e in flight.events if e.status != "monitor only"],
-                         args.out / "solve_times.png")
+        plot_solve_times(flight.events, args.out / "solve_times.png")
     print(f"wrote {args.out}/flight.parquet, replans.parquet, summary.json"
           + ("" if args.no_figures else ", flight.png, solve_times.png"))
     return 1 if flight.summary["status"] == "diverged" else 0

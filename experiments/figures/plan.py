@@ -21,24 +21,20 @@ import pandas as pd  # noqa: E402
 
 from stlmission.compiler import ir  # noqa: E402
 from stlmission.compiler.semantics.geometry import frame_pose  # noqa: E402
-
-REGION_COLOURS = {"workspace": None, "obstacle": "black", "behind": "red", "stop": "orange",
-                  "handover": "green"}
-# the other regions (e.g. the approach corridors), one colour each in declaration order
-OTHER_COLOURS = ("tab:blue", "tab:cyan", "tab:olive", "tab:brown", "tab:pink", "tab:gray")
+from stlmission.experiments.figures.region_styles import region_styles  # noqa: E402
 
 
 def draw_regions(ax, mission) -> None:
     """Boxes as wire frames, in the world frame (a region's frame at its nominal pose),
     each region named once in the axes' legend."""
     named: set[str] = set()
-    others = iter(OTHER_COLOURS * (1 + len(mission.ir.regions) // len(OTHER_COLOURS)))
+    styles = region_styles(mission)
     for region in mission.ir.regions:
-        if not isinstance(region.shape, ir.Box) or len(region.shape.lo) != 3:
+        # the workspace is the whole scene: its box would only frame the axes
+        if (not isinstance(region.shape, ir.Box) or len(region.shape.lo) != 3
+                or region.name == "workspace"):
             continue
-        colour = REGION_COLOURS[region.name] if region.name in REGION_COLOURS else next(others)
-        if colour is None:
-            continue
+        colour = styles[region.name].colour
         lo, hi = np.array(region.shape.lo), np.array(region.shape.hi)
         corners = np.array([[(lo, hi)[b][i] for i, b in enumerate(bits)]
                             for bits in product((0, 1), repeat=3)])

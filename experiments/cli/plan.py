@@ -32,6 +32,9 @@ def register(subparsers) -> None:
     plan.add_argument("--out", type=Path, default=None,
                       help="output folder (default: out/<mission name>)")
     plan.add_argument("--no-figure", action="store_true", help="skip plan.png")
+    plan.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd",
+                      help="also write the plan as a Rerun recording for the 3-D viewer "
+                           "(pip install 'stlmission[viewer]')")
     plan.set_defaults(run=run_plan)
 
 
@@ -41,6 +44,7 @@ def run_plan(args: argparse.Namespace) -> int:
     options = planner_options(mission, args.option)
     out = args.out or Path("out") / mission.name
     check_output_folder(out, "--out" if args.out else "the output folder")
+    check_rerun_file(args.rerun)
     warm_start = start_warm_start(mission, options)
     # the planner's, the exact evaluator's (its windows) and pandas' libraries load while
     # the MILP runs; matplotlib only once the plan is written
@@ -66,6 +70,11 @@ def run_plan(args: argparse.Namespace) -> int:
 
         plan_figure(mission, plan.trajectory, out / "plan.png")
         written.append(out / "plan.png")
+    if args.rerun is not None:
+        from stlmission.experiments.viewer.rerun_export import export_plan
+
+        export_plan(mission, plan.trajectory, args.rerun)
+        written.append(args.rerun)
     print("wrote " + ", ".join(str(p) for p in written))
     return 0 if plan.success else 1
 
@@ -81,6 +90,19 @@ def check_numbers(args: argparse.Namespace) -> None:
     for flag, value, in_range, wanted in checks:
         if value is not None and not (math.isfinite(value) and in_range(value)):
             raise UsageError(f"{flag}: expected {wanted}, got {value:g}")
+
+
+def check_rerun_file(path: Path | None) -> None:
+    """``--rerun FILE.rrd`` can be written and the viewer extra is installed: checked
+    before the solve (a `UsageError` naming the flag otherwise)."""
+    if path is None:
+        return
+    from stlmission.experiments.viewer.recording import ViewerError, check_recording_path
+
+    try:
+        check_recording_path(path)
+    except ViewerError as error:
+        raise UsageError(f"--rerun: {error}") from None
 
 
 def check_output_folder(out: Path, flag: str) -> None:

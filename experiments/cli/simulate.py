@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from stlmission.experiments.cli.main import UsageError, parse_overrides
+from stlmission.experiments.cli.plan import check_rerun_file
 from stlmission.experiments.trajectory_grid import read_mission_trajectory
 from stlmission.experiments.trajectory_io import write_table_atomic
 from stlmission.mission import load_mission
@@ -49,6 +50,9 @@ def register(subparsers) -> None:
                          help="monitor only: log triggers, never replan")
     command.add_argument("--no-figures", action="store_true")
     command.add_argument("--out", type=Path, default=Path("simulate_out"), metavar="DIR")
+    command.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd",
+                         help="also write the flight as a Rerun recording for the 3-D viewer "
+                              "(pip install 'stlmission[viewer]')")
     command.set_defaults(run=run_simulate)
 
 
@@ -91,6 +95,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     plan, note = read_mission_trajectory(plan_path, mission.compiled)
     if note:
         print(f"stlmission: note: {note}", file=sys.stderr)
+    check_rerun_file(args.rerun)
     try:
         config = load_runtime_config(args.config, _runtime_overrides(args.runtime))
     except RuntimeConfigError as error:
@@ -141,8 +146,13 @@ def run_simulate(args: argparse.Namespace) -> int:
 
         plot_flight(flight, mission, args.out / "flight.png")
         plot_solve_times(flight.events, args.out / "solve_times.png")
+    if args.rerun is not None:
+        from stlmission.experiments.viewer.rerun_export import export_flight
+
+        export_flight(mission, plan, flight, args.rerun)
     print(f"wrote {args.out}/flight.parquet, replans.parquet, summary.json"
-          + ("" if args.no_figures else ", flight.png, solve_times.png"))
+          + ("" if args.no_figures else ", flight.png, solve_times.png")
+          + ("" if args.rerun is None else f", {args.rerun}"))
     return 1 if flight.summary["status"] == "diverged" else 0
 
 

@@ -28,7 +28,7 @@ def log_path(recording: rr.RecordingStream, name: str, positions: np.ndarray,
     r, g, b, _ = to_rgba(PATH_COLOURS[kind])
     strip = rr.LineStrips3D([np.asarray(positions, dtype=float)], radii=0.012,
                             colors=[(round(255 * r), round(255 * g), round(255 * b))],
-                            labels=[name])
+                            labels=[name], show_labels=False)
     if at is None:
         recording.log(entities.path(name), strip, static=True)
         return

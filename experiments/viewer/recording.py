@@ -7,6 +7,7 @@ import importlib.util
 import os
 import tempfile
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING
@@ -60,27 +61,50 @@ def check_recording_path(path: Path) -> None:
                           f"{error.strerror or error}") from None
 
 
-def write_recording(path: Path, name: str, series: list[tuple[str, str]],
+@dataclass(frozen=True, slots=True)
+class SeriesPanel:
+    """A time-series panel of the viewer: the entities under ``origin``, titled ``title``,
+    the value axis showing ``value_range`` (None: fitted to the values)."""
+
+    origin: str
+    title: str
+    value_range: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Layout:
+    """The viewer's layout: the 3-D scene seen from ``eye`` looking at ``target`` (world
+    coordinates [m]), beside the time-series ``panels`` stacked."""
+
+    eye: tuple[float, float, float]
+    target: tuple[float, float, float]
+    panels: tuple[SeriesPanel, ...]
+
+
+def write_recording(path: Path, name: str, layout: Layout,
                     log: Callable[[rr.RecordingStream], None]) -> None:
     """Write the recording ``log`` fills to ``path`` atomically (a temp file beside it,
-    then a rename; its folder made): application ``stlmission``, world z up, laid out as
-    the 3-D scene beside one time-series panel per (entity origin, title) of ``series``."""
+    then a rename; its folder made): application ``stlmission``, world z up, laid out
+    as ``layout`` says."""
     rr = require_rerun()
     import rerun.blueprint as rrb
 
-    layout = rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(origin=entities.WORLD, name=f"{name}: scene"),
-            rrb.Vertical(*(rrb.TimeSeriesView(origin=origin, name=title)
-                           for origin, title in series)),
-            column_shares=[3, 2]),
-        collapse_panels=True)
+    scene = rrb.Spatial3DView(origin=entities.WORLD, name=f"{name}: scene",
+                              eye_controls=rrb.EyeControls3D(position=layout.eye,
+                                                             look_target=layout.target))
+    panels = [rrb.TimeSeriesView(origin=panel.origin, name=panel.title,
+                                 axis_y=None if panel.value_range is None else
+                                 rrb.ScalarAxis(range=panel.value_range))
+              for panel in layout.panels]
+    blueprint = rrb.Blueprint(rrb.Horizontal(scene, rrb.Vertical(*panels),
+                                             column_shares=[3, 2]),
+                              collapse_panels=True)
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(handle)
     try:
         recording = rr.RecordingStream("stlmission", recording_id=f"{name}-{path.stem}")
-        recording.save(temporary, default_blueprint=layout)
+        recording.save(temporary, default_blueprint=blueprint)
         # leaving the context writes the file's footer: it is complete before the rename
         with recording:
             recording.log(entities.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)

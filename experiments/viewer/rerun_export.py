@@ -19,6 +19,8 @@ from stlmission.experiments.viewer.frames import flown_tracks, log_frames, nomin
 from stlmission.experiments.viewer.paths import log_path
 from stlmission.experiments.viewer.recording import (
     TIMELINE,
+    Layout,
+    SeriesPanel,
     ViewerError,
     require_rerun,
     write_recording,
@@ -37,10 +39,20 @@ __all__ = ["export_flight", "export_plan"]
 
 POSITION = ["p_x", "p_y", "p_z"]
 EULER = ["roll", "pitch", "yaw"]
-PLAN_SERIES = [(entities.MARGINS, "predicate robustness over time (> 0: holds)"),
-               (entities.ROTOR_SPEEDS, "rotor speeds [Hz]")]
-FLIGHT_SERIES = [*PLAN_SERIES,
-                 (entities.FLIGHT_SERIES, "monitor: critical margin rho_hat, deviation [m]")]
+# the margins' axis shows where each predicate changes sign; a predicate far from its
+# region (tens of metres or scales) stays readable by zooming out
+MARGIN_RANGE = (-2.0, 2.0)
+PLAN_PANELS = (SeriesPanel(entities.MARGINS, "predicate robustness over time (> 0: holds; "
+                                             "m or the predicate's scale)", MARGIN_RANGE),
+               SeriesPanel(entities.ROTOR_SPEEDS, "rotor speeds [Hz]"))
+FLIGHT_PANELS = (*PLAN_PANELS,
+                 SeriesPanel(entities.FLIGHT_SERIES,
+                             "monitor: critical margin rho_hat, deviation [m]"))
+# the camera looks at the path's middle from behind-left and above, this many times the
+# path's extent away (at least MIN_EYE_DISTANCE m)
+EYE_DIRECTION = np.array([-0.55, 0.65, 0.52])
+EYE_DISTANCE = 2.0
+MIN_EYE_DISTANCE = 4.0
 
 
 def export_plan(mission: Mission, trajectory: pd.DataFrame, path: Path) -> None:
@@ -55,7 +67,7 @@ def export_plan(mission: Mission, trajectory: pd.DataFrame, path: Path) -> None:
         log_path(recording, "planned", trajectory[POSITION].to_numpy(), "planned")
         _log_margins(recording, times, predicate_traces(mission, trajectory))
 
-    write_recording(path, mission.name, PLAN_SERIES, log)
+    write_recording(path, mission.name, _layout(trajectory, PLAN_PANELS), log)
 
 
 def export_flight(mission: Mission, plan: pd.DataFrame, flight: Flight, path: Path) -> None:
@@ -84,7 +96,17 @@ def export_flight(mission: Mission, plan: pd.DataFrame, flight: Flight, path: Pa
         if margins is not None:
             _log_margins(recording, *margins)
 
-    write_recording(path, mission.name, FLIGHT_SERIES, log)
+    write_recording(path, mission.name, _layout(table, FLIGHT_PANELS), log)
+
+
+def _layout(table: pd.DataFrame, panels: tuple[SeriesPanel, ...]) -> Layout:
+    """The 3-D scene looking at the middle of the path of ``table`` (`EYE_DIRECTION`)."""
+    positions = table[POSITION].to_numpy(dtype=float)
+    lo, hi = positions.min(axis=0), positions.max(axis=0)
+    target = (lo + hi) / 2
+    distance = max(MIN_EYE_DISTANCE, EYE_DISTANCE * float(np.linalg.norm(hi - lo)))
+    eye = target + distance * EYE_DIRECTION / np.linalg.norm(EYE_DIRECTION)
+    return Layout(tuple(map(float, eye)), tuple(map(float, target)), panels)
 
 
 def _check_three_d(mission: Mission, table: pd.DataFrame) -> None:

@@ -31,13 +31,16 @@ class RegionStyle:
         predicate: The name of the first, smallest named definition reading the region
             (``pr`` for a corridor of ``pr := ... or ...``, not ``approach``), or None.
         inside: True where that predicate keeps the vehicle in the region, False where it
-            keeps it out (``position outside behind``).
+            keeps it out (``position outside behind``, or the left side of an ``->``).
+        whole: True when the predicate is this region's test alone (``beh := position
+            outside behind``), False when the test is one term of it (a corridor of ``pr``).
     """
 
     region: str
     colour: str
     predicate: str | None
     inside: bool
+    whole: bool = True
 
     @property
     def label(self) -> str:
@@ -45,7 +48,8 @@ class RegionStyle:
         predicate."""
         if self.predicate is None:
             return f"region {self.region}"
-        return f"{self.predicate}: {'stay in' if self.inside else 'stay out of'} {self.region}"
+        name = self.predicate if self.whole else f"{self.predicate} (a term)"
+        return f"{name}: {'stay in' if self.inside else 'stay out of'} {self.region}"
 
 
 def region_styles(mission: Mission) -> dict[str, RegionStyle]:
@@ -55,13 +59,14 @@ def region_styles(mission: Mission) -> dict[str, RegionStyle]:
     styles: dict[str, RegionStyle] = {}
     for region in mission.ir.regions:
         colour = NAMED_COLOURS.get(region.name) or next(others)
-        predicate, inside = readers.get(region.name, (None, True))
-        styles[region.name] = RegionStyle(region.name, colour, predicate, inside)
+        predicate, inside, whole = readers.get(region.name, (None, True, True))
+        styles[region.name] = RegionStyle(region.name, colour, predicate, inside, whole)
     return styles
 
 
-def _readers(mission: ir.Mission) -> dict[str, tuple[str, bool]]:
-    """region -> (the definition reading it, whether it keeps the vehicle inside): among
+def _readers(mission: ir.Mission) -> dict[str, tuple[str, bool, bool]]:
+    """region -> (the definition reading it, whether it keeps the vehicle inside, whether
+    the region's test is the whole definition): among
     the definitions reading a region the one with the fewest predicates wins (``pr`` over
     ``approach``, which repeats pr), declaration order breaking ties."""
     found: dict[str, tuple[int, str, bool]] = {}
@@ -70,7 +75,8 @@ def _readers(mission: ir.Mission) -> dict[str, tuple[str, bool]]:
         for region, inside in _regions_read(definition.formula):
             if region not in found or size < found[region][0]:
                 found[region] = (size, definition.name, inside)
-    return {region: (name, inside) for region, (_, name, inside) in found.items()}
+    return {region: (name, inside, size == 1)
+            for region, (size, name, inside) in found.items()}
 
 
 def _regions_read(formula: ir.Formula, negated: bool = False) -> list[tuple[str, bool]]:

@@ -41,11 +41,18 @@ def gust_flight() -> Flight:
 
 
 @cache
+def planned_handover() -> pd.DataFrame:
+    """The handover mission's own plan (the planner, a few seconds): the recorded plan is
+    hand-made, and no re-plan from its prefix reaches kappa once the worker moved."""
+    return handover().plan().trajectory
+
+
+@cache
 def worker_flight() -> Flight:
-    """The plan flown while the worker steps 0.6 m aside and turns 0.35 rad at t = 2 s
-    (specs/disturbances/worker_steps_aside.toml): the mission is re-planned for where they
-    are, with IPOPT's wall-clock limit raised so that a loaded machine adopts the same
-    re-plan (about 10 s)."""
+    """`planned_handover` flown while the worker steps 0.6 m aside and turns 0.35 rad at
+    t = 2 s (specs/disturbances/worker_steps_aside.toml): the mission is re-planned for
+    where they are, IPOPT's wall-clock limit raised so that a loaded machine adopts the
+    same re-plan (about 10 s)."""
     disturbances = load_disturbances(SPECS / "disturbances" / "worker_steps_aside.toml")
     config = load_runtime_config(None, {"worker.planner_max_wall_time": "600"})
-    return simulate(handover().compiled, handover_plan(), disturbances, 0, config)
+    return simulate(handover().compiled, planned_handover(), disturbances, 0, config)

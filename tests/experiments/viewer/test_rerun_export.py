@@ -109,7 +109,7 @@ def test_a_flight_holds_every_record_step_and_its_triggers(flight_recording):
     flight = gust_flight()
     table = flight.table
     vehicle = flight_recording[entities.VEHICLE]
-    assert len(vehicle.timed) == len(table) == 1800  # 18 s (the horizon and the settling after it) every 0.01 s
+    assert len(vehicle.timed) == len(table) == 1800  # t = 0, 0.01, ..., 17.99 s
     k = int(np.searchsorted(table["t"], 5.0))
     np.testing.assert_allclose(single(vehicle.at("Transform3D:translation", table["t"][k])),
                                table.loc[k, ["p_x", "p_y", "p_z"]].to_numpy(float), atol=1e-6)
@@ -153,11 +153,11 @@ def test_a_trajectory_without_attitude_is_refused(tmp_path):
 
 @pytest.mark.slow
 def test_the_boxes_move_with_the_worker_and_the_replan_appears(tmp_path):
-    from tests.experiments.viewer.flights import worker_flight
+    from tests.experiments.viewer.flights import planned_handover, worker_flight
 
     flight = worker_flight()
     path = tmp_path / "worker.rrd"
-    export_flight(handover(), handover_plan(), flight, path)
+    export_flight(handover(), planned_handover(), flight, path)
     recording = read_recording(path)
     operator = recording[entities.frame("operator")]
     end = flight.table["t"].iloc[-1]

@@ -22,8 +22,9 @@ from stlmission.runtime.simulate import Event, Flight  # noqa: E402
 
 __all__ = ["draw_flight", "draw_solve_times", "plot_flight", "plot_solve_times"]
 
-# a solve's colour by what it re-planned: the paper's short recovery or the whole mission
-KIND_COLOURS = {"recovery": "tab:red", "mission": "tab:orange"}
+# a re-planned path's colour by what it re-planned: the paper's short recovery or the whole
+# mission; none is a region's colour (`region_styles`: red is behind, orange the stop)
+KIND_COLOURS = {"recovery": "magenta", "mission": "navy"}
 KIND_NAMES = {"recovery": "recovery (to the nominal plan)",
               "mission": "mission re-plan (the worker moved)"}
 
@@ -79,8 +80,8 @@ def draw_flight(flight: Flight, mission) -> Figure:
     """Top (x-y) and side (x-z) views: every region in its colour, named by the predicate
     reading it, at the pose the plan assumed (dotted where a frame moved) and where the
     worker really was at the end (solid), the worker's track (purple), nominal plan
-    (dashed), flown path (black), recoveries (red), adopted mission re-plans (orange),
-    trigger points (red dots); one legend beside the views."""
+    (dashed), flown path (black), recoveries (magenta), adopted mission re-plans (navy),
+    trigger points (magenta dots); one legend beside the views."""
     assumed = mission.frame_poses()
     true = flight.final_frames or assumed
     moved = {name for name in assumed if name in true and not (
@@ -119,18 +120,20 @@ def draw_flight(flight: Flight, mission) -> Figure:
         ax.plot(nominal[:, i], nominal[:, j], "--", color="gray", label="nominal plan")
         ax.plot(table[cols[i]], table[cols[j]], color="black", lw=1.2, label="flown path")
         for k, recovery in enumerate(flight.recoveries.values()):
-            ax.plot(recovery.states[:, i], recovery.states[:, j], color="red", lw=1.5,
+            ax.plot(recovery.states[:, i], recovery.states[:, j],
+                    color=KIND_COLOURS["recovery"], lw=1.5,
                     label="recovery" if k == 0 else None)
         for k, (index, plan) in enumerate(flight.mission_plans.items()):
             later = plan.times >= flight.events[index].t_start - 1e-9
-            ax.plot(plan.states[later, i], plan.states[later, j], color="orange", lw=1.5,
+            ax.plot(plan.states[later, i], plan.states[later, j],
+                    color=KIND_COLOURS["mission"], lw=1.5,
                     label="mission re-plan" if k == 0 else None)
         for k, event in enumerate(flight.events):
             if not len(table):
                 break
             row = table.iloc[int(np.searchsorted(table["t"].to_numpy(), event.time))
                              if event.time < table["t"].iloc[-1] else -1]
-            ax.plot(row[cols[i]], row[cols[j]], "o", color="red", ms=5,
+            ax.plot(row[cols[i]], row[cols[j]], "o", color=KIND_COLOURS["recovery"], ms=5,
                     label="trigger" if k == 0 else None)
         ax.set_title(title, fontsize=9)
         ax.set_xlabel(f"{labels[0]} [m]")

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from matplotlib.colors import to_rgba
 
+from stlmission.experiments.figures.flight import KIND_COLOURS
 from stlmission.experiments.viewer import entities
 from stlmission.experiments.viewer.recording import TIMELINE, require_rerun
 
@@ -15,9 +16,10 @@ if TYPE_CHECKING:
     import rerun as rr
 
 # the figures' colours (figures/flight.py): planned purple, nominal gray, flown black,
-# recoveries red, mission re-plans orange
+# recoveries magenta, mission re-plans navy, a moved frame's track purple
 PATH_COLOURS = {"planned": "tab:purple", "nominal": "gray", "flown": "black",
-                "recovery": "red", "replan": "orange", "worker": "purple"}
+                "recovery": KIND_COLOURS["recovery"], "replan": KIND_COLOURS["mission"],
+                "worker": "purple"}
 
 
 def log_path(recording: rr.RecordingStream, name: str, positions: np.ndarray,

@@ -101,3 +101,12 @@ def test_the_figures_are_written(tmp_path):
     plot_solve_times([_event(i, i, 0.1) for i in range(40)], tmp_path / "solve_times.png")
     for name in ("flight.png", "one/solve_times.png", "solve_times.png"):
         assert (tmp_path / name).stat().st_size > 10_000
+
+
+def test_no_replanned_path_shares_a_region_colour():
+    from stlmission.experiments.figures.flight import KIND_COLOURS
+    from stlmission.experiments.figures.region_styles import NAMED_COLOURS, OTHER_COLOURS
+
+    regions = {to_rgba(c) for c in (*NAMED_COLOURS.values(), *OTHER_COLOURS)}
+    paths = {to_rgba(c) for c in KIND_COLOURS.values()}
+    assert len(paths) == len(KIND_COLOURS) and not paths & regions

@@ -51,7 +51,7 @@ FLIGHT_PANELS = (*PLAN_PANELS,
 # the camera looks at the path's middle from behind-left and above, this many times the
 # path's extent away (at least MIN_EYE_DISTANCE m)
 EYE_DIRECTION = np.array([-0.55, 0.65, 0.52])
-EYE_DISTANCE = 2.0
+EYE_DISTANCE = 1.5
 MIN_EYE_DISTANCE = 4.0
 
 

@@ -47,8 +47,7 @@ def check_recording_path(path: Path) -> None:
         raise ViewerError(f"{path}: a Rerun recording is a .rrd file")
     if path.is_dir():
         raise ViewerError(f"{path} is a folder; give a .rrd file")
-    folder = path.parent if str(path.parent) else Path(".")
-    existing = folder
+    existing = path.parent
     while not existing.exists() and existing != existing.parent:
         existing = existing.parent
     if not existing.is_dir():

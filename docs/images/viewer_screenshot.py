@@ -13,7 +13,9 @@ import argparse
 import asyncio
 import base64
 import json
+import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -39,9 +41,12 @@ def main() -> None:
                         help="seconds to let the viewer load before clicking [s]")
     args = parser.parse_args()
     rerun = shutil.which("rerun")
+    # its own process group: `rerun` is a Python launcher of the viewer's binary, and
+    # stopping the launcher alone would leave the server running
     server = subprocess.Popen([rerun, "--serve-web", "--web-viewer-port", str(PORTS["web"]),
                                "--port", str(PORTS["grpc"]), str(args.recording)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)
     profile = tempfile.mkdtemp(prefix="chromium-")
     url = (f"http://127.0.0.1:{PORTS['web']}/?url=rerun%2Bhttp%3A%2F%2Flocalhost%3A"
            f"{PORTS['grpc']}%2Fproxy")
@@ -61,7 +66,7 @@ def main() -> None:
         print(f"wrote {args.out} ({len(png)} bytes)")
     finally:
         browser.terminate()
-        server.terminate()
+        os.killpg(server.pid, signal.SIGTERM)
         browser.wait(10)
         server.wait(10)
         shutil.rmtree(profile, ignore_errors=True)

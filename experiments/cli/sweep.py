@@ -6,6 +6,7 @@ import argparse
 import itertools
 import os
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -95,6 +96,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         executor = make_executor(args.workers, args.cluster, args.local_cluster, security)
     except (OSError, ValueError) as error:
         raise UsageError(f"cannot start the executor: {error}") from None
+    started = time.perf_counter()
     try:
         with executor:
             result = run_sweep(cells, out, executor, resume=args.resume,
@@ -111,6 +113,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
                   if result.recomputed else "")
     print(f"sweep {config.name}: {ran} cells run, {result.failed} failed, "
           f"{result.skipped} skipped as finished{recomputed}; results in {out}")
+    print(_time_line(result.rows, time.perf_counter() - started))
     failed = [row for row in result.rows if row.get("status") != "ok"]
     for row in failed[:_SHOWN_FAILURES]:
         print(f"  cell {row.get('run_id')} ({row.get('part', 'all')}): {row.get('status')} "
@@ -121,6 +124,24 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     if not args.no_report:
         _report(out, None)
     return 0 if result.failed == 0 else 1
+
+
+def _time_line(rows: list[dict[str, Any]], wall: float) -> str:
+    """The run's wall time [s] (executor start to last result) and its cells' time by
+    stage, summed over the workers (`stage_times`)."""
+    import pandas as pd
+
+    from stlmission.experiments.sweep.stage_times import duration, stage_split, stage_table
+
+    line = f"time: {duration(wall)} wall"
+    timed = [row for row in rows if "wall_time" in row]
+    if timed:
+        runs = pd.DataFrame(timed)
+        workers = runs["worker"].nunique() if "worker" in runs else 0
+        table, _ = stage_table(runs)
+        line += (f" on {workers} worker{'s' if workers != 1 else ''}; by stage (summed over "
+                 f"the cells): {stage_split(table)}")
+    return line
 
 
 def _check_output_folder(out: Path) -> None:

@@ -11,7 +11,6 @@ hovering energy over the same horizon; rotor speeds [Hz]; speeds [m/s]; times [s
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -27,7 +26,7 @@ from stlmission.experiments.sweep.flight_findings import (
 from stlmission.experiments.sweep.plan_findings import plan_sentence, plan_table
 from stlmission.experiments.sweep.plan_labels import axis_name, param_columns, plan_labels
 from stlmission.experiments.sweep.risk_findings import risk_growth, risk_table
-from stlmission.experiments.sweep.stage_times import duration, stage_table
+from stlmission.experiments.sweep.stage_times import duration, stage_sentence, stage_table
 
 __all__ = ["Comparison", "Findings", "compute_findings", "duration", "plan_labels"]
 
@@ -59,7 +58,7 @@ def compute_findings(records: Mapping[str, pd.DataFrame | None]) -> Findings:
     missing: list[str] = []
     comparisons: list[Comparison] = []
     plans_found = risk_found = flights_found = stages = None
-    wall = math.nan
+    wall = float("nan")
     if plans is not None and len(plans):
         plans_found = plan_table(plans, trajectories)
         sentences.append(plan_sentence(plans_found))
@@ -98,14 +97,10 @@ def compute_findings(records: Mapping[str, pd.DataFrame | None]) -> Findings:
                            f"flights' mission outcome is not shown.")
     if runs is not None and len(runs):
         stages, wall = stage_table(runs, plans)
-        total = f"{duration(wall)} wall time" if math.isfinite(wall) else \
-            "an unknown wall time (no start times)"
-        failed = int((runs["status"] != "ok").sum()) if "status" in runs else 0
-        sentences.append(
-            f"The sweep ran {len(runs)} cells ({failed} failed) in {total}; the cells' "
-            + ", ".join(f"{row.stage} {duration(row.total_s)}"
-                        for row in stages.itertuples()) + " (summed over workers).")
-        missing.append("The runs records time whole cells: the risk stage's own time is "
-                       "inside the plan + risk cells and is not recorded separately.")
+        sentences.append(stage_sentence(runs, stages, wall))
+        if "risk_time" not in runs:
+            missing.append("The runs records time whole cells (written before they timed "
+                           "each stage): the risk stage's own time is inside the plan + "
+                           "risk cells and is not recorded separately.")
     return Findings(tuple(sentences), plans_found, risk_found, flights_found, stages,
                     wall, failing, tuple(comparisons), tuple(missing))

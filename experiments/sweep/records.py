@@ -22,6 +22,7 @@ import stlmission
 from stlmission.experiments.sweep.atomic_write import write_atomically
 from stlmission.experiments.sweep.cells import Cell
 from stlmission.experiments.sweep.manifests import ManifestError, read_manifest, write_manifest
+from stlmission.experiments.sweep.stage_clock import stage_columns
 
 __all__ = [
     "COMMON_COLUMNS",
@@ -51,8 +52,8 @@ COMMON_COLUMNS: tuple[str, ...] = (
 # Columns that may differ between two runs of the same cell: times, hosts, and whether
 # the plan came from the cache (which worker got there first).
 TIMING_COLUMNS: tuple[str, ...] = (
-    "wall_time", "started_at", "worker", "solve_time", "build_time", "plan_solve_time",
-    "plan_cached", "cached",
+    "wall_time", "cpu_time", *stage_columns(), "started_at", "worker", "solve_time",
+    "build_time", "plan_solve_time", "plan_cached", "cached",
 )
 _STRING_COLUMNS = {"run_id", "sweep", "config_hash", "mission", "mission_hash", "params",
                    "plan_method", "plan_options", "package_version", "status", "error",
@@ -61,7 +62,7 @@ _STRING_COLUMNS = {"run_id", "sweep", "config_hash", "mission", "mission_hash", 
 _BOOL_COLUMNS = {"plan_cached", "success", "cached"}
 _INT_COLUMNS = {"seed", "risk_levels", "flights", "flight_seed"}
 _FLOAT_COLUMNS = {"energy_weight", "plan_robustness", "wall_time", "robustness",
-                  "solve_time"}
+                  "solve_time", "cpu_time", *stage_columns()}
 
 
 def common_columns(cell: Cell, mission_name: str, mission_hash: str,

@@ -39,6 +39,7 @@ from stlmission.experiments.sweep.records import (
     remove_cell,
     write_record,
 )
+from stlmission.experiments.sweep.stage_clock import StageClock
 from stlmission.experiments.sweep.stages import flight_seed, resolve_stages
 
 __all__ = ["Selection", "SweepResult", "run_cell", "run_sweep", "select_cells"]
@@ -64,9 +65,12 @@ def _plan_columns(outcome: Any) -> pd.DataFrame:
 
 def run_cell(cell: Cell) -> dict[str, Any]:
     """Run every stage of ``cell``, write its records, return its runs row (never raises
-    for the cell's own problems; see the module docstring)."""
+    for the cell's own problems; see the module docstring). The row carries the wall and
+    CPU time of each stage (`stage_clock`)."""
     started = time.perf_counter()
-    started_at = datetime.now(UTC).isoformat(timespec="seconds")
+    started_cpu = time.process_time()
+    started_at = datetime.now(UTC).isoformat(timespec="milliseconds")
+    clock = StageClock()
     out = Path(cell.output)
     remove_cell(out, cell)
     common = common_columns(cell, cell.mission_stem, "")
@@ -77,13 +81,15 @@ def run_cell(cell: Cell) -> dict[str, Any]:
     pending: list[tuple[str, pd.DataFrame]] = []
     stage = "load"
     try:
-        stages = resolve_stages(cell.stages)
-        mission = stages.load(cell.mission_path, cell.params_dict)
-        plan_spec = getattr(mission.ir, "plan", None)
-        common = common_columns(cell, mission.name, mission.content_hash,
-                                getattr(plan_spec, "energy_weight", None))
+        with clock("load"):
+            stages = resolve_stages(cell.stages)
+            mission = stages.load(cell.mission_path, cell.params_dict)
+            plan_spec = getattr(mission.ir, "plan", None)
+            common = common_columns(cell, mission.name, mission.content_hash,
+                                    getattr(plan_spec, "energy_weight", None))
         stage = "plan"
-        plan = stages.plan(mission, cell.plan_options_dict, Path(cell.plan_cache))
+        with clock("plan"):
+            plan = stages.plan(mission, cell.plan_options_dict, Path(cell.plan_cache))
         row.update(plan_key=plan.key, plan_cached=plan.cached,
                    plan_robustness=plan.robustness,
                    recomputed=str(getattr(plan, "recomputed", "") or ""))
@@ -100,38 +106,53 @@ def run_cell(cell: Cell) -> dict[str, Any]:
                 pending.append(("trajectories", plan.trajectory.assign(plan_key=plan.key)))
             if cell.risk is not None:
                 stage = "risk"
-                table, samples = stages.risk(mission, plan.trajectory, cell.risk, cell.seed,
-                                             plan.key, plan.summary)
-                table = table.drop(columns=["seed"], errors="ignore").assign(plan_key=plan.key)
-                pending += [("risk", table), ("samples", samples.assign(plan_key=plan.key))]
-                row["risk_levels"] = int(table["level"].nunique()) if "level" in table else 0
+                with clock("risk"):
+                    pending += _risk_records(stages, mission, plan, cell, row)
             if cell.flights is not None:
                 stage = "flights"
-                flights, replans = [], []
-                config = stages.runtime_config(cell.flights)
-                for spec in cell.flights.flights:
-                    seed = flight_seed(cell.seed, spec.ordinal)
-                    outcome = stages.fly(mission, plan.trajectory, spec, seed, config)
-                    tags = {"flight": spec.name,
-                            "disturbance": spec.scenario or spec.family or "",
-                            "flight_seed": seed, "plan_key": plan.key}
-                    flights.append(outcome.flight.assign(**tags))
-                    replans.append(outcome.replans.assign(**tags))
-                pending.append(("flights", pd.concat(flights, ignore_index=True)))
-                pending.append(("replans", pd.concat(replans, ignore_index=True)))
-                row["flights"] = len(cell.flights.flights)
+                with clock("flights"):
+                    pending += _flight_records(stages, mission, plan, cell, row)
     except Exception as error:  # a cell's failure is a row, never a crashed sweep
         row.update(status=ERROR, stage=stage,
                    error=f"{type(error).__name__}: {error}".strip()
                    + _where(error))
-    written = {kind: write_record(out, kind, cell, frame, common)
-               for kind, frame in pending
-               if len(frame)}  # no file for no rows (e.g. a flight without replanning events)
-    row.update(wall_time=time.perf_counter() - started, started_at=started_at,
-               worker=f"{socket.gethostname()}:{os.getpid()}")
+    with clock("records"):
+        written = {kind: write_record(out, kind, cell, frame, common)
+                   for kind, frame in pending
+                   if len(frame)}  # no file for no rows (e.g. no replanning events)
+    row.update(wall_time=time.perf_counter() - started,
+               cpu_time=time.process_time() - started_cpu, **clock.columns(),
+               started_at=started_at, worker=f"{socket.gethostname()}:{os.getpid()}")
     written["runs"] = write_record(out, "runs", cell, pd.DataFrame([row]), common)
     finish_cell(out, cell, row["status"], written)
     return {**common, **row}
+
+
+def _risk_records(stages: Any, mission: Any, plan: Any, cell: Cell, row: dict[str, Any]
+                  ) -> list[tuple[str, pd.DataFrame]]:
+    """The risk table and samples of the plan at every level (``row``: risk_levels)."""
+    table, samples = stages.risk(mission, plan.trajectory, cell.risk, cell.seed, plan.key,
+                                 plan.summary)
+    table = table.drop(columns=["seed"], errors="ignore").assign(plan_key=plan.key)
+    row["risk_levels"] = int(table["level"].nunique()) if "level" in table else 0
+    return [("risk", table), ("samples", samples.assign(plan_key=plan.key))]
+
+
+def _flight_records(stages: Any, mission: Any, plan: Any, cell: Cell, row: dict[str, Any]
+                    ) -> list[tuple[str, pd.DataFrame]]:
+    """Every flight of the cell and its replanning events (``row``: flights)."""
+    flights, replans = [], []
+    config = stages.runtime_config(cell.flights)
+    for spec in cell.flights.flights:
+        seed = flight_seed(cell.seed, spec.ordinal)
+        outcome = stages.fly(mission, plan.trajectory, spec, seed, config)
+        tags = {"flight": spec.name, "disturbance": spec.scenario or spec.family or "",
+                "flight_seed": seed, "plan_key": plan.key}
+        flights.append(outcome.flight.assign(**tags))
+        replans.append(outcome.replans.assign(**tags))
+    row["flights"] = len(cell.flights.flights)
+    return [("flights", pd.concat(flights, ignore_index=True)),
+            ("replans", pd.concat(replans, ignore_index=True))]
 
 
 def _where(error: BaseException) -> str:

@@ -1,5 +1,9 @@
-"""Where a sweep's time went, from its runs records: the cells' wall time by stage and the
-sweep's own wall time (first cell start to last cell end) [s]."""
+"""Where a sweep's time went, from its runs records: the sweep's wall time (first cell
+start to last cell end) and the cells' time by stage (mission load, plans, risk, flights,
+writing records, the rest of the cell), wall and CPU, summed over the workers [s].
+
+Records written before the runs carried per-stage times (``<stage>_time``) are split by
+the kind of cell instead (plan + risk cells, flight cells)."""
 
 from __future__ import annotations
 
@@ -7,7 +11,17 @@ import math
 
 import pandas as pd
 
-__all__ = ["duration", "stage_table"]
+from stlmission.experiments.sweep.stage_clock import CELL_STAGES
+
+__all__ = ["STAGE_NAMES", "duration", "stage_sentence", "stage_split", "stage_table",
+           "sweep_wall_time"]
+
+# how the table and the sentences name each stage of `stage_clock.CELL_STAGES`
+STAGE_NAMES: dict[str, str] = {"load": "mission load", "plan": "plans", "risk": "risk",
+                               "flights": "flights", "records": "writing records"}
+REST = "rest of the cell"  # the cell's wall time outside its stages (clearing old files)
+SOLVER = "of which planning (solver)"
+_COLUMNS = ["stage", "cells", "total_s", "cpu_s", "max_s", "share"]
 
 
 def duration(seconds: float) -> str:
@@ -17,38 +31,105 @@ def duration(seconds: float) -> str:
     return f"{seconds / 60:.1f} min" if seconds < 7200 else f"{seconds / 3600:.1f} h"
 
 
-def _stage_name(part: str) -> str:
-    if part == "plan":
-        return "plan + risk"
-    if part.startswith("flight"):
-        return "flights"
-    return "all stages" if part == "all" else part
+def sweep_wall_time(runs: pd.DataFrame) -> float:
+    """First cell start to last cell end [s] (``started_at`` + ``wall_time``); NaN when a
+    start time is missing or unreadable."""
+    if "started_at" not in runs or not runs["started_at"].notna().all():
+        return math.nan
+    try:
+        start = pd.to_datetime(runs["started_at"], utc=True, format="ISO8601")
+        end = start + pd.to_timedelta(runs["wall_time"], unit="s")
+    except (ValueError, TypeError):
+        return math.nan
+    return float((end.max() - start.min()).total_seconds())
 
 
-def stage_table(runs: pd.DataFrame, plans: pd.DataFrame | None) -> tuple[pd.DataFrame, float]:
-    """Cell wall time by stage (runs' ``part``): cells, total and max [s]; the planning
-    solves (plans' total_time of the plans not taken from the cache) as their own row.
-    Returns the table and the sweep's wall time [s] (first start to last end)."""
+def _solver_row(plans: pd.DataFrame | None) -> dict[str, float] | None:
+    """The planning solves of the plans not taken from the cache (plans' total_time,
+    else solve_time), or None when the records have none."""
+    if plans is None or "cached" not in plans:
+        return None
+    solved = plans[~plans["cached"].fillna(False).astype(bool)]
+    time = "total_time" if "total_time" in solved else "solve_time"
+    if time not in solved or not len(solved):
+        return None
+    return {"stage": SOLVER, "cells": len(solved), "total_s": float(solved[time].sum()),
+            "cpu_s": math.nan, "max_s": float(solved[time].max())}
+
+
+def _by_stage(runs: pd.DataFrame) -> list[dict[str, float]]:
+    rows = []
+    for stage in CELL_STAGES:
+        wall = runs[f"{stage}_time"].fillna(0.0)
+        cpu = runs.get(f"{stage}_cpu_time", pd.Series(math.nan, index=runs.index))
+        rows.append({"stage": STAGE_NAMES[stage], "cells": int((wall > 0).sum()),
+                     "total_s": float(wall.sum()), "cpu_s": float(cpu.sum()),
+                     "max_s": float(wall.max())})
+    staged = sum(runs[f"{stage}_time"].fillna(0.0) for stage in CELL_STAGES)
+    rest = (runs["wall_time"] - staged).clip(lower=0.0)
+    cpu_rest = (runs["cpu_time"] - sum(runs[f"{s}_cpu_time"].fillna(0.0) for s in CELL_STAGES)
+                if "cpu_time" in runs else pd.Series(math.nan, index=runs.index))
+    rows.append({"stage": REST, "cells": len(runs), "total_s": float(rest.sum()),
+                 "cpu_s": float(cpu_rest.clip(lower=0.0).sum()), "max_s": float(rest.max())})
+    return rows
+
+
+def _by_part(runs: pd.DataFrame) -> list[dict[str, float]]:
+    """Older records: the cells' wall time by the kind of cell."""
+    def name(part: str) -> str:
+        if part == "plan":
+            return "plan + risk"
+        if part.startswith("flight"):
+            return "flights"
+        return "all stages" if part == "all" else part
+
     parts = runs["part"] if "part" in runs else pd.Series("all", index=runs.index)
-    table = runs.assign(stage=parts.fillna("all").map(_stage_name)).groupby(
+    table = runs.assign(stage=parts.fillna("all").map(name)).groupby(
         "stage", sort=False)["wall_time"].agg(cells="size", total_s="sum", max_s="max")
-    if plans is not None and "cached" in plans:
-        solved = plans[~plans["cached"].fillna(False).astype(bool)]
-        time = "total_time" if "total_time" in solved else "solve_time"
-        if time in solved and len(solved):
-            planning = pd.DataFrame({"cells": [len(solved)], "total_s": [solved[time].sum()],
-                                     "max_s": [solved[time].max()]},
-                                    index=["of which planning (solver)"])
-            at = list(table.index).index("plan + risk") + 1 if "plan + risk" in table.index \
-                else len(table)
-            table = pd.concat([table.iloc[:at], planning, table.iloc[at:]])
-            table.index.name = "stage"
-    wall = math.nan
-    if "started_at" in runs and runs["started_at"].notna().all():
-        try:
-            start = pd.to_datetime(runs["started_at"], utc=True)
-            end = start + pd.to_timedelta(runs["wall_time"], unit="s")
-            wall = float((end.max() - start.min()).total_seconds())
-        except (ValueError, TypeError):
-            wall = math.nan
-    return table.reset_index(), wall
+    return [{"stage": stage, "cells": int(row.cells), "total_s": float(row.total_s),
+             "cpu_s": math.nan, "max_s": float(row.max_s)}
+            for stage, row in table.iterrows()]
+
+
+def stage_table(runs: pd.DataFrame, plans: pd.DataFrame | None = None
+                ) -> tuple[pd.DataFrame, float]:
+    """The cells' time by stage: per stage the cells that ran it, the wall time summed over
+    them (``total_s``) and their CPU time (``cpu_s``) [s], the longest (``max_s``) [s] and
+    the share of all the cells' wall time [%]; the planning solves (``plans``) as their own
+    row under the plans. Returns the table and the sweep's wall time [s]
+    (`sweep_wall_time`)."""
+    staged = all(f"{stage}_time" in runs for stage in CELL_STAGES) and "wall_time" in runs
+    rows = _by_stage(runs) if staged else _by_part(runs)
+    solver = _solver_row(plans)
+    if solver is not None:
+        names = [row["stage"] for row in rows]
+        anchor = "plans" if "plans" in names else "plan + risk"
+        at = names.index(anchor) + 1 if anchor in names else len(rows)
+        rows.insert(at, solver)
+    table = pd.DataFrame(rows, columns=_COLUMNS[:-1])
+    total = float(runs["wall_time"].sum()) if "wall_time" in runs else math.nan
+    table["share"] = 100.0 * table["total_s"] / total if total > 0 else math.nan
+    return table[_COLUMNS], sweep_wall_time(runs)
+
+
+def stage_split(table: pd.DataFrame) -> str:
+    """The stages of ``table`` (`stage_table`) that took time, with their summed wall time:
+    "plans 40 s, risk 4.0 min, flights 6.2 min"."""
+    shown = table[(table["stage"] != SOLVER) & (table["total_s"] > 0)]
+    return ", ".join(f"{row.stage} {duration(row.total_s)}" for row in shown.itertuples())
+
+
+def stage_sentence(runs: pd.DataFrame, table: pd.DataFrame, wall: float) -> str:
+    """The sweep's cells, its wall time [s] and its workers' time by stage in one sentence
+    (``table``, ``wall``: `stage_table`)."""
+    total = f"{duration(wall)} wall time" if math.isfinite(wall) else \
+        "an unknown wall time (no start times)"
+    failed = int((runs["status"] != "ok").sum()) if "status" in runs else 0
+    workers = runs["worker"].nunique() if "worker" in runs else 0
+    on = f" on {workers} worker{'s' if workers != 1 else ''}" if workers else ""
+    busy = float(runs["wall_time"].sum()) if "wall_time" in runs else math.nan
+    cpu = (f", {duration(float(runs['cpu_time'].sum()))} of it on the CPU"
+           if "cpu_time" in runs and runs["cpu_time"].notna().all() else "")
+    return (f"The sweep ran {len(runs)} cells ({failed} failed){on} in {total}; the "
+            f"workers' time by stage: {stage_split(table)} ({duration(busy)} summed over "
+            f"the cells{cpu}).")

@@ -112,17 +112,13 @@ def _arrow_table(frame: pd.DataFrame) -> pa.Table:
     for name in frame.columns:
         column = frame[name]
         if name in _STRING_COLUMNS or name.startswith("param_"):
-            values = [None if _missing(v) else str(v) for v in column]
-            arrays.append(pa.array(values, type=pa.string()))
+            arrays.append(_strings(column))
         elif name in _BOOL_COLUMNS:
-            arrays.append(pa.array([None if _missing(v) else bool(v) for v in column],
-                                   type=pa.bool_()))
+            arrays.append(_typed(column, pa.bool_(), "b", bool))
         elif name in _INT_COLUMNS:
-            arrays.append(pa.array([None if _missing(v) else int(v) for v in column],
-                                   type=pa.int64()))
+            arrays.append(_typed(column, pa.int64(), "iu", int))
         elif name in _FLOAT_COLUMNS:
-            arrays.append(pa.array([math.nan if _missing(v) else float(v) for v in column],
-                                   type=pa.float64()))
+            arrays.append(_floats(column))
         else:
             array = pa.Array.from_pandas(column)
             if pa.types.is_null(array.type):
@@ -130,6 +126,33 @@ def _arrow_table(frame: pd.DataFrame) -> pa.Table:
             arrays.append(array)
         fields.append(pa.field(str(name), arrays[-1].type))
     return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
+
+
+# The typed columns below convert whole columns at once (a flight's table has thousands
+# of rows); a column that does not convert so (mixed values) goes value by value.
+
+def _strings(column: pd.Series) -> pa.Array:
+    """Strings, null where missing; values that are not strings as ``str(value)``."""
+    try:
+        return pa.array(column, type=pa.string(), from_pandas=True)
+    except (pa.ArrowInvalid, pa.ArrowTypeError):
+        return pa.array([None if _missing(v) else str(v) for v in column], type=pa.string())
+
+
+def _typed(column: pd.Series, kind: pa.DataType, numpy_kinds: str, convert: type
+           ) -> pa.Array:
+    """Booleans or integers, null where missing."""
+    if column.dtype.kind in numpy_kinds:
+        return pa.array(column.to_numpy(), type=kind)
+    return pa.array([None if _missing(v) else convert(v) for v in column], type=kind)
+
+
+def _floats(column: pd.Series) -> pa.Array:
+    """Doubles, NaN (not null) where missing."""
+    if column.dtype.kind in "fiub":
+        return pa.array(column.to_numpy(dtype=float), type=pa.float64())
+    return pa.array([math.nan if _missing(v) else float(v) for v in column],
+                    type=pa.float64())
 
 
 def _missing(value: Any) -> bool:

@@ -91,8 +91,9 @@ class Stages:
 
     # -- load ---------------------------------------------------------------------------
     def load(self, path: str, params: Mapping[str, str]) -> Mission:
-        """The mission with the cell's param overrides."""
-        return load_mission(path, dict(params))
+        """The mission with the cell's param overrides, compiled once per worker process
+        for as long as its files are unchanged (`loaded_mission`)."""
+        return loaded_mission(path, params)
 
     # -- plan ---------------------------------------------------------------------------
     def solve(self, mission: Mission, options: Mapping[str, Any]) -> Any:
@@ -209,6 +210,49 @@ class Stages:
         outcome = {name: summary[name] for name in FLIGHT_OUTCOME if name in summary}
         return FlightOutcome(pd.DataFrame(table).assign(**outcome),
                              pd.DataFrame(replans) if replans is not None else pd.DataFrame())
+
+
+# --------------------------------------------------------------------------- missions
+
+# A worker runs hundreds of cells of the same few missions: each is compiled once per
+# process (parsing is most of a flight cell's start-up) and used again while the files it
+# was read from are unchanged.
+_MISSIONS: dict[tuple[str, tuple[tuple[str, str], ...]], tuple[tuple, Mission]] = {}
+_MISSIONS_LOCK = threading.Lock()
+
+
+def _file_signature(path: Path | None) -> tuple:
+    """(size, mtime [ns], inode) of a file, or None when it cannot be read."""
+    if path is None:
+        return ()
+    try:
+        status = os.stat(path)
+    except OSError:
+        return (None,)
+    return (status.st_size, status.st_mtime_ns, status.st_ino)
+
+
+def loaded_mission(path: str, params: Mapping[str, str]) -> Mission:
+    """`load_mission` ``(path, params)``, from this process's memo while the mission file's
+    bytes and its vehicle file's size and mtime are unchanged. A mission that includes
+    other files is compiled every time (its includes are not tracked here)."""
+    source = Path(path).resolve()
+    text = source.read_bytes()
+    key = (str(source), tuple(sorted((str(k), str(v)) for k, v in params.items())))
+    with _MISSIONS_LOCK:
+        held = _MISSIONS.get(key)
+    if held is not None:
+        (digest, vehicle, vehicle_signature), mission = held
+        if digest == hashlib.sha256(text).digest() and vehicle_signature == _file_signature(
+                vehicle):
+            return mission
+    mission = load_mission(path, dict(params))
+    if b"include" not in text:
+        vehicle = mission.vehicle_path
+        signature = (hashlib.sha256(text).digest(), vehicle, _file_signature(vehicle))
+        with _MISSIONS_LOCK:
+            _MISSIONS[key] = (signature, mission)
+    return mission
 
 
 # -------------------------------------------------------------------------------- levels

@@ -1,6 +1,18 @@
 """Benchmark: sweep throughput on 1 vs 2 workers (local process pool, and Dask), and the
 per-cell overhead of each executor; stand-in planner, real risk analysis (see README,
-Benchmarks)."""
+Benchmarks).
+
+Two more benchmarks on the real stages (planner, risk, simulator), each from a cold plan
+cache (a fresh output folder) and the compiled-code cache as it is:
+
+* ``--dask-processes``: the quick sweep (``specs/sweeps/quick.toml``) on a Dask cluster of
+  separate processes (``dask scheduler`` + 1, then 2, ``dask worker``): wall time of each
+  and the speed-up, and that both wrote the same records;
+* ``--by-stage CONFIG``: ``stlmission sweep CONFIG --workers 2``: wall time and its split
+  by stage (from the runs records); with ``--baseline CHECKOUT`` the same command of
+  another checkout (its ``.venv``) in the same run, e.g. 2df25d0's (whose records split
+  the time by kind of cell only).
+"""
 
 from __future__ import annotations
 
@@ -220,16 +232,131 @@ def run(cells: int = Size.cells, samples: int = Size.samples, repeats: int = Siz
     return finish(out, figures, checks)
 
 
+QUICK = ROOT / "specs" / "sweeps" / "quick.toml"
+DASK_OUT = RESULTS / "sweep_dask_processes.json"
+STAGES_OUT = RESULTS / "sweep_by_stage.json"
+
+
+def _stage_figures(out: Path) -> dict[str, Any]:
+    """The sweep's wall time (first cell start to last end) and the cells' time by stage
+    [s], from the runs records under ``out``."""
+    from stlmission.experiments.sweep.stage_times import stage_table
+
+    runs = read_records(out, "runs")
+    plans = read_records(out, "plans")
+    table, wall = stage_table(runs, plans)
+    return {"cells": len(runs), "failed": int((runs["status"] != "ok").sum()),
+            "cells_wall_time": wall,
+            "by_stage": {row.stage: {"cells": int(row.cells), "total_s": row.total_s,
+                                     "cpu_s": row.cpu_s, "share_percent": row.share}
+                         for row in table.itertuples()}}
+
+
+def run_dask_processes(config: Path = QUICK, out: Path = DASK_OUT) -> dict[str, Any]:
+    """The sweep ``config`` on separate Dask processes with 1, then 2, workers."""
+    from stlmission.experiments.sweep.executors import DaskExecutor
+    from tests.support.dask_processes import dask_processes
+
+    folder = Path(tempfile.mkdtemp(prefix="bench_sweep_dask_"))
+    figures: dict[str, Any] = {"config": str(config), "load_average_before": os.getloadavg()}
+    outputs = {}
+    try:
+        for workers in (1, 2):
+            sweep_out = folder / f"dask{workers}"
+            cells = expand_cells(load_sweep_config(config), sweep_out)  # cold plan cache
+            with dask_processes(workers, folder / f"cluster{workers}") as address, \
+                    DaskExecutor(address=address) as executor:
+                figures[f"time_{workers}_dask_workers"] = _timed(executor, cells, sweep_out)
+            figures[f"stages_{workers}_dask_workers"] = _stage_figures(sweep_out)
+            outputs[workers] = _comparable(sweep_out)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    figures["speed_up_2_over_1"] = figures["time_1_dask_workers"] / figures[
+        "time_2_dask_workers"]
+    figures.update(load_average_after=os.getloadavg(), cpu_count=os.cpu_count(),
+                   machine=platform.platform())
+    checks = Checks()
+    checks.require("same_records_on_1_and_2_workers", all(
+        outputs[1][kind].equals(outputs[2].get(kind)) for kind in outputs[1]),
+        "1 and 2 workers wrote different records")
+    return finish(out, figures, checks)
+
+
+def _comparable(out: Path) -> dict[str, pd.DataFrame]:
+    """The records under ``out`` without the columns that differ between runs."""
+    from stlmission.experiments.sweep.records import KINDS, TIMING_COLUMNS
+
+    frames = {}
+    for kind in KINDS:
+        frame = read_records(out, kind)
+        if frame is not None:
+            frame = frame.drop(columns=[c for c in TIMING_COLUMNS if c in frame])
+            frames[kind] = frame.sort_values(list(frame.columns)).reset_index(drop=True)
+    return frames
+
+
+def run_by_stage(config: Path, baseline: Path | None = None, workers: int = 2,
+                 out: Path = STAGES_OUT) -> dict[str, Any]:
+    """``stlmission sweep CONFIG --workers N`` of this checkout (and of ``baseline``'s),
+    each into a fresh output folder: wall time of the command and the split by stage."""
+    import subprocess
+    import sys
+
+    folder = Path(tempfile.mkdtemp(prefix="bench_sweep_stages_"))
+    figures: dict[str, Any] = {"config": str(config), "workers": workers}
+    commands = {"this": [sys.executable, "-m", "stlmission.experiments.cli.main"]}
+    if baseline is not None:
+        commands["baseline"] = [str(baseline / ".venv" / "bin" / "stlmission")]
+    try:
+        for name, command in commands.items():
+            sweep_out = folder / name
+            load = os.getloadavg()
+            started = time.perf_counter()
+            result = subprocess.run([*command, "sweep", str(config), "--workers",
+                                     str(workers), "--out", str(sweep_out), "--no-progress"],
+                                    capture_output=True, text=True, check=False)
+            figures[name] = {"wall_time": time.perf_counter() - started,
+                             "exit_code": result.returncode, "load_average_before": load,
+                             "load_average_after": os.getloadavg(),
+                             "last_lines": result.stdout.splitlines()[-4:],
+                             **_stage_figures(sweep_out)}
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    if baseline is not None:
+        figures["baseline_checkout"] = str(baseline)
+        figures["speed_up_over_baseline"] = (figures["baseline"]["wall_time"]
+                                             / figures["this"]["wall_time"])
+    figures.update(cpu_count=os.cpu_count(), machine=platform.platform())
+    checks = Checks()
+    for name in commands:
+        checks.require(f"{name}_sweep_ok", figures[name]["exit_code"] == 0
+                       and figures[name]["failed"] == 0, str(figures[name]["last_lines"]))
+    return finish(out, figures, checks)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cells", type=int, default=Size.cells)
     parser.add_argument("--samples", type=int, default=Size.samples)
     parser.add_argument("--repeats", type=int, default=Size.repeats)
     parser.add_argument("--light-cells", type=int, default=Size.light_cells)
-    parser.add_argument("--out", type=Path, default=OUT)
+    parser.add_argument("--dask-processes", action="store_true",
+                        help="the quick sweep on 1 vs 2 separate Dask worker processes")
+    parser.add_argument("--by-stage", type=Path, metavar="CONFIG",
+                        help="a sweep config's wall time and split by stage, --workers 2")
+    parser.add_argument("--baseline", type=Path, metavar="CHECKOUT",
+                        help="with --by-stage: the same command of another checkout")
+    parser.add_argument("--out", type=Path, default=None)
     arguments = parser.parse_args()
-    print(json.dumps(run(arguments.cells, arguments.samples, arguments.repeats,
-                         arguments.light_cells, out=arguments.out), indent=2))
+    if arguments.dask_processes:
+        figures = run_dask_processes(out=arguments.out or DASK_OUT)
+    elif arguments.by_stage is not None:
+        figures = run_by_stage(arguments.by_stage, arguments.baseline,
+                               out=arguments.out or STAGES_OUT)
+    else:
+        figures = run(arguments.cells, arguments.samples, arguments.repeats,
+                      arguments.light_cells, out=arguments.out or OUT)
+    print(json.dumps(figures, indent=2, default=float))
 
 
 if __name__ == "__main__":

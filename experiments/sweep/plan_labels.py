@@ -32,7 +32,17 @@ def plan_labels(frame: pd.DataFrame) -> pd.Series:
             parts.append(str(row.get("mission", "")))
         return " ".join(parts)
 
-    return frame.apply(label, axis=1) if len(frame) else pd.Series([], dtype=str)
+    if not len(frame):
+        return pd.Series([], dtype=str)
+    # a label per distinct plan, then spread over the rows (a flights or samples table has
+    # hundreds of thousands of rows and a few plans)
+    keys = [*params, *(c for c in ("energy_weight", "seed", "mission") if c in frame)]
+    if not keys:
+        return frame.apply(label, axis=1)
+    plans = frame[keys].drop_duplicates()
+    plans = plans.assign(_label=plans.apply(label, axis=1).array)
+    rows = frame[keys].merge(plans, on=keys, how="left")
+    return rows["_label"].set_axis(frame.index).rename(None)
 
 
 def axis_name(column: str) -> str:

@@ -5,9 +5,10 @@ Benchmarks).
 Two more benchmarks on the real stages (planner, risk, simulator), each from a cold plan
 cache (a fresh output folder) and the compiled-code cache as it is:
 
-* ``--dask-processes``: the quick sweep (``specs/sweeps/quick.toml``) on a Dask cluster of
-  separate processes (``dask scheduler`` + 1, then 2, ``dask worker``): wall time of each
-  and the speed-up, and that both wrote the same records;
+* ``--dask-processes``: the quick sweep (``specs/sweeps/quick.toml``: one plan) and its
+  two-plan version (``quick_two.toml``) on a Dask cluster of separate processes (``dask
+  scheduler`` + 1, then 2, ``dask worker``): wall time of each and the speed-up, and that
+  both wrote the same records;
 * ``--by-stage CONFIG``: ``stlmission sweep CONFIG --workers 2``: wall time and its split
   by stage (from the runs records); with ``--baseline CHECKOUT`` the same command of
   another checkout (its ``.venv``) in the same run, e.g. 2df25d0's (whose records split
@@ -233,6 +234,7 @@ def run(cells: int = Size.cells, samples: int = Size.samples, repeats: int = Siz
 
 
 QUICK = ROOT / "specs" / "sweeps" / "quick.toml"
+QUICK_TWO = ROOT / "specs" / "sweeps" / "quick_two.toml"  # two plans
 DASK_OUT = RESULTS / "sweep_dask_processes.json"
 STAGES_OUT = RESULTS / "sweep_by_stage.json"
 
@@ -252,33 +254,38 @@ def _stage_figures(out: Path) -> dict[str, Any]:
                          for row in table.itertuples()}}
 
 
-def run_dask_processes(config: Path = QUICK, out: Path = DASK_OUT) -> dict[str, Any]:
-    """The sweep ``config`` on separate Dask processes with 1, then 2, workers."""
+def run_dask_processes(configs: tuple[Path, ...] = (QUICK, QUICK_TWO), out: Path = DASK_OUT
+                       ) -> dict[str, Any]:
+    """Each sweep of ``configs`` on separate Dask processes with 1, then 2, workers."""
     from stlmission.experiments.sweep.executors import DaskExecutor
     from tests.support.dask_processes import dask_processes
 
     folder = Path(tempfile.mkdtemp(prefix="bench_sweep_dask_"))
-    figures: dict[str, Any] = {"config": str(config), "load_average_before": os.getloadavg()}
-    outputs = {}
+    figures: dict[str, Any] = {"load_average_before": os.getloadavg()}
+    checks = Checks()
     try:
-        for workers in (1, 2):
-            sweep_out = folder / f"dask{workers}"
-            cells = expand_cells(load_sweep_config(config), sweep_out)  # cold plan cache
-            with dask_processes(workers, folder / f"cluster{workers}") as address, \
-                    DaskExecutor(address=address) as executor:
-                figures[f"time_{workers}_dask_workers"] = _timed(executor, cells, sweep_out)
-            figures[f"stages_{workers}_dask_workers"] = _stage_figures(sweep_out)
-            outputs[workers] = _comparable(sweep_out)
+        for config in configs:
+            name = config.stem
+            outputs = {}
+            for workers in (1, 2):
+                sweep_out = folder / f"{name}_dask{workers}"
+                cells = expand_cells(load_sweep_config(config), sweep_out)  # cold plan cache
+                with dask_processes(workers, folder / f"{name}_cluster{workers}") as address, \
+                        DaskExecutor(address=address) as executor:
+                    figures[f"{name}_time_{workers}_dask_workers"] = _timed(
+                        executor, cells, sweep_out)
+                figures[f"{name}_stages_{workers}_dask_workers"] = _stage_figures(sweep_out)
+                outputs[workers] = _comparable(sweep_out)
+            figures[f"{name}_speed_up_2_over_1"] = (figures[f"{name}_time_1_dask_workers"]
+                                                    / figures[f"{name}_time_2_dask_workers"])
+            differing = [kind for kind in outputs[1]
+                         if not outputs[1][kind].equals(outputs[2].get(kind))]
+            checks.require(f"{name}_same_records_on_1_and_2_workers", not differing,
+                           f"1 and 2 workers wrote different {', '.join(differing)} records")
     finally:
         shutil.rmtree(folder, ignore_errors=True)
-    figures["speed_up_2_over_1"] = figures["time_1_dask_workers"] / figures[
-        "time_2_dask_workers"]
     figures.update(load_average_after=os.getloadavg(), cpu_count=os.cpu_count(),
                    machine=platform.platform())
-    checks = Checks()
-    checks.require("same_records_on_1_and_2_workers", all(
-        outputs[1][kind].equals(outputs[2].get(kind)) for kind in outputs[1]),
-        "1 and 2 workers wrote different records")
     return finish(out, figures, checks)
 
 

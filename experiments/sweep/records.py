@@ -53,7 +53,7 @@ COMMON_COLUMNS: tuple[str, ...] = (
 # the plan came from the cache (which worker got there first).
 TIMING_COLUMNS: tuple[str, ...] = (
     "wall_time", "cpu_time", *stage_columns(), "started_at", "worker", "solve_time",
-    "build_time", "plan_solve_time", "plan_cached", "cached",
+    "build_time", "total_time", "guess_time", "plan_solve_time", "plan_cached", "cached",
 )
 _STRING_COLUMNS = {"run_id", "sweep", "config_hash", "mission", "mission_hash", "params",
                    "plan_method", "plan_options", "package_version", "status", "error",

@@ -54,6 +54,7 @@ _COLUMNS: dict[str, tuple[str, str]] = {
     "least_mission_robustness": ("least mission robustness [m]", ".3f"),
     "total_s": ("total [s]", ".1f"),
     "max_s": ("longest cell [s]", ".1f"),
+    "cpu_s": ("CPU [s]", ".1f"),
 }
 
 
@@ -168,7 +169,8 @@ def _summary_section(findings: Findings) -> str:
         parts += ["<h3>Flights</h3>", _table_html(findings.flights)]
     if findings.stages is not None:
         parts += ["<h3>Wall time by stage (summed over the cells)</h3>",
-                  _table_html(findings.stages), stages_figure(findings.stages)]
+                  _table_html(findings.stages.rename(columns={"share": "share [%]"}),
+                              float_spec=".1f"), stages_figure(findings.stages)]
     if findings.missing:
         notes = "".join(f"<li>{html.escape(m)}</li>" for m in findings.missing)
         parts.append(f'<h3>Not in the records</h3><ul class="missing">{notes}</ul>')

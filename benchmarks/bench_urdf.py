@@ -1,6 +1,6 @@
 """Benchmark: a URDF vehicle plans as fast as the TOML vehicle of the same rigid body.
 
-The handover mission is planned with ``specs/vehicles/tilted_hexarotor_tool_urdf.toml`` (rigid
+The handover mission is planned with ``specs/vehicles/tilted_hexarotor_tool.toml`` (rigid
 body from the URDF) and with a TOML-only vehicle file written from it (the same mass,
 inertia, rotors and tool frame as numbers), interleaved in the same run: in process
 (mission load, and plan after one warm-up plan each) and as the whole `stlmission plan`
@@ -25,7 +25,7 @@ from stlmission.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = RESULTS / "urdf.json"
-URDF_VEHICLE = ROOT / "specs" / "vehicles" / "tilted_hexarotor_tool_urdf.toml"
+URDF_VEHICLE = ROOT / "specs" / "vehicles" / "tilted_hexarotor_tool.toml"
 KAPPA_TOLERANCE = 1e-6  # IPOPT's tolerance on the verified robustness
 
 

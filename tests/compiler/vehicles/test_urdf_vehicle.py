@@ -31,7 +31,7 @@ from stlmission.compiler.vehicles.multirotor import (
 from stlmission.compiler.vehicles.urdf import urdf_model
 from tests.support.paths import VEHICLES
 
-TOOL_TOML = VEHICLES / "tilted_hexarotor_tool_urdf.toml"
+TOOL_TOML = VEHICLES / "tilted_hexarotor_tool.toml"
 TOOL_URDF = VEHICLES / "tilted_hexarotor_tool.urdf"
 TILTED = VEHICLES / "tilted_hexarotor.toml"
 
@@ -160,7 +160,7 @@ def _check_dynamics(vehicle: Vehicle, model: pinocchio.Model, p, eta, v, omega, 
 @given(p=triples, eta=attitudes, v=triples, omega=triples, xi=forces)
 def test_the_toml_vehicle_moves_as_aba_on_the_massless_stick_urdf(
         massless: Path, p, eta, v, omega, xi) -> None:
-    model = urdf_model(massless.parent / TOOL_URDF.name, 9.81)
+    model = urdf_model(massless.with_suffix(".urdf"), 9.81)
     _check_dynamics(load_vehicle(TILTED), model, p, eta, v, omega, xi)
 
 

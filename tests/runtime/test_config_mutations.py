@@ -54,7 +54,7 @@ def mutated(draw: st.DrawFn, document: dict[str, Any]) -> dict[str, Any]:
         key = path[-1]
         action = draw(st.sampled_from(("replace", "drop", "rename")))
         if action == "replace" or isinstance(parent, list):
-            # a copy: the shared [1.0, 2.0] mutated in place later would contain itself
+            # a copy: the shared list [1.0, 2.0] put in twice could end up inside itself
             parent[key] = copy.deepcopy(draw(st.sampled_from(BAD_VALUES)))
         elif action == "drop":
             del parent[key]

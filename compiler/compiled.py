@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING
@@ -36,7 +36,7 @@ class CompiledMission:
     poses: Mapping[str, FramePose]  # nominal pose of each frame
     vehicle: Vehicle | KinematicVehicle | None
     text: str = field(repr=False)  # canonical mission text (`unparse`)
-    content_hash: str = ""  # sha256 of ``text``: equal for equal missions
+    content_hash: str = ""  # sha256 of ``text`` and the vehicle: equal for equal missions
 
     # -- what the source says ---------------------------------------------------------------
     @property
@@ -140,5 +140,20 @@ def compile_mission(source: ir.Mission, vehicle: Vehicle | KinematicVehicle | No
         poses=MappingProxyType({f.name: frame_pose(f) for f in source.frames}),
         vehicle=vehicle,
         text=text,
-        content_hash=hashlib.sha256(text.encode()).hexdigest()[:16],
+        content_hash=hashlib.sha256(
+            f"{text}\n{vehicle_fingerprint(vehicle)}".encode()).hexdigest()[:16],
     )
+
+
+# where a vehicle file lives is not what the vehicle is
+_LOCATION_FIELDS = ("source", "urdf")
+
+
+def vehicle_fingerprint(vehicle: Vehicle | KinematicVehicle | None) -> str:
+    """The vehicle's physical description as text (its fields but the file paths): a
+    mission hash that includes it changes when the vehicle file (or its URDF) is edited, so
+    a cached plan or a finished sweep cell made for the old vehicle is not reused."""
+    if vehicle is None:
+        return ""
+    return repr({f.name: getattr(vehicle, f.name) for f in fields(vehicle)
+                 if f.name not in _LOCATION_FIELDS})

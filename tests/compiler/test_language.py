@@ -346,3 +346,20 @@ def test_a_polytope_with_unit_normals_prints_back_to_the_same_mission():
               "(0, 0, 1) <= 1 m, (0, 0, -1) <= 1 m\n")
     mission = compile_text(DEEP_HEAD + region + "spec := position outside wall\n")
     assert compile_text(unparse(mission.source)).source == mission.source
+
+
+def test_the_mission_hash_follows_the_vehicle_file_not_its_location(specs, tmp_path):
+    # a cached plan is found by this hash: an edited vehicle must not find the old plan,
+    # the same files in another checkout must
+    def copy_to(folder, mass):
+        (folder / "vehicles").mkdir(parents=True)
+        text = (specs / "vehicles" / "tilted_hexarotor.toml").read_text()
+        assert "mass = 2.25 " in text
+        (folder / "vehicles" / "tilted_hexarotor.toml").write_text(
+            text.replace("mass = 2.25 ", f"mass = {mass} "))
+        (folder / "handover.stl").write_text((specs / "handover.stl").read_text())
+        return load_mission(folder / "handover.stl").content_hash
+
+    shipped = load_mission(specs / "handover.stl").content_hash
+    assert copy_to(tmp_path / "elsewhere", 2.25) == shipped
+    assert copy_to(tmp_path / "heavier", 2.5) != shipped

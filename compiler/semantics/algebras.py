@@ -85,9 +85,13 @@ class SmoothSemantics:
         return -trace
 
     def minimum(self, traces: Sequence[np.ndarray]) -> np.ndarray:
+        if len(traces) == 2:
+            return self._soft_min_pair(*traces)
         return self._soft_min(np.stack(np.broadcast_arrays(*traces), axis=-1))
 
     def maximum(self, traces: Sequence[np.ndarray]) -> np.ndarray:
+        if len(traces) == 2:
+            return self._soft_max_pair(*traces)
         return self._soft_max(np.stack(np.broadcast_arrays(*traces), axis=-1))
 
     def window_min(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
@@ -114,6 +118,25 @@ class SmoothSemantics:
         safe = np.where(np.isfinite(low), low, 0.0)
         total = np.exp(-l * (values - safe)).sum(axis=-1)
         return safe[..., 0] - np.log(total) / l
+
+    # Two operands (every level of the until/release recursion) without stacking them: the
+    # same operations in the same order as `_soft_min`/`_soft_max` (equal bit for bit),
+    # without their reductions over an axis of length 2, which dominate those.
+    def _soft_min_pair(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        l = self.smoothing
+        low = np.minimum(a, b)
+        safe = np.where(np.isfinite(low), low, 0.0)
+        total = np.exp(-l * (a - safe)) + np.exp(-l * (b - safe))
+        return safe - np.log(total) / l
+
+    def _soft_max_pair(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        l = self.smoothing
+        high = np.maximum(a, b)
+        safe = np.where(np.isfinite(high), high, 0.0)
+        weight_a, weight_b = np.exp(l * (a - safe)), np.exp(l * (b - safe))
+        finite_a = np.where(np.isfinite(a), a, 0.0)
+        finite_b = np.where(np.isfinite(b), b, 0.0)
+        return (finite_a * weight_a + finite_b * weight_b) / (weight_a + weight_b)
 
     def _soft_max(self, values: np.ndarray) -> np.ndarray:
         l = self.smoothing

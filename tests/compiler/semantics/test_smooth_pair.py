@@ -1,0 +1,30 @@
+"""The smooth algebra's two-operand min and max (every level of the until and release
+recursion) equal the general form over a stacked axis bit for bit, infinities included."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from stlmission.compiler.semantics.algebras import SmoothSemantics
+
+values = st.one_of(st.floats(-50.0, 50.0), st.sampled_from([np.inf, -np.inf]))
+traces = arrays(float, (3, 7), elements=values)
+
+
+@settings(max_examples=200, deadline=None)
+@given(traces, traces, st.sampled_from([0.5, 10.0, 100.0]))
+def test_the_pair_equals_the_stacked_form(a, b, smoothing):
+    sem = SmoothSemantics(smoothing)
+    stacked = np.stack([a, b], axis=-1)
+    with np.errstate(all="ignore"):
+        np.testing.assert_array_equal(sem.minimum([a, b]), sem._soft_min(stacked))
+        np.testing.assert_array_equal(sem.maximum([a, b]), sem._soft_max(stacked))
+
+
+def test_a_pair_broadcasts_like_the_stacked_form():
+    sem = SmoothSemantics(10.0)
+    a, b = np.array([[0.0, 1.0, 2.0]]), np.array([[0.5], [1.5]])
+    assert sem.minimum([a, b]).shape == (2, 3)
+    np.testing.assert_array_equal(
+        sem.maximum([a, b]), sem._soft_max(np.stack(np.broadcast_arrays(a, b), axis=-1)))

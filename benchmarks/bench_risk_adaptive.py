@@ -1,7 +1,7 @@
-"""Benchmark: risk with the loop closed on the handover (issue 14 part 4): level 1 of the
-paper with the attitude at its mean, the pose known at T = 0 s; K re-plans on 2 workers
-against plans made from scratch for the first poses in the same run (see README,
-"Risk with the loop closed")."""
+"""Benchmark: risk with the loop closed on the handover (issue 14 part 4), the attitude at
+its mean. Level 1 of the paper, the pose known at T = 0 s: K re-plans on 2 workers
+against plans made from scratch for the first poses in the same run; and the table of
+the paper's four levels x observation times (see README, "Risk with the loop closed")."""
 
 from __future__ import annotations
 
@@ -11,7 +11,9 @@ import json
 import os
 import platform
 import time
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -20,30 +22,84 @@ from benchmarks.figures import RESULTS, Checks, finish
 from stlmission.compiler.planning.planner import plan_mission
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.experiments.risk.adaptive import analyse_adaptive_risk
+from stlmission.experiments.risk.analysis import RiskResult
 from stlmission.experiments.risk.causes import CAUSES
+from stlmission.experiments.risk.replans import KEPT_MESSAGE
 from stlmission.experiments.risk.sampling import RiskLevel, paper_levels, sample_frame_poses
-from stlmission.mission import load_mission
+from stlmission.mission import Mission, load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = RESULTS / "risk_adaptive.json"
 
 
+def mean_attitude(level: RiskLevel) -> RiskLevel:
+    """``level`` with its attitude held at its mean (name suffixed _attitude_mean)."""
+    u = dataclasses.replace(level.uncertainties[0], rpy_variance=(0.0, 0.0, 0.0))
+    return RiskLevel(f"{level.name}_attitude_mean", (u,))
+
+
+def load_plan(plan_dir: Path) -> tuple[Mission, pd.DataFrame, pd.Series]:
+    """specs/handover.stl and the plan folder's trajectory and one-row summary."""
+    return (load_mission(ROOT / "specs" / "handover.stl"),
+            pd.read_parquet(plan_dir / "trajectory.parquet"),
+            pd.read_parquet(plan_dir / "plan.parquet").iloc[0])
+
+
+def loop_figures(result: RiskResult) -> dict[str, Any]:
+    """Open vs closed P(violation), the closed loop's interval, cause split (fractions of
+    all K) and counts, the share verified at kappa and the re-plan times [s]."""
+    table, rows = result.table, result.samples
+    open_row = table[table["loop"] == "open"].iloc[0]
+    closed_row = table[table["loop"] == "closed"].iloc[0]
+    return {
+        "open_violation_probability": float(open_row["violation_probability"]),
+        "open_violation_interval": [float(open_row["violation_lower"]),
+                                    float(open_row["violation_upper"])],
+        "closed_violation_probability": float(closed_row["violation_probability"]),
+        "closed_violation_interval": [float(closed_row["violation_lower"]),
+                                      float(closed_row["violation_upper"])],
+        "cause_split": {name: float(closed_row[f"cause_{name}"]) for name in CAUSES},
+        "cause_count": {name: int((rows["cause"] == name).sum()) for name in CAUSES},
+        "closed_success_at_kappa": float(rows["success"].mean()),
+        "kept_count": int((rows["message"] == KEPT_MESSAGE).sum()),
+        "replanned_count": int((rows["message"] != KEPT_MESSAGE).sum()),
+        "replan_time_median_s": float(rows["replan_time"].median()),
+        "replan_time_max_s": float(rows["replan_time"].max()),
+    }
+
+
+def machine() -> dict[str, Any]:
+    return {"cpu_count": os.cpu_count(), "load_average_1min": os.getloadavg()[0],
+            "machine": platform.machine(), "python": platform.python_version()}
+
+
+def merged(out: Path, section: str, figures: dict[str, Any]) -> dict[str, Any]:
+    """The figures already in ``out`` with ``section`` replaced (the level-1 run and the
+    table run write one file)."""
+    known = json.loads(out.read_text()) if out.exists() else {}
+    known.pop("checks", None)
+    return {**known, section: figures}
+
+
 def run(plan_dir: Path, samples: int = 500, from_scratch: int = 100, workers: int = 2,
-        observe_at: float = 0.0, out: Path = OUT) -> dict:
+        observe_at: float = 0.0, out: Path = OUT, samples_dir: Path | None = None,
+        keep_verified: bool = False) -> dict:
     """Times K = ``samples`` closed-loop re-plans on ``workers`` processes and
     ``from_scratch`` plans made from scratch, one by one in this process, for the first
-    poses of the same draw; the ratio compares the two in this run."""
-    mission = load_mission(ROOT / "specs" / "handover.stl")
-    trajectory = pd.read_parquet(plan_dir / "trajectory.parquet")
-    summary = pd.read_parquet(plan_dir / "plan.parquet").iloc[0]
-    u = dataclasses.replace(paper_levels()[0].uncertainties[0], rpy_variance=(0.0, 0.0, 0.0))
-    level = RiskLevel("p1_hum_attitude_mean", (u,))
+    poses of the same draw; the ratio compares the two in this run. ``keep_verified``:
+    poses the plan already satisfies at kappa keep it (not re-planned)."""
+    mission, trajectory, summary = load_plan(plan_dir)
+    level = mean_attitude(paper_levels()[0])
+    u = level.uncertainties[0]
 
     start = time.perf_counter()
     result, _ = analyse_adaptive_risk(mission, trajectory, summary, [level], samples,
                                       seed=0, observe_at=observe_at, workers=workers,
-                                      progress=True)
+                                      progress=True, keep_verified=keep_verified)
     adaptive_s = time.perf_counter() - start
+    if samples_dir is not None:
+        samples_dir.mkdir(parents=True, exist_ok=True)
+        result.samples.to_parquet(samples_dir / f"{level.name}_T{observe_at:g}.parquet")
 
     poses = sample_frame_poses(u, samples, np.random.default_rng(
         np.random.SeedSequence(0).spawn(1)[0]))
@@ -56,12 +112,11 @@ def run(plan_dir: Path, samples: int = 500, from_scratch: int = 100, workers: in
         scratch.append(plan_mission(posed).robustness)
     scratch_s = time.perf_counter() - start
 
-    table, rows = result.table, result.samples
-    open_row = table[table["loop"] == "open"].iloc[0]
-    closed_row = table[table["loop"] == "closed"].iloc[0]
+    rows = result.samples
     checks = Checks()
     checks.require("same_poses_in_both_loops", bool(np.allclose(
         rows["operator_x"], poses.position[:, 0])), "the loops were scored on other poses")
+    per_scratch = scratch_s / max(1, len(scratch))
     figures = {
         "mission": "specs/handover.stl",
         "level": level.name,
@@ -70,24 +125,50 @@ def run(plan_dir: Path, samples: int = 500, from_scratch: int = 100, workers: in
         "observe_at_s": observe_at,
         "samples": samples,
         "workers": workers,
-        "open_violation_probability": float(open_row["violation_probability"]),
-        "closed_violation_probability": float(closed_row["violation_probability"]),
-        "closed_violation_interval": [float(closed_row["violation_lower"]),
-                                      float(closed_row["violation_upper"])],
-        "cause_split": {name: float(closed_row[f"cause_{name}"]) for name in CAUSES},
-        "closed_success_at_kappa": float(rows["success"].mean()),
+        "keep_verified": keep_verified,
+        **loop_figures(result),
         "adaptive_wall_s": adaptive_s,
         "from_scratch_plans": len(scratch),
         "from_scratch_wall_s": scratch_s,
-        "from_scratch_100_equivalent_s": scratch_s * 100 / max(1, len(scratch)),
-        "ratio_adaptive_to_100_from_scratch": adaptive_s / (scratch_s * 100 / max(1, len(
-            scratch))),
-        "replan_time_median_s": float(rows["replan_time"].median()),
-        "cpu_count": os.cpu_count(),
-        "machine": platform.machine(),
-        "python": platform.python_version(),
+        "from_scratch_100_equivalent_s": per_scratch * 100,
+        "ratio_adaptive_to_100_from_scratch": adaptive_s / (per_scratch * 100),
+        # worker time per re-planned pose (the whole analysis' wall on all workers)
+        "worker_s_per_replan_to_scratch_plan": adaptive_s * workers / max(
+            1, int((rows["message"] != KEPT_MESSAGE).sum())) / per_scratch,
+        **machine(),
     }
-    return finish(out, figures, checks)
+    return finish(out, merged(out, "level1", figures), checks)
+
+
+def run_table(plan_dir: Path, samples: int = 100, observe_at: Sequence[float] = (0, 5, 10),
+              workers: int = 2, out: Path = OUT, samples_dir: Path | None = None,
+              keep_verified: bool = False) -> dict:
+    """Open vs closed loop at each of the paper's four levels (attitude at its mean) and
+    each observation time [s], K = ``samples`` poses per cell (seed 0, so a level's poses
+    are the same at every time); the file is rewritten after every cell."""
+    mission, trajectory, summary = load_plan(plan_dir)
+    cells: list[dict[str, Any]] = []
+    checks = Checks()
+    for level in map(mean_attitude, paper_levels()):
+        for t in observe_at:
+            start = time.perf_counter()
+            result, _ = analyse_adaptive_risk(mission, trajectory, summary, [level], samples,
+                                              seed=0, observe_at=float(t), workers=workers,
+                                              keep_verified=keep_verified)
+            wall = time.perf_counter() - start
+            if samples_dir is not None:
+                samples_dir.mkdir(parents=True, exist_ok=True)
+                result.samples.to_parquet(samples_dir / f"{level.name}_T{t:g}.parquet")
+            cells.append({"level": level.name,
+                          "position_variance_m2": list(level.uncertainties[0]
+                                                       .position_variance),
+                          "observe_at_s": float(t), "samples": samples, "workers": workers,
+                          "keep_verified": keep_verified,
+                          **loop_figures(result), "wall_s": wall})
+            print(json.dumps(cells[-1]), flush=True)
+            figures = {"mission": "specs/handover.stl", "cells": cells, **machine()}
+            finish(out, merged(out, "levels", figures), checks)
+    return figures
 
 
 def main() -> None:
@@ -96,11 +177,28 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=500)
     parser.add_argument("--from-scratch", type=int, default=100)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--observe-at", type=float, default=0.0)
+    parser.add_argument("--observe-at", default="0",
+                        help="T [s]; with --levels paper, a comma-separated list")
+    parser.add_argument("--levels", choices=("level1", "paper"), default="level1",
+                        help="level1: level 1 timed against plans from scratch; paper: "
+                             "the table of the four levels x observation times")
+    parser.add_argument("--samples-dir", type=Path, default=None,
+                        help="write each cell's samples.parquet here")
+    parser.add_argument("--keep-verified", action="store_true",
+                        help="poses the plan already satisfies at kappa keep it")
     parser.add_argument("--out", type=Path, default=OUT)
     arguments = parser.parse_args()
-    print(json.dumps(run(arguments.plan, arguments.samples, arguments.from_scratch,
-                         arguments.workers, arguments.observe_at, arguments.out), indent=2))
+    times = [float(t) for t in arguments.observe_at.split(",")]
+    if arguments.levels == "paper":
+        figures = run_table(arguments.plan, arguments.samples, times, arguments.workers,
+                            arguments.out, arguments.samples_dir, arguments.keep_verified)
+    else:
+        if len(times) != 1:
+            parser.error("--levels level1 takes one --observe-at")
+        figures = run(arguments.plan, arguments.samples, arguments.from_scratch,
+                      arguments.workers, times[0], arguments.out, arguments.samples_dir,
+                      arguments.keep_verified)
+    print(json.dumps(figures, indent=2))
 
 
 if __name__ == "__main__":

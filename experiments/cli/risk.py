@@ -80,6 +80,9 @@ def register(subparsers) -> None:
                       "samples before it stay (default 0: before take-off)")
     risk.add_argument("--workers", type=int, default=None,
                       help="with --adaptive: worker processes of the re-plans (default 2)")
+    risk.add_argument("--keep-verified", action="store_true",
+                      help="with --adaptive: keep the plan for a pose where it already "
+                      "reaches kappa instead of re-planning it")
     risk.add_argument("--no-progress", action="store_true", help="no progress bar")
     risk.add_argument("--allow-mismatch", action="store_true",
                       help="score a plan made for other params or another mission text "
@@ -170,8 +173,9 @@ def check_numbers(args: argparse.Namespace) -> tuple[float, ...]:
         raise UsageError(f"--observe-at must be a time >= 0 s, got {args.observe_at}")
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be a positive integer, got {args.workers}")
-    if (args.observe_at != 0.0 or args.workers is not None) and not args.adaptive:
-        raise UsageError("--observe-at and --workers are for --adaptive")
+    if (args.observe_at != 0.0 or args.workers is not None or args.keep_verified) \
+            and not args.adaptive:
+        raise UsageError("--observe-at, --workers and --keep-verified are for --adaptive")
     if args.robustness == "smooth" and args.smooth:
         raise UsageError("--smooth adds the smooth robustness beside the exact one; "
                          "--robustness smooth scores it alone: give one of them")
@@ -270,7 +274,8 @@ def run_adaptive(args: argparse.Namespace, mission: Mission, source: PlanSource,
             mission, source.trajectory, source.summary, levels, args.samples, seed=args.seed,
             betas=betas, delta=args.delta, target=args.target, observe_at=args.observe_at,
             plan_id=source.plan_id, params=parse_overrides(args.set), workers=args.workers or 2,
-            progress=not args.no_progress and sys.stderr.isatty())
+            progress=not args.no_progress and sys.stderr.isatty(),
+            keep_verified=args.keep_verified)
     except ValueError as error:
         if isinstance(error, TrajectoryError):
             raise

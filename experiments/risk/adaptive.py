@@ -13,14 +13,22 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.planning.planner import KAPPA_TOLERANCE
+from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.experiments.risk.analysis import RiskResult
 from stlmission.experiments.risk.batch import batch_robustness, fixed_signals, robustness_support
-from stlmission.experiments.risk.causes import CAUSES
+from stlmission.experiments.risk.causes import CAUSES, continuation_bound
 from stlmission.experiments.risk.defaults import BETAS, DELTA
-from stlmission.experiments.risk.replans import replan_poses, replans_table
+from stlmission.experiments.risk.replans import (
+    PoseReplan,
+    kept_plan,
+    replan_poses,
+    replans_table,
+)
 from stlmission.experiments.risk.rows import level_uncertainty_columns, risk_rows
 from stlmission.experiments.risk.sampling import RiskLevel, sample_frame_poses, sample_rpy
-from stlmission.experiments.risk.warm_plan import ReplanRequest
+from stlmission.experiments.risk.warm_plan import ReplanRequest, observation_steps
 from stlmission.mission import Mission
 
 
@@ -39,6 +47,7 @@ def analyse_adaptive_risk(
     params: Mapping[str, str] | None = None,
     workers: int = 2,
     progress: bool = False,
+    keep_verified: bool = False,
 ) -> tuple[RiskResult, pd.DataFrame]:
     """Open- and closed-loop risk of the plan (``trajectory`` and its one-row ``summary``)
     of ``mission`` (loaded with ``params``) at each level, K = ``samples`` poses each.
@@ -47,9 +56,12 @@ def analyse_adaptive_risk(
     of ``SeedSequence(seed)``), so the open-loop rows equal its rows. Each level samples
     one frame. ``workers`` > 1 processes load the mission from its file with ``params``
     (the --set values); 1 re-plans in this process with ``mission`` itself (a sweep's
-    cell, already on a worker). Returns the result (table with ``loop`` = open|closed
-    and ``observe_at`` [s]; samples with open- and closed-loop robustness, success,
-    cause, message) and the re-planned trajectories (one row per level, sample and time).
+    cell, already on a worker). ``keep_verified``: a pose in which the plan already
+    reaches kappa keeps the plan (it is the closed loop's trajectory, scored by its exact
+    robustness there) instead of being re-planned. Returns the result (table with
+    ``loop`` = open|closed, ``observe_at`` [s] and ``keep_verified``; samples with open-
+    and closed-loop robustness, success, cause, message) and the re-planned (or kept)
+    trajectories (one row per level, sample and time).
     """
     compiled = mission.compiled
     if not 0.0 <= observe_at < compiled.horizon:
@@ -69,8 +81,10 @@ def analyse_adaptive_risk(
         open_rho = batch_robustness(compiled, trajectory, {frame: pose}, signals=values)
         request = ReplanRequest(Path(compiled.path), dict(params or {}), trajectory, summary,
                                 frame, float(observe_at))
+        kept = kept_plans(compiled, trajectory, frame, pose, open_rho,
+                          float(summary["kappa"]), float(observe_at)) if keep_verified else {}
         replans = replan_poses(request, pose, workers=workers, progress=progress,
-                               mission=compiled)
+                               mission=compiled, kept=kept)
         closed_rho = np.array([r.robustness for r in replans])
         causes = [r.diagnosis.cause for r in replans]
         rpy = sample_rpy(pose)
@@ -91,7 +105,8 @@ def analyse_adaptive_risk(
         common = {"level": level.name, "K": int(samples), "delta": float(delta),
                   "seed": int(seed), "mission": compiled.name,
                   "mission_hash": compiled.content_hash, "plan_id": plan_id,
-                  "observe_at": float(observe_at), **level_uncertainty_columns(level)}
+                  "observe_at": float(observe_at), "keep_verified": bool(keep_verified),
+                  **level_uncertainty_columns(level)}
         support = robustness_support(compiled, trajectory, [frame])
         split = cause_split(causes)
         rows += risk_rows("exact", open_rho, *support, betas, delta, target,
@@ -102,6 +117,18 @@ def analyse_adaptive_risk(
     result = RiskResult(pd.DataFrame(rows), pd.concat(sample_tables, ignore_index=True),
                         tuple(levels), {})
     return result, pd.concat(replanned, ignore_index=True)
+
+
+def kept_plans(mission: CompiledMission, trajectory: pd.DataFrame, frame: str,
+               poses: FramePose, robustness: np.ndarray, kappa: float, observe_at: float
+               ) -> dict[int, PoseReplan]:
+    """The samples whose pose the plan (``trajectory``, of exact robustness
+    ``robustness`` (K,) in the K ``poses`` of ``frame``) already satisfies at ``kappa``:
+    sample -> the plan kept (`replans.kept_plan`)."""
+    prefix = trajectory.iloc[:observation_steps(observe_at, mission.step) + 1]
+    return {k: kept_plan(k, robustness[k], continuation_bound(
+        mission, {frame: FramePose(poses.position[k], poses.rotation[k])}, prefix),
+        trajectory) for k in np.flatnonzero(robustness >= kappa - KAPPA_TOLERANCE).tolist()}
 
 
 def cause_split(causes: Sequence[str]) -> dict[str, float]:

@@ -6,10 +6,9 @@ once, with results that do not depend on their number."""
 from __future__ import annotations
 
 import concurrent.futures as cf
-import math
 import multiprocessing
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,13 +60,34 @@ def _replan_one(task: tuple[int, np.ndarray, np.ndarray]) -> PoseReplan:
                       str(plan.message), float(plan.solve_time), plan.trajectory)
 
 
+KEPT_MESSAGE = "kept: the plan verifies at kappa in this pose"
+
+
+def kept_plan(sample: int, robustness: float, bound: float, trajectory: pd.DataFrame
+              ) -> PoseReplan:
+    """The plan itself for a pose where its exact ``robustness`` already reaches kappa
+    (``bound``: the continuation bound of its fixed samples there): nothing re-planned."""
+    return PoseReplan(sample, float(robustness), True, Diagnosis("", float(bound)),
+                      KEPT_MESSAGE, 0.0, trajectory)
+
+
 def replan_poses(request: ReplanRequest, poses: FramePose, workers: int = 2,
-                 progress: bool = False, mission: CompiledMission | None = None
-                 ) -> list[PoseReplan]:
+                 progress: bool = False, mission: CompiledMission | None = None,
+                 kept: Mapping[int, PoseReplan] | None = None) -> list[PoseReplan]:
     """Re-plan for each of the K poses of ``request.frame`` (position (K, 3) [m],
     rotation (K, 3, 3), frame to world) on ``workers`` processes (1: in this process,
-    with ``mission`` if given instead of loading the request's); in sample order."""
-    tasks = [(k, poses.position[k], poses.rotation[k]) for k in range(poses.position.shape[0])]
+    with ``mission`` if given instead of loading the request's), except the samples in
+    ``kept`` (sample -> its `kept_plan`); in sample order."""
+    kept = dict(kept or {})
+    tasks = [(k, poses.position[k], poses.rotation[k]) for k in range(poses.position.shape[0])
+             if k not in kept]
+    replanned = _replanned(request, tasks, workers, progress, mission) if tasks else []
+    return sorted([*replanned, *kept.values()], key=lambda r: r.sample)
+
+
+def _replanned(request: ReplanRequest, tasks: list[tuple[int, np.ndarray, np.ndarray]],
+               workers: int, progress: bool, mission: CompiledMission | None
+               ) -> list[PoseReplan]:
     if workers <= 1:
         _REPLANNER[:] = [PoseReplanner(request, mission)]
         return list(_tracked(map(_replan_one, tasks), len(tasks), progress))
@@ -77,9 +97,9 @@ def replan_poses(request: ReplanRequest, poses: FramePose, workers: int = 2,
     context.set_forkserver_preload(list(WORKER_PRELOAD))
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=context,
                                 initializer=_start_worker, initargs=(request,)) as pool:
-        # small chunks keep both workers busy to the end; order is kept by map
-        chunk = max(1, min(4, math.ceil(len(tasks) / (4 * workers))))
-        return list(_tracked(pool.map(_replan_one, tasks, chunksize=chunk), len(tasks),
+        # one pose per task: a re-plan takes seconds to minutes, so sending a pose costs
+        # nothing beside it, and no worker waits at the end behind a chunk of slow poses
+        return list(_tracked(pool.map(_replan_one, tasks, chunksize=1), len(tasks),
                              progress))
 
 

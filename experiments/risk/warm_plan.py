@@ -70,7 +70,11 @@ def folder_plan(summary: pd.Series, trajectory: pd.DataFrame) -> Plan:
         **{name: float(value(name, math.nan)) for name in floats})
 
 
-REPLAN_WALL_TIME = 30.0  # [s] IPOPT's wall-clock limit per NLP of one pose's re-plan
+# A pose's re-plan NLP stops at an iteration count, so that what a pose's re-plan finds
+# does not depend on how loaded the machine is (a verified re-plan takes 20-100); the
+# wall-clock limit only guards against an NLP whose linear solver stalls for minutes.
+REPLAN_MAX_ITER = 200
+REPLAN_WALL_TIME = 300.0  # [s]
 
 
 class PoseReplanner:
@@ -94,8 +98,8 @@ class PoseReplanner:
         self.warm = folder_plan(summary, request.trajectory)
         # a badly conditioned solve would otherwise hold a worker for minutes; the plan's
         # own options come first
-        self.problem = mission_problem(self.mission,
-                                       {"max_wall_time": REPLAN_WALL_TIME, **self.options})
+        self.problem = mission_problem(self.mission, {
+            "max_iter": REPLAN_MAX_ITER, "max_wall_time": REPLAN_WALL_TIME, **self.options})
         self.fixed = None
         if self.prefix_steps > 0:
             states, inputs = table_states(self.mission, request.trajectory)
@@ -105,7 +109,8 @@ class PoseReplanner:
     def solve(self, pose: FramePose, bound: float = math.inf) -> Plan:
         """The re-plan for ``pose``, warm from the nominal plan (never from the previous
         re-plan: the result does not depend on the order): at kappa, else the better of
-        that and one with the floor relaxed; verified exactly against ``pose``. ``bound``:
+        that and one with the floor relaxed (warm from the first); verified exactly
+        against ``pose``. ``bound``:
         a sound upper bound of any continuation's robustness; below kappa, the solve at
         kappa is skipped (it cannot succeed)."""
         frames = {self.request.frame: pose}
@@ -115,8 +120,11 @@ class PoseReplanner:
                                       energy_weight=self.energy_weight, warm=self.warm)
             if plan.success:
                 return plan
+        # warm from the attempt at kappa when there was one: planned for this pose, and its
+        # built NLP (its choices) is reused
         relaxed = self.problem.solve(frames=frames, prefix=self.fixed, kappa=RELAXED_KAPPA,
-                                     energy_weight=self.energy_weight, warm=self.warm)
+                                     energy_weight=self.energy_weight,
+                                     warm=self.warm if plan is None else plan)
         best = relaxed if plan is None or relaxed.robustness > plan.robustness else plan
         why = (f"no continuation of the fixed samples reaches kappa (bound {bound:.4f})"
                if plan is None else plan.message)

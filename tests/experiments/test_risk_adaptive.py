@@ -59,6 +59,7 @@ def test_observation_steps(observe_at, steps):
 @pytest.mark.parametrize("extra", [
     ["--observe-at", "2"],
     ["--workers", "2"],
+    ["--keep-verified"],
     ["--adaptive", "--observe-at", "17"],
     ["--adaptive", "--observe-at", "-1"],
     ["--adaptive", "--observe-at", "nan"],

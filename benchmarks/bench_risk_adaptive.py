@@ -149,8 +149,9 @@ def run_table(plan_dir: Path, samples: int = 100, observe_at: Sequence[float] = 
     mission, trajectory, summary = load_plan(plan_dir)
     cells: list[dict[str, Any]] = []
     checks = Checks()
-    for level in map(mean_attitude, paper_levels()):
-        for t in observe_at:
+    # time by time, so a run cut short has whole rows of the table
+    for t in observe_at:
+        for level in map(mean_attitude, paper_levels()):
             start = time.perf_counter()
             result, _ = analyse_adaptive_risk(mission, trajectory, summary, [level], samples,
                                               seed=0, observe_at=float(t), workers=workers,

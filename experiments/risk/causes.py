@@ -20,6 +20,9 @@ from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.semantics.trajectory import prefix_robustness_bound
 
 CAUSES: tuple[str, ...] = ("start_violates", "proven_unsatisfiable", "fell_short")
+# [s] HiGHS's limit for the diagnosis MILP: the planner's 4 s warm-start limit would let
+# the machine's load decide between proven_unsatisfiable and fell_short
+DIAGNOSIS_MILP_TIME_LIMIT = 120.0
 
 
 @dataclass(frozen=True)
@@ -70,6 +73,7 @@ def milp_margin(mission: CompiledMission, frames: Mapping[str, FramePose],
     positions = np.vstack([prefix[f"p_{a}"].to_numpy(float) for a in "xyz"])
     velocities = np.vstack([prefix[f"v_{a}"].to_numpy(float) for a in "xyz"])
     guess = coarse_milp_guess(posed, mission.vehicle, initial_state(mission, mission.vehicle),
-                              options.milp_time_limit, options.milp_big_m,
+                              max(options.milp_time_limit, DIAGNOSIS_MILP_TIME_LIMIT),
+                              options.milp_big_m,
                               prefix=(positions, velocities))
     return float(guess.milp_margin), bool(guess.global_optimum)

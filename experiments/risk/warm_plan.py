@@ -75,6 +75,8 @@ def folder_plan(summary: pd.Series, trajectory: pd.DataFrame) -> Plan:
 # wall-clock limit only guards against an NLP whose linear solver stalls for minutes.
 REPLAN_MAX_ITER = 200
 REPLAN_WALL_TIME = 300.0  # [s]
+# [s] HiGHS's limit for the MILP that re-takes the choices: the same reason
+REPLAN_MILP_TIME_LIMIT = 30.0
 
 
 class PoseReplanner:
@@ -99,7 +101,8 @@ class PoseReplanner:
         # a badly conditioned solve would otherwise hold a worker for minutes; the plan's
         # own options come first
         self.problem = mission_problem(self.mission, {
-            "max_iter": REPLAN_MAX_ITER, "max_wall_time": REPLAN_WALL_TIME, **self.options})
+            "max_iter": REPLAN_MAX_ITER, "max_wall_time": REPLAN_WALL_TIME,
+            "milp_time_limit": REPLAN_MILP_TIME_LIMIT, **self.options})
         self.fixed = None
         if self.prefix_steps > 0:
             states, inputs = table_states(self.mission, request.trajectory)

@@ -178,3 +178,28 @@ def test_replan_for_a_pose_with_the_start_behind_the_worker(nominal, mission):
     assert mission_robustness(mission.compiled, replan.trajectory,
                               frames={"operator": pose}) == pytest.approx(replan.robustness)
     assert "not reached" in replan.message
+
+
+@pytest.mark.slow
+def test_keep_verified_keeps_the_plan_where_it_reaches_kappa(nominal, mission):
+    """Seed 7, K = 4: the plan reaches kappa in one pose only. That pose keeps the plan
+    (its closed-loop robustness is its open-loop one, nothing solved, its saved trajectory
+    is the plan's); the other poses are re-planned and scored like any other."""
+    from stlmission.experiments.risk.replans import KEPT_MESSAGE
+
+    trajectory = pd.read_parquet(nominal / "trajectory.parquet")
+    summary = pd.read_parquet(nominal / "plan.parquet").iloc[0]
+    result, replans = analyse_adaptive_risk(mission, trajectory, summary, [_level(mission)],
+                                            4, seed=7, workers=1, keep_verified=True)
+    samples = result.samples
+    kept = (samples["robustness"] >= summary["kappa"]).to_numpy()
+    assert kept.sum() == 1  # the case this test is about: one kept, three re-planned
+    (row,) = [row for _, row in samples[kept].iterrows()]
+    assert row["closed_robustness"] == row["robustness"]
+    assert row["success"] and row["cause"] == "" and row["replan_time"] == 0.0
+    assert row["message"] == KEPT_MESSAGE
+    saved = replans[replans["sample"] == row["sample"]].drop(columns=["level", "sample"])
+    pd.testing.assert_frame_equal(saved.reset_index(drop=True), trajectory)
+    assert (samples.loc[~kept, "message"] != KEPT_MESSAGE).all()
+    assert (samples.loc[~kept, "replan_time"] > 0.0).all()
+    assert set(result.table["keep_verified"]) == {True}

@@ -97,6 +97,7 @@ def run(plan_dir: Path, samples: int = 500, from_scratch: int = 100, workers: in
                                       seed=0, observe_at=observe_at, workers=workers,
                                       progress=True, keep_verified=keep_verified)
     adaptive_s = time.perf_counter() - start
+    print(json.dumps({"adaptive_wall_s": adaptive_s, **loop_figures(result)}), flush=True)
     if samples_dir is not None:
         samples_dir.mkdir(parents=True, exist_ok=True)
         result.samples.to_parquet(samples_dir / f"{level.name}_T{observe_at:g}.parquet")
@@ -110,6 +111,7 @@ def run(plan_dir: Path, samples: int = 500, from_scratch: int = 100, workers: in
             **mission.compiled.poses,
             "operator": FramePose(poses.position[k], poses.rotation[k])})
         scratch.append(plan_mission(posed).robustness)
+        print(f"from scratch {k}: {time.perf_counter() - start:.1f} s so far", flush=True)
     scratch_s = time.perf_counter() - start
 
     rows = result.samples

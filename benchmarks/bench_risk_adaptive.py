@@ -104,21 +104,11 @@ def run(plan_dir: Path, samples: int = 500, from_scratch: int = 100, workers: in
 
     poses = sample_frame_poses(u, samples, np.random.default_rng(
         np.random.SeedSequence(0).spawn(1)[0]))
-    start = time.perf_counter()
-    scratch = []
-    for k in range(min(from_scratch, samples)):
-        posed = dataclasses.replace(mission.compiled, poses={
-            **mission.compiled.poses,
-            "operator": FramePose(poses.position[k], poses.rotation[k])})
-        scratch.append(plan_mission(posed).robustness)
-        print(f"from scratch {k}: {time.perf_counter() - start:.1f} s so far", flush=True)
-    scratch_s = time.perf_counter() - start
-
     rows = result.samples
     checks = Checks()
     checks.require("same_poses_in_both_loops", bool(np.allclose(
         rows["operator_x"], poses.position[:, 0])), "the loops were scored on other poses")
-    per_scratch = scratch_s / max(1, len(scratch))
+    replanned = int((rows["message"] != KEPT_MESSAGE).sum())
     figures = {
         "mission": "specs/handover.stl",
         "level": level.name,
@@ -130,16 +120,57 @@ def run(plan_dir: Path, samples: int = 500, from_scratch: int = 100, workers: in
         "keep_verified": keep_verified,
         **loop_figures(result),
         "adaptive_wall_s": adaptive_s,
-        "from_scratch_plans": len(scratch),
-        "from_scratch_wall_s": scratch_s,
-        "from_scratch_100_equivalent_s": per_scratch * 100,
-        "ratio_adaptive_to_100_from_scratch": adaptive_s / (per_scratch * 100),
-        # worker time per re-planned pose (the whole analysis' wall on all workers)
-        "worker_s_per_replan_to_scratch_plan": adaptive_s * workers / max(
-            1, int((rows["message"] != KEPT_MESSAGE).sum())) / per_scratch,
         **machine(),
     }
-    return finish(out, merged(out, "level1", figures), checks)
+    known = merged(out, "level1", figures)
+    if from_scratch > 0:
+        known["from_scratch"] = time_from_scratch(mission, poses, from_scratch)
+    if "from_scratch" in known:
+        known["level1_vs_from_scratch"] = compared(adaptive_s, workers, replanned,
+                                                   known["from_scratch"])
+    return finish(out, known, checks)
+
+
+def time_from_scratch(mission: Mission, poses: FramePose, count: int) -> dict[str, Any]:
+    """``count`` plans made from scratch, one by one in this process, for the first poses
+    of ``poses`` (the level-1 draw): their wall time [s]."""
+    start = time.perf_counter()
+    verified = 0
+    for k in range(min(count, poses.position.shape[0])):
+        posed = dataclasses.replace(mission.compiled, poses={
+            **mission.compiled.poses,
+            "operator": FramePose(poses.position[k], poses.rotation[k])})
+        verified += bool(plan_mission(posed).success)
+        print(f"from scratch {k}: {time.perf_counter() - start:.1f} s so far", flush=True)
+    wall = time.perf_counter() - start
+    count = min(count, poses.position.shape[0])
+    return {"plans": count, "verified": verified, "wall_s": wall,
+            "per_plan_s": wall / count, "hundred_plans_s": 100 * wall / count, **machine()}
+
+
+def compared(adaptive_s: float, workers: int, replanned: int, scratch: dict[str, Any]
+             ) -> dict[str, float]:
+    """The closed-loop analysis' wall time against 100 plans from scratch, and the worker
+    time per re-planned pose against one plan from scratch."""
+    return {"ratio_adaptive_to_100_from_scratch": adaptive_s / scratch["hundred_plans_s"],
+            "worker_s_per_replan_to_scratch_plan": adaptive_s * workers / max(1, replanned)
+            / scratch["per_plan_s"]}
+
+
+def run_scratch(plan_dir: Path, count: int, samples: int = 500, out: Path = OUT) -> dict:
+    """Only the plans from scratch of `run` for a level-1 draw of K = ``samples`` (to run
+    beside it, under the same load)."""
+    mission, _, _ = load_plan(plan_dir)
+    u = mean_attitude(paper_levels()[0]).uncertainties[0]
+    poses = sample_frame_poses(u, samples, np.random.default_rng(
+        np.random.SeedSequence(0).spawn(1)[0]))
+    known = merged(out, "from_scratch", time_from_scratch(mission, poses, count))
+    if "level1" in known:
+        level1 = known["level1"]
+        known["level1_vs_from_scratch"] = compared(
+            level1["adaptive_wall_s"], level1["workers"], level1["replanned_count"],
+            known["from_scratch"])
+    return finish(out, known, Checks())
 
 
 def run_table(plan_dir: Path, samples: int = 100, observe_at: Sequence[float] = (0, 5, 10),
@@ -182,9 +213,11 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--observe-at", default="0",
                         help="T [s]; with --levels paper, a comma-separated list")
-    parser.add_argument("--levels", choices=("level1", "paper"), default="level1",
+    parser.add_argument("--levels", choices=("level1", "paper", "scratch"),
+                        default="level1",
                         help="level1: level 1 timed against plans from scratch; paper: "
-                             "the table of the four levels x observation times")
+                             "the table of the four levels x observation times; scratch: "
+                             "only the --from-scratch plans of level1 (to run beside it)")
     parser.add_argument("--samples-dir", type=Path, default=None,
                         help="write each cell's samples.parquet here")
     parser.add_argument("--keep-verified", action="store_true",
@@ -192,7 +225,10 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=OUT)
     arguments = parser.parse_args()
     times = [float(t) for t in arguments.observe_at.split(",")]
-    if arguments.levels == "paper":
+    if arguments.levels == "scratch":
+        figures = run_scratch(arguments.plan, arguments.from_scratch, arguments.samples,
+                              arguments.out)
+    elif arguments.levels == "paper":
         figures = run_table(arguments.plan, arguments.samples, times, arguments.workers,
                             arguments.out, arguments.samples_dir, arguments.keep_verified)
     else:

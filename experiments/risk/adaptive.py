@@ -57,7 +57,8 @@ def analyse_adaptive_risk(
     one frame. ``workers`` > 1 processes load the mission from its file with ``params``
     (the --set values); 1 re-plans in this process with ``mission`` itself (a sweep's
     cell, already on a worker). ``keep_verified``: a pose in which the plan already
-    reaches kappa keeps the plan (it is the closed loop's trajectory, scored by its exact
+    reaches kappa, or in which no continuation of the fixed samples can satisfy the
+    mission, keeps the plan (it is the closed loop's trajectory, scored by its exact
     robustness there) instead of being re-planned. Returns the result (table with
     ``loop`` = open|closed, ``observe_at`` [s] and ``keep_verified``; samples with open-
     and closed-loop robustness, success, cause, message) and the re-planned (or kept)
@@ -123,12 +124,17 @@ def kept_plans(mission: CompiledMission, trajectory: pd.DataFrame, frame: str,
                poses: FramePose, robustness: np.ndarray, kappa: float, observe_at: float
                ) -> dict[int, PoseReplan]:
     """The samples whose pose the plan (``trajectory``, of exact robustness
-    ``robustness`` (K,) in the K ``poses`` of ``frame``) already satisfies at ``kappa``:
-    sample -> the plan kept (`replans.kept_plan`)."""
+    ``robustness`` (K,) in the K ``poses`` of ``frame``) already satisfies at ``kappa``,
+    or in which no continuation of its samples before ``observe_at`` [s] can satisfy the
+    mission (a re-plan could not help): sample -> the plan kept (`replans.kept_plan`)."""
     prefix = trajectory.iloc[:observation_steps(observe_at, mission.step) + 1]
-    return {k: kept_plan(k, robustness[k], continuation_bound(
-        mission, {frame: FramePose(poses.position[k], poses.rotation[k])}, prefix),
-        trajectory) for k in np.flatnonzero(robustness >= kappa - KAPPA_TOLERANCE).tolist()}
+    kept = {}
+    for k in range(robustness.shape[0]):
+        bound = continuation_bound(
+            mission, {frame: FramePose(poses.position[k], poses.rotation[k])}, prefix)
+        if robustness[k] >= kappa - KAPPA_TOLERANCE or bound <= 0.0:
+            kept[k] = kept_plan(k, robustness[k], bound, kappa, trajectory)
+    return kept
 
 
 def cause_split(causes: Sequence[str]) -> dict[str, float]:

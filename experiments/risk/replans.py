@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.planning.planner import KAPPA_TOLERANCE
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.experiments.risk.causes import Diagnosis, continuation_bound, diagnose
 from stlmission.experiments.risk.warm_plan import PoseReplanner, ReplanRequest
@@ -61,14 +62,24 @@ def _replan_one(task: tuple[int, np.ndarray, np.ndarray]) -> PoseReplan:
 
 
 KEPT_MESSAGE = "kept: the plan verifies at kappa in this pose"
+HOPELESS_MESSAGE = ("kept: no continuation of the fixed samples satisfies the mission in "
+                    "this pose")
 
 
-def kept_plan(sample: int, robustness: float, bound: float, trajectory: pd.DataFrame
-              ) -> PoseReplan:
-    """The plan itself for a pose where its exact ``robustness`` already reaches kappa
-    (``bound``: the continuation bound of its fixed samples there): nothing re-planned."""
-    return PoseReplan(sample, float(robustness), True, Diagnosis("", float(bound)),
-                      KEPT_MESSAGE, 0.0, trajectory)
+def kept_plan(sample: int, robustness: float, bound: float, kappa: float,
+              trajectory: pd.DataFrame) -> PoseReplan:
+    """The plan itself for a pose where nothing is re-planned: its exact ``robustness``
+    there already reaches ``kappa``, or ``bound`` (the continuation bound of its fixed
+    samples there) is <= 0, so no re-plan could satisfy the mission (start_violates)."""
+    if robustness >= kappa - KAPPA_TOLERANCE:
+        return PoseReplan(sample, float(robustness), True, Diagnosis("", float(bound)),
+                          KEPT_MESSAGE, 0.0, trajectory)
+    if bound > 0.0:
+        raise ValueError(f"sample {sample}: a plan below kappa with a satisfiable "
+                         f"continuation (bound {bound:.4f}) is re-planned, not kept")
+    return PoseReplan(sample, float(robustness), False,
+                      Diagnosis("start_violates", float(bound)),
+                      f"{HOPELESS_MESSAGE} (bound {bound:.4f})", 0.0, trajectory)
 
 
 def replan_poses(request: ReplanRequest, poses: FramePose, workers: int = 2,

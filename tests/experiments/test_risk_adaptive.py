@@ -203,3 +203,19 @@ def test_keep_verified_keeps_the_plan_where_it_reaches_kappa(nominal, mission):
     assert (samples.loc[~kept, "message"] != KEPT_MESSAGE).all()
     assert (samples.loc[~kept, "replan_time"] > 0.0).all()
     assert set(result.table["keep_verified"]) == {True}
+
+
+def test_a_kept_plan_is_verified_or_hopeless(trajectory):
+    """--keep-verified keeps the plan where it reaches kappa (no cause) or where no
+    continuation can satisfy the mission (start_violates); any other pose is re-planned."""
+    from stlmission.experiments.risk.replans import KEPT_MESSAGE, kept_plan
+
+    verified = kept_plan(3, 0.25, 0.6, 0.2, trajectory)
+    assert (verified.success, verified.diagnosis.cause, verified.message) == (
+        True, "", KEPT_MESSAGE)
+    assert verified.robustness == 0.25 and verified.solve_time == 0.0
+    hopeless = kept_plan(4, -0.3, -0.1, 0.2, trajectory)
+    assert (hopeless.success, hopeless.diagnosis.cause) == (False, "start_violates")
+    assert hopeless.robustness == -0.3 and hopeless.diagnosis.prefix_bound == -0.1
+    with pytest.raises(ValueError, match="sample 5: a plan below kappa"):
+        kept_plan(5, 0.1, 0.4, 0.2, trajectory)

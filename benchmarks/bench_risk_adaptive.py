@@ -24,7 +24,7 @@ from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.experiments.risk.adaptive import analyse_adaptive_risk
 from stlmission.experiments.risk.analysis import RiskResult
 from stlmission.experiments.risk.causes import CAUSES
-from stlmission.experiments.risk.replans import KEPT_MESSAGE
+from stlmission.experiments.risk.replans import KEPT_MESSAGE, PoseReplan
 from stlmission.experiments.risk.sampling import RiskLevel, paper_levels, sample_frame_poses
 from stlmission.mission import Mission, load_mission
 
@@ -83,11 +83,12 @@ def merged(out: Path, section: str, figures: dict[str, Any]) -> dict[str, Any]:
 
 def run(plan_dir: Path, samples: int = 500, from_scratch: int = 100, workers: int = 2,
         observe_at: float = 0.0, out: Path = OUT, samples_dir: Path | None = None,
-        keep_verified: bool = False) -> dict:
+        keep_verified: bool = False, log: Path | None = None) -> dict:
     """Times K = ``samples`` closed-loop re-plans on ``workers`` processes and
     ``from_scratch`` plans made from scratch, one by one in this process, for the first
     poses of the same draw; the ratio compares the two in this run. ``keep_verified``:
-    poses the plan already satisfies at kappa keep it (not re-planned)."""
+    poses the plan already satisfies at kappa keep it (not re-planned). ``log``: a JSON
+    line per pose as it comes (a run cut short keeps what it did)."""
     mission, trajectory, summary = load_plan(plan_dir)
     level = mean_attitude(paper_levels()[0])
     u = level.uncertainties[0]
@@ -95,7 +96,8 @@ def run(plan_dir: Path, samples: int = 500, from_scratch: int = 100, workers: in
     start = time.perf_counter()
     result, _ = analyse_adaptive_risk(mission, trajectory, summary, [level], samples,
                                       seed=0, observe_at=observe_at, workers=workers,
-                                      progress=True, keep_verified=keep_verified)
+                                      progress=True, keep_verified=keep_verified,
+                                      on_replan=None if log is None else logger(log))
     adaptive_s = time.perf_counter() - start
     print(json.dumps({"adaptive_wall_s": adaptive_s, **loop_figures(result)}), flush=True)
     if samples_dir is not None:
@@ -129,6 +131,22 @@ def run(plan_dir: Path, samples: int = 500, from_scratch: int = 100, workers: in
         known["level1_vs_from_scratch"] = compared(adaptive_s, workers, replanned,
                                                    known["from_scratch"])
     return finish(out, known, checks)
+
+
+def logger(path: Path):
+    """Appends each pose's result to ``path`` as one JSON line."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("")
+
+    def write(level: str, replan: PoseReplan) -> None:
+        with path.open("a") as stream:
+            stream.write(json.dumps({
+                "level": level, "sample": replan.sample, "robustness": replan.robustness,
+                "success": replan.success, "cause": replan.diagnosis.cause,
+                "prefix_bound": replan.diagnosis.prefix_bound,
+                "milp_margin": replan.diagnosis.milp_margin, "message": replan.message,
+                "solve_time": replan.solve_time, "at_s": time.time()}) + "\n")
+    return write
 
 
 def time_from_scratch(mission: Mission, poses: FramePose, count: int) -> dict[str, Any]:
@@ -175,7 +193,7 @@ def run_scratch(plan_dir: Path, count: int, samples: int = 500, out: Path = OUT)
 
 def run_table(plan_dir: Path, samples: int = 100, observe_at: Sequence[float] = (0, 5, 10),
               workers: int = 2, out: Path = OUT, samples_dir: Path | None = None,
-              keep_verified: bool = False) -> dict:
+              keep_verified: bool = False, log: Path | None = None) -> dict:
     """Open vs closed loop at each of the paper's four levels (attitude at its mean) and
     each observation time [s], K = ``samples`` poses per cell (seed 0, so a level's poses
     are the same at every time); the file is rewritten after every cell."""
@@ -222,6 +240,8 @@ def main() -> None:
                         help="write each cell's samples.parquet here")
     parser.add_argument("--keep-verified", action="store_true",
                         help="poses the plan already satisfies at kappa keep it")
+    parser.add_argument("--log", type=Path, default=None,
+                        help="level1: a JSON line per pose as it comes")
     parser.add_argument("--out", type=Path, default=OUT)
     arguments = parser.parse_args()
     times = [float(t) for t in arguments.observe_at.split(",")]
@@ -236,7 +256,7 @@ def main() -> None:
             parser.error("--levels level1 takes one --observe-at")
         figures = run(arguments.plan, arguments.samples, arguments.from_scratch,
                       arguments.workers, times[0], arguments.out, arguments.samples_dir,
-                      arguments.keep_verified)
+                      arguments.keep_verified, arguments.log)
     print(json.dumps(figures, indent=2))
 
 

@@ -7,7 +7,8 @@ violation classified by cause."""
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +49,7 @@ def analyse_adaptive_risk(
     workers: int = 2,
     progress: bool = False,
     keep_verified: bool = False,
+    on_replan: Callable[[str, PoseReplan], None] | None = None,
 ) -> tuple[RiskResult, pd.DataFrame]:
     """Open- and closed-loop risk of the plan (``trajectory`` and its one-row ``summary``)
     of ``mission`` (loaded with ``params``) at each level, K = ``samples`` poses each.
@@ -59,7 +61,8 @@ def analyse_adaptive_risk(
     cell, already on a worker). ``keep_verified``: a pose in which the plan already
     reaches kappa, or in which no continuation of the fixed samples can satisfy the
     mission, keeps the plan (it is the closed loop's trajectory, scored by its exact
-    robustness there) instead of being re-planned. Returns the result (table with
+    robustness there) instead of being re-planned. ``on_replan(level name, re-plan)``
+    is called as each pose's result comes. Returns the result (table with
     ``loop`` = open|closed, ``observe_at`` [s] and ``keep_verified``; samples with open-
     and closed-loop robustness, success, cause, message) and the re-planned (or kept)
     trajectories (one row per level, sample and time).
@@ -85,7 +88,8 @@ def analyse_adaptive_risk(
         kept = kept_plans(compiled, trajectory, frame, pose, open_rho,
                           float(summary["kappa"]), float(observe_at)) if keep_verified else {}
         replans = replan_poses(request, pose, workers=workers, progress=progress,
-                               mission=compiled, kept=kept)
+                               mission=compiled, kept=kept, on_replan=None
+                               if on_replan is None else partial(on_replan, level.name))
         closed_rho = np.array([r.robustness for r in replans])
         causes = [r.diagnosis.cause for r in replans]
         rpy = sample_rpy(pose)

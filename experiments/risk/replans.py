@@ -8,7 +8,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing
 import os
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,24 +84,35 @@ def kept_plan(sample: int, robustness: float, bound: float, kappa: float,
 
 def replan_poses(request: ReplanRequest, poses: FramePose, workers: int = 2,
                  progress: bool = False, mission: CompiledMission | None = None,
-                 kept: Mapping[int, PoseReplan] | None = None) -> list[PoseReplan]:
+                 kept: Mapping[int, PoseReplan] | None = None,
+                 on_replan: Callable[[PoseReplan], None] | None = None) -> list[PoseReplan]:
     """Re-plan for each of the K poses of ``request.frame`` (position (K, 3) [m],
     rotation (K, 3, 3), frame to world) on ``workers`` processes (1: in this process,
     with ``mission`` if given instead of loading the request's), except the samples in
-    ``kept`` (sample -> its `kept_plan`); in sample order."""
+    ``kept`` (sample -> its `kept_plan`); in sample order. ``on_replan`` is called with
+    each result as it comes (the kept ones first), e.g. to log a long run's progress."""
     kept = dict(kept or {})
+    for replan in kept.values():
+        if on_replan is not None:
+            on_replan(replan)
     tasks = [(k, poses.position[k], poses.rotation[k]) for k in range(poses.position.shape[0])
              if k not in kept]
-    replanned = _replanned(request, tasks, workers, progress, mission) if tasks else []
-    return sorted([*replanned, *kept.values()], key=lambda r: r.sample)
+    replanned = _replanned(request, tasks, workers, progress, mission) if tasks else iter(())
+    results = []
+    for replan in replanned:
+        if on_replan is not None:
+            on_replan(replan)
+        results.append(replan)
+    return sorted([*results, *kept.values()], key=lambda r: r.sample)
 
 
 def _replanned(request: ReplanRequest, tasks: list[tuple[int, np.ndarray, np.ndarray]],
                workers: int, progress: bool, mission: CompiledMission | None
-               ) -> list[PoseReplan]:
+               ) -> Iterator[PoseReplan]:
     if workers <= 1:
         _REPLANNER[:] = [PoseReplanner(request, mission)]
-        return list(_tracked(map(_replan_one, tasks), len(tasks), progress))
+        yield from _tracked(map(_replan_one, tasks), len(tasks), progress)
+        return
     for name in _THREAD_VARIABLES:
         os.environ.setdefault(name, "1")
     context = multiprocessing.get_context("forkserver")
@@ -110,8 +121,7 @@ def _replanned(request: ReplanRequest, tasks: list[tuple[int, np.ndarray, np.nda
                                 initializer=_start_worker, initargs=(request,)) as pool:
         # one pose per task: a re-plan takes seconds to minutes, so sending a pose costs
         # nothing beside it, and no worker waits at the end behind a chunk of slow poses
-        return list(_tracked(pool.map(_replan_one, tasks, chunksize=1), len(tasks),
-                             progress))
+        yield from _tracked(pool.map(_replan_one, tasks, chunksize=1), len(tasks), progress)
 
 
 def _tracked(results: Iterator[PoseReplan], total: int, progress: bool

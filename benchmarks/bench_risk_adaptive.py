@@ -191,35 +191,38 @@ def run_scratch(plan_dir: Path, count: int, samples: int = 500, out: Path = OUT)
     return finish(out, known, Checks())
 
 
-def run_table(plan_dir: Path, samples: int = 100, observe_at: Sequence[float] = (0, 5, 10),
+def table_cells(observe_at: Sequence[float]) -> list[tuple[int, float]]:
+    """(level 1-4, T [s]) of the table, time by time (a run cut short has whole rows)."""
+    return [(level, float(t)) for t in observe_at for level in range(1, 5)]
+
+
+def run_table(plan_dir: Path, samples: int = 100, cells: Sequence[tuple[int, float]] = (),
               workers: int = 2, out: Path = OUT, samples_dir: Path | None = None,
-              keep_verified: bool = False, log: Path | None = None) -> dict:
-    """Open vs closed loop at each of the paper's four levels (attitude at its mean) and
-    each observation time [s], K = ``samples`` poses per cell (seed 0, so a level's poses
+              keep_verified: bool = False) -> dict:
+    """Open vs closed loop in each cell (paper level 1-4 with the attitude at its mean,
+    observation time T [s]), K = ``samples`` poses per cell (seed 0, so a level's poses
     are the same at every time); the file is rewritten after every cell."""
     mission, trajectory, summary = load_plan(plan_dir)
-    cells: list[dict[str, Any]] = []
-    checks = Checks()
-    # time by time, so a run cut short has whole rows of the table
-    for t in observe_at:
-        for level in map(mean_attitude, paper_levels()):
-            start = time.perf_counter()
-            result, _ = analyse_adaptive_risk(mission, trajectory, summary, [level], samples,
-                                              seed=0, observe_at=float(t), workers=workers,
-                                              keep_verified=keep_verified)
-            wall = time.perf_counter() - start
-            if samples_dir is not None:
-                samples_dir.mkdir(parents=True, exist_ok=True)
-                result.samples.to_parquet(samples_dir / f"{level.name}_T{t:g}.parquet")
-            cells.append({"level": level.name,
-                          "position_variance_m2": list(level.uncertainties[0]
-                                                       .position_variance),
-                          "observe_at_s": float(t), "samples": samples, "workers": workers,
-                          "keep_verified": keep_verified,
-                          **loop_figures(result), "wall_s": wall})
-            print(json.dumps(cells[-1]), flush=True)
-            figures = {"mission": "specs/handover.stl", "cells": cells, **machine()}
-            finish(out, merged(out, "levels", figures), checks)
+    levels = [mean_attitude(level) for level in paper_levels()]
+    done: list[dict[str, Any]] = []
+    figures: dict[str, Any] = {}
+    for number, t in cells:
+        level = levels[number - 1]
+        start = time.perf_counter()
+        result, _ = analyse_adaptive_risk(mission, trajectory, summary, [level], samples,
+                                          seed=0, observe_at=t, workers=workers,
+                                          keep_verified=keep_verified)
+        wall = time.perf_counter() - start
+        if samples_dir is not None:
+            samples_dir.mkdir(parents=True, exist_ok=True)
+            result.samples.to_parquet(samples_dir / f"{level.name}_T{t:g}_K{samples}.parquet")
+        done.append({"level": level.name,
+                     "position_variance_m2": list(level.uncertainties[0].position_variance),
+                     "observe_at_s": t, "samples": samples, "workers": workers,
+                     "keep_verified": keep_verified, **loop_figures(result), "wall_s": wall})
+        print(json.dumps(done[-1]), flush=True)
+        figures = {"mission": "specs/handover.stl", "cells": done, **machine()}
+        finish(out, merged(out, "levels", figures), Checks())
     return figures
 
 
@@ -236,6 +239,9 @@ def main() -> None:
                         help="level1: level 1 timed against plans from scratch; paper: "
                              "the table of the four levels x observation times; scratch: "
                              "only the --from-scratch plans of level1 (to run beside it)")
+    parser.add_argument("--cells", default=None, metavar="L:T,...",
+                        help="with --levels paper: the cells in this order (level 1-4 : "
+                             "T [s]) instead of every level at every --observe-at")
     parser.add_argument("--samples-dir", type=Path, default=None,
                         help="write each cell's samples.parquet here")
     parser.add_argument("--keep-verified", action="store_true",
@@ -249,7 +255,10 @@ def main() -> None:
         figures = run_scratch(arguments.plan, arguments.from_scratch, arguments.samples,
                               arguments.out)
     elif arguments.levels == "paper":
-        figures = run_table(arguments.plan, arguments.samples, times, arguments.workers,
+        cells = table_cells(times) if arguments.cells is None else [
+            (int(level), float(t)) for level, t in
+            (cell.split(":") for cell in arguments.cells.split(","))]
+        figures = run_table(arguments.plan, arguments.samples, cells, arguments.workers,
                             arguments.out, arguments.samples_dir, arguments.keep_verified)
     else:
         if len(times) != 1:

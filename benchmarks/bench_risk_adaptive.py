@@ -65,6 +65,9 @@ def loop_figures(result: RiskResult) -> dict[str, Any]:
         "replanned_count": int((rows["message"] != KEPT_MESSAGE).sum()),
         "replan_time_median_s": float(rows["replan_time"].median()),
         "replan_time_max_s": float(rows["replan_time"].max()),
+        "replan_cpu_s_total": float(rows["replan_cpu_time"].sum()),
+        "replan_cpu_s_median_of_replanned": float(
+            rows.loc[rows["message"] != KEPT_MESSAGE, "replan_cpu_time"].median()),
     }
 
 
@@ -128,8 +131,9 @@ def run(plan_dir: Path, samples: int = 500, from_scratch: int = 100, workers: in
     if from_scratch > 0:
         known["from_scratch"] = time_from_scratch(mission, poses, from_scratch)
     if "from_scratch" in known:
-        known["level1_vs_from_scratch"] = compared(adaptive_s, workers, replanned,
-                                                   known["from_scratch"])
+        known["level1_vs_from_scratch"] = compared(
+            adaptive_s, workers, replanned, known["from_scratch"],
+            float(rows["replan_cpu_time"].sum()))
     return finish(out, known, checks)
 
 
@@ -145,14 +149,15 @@ def logger(path: Path):
                 "success": replan.success, "cause": replan.diagnosis.cause,
                 "prefix_bound": replan.diagnosis.prefix_bound,
                 "milp_margin": replan.diagnosis.milp_margin, "message": replan.message,
-                "solve_time": replan.solve_time, "at_s": time.time()}) + "\n")
+                "solve_time": replan.solve_time, "cpu_time": replan.cpu_time,
+                "at_s": time.time()}) + "\n")
     return write
 
 
 def time_from_scratch(mission: Mission, poses: FramePose, count: int) -> dict[str, Any]:
     """``count`` plans made from scratch, one by one in this process, for the first poses
     of ``poses`` (the level-1 draw): their wall time [s]."""
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     verified = 0
     for k in range(min(count, poses.position.shape[0])):
         posed = dataclasses.replace(mission.compiled, poses={
@@ -160,19 +165,26 @@ def time_from_scratch(mission: Mission, poses: FramePose, count: int) -> dict[st
             "operator": FramePose(poses.position[k], poses.rotation[k])})
         verified += bool(plan_mission(posed).success)
         print(f"from scratch {k}: {time.perf_counter() - start:.1f} s so far", flush=True)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     count = min(count, poses.position.shape[0])
     return {"plans": count, "verified": verified, "wall_s": wall,
-            "per_plan_s": wall / count, "hundred_plans_s": 100 * wall / count, **machine()}
+            "per_plan_s": wall / count, "hundred_plans_s": 100 * wall / count,
+            "cpu_s": cpu, "cpu_per_plan_s": cpu / count, **machine()}
 
 
-def compared(adaptive_s: float, workers: int, replanned: int, scratch: dict[str, Any]
-             ) -> dict[str, float]:
-    """The closed-loop analysis' wall time against 100 plans from scratch, and the worker
-    time per re-planned pose against one plan from scratch."""
+def compared(adaptive_s: float, workers: int, replanned: int, scratch: dict[str, Any],
+             replan_cpu_s: float) -> dict[str, float]:
+    """The closed-loop analysis' wall time against 100 plans from scratch, the worker
+    time per re-planned pose against one plan from scratch, and the same two in CPU time
+    (the re-plans' CPU shared by the workers: what the wall clock would be on a machine
+    with a free core per worker)."""
     return {"ratio_adaptive_to_100_from_scratch": adaptive_s / scratch["hundred_plans_s"],
             "worker_s_per_replan_to_scratch_plan": adaptive_s * workers / max(1, replanned)
-            / scratch["per_plan_s"]}
+            / scratch["per_plan_s"],
+            "cpu_ratio_adaptive_to_100_from_scratch": replan_cpu_s / workers
+            / (100 * scratch["cpu_per_plan_s"]),
+            "cpu_per_replan_to_scratch_plan": replan_cpu_s / max(1, replanned)
+            / scratch["cpu_per_plan_s"]}
 
 
 def run_scratch(plan_dir: Path, count: int, samples: int = 500, out: Path = OUT) -> dict:
@@ -187,7 +199,7 @@ def run_scratch(plan_dir: Path, count: int, samples: int = 500, out: Path = OUT)
         level1 = known["level1"]
         known["level1_vs_from_scratch"] = compared(
             level1["adaptive_wall_s"], level1["workers"], level1["replanned_count"],
-            known["from_scratch"])
+            known["from_scratch"], level1["replan_cpu_s_total"])
     return finish(out, known, Checks())
 
 

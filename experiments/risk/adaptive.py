@@ -100,7 +100,8 @@ def analyse_adaptive_risk(
                  "prefix_bound": [r.diagnosis.prefix_bound for r in replans],
                  "milp_margin": [r.diagnosis.milp_margin for r in replans],
                  "milp_optimal": [r.diagnosis.milp_optimal for r in replans],
-                 "replan_time": [r.solve_time for r in replans]}
+                 "replan_time": [r.solve_time for r in replans],
+                 "replan_cpu_time": [r.cpu_time for r in replans]}
         for i, axis in enumerate("xyz"):
             table[f"{frame}_{axis}"] = pose.position[:, i]
         for i, angle in enumerate(("roll", "pitch", "yaw")):

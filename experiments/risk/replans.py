@@ -8,6 +8,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing
 import os
+import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -29,7 +30,9 @@ WORKER_PRELOAD = ("stlmission.experiments.risk.replans",)
 class PoseReplan:
     """One sample's re-plan: closed-loop robustness (exact, against the sampled pose),
     whether it verified at kappa, why it violates (`causes.Diagnosis`), the planner's
-    message, its solve time [s] and trajectory."""
+    message, its solve time [s], trajectory, and the CPU time [s] of the whole re-plan
+    and diagnosis in its process (every thread; a measure the machine's load does not
+    inflate, unlike the wall clock)."""
 
     sample: int
     robustness: float
@@ -38,6 +41,7 @@ class PoseReplan:
     message: str
     solve_time: float
     trajectory: pd.DataFrame
+    cpu_time: float = 0.0
 
 
 # This process's re-planner (built once per worker by `_start_worker`).
@@ -50,6 +54,7 @@ def _start_worker(request: ReplanRequest) -> None:
 
 def _replan_one(task: tuple[int, np.ndarray, np.ndarray]) -> PoseReplan:
     sample, position, rotation = task
+    started = time.process_time()
     pose = FramePose(np.asarray(position, float), np.asarray(rotation, float))
     replanner = _REPLANNER[0]
     frames = {replanner.request.frame: pose}
@@ -58,7 +63,8 @@ def _replan_one(task: tuple[int, np.ndarray, np.ndarray]) -> PoseReplan:
     diagnosis = diagnose(replanner.mission, float(plan.robustness), frames, replanner.prefix,
                          replanner.planner_options, bound)
     return PoseReplan(sample, float(plan.robustness), bool(plan.success), diagnosis,
-                      str(plan.message), float(plan.solve_time), plan.trajectory)
+                      str(plan.message), float(plan.solve_time), plan.trajectory,
+                      time.process_time() - started)
 
 
 KEPT_MESSAGE = "kept: the plan verifies at kappa in this pose"

@@ -113,9 +113,8 @@ class PoseReplanner:
         """The re-plan for ``pose``, warm from the nominal plan (never from the previous
         re-plan: the result does not depend on the order): at kappa, else the better of
         that and one with the floor relaxed (warm from the first); verified exactly
-        against ``pose``. ``bound``:
-        a sound upper bound of any continuation's robustness; below kappa, the solve at
-        kappa is skipped (it cannot succeed)."""
+        against ``pose``. ``bound``: a sound upper bound of any continuation's
+        robustness; below kappa, the solve at kappa is skipped (it cannot succeed)."""
         frames = {self.request.frame: pose}
         plan = None
         if bound >= self.kappa:

@@ -24,7 +24,7 @@ from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.experiments.risk.adaptive import analyse_adaptive_risk
 from stlmission.experiments.risk.analysis import RiskResult
 from stlmission.experiments.risk.causes import CAUSES
-from stlmission.experiments.risk.replans import KEPT_MESSAGE, PoseReplan
+from stlmission.experiments.risk.replans import HOPELESS_MESSAGE, KEPT_MESSAGE, PoseReplan
 from stlmission.experiments.risk.sampling import RiskLevel, paper_levels, sample_frame_poses
 from stlmission.mission import Mission, load_mission
 
@@ -62,12 +62,13 @@ def loop_figures(result: RiskResult) -> dict[str, Any]:
         "cause_count": {name: int((rows["cause"] == name).sum()) for name in CAUSES},
         "closed_success_at_kappa": float(rows["success"].mean()),
         "kept_count": int((rows["message"] == KEPT_MESSAGE).sum()),
-        "replanned_count": int((rows["message"] != KEPT_MESSAGE).sum()),
+        "hopeless_kept_count": int(rows["message"].str.startswith(HOPELESS_MESSAGE).sum()),
+        "replanned_count": int((~rows["message"].str.startswith("kept:")).sum()),
         "replan_time_median_s": float(rows["replan_time"].median()),
         "replan_time_max_s": float(rows["replan_time"].max()),
         "replan_cpu_s_total": float(rows["replan_cpu_time"].sum()),
         "replan_cpu_s_median_of_replanned": float(
-            rows.loc[rows["message"] != KEPT_MESSAGE, "replan_cpu_time"].median()),
+            rows.loc[~rows["message"].str.startswith("kept:"), "replan_cpu_time"].median()),
     }
 
 
@@ -113,7 +114,7 @@ def run(plan_dir: Path, samples: int = 500, from_scratch: int = 100, workers: in
     checks = Checks()
     checks.require("same_poses_in_both_loops", bool(np.allclose(
         rows["operator_x"], poses.position[:, 0])), "the loops were scored on other poses")
-    replanned = int((rows["message"] != KEPT_MESSAGE).sum())
+    replanned = int((~rows["message"].str.startswith("kept:")).sum())
     figures = {
         "mission": "specs/handover.stl",
         "level": level.name,

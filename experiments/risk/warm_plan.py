@@ -130,7 +130,18 @@ class PoseReplanner:
         best = relaxed if plan is None or relaxed.robustness > plan.robustness else plan
         why = (f"no continuation of the fixed samples reaches kappa (bound {bound:.4f})"
                if plan is None else plan.message)
+        rescue = ""
+        if best.robustness <= 0.0 < bound < math.inf:
+            # the relaxed solve is one round from the warm plan's choices; a positive
+            # floor under the bound makes the planner re-take them from the point-mass
+            # MILP when they miss it (a worker next to the start: fell_short otherwise)
+            floor = 0.5 * min(bound, self.kappa)
+            second = self.problem.solve(frames=frames, prefix=self.fixed, kappa=floor,
+                                        energy_weight=self.energy_weight, warm=self.warm)
+            rescue = f"; at floor {floor:.4f}: {second.robustness:.4f} ({second.message})"
+            best = second if second.robustness > best.robustness else best
         return dataclasses.replace(
             best, success=False,
             message=f"kappa {self.kappa:g} not reached ({why}); best re-plan "
-                    f"{best.robustness:.4f} with the floor relaxed ({relaxed.message})")
+                    f"{best.robustness:.4f} with the floor relaxed ({relaxed.message})"
+                    f"{rescue}")

@@ -74,7 +74,7 @@ def folder_plan(summary: pd.Series, trajectory: pd.DataFrame) -> Plan:
 # does not depend on how loaded the machine is (a verified re-plan takes 20-100); the
 # wall-clock limit only guards against an NLP whose linear solver stalls for minutes.
 REPLAN_MAX_ITER = 200
-REPLAN_WALL_TIME = 300.0  # [s]
+REPLAN_WALL_TIME = 1200.0  # [s]
 # [s] HiGHS's limit for the MILP that re-takes the choices: the same reason
 REPLAN_MILP_TIME_LIMIT = 30.0
 

@@ -138,10 +138,10 @@ class PoseReplanner:
             floor = 0.5 * min(bound, self.kappa)
             second = self.problem.solve(frames=frames, prefix=self.fixed, kappa=floor,
                                         energy_weight=self.energy_weight, warm=self.warm)
-            rescue = f"; at floor {floor:.4f}: {second.robustness:.4f} ({second.message})"
+            rescue = f"; at the floor {floor:.4f}: {second.robustness:.4f} ({second.message})"
             best = second if second.robustness > best.robustness else best
         return dataclasses.replace(
             best, success=False,
             message=f"kappa {self.kappa:g} not reached ({why}); best re-plan "
-                    f"{best.robustness:.4f} with the floor relaxed ({relaxed.message})"
-                    f"{rescue}")
+                    f"{best.robustness:.4f}; with the floor relaxed {relaxed.robustness:.4f} "
+                    f"({relaxed.message}){rescue}")

@@ -115,9 +115,10 @@ def test_closed_loop_end_to_end(nominal, mission):
     kwargs = {"levels": [level], "samples": 4, "seed": 7, "plan_id": "nominal"}
     one, replans = analyse_adaptive_risk(mission, trajectory, summary, workers=1, **kwargs)
     two, _ = analyse_adaptive_risk(mission, trajectory, summary, workers=2, **kwargs)
-    # every value but the solve time, which is a measurement
-    pd.testing.assert_frame_equal(one.samples.drop(columns="replan_time"),
-                                  two.samples.drop(columns="replan_time"))
+    # every value but the solve and CPU times, which are measurements
+    measured = ["replan_time", "replan_cpu_time"]
+    pd.testing.assert_frame_equal(one.samples.drop(columns=measured),
+                                  two.samples.drop(columns=measured))
     pd.testing.assert_frame_equal(one.table, two.table)
 
     samples = one.samples

@@ -6,16 +6,17 @@ once, with results that do not depend on their number."""
 from __future__ import annotations
 
 import concurrent.futures as cf
-import math
 import multiprocessing
 import os
-from collections.abc import Iterator, Sequence
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.planning.planner import KAPPA_TOLERANCE
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.experiments.risk.causes import Diagnosis, continuation_bound, diagnose
 from stlmission.experiments.risk.warm_plan import PoseReplanner, ReplanRequest
@@ -29,7 +30,9 @@ WORKER_PRELOAD = ("stlmission.experiments.risk.replans",)
 class PoseReplan:
     """One sample's re-plan: closed-loop robustness (exact, against the sampled pose),
     whether it verified at kappa, why it violates (`causes.Diagnosis`), the planner's
-    message, its solve time [s] and trajectory."""
+    message, its solve time [s], trajectory, and the CPU time [s] of the whole re-plan
+    and diagnosis in its process (every thread; a measure the machine's load does not
+    inflate, unlike the wall clock)."""
 
     sample: int
     robustness: float
@@ -38,6 +41,7 @@ class PoseReplan:
     message: str
     solve_time: float
     trajectory: pd.DataFrame
+    cpu_time: float = 0.0
 
 
 # This process's re-planner (built once per worker by `_start_worker`).
@@ -50,6 +54,7 @@ def _start_worker(request: ReplanRequest) -> None:
 
 def _replan_one(task: tuple[int, np.ndarray, np.ndarray]) -> PoseReplan:
     sample, position, rotation = task
+    started = time.process_time()
     pose = FramePose(np.asarray(position, float), np.asarray(rotation, float))
     replanner = _REPLANNER[0]
     frames = {replanner.request.frame: pose}
@@ -58,29 +63,71 @@ def _replan_one(task: tuple[int, np.ndarray, np.ndarray]) -> PoseReplan:
     diagnosis = diagnose(replanner.mission, float(plan.robustness), frames, replanner.prefix,
                          replanner.planner_options, bound)
     return PoseReplan(sample, float(plan.robustness), bool(plan.success), diagnosis,
-                      str(plan.message), float(plan.solve_time), plan.trajectory)
+                      str(plan.message), float(plan.solve_time), plan.trajectory,
+                      time.process_time() - started)
+
+
+KEPT_MESSAGE = "kept: the plan verifies at kappa in this pose"
+HOPELESS_MESSAGE = ("kept: no continuation of the fixed samples satisfies the mission in "
+                    "this pose")
+
+
+def kept_plan(sample: int, robustness: float, bound: float, kappa: float,
+              trajectory: pd.DataFrame) -> PoseReplan:
+    """The plan itself for a pose where nothing is re-planned: its exact ``robustness``
+    there already reaches ``kappa``, or ``bound`` (the continuation bound of its fixed
+    samples there) is <= 0, so no re-plan could satisfy the mission (start_violates)."""
+    if robustness >= kappa - KAPPA_TOLERANCE:
+        return PoseReplan(sample, float(robustness), True, Diagnosis("", float(bound)),
+                          KEPT_MESSAGE, 0.0, trajectory)
+    if bound > 0.0:
+        raise ValueError(f"sample {sample}: a plan below kappa with a satisfiable "
+                         f"continuation (bound {bound:.4f}) is re-planned, not kept")
+    return PoseReplan(sample, float(robustness), False,
+                      Diagnosis("start_violates", float(bound)),
+                      f"{HOPELESS_MESSAGE} (bound {bound:.4f})", 0.0, trajectory)
 
 
 def replan_poses(request: ReplanRequest, poses: FramePose, workers: int = 2,
-                 progress: bool = False, mission: CompiledMission | None = None
-                 ) -> list[PoseReplan]:
+                 progress: bool = False, mission: CompiledMission | None = None,
+                 kept: Mapping[int, PoseReplan] | None = None,
+                 on_replan: Callable[[PoseReplan], None] | None = None) -> list[PoseReplan]:
     """Re-plan for each of the K poses of ``request.frame`` (position (K, 3) [m],
     rotation (K, 3, 3), frame to world) on ``workers`` processes (1: in this process,
-    with ``mission`` if given instead of loading the request's); in sample order."""
-    tasks = [(k, poses.position[k], poses.rotation[k]) for k in range(poses.position.shape[0])]
+    with ``mission`` if given instead of loading the request's), except the samples in
+    ``kept`` (sample -> its `kept_plan`); in sample order. ``on_replan`` is called with
+    each result as it comes (the kept ones first), e.g. to log a long run's progress."""
+    kept = dict(kept or {})
+    for replan in kept.values():
+        if on_replan is not None:
+            on_replan(replan)
+    tasks = [(k, poses.position[k], poses.rotation[k]) for k in range(poses.position.shape[0])
+             if k not in kept]
+    replanned = _replanned(request, tasks, workers, progress, mission) if tasks else iter(())
+    results = []
+    for replan in replanned:
+        if on_replan is not None:
+            on_replan(replan)
+        results.append(replan)
+    return sorted([*results, *kept.values()], key=lambda r: r.sample)
+
+
+def _replanned(request: ReplanRequest, tasks: list[tuple[int, np.ndarray, np.ndarray]],
+               workers: int, progress: bool, mission: CompiledMission | None
+               ) -> Iterator[PoseReplan]:
     if workers <= 1:
         _REPLANNER[:] = [PoseReplanner(request, mission)]
-        return list(_tracked(map(_replan_one, tasks), len(tasks), progress))
+        yield from _tracked(map(_replan_one, tasks), len(tasks), progress)
+        return
     for name in _THREAD_VARIABLES:
         os.environ.setdefault(name, "1")
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(list(WORKER_PRELOAD))
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=context,
                                 initializer=_start_worker, initargs=(request,)) as pool:
-        # small chunks keep both workers busy to the end; order is kept by map
-        chunk = max(1, min(4, math.ceil(len(tasks) / (4 * workers))))
-        return list(_tracked(pool.map(_replan_one, tasks, chunksize=chunk), len(tasks),
-                             progress))
+        # one pose per task: a re-plan takes seconds to minutes, so sending a pose costs
+        # nothing beside it, and no worker waits at the end behind a chunk of slow poses
+        yield from _tracked(pool.map(_replan_one, tasks, chunksize=1), len(tasks), progress)
 
 
 def _tracked(results: Iterator[PoseReplan], total: int, progress: bool

@@ -59,6 +59,7 @@ def test_observation_steps(observe_at, steps):
 @pytest.mark.parametrize("extra", [
     ["--observe-at", "2"],
     ["--workers", "2"],
+    ["--keep-verified"],
     ["--adaptive", "--observe-at", "17"],
     ["--adaptive", "--observe-at", "-1"],
     ["--adaptive", "--observe-at", "nan"],
@@ -114,9 +115,10 @@ def test_closed_loop_end_to_end(nominal, mission):
     kwargs = {"levels": [level], "samples": 4, "seed": 7, "plan_id": "nominal"}
     one, replans = analyse_adaptive_risk(mission, trajectory, summary, workers=1, **kwargs)
     two, _ = analyse_adaptive_risk(mission, trajectory, summary, workers=2, **kwargs)
-    # every value but the solve time, which is a measurement
-    pd.testing.assert_frame_equal(one.samples.drop(columns="replan_time"),
-                                  two.samples.drop(columns="replan_time"))
+    # every value but the solve and CPU times, which are measurements
+    measured = ["replan_time", "replan_cpu_time"]
+    pd.testing.assert_frame_equal(one.samples.drop(columns=measured),
+                                  two.samples.drop(columns=measured))
     pd.testing.assert_frame_equal(one.table, two.table)
 
     samples = one.samples
@@ -177,3 +179,44 @@ def test_replan_for_a_pose_with_the_start_behind_the_worker(nominal, mission):
     assert mission_robustness(mission.compiled, replan.trajectory,
                               frames={"operator": pose}) == pytest.approx(replan.robustness)
     assert "not reached" in replan.message
+
+
+@pytest.mark.slow
+def test_keep_verified_keeps_the_plan_where_it_reaches_kappa(nominal, mission):
+    """Seed 7, K = 4: the plan reaches kappa in one pose only. That pose keeps the plan
+    (its closed-loop robustness is its open-loop one, nothing solved, its saved trajectory
+    is the plan's); the other poses are re-planned and scored like any other."""
+    from stlmission.experiments.risk.replans import KEPT_MESSAGE
+
+    trajectory = pd.read_parquet(nominal / "trajectory.parquet")
+    summary = pd.read_parquet(nominal / "plan.parquet").iloc[0]
+    result, replans = analyse_adaptive_risk(mission, trajectory, summary, [_level(mission)],
+                                            4, seed=7, workers=1, keep_verified=True)
+    samples = result.samples
+    kept = (samples["robustness"] >= summary["kappa"]).to_numpy()
+    assert kept.sum() == 1  # the case this test is about: one kept, three re-planned
+    (row,) = [row for _, row in samples[kept].iterrows()]
+    assert row["closed_robustness"] == row["robustness"]
+    assert row["success"] and row["cause"] == "" and row["replan_time"] == 0.0
+    assert row["message"] == KEPT_MESSAGE
+    saved = replans[replans["sample"] == row["sample"]].drop(columns=["level", "sample"])
+    pd.testing.assert_frame_equal(saved.reset_index(drop=True), trajectory)
+    assert (samples.loc[~kept, "message"] != KEPT_MESSAGE).all()
+    assert (samples.loc[~kept, "replan_time"] > 0.0).all()
+    assert set(result.table["keep_verified"]) == {True}
+
+
+def test_a_kept_plan_is_verified_or_hopeless(trajectory):
+    """--keep-verified keeps the plan where it reaches kappa (no cause) or where no
+    continuation can satisfy the mission (start_violates); any other pose is re-planned."""
+    from stlmission.experiments.risk.replans import KEPT_MESSAGE, kept_plan
+
+    verified = kept_plan(3, 0.25, 0.6, 0.2, trajectory)
+    assert (verified.success, verified.diagnosis.cause, verified.message) == (
+        True, "", KEPT_MESSAGE)
+    assert verified.robustness == 0.25 and verified.solve_time == 0.0
+    hopeless = kept_plan(4, -0.3, -0.1, 0.2, trajectory)
+    assert (hopeless.success, hopeless.diagnosis.cause) == (False, "start_violates")
+    assert hopeless.robustness == -0.3 and hopeless.diagnosis.prefix_bound == -0.1
+    with pytest.raises(ValueError, match="sample 5: a plan below kappa"):
+        kept_plan(5, 0.1, 0.4, 0.2, trajectory)

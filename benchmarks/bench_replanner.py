@@ -22,7 +22,7 @@ from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.vehicles.multirotor import Vehicle
 from stlmission.mission import Mission, load_mission
 from stlmission.runtime.config import RuntimeConfig, load_runtime_config
-from stlmission.runtime.disturbances import random_gusts, random_worker
+from stlmission.runtime.disturbance_families import random_gusts, random_worker
 from stlmission.runtime.monitor import CriticalSet
 from stlmission.runtime.reference import Trajectory
 from stlmission.runtime.replanner import RecoveryProblem

@@ -26,7 +26,7 @@ from stlmission.compiler.toml_schema import (
     read_toml,
     rules,
 )
-from stlmission.runtime.disturbances import FAMILIES
+from stlmission.runtime.disturbance_families import FAMILIES
 from stlmission.runtime.envelope import EnvelopeConfig
 
 __all__ = [
@@ -210,7 +210,8 @@ SECTIONS: dict[str, type] = {
     "envelope": EnvelopeConfig,
     "worker": WorkerConfig,
 }
-# the random families' range tables, e.g. [random_gusts] (names from `disturbances.FAMILIES`)
+# the random families' range tables, e.g. [random_gusts] (names from
+# `disturbance_families.FAMILIES`)
 RANDOM_TABLES = {f"random_{family.ranges}": family.ranges for family in FAMILIES.values()}
 RANDOM_KEYS = {family.ranges: family.keys for family in FAMILIES.values()}
 SOLVERS = ("sqpmethod", "fatrop", "ipopt")

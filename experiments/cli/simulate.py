@@ -13,12 +13,12 @@ from stlmission.experiments.trajectory_grid import read_mission_trajectory
 from stlmission.experiments.trajectory_io import write_table_atomic
 from stlmission.mission import load_mission
 from stlmission.runtime.config import RuntimeConfigError, load_runtime_config
+from stlmission.runtime.disturbance_families import random_gusts
 from stlmission.runtime.disturbances import (
     DisturbanceError,
     Disturbances,
     disturbances_from_table,
     load_disturbances,
-    random_gusts,
 )
 from stlmission.runtime.simulate import simulate, summary_json
 

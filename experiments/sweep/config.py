@@ -37,7 +37,7 @@ from stlmission.experiments.sweep.cells import (
     iter_cells,
 )
 from stlmission.experiments.sweep.keys import KeyLocator, SweepConfigError, position_of
-from stlmission.runtime.disturbances import FAMILIES
+from stlmission.runtime.disturbance_families import FAMILIES
 
 __all__ = [
     "Cell",

@@ -179,12 +179,13 @@ class Stages:
     # -- flights ------------------------------------------------------------------------
     def disturbances(self, mission: Mission, flight: FlightSpec, seed: int) -> Any:
         """The disturbances of one flight: a scenario file read by the runtime, or one
-        draw (seeded by ``seed``) of a random family (`runtime.disturbances.FAMILIES`)."""
-        from stlmission.runtime import disturbances as module
+        draw (seeded by ``seed``) of a random family (`disturbance_families.FAMILIES`)."""
+        from stlmission.runtime.disturbance_families import random_family
+        from stlmission.runtime.disturbances import load_disturbances
 
         if flight.scenario is not None:
-            return module.load_disturbances(Path(flight.scenario))
-        return module.random_family(flight.family, seed, mission.ir.rotor_count)
+            return load_disturbances(Path(flight.scenario))
+        return random_family(flight.family, seed, mission.ir.rotor_count)
 
     def runtime_config(self, settings: FlightSettings) -> Any:
         """The simulator's config: the settings' file (or the runtime's default) with

@@ -31,7 +31,7 @@ from stlmission.experiments.sweep.executors import DaskExecutor, ProcessPoolExec
 from stlmission.experiments.sweep.report import write_report
 from stlmission.experiments.sweep.run import run_sweep
 from stlmission.mission import load_mission
-from stlmission.runtime.disturbances import FAMILIES
+from stlmission.runtime.disturbance_families import FAMILIES
 from tests.support.paths import ROOT
 
 MISSION = ROOT / "specs" / "handover.stl"

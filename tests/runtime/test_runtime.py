@@ -15,13 +15,12 @@ from stlmission.compiler.vehicles.multirotor import load_vehicle
 from stlmission.mission import load_mission
 from stlmission.runtime.config import RuntimeConfigError, load_runtime_config
 from stlmission.runtime.controller import TrackingController, tilted_attitude
+from stlmission.runtime.disturbance_families import random_gusts, random_worker
 from stlmission.runtime.disturbances import (
     DisturbanceError,
     Disturbances,
     Gust,
     load_disturbances,
-    random_gusts,
-    random_worker,
 )
 from stlmission.runtime.monitor import CriticalSet
 from stlmission.runtime.plant import Plant, from_paper_state, rotation_from_euler
@@ -325,7 +324,7 @@ def test_packaged_defaults_are_the_file_the_readme_names():
 
 
 def test_random_tables_are_the_families():
-    from stlmission.runtime.disturbances import FAMILIES, random_family
+    from stlmission.runtime.disturbance_families import FAMILIES, random_family
 
     assert set(load_runtime_config().random) == {f.ranges for f in FAMILIES.values()}
     assert random_family("gust", 3, 6).gusts == random_gusts(3).gusts

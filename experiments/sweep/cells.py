@@ -192,8 +192,20 @@ def _product(axes: Sequence[tuple[tuple[str, ...], Sequence[tuple[Any, ...]]]]
         yield tuple(pairs)
 
 
-def _file_hash(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+def _mission_hash(path: Path) -> str:
+    """What a finished cell was made from: the mission file's bytes and the mission's
+    content hash (its includes and its vehicle's physical description), so editing an
+    included file or the vehicle file makes its cells run again. A mission that does not
+    compile is hashed by its bytes alone (its cells fail and say why)."""
+    from stlmission.compiler.language.errors import MissionError
+    from stlmission.mission import load_mission
+
+    text = path.read_bytes()
+    try:
+        compiled = load_mission(path).content_hash
+    except (MissionError, ValueError, OSError):
+        compiled = ""
+    return hashlib.sha256(text + compiled.encode()).hexdigest()[:16]
 
 
 def count_cells(config: SweepConfig) -> int:
@@ -227,7 +239,7 @@ def iter_cells(config: SweepConfig, output: Path | None = None) -> Iterator[Cell
     index = 0
     for chosen in passes:
         for mission in config.missions:
-            mission_hash = _file_hash(mission)
+            mission_hash = _mission_hash(mission)
             for params in _product(config.param_axes):
                 for options in _product(plan_axes):
                     for seed in config.seeds:

@@ -32,7 +32,7 @@ from stlmission.experiments.sweep.report import write_report
 from stlmission.experiments.sweep.run import run_sweep
 from stlmission.mission import load_mission
 from stlmission.runtime.disturbance_families import FAMILIES
-from tests.support.paths import ROOT
+from tests.support.paths import ROOT, SPECS
 
 MISSION = ROOT / "specs" / "handover.stl"
 STANDINS = ROOT / "tests" / "support" / "sweep_standins.py"
@@ -110,6 +110,25 @@ def test_cell_ids_ignore_unrelated_config_changes(tmp_path: Path) -> None:
     second = expand_cells(load_sweep_config(write_config(
         tmp_path, name="a", params='approach = ["left", "front", "above"]')))
     assert {c.cell_id for c in first} < {c.cell_id for c in second}
+
+
+def test_editing_the_vehicle_file_makes_the_cells_run_again(tmp_path: Path) -> None:
+    # a finished cell is skipped on resume by its id: an edited vehicle must not be
+    # mistaken for the one the cell was flown with
+    mission_dir = tmp_path / "m"
+    (mission_dir / "vehicles").mkdir(parents=True)
+    shipped = (SPECS / "vehicles" / "tilted_hexarotor.toml").read_text()
+    (mission_dir / "vehicles" / "tilted_hexarotor.toml").write_text(shipped)
+    mission = mission_dir / "handover.stl"
+    mission.write_text((SPECS / "handover.stl").read_text())
+    config = tmp_path / "c.toml"
+    config.write_text(f'[sweep]\nname = "c"\nmissions = ["{mission}"]\n')
+    before = [c.cell_id for c in expand_cells(load_sweep_config(config))]
+    assert before == [c.cell_id for c in expand_cells(load_sweep_config(config))]
+    (mission_dir / "vehicles" / "tilted_hexarotor.toml").write_text(
+        shipped.replace("mass = 2.25 ", "mass = 2.5 "))
+    after = [c.cell_id for c in expand_cells(load_sweep_config(config))]
+    assert len(after) == len(before) and not set(after) & set(before)
 
 
 @pytest.mark.parametrize(("body", "line", "key", "words"), [

@@ -7,29 +7,13 @@ import json
 import math
 
 import numpy as np
-import pandas as pd
 import pytest
-from scipy.ndimage import gaussian_filter1d
 
 from stlmission.compiler.vehicles.dynamics import hover_state
-from stlmission.mission import load_mission
 from stlmission.runtime.config import load_runtime_config
 from stlmission.runtime.disturbances import DisturbanceError, Disturbances, Gust, Impulse, Wind
 from stlmission.runtime.envelope import Envelope
-from stlmission.runtime.simulate import record_reference, simulate, summary_json
-from tests.support.paths import SPECS
-
-
-@pytest.fixture(scope="module")
-def mission():
-    return load_mission(SPECS / "handover.stl")
-
-
-@pytest.fixture(scope="module")
-def reference(mission):
-    table = pd.read_csv(SPECS / "examples" / "handover_trajectory.csv")
-    table["yaw"] = gaussian_filter1d(np.unwrap(table["yaw"]), 5, mode="nearest")
-    return record_reference(mission.compiled, table)
+from stlmission.runtime.simulate import simulate, summary_json
 
 
 @pytest.fixture(scope="module")

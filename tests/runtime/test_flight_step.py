@@ -9,14 +9,11 @@ import json
 import math
 
 import numpy as np
-import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.ndimage import gaussian_filter1d
 
 from stlmission.compiler.vehicles.multirotor import hover_forces
-from stlmission.mission import load_mission
 from stlmission.runtime.config import RuntimeConfigError, load_runtime_config
 from stlmission.runtime.controller import TrackingController
 from stlmission.runtime.disturbances import (
@@ -34,7 +31,6 @@ from stlmission.runtime.plant import Plant, from_paper_state
 from stlmission.runtime.reference import Reference, Segment, Trajectory
 from stlmission.runtime.replanner import RecoveryProblem, RecoveryResult
 from stlmission.runtime.simulate import (
-    record_reference,
     recovery_problem,
     simulate,
     summary_json,
@@ -45,25 +41,8 @@ DISTURBANCE_FILES = sorted((SPECS / "disturbances").glob("*.toml"))
 
 
 @pytest.fixture(scope="module")
-def mission():
-    return load_mission(SPECS / "handover.stl")
-
-
-@pytest.fixture(scope="module")
-def config():
-    return load_runtime_config()
-
-
-@pytest.fixture(scope="module")
 def python_config(config):
     return config.replace(plant={"backend": "python"})
-
-
-@pytest.fixture(scope="module")
-def reference(mission):
-    table = pd.read_csv(SPECS / "examples" / "handover_trajectory.csv")
-    table["yaw"] = gaussian_filter1d(np.unwrap(table["yaw"]), 5, mode="nearest")
-    return record_reference(mission.compiled, table)
 
 
 class OnTime:

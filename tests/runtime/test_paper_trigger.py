@@ -9,7 +9,6 @@ import pandas as pd
 import pytest
 
 from stlmission.compiler.vehicles.dynamics import hover_state
-from stlmission.mission import load_mission
 from stlmission.runtime.config import load_runtime_config
 from stlmission.runtime.disturbances import Gust, load_disturbances
 from stlmission.runtime.reference import trajectory_table
@@ -19,11 +18,6 @@ from tests.support.paths import ROOT
 SPECS = ROOT / "specs"
 PAPER_GUST = SPECS / "disturbances" / "paper_trigger_gust.toml"
 START = np.array([-1.8, 0.0, 1.0])  # [m] the handover's start, behind the worker
-
-
-@pytest.fixture(scope="module")
-def mission():
-    return load_mission(SPECS / "handover.stl")
 
 
 @pytest.fixture(scope="module")

@@ -6,13 +6,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
-from scipy.ndimage import gaussian_filter1d
 
 from stlmission.compiler.vehicles.dynamics import hover_state
 from stlmission.compiler.vehicles.multirotor import load_vehicle
-from stlmission.mission import load_mission
 from stlmission.runtime.config import RuntimeConfigError, load_runtime_config
 from stlmission.runtime.controller import TrackingController, tilted_attitude
 from stlmission.runtime.disturbance_families import random_gusts, random_worker
@@ -26,29 +23,10 @@ from stlmission.runtime.monitor import CriticalSet
 from stlmission.runtime.plant import Plant, from_paper_state, rotation_from_euler
 from stlmission.runtime.reference import Trajectory
 from stlmission.runtime.replanner import RecoveryProblem
-from stlmission.runtime.simulate import record_reference, recovery_problem, simulate
+from stlmission.runtime.simulate import recovery_problem, simulate
 from tests.support.paths import ROOT
 
 SPECS = ROOT / "specs"
-
-
-@pytest.fixture(scope="module")
-def mission():
-    return load_mission(SPECS / "handover.stl")
-
-
-@pytest.fixture(scope="module")
-def config():
-    return load_runtime_config()
-
-
-@pytest.fixture(scope="module")
-def reference(mission, config):
-    """A dynamically consistent stand-in for a plan: the example path (yaw smoothed)
-    flown by the controller on the plant and recorded."""
-    table = pd.read_csv(SPECS / "examples" / "handover_trajectory.csv")
-    table["yaw"] = gaussian_filter1d(np.unwrap(table["yaw"]), 5, mode="nearest")
-    return record_reference(mission.compiled, table, config)
 
 
 @pytest.fixture(scope="module")

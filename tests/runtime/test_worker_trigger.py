@@ -7,33 +7,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pandas as pd
 import pytest
-from scipy.ndimage import gaussian_filter1d
 
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.compiler.semantics.trajectory import mission_robustness
-from stlmission.mission import load_mission
 from stlmission.runtime.config import load_runtime_config
 from stlmission.runtime.disturbances import Disturbances, WorkerMove, load_disturbances
 from stlmission.runtime.mission_replanner import MissionReplan
-from stlmission.runtime.simulate import record_reference, simulate
+from stlmission.runtime.simulate import simulate
 from stlmission.runtime.worker_trigger import WorkerTrigger, pose_difference
 from tests.support.paths import SPECS
 
 ORIGIN = FramePose(np.zeros(3), np.eye(3))
-
-
-@pytest.fixture(scope="module")
-def mission():
-    return load_mission(SPECS / "handover.stl")
-
-
-@pytest.fixture(scope="module")
-def reference(mission):
-    table = pd.read_csv(SPECS / "examples" / "handover_trajectory.csv")
-    table["yaw"] = gaussian_filter1d(np.unwrap(table["yaw"]), 5, mode="nearest")
-    return record_reference(mission.compiled, table)
 
 
 def _pose(x: float, y: float, yaw: float = 0.0) -> FramePose:

@@ -159,12 +159,12 @@ def load_articulated_vehicle(path: str | Path) -> ArticulatedVehicle:
     from stlmission.compiler.toml_schema import read_toml, reject_unknown_keys
     from stlmission.compiler.vehicles.files import (  # files builds on multirotor, as this
         URDF_TOP_LEVEL_KEYS,
+        read_urdf,
         reject_rotor_keys,
         rotor_constants,
         rotor_spin,
         rotor_table_list,
         unit_axis,
-        urdf_path,
     )
     from stlmission.compiler.vehicles.urdf import URDF_ROTOR_KEYS, load_model
 
@@ -172,12 +172,7 @@ def load_articulated_vehicle(path: str | Path) -> ArticulatedVehicle:
     table = read_toml(path, VehicleError, "vehicle file")
     reject_unknown_keys(table, URDF_TOP_LEVEL_KEYS, f"{source}:", VehicleError, separator=" ")
     gravity, force_min, force_max, c_f, c_tau = rotor_constants(table, source)
-    urdf = Path(urdf_path(table, source))
-    try:
-        content = urdf.read_bytes()
-    except OSError as error:
-        raise VehicleError(f"{source}: urdf: cannot read {urdf} "
-                           f"({error.strerror or error})") from None
+    urdf, content = read_urdf(table, source)
     model = load_model(content, gravity, f"{source}: urdf: {urdf}", rigid=False)
     joints = tuple(_joint(model, index, source, urdf) for index in range(2, model.njoints))
 

@@ -38,6 +38,7 @@ __all__ = [
     "rotor_spin",
     "rotor_table_list",
     "unit_axis",
+    "read_urdf",
     "urdf_path",
     "vehicle_from_table",
 ]
@@ -211,17 +212,23 @@ def urdf_path(table: Mapping[str, Any], source: str) -> str:
     return str((Path(source).parent / urdf).resolve())
 
 
+def read_urdf(table: Mapping[str, Any], source: str) -> tuple[Path, bytes]:
+    """The URDF a vehicle file names (resolved) and its bytes; VehicleError naming the
+    vehicle file when it cannot be read."""
+    path = Path(urdf_path(table, source))
+    try:
+        return path, path.read_bytes()
+    except OSError as error:
+        raise VehicleError(f"{source}: urdf: cannot read {path} "
+                           f"({error.strerror or error})") from None
+
+
 def _urdf_body(table: Mapping[str, Any], rotor_tables: list[Any], source: str
                ) -> tuple[float, Matrix3, tuple[Rotor, ...], BodyFrames]:
     """Mass, inertia about the CoM, rotors and frames from the URDF (`urdf`)."""
     from stlmission.compiler.vehicles.urdf import read_rigid_body  # Pinocchio: URDFs only
 
-    path = Path(urdf_path(table, source))
-    try:
-        content = path.read_bytes()
-    except OSError as error:
-        raise VehicleError(f"{source}: urdf: cannot read {path} "
-                           f"({error.strerror or error})") from None
+    path, content = read_urdf(table, source)
     body = read_rigid_body(table, rotor_tables, source, path, content)
     inertia = _inertia([list(row) for row in body.inertia], source,
                        f"urdf: {path}: the links' inertia about the CoM")

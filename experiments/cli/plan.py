@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import tempfile
 from pathlib import Path
 
 from stlmission.compiler.planning.options import PlannerOptions
 from stlmission.experiments.cli.main import UsageError, add_mission_command, parse_overrides
 from stlmission.experiments.cli.warm_start import start_warm_start
+from stlmission.experiments.output_paths import cannot_write_in, nearest_existing
 from stlmission.mission import Mission, load_mission
 
 # The smooth max exp(k * value) overflows beyond k * spread ~ 709: a sharper smoothing
@@ -108,9 +108,7 @@ def check_rerun_file(path: Path | None) -> None:
 def check_output_folder(out: Path, flag: str) -> None:
     """``out`` is a folder or can be made one, and a file can be written in it: checked
     before a solve that may take minutes (a `UsageError` naming ``flag`` otherwise)."""
-    existing = out
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
+    existing = nearest_existing(out)
     if existing.exists() and not existing.is_dir():
         if existing == out:
             what = "is a file" if existing.is_file() else "is not a folder"
@@ -118,12 +116,9 @@ def check_output_folder(out: Path, flag: str) -> None:
             what = (f"is under the file {existing}" if existing.is_file()
                     else f"is under {existing}, which is not a folder")
         raise UsageError(f"{flag}: {out} {what}; give a folder for the plan's files")
-    try:
-        with tempfile.TemporaryFile(dir=existing):
-            pass
-    except OSError as error:
-        raise UsageError(f"{flag}: cannot write in {existing}: "
-                         f"{error.strerror or error}") from None
+    reason = cannot_write_in(existing)
+    if reason is not None:
+        raise UsageError(f"{flag}: cannot write in {existing}: {reason}")
 
 
 def planner_options(mission: Mission, items: list[str] | None) -> PlannerOptions | None:

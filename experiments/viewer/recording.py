@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from stlmission.compiler.semantics.signals import TrajectoryError
+from stlmission.experiments.output_paths import cannot_write_in, nearest_existing
 from stlmission.experiments.viewer import entities
 
 if TYPE_CHECKING:
@@ -47,17 +48,12 @@ def check_recording_path(path: Path) -> None:
         raise ViewerError(f"{path}: a Rerun recording is a .rrd file")
     if path.is_dir():
         raise ViewerError(f"{path} is a folder; give a .rrd file")
-    existing = path.parent
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
+    existing = nearest_existing(path.parent)
     if not existing.is_dir():
         raise ViewerError(f"{path}: {existing} is not a folder")
-    try:
-        with tempfile.TemporaryFile(dir=existing):
-            pass
-    except OSError as error:
-        raise ViewerError(f"{path}: cannot write in {existing}: "
-                          f"{error.strerror or error}") from None
+    reason = cannot_write_in(existing)
+    if reason is not None:
+        raise ViewerError(f"{path}: cannot write in {existing}: {reason}")
 
 
 @dataclass(frozen=True, slots=True)

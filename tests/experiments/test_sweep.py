@@ -33,6 +33,7 @@ from stlmission.experiments.sweep.run import run_sweep
 from stlmission.mission import load_mission
 from stlmission.runtime.disturbance_families import FAMILIES
 from tests.support.paths import ROOT, SPECS
+from tests.support.sweep_records import comparable_records
 
 MISSION = ROOT / "specs" / "handover.stl"
 STANDINS = ROOT / "tests" / "support" / "sweep_standins.py"
@@ -65,19 +66,6 @@ stages = "{STANDINS}:StandInStages"
     path = tmp_path / f"{name}.toml"
     path.write_text(text + body)
     return path
-
-
-def read_all(out: Path) -> dict[str, pd.DataFrame]:
-    frames = {}
-    for kind in records.KINDS:
-        frame = records.read_records(out, kind)
-        if frame is None:
-            continue
-        frame = frame.drop(columns=[c for c in records.TIMING_COLUMNS if c in frame.columns])
-        keys = [c for c in ("run_id", "level", "beta", "semantics", "sample", "flight", "t",
-                            "time") if c in frame.columns]
-        frames[kind] = frame.sort_values(keys).reset_index(drop=True)
-    return frames
 
 
 # ------------------------------------------------------------------------------- configs
@@ -304,7 +292,7 @@ def test_local_cluster_gives_the_same_rows_as_the_process_pool(tmp_path: Path) -
         dask = run_sweep(dask_cells, dask_out, executor, progress=False)
     assert pool.failed == dask.failed == 0
     assert len(pool.rows) == len(dask.rows) == len(cells)
-    left, right = read_all(pool_out), read_all(dask_out)
+    left, right = comparable_records(pool_out), comparable_records(dask_out)
     assert set(left) == set(right) == set(records.KINDS)
     for kind in records.KINDS:
         pd.testing.assert_frame_equal(left[kind], right[kind], check_like=True, obj=kind)
@@ -334,7 +322,7 @@ def test_resume_after_sigkill_loses_nothing_and_duplicates_nothing(tmp_path: Pat
         process.wait()
     before = _runs_files(out)
     assert 2 <= len(before) < len(cells)
-    finished = read_all(out)
+    finished = comparable_records(out)
     resumed = subprocess.run([*command, "--resume"], capture_output=True, text=True,
                              timeout=300)
     assert resumed.returncode == 0, resumed.stderr
@@ -342,7 +330,7 @@ def test_resume_after_sigkill_loses_nothing_and_duplicates_nothing(tmp_path: Pat
     after = _runs_files(out)
     assert set(after) == {c.cell_id for c in cells}
     assert all(after[k] == v for k, v in before.items())  # finished cells were not rerun
-    final = read_all(out)
+    final = comparable_records(out)
     for kind in records.KINDS:
         frame = final[kind]
         keys = [c for c in ("run_id", "level", "beta", "semantics", "sample", "flight", "t",
@@ -483,7 +471,7 @@ def test_task_granularity_gives_the_same_rows_in_more_cells(tmp_path: Path) -> N
     with DaskExecutor(workers=2, processes=False) as executor:
         assert run_sweep(cells_split, tmp_path / "b", executor, progress=False).failed == 0
     run_sweep(cells_whole, tmp_path / "a", SerialExecutor(), progress=False)
-    a, b = read_all(tmp_path / "a"), read_all(tmp_path / "b")
+    a, b = comparable_records(tmp_path / "a"), comparable_records(tmp_path / "b")
     for kind in ("plans", "trajectories", "risk", "samples", "flights", "replans"):
         left = a[kind].drop(columns=["run_id", "config_hash"])
         right = b[kind].drop(columns=["run_id", "config_hash"])

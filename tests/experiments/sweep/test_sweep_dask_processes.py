@@ -12,27 +12,14 @@ import pandas as pd
 import pytest
 
 from stlmission.experiments.cli.main import main
-from stlmission.experiments.sweep import records
 from stlmission.experiments.sweep.config import expand_cells, load_sweep_config
 from stlmission.experiments.sweep.executors import DaskExecutor, ProcessPoolExecutor
 from stlmission.experiments.sweep.run import run_sweep
 from tests.support.dask_processes import dask_processes
 from tests.support.paths import ROOT
+from tests.support.sweep_records import comparable_records
 
 QUICK = ROOT / "specs" / "sweeps" / "quick.toml"
-
-
-def _records(out: Path) -> dict[str, pd.DataFrame]:
-    frames = {}
-    for kind in records.KINDS:
-        frame = records.read_records(out, kind)
-        if frame is None:
-            continue
-        frame = frame.drop(columns=[c for c in records.TIMING_COLUMNS if c in frame])
-        keys = [c for c in ("run_id", "level", "beta", "semantics", "sample", "flight", "t")
-                if c in frame.columns]
-        frames[kind] = frame.sort_values(keys).reset_index(drop=True)
-    return frames
 
 
 @pytest.mark.slow
@@ -59,7 +46,7 @@ def test_quick_sweep_on_separate_dask_processes_equals_the_process_pool(
                      "--resume", "--no-progress", "--no-report"])
     assert code == 0
     assert f"0 cells run, 0 failed, {len(dask_cells)} skipped" in capsys.readouterr().out
-    pool, dask = _records(pool_out), _records(dask_out)
+    pool, dask = comparable_records(pool_out), comparable_records(dask_out)
     assert set(pool) == set(dask) and {"runs", "plans", "risk", "flights"} <= set(pool)
     for kind in pool:
         pd.testing.assert_frame_equal(pool[kind], dask[kind], check_like=True, obj=kind)

@@ -1,7 +1,8 @@
-"""The exact method's NLP built once per mission structure, vehicle, options and discrete
-choices, then solved again and again (docs/planner.md, "Re-planning"): the frame poses
-(per sample) and the energy weight are parameters; kappa, the start and a flown prefix
-are variable bounds; a process-wide cache keeps the built NLPs."""
+"""The exact method's NLP built once per mission structure, vehicle and options, then
+solved again and again (docs/planner.md, "Re-planning"): the frame poses (per sample), the
+energy weight and the discrete choices (selectors of candidate margin rows) are
+parameters; kappa, the start and a flown prefix are variable bounds; a process-wide cache
+keeps the built NLPs."""
 
 from __future__ import annotations
 
@@ -14,7 +15,12 @@ import numpy as np
 
 from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission
-from stlmission.compiler.planning.choices import AtomChoice
+from stlmission.compiler.planning.candidates import (
+    AtomCandidates,
+    atom_candidates,
+    selectors,
+)
+from stlmission.compiler.planning.choices import atoms_of
 from stlmission.compiler.planning.multirotor_trajectory import (
     hover_stage_energy,
     nlp_dynamics,
@@ -30,7 +36,7 @@ from stlmission.compiler.semantics.casadi_margins import (
 )
 from stlmission.compiler.vehicles.dynamics import continuous_dynamics
 
-CACHE_SIZE = 16  # built NLPs kept per process
+CACHE_SIZE = 8  # built NLPs (mission structures) kept per process
 
 
 def structure_key(mission: CompiledMission, options: PlannerOptions) -> tuple:
@@ -42,11 +48,12 @@ def structure_key(mission: CompiledMission, options: PlannerOptions) -> tuple:
 
 
 class ExactNlp:
-    """The exact method's NLP of one mission structure (`structure_key`) and one set of
-    discrete choices, built once."""
+    """The exact method's NLP of one mission structure (`structure_key`), built once over
+    the margin rows every discrete choice may select (`candidates`); a choice set is a
+    parameter: a selected row is ``margin - t >= 0``, an unselected one the constant 0,
+    free (infinite bounds)."""
 
-    def __init__(self, mission: CompiledMission, options: PlannerOptions,
-                 choices: tuple[AtomChoice, ...]):
+    def __init__(self, mission: CompiledMission, options: PlannerOptions):
         started = time.perf_counter()
         self.options = options
         vehicle = mission.vehicle
@@ -65,19 +72,25 @@ class ExactNlp:
                               - X[:, 1:])
         # the last rotor forces hold the final state (zero linear and angular acceleration)
         final = continuous_dynamics(vehicle)(X[:, N], casadi.DM.zeros(nu))[6:12]
-        margins = self._margins(mission, X, poses, choices)
+        self.candidates, pick, margins = self._margins(mission, X, poses)
         self.margin_count = int(margins.shape[0])
+        active = casadi.MX.sym("active", self.margin_count)
         energy = casadi.sum2(stage_energy(X, vehicle)) / (
             (N + 1) * hover_stage_energy(vehicle))
         regular = options.input_regularisation * casadi.sumsqr(U) / N
         objective = weight * energy - t + regular
         w = casadi.vertcat(casadi.vec(X), casadi.vec(U), t)
-        p = casadi.vertcat(weight, *(casadi.vec(poses[name]) for name in self.frame_names))
-        g = casadi.vertcat(dynamics, final, margins - t)
+        p = casadi.vertcat(weight, *(casadi.vec(poses[name]) for name in self.frame_names),
+                           active, pick)
+        # an unselected row is the constant 0 with infinite bounds: IPOPT's slack of a
+        # free constant row has no barrier term and no residual, so the iterations are
+        # those of the NLP of the selected rows alone (docs/planner.md, "Re-planning")
+        g = casadi.vertcat(dynamics, final, active * (margins - t))
         self.nlp = {"x": w, "f": objective, "g": g, "p": p}
         self.solver = self._solver()
         self.margin_values = casadi.Function(
-            "margin_values", [X, *(poses[name] for name in self.frame_names)], [margins])
+            "margin_values", [X, *(poses[name] for name in self.frame_names), pick],
+            [margins])
         self.build_time = time.perf_counter() - started
 
     def _solver(self) -> casadi.Function:
@@ -86,31 +99,43 @@ class ExactNlp:
         return casadi.nlpsol("exact_planner", "ipopt", self.nlp, {
             "print_time": False, "ipopt": ipopt_options("exact", self.options)})
 
-    def _margins(self, mission: CompiledMission, X: casadi.MX, poses: dict[str, casadi.MX],
-                 choices: tuple[AtomChoice, ...]) -> casadi.MX:
-        """The margin rows the choices ask (`choices.choice_margins`' rows), each atom's
-        as one one-sample function of (state, poses) mapped over its times."""
+    def _margins(self, mission: CompiledMission, X: casadi.MX, poses: dict[str, casadi.MX]
+                 ) -> tuple[tuple[AtomCandidates, ...], casadi.MX, casadi.MX]:
+        """(the candidate atoms, the component selector parameters, the margin of every
+        candidate row): each atom's rows as one one-sample function of (state, poses[,
+        component selector]) mapped over its candidate times; a negated predicate's row is
+        the selected component's -margin."""
         x = casadi.SX.sym("x", self.nx)
         pose_symbols = [casadi.SX.sym(f"pose_{name}", POSE_ROWS) for name in self.frame_names]
         signals = state_signals(x, mission.rotor_count, mission.force_coefficient)
         frames = {name: SymbolicPose(symbol)
                   for name, symbol in zip(self.frame_names, pose_symbols, strict=True)}
-        blocks = []
-        for choice in choices:
-            negated = isinstance(choice.atom, ir.Not)
-            pred = choice.atom.arg if negated else choice.atom
-            rows = casadi.vertcat(*predicate_components(pred, signals, mission.regions,
-                                                        frames, 1))
-            rows = -rows if negated else rows
-            count = int(rows.shape[0])
-            times = choice.times.tolist()
-            column = casadi.Function("atom_rows", [x, *pose_symbols], [rows])
-            out = casadi.vec(column.map(len(times))(
-                X[:, times], *(poses[name][:, times] for name in self.frame_names)))
-            if negated:  # the chosen component at each time
-                out = out[[i * count + int(c) for i, c in enumerate(choice.component)]]
-            blocks.append(out)
-        return casadi.vertcat(*blocks) if blocks else casadi.MX(0, 1)
+        components = {}
+        for atom in atoms_of(mission.formula):
+            pred = atom.arg if isinstance(atom, ir.Not) else atom
+            components[atom] = casadi.vertcat(*predicate_components(
+                pred, signals, mission.regions, frames, 1))
+        candidates = atom_candidates(mission.formula, self.N + 1,
+                                     {a: int(rows.shape[0]) for a, rows in components.items()})
+        pick_count = sum(c.times.size * c.components for c in candidates if c.negated)
+        pick = casadi.MX.sym("pick", pick_count)
+        blocks, offset = [], 0
+        for cand in candidates:
+            rows, times = components[cand.atom], cand.times.tolist()
+            inputs = [X[:, times], *(poses[name][:, times] for name in self.frame_names)]
+            if cand.negated:  # the selected component's -margin, one row per time
+                chosen = casadi.SX.sym("chosen", cand.components)
+                column = casadi.Function("atom_row", [x, *pose_symbols, chosen],
+                                         [-casadi.dot(chosen, rows)])
+                size = cand.times.size * cand.components
+                inputs.append(casadi.reshape(pick[offset: offset + size], cand.components,
+                                             cand.times.size))
+                offset += size
+            else:
+                column = casadi.Function("atom_rows", [x, *pose_symbols], [rows])
+            blocks.append(casadi.vec(column.map(len(times))(*inputs)))
+        margins = casadi.vertcat(*blocks) if blocks else casadi.MX(0, 1)
+        return candidates, pick, margins
 
     def solve(self, request: SolveRequest, pose_values: dict[str, casadi.DM]) -> SolveResult:
         """Solve with the request's warm start, choices, floor, prefix and energy weight
@@ -121,20 +146,22 @@ class ExactNlp:
         N, nx, nu = self.N, self.nx, self.nu
         lbx, ubx, lbu, ubu, lbd, ubd = variable_bounds(replace(request, options=options))
         poses = [pose_values[name] for name in self.frame_names]
+        active, pick = selectors(self.candidates, request.choices)
         states = request.states
         inputs = np.zeros((nu, N)) if request.inputs is None else request.inputs
-        numeric = np.array(self.margin_values(states, *poses)).ravel()
+        numeric = np.array(self.margin_values(states, *poses, pick)).ravel()[active > 0]
         t_init = max(float(numeric.min()) if numeric.size else request.kappa, request.kappa)
         weight = max(request.energy_weight, options.tie_break_weight)
         solver = self.solver
         started = time.perf_counter()
         out = solver(
             x0=np.concatenate([states.ravel(order="F"), inputs.ravel(order="F"), [t_init]]),
-            p=np.concatenate([[weight], *(np.array(pose).ravel(order="F") for pose in poses)]),
+            p=np.concatenate([[weight], *(np.array(pose).ravel(order="F") for pose in poses),
+                              active, pick]),
             lbx=np.concatenate([lbx.ravel(order="F"), lbu.ravel(order="F"), [request.kappa]]),
             ubx=np.concatenate([ubx.ravel(order="F"), ubu.ravel(order="F"), [np.inf]]),
             lbg=np.concatenate([lbd.ravel(order="F"), np.zeros(6),
-                                np.zeros(self.margin_count)]),
+                                np.where(active > 0, 0.0, -np.inf)]),
             ubg=np.concatenate([ubd.ravel(order="F"), np.zeros(6),
                                 np.full(self.margin_count, np.inf)]))
         solve_time = time.perf_counter() - started
@@ -150,30 +177,24 @@ class ExactNlp:
 _BUILT: OrderedDict[tuple, ExactNlp] = OrderedDict()
 
 
-def choice_key(choices: tuple[AtomChoice, ...]) -> tuple:
-    """The discrete choices as a hashable key."""
-    return tuple((c.atom, c.times.tobytes(), c.component.tobytes()) for c in choices)
-
-
-def exact_nlp(mission: CompiledMission, options: PlannerOptions,
-              choices: tuple[AtomChoice, ...]) -> tuple[ExactNlp, bool]:
-    """The process-wide built NLP of this mission's structure and choices, and whether it
-    was built now."""
-    key = (structure_key(mission, options), choice_key(choices))
+def exact_nlp(mission: CompiledMission, options: PlannerOptions) -> tuple[ExactNlp, bool]:
+    """The process-wide built NLP of this mission's structure, and whether it was built
+    now."""
+    key = structure_key(mission, options)
     nlp = _BUILT.get(key)
     if nlp is not None:
         _BUILT.move_to_end(key)
         return nlp, False
     if len(_BUILT) >= CACHE_SIZE:
         _BUILT.popitem(last=False)
-    nlp = _BUILT[key] = ExactNlp(mission, options, choices)
+    nlp = _BUILT[key] = ExactNlp(mission, options)
     return nlp, True
 
 
 def solve(request: SolveRequest) -> SolveResult:
-    """Solve an exact request on the built NLP of its structure and choices."""
+    """Solve an exact request on the built NLP of its structure."""
     started = time.perf_counter()
-    nlp, built = exact_nlp(request.mission, request.options, request.choices)
+    nlp, built = exact_nlp(request.mission, request.options)
     poses = {name: SymbolicPose.values(pose, nlp.N + 1)
              for name, pose in request.mission.frame_poses().items()}
     result = nlp.solve(request, poses)

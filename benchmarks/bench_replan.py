@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -16,6 +17,7 @@ import numpy as np
 
 from benchmarks.figures import RESULTS, Checks, finish
 from stlmission import Prefix
+from stlmission.compiler.planning import exact_nlp
 from stlmission.compiler.planning.multirotor_model import MultirotorModel
 from stlmission.compiler.planning.multirotor_trajectory import table_states
 from stlmission.compiler.planning.planner import plan_mission
@@ -58,9 +60,10 @@ def run(repeats: int = 5, seed: int = 0, out: Path = OUT,
     mission = load_mission(ROOT / "specs" / "handover.stl")
     compiled = mission.compiled
     rng = np.random.default_rng(seed)
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     nominal = mission.plan()
     first_scratch = time.perf_counter() - started
+    scratch_cpu = [time.process_time() - cpu]
     cap = cap_ratio * first_scratch
     states, inputs = table_states(compiled, nominal.trajectory)
     j = round(PREFIX_S / compiled.step)
@@ -69,22 +72,28 @@ def run(repeats: int = 5, seed: int = 0, out: Path = OUT,
     scratch, resolves, rows = [first_scratch], [], []
     for index in range(repeats):
         if index:
-            started = time.perf_counter()
+            started, cpu = time.perf_counter(), time.process_time()
             fresh = plan_mission(compiled, options={"reuse_nlp": False})
             scratch.append(time.perf_counter() - started)
+            scratch_cpu.append(time.process_time() - cpu)
             fresh_success = fresh.success
         else:
             fresh_success = nominal.success
         pose = moved_pose(rng)
-        started = time.perf_counter()
+        builds = exact_nlp.build_count()
+        started, cpu = time.perf_counter(), time.process_time()
         again = problem.solve(frames={"operator": pose}, prefix=prefix, warm=nominal)
         resolves.append(time.perf_counter() - started)
+        resolve_cpu = time.process_time() - cpu
         verified = float(mission.robustness(again.trajectory, frames={"operator": pose}))
         kept = table_states(compiled, again.trajectory)[0][:, : j + 1]
         bound = reachable_bound(compiled.with_poses({"operator": pose}),
                                 MultirotorModel(compiled, problem.options), prefix)
-        rows.append({"repeat": index, "scratch_s": scratch[-1], "scratch_success":
-                     fresh_success, "resolve_s": resolves[-1], "success": again.success,
+        rows.append({"repeat": index, "scratch_s": scratch[-1], "scratch_cpu_s":
+                     scratch_cpu[-1], "scratch_success": fresh_success,
+                     "resolve_s": resolves[-1], "resolve_cpu_s": resolve_cpu,
+                     "nlp_builds": exact_nlp.build_count() - builds,
+                     "success": again.success,
                      "verified_new_pose": verified, "robustness": again.robustness,
                      "prefix_bound": bound, "iterations": again.iterations,
                      "solves": again.solves, "build_s": again.build_time,
@@ -119,6 +128,14 @@ def run(repeats: int = 5, seed: int = 0, out: Path = OUT,
         "resolve_median_s": float(np.median(resolves)), "resolve_max_s": float(np.max(resolves)),
         "resolve_median_ratio": float(np.median(resolves)) / median_scratch,
         "resolve_max_ratio": float(np.max(resolves)) / median_scratch,
+        # CPU time: the wall clock of a loaded machine is mostly its queue
+        "resolve_cpu_median_ratio": float(np.median([r["resolve_cpu_s"] for r in rows]))
+        / float(np.median(scratch_cpu)),
+        "resolve_cpu_max_ratio": float(np.max([r["resolve_cpu_s"] for r in rows]))
+        / float(np.median(scratch_cpu)),
+        "nlp_builds": sum(r["nlp_builds"] for r in rows),
+        "iterations_max": int(np.max([r["iterations"] for r in rows])),
+        "load_average": list(os.getloadavg()),
         "verified": sum(r["verified_new_pose"] >= nominal.kappa - KAPPA_TOLERANCE
                         for r in rows),
         "verified_fraction": float(np.mean([r["verified_new_pose"] >= nominal.kappa

@@ -175,6 +175,12 @@ class ExactNlp:
 
 
 _BUILT: OrderedDict[tuple, ExactNlp] = OrderedDict()
+_BUILDS = [0]  # NLPs built in this process (benchmarks count the rebuilds)
+
+
+def build_count() -> int:
+    """How many exact NLPs this process has built."""
+    return _BUILDS[0]
 
 
 def exact_nlp(mission: CompiledMission, options: PlannerOptions) -> tuple[ExactNlp, bool]:
@@ -188,6 +194,7 @@ def exact_nlp(mission: CompiledMission, options: PlannerOptions) -> tuple[ExactN
     if len(_BUILT) >= CACHE_SIZE:
         _BUILT.popitem(last=False)
     nlp = _BUILT[key] = ExactNlp(mission, options)
+    _BUILDS[0] += 1
     return nlp, True
 
 

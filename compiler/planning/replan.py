@@ -16,6 +16,7 @@ from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.language.errors import PlanningError
 from stlmission.compiler.planning.carried import BLEND_S, carried_states, moved_frame
 from stlmission.compiler.planning.choices import Guess
+from stlmission.compiler.planning.exact_nlp import exact_nlp
 from stlmission.compiler.planning.multirotor_model import MultirotorModel
 from stlmission.compiler.planning.multirotor_trajectory import table_states
 from stlmission.compiler.planning.options import PlannerOptions
@@ -51,6 +52,8 @@ class MissionProblem:
             raise PlanningError(f"re-planning needs a multirotor mission; '{mission.name}' "
                                 f"has a {mission.vehicle_kind} vehicle")
         self.mission = mission
+        # built now, so that the first re-plan (in flight) does not wait for it
+        exact_nlp(mission, self.options)
         self.nx = 12 + mission.vehicle.n_rotors
         self.nu = mission.vehicle.n_rotors
         self.last: Plan | None = None  # the last verified solution: the next warm start
@@ -178,7 +181,7 @@ def checked_frames(mission: CompiledMission, frames: Mapping[str, FramePose] | N
 
 
 _PROBLEMS: dict[tuple, MissionProblem] = {}
-PROBLEM_CACHE_SIZE = 8  # problems kept per process (each holds its built NLPs)
+PROBLEM_CACHE_SIZE = 8  # problems kept per process (their NLPs: `exact_nlp`'s cache)
 
 
 def mission_problem(mission: CompiledMission,

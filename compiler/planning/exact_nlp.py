@@ -42,7 +42,8 @@ CACHE_SIZE = 8  # built NLPs (mission structures) kept per process
 def structure_key(mission: CompiledMission, options: PlannerOptions) -> tuple:
     """Everything that shapes the exact NLP: the formula and regions (after params), the
     frames' names, the vehicle's content, the clock and the options. Not the poses, the
-    start, kappa or the energy weight: those are parameters and bounds."""
+    start, kappa, the energy weight or the discrete choices: those are parameters and
+    bounds."""
     return (mission.formula, tuple(mission.regions.items()), tuple(mission.frames),
             mission.vehicle, mission.step, mission.steps, mission.rotor_count, options)
 

@@ -129,3 +129,16 @@ def test_one_built_nlp_serves_two_choice_sets_with_the_optimum_of_each(handover)
         assert built.success and alone.success
         assert built.objective_robustness == pytest.approx(alone.objective_robustness,
                                                            abs=1e-4)
+
+
+def test_a_mission_problem_is_built_when_made_and_its_solves_build_nothing(handover):
+    from stlmission.compiler.planning.replan import MissionProblem
+
+    mission, plan = handover
+    problem = MissionProblem(mission.compiled, {"nlp_substeps": 3})
+    nlp, built = exact_nlp.exact_nlp(mission.compiled, problem.options)
+    assert not built
+    before = exact_nlp.build_count()
+    again = problem.solve(warm=plan, kappa=0.25)
+    assert again.robustness >= 0.25 - 1e-6
+    assert exact_nlp.build_count() == before

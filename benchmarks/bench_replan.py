@@ -56,7 +56,8 @@ def run(repeats: int = 5, seed: int = 0, out: Path = OUT,
     wall clock (reported as capped); then sweep cells (another kappa, another energy
     weight) on the problem's built NLP: `plan_mission` with reuse_nlp (its own MILP) and
     `MissionProblem.solve` warm from the cell's base plan. Times [s] are wall-clock in
-    this process."""
+    this process, and CPU time (`time.process_time`) for the plans from scratch and the
+    re-plans, with the NLP builds each re-plan made."""
     mission = load_mission(ROOT / "specs" / "handover.stl")
     compiled = mission.compiled
     rng = np.random.default_rng(seed)

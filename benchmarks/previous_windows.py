@@ -34,29 +34,34 @@ def previous_robustness(mission: Mission, batch: dict[str, np.ndarray],
 class RecursionExact(ExactSemantics):
     """Exact robustness with 2df25d0's windows."""
 
-    def window_min(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    def window_min(self, trace: np.ndarray, lo: int, hi: int, samples: int | None = None
+                   ) -> np.ndarray:
         width = hi - lo + 1
         if width > 1:
             trace = minimum_filter1d(trace, width, axis=1, mode="nearest", origin=-(width // 2))
         return shift(trace, lo)
 
-    def window_max(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    def window_max(self, trace: np.ndarray, lo: int, hi: int, samples: int | None = None
+                   ) -> np.ndarray:
         width = hi - lo + 1
         if width > 1:
             trace = maximum_filter1d(trace, width, axis=1, mode="nearest", origin=-(width // 2))
         return shift(trace, lo)
 
-    def fast_until(self, lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
+    def fast_until(self, lhs: np.ndarray, rhs: np.ndarray, width: int,
+                   samples: int | None = None) -> np.ndarray:
         return recursive_until(lhs, rhs, width)
 
-    def fast_release(self, lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
+    def fast_release(self, lhs: np.ndarray, rhs: np.ndarray, width: int,
+                     samples: int | None = None) -> np.ndarray:
         return -self.fast_until(-lhs, -rhs, width)
 
 
 class DoublingExact(RecursionExact):
     """Exact robustness with 1f7c985's windows."""
 
-    def fast_until(self, lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
+    def fast_until(self, lhs: np.ndarray, rhs: np.ndarray, width: int,
+                   samples: int | None = None) -> np.ndarray:
         if lhs.shape[0] == 1 or lhs.shape[0] < rhs.shape[0] or lhs.size > IN_CACHE:
             return doubling_until(self, lhs, rhs, width)
         return recursive_until(lhs, rhs, width)

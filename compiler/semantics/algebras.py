@@ -19,17 +19,22 @@ Combine = Callable[[Sequence[np.ndarray]], np.ndarray]
 
 class Semantics(Protocol):
     """The algebra a robustness walk uses: negation, n-ary min/max, forward windows, and
-    optionally a fast form of until and release (None when it has none)."""
+    optionally a fast form of until and release (None when it has none).
+
+    Windows, until and release return at least the first ``samples`` values (all when
+    None): the walk asks each operator only for the samples its parent needs."""
 
     def negate(self, trace: np.ndarray) -> np.ndarray: ...
     def minimum(self, traces: Sequence[np.ndarray]) -> np.ndarray: ...
     def maximum(self, traces: Sequence[np.ndarray]) -> np.ndarray: ...
-    def window_min(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray: ...
-    def window_max(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray: ...
-    def fast_until(self, lhs: np.ndarray, rhs: np.ndarray, width: int
-                   ) -> np.ndarray | None: ...
-    def fast_release(self, lhs: np.ndarray, rhs: np.ndarray, width: int
-                     ) -> np.ndarray | None: ...
+    def window_min(self, trace: np.ndarray, lo: int, hi: int, samples: int | None = None
+                   ) -> np.ndarray: ...
+    def window_max(self, trace: np.ndarray, lo: int, hi: int, samples: int | None = None
+                   ) -> np.ndarray: ...
+    def fast_until(self, lhs: np.ndarray, rhs: np.ndarray, width: int,
+                   samples: int | None = None) -> np.ndarray | None: ...
+    def fast_release(self, lhs: np.ndarray, rhs: np.ndarray, width: int,
+                     samples: int | None = None) -> np.ndarray | None: ...
 
 
 class ExactSemantics:
@@ -51,17 +56,21 @@ class ExactSemantics:
             out = np.maximum(out, trace)
         return out
 
-    def window_min(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
-        return windows.window_min(trace, lo, hi)
+    def window_min(self, trace: np.ndarray, lo: int, hi: int, samples: int | None = None
+                   ) -> np.ndarray:
+        return windows.window_min(trace, lo, hi, samples)
 
-    def window_max(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
-        return windows.window_max(trace, lo, hi)
+    def window_max(self, trace: np.ndarray, lo: int, hi: int, samples: int | None = None
+                   ) -> np.ndarray:
+        return windows.window_max(trace, lo, hi, samples)
 
-    def fast_until(self, lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
-        return windows.until_window(lhs, rhs, width)
+    def fast_until(self, lhs: np.ndarray, rhs: np.ndarray, width: int,
+                   samples: int | None = None) -> np.ndarray:
+        return windows.until_window(lhs, rhs, width, samples)
 
-    def fast_release(self, lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
-        return windows.release_window(lhs, rhs, width)
+    def fast_release(self, lhs: np.ndarray, rhs: np.ndarray, width: int,
+                     samples: int | None = None) -> np.ndarray:
+        return windows.release_window(lhs, rhs, width, samples)
 
 
 class BoundSemantics(ExactSemantics):
@@ -94,22 +103,32 @@ class SmoothSemantics:
             return self._soft_max_pair(*traces)
         return self._soft_max(np.stack(np.broadcast_arrays(*traces), axis=-1))
 
-    def window_min(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
-        return self._soft_min(self._windows(trace, lo, hi))
+    def window_min(self, trace: np.ndarray, lo: int, hi: int, samples: int | None = None
+                   ) -> np.ndarray:
+        return self._soft_min(self._windows(trace, lo, hi, samples))
 
-    def window_max(self, trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
-        return self._soft_max(self._windows(trace, lo, hi))
+    def window_max(self, trace: np.ndarray, lo: int, hi: int, samples: int | None = None
+                   ) -> np.ndarray:
+        return self._soft_max(self._windows(trace, lo, hi, samples))
 
-    def fast_until(self, lhs: np.ndarray, rhs: np.ndarray, width: int) -> None:
+    def fast_until(self, lhs: np.ndarray, rhs: np.ndarray, width: int,
+                   samples: int | None = None) -> None:
         return None
 
-    def fast_release(self, lhs: np.ndarray, rhs: np.ndarray, width: int) -> None:
+    def fast_release(self, lhs: np.ndarray, rhs: np.ndarray, width: int,
+                     samples: int | None = None) -> None:
         return None
 
     @staticmethod
-    def _windows(trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
-        padded = np.concatenate([trace, np.repeat(trace[:, -1:], hi, axis=1)], axis=1)
-        return sliding_window_view(padded, hi - lo + 1, axis=1)[:, lo : lo + trace.shape[1]]
+    def _windows(trace: np.ndarray, lo: int, hi: int, samples: int | None) -> np.ndarray:
+        """(K, count, hi - lo + 1): the window of each of the first ``samples`` values
+        (a view; the trace is copied only when a window reaches past its last sample)."""
+        length = trace.shape[1]
+        count = length if samples is None else min(samples, length)
+        pad = count + hi - length
+        if pad > 0:
+            trace = np.concatenate([trace, np.repeat(trace[:, -1:], pad, axis=1)], axis=1)
+        return sliding_window_view(trace, hi - lo + 1, axis=1)[:, lo : lo + count]
 
     def _soft_min(self, values: np.ndarray) -> np.ndarray:
         l = self.smoothing
@@ -152,18 +171,30 @@ BOUNDS = BoundSemantics()
 
 
 def window_recursion(lhs: np.ndarray, rhs: np.ndarray, width: int, outer: Combine,
-                     inner: Combine) -> np.ndarray:
+                     inner: Combine, samples: int | None = None) -> np.ndarray:
     """W_0 = outer(lhs, rhs), W_j(k) = outer(lhs(k), inner(rhs(k), W_{j-1}(k+1))): until
-    with (outer, inner) = (min, max), release with (max, min), in any algebra."""
-    out = outer([lhs, rhs])
-    for _ in range(width):
-        out = outer([lhs, inner([rhs, shift(out, 1)])])
+    with (outer, inner) = (min, max), release with (max, min), in any algebra. W_j is
+    computed only on the samples W_width's first ``samples`` values read: samples +
+    width - j of them (all, held at the end, where the traces are shorter)."""
+    length = max(lhs.shape[1], rhs.shape[1])
+    count = length if samples is None else min(samples, length)
+
+    def first(trace: np.ndarray, level: int) -> np.ndarray:
+        return trace[:, : min(length, count + width - level)]
+
+    out = outer([first(lhs, 0), first(rhs, 0)])
+    for level in range(1, width + 1):
+        size = min(length, count + width - level)
+        later = out[:, 1 : size + 1] if out.shape[1] > size else shift(out, 1)
+        out = outer([lhs[:, :size], inner([rhs[:, :size], later])])
     return out
 
 
 def after_delay(out: np.ndarray, lhs: np.ndarray, lo: int, outer: Combine,
-                window: Callable[[np.ndarray, int, int], np.ndarray]) -> np.ndarray:
-    """An interval starting at lo > 0: the first lo steps constrain only lhs."""
+                window: Callable[..., np.ndarray], samples: int | None = None
+                ) -> np.ndarray:
+    """An interval starting at lo > 0: the first lo steps constrain only lhs (the first
+    ``samples`` values, all when None; ``out`` holds at least ``samples + lo``)."""
     if lo == 0:
         return out
-    return outer([window(lhs, 0, lo - 1), shift(out, lo)])
+    return outer([window(lhs, 0, lo - 1, samples)[:, :samples], shift(out, lo)[:, :samples]])

@@ -83,39 +83,41 @@ class Evaluator:
         if isinstance(f, ir.Always | ir.Eventually):
             lo, hi = steps(f.interval)
             window = sem.window_min if isinstance(f, ir.Always) else sem.window_max
-            return window(self.formula(f.arg, n + hi), lo, hi)[:, :n]
+            return window(self.formula(f.arg, n + hi), lo, hi, n)[:, :n]
         if isinstance(f, ir.Until | ir.Release):
             _, hi = steps(f.interval)
             lhs, rhs = self.formula(f.lhs, n + hi), self.formula(f.rhs, n + hi)
             combine = self._until if isinstance(f, ir.Until) else self._release
-            return combine(f.interval, lhs, rhs)[:, :n]
+            return combine(f.interval, lhs, rhs, n)[:, :n]
         if isinstance(f, ir.Next):
             return shift(self.formula(f.arg, n + 1), 1)[:, :n]
         return self.predicate(f)
 
-    def _until(self, interval: ir.Interval, lhs: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-        """max over k' in [k+a, k+b] of min(rhs(k'), min over [k, k'] of lhs): the
-        algebra's fast form if it has one, else U_0 = min(lhs, rhs),
-        U_j(k) = min(lhs(k), max(rhs(k), U_{j-1}(k+1))); with a > 0 the first a steps
-        only constrain lhs: min(G[0, a-1] lhs, U'(k + a))."""
+    def _until(self, interval: ir.Interval, lhs: np.ndarray, rhs: np.ndarray, samples: int
+               ) -> np.ndarray:
+        """max over k' in [k+a, k+b] of min(rhs(k'), min over [k, k'] of lhs) for the
+        first ``samples`` k: the algebra's fast form if it has one, else U_0 =
+        min(lhs, rhs), U_j(k) = min(lhs(k), max(rhs(k), U_{j-1}(k+1))); with a > 0 the
+        first a steps only constrain lhs: min(G[0, a-1] lhs, U'(k + a))."""
         sem = self.semantics
         lo, hi = steps(interval)
-        out = sem.fast_until(lhs, rhs, hi - lo)
+        out = sem.fast_until(lhs, rhs, hi - lo, samples + lo)
         if out is None:
-            out = window_recursion(lhs, rhs, hi - lo, sem.minimum, sem.maximum)
-        return after_delay(out, lhs, lo, sem.minimum, sem.window_min)
+            out = window_recursion(lhs, rhs, hi - lo, sem.minimum, sem.maximum, samples + lo)
+        return after_delay(out, lhs, lo, sem.minimum, sem.window_min, samples)
 
-    def _release(self, interval: ir.Interval, lhs: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    def _release(self, interval: ir.Interval, lhs: np.ndarray, rhs: np.ndarray,
+                 samples: int) -> np.ndarray:
         """The dual recursion, written with the algebra's own min/max (not as -until(-.),
         which would turn the smooth under-approximation into an over-approximation):
         R_0 = max(lhs, rhs), R_j(k) = max(lhs(k), min(rhs(k), R_{j-1}(k+1))), and with
         a > 0: max(F[0, a-1] lhs, R'(k + a))."""
         sem = self.semantics
         lo, hi = steps(interval)
-        out = sem.fast_release(lhs, rhs, hi - lo)
+        out = sem.fast_release(lhs, rhs, hi - lo, samples + lo)
         if out is None:
-            out = window_recursion(lhs, rhs, hi - lo, sem.maximum, sem.minimum)
-        return after_delay(out, lhs, lo, sem.maximum, sem.window_max)
+            out = window_recursion(lhs, rhs, hi - lo, sem.maximum, sem.minimum, samples + lo)
+        return after_delay(out, lhs, lo, sem.maximum, sem.window_max, samples)
 
     def predicate(self, p: ir.Predicate) -> np.ndarray:
         if self.atoms and p in self.atoms:

@@ -33,14 +33,25 @@ def shift(trace: np.ndarray, lo: int) -> np.ndarray:
     return out
 
 
-def window_min(trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
-    """out[:, k] = min of trace[:, k + lo .. k + hi] (last sample held)."""
-    return _in_row_chunks(trace, lo, hi, np.minimum)
+def window_min(trace: np.ndarray, lo: int, hi: int, samples: int | None = None
+               ) -> np.ndarray:
+    """out[:, k] = min of trace[:, k + lo .. k + hi] (last sample held), for k below
+    ``samples`` (at least; all k when None)."""
+    return _in_row_chunks(_needed(trace, hi, samples), lo, hi, np.minimum)
 
 
-def window_max(trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
-    """out[:, k] = max of trace[:, k + lo .. k + hi] (last sample held)."""
-    return _in_row_chunks(trace, lo, hi, np.maximum)
+def window_max(trace: np.ndarray, lo: int, hi: int, samples: int | None = None
+               ) -> np.ndarray:
+    """out[:, k] = max of trace[:, k + lo .. k + hi] (last sample held), for k below
+    ``samples`` (at least; all k when None)."""
+    return _in_row_chunks(_needed(trace, hi, samples), lo, hi, np.maximum)
+
+
+def _needed(trace: np.ndarray, hi: int, samples: int | None) -> np.ndarray:
+    """The samples the windows of the first ``samples`` values read (a view)."""
+    if samples is None or samples + hi >= trace.shape[1]:
+        return trace
+    return trace[:, : samples + hi]
 
 
 def _in_row_chunks(trace: np.ndarray, lo: int, hi: int, meet: Meet) -> np.ndarray:
@@ -55,16 +66,19 @@ def _in_row_chunks(trace: np.ndarray, lo: int, hi: int, meet: Meet) -> np.ndarra
     return out
 
 
-def until_window(lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
+def until_window(lhs: np.ndarray, rhs: np.ndarray, width: int, samples: int | None = None
+                 ) -> np.ndarray:
     """Exact ``lhs until[0, width] rhs``: max over k' in [k, k + width] of
-    min(rhs(k'), min over [k, k'] of lhs); lhs and rhs (K, L) or (1, L)."""
-    return _bounded(lhs, rhs, width, np.minimum, np.maximum)
+    min(rhs(k'), min over [k, k'] of lhs); lhs and rhs (K, L) or (1, L); the first
+    ``samples`` values at least (all when None)."""
+    return _bounded(lhs, rhs, width, np.minimum, np.maximum, samples)
 
 
-def release_window(lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
+def release_window(lhs: np.ndarray, rhs: np.ndarray, width: int,
+                   samples: int | None = None) -> np.ndarray:
     """Exact ``lhs release[0, width] rhs``: min over k' in [k, k + width] of
     max(rhs(k'), max over [k, k'] of lhs), the dual of `until_window`."""
-    return _bounded(lhs, rhs, width, np.maximum, np.minimum)
+    return _bounded(lhs, rhs, width, np.maximum, np.minimum, samples)
 
 
 def _window(trace: np.ndarray, lo: int, hi: int, meet: Meet) -> np.ndarray:
@@ -91,12 +105,15 @@ def _join_later(trace: np.ndarray, offset: int, meet: Meet) -> np.ndarray:
     return out
 
 
-def _bounded(lhs: np.ndarray, rhs: np.ndarray, width: int, meet: Meet, join: Meet
-             ) -> np.ndarray:
+def _bounded(lhs: np.ndarray, rhs: np.ndarray, width: int, meet: Meet, join: Meet,
+             samples: int | None) -> np.ndarray:
     """Until with (meet, join) = (min, max), release with (max, min), over [0, width]."""
     if width <= NARROW:
         return _recursion(lhs, rhs, width, meet, join)
     length = max(lhs.shape[1], rhs.shape[1])
+    if samples is not None:
+        # the blocks of the first values; the block after them reads the real samples
+        length = min(length, samples)
     batch = max(lhs.shape[0], rhs.shape[0])
     size = width + 1
     blocks = -(-length // size)

@@ -229,10 +229,10 @@ def test_always_matches_the_definition(values, lo, width):
 class _NoFastForm(ExactSemantics):
     """The exact algebra without fast until/release: the walk's recursion runs instead."""
 
-    def fast_until(self, lhs, rhs, width):
+    def fast_until(self, lhs, rhs, width, samples=None):
         return None
 
-    def fast_release(self, lhs, rhs, width):
+    def fast_release(self, lhs, rhs, width, samples=None):
         return None
 
 

@@ -11,7 +11,7 @@ from hypothesis.extra.numpy import arrays
 
 from stlmission.compiler import ir
 from stlmission.compiler.language.frontend import parse_formula
-from stlmission.compiler.semantics.robustness import robustness
+from stlmission.compiler.semantics.robustness import EXACT, SmoothSemantics, robustness
 from stlmission.compiler.semantics.windows import (
     release_window,
     until_window,
@@ -137,13 +137,15 @@ FORMULAS = st.sampled_from([
 
 @settings(max_examples=60, deadline=None)
 @given(arrays(np.float64, (3, 4, 25), elements=st.floats(-1, 1, width=32)), FORMULAS,
-       st.integers(0, 4), st.integers(0, 14), st.integers(0, 6))
-def test_the_value_at_0_equals_the_trace_at_0(signals, text, a, width, c):
-    # without a trace each subformula is computed only on the samples the value needs
+       st.integers(0, 4), st.integers(0, 14), st.integers(0, 6),
+       st.sampled_from([EXACT, SmoothSemantics(10.0), SmoothSemantics(0.5)]))
+def test_the_value_at_0_equals_the_trace_at_0(signals, text, a, width, c, semantics):
+    # without a trace each subformula, window and until level is computed only on the
+    # samples the value needs: the same operations on those samples, so the same bits
     f = parse_formula(text.format(a=a, b=a + width, c=c, d=c + width), ["x", "y", "z"])
     values = {"x": signals[0], "y": signals[1], "z": signals[2]}
-    np.testing.assert_array_equal(robustness(f, values),
-                                  robustness(f, values, trace=True)[:, 0])
+    np.testing.assert_array_equal(robustness(f, values, semantics=semantics),
+                                  robustness(f, values, trace=True, semantics=semantics)[:, 0])
 
 
 def test_windows_of_a_batch_larger_than_a_cached_chunk_equal_the_definition():

@@ -105,11 +105,19 @@ class SmoothSemantics:
 
     def window_min(self, trace: np.ndarray, lo: int, hi: int, samples: int | None = None
                    ) -> np.ndarray:
-        return self._soft_min(self._windows(trace, lo, hi, samples))
+        values = self._windows(trace, lo, hi, samples)
+        if _reduce_directly(values):
+            return self._soft_min(values)
+        low = windows.window_min(trace, lo, hi, samples)[:, : values.shape[1]]
+        return self._soft_min_about(values, low[..., None])
 
     def window_max(self, trace: np.ndarray, lo: int, hi: int, samples: int | None = None
                    ) -> np.ndarray:
-        return self._soft_max(self._windows(trace, lo, hi, samples))
+        values = self._windows(trace, lo, hi, samples)
+        if _reduce_directly(values):
+            return self._soft_max(values)
+        high = windows.window_max(trace, lo, hi, samples)[:, : values.shape[1]]
+        return self._soft_max_about(values, high[..., None], bool(np.isfinite(trace).all()))
 
     def fast_until(self, lhs: np.ndarray, rhs: np.ndarray, width: int,
                    samples: int | None = None) -> None:
@@ -131,26 +139,61 @@ class SmoothSemantics:
         return sliding_window_view(trace, hi - lo + 1, axis=1)[:, lo : lo + count]
 
     def _soft_min(self, values: np.ndarray) -> np.ndarray:
+        return self._soft_min_about(values, values.min(axis=-1, keepdims=True))
+
+    def _soft_min_about(self, values: np.ndarray, low: np.ndarray) -> np.ndarray:
+        """Smooth min over the last axis, ``low`` its true min (keepdims)."""
         l = self.smoothing
         # log-sum-exp, shifted by the true min for numerical safety
-        low = values.min(axis=-1, keepdims=True)
         safe = np.where(np.isfinite(low), low, 0.0)
-        total = np.exp(-l * (values - safe)).sum(axis=-1)
-        return safe[..., 0] - np.log(total) / l
+        terms = np.subtract(values, safe)
+        terms *= -l
+        total = np.exp(terms, out=terms).sum(axis=-1)
+        np.log(total, out=total)
+        total /= l
+        return np.subtract(safe[..., 0], total, out=total)
 
     # Two operands (every level of the until/release recursion) without stacking them: the
     # same operations in the same order as `_soft_min`/`_soft_max` (equal bit for bit),
-    # without their reductions over an axis of length 2, which dominate those.
+    # without their reductions over an axis of length 2, which dominate those. Where both
+    # are finite the shift is one operand, whose term is exp(0) = 1 exactly: one
+    # exponential instead of two (the sum of the gaps is finite only then).
     def _soft_min_pair(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         l = self.smoothing
-        low = np.minimum(a, b)
+        low, high = np.minimum(a, b), np.maximum(a, b)
+        gap = np.subtract(high, low, out=high)
+        if not np.isfinite(gap.sum()):
+            return self._soft_min_pair_held(a, b, low)
+        gap *= -l
+        np.exp(gap, out=gap)
+        gap += 1.0
+        np.log(gap, out=gap)
+        gap /= l
+        return np.subtract(low, gap, out=low)
+
+    def _soft_min_pair_held(self, a: np.ndarray, b: np.ndarray, low: np.ndarray
+                            ) -> np.ndarray:
+        l = self.smoothing
         safe = np.where(np.isfinite(low), low, 0.0)
         total = np.exp(-l * (a - safe)) + np.exp(-l * (b - safe))
         return safe - np.log(total) / l
 
     def _soft_max_pair(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         l = self.smoothing
-        high = np.maximum(a, b)
+        low, high = np.minimum(a, b), np.maximum(a, b)
+        weight = np.subtract(low, high)
+        if not np.isfinite(weight.sum()):
+            return self._soft_max_pair_held(a, b, high)
+        weight *= l
+        np.exp(weight, out=weight)
+        low *= weight
+        low += high
+        weight += 1.0
+        return np.divide(low, weight, out=low)
+
+    def _soft_max_pair_held(self, a: np.ndarray, b: np.ndarray, high: np.ndarray
+                            ) -> np.ndarray:
+        l = self.smoothing
         safe = np.where(np.isfinite(high), high, 0.0)
         weight_a, weight_b = np.exp(l * (a - safe)), np.exp(l * (b - safe))
         finite_a = np.where(np.isfinite(a), a, 0.0)
@@ -158,16 +201,30 @@ class SmoothSemantics:
         return (finite_a * weight_a + finite_b * weight_b) / (weight_a + weight_b)
 
     def _soft_max(self, values: np.ndarray) -> np.ndarray:
+        return self._soft_max_about(values, values.max(axis=-1, keepdims=True), False)
+
+    def _soft_max_about(self, values: np.ndarray, high: np.ndarray, finite: bool
+                        ) -> np.ndarray:
+        """Boltzmann mean over the last axis, ``high`` its true max (keepdims);
+        ``finite``: every value is known to be finite."""
         l = self.smoothing
-        high = values.max(axis=-1, keepdims=True)
         safe = np.where(np.isfinite(high), high, 0.0)
-        weights = np.exp(l * (values - safe))
-        finite = np.where(np.isfinite(values), values, 0.0)
-        return (finite * weights).sum(axis=-1) / weights.sum(axis=-1)
+        weights = np.subtract(values, safe)
+        weights *= l
+        np.exp(weights, out=weights)
+        values = values if finite else np.where(np.isfinite(values), values, 0.0)
+        return (values * weights).sum(axis=-1) / weights.sum(axis=-1)
 
 
 EXACT = ExactSemantics()
 BOUNDS = BoundSemantics()
+
+
+def _reduce_directly(values: np.ndarray) -> bool:
+    """Whether a reduction over the windows (K, n, w) is cheaper than the exact window's
+    O(log w) passes over the n + w samples they cover (few windows, e.g. n = 1)."""
+    count, width = values.shape[-2:]
+    return count * width <= (count + width) * max(1, (width - 1).bit_length())
 
 
 def window_recursion(lhs: np.ndarray, rhs: np.ndarray, width: int, outer: Combine,

@@ -22,6 +22,29 @@ def test_the_pair_equals_the_stacked_form(a, b, smoothing):
         np.testing.assert_array_equal(sem.maximum([a, b]), sem._soft_max(stacked))
 
 
+finite_traces = arrays(float, (3, 7), elements=st.floats(-50.0, 50.0))
+
+
+@settings(max_examples=200, deadline=None)
+@given(finite_traces, finite_traces, st.sampled_from([0.5, 10.0, 100.0]))
+def test_the_pair_of_finite_traces_equals_the_stacked_form(a, b, smoothing):
+    # all finite: the one-exponential form (the examples above mostly hold an infinity)
+    sem = SmoothSemantics(smoothing)
+    b[0, :3] = a[0, :3]  # ties
+    stacked = np.stack([a, b], axis=-1)
+    np.testing.assert_array_equal(sem.minimum([a, b]), sem._soft_min(stacked))
+    np.testing.assert_array_equal(sem.maximum([a, b]), sem._soft_max(stacked))
+
+
+def test_a_pair_whose_gap_overflows_equals_the_stacked_form():
+    sem = SmoothSemantics(10.0)
+    a, b = np.array([[1e308, 0.0, -1e308]]), np.array([[-1e308, 1.0, 1e308]])
+    stacked = np.stack([a, b], axis=-1)
+    with np.errstate(all="ignore"):
+        np.testing.assert_array_equal(sem.minimum([a, b]), sem._soft_min(stacked))
+        np.testing.assert_array_equal(sem.maximum([a, b]), sem._soft_max(stacked))
+
+
 def test_a_pair_broadcasts_like_the_stacked_form():
     sem = SmoothSemantics(10.0)
     a, b = np.array([[0.0, 1.0, 2.0]]), np.array([[0.5], [1.5]])

@@ -4,6 +4,7 @@ reach past the last sample see it held."""
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -15,6 +16,8 @@ from stlmission.compiler.semantics import windows
 from stlmission.compiler.semantics.windows import shift
 
 Combine = Callable[[Sequence[np.ndarray]], np.ndarray]
+
+IN_ORDER = 7  # NumPy sums a contiguous axis of up to this many values left to right
 
 
 class Semantics(Protocol):
@@ -96,11 +99,15 @@ class SmoothSemantics:
     def minimum(self, traces: Sequence[np.ndarray]) -> np.ndarray:
         if len(traces) == 2:
             return self._soft_min_pair(*traces)
+        if 2 < len(traces) <= IN_ORDER:
+            return self._soft_min_unstacked(traces)
         return self._soft_min(np.stack(np.broadcast_arrays(*traces), axis=-1))
 
     def maximum(self, traces: Sequence[np.ndarray]) -> np.ndarray:
         if len(traces) == 2:
             return self._soft_max_pair(*traces)
+        if 2 < len(traces) <= IN_ORDER:
+            return self._soft_max_unstacked(traces)
         return self._soft_max(np.stack(np.broadcast_arrays(*traces), axis=-1))
 
     def window_min(self, trace: np.ndarray, lo: int, hi: int, samples: int | None = None
@@ -199,6 +206,38 @@ class SmoothSemantics:
         finite_a = np.where(np.isfinite(a), a, 0.0)
         finite_b = np.where(np.isfinite(b), b, 0.0)
         return (finite_a * weight_a + finite_b * weight_b) / (weight_a + weight_b)
+
+    # A few operands (an n-ary and/or) without stacking them: the stacked form's operations,
+    # its sums over the operands added in their order as NumPy adds an axis of up to
+    # `IN_ORDER` values, so bit for bit the same; a reduction over so short an axis
+    # costs more than the passes it saves.
+    def _soft_min_unstacked(self, traces: Sequence[np.ndarray]) -> np.ndarray:
+        l = self.smoothing
+        low = functools.reduce(np.minimum, traces)
+        safe = np.where(np.isfinite(low), low, 0.0)
+        total = None
+        for trace in traces:
+            term = np.subtract(trace, safe)
+            term *= -l
+            np.exp(term, out=term)
+            total = term if total is None else np.add(total, term, out=total)
+        np.log(total, out=total)
+        total /= l
+        return np.subtract(safe, total, out=total)
+
+    def _soft_max_unstacked(self, traces: Sequence[np.ndarray]) -> np.ndarray:
+        l = self.smoothing
+        high = functools.reduce(np.maximum, traces)
+        safe = np.where(np.isfinite(high), high, 0.0)
+        weighted = weights = None
+        for trace in traces:
+            weight = np.subtract(trace, safe)
+            weight *= l
+            np.exp(weight, out=weight)
+            term = np.where(np.isfinite(trace), trace, 0.0) * weight
+            weighted = term if weighted is None else np.add(weighted, term, out=weighted)
+            weights = weight if weights is None else np.add(weights, weight, out=weights)
+        return np.divide(weighted, weights, out=weighted)
 
     def _soft_max(self, values: np.ndarray) -> np.ndarray:
         return self._soft_max_about(values, values.max(axis=-1, keepdims=True), False)

@@ -1,5 +1,6 @@
-"""The smooth algebra's two-operand min and max (every level of the until and release
-recursion) equal the general form over a stacked axis bit for bit, infinities included."""
+"""The smooth algebra's min and max of two operands (every level of the until and release
+recursion) and of a few (an n-ary and/or) equal the general form over a stacked axis bit
+for bit, infinities included."""
 
 import numpy as np
 from hypothesis import given, settings
@@ -43,6 +44,20 @@ def test_a_pair_whose_gap_overflows_equals_the_stacked_form():
     with np.errstate(all="ignore"):
         np.testing.assert_array_equal(sem.minimum([a, b]), sem._soft_min(stacked))
         np.testing.assert_array_equal(sem.maximum([a, b]), sem._soft_max(stacked))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.data(), st.integers(1, 9), st.sampled_from([0.5, 10.0]), st.booleans())
+def test_several_operands_equal_the_stacked_form(data, count, smoothing, infinite):
+    # an n-ary and/or: unstacked up to `IN_ORDER` operands, one of them broadcast
+    sem = SmoothSemantics(smoothing)
+    elements = values if infinite else st.floats(-50.0, 50.0)
+    operands = [data.draw(arrays(float, (1 if i == 1 else 3, 7), elements=elements))
+                for i in range(count)]
+    stacked = np.stack(np.broadcast_arrays(*operands), axis=-1)
+    with np.errstate(all="ignore"):
+        np.testing.assert_array_equal(sem.minimum(operands), sem._soft_min(stacked))
+        np.testing.assert_array_equal(sem.maximum(operands), sem._soft_max(stacked))
 
 
 def test_a_pair_broadcasts_like_the_stacked_form():

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import importlib.metadata
 import importlib.util
+import os
 import statistics
 import time
 from pathlib import Path
@@ -58,25 +59,31 @@ def compare(missions: dict[str, Mission], batch: dict[str, np.ndarray], repeats:
     repeat): medians [s], the speed of today's over each previous one, and the largest
     difference from today's values."""
     times = {(f, i): [] for f in missions for i in IMPLEMENTATIONS}
+    cpu = {(f, i): [] for f in missions for i in IMPLEMENTATIONS}
     values = {}
     names = list(IMPLEMENTATIONS)
     for repeat in range(repeats):
         order = names[repeat % len(names):] + names[: repeat % len(names)]
         for formula, mission in missions.items():
             for name in order:
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), time.process_time()
                 values[formula, name] = (
                     mission.robustness(batch) if name == "blocks"
                     else previous_robustness(mission, batch, IMPLEMENTATIONS[name]))
                 times[formula, name].append(time.perf_counter() - start)
+                cpu[formula, name].append(time.process_time() - start_cpu)
     figures, difference = {}, 0.0
     for formula in missions:
         medians = {name: statistics.median(times[formula, name]) for name in names}
+        cpu_medians = {name: statistics.median(cpu[formula, name]) for name in names}
         figures[formula] = {
             **{f"{name}_median_s": medians[name] for name in names},
+            **{f"{name}_cpu_median_s": cpu_medians[name] for name in names},
             **{f"{name}_times_s": times[formula, name] for name in names},
             "speed_vs_doubling": medians["doubling"] / medians["blocks"],
             "speed_vs_recursion": medians["recursion"] / medians["blocks"],
+            "cpu_speed_vs_doubling": cpu_medians["doubling"] / cpu_medians["blocks"],
+            "cpu_speed_vs_recursion": cpu_medians["recursion"] / cpu_medians["blocks"],
         }
         for name in names:
             difference = max(difference, float(np.max(np.abs(
@@ -108,15 +115,17 @@ def rtamt_per_trace(mission: Mission, batch: dict[str, np.ndarray], count: int,
                  f"always[{g.lo},{g.hi}] h))")
     spec.parse()
     samples = list(range(lhs.shape[1]))
-    elapsed, mismatches = 0.0, 0
+    elapsed, elapsed_cpu, mismatches = 0.0, 0.0, 0
     for k in range(count):
         dataset = {"time": samples, "a": lhs[k].tolist(), "h": rhs[k].tolist()}
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         value = spec.evaluate(dataset)[0][1]
         elapsed += time.perf_counter() - start
+        elapsed_cpu += time.process_time() - start_cpu
         mismatches += int(abs(value - ours[k]) > 1e-12)
     return {"version": importlib.metadata.version("rtamt"), "traces": count,
-            "per_trace_s": elapsed / count, "mismatches": mismatches}
+            "per_trace_s": elapsed / count, "per_trace_cpu_s": elapsed_cpu / count,
+            "mismatches": mismatches}
 
 
 def run(samples: int = 15_000, repeats: int = 5, loop_subset: int = 300,
@@ -150,6 +159,8 @@ def run(samples: int = 15_000, repeats: int = 5, loop_subset: int = 300,
         rtamt = rtamt_per_trace(wide, batch, min(rtamt_traces, samples), wide_values)
         per_trace = formulas["wide_until"]["blocks_median_s"] / samples
         rtamt["speed_per_trace"] = rtamt["per_trace_s"] / per_trace
+        per_trace_cpu = formulas["wide_until"]["blocks_cpu_median_s"] / samples
+        rtamt["cpu_speed_per_trace"] = rtamt["per_trace_cpu_s"] / per_trace_cpu
 
     checks = Checks()
     checks.require("batch_equals_loop", np.allclose(single, values[:subset]),
@@ -169,6 +180,7 @@ def run(samples: int = 15_000, repeats: int = 5, loop_subset: int = 300,
         "speedup": loop_time / statistics.median(batch_times),
         "satisfied_fraction": float(np.mean(values > 0)),
         "target_s": 0.5,
+        "load_average": os.getloadavg(),
         "formulas": formulas,
         "wide_until_formula": WIDE_UNTIL.strip(),
         "wide_until_satisfied_fraction": float(np.mean(wide_values > 0)),
@@ -198,14 +210,20 @@ def main() -> None:
               f"{row['doubling_median_s']:.3f} s (x{row['speed_vs_doubling']:.2f}), "
               f"recursion {row['recursion_median_s']:.3f} s (x{row['speed_vs_recursion']:.2f})"
               f"   (target >= x{result['targets']['speed_vs_previous']:.0f})")
+        print(f"    CPU time: blocks {row['blocks_cpu_median_s']:.3f} s, doubling "
+              f"x{row['cpu_speed_vs_doubling']:.2f}, recursion "
+              f"x{row['cpu_speed_vs_recursion']:.2f}")
     rtamt = result["rtamt"]
     if isinstance(rtamt, dict):
         print(f"  RTAMT {rtamt['version']} on {rtamt['traces']} traces of the wide until: "
               f"{1e3 * rtamt['per_trace_s']:.0f} ms per trace, {rtamt['mismatches']} "
               f"mismatches; per trace x{rtamt['speed_per_trace']:.0f} slower than the batch"
               f"   (target >= x{result['targets']['rtamt_speed_per_trace']:.0f})")
+        print(f"    CPU time: {1e3 * rtamt['per_trace_cpu_s']:.0f} ms per trace, "
+              f"x{rtamt['cpu_speed_per_trace']:.0f}")
     else:
         print(f"  RTAMT: {rtamt} (pip install -e '.[bench]')")
+    print(f"  load average {', '.join(f'{x:.1f}' for x in result['load_average'])}")
     print(f"  written to {arguments.out}")
 
 

@@ -26,6 +26,9 @@ __all__ = ["EXACT", "ExactSemantics", "MonitorError", "Semantics", "SmoothSemant
 # Poses evaluated per chunk: bounds the working memory (~ chunk x samples x 8 B per live
 # trace) without a per-pose loop.
 POSE_CHUNK = 256
+# Trace elements per chunk of a batch of trajectories (2 MiB per trace): each operator's
+# passes then stay in the cache instead of streaming the whole batch from memory.
+TRACE_CHUNK = 1 << 18
 
 
 def robustness(
@@ -72,12 +75,13 @@ def evaluate(
     frames: Mapping[str, FramePose] | None = None,
     trace: bool = False,
     semantics: Semantics = EXACT,
-    chunk: int = POSE_CHUNK,
+    chunk: int | None = None,
 ) -> np.ndarray:
     """Like `robustness`, on signals already shaped (width, K, N+1); returns (K,) or
     (K, N+1). Frames whose pose holds K poses ((K, 3) position [m], (K, 3, 3) rotation)
-    are evaluated ``chunk`` poses at a time, the parts of the formula that do not depend
-    on them once."""
+    are evaluated ``chunk`` poses at a time (default `POSE_CHUNK`), the parts of the
+    formula that do not depend on them once; a batch of K trajectories ``chunk`` at a
+    time too (default: `TRACE_CHUNK` elements per trace)."""
     if not signals:
         raise MonitorError("no signals given")
     lengths = {v.shape[2] for v in signals.values()}
@@ -95,7 +99,9 @@ def evaluate(
     pad = horizon if trace else max(0, horizon - (length - 1))
     padded = {name: hold(v, pad) for name, v in signals.items()}
     regions = dict(regions or {})
-    step = chunk if poses else batch
+    if chunk is None:
+        chunk = POSE_CHUNK if poses else max(1, TRACE_CHUNK // (length + pad))
+    step = chunk
     outputs = []
     for start in range(0, batch, step):
         stop = min(start + step, batch)

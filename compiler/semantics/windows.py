@@ -11,11 +11,9 @@ step, so each NumPy call vectorises over the batch.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
-Meet = Callable[..., np.ndarray]
+Meet = np.ufunc
 
 IN_CACHE = 1 << 16  # trace elements (512 KiB) that stay in a core's cache
 NARROW = 4  # up to this width the recursion's few whole-array passes beat the block scans
@@ -108,6 +106,8 @@ def _join_later(trace: np.ndarray, offset: int, meet: Meet) -> np.ndarray:
 def _bounded(lhs: np.ndarray, rhs: np.ndarray, width: int, meet: Meet, join: Meet,
              samples: int | None) -> np.ndarray:
     """Until with (meet, join) = (min, max), release with (max, min), over [0, width]."""
+    if samples == 1:
+        return _first_value(lhs, rhs, width, meet, join)
     if width <= NARROW:
         return _recursion(lhs, rhs, width, meet, join)
     length = max(lhs.shape[1], rhs.shape[1])
@@ -147,6 +147,23 @@ def _bounded(lhs: np.ndarray, rhs: np.ndarray, width: int, meet: Meet, join: Mee
         meet(running, left[:blocks, j - 1], out=running)
     out[:, 0] = suffix  # the block's own samples are the whole window
     return np.ascontiguousarray(out.reshape(blocks * size, batch)[:length].T)
+
+
+def _first_value(lhs: np.ndarray, rhs: np.ndarray, width: int, meet: Meet, join: Meet
+                 ) -> np.ndarray:
+    """The value at k = 0 alone, (K, 1): the join over k' <= width of meet(rhs(k'), the
+    running meet of lhs up to k'), one scan along the window."""
+    running = meet.accumulate(_first_samples(lhs, width + 1), axis=1)
+    running = meet(running, _first_samples(rhs, width + 1))
+    return join.reduce(running, axis=1, keepdims=True)
+
+
+def _first_samples(trace: np.ndarray, count: int) -> np.ndarray:
+    """The first ``count`` samples, the last one held past the end."""
+    if trace.shape[1] >= count:
+        return trace[:, :count]
+    return np.concatenate([trace, np.repeat(trace[:, -1:], count - trace.shape[1], axis=1)],
+                          axis=1)
 
 
 def _recursion(lhs: np.ndarray, rhs: np.ndarray, width: int, meet: Meet, join: Meet

@@ -168,6 +168,17 @@ def test_batch_equals_one_by_one(text, values):
     np.testing.assert_allclose(traces[:, 0], batch, atol=1e-12)
 
 
+@settings(max_examples=50, deadline=None)
+@given(formulas(), arrays(np.float64, (2, 7, 12), elements=st.floats(-1, 1, width=32)),
+       st.integers(1, 7), st.booleans())
+def test_a_batch_in_chunks_equals_the_whole_batch(text, values, chunk, trace):
+    # a batch of trajectories is evaluated a chunk of rows at a time (to stay in cache)
+    f = intervals_to_steps(parse_formula(text, ["x", "y"]), 1.0)
+    signals = {"x": values[0][None], "y": values[1][None]}
+    np.testing.assert_array_equal(evaluate(f, signals, trace=trace, chunk=chunk),
+                                  evaluate(f, signals, trace=trace, chunk=7))
+
+
 @settings(max_examples=150, deadline=None)
 @given(formulas(), signals, st.sampled_from([1.0, 5.0, 10.0, 50.0]))
 def test_smooth_never_exceeds_exact_on_nnf(text, values, smoothing):

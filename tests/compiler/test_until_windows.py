@@ -83,6 +83,20 @@ def test_release_equals_the_dual_recursion_and_the_definition(case):
                                rtol=0, atol=1e-12)
 
 
+@settings(max_examples=300, deadline=None)
+@given(operands(), st.data())
+def test_the_first_values_of_until_and_release_equal_the_definition(case, data):
+    # the walk asks for the first `samples` values only (1: one scan of the first window)
+    lhs, rhs, width = case
+    samples = data.draw(st.integers(1, lhs.shape[1]))
+    expected = until_by_definition(lhs, rhs, 0, width)[:, :samples]
+    np.testing.assert_array_equal(until_window(lhs, rhs, width, samples)[:, :samples], expected)
+    np.testing.assert_array_equal(release_window(lhs, rhs, width, samples)[:, :samples],
+                                  release_by_definition(lhs, rhs, 0, width)[:, :samples])
+    np.testing.assert_array_equal(window_min(rhs, 0, width, samples)[:, :samples],
+                                  window_min(rhs, 0, width)[:, :samples])
+
+
 @settings(max_examples=200, deadline=None)
 @given(operands(), st.integers(0, 8))
 def test_windows_equal_the_definition(case, lo):

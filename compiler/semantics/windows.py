@@ -35,14 +35,14 @@ def window_min(trace: np.ndarray, lo: int, hi: int, samples: int | None = None
                ) -> np.ndarray:
     """out[:, k] = min of trace[:, k + lo .. k + hi] (last sample held), for k below
     ``samples`` (at least; all k when None)."""
-    return _in_row_chunks(_needed(trace, hi, samples), lo, hi, np.minimum)
+    return _in_row_chunks(_needed(trace, hi, samples), lo, hi, np.minimum, samples)
 
 
 def window_max(trace: np.ndarray, lo: int, hi: int, samples: int | None = None
                ) -> np.ndarray:
     """out[:, k] = max of trace[:, k + lo .. k + hi] (last sample held), for k below
     ``samples`` (at least; all k when None)."""
-    return _in_row_chunks(_needed(trace, hi, samples), lo, hi, np.maximum)
+    return _in_row_chunks(_needed(trace, hi, samples), lo, hi, np.maximum, samples)
 
 
 def _needed(trace: np.ndarray, hi: int, samples: int | None) -> np.ndarray:
@@ -52,16 +52,16 @@ def _needed(trace: np.ndarray, hi: int, samples: int | None) -> np.ndarray:
     return trace[:, : samples + hi]
 
 
-def _in_row_chunks(trace: np.ndarray, lo: int, hi: int, meet: Meet) -> np.ndarray:
+def _in_row_chunks(trace: np.ndarray, lo: int, hi: int, meet: Meet, samples: int | None
+                   ) -> np.ndarray:
     """`_window` on chunks of rows that stay in cache through its passes (on a whole
     large batch each pass would go to memory)."""
     rows = max(1, IN_CACHE // trace.shape[1])
     if trace.shape[0] <= rows:
-        return _window(trace, lo, hi, meet)
-    out = np.empty(trace.shape, dtype=trace.dtype)
-    for start in range(0, trace.shape[0], rows):
-        out[start : start + rows] = _window(trace[start : start + rows], lo, hi, meet)
-    return out
+        return _window(trace, lo, hi, meet, samples)
+    parts = [_window(trace[start : start + rows], lo, hi, meet, samples)
+             for start in range(0, trace.shape[0], rows)]
+    return np.concatenate(parts, axis=0)
 
 
 def until_window(lhs: np.ndarray, rhs: np.ndarray, width: int, samples: int | None = None
@@ -79,27 +79,34 @@ def release_window(lhs: np.ndarray, rhs: np.ndarray, width: int,
     return _bounded(lhs, rhs, width, np.maximum, np.minimum, samples)
 
 
-def _window(trace: np.ndarray, lo: int, hi: int, meet: Meet) -> np.ndarray:
+def _window(trace: np.ndarray, lo: int, hi: int, meet: Meet, samples: int | None
+            ) -> np.ndarray:
     """The meet over [k + lo, k + hi] by doubling: spans 1, 2, 4, ... clipped at the last
     sample (a span reaching past it is the meet up to it: the hold), then two overlapping
-    spans cover the width (min and max are idempotent)."""
+    spans cover the width (min and max are idempotent). The spans of s samples are formed
+    only where the first ``samples`` values read them: at the first samples + lo +
+    width - s starts."""
     length = trace.shape[1]
+    need = length if samples is None else min(length, samples + lo)
     width = hi - lo + 1
     spans, span = trace, 1
     while 2 * span <= width and span < length:
-        spans = _join_later(spans, span, meet)
+        spans = _join_later(spans, span, meet, min(length, need + width - 2 * span))
         span *= 2
     if span < length and width > span:
-        spans = _join_later(spans, width - span, meet)
-    return shift(spans, lo) if lo else np.array(spans)
+        spans = _join_later(spans, width - span, meet, need)
+    if lo:
+        return shift(spans, lo)
+    return np.array(spans) if spans is trace else spans
 
 
-def _join_later(trace: np.ndarray, offset: int, meet: Meet) -> np.ndarray:
-    """out[:, k] = meet(trace[:, k], trace[:, min(k + offset, L - 1)])."""
-    out = np.empty_like(trace)
-    count = trace.shape[1] - offset
-    meet(trace[:, :count], trace[:, offset:], out=out[:, :count])
-    out[:, count:] = trace[:, count:]
+def _join_later(trace: np.ndarray, offset: int, meet: Meet, size: int) -> np.ndarray:
+    """out[:, k] = meet(trace[:, k], trace[:, min(k + offset, L - 1)]) for k < size <= L
+    (past L - offset, trace[:, k] already reaches the end)."""
+    out = np.empty((trace.shape[0], size), dtype=trace.dtype)
+    count = max(0, min(size, trace.shape[1] - offset))
+    meet(trace[:, :count], trace[:, offset : offset + count], out=out[:, :count])
+    out[:, count:] = trace[:, count:size]
     return out
 
 

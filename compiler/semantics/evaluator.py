@@ -39,17 +39,21 @@ def hold(signal: np.ndarray, pad: int) -> np.ndarray:
 
 class Evaluator:
     """Robustness traces of formulas on held signals; ``atoms`` fixes the trace of some
-    predicates (e.g. bounds over unknown poses). ``formula(f, samples)`` computes only the
-    first ``samples`` values of f, and of each subformula only the samples they need."""
+    predicates (e.g. bounds over unknown poses); ``predicates``, a cache of predicate
+    traces (every sample) shared by evaluators of the same signals and frames. ``formula(f,
+    samples)`` computes only the first ``samples`` values of f, and of each subformula only
+    the samples they need."""
 
     def __init__(self, signals: Mapping[str, np.ndarray], regions: Mapping[str, ir.Region],
                  frames: Mapping[str, FramePose], semantics: Semantics,
-                 atoms: Mapping[ir.Predicate, np.ndarray] | None = None):
+                 atoms: Mapping[ir.Predicate, np.ndarray] | None = None,
+                 predicates: dict[ir.Predicate, np.ndarray] | None = None):
         self.signals = signals
         self.regions = regions
         self.frames = frames
         self.semantics = semantics
         self.atoms = atoms or {}
+        self.shared = predicates
         self.length = max(v.shape[2] for v in signals.values())
         self.batch = max(v.shape[1] for v in signals.values())
         self._coordinates: dict[tuple[str, ir.Expr, int], list[np.ndarray]] = {}
@@ -122,6 +126,18 @@ class Evaluator:
     def predicate(self, p: ir.Predicate) -> np.ndarray:
         if self.atoms and p in self.atoms:
             return self.atoms[p][:, : self._samples]
+        if self.shared is None:
+            return self._predicate(p)
+        if p not in self.shared:
+            # on every sample, for whichever evaluator of these signals needs it next
+            outer, self._samples = self._samples, self.length
+            try:
+                self.shared[p] = self._predicate(p)
+            finally:
+                self._samples = outer
+        return self.shared[p][:, : self._samples]
+
+    def _predicate(self, p: ir.Predicate) -> np.ndarray:
         if isinstance(p, ir.Compare):
             lhs, rhs = self.expr(p.lhs), self.expr(p.rhs)
             margin = lhs - rhs if p.op == ">=" else rhs - lhs

@@ -4,7 +4,8 @@ the smooth (`SmoothSemantics`) algebra of `algebras`."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -20,8 +21,8 @@ from stlmission.compiler.semantics.expressions import MonitorError
 from stlmission.compiler.semantics.geometry import FramePose, check_pose_lengths
 from stlmission.compiler.walk import formula_horizon
 
-__all__ = ["EXACT", "ExactSemantics", "MonitorError", "Semantics", "SmoothSemantics",
-           "evaluate", "robustness"]
+__all__ = ["EXACT", "ExactSemantics", "MonitorError", "Request", "Semantics",
+           "SmoothSemantics", "evaluate", "evaluate_all", "robustness"]
 
 # Poses evaluated per chunk: bounds the working memory (~ chunk x samples x 8 B per live
 # trace) without a per-pose loop.
@@ -82,8 +83,35 @@ def evaluate(
     are evaluated ``chunk`` poses at a time (default `POSE_CHUNK`), the parts of the
     formula that do not depend on them once; a batch of K trajectories ``chunk`` at a
     time too (default: `TRACE_CHUNK` elements per trace)."""
+    return evaluate_all([Request(formula, semantics, trace)], signals, regions=regions,
+                        frames=frames, chunk=chunk)[0]
+
+
+@dataclass(frozen=True, slots=True)
+class Request:
+    """One robustness asked of `evaluate_all`: a formula (intervals in steps), the algebra
+    it is evaluated in, and whether its whole trace (else the value at 0)."""
+
+    formula: ir.Formula
+    semantics: Semantics = EXACT
+    trace: bool = False
+
+
+def evaluate_all(
+    requests: Sequence[Request],
+    signals: Mapping[str, np.ndarray],
+    *,
+    regions: Mapping[str, ir.Region] | None = None,
+    frames: Mapping[str, FramePose] | None = None,
+    chunk: int | None = None,
+) -> list[np.ndarray]:
+    """`evaluate` of several formulas on the same signals and frames, one result per
+    request ((K,) or (K, N+1)); each chunk's predicate traces (region distances in the
+    sampled frames...) are computed once for all of them."""
     if not signals:
         raise MonitorError("no signals given")
+    if not requests:
+        return []
     lengths = {v.shape[2] for v in signals.values()}
     batches = {v.shape[1] for v in signals.values()} - {1}
     if len(lengths) != 1 or len(batches) > 1:
@@ -95,27 +123,37 @@ def evaluate(
     if len(poses) > 1 or (poses and batches and poses != batches):
         raise MonitorError("all sampled frames need the same number of realisations")
     batch = max(batches | poses | {1})
-    horizon = formula_horizon(formula, 1.0)
-    pad = horizon if trace else max(0, horizon - (length - 1))
+    # one padding for all: a request padded more than it needs reads the same held samples
+    pad = max(_padding(r, length) for r in requests)
     padded = {name: hold(v, pad) for name, v in signals.items()}
     regions = dict(regions or {})
     if chunk is None:
         chunk = POSE_CHUNK if poses else max(1, TRACE_CHUNK // (length + pad))
-    step = chunk
-    outputs = []
-    for start in range(0, batch, step):
-        stop = min(start + step, batch)
+    outputs: list[list[np.ndarray]] = [[] for _ in requests]
+    for start in range(0, batch, chunk):
+        stop = min(start + chunk, batch)
         part = padded if stop - start == batch or not batches else {
             name: v if v.shape[1] == 1 else v[:, start:stop] for name, v in padded.items()}
         part_frames = frames if not poses else {
             name: _slice(p, start, stop) for name, p in frames.items()}
-        # without the trace only the value at 0 is needed, so each subformula is computed
-        # only on the samples that value depends on
-        out = Evaluator(part, regions, part_frames, semantics).formula(
-            formula, None if trace else 1)
-        out = np.broadcast_to(out, (stop - start, out.shape[1]))
-        outputs.append(np.array(out[:, :length]) if trace else np.array(out[:, 0]))
-    return outputs[0] if len(outputs) == 1 else np.concatenate(outputs, axis=0)
+        # one request computes each predicate on the samples it needs, several share them
+        shared = {} if len(requests) > 1 else None
+        for request, parts in zip(requests, outputs, strict=True):
+            # without the trace only the value at 0 is needed, so each subformula is
+            # computed only on the samples that value depends on
+            out = Evaluator(part, regions, part_frames, request.semantics,
+                            predicates=shared).formula(
+                request.formula, None if request.trace else 1)
+            out = np.broadcast_to(out, (stop - start, out.shape[1]))
+            parts.append(np.array(out[:, :length]) if request.trace else np.array(out[:, 0]))
+    return [parts[0] if len(parts) == 1 else np.concatenate(parts, axis=0)
+            for parts in outputs]
+
+
+def _padding(request: Request, length: int) -> int:
+    """Held samples past the last one that ``request`` reads."""
+    horizon = formula_horizon(request.formula, 1.0)
+    return horizon if request.trace else max(0, horizon - (length - 1))
 
 
 def _slice(pose: FramePose, start: int, stop: int) -> FramePose:

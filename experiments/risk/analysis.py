@@ -15,9 +15,10 @@ import pandas as pd
 from stlmission.compiler.semantics.robustness import SmoothSemantics
 from stlmission.experiments.risk.batch import (
     batch_robustness,
-    definition_margins,
     fixed_signals,
+    pose_robustness,
     robustness_support,
+    witness_times,
 )
 from stlmission.experiments.risk.defaults import BETAS, DELTA, SAMPLES
 from stlmission.experiments.risk.memory import risk_cost
@@ -148,6 +149,7 @@ def analyse_risk(
                           len(mission.definitions) if margins else 0,
                           next(iter(values.values())).shape[-1]).chunk
 
+    times = witness_times(mission, values) if margins else None  # the nominal plan's
     children = np.random.SeedSequence(seed).spawn(len(levels))
     rows: list[dict] = []
     sample_tables: list[pd.DataFrame] = []
@@ -157,20 +159,17 @@ def analyse_risk(
         exact_parts: list[np.ndarray] = []
         smooth_parts: list[np.ndarray] = []
         for start, poses in pose_chunks(level.uncertainties, int(samples), rng, int(chunk)):
-            rho = batch_robustness(mission, trajectory, poses, signals=values)
+            rho, rho_s, chunk_margins = pose_robustness(mission, poses, values,
+                                                        smooth=smooth_sem, margins=times)
             exact_parts.append(rho)
             table = {"level": level.name,
                      "sample": np.arange(start, start + rho.size, dtype=np.int64),
                      "robustness": rho}
-            if smooth_sem is not None:
-                rho_s = batch_robustness(mission, trajectory, poses, semantics=smooth_sem,
-                                         signals=values)
+            if rho_s is not None:
                 smooth_parts.append(rho_s)
                 table["smooth_robustness"] = rho_s
-            if margins:
-                for name, margin in definition_margins(mission, trajectory, poses,
-                                                       values).items():
-                    table[f"margin_{name}"] = margin
+            for name, margin in chunk_margins.items():
+                table[f"margin_{name}"] = margin
             for frame, pose in poses.items():
                 rpy = sample_rpy(pose)
                 for i, axis in enumerate("xyz"):

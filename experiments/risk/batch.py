@@ -12,7 +12,14 @@ from stlmission.compiler.normalize import intervals_to_steps
 from stlmission.compiler.semantics.bounds import robustness_bounds
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.semantics.margins import witness_masks
-from stlmission.compiler.semantics.robustness import EXACT, POSE_CHUNK, Semantics, evaluate
+from stlmission.compiler.semantics.robustness import (
+    EXACT,
+    POSE_CHUNK,
+    Request,
+    Semantics,
+    evaluate,
+    evaluate_all,
+)
 from stlmission.compiler.semantics.trajectory import mission_signals
 from stlmission.mission import Mission
 
@@ -73,19 +80,49 @@ def definition_margins(
 ) -> dict[str, np.ndarray]:
     """Per-realisation margin of each named predicate: its minimum over the times the
     *nominal* plan's witness needs it (`compiler.semantics.margins`), +inf where never needed."""
+    return pose_robustness(mission, poses, values, margins=witness_times(mission, values))[2]
+
+
+def witness_times(mission: Mission, values: Mapping[str, np.ndarray]
+                  ) -> dict[str, np.ndarray | None]:
+    """For each named definition, the times (boolean over k) the nominal plan's witness
+    needs it; None where it never does."""
     step = mission.step
     spec = intervals_to_steps(mission.source.spec, step)
     masks = witness_masks(spec, {k: v[:, :1] for k, v in values.items()}, mission.regions,
                           mission.frame_poses())
-    K = next(iter(poses.values())).position.shape[0]
-    out: dict[str, np.ndarray] = {}
+    out: dict[str, np.ndarray | None] = {}
     for definition in mission.definitions:
-        formula = intervals_to_steps(definition.formula, step)
-        mask = masks.get(formula)
-        if mask is None or not mask.any():
-            out[definition.name] = np.full(K, np.inf)
-            continue
-        traces = batch_robustness(mission, trajectory, poses, formula=formula, trace=True,
-                                  signals=values)
-        out[definition.name] = traces[:, mask].min(axis=1)
+        mask = masks.get(intervals_to_steps(definition.formula, step))
+        out[definition.name] = mask if mask is not None and mask.any() else None
     return out
+
+
+def pose_robustness(
+    mission: Mission,
+    poses: Mapping[str, FramePose],
+    values: Mapping[str, np.ndarray],
+    *,
+    smooth: Semantics | None = None,
+    margins: Mapping[str, np.ndarray | None] | None = None,
+    chunk: int = POSE_CHUNK,
+) -> tuple[np.ndarray, np.ndarray | None, dict[str, np.ndarray]]:
+    """The exact robustness (K,) of the spec under K poses, its ``smooth`` robustness
+    (None without), and each definition's margin (K,) over its ``margins`` times (see
+    `witness_times`; +inf where None), in one walk per chunk of poses that computes each
+    predicate once for all of them."""
+    step = mission.step
+    requests = [Request(mission.formula)]
+    if smooth is not None:
+        requests.append(Request(mission.formula, smooth))
+    needed = {name: mask for name, mask in (margins or {}).items() if mask is not None}
+    definitions = {d.name: d for d in mission.definitions}
+    requests += [Request(intervals_to_steps(definitions[name].formula, step), trace=True)
+                 for name in needed]
+    K = next(iter(poses.values())).position.shape[0]
+    results = evaluate_all(requests, values, regions=mission.regions,
+                           frames=mission.frame_poses(poses), chunk=chunk)
+    traces = iter(results[2 if smooth is not None else 1:])
+    out = {name: np.full(K, np.inf) if mask is None else next(traces)[:, mask].min(axis=1)
+           for name, mask in (margins or {}).items()}
+    return results[0], results[1] if smooth is not None else None, out

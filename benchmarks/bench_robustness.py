@@ -19,8 +19,9 @@ import pandas as pd
 from benchmarks.figures import RESULTS, Checks, finish
 from benchmarks.previous_windows import DoublingExact, RecursionExact, previous_robustness
 from stlmission.compiler import ir
-from stlmission.compiler.language.frontend import compile_text
+from stlmission.compiler.language.frontend import compile_text, parse_formula
 from stlmission.compiler.semantics.algebras import EXACT
+from stlmission.compiler.semantics.robustness import robustness
 from stlmission.mission import Mission, load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -123,9 +124,31 @@ def rtamt_per_trace(mission: Mission, batch: dict[str, np.ndarray], count: int,
         elapsed += time.perf_counter() - start
         elapsed_cpu += time.process_time() - start_cpu
         mismatches += int(abs(value - ours[k]) > 1e-12)
+    temporal = temporal_part(formula, mission.robustness(batch, formula=formula.lhs, trace=True),
+                             mission.robustness(batch, formula=always.arg, trace=True), ours)
     return {"version": importlib.metadata.version("rtamt"), "traces": count,
             "per_trace_s": elapsed / count, "per_trace_cpu_s": elapsed_cpu / count,
-            "mismatches": mismatches}
+            "mismatches": mismatches, **temporal}
+
+
+def temporal_part(formula: ir.Until, lhs: np.ndarray, rhs: np.ndarray, ours: np.ndarray,
+                  repeats: int = 5) -> dict:
+    """Our evaluator given what RTAMT is given: the temporal operators of the wide until on
+    the K predicate traces as plain signals (median wall and CPU time of ``repeats`` [s]),
+    and whether its values equal the whole evaluation's."""
+    e, g = formula.rhs.interval, formula.rhs.arg.interval
+    plain = parse_formula(f"(a >= 0) until[{formula.interval.lo} s, {formula.interval.hi} s] "
+                          f"(eventually[{e.lo} s, {e.hi} s] always[{g.lo} s, {g.hi} s] (h >= 0))",
+                          ["a", "h"])
+    walls, cpus = [], []
+    for _ in range(repeats):
+        start, start_cpu = time.perf_counter(), time.process_time()
+        values = robustness(plain, {"a": lhs, "h": rhs})
+        walls.append(time.perf_counter() - start)
+        cpus.append(time.process_time() - start_cpu)
+    return {"temporal_median_s": statistics.median(walls),
+            "temporal_cpu_median_s": statistics.median(cpus),
+            "temporal_equals_whole": bool(np.array_equal(values, ours))}
 
 
 def run(samples: int = 15_000, repeats: int = 5, loop_subset: int = 300,
@@ -161,6 +184,8 @@ def run(samples: int = 15_000, repeats: int = 5, loop_subset: int = 300,
         rtamt["speed_per_trace"] = rtamt["per_trace_s"] / per_trace
         per_trace_cpu = formulas["wide_until"]["blocks_cpu_median_s"] / samples
         rtamt["cpu_speed_per_trace"] = rtamt["per_trace_cpu_s"] / per_trace_cpu
+        rtamt["temporal_cpu_speed_per_trace"] = (
+            rtamt["per_trace_cpu_s"] * samples / rtamt["temporal_cpu_median_s"])
 
     checks = Checks()
     checks.require("batch_equals_loop", np.allclose(single, values[:subset]),
@@ -170,6 +195,8 @@ def run(samples: int = 15_000, repeats: int = 5, loop_subset: int = 300,
     if isinstance(rtamt, dict):
         checks.require("rtamt_agrees", rtamt["mismatches"] == 0,
                        f"{rtamt['mismatches']} of {rtamt['traces']} traces differ")
+        checks.require("temporal_part_agrees", rtamt["temporal_equals_whole"],
+                       "the temporal part on the predicate traces differs from the whole")
     figures = {
         "samples": samples,
         "trajectory_samples": int(base.shape[0]),
@@ -220,7 +247,9 @@ def main() -> None:
               f"mismatches; per trace x{rtamt['speed_per_trace']:.0f} slower than the batch"
               f"   (target >= x{result['targets']['rtamt_speed_per_trace']:.0f})")
         print(f"    CPU time: {1e3 * rtamt['per_trace_cpu_s']:.0f} ms per trace, "
-              f"x{rtamt['cpu_speed_per_trace']:.0f}")
+              f"x{rtamt['cpu_speed_per_trace']:.0f}; like for like (our temporal operators "
+              f"on the same predicate traces, {rtamt['temporal_cpu_median_s']:.3f} CPU-s): "
+              f"x{rtamt['temporal_cpu_speed_per_trace']:.0f}")
     else:
         print(f"  RTAMT: {rtamt} (pip install -e '.[bench]')")
     print(f"  load average {', '.join(f'{x:.1f}' for x in result['load_average'])}")

@@ -15,7 +15,13 @@ from stlmission.compiler.semantics.frame_signals import (
     frame_signal_key,
 )
 from stlmission.compiler.semantics.geometry import FramePose
-from stlmission.compiler.semantics.robustness import EXACT, MonitorError, Semantics, evaluate
+from stlmission.compiler.semantics.robustness import (
+    EXACT,
+    TRACE_CHUNK,
+    MonitorError,
+    Semantics,
+    evaluate,
+)
 from stlmission.compiler.semantics.signals import trajectory_signals
 from stlmission.compiler.walk import expressions, predicate_expressions, predicates, signal_names
 
@@ -52,6 +58,13 @@ def mission_robustness(mission: CompiledMission, trajectory, *,
     ``frames`` overrides frame poses (a batch of poses, a timed pose of as many samples as
     the trajectory, or a batch of timed tracks; see `FramePose`). A float for one trajectory,
     (K,) for a batch, (N+1,) or (K, N+1) with ``trace``."""
+    rows = _batch_rows(trajectory, frames)
+    if rows is not None:
+        # signals and robustness a chunk of rows at a time: the signals' copies and derived
+        # values (speed, course) then stay in cache for the walk that reads them
+        return np.concatenate([
+            mission_robustness(mission, part, formula=formula, trace=trace, frames=frames,
+                               semantics=semantics) for part in rows])
     values, batched = mission_signals(mission, trajectory)
     batched = batched or any(pose.batch is not None for pose in (frames or {}).values())
     out = evaluate(formula if formula is not None else mission.formula, values,
@@ -61,6 +74,22 @@ def mission_robustness(mission: CompiledMission, trajectory, *,
         out = out[0]
         return float(out) if not trace else out
     return out
+
+
+def _batch_rows(trajectory, frames: Mapping[str, FramePose] | None
+                ) -> list[dict[str, np.ndarray]] | None:
+    """A dict of (K, N+1) columns larger than one `TRACE_CHUNK` as chunks of rows; None
+    for anything else (one trajectory, a table, batches of poses)."""
+    if not isinstance(trajectory, Mapping) or any(
+            pose.batch is not None for pose in (frames or {}).values()):
+        return None
+    columns = {str(k): np.asarray(v, dtype=float) for k, v in trajectory.items()}
+    shapes = {v.shape for v in columns.values() if v.ndim != 1}
+    if len(shapes) != 1 or len(shape := shapes.pop()) != 2 or shape[0] * shape[1] <= TRACE_CHUNK:
+        return None
+    step = max(1, TRACE_CHUNK // shape[1])
+    return [{k: v if v.ndim == 1 else v[start : start + step] for k, v in columns.items()}
+            for start in range(0, shape[0], step)]
 
 
 def mission_margins(mission: CompiledMission, trajectory, *,

@@ -322,3 +322,28 @@ def test_bad_samples_are_a_monitor_error(samples, sentence):
     with pytest.raises(MonitorError) as error:
         robustness(formula, {"x": samples})
     assert str(error.value) == sentence
+
+
+def test_a_large_batch_of_trajectory_columns_equals_the_whole_batch_at_once():
+    # more than TRACE_CHUNK elements: signals and robustness a chunk of rows at a time
+    from pathlib import Path
+
+    import pandas as pd
+
+    from stlmission.compiler.semantics.robustness import TRACE_CHUNK
+    from stlmission.compiler.semantics.trajectory import mission_signals
+    from stlmission.mission import load_mission
+
+    root = Path(__file__).resolve().parents[2]
+    mission = load_mission(root / "specs" / "handover.stl")
+    base = pd.read_csv(root / "specs" / "examples" / "handover_trajectory.csv")
+    count = 2 * TRACE_CHUNK // len(base) + 7
+    rng = np.random.default_rng(3)
+    batch = {c: base[c].to_numpy() + 0.05 * rng.standard_normal((count, 1))
+             for c in base.columns if c != "t"}
+    batch["t"] = base["t"].to_numpy()  # one time column for every row
+    values, _ = mission_signals(mission.compiled, batch)
+    whole = evaluate(mission.formula, values, regions=mission.compiled.regions,
+                     frames=mission.compiled.frame_poses(), chunk=count)
+    np.testing.assert_array_equal(mission.robustness(batch), whole)
+    assert np.unique(whole).size > 10

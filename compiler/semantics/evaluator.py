@@ -39,17 +39,21 @@ def hold(signal: np.ndarray, pad: int) -> np.ndarray:
 
 class Evaluator:
     """Robustness traces of formulas on held signals; ``atoms`` fixes the trace of some
-    predicates (e.g. bounds over unknown poses). ``formula(f, samples)`` computes only the
-    first ``samples`` values of f, and of each subformula only the samples they need."""
+    predicates (e.g. bounds over unknown poses); ``predicates``, a cache of predicate
+    traces (every sample) shared by evaluators of the same signals and frames. ``formula(f,
+    samples)`` computes only the first ``samples`` values of f, and of each subformula only
+    the samples they need."""
 
     def __init__(self, signals: Mapping[str, np.ndarray], regions: Mapping[str, ir.Region],
                  frames: Mapping[str, FramePose], semantics: Semantics,
-                 atoms: Mapping[ir.Predicate, np.ndarray] | None = None):
+                 atoms: Mapping[ir.Predicate, np.ndarray] | None = None,
+                 predicates: dict[ir.Predicate, np.ndarray] | None = None):
         self.signals = signals
         self.regions = regions
         self.frames = frames
         self.semantics = semantics
         self.atoms = atoms or {}
+        self.shared = predicates
         self.length = max(v.shape[2] for v in signals.values())
         self.batch = max(v.shape[1] for v in signals.values())
         self._coordinates: dict[tuple[str, ir.Expr, int], list[np.ndarray]] = {}
@@ -83,43 +87,57 @@ class Evaluator:
         if isinstance(f, ir.Always | ir.Eventually):
             lo, hi = steps(f.interval)
             window = sem.window_min if isinstance(f, ir.Always) else sem.window_max
-            return window(self.formula(f.arg, n + hi), lo, hi)[:, :n]
+            return window(self.formula(f.arg, n + hi), lo, hi, n)[:, :n]
         if isinstance(f, ir.Until | ir.Release):
             _, hi = steps(f.interval)
             lhs, rhs = self.formula(f.lhs, n + hi), self.formula(f.rhs, n + hi)
             combine = self._until if isinstance(f, ir.Until) else self._release
-            return combine(f.interval, lhs, rhs)[:, :n]
+            return combine(f.interval, lhs, rhs, n)[:, :n]
         if isinstance(f, ir.Next):
             return shift(self.formula(f.arg, n + 1), 1)[:, :n]
         return self.predicate(f)
 
-    def _until(self, interval: ir.Interval, lhs: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-        """max over k' in [k+a, k+b] of min(rhs(k'), min over [k, k'] of lhs): the
-        algebra's fast form if it has one, else U_0 = min(lhs, rhs),
-        U_j(k) = min(lhs(k), max(rhs(k), U_{j-1}(k+1))); with a > 0 the first a steps
-        only constrain lhs: min(G[0, a-1] lhs, U'(k + a))."""
+    def _until(self, interval: ir.Interval, lhs: np.ndarray, rhs: np.ndarray, samples: int
+               ) -> np.ndarray:
+        """max over k' in [k+a, k+b] of min(rhs(k'), min over [k, k'] of lhs) for the
+        first ``samples`` k: the algebra's fast form if it has one, else U_0 =
+        min(lhs, rhs), U_j(k) = min(lhs(k), max(rhs(k), U_{j-1}(k+1))); with a > 0 the
+        first a steps only constrain lhs: min(G[0, a-1] lhs, U'(k + a))."""
         sem = self.semantics
         lo, hi = steps(interval)
-        out = sem.fast_until(lhs, rhs, hi - lo)
+        out = sem.fast_until(lhs, rhs, hi - lo, samples + lo)
         if out is None:
-            out = window_recursion(lhs, rhs, hi - lo, sem.minimum, sem.maximum)
-        return after_delay(out, lhs, lo, sem.minimum, sem.window_min)
+            out = window_recursion(lhs, rhs, hi - lo, sem.minimum, sem.maximum, samples + lo)
+        return after_delay(out, lhs, lo, sem.minimum, sem.window_min, samples)
 
-    def _release(self, interval: ir.Interval, lhs: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    def _release(self, interval: ir.Interval, lhs: np.ndarray, rhs: np.ndarray,
+                 samples: int) -> np.ndarray:
         """The dual recursion, written with the algebra's own min/max (not as -until(-.),
         which would turn the smooth under-approximation into an over-approximation):
         R_0 = max(lhs, rhs), R_j(k) = max(lhs(k), min(rhs(k), R_{j-1}(k+1))), and with
         a > 0: max(F[0, a-1] lhs, R'(k + a))."""
         sem = self.semantics
         lo, hi = steps(interval)
-        out = sem.fast_release(lhs, rhs, hi - lo)
+        out = sem.fast_release(lhs, rhs, hi - lo, samples + lo)
         if out is None:
-            out = window_recursion(lhs, rhs, hi - lo, sem.maximum, sem.minimum)
-        return after_delay(out, lhs, lo, sem.maximum, sem.window_max)
+            out = window_recursion(lhs, rhs, hi - lo, sem.maximum, sem.minimum, samples + lo)
+        return after_delay(out, lhs, lo, sem.maximum, sem.window_max, samples)
 
     def predicate(self, p: ir.Predicate) -> np.ndarray:
         if self.atoms and p in self.atoms:
             return self.atoms[p][:, : self._samples]
+        if self.shared is None:
+            return self._predicate(p)
+        if p not in self.shared:
+            # on every sample, for whichever evaluator of these signals needs it next
+            outer, self._samples = self._samples, self.length
+            try:
+                self.shared[p] = self._predicate(p)
+            finally:
+                self._samples = outer
+        return self.shared[p][:, : self._samples]
+
+    def _predicate(self, p: ir.Predicate) -> np.ndarray:
         if isinstance(p, ir.Compare):
             lhs, rhs = self.expr(p.lhs), self.expr(p.rhs)
             margin = lhs - rhs if p.op == ">=" else rhs - lhs

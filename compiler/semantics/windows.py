@@ -11,11 +11,9 @@ step, so each NumPy call vectorises over the batch.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
-Meet = Callable[..., np.ndarray]
+Meet = np.ufunc
 
 IN_CACHE = 1 << 16  # trace elements (512 KiB) that stay in a core's cache
 NARROW = 4  # up to this width the recursion's few whole-array passes beat the block scans
@@ -33,70 +31,96 @@ def shift(trace: np.ndarray, lo: int) -> np.ndarray:
     return out
 
 
-def window_min(trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
-    """out[:, k] = min of trace[:, k + lo .. k + hi] (last sample held)."""
-    return _in_row_chunks(trace, lo, hi, np.minimum)
+def window_min(trace: np.ndarray, lo: int, hi: int, samples: int | None = None
+               ) -> np.ndarray:
+    """out[:, k] = min of trace[:, k + lo .. k + hi] (last sample held), for k below
+    ``samples`` (at least; all k when None)."""
+    return _in_row_chunks(_needed(trace, hi, samples), lo, hi, np.minimum, samples)
 
 
-def window_max(trace: np.ndarray, lo: int, hi: int) -> np.ndarray:
-    """out[:, k] = max of trace[:, k + lo .. k + hi] (last sample held)."""
-    return _in_row_chunks(trace, lo, hi, np.maximum)
+def window_max(trace: np.ndarray, lo: int, hi: int, samples: int | None = None
+               ) -> np.ndarray:
+    """out[:, k] = max of trace[:, k + lo .. k + hi] (last sample held), for k below
+    ``samples`` (at least; all k when None)."""
+    return _in_row_chunks(_needed(trace, hi, samples), lo, hi, np.maximum, samples)
 
 
-def _in_row_chunks(trace: np.ndarray, lo: int, hi: int, meet: Meet) -> np.ndarray:
+def _needed(trace: np.ndarray, hi: int, samples: int | None) -> np.ndarray:
+    """The samples the windows of the first ``samples`` values read (a view)."""
+    if samples is None or samples + hi >= trace.shape[1]:
+        return trace
+    return trace[:, : samples + hi]
+
+
+def _in_row_chunks(trace: np.ndarray, lo: int, hi: int, meet: Meet, samples: int | None
+                   ) -> np.ndarray:
     """`_window` on chunks of rows that stay in cache through its passes (on a whole
     large batch each pass would go to memory)."""
     rows = max(1, IN_CACHE // trace.shape[1])
     if trace.shape[0] <= rows:
-        return _window(trace, lo, hi, meet)
-    out = np.empty(trace.shape, dtype=trace.dtype)
-    for start in range(0, trace.shape[0], rows):
-        out[start : start + rows] = _window(trace[start : start + rows], lo, hi, meet)
-    return out
+        return _window(trace, lo, hi, meet, samples)
+    parts = [_window(trace[start : start + rows], lo, hi, meet, samples)
+             for start in range(0, trace.shape[0], rows)]
+    return np.concatenate(parts, axis=0)
 
 
-def until_window(lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
+def until_window(lhs: np.ndarray, rhs: np.ndarray, width: int, samples: int | None = None
+                 ) -> np.ndarray:
     """Exact ``lhs until[0, width] rhs``: max over k' in [k, k + width] of
-    min(rhs(k'), min over [k, k'] of lhs); lhs and rhs (K, L) or (1, L)."""
-    return _bounded(lhs, rhs, width, np.minimum, np.maximum)
+    min(rhs(k'), min over [k, k'] of lhs); lhs and rhs (K, L) or (1, L); the first
+    ``samples`` values at least (all when None)."""
+    return _bounded(lhs, rhs, width, np.minimum, np.maximum, samples)
 
 
-def release_window(lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
+def release_window(lhs: np.ndarray, rhs: np.ndarray, width: int,
+                   samples: int | None = None) -> np.ndarray:
     """Exact ``lhs release[0, width] rhs``: min over k' in [k, k + width] of
     max(rhs(k'), max over [k, k'] of lhs), the dual of `until_window`."""
-    return _bounded(lhs, rhs, width, np.maximum, np.minimum)
+    return _bounded(lhs, rhs, width, np.maximum, np.minimum, samples)
 
 
-def _window(trace: np.ndarray, lo: int, hi: int, meet: Meet) -> np.ndarray:
+def _window(trace: np.ndarray, lo: int, hi: int, meet: Meet, samples: int | None
+            ) -> np.ndarray:
     """The meet over [k + lo, k + hi] by doubling: spans 1, 2, 4, ... clipped at the last
     sample (a span reaching past it is the meet up to it: the hold), then two overlapping
-    spans cover the width (min and max are idempotent)."""
+    spans cover the width (min and max are idempotent). The spans of s samples are formed
+    only where the first ``samples`` values read them: at the first samples + lo +
+    width - s starts."""
     length = trace.shape[1]
+    need = length if samples is None else min(length, samples + lo)
     width = hi - lo + 1
     spans, span = trace, 1
     while 2 * span <= width and span < length:
-        spans = _join_later(spans, span, meet)
+        spans = _join_later(spans, span, meet, min(length, need + width - 2 * span))
         span *= 2
     if span < length and width > span:
-        spans = _join_later(spans, width - span, meet)
-    return shift(spans, lo) if lo else np.array(spans)
+        spans = _join_later(spans, width - span, meet, need)
+    if lo:
+        return shift(spans, lo)
+    return np.array(spans) if spans is trace else spans
 
 
-def _join_later(trace: np.ndarray, offset: int, meet: Meet) -> np.ndarray:
-    """out[:, k] = meet(trace[:, k], trace[:, min(k + offset, L - 1)])."""
-    out = np.empty_like(trace)
-    count = trace.shape[1] - offset
-    meet(trace[:, :count], trace[:, offset:], out=out[:, :count])
-    out[:, count:] = trace[:, count:]
+def _join_later(trace: np.ndarray, offset: int, meet: Meet, size: int) -> np.ndarray:
+    """out[:, k] = meet(trace[:, k], trace[:, min(k + offset, L - 1)]) for k < size <= L
+    (past L - offset, trace[:, k] already reaches the end)."""
+    out = np.empty((trace.shape[0], size), dtype=trace.dtype)
+    count = max(0, min(size, trace.shape[1] - offset))
+    meet(trace[:, :count], trace[:, offset : offset + count], out=out[:, :count])
+    out[:, count:] = trace[:, count:size]
     return out
 
 
-def _bounded(lhs: np.ndarray, rhs: np.ndarray, width: int, meet: Meet, join: Meet
-             ) -> np.ndarray:
+def _bounded(lhs: np.ndarray, rhs: np.ndarray, width: int, meet: Meet, join: Meet,
+             samples: int | None) -> np.ndarray:
     """Until with (meet, join) = (min, max), release with (max, min), over [0, width]."""
+    if samples == 1:
+        return _first_value(lhs, rhs, width, meet, join)
     if width <= NARROW:
         return _recursion(lhs, rhs, width, meet, join)
     length = max(lhs.shape[1], rhs.shape[1])
+    if samples is not None:
+        # the blocks of the first values; the block after them reads the real samples
+        length = min(length, samples)
     batch = max(lhs.shape[0], rhs.shape[0])
     size = width + 1
     blocks = -(-length // size)
@@ -130,6 +154,23 @@ def _bounded(lhs: np.ndarray, rhs: np.ndarray, width: int, meet: Meet, join: Mee
         meet(running, left[:blocks, j - 1], out=running)
     out[:, 0] = suffix  # the block's own samples are the whole window
     return np.ascontiguousarray(out.reshape(blocks * size, batch)[:length].T)
+
+
+def _first_value(lhs: np.ndarray, rhs: np.ndarray, width: int, meet: Meet, join: Meet
+                 ) -> np.ndarray:
+    """The value at k = 0 alone, (K, 1): the join over k' <= width of meet(rhs(k'), the
+    running meet of lhs up to k'), one scan along the window."""
+    running = meet.accumulate(_first_samples(lhs, width + 1), axis=1)
+    running = meet(running, _first_samples(rhs, width + 1))
+    return join.reduce(running, axis=1, keepdims=True)
+
+
+def _first_samples(trace: np.ndarray, count: int) -> np.ndarray:
+    """The first ``count`` samples, the last one held past the end."""
+    if trace.shape[1] >= count:
+        return trace[:, :count]
+    return np.concatenate([trace, np.repeat(trace[:, -1:], count - trace.shape[1], axis=1)],
+                          axis=1)
 
 
 def _recursion(lhs: np.ndarray, rhs: np.ndarray, width: int, meet: Meet, join: Meet

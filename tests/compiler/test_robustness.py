@@ -168,6 +168,17 @@ def test_batch_equals_one_by_one(text, values):
     np.testing.assert_allclose(traces[:, 0], batch, atol=1e-12)
 
 
+@settings(max_examples=50, deadline=None)
+@given(formulas(), arrays(np.float64, (2, 7, 12), elements=st.floats(-1, 1, width=32)),
+       st.integers(1, 7), st.booleans())
+def test_a_batch_in_chunks_equals_the_whole_batch(text, values, chunk, trace):
+    # a batch of trajectories is evaluated a chunk of rows at a time (to stay in cache)
+    f = intervals_to_steps(parse_formula(text, ["x", "y"]), 1.0)
+    signals = {"x": values[0][None], "y": values[1][None]}
+    np.testing.assert_array_equal(evaluate(f, signals, trace=trace, chunk=chunk),
+                                  evaluate(f, signals, trace=trace, chunk=7))
+
+
 @settings(max_examples=150, deadline=None)
 @given(formulas(), signals, st.sampled_from([1.0, 5.0, 10.0, 50.0]))
 def test_smooth_never_exceeds_exact_on_nnf(text, values, smoothing):
@@ -229,10 +240,10 @@ def test_always_matches_the_definition(values, lo, width):
 class _NoFastForm(ExactSemantics):
     """The exact algebra without fast until/release: the walk's recursion runs instead."""
 
-    def fast_until(self, lhs, rhs, width):
+    def fast_until(self, lhs, rhs, width, samples=None):
         return None
 
-    def fast_release(self, lhs, rhs, width):
+    def fast_release(self, lhs, rhs, width, samples=None):
         return None
 
 
@@ -311,3 +322,28 @@ def test_bad_samples_are_a_monitor_error(samples, sentence):
     with pytest.raises(MonitorError) as error:
         robustness(formula, {"x": samples})
     assert str(error.value) == sentence
+
+
+def test_a_large_batch_of_trajectory_columns_equals_the_whole_batch_at_once():
+    # more than TRACE_CHUNK elements: signals and robustness a chunk of rows at a time
+    from pathlib import Path
+
+    import pandas as pd
+
+    from stlmission.compiler.semantics.robustness import TRACE_CHUNK
+    from stlmission.compiler.semantics.trajectory import mission_signals
+    from stlmission.mission import load_mission
+
+    root = Path(__file__).resolve().parents[2]
+    mission = load_mission(root / "specs" / "handover.stl")
+    base = pd.read_csv(root / "specs" / "examples" / "handover_trajectory.csv")
+    count = 2 * TRACE_CHUNK // len(base) + 7
+    rng = np.random.default_rng(3)
+    batch = {c: base[c].to_numpy() + 0.05 * rng.standard_normal((count, 1))
+             for c in base.columns if c != "t"}
+    batch["t"] = base["t"].to_numpy()  # one time column for every row
+    values, _ = mission_signals(mission.compiled, batch)
+    whole = evaluate(mission.formula, values, regions=mission.compiled.regions,
+                     frames=mission.compiled.frame_poses(), chunk=count)
+    np.testing.assert_array_equal(mission.robustness(batch), whole)
+    assert np.unique(whole).size > 10

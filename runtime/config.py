@@ -31,6 +31,7 @@ from stlmission.runtime.envelope import EnvelopeConfig
 
 __all__ = [
     "DEFAULT_CONFIG_PATH",
+    "ArmConfig",
     "ControllerConfig",
     "DeviationWeights",
     "EnvelopeConfig",
@@ -147,6 +148,15 @@ class ControllerConfig:
 
 
 @dataclass(frozen=True)
+class ArmConfig:
+    """Joint tracking of an articulated vehicle's arm (`runtime.arm_controller`): the
+    natural frequency [rad/s] and damping ratio [-] of each joint's error dynamics."""
+
+    joint_frequency: float = field(metadata=POSITIVE)
+    joint_damping: float = field(metadata=POSITIVE)
+
+
+@dataclass(frozen=True)
 class SimulationConfig:
     """Recording period [s] of the flight table and the time [s] flown past the plan."""
 
@@ -182,6 +192,7 @@ class RuntimeConfig:
     replanner: ReplannerConfig
     plant: PlantConfig
     controller: ControllerConfig
+    arm: ArmConfig
     simulation: SimulationConfig
     envelope: EnvelopeConfig
     worker: WorkerConfig
@@ -206,6 +217,7 @@ SECTIONS: dict[str, type] = {
     "replanner": ReplannerConfig,
     "plant": PlantConfig,
     "controller": ControllerConfig,
+    "arm": ArmConfig,
     "simulation": SimulationConfig,
     "envelope": EnvelopeConfig,
     "worker": WorkerConfig,

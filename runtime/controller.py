@@ -104,19 +104,37 @@ class TrackingController:
         Returns:
             xi_cmd [N], shape (N_p,), within the vehicle's force limits.
         """
-        c = self.config
-        m = self.vehicle.mass
         n = self.n
         R = rotation_from_euler(x[3:6])
+        disturbance = self.observer.update(x[6:9], R, x[12:12 + n], dt)
+        force_body, torque = self.body_wrench(x, x_ref, self.G @ x_ref[12:12 + n],
+                                              disturbance, dt, assumed_force)
+        return self.allocate(force_body, torque,
+                             self.rotor_time_constant * np.asarray(u_ref, dtype=float))
+
+    def body_wrench(self, x: np.ndarray, x_ref: np.ndarray, wrench_ref: np.ndarray,
+                    disturbance: np.ndarray, dt: float,
+                    assumed_force: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """The commanded body force [N, body] and torque [N m, body] for one period.
+
+        Args:
+            x, x_ref: Measured and reference states; only ``(p, eta, v, omega)`` are read.
+            wrench_ref: The reference's own rotor wrench [N, N m] in its body frame (``G
+                xi*`` for a rigid vehicle): the feed-forward.
+            disturbance: The observer's estimate of the external force [N, world].
+            dt: Control period [s] (integrates the position error).
+            assumed_force: As `command`.
+        """
+        c = self.config
+        m = self.vehicle.mass
+        R = rotation_from_euler(x[3:6])
         R_ref = rotation_from_euler(x_ref[3:6])
-        xi_ref = x_ref[12:12 + n]
         e_p = x_ref[0:3] - x[0:3]
         e_v = x_ref[6:9] - x[6:9]
         self.integral = np.clip(self.integral + e_p * dt, -c.integral_limit, c.integral_limit)
-        disturbance = self.observer.update(x[6:9], R, x[12:12 + n], dt)
         if assumed_force is not None:
             disturbance = disturbance - assumed_force
-        wrench_ref = self.G @ xi_ref
         # the estimated external force is cancelled outright (feed-forward): the feedback
         # then only sees the estimate's lag, not the whole gust
         force = R_ref @ wrench_ref[:3] - disturbance + m * (
@@ -130,8 +148,7 @@ class TrackingController:
         torque = (wrench_ref[3:] - np.cross(omega_ref, self.J @ omega_ref)
                   + np.cross(omega, self.J @ omega)
                   - self.J @ (c.attitude_gain * e_R + c.rate_gain * e_w))
-        return self.allocate(R.T @ force, torque,
-                             self.rotor_time_constant * np.asarray(u_ref, dtype=float))
+        return R.T @ force, torque
 
     def allocate(self, force_body: np.ndarray, torque: np.ndarray,
                  lag_feedforward: np.ndarray) -> np.ndarray:

@@ -1,0 +1,80 @@
+"""The arm's reference from a plan: the joint angles, rates and torques of an articulated
+vehicle's trajectory table (columns ``q_<joint>`` [rad], ``qd_<joint>`` [rad/s],
+``tau_<joint>`` [N m]), interpolated linearly in time like `reference.Trajectory`. Before
+the first sample it holds the first; past the last it holds the last angles at rest (zero
+rates), and says so (``resting``), since the plan's last torques need not hold the arm
+still.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["JointReference", "JointSamples", "joint_columns"]
+
+
+def joint_columns(joints: tuple[str, ...] | list[str]) -> list[str]:
+    """The trajectory table's joint columns: every ``q_<joint>``, then ``qd_``, ``tau_``."""
+    return ([f"q_{name}" for name in joints] + [f"qd_{name}" for name in joints]
+            + [f"tau_{name}" for name in joints])
+
+
+@dataclass(frozen=True)
+class JointSamples:
+    """The reference at M times: angles ``q`` [rad], rates ``qd`` [rad/s], torques
+    ``tau`` [N m] (each (M, n_j)) and ``resting`` (M,): past the plan's end."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    resting: np.ndarray
+
+
+@dataclass(frozen=True)
+class JointReference:
+    """Samples ``times`` (K,) [s] of ``q``, ``qd``, ``tau`` (K, n_j) of the joints
+    ``joints`` (in the vehicle's order)."""
+
+    joints: tuple[str, ...]
+    times: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+
+    @classmethod
+    def from_table(cls, table: pd.DataFrame, joints: tuple[str, ...]) -> JointReference:
+        """From a trajectory table with the joint columns of `joint_columns`.
+
+        Raises:
+            ValueError: A column is missing or a value is not finite.
+        """
+        columns = joint_columns(joints)
+        missing = [c for c in ["t", *columns] if c not in table.columns]
+        if missing:
+            raise ValueError(f"the plan's trajectory table lacks the arm's columns {missing}")
+        values = table[["t", *columns]].to_numpy(dtype=float)
+        if not np.isfinite(values).all():
+            row = int(np.flatnonzero(~np.isfinite(values).all(axis=1))[0])
+            raise ValueError(f"the plan's trajectory table has a non-finite joint value in "
+                             f"row {row}")
+        n = len(joints)
+        return cls(tuple(joints), values[:, 0], values[:, 1:1 + n], values[:, 1 + n:1 + 2 * n],
+                   values[:, 1 + 2 * n:])
+
+    @property
+    def end(self) -> float:
+        """Last sample time [s]."""
+        return float(self.times[-1])
+
+    def sample_many(self, times: np.ndarray) -> JointSamples:
+        """The reference at ``times`` [s] (M,) (see the module docstring)."""
+        t = np.asarray(times, dtype=float)
+        q = np.column_stack([np.interp(t, self.times, column) for column in self.q.T])
+        qd = np.column_stack([np.interp(t, self.times, column) for column in self.qd.T])
+        tau = np.column_stack([np.interp(t, self.times, column) for column in self.tau.T])
+        resting = t > self.times[-1]
+        qd[resting] = 0.0
+        return JointSamples(q, qd, tau, resting)

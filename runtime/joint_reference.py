@@ -1,9 +1,10 @@
 """The arm's reference from a plan: the joint angles, rates and torques of an articulated
 vehicle's trajectory table (columns ``q_<joint>`` [rad], ``qd_<joint>`` [rad/s],
-``tau_<joint>`` [N m]), interpolated linearly in time like `reference.Trajectory`. Before
-the first sample it holds the first; past the last it holds the last angles at rest (zero
-rates), and says so (``resting``), since the plan's last torques need not hold the arm
-still.
+``tau_<joint>`` [N m]): angles and rates interpolated linearly in time like
+`reference.Trajectory`, torques held over each interval ``[t_k, t_k+1)`` as the planner
+applies its input (its last row is 0 and unused). Before the first sample it holds the
+first; past the last it holds the last angles at rest (zero rates) and says so
+(``resting``), since the plan's torques need not hold the arm still there.
 """
 
 from __future__ import annotations
@@ -74,7 +75,9 @@ class JointReference:
         t = np.asarray(times, dtype=float)
         q = np.column_stack([np.interp(t, self.times, column) for column in self.q.T])
         qd = np.column_stack([np.interp(t, self.times, column) for column in self.qd.T])
-        tau = np.column_stack([np.interp(t, self.times, column) for column in self.tau.T])
+        held = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0,
+                       max(0, self.times.size - 2))
+        tau = self.tau[held]
         resting = t > self.times[-1]
         qd[resting] = 0.0
         return JointSamples(q, qd, tau, resting)

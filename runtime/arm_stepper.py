@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from stlmission.runtime.arm_controller import ArmController
+from stlmission.runtime.arm_controller import ArmController, motion_acceleration
 from stlmission.runtime.articulated_plant import ArticulatedPlant
 from stlmission.runtime.config import RuntimeConfig
 from stlmission.runtime.disturbances import Disturbances
 from stlmission.runtime.envelope import Envelope
 from stlmission.runtime.joint_reference import JointReference
-from stlmission.runtime.reference import ReferenceSamples
+from stlmission.runtime.reference import Reference, ReferenceSamples
 
 __all__ = ["ArmStepper"]
 
@@ -25,14 +25,18 @@ class ArmStepper:
 
     Args:
         plant, controller: The articulated plant and its controller.
+        reference: The base's reference (the loop's; sampled a period ahead too, for the
+            reference's accelerations).
         joints: The arm's reference (the plan's joint columns).
         disturbances, envelope, config: As the rigid `flight_loop.PythonStepper`'s.
     """
 
     def __init__(self, plant: ArticulatedPlant, controller: ArmController,
-                 joints: JointReference, disturbances: Disturbances, envelope: Envelope,
-                 config: RuntimeConfig):
-        self.plant, self.controller, self.joints = plant, controller, joints
+                 reference: Reference, joints: JointReference, disturbances: Disturbances,
+                 envelope: Envelope, config: RuntimeConfig):
+        self.plant, self.controller = plant, controller
+        self.reference, self.joints = reference, joints
+        self.feedforward = config.arm.feedforward
         self.disturbances, self.envelope = disturbances, envelope
         self.period = config.controller.period
         self.substeps = max(1, round(config.controller.period / config.plant.step))
@@ -46,6 +50,9 @@ class ArmStepper:
         n = plant.vehicle.n_rotors
         joints = self.joints.sample_many(times)
         states, forces = [], []
+        if self.feedforward == "motion":
+            ahead = self.reference.sample_many(times + self.period).states
+            joints_ahead = self.joints.sample_many(times + self.period).qd
         for j, t in enumerate(times):
             x = plant.paper_state()
             q, qd = plant.joint_state()
@@ -54,8 +61,13 @@ class ArmStepper:
                 forces.append(np.zeros(3))
                 break
             _, com_velocity = plant.center_of_mass()
-            command = self.controller.command(x, q, qd, com_velocity, samples.states[j],
-                                              samples.inputs[j], joints, j, self.period,
+            x_ref = samples.states[j]
+            acceleration = (
+                motion_acceleration(x_ref, ahead[j], joints.qd[j], joints_ahead[j], self.period)
+                if self.feedforward == "motion" and not joints.resting[j] else
+                self.controller.input_acceleration(x_ref, joints, j))
+            command = self.controller.command(x, q, qd, com_velocity, x_ref, samples.inputs[j],
+                                              joints, j, acceleration, self.period,
                                               samples.force[j])
             plant.efficiency = disturbances.efficiency(t, n)
             for impulse in disturbances.impulses_in(t, t + self.period):

@@ -118,6 +118,7 @@ class ReplannerConfig:
 
 
 PLANT_BACKENDS = ("compiled", "python")
+ARM_FEEDFORWARDS = ("motion", "inputs")
 
 
 @dataclass(frozen=True)
@@ -150,10 +151,15 @@ class ControllerConfig:
 @dataclass(frozen=True)
 class ArmConfig:
     """Joint tracking of an articulated vehicle's arm (`runtime.arm_controller`): the
-    natural frequency [rad/s] and damping ratio [-] of each joint's error dynamics."""
+    natural frequency [rad/s] and damping ratio [-] of each joint's error dynamics, and
+    where the reference's accelerations come from: "motion" (its velocities) or "inputs"
+    (the plan's rotor forces and joint torques through the tree's ABA)."""
 
     joint_frequency: float = field(metadata=POSITIVE)
     joint_damping: float = field(metadata=POSITIVE)
+    feedforward: str = field(default="motion", metadata=rules(Rule(
+        lambda value: value in ARM_FEEDFORWARDS,
+        f"expected one of {list(ARM_FEEDFORWARDS)}, got {{raw!r}}")))
 
 
 @dataclass(frozen=True)

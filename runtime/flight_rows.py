@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
+import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.semantics.geometry import FramePose
@@ -20,9 +21,10 @@ from stlmission.runtime.critical_faces import FacedCriticalSet
 from stlmission.runtime.disturbances import Disturbances
 from stlmission.runtime.envelope import Envelope
 from stlmission.runtime.flight_summary import pose_columns
+from stlmission.runtime.joint_reference import JointReference, joint_columns
 from stlmission.runtime.reference import Reference, ReferenceSamples
 
-__all__ = ["first_violation", "flight_rows"]
+__all__ = ["arm_columns", "first_violation", "flight_rows"]
 
 
 def _worker_fractions(disturbances: Disturbances, times: np.ndarray) -> np.ndarray:
@@ -85,3 +87,25 @@ def first_violation(envelope: Envelope, states: np.ndarray) -> tuple[int, str] |
         if why is not None:
             return int(row), why
     return None
+
+
+def arm_columns(table: pd.DataFrame, arm_rows: list[np.ndarray], joints: JointReference
+                ) -> pd.DataFrame:
+    """flight.parquet of an articulated vehicle: ``table`` (the base's columns) with the
+    arm's at each recorded time: ``q_<joint>`` [rad], ``qd_<joint>`` [rad/s] at the period's
+    start, ``tau_<joint>`` [N m] the torque applied over it (after saturation), and the
+    reference's ``ref_q_``, ``ref_qd_``, ``ref_tau_``. ``arm_rows`` are `ArmStepper`'s,
+    one per flown period (t, q, q_dot, torque)."""
+    columns = joint_columns(joints.joints)
+    if not len(table):
+        return table.assign(**{c: np.zeros(0) for c in [*columns, *(f"ref_{c}" for c in columns)]})
+    rows = np.array(arm_rows)
+    t = table["t"].to_numpy()
+    # the table's times are period starts of the same clock: found exactly
+    index = np.searchsorted(rows[:, 0], t)
+    if index.max() >= len(rows) or not np.array_equal(rows[index, 0], t):
+        raise ValueError("the arm's rows do not cover the flight table's times")
+    reference = joints.sample_many(t)
+    flown = dict(zip(columns, rows[index, 1:].T, strict=True))
+    planned = np.hstack([reference.q, reference.qd, reference.tau])
+    return table.assign(**flown, **{f"ref_{c}": planned[:, i] for i, c in enumerate(columns)})

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import casadi
 import numpy as np
 
+from stlmission.compiler.vehicles.articulated import ArticulatedVehicle
 from stlmission.compiler.vehicles.codegen import compiled_library
 from stlmission.compiler.vehicles.dynamics import aba_inertial_parameters, load_aba_function
 from stlmission.compiler.vehicles.multirotor import Vehicle, allocation_matrix, hover_forces
@@ -405,7 +406,16 @@ _STEPS: dict[tuple[str, int, bool], FlightStep] = {}
 
 def flight_step(vehicle: Vehicle, substeps: int, compiled: bool = True) -> FlightStep:
     """The `FlightStep` of a vehicle, built (and compiled, or loaded from the cache) once
-    per process."""
+    per process.
+
+    Raises:
+        ValueError: For an articulated vehicle (`articulated.ArticulatedVehicle`): the
+            compiled step models a rigid multirotor; an arm flies the Python backend.
+    """
+    if isinstance(vehicle, ArticulatedVehicle):
+        raise ValueError(f"{vehicle.source or vehicle.name}: plant.backend = \"compiled\" "
+                         "flies rigid multirotors only; an articulated vehicle (an arm) flies "
+                         "with plant.backend = \"python\"")
     key = (repr(vehicle), substeps, compiled)
     if key not in _STEPS:
         _STEPS[key] = FlightStep(vehicle, substeps, compiled)

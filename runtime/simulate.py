@@ -17,7 +17,11 @@ import pandas as pd
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.semantics.trajectory import mission_robustness
+from stlmission.compiler.vehicles.articulated import ArticulatedVehicle
 from stlmission.compiler.vehicles.multirotor import Vehicle, load_vehicle
+from stlmission.runtime.arm_controller import ArmController
+from stlmission.runtime.arm_flight import arm_flight, arm_summary, rigid_view
+from stlmission.runtime.articulated_plant import ArticulatedPlant
 from stlmission.runtime.config import PlantConfig, RuntimeConfig, load_runtime_config
 from stlmission.runtime.controller import TrackingController
 from stlmission.runtime.critical_faces import FacedCriticalSet
@@ -31,6 +35,7 @@ from stlmission.runtime.flight_loop import (
     Stepper,
     fly,
 )
+from stlmission.runtime.flight_rows import arm_columns
 from stlmission.runtime.flight_step import flight_step
 from stlmission.runtime.flight_summary import (
     Outcome,
@@ -39,6 +44,7 @@ from stlmission.runtime.flight_summary import (
     summarise,
     summary_json,
 )
+from stlmission.runtime.joint_reference import joint_columns
 from stlmission.runtime.mission_replanner import MissionReplanner
 from stlmission.runtime.monitor import Check, CriticalSet, Monitor
 from stlmission.runtime.plant import Plant, from_paper_state
@@ -54,8 +60,11 @@ _PROBLEMS: dict[tuple, RecoveryProblem] = {}
 
 def _multirotor(mission: CompiledMission) -> Vehicle:
     """The mission's vehicle as loaded by the resolver (a kinematic one is read again, so
-    that its `VehicleError` says it has no rotors)."""
+    that its `VehicleError` says it has no rotors); an articulated one's rigid view
+    (`arm_flight.rigid_view`)."""
     vehicle = mission.vehicle
+    if isinstance(vehicle, ArticulatedVehicle):
+        return rigid_view(vehicle)
     return vehicle if isinstance(vehicle, Vehicle) else load_vehicle(mission.vehicle_path)
 
 
@@ -134,6 +143,10 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
     """
     config = config or load_runtime_config()
     vehicle = _multirotor(mission)
+    articulated = mission.vehicle if isinstance(mission.vehicle, ArticulatedVehicle) else None
+    if articulated is not None:  # what the flight of an arm cannot do yet (arm_flight)
+        replan, mission_replanner = False, None
+        config = config.replace(plant={"backend": "python"})
     n = vehicle.n_rotors
     if callable(disturbances):
         disturbances = disturbances(seed)
@@ -149,15 +162,23 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
         problem.forget()  # one flight's recoveries warm-start each other, not the next's
     start_state = nominal.states[0].copy()
     start_state[6:12] = 0.0
-    plant = Plant(vehicle, config.plant, from_paper_state(start_state, n))
-    plant.time = nominal.start
-    controller = TrackingController(vehicle, config.controller, config.plant.rotor_time_constant)
     compiled = config.plant.backend == "compiled"
+    reference = Reference(nominal)
+    arm = (arm_flight(articulated, plan_trajectory, start_state, nominal.start, reference,
+                      disturbances, envelope, config) if articulated is not None else None)
+    plant: Plant | ArticulatedPlant
+    controller: TrackingController | ArmController
+    if arm is not None:
+        plant, controller = arm.plant, arm.controller
+    else:
+        plant = Plant(vehicle, config.plant, from_paper_state(start_state, n))
+        plant.time = nominal.start
+        controller = TrackingController(vehicle, config.controller,
+                                        config.plant.rotor_time_constant)
     # the look-ahead of a re-plan: one plant step per period (built only when one can come)
     predictor = (flight_step(vehicle, 1) if compiled and replan else
                  Plant(vehicle, PlantConfig(config.replanner.predict_step,
                                             config.plant.rotor_time_constant)))
-    reference = Reference(nominal)
     nominal_frames = mission.frame_poses()
     watch = WorkerTrigger(nominal_frames, config.worker, seed)
     if (mission_replanner is None and replan and config.worker.replan
@@ -165,23 +186,31 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
                  or config.worker.angle_noise)):
         mission_replanner = MissionReplanner(mission, config.worker)
 
-    stepper: Stepper = (
-        CompiledStepper(flight_step(vehicle, max(1, round(config.controller.period
-                                                          / config.plant.step))),
-                        plant, controller, disturbances, config)
-        if compiled else PythonStepper(plant, controller, disturbances, envelope, config))
+    stepper: Stepper
+    if arm is not None:
+        stepper = arm.stepper
+    elif compiled:
+        stepper = CompiledStepper(flight_step(vehicle, max(1, round(config.controller.period
+                                                                    / config.plant.step))),
+                                  plant, controller, disturbances, config)
+    else:
+        stepper = PythonStepper(plant, controller, disturbances, envelope, config)
     record = fly(FlightParts(mission, vehicle, config, disturbances, envelope, critical,
                              monitor, problem, plant, controller, predictor, reference,
                              nominal_frames, watch, mission_replanner, plan_trajectory,
                              stepper, replan))
     events, outcome = record.events, record.outcome
     table = flight_table(record.rows, n, vehicle, list(mission.frames))
+    if arm is not None:
+        table = arm_columns(table, arm.stepper.arm_rows, arm.joints)
     fill_flown_metrics(events, table, reference.nominal, config)
     robustness = (flown_mission_robustness(mission, table, disturbances, nominal.start)
                   if outcome.status == "completed" else math.nan)
     summary = {**outcome.summary(), "mission_robustness": robustness,
                "mission_satisfied": bool(robustness > 0.0),
                **summarise(events, table, record.checks, config)}
+    if arm is not None:
+        summary.update(arm_summary(table, arm.joints))
     summary["seed"] = seed
     summary["disturbances"] = "; ".join(disturbances.sources) or "none"
     last = float(table["t"].iloc[-1]) if len(table) else nominal.start
@@ -211,6 +240,10 @@ def flown_mission_robustness(mission: CompiledMission, table: pd.DataFrame,
     inputs = np.zeros((times.size, vehicle.n_rotors))
     inputs[:-1] = np.diff(states[:, 12:], axis=0) / mission.step
     sampled = trajectory_table(times, states, inputs, vehicle.c_f)
+    if isinstance(mission.vehicle, ArticulatedVehicle):  # the arm's flown columns too
+        names = tuple(joint.name for joint in mission.vehicle.joints)
+        sampled = sampled.assign(**{c: np.interp(times, t, table[c].to_numpy())
+                                    for c in joint_columns(names)})
     nominal = mission.frame_poses()
     poses = [disturbances.frame_poses(float(tk), nominal) for tk in times]
     frames = {name: FramePose(np.stack([np.asarray(p[name].position, dtype=float)

@@ -43,9 +43,11 @@ def _fly(vehicle, x0, nominal: Trajectory, joints: JointReference, duration: flo
                                config.plant.rotor_time_constant)
     envelope = Envelope((-10.0,) * 3, (10.0,) * 3, 20.0, 30.0, 1.5, vehicle.force_min,
                         vehicle.force_max)
-    stepper = ArmStepper(plant, controller, joints, Disturbances(), envelope, config)
+    reference = Reference(nominal)
+    stepper = ArmStepper(plant, controller, reference, joints, Disturbances(), envelope,
+                         config)
     times = np.arange(0.0, duration, config.controller.period)
-    states, _ = stepper.advance(times, Reference(nominal).sample_many(times))
+    states, _ = stepper.advance(times, reference.sample_many(times))
     assert len(states) == times.size  # never left the envelope
     return times, states, np.array(stepper.arm_rows)
 

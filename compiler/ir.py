@@ -44,6 +44,38 @@ FRAME_SIGNAL_READS = {
 
 
 @dataclass(frozen=True, slots=True)
+class ArmLink:
+    """One revolute joint on the way from an articulated vehicle's root link to a frame on
+    its arm: the joint's name (its angle is the signal ``joint.NAME``), its frame in the
+    previous joint's frame (the root link's for the first): ``rotation`` (9, row-major) and
+    ``translation`` [m], and its unit ``axis`` in its own frame."""
+
+    joint: str
+    rotation: tuple[float, ...]
+    translation: tuple[float, float, float]
+    axis: tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class ArmPoint:
+    """A frame on an articulated vehicle's arm (``tool`` in ``tool.position``): it moves
+    with the joint angles. ``chain`` are the joints from the root link to the frame's
+    link, ``offset`` [m] the frame's origin in the last joint's frame."""
+
+    name: str
+    chain: tuple[ArmLink, ...]
+    offset: tuple[float, float, float]
+
+    def reads(self, signal: str) -> tuple[str, ...]:
+        """The vehicle signals frame signal ``signal`` (position or velocity) reads."""
+        angles = tuple(f"joint.{link.joint}" for link in self.chain)
+        if signal == "position":
+            return ("position", "euler", *angles)
+        rates = tuple(f"{angle}.rate" for angle in angles)
+        return ("velocity", "euler", "angular_velocity", *angles, *rates)
+
+
+@dataclass(frozen=True, slots=True)
 class SignalRef:
     """A signal of the vehicle (or a plain monitored signal); ``component`` selects one
     entry of a vector signal: 0..2 for x, y, z, or a rotor index 0..N_p-1. With ``frame``
@@ -52,13 +84,15 @@ class SignalRef:
 
     name: str
     component: int | None = None
-    frame: BodyPoint | None = None
+    frame: BodyPoint | ArmPoint | None = None
 
     @property
     def reads(self) -> tuple[str, ...]:
         """The vehicle signals this one is computed from (itself, for a CoM signal)."""
         if self.frame is None:
             return (self.name,)
+        if isinstance(self.frame, ArmPoint):
+            return self.frame.reads(self.name)
         return FRAME_SIGNAL_READS[self.name]
 
 

@@ -140,6 +140,9 @@ class Expressions:
         raise unknown_name(name, node.span, "name", known)
 
     def _attribute(self, node: s.Attribute) -> Typed:
+        if self.vehicle_frames.names_a_joint(node.base) and "joint" not in self.defs \
+                and "joint" not in self.constants.params:
+            return self.vehicle_frames.joint_signal(node)
         if isinstance(node.base, s.Name) and self._names_a_frame(node.base.name):
             return self.vehicle_frames.signal(node.base, node.attribute, node.span)
         base = self.expr(node.base)

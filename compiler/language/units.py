@@ -57,6 +57,7 @@ ACCELERATION = LENGTH / TIME**2
 FREQUENCY = TIME**-1
 ANGULAR_VELOCITY = ANGLE / TIME
 FORCE = MASS * LENGTH / TIME**2
+TORQUE = FORCE * LENGTH
 
 _DIMENSION_NAMES: dict[Dimension, str] = {
     DIMENSIONLESS: "a plain number",
@@ -69,6 +70,7 @@ _DIMENSION_NAMES: dict[Dimension, str] = {
     FREQUENCY: "a frequency",
     ANGULAR_VELOCITY: "an angular velocity",
     FORCE: "a force",
+    TORQUE: "a torque",
 }
 
 # Unit symbol -> (dimension, factor into SI). The printer uses the first symbol listed
@@ -97,6 +99,7 @@ _CANONICAL_UNITS: dict[Dimension, str] = {
     FREQUENCY: "Hz",
     ANGULAR_VELOCITY: "rad/s",
     FORCE: "N",
+    TORQUE: "N*m",
 }
 
 _FACTOR = re.compile(r"([A-Za-z]+)(?:\^(-?\d+))?")

@@ -16,9 +16,10 @@ from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.planning.choices import AtomChoice
 from stlmission.compiler.planning.multirotor_trajectory import (
+    final_rest,
     hover_stage_energy,
     nlp_dynamics,
-    stage_energy,
+    trajectory_energy,
 )
 from stlmission.compiler.planning.options import PlannerOptions
 from stlmission.compiler.planning.request import SolveRequest, SolveResult
@@ -28,7 +29,6 @@ from stlmission.compiler.semantics.casadi_margins import (
     predicate_components,
     state_signals,
 )
-from stlmission.compiler.vehicles.dynamics import continuous_dynamics
 
 CACHE_SIZE = 16  # built NLPs kept per process
 
@@ -50,7 +50,7 @@ class ExactNlp:
         started = time.perf_counter()
         self.options = options
         vehicle = mission.vehicle
-        N, nx, nu = mission.steps, 12 + vehicle.n_rotors, vehicle.n_rotors
+        N, nx, nu = mission.steps, vehicle.layout.state_size, vehicle.layout.input_size
         self.N, self.nx, self.nu = N, nx, nu
         self.frame_names = tuple(mission.frames)
         X = casadi.MX.sym("X", nx, N + 1)
@@ -63,12 +63,11 @@ class ExactNlp:
         parallelism = "thread" if options.threads > 1 else "serial"
         dynamics = casadi.vec(F.map(N, parallelism, options.threads)(X[:, :-1], U)
                               - X[:, 1:])
-        # the last rotor forces hold the final state (zero linear and angular acceleration)
-        final = continuous_dynamics(vehicle)(X[:, N], casadi.DM.zeros(nu))[6:12]
+        final = final_rest(vehicle, X[:, N], U[:, N - 1])
+        self.final_count = int(final.shape[0])
         margins = self._margins(mission, X, poses, choices)
         self.margin_count = int(margins.shape[0])
-        energy = casadi.sum2(stage_energy(X, vehicle)) / (
-            (N + 1) * hover_stage_energy(vehicle))
+        energy = trajectory_energy(X, U, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
         regular = options.input_regularisation * casadi.sumsqr(U) / N
         objective = weight * energy - t + regular
         w = casadi.vertcat(casadi.vec(X), casadi.vec(U), t)
@@ -92,7 +91,8 @@ class ExactNlp:
         as one one-sample function of (state, poses) mapped over its times."""
         x = casadi.SX.sym("x", self.nx)
         pose_symbols = [casadi.SX.sym(f"pose_{name}", POSE_ROWS) for name in self.frame_names]
-        signals = state_signals(x, mission.rotor_count, mission.force_coefficient)
+        signals = state_signals(x, mission.rotor_count, mission.force_coefficient,
+                                mission.vehicle.layout)
         frames = {name: SymbolicPose(symbol)
                   for name, symbol in zip(self.frame_names, pose_symbols, strict=True)}
         blocks = []
@@ -133,9 +133,9 @@ class ExactNlp:
             p=np.concatenate([[weight], *(np.array(pose).ravel(order="F") for pose in poses)]),
             lbx=np.concatenate([lbx.ravel(order="F"), lbu.ravel(order="F"), [request.kappa]]),
             ubx=np.concatenate([ubx.ravel(order="F"), ubu.ravel(order="F"), [np.inf]]),
-            lbg=np.concatenate([lbd.ravel(order="F"), np.zeros(6),
+            lbg=np.concatenate([lbd.ravel(order="F"), np.zeros(self.final_count),
                                 np.zeros(self.margin_count)]),
-            ubg=np.concatenate([ubd.ravel(order="F"), np.zeros(6),
+            ubg=np.concatenate([ubd.ravel(order="F"), np.zeros(self.final_count),
                                 np.full(self.margin_count, np.inf)]))
         solve_time = time.perf_counter() - started
         stats = solver.stats()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import replace
 
 import casadi
 import numpy as np
@@ -11,9 +12,10 @@ import pandas as pd
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.planning import exact_nlp, multirotor_trajectory, transcribe
 from stlmission.compiler.planning.choices import Guess
+from stlmission.compiler.planning.multirotor_trajectory import hold_inputs
 from stlmission.compiler.planning.options import PlannerOptions
 from stlmission.compiler.planning.request import SolveRequest, SolveResult
-from stlmission.compiler.semantics.casadi_margins import state_signals
+from stlmission.compiler.semantics.casadi_margins import signal_matrix, state_signals
 from stlmission.compiler.vehicles.dynamics import initial_state
 
 
@@ -34,21 +36,32 @@ class MultirotorModel:
         from stlmission.compiler.planning.milp import coarse_milp_guess
 
         flown = None if prefix is None else (prefix[0:3], prefix[6:9])
-        return coarse_milp_guess(self.mission, self.vehicle, self.x0,
-                                 self.options.milp_time_limit, self.options.milp_big_m,
-                                 prefix=flown)
+        guess = coarse_milp_guess(self.mission, self.vehicle, self.x0,
+                                  self.options.milp_time_limit, self.options.milp_big_m,
+                                  prefix=flown)
+        if self.vehicle.joints and guess.inputs is None:
+            # the point mass plans the base; the arm is held at rest by its torques
+            guess = replace(guess, inputs=self.zero_inputs())
+        return guess
 
     def zero_inputs(self) -> np.ndarray:
-        return np.zeros((self.vehicle.n_rotors, self.mission.steps))
+        """Zero rotor-force rates, and an arm's torques holding it at rest."""
+        return hold_inputs(self.vehicle, self.mission.steps)
 
     def choice_signals(self, states: np.ndarray, inputs: np.ndarray
                        ) -> Mapping[str, casadi.DM]:
-        # a multirotor's signals are functions of its states (the inputs are rates)
-        return state_signals(casadi.DM(states), self.mission.rotor_count,
-                             self.mission.force_coefficient)
+        # a multirotor's signals are functions of its states (the inputs are rates), but
+        # for an arm's joint torques
+        layout = self.vehicle.layout
+        matrix = signal_matrix(casadi.DM(states), casadi.DM(inputs)) if layout.n_joints \
+            else casadi.DM(states)
+        return state_signals(matrix, self.mission.rotor_count,
+                             self.mission.force_coefficient, layout)
 
     def solve(self, request: SolveRequest) -> SolveResult:
-        if request.method == "exact" and self.options.reuse_nlp:
+        # the reused NLP's margins read the states only: joint torques need the full one
+        if request.method == "exact" and self.options.reuse_nlp and not reads_torques(
+                self.mission):
             return exact_nlp.solve(request)
         return transcribe.solve(request)
 
@@ -60,5 +73,13 @@ class MultirotorModel:
         return multirotor_trajectory.trajectory_table(self.mission, states, inputs)
 
     def summary(self, states: np.ndarray, inputs: np.ndarray) -> dict[str, float]:
-        # the energy of a multirotor lies in its states (rotor forces and velocities)
-        return multirotor_trajectory.stage_summary(self.mission, states)
+        # the energy of a multirotor lies in its states (rotor forces and velocities) and
+        # an arm's torques
+        return multirotor_trajectory.stage_summary(self.mission, states, inputs)
+
+
+def reads_torques(mission: CompiledMission) -> bool:
+    """Whether the mission's formula reads a joint torque (``joint.NAME.torque``)."""
+    from stlmission.compiler.walk import signal_names
+
+    return any(name.endswith(".torque") for name in signal_names(mission.formula))

@@ -4,30 +4,48 @@ energy, trajectory table and summary."""
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import casadi
 import numpy as np
 import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
-from stlmission.compiler.semantics.signals import rotor_columns
+from stlmission.compiler.semantics.signals import (
+    ANGULAR_VELOCITY_COLUMNS,
+    EULER_COLUMNS,
+    POSITION_COLUMNS,
+    VELOCITY_COLUMNS,
+    TrajectoryError,
+    joint_columns,
+    rotor_columns,
+)
 from stlmission.compiler.vehicles.dynamics import (
     compiled_with_derivatives,
+    continuous_dynamics,
     discrete_dynamics,
     hover_state,
     initial_state,
 )
 from stlmission.compiler.vehicles.multirotor import Vehicle
 
+if TYPE_CHECKING:
+    from stlmission.compiler.vehicles.articulated import ArticulatedVehicle
+
+# the base's columns, in state order (p, eta, v, omega)
+BASE_COLUMNS = (*POSITION_COLUMNS, *EULER_COLUMNS, *VELOCITY_COLUMNS,
+                *ANGULAR_VELOCITY_COLUMNS)
+
 
 @lru_cache(maxsize=8)
-def rk4_dynamics(vehicle: Vehicle, step: float, substeps: int) -> casadi.Function:
+def rk4_dynamics(vehicle: Vehicle | ArticulatedVehicle, step: float,
+                 substeps: int) -> casadi.Function:
     """The one-step RK4 dynamics (an SX function), built once per vehicle and clock."""
     return discrete_dynamics(vehicle, step, substeps)
 
 
 @lru_cache(maxsize=8)
-def nlp_dynamics(vehicle: Vehicle, step: float, substeps: int,
+def nlp_dynamics(vehicle: Vehicle | ArticulatedVehicle, step: float, substeps: int,
                  compile: bool) -> casadi.Function:
     """The NLP's one-step dynamics: with ``compile``, generated C with its derivatives
     (`dynamics.compiled_with_derivatives`) when a C compiler works, else the SX function."""
@@ -37,13 +55,26 @@ def nlp_dynamics(vehicle: Vehicle, step: float, substeps: int,
     return compiled_with_derivatives(F) or F
 
 
-def stage_energy(states, vehicle: Vehicle):
+def final_rest(vehicle: Vehicle | ArticulatedVehicle, state, last_input):
+    """CasADi rows that are 0 when the last rotor forces (and the last joint torques,
+    taken from ``last_input``, the input of step N-1) hold the final ``state``: zero linear
+    and angular acceleration, and zero joint accelerations; 6 + n_j rows, so a controller
+    can keep hovering after the plan ends."""
+    layout = vehicle.layout
+    u = casadi.vertcat(casadi.DM.zeros(layout.n_rotors), last_input[layout.joint_torques])
+    x_dot = continuous_dynamics(vehicle)(state, u)
+    return casadi.vertcat(x_dot[6:12], x_dot[layout.joint_rates])  # x_dot's q_ddot rows
+
+
+def stage_energy(states, vehicle: Vehicle | ArticulatedVehicle):
     """l_k = sum_i c_f Omega_i^{3/2} + 1/2 m |v|^2 + 1/2 omega^T J omega per column of a
-    state matrix (CasADi or NumPy), Omega_i = xi_i / c_f [Hz^2] (paper units)."""
+    state matrix (CasADi or NumPy), Omega_i = xi_i / c_f [Hz^2] (paper units); an arm's
+    m and J are those of the arm at rest (`joint_energy` adds its joints)."""
     lib = casadi if isinstance(states, casadi.MX | casadi.SX | casadi.DM) else np
-    xi = states[12:12 + vehicle.n_rotors, :]
-    v = states[6:9, :]
-    w = states[9:12, :]
+    layout = vehicle.layout
+    xi = states[layout.rotor_forces, :]
+    v = states[layout.velocity, :]
+    w = states[layout.omega, :]
     J = np.diag(vehicle.inertia_matrix)
     rotor = lib.sum1(vehicle.c_f * (lib.fmax(xi, 0) / vehicle.c_f) ** 1.5) \
         if lib is casadi else np.sum(vehicle.c_f * (np.maximum(xi, 0) / vehicle.c_f) ** 1.5,
@@ -54,10 +85,46 @@ def stage_energy(states, vehicle: Vehicle):
     return rotor + kinetic_v + kinetic_w
 
 
-def hover_stage_energy(vehicle: Vehicle) -> float:
+def joint_energy(inputs, vehicle: Vehicle | ArticulatedVehicle):
+    """sum over steps and joints of tau_j^2 [N^2 m^2] of an input matrix (nu, N), CasADi or
+    NumPy: the servos' copper losses up to their constants, so holding the arm against
+    gravity costs too (|tau q_dot|, the mechanical power, would make it free). 0 without
+    joints."""
+    torques = inputs[vehicle.layout.joint_torques, :]
+    if isinstance(inputs, casadi.MX | casadi.SX | casadi.DM):
+        return casadi.sumsqr(torques)
+    return float(np.sum(np.asarray(torques) ** 2))
+
+
+def trajectory_energy(states, inputs, vehicle: Vehicle | ArticulatedVehicle):
+    """sum_k l_k (`stage_energy`) + `joint_energy`: the energy term before normalising."""
+    stages = stage_energy(states, vehicle)
+    total = casadi.sum2(stages) if isinstance(states, casadi.MX | casadi.SX | casadi.DM) \
+        else float(np.sum(stages))
+    return total + joint_energy(inputs, vehicle)
+
+
+def hover_stage_energy(vehicle: Vehicle | ArticulatedVehicle) -> float:
     """l_k of hovering at rest (the unit of the normalised energy)."""
     x = hover_state(vehicle, np.zeros(3))
     return float(stage_energy(x[:, None], vehicle)[0])
+
+
+def hold_inputs(vehicle: Vehicle | ArticulatedVehicle, steps: int) -> np.ndarray:
+    """Inputs (nu, steps) that keep a hover state at rest: zero rotor-force rates, and the
+    torques holding an arm at its rest angles (`articulated.hover_torques`)."""
+    layout = vehicle.layout
+    inputs = np.zeros((layout.input_size, steps))
+    if layout.n_joints:
+        inputs[layout.joint_torques, :] = _rest_torques(vehicle)[:, None]
+    return inputs
+
+
+@lru_cache(maxsize=8)
+def _rest_torques(vehicle: ArticulatedVehicle) -> np.ndarray:
+    from stlmission.compiler.vehicles.articulated import hover_torques
+
+    return hover_torques(vehicle, vehicle.rest_angles)
 
 
 def simulate(mission: CompiledMission, inputs: np.ndarray, substeps: int,
@@ -78,32 +145,39 @@ def simulate(mission: CompiledMission, inputs: np.ndarray, substeps: int,
 
 def trajectory_table(mission: CompiledMission, states: np.ndarray,
                      inputs: np.ndarray) -> pd.DataFrame:
-    """The trajectory columns (README "Trajectory tables") of a state/input sequence."""
+    """The trajectory columns (README "Trajectory tables") of a state/input sequence: the
+    base's, then an arm's ``q_NAME``, ``qd_NAME``, ``tau_NAME`` per joint."""
     vehicle = mission.vehicle
-    n = vehicle.n_rotors
+    layout = vehicle.layout
+    n = layout.n_rotors
     N = states.shape[1] - 1
-    names = ["p_x", "p_y", "p_z", "roll", "pitch", "yaw", "v_x", "v_y", "v_z",
-             "omega_x", "omega_y", "omega_z"]
     table = {"t": np.arange(N + 1) * mission.step}
-    table.update({name: states[i] for i, name in enumerate(names)})
-    xi = states[12:12 + n]
+    table.update({name: states[i] for i, name in enumerate(BASE_COLUMNS)})
+    xi = states[layout.rotor_forces]
     for i, name in enumerate(rotor_columns("xi", n)):
         table[name] = xi[i]
     speeds = np.sqrt(np.maximum(xi, 0.0) / vehicle.c_f)
     for i, name in enumerate(rotor_columns("rotor_speed", n)):
         table[name] = speeds[i]
-    u = np.column_stack([inputs, np.zeros((n, 1))])  # u_N is not used: 0
+    u = np.column_stack([inputs, np.zeros((layout.input_size, 1))])  # u_N is not used: 0
     for i, name in enumerate(rotor_columns("u", n)):
-        table[name] = u[i]
+        table[name] = u[layout.rotor_force_rates][i]
+    for prefix, rows in (("q", states[layout.joint_angles]), ("qd", states[layout.joint_rates]),
+                         ("tau", u[layout.joint_torques])):
+        for i, name in enumerate(joint_columns(prefix, layout.joints)):
+            table[name] = rows[i]
     return pd.DataFrame(table)
 
 
-def stage_summary(mission: CompiledMission, states: np.ndarray) -> dict[str, float]:
-    """Energy (paper units and normalised), peak rotor speed [Hz], peak speed [m/s] and
-    path length [m] of a state sequence."""
+def stage_summary(mission: CompiledMission, states: np.ndarray,
+                  inputs: np.ndarray | None = None) -> dict[str, float]:
+    """Energy (paper units and normalised; `trajectory_energy` with ``inputs``), peak rotor
+    speed [Hz], peak speed [m/s] and path length [m] of a state sequence."""
     vehicle = mission.vehicle
     energy = float(np.sum(stage_energy(states, vehicle)))
-    xi = states[12:12 + vehicle.n_rotors]
+    if inputs is not None:
+        energy += joint_energy(inputs, vehicle)
+    xi = states[vehicle.layout.rotor_forces]
     speeds = np.sqrt(np.maximum(xi, 0.0) / vehicle.c_f)
     steps = np.diff(states[0:3], axis=1)
     return {
@@ -118,11 +192,14 @@ def stage_summary(mission: CompiledMission, states: np.ndarray) -> dict[str, flo
 def table_states(mission: CompiledMission, table: pd.DataFrame
                  ) -> tuple[np.ndarray, np.ndarray]:
     """States (nx, N+1) and inputs (nu, N) of a multirotor trajectory table (the inverse of
-    `trajectory_table`)."""
-    n = mission.vehicle.n_rotors
-    names = ["p_x", "p_y", "p_z", "roll", "pitch", "yaw", "v_x", "v_y", "v_z",
-             "omega_x", "omega_y", "omega_z", *rotor_columns("xi", n)]
+    `trajectory_table`), in the vehicle's `StateLayout`."""
+    layout = mission.vehicle.layout
+    names = [*BASE_COLUMNS, *joint_columns("q", layout.joints),
+             *joint_columns("qd", layout.joints), *rotor_columns("xi", layout.n_rotors)]
+    inputs = [*rotor_columns("u", layout.n_rotors), *joint_columns("tau", layout.joints)]
+    missing = [name for name in (*names, *inputs) if name not in table.columns]
+    if missing:
+        raise TrajectoryError(f"the trajectory has no column {missing[0]!r}")
     states = np.vstack([table[name].to_numpy(dtype=float) for name in names])
-    inputs = np.vstack([table[name].to_numpy(dtype=float)
-                        for name in rotor_columns("u", n)])[:, :-1]
-    return states, inputs
+    controls = np.vstack([table[name].to_numpy(dtype=float) for name in inputs])[:, :-1]
+    return states, controls

@@ -16,15 +16,17 @@ from stlmission.compiler.planning.choices import (
     sliced_components,
 )
 from stlmission.compiler.planning.multirotor_trajectory import (
+    final_rest,
+    hold_inputs,
     hover_stage_energy,
     nlp_dynamics,
-    stage_energy,
+    trajectory_energy,
 )
 from stlmission.compiler.planning.options import PlannerOptions
 from stlmission.compiler.planning.request import SolveRequest, SolveResult
-from stlmission.compiler.semantics.casadi_margins import state_signals
+from stlmission.compiler.semantics.casadi_margins import signal_matrix, state_signals
 from stlmission.compiler.semantics.smooth_casadi import SmoothRobustness, hold
-from stlmission.compiler.vehicles.dynamics import continuous_dynamics, initial_state
+from stlmission.compiler.vehicles.dynamics import initial_state
 from stlmission.compiler.walk import formula_horizon
 
 IPOPT_OPTIONS = {"print_level": 0, "mumps_pivot_order": 0, "sb": "yes"}
@@ -55,7 +57,7 @@ def solve(request: SolveRequest) -> SolveResult:
     started = time.perf_counter()
     m, options = request.mission, request.options
     vehicle = m.vehicle
-    N, nx, nu = m.steps, 12 + vehicle.n_rotors, vehicle.n_rotors
+    N, nx, nu = m.steps, vehicle.layout.state_size, vehicle.layout.input_size
     F = nlp_dynamics(vehicle, m.step, options.nlp_substeps, options.compile)
     lbx, ubx, lbu, ubu, lbd, ubd = variable_bounds(request)
     terms = stl_terms(request)
@@ -75,9 +77,9 @@ def solve(request: SolveRequest) -> SolveResult:
     solver = casadi.nlpsol("planner", "ipopt", nlp, {
         "print_time": False, "ipopt": ipopt_options(request.method, options)})
     build_time = time.perf_counter() - started
-    init = np.concatenate([request.states.ravel(order="F"),
-                           np.zeros(nu * N) if request.inputs is None
-                           else request.inputs.ravel(order="F"), terms.extra_init])
+    inputs = hold_inputs(vehicle, N) if request.inputs is None else request.inputs
+    init = np.concatenate([request.states.ravel(order="F"), inputs.ravel(order="F"),
+                           terms.extra_init])
     started = time.perf_counter()
     out = solver(x0=init,
                  lbx=np.concatenate([lbx.ravel(order="F"), lbu.ravel(order="F"),
@@ -99,18 +101,24 @@ def solve(request: SolveRequest) -> SolveResult:
 
 def variable_bounds(request: SolveRequest) -> tuple[np.ndarray, ...]:
     """The NLP's bounds (lbx, ubx) of the states (nx, N+1), (lbu, ubu) of the inputs
-    (nu, N) and (lbd, ubd) of the dynamics rows (nx, N): rotor forces and tilt, the final
-    rest, the start or the flown prefix."""
+    (nu, N) and (lbd, ubd) of the dynamics rows (nx, N): rotor forces and tilt, an arm's
+    joint angles, rates and torques (its URDF's limits), the final rest, the start or the
+    flown prefix."""
     m, options = request.mission, request.options
     vehicle = m.vehicle
-    N, nx, nu = m.steps, 12 + vehicle.n_rotors, vehicle.n_rotors
+    layout = vehicle.layout
+    N, nx, nu = m.steps, layout.state_size, layout.input_size
     prefix = request.prefix
     j = 0 if prefix is None else prefix.steps
     flown = initial_state(m, vehicle)[:, None] if prefix is None else prefix.states
     lbx = np.full((nx, N + 1), -np.inf)
     ubx = np.full((nx, N + 1), np.inf)
-    lbx[12:, 1:] = vehicle.force_min
-    ubx[12:, 1:] = vehicle.force_max
+    lbx[layout.rotor_forces, 1:] = vehicle.force_min
+    ubx[layout.rotor_forces, 1:] = vehicle.force_max
+    for j, joint in enumerate(vehicle.joints):
+        angle, rate = layout.joint_angles.start + j, layout.joint_rates.start + j
+        lbx[angle, 1:], ubx[angle, 1:] = joint.lower, joint.upper
+        lbx[rate, 1:], ubx[rate, 1:] = -joint.velocity, joint.velocity
     # Euler angles are singular at 90 deg
     lbx[3:5, 1:] = -options.tilt_limit
     ubx[3:5, 1:] = options.tilt_limit
@@ -118,11 +126,15 @@ def variable_bounds(request: SolveRequest) -> tuple[np.ndarray, ...]:
     # traded for energy (e.g. cutting the rotors once the handover hold is over)
     lbx[3:5, N] = ubx[3:5, N] = 0.0
     lbx[6:12, N] = ubx[6:12, N] = 0.0
+    lbx[layout.joint_rates, N] = ubx[layout.joint_rates, N] = 0.0
     # the flown samples are fixed; the dynamics between them are not asked (they were
     # flown under disturbances the model does not know)
     lbx[:, : j + 1] = ubx[:, : j + 1] = flown
     lbu = np.full((nu, N), -np.inf)
     ubu = np.full((nu, N), np.inf)
+    for j, joint in enumerate(vehicle.joints):
+        torque = layout.joint_torques.start + j
+        lbu[torque], ubu[torque] = -joint.effort, joint.effort
     if prefix is not None:
         lbu[:, :j] = ubu[:, :j] = prefix.input_matrix(nu)
     lbd = np.zeros((nx, N))
@@ -160,15 +172,17 @@ def stl_terms(request: SolveRequest) -> StlTerms:
     """
     m, options = request.mission, request.options
     vehicle = m.vehicle
-    N, nx, nu = m.steps, 12 + vehicle.n_rotors, vehicle.n_rotors
+    layout = vehicle.layout
+    N, nx, nu = m.steps, layout.state_size, layout.input_size
     symbol = casadi.MX if request.method == "exact" else casadi.SX
     X = symbol.sym("X", nx, N + 1)
     U = symbol.sym("U", nu, N)
-    # the last rotor forces hold the final state (zero linear and angular acceleration),
-    # so a controller can keep hovering after the plan ends
-    g = [continuous_dynamics(vehicle)(X[:, N], casadi.DM.zeros(nu))[6:12]]
-    lbg, ubg = [np.zeros(6)], [np.zeros(6)]
-    energy = casadi.sum2(stage_energy(X, vehicle)) / ((N + 1) * hover_stage_energy(vehicle))
+    final = final_rest(vehicle, X[:, N], U[:, N - 1])
+    g = [final]
+    lbg, ubg = [np.zeros(final.shape[0])], [np.zeros(final.shape[0])]
+    energy = trajectory_energy(X, U, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
+    # an arm's joint torques are signals too (inputs under the states, `signal_matrix`)
+    S = signal_matrix(X, U) if layout.n_joints else X
     # keeps w = 0 well posed and the inputs smooth enough to survive re-simulation
     regular = options.input_regularisation * casadi.sumsqr(U) / N
     regions = m.regions
@@ -179,17 +193,19 @@ def stl_terms(request: SolveRequest) -> StlTerms:
         t = symbol.sym("t")
         extra = [t]
         stacked = choice_margins(choices, mapped_components(
-            X, lambda x: state_signals(x, m.rotor_count, m.force_coefficient),
+            S, lambda x: state_signals(x, m.rotor_count, m.force_coefficient, layout),
             regions, frames))
         g.append(stacked - t)
         lbg.append(np.zeros(stacked.shape[0]))
         ubg.append(np.full(stacked.shape[0], np.inf))
-        numeric = np.array(casadi.Function("margins", [X], [stacked])(request.states))
+        numeric = np.array(casadi.Function("margins", [X, U], [stacked])(
+            request.states, hold_inputs(vehicle, N) if request.inputs is None
+            else request.inputs))
         extra_init = np.array([max(float(numeric.min()), kappa)])
         extra_lower, extra_upper = np.array([kappa]), np.array([np.inf])
         rho = t
     else:
-        signals = state_signals(X, m.rotor_count, m.force_coefficient)
+        signals = state_signals(S, m.rotor_count, m.force_coefficient, layout)
         pad = max(0, formula_horizon(m.formula, 1.0) - N)
         epsilon = options.smooth_heading_epsilon
         components = (options.smooth_components * request.smoothing

@@ -27,6 +27,7 @@ from stlmission.compiler.semantics.expressions import (
 )
 from stlmission.compiler.semantics.frame_signals import frame_signal
 from stlmission.compiler.semantics.geometry import FramePose, region_faces, shape_faces
+from stlmission.compiler.vehicles.state_layout import StateLayout
 
 SPEED_EPSILON = 1e-12  # [m^2/s^2] keeps d|v|/dv finite at rest
 HEADING_EPSILON = 1e-3  # [m/s] regularises the heading angle at rest
@@ -129,29 +130,49 @@ class CasadiAlgebra:
 CASADI = CasadiAlgebra()
 
 
-def state_signals(states: Symbolic, rotor_count: int, force_coefficient: float
-                  ) -> dict[str, Symbolic]:
-    """Vehicle signals (width x L) from a state matrix (12 + N_p) x L.
+def state_signals(states: Symbolic, rotor_count: int, force_coefficient: float,
+                  layout: StateLayout | None = None) -> dict[str, Symbolic]:
+    """Vehicle signals (width x L) from a state matrix (layout.state_size x L).
 
-    State layout of `compiler.vehicles.dynamics`: p, eta, v (world), omega (body), xi [N].
-    Rotor speed [Hz] = sqrt(xi / c_f), c_f [N/Hz^2].
+    State layout of `compiler.vehicles.state_layout` (default: a rigid vehicle's 12 + N_p):
+    p, eta, v (world), omega (body), the joints' q, q_dot, then xi [N]. Rotor speed [Hz] =
+    sqrt(xi / c_f), c_f [N/Hz^2]. An articulated vehicle's joints give ``joint.NAME``
+    [rad] and ``joint.NAME.rate`` [rad/s], and ``joint.NAME.torque`` [N m] when the
+    matrix has the inputs stacked under the states (`signal_matrix`).
     """
-    v = states[6:9, :]
-    xi = states[12:12 + rotor_count, :]
-    return {
-        "position": states[0:3, :],
-        "euler": states[3:6, :],
+    layout = layout or StateLayout(rotor_count)
+    v = states[layout.velocity, :]
+    xi = states[layout.rotor_forces, :]
+    signals = {
+        "position": states[layout.position, :],
+        "euler": states[layout.euler, :],
         "roll": states[3, :],
         "pitch": states[4, :],
         "yaw": states[5, :],
         "velocity": v,
         "speed": speed(CASADI, v, SPEED_EPSILON),
         "horizontal_speed": speed(CASADI, v[0:2, :], SPEED_EPSILON),
-        "angular_velocity": states[9:12, :],
+        "angular_velocity": states[layout.omega, :],
         "course": course(CASADI, v[0, :], v[1, :]),
         "rotor_force": xi,
         "rotor_speed": rotor_speed(CASADI, xi, force_coefficient),
     }
+    has_inputs = states.shape[0] >= layout.state_size + layout.input_size
+    for j, name in enumerate(layout.joints):
+        signals[f"joint.{name}"] = states[layout.joint_angles.start + j, :]
+        signals[f"joint.{name}.rate"] = states[layout.joint_rates.start + j, :]
+        if has_inputs:
+            torque = layout.state_size + layout.joint_torques.start + j
+            signals[f"joint.{name}.torque"] = states[torque, :]
+    return signals
+
+
+def signal_matrix(states: Symbolic, inputs: Symbolic) -> Symbolic:
+    """States (nx, N+1) with the inputs (nu, N) stacked under them, the last sample's input
+    0 (as the trajectory table has it): what `state_signals` reads joint torques from."""
+    zero = casadi.DM.zeros(inputs.shape[0], 1) if isinstance(inputs, casadi.DM) else \
+        type(inputs).zeros(inputs.shape[0], 1)
+    return casadi.vertcat(states, casadi.horzcat(inputs, zero))
 
 
 def _rows(value: Symbolic, rows: int) -> Symbolic:

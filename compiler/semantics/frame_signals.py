@@ -82,6 +82,10 @@ def frame_signal(algebra: RowAlgebra, signals: Mapping[str, Any], ref: ir.Signal
     if given is not None:
         return given
     frame = ref.frame
+    if isinstance(frame, ir.ArmPoint):
+        from stlmission.compiler.semantics.arm_frame_signals import arm_frame_signal
+
+        return arm_frame_signal(algebra, signals, ref.name, frame)
     if ref.name == "position":
         return frame_position(algebra, signals["position"], signals["euler"], frame.offset)
     return frame_velocity(algebra, signals["velocity"], signals["euler"],

@@ -168,6 +168,25 @@ def trajectory_signals(
             else:
                 forces = stack(rotor_columns("xi", rotor_count))
                 out[name] = rotor_speed(NUMPY, forces, force_coefficient)
+        elif name.startswith("joint."):
+            out[name] = stack((joint_column(name),))
         else:
             raise TrajectoryError(f"unknown vehicle signal '{name}'")
     return out
+
+
+# an articulated vehicle's joint signals and their trajectory-table column prefixes
+JOINT_COLUMN_PREFIXES = {"": "q", "rate": "qd", "torque": "tau"}
+
+
+def joint_column(signal: str) -> str:
+    """The table column of joint signal ``signal``: ``joint.NAME`` -> ``q_NAME`` [rad],
+    ``joint.NAME.rate`` -> ``qd_NAME`` [rad/s], ``joint.NAME.torque`` -> ``tau_NAME``
+    [N m]."""
+    _, name, *attribute = signal.split(".")
+    return f"{JOINT_COLUMN_PREFIXES[attribute[0] if attribute else '']}_{name}"
+
+
+def joint_columns(prefix: str, joints: tuple[str, ...]) -> tuple[str, ...]:
+    """Column names of a per-joint quantity (``q``, ``qd`` or ``tau``), in joint order."""
+    return tuple(f"{prefix}_{name}" for name in joints)

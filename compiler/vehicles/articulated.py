@@ -1,14 +1,13 @@
-"""Articulated multirotors (issue #18, part 3; the vehicle side only): a URDF whose root
-link carries the rotors and a tree of revolute joints (an arm).
+"""Articulated multirotors (issue #18, part 3): a URDF whose root link carries the rotors
+and a tree of revolute joints (an arm).
 
-Not yet a mission vehicle: `files.load_vehicle_file` still refuses moving joints, because
-the planner, the plant and the language do not know joint states yet (docs/vehicles.md,
-"Articulated vehicles", says what they need). What is here is sound on its own and tested
-against Pinocchio: the vehicle description, the joints and their limits, and the CasADi
-dynamics over the tree from Pinocchio's own ABA (`aba_generator/generate_tree_aba.cpp`).
+A vehicle file naming such a URDF without a ``[lock]`` table loads
+(`files.load_vehicle_file`) as an `ArticulatedVehicle`, a mission vehicle that the planner
+plans with its joint states. Its dynamics over the tree come from Pinocchio's own ABA
+(`aba_generator/generate_tree_aba.cpp`), tested against ``pinocchio.aba``.
 
 Unlike a rigid vehicle, whose body frame sits at the fixed CoM, an articulated vehicle's
-CoM moves with the arm, so its state is about the ROOT LINK's origin::
+CoM moves with the arm, so its state is about the ROOT LINK's origin (`state_layout`)::
 
     x = (p, eta, v, omega, q, q_dot, xi)
     p      root-link origin [m], world         eta    roll, pitch, yaw [rad] of the root link
@@ -23,34 +22,42 @@ from __future__ import annotations
 import hashlib
 import os
 import subprocess
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import casadi
 import numpy as np
 import pinocchio
 
+from stlmission.compiler import ir
+from stlmission.compiler.vehicles.arm_frames import joint_axis, vehicle_frames
 from stlmission.compiler.vehicles.codegen import cache_directory
 from stlmission.compiler.vehicles.dynamics import (
     euler_rates_matrix,
     quaternion_from_euler,
     rotation_from_euler,
 )
+from stlmission.compiler.vehicles.frames import BodyFrames
 from stlmission.compiler.vehicles.multirotor import (
     Rotor,
     Vehicle,
     VehicleError,
     allocation_matrix,
 )
+from stlmission.compiler.vehicles.state_layout import StateLayout
 
 __all__ = [
     "ArmJoint",
     "ArticulatedVehicle",
     "articulated_dynamics",
+    "articulated_from_table",
+    "hover_torques",
     "load_articulated_vehicle",
     "locked_vehicle",
     "tree_aba_function",
+    "tree_model",
 ]
 
 ARTIFACTS = Path(__file__).parent / "artifacts"
@@ -98,6 +105,10 @@ class ArticulatedVehicle:
         root_inertia: The root body (every link fixed to it), in its frame, as
             `ArmJoint.inertia`.
         joints: The arm's joints.
+        frames: The frames fixed to the root link, relative to its origin (root axes).
+        arm_frames: The frames on the arm (they move with the joint angles).
+        rest: The rigid vehicle of the arm locked at its rest angles (`rest_angles`): its
+            total mass, inertia about the CoM and hover rotor forces.
         source: The vehicle file; urdf: the URDF (neither is part of equality).
     """
 
@@ -110,8 +121,15 @@ class ArticulatedVehicle:
     rotors: tuple[Rotor, ...]
     root_inertia: tuple[float, ...]
     joints: tuple[ArmJoint, ...]
+    frames: BodyFrames = BodyFrames()
+    arm_frames: tuple[ir.ArmPoint, ...] = ()
+    rest: Vehicle | None = None
     source: str = field(default="", compare=False)
     urdf: str = field(default="", compare=False)
+
+    @property
+    def kind(self) -> str:
+        return "multirotor"
 
     @property
     def n_rotors(self) -> int:
@@ -122,6 +140,31 @@ class ArticulatedVehicle:
         return len(self.joints)
 
     @property
+    def layout(self) -> StateLayout:
+        """Where each quantity sits in the state and input vectors."""
+        return StateLayout(self.n_rotors, tuple(joint.name for joint in self.joints))
+
+    @property
+    def rest_angles(self) -> tuple[float, ...]:
+        """The arm's start pose [rad]: 0 clipped into each joint's limits."""
+        return tuple(min(max(0.0, joint.lower), joint.upper) for joint in self.joints)
+
+    @property
+    def mass(self) -> float:
+        """The total mass [kg] (root body and every arm link)."""
+        return self.root_inertia[0] + sum(joint.inertia[0] for joint in self.joints)
+
+    @property
+    def inertia_matrix(self) -> np.ndarray:
+        """The inertia [kg m^2] about the CoM of the arm at rest, body axes (the energy
+        term's rotational part)."""
+        return self.rest_vehicle().inertia_matrix
+
+    @property
+    def gravity_vector(self) -> np.ndarray:
+        return np.array([0.0, 0.0, -self.gravity])
+
+    @property
     def drag_ratio(self) -> float:
         """c_tau / c_f [m]."""
         return self.c_tau / self.c_f
@@ -129,12 +172,19 @@ class ArticulatedVehicle:
     @property
     def state_size(self) -> int:
         """12 + 2 n_joints + N_p."""
-        return 12 + 2 * self.n_joints + self.n_rotors
+        return self.layout.state_size
 
     @property
     def input_size(self) -> int:
         """N_p + n_joints."""
-        return self.n_rotors + self.n_joints
+        return self.layout.input_size
+
+    def rest_vehicle(self) -> Vehicle:
+        """The rigid vehicle of the arm locked at its rest angles (`rest`)."""
+        if self.rest is None:
+            raise VehicleError(f"{self.source or self.name}: the vehicle was built without its "
+                               "rest pose (load it with load_articulated_vehicle)")
+        return self.rest
 
     def description(self) -> str:
         """The input of `generate_tree_aba.cpp` (its header says the format)."""
@@ -156,7 +206,14 @@ def load_articulated_vehicle(path: str | Path) -> ArticulatedVehicle:
         VehicleError: As for a URDF vehicle, and for a joint that is not revolute, a rotor
             on an arm link, or a joint without limits.
     """
-    from stlmission.compiler.toml_schema import read_toml, reject_unknown_keys
+    from stlmission.compiler.toml_schema import read_toml
+
+    return articulated_from_table(read_toml(path, VehicleError, "vehicle file"), str(path))
+
+
+def articulated_from_table(table: Mapping[str, Any], source: str) -> ArticulatedVehicle:
+    """`load_articulated_vehicle` of a vehicle file's table (``source`` names it)."""
+    from stlmission.compiler.toml_schema import reject_unknown_keys
     from stlmission.compiler.vehicles.files import (  # files builds on multirotor, as this
         URDF_TOP_LEVEL_KEYS,
         read_urdf,
@@ -165,11 +222,10 @@ def load_articulated_vehicle(path: str | Path) -> ArticulatedVehicle:
         rotor_spin,
         rotor_table_list,
         unit_axis,
+        vehicle_from_table,
     )
     from stlmission.compiler.vehicles.urdf import URDF_ROTOR_KEYS, load_model
 
-    source = str(path)
-    table = read_toml(path, VehicleError, "vehicle file")
     reject_unknown_keys(table, URDF_TOP_LEVEL_KEYS, f"{source}:", VehicleError, separator=" ")
     gravity, force_min, force_max, c_f, c_tau = rotor_constants(table, source)
     urdf, content = read_urdf(table, source)
@@ -179,7 +235,8 @@ def load_articulated_vehicle(path: str | Path) -> ArticulatedVehicle:
     data = model.createData()
     pinocchio.framesForwardKinematics(model, data, pinocchio.neutral(model))
     rotors = []
-    for index, entry in enumerate(rotor_table_list(table, source)):
+    rotor_tables = rotor_table_list(table, source)
+    for index, entry in enumerate(rotor_tables):
         key = f"rotor[{index}]"
         if not isinstance(entry, Mapping):
             raise VehicleError(f"{source}: {key}: expected a table")
@@ -198,13 +255,17 @@ def load_articulated_vehicle(path: str | Path) -> ArticulatedVehicle:
         rotors.append(Rotor(tuple(float(c) for c in placement.translation),  # type: ignore[arg-type]
                             tuple(float(c) for c in axis / np.linalg.norm(axis)),  # type: ignore[arg-type]
                             rotor_spin(entry, key, source)))
+    frames, arm_frames = vehicle_frames(model, {str(entry["frame"]) for entry in rotor_tables},
+                                        f"{source}: urdf: {urdf}")
     # the hover checks of every multirotor, with the arm at rest at angle 0 (or its limit)
-    locked_vehicle(path, {joint.name: min(max(0.0, joint.lower), joint.upper)
-                          for joint in joints})
+    rest_angles = {joint.name: min(max(0.0, joint.lower), joint.upper) for joint in joints}
+    rest = vehicle_from_table({**table, "lock": rest_angles}, source)
     return ArticulatedVehicle(
-        name=str(table.get("name", Path(path).stem)), gravity=gravity, force_min=force_min,
+        name=str(table.get("name", Path(source).stem)), gravity=gravity, force_min=force_min,
         force_max=force_max, c_f=c_f, c_tau=c_tau, rotors=tuple(rotors),
-        root_inertia=_inertia(model.inertias[1]), joints=joints, source=source, urdf=str(urdf))
+        root_inertia=_inertia(model.inertias[1]), joints=joints, frames=frames,
+        arm_frames=arm_frames, rest=replace(rest, source="", urdf=""), source=source,
+        urdf=str(urdf))
 
 
 def locked_vehicle(path: str | Path, angles: Mapping[str, float]) -> Vehicle:
@@ -219,6 +280,26 @@ def locked_vehicle(path: str | Path, angles: Mapping[str, float]) -> Vehicle:
     return vehicle_from_table({**table, "lock": dict(angles)}, str(path))
 
 
+def tree_model(vehicle: ArticulatedVehicle) -> pinocchio.Model:
+    """The vehicle's URDF on a free flyer, gravity (0, 0, -g): q = (root origin, quaternion
+    xyzw, joint angles), v = (the root's body twist, joint rates); what
+    `articulated_dynamics` equals."""
+    from stlmission.compiler.vehicles.urdf import load_model
+
+    return load_model(Path(vehicle.urdf).read_bytes(), vehicle.gravity, vehicle.urdf,
+                      rigid=False)
+
+
+def hover_torques(vehicle: ArticulatedVehicle, angles: Sequence[float]) -> np.ndarray:
+    """The joint torques [N m] (n_j,) that hold the arm at rest at ``angles`` [rad], the
+    root level: Pinocchio's RNEA at zero velocity and acceleration."""
+    model = tree_model(vehicle)
+    q = pinocchio.neutral(model)
+    q[7:] = angles
+    tau = pinocchio.rnea(model, model.createData(), q, np.zeros(model.nv), np.zeros(model.nv))
+    return np.array(tau[6:], dtype=float)
+
+
 def _joint(model: pinocchio.Model, index: int, source: str, urdf: Path) -> ArmJoint:
     joint = model.joints[index]
     kind = joint.shortname()
@@ -226,10 +307,7 @@ def _joint(model: pinocchio.Model, index: int, source: str, urdf: Path) -> ArmJo
     if kind not in REVOLUTE_JOINTS:
         raise VehicleError(f"{source}: urdf: {urdf}: joint {name!r} is {kind}: only revolute "
                            "joints with limits are supported")
-    axis = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0),
-            "JointModelRZ": (0.0, 0.0, 1.0)}.get(kind)
-    if axis is None:
-        axis = tuple(float(c) for c in joint.extract().axis)
+    axis = joint_axis(joint)
     placement = model.jointPlacements[index]
     q, v = joint.idx_q, joint.idx_v
     lower, upper = float(model.lowerPositionLimit[q]), float(model.upperPositionLimit[q])
@@ -293,21 +371,22 @@ def articulated_dynamics(vehicle: ArticulatedVehicle,
         ``casadi.Function("f", [x, u], [x_dot], ["x", "u"], ["x_dot"])`` (SX).
     """
     aba = tree_aba or tree_aba_function(vehicle)
-    n_j, n_p = vehicle.n_joints, vehicle.n_rotors
-    x = casadi.SX.sym("x", vehicle.state_size)
-    u = casadi.SX.sym("u", vehicle.input_size)
-    p, eta, v, omega = x[0:3], x[3:6], x[6:9], x[9:12]
-    q_arm, q_arm_dot = x[12:12 + n_j], x[12 + n_j:12 + 2 * n_j]
-    xi = x[12 + 2 * n_j:]
+    layout = vehicle.layout
+    x = casadi.SX.sym("x", layout.state_size)
+    u = casadi.SX.sym("u", layout.input_size)
+    p, eta, v, omega = x[layout.position], x[layout.euler], x[layout.velocity], x[layout.omega]
+    q_arm, q_arm_dot = x[layout.joint_angles], x[layout.joint_rates]
+    xi = x[layout.rotor_forces]
     R = rotation_from_euler(eta)
     v_body = R.T @ v
     # allocation_matrix reads only the rotors and c_tau / c_f: here about the root origin
     wrench = casadi.DM(allocation_matrix(vehicle)) @ xi  # type: ignore[arg-type]
     a = aba(casadi.vertcat(p, quaternion_from_euler(eta), q_arm),
-            casadi.vertcat(v_body, omega, q_arm_dot), casadi.vertcat(wrench, u[n_p:]))
+            casadi.vertcat(v_body, omega, q_arm_dot),
+            casadi.vertcat(wrench, u[layout.joint_torques]))
     gravity = casadi.DM([0.0, 0.0, -vehicle.gravity])
     v_dot = R @ (a[0:3] + casadi.cross(omega, v_body)) + gravity
     x_dot = casadi.vertcat(v, euler_rates_matrix(eta) @ omega, v_dot, a[3:6], q_arm_dot,
-                           a[6:], u[:n_p])
+                           a[6:], u[layout.rotor_force_rates])
     return casadi.Function("f", [x, u], [x_dot], ["x", "u"], ["x_dot"])
 

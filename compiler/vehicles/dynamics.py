@@ -33,6 +33,7 @@ import warnings
 from collections.abc import Callable
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import casadi
 import numpy as np
@@ -41,6 +42,9 @@ from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.vehicles.codegen import compiled_library
 from stlmission.compiler.vehicles.multirotor import Vehicle, allocation_matrix, hover_forces
+
+if TYPE_CHECKING:
+    from stlmission.compiler.vehicles.articulated import ArticulatedVehicle
 
 __all__ = [
     "ABA_ARTIFACT",
@@ -75,14 +79,14 @@ RIGID_BODY_STATES = 12
 Expression = casadi.SX | casadi.MX | casadi.DM
 
 
-def state_size(vehicle: Vehicle) -> int:
-    """Length of the state vector, 12 + N_p."""
-    return RIGID_BODY_STATES + vehicle.n_rotors
+def state_size(vehicle: Vehicle | ArticulatedVehicle) -> int:
+    """Length of the state vector, 12 + N_p (12 + 2 n_j + N_p with an arm)."""
+    return vehicle.layout.state_size
 
 
-def rotor_force_slice(vehicle: Vehicle) -> slice:
+def rotor_force_slice(vehicle: Vehicle | ArticulatedVehicle) -> slice:
     """Slice of the state holding the rotor forces xi [N]."""
-    return slice(RIGID_BODY_STATES, RIGID_BODY_STATES + vehicle.n_rotors)
+    return vehicle.layout.rotor_forces
 
 
 @lru_cache(maxsize=1)
@@ -147,8 +151,9 @@ def quaternion_from_euler(eta: Expression) -> Expression:
     )
 
 
-def continuous_dynamics(vehicle: Vehicle) -> casadi.Function:
-    """x_dot = f(x, u) from Pinocchio's ABA; see the module docstring for x and u.
+def continuous_dynamics(vehicle: Vehicle | ArticulatedVehicle) -> casadi.Function:
+    """x_dot = f(x, u) from Pinocchio's ABA; see the module docstring for x and u (an
+    articulated vehicle's: `articulated.articulated_dynamics`, over the tree).
 
     Built once from SX symbols with the vehicle's inertia, allocation matrix and gravity
     as constants, so it can be called on SX or MX and mapped.
@@ -156,6 +161,10 @@ def continuous_dynamics(vehicle: Vehicle) -> casadi.Function:
     Returns:
         ``casadi.Function("f", [x, u], [x_dot], ["x", "u"], ["x_dot"])``.
     """
+    if not isinstance(vehicle, Vehicle):
+        from stlmission.compiler.vehicles.articulated import articulated_dynamics
+
+        return articulated_dynamics(vehicle)
     n_x = state_size(vehicle)
     x = casadi.SX.sym("x", n_x)
     u = casadi.SX.sym("u", vehicle.n_rotors)
@@ -177,7 +186,8 @@ def continuous_dynamics(vehicle: Vehicle) -> casadi.Function:
     return casadi.Function("f", [x, u], [x_dot], ["x", "u"], ["x_dot"])
 
 
-def discrete_dynamics(vehicle: Vehicle, step: float, substeps: int = 1) -> casadi.Function:
+def discrete_dynamics(vehicle: Vehicle | ArticulatedVehicle, step: float,
+                      substeps: int = 1) -> casadi.Function:
     """x_next = F(x, u): classic RK4 over ``step`` [s], u held constant.
 
     Args:
@@ -194,8 +204,8 @@ def discrete_dynamics(vehicle: Vehicle, step: float, substeps: int = 1) -> casad
     if substeps < 1:
         raise ValueError(f"substeps must be >= 1, got {substeps}")
     f = continuous_dynamics(vehicle)
-    x = casadi.SX.sym("x", state_size(vehicle))
-    u = casadi.SX.sym("u", vehicle.n_rotors)
+    x = casadi.SX.sym("x", vehicle.layout.state_size)
+    u = casadi.SX.sym("u", vehicle.layout.input_size)
     h = step / substeps
     x_next = x
     for _ in range(substeps):
@@ -247,31 +257,46 @@ def compiled_with_derivatives(function: casadi.Function) -> casadi.Function | No
 
 
 def hover_state(
-    vehicle: Vehicle,
+    vehicle: Vehicle | ArticulatedVehicle,
     position: np.ndarray,
     yaw: float = 0.0,
     forces: np.ndarray | None = None,
 ) -> np.ndarray:
-    """State at rest, level, at ``position`` [m] with heading ``yaw`` [rad].
+    """State at rest, level, at ``position`` [m] with heading ``yaw`` [rad]; an arm at its
+    rest angles (`ArticulatedVehicle.rest_angles`), not moving.
 
     Args:
         vehicle: The vehicle.
         position: World position [m], shape (3,).
         yaw: Heading [rad].
-        forces: Rotor forces [N]; default ``multirotor.hover_forces(vehicle)``, which
-            makes the state an equilibrium.
+        forces: Rotor forces [N]; default ``multirotor.hover_forces`` of the vehicle (of
+            the arm locked at rest), which makes the state an equilibrium (for an arm, with
+            `articulated.hover_torques` at its joints).
 
     Returns:
-        x, shape (12 + N_p,).
+        x, shape (layout.state_size,).
     """
-    x = np.zeros(state_size(vehicle))
+    layout = vehicle.layout
+    x = np.zeros(layout.state_size)
     x[POSITION] = position
     x[ATTITUDE] = (0.0, 0.0, yaw)
-    x[rotor_force_slice(vehicle)] = hover_forces(vehicle) if forces is None else forces
+    rigid = vehicle if isinstance(vehicle, Vehicle) else vehicle.rest_vehicle()
+    if not isinstance(vehicle, Vehicle):
+        x[layout.joint_angles] = vehicle.rest_angles
+    x[layout.rotor_forces] = _hover_forces(rigid) if forces is None else forces
     return x
 
 
-def initial_state(mission: CompiledMission, vehicle: Vehicle) -> np.ndarray:
+@lru_cache(maxsize=16)
+def _hover_forces(vehicle: Vehicle) -> np.ndarray:
+    """`multirotor.hover_forces`, once per vehicle (a MILP guess asks it per sample)."""
+    forces = hover_forces(vehicle)
+    forces.flags.writeable = False
+    return forces
+
+
+def initial_state(mission: CompiledMission, vehicle: Vehicle | ArticulatedVehicle
+                  ) -> np.ndarray:
     """x_0 of a mission (`stlmission.Mission`): its start, at rest, hover rotor forces
     (level: roll, pitch from the start are kept only for the attitude state)."""
     start = mission.start or ir.StartState((0.0, 0.0, 0.0))

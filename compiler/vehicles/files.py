@@ -26,6 +26,7 @@ from stlmission.compiler.vehicles.multirotor import (
 )
 
 if TYPE_CHECKING:
+    from stlmission.compiler.vehicles.articulated import ArticulatedVehicle
     from stlmission.compiler.vehicles.kinematic import KinematicVehicle
 
 __all__ = [
@@ -77,8 +78,9 @@ FRAME_KEYS = ("name", "offset")
 
 
 
-def load_vehicle_file(path: str | Path) -> Vehicle | KinematicVehicle:
-    """The vehicle a file describes: a `Vehicle` (multirotor) or, for the kinds of
+def load_vehicle_file(path: str | Path) -> Vehicle | KinematicVehicle | ArticulatedVehicle:
+    """The vehicle a file describes: a `Vehicle` (multirotor), an `ArticulatedVehicle` (a
+    URDF with moving joints and no ``[lock]``) or, for the kinds of
     `signals.PLANNED_KINDS`, a `KinematicVehicle`. Raises OSError when the file cannot be
     read and `VehicleError` (naming the file) for invalid TOML or content, including a
     multirotor that cannot hover within its force bounds.
@@ -100,8 +102,9 @@ def _urdf_content(path: Path, content: bytes) -> bytes:
 
 
 @lru_cache(maxsize=32)
-def _parse(path: str, content: bytes, urdf_content: bytes) -> Vehicle | KinematicVehicle:
-    """``urdf_content`` is only part of the cache key (`_urdf_content`)."""
+def _parse(path: str, content: bytes, urdf_content: bytes
+           ) -> Vehicle | KinematicVehicle | ArticulatedVehicle:
+    """``urdf_content``: the URDF's bytes (`_urdf_content`), also part of the cache key."""
     try:
         table = tomllib.loads(content.decode())
     except UnicodeDecodeError:
@@ -113,7 +116,25 @@ def _parse(path: str, content: bytes, urdf_content: bytes) -> Vehicle | Kinemati
         from stlmission.compiler.vehicles.kinematic import kinematic_from_table
 
         return kinematic_from_table(table, path)
+    if "urdf" in table and "lock" not in table and _urdf_moves(table, path, urdf_content):
+        from stlmission.compiler.vehicles.articulated import articulated_from_table
+
+        return articulated_from_table(table, path)
     return vehicle_from_table(table, path)
+
+
+def _urdf_moves(table: Mapping[str, Any], source: str, content: bytes) -> bool:
+    """Whether the vehicle's URDF loads with moving joints (an articulated vehicle); a URDF
+    that does not load is the rigid reader's to report."""
+    from stlmission.compiler.vehicles.urdf import load_model
+
+    gravity = table.get("gravity")
+    if not content or isinstance(gravity, bool) or not isinstance(gravity, int | float):
+        return False
+    try:
+        return load_model(content, float(gravity), source, rigid=False).njoints > 2
+    except VehicleError:
+        return False
 
 
 def read_multirotor(path: str | Path) -> Vehicle:

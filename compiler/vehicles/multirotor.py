@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from stlmission.compiler.vehicles.frames import BodyFrame, BodyFrames
+from stlmission.compiler.vehicles.state_layout import StateLayout
 
 __all__ = [
     "BodyFrame",
@@ -120,6 +121,16 @@ class Vehicle:
     def n_rotors(self) -> int:
         """N_p, the number of rotors."""
         return len(self.rotors)
+
+    @property
+    def joints(self) -> tuple[()]:
+        """None: a rigid vehicle (`articulated.ArticulatedVehicle` has an arm's)."""
+        return ()
+
+    @property
+    def layout(self) -> StateLayout:
+        """Where each quantity sits in the state (12 + N_p) and input (N_p) vectors."""
+        return StateLayout(self.n_rotors)
 
     @property
     def inertia_matrix(self) -> np.ndarray:

@@ -32,9 +32,8 @@ import dataclasses
 import numpy as np
 import pinocchio
 
-from stlmission.compiler.vehicles.articulated import ArticulatedVehicle
+from stlmission.compiler.vehicles.articulated import ArticulatedVehicle, tree_model
 from stlmission.compiler.vehicles.multirotor import Vehicle
-from stlmission.runtime.articulated_plant import articulated_model
 from stlmission.runtime.config import ArmConfig, ControllerConfig
 from stlmission.runtime.controller import TrackingController
 from stlmission.runtime.joint_reference import JointSamples
@@ -59,7 +58,7 @@ class ArmController:
                  arm: ArmConfig, rotor_time_constant: float):
         self.vehicle = vehicle
         self.arm = arm
-        self.model = articulated_model(vehicle)
+        self.model = tree_model(vehicle)
         self.data = self.model.createData()
         # the base controller allocates about the root link's origin, where the plant's
         # rotor wrench and the rnea feed-forward are taken

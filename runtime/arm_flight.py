@@ -26,7 +26,7 @@ from stlmission.runtime.joint_reference import JointReference
 from stlmission.runtime.reference import Reference
 
 __all__ = ["ARM_BACKEND_NOTE", "ARM_RECOVERY_NOTE", "ArmFlight", "arm_flight", "arm_summary",
-           "rest_angles", "rigid_view"]
+           "rigid_view"]
 
 ARM_RECOVERY_NOTE = ("not available for articulated vehicles: the recovery problem and the "
                      "mission re-plan model a rigid multirotor, so the monitor reports "
@@ -35,16 +35,14 @@ ARM_BACKEND_NOTE = ("python: the compiled flight step models a rigid multirotor;
                     "articulated vehicle flies Plant and controller period by period")
 
 
-def rest_angles(vehicle: ArticulatedVehicle) -> dict[str, float]:
-    """The arm's rest pose [rad] by joint: 0 clipped into each joint's limits."""
-    return {joint.name: min(max(0.0, joint.lower), joint.upper) for joint in vehicle.joints}
-
-
 def rigid_view(vehicle: ArticulatedVehicle) -> Vehicle:
-    """The rigid multirotor of the arm locked at rest (`articulated.locked_vehicle`): its
-    total mass, inertia, rotor arms and force limits size the envelope and the disturbances'
-    physical range, its c_f the rotor speeds."""
-    return locked_vehicle(vehicle.source, rest_angles(vehicle))
+    """The rigid multirotor of the arm locked at rest (``vehicle.rest``): its total mass,
+    inertia, rotor arms and force limits size the envelope and the disturbances' physical
+    range, its c_f gives the rotor speeds."""
+    if vehicle.rest is not None:
+        return vehicle.rest
+    return locked_vehicle(vehicle.source, dict(zip((joint.name for joint in vehicle.joints),
+                                                   vehicle.rest_angles, strict=True)))
 
 
 @dataclass(frozen=True)

@@ -25,9 +25,8 @@ import math
 import numpy as np
 import pinocchio
 
-from stlmission.compiler.vehicles.articulated import ArticulatedVehicle
+from stlmission.compiler.vehicles.articulated import ArticulatedVehicle, tree_model
 from stlmission.compiler.vehicles.multirotor import allocation_matrix
-from stlmission.compiler.vehicles.urdf import load_model
 from stlmission.runtime.config import PlantConfig
 from stlmission.runtime.plant import (
     PlantState,
@@ -37,17 +36,7 @@ from stlmission.runtime.plant import (
     rotation_from_quaternion,
 )
 
-__all__ = ["ArticulatedPlant", "articulated_model", "articulated_state",
-           "from_articulated_state"]
-
-
-def articulated_model(vehicle: ArticulatedVehicle) -> pinocchio.Model:
-    """The URDF's Pinocchio model of ``vehicle`` (free flyer at the root link, the arm's
-    joints in the vehicle's order), gravity (0, 0, -g)."""
-    with open(vehicle.urdf, "rb") as file:
-        content = file.read()
-    return load_model(content, vehicle.gravity, f"{vehicle.source}: urdf: {vehicle.urdf}",
-                      rigid=False)
+__all__ = ["ArticulatedPlant", "articulated_state", "from_articulated_state"]
 
 
 def articulated_state(state: PlantState, n_joints: int) -> np.ndarray:
@@ -86,7 +75,7 @@ class ArticulatedPlant:
                  state: PlantState | None = None):
         self.vehicle = vehicle
         self.config = config
-        self.model = articulated_model(vehicle)
+        self.model = tree_model(vehicle)
         self.data = self.model.createData()
         self.G = allocation_matrix(vehicle)  # type: ignore[arg-type]  # about the root origin
         self.n_joints = vehicle.n_joints

@@ -20,6 +20,7 @@ from stlmission.compiler.semantics.trajectory import mission_robustness
 from stlmission.compiler.vehicles.articulated import ArticulatedVehicle
 from stlmission.compiler.vehicles.multirotor import Vehicle, load_vehicle
 from stlmission.runtime.arm_controller import ArmController
+from stlmission.runtime.arm_critical import arm_critical_set
 from stlmission.runtime.arm_flight import arm_flight, arm_summary, rigid_view
 from stlmission.runtime.articulated_plant import ArticulatedPlant
 from stlmission.runtime.config import PlantConfig, RuntimeConfig, load_runtime_config
@@ -155,7 +156,9 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
 
     nominal = Trajectory.from_table(plan_trajectory, n)
     envelope = Envelope.around(mission, nominal.states[:, 0:3], vehicle, config.envelope)
-    critical = FacedCriticalSet(CriticalSet.from_mission(mission))
+    arm_critical = arm_critical_set(mission) if articulated is not None else None
+    critical = FacedCriticalSet(arm_critical.critical if arm_critical is not None
+                                else CriticalSet.from_mission(mission))
     monitor = Monitor(critical, config.monitor)
     problem = (replanner or recovery_problem(mission, config)) if replan else None
     if problem is not None:
@@ -211,6 +214,7 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
                **summarise(events, table, record.checks, config)}
     if arm is not None:
         summary.update(arm_summary(table, arm.joints))
+        summary["monitor_skips"] = ", ".join(arm_critical.skipped) if arm_critical else ""
     summary["seed"] = seed
     summary["disturbances"] = "; ".join(disturbances.sources) or "none"
     last = float(table["t"].iloc[-1]) if len(table) else nominal.start

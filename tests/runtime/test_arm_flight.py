@@ -1,0 +1,160 @@
+"""`simulate` with an articulated vehicle: the arm mission's vehicle flies a plan-shaped
+reference (the base hovering at the mission's start while the arm swings), the flight
+table's joint columns, the summary's sentences, the monitor without recovery, and the
+refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio
+import pytest
+
+from stlmission.compiler.vehicles.articulated import ArticulatedVehicle, tree_model
+from stlmission.compiler.vehicles.multirotor import allocation_matrix
+from stlmission.mission import load_mission
+from stlmission.runtime.arm_flight import ARM_BACKEND_NOTE, ARM_RECOVERY_NOTE
+from stlmission.runtime.config import load_runtime_config
+from stlmission.runtime.disturbances import Disturbances, Gust
+from stlmission.runtime.flight_step import flight_step
+from stlmission.runtime.joint_reference import joint_columns
+from stlmission.runtime.plant import rotation_from_euler
+from stlmission.runtime.reference import trajectory_table
+from stlmission.runtime.simulate import simulate
+from tests.support.paths import SPECS
+
+
+@pytest.fixture(scope="module")
+def mission():
+    return load_mission(SPECS / "handover_arm.stl").compiled
+
+
+@pytest.fixture(scope="module")
+def hover_plan(mission):
+    """A plan-shaped reference for the whole horizon: the base holds the mission's start
+    pose, the arm pitches down and back (shoulder 0 -> 0.9 rad, elbow 0 -> -0.5 rad); rotor
+    forces and torques from Pinocchio's RNEA, so it is consistent with the tree."""
+    vehicle = mission.vehicle
+    assert isinstance(vehicle, ArticulatedVehicle)
+    model = tree_model(vehicle)
+    data = model.createData()
+    t = mission.step * np.arange(mission.steps + 1)
+    s = np.sin(np.pi * t / t[-1]) ** 2
+    q = np.column_stack([0.9 * s, -0.5 * s])
+    qd = np.gradient(q, t, axis=0)
+    qdd = np.gradient(qd, t, axis=0)
+    start = np.array([-1.8, 0.0, 1.9])
+    eta = np.array([0.0, 0.0, np.pi / 2])
+    x, y, z, w = pinocchio.Quaternion(rotation_from_euler(eta)).coeffs()
+    G = allocation_matrix(vehicle)
+    xi, tau = [], []
+    for k in range(t.size):
+        generalized = pinocchio.rnea(model, data, np.concatenate([start, [x, y, z, w], q[k]]),
+                                     np.concatenate([np.zeros(6), qd[k]]),
+                                     np.concatenate([np.zeros(6), qdd[k]]))
+        xi.append(np.linalg.solve(G, generalized[:6]))
+        tau.append(generalized[6:])
+    xi = np.array(xi)
+    states = np.zeros((t.size, 12 + vehicle.n_rotors))
+    states[:, 0:3], states[:, 3:6], states[:, 12:] = start, eta, xi
+    inputs = np.zeros_like(xi)
+    inputs[:-1] = np.diff(xi, axis=0) / mission.step
+    table = trajectory_table(t, states, inputs, vehicle.c_f)
+    names = tuple(joint.name for joint in vehicle.joints)
+    return table.assign(**dict(zip(joint_columns(names), np.hstack([q, qd, tau]).T,
+                                   strict=True)))
+
+
+@pytest.fixture(scope="module")
+def calm(mission, hover_plan):
+    return simulate(mission, hover_plan, None, 0, load_runtime_config())
+
+
+def test_the_arm_flies_its_reference_and_the_table_has_the_joints(calm, hover_plan):
+    table, summary = calm.table, calm.summary
+    assert summary["status"] == "completed"
+    for name in ("shoulder", "elbow"):
+        for column in (f"q_{name}", f"qd_{name}", f"tau_{name}", f"ref_q_{name}",
+                       f"ref_qd_{name}", f"ref_tau_{name}"):
+            assert column in table.columns
+    assert table["ref_q_shoulder"].max() == pytest.approx(0.9, abs=1e-3)
+    assert summary["tracking_error_max"] < 0.02  # [m], the body while the arm swings
+    assert summary["joint_tracking_error_max"] < 0.01  # [rad]
+    assert np.abs(table["tau_shoulder"]).max() <= 4.0  # the URDF's effort
+
+
+def test_the_summary_says_what_ran(calm):
+    assert calm.summary["recovery"] == ARM_RECOVERY_NOTE
+    assert calm.summary["backend"] == ARM_BACKEND_NOTE
+    # the critical terms on the arm are not monitored (the monitor sees no joint angles);
+    # those on the body, and the body's height bound, are
+    assert calm.summary["monitor_skips"] == ("tool.position outside obstacle, "
+                                             "tool.position outside behind")
+    assert calm.summary["min_rho_hat"] == pytest.approx(0.3, abs=1e-3)  # z 1.9 >= 1.6 m
+
+
+REACH = """mission arm_reach
+vehicle "{vehicle}"
+horizon 17 s
+step 0.1 s
+start position (-1.8, 0, 1.9) m rpy (0, 0, 90) deg
+region workspace = box x [-3.6, 3.6] y [-2.85, 2.85] z [0, 2.5] m
+ws := position in workspace
+low := tool.position.z <= 1.7 m
+spec := eventually[0 s, 17 s] low
+critical := ws
+"""
+
+
+def test_flown_robustness_reads_the_arm(tmp_path, mission, hover_plan):
+    """``eventually tool.position.z <= 1.7 m`` of the flown arm is 1.7 m less the tool's
+    lowest height, computed here with Pinocchio's forward kinematics of the flown root
+    pose and joint angles at the mission's samples (the arm at rest would leave the tool
+    near 1.78 m: robustness about -0.08)."""
+    path = tmp_path / "reach.stl"
+    path.write_text(REACH.format(vehicle=SPECS / "vehicles" / "tilted_hexarotor_arm.toml"))
+    reach = load_mission(path).compiled
+    flight = simulate(reach, hover_plan, None, 0, load_runtime_config())
+    model = tree_model(reach.vehicle)
+    data = model.createData()
+    tool = model.getFrameId("tool")
+    rows = flight.table.iloc[::10]  # the mission's 0.1 s samples of the 0.01 s table
+    assert np.allclose(rows["t"].to_numpy()[:171], np.arange(171) * 0.1)
+    heights = []
+    for _, row in rows.iloc[:171].iterrows():
+        R = rotation_from_euler(row[["roll", "pitch", "yaw"]].to_numpy(dtype=float))
+        q = np.concatenate([row[["p_x", "p_y", "p_z"]].to_numpy(dtype=float),
+                            pinocchio.Quaternion(R).coeffs(),
+                            row[["q_shoulder", "q_elbow"]].to_numpy(dtype=float)])
+        pinocchio.framesForwardKinematics(model, data, q)
+        heights.append(data.oMf[tool].translation[2])
+    assert 1.7 - min(heights) > 0.2  # the arm pitched down reaches well below 1.7 m
+    assert flight.summary["mission_robustness"] == pytest.approx(1.7 - min(heights), abs=1e-6)
+
+
+def test_a_gust_triggers_the_monitor_only(mission, hover_plan):
+    config = load_runtime_config().replace(monitor={"zeta": 0.05})
+    gust = Disturbances(gusts=(Gust((15.0, 0.0, 0.0), 3.0, 1.5),))
+    flight = simulate(mission, hover_plan, gust, 0, config)
+    assert flight.summary["status"] == "completed"
+    assert flight.events and all(e.status == "monitor only" for e in flight.events)
+    assert flight.summary["recoveries"] == 0
+    assert 0.05 < flight.summary["tracking_error_max"] < 0.5
+
+
+def test_the_compiled_step_refuses_an_articulated_vehicle(mission):
+    with pytest.raises(ValueError, match=r"plant.backend = \"compiled\" flies rigid "
+                                         r"multirotors only; an articulated vehicle"):
+        flight_step(mission.vehicle, 5)
+
+
+def test_a_plan_without_the_arms_columns_is_refused(mission, hover_plan):
+    with pytest.raises(ValueError, match=r"lacks the arm's columns \['q_shoulder'"):
+        simulate(mission, hover_plan.drop(columns=["q_shoulder"]), None, 0,
+                 load_runtime_config())
+
+
+def test_a_non_finite_joint_value_is_refused(mission, hover_plan):
+    broken = hover_plan.copy()
+    broken.loc[3, "tau_elbow"] = np.nan
+    with pytest.raises(ValueError, match="non-finite joint value in row 3"):
+        simulate(mission, broken, None, 0, load_runtime_config())

@@ -14,7 +14,7 @@ from stlmission.runtime.articulated_plant import ArticulatedPlant
 from stlmission.runtime.config import RuntimeConfig
 from stlmission.runtime.disturbances import Disturbances
 from stlmission.runtime.envelope import Envelope
-from stlmission.runtime.joint_reference import JointReference
+from stlmission.runtime.joint_reference import JointReference, JointSamples
 from stlmission.runtime.reference import Reference, ReferenceSamples
 
 __all__ = ["ArmStepper"]
@@ -49,10 +49,8 @@ class ArmStepper:
         plant, disturbances = self.plant, self.disturbances
         n = plant.vehicle.n_rotors
         joints = self.joints.sample_many(times)
+        accelerations = self._accelerations(times, samples, joints)
         states, forces = [], []
-        if self.feedforward == "motion":
-            ahead = self.reference.sample_many(times + self.period).states
-            joints_ahead = self.joints.sample_many(times + self.period).qd
         for j, t in enumerate(times):
             x = plant.paper_state()
             q, qd = plant.joint_state()
@@ -61,14 +59,9 @@ class ArmStepper:
                 forces.append(np.zeros(3))
                 break
             _, com_velocity = plant.center_of_mass()
-            x_ref = samples.states[j]
-            acceleration = (
-                motion_acceleration(x_ref, ahead[j], joints.qd[j], joints_ahead[j], self.period)
-                if self.feedforward == "motion" and not joints.resting[j] else
-                self.controller.input_acceleration(x_ref, joints, j))
-            command = self.controller.command(x, q, qd, com_velocity, x_ref, samples.inputs[j],
-                                              joints, j, acceleration, self.period,
-                                              samples.force[j])
+            command = self.controller.command(x, q, qd, com_velocity, samples.states[j],
+                                              samples.inputs[j], joints, j, accelerations[j],
+                                              self.period, samples.force[j])
             plant.efficiency = disturbances.efficiency(t, n)
             for impulse in disturbances.impulses_in(t, t + self.period):
                 plant.apply_impulse(np.array(impulse.impulse), np.array(impulse.angular))
@@ -78,3 +71,19 @@ class ArmStepper:
                        torque if torque.any() else None, steps=self.substeps)
             self.arm_rows.append(np.concatenate([[t], q, qd, plant.applied_torque]))
         return np.array(states), np.array(forces)
+
+    def _accelerations(self, times: np.ndarray, samples: ReferenceSamples,
+                       joints: JointSamples) -> np.ndarray:
+        """The reference's generalized acceleration (M, nv) at each period, as ``[arm]
+        feedforward`` says (`arm_controller`); zero where the reference rests."""
+        controller = self.controller
+        if self.feedforward == "inputs":
+            return np.array([controller.input_acceleration(samples.states[j], joints, j)
+                             for j in range(times.size)])
+        ahead = self.reference.sample_many(times + self.period).states
+        rates_ahead = self.joints.sample_many(times + self.period).qd
+        out = np.array([motion_acceleration(samples.states[j], ahead[j], joints.qd[j],
+                                            rates_ahead[j], self.period)
+                        for j in range(times.size)])
+        out[joints.resting] = 0.0
+        return out

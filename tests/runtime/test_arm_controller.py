@@ -31,10 +31,11 @@ def vehicle():
     return load_articulated_vehicle(ARM)
 
 
-def _fly(vehicle, x0, nominal: Trajectory, joints: JointReference, duration: float):
-    """Flies ``duration`` [s] from the planner state x0: base states (M, 12 + N_p) and
-    the arm's rows (t, q, q_dot, torque) per control period."""
-    config = load_runtime_config()
+def _fly(vehicle, x0, nominal: Trajectory, joints: JointReference, duration: float,
+         feedforward: str = "motion"):
+    """Flies ``duration`` [s] from the planner state x0 with ``[arm] feedforward``: base
+    states (M, 12 + N_p) and the arm's rows (t, q, q_dot, torque) per control period."""
+    config = load_runtime_config().replace(arm={"feedforward": feedforward})
     nj = vehicle.n_joints
     plant = ArticulatedPlant(vehicle, config.plant, from_articulated_state(x0, nj))
     names = [joint.name for joint in vehicle.joints]
@@ -52,10 +53,11 @@ def _fly(vehicle, x0, nominal: Trajectory, joints: JointReference, duration: flo
     return times, states, np.array(stepper.arm_rows)
 
 
-def test_hover_with_the_arm_moving_keeps_the_body_within_centimetres(vehicle):
-    """The base's reference is level hover at one point with the rotor forces that hold
-    the arm at its start pose; the arm swings through 0.4 and 0.6 rad: the coupling
-    (rnea's base wrench) and the feedback keep the body in place."""
+def _swinging_arm(vehicle, torques_known: bool):
+    """The base hovering level at P0 with the rotor forces that hold the arm at its start
+    pose, the arm swinging through 0.4 and 0.6 rad over 4 s, with the joint torques of
+    that motion (RNEA) or zero ones (``torques_known`` False: a reference that gives only
+    the motion): x0, base trajectory, arm reference."""
     plant = ArticulatedPlant(vehicle, load_runtime_config().plant)
     nj, n = vehicle.n_joints, vehicle.n_rotors
     t = np.arange(0.0, 4.0 + 1e-9, 0.01)
@@ -71,7 +73,7 @@ def test_hover_with_the_arm_moving_keeps_the_body_within_centimetres(vehicle):
                                        np.concatenate([P0, [0.0, 0.0, 0.0, 1.0], q[k]]),
                                        np.concatenate([np.zeros(6), qd[k]]),
                                        np.concatenate([np.zeros(6), qdd[k]]))[6:]
-                        for k in range(t.size)])
+                        for k in range(t.size)]) * (1.0 if torques_known else 0.0)
     states = np.zeros((t.size, 12 + n))
     states[:, 0:3], states[:, 12:] = P0, xi
     nominal = Trajectory(t, states, np.zeros((t.size, n)))
@@ -79,12 +81,34 @@ def test_hover_with_the_arm_moving_keeps_the_body_within_centimetres(vehicle):
     joints = JointReference.from_table(
         pd.DataFrame(np.column_stack([t, q, qd, torques]), columns=["t", *joint_columns(names)]),
         names)
-    x0 = np.concatenate([P0, np.zeros(9), q[0], np.zeros(nj), xi])
-    times, flown, arm = _fly(vehicle, x0, nominal, joints, 4.0)
-    assert np.abs(flown[:, 0:3] - P0).max() < 0.02  # measured 3.1 mm
+    return np.concatenate([P0, np.zeros(9), q[0], np.zeros(nj), xi]), nominal, joints
+
+
+@pytest.mark.parametrize("feedforward", ["motion", "inputs"])
+def test_hover_with_the_arm_moving_keeps_the_body_within_centimetres(vehicle, feedforward):
+    """The coupling (rnea's base wrench) and the feedback keep the body in place while the
+    arm swings (`_swinging_arm`), whichever way the reference's accelerations are taken."""
+    nj = vehicle.n_joints
+    x0, nominal, joints = _swinging_arm(vehicle, torques_known=True)
+    times, flown, arm = _fly(vehicle, x0, nominal, joints, 4.0, feedforward)
+    assert np.abs(flown[:, 0:3] - P0).max() < 0.02  # measured 0.23 mm (motion), 3.1 mm (inputs)
     assert np.abs(flown[:, 3:5]).max() < 0.02  # roll, pitch [rad]; measured 0.004
     reference = joints.sample_many(times)
-    assert np.abs(arm[:, 1:1 + nj] - reference.q).max() < 0.005  # [rad]; measured 4.4e-4
+    assert np.abs(arm[:, 1:1 + nj] - reference.q).max() < 0.005  # [rad]; measured 6e-4, 9e-4
+
+
+def test_motion_feedforward_tracks_a_reference_without_torques(vehicle):
+    """A reference that gives only the arm's motion (zero torques): "motion" takes its
+    accelerations from the motion and tracks; "inputs" believes the zero torques, lets the
+    arm fall in its feed-forward and tracks far worse."""
+    nj = vehicle.n_joints
+    x0, nominal, joints = _swinging_arm(vehicle, torques_known=False)
+    errors = {}
+    for feedforward in ("motion", "inputs"):
+        times, _, arm = _fly(vehicle, x0, nominal, joints, 4.0, feedforward)
+        errors[feedforward] = np.abs(arm[:, 1:1 + nj] - joints.sample_many(times).q).max()
+    assert errors["motion"] < 0.005  # [rad]; measured 5.7e-4 (inputs: 0.13)
+    assert errors["inputs"] > 5 * errors["motion"]
 
 
 def _integrated_reference(vehicle, duration: float, step: float, period: float):
@@ -126,7 +150,8 @@ def _integrated_reference(vehicle, duration: float, step: float, period: float):
     return times, np.array(states), np.array(inputs)
 
 
-def test_tracks_a_reference_integrated_from_the_planners_model(vehicle):
+@pytest.mark.parametrize("feedforward", ["motion", "inputs"])
+def test_tracks_a_reference_integrated_from_the_planners_model(vehicle, feedforward):
     nj, n = vehicle.n_joints, vehicle.n_rotors
     times, states, inputs = _integrated_reference(vehicle, 1.2, 0.02, 2.0)
     base = np.column_stack([states[:, :12], states[:, 12 + 2 * nj:]])
@@ -137,7 +162,7 @@ def test_tracks_a_reference_integrated_from_the_planners_model(vehicle):
         columns=["t", *joint_columns(names)]), names)
     assert np.abs(states[-1, 0:3] - P0).max() > 0.05  # the reference goes somewhere
     assert np.ptp(states[:, 12]) > 0.1  # and the arm moves
-    flown_times, flown, arm = _fly(vehicle, states[0], nominal, joints, 1.2)
+    flown_times, flown, arm = _fly(vehicle, states[0], nominal, joints, 1.2, feedforward)
     expected = nominal.sample_many(flown_times)[0]
     error = np.linalg.norm(flown[:, 0:3] - expected[:, 0:3], axis=1)
     assert error.max() < 0.005  # [m]; measured 0.6 mm

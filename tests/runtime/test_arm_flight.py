@@ -9,17 +9,15 @@ import numpy as np
 import pinocchio
 import pytest
 
-from stlmission.compiler.vehicles.articulated import ArticulatedVehicle, tree_model
-from stlmission.compiler.vehicles.multirotor import allocation_matrix
+from stlmission.compiler.vehicles.articulated import tree_model
 from stlmission.mission import load_mission
 from stlmission.runtime.arm_flight import ARM_BACKEND_NOTE, ARM_RECOVERY_NOTE
 from stlmission.runtime.config import load_runtime_config
 from stlmission.runtime.disturbances import Disturbances, Gust
 from stlmission.runtime.flight_step import flight_step
-from stlmission.runtime.joint_reference import joint_columns
 from stlmission.runtime.plant import rotation_from_euler
-from stlmission.runtime.reference import trajectory_table
 from stlmission.runtime.simulate import simulate
+from tests.support.arm_plan import swinging_arm_plan
 from tests.support.paths import SPECS
 
 
@@ -30,38 +28,9 @@ def mission():
 
 @pytest.fixture(scope="module")
 def hover_plan(mission):
-    """A plan-shaped reference for the whole horizon: the base holds the mission's start
-    pose, the arm pitches down and back (shoulder 0 -> 0.9 rad, elbow 0 -> -0.5 rad); rotor
-    forces and torques from Pinocchio's RNEA, so it is consistent with the tree."""
-    vehicle = mission.vehicle
-    assert isinstance(vehicle, ArticulatedVehicle)
-    model = tree_model(vehicle)
-    data = model.createData()
-    t = mission.step * np.arange(mission.steps + 1)
-    s = np.sin(np.pi * t / t[-1]) ** 2
-    q = np.column_stack([0.9 * s, -0.5 * s])
-    qd = np.gradient(q, t, axis=0)
-    qdd = np.gradient(qd, t, axis=0)
-    start = np.array([-1.8, 0.0, 1.9])
-    eta = np.array([0.0, 0.0, np.pi / 2])
-    x, y, z, w = pinocchio.Quaternion(rotation_from_euler(eta)).coeffs()
-    G = allocation_matrix(vehicle)
-    xi, tau = [], []
-    for k in range(t.size):
-        generalized = pinocchio.rnea(model, data, np.concatenate([start, [x, y, z, w], q[k]]),
-                                     np.concatenate([np.zeros(6), qd[k]]),
-                                     np.concatenate([np.zeros(6), qdd[k]]))
-        xi.append(np.linalg.solve(G, generalized[:6]))
-        tau.append(generalized[6:])
-    xi = np.array(xi)
-    states = np.zeros((t.size, 12 + vehicle.n_rotors))
-    states[:, 0:3], states[:, 3:6], states[:, 12:] = start, eta, xi
-    inputs = np.zeros_like(xi)
-    inputs[:-1] = np.diff(xi, axis=0) / mission.step
-    table = trajectory_table(t, states, inputs, vehicle.c_f)
-    names = tuple(joint.name for joint in vehicle.joints)
-    return table.assign(**dict(zip(joint_columns(names), np.hstack([q, qd, tau]).T,
-                                   strict=True)))
+    """The base holds the mission's start pose, the arm pitches down and back (shoulder
+    0 -> 0.9 rad, elbow 0 -> -0.5 rad), consistent with the tree (`swinging_arm_plan`)."""
+    return swinging_arm_plan(mission)
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission
-from stlmission.runtime.monitor import CriticalSet, CriticalTerm
+from stlmission.runtime.monitor import CriticalSet, CriticalTerm, conjuncts
 
 __all__ = ["ArmCriticalSet", "arm_critical_set"]
 
@@ -43,23 +43,12 @@ def arm_critical_set(mission: CompiledMission) -> ArmCriticalSet:
                          "which the monitor needs")
     terms: list[CriticalTerm] = []
     skipped: list[str] = []
-
-    def visit(f: ir.Formula) -> None:
-        if isinstance(f, ir.And):
-            for arg in f.args:
-                visit(arg)
-        elif isinstance(f, ir.Always):
-            visit(f.arg)
-        elif isinstance(f, ir.TrueF):
-            return
+    for f in conjuncts(formula):
+        term = _term(f, mission)
+        if term is None:
+            skipped.append(_name(f))
         else:
-            term = _term(f, mission)
-            if term is None:
-                skipped.append(_name(f))
-            else:
-                terms.append(term)
-
-    visit(formula)
+            terms.append(term)
     if not terms:
         raise ValueError(f"{mission.path}: critical: no term can be monitored from the base's "
                          f"state (left out: {', '.join(skipped)})")

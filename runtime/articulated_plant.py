@@ -29,6 +29,7 @@ from stlmission.compiler.vehicles.articulated import ArticulatedVehicle, tree_mo
 from stlmission.compiler.vehicles.multirotor import allocation_matrix
 from stlmission.runtime.config import PlantConfig
 from stlmission.runtime.plant import (
+    FreeFlyerPlant,
     PlantState,
     euler_from_rotation,
     quaternion_from_rotation,
@@ -59,7 +60,7 @@ def from_articulated_state(x: np.ndarray, n_joints: int) -> PlantState:
     return PlantState(q, v, x[12 + 2 * n_joints:].copy())
 
 
-class ArticulatedPlant:
+class ArticulatedPlant(FreeFlyerPlant):
     """An articulated multirotor integrated with Pinocchio's ABA over the tree (see the
     module docstring); the interface of `plant.Plant` with commands ``(xi_cmd [N],
     joint torques [N m])``.
@@ -90,16 +91,6 @@ class ArticulatedPlant:
         self.efficiency = np.ones(vehicle.n_rotors)
         self.time = 0.0
         self.applied_torque = np.zeros(self.n_joints)  # [N m] after saturation, last step
-
-    def set_state(self, state: PlantState, time: float | None = None) -> None:
-        """Replace the state (copied); optionally the clock [s]."""
-        self.state = state.copy()
-        if time is not None:
-            self.time = time
-
-    def rotation(self) -> np.ndarray:
-        """Current root-link-to-world rotation."""
-        return rotation_from_quaternion(self.state.q[3:7])
 
     def saturate(self, command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rotor commands clipped to [force_min, force_max] [N] and joint torques to

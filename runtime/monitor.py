@@ -79,16 +79,8 @@ class CriticalSet:
                              "which the replanner needs")
         regions = mission.regions
         terms: list[CriticalTerm] = []
-
-        def visit(f: ir.Formula) -> None:
-            if isinstance(f, ir.And):
-                for arg in f.args:
-                    visit(arg)
-            elif isinstance(f, ir.Always):
-                visit(f.arg)
-            elif isinstance(f, ir.TrueF):
-                return
-            elif isinstance(f, ir.InRegion) and _is_position(f.expr):
+        for f in conjuncts(formula):
+            if isinstance(f, ir.InRegion) and _is_position(f.expr):
                 terms.append(CriticalTerm(regions[f.region], True, f.scale,
                                           _offset(f.expr)))
             elif (isinstance(f, ir.Not) and isinstance(f.arg, ir.InRegion)
@@ -100,8 +92,6 @@ class CriticalSet:
                     f"{mission.path}: critical: the replanner supports conjunctions of "
                     f"'position in R' and 'position outside R' (of the CoM or a frame of "
                     f"the vehicle) only, got {type(f).__name__}")
-
-        visit(formula)
         return cls(terms)
 
     def faces(self, frames: Mapping[str, FramePose]) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -179,6 +169,16 @@ def _face_count(region: ir.Region) -> list[int]:
     if isinstance(region.shape, ir.Box):
         return list(range(6))
     return list(range(len(region.shape.offsets)))
+
+
+def conjuncts(formula: ir.Formula) -> list[ir.Formula]:
+    """The terms of a conjunction, through ``and`` and ``always`` (``true`` dropped): a
+    critical formula's predicates, in order."""
+    if isinstance(formula, ir.And):
+        return [term for arg in formula.args for term in conjuncts(arg)]
+    if isinstance(formula, ir.Always):
+        return conjuncts(formula.arg)
+    return [] if isinstance(formula, ir.TrueF) else [formula]
 
 
 def _is_position(expr: ir.Expr) -> bool:

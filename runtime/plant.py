@@ -17,6 +17,7 @@ from stlmission.compiler.vehicles.rigid_body import build_model
 from stlmission.runtime.config import PlantConfig
 
 __all__ = [
+    "FreeFlyerPlant",
     "Plant",
     "PlantState",
     "euler_from_rotation",
@@ -110,7 +111,25 @@ def from_paper_state(x: np.ndarray, n_rotors: int) -> PlantState:
     return PlantState(q, v, x[12:12 + n_rotors].copy())
 
 
-class Plant:
+class FreeFlyerPlant:
+    """What every plant on Pinocchio's free flyer has: ``state`` (`PlantState`, the free
+    flyer's configuration first) and the clock ``time`` [s]."""
+
+    state: PlantState
+    time: float
+
+    def set_state(self, state: PlantState, time: float | None = None) -> None:
+        """Replace the state (copied); optionally the clock [s]."""
+        self.state = state.copy()
+        if time is not None:
+            self.time = time
+
+    def rotation(self) -> np.ndarray:
+        """Current body-to-world rotation (the free flyer's)."""
+        return rotation_from_quaternion(self.state.q[3:7])
+
+
+class Plant(FreeFlyerPlant):
     """A multirotor integrated with Pinocchio's ABA (see the module docstring).
 
     Args:
@@ -132,16 +151,6 @@ class Plant:
             pinocchio.neutral(self.model), np.zeros(6), np.zeros(n))
         self.efficiency = np.ones(n)
         self.time = 0.0
-
-    def set_state(self, state: PlantState, time: float | None = None) -> None:
-        """Replace the state (copied); optionally the clock [s]."""
-        self.state = state.copy()
-        if time is not None:
-            self.time = time
-
-    def rotation(self) -> np.ndarray:
-        """Current body-to-world rotation."""
-        return rotation_from_quaternion(self.state.q[3:7])
 
     def saturate(self, xi_cmd: np.ndarray) -> np.ndarray:
         """Rotor commands clipped to [force_min, force_max] [N]."""

@@ -81,10 +81,12 @@ def arm_flight(vehicle: ArticulatedVehicle, plan: pd.DataFrame, base_start: np.n
     return ArmFlight(plant, controller, stepper, joints)
 
 
-def arm_summary(table: pd.DataFrame, joints: JointReference) -> dict[str, float | str]:
+def arm_summary(table: pd.DataFrame, joints: JointReference, skipped: tuple[str, ...]
+                ) -> dict[str, float | str]:
     """The summary keys of an articulated flight: the largest and median joint tracking
     error [rad] over the flight table (every joint), what ran instead of the recovery
-    (``recovery``) and which backend flew it (``backend``)."""
+    (``recovery``), which backend flew it (``backend``) and the critical terms the monitor
+    left out (``monitor_skips``, `arm_critical`)."""
     names = joints.joints
     if len(table):
         error = np.abs(np.column_stack([table[f"q_{n}"] - table[f"ref_q_{n}"] for n in names]))
@@ -93,4 +95,5 @@ def arm_summary(table: pd.DataFrame, joints: JointReference) -> dict[str, float 
     else:
         largest = median = float("nan")
     return {"joint_tracking_error_max": largest, "joint_tracking_error_median": median,
-            "recovery": ARM_RECOVERY_NOTE, "backend": ARM_BACKEND_NOTE}
+            "recovery": ARM_RECOVERY_NOTE, "backend": ARM_BACKEND_NOTE,
+            "monitor_skips": ", ".join(skipped)}

@@ -88,7 +88,8 @@ class Flight:
         table: flight.parquet: per record step, t, flown state (trajectory columns), active
             reference (``ref_*``), nominal position (``nom_p_*``), ``segment`` kind,
             ``rho_hat`` [m], ``deviation`` [m] from the active reference, disturbance force
-            ``f_x, f_y, f_z`` [N].
+            ``f_x, f_y, f_z`` [N]; for an articulated vehicle also the arm's flown and
+            reference joint columns (`flight_rows.arm_columns`).
         events: The triggers, in time order.
         checks: Every monitor check.
         recoveries: The recovery trajectory of each successful event, by event index.
@@ -213,8 +214,8 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
                "mission_satisfied": bool(robustness > 0.0),
                **summarise(events, table, record.checks, config)}
     if arm is not None:
-        summary.update(arm_summary(table, arm.joints))
-        summary["monitor_skips"] = ", ".join(arm_critical.skipped) if arm_critical else ""
+        summary.update(arm_summary(table, arm.joints,
+                                   arm_critical.skipped if arm_critical else ()))
     summary["seed"] = seed
     summary["disturbances"] = "; ".join(disturbances.sources) or "none"
     last = float(table["t"].iloc[-1]) if len(table) else nominal.start

@@ -83,7 +83,10 @@ class VehicleFrames:
             joint, attribute = node.base, node.attribute
         name = joint.attribute
         if name not in self.joints:
-            raise UnknownNameError(joint.span, self._no_joint(name), suggest(name, self.joints))
+            span = joint.span  # the caret under the joint's name, after `joint.`
+            at = SourceSpan(span.file, span.end_line, span.end_column - len(name),
+                            span.end_line, span.end_column)
+            raise UnknownNameError(at, self._no_joint(name), suggest(name, self.joints))
         if attribute not in JOINT_SIGNALS:
             raise UnknownNameError(
                 node.span, f"a joint has the signals `joint.{name}` (angle), "

@@ -115,8 +115,8 @@ def variable_bounds(request: SolveRequest) -> tuple[np.ndarray, ...]:
     ubx = np.full((nx, N + 1), np.inf)
     lbx[layout.rotor_forces, 1:] = vehicle.force_min
     ubx[layout.rotor_forces, 1:] = vehicle.force_max
-    for j, joint in enumerate(vehicle.joints):
-        angle, rate = layout.joint_angles.start + j, layout.joint_rates.start + j
+    for index, joint in enumerate(vehicle.joints):
+        angle, rate = layout.joint_angles.start + index, layout.joint_rates.start + index
         lbx[angle, 1:], ubx[angle, 1:] = joint.lower, joint.upper
         lbx[rate, 1:], ubx[rate, 1:] = -joint.velocity, joint.velocity
     # Euler angles are singular at 90 deg
@@ -132,8 +132,8 @@ def variable_bounds(request: SolveRequest) -> tuple[np.ndarray, ...]:
     lbx[:, : j + 1] = ubx[:, : j + 1] = flown
     lbu = np.full((nu, N), -np.inf)
     ubu = np.full((nu, N), np.inf)
-    for j, joint in enumerate(vehicle.joints):
-        torque = layout.joint_torques.start + j
+    for index, joint in enumerate(vehicle.joints):
+        torque = layout.joint_torques.start + index
         lbu[torque], ubu[torque] = -joint.effort, joint.effort
     if prefix is not None:
         lbu[:, :j] = ubu[:, :j] = prefix.input_matrix(nu)

@@ -127,3 +127,40 @@ def test_a_non_finite_joint_value_is_refused(mission, hover_plan):
     broken.loc[3, "tau_elbow"] = np.nan
     with pytest.raises(ValueError, match="non-finite joint value in row 3"):
         simulate(mission, broken, None, 0, load_runtime_config())
+
+
+PLANNED = """mission arm_reach_planned
+vehicle "{vehicle}"
+horizon 8 s
+step 0.1 s
+start position (-1.8, 0, 1.9) m rpy (0, 0, 90) deg
+region workspace = box x [-3.6, 3.6] y [-2.85, 2.85] z [0, 2.5] m
+region spot = box x [-1.6, -0.6] y [-0.5, 0.5] z [1.0, 1.5] m
+ws := position in workspace
+high := position.z >= 1.75 m
+reach := tool.position in spot
+spec := always[0 s, 8 s] (ws and high) and eventually[3 s, 6 s] always[0 s, 1 s] reach
+critical := ws and high
+plan
+  minimize 0.5 * energy - robustness
+  robustness >= 0.1
+  smoothing 10
+"""
+
+
+@pytest.mark.slow  # plans an arm mission: about a minute, the NLP in CasADi's VM
+def test_a_planned_arm_trajectory_flies_to_its_robustness(tmp_path, monkeypatch):
+    """The body must stay above 1.75 m while the tool reaches a box at 1.0-1.5 m: only the
+    arm pitched down meets both (measured: plan 0.1498, flight 0.1497, body tracking error
+    8.5 mm, the elbow's stop at its limit 0.12 rad for a moment)."""
+    monkeypatch.setenv("STLMISSION_NO_COMPILE", "1")  # the arm NLP's C takes many minutes
+    path = tmp_path / "reach.stl"
+    path.write_text(PLANNED.format(vehicle=SPECS / "vehicles" / "tilted_hexarotor_arm.toml"))
+    mission = load_mission(path)
+    plan = mission.plan()
+    assert plan.success and plan.robustness >= 0.1
+    flight = simulate(mission.compiled, plan.trajectory, None, 0, load_runtime_config())
+    assert flight.summary["status"] == "completed"
+    assert flight.summary["mission_robustness"] == pytest.approx(plan.robustness, abs=0.01)
+    assert flight.summary["tracking_error_max"] < 0.03
+    assert flight.summary["joint_tracking_error_median"] < 0.01

@@ -13,7 +13,7 @@ from stlmission.compiler.vehicles.articulated import tree_model
 from stlmission.mission import load_mission
 from stlmission.runtime.arm_flight import ARM_BACKEND_NOTE, ARM_RECOVERY_NOTE
 from stlmission.runtime.config import load_runtime_config
-from stlmission.runtime.disturbances import Disturbances, Gust
+from stlmission.runtime.disturbances import Disturbances, Gust, load_disturbances
 from stlmission.runtime.flight_step import flight_step
 from stlmission.runtime.plant import rotation_from_euler
 from stlmission.runtime.simulate import simulate
@@ -108,6 +108,14 @@ def test_a_gust_triggers_the_monitor_only(mission, hover_plan):
     assert flight.events and all(e.status == "monitor only" for e in flight.events)
     assert flight.summary["recoveries"] == 0
     assert 0.05 < flight.summary["tracking_error_max"] < 0.5
+
+
+def test_a_worker_move_is_recorded_not_replanned(mission, hover_plan):
+    flight = simulate(mission, hover_plan, load_disturbances(
+        SPECS / "disturbances" / "worker_steps_aside.toml"), 0, load_runtime_config())
+    moves = [e for e in flight.events if e.kind == "mission"]
+    assert len(moves) == 1 and moves[0].status == "monitor only"
+    assert flight.summary["mission_replans_adopted"] == 0
 
 
 def test_the_compiled_step_refuses_an_articulated_vehicle(mission):

@@ -26,8 +26,10 @@ from stlmission.compiler.vehicles.dynamics import (
     discrete_dynamics,
     hover_state,
     initial_state,
+    rk4_step,
 )
 from stlmission.compiler.vehicles.multirotor import Vehicle
+from stlmission.compiler.vehicles.state_layout import StateLayout
 
 if TYPE_CHECKING:
     from stlmission.compiler.vehicles.articulated import ArticulatedVehicle
@@ -48,11 +50,28 @@ def rk4_dynamics(vehicle: Vehicle | ArticulatedVehicle, step: float,
 def nlp_dynamics(vehicle: Vehicle | ArticulatedVehicle, step: float, substeps: int,
                  compile: bool) -> casadi.Function:
     """The NLP's one-step dynamics: with ``compile``, generated C with its derivatives
-    (`dynamics.compiled_with_derivatives`) when a C compiler works, else the SX function."""
+    (`dynamics.compiled_with_derivatives`) when a C compiler works, else the SX function.
+    An articulated vehicle compiles its continuous dynamics and steps them in MX: its RK4
+    step with the step's Hessian is about 30 MB of C (gcc: over 15 min), f with f's 1 MB."""
     F = rk4_dynamics(vehicle, step, substeps)
     if not compile:
         return F
+    if vehicle.layout.n_joints:
+        f = compiled_with_derivatives(continuous_dynamics(vehicle))
+        return F if f is None else stepped(f, vehicle.layout, step, substeps)
     return compiled_with_derivatives(F) or F
+
+
+def stepped(f: casadi.Function, layout: StateLayout, step: float,
+            substeps: int) -> casadi.Function:
+    """``F(x, u)``: ``substeps`` RK4 steps of ``f`` over ``step`` [s], an MX function
+    calling ``f`` (so its derivatives are ``f``'s own, e.g. compiled)."""
+    x = casadi.MX.sym("x", layout.state_size)
+    u = casadi.MX.sym("u", layout.input_size)
+    x_next = x
+    for _ in range(substeps):
+        x_next = rk4_step(f, x_next, u, step / substeps)
+    return casadi.Function("F", [x, u], [x_next], ["x", "u"], ["x_next"])
 
 
 def final_rest(vehicle: Vehicle | ArticulatedVehicle, state, last_input):

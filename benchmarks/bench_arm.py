@@ -1,0 +1,107 @@
+"""Benchmark: the arm handover (`specs/handover_arm.stl`, an articulated vehicle) plans in
+at most 3x the time of the handover (`specs/handover.stl`, the rigid hexarotor).
+
+Both missions are planned in process, interleaved in the same run after one warm-up plan
+each (compiled dynamics, caches): wall-clock plan time (`Plan.total_time`) and CPU time
+(`time.process_time`, what the plan costs when the machine's queue dominates the wall
+clock). The figures are the medians and the ratios arm / handover. The arm mission is also
+planned once with the arm LOCKED at rest (the rigid vehicle of `[lock]`): its verified
+robustness is what the body alone reaches.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from benchmarks.figures import RESULTS, Checks, finish
+from stlmission.mission import load_mission
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = RESULTS / "arm.json"
+MISSIONS = {"handover": ROOT / "specs" / "handover.stl",
+            "arm": ROOT / "specs" / "handover_arm.stl"}
+KAPPA_TOLERANCE = 1e-6  # IPOPT's tolerance on the verified robustness
+TARGET_RATIO = 3.0
+
+
+def locked_mission(folder: Path) -> Path:
+    """specs/handover_arm.stl naming a copy of its vehicle with the arm locked at rest."""
+    vehicles = ROOT / "specs" / "vehicles"
+    vehicle = folder / "tilted_hexarotor_arm_locked.toml"
+    (folder / "tilted_hexarotor_arm.urdf").write_text(
+        (vehicles / "tilted_hexarotor_arm.urdf").read_text())
+    vehicle.write_text((vehicles / "tilted_hexarotor_arm.toml").read_text()
+                       + "\n[lock]\nshoulder = 0.0\nelbow = 0.0\n")
+    path = folder / "handover_arm_locked.stl"
+    path.write_text(re.sub(r'^vehicle "[^"]+"', f'vehicle "{vehicle}"',
+                           MISSIONS["arm"].read_text(), count=1, flags=re.M))
+    return path
+
+
+def run(repeats: int = 3, locked: bool = True, out: Path = OUT) -> dict:
+    """Plans each mission ``repeats`` times, alternating, after one warm-up plan each."""
+    checks = Checks()
+    for path in MISSIONS.values():  # warm-up: compiled dynamics, caches
+        load_mission(path).plan()
+    wall: dict[str, list[float]] = {kind: [] for kind in MISSIONS}
+    cpu: dict[str, list[float]] = {kind: [] for kind in MISSIONS}
+    robustness: dict[str, list[float]] = {kind: [] for kind in MISSIONS}
+    verified: list[bool] = []
+    for _ in range(repeats):
+        for kind, path in MISSIONS.items():
+            mission = load_mission(path)
+            started = time.process_time()
+            plan = mission.plan()
+            cpu[kind].append(time.process_time() - started)
+            wall[kind].append(plan.total_time)
+            robustness[kind].append(plan.robustness)
+            verified.append(plan.success and plan.robustness >= plan.kappa - KAPPA_TOLERANCE)
+    checks.require("plans_verified_at_least_kappa", all(verified),
+                   f"robustness {robustness}")
+    figures: dict = {
+        "repeats": repeats, "load_average": os.getloadavg(),
+        "plan_wall_s": {kind: statistics.median(times) for kind, times in wall.items()},
+        "plan_cpu_s": {kind: statistics.median(times) for kind, times in cpu.items()},
+        "robustness": {kind: statistics.median(values) for kind, values in robustness.items()},
+        "target_ratio": TARGET_RATIO,
+    }
+    figures["wall_ratio"] = figures["plan_wall_s"]["arm"] / figures["plan_wall_s"]["handover"]
+    figures["cpu_ratio"] = figures["plan_cpu_s"]["arm"] / figures["plan_cpu_s"]["handover"]
+    if locked:
+        with tempfile.TemporaryDirectory() as scratch:
+            plan = load_mission(locked_mission(Path(scratch))).plan()
+        figures["locked_arm"] = {"robustness": plan.robustness, "success": plan.success,
+                                 "message": plan.message, "plan_wall_s": plan.total_time}
+        checks.require("locked_arm_below_kappa", plan.robustness < plan.kappa,
+                       f"the locked arm verified {plan.robustness}")
+    return finish(out, figures, checks)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--no-locked", action="store_true",
+                        help="skip planning the mission with the arm locked")
+    parser.add_argument("--out", type=Path, default=OUT)
+    arguments = parser.parse_args()
+    result = run(arguments.repeats, not arguments.no_locked, arguments.out)
+    print(json.dumps({key: value for key, value in result.items() if key != "checks"}))
+    wall, cpu = result["plan_wall_s"], result["plan_cpu_s"]
+    print(f"plan wall: arm {wall['arm']:.2f} s, handover {wall['handover']:.2f} s, ratio "
+          f"{result['wall_ratio']:.2f}; cpu: arm {cpu['arm']:.2f} s, handover "
+          f"{cpu['handover']:.2f} s, ratio {result['cpu_ratio']:.2f} (target <= "
+          f"{TARGET_RATIO}); load average {result['load_average']}")
+    if "locked_arm" in result:
+        print(f"locked arm: robustness {result['locked_arm']['robustness']:.3f}")
+    print(f"written to {arguments.out}")
+
+
+if __name__ == "__main__":
+    main()

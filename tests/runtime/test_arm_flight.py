@@ -74,7 +74,7 @@ critical := ws
 """
 
 
-def test_flown_robustness_reads_the_arm(tmp_path, mission, hover_plan):
+def test_flown_robustness_reads_the_arm(tmp_path):
     """``eventually tool.position.z <= 1.7 m`` of the flown arm is 1.7 m less the tool's
     lowest height, computed here with Pinocchio's forward kinematics of the flown root
     pose and joint angles at the mission's samples (the arm at rest would leave the tool
@@ -82,14 +82,15 @@ def test_flown_robustness_reads_the_arm(tmp_path, mission, hover_plan):
     path = tmp_path / "reach.stl"
     path.write_text(REACH.format(vehicle=SPECS / "vehicles" / "tilted_hexarotor_arm.toml"))
     reach = load_mission(path).compiled
-    flight = simulate(reach, hover_plan, None, 0, load_runtime_config())
+    flight = simulate(reach, swinging_arm_plan(reach), None, 0, load_runtime_config())
     model = tree_model(reach.vehicle)
     data = model.createData()
     tool = model.getFrameId("tool")
+    samples = reach.steps + 1
     rows = flight.table.iloc[::10]  # the mission's 0.1 s samples of the 0.01 s table
-    assert np.allclose(rows["t"].to_numpy()[:171], np.arange(171) * 0.1)
+    assert np.allclose(rows["t"].to_numpy()[:samples], np.arange(samples) * 0.1)
     heights = []
-    for _, row in rows.iloc[:171].iterrows():
+    for _, row in rows.iloc[:samples].iterrows():
         R = rotation_from_euler(row[["roll", "pitch", "yaw"]].to_numpy(dtype=float))
         q = np.concatenate([row[["p_x", "p_y", "p_z"]].to_numpy(dtype=float),
                             pinocchio.Quaternion(R).coeffs(),

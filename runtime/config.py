@@ -31,6 +31,7 @@ from stlmission.runtime.envelope import EnvelopeConfig
 
 __all__ = [
     "DEFAULT_CONFIG_PATH",
+    "ArmConfig",
     "ControllerConfig",
     "DeviationWeights",
     "EnvelopeConfig",
@@ -117,6 +118,7 @@ class ReplannerConfig:
 
 
 PLANT_BACKENDS = ("compiled", "python")
+ARM_FEEDFORWARDS = ("motion", "inputs")
 
 
 @dataclass(frozen=True)
@@ -144,6 +146,20 @@ class ControllerConfig:
     attitude_gain: float
     rate_gain: float
     observer_gain: float
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+    """Joint tracking of an articulated vehicle's arm (`runtime.arm_controller`): the
+    natural frequency [rad/s] and damping ratio [-] of each joint's error dynamics, and
+    where the reference's accelerations come from: "motion" (its velocities) or "inputs"
+    (the plan's rotor forces and joint torques through the tree's ABA)."""
+
+    joint_frequency: float = field(metadata=POSITIVE)
+    joint_damping: float = field(metadata=POSITIVE)
+    feedforward: str = field(default="motion", metadata=rules(Rule(
+        lambda value: value in ARM_FEEDFORWARDS,
+        f"expected one of {list(ARM_FEEDFORWARDS)}, got {{raw!r}}")))
 
 
 @dataclass(frozen=True)
@@ -182,6 +198,7 @@ class RuntimeConfig:
     replanner: ReplannerConfig
     plant: PlantConfig
     controller: ControllerConfig
+    arm: ArmConfig
     simulation: SimulationConfig
     envelope: EnvelopeConfig
     worker: WorkerConfig
@@ -206,6 +223,7 @@ SECTIONS: dict[str, type] = {
     "replanner": ReplannerConfig,
     "plant": PlantConfig,
     "controller": ControllerConfig,
+    "arm": ArmConfig,
     "simulation": SimulationConfig,
     "envelope": EnvelopeConfig,
     "worker": WorkerConfig,

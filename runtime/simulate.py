@@ -17,7 +17,12 @@ import pandas as pd
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.semantics.trajectory import mission_robustness
+from stlmission.compiler.vehicles.articulated import ArticulatedVehicle
 from stlmission.compiler.vehicles.multirotor import Vehicle, load_vehicle
+from stlmission.runtime.arm_controller import ArmController
+from stlmission.runtime.arm_critical import arm_critical_set
+from stlmission.runtime.arm_flight import arm_flight, arm_summary, rigid_view
+from stlmission.runtime.articulated_plant import ArticulatedPlant
 from stlmission.runtime.config import PlantConfig, RuntimeConfig, load_runtime_config
 from stlmission.runtime.controller import TrackingController
 from stlmission.runtime.critical_faces import FacedCriticalSet
@@ -31,6 +36,7 @@ from stlmission.runtime.flight_loop import (
     Stepper,
     fly,
 )
+from stlmission.runtime.flight_rows import arm_columns
 from stlmission.runtime.flight_step import flight_step
 from stlmission.runtime.flight_summary import (
     Outcome,
@@ -39,6 +45,7 @@ from stlmission.runtime.flight_summary import (
     summarise,
     summary_json,
 )
+from stlmission.runtime.joint_reference import joint_columns
 from stlmission.runtime.mission_replanner import MissionReplanner
 from stlmission.runtime.monitor import Check, CriticalSet, Monitor
 from stlmission.runtime.plant import Plant, from_paper_state
@@ -54,8 +61,11 @@ _PROBLEMS: dict[tuple, RecoveryProblem] = {}
 
 def _multirotor(mission: CompiledMission) -> Vehicle:
     """The mission's vehicle as loaded by the resolver (a kinematic one is read again, so
-    that its `VehicleError` says it has no rotors)."""
+    that its `VehicleError` says it has no rotors); an articulated one's rigid view
+    (`arm_flight.rigid_view`)."""
     vehicle = mission.vehicle
+    if isinstance(vehicle, ArticulatedVehicle):
+        return rigid_view(vehicle)
     return vehicle if isinstance(vehicle, Vehicle) else load_vehicle(mission.vehicle_path)
 
 
@@ -78,7 +88,8 @@ class Flight:
         table: flight.parquet: per record step, t, flown state (trajectory columns), active
             reference (``ref_*``), nominal position (``nom_p_*``), ``segment`` kind,
             ``rho_hat`` [m], ``deviation`` [m] from the active reference, disturbance force
-            ``f_x, f_y, f_z`` [N].
+            ``f_x, f_y, f_z`` [N]; for an articulated vehicle also the arm's flown and
+            reference joint columns (`flight_rows.arm_columns`).
         events: The triggers, in time order.
         checks: Every monitor check.
         recoveries: The recovery trajectory of each successful event, by event index.
@@ -134,6 +145,10 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
     """
     config = config or load_runtime_config()
     vehicle = _multirotor(mission)
+    articulated = mission.vehicle if isinstance(mission.vehicle, ArticulatedVehicle) else None
+    if articulated is not None:  # what the flight of an arm cannot do yet (arm_flight)
+        replan, mission_replanner = False, None
+        config = config.replace(plant={"backend": "python"})
     n = vehicle.n_rotors
     if callable(disturbances):
         disturbances = disturbances(seed)
@@ -142,22 +157,32 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
 
     nominal = Trajectory.from_table(plan_trajectory, n)
     envelope = Envelope.around(mission, nominal.states[:, 0:3], vehicle, config.envelope)
-    critical = FacedCriticalSet(CriticalSet.from_mission(mission))
+    arm_critical = arm_critical_set(mission) if articulated is not None else None
+    critical = FacedCriticalSet(arm_critical.critical if arm_critical is not None
+                                else CriticalSet.from_mission(mission))
     monitor = Monitor(critical, config.monitor)
     problem = (replanner or recovery_problem(mission, config)) if replan else None
     if problem is not None:
         problem.forget()  # one flight's recoveries warm-start each other, not the next's
     start_state = nominal.states[0].copy()
     start_state[6:12] = 0.0
-    plant = Plant(vehicle, config.plant, from_paper_state(start_state, n))
-    plant.time = nominal.start
-    controller = TrackingController(vehicle, config.controller, config.plant.rotor_time_constant)
     compiled = config.plant.backend == "compiled"
+    reference = Reference(nominal)
+    arm = (arm_flight(articulated, plan_trajectory, start_state, nominal.start, reference,
+                      disturbances, envelope, config) if articulated is not None else None)
+    plant: Plant | ArticulatedPlant
+    controller: TrackingController | ArmController
+    if arm is not None:
+        plant, controller = arm.plant, arm.controller
+    else:
+        plant = Plant(vehicle, config.plant, from_paper_state(start_state, n))
+        plant.time = nominal.start
+        controller = TrackingController(vehicle, config.controller,
+                                        config.plant.rotor_time_constant)
     # the look-ahead of a re-plan: one plant step per period (built only when one can come)
     predictor = (flight_step(vehicle, 1) if compiled and replan else
                  Plant(vehicle, PlantConfig(config.replanner.predict_step,
                                             config.plant.rotor_time_constant)))
-    reference = Reference(nominal)
     nominal_frames = mission.frame_poses()
     watch = WorkerTrigger(nominal_frames, config.worker, seed)
     if (mission_replanner is None and replan and config.worker.replan
@@ -165,23 +190,32 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
                  or config.worker.angle_noise)):
         mission_replanner = MissionReplanner(mission, config.worker)
 
-    stepper: Stepper = (
-        CompiledStepper(flight_step(vehicle, max(1, round(config.controller.period
-                                                          / config.plant.step))),
-                        plant, controller, disturbances, config)
-        if compiled else PythonStepper(plant, controller, disturbances, envelope, config))
+    stepper: Stepper
+    if arm is not None:
+        stepper = arm.stepper
+    elif compiled:
+        stepper = CompiledStepper(flight_step(vehicle, max(1, round(config.controller.period
+                                                                    / config.plant.step))),
+                                  plant, controller, disturbances, config)
+    else:
+        stepper = PythonStepper(plant, controller, disturbances, envelope, config)
     record = fly(FlightParts(mission, vehicle, config, disturbances, envelope, critical,
                              monitor, problem, plant, controller, predictor, reference,
                              nominal_frames, watch, mission_replanner, plan_trajectory,
                              stepper, replan))
     events, outcome = record.events, record.outcome
     table = flight_table(record.rows, n, vehicle, list(mission.frames))
+    if arm is not None:
+        table = arm_columns(table, arm.stepper.arm_rows, arm.joints)
     fill_flown_metrics(events, table, reference.nominal, config)
     robustness = (flown_mission_robustness(mission, table, disturbances, nominal.start)
                   if outcome.status == "completed" else math.nan)
     summary = {**outcome.summary(), "mission_robustness": robustness,
                "mission_satisfied": bool(robustness > 0.0),
                **summarise(events, table, record.checks, config)}
+    if arm is not None:
+        summary.update(arm_summary(table, arm.joints,
+                                   arm_critical.skipped if arm_critical else ()))
     summary["seed"] = seed
     summary["disturbances"] = "; ".join(disturbances.sources) or "none"
     last = float(table["t"].iloc[-1]) if len(table) else nominal.start
@@ -211,6 +245,10 @@ def flown_mission_robustness(mission: CompiledMission, table: pd.DataFrame,
     inputs = np.zeros((times.size, vehicle.n_rotors))
     inputs[:-1] = np.diff(states[:, 12:], axis=0) / mission.step
     sampled = trajectory_table(times, states, inputs, vehicle.c_f)
+    if isinstance(mission.vehicle, ArticulatedVehicle):  # the arm's flown columns too
+        names = tuple(joint.name for joint in mission.vehicle.joints)
+        sampled = sampled.assign(**{c: np.interp(times, t, table[c].to_numpy())
+                                    for c in joint_columns(names)})
     nominal = mission.frame_poses()
     poses = [disturbances.frame_poses(float(tk), nominal) for tk in times]
     frames = {name: FramePose(np.stack([np.asarray(p[name].position, dtype=float)

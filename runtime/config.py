@@ -297,6 +297,11 @@ def _apply_override(table: dict[str, Any], key: str, text: str, source: str,
     node[parts[-1]] = value
 
 
+# sections that only some vehicles use: when a config leaves one out, the packaged
+# defaults (`DEFAULT_CONFIG_PATH`) fill it in
+OPTIONAL_SECTIONS = ("arm",)
+
+
 def runtime_config_from_table(table: Mapping[str, Any], source: str) -> RuntimeConfig:
     """The runtime config from a parsed TOML table; ``source`` names it in errors.
 
@@ -310,6 +315,10 @@ def runtime_config_from_table(table: Mapping[str, Any], source: str) -> RuntimeC
                 f"{source}: {key}: unknown section{did_you_mean(key, known)}")
     sections: dict[str, Any] = {}
     for name, cls in SECTIONS.items():
+        if name in OPTIONAL_SECTIONS and name not in table:
+            # a config written before the section existed keeps working: its defaults
+            table = {**table, name: read_toml(str(DEFAULT_CONFIG_PATH), RuntimeConfigError,
+                                              "runtime config")[name]}
         if name not in table or not isinstance(table[name], Mapping):
             raise RuntimeConfigError(f"{source}: {name}: missing section [{name}]")
         sections[name] = from_table(cls, table[name], source, name, RuntimeConfigError,

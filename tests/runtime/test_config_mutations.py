@@ -98,3 +98,16 @@ def test_mutated_runtime_configs_load_or_say_why(table):
                     config.envelope):
         assert all(math.isfinite(v) and v >= 0 for v in vars(section).values()
                    if isinstance(v, float))
+
+
+def test_a_config_without_the_arm_section_takes_its_defaults():
+    without = {key: value for key, value in RUNTIME.items() if key != "arm"}
+    config = runtime_config_from_table(without, "old.toml")
+    assert config.arm == runtime_config_from_table(RUNTIME, "runtime.toml").arm
+    assert config.arm.joint_frequency == RUNTIME["arm"]["joint_frequency"]
+
+
+def test_a_config_without_the_monitor_section_is_refused():
+    without = {key: value for key, value in RUNTIME.items() if key != "monitor"}
+    with pytest.raises(RuntimeConfigError, match=r"old.toml: monitor: missing section"):
+        runtime_config_from_table(without, "old.toml")

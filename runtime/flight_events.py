@@ -13,19 +13,23 @@ import numpy as np
 import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.planning.carried import BLEND_S, blend_weights
+from stlmission.compiler.planning.multirotor_trajectory import table_states, trajectory_table
+from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.compiler.semantics.trajectory import mission_robustness
 from stlmission.compiler.vehicles.multirotor import Vehicle
 from stlmission.runtime.config import RuntimeConfig
 from stlmission.runtime.controller import TrackingController
 from stlmission.runtime.flight_step import FlightStep, carried_state, parameters
-from stlmission.runtime.mission_replanner import MissionReplanner
+from stlmission.runtime.mission_replanner import MissionReplan, MissionReplanner
 from stlmission.runtime.monitor import Check, CriticalSet
 from stlmission.runtime.plant import Plant, PlantState, paper_state
 from stlmission.runtime.reference import Reference, Segment, Trajectory, hold_trajectory
 from stlmission.runtime.replanner import RecoveryProblem
 from stlmission.runtime.worker_trigger import PoseChange
 
-__all__ = ["Event", "Flown", "predict", "predict_path", "replan_mission", "replan_recovery",
-           "unplanned_event"]
+__all__ = ["Event", "Flown", "late_adoption", "predict", "predict_path", "replan_mission",
+           "replan_recovery", "unplanned_event"]
 
 
 @dataclass
@@ -62,11 +66,17 @@ class Event:
     pose_z: float = math.nan
     pose_yaw: float = math.nan
     robustness: float = math.nan
+    # the solve's CPU time [s] (this process); a mission re-plan's junction [s]: the sample
+    # its prefix ends at (t_start is later when the solve overran t_c and it was adopted late)
+    cpu_time: float = math.nan
+    t_junction: float = math.nan
 
     def describe(self) -> str:
         """One line for the terminal."""
         if self.kind == "mission":
-            outcome = (f"adopted from t={self.t_start:.2f} s" if self.success else
+            late = (f" (late: its junction was t={self.t_junction:.2f} s)"
+                    if self.t_start > self.t_junction + 1e-9 else "")
+            outcome = (f"adopted from t={self.t_start:.2f} s{late}" if self.success else
                        f"not adopted ({self.fallback_reason}): the current plan goes on")
             return (f"t={self.time:6.2f} s  {self.reason}; mission re-plan for "
                     f"({self.pose_x:.2f}, {self.pose_y:.2f}, {self.pose_z:.2f}) m, yaw "
@@ -113,18 +123,25 @@ def replan_recovery(index: int, t_l: float, x: np.ndarray, check: Check, plant: 
         t_reconnect = result.t_g
     return Event(index, t_l, reason, check.deviation, check.rho_hat, rho_pred, rho_after,
                  result.solve_time, result.iterations, result.status, result.success,
-                 fallback, why, t0, t_reconnect)
+                 fallback, why, t0, t_reconnect, cpu_time=result.cpu_time)
 
 
-def replan_mission(index: int, t_l: float, change: PoseChange, check: Check, flown: Flown,
-                    plant: Plant, controller: TrackingController, predictor: Plant | FlightStep,
-                    reference: Reference, mission: CompiledMission,
-                    replanner: MissionReplanner | None, active_plan: pd.DataFrame,
-                    config: RuntimeConfig) -> tuple[Event, pd.DataFrame | None]:
-    """The mission re-planned for ``change.observed`` from the mission sample t0 at or
+def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str, FramePose],
+                   check: Check, flown: Flown, plant: Plant, controller: TrackingController,
+                   predictor: Plant | FlightStep, reference: Reference,
+                   mission: CompiledMission, replanner: MissionReplanner | None,
+                   active: tuple[pd.DataFrame, dict[str, FramePose]], config: RuntimeConfig
+                   ) -> tuple[Event, pd.DataFrame | None]:
+    """The mission re-planned for ``frames`` (timed poses: where the worker was believed
+    to be before t_l, ``change.observed`` from t_l on) from the mission sample t0 at or
     after t_l + t_c: the prefix is the flown states at the samples up to t_l and the
-    predicted ones after (up to t0). Adopted (the reference's nominal plan switches at t0)
-    when it verifies; returns the event and the adopted plan's table (None if not)."""
+    predicted ones after (up to t0); warm from ``active`` (the plan in force and the poses
+    it ends in). When it verifies it is adopted at the first sample at or after both t0
+    and the end of its solve (t_l + its time on the ``[replanner] budget_clock``): the
+    reference's nominal plan switches there. Adopted late (after t0), the vehicle has flown
+    the old plan up to there: the re-plan is blended in from the state predicted there
+    (`late_adoption`) and adopted only if that verifies at kappa. Returns the event and
+    the adopted plan's table (None if not)."""
     start, step = reference.nominal.start, mission.step
     j = math.ceil((t_l + config.replanner.t_c - start) / step - 1e-9)
     t0 = start + j * step
@@ -132,31 +149,76 @@ def replan_mission(index: int, t_l: float, change: PoseChange, check: Check, flo
     rotation = np.asarray(pose.rotation)
     position = np.asarray(pose.position, dtype=float)
 
-    def event(status: str, why: str = "", solve_time: float = 0.0,
-              robustness: float = math.nan) -> Event:
+    def event(status: str, why: str = "", result: MissionReplan | None = None,
+              robustness: float = math.nan, t_start: float = t0) -> Event:
         return Event(index, t_l, change.describe(), check.deviation, check.rho_hat,
-                     math.nan, math.nan, solve_time, 0, status, not why, False, why, t0,
-                     math.nan, kind="mission", frame=change.frame, pose_x=float(position[0]),
+                     math.nan, math.nan, 0.0 if result is None else result.solve_time, 0,
+                     status, not why, False, why, t_start, math.nan, kind="mission",
+                     frame=change.frame, pose_x=float(position[0]),
                      pose_y=float(position[1]), pose_z=float(position[2]),
                      pose_yaw=math.atan2(rotation[1, 0], rotation[0, 0]),
-                     robustness=robustness)
+                     robustness=robustness,
+                     cpu_time=math.nan if result is None else result.cpu_time, t_junction=t0)
 
     if replanner is None:
         return event("monitor only", "mission re-planning is off"), None
     if j >= mission.steps:
         return event("too late", f"t0 = {t0:.2f} s leaves no mission sample to plan"), None
-    times = start + step * np.arange(j + 1)
-    past = times <= t_l + 1e-9
-    prefix = np.empty((j + 1, plant.paper_state().size))
-    prefix[past] = flown.states_at(times[past])
-    prefix[~past] = predict_path(plant.state, t_l, times[~past], controller, predictor,
-                                  reference, config)
-    result = replanner.solve(change.observed, prefix, active_plan)
+
+    def path(last: int) -> np.ndarray:
+        """The flown (up to t_l) and predicted states at the mission's samples 0..last."""
+        times = start + step * np.arange(last + 1)
+        past = times <= t_l + 1e-9
+        states = np.empty((last + 1, plant.paper_state().size))
+        states[past] = flown.states_at(times[past])
+        states[~past] = predict_path(plant.state, t_l, times[~past], controller, predictor,
+                                     reference, config)
+        return states
+
+    warm, warm_poses = active
+    result = replanner.solve(frames, path(j), warm, warm_poses=warm_poses)
     if not result.success or result.trajectory is None:
         return event("not verified", result.message or "the re-plan did not verify",
-                     result.solve_time, result.robustness), None
-    reference.switch_nominal(Trajectory.from_table(result.trajectory, prefix.shape[1] - 12), t0)
-    return event("adopted", "", result.solve_time, result.robustness), result.trajectory
+                     result, result.robustness), None
+    spent = result.solve_time if config.replanner.budget_clock == "wall" else result.cpu_time
+    ready = t_l + spent
+    j_adopt = max(j, math.ceil((ready - start) / step - 1e-9))
+    t_adopt = start + j_adopt * step
+    table, robustness = result.trajectory, result.robustness
+    if j_adopt >= mission.steps:
+        return event("too late", f"the solve took {spent:.2f} s ({config.replanner.budget_clock}"
+                     f" clock): ready at t = {ready:.2f} s, after the mission's last sample",
+                     result, robustness), None
+    if j_adopt > j:
+        table = late_adoption(mission, table, path(j_adopt))
+        robustness = float(mission_robustness(mission, table, frames=frames))
+        if robustness < mission.plan.kappa:
+            return event("too late", f"the solve took {spent:.2f} s "
+                         f"({config.replanner.budget_clock} clock) > t_c: adopted at t = "
+                         f"{t_adopt:.2f} s from the old plan's path, it verifies at "
+                         f"{robustness:.4f} < kappa {mission.plan.kappa:g} (the re-plan "
+                         f"from t0 = {t0:.2f} s verified at {result.robustness:.4f})",
+                         result, robustness, t_adopt), None
+    reference.switch_nominal(Trajectory.from_table(table, plant.vehicle.n_rotors), t_adopt)
+    return event("adopted", "", result, robustness, t_adopt), table
+
+
+def late_adoption(mission: CompiledMission, table: pd.DataFrame, path: np.ndarray
+                  ) -> pd.DataFrame:
+    """The re-plan ``table`` as the vehicle can fly it when adopted at sample a (after its
+    junction): samples 0..a the flown and predicted ``path`` (a+1, nx), then the re-plan
+    blended in (C1, over `carried.BLEND_S`) from the path's state at a shifted along it."""
+    states, inputs = table_states(mission, table)
+    a = path.shape[0] - 1
+    out = states.copy()
+    out[:, : a + 1] = path.T
+    shift = path[a] - states[:, a]
+    shift[5] = math.atan2(math.sin(shift[5]), math.cos(shift[5]))  # the nearer turn of yaw
+    weight = blend_weights(states.shape[1] - a, round(BLEND_S / mission.step))
+    out[:, a:] = weight * states[:, a:] + (1.0 - weight) * (states[:, a:] + shift[:, None])
+    out_inputs = inputs.copy()
+    out_inputs[:, :a] = np.diff(out[12:, : a + 1], axis=1) / mission.step
+    return trajectory_table(mission, out, out_inputs)
 
 
 class Flown:

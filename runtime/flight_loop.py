@@ -269,10 +269,13 @@ def _check(p: FlightParts, progress: Progress, t: float, x: np.ndarray) -> None:
         return
     flown = Flown(list(np.vstack(progress.blocks)) if progress.blocks else [], n,
                   reference.nominal.start)
+    grid = reference.nominal.start + p.mission.step * np.arange(p.mission.steps + 1)
     event, adopted = replan_mission(
-        len(events), t, change, check, flown, p.plant, p.controller, p.predictor, reference,
-        p.mission, p.mission_replanner if p.replan else None, progress.active_plan, config)
-    p.watch.requested_for(change)
+        len(events), t, change, p.watch.timed_poses(grid, t, change.observed), check, flown,
+        p.plant, p.controller, p.predictor, reference, p.mission,
+        p.mission_replanner if p.replan else None,
+        (progress.active_plan, dict(p.watch.planned)), config)
+    p.watch.requested_for(change, t)
     events.append(event)
     if adopted is not None:
         p.watch.adopted(change)

@@ -57,7 +57,10 @@ class WorkerTrigger:
 
     def __init__(self, planned: Mapping[str, FramePose], config: WorkerConfig, seed: int):
         self.planned = dict(planned)
+        self.nominal = dict(planned)
         self.requested: dict[str, FramePose] = {}
+        # (time [s], observed poses) of each request: where the worker was believed to be
+        self.history: list[tuple[float, dict[str, FramePose]]] = []
         self.config = config
         self.rng = np.random.default_rng([seed, 14])
 
@@ -92,9 +95,29 @@ class WorkerTrigger:
             return PoseChange(name, distance, angle, dict(observed))
         return None
 
-    def requested_for(self, change: PoseChange) -> None:
-        """Records that a mission re-plan was requested for ``change.observed``."""
+    def requested_for(self, change: PoseChange, t: float) -> None:
+        """Records that a mission re-plan was requested at t [s] for ``change.observed``."""
         self.requested.update(change.observed)
+        self.history.append((t, dict(change.observed)))
+
+    def timed_poses(self, times: np.ndarray, now: float,
+                    observed: Mapping[str, FramePose]) -> dict[str, FramePose]:
+        """Each frame's timed pose on the mission grid ``times`` (N+1,) [s] for a re-plan
+        at ``now`` [s]: ``observed`` from ``now`` on; before it, the pose of the last
+        request at or before each sample (the nominal pose before the first)."""
+        out = {}
+        for name in self.nominal:
+            before = [self.nominal[name], *(poses[name] for _, poses in self.history
+                                           if name in poses)]
+            starts = [-np.inf, *(t for t, poses in self.history if name in poses)]
+            index = np.searchsorted(np.asarray(starts), times + 1e-9, side="right") - 1
+            index[times >= now - 1e-9] = len(before)
+            tracks = [*before, observed.get(name, before[-1])]
+            out[name] = FramePose(
+                np.stack([np.asarray(tracks[i].position, dtype=float) for i in index]),
+                np.stack([np.asarray(tracks[i].rotation, dtype=float) for i in index]),
+                timed=True)
+        return out
 
     def adopted(self, change: PoseChange) -> None:
         """Records that the active plan is now made for ``change.observed``."""

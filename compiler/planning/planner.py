@@ -232,11 +232,12 @@ def with_prefix(guess: Guess, prefix: Prefix | None) -> Guess:
 
 
 def pose_table(poses: Mapping[str, FramePose]) -> dict[str, tuple[float, ...]]:
-    """name -> (x, y, z [m], roll, pitch, yaw [rad]) of constant frame poses (ZYX)."""
+    """name -> (x, y, z [m], roll, pitch, yaw [rad]) of constant frame poses (ZYX); of a
+    timed pose (a worker who moved during the plan), its last: the pose it ends in."""
     out = {}
     for name, pose in poses.items():
-        R = np.asarray(pose.rotation, dtype=float)
-        position = np.asarray(pose.position, dtype=float)
+        R = np.asarray(pose.rotation[-1] if pose.timed else pose.rotation, dtype=float)
+        position = np.asarray(pose.position[-1] if pose.timed else pose.position, dtype=float)
         if R.shape != (3, 3) or position.shape != (3,):
             raise PlanningError(f"frame '{name}' needs one constant pose: position (3,) "
                                 f"and rotation (3, 3)")

@@ -224,8 +224,11 @@ def predicate_components(
     if isinstance(p, ir.InRegion):
         position = expr_value(p.expr, signals, heading_epsilon)
         region = regions[p.region]
-        if region.frame is not None and isinstance(frames.get(region.frame), SymbolicPose):
-            return _symbolic_region_rows(region, frames[region.frame], position, p.scale)
+        pose = frames.get(region.frame) if region.frame is not None else None
+        if isinstance(pose, FramePose) and pose.timed:  # a numeric pose per sample
+            pose = SymbolicPose(SymbolicPose.values(pose, length))
+        if isinstance(pose, SymbolicPose):
+            return _symbolic_region_rows(region, pose, position, p.scale)
         normals, offsets = region_faces(region, frames)
         if normals.ndim != 2:
             raise ValueError("the planner needs one nominal pose per frame")

@@ -9,10 +9,12 @@ import math
 import numpy as np
 import pytest
 
+from stlmission.compiler.planning.multirotor_trajectory import table_states
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.compiler.semantics.trajectory import mission_robustness
 from stlmission.runtime.config import load_runtime_config
 from stlmission.runtime.disturbances import Disturbances, WorkerMove, load_disturbances
+from stlmission.runtime.flight_events import late_adoption
 from stlmission.runtime.mission_replanner import MissionReplan
 from stlmission.runtime.simulate import simulate
 from stlmission.runtime.worker_trigger import WorkerTrigger, pose_difference
@@ -40,7 +42,7 @@ def test_trigger_fires_beyond_a_threshold_once_per_pose_change():
     assert change is not None and change.angle == pytest.approx(0.1)
     moved = watch.change({"operator": _pose(0.6, 0.0)})
     assert moved.frame == "operator" and moved.distance == pytest.approx(0.6)
-    watch.requested_for(moved)
+    watch.requested_for(moved, 3.0)
     # not adopted (a failed re-plan): the same place does not ask again, a new one does
     assert watch.change({"operator": _pose(0.65, 0.0)}) is None
     assert watch.change({"operator": _pose(0.8, 0.0)}) is not None
@@ -52,15 +54,16 @@ class StandIn:
     """A mission re-planner answering with the active plan itself (its samples 0..j set
     to the prefix): ``verified`` decides whether it reports success."""
 
-    def __init__(self, verified: bool):
-        self.verified = verified
-        self.requests: list[tuple[dict, np.ndarray]] = []
+    def __init__(self, verified: bool, seconds: float = 0.3):
+        self.verified, self.seconds = verified, seconds
+        self.requests: list[tuple[dict, np.ndarray, dict]] = []
 
-    def solve(self, frames, prefix, warm):
-        self.requests.append((dict(frames), prefix))
+    def solve(self, frames, prefix, warm, warm_poses=None):
+        self.requests.append((dict(frames), prefix, dict(warm_poses or {})))
         if not self.verified:
-            return MissionReplan(None, -0.4, False, "robustness -0.4 < kappa 0.2", 0.5)
-        return MissionReplan(warm, 0.3, True, "verified", 0.5)
+            return MissionReplan(None, -0.4, False, "robustness -0.4 < kappa 0.2",
+                                 self.seconds, self.seconds)
+        return MissionReplan(warm, 0.3, True, "verified", self.seconds, self.seconds)
 
 
 def test_a_worker_move_requests_one_mission_replan_from_the_grid(mission, reference):
@@ -74,10 +77,16 @@ def test_a_worker_move_requests_one_mission_replan_from_the_grid(mission, refere
     assert event.t_start == pytest.approx(2.9)
     assert (event.pose_y, event.pose_yaw) == (pytest.approx(0.6), pytest.approx(0.35))
     assert event.status == "adopted" and event.success and event.robustness == 0.3
-    [(frames, prefix)] = stand_in.requests
+    [(frames, prefix, warm_poses)] = stand_in.requests
     assert prefix.shape == (30, 18)  # samples 0..29 of the 0.1 s grid, 18 states
     assert np.allclose(prefix[0, 0:3], reference[["p_x", "p_y", "p_z"]].iloc[0], atol=1e-6)
-    assert np.allclose(frames["operator"].position, [0.0, 0.6, 0.0])
+    # a timed pose: the nominal one on the samples before the 2.5 s check, the new after
+    pose = frames["operator"]
+    assert pose.timed and pose.length == mission.compiled.steps + 1
+    assert np.allclose(pose.position[:25], 0.0)
+    assert np.allclose(pose.position[25:], [0.0, 0.6, 0.0])
+    assert np.allclose(pose.rotation[25:], rotation_matrix(0.0, 0.0, 0.35))
+    assert np.allclose(warm_poses["operator"].position, 0.0)  # the plan's: nominal
     assert flight.summary["mission_replans"] == 1
     assert flight.summary["mission_replans_adopted"] == 1
 
@@ -141,3 +150,84 @@ def test_a_worker_five_metres_away_keeps_the_plan_and_records_why(mission, plann
     assert not event.success and event.status == "not verified" and event.fallback_reason
     assert np.allclose(flight.nominal.states[:, 0:3], planned[["p_x", "p_y", "p_z"]].to_numpy())
     assert flight.summary["mission_replans_adopted"] == 0
+
+
+def test_timed_poses_hold_each_requested_pose_from_its_time():
+    config = load_runtime_config().worker
+    watch = WorkerTrigger({"operator": ORIGIN}, config, seed=0)
+    first = watch.change({"operator": _pose(0.5, 0.0)})
+    watch.requested_for(first, 3.0)
+    times = np.arange(11.0)  # a 1 s grid, samples 0..10
+    track = watch.timed_poses(times, 6.0, {"operator": _pose(0.5, 0.7, 0.3)})["operator"]
+    assert track.timed and track.length == 11
+    assert np.allclose(track.position[:3], 0.0)  # nominal before the first request
+    assert np.allclose(track.position[3:6], [0.5, 0.0, 0.0])  # requested at 3 s
+    assert np.allclose(track.position[6:], [0.5, 0.7, 0.0])  # observed now, at 6 s
+    assert np.allclose(track.rotation[6:], rotation_matrix(0.0, 0.0, 0.3))
+    assert np.allclose(track.rotation[:6], np.eye(3))
+
+
+def _late_flight(mission, reference, seconds: float, cpu: float, clock: str):
+    steps_aside = load_disturbances(SPECS / "disturbances" / "worker_steps_aside.toml")
+    stand_in = StandIn(verified=True, seconds=seconds)
+    config = load_runtime_config(overrides={"replanner.budget_clock": clock})
+    flight = simulate(mission.compiled, reference, steps_aside, 0, config,
+                      mission_replanner=CpuStandIn(stand_in, cpu))
+    [event] = [e for e in flight.events if e.kind == "mission"]
+    return event, flight
+
+
+class CpuStandIn:
+    """`StandIn` reporting ``cpu`` [s] of CPU time beside its wall-clock seconds."""
+
+    def __init__(self, inner: StandIn, cpu: float):
+        self.inner, self.cpu = inner, cpu
+
+    def solve(self, frames, prefix, warm, warm_poses=None):
+        result = self.inner.solve(frames, prefix, warm, warm_poses)
+        return MissionReplan(result.trajectory, result.robustness, result.success,
+                             result.message, result.solve_time, self.cpu)
+
+
+def test_a_replan_within_t_c_on_the_budget_clock_is_adopted_at_its_junction(mission,
+                                                                           reference):
+    # 1.0 s of wall clock but 0.1 s of CPU: on the CPU clock it is ready before t0 = 2.9 s
+    event, _ = _late_flight(mission, reference, seconds=1.0, cpu=0.1, clock="cpu")
+    assert event.status == "adopted" and event.t_start == pytest.approx(2.9)
+
+
+def test_a_replan_slower_than_t_c_is_judged_where_it_can_be_adopted(mission, reference):
+    # ready at 2.5 + 1.0 s (wall): the first sample after is 3.5 s, not t0 = 2.9 s; the
+    # stand-in plan (made for the old pose) blended in there misses the moved handover box
+    event, flight = _late_flight(mission, reference, seconds=1.0, cpu=0.1, clock="wall")
+    assert event.status == "too late" and not event.success
+    assert event.t_start == pytest.approx(3.5)
+    assert "adopted at t = 3.50 s" in event.fallback_reason
+    assert event.robustness < 0.0
+    assert f"it verifies at {event.robustness:.4f} < kappa 0.2" in event.fallback_reason
+    assert flight.summary["mission_replans_adopted"] == 0
+    assert np.allclose(flight.nominal.states[:, 0:3],
+                       reference[["p_x", "p_y", "p_z"]].to_numpy())
+
+
+def test_a_replan_ready_after_the_mission_ends_is_refused(mission, reference):
+    event, _ = _late_flight(mission, reference, seconds=20.0, cpu=20.0, clock="wall")
+    assert event.status == "too late"
+    assert event.fallback_reason.startswith("the solve took 20.00 s (wall clock): ready at "
+                                            "t = 22.50 s, after the mission's last sample")
+
+
+def test_late_adoption_follows_the_flown_path_then_blends_into_the_replan(mission,
+                                                                         reference):
+    compiled = mission.compiled
+    states, _ = table_states(compiled, reference)
+    path = states[:, :41].T.copy()
+    path[:, 1] += 0.3  # the vehicle 0.3 m off the re-plan at sample 40
+    table = late_adoption(compiled, reference, path)
+    out, _ = table_states(compiled, table)
+    assert np.allclose(out[:, :41], path.T)
+    blend = round(1.0 / compiled.step)
+    assert np.allclose(out[:, 40 + blend:], states[:, 40 + blend:])
+    offset = out[1, 40:40 + blend + 1] - states[1, 40:40 + blend + 1]
+    assert offset[0] == pytest.approx(0.3) and offset[-1] == pytest.approx(0.0)
+    assert np.all(np.diff(offset) <= 1e-12)  # decays monotonically, no jump

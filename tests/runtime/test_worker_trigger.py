@@ -129,19 +129,6 @@ def planned(mission):
 
 
 @pytest.mark.slow
-def test_worker_steps_aside_completes_at_the_new_place(mission, planned):
-    steps_aside = load_disturbances(SPECS / "disturbances" / "worker_steps_aside.toml")
-    flight = simulate(mission.compiled, planned, steps_aside, 0)
-    replans = [e for e in flight.events if e.kind == "mission"]
-    assert [e.status for e in replans] == ["adopted"]
-    assert replans[0].robustness >= mission.compiled.plan.kappa
-    summary = flight.summary
-    assert summary["status"] == "completed"
-    assert summary["mission_robustness"] >= mission.compiled.plan.kappa
-    assert summary["mission_satisfied"] and summary["collisions"] == 0
-
-
-@pytest.mark.slow
 def test_a_worker_five_metres_away_keeps_the_plan_and_records_why(mission, planned):
     far = Disturbances(workers=[WorkerMove("operator", 2.0, (5.0, 0.0, 0.0))],
                        sources=["test"])

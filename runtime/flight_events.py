@@ -28,8 +28,8 @@ from stlmission.runtime.reference import Reference, Segment, Trajectory, hold_tr
 from stlmission.runtime.replanner import RecoveryProblem
 from stlmission.runtime.worker_trigger import PoseChange
 
-__all__ = ["Event", "Flown", "late_adoption", "predict", "predict_path", "replan_mission",
-           "replan_recovery", "unplanned_event"]
+__all__ = ["Event", "Flown", "blend_time", "late_adoption", "predict", "predict_path",
+           "replan_mission", "replan_recovery", "unplanned_event"]
 
 
 @dataclass
@@ -190,7 +190,7 @@ def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str,
                      f" clock): ready at t = {ready:.2f} s, after the mission's last sample",
                      result, robustness), None
     if j_adopt > j:
-        table = late_adoption(mission, table, path(j_adopt))
+        table = late_adoption(mission, table, path(j_adopt), config.controller.position_gain)
         robustness = float(mission_robustness(mission, table, frames=frames))
         if robustness < mission.plan.kappa:
             return event("too late", f"the solve took {spent:.2f} s "
@@ -203,22 +203,37 @@ def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str,
     return event("adopted", "", result, robustness, t_adopt), table
 
 
-def late_adoption(mission: CompiledMission, table: pd.DataFrame, path: np.ndarray
-                  ) -> pd.DataFrame:
+def late_adoption(mission: CompiledMission, table: pd.DataFrame, path: np.ndarray,
+                  position_gain: float) -> pd.DataFrame:
     """The re-plan ``table`` as the vehicle can fly it when adopted at sample a (after its
     junction): samples 0..a the flown and predicted ``path`` (a+1, nx), then the re-plan
-    blended in (C1, over `carried.BLEND_S`) from the path's state at a shifted along it."""
+    shifted to the path's state at a, the shift fading out (C1) over `blend_time` (the
+    velocities those of the blended positions)."""
     states, inputs = table_states(mission, table)
     a = path.shape[0] - 1
     out = states.copy()
     out[:, : a + 1] = path.T
     shift = path[a] - states[:, a]
     shift[5] = math.atan2(math.sin(shift[5]), math.cos(shift[5]))  # the nearer turn of yaw
-    weight = blend_weights(states.shape[1] - a, round(BLEND_S / mission.step))
-    out[:, a:] = weight * states[:, a:] + (1.0 - weight) * (states[:, a:] + shift[:, None])
+    seconds = blend_time(float(np.linalg.norm(shift[0:3])), position_gain,
+                         mission.plan.kappa / 2.0)
+    steps = max(1, round(seconds / mission.step))
+    weight = blend_weights(states.shape[1] - a, steps)
+    progress = np.clip(np.arange(states.shape[1] - a) / steps, 0.0, 1.0)
+    rate = 6.0 * progress * (1.0 - progress) / (steps * mission.step)  # d weight / dt [1/s]
+    out[:, a:] = states[:, a:] + (1.0 - weight) * shift[:, None]
+    out[6:9, a:] -= rate * shift[0:3, None]
     out_inputs = inputs.copy()
     out_inputs[:, :a] = np.diff(out[12:, : a + 1], axis=1) / mission.step
     return trajectory_table(mission, out, out_inputs)
+
+
+def blend_time(gap: float, position_gain: float, tolerance: float) -> float:
+    """[s] over which a position ``gap`` [m] fades out of a reference: at least
+    `carried.BLEND_S`, and long enough that the smoothstep's peak acceleration 6 gap / T^2
+    leaves a tracking error (about that acceleration / ``position_gain`` [1/s^2]) within
+    ``tolerance`` [m]."""
+    return max(BLEND_S, math.sqrt(6.0 * gap / (position_gain * tolerance)))
 
 
 class Flown:

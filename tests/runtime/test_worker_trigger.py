@@ -14,7 +14,7 @@ from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.compiler.semantics.trajectory import mission_robustness
 from stlmission.runtime.config import load_runtime_config
 from stlmission.runtime.disturbances import Disturbances, WorkerMove, load_disturbances
-from stlmission.runtime.flight_events import late_adoption
+from stlmission.runtime.flight_events import blend_time, late_adoption
 from stlmission.runtime.mission_replanner import MissionReplan
 from stlmission.runtime.simulate import simulate
 from stlmission.runtime.worker_trigger import WorkerTrigger, pose_difference
@@ -210,11 +210,21 @@ def test_late_adoption_follows_the_flown_path_then_blends_into_the_replan(missio
     states, _ = table_states(compiled, reference)
     path = states[:, :41].T.copy()
     path[:, 1] += 0.3  # the vehicle 0.3 m off the re-plan at sample 40
-    table = late_adoption(compiled, reference, path)
+    # 0.3 m to fade with K_p = 9 / s^2 within kappa / 2 = 0.1 m: sqrt(6 * 0.3 / 0.9) s
+    assert blend_time(0.3, 9.0, 0.1) == pytest.approx(math.sqrt(2.0))
+    assert blend_time(0.01, 9.0, 0.1) == 1.0  # never faster than the carried blend
+    table = late_adoption(compiled, reference, path, 9.0)
     out, _ = table_states(compiled, table)
     assert np.allclose(out[:, :41], path.T)
-    blend = round(1.0 / compiled.step)
+    blend = round(math.sqrt(2.0) / compiled.step)
     assert np.allclose(out[:, 40 + blend:], states[:, 40 + blend:])
     offset = out[1, 40:40 + blend + 1] - states[1, 40:40 + blend + 1]
     assert offset[0] == pytest.approx(0.3) and offset[-1] == pytest.approx(0.0)
     assert np.all(np.diff(offset) <= 1e-12)  # decays monotonically, no jump
+    # the reference's y velocity is the derivative of its blended y position
+    velocity = out[7, 40:40 + blend + 1] - states[7, 40:40 + blend + 1]
+    s = np.arange(blend + 1) / blend
+    np.testing.assert_allclose(velocity, -0.3 * 6.0 * s * (1.0 - s) / (blend * compiled.step),
+                               atol=1e-12)
+    np.testing.assert_allclose(velocity[1:-1], np.gradient(offset, compiled.step)[1:-1],
+                               atol=0.01)

@@ -12,6 +12,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
@@ -29,15 +30,20 @@ from stlmission.runtime.simulate import recovery_problem, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = RESULTS / "worker_family.json"
-MISSES = ("no_replan", "unreachable", "not_verified", "too_late", "adopted_flown_short",
+MISSES = ("no_replan", "unsatisfiable", "bound_below_kappa", "not_verified",
+          "late_blend_below_kappa", "ready_after_the_end", "adopted_flown_short",
           "collision", "diverged")
+# the planner's sentence when the start and the flown prefix cannot reach kappa
+BOUND = re.compile(r"bound the robustness by (-?[0-9.]+) < kappa")
 
 
-def miss_cause(row: dict[str, Any], kappa: float) -> str:
+def miss_cause(row: dict[str, Any]) -> str:
     """Why a flight that did not complete missed (``MISSES``), from its row: it diverged or
-    collided; its last re-plan was adopted yet the flight fell short of kappa; none was
-    asked for; or why the last was refused (the prefix's bound below kappa, no verified
-    plan, or ready too late to verify where it could be adopted)."""
+    collided; none was asked for; its last re-plan was adopted yet the flight fell short of
+    kappa; or why the last was refused: the flown prefix (with the t_c look-ahead) bounds
+    every continuation's robustness by <= 0 (unsatisfiable) or below kappa; the NLP found
+    no verified plan; ready late, the plan blended in where it could be adopted missed
+    kappa; or ready after the mission's end."""
     if row["status"] != "completed":
         return "diverged"
     if row["collisions"]:
@@ -45,11 +51,16 @@ def miss_cause(row: dict[str, Any], kappa: float) -> str:
     statuses = row["statuses"]
     if not statuses:
         return "no_replan"
+    reason = row["reasons"][-1]
     if statuses[-1] == "adopted":
         return "adopted_flown_short"
     if statuses[-1] == "too late":
-        return "too_late"
-    return "unreachable" if "bound the robustness" in row["reasons"][-1] else "not_verified"
+        return "ready_after_the_end" if "after the mission's last" in reason \
+            else "late_blend_below_kappa"
+    bound = BOUND.search(reason)
+    if bound is None:
+        return "not_verified"
+    return "unsatisfiable" if float(bound.group(1)) <= 0.0 else "bound_below_kappa"
 
 
 _WORKER: dict[str, Any] = {}
@@ -91,7 +102,7 @@ def fly_seed(seed: int) -> dict[str, Any]:
            "flight_cpu_s": time.process_time() - cpu}
     row["completed"] = bool(row["status"] == "completed" and row["collisions"] == 0
                             and row["mission_robustness"] >= kappa - 1e-9)
-    row["miss"] = "" if row["completed"] else miss_cause(row, kappa)
+    row["miss"] = "" if row["completed"] else miss_cause(row)
     return row
 
 

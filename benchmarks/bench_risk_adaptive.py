@@ -159,18 +159,22 @@ def time_from_scratch(mission: Mission, poses: FramePose, count: int) -> dict[st
     """``count`` plans made from scratch, one by one in this process, for the first poses
     of ``poses`` (the level-1 draw): their wall time [s]."""
     start, cpu = time.perf_counter(), time.process_time()
-    verified = 0
+    verified, each = 0, []
     for k in range(min(count, poses.position.shape[0])):
         posed = dataclasses.replace(mission.compiled, poses={
             **mission.compiled.poses,
             "operator": FramePose(poses.position[k], poses.rotation[k])})
+        before = time.process_time()
         verified += bool(plan_mission(posed).success)
+        each.append(time.process_time() - before)
         print(f"from scratch {k}: {time.perf_counter() - start:.1f} s so far", flush=True)
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     count = min(count, poses.position.shape[0])
     return {"plans": count, "verified": verified, "wall_s": wall,
             "per_plan_s": wall / count, "hundred_plans_s": 100 * wall / count,
-            "cpu_s": cpu, "cpu_per_plan_s": cpu / count, **machine()}
+            "cpu_s": cpu, "cpu_per_plan_s": cpu / count,
+            "cpu_per_plan_median_s": float(np.median(each)), "cpu_per_plan_each_s": each,
+            **machine()}
 
 
 def compared(adaptive_s: float, workers: int, replanned: int, scratch: dict[str, Any],

@@ -9,6 +9,7 @@ lines log as it comes (a run cut short keeps what it did).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -26,6 +27,7 @@ from benchmarks.figures import RESULTS, Checks, finish
 from stlmission.mission import load_mission
 from stlmission.runtime.config import load_runtime_config
 from stlmission.runtime.disturbance_families import random_worker
+from stlmission.runtime.mission_replanner import MissionReplanner
 from stlmission.runtime.simulate import recovery_problem, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,13 +68,25 @@ def miss_cause(row: dict[str, Any]) -> str:
 _WORKER: dict[str, Any] = {}
 
 
-def _init(plan_path: str, overrides: dict[str, str]) -> None:
-    """Per pool process: the mission, the config, the plan (from ``plan_path``) and the
-    recovery problem, built once."""
+class InstantReplanner(MissionReplanner):
+    """The real mission re-planner charged no time on either budget clock: what the family
+    would do if a re-plan were ready at its junction (the bound that faster re-plans
+    approach; a diagnostic, ``--instant``)."""
+
+    def solve(self, *args, **kwargs):
+        result = super().solve(*args, **kwargs)
+        return dataclasses.replace(result, solve_time=0.0, cpu_time=0.0)
+
+
+def _init(plan_path: str, overrides: dict[str, str], instant: bool) -> None:
+    """Per pool process: the mission, the config, the plan (from ``plan_path``), the
+    recovery problem and (``instant``) the instant mission re-planner, built once."""
     mission = load_mission(ROOT / "specs" / "handover.stl")
     config = load_runtime_config(overrides=overrides)
     _WORKER.update(mission=mission, config=config, plan=pd.read_parquet(plan_path),
-                   problem=recovery_problem(mission.compiled, config))
+                   problem=recovery_problem(mission.compiled, config),
+                   replanner=InstantReplanner(mission.compiled, config.worker)
+                   if instant else None)
 
 
 def fly_seed(seed: int) -> dict[str, Any]:
@@ -81,7 +95,7 @@ def fly_seed(seed: int) -> dict[str, Any]:
     worker = random_worker(seed, ranges=config.random["worker"])
     started, cpu = time.perf_counter(), time.process_time()
     flight = simulate(mission.compiled, _WORKER["plan"], worker, seed, config,
-                      replanner=_WORKER["problem"])
+                      replanner=_WORKER["problem"], mission_replanner=_WORKER["replanner"])
     replans = [e for e in flight.events if e.kind == "mission"]
     move = worker.workers[0]
     summary = flight.summary
@@ -137,9 +151,10 @@ def family_figures(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def run(runs: int = 50, out: Path = OUT, overrides: dict[str, str] | None = None,
-        workers: int = 2, log: Path | None = None) -> dict[str, Any]:
+        workers: int = 2, log: Path | None = None, instant: bool = False) -> dict[str, Any]:
     """Flies ``runs`` seeds of the random-worker family on ``workers`` processes and
-    writes ``out``. Checks that the plan verifies and no flight collides."""
+    writes ``out``; ``instant``: re-plans charged no time (`InstantReplanner`). Checks that
+    the plan verifies and no flight collides."""
     overrides = dict(overrides or {})
     mission = load_mission(ROOT / "specs" / "handover.stl")
     config = load_runtime_config(overrides=overrides)
@@ -153,7 +168,7 @@ def run(runs: int = 50, out: Path = OUT, overrides: dict[str, str] | None = None
         log.write_text("")
     try:
         with ProcessPoolExecutor(workers, initializer=_init,
-                                 initargs=(str(plan_path), overrides)) as pool:
+                                 initargs=(str(plan_path), overrides, instant)) as pool:
             for row in pool.map(fly_seed, range(runs)):
                 rows.append(row)
                 print(f"worker seed {row['seed']:2d}: {row['offset_m']:.2f} m, "
@@ -165,7 +180,8 @@ def run(runs: int = 50, out: Path = OUT, overrides: dict[str, str] | None = None
                         stream.write(json.dumps(row) + "\n")
     finally:
         plan_path.unlink(missing_ok=True)
-    result = {"overrides": overrides, "ranges": dict(config.random["worker"]),
+    result = {"overrides": overrides, "instant": instant,
+              "ranges": dict(config.random["worker"]),
               "budget_clock": config.replanner.budget_clock, "t_c_s": config.replanner.t_c,
               "planner_max_wall_time_s": config.worker.planner_max_wall_time,
               "plan_total_time_s": planned.total_time, "workers": workers,
@@ -191,10 +207,12 @@ def main() -> None:
                         help="override a runtime config entry (as `stlmission simulate "
                              "--runtime`), e.g. replanner.budget_clock=cpu")
     parser.add_argument("--log", type=Path, default=None, help="a JSON line per flight")
+    parser.add_argument("--instant", action="store_true",
+                        help="charge the re-plans no time (adopted at their junction)")
     parser.add_argument("--out", type=Path, default=OUT)
     arguments = parser.parse_args()
     run(arguments.runs, arguments.out, dict(item.split("=", 1) for item in arguments.runtime),
-        arguments.workers, arguments.log)
+        arguments.workers, arguments.log, arguments.instant)
 
 
 if __name__ == "__main__":

@@ -51,11 +51,17 @@ class MissionProblem:
         if mission.vehicle_kind in PLANNED_KINDS:
             raise PlanningError(f"re-planning needs a multirotor mission; '{mission.name}' "
                                 f"has a {mission.vehicle_kind} vehicle")
+        if mission.vehicle.layout.joints:
+            # the carried warm start and the prefix bound move a rigid body (docs/planner.md)
+            raise PlanningError(f"re-planning needs a rigid multirotor; '{mission.name}' has "
+                                f"an articulated vehicle (joints "
+                                f"{', '.join(mission.vehicle.layout.joints)}): plan it again "
+                                f"from scratch with `plan`")
         self.mission = mission
         # built now, so that the first re-plan (in flight) does not wait for it
         exact_nlp(mission, self.options)
-        self.nx = 12 + mission.vehicle.n_rotors
-        self.nu = mission.vehicle.n_rotors
+        self.nx = mission.vehicle.layout.state_size
+        self.nu = mission.vehicle.layout.input_size
         self.last: Plan | None = None  # the last verified solution: the next warm start
 
     def solve(self, *, frames: Mapping[str, FramePose] | None = None,

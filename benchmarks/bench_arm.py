@@ -32,13 +32,9 @@ TARGET_RATIO = 3.0
 
 
 def locked_mission(folder: Path) -> Path:
-    """specs/handover_arm.stl naming a copy of its vehicle with the arm locked at rest."""
-    vehicles = ROOT / "specs" / "vehicles"
-    vehicle = folder / "tilted_hexarotor_arm_locked.toml"
-    (folder / "tilted_hexarotor_arm.urdf").write_text(
-        (vehicles / "tilted_hexarotor_arm.urdf").read_text())
-    vehicle.write_text((vehicles / "tilted_hexarotor_arm.toml").read_text()
-                       + "\n[lock]\nshoulder = 0.0\nelbow = 0.0\n")
+    """specs/handover_arm.stl naming its vehicle with the arm locked at rest
+    (specs/vehicles/tilted_hexarotor_arm_locked.toml)."""
+    vehicle = ROOT / "specs" / "vehicles" / "tilted_hexarotor_arm_locked.toml"
     path = folder / "handover_arm_locked.stl"
     path.write_text(re.sub(r'^vehicle "[^"]+"', f'vehicle "{vehicle}"',
                            MISSIONS["arm"].read_text(), count=1, flags=re.M))

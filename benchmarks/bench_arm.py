@@ -44,12 +44,16 @@ def locked_mission(folder: Path) -> Path:
 def run(repeats: int = 3, locked: bool = True, out: Path = OUT) -> dict:
     """Plans each mission ``repeats`` times, alternating, after one warm-up plan each."""
     checks = Checks()
+    load_before = os.getloadavg()
     for path in MISSIONS.values():  # warm-up: compiled dynamics, caches
         load_mission(path).plan()
     wall: dict[str, list[float]] = {kind: [] for kind in MISSIONS}
     cpu: dict[str, list[float]] = {kind: [] for kind in MISSIONS}
     robustness: dict[str, list[float]] = {kind: [] for kind in MISSIONS}
     verified: list[bool] = []
+    # where the time goes: IPOPT iterations, and the MILP warm start's share
+    iterations: dict[str, list[int]] = {kind: [] for kind in MISSIONS}
+    guess: dict[str, list[float]] = {kind: [] for kind in MISSIONS}
     for _ in range(repeats):
         for kind, path in MISSIONS.items():
             mission = load_mission(path)
@@ -58,14 +62,19 @@ def run(repeats: int = 3, locked: bool = True, out: Path = OUT) -> dict:
             cpu[kind].append(time.process_time() - started)
             wall[kind].append(plan.total_time)
             robustness[kind].append(plan.robustness)
+            iterations[kind].append(plan.iterations)
+            guess[kind].append(plan.guess_time)
             verified.append(plan.success and plan.robustness >= plan.kappa - KAPPA_TOLERANCE)
     checks.require("plans_verified_at_least_kappa", all(verified),
                    f"robustness {robustness}")
     figures: dict = {
-        "repeats": repeats, "load_average": os.getloadavg(),
+        "repeats": repeats, "load_average_before": load_before,
+        "load_average": os.getloadavg(),
         "plan_wall_s": {kind: statistics.median(times) for kind, times in wall.items()},
         "plan_cpu_s": {kind: statistics.median(times) for kind, times in cpu.items()},
         "robustness": {kind: statistics.median(values) for kind, values in robustness.items()},
+        "iterations": {kind: statistics.median(values) for kind, values in iterations.items()},
+        "guess_wall_s": {kind: statistics.median(times) for kind, times in guess.items()},
         "target_ratio": TARGET_RATIO,
     }
     figures["wall_ratio"] = figures["plan_wall_s"]["arm"] / figures["plan_wall_s"]["handover"]
@@ -74,7 +83,8 @@ def run(repeats: int = 3, locked: bool = True, out: Path = OUT) -> dict:
         with tempfile.TemporaryDirectory() as scratch:
             plan = load_mission(locked_mission(Path(scratch))).plan()
         figures["locked_arm"] = {"robustness": plan.robustness, "success": plan.success,
-                                 "message": plan.message, "plan_wall_s": plan.total_time}
+                                 "message": plan.message, "plan_wall_s": plan.total_time,
+                                 "iterations": plan.iterations}
         checks.require("locked_arm_below_kappa", plan.robustness < plan.kappa,
                        f"the locked arm verified {plan.robustness}")
     return finish(out, figures, checks)

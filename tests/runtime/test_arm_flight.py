@@ -58,7 +58,7 @@ def test_the_summary_says_what_ran(calm):
     # those on the body, and the body's height bound, are
     assert calm.summary["monitor_skips"] == ("tool.position outside obstacle, "
                                              "tool.position outside behind")
-    assert calm.summary["min_rho_hat"] == pytest.approx(0.3, abs=1e-3)  # z 1.9 >= 1.6 m
+    assert calm.summary["min_rho_hat"] == pytest.approx(0.4, abs=1e-3)  # z 1.9 >= 1.5 m
 
 
 REACH = """mission arm_reach

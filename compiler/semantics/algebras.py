@@ -48,16 +48,10 @@ class ExactSemantics:
         return -trace
 
     def minimum(self, traces: Sequence[np.ndarray]) -> np.ndarray:
-        out = traces[0]
-        for trace in traces[1:]:
-            out = np.minimum(out, trace)
-        return out
+        return _fold(np.minimum, traces)
 
     def maximum(self, traces: Sequence[np.ndarray]) -> np.ndarray:
-        out = traces[0]
-        for trace in traces[1:]:
-            out = np.maximum(out, trace)
-        return out
+        return _fold(np.maximum, traces)
 
     def window_min(self, trace: np.ndarray, lo: int, hi: int, samples: int | None = None
                    ) -> np.ndarray:
@@ -74,6 +68,18 @@ class ExactSemantics:
     def fast_release(self, lhs: np.ndarray, rhs: np.ndarray, width: int,
                      samples: int | None = None) -> np.ndarray:
         return windows.release_window(lhs, rhs, width, samples)
+
+
+def _fold(meet: np.ufunc, traces: Sequence[np.ndarray]) -> np.ndarray:
+    """meet(...meet(meet(t0, t1), t2)..., tn), left to right, into one new array (a trace
+    of a larger batch than the ones before it gets a new one)."""
+    out = traces[0]
+    for i, trace in enumerate(traces[1:]):
+        if i > 0 and np.broadcast_shapes(out.shape, trace.shape) == out.shape:
+            meet(out, trace, out=out)
+        else:
+            out = meet(out, trace)
+    return out
 
 
 class BoundSemantics(ExactSemantics):

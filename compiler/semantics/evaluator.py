@@ -138,26 +138,31 @@ class Evaluator:
         return self.shared[p][:, : self._samples]
 
     def _predicate(self, p: ir.Predicate) -> np.ndarray:
+        margin = _divide(self._margin(p), p.scale)
+        # a region in a batch of poses has the poses' batch, the rest the signals'
+        return np.broadcast_to(margin, (max(self.batch, margin.shape[0]), self._samples))
+
+    def _margin(self, p: ir.Predicate) -> np.ndarray:
+        """The predicate's robustness before its scale, (B, n) or (1, n), in an array of its
+        own (the caller divides it in place)."""
         if isinstance(p, ir.Compare):
             lhs, rhs = self.expr(p.lhs), self.expr(p.rhs)
-            margin = lhs - rhs if p.op == ">=" else rhs - lhs
-            return self._min_components(margin) / p.scale
+            return _min_components(lhs - rhs if p.op == ">=" else rhs - lhs)
         if isinstance(p, ir.InRange):
             value, lo, hi = self.expr(p.expr), self.expr(p.lo), self.expr(p.hi)
             if lo.size == 1 and hi.size == 1:
                 # constant bounds: min(v - lo, hi - v) = half-width - |v - centre|
                 centre, half = (lo + hi) / 2, (hi - lo) / 2
                 if value.shape[0] > 1:
-                    margin = _in_constant_range(value, centre.item(), half.item())
-                    return np.broadcast_to(margin, (self.batch, self._samples)) / p.scale
+                    return _in_constant_range(value, centre.item(), half.item())
                 margin = value - centre
                 np.abs(margin, out=margin)
                 np.subtract(half, margin, out=margin)
             else:
                 margin = np.minimum(value - lo, hi - value)
-            return self._min_components(margin) / p.scale
+            return _min_components(margin)
         if isinstance(p, ir.InRegion):
-            return self._region_distance(p) / p.scale
+            return self._region_distance(p)
         raise MonitorError(f"cannot evaluate {type(p).__name__}")
 
     def _region_distance(self, p: ir.InRegion) -> np.ndarray:
@@ -171,7 +176,7 @@ class Evaluator:
             return _faces_distance(region.shape, self._frame_coordinates(region.frame, p.expr))
         box = _axis_aligned_box(region, self.frames)
         if box is not None:
-            return np.broadcast_to(_box_distance(position, *box), (self.batch, self._samples))
+            return _box_distance(position, *box)
         normals, offsets = region_faces(region, self.frames)
         out = None
         for f in range(normals.shape[-2]):
@@ -181,7 +186,7 @@ class Evaluator:
                 if normals[f, axis] != 0.0:
                     distance = distance - normals[f, axis] * position[axis]
             out = distance if out is None else np.minimum(out, distance)
-        return np.broadcast_to(out, (self.batch, self._samples))
+        return out
 
     def _frame_coordinates(self, frame: str, expr: ir.Expr) -> list[np.ndarray]:
         """q_i[k, t] = sum_j R[k, j, i] (p[t, j] - o[k, j]): the point in each of the K
@@ -206,16 +211,24 @@ class Evaluator:
             self._coordinates[key] = coords
         return self._coordinates[key]
 
-    def _min_components(self, margin: np.ndarray) -> np.ndarray:
-        out = np.minimum.reduce(margin, axis=0) if margin.shape[0] > 1 else margin[0]
-        return np.broadcast_to(out, (self.batch, self._samples))
-
     def expr(self, e: ir.Expr) -> np.ndarray:
         """Values of shape (width, B, n) (or broadcastable to it) on the first n samples."""
         n = self._samples
         if n not in self._prefixes:
             self._prefixes[n] = {name: v[:, :, :n] for name, v in self.signals.items()}
         return expression_value(e, self._prefixes[n], NUMPY)
+
+
+def _min_components(margin: np.ndarray) -> np.ndarray:
+    """min over the components of a margin (width, B, n) -> (B, n)."""
+    return np.minimum.reduce(margin, axis=0) if margin.shape[0] > 1 else margin[0]
+
+
+def _divide(margin: np.ndarray, scale: float) -> np.ndarray:
+    """margin / scale, in place (a predicate's margin is an array of its own; x / 1 is x)."""
+    if scale != 1.0:
+        np.divide(margin, scale, out=margin)
+    return margin
 
 
 def _box_distance(position: np.ndarray, centre: np.ndarray, half: np.ndarray) -> np.ndarray:

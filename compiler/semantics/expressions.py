@@ -130,7 +130,7 @@ class NumpyAlgebra:
         if function == "abs":
             return np.abs(arg)
         if function == "wrap":
-            return np.mod(arg + np.pi, 2 * np.pi) - np.pi
+            return wrap(arg)
         if function == "sqrt":
             return np.sqrt(np.maximum(arg, 0.0))
         if function == "norm":
@@ -153,10 +153,33 @@ class NumpyAlgebra:
         return np.maximum(value, bound)
 
     def sum_squares(self, vector: Sequence[np.ndarray]) -> np.ndarray:
-        return sum(component**2 for component in vector)
+        # ((v0^2 + v1^2) + v2^2) into one array, as sum() adds them
+        out = np.multiply(vector[0], vector[0])
+        for component in vector[1:]:
+            square = np.multiply(component, component)
+            if square.shape != out.shape:
+                out = out + square
+            else:
+                out += square
+        return out
 
     def unknown(self, e: ir.Expr) -> Exception:
         return MonitorError(f"cannot evaluate {e!r}")
 
 
 NUMPY = NumpyAlgebra()
+
+
+def wrap(angle: np.ndarray) -> np.ndarray:
+    """mod(angle + pi, 2 pi) - pi [rad] as NumPy's mod gives it. Where angle + pi lies in
+    [-2 pi, 4 pi) (the difference of two angles in [-pi, pi]) the mod adds or subtracts
+    2 pi once, exactly as fmod does there (Sterbenz), at a fraction of its cost."""
+    turn = 2 * np.pi
+    out = np.add(angle, np.pi)
+    if out.size and -turn <= out.min() and out.max() < 2 * turn:
+        np.add(out, turn, out=out, where=out < 0)
+        np.subtract(out, turn, out=out, where=out >= turn)
+    else:
+        np.mod(out, turn, out=out)  # also a nan or inf, which the bounds test rejects
+    out -= np.pi
+    return out

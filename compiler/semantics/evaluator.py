@@ -20,13 +20,14 @@ from stlmission.compiler.semantics.algebras import (
     shift,
     window_recursion,
 )
-from stlmission.compiler.semantics.expressions import NUMPY, MonitorError, expression_value
+from stlmission.compiler.semantics.expressions import MonitorError, NumpyAlgebra, expression_value
 from stlmission.compiler.semantics.geometry import (
     FramePose,
     held_pose,
     region_faces,
     shape_faces,
 )
+from stlmission.compiler.semantics.signal_table import LazySignals, signal_prefix, signal_shapes
 from stlmission.compiler.semantics.windows import IN_CACHE
 
 
@@ -54,8 +55,9 @@ class Evaluator:
         self.semantics = semantics
         self.atoms = atoms or {}
         self.shared = predicates
-        self.length = max(v.shape[2] for v in signals.values())
-        self.batch = max(v.shape[1] for v in signals.values())
+        shapes = signal_shapes(signals)
+        self.batch = max(batch for batch, _ in shapes)
+        self.length = max(length for _, length in shapes)
         self._coordinates: dict[tuple[str, ir.Expr, int], list[np.ndarray]] = {}
         self._prefixes: dict[int, Mapping[str, np.ndarray]] = {self.length: signals}
         self._samples = self.length
@@ -149,25 +151,25 @@ class Evaluator:
             lhs, rhs = self.expr(p.lhs), self.expr(p.rhs)
             return _min_components(lhs - rhs if p.op == ">=" else rhs - lhs)
         if isinstance(p, ir.InRange):
-            value, lo, hi = self.expr(p.expr), self.expr(p.lo), self.expr(p.hi)
+            lo, hi = self.expr(p.lo), self.expr(p.hi)
             if lo.size == 1 and hi.size == 1:
                 # constant bounds: min(v - lo, hi - v) = half-width - |v - centre|
-                centre, half = (lo + hi) / 2, (hi - lo) / 2
-                if value.shape[0] > 1:
-                    return _in_constant_range(value, centre.item(), half.item())
-                margin = value - centre
+                centre, half = ((lo + hi) / 2).item(), ((hi - lo) / 2).item()
+                rows = self.components(p.expr)
+                if len(rows) > 1:
+                    return _in_constant_range(rows, centre, half)
+                margin = rows[0] - centre
                 np.abs(margin, out=margin)
-                np.subtract(half, margin, out=margin)
-            else:
-                margin = np.minimum(value - lo, hi - value)
-            return _min_components(margin)
+                return np.subtract(half, margin, out=margin)
+            value = self.expr(p.expr)
+            return _min_components(np.minimum(value - lo, hi - value))
         if isinstance(p, ir.InRegion):
             return self._region_distance(p)
         raise MonitorError(f"cannot evaluate {type(p).__name__}")
 
     def _region_distance(self, p: ir.InRegion) -> np.ndarray:
         """min over faces of offset_f - normal_f . position: positive inside [m]."""
-        position = self.expr(p.expr)
+        position = self.components(p.expr)
         if p.region not in self.regions:
             raise MonitorError(f"no region '{p.region}' given to the evaluator")
         region = self.regions[p.region]
@@ -194,7 +196,7 @@ class Evaluator:
         timed pose R and o also depend on t."""
         key = (frame, expr, self._samples)
         if key not in self._coordinates:
-            p = self.expr(expr)  # (3, B, n)
+            p = self.components(expr)  # 3 x (B, n)
             pose = self.frames[frame]
             if pose.timed:
                 self._coordinates[key] = _timed_coordinates(
@@ -213,10 +215,38 @@ class Evaluator:
 
     def expr(self, e: ir.Expr) -> np.ndarray:
         """Values of shape (width, B, n) (or broadcastable to it) on the first n samples."""
+        return expression_value(e, self._prefix(), COLUMNS)
+
+    def components(self, e: ir.Expr) -> list[np.ndarray]:
+        """The components (B, n) of a vector value on the first n samples; a signal of a
+        lazy table's straight from its columns, never stacked."""
+        signals = self._prefix()
+        if (isinstance(e, ir.SignalRef) and e.frame is None and e.component is None
+                and isinstance(signals, LazySignals) and e.name in signals):
+            return signals.components(e.name)
+        return list(self.expr(e))
+
+    def _prefix(self) -> Mapping[str, np.ndarray]:
         n = self._samples
         if n not in self._prefixes:
-            self._prefixes[n] = {name: v[:, :, :n] for name, v in self.signals.items()}
-        return expression_value(e, self._prefixes[n], NUMPY)
+            self._prefixes[n] = signal_prefix(self.signals, n)
+        return self._prefixes[n]
+
+
+class ColumnAlgebra(NumpyAlgebra):
+    """`NumpyAlgebra`, reading one component of a lazy table's signal (``position.x``)
+    from its column rather than from the stacked signal."""
+
+    def signal(self, signals: Mapping[str, np.ndarray], ref: ir.SignalRef) -> np.ndarray:
+        if (ref.component is not None and ref.frame is None
+                and isinstance(signals, LazySignals) and ref.name in signals):
+            rows = signals.components(ref.name)
+            if ref.component < len(rows):
+                return rows[ref.component][None]
+        return super().signal(signals, ref)
+
+
+COLUMNS = ColumnAlgebra()
 
 
 def _min_components(margin: np.ndarray) -> np.ndarray:
@@ -231,18 +261,20 @@ def _divide(margin: np.ndarray, scale: float) -> np.ndarray:
     return margin
 
 
-def _box_distance(position: np.ndarray, centre: np.ndarray, half: np.ndarray) -> np.ndarray:
-    """min over axes of half-width - |p - centre| [m] for positions (3, B, L), in chunks of
-    rows that stay in cache through the passes over the axes."""
-    rows = max(1, IN_CACHE // position.shape[2])
-    out = np.empty(position.shape[1:])
-    margin = np.empty((min(rows, position.shape[1]), position.shape[2]))
-    for start in range(0, position.shape[1], rows):
+def _box_distance(position: list[np.ndarray], centre: np.ndarray, half: np.ndarray
+                  ) -> np.ndarray:
+    """min over axes of half-width - |p - centre| [m] for positions given by component
+    (each (B, L)), in chunks of rows that stay in cache through the passes over the axes."""
+    batch, length = position[0].shape
+    rows = max(1, IN_CACHE // length)
+    out = np.empty((batch, length))
+    margin = np.empty((min(rows, batch), length))
+    for start in range(0, batch, rows):
         part = out[start : start + rows]
         scratch = margin[: part.shape[0]]
         for axis in range(len(centre)):
             target = part if axis == 0 else scratch
-            np.subtract(position[axis, start : start + rows], centre[axis], out=target)
+            np.subtract(position[axis][start : start + rows], centre[axis], out=target)
             np.abs(target, out=target)
             np.subtract(half[axis], target, out=target)
             if axis > 0:
@@ -250,11 +282,15 @@ def _box_distance(position: np.ndarray, centre: np.ndarray, half: np.ndarray) ->
     return out
 
 
-def _in_constant_range(value: np.ndarray, centre: float, half: float) -> np.ndarray:
-    """min over components of half - |v_i - centre| for a value (width, B, L): the largest
-    |v_i - centre| is max(max v - centre, centre - min v), exactly (rounded subtraction is
-    monotone), so two reductions replace the passes over every component."""
-    high, low = np.max(value, axis=0), np.min(value, axis=0)
+def _in_constant_range(value: list[np.ndarray], centre: float, half: float) -> np.ndarray:
+    """min over components of half - |v_i - centre| for a value given by component (each
+    (B, L)): the largest |v_i - centre| is max(max v - centre, centre - min v), exactly
+    (rounded subtraction is monotone), so two running extremes replace the passes over
+    every component."""
+    high, low = np.maximum(value[0], value[1]), np.minimum(value[0], value[1])
+    for component in value[2:]:
+        np.maximum(high, component, out=high)
+        np.minimum(low, component, out=low)
     np.subtract(high, centre, out=high)
     np.subtract(centre, low, out=low)
     np.maximum(high, low, out=high)

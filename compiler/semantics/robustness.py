@@ -19,6 +19,7 @@ from stlmission.compiler.semantics.algebras import (
 from stlmission.compiler.semantics.evaluator import Evaluator, hold
 from stlmission.compiler.semantics.expressions import MonitorError
 from stlmission.compiler.semantics.geometry import FramePose, check_pose_lengths
+from stlmission.compiler.semantics.signal_table import signal_shapes
 from stlmission.compiler.walk import formula_horizon
 
 __all__ = ["EXACT", "ExactSemantics", "MonitorError", "Request", "Semantics",
@@ -112,8 +113,9 @@ def evaluate_all(
         raise MonitorError("no signals given")
     if not requests:
         return []
-    lengths = {v.shape[2] for v in signals.values()}
-    batches = {v.shape[1] for v in signals.values()} - {1}
+    shapes = signal_shapes(signals)
+    lengths = {length for _, length in shapes}
+    batches = {batch for batch, _ in shapes} - {1}
     if len(lengths) != 1 or len(batches) > 1:
         raise MonitorError("all signals must have the same number of samples and traces")
     length = lengths.pop()
@@ -125,14 +127,15 @@ def evaluate_all(
     batch = max(batches | poses | {1})
     # one padding for all: a request padded more than it needs reads the same held samples
     pad = max(_padding(r, length) for r in requests)
-    padded = {name: hold(v, pad) for name, v in signals.items()}
+    # without padding a lazy table stays lazy: each signal built when first read
+    padded = signals if pad == 0 else {name: hold(v, pad) for name, v in signals.items()}
     regions = dict(regions or {})
     if chunk is None:
         chunk = POSE_CHUNK if poses else max(1, TRACE_CHUNK // (length + pad))
     outputs: list[list[np.ndarray]] = [[] for _ in requests]
     for start in range(0, batch, chunk):
         stop = min(start + chunk, batch)
-        part = padded if stop - start == batch or not batches else {
+        part = padded if stop - start == batch or not batches else {  # a lazy table: built
             name: v if v.shape[1] == 1 else v[:, start:stop] for name, v in padded.items()}
         part_frames = frames if not poses else {
             name: _slice(p, start, stop) for name, p in frames.items()}

@@ -6,7 +6,7 @@ plain monitored signals (``parse_formula(..., signals=[...])``) are dimensionles
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -103,7 +103,8 @@ def trajectory_signals(
     force_coefficient: float | None,
     dimension: int = 3,
 ) -> dict[str, np.ndarray]:
-    """Vehicle signals of shape (width, K, N+1) from trajectory columns.
+    """Vehicle signals of shape (width, K, N+1) from trajectory columns, every one of
+    ``names`` built (`signal_table.SignalTable` builds them as they are read).
 
     Columns are arrays of shape (N+1,) or (K, N+1). ``names`` are the signals the formula
     uses; ``dimension`` 2 reads only the x and y columns of position, velocity and
@@ -113,66 +114,80 @@ def trajectory_signals(
     sqrt(xi / c_f) [Hz] when no rotor_speed_i columns are given (c_f in N/Hz^2 from the
     vehicle file).
     """
+    out: dict[str, np.ndarray] = {}
+    for name in names:
+        recipe = signal_recipe(name, columns, rotor_count, force_coefficient, dimension)
+        out[name] = recipe.build([column_array(columns[c]) for c in recipe.columns])
+    return out
 
-    def stack(column_names: tuple[str, ...]) -> np.ndarray:
-        missing = [c for c in column_names if c not in columns]
-        if missing:
-            raise TrajectoryError(
-                f"the trajectory has no column {', '.join(repr(m) for m in missing)}"
-            )
-        arrays = components(column_names)
+
+@dataclass(frozen=True, slots=True)
+class SignalRecipe:
+    """How a vehicle signal is made from trajectory columns: ``derive`` applied to them
+    (each (K, N+1)), or, with ``derive`` None, the columns themselves as its components."""
+
+    columns: tuple[str, ...]
+    derive: Callable[[list[np.ndarray]], np.ndarray] | None = None
+
+    def build(self, arrays: list[np.ndarray]) -> np.ndarray:
+        """The signal (width, K, N+1) from its columns' arrays, in ``columns`` order."""
+        if self.derive is not None:
+            return self.derive(arrays)
         if len(arrays) == 1:
             return arrays[0][None]  # a view, no copy
         return np.stack(arrays, axis=0)
 
-    def components(column_names: tuple[str, ...]) -> list[np.ndarray]:
+
+def column_array(values) -> np.ndarray:
+    """A trajectory column as (K, N+1) (or (1, N+1)) float64, a view where it already is."""
+    return np.atleast_2d(np.asarray(values, dtype=float))
+
+
+def signal_recipe(name: str, columns: Mapping[str, np.ndarray], rotor_count: int,
+                  force_coefficient: float | None, dimension: int = 3) -> SignalRecipe:
+    """The recipe of vehicle signal ``name`` from the trajectory ``columns`` (see
+    `trajectory_signals`); TrajectoryError when a column it needs is missing."""
+
+    def given(*column_names: str, derive=None) -> SignalRecipe:
         missing = [c for c in column_names if c not in columns]
         if missing:
             raise TrajectoryError(
                 f"the trajectory has no column {', '.join(repr(m) for m in missing)}"
             )
-        return [np.atleast_2d(np.asarray(columns[c], dtype=float)) for c in column_names]
+        return SignalRecipe(column_names, derive)
 
-    out: dict[str, np.ndarray] = {}
-    for name in names:
-        if name == "position":
-            out[name] = stack(POSITION_COLUMNS[:dimension])
-        elif name == "velocity":
-            out[name] = stack(VELOCITY_COLUMNS[:dimension])
-        elif name == "acceleration":
-            out[name] = stack(("a_x", "a_y", "a_z")[:dimension])
-        elif name in ("heading", "turn_rate") or (name == "speed" and "speed" in columns):
-            out[name] = stack((name,))
-        elif name in ("speed", "horizontal_speed"):
-            v = components(VELOCITY_COLUMNS[: dimension if name == "speed" else 2])
-            out[name] = speed(NUMPY, v)[None]
-        elif name == "euler":
-            out[name] = stack(EULER_COLUMNS)
-        elif name in EULER_COLUMNS:
-            out[name] = stack((name,))
-        elif name == "angular_velocity":
-            out[name] = stack(ANGULAR_VELOCITY_COLUMNS)
-        elif name == "course":
-            v = components(VELOCITY_COLUMNS[:2])
-            out[name] = course(NUMPY, v[0], v[1])[None]
-        elif name == "rotor_force":
-            out[name] = stack(rotor_columns("xi", rotor_count))
-        elif name == "rotor_speed":
-            speed_columns = rotor_columns("rotor_speed", rotor_count)
-            if all(c in columns for c in speed_columns):
-                out[name] = stack(speed_columns)
-            elif force_coefficient is None:
-                raise TrajectoryError(
-                    "rotor_speed needs rotor_speed_i columns or a vehicle with c_f"
-                )
-            else:
-                forces = stack(rotor_columns("xi", rotor_count))
-                out[name] = rotor_speed(NUMPY, forces, force_coefficient)
-        elif name.startswith("joint."):
-            out[name] = stack((joint_column(name),))
-        else:
-            raise TrajectoryError(f"unknown vehicle signal '{name}'")
-    return out
+    if name == "position":
+        return given(*POSITION_COLUMNS[:dimension])
+    if name == "velocity":
+        return given(*VELOCITY_COLUMNS[:dimension])
+    if name == "acceleration":
+        return given(*("a_x", "a_y", "a_z")[:dimension])
+    if name in ("heading", "turn_rate") or (name == "speed" and "speed" in columns):
+        return given(name)
+    if name in ("speed", "horizontal_speed"):
+        return given(*VELOCITY_COLUMNS[: dimension if name == "speed" else 2],
+                     derive=lambda v: speed(NUMPY, v)[None])
+    if name == "euler":
+        return given(*EULER_COLUMNS)
+    if name in EULER_COLUMNS:
+        return given(name)
+    if name == "angular_velocity":
+        return given(*ANGULAR_VELOCITY_COLUMNS)
+    if name == "course":
+        return given(*VELOCITY_COLUMNS[:2], derive=lambda v: course(NUMPY, v[0], v[1])[None])
+    if name == "rotor_force":
+        return given(*rotor_columns("xi", rotor_count))
+    if name == "rotor_speed":
+        speed_columns = rotor_columns("rotor_speed", rotor_count)
+        if all(c in columns for c in speed_columns):
+            return given(*speed_columns)
+        if force_coefficient is None:
+            raise TrajectoryError("rotor_speed needs rotor_speed_i columns or a vehicle with c_f")
+        return given(*rotor_columns("xi", rotor_count), derive=lambda xi: rotor_speed(
+            NUMPY, np.stack(xi, axis=0), force_coefficient))
+    if name.startswith("joint."):
+        return given(joint_column(name))
+    raise TrajectoryError(f"unknown vehicle signal '{name}'")
 
 
 # an articulated vehicle's joint signals and their trajectory-table column prefixes

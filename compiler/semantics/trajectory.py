@@ -22,20 +22,27 @@ from stlmission.compiler.semantics.robustness import (
     Semantics,
     evaluate,
 )
-from stlmission.compiler.semantics.signals import trajectory_signals
+from stlmission.compiler.semantics.signal_table import SignalTable
 from stlmission.compiler.walk import expressions, predicate_expressions, predicates, signal_names
 
 
 def mission_signals(mission: CompiledMission, trajectory) -> tuple[dict[str, np.ndarray], bool]:
-    """Vehicle signals (width, K, N+1) from a trajectory table or dict of arrays; also
-    whether the input was a batch."""
+    """Vehicle signals (width, K, N+1) from a trajectory table or dict of arrays, every
+    one the spec or the critical formula reads; also whether the input was a batch."""
+    table, batched = mission_signal_table(mission, trajectory)
+    return dict(table), batched
+
+
+def mission_signal_table(mission: CompiledMission, trajectory) -> tuple[SignalTable, bool]:
+    """`mission_signals` as a `SignalTable`: each signal built when the formula first reads
+    it (a vector read by component, never stacked); the frames' signals computed here."""
     columns = trajectory_columns(trajectory)
     batched = any(np.ndim(v) >= 2 for v in columns.values())
     names = signal_names(mission.source.spec)
     if mission.source.critical is not None:
         names |= signal_names(mission.source.critical)
-    values = trajectory_signals(columns, names, mission.rotor_count,
-                                mission.force_coefficient, mission.dimension)
+    values = SignalTable(columns, names, mission.rotor_count, mission.force_coefficient,
+                         mission.dimension)
     # each frame signal once per table, rather than once per predicate that reads it
     for ref in frame_references(_signal_references(mission)):
         values[frame_signal_key(ref)] = frame_signal(NUMPY, values, ref)
@@ -65,7 +72,7 @@ def mission_robustness(mission: CompiledMission, trajectory, *,
         return np.concatenate([
             mission_robustness(mission, part, formula=formula, trace=trace, frames=frames,
                                semantics=semantics) for part in rows])
-    values, batched = mission_signals(mission, trajectory)
+    values, batched = mission_signal_table(mission, trajectory)
     batched = batched or any(pose.batch is not None for pose in (frames or {}).values())
     out = evaluate(formula if formula is not None else mission.formula, values,
                    regions=mission.regions, frames=mission.frame_poses(frames), trace=trace,

@@ -5,7 +5,8 @@ A `SignalTable` maps each signal name to its (width, K, N+1) array like the dict
 vector signal's components (``components``: the columns themselves, (K, N+1) views) to
 a reader that takes it component by component (a box distance, a band of rotor speeds),
 so such a signal is never stacked into a copy. ``prefix(n)`` gives the first n samples
-of every signal (views) as lazily.
+of every signal as lazily: a derived signal (speed, course) read only there is computed
+only there.
 """
 
 from __future__ import annotations
@@ -43,14 +44,20 @@ class SignalTable(LazySignals):
         self._columns = {c: column_array(columns[c])
                          for recipe in self._recipes.values() for c in recipe.columns}
         self._built: dict[str, np.ndarray] = {}
+        self._length = max((c.shape[1] for c in self._columns.values()), default=0)
 
     def __getitem__(self, name: str) -> np.ndarray:
+        return self.first_samples(name, self._length)
+
+    def first_samples(self, name: str, samples: int) -> np.ndarray:
+        """Signal ``name`` on its first ``samples`` samples, (width, K, samples): built on
+        those alone unless a longer build is already there."""
         value = self._built.get(name)
-        if value is None:
+        if value is None or value.shape[2] < min(samples, self._length):
             recipe = self._recipes[name]  # KeyError for a signal the table does not hold
-            value = recipe.build([self._columns[c] for c in recipe.columns])
+            value = recipe.build([self._columns[c][:, :samples] for c in recipe.columns])
             self._built[name] = value
-        return value
+        return value if value.shape[2] <= samples else value[:, :, :samples]
 
     def __setitem__(self, name: str, value: np.ndarray) -> None:
         self._built[name] = value
@@ -64,11 +71,12 @@ class SignalTable(LazySignals):
     def __len__(self) -> int:
         return len(self._recipes.keys() | self._built.keys())
 
-    def components(self, name: str) -> list[np.ndarray]:
+    def components(self, name: str, samples: int | None = None) -> list[np.ndarray]:
+        samples = self._length if samples is None else samples
         recipe = self._recipes.get(name)
         if name in self._built or recipe is None or recipe.derive is not None:
-            return list(self[name])
-        return [self._columns[c] for c in recipe.columns]
+            return list(self.first_samples(name, samples))
+        return [self._columns[c][:, :samples] for c in recipe.columns]
 
     def prefix(self, samples: int) -> LazySignals:
         return SignalPrefix(self, samples)
@@ -87,7 +95,7 @@ class SignalPrefix(LazySignals):
         self._samples = samples
 
     def __getitem__(self, name: str) -> np.ndarray:
-        return self._table[name][:, :, : self._samples]
+        return self._table.first_samples(name, self._samples)
 
     def __contains__(self, name: object) -> bool:
         return name in self._table
@@ -99,7 +107,7 @@ class SignalPrefix(LazySignals):
         return len(self._table)
 
     def components(self, name: str) -> list[np.ndarray]:
-        return [c[:, : self._samples] for c in self._table.components(name)]
+        return self._table.components(name, self._samples)
 
     def prefix(self, samples: int) -> LazySignals:
         return SignalPrefix(self._table, min(samples, self._samples))

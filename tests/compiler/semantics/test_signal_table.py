@@ -96,7 +96,12 @@ def test_components_are_the_trajectory_columns_themselves():
     first = table.prefix(5).components("rotor_speed")
     assert len(first) == 6 and first[0].shape == (3, 5)
     assert np.shares_memory(first[0], batch["rotor_speed_1"])
-    np.testing.assert_array_equal(table.prefix(5)["speed"], table["speed"][:, :, :5])
+    # a derived signal read first on a prefix is built there, then whole when read whole
+    short = table.prefix(5)["speed"]
+    assert short.shape == (1, 3, 5)
+    assert table["speed"].shape == (1, 3, len(BASE))
+    np.testing.assert_array_equal(short, table["speed"][:, :, :5])
+    np.testing.assert_array_equal(table.prefix(7)["speed"], table["speed"][:, :, :7])
     assert set(table) == {"position", "rotor_speed", "speed"} and "euler" not in table
     with pytest.raises(KeyError):
         table["euler"]

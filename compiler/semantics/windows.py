@@ -17,6 +17,7 @@ Meet = np.ufunc
 
 IN_CACHE = 1 << 16  # trace elements (512 KiB) that stay in a core's cache
 NARROW = 4  # up to this width the recursion's few whole-array passes beat the block scans
+ACROSS = 384  # from this batch on, a scan across the batch beats accumulating along each row
 
 
 def shift(trace: np.ndarray, lo: int) -> np.ndarray:
@@ -160,9 +161,20 @@ def _first_value(lhs: np.ndarray, rhs: np.ndarray, width: int, meet: Meet, join:
                  ) -> np.ndarray:
     """The value at k = 0 alone, (K, 1): the join over k' <= width of meet(rhs(k'), the
     running meet of lhs up to k'), one scan along the window."""
-    running = meet.accumulate(_first_samples(lhs, width + 1), axis=1)
-    running = meet(running, _first_samples(rhs, width + 1))
-    return join.reduce(running, axis=1, keepdims=True)
+    lhs, rhs = _first_samples(lhs, width + 1), _first_samples(rhs, width + 1)
+    batch = max(lhs.shape[0], rhs.shape[0])
+    if batch < ACROSS:
+        running = meet(meet.accumulate(lhs, axis=1), rhs)
+        return join.reduce(running, axis=1, keepdims=True)
+    # a large batch: each step of the scan one pass across it (NumPy's accumulate along a
+    # row is a sequential loop per row)
+    running = np.array(np.broadcast_to(lhs[:, 0], (batch,)))
+    best, scratch = meet(running, rhs[:, 0]), np.empty(batch)
+    for k in range(1, width + 1):
+        meet(running, lhs[:, k], out=running)
+        meet(running, rhs[:, k], out=scratch)
+        join(best, scratch, out=best)
+    return best[:, None]
 
 
 def _first_samples(trace: np.ndarray, count: int) -> np.ndarray:

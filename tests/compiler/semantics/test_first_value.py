@@ -26,8 +26,9 @@ def until_at_zero(lhs: np.ndarray, rhs: np.ndarray, width: int) -> np.ndarray:
        shared=st.sampled_from(["none", "lhs", "rhs"]))
 def test_the_value_at_zero_equals_the_definition(seed, length, width, batch, shared):
     rng = np.random.default_rng(seed)
-    # few distinct values, so that ties between the sides and along the window occur
-    lhs = rng.integers(-3, 4, (1 if shared == "lhs" else batch, length)).astype(float)
+    # few distinct values, so that ties between the sides and along the window occur; the
+    # left side mostly high, so that the running min rarely hides the end of the window
+    lhs = rng.choice([-2.0, 3.0], (1 if shared == "lhs" else batch, length), p=[0.05, 0.95])
     rhs = rng.integers(-3, 4, (1 if shared == "rhs" else batch, length)).astype(float)
     until = until_window(lhs, rhs, width, samples=1)
     assert until.shape == (batch, 1)

@@ -75,7 +75,7 @@ def _fold(meet: np.ufunc, traces: Sequence[np.ndarray]) -> np.ndarray:
     of a larger batch than the ones before it gets a new one)."""
     out = traces[0]
     for i, trace in enumerate(traces[1:]):
-        if i > 0 and np.broadcast_shapes(out.shape, trace.shape) == out.shape:
+        if i > 0 and trace.shape[0] <= out.shape[0] and trace.shape[1:] == out.shape[1:]:
             meet(out, trace, out=out)
         else:
             out = meet(out, trace)

@@ -34,16 +34,18 @@ WIDE_UNTIL = "spec := approach until[0 s, 6 s] (eventually[0 s, 6 s] always[0 s,
 IMPLEMENTATIONS = {"blocks": EXACT, "doubling": DoublingExact(), "recursion": RecursionExact()}
 
 
-def random_trajectories(base: pd.DataFrame, count: int, seed: int) -> dict[str, np.ndarray]:
-    """``count`` perturbed copies of ``base``: each column plus a random smooth offset."""
+def random_trajectories(base: pd.DataFrame, count: int, seed: int, amplitude: float = 0.2
+                        ) -> dict[str, np.ndarray]:
+    """``count`` perturbed copies of ``base``: each column plus a random smooth offset of
+    ``amplitude`` times the column's spread (its standard deviation + 0.05)."""
     rng = np.random.default_rng(seed)
     t = base["t"].to_numpy()
     phase = rng.uniform(0, 2 * np.pi, (count, 1))
     out = {}
     for column in base.columns:
         values = base[column].to_numpy()
-        amplitude = 0.2 * (np.std(values) + 0.05)
-        wave = amplitude * rng.standard_normal((count, 1)) * np.sin(0.4 * t + phase)
+        scale = amplitude * (np.std(values) + 0.05)
+        wave = scale * rng.standard_normal((count, 1)) * np.sin(0.4 * t + phase)
         out[column] = values[None, :] + wave
     return out
 

@@ -12,6 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from benchmarks.bench_robustness import random_trajectories
 from stlmission.compiler.language.frontend import compile_text
 from stlmission.compiler.semantics.robustness import evaluate
 from stlmission.compiler.semantics.signal_table import SignalTable
@@ -52,16 +53,7 @@ MISSIONS = {name: mission_of(name) for name in SPECS_UNDER_TEST}
 
 def perturbed(count: int, seed: int, amplitude: float) -> dict[str, np.ndarray]:
     """``count`` copies of the example flight, each column plus a random smooth offset."""
-    rng = np.random.default_rng(seed)
-    t = BASE["t"].to_numpy()
-    phase = rng.uniform(0, 2 * np.pi, (count, 1))
-    out = {}
-    for column in BASE.columns:
-        values = BASE[column].to_numpy()
-        scale = amplitude * (np.std(values) + 0.05)
-        out[column] = values + scale * rng.standard_normal((count, 1)) * np.sin(0.4 * t + phase)
-    out["t"] = t
-    return out
+    return random_trajectories(BASE, count, seed, amplitude)
 
 
 @settings(max_examples=25, deadline=None)

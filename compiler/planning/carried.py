@@ -12,6 +12,7 @@ from stlmission.compiler.semantics.geometry import FramePose
 
 BLEND_S = 1.0  # [s] from the prefix's last state to the carried plan
 MOVE_TOLERANCE = 1e-9  # [m], [-]: a pose this close to the old one has not moved
+TILT_TOLERANCE = 1e-6  # [rad]: a change of roll or pitch below this is none
 
 
 def moved_frame(old: Mapping[str, FramePose], new: Mapping[str, FramePose]
@@ -24,6 +25,14 @@ def moved_frame(old: Mapping[str, FramePose], new: Mapping[str, FramePose]
     if len(moved) != 1:
         return None
     return old[moved[0]], new[moved[0]]
+
+
+def turns_about_z(before: FramePose, after: FramePose) -> bool:
+    """Whether ``before`` -> ``after`` is a yaw rotation (about the world's z) and a
+    translation: a free flyer's dynamics are invariant under it (gravity is along z), so
+    the old plan carried with it is dynamically feasible with the old inputs."""
+    R = np.asarray(after.rotation, float) @ np.asarray(before.rotation, float).T
+    return bool(np.hypot(R[2, 0], R[2, 1]) <= TILT_TOLERANCE)
 
 
 def carried_states(states: np.ndarray, before: FramePose, after: FramePose, start: int,

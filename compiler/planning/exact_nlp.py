@@ -20,7 +20,7 @@ from stlmission.compiler.planning.candidates import (
     atom_candidates,
     selectors,
 )
-from stlmission.compiler.planning.choices import atoms_of
+from stlmission.compiler.planning.choices import AtomChoice, atoms_of
 from stlmission.compiler.planning.multirotor_trajectory import (
     final_rest,
     hover_stage_energy,
@@ -75,6 +75,10 @@ class ExactNlp:
         self.final_count = int(final.shape[0])
         self.candidates, pick, margins = self._margins(mission, X, poses)
         self.margin_count = int(margins.shape[0])
+        # the sample each margin row reads (rows in the order of `candidates.selectors`)
+        self.row_times = np.concatenate([
+            c.times if c.negated else np.repeat(c.times, c.components)
+            for c in self.candidates]) if self.candidates else np.zeros(0, int)
         active = casadi.MX.sym("active", self.margin_count)
         energy = trajectory_energy(X, U, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
         regular = options.input_regularisation * casadi.sumsqr(U) / N
@@ -138,6 +142,18 @@ class ExactNlp:
         margins = casadi.vertcat(*blocks) if blocks else casadi.MX(0, 1)
         return candidates, pick, margins
 
+    def held_margin(self, states: np.ndarray, pose_values: dict[str, casadi.DM],
+                    choices: tuple[AtomChoice, ...], start: int) -> float:
+        """The least margin the ``choices`` select at samples ``start``..N of ``states``
+        (inf for none): what a solve holding that tail can reach at most."""
+        active, pick = selectors(self.candidates, choices)
+        held = (active > 0) & (self.row_times >= start)
+        if not held.any():
+            return float("inf")
+        poses = [pose_values[name] for name in self.frame_names]
+        margins = np.array(self.margin_values(states, *poses, pick)).ravel()
+        return float(margins[held].min())
+
     def solve(self, request: SolveRequest, pose_values: dict[str, casadi.DM]) -> SolveResult:
         """Solve with the request's warm start, choices, floor, prefix and energy weight
         for the frame poses ``pose_values`` (name -> 12 x (N+1) rows)."""
@@ -150,6 +166,10 @@ class ExactNlp:
         active, pick = selectors(self.candidates, request.choices)
         states = request.states
         inputs = np.zeros((nu, N)) if request.inputs is None else request.inputs
+        final = np.zeros(self.final_count)
+        if request.held_from is not None:
+            hold_tail((lbx, ubx, lbu, ubu, lbd, ubd), states, inputs, request.held_from)
+            final = np.full(self.final_count, np.inf)  # its states and inputs are held
         numeric = np.array(self.margin_values(states, *poses, pick)).ravel()[active > 0]
         t_init = max(float(numeric.min()) if numeric.size else request.kappa, request.kappa)
         weight = max(request.energy_weight, options.tie_break_weight)
@@ -161,9 +181,9 @@ class ExactNlp:
                               active, pick]),
             lbx=np.concatenate([lbx.ravel(order="F"), lbu.ravel(order="F"), [request.kappa]]),
             ubx=np.concatenate([ubx.ravel(order="F"), ubu.ravel(order="F"), [np.inf]]),
-            lbg=np.concatenate([lbd.ravel(order="F"), np.zeros(self.final_count),
+            lbg=np.concatenate([lbd.ravel(order="F"), -final,
                                 np.where(active > 0, 0.0, -np.inf)]),
-            ubg=np.concatenate([ubd.ravel(order="F"), np.zeros(self.final_count),
+            ubg=np.concatenate([ubd.ravel(order="F"), final,
                                 np.full(self.margin_count, np.inf)]))
         solve_time = time.perf_counter() - started
         stats = solver.stats()
@@ -173,6 +193,19 @@ class ExactNlp:
         return SolveResult(states, inputs, str(stats.get("return_status")),
                            bool(stats.get("success")), int(stats.get("iter_count", 0)),
                            0.0, solve_time, float(sol[-1]))
+
+
+def hold_tail(bounds: tuple[np.ndarray, ...], states: np.ndarray, inputs: np.ndarray,
+              start: int) -> None:
+    """Hold samples ``start``..N of ``states`` and inputs ``start``..N-1 of ``inputs`` in
+    the bounds (lbx, ubx, lbu, ubu, lbd, ubd) of `transcribe.variable_bounds`, in place:
+    fixed variables (IPOPT takes them out of its KKT system), and the dynamics rows wholly
+    inside the held tail free (constants; the verification re-simulates the inputs). Row
+    start - 1, joining the free samples to the tail, stays."""
+    lbx, ubx, lbu, ubu, lbd, ubd = bounds
+    lbx[:, start:] = ubx[:, start:] = states[:, start:]
+    lbu[:, start:] = ubu[:, start:] = inputs[:, start:]
+    lbd[:, start:], ubd[:, start:] = -np.inf, np.inf
 
 
 _BUILT: OrderedDict[tuple, ExactNlp] = OrderedDict()
@@ -199,12 +232,17 @@ def exact_nlp(mission: CompiledMission, options: PlannerOptions) -> tuple[ExactN
     return nlp, True
 
 
+def pose_values(mission: CompiledMission) -> dict[str, casadi.DM]:
+    """The NLP's pose parameters (name -> 12 x (N+1) rows) of the mission's frames."""
+    return {name: SymbolicPose.values(pose, mission.steps + 1)
+            for name, pose in mission.frame_poses().items()}
+
+
 def solve(request: SolveRequest) -> SolveResult:
     """Solve an exact request on the built NLP of its structure."""
     started = time.perf_counter()
     nlp, built = exact_nlp(request.mission, request.options)
-    poses = {name: SymbolicPose.values(pose, nlp.N + 1)
-             for name, pose in request.mission.frame_poses().items()}
+    poses = pose_values(request.mission)
     result = nlp.solve(request, poses)
     result.build_time = nlp.build_time if built else time.perf_counter() - started \
         - result.solve_time

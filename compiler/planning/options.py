@@ -45,6 +45,9 @@ class PlannerOptions:
     tol: float = 1e-8  # IPOPT's convergence tolerance of the exact method's NLP
     # `tol` of a re-plan's NLP: its verification decides, not the optimum's last digits
     replan_tol: float = 1e-5
+    # [s] a re-plan after a frame's yaw + translation first solves only this window after
+    # the prefix, the carried plan held after it (0: always the whole horizon)
+    replan_window: float = 3.0
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -132,7 +132,8 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
                started: float, guess_elsewhere: bool = False, prefix: Prefix | None = None,
                guesses: Callable[[], Guess] | None = None,
                choices: tuple[AtomChoice, ...] | None = None,
-               rounds: int | None = None, accept_verified: bool = False) -> Plan:
+               rounds: int | None = None, accept_verified: bool = False,
+               held_from: int | None = None) -> Plan:
     """The NLP rounds of one plan from ``guess``, verified against ``mission``'s poses.
 
     ``prefix``: samples 0..j fixed (already flown). ``guesses``: a fresh warm start (the
@@ -143,6 +144,7 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
     ``accept_verified``: a trajectory whose verification reaches kappa is a success even
     when IPOPT stopped before converging (at its iteration or wall-clock cap): a re-plan's,
     whose promise is the verified robustness, not the optimum.
+    ``held_from``: samples from this one on held at the warm start's (a windowed re-plan).
     """
     flown = None if prefix is None else prefix.states
     states, inputs = guess.states, guess.inputs
@@ -151,7 +153,7 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
         states, model.zero_inputs() if inputs is None else inputs)
     guess_rho = float(mission_robustness(mission, guess_table))
     request = SolveRequest(mission, method, w, kappa, smoothing, states, inputs,
-                           options=settings, prefix=prefix)
+                           options=settings, prefix=prefix, held_from=held_from)
     floor = -math.inf if method == "exact" else kappa
     best = None
     iterations = solves = 0

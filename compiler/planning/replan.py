@@ -5,7 +5,7 @@ solved again and again, warm (docs/planner.md, "Re-planning")."""
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 from typing import Any
 
@@ -14,9 +14,14 @@ import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.language.errors import PlanningError
-from stlmission.compiler.planning.carried import BLEND_S, carried_states, moved_frame
-from stlmission.compiler.planning.choices import Guess
-from stlmission.compiler.planning.exact_nlp import exact_nlp
+from stlmission.compiler.planning.carried import (
+    BLEND_S,
+    carried_states,
+    moved_frame,
+    turns_about_z,
+)
+from stlmission.compiler.planning.choices import Guess, atom_choices
+from stlmission.compiler.planning.exact_nlp import exact_nlp, pose_values
 from stlmission.compiler.planning.multirotor_model import MultirotorModel
 from stlmission.compiler.planning.multirotor_trajectory import table_states
 from stlmission.compiler.planning.options import PlannerOptions
@@ -89,7 +94,8 @@ class MissionProblem:
         model = MultirotorModel(mission, self.options)
         flown = None if prefix is None else prefix.states
         warm = warm if warm is not None else self.last
-        choices = None
+        choices = window = None
+        bound = reachable_bound(mission, model, prefix)
         if warm is None:
             guess, fresh = model.guess(flown), None
         else:
@@ -99,22 +105,45 @@ class MissionProblem:
             source = "previous plan"
             moved = moved_frame(self.warm_poses(warm), mission.poses)
             if moved is not None:
+                j = 0 if prefix is None else prefix.steps
+                junction = model.x0 if prefix is None else prefix.states[:, j]
+                if bound >= kappa:
+                    window = self.windowed(mission, model, moved, states, inputs, junction,
+                                           prefix, kappa, w, started)
+                    if window is not None and window.success:
+                        self.last = window
+                        return window
                 # the regions in the moved frame see the old plan as before; the choices
                 # are read again on it (the old plan's miss the samples the new poses make
                 # critical: kept, the first solve verified short on 4 of 4 seeded moves)
-                j = 0 if prefix is None else prefix.steps
-                junction = model.x0 if prefix is None else prefix.states[:, j]
                 states = carried_states(states, *moved, j, round(BLEND_S / mission.step),
                                         junction)
                 source, choices = "previous plan, carried with the moved frame", None
             guess = Guess(states, source, inputs=inputs)
             fresh = lambda: model.guess(flown)  # noqa: E731
-        bound = reachable_bound(mission, model, prefix)
+        plan = self.full(mission, model, guess, prefix, kappa, w, bound, started, fresh,
+                         choices)
+        if window is not None:
+            plan = replace(plan, iterations=plan.iterations + window.iterations,
+                           solves=plan.solves + window.solves,
+                           solve_time=plan.solve_time + window.solve_time,
+                           message=f"{plan.message}; the windowed re-plan before it: "
+                                   f"{window.message}")
+        if plan.success:
+            self.last = plan
+        return plan
+
+    def full(self, mission: CompiledMission, model: MultirotorModel, guess: Guess,
+             prefix: Prefix | None, kappa: float, w: float, bound: float, started: float,
+             fresh: Callable[[], Guess] | None, choices: tuple | None) -> Plan:
+        """The whole horizon after the prefix solved from ``guess`` (``fresh``: the MILP's
+        warm start, tried when the rounds from ``guess`` fall short; ``bound``:
+        `reachable_bound`)."""
         rounds = None
         solver = model
         if bound < kappa:  # nothing can reach kappa: the warm start, verified, says where
             rounds, fresh, solver = 1, None, Unsolved(model)
-        plan = solve_plan(mission, solver, "exact", w, kappa, spec.smoothing,
+        plan = solve_plan(mission, solver, "exact", w, kappa, mission.plan.smoothing,
                           with_prefix(guess, prefix), self.options, started,
                           prefix=prefix, guesses=fresh, choices=choices, rounds=rounds,
                           accept_verified=True)
@@ -122,9 +151,36 @@ class MissionProblem:
             plan = replace(plan, message=f"{plan.message}; the start and the flown prefix "
                                          f"bound the robustness by {bound:.4f} < kappa "
                                          f"{kappa:g} in these poses")
-        if plan.success:
-            self.last = plan
         return plan
+
+    def windowed(self, mission: CompiledMission, model: MultirotorModel,
+                 moved: tuple[FramePose, FramePose], states: np.ndarray,
+                 inputs: np.ndarray, junction: np.ndarray, prefix: Prefix | None,
+                 kappa: float, w: float, started: float) -> Plan | None:
+        """The re-plan that solves only the window of `replan_window` seconds after the
+        prefix, the old plan carried with the moved frame held after it (docs/planner.md,
+        "Re-planning"); None when it does not apply (no window, a move that tilts, a tail
+        too short or one whose margins the choices select fall below kappa)."""
+        steps = round(self.options.replan_window / mission.step)
+        j = 0 if prefix is None else prefix.steps
+        held = j + steps + 1
+        if steps <= 0 or held > mission.steps or not turns_about_z(*moved):
+            return None
+        # after the blend the carried plan is the old one moved rigidly: dynamically
+        # feasible with the old inputs, so only the window has to join it
+        carried = carried_states(states, *moved, j, steps, junction)
+        guess = with_prefix(Guess(carried, f"previous plan, carried with the moved frame, "
+                                           f"held after {held * mission.step:g} s",
+                                  inputs=inputs), prefix)
+        table = model.table(guess.states, guess.inputs)
+        choices = tuple(atom_choices(mission, guess.states, table, model.choice_signals(
+            guess.states, guess.inputs)))
+        nlp, _ = exact_nlp(mission, self.options)
+        if nlp.held_margin(guess.states, pose_values(mission), choices, held) < kappa:
+            return None
+        return solve_plan(mission, model, "exact", w, kappa, mission.plan.smoothing, guess,
+                          self.options, started, prefix=prefix, choices=choices,
+                          accept_verified=True, held_from=held)
 
     def warm_poses(self, warm: Plan | pd.DataFrame) -> dict[str, FramePose]:
         """The frame poses a warm start was planned for: a plan's own; for a table, the

@@ -30,6 +30,9 @@ class SolveRequest:
     choices: tuple[AtomChoice, ...] = ()
     options: PlannerOptions = field(default_factory=PlannerOptions)
     prefix: Prefix | None = None  # samples 0..j fixed (None: only x_0, the mission's start)
+    # samples held_from..N and inputs held_from..N-1 held at the warm start's (a windowed
+    # re-plan's carried tail); None: all free after the prefix
+    held_from: int | None = None
 
     def warm(self, states: np.ndarray, inputs: np.ndarray | None,
              choices: tuple[AtomChoice, ...], kappa: float) -> SolveRequest:

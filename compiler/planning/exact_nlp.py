@@ -13,14 +13,13 @@ from dataclasses import replace
 import casadi
 import numpy as np
 
-from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.planning.candidate_margins import margin_rows, row_times
 from stlmission.compiler.planning.candidates import (
-    AtomCandidates,
     atom_candidates,
     selectors,
 )
-from stlmission.compiler.planning.choices import AtomChoice, atoms_of
+from stlmission.compiler.planning.choices import AtomChoice
 from stlmission.compiler.planning.multirotor_trajectory import (
     final_rest,
     hover_stage_energy,
@@ -32,8 +31,6 @@ from stlmission.compiler.planning.request import SolveRequest, SolveResult
 from stlmission.compiler.semantics.casadi_margins import (
     POSE_ROWS,
     SymbolicPose,
-    predicate_components,
-    state_signals,
 )
 
 CACHE_SIZE = 8  # built NLPs (mission structures) kept per process
@@ -73,12 +70,11 @@ class ExactNlp:
                               - X[:, 1:])
         final = final_rest(vehicle, X[:, N], U[:, N - 1])
         self.final_count = int(final.shape[0])
-        self.candidates, pick, margins = self._margins(mission, X, poses)
+        self.candidates, pick, margins = margin_rows(
+            mission, self.frame_names, X, poses,
+            lambda counts: atom_candidates(mission.formula, N + 1, counts))
         self.margin_count = int(margins.shape[0])
-        # the sample each margin row reads (rows in the order of `candidates.selectors`)
-        self.row_times = np.concatenate([
-            c.times if c.negated else np.repeat(c.times, c.components)
-            for c in self.candidates]) if self.candidates else np.zeros(0, int)
+        self.row_times = row_times(self.candidates)
         active = casadi.MX.sym("active", self.margin_count)
         energy = trajectory_energy(X, U, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
         regular = options.input_regularisation * casadi.sumsqr(U) / N
@@ -103,51 +99,12 @@ class ExactNlp:
         return casadi.nlpsol("exact_planner", "ipopt", self.nlp, {
             "print_time": False, "ipopt": ipopt_options("exact", self.options)})
 
-    def _margins(self, mission: CompiledMission, X: casadi.MX, poses: dict[str, casadi.MX]
-                 ) -> tuple[tuple[AtomCandidates, ...], casadi.MX, casadi.MX]:
-        """(the candidate atoms, the component selector parameters, the margin of every
-        candidate row): each atom's rows as one one-sample function of (state, poses[,
-        component selector]) mapped over its candidate times; a negated predicate's row is
-        the selected component's -margin."""
-        x = casadi.SX.sym("x", self.nx)
-        pose_symbols = [casadi.SX.sym(f"pose_{name}", POSE_ROWS) for name in self.frame_names]
-        signals = state_signals(x, mission.rotor_count, mission.force_coefficient,
-                                mission.vehicle.layout)
-        frames = {name: SymbolicPose(symbol)
-                  for name, symbol in zip(self.frame_names, pose_symbols, strict=True)}
-        components = {}
-        for atom in atoms_of(mission.formula):
-            pred = atom.arg if isinstance(atom, ir.Not) else atom
-            components[atom] = casadi.vertcat(*predicate_components(
-                pred, signals, mission.regions, frames, 1))
-        candidates = atom_candidates(mission.formula, self.N + 1,
-                                     {a: int(rows.shape[0]) for a, rows in components.items()})
-        pick_count = sum(c.times.size * c.components for c in candidates if c.negated)
-        pick = casadi.MX.sym("pick", pick_count)
-        blocks, offset = [], 0
-        for cand in candidates:
-            rows, times = components[cand.atom], cand.times.tolist()
-            inputs = [X[:, times], *(poses[name][:, times] for name in self.frame_names)]
-            if cand.negated:  # the selected component's -margin, one row per time
-                chosen = casadi.SX.sym("chosen", cand.components)
-                column = casadi.Function("atom_row", [x, *pose_symbols, chosen],
-                                         [-casadi.dot(chosen, rows)])
-                size = cand.times.size * cand.components
-                inputs.append(casadi.reshape(pick[offset: offset + size], cand.components,
-                                             cand.times.size))
-                offset += size
-            else:
-                column = casadi.Function("atom_rows", [x, *pose_symbols], [rows])
-            blocks.append(casadi.vec(column.map(len(times))(*inputs)))
-        margins = casadi.vertcat(*blocks) if blocks else casadi.MX(0, 1)
-        return candidates, pick, margins
-
     def held_margin(self, states: np.ndarray, pose_values: dict[str, casadi.DM],
-                    choices: tuple[AtomChoice, ...], start: int) -> float:
-        """The least margin the ``choices`` select at samples ``start``..N of ``states``
-        (inf for none): what a solve holding that tail can reach at most."""
+                    choices: tuple[AtomChoice, ...], free: range) -> float:
+        """The least margin the ``choices`` select on the samples of ``states`` outside
+        ``free`` (inf for none): what a solve holding those samples can reach at most."""
         active, pick = selectors(self.candidates, choices)
-        held = (active > 0) & (self.row_times >= start)
+        held = (active > 0) & ((self.row_times < free.start) | (self.row_times >= free.stop))
         if not held.any():
             return float("inf")
         poses = [pose_values[name] for name in self.frame_names]
@@ -166,10 +123,6 @@ class ExactNlp:
         active, pick = selectors(self.candidates, request.choices)
         states = request.states
         inputs = np.zeros((nu, N)) if request.inputs is None else request.inputs
-        final = np.zeros(self.final_count)
-        if request.held_from is not None:
-            hold_tail((lbx, ubx, lbu, ubu, lbd, ubd), states, inputs, request.held_from)
-            final = np.full(self.final_count, np.inf)  # its states and inputs are held
         numeric = np.array(self.margin_values(states, *poses, pick)).ravel()[active > 0]
         t_init = max(float(numeric.min()) if numeric.size else request.kappa, request.kappa)
         weight = max(request.energy_weight, options.tie_break_weight)
@@ -181,9 +134,9 @@ class ExactNlp:
                               active, pick]),
             lbx=np.concatenate([lbx.ravel(order="F"), lbu.ravel(order="F"), [request.kappa]]),
             ubx=np.concatenate([ubx.ravel(order="F"), ubu.ravel(order="F"), [np.inf]]),
-            lbg=np.concatenate([lbd.ravel(order="F"), -final,
+            lbg=np.concatenate([lbd.ravel(order="F"), np.zeros(self.final_count),
                                 np.where(active > 0, 0.0, -np.inf)]),
-            ubg=np.concatenate([ubd.ravel(order="F"), final,
+            ubg=np.concatenate([ubd.ravel(order="F"), np.zeros(self.final_count),
                                 np.full(self.margin_count, np.inf)]))
         solve_time = time.perf_counter() - started
         stats = solver.stats()
@@ -193,19 +146,6 @@ class ExactNlp:
         return SolveResult(states, inputs, str(stats.get("return_status")),
                            bool(stats.get("success")), int(stats.get("iter_count", 0)),
                            0.0, solve_time, float(sol[-1]))
-
-
-def hold_tail(bounds: tuple[np.ndarray, ...], states: np.ndarray, inputs: np.ndarray,
-              start: int) -> None:
-    """Hold samples ``start``..N of ``states`` and inputs ``start``..N-1 of ``inputs`` in
-    the bounds (lbx, ubx, lbu, ubu, lbd, ubd) of `transcribe.variable_bounds`, in place:
-    fixed variables (IPOPT takes them out of its KKT system), and the dynamics rows wholly
-    inside the held tail free (constants; the verification re-simulates the inputs). Row
-    start - 1, joining the free samples to the tail, stays."""
-    lbx, ubx, lbu, ubu, lbd, ubd = bounds
-    lbx[:, start:] = ubx[:, start:] = states[:, start:]
-    lbu[:, start:] = ubu[:, start:] = inputs[:, start:]
-    lbd[:, start:], ubd[:, start:] = -np.inf, np.inf
 
 
 _BUILT: OrderedDict[tuple, ExactNlp] = OrderedDict()
@@ -239,11 +179,36 @@ def pose_values(mission: CompiledMission) -> dict[str, casadi.DM]:
 
 
 def solve(request: SolveRequest) -> SolveResult:
-    """Solve an exact request on the built NLP of its structure."""
+    """Solve an exact request on the built NLP of its structure; a request that holds
+    samples after a window (`SolveRequest.held_from`) on the window's NLP."""
     started = time.perf_counter()
     nlp, built = exact_nlp(request.mission, request.options)
     poses = pose_values(request.mission)
+    if request.held_from is not None:
+        return solve_window(request, nlp, poses, started)
     result = nlp.solve(request, poses)
     result.build_time = nlp.build_time if built else time.perf_counter() - started \
+        - result.solve_time
+    return result
+
+
+def solve_window(request: SolveRequest, nlp: ExactNlp, poses: dict[str, casadi.DM],
+                 started: float) -> SolveResult:
+    """Solve only the window between the prefix and ``request.held_from`` (`window_nlp`);
+    a held tail whose margins fall below the floor is not solved (status
+    "Held_Margin_Below_Floor": nothing in the window can lift them)."""
+    from stlmission.compiler.planning.window_nlp import window_nlp
+
+    j = 0 if request.prefix is None else request.prefix.steps
+    free = range(j + 1, request.held_from)
+    held = nlp.held_margin(request.states, poses, request.choices, free)
+    if held < request.kappa:
+        inputs = np.zeros((nlp.nu, nlp.N)) if request.inputs is None else request.inputs
+        return SolveResult(request.states, inputs, "Held_Margin_Below_Floor", False, 0,
+                           0.0, 0.0, held)
+    window, built = window_nlp(request.mission, request.options, len(free),
+                               structure_key(request.mission, request.options))
+    result = window.solve(request, poses, held)
+    result.build_time = window.build_time if built else time.perf_counter() - started \
         - result.solve_time
     return result

@@ -151,7 +151,7 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
     # the table of the trajectory the next solve starts from (the choices are read on it)
     table = guess_table = model.table(
         states, model.zero_inputs() if inputs is None else inputs)
-    guess_rho = float(mission_robustness(mission, guess_table))
+    guess_rho = None  # the warm start's exact robustness, evaluated when a round needs it
     request = SolveRequest(mission, method, w, kappa, smoothing, states, inputs,
                            options=settings, prefix=prefix, held_from=held_from)
     floor = -math.inf if method == "exact" else kappa
@@ -189,9 +189,12 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
             states, inputs = guess.states, guess.inputs
             table = guess_table = model.table(
                 states, model.zero_inputs() if inputs is None else inputs)
-            guess_rho = float(mission_robustness(mission, guess_table))
+            guess_rho = None
             rounds += 1
-        elif guess_rho > best[1][0]:
+            continue
+        if guess_rho is None:
+            guess_rho = float(mission_robustness(mission, guess_table))
+        if guess_rho > best[1][0]:
             states, inputs, table = guess.states, guess.inputs, guess_table
         else:  # the verification's table is that of (simulated states, solved inputs)
             states, inputs, table = best[1][2], best[0].inputs, best[1][3]

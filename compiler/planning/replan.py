@@ -21,7 +21,7 @@ from stlmission.compiler.planning.carried import (
     turns_about_z,
 )
 from stlmission.compiler.planning.choices import Guess, atom_choices
-from stlmission.compiler.planning.exact_nlp import exact_nlp, pose_values
+from stlmission.compiler.planning.exact_nlp import exact_nlp, pose_values, structure_key
 from stlmission.compiler.planning.multirotor_model import MultirotorModel
 from stlmission.compiler.planning.multirotor_trajectory import table_states
 from stlmission.compiler.planning.options import PlannerOptions
@@ -33,6 +33,7 @@ from stlmission.compiler.planning.planner import (
 )
 from stlmission.compiler.planning.prefix import Prefix
 from stlmission.compiler.planning.request import SolveRequest, SolveResult
+from stlmission.compiler.planning.window_nlp import window_nlp
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.compiler.semantics.signals import PLANNED_KINDS
 from stlmission.compiler.semantics.trajectory import prefix_robustness_bound
@@ -63,8 +64,11 @@ class MissionProblem:
                                 f"{', '.join(mission.vehicle.layout.joints)}): plan it again "
                                 f"from scratch with `plan`")
         self.mission = mission
-        # built now, so that the first re-plan (in flight) does not wait for it
+        # built now, so that the first re-plan (in flight) does not wait for them
         exact_nlp(mission, self.options)
+        steps = round(self.options.replan_window / mission.step)
+        if 0 < steps < mission.steps:
+            window_nlp(mission, self.options, steps, structure_key(mission, self.options))
         self.nx = mission.vehicle.layout.state_size
         self.nu = mission.vehicle.layout.input_size
         self.last: Plan | None = None  # the last verified solution: the next warm start
@@ -176,7 +180,8 @@ class MissionProblem:
         choices = tuple(atom_choices(mission, guess.states, table, model.choice_signals(
             guess.states, guess.inputs)))
         nlp, _ = exact_nlp(mission, self.options)
-        if nlp.held_margin(guess.states, pose_values(mission), choices, held) < kappa:
+        if nlp.held_margin(guess.states, pose_values(mission), choices,
+                           range(j + 1, held)) < kappa:
             return None
         return solve_plan(mission, model, "exact", w, kappa, mission.plan.smoothing, guess,
                           self.options, started, prefix=prefix, choices=choices,

@@ -76,9 +76,12 @@ def test_replan_for_a_moved_worker_keeps_the_prefix_and_moves_the_handover(missi
     assert again.prefix_steps == 20
     assert again.frames["operator"][0] == pytest.approx(0.3)
     assert again.frames["operator"][5] == pytest.approx(np.radians(10.0))
-    assert again.guess == "previous plan, carried with the moved frame"
-    old = mission.robustness(again.trajectory)
-    assert abs(old - again.robustness) > 0.05
+    assert again.guess == "previous plan, carried with the moved frame, held after 5.1 s"
+    # the handover is where the worker now stands: the old one moved with the worker
+    assert again.margins["ho"] >= again.kappa
+    old_end = table_states(mission.compiled, plan.trajectory)[0][0:3, -1]
+    np.testing.assert_allclose(states[0:3, -1], moved.rotation @ old_end + moved.position,
+                               atol=0.05)
 
 
 @pytest.mark.slow
@@ -103,7 +106,7 @@ def test_a_replan_for_a_moved_worker_reproduces_a_plan_from_scratch_for_that_pos
     scratch = plan_mission(mission.compiled.with_poses({"operator": moved}))
     again = mission.replan(plan, frames={"operator": moved})
     assert scratch.success and again.success
-    assert again.guess == "previous plan, carried with the moved frame"
+    assert again.guess == "previous plan, carried with the moved frame, held after 3.1 s"
     assert again.robustness == pytest.approx(scratch.robustness, abs=0.01)
 
 

@@ -99,17 +99,13 @@ class ExactNlp:
         return casadi.nlpsol("exact_planner", "ipopt", self.nlp, {
             "print_time": False, "ipopt": ipopt_options("exact", self.options)})
 
-    def held_margin(self, states: np.ndarray, pose_values: dict[str, casadi.DM],
-                    choices: tuple[AtomChoice, ...], free: range) -> float:
-        """The least margin the ``choices`` select on the samples of ``states`` outside
-        ``free`` (inf for none): what a solve holding those samples can reach at most."""
+    def selected_margins(self, states: np.ndarray, pose_values: dict[str, casadi.DM],
+                         choices: tuple[AtomChoice, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """(the sample, the margin) of every row the ``choices`` select, on ``states``."""
         active, pick = selectors(self.candidates, choices)
-        held = (active > 0) & ((self.row_times < free.start) | (self.row_times >= free.stop))
-        if not held.any():
-            return float("inf")
         poses = [pose_values[name] for name in self.frame_names]
         margins = np.array(self.margin_values(states, *poses, pick)).ravel()
-        return float(margins[held].min())
+        return self.row_times[active > 0], margins[active > 0]
 
     def solve(self, request: SolveRequest, pose_values: dict[str, casadi.DM]) -> SolveResult:
         """Solve with the request's warm start, choices, floor, prefix and energy weight
@@ -201,7 +197,9 @@ def solve_window(request: SolveRequest, nlp: ExactNlp, poses: dict[str, casadi.D
 
     j = 0 if request.prefix is None else request.prefix.steps
     free = range(j + 1, request.held_from)
-    held = nlp.held_margin(request.states, poses, request.choices, free)
+    times, margins = nlp.selected_margins(request.states, poses, request.choices)
+    outside = (times < free.start) | (times >= free.stop)
+    held = float(margins[outside].min()) if outside.any() else float("inf")
     if held < request.kappa:
         inputs = np.zeros((nlp.nu, nlp.N)) if request.inputs is None else request.inputs
         return SolveResult(request.states, inputs, "Held_Margin_Below_Floor", False, 0,

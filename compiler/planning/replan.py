@@ -161,28 +161,29 @@ class MissionProblem:
                  moved: tuple[FramePose, FramePose], states: np.ndarray,
                  inputs: np.ndarray, junction: np.ndarray, prefix: Prefix | None,
                  kappa: float, w: float, started: float) -> Plan | None:
-        """The re-plan that solves only the window of `replan_window` seconds after the
-        prefix, the old plan carried with the moved frame held after it (docs/planner.md,
-        "Re-planning"); None when it does not apply (no window, a move that tilts, a tail
-        too short or one whose margins the choices select fall below kappa)."""
+        """The re-plan that solves only a window after the prefix, the old plan carried
+        with the moved frame held after it (docs/planner.md, "Re-planning"): the window is
+        `replan_window` seconds, or the shortest multiple of it after which the samples
+        the choices select on the carried plan reach kappa. None when none applies (no
+        window, a move that tilts the frame, no such multiple before the horizon)."""
         steps = round(self.options.replan_window / mission.step)
         j = 0 if prefix is None else prefix.steps
-        held = j + steps + 1
-        if steps <= 0 or held > mission.steps or not turns_about_z(*moved):
+        if steps <= 0 or j + steps + 1 > mission.steps or not turns_about_z(*moved):
             return None
         # after the blend the carried plan is the old one moved rigidly: dynamically
         # feasible with the old inputs, so only the window has to join it
-        carried = carried_states(states, *moved, j, steps, junction)
-        guess = with_prefix(Guess(carried, f"previous plan, carried with the moved frame, "
-                                           f"held after {held * mission.step:g} s",
-                                  inputs=inputs), prefix)
-        table = model.table(guess.states, guess.inputs)
-        choices = tuple(atom_choices(mission, guess.states, table, model.choice_signals(
-            guess.states, guess.inputs)))
+        carried = with_prefix(Guess(carried_states(states, *moved, j, steps, junction),
+                                    "", inputs=inputs), prefix)
+        table = model.table(carried.states, carried.inputs)
+        choices = tuple(atom_choices(mission, carried.states, table, model.choice_signals(
+            carried.states, carried.inputs)))
         nlp, _ = exact_nlp(mission, self.options)
-        if nlp.held_margin(guess.states, pose_values(mission), choices,
-                           range(j + 1, held)) < kappa:
+        held = window_end(*nlp.selected_margins(carried.states, pose_values(mission),
+                                                choices), kappa, j, steps, mission.steps)
+        if held is None:
             return None
+        guess = replace(carried, source=f"previous plan, carried with the moved frame, "
+                                        f"held after {held * mission.step:g} s")
         return solve_plan(mission, model, "exact", w, kappa, mission.plan.smoothing, guess,
                           self.options, started, prefix=prefix, choices=choices,
                           accept_verified=True, held_from=held)
@@ -225,6 +226,20 @@ def reachable_bound(mission: CompiledMission, model: MultirotorModel,
     inputs = np.zeros((model.vehicle.n_rotors, states.shape[1] - 1)) if prefix is None \
         else prefix.input_matrix(model.vehicle.n_rotors)
     return float(prefix_robustness_bound(mission, model.table(states, inputs)))
+
+
+def window_end(times: np.ndarray, margins: np.ndarray, kappa: float, start: int,
+               steps: int, horizon: int) -> int | None:
+    """The first held sample of the shortest window of a multiple of ``steps`` samples
+    after sample ``start`` outside which every selected margin (at ``times``) reaches
+    ``kappa``; None when the flown samples fall short or no window ends before
+    ``horizon``."""
+    short = times[margins < kappa]
+    if (short <= start).any():
+        return None
+    last = int(short.max()) if short.size else start
+    held = start + steps * max(1, -(-(last - start) // steps)) + 1
+    return held if held <= horizon else None
 
 
 def checked_frames(mission: CompiledMission, frames: Mapping[str, FramePose] | None

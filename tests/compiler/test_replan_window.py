@@ -16,7 +16,7 @@ from stlmission.compiler.planning.choices import AtomChoice
 from stlmission.compiler.planning.exact_nlp import exact_nlp, pose_values, structure_key
 from stlmission.compiler.planning.multirotor_trajectory import table_states
 from stlmission.compiler.planning.planner import plan_mission
-from stlmission.compiler.planning.replan import mission_problem
+from stlmission.compiler.planning.replan import mission_problem, window_end
 from stlmission.compiler.planning.window_nlp import window_choices, window_nlp
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.mission import load_mission
@@ -62,6 +62,20 @@ def test_window_choices_keep_the_free_samples_counted_from_the_first():
     np.testing.assert_array_equal(kept.times, [0, 4, 29])
     np.testing.assert_array_equal(kept.component, [2, 3, 4])
     assert window_choices((choice,), 30, 40) == ()
+
+
+@pytest.mark.parametrize(("times", "margins", "held"), [
+    ([10, 30, 60], [0.5, 0.5, 0.5], 51),  # nothing short: the window itself
+    ([10, 40, 60], [0.5, 0.1, 0.5], 51),  # short inside the window
+    ([10, 51, 60], [0.5, 0.1, 0.5], 81),  # short at the first held sample: twice as long
+    ([10, 80, 60], [0.5, 0.1, 0.1], 81),
+    ([10, 81, 60], [0.5, 0.1, 0.5], 111),
+    ([10, 141, 60], [0.5, 0.1, 0.5], None),  # a window ending past the horizon
+    ([20, 40, 60], [0.1, 0.5, 0.5], None),  # short on the flown prefix
+])
+def test_the_window_grows_by_its_length_until_the_held_margins_reach_kappa(
+        times, margins, held):
+    assert window_end(np.array(times), np.array(margins), 0.2, 20, 30, 170) == held
 
 
 def test_a_negative_window_is_a_planning_error(mission):
@@ -127,6 +141,18 @@ def test_a_window_of_zero_replans_the_whole_horizon(mission, plan):
         warm=plan)
     assert again.guess == "previous plan, carried with the moved frame"
     assert again.success
+
+
+def test_a_carried_tail_that_leaves_the_workspace_gets_a_longer_window(mission, plan):
+    # turned by 30 deg, the carried stop leaves the workspace from 5.2 s to 7.9 s: the
+    # 3 s window after 2 s cannot reach kappa, twice as long can
+    turned = _pose(0.0, 0.0, 30.0)
+    again = mission_problem(mission.compiled).solve(
+        frames={"operator": turned}, prefix=_prefix(mission, plan, 20), warm=plan)
+    assert again.guess == "previous plan, carried with the moved frame, held after 8.1 s"
+    assert again.success
+    assert mission.robustness(again.trajectory, frames={"operator": turned}) \
+        >= again.kappa - 1e-6
 
 
 @pytest.mark.slow

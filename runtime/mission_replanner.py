@@ -18,13 +18,12 @@ import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.language.errors import PlanningError
-from stlmission.compiler.planning.carried import BLEND_S, carried_states, moved_frame
-from stlmission.compiler.planning.multirotor_trajectory import table_states, trajectory_table
+from stlmission.compiler.planning.carried import final_poses
 from stlmission.compiler.planning.prefix import Prefix
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.runtime.config import WorkerConfig
 
-__all__ = ["MissionReplan", "MissionReplanner", "carried_warm", "final_poses"]
+__all__ = ["MissionReplan", "MissionReplanner", "final_poses"]
 
 
 @dataclass(frozen=True)
@@ -69,45 +68,16 @@ class MissionReplanner:
         """The mission re-planned for ``frames`` (constant poses, or timed ones of N+1
         samples) from ``prefix`` (j+1, nx) (the flown states at the mission's samples
         0..j-1 and the state predicted at sample j), warm-started from the active plan's
-        table ``warm`` made for ``warm_poses`` (the poses it ends in; default the
-        nominal ones), carried with the frame that moved."""
-        from stlmission.compiler.planning.replan import MissionProblem
-
+        table ``warm`` made for ``warm_poses`` (default the nominal ones), which
+        `MissionProblem.solve` carries with the frame that moved."""
         started, cpu = time.perf_counter(), time.process_time()
         try:
-            mission = self.mission.with_poses(frames)
-            start = Prefix(np.asarray(prefix, dtype=float).T)
-            carried = carried_warm(mission, warm, warm_poses or self.mission.poses,
-                                   final_poses(mission.poses), start)
-            plan = MissionProblem(mission, self.problem.options).solve(prefix=start,
-                                                                       warm=carried)
-        except (PlanningError, KeyError) as error:
+            plan = self.problem.solve(frames=frames,
+                                      prefix=Prefix(np.asarray(prefix, dtype=float).T),
+                                      warm=warm, warm_frames=warm_poses or self.mission.poses)
+        except PlanningError as error:
             return MissionReplan(None, math.nan, False, str(error),
                                  time.perf_counter() - started, time.process_time() - cpu)
         return MissionReplan(plan.trajectory if plan.success else None,
                              float(plan.robustness), bool(plan.success), str(plan.message),
                              time.perf_counter() - started, time.process_time() - cpu)
-
-
-def final_poses(poses: Mapping[str, FramePose]) -> dict[str, FramePose]:
-    """Each frame's last pose (a timed pose's at sample N; an untimed pose as it is)."""
-    return {name: FramePose(np.asarray(pose.position)[-1], np.asarray(pose.rotation)[-1])
-            if pose.timed else pose for name, pose in poses.items()}
-
-
-def carried_warm(mission: CompiledMission, warm: pd.DataFrame,
-                 before: Mapping[str, FramePose], after: Mapping[str, FramePose],
-                 prefix: Prefix) -> pd.DataFrame:
-    """The warm start of a re-plan from ``prefix``: the table ``warm`` carried rigidly from
-    the prefix's last sample on with the one frame that moved from ``before`` to ``after``
-    (`carried.carried_states`, blended in from the prefix's last state), as it is when no
-    frame or more than one moved. `MissionProblem.solve` carries a constant-pose warm
-    start itself; a timed pose is carried here, from its final pose."""
-    moved = moved_frame(before, after)
-    if moved is None:
-        return warm
-    states, inputs = table_states(mission, warm)
-    j = prefix.steps
-    states = carried_states(states, *moved, j, round(BLEND_S / mission.step),
-                            prefix.states[:, j])
-    return trajectory_table(mission, states, inputs)

@@ -15,6 +15,12 @@ MOVE_TOLERANCE = 1e-9  # [m], [-]: a pose this close to the old one has not move
 TILT_TOLERANCE = 1e-6  # [rad]: a change of roll or pitch below this is none
 
 
+def final_poses(poses: Mapping[str, FramePose]) -> dict[str, FramePose]:
+    """Each frame's last pose (a timed pose's at sample N; an untimed pose as it is)."""
+    return {name: FramePose(np.asarray(pose.position)[-1], np.asarray(pose.rotation)[-1])
+            if pose.timed else pose for name, pose in poses.items()}
+
+
 def moved_frame(old: Mapping[str, FramePose], new: Mapping[str, FramePose]
                 ) -> tuple[FramePose, FramePose] | None:
     """(old pose, new pose) of the one frame whose pose changed; None when none or more

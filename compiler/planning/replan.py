@@ -17,6 +17,7 @@ from stlmission.compiler.language.errors import PlanningError
 from stlmission.compiler.planning.carried import (
     BLEND_S,
     carried_states,
+    final_poses,
     moved_frame,
     turns_about_z,
 )
@@ -75,15 +76,19 @@ class MissionProblem:
 
     def solve(self, *, frames: Mapping[str, FramePose] | None = None,
               prefix: Prefix | None = None, kappa: float | None = None,
-              energy_weight: float | None = None, warm: Plan | pd.DataFrame | None = None
-              ) -> Plan:
-        """The whole mission planned for ``frames`` (poses replacing the nominal ones),
-        from ``prefix`` (None: from the mission's start), with ``kappa`` and
-        ``energy_weight`` (None: the plan block's), warm from ``warm`` (a plan, or a
-        trajectory table such as the one being flown; default: the last verified solution;
-        none: the point-mass MILP). The plan's samples 0..j equal the
-        prefix; it is verified by exact robustness against ``frames``; ``success`` is False
-        (with a message) when it does not reach kappa, and True when the verification does
+              energy_weight: float | None = None, warm: Plan | pd.DataFrame | None = None,
+              warm_frames: Mapping[str, FramePose] | None = None) -> Plan:
+        """The whole mission planned for ``frames`` (poses replacing the nominal ones:
+        constant, or timed, one per sample 0..N, as the evaluator takes them: a worker
+        who moved during the flight), from ``prefix`` (None: from the mission's start),
+        with ``kappa`` and ``energy_weight`` (None: the plan block's), warm from ``warm``
+        (a plan, or a trajectory table such as the one being flown; default: the last
+        verified solution; none: the point-mass MILP) made for ``warm_frames`` (default:
+        a plan's own frames; for a table, the last solution's when it is that solution's
+        table, else the nominal poses), carried from the final pose it was made for to
+        the final pose of ``frames``. The plan's samples 0..j equal the prefix; it is
+        verified by exact robustness against ``frames``; ``success`` is False (with a
+        message) when it does not reach kappa, and True when the verification does
         although IPOPT stopped at a cap (the message says so). PlanningError for bad input
         only."""
         started = time.perf_counter()
@@ -91,6 +96,8 @@ class MissionProblem:
         kappa = spec.kappa if kappa is None else float(kappa)
         w = spec.energy_weight if energy_weight is None else float(energy_weight)
         mission = self.mission.with_poses(checked_frames(self.mission, frames))
+        if warm_frames is not None:
+            warm_frames = checked_frames(self.mission, warm_frames)
         if prefix is not None:
             if not isinstance(prefix, Prefix):
                 raise PlanningError("a prefix must be a `Prefix` of states (and inputs)")
@@ -107,7 +114,8 @@ class MissionProblem:
             choices = None if isinstance(warm, pd.DataFrame) else warm.choices or None
             states, inputs = table_states(mission, table)
             source = "previous plan"
-            moved = moved_frame(self.warm_poses(warm), mission.poses)
+            moved = moved_frame(final_poses(warm_frames or self.warm_poses(warm)),
+                                final_poses(mission.poses))
             if moved is not None:
                 j = 0 if prefix is None else prefix.steps
                 junction = model.x0 if prefix is None else prefix.states[:, j]
@@ -244,21 +252,26 @@ def window_end(times: np.ndarray, margins: np.ndarray, kappa: float, start: int,
 
 def checked_frames(mission: CompiledMission, frames: Mapping[str, FramePose] | None
                    ) -> dict[str, FramePose]:
-    """``frames`` as constant float poses; PlanningError (one sentence) for a frame the
-    mission does not have or a pose that is not one finite position and rotation."""
+    """``frames`` as float poses, constant or timed (one per sample 0..N); PlanningError
+    (one sentence) for a frame the mission does not have or a pose that is neither one
+    finite position and rotation nor one per sample."""
     out = {}
+    length = mission.steps + 1
     for name, pose in (frames or {}).items():
         if name not in mission.frames:
             known = ", ".join(mission.frames) or "none"
             raise PlanningError(f"unknown frame '{name}': the mission's frames are {known}")
         position = np.asarray(getattr(pose, "position", None), dtype=float)
         rotation = np.asarray(getattr(pose, "rotation", None), dtype=float)
-        if position.shape != (3,) or rotation.shape != (3, 3):
+        timed = bool(getattr(pose, "timed", False))
+        shapes = ((length, 3), (length, 3, 3)) if timed else ((3,), (3, 3))
+        if (position.shape, rotation.shape) != shapes:
             raise PlanningError(f"frame '{name}' needs a FramePose of position (3,) and "
-                                f"rotation (3, 3)")
+                                f"rotation (3, 3), or one per sample: ({length}, 3) and "
+                                f"({length}, 3, 3)")
         if not (np.isfinite(position).all() and np.isfinite(rotation).all()):
             raise PlanningError(f"frame '{name}' has a pose with non-finite values")
-        out[name] = FramePose(position, rotation)
+        out[name] = FramePose(position, rotation, timed=timed)
     return out
 
 

@@ -168,3 +168,33 @@ def test_windowed_and_full_replans_reproduce_a_plan_from_scratch_for_the_pose(
     assert windowed.guess.endswith("held after 3.1 s")
     assert windowed.robustness == pytest.approx(scratch.robustness, abs=0.01)
     assert full.robustness == pytest.approx(scratch.robustness, abs=0.01)
+
+
+def test_a_timed_pose_is_carried_from_its_final_pose_and_judges_the_prefix_where_it_was(
+        mission, plan):
+    nominal, moved = mission.compiled.poses["operator"], _pose(0.3, 0.0, 10.0)
+    steps = mission.compiled.steps + 1
+    timed = FramePose.moved_at(21, nominal, moved, steps)  # stepped aside at 2.1 s
+    problem = mission_problem(mission.compiled)
+    prefix = _prefix(mission, plan, 20)
+    again = problem.solve(frames={"operator": timed}, prefix=prefix, warm=plan.trajectory,
+                          warm_frames={"operator": nominal})
+    assert again.success
+    assert again.guess == "previous plan, carried with the moved frame, held after 5.1 s"
+    assert again.frames["operator"][0] == pytest.approx(0.3)  # the pose it ends in
+    assert mission.robustness(again.trajectory, frames={"operator": timed}) \
+        == pytest.approx(again.robustness, abs=1e-12)
+    # a timed pose that never moves is the constant pose
+    still = FramePose.moved_at(0, nominal, moved, steps)
+    constant = problem.solve(frames={"operator": moved}, prefix=prefix, warm=plan)
+    repeated = problem.solve(frames={"operator": still}, prefix=prefix, warm=plan)
+    assert repeated.robustness == pytest.approx(constant.robustness, abs=1e-9)
+
+
+def test_a_timed_pose_of_the_wrong_length_is_a_planning_error(mission):
+    moved = _pose(0.3, 0.0, 10.0)
+    short = FramePose.moved_at(2, moved, moved, 5)
+    with pytest.raises(PlanningError, match=r"frame 'operator' needs a FramePose of position "
+                                            r"\(3,\) and rotation \(3, 3\), or one per "
+                                            r"sample: \(171, 3\) and \(171, 3, 3\)"):
+        mission_problem(mission.compiled).solve(frames={"operator": short})

@@ -41,6 +41,10 @@ from stlmission.compiler.semantics.trajectory import prefix_robustness_bound
 
 __all__ = ["MissionProblem", "Prefix", "mission_problem", "replan"]
 
+# window solves of one re-plan at most: a window, then (a verification short of kappa)
+# one as much longer; then the full re-plan
+WINDOW_ATTEMPTS = 2
+
 
 
 class MissionProblem:
@@ -172,29 +176,49 @@ class MissionProblem:
         """The re-plan that solves only a window after the prefix, the old plan carried
         with the moved frame held after it (docs/planner.md, "Re-planning"): the window is
         `replan_window` seconds, or the shortest multiple of it after which the samples
-        the choices select on the carried plan reach kappa. None when none applies (no
-        window, a move that tilts the frame, no such multiple before the horizon)."""
+        the choices select on the carried plan reach kappa, and once more as much longer
+        when that one's verification falls short. None when none applies (no window, a
+        move that tilts the frame, no such multiple before the horizon)."""
         steps = round(self.options.replan_window / mission.step)
         j = 0 if prefix is None else prefix.steps
         if steps <= 0 or j + steps + 1 > mission.steps or not turns_about_z(*moved):
             return None
-        # after the blend the carried plan is the old one moved rigidly: dynamically
-        # feasible with the old inputs, so only the window has to join it
-        carried = with_prefix(Guess(carried_states(states, *moved, j, steps, junction),
-                                    "", inputs=inputs), prefix)
-        table = model.table(carried.states, carried.inputs)
-        choices = tuple(atom_choices(mission, carried.states, table, model.choice_signals(
-            carried.states, carried.inputs)))
+
+        def carried(window: int) -> tuple[Guess, tuple]:
+            # blended over the whole window (a longer window from the old plan's path
+            # took 142 IPOPT iterations in flight where this took 21); after it the old
+            # plan moved rigidly, dynamically feasible with the old inputs
+            guess = with_prefix(Guess(carried_states(states, *moved, j, window, junction),
+                                      "", inputs=inputs), prefix)
+            table = model.table(guess.states, guess.inputs)
+            return guess, tuple(atom_choices(mission, guess.states, table,
+                                             model.choice_signals(guess.states, guess.inputs)))
+
+        guess, choices = carried(steps)
         nlp, _ = exact_nlp(mission, self.options)
-        held = window_end(*nlp.selected_margins(carried.states, pose_values(mission),
+        held = window_end(*nlp.selected_margins(guess.states, pose_values(mission),
                                                 choices), kappa, j, steps, mission.steps)
-        if held is None:
-            return None
-        guess = replace(carried, source=f"previous plan, carried with the moved frame, "
-                                        f"held after {held * mission.step:g} s")
-        return solve_plan(mission, model, "exact", w, kappa, mission.plan.smoothing, guess,
-                          self.options, started, prefix=prefix, choices=choices,
-                          accept_verified=True, held_from=held)
+        plan = None
+        for _ in range(WINDOW_ATTEMPTS):
+            if held is None or held > mission.steps:
+                break
+            if held - j - 1 > steps:
+                guess, choices = carried(held - j - 1)
+            attempt = solve_plan(
+                mission, model, "exact", w, kappa, mission.plan.smoothing,
+                replace(guess, source=f"previous plan, carried with the moved frame, held "
+                                      f"after {held * mission.step:g} s"),
+                self.options, started, prefix=prefix, choices=choices,
+                accept_verified=True, held_from=held)
+            if plan is not None:
+                attempt = replace(attempt, iterations=attempt.iterations + plan.iterations,
+                                  solves=attempt.solves + plan.solves,
+                                  solve_time=attempt.solve_time + plan.solve_time)
+            plan = attempt
+            if plan.success:
+                break
+            held += steps
+        return plan
 
     def warm_poses(self, warm: Plan | pd.DataFrame) -> dict[str, FramePose]:
         """The frame poses a warm start was planned for: a plan's own; for a table, the

@@ -7,13 +7,13 @@ keeps the built NLPs."""
 from __future__ import annotations
 
 import time
-from collections import OrderedDict
 from dataclasses import replace
 
 import casadi
 import numpy as np
 
 from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.planning.built_cache import BuiltCache
 from stlmission.compiler.planning.candidate_margins import margin_rows, row_times
 from stlmission.compiler.planning.candidates import (
     atom_candidates,
@@ -144,7 +144,7 @@ class ExactNlp:
                            0.0, solve_time, float(sol[-1]))
 
 
-_BUILT: OrderedDict[tuple, ExactNlp] = OrderedDict()
+_BUILT: BuiltCache[ExactNlp] = BuiltCache(CACHE_SIZE)
 _BUILDS = [0]  # NLPs built in this process (benchmarks count the rebuilds)
 
 
@@ -156,16 +156,10 @@ def build_count() -> int:
 def exact_nlp(mission: CompiledMission, options: PlannerOptions) -> tuple[ExactNlp, bool]:
     """The process-wide built NLP of this mission's structure, and whether it was built
     now."""
-    key = structure_key(mission, options)
-    nlp = _BUILT.get(key)
-    if nlp is not None:
-        _BUILT.move_to_end(key)
-        return nlp, False
-    if len(_BUILT) >= CACHE_SIZE:
-        _BUILT.popitem(last=False)
-    nlp = _BUILT[key] = ExactNlp(mission, options)
-    _BUILDS[0] += 1
-    return nlp, True
+    nlp, built = _BUILT.get(structure_key(mission, options),
+                            lambda: ExactNlp(mission, options))
+    _BUILDS[0] += built
+    return nlp, built
 
 
 def pose_values(mission: CompiledMission) -> dict[str, casadi.DM]:

@@ -6,13 +6,13 @@ options and window length, wherever the window starts, and solved again and agai
 from __future__ import annotations
 
 import time
-from collections import OrderedDict
 from dataclasses import replace
 
 import casadi
 import numpy as np
 
 from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.planning.built_cache import BuiltCache
 from stlmission.compiler.planning.candidate_margins import margin_rows
 from stlmission.compiler.planning.candidates import AtomCandidates, selectors
 from stlmission.compiler.planning.choices import AtomChoice
@@ -142,19 +142,11 @@ def window_choices(choices: tuple[AtomChoice, ...], start: int, held: int
     return tuple(out)
 
 
-_BUILT: OrderedDict[tuple, WindowNlp] = OrderedDict()
+_BUILT: BuiltCache[WindowNlp] = BuiltCache(CACHE_SIZE)
 
 
 def window_nlp(mission: CompiledMission, options: PlannerOptions, steps: int,
                structure: tuple) -> tuple[WindowNlp, bool]:
     """The process-wide built window NLP of ``steps`` free samples for this mission
     ``structure`` (`exact_nlp.structure_key`), and whether it was built now."""
-    key = (structure, steps)
-    nlp = _BUILT.get(key)
-    if nlp is not None:
-        _BUILT.move_to_end(key)
-        return nlp, False
-    if len(_BUILT) >= CACHE_SIZE:
-        _BUILT.popitem(last=False)
-    nlp = _BUILT[key] = WindowNlp(mission, options, steps)
-    return nlp, True
+    return _BUILT.get((structure, steps), lambda: WindowNlp(mission, options, steps))

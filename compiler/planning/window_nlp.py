@@ -50,9 +50,9 @@ class WindowNlp:
         poses = {name: casadi.MX.sym(f"pose_{name}", POSE_ROWS, steps)
                  for name in self.frame_names}
         F = nlp_dynamics(vehicle, mission.step, options.nlp_substeps, options.compile)
-        parallelism = "thread" if options.threads > 1 else "serial"
-        dynamics = casadi.vec(F.map(steps + 1, parallelism, options.threads)(X[:, :-1], U)
-                              - X[:, 1:])
+        # serial: on the window's 31 steps the threads' hand-offs cost more than they
+        # share (option threads is for the whole horizon's NLP)
+        dynamics = casadi.vec(F.map(steps + 1)(X[:, :-1], U) - X[:, 1:])
         free = X[:, 1: steps + 1]
         S = casadi.MX.sym("S", nx, steps)  # the free samples, for the margins' function
         self.candidates, pick, margins = margin_rows(

@@ -155,6 +155,18 @@ def test_a_carried_tail_that_leaves_the_workspace_gets_a_longer_window(mission, 
         >= again.kappa - 1e-6
 
 
+def test_a_window_too_short_for_the_move_falls_back_to_the_full_replan(mission, plan):
+    # 0.6 m in 0.2 s (and then 0.4 s) is infeasible: the full re-plan verifies
+    aside = _pose(0.6, 0.0, 0.0)
+    again = mission_problem(mission.compiled, {"replan_window": 0.2}).solve(
+        frames={"operator": aside}, prefix=_prefix(mission, plan, 20), warm=plan)
+    assert again.success
+    assert again.guess == "previous plan, carried with the moved frame"
+    assert again.message.startswith("verified; the windowed re-plan before it: ")
+    assert mission.robustness(again.trajectory, frames={"operator": aside}) \
+        >= again.kappa - 1e-6
+
+
 @pytest.mark.slow
 def test_windowed_and_full_replans_reproduce_a_plan_from_scratch_for_the_pose(
         mission, plan):

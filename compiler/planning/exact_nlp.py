@@ -7,20 +7,19 @@ keeps the built NLPs."""
 from __future__ import annotations
 
 import time
-from collections import OrderedDict
 from dataclasses import replace
 
 import casadi
 import numpy as np
 
-from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.planning.built_cache import BuiltCache
+from stlmission.compiler.planning.candidate_margins import margin_rows, row_times
 from stlmission.compiler.planning.candidates import (
-    AtomCandidates,
     atom_candidates,
     selectors,
 )
-from stlmission.compiler.planning.choices import atoms_of
+from stlmission.compiler.planning.choices import AtomChoice
 from stlmission.compiler.planning.multirotor_trajectory import (
     final_rest,
     hover_stage_energy,
@@ -32,8 +31,6 @@ from stlmission.compiler.planning.request import SolveRequest, SolveResult
 from stlmission.compiler.semantics.casadi_margins import (
     POSE_ROWS,
     SymbolicPose,
-    predicate_components,
-    state_signals,
 )
 
 CACHE_SIZE = 8  # built NLPs (mission structures) kept per process
@@ -73,8 +70,11 @@ class ExactNlp:
                               - X[:, 1:])
         final = final_rest(vehicle, X[:, N], U[:, N - 1])
         self.final_count = int(final.shape[0])
-        self.candidates, pick, margins = self._margins(mission, X, poses)
+        self.candidates, pick, margins = margin_rows(
+            mission, self.frame_names, X, poses,
+            lambda counts: atom_candidates(mission.formula, N + 1, counts))
         self.margin_count = int(margins.shape[0])
+        self.row_times = row_times(self.candidates)
         active = casadi.MX.sym("active", self.margin_count)
         energy = trajectory_energy(X, U, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
         regular = options.input_regularisation * casadi.sumsqr(U) / N
@@ -99,44 +99,13 @@ class ExactNlp:
         return casadi.nlpsol("exact_planner", "ipopt", self.nlp, {
             "print_time": False, "ipopt": ipopt_options("exact", self.options)})
 
-    def _margins(self, mission: CompiledMission, X: casadi.MX, poses: dict[str, casadi.MX]
-                 ) -> tuple[tuple[AtomCandidates, ...], casadi.MX, casadi.MX]:
-        """(the candidate atoms, the component selector parameters, the margin of every
-        candidate row): each atom's rows as one one-sample function of (state, poses[,
-        component selector]) mapped over its candidate times; a negated predicate's row is
-        the selected component's -margin."""
-        x = casadi.SX.sym("x", self.nx)
-        pose_symbols = [casadi.SX.sym(f"pose_{name}", POSE_ROWS) for name in self.frame_names]
-        signals = state_signals(x, mission.rotor_count, mission.force_coefficient,
-                                mission.vehicle.layout)
-        frames = {name: SymbolicPose(symbol)
-                  for name, symbol in zip(self.frame_names, pose_symbols, strict=True)}
-        components = {}
-        for atom in atoms_of(mission.formula):
-            pred = atom.arg if isinstance(atom, ir.Not) else atom
-            components[atom] = casadi.vertcat(*predicate_components(
-                pred, signals, mission.regions, frames, 1))
-        candidates = atom_candidates(mission.formula, self.N + 1,
-                                     {a: int(rows.shape[0]) for a, rows in components.items()})
-        pick_count = sum(c.times.size * c.components for c in candidates if c.negated)
-        pick = casadi.MX.sym("pick", pick_count)
-        blocks, offset = [], 0
-        for cand in candidates:
-            rows, times = components[cand.atom], cand.times.tolist()
-            inputs = [X[:, times], *(poses[name][:, times] for name in self.frame_names)]
-            if cand.negated:  # the selected component's -margin, one row per time
-                chosen = casadi.SX.sym("chosen", cand.components)
-                column = casadi.Function("atom_row", [x, *pose_symbols, chosen],
-                                         [-casadi.dot(chosen, rows)])
-                size = cand.times.size * cand.components
-                inputs.append(casadi.reshape(pick[offset: offset + size], cand.components,
-                                             cand.times.size))
-                offset += size
-            else:
-                column = casadi.Function("atom_rows", [x, *pose_symbols], [rows])
-            blocks.append(casadi.vec(column.map(len(times))(*inputs)))
-        margins = casadi.vertcat(*blocks) if blocks else casadi.MX(0, 1)
-        return candidates, pick, margins
+    def selected_margins(self, states: np.ndarray, pose_values: dict[str, casadi.DM],
+                         choices: tuple[AtomChoice, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """(the sample, the margin) of every row the ``choices`` select, on ``states``."""
+        active, pick = selectors(self.candidates, choices)
+        poses = [pose_values[name] for name in self.frame_names]
+        margins = np.array(self.margin_values(states, *poses, pick)).ravel()
+        return self.row_times[active > 0], margins[active > 0]
 
     def solve(self, request: SolveRequest, pose_values: dict[str, casadi.DM]) -> SolveResult:
         """Solve with the request's warm start, choices, floor, prefix and energy weight
@@ -175,7 +144,7 @@ class ExactNlp:
                            0.0, solve_time, float(sol[-1]))
 
 
-_BUILT: OrderedDict[tuple, ExactNlp] = OrderedDict()
+_BUILT: BuiltCache[ExactNlp] = BuiltCache(CACHE_SIZE)
 _BUILDS = [0]  # NLPs built in this process (benchmarks count the rebuilds)
 
 
@@ -187,25 +156,51 @@ def build_count() -> int:
 def exact_nlp(mission: CompiledMission, options: PlannerOptions) -> tuple[ExactNlp, bool]:
     """The process-wide built NLP of this mission's structure, and whether it was built
     now."""
-    key = structure_key(mission, options)
-    nlp = _BUILT.get(key)
-    if nlp is not None:
-        _BUILT.move_to_end(key)
-        return nlp, False
-    if len(_BUILT) >= CACHE_SIZE:
-        _BUILT.popitem(last=False)
-    nlp = _BUILT[key] = ExactNlp(mission, options)
-    _BUILDS[0] += 1
-    return nlp, True
+    nlp, built = _BUILT.get(structure_key(mission, options),
+                            lambda: ExactNlp(mission, options))
+    _BUILDS[0] += built
+    return nlp, built
+
+
+def pose_values(mission: CompiledMission) -> dict[str, casadi.DM]:
+    """The NLP's pose parameters (name -> 12 x (N+1) rows) of the mission's frames."""
+    return {name: SymbolicPose.values(pose, mission.steps + 1)
+            for name, pose in mission.frame_poses().items()}
 
 
 def solve(request: SolveRequest) -> SolveResult:
-    """Solve an exact request on the built NLP of its structure."""
+    """Solve an exact request on the built NLP of its structure; a request that holds
+    samples after a window (`SolveRequest.held_from`) on the window's NLP."""
     started = time.perf_counter()
     nlp, built = exact_nlp(request.mission, request.options)
-    poses = {name: SymbolicPose.values(pose, nlp.N + 1)
-             for name, pose in request.mission.frame_poses().items()}
+    poses = pose_values(request.mission)
+    if request.held_from is not None:
+        return solve_window(request, nlp, poses, started)
     result = nlp.solve(request, poses)
     result.build_time = nlp.build_time if built else time.perf_counter() - started \
+        - result.solve_time
+    return result
+
+
+def solve_window(request: SolveRequest, nlp: ExactNlp, poses: dict[str, casadi.DM],
+                 started: float) -> SolveResult:
+    """Solve only the window between the prefix and ``request.held_from`` (`window_nlp`);
+    a held tail whose margins fall below the floor is not solved (status
+    "Held_Margin_Below_Floor": nothing in the window can lift them)."""
+    from stlmission.compiler.planning.window_nlp import window_nlp
+
+    j = 0 if request.prefix is None else request.prefix.steps
+    free = range(j + 1, request.held_from)
+    times, margins = nlp.selected_margins(request.states, poses, request.choices)
+    outside = (times < free.start) | (times >= free.stop)
+    held = float(margins[outside].min()) if outside.any() else float("inf")
+    if held < request.kappa:
+        inputs = np.zeros((nlp.nu, nlp.N)) if request.inputs is None else request.inputs
+        return SolveResult(request.states, inputs, "Held_Margin_Below_Floor", False, 0,
+                           0.0, 0.0, held)
+    window, built = window_nlp(request.mission, request.options, len(free),
+                               structure_key(request.mission, request.options))
+    result = window.solve(request, poses, held)
+    result.build_time = window.build_time if built else time.perf_counter() - started \
         - result.solve_time
     return result

@@ -5,7 +5,7 @@ exact clock (docs/planner.md, "Warm start"). `stlmission plan` runs it in a fork
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from types import MappingProxyType
 
 import numpy as np
@@ -17,17 +17,25 @@ from stlmission.compiler.planning.choices import Guess
 from stlmission.compiler.planning.milp_encoding import (
     MARGIN_CAP,
     POSITION_BOUND,
+    FrameOffset,
     MilpEncoder,
     flat,
     silent_model,
 )
 from stlmission.compiler.planning.options import PlannerOptions, planner_options
 from stlmission.compiler.semantics.geometry import FramePose
-from stlmission.compiler.walk import map_children, subformulas
+from stlmission.compiler.walk import (
+    expressions,
+    map_children,
+    predicate_expressions,
+    predicates,
+    subformulas,
+)
 
 ACCELERATION_FRACTION = 0.1  # share of the vertical thrust margin the MILP may use [-]
 VELOCITY_CAP = 1.0  # [m/s] per axis in the MILP
 ACCELERATION_PENALTY = 1e-3  # weight of mean |a| [s^2/m] in the MILP objective
+OFFSET_PENALTY = 1e-3  # weight of an arm frame's mean |offset change| per step [1/m]
 YAW_SPEED = 0.02  # [m/s] below this the warm start holds its yaw
 MIN_COARSE_STEPS = 15  # the MILP's clock is coarsened while it keeps this many steps
 DEFAULTS = PlannerOptions()
@@ -61,17 +69,54 @@ def checked_prefix(prefix: Prefix | None, x0: np.ndarray, samples: int) -> Prefi
     return positions, velocities
 
 
+@dataclass(frozen=True)
+class PointMassPath:
+    """The point-mass MILP's solution: positions [m], velocities [m/s] (3, L) each (None
+    without a solution), the world positions [m] (3, L) it planned for each arm frame the
+    formula reads (the position plus a bounded offset), HiGHS's status, the time [s] and
+    the common margin r."""
+
+    positions: np.ndarray | None
+    velocities: np.ndarray | None
+    frame_points: dict[str, np.ndarray]
+    status: str
+    time: float
+    margin: float
+
+
 def milp_point_mass_guess(mission: CompiledMission, vehicle, x0: np.ndarray,
                           time_limit: float = DEFAULTS.milp_time_limit,
                           big_m: str = DEFAULTS.milp_big_m,
                           prefix: Prefix | None = None) -> Guess:
-    """Warm start from the point-mass MILP (docs/planner.md) on ``mission``'s own clock;
-    hover if it fails. ``prefix`` = (positions [m], velocities [m/s]), each (3, j+1): samples
-    0..j are fixed there (the past of a re-plan) and the point mass moves from sample j on,
-    so its margin r is the best the model reaches given that past. Default: p_0 at the start
-    (``x0``), v_0 = 0."""
-    from stlmission.compiler.vehicles.dynamics import hover_state
+    """Warm start from the point-mass MILP (`point_mass_path`) on ``mission``'s own clock;
+    hover if it fails."""
+    path = point_mass_path(mission, vehicle, x0, time_limit, big_m, prefix)
+    if path.positions is None:
+        positions, velocities = checked_prefix(prefix, x0, mission.steps + 1)
+        states = _with_prefix(np.column_stack([x0] * (mission.steps + 1)), positions,
+                              velocities)
+        return Guess(states, "hover (MILP found no solution)", path.status, path.time,
+                     float("nan"))
+    states, inputs = _guess_states(vehicle, x0, path.positions, path.velocities,
+                                   path.frame_points, mission.step)
+    return Guess(states, "point-mass MILP", path.status, path.time, path.margin,
+                 inputs=inputs)
 
+
+def point_mass_path(mission: CompiledMission, vehicle, x0: np.ndarray,
+                    time_limit: float = DEFAULTS.milp_time_limit,
+                    big_m: str = DEFAULTS.milp_big_m,
+                    prefix: Prefix | None = None) -> PointMassPath:
+    """The point-mass MILP (docs/planner.md) on ``mission``'s own clock. ``prefix`` =
+    (positions [m], velocities [m/s]), each (3, j+1): samples 0..j are fixed there (the
+    past of a re-plan) and the point mass moves from sample j on, so its margin r is the
+    best the model reaches given that past. Default: p_0 at the start (``x0``), v_0 = 0.
+
+    A frame on an articulated vehicle's arm that the formula reads is the position plus
+    an offset per sample within `arm_reach.reach_polytope` (an outer bound of the arm's
+    reach, a level root at any yaw), the start's own at sample 0; the objective's
+    `OFFSET_PENALTY` on its changes keeps the arm still unless the formula needs it to
+    move."""
     started = time.perf_counter()
     a_max = ACCELERATION_FRACTION * thrust_acceleration_margin(vehicle)
     L, h = mission.steps + 1, mission.step
@@ -92,26 +137,92 @@ def milp_point_mass_guess(mission: CompiledMission, vehicle, x0: np.ndarray,
     v = model.addVariables(3, L, lb=flat(v_lo), ub=flat(v_hi))
     a = model.addVariables(3, L - 1, lb=flat(-a_hi), ub=flat(a_hi))
     effort = model.addVariables(3, L - 1, lb=0.0, ub=flat(a_hi))  # >= |a|
-    encoder = MilpEncoder(model, mission, p, v, MARGIN_CAP, big_m=big_m)
+    offsets = frame_offsets(model, mission, vehicle, x0)
+    encoder = MilpEncoder(model, mission, p, v, MARGIN_CAP, big_m=big_m,
+                          frame_offsets=offsets)
     if j < L - 1:
         encoder.add(p[:, j + 1:] == p[:, j:-1] + h * v[:, j:-1] + h**2 / 2 * a[:, j:])
         encoder.add(v[:, j + 1:] == v[:, j:-1] + h * a[:, j:])
         encoder.add(effort >= a)
         encoder.add(effort >= -a)
-    status = encoder.solve(ACCELERATION_PENALTY / max(L - 1, 1) * effort.sum(), time_limit,
-                           gap=0.02)
+    penalty = ACCELERATION_PENALTY / max(L - 1, 1) * effort.sum()
+    for offset in offsets.values():
+        change = model.addVariables(3, L - 1, lb=0.0)  # >= |d_k+1 - d_k|
+        encoder.add(change >= offset.variables[:, 1:] - offset.variables[:, :-1])
+        encoder.add(change >= offset.variables[:, :-1] - offset.variables[:, 1:])
+        penalty = penalty + OFFSET_PENALTY / max(L - 1, 1) * change.sum()
+    status = encoder.solve(penalty, time_limit, gap=0.02)
     elapsed = time.perf_counter() - started
     if encoder.solution is None:
-        states = _with_prefix(np.column_stack([x0] * L), positions, velocities)
-        return Guess(states, "hover (MILP found no solution)", status, elapsed, float("nan"))
+        return PointMassPath(None, None, {}, status, elapsed, float("nan"))
     p, v = encoder.value(p), encoder.value(v)
     # the fixed samples exactly as given (HiGHS's values there are its bounds anyway)
     p[:, : j + 1], v[:, : j + 1] = positions, velocities
-    states = np.column_stack([hover_state(vehicle, p[:, k], 0.0) for k in range(L)])
+    points = {name: p + encoder.value(offset.variables) for name, offset in offsets.items()}
+    return PointMassPath(p, v, points, status, elapsed, encoder.value(encoder.r))
+
+
+def read_arm_points(mission: CompiledMission) -> dict[str, ir.ArmPoint]:
+    """The frames on an arm whose position the mission's formula reads, by name."""
+    return {e.frame.name: e.frame for pred in predicates(mission.formula)
+            for root in predicate_expressions(pred) for e in expressions(root)
+            if isinstance(e, ir.SignalRef) and e.name == "position"
+            and isinstance(e.frame, ir.ArmPoint)}
+
+
+def frame_offsets(model, mission: CompiledMission, vehicle, x0: np.ndarray
+                  ) -> dict[str, FrameOffset]:
+    """An offset variable (3, L) per arm frame the formula reads (`read_arm_points`),
+    within the arm's `reach_box` and `reach_polytope`, fixed at sample 0 to the start's
+    offset."""
+    points = read_arm_points(mission)
+    if not points:
+        return {}
+    from stlmission.compiler.vehicles.arm_reach import (
+        arm_offsets,
+        chain_limits,
+        reach_box,
+        reach_polytope,
+    )
+
+    layout = vehicle.layout
+    L = mission.steps + 1
+    angles = dict(zip(layout.joints, x0[layout.joint_angles], strict=True))
+    out = {}
+    for name, point in points.items():
+        lower, upper = reach_box(point, chain_limits(vehicle))
+        start = arm_offsets(point, angles, x0[layout.euler])[:, 0]
+        lo, hi = np.repeat(lower[:, None], L, axis=1), np.repeat(upper[:, None], L, axis=1)
+        lo[:, 0] = hi[:, 0] = start
+        variables = model.addVariables(3, L, lb=flat(lo), ub=flat(hi))
+        normals, bounds = reach_polytope(point, chain_limits(vehicle))
+        for normal, bound in zip(normals, bounds, strict=True):
+            # zero coefficients dropped: HiGHS rejects a row that lists them
+            row = sum(float(c) * variables[i, 1:] for i, c in enumerate(normal)
+                      if abs(c) > 1e-12)
+            model.addConstrs(*(row <= float(bound)))
+        out[name] = FrameOffset(variables, np.minimum(lower, start), np.maximum(upper, start))
+    return out
+
+
+def _guess_states(vehicle, x0: np.ndarray, p: np.ndarray, v: np.ndarray,
+                  frame_points: dict[str, np.ndarray], step: float
+                  ) -> tuple[np.ndarray, np.ndarray | None]:
+    """States (nx, L) hovering along positions ``p`` with velocities ``v``, x_0's roll and
+    pitch, yaw along the course; for an arm whose frames the MILP planned, the joints and
+    inputs of `arm_guess.arm_guess` (inputs None otherwise)."""
+    from stlmission.compiler.vehicles.dynamics import hover_state
+
+    states = np.column_stack([hover_state(vehicle, p[:, k], 0.0) for k in range(p.shape[1])])
     states[3:5, :] = x0[3:5, None]
     states[6:9, :] = v
     states[5, :] = _follow_course(v, float(x0[5]))
-    return Guess(states, "point-mass MILP", status, elapsed, encoder.value(encoder.r))
+    if not frame_points:
+        return states, None
+    from stlmission.compiler.planning.arm_guess import arm_guess
+
+    states[:, 0] = x0
+    return arm_guess(vehicle, states, frame_points, step)
 
 
 def _with_prefix(states: np.ndarray, positions: np.ndarray, velocities: np.ndarray
@@ -208,36 +319,36 @@ def coarse_milp_guess(mission: CompiledMission, vehicle, x0: np.ndarray,
     the prefix's samples after c f are not seen by it. The guess is the prefix exactly on
     0..j, then runs from the prefix's sample j to the coarse samples after it. Its margin
     r is the best the point mass reaches on the coarse clock given the fixed samples."""
-    from stlmission.compiler.vehicles.dynamics import hover_state
-
     N = mission.steps
     positions, velocities = checked_prefix(prefix, x0, N + 1)
     j = positions.shape[1] - 1
     factor = coarse_factor(mission)
+    if factor == 1:
+        return milp_point_mass_guess(mission, vehicle, x0, time_limit, big_m, prefix)
     coarse_prefix = None if prefix is None else (positions[:, ::factor],
                                                  velocities[:, ::factor])
-    coarse = milp_point_mass_guess(coarse_mission(mission, factor), vehicle, x0, time_limit,
-                                   big_m, coarse_prefix)
-    if coarse.source.startswith("hover"):
+    coarse = point_mass_path(coarse_mission(mission, factor), vehicle, x0, time_limit,
+                             big_m, coarse_prefix)
+    if coarse.positions is None:
         states = _with_prefix(np.column_stack([x0] * (N + 1)), positions, velocities)
-        return Guess(states, coarse.source, coarse.milp_status, coarse.milp_time,
-                     coarse.milp_margin)
-    if factor == 1:
-        return coarse
+        return Guess(states, "hover (MILP found no solution)", coarse.status, coarse.time,
+                     float("nan"))
     # knots: the prefix's last sample, then the coarse samples after it
-    coarse_k = np.arange(coarse.states.shape[1]) * factor
+    coarse_k = np.arange(coarse.positions.shape[1]) * factor
     after = coarse_k > j
     knots_k = np.concatenate([[j], coarse_k[after]])
     p = np.empty((3, N + 1))
     p[:, : j + 1] = positions
     for i in range(3):
-        knots_p = np.concatenate([[positions[i, -1]], coarse.states[i, after]])
+        knots_p = np.concatenate([[positions[i, -1]], coarse.positions[i, after]])
         p[i, j + 1:] = np.interp(np.arange(j + 1, N + 1), knots_k, knots_p)
     v = np.gradient(p, mission.step, axis=1)
     v[:, : j + 1] = velocities
-    states = np.column_stack([hover_state(vehicle, p[:, k], 0.0) for k in range(N + 1)])
-    states[3:5, :] = x0[3:5, None]
-    states[6:9, :] = v
-    states[5, :] = _follow_course(v, float(x0[5]))
-    return Guess(states, f"point-mass MILP on a {factor}x coarser clock", coarse.milp_status,
-                 coarse.milp_time, coarse.milp_margin)
+    # an arm frame's planned offsets, interpolated between the coarse samples
+    fine = np.arange(N + 1)
+    points = {name: p + np.vstack([np.interp(fine, coarse_k, row)
+                                   for row in point - coarse.positions])
+              for name, point in coarse.frame_points.items()}
+    states, inputs = _guess_states(vehicle, x0, p, v, points, mission.step)
+    return Guess(states, f"point-mass MILP on a {factor}x coarser clock", coarse.status,
+                 coarse.time, coarse.margin, inputs=inputs)

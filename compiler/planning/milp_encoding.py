@@ -5,6 +5,9 @@
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 
 import highspy
 import numpy as np
@@ -18,30 +21,45 @@ from stlmission.compiler.walk import read_windows
 POSITION_BOUND = 20.0  # [m] per axis in the MILP (only for big-M constants)
 MARGIN_CAP = 1.0  # the point-mass MILP's common margin is capped here (scaled units)
 AIM_TOLERANCE = 1e-7  # the MILP first asks for r >= cap - this (scaled units)
+AIM_DEPTHS = (0.05, 0.1, 0.2, 0.4, 0.8)  # its next aims: r >= cap - each (scaled units)
 # the "loose" big-M: a bound of every row over the position box (three axes of
 # POSITION_BOUND and the cap) with 10 m to spare, deliberately not the least one
 GENERIC_ROW_BOUND = POSITION_BOUND * 3 + MARGIN_CAP + 10.0
 
 
-def _affine(e: ir.Expr, p, v):
+@dataclass(frozen=True)
+class FrameOffset:
+    """The offset of an arm frame's point from the planned position: highspy variables
+    (3, L) and their bounds ``lower``, ``upper`` [m] (3,) (`arm_reach.reach_box`)."""
+
+    variables: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+Positions = Callable[[ir.SignalRef], np.ndarray]  # a position signal -> its rows (3, L)
+
+
+def _affine(e: ir.Expr, position: Positions, v):
     """HiGHS expression row (length L) or float for an affine expression of
-    position/velocity components; None otherwise. A frame of the vehicle (`tool.position`)
-    reads the point mass's own position and velocity: the MILP plans the base, and the NLP
-    moves it so that the frame meets the predicate (docs/language.md, "Frames of the
-    vehicle")."""
+    position/velocity components; None otherwise. ``position`` gives a position signal's
+    rows: the point mass's own, or for an arm frame the point mass plus its bounded offset
+    (`MilpEncoder.position`). A frame's velocity and a rigid body's frame read the point
+    mass's own: the NLP moves the vehicle so that the frame meets the predicate
+    (docs/language.md, "Frames of the vehicle")."""
     if isinstance(e, ir.Const):
         return float(e.value)
     if isinstance(e, ir.SignalRef) and e.component is not None:
         if e.name == "position":
-            return p[e.component, :]
+            return position(e)[e.component, :]
         if e.name == "velocity":
             return v[e.component, :]
         return None
     if isinstance(e, ir.Negate):
-        inner = _affine(e.arg, p, v)
+        inner = _affine(e.arg, position, v)
         return None if inner is None else -inner
     if isinstance(e, ir.Binary):
-        lhs, rhs = _affine(e.lhs, p, v), _affine(e.rhs, p, v)
+        lhs, rhs = _affine(e.lhs, position, v), _affine(e.rhs, position, v)
         if lhs is None or rhs is None:
             return None
         if e.op == "+":
@@ -58,11 +76,13 @@ def _affine(e: ir.Expr, p, v):
 class MilpEncoder:
     """The big-M encoding of a mission's formula into the HiGHS ``model``, over position
     and velocity expressions ``p``, ``v`` (dimension x L, highspy arrays of the same
-    model); the caller adds the vehicle model."""
+    model); the caller adds the vehicle model. ``frame_offsets``: arm frame name -> its
+    `FrameOffset`, whose position signals read p plus the offset (others read p)."""
 
     def __init__(self, model: highspy.Highs, mission: CompiledMission, p, v, cap: float = 1.0,
                  position_bounds: tuple[np.ndarray, np.ndarray] | None = None,
-                 big_m: str = "tight"):
+                 big_m: str = "tight",
+                 frame_offsets: Mapping[str, FrameOffset] | None = None):
         m = mission
         self.model = model
         self.mission = mission
@@ -79,6 +99,7 @@ class MilpEncoder:
             position_bounds = (np.full(self.dimension, -POSITION_BOUND),
                                np.full(self.dimension, POSITION_BOUND))
         self.position_bounds = position_bounds
+        self.frame_offsets = dict(frame_offsets or {})
         self.r = model.addVariable(lb=-math.inf, ub=math.inf, name="r")
         self.frames = mission.frame_poses()
         for name, pose in self.frames.items():
@@ -93,6 +114,22 @@ class MilpEncoder:
         self.z: dict[ir.Formula, object] = {}  # formula -> its L indicator variables
         self.times: dict[ir.Formula, set[int]] = {}
         self.solution: np.ndarray | None = None  # every column's value, after `solve`
+
+    def position(self, ref: ir.SignalRef) -> np.ndarray:
+        """The rows (dimension, L) of a position signal: p, or p + its offset for an arm
+        frame with a `FrameOffset`."""
+        offset = self._offset(ref)
+        return self.p if offset is None else self.p + offset.variables
+
+    def position_reach(self, ref: ir.SignalRef) -> tuple[np.ndarray, np.ndarray]:
+        """Per-axis bounds (lo, hi) of `position` of ``ref`` wherever the vehicle may be."""
+        lo, hi = self.position_bounds
+        offset = self._offset(ref)
+        return (lo, hi) if offset is None else (lo + offset.lower, hi + offset.upper)
+
+    def _offset(self, ref: ir.SignalRef) -> FrameOffset | None:
+        frame = ref.frame
+        return self.frame_offsets.get(frame.name) if isinstance(frame, ir.ArmPoint) else None
 
     # -- needed times, top-down -----------------------------------------------------------
     def support(self, f: ir.Formula, times: set[int]) -> None:
@@ -223,7 +260,7 @@ class MilpEncoder:
                 and pred.expr.name == "position" and pred.expr.component is None):
             return math.inf
         normals, offsets = region_faces(self.regions[pred.region], self.frames)
-        rows = self._face_rows(normals, offsets, pred.scale)
+        rows = self._face_rows(normals, offsets, pred.scale, pred.expr)
         if negated:
             return max(float(np.max(-lo)) for _, lo, _ in rows)
         if normals.ndim == 2:
@@ -237,17 +274,20 @@ class MilpEncoder:
                                   face[3 * F:] / pred.scale, self.position_bounds)
                    for face in faces)
 
-    def _face_rows(self, normals: np.ndarray, offsets: np.ndarray, scale: float) -> list:
-        """(b - n p) / scale per face, bounded over the position box (loosely: by a
-        generic bound, see `__init__`). Faces (F, 3), (F,) of a fixed region, or (L, F, 3),
-        (L, F) of a region in a timed frame: then n, b and the bounds vary per sample."""
-        lo, hi = self.position_bounds
+    def _face_rows(self, normals: np.ndarray, offsets: np.ndarray, scale: float,
+                   ref: ir.SignalRef) -> list:
+        """(b - n p) / scale per face, p the position of ``ref``, bounded over the position
+        box (loosely: by a generic bound, see `__init__`). Faces (F, 3), (F,) of a fixed
+        region, or (L, F, 3), (L, F) of a region in a timed frame: then n, b and the bounds
+        vary per sample."""
+        lo, hi = self.position_reach(ref)
+        point = self.position(ref)
         rows = []
         timed = normals.ndim == 3
         for f in range(normals.shape[-2]):
             n, b = normals[..., f, :], offsets[..., f]
             # n . p per sample: (3,) @ (3, L), or (L, 3) against (3, L) column by column
-            n_p = (n.T * self.p).sum(axis=0) if timed else n @ self.p
+            n_p = (n.T * point).sum(axis=0) if timed else n @ point
             b = b if timed else float(b)
             if not self.tight:
                 M = (GENERIC_ROW_BOUND + float(np.abs(offsets).max())) / scale
@@ -266,8 +306,8 @@ class MilpEncoder:
                     and pred.expr.component is None):
                 return None
             normals, offsets = region_faces(self.regions[pred.region], self.frames)
-            return self._face_rows(normals, offsets, pred.scale), []
-        return _comparison_rows(pred, self.p, self.v)
+            return self._face_rows(normals, offsets, pred.scale, pred.expr), []
+        return _comparison_rows(pred, self.position, self.v)
 
     def solve(self, penalty, time_limit: float, gap: float) -> str:
         """Maximise r (<= the cap) minus ``penalty`` (a highspy expression or 0) with the
@@ -277,20 +317,33 @@ class MilpEncoder:
 
         The cap is lowered to `robustness_bound` of the formula, and HiGHS first aims at
         it: with r >= cap - ``AIM_TOLERANCE`` fixed, bound propagation is strong and HiGHS
-        finds a trajectory or proves there is none much faster than by optimising r,
-        which it does only when the aim fails.
+        finds a trajectory or proves there is none much faster than by optimising r. When
+        the aim fails it aims lower, at cap - each of `AIM_DEPTHS` in turn (those solves
+        share one ``time_limit``), and optimises r (from the first level it reaches up to
+        the optimum); only when none is reached does it optimise r free, as a last solve.
+        Above the optimum a level is usually proven out at once (the conflict that caps r
+        is linear: two conjuncts on one coordinate); below it the floor keeps propagation
+        strong: on specs/handover_arm.stl the free solve took 9 s, the levels 1-2 s.
         """
         self.cap = min(self.cap, self.robustness_bound(self.mission.formula))
         self.support(self.mission.formula, {0})
         self.encode()
         self.add(self.var(self.mission.formula)[0] == 1)
         model = self.model
-        model.setOptionValue("time_limit", float(time_limit))
         model.setOptionValue("mip_rel_gap", float(gap))
         self.solution = None
         status = "not run"
         aims = [self.cap - AIM_TOLERANCE] if math.isfinite(self.cap) else []
-        for floor in [*aims, -math.inf]:
+        levels = [self.cap - depth for depth in AIM_DEPTHS] if aims else []
+        deadline = None
+        for floor in [*aims, *levels, -math.inf]:
+            limit = float(time_limit)
+            if floor in levels:
+                deadline = deadline or time.perf_counter() + limit
+                limit = deadline - time.perf_counter()
+                if limit <= 0.0:
+                    continue
+            model.setOptionValue("time_limit", limit)
             model.changeColBounds(self.r.index, floor, self.cap)
             model.maximize(self.r - penalty)
             status = model_status(model)
@@ -315,11 +368,11 @@ def _at(bound, T: np.ndarray):
     return bound[T] if isinstance(bound, np.ndarray) else bound
 
 
-def _comparison_rows(pred: ir.Predicate, p, v):
+def _comparison_rows(pred: ir.Predicate, position: Positions, v):
     """`MilpEncoder._pred_rows` of a comparison or range of position, velocity and speed
-    (p, v: dimension x L highspy arrays); None when not linear."""
+    (``position`` as in `_affine`, v: dimension x L highspy array); None when not linear."""
     M = GENERIC_ROW_BOUND / pred.scale
-    dimension = p.shape[0]
+    dimension = v.shape[0]
     sides: list[tuple[ir.Expr, ir.Expr]] = []  # each (big, small): big >= small
     if isinstance(pred, ir.Compare):
         sides = [(pred.lhs, pred.rhs)] if pred.op == ">=" else [(pred.rhs, pred.lhs)]
@@ -341,7 +394,7 @@ def _comparison_rows(pred: ir.Predicate, p, v):
             conj += [((c - np.sqrt(dimension) * s * v[i, :]) / pred.scale, -M, M)
                      for i in range(dimension) for s in (1, -1)]
         else:
-            a, b = _affine(big, p, v), _affine(small, p, v)
+            a, b = _affine(big, position, v), _affine(small, position, v)
             if a is None or b is None or (isinstance(a, float) and isinstance(b, float)):
                 return None
             bound = M + abs(b if isinstance(b, float) else 0.0) / pred.scale

@@ -31,11 +31,12 @@ from stlmission.compiler.vehicles.arm_reach import arm_offsets
 from stlmission.compiler.vehicles.articulated import ArticulatedVehicle, tree_model
 from stlmission.compiler.vehicles.multirotor import allocation_matrix
 
-YAW_WEIGHT = 0.05  # [m/rad] pull of the course's yaw in the inverse kinematics
+YAW_WEIGHT = 0.01  # [m/rad] pull of the course's yaw in the inverse kinematics
 REST_WEIGHT = 0.01  # [m/rad] pull of the rest angles in the inverse kinematics
 IK_ITERATIONS = 100  # damped Gauss-Newton steps at most
 IK_STEP = 1e-7  # [rad] finite-difference step of the Jacobian
-IK_TOLERANCE = 1e-9  # [rad] the largest accepted step that ends the iterations
+IK_TOLERANCE = 1e-9  # [rad] a largest step this small ends the iterations
+IK_STARTS = (0.25, 0.75)  # more starts: these fractions of each joint's range (a grid)
 
 
 def arm_guess(vehicle: ArticulatedVehicle, states: np.ndarray,
@@ -80,44 +81,77 @@ def arm_guess(vehicle: ArticulatedVehicle, states: np.ndarray,
 def reach(vehicle: ArticulatedVehicle, states: np.ndarray, points: Mapping[str, np.ndarray]
           ) -> tuple[np.ndarray, np.ndarray]:
     """(yaw (N+1,) [rad], joint angles (n_j, N+1) [rad]): the inverse kinematics of the
-    module docstring, started from ``states``' yaw and joint angles."""
+    module docstring, per sample the best of the solves started from ``states``' own yaw
+    and joint angles and from the `IK_STARTS` grid of the joint box (an arm's IK has
+    several branches, elbow up and down, and a branch can stall at a joint limit)."""
     layout = vehicle.layout
+    L = states.shape[1]
     frames = {point.name: point for point in vehicle.arm_frames}
-    targets = [(frames[name], np.asarray(target, dtype=float)) for name, target in points.items()]
-    names = [joint.name for joint in vehicle.joints]
-    rest = np.array(vehicle.rest_angles)[:, None]
-    course = states[5:6].copy()
-    base, tilt = states[layout.position], states[3:5]
-    lower = np.array([-np.inf, *(joint.lower for joint in vehicle.joints)])[:, None]
-    upper = np.array([np.inf, *(joint.upper for joint in vehicle.joints)])[:, None]
+    lower = np.array([joint.lower for joint in vehicle.joints])
+    upper = np.array([joint.upper for joint in vehicle.joints])
+    grid = np.meshgrid(*(lo + np.array(IK_STARTS) * (hi - lo) for lo, hi in zip(
+        lower, upper, strict=True)), indexing="ij")
+    starts = [states[layout.joint_angles], *(
+        np.repeat(np.array(angles)[:, None], L, axis=1)
+        for angles in zip(*(axis.ravel() for axis in grid), strict=True))]
+    S = len(starts)
+    # every start is one more block of samples of one batched problem
+    problem = _Reach(
+        vehicle, [(frames[name], np.tile(np.asarray(target, dtype=float), S))
+                  for name, target in points.items()],
+        np.tile(states[layout.position], S), np.tile(states[3:5], S),
+        np.tile(states[5:6], S))
+    z, cost = problem.solve(np.vstack([np.tile(states[5:6], S), np.hstack(starts)]))
+    best = np.argmin(cost.reshape(S, L), axis=0)
+    chosen = z.reshape(z.shape[0], S, L)[:, best, np.arange(L)]
+    return chosen[0], chosen[1:]
 
-    def residuals(z: np.ndarray) -> np.ndarray:  # z (1 + n_j, L): yaw, angles -> (m, L)
-        euler = np.vstack([tilt, z[:1]])
-        angles = {name: z[1 + i] for i, name in enumerate(names)}
-        rows = [base + arm_offsets(point, angles, euler) - target for point, target in targets]
-        return np.vstack([*rows, YAW_WEIGHT * (z[:1] - course), REST_WEIGHT * (z[1:] - rest)])
 
-    z = np.clip(np.vstack([course, states[layout.joint_angles]]), lower, upper)
-    r = residuals(z)
-    cost = np.sum(r**2, axis=0)
-    damping = np.full(z.shape[1], 1e-3)
-    for _ in range(IK_ITERATIONS):
-        jacobian = np.stack([(residuals(z + IK_STEP * unit[:, None]) - r) / IK_STEP
-                             for unit in np.eye(z.shape[0])], axis=-1)  # (m, L, 1 + n_j)
-        J = jacobian.transpose(1, 0, 2)  # (L, m, 1 + n_j)
-        normal = J.transpose(0, 2, 1) @ J + damping[:, None, None] * np.eye(z.shape[0])
-        gradient = np.einsum("lmi,ml->li", J, r)
-        step = -np.linalg.solve(normal, gradient[..., None])[..., 0].T
-        trial = np.clip(z + step, lower, upper)
-        trial_r = residuals(trial)
-        trial_cost = np.sum(trial_r**2, axis=0)
-        better = trial_cost < cost
-        z[:, better], r[:, better], cost[better] = trial[:, better], trial_r[:, better], \
-            trial_cost[better]
-        damping = np.where(better, damping / 3.0, damping * 4.0)
-        if np.max(np.abs(trial - z)) < IK_TOLERANCE:
-            break
-    return z[0], z[1:]
+class _Reach:
+    """The batched inverse-kinematics problem of `reach` over B samples: the base's
+    positions (3, B), roll and pitch (2, B), the course's yaw (1, B) and the targets
+    (3, B) of each frame."""
+
+    def __init__(self, vehicle: ArticulatedVehicle, targets: list, base: np.ndarray,
+                 tilt: np.ndarray, course: np.ndarray):
+        self.targets, self.base, self.tilt, self.course = targets, base, tilt, course
+        self.names = [joint.name for joint in vehicle.joints]
+        self.rest = np.array(vehicle.rest_angles)[:, None]
+        self.lower = np.array([-np.inf, *(joint.lower for joint in vehicle.joints)])[:, None]
+        self.upper = np.array([np.inf, *(joint.upper for joint in vehicle.joints)])[:, None]
+
+    def residuals(self, z: np.ndarray) -> np.ndarray:
+        """The residuals (m, B) at z = (yaw, angles) (1 + n_j, B)."""
+        euler = np.vstack([self.tilt, z[:1]])
+        angles = {name: z[1 + i] for i, name in enumerate(self.names)}
+        rows = [self.base + arm_offsets(point, angles, euler) - target
+                for point, target in self.targets]
+        return np.vstack([*rows, YAW_WEIGHT * (z[:1] - self.course),
+                          REST_WEIGHT * (z[1:] - self.rest)])
+
+    def solve(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Damped Gauss-Newton from z (1 + n_j, B), steps clipped into the joint limits;
+        (z, cost (B,)) at the end."""
+        z = np.clip(z, self.lower, self.upper)
+        r = self.residuals(z)
+        cost = np.sum(r**2, axis=0)
+        damping = np.full(z.shape[1], 1e-3)
+        for _ in range(IK_ITERATIONS):
+            J = np.stack([(self.residuals(z + IK_STEP * unit[:, None]) - r) / IK_STEP
+                          for unit in np.eye(z.shape[0])], axis=-1).transpose(1, 0, 2)
+            normal = J.transpose(0, 2, 1) @ J + damping[:, None, None] * np.eye(z.shape[0])
+            gradient = np.einsum("bmi,mb->bi", J, r)
+            step = -np.linalg.solve(normal, gradient[..., None])[..., 0].T
+            trial = np.clip(z + step, self.lower, self.upper)
+            trial_r = self.residuals(trial)
+            trial_cost = np.sum(trial_r**2, axis=0)
+            better = trial_cost < cost
+            z[:, better], r[:, better] = trial[:, better], trial_r[:, better]
+            cost[better] = trial_cost[better]
+            damping = np.where(better, damping / 3.0, damping * 4.0)
+            if np.max(np.abs(step)) < IK_TOLERANCE:
+                break
+        return z, cost
 
 
 def holding_wrench(vehicle: ArticulatedVehicle, states: np.ndarray

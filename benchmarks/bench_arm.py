@@ -54,6 +54,7 @@ def run(repeats: int = 3, locked: bool = True, out: Path = OUT) -> dict:
     # where the time goes: IPOPT iterations, and the MILP warm start's share
     iterations: dict[str, list[int]] = {kind: [] for kind in MISSIONS}
     guess: dict[str, list[float]] = {kind: [] for kind in MISSIONS}
+    margin: dict[str, list[float]] = {kind: [] for kind in MISSIONS}  # the MILP's r
     for _ in range(repeats):
         for kind, path in MISSIONS.items():
             mission = load_mission(path)
@@ -64,6 +65,7 @@ def run(repeats: int = 3, locked: bool = True, out: Path = OUT) -> dict:
             robustness[kind].append(plan.robustness)
             iterations[kind].append(plan.iterations)
             guess[kind].append(plan.guess_time)
+            margin[kind].append(plan.guess_robustness)
             verified.append(plan.success and plan.robustness >= plan.kappa - KAPPA_TOLERANCE)
     checks.require("plans_verified_at_least_kappa", all(verified),
                    f"robustness {robustness}")
@@ -75,6 +77,7 @@ def run(repeats: int = 3, locked: bool = True, out: Path = OUT) -> dict:
         "robustness": {kind: statistics.median(values) for kind, values in robustness.items()},
         "iterations": {kind: statistics.median(values) for kind, values in iterations.items()},
         "guess_wall_s": {kind: statistics.median(times) for kind, times in guess.items()},
+        "guess_margin": {kind: statistics.median(values) for kind, values in margin.items()},
         "target_ratio": TARGET_RATIO,
     }
     figures["wall_ratio"] = figures["plan_wall_s"]["arm"] / figures["plan_wall_s"]["handover"]
@@ -104,6 +107,9 @@ def main() -> None:
           f"{result['wall_ratio']:.2f}; cpu: arm {cpu['arm']:.2f} s, handover "
           f"{cpu['handover']:.2f} s, ratio {result['cpu_ratio']:.2f} (target <= "
           f"{TARGET_RATIO}); load average {result['load_average']}")
+    print(f"arm: {result['iterations']['arm']:g} IPOPT iterations (handover "
+          f"{result['iterations']['handover']:g}), MILP {result['guess_wall_s']['arm']:.2f} s "
+          f"at r = {result['guess_margin']['arm']:.3f}")
     if "locked_arm" in result:
         print(f"locked arm: robustness {result['locked_arm']['robustness']:.3f}")
     print(f"written to {arguments.out}")

@@ -14,7 +14,7 @@ level as the start (roll, pitch of x_0), the unknowns (yaw_k, q_k) minimise
 
 within the joint limits: the yaw turns the arm towards the targets (the MILP's offset may
 point anywhere horizontally) and otherwise follows the course; the rest term picks one of
-an arm's redundant solutions. The targets need not be reachable (the MILP's box is an
+an arm's redundant solutions. The targets need not be reachable (the MILP's polytope is an
 outer bound): the least-squares point is the guess.
 """
 

@@ -6,7 +6,8 @@ each (compiled dynamics, caches): wall-clock plan time (`Plan.total_time`) and C
 (`time.process_time`, what the plan costs when the machine's queue dominates the wall
 clock). The figures are the medians and the ratios arm / handover. The arm mission is also
 planned once with the arm LOCKED at rest (the rigid vehicle of `[lock]`): its verified
-robustness is what the body alone reaches.
+robustness is what the body alone reaches. ``--threads N`` plans both with the planner
+option ``threads = N``; the environment's ``OPENBLAS_NUM_THREADS`` (MUMPS's BLAS) is recorded.
 """
 
 from __future__ import annotations
@@ -41,12 +42,15 @@ def locked_mission(folder: Path) -> Path:
     return path
 
 
-def run(repeats: int = 3, locked: bool = True, out: Path = OUT) -> dict:
-    """Plans each mission ``repeats`` times, alternating, after one warm-up plan each."""
+def run(repeats: int = 3, locked: bool = True, out: Path = OUT,
+        threads: int | None = None) -> dict:
+    """Plans each mission ``repeats`` times, alternating, after one warm-up plan each
+    (with the planner option ``threads`` when given, else the default)."""
     checks = Checks()
     load_before = os.getloadavg()
+    options = {} if threads is None else {"threads": threads}
     for path in MISSIONS.values():  # warm-up: compiled dynamics, caches
-        load_mission(path).plan()
+        load_mission(path).plan(options=options)
     wall: dict[str, list[float]] = {kind: [] for kind in MISSIONS}
     cpu: dict[str, list[float]] = {kind: [] for kind in MISSIONS}
     robustness: dict[str, list[float]] = {kind: [] for kind in MISSIONS}
@@ -59,7 +63,7 @@ def run(repeats: int = 3, locked: bool = True, out: Path = OUT) -> dict:
         for kind, path in MISSIONS.items():
             mission = load_mission(path)
             started = time.process_time()
-            plan = mission.plan()
+            plan = mission.plan(options=options)
             cpu[kind].append(time.process_time() - started)
             wall[kind].append(plan.total_time)
             robustness[kind].append(plan.robustness)
@@ -78,13 +82,14 @@ def run(repeats: int = 3, locked: bool = True, out: Path = OUT) -> dict:
         "iterations": {kind: statistics.median(values) for kind, values in iterations.items()},
         "guess_wall_s": {kind: statistics.median(times) for kind, times in guess.items()},
         "guess_margin": {kind: statistics.median(values) for kind, values in margin.items()},
-        "target_ratio": TARGET_RATIO,
+        "target_ratio": TARGET_RATIO, "options": options,
+        "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
     }
     figures["wall_ratio"] = figures["plan_wall_s"]["arm"] / figures["plan_wall_s"]["handover"]
     figures["cpu_ratio"] = figures["plan_cpu_s"]["arm"] / figures["plan_cpu_s"]["handover"]
     if locked:
         with tempfile.TemporaryDirectory() as scratch:
-            plan = load_mission(locked_mission(Path(scratch))).plan()
+            plan = load_mission(locked_mission(Path(scratch))).plan(options=options)
         figures["locked_arm"] = {"robustness": plan.robustness, "success": plan.success,
                                  "message": plan.message, "plan_wall_s": plan.total_time,
                                  "iterations": plan.iterations}
@@ -99,8 +104,10 @@ def main() -> None:
     parser.add_argument("--no-locked", action="store_true",
                         help="skip planning the mission with the arm locked")
     parser.add_argument("--out", type=Path, default=OUT)
+    parser.add_argument("--threads", type=int, default=None,
+                        help="the planner option threads for both missions (default: its)")
     arguments = parser.parse_args()
-    result = run(arguments.repeats, not arguments.no_locked, arguments.out)
+    result = run(arguments.repeats, not arguments.no_locked, arguments.out, arguments.threads)
     print(json.dumps({key: value for key, value in result.items() if key != "checks"}))
     wall, cpu = result["plan_wall_s"], result["plan_cpu_s"]
     print(f"plan wall: arm {wall['arm']:.2f} s, handover {wall['handover']:.2f} s, ratio "

@@ -16,7 +16,7 @@ import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.planning.planner import KAPPA_TOLERANCE
-from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.experiments.risk.analysis import RiskResult
 from stlmission.experiments.risk.batch import batch_robustness, fixed_signals, robustness_support
 from stlmission.experiments.risk.causes import CAUSES, continuation_bound
@@ -83,8 +83,10 @@ def analyse_adaptive_risk(
         rng = np.random.default_rng(child)
         pose = sample_frame_poses(level.uncertainties[0], int(samples), rng)
         open_rho = batch_robustness(compiled, trajectory, {frame: pose}, signals=values)
+        u = level.uncertainties[0]
+        mean = FramePose(np.asarray(u.position_mean, float), rotation_matrix(*u.rpy_mean))
         request = ReplanRequest(Path(compiled.path), dict(params or {}), trajectory, summary,
-                                frame, float(observe_at))
+                                frame, float(observe_at), mean=mean)
         kept = kept_plans(compiled, trajectory, frame, pose, open_rho,
                           float(summary["kappa"]), float(observe_at)) if keep_verified else {}
         replans = replan_poses(request, pose, workers=workers, progress=progress,

@@ -14,6 +14,7 @@ from pathlib import Path
 import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.planning.carried import turns_about_z
 from stlmission.compiler.planning.multirotor_trajectory import table_states
 from stlmission.compiler.planning.options import planner_options
 from stlmission.compiler.planning.planner import Plan
@@ -29,8 +30,10 @@ RELAXED_KAPPA = -math.inf
 class ReplanRequest:
     """What every worker needs: the mission (file and --set params, loaded once per
     worker), the nominal plan (its trajectory and one-row summary), the sampled frame,
-    the observation time [s] (samples t_k < observe_at are fixed to the nominal plan's)
-    and the floor kappa (None: the plan's)."""
+    the observation time [s] (samples t_k < observe_at are fixed to the nominal plan's),
+    the floor kappa (None: the plan's) and ``mean``: the sampled poses' mean pose, for
+    which each process re-plans once to warm-start from when it tilts the frame against
+    the plan's pose (None: warm from the nominal plan; `PoseReplanner.warm`)."""
 
     mission_path: Path
     params: Mapping[str, str]
@@ -39,6 +42,7 @@ class ReplanRequest:
     frame: str
     observe_at: float
     kappa: float | None = None
+    mean: FramePose | None = None
 
 
 def observation_steps(observe_at: float, step: float) -> int:
@@ -108,10 +112,25 @@ class PoseReplanner:
             states, inputs = table_states(self.mission, request.trajectory)
             self.fixed = Prefix(states[:, :self.prefix_steps + 1],
                                 inputs[:, :self.prefix_steps])
+        self.warm = self.mean_warm(request.mean)
+
+    def mean_warm(self, mean: FramePose | None) -> Plan:
+        """The plan every pose's re-plan warm-starts from: the nominal plan, or, when the
+        ``mean`` pose tilts the frame against the plan's, the re-plan for the mean when it
+        verifies at kappa. Poses drawn with the attitude at its mean then differ from it
+        by a translation only, which the windowed re-plan takes (docs/planner.md,
+        "Re-planning"); from the nominal plan every one tilts and takes the full one."""
+        frame = self.request.frame
+        nominal = self.mission.poses[frame]
+        if mean is None or turns_about_z(nominal, mean):
+            return self.warm
+        plan = self.problem.solve(frames={frame: mean}, prefix=self.fixed, kappa=self.kappa,
+                                  energy_weight=self.energy_weight, warm=self.warm)
+        return plan if plan.success else self.warm
 
     def solve(self, pose: FramePose, bound: float = math.inf) -> Plan:
-        """The re-plan for ``pose``, warm from the nominal plan (never from the previous
-        re-plan: the result does not depend on the order): at kappa, else the better of
+        """The re-plan for ``pose``, warm from `warm` (never from the previous re-plan:
+        the result does not depend on the order): at kappa, else the better of
         that and one with the floor relaxed (warm from the first); verified exactly
         against ``pose``. ``bound``: a sound upper bound of any continuation's
         robustness; below kappa, the solve at kappa is skipped (it cannot succeed)."""

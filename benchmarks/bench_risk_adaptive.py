@@ -23,7 +23,9 @@ from stlmission.compiler.planning.planner import plan_mission
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.experiments.risk.adaptive import analyse_adaptive_risk
 from stlmission.experiments.risk.analysis import RiskResult
+from stlmission.experiments.risk.binomial import violation_probability
 from stlmission.experiments.risk.causes import CAUSES
+from stlmission.experiments.risk.defaults import DELTA
 from stlmission.experiments.risk.replans import HOPELESS_MESSAGE, KEPT_MESSAGE, PoseReplan
 from stlmission.experiments.risk.sampling import RiskLevel, paper_levels, sample_frame_poses
 from stlmission.mission import Mission, load_mission
@@ -134,7 +136,8 @@ def run(plan_dir: Path, samples: int = 500, from_scratch: int = 100, workers: in
     if "from_scratch" in known:
         known["level1_vs_from_scratch"] = compared(
             adaptive_s, workers, replanned, known["from_scratch"],
-            float(rows["replan_cpu_time"].sum()))
+            float(rows["replan_cpu_time"].sum()),
+            known["level1"]["replan_cpu_s_median_of_replanned"])
     return finish(out, known, checks)
 
 
@@ -178,12 +181,16 @@ def time_from_scratch(mission: Mission, poses: FramePose, count: int) -> dict[st
 
 
 def compared(adaptive_s: float, workers: int, replanned: int, scratch: dict[str, Any],
-             replan_cpu_s: float) -> dict[str, float]:
+             replan_cpu_s: float, replan_cpu_median_s: float) -> dict[str, float]:
     """The closed-loop analysis' wall time against 100 plans from scratch, the worker
     time per re-planned pose against one plan from scratch, and the same two in CPU time
     (the re-plans' CPU shared by the workers: what the wall clock would be on a machine
-    with a free core per worker)."""
+    with a free core per worker), by means and by medians (the tails of both are heavy)."""
     return {"ratio_adaptive_to_100_from_scratch": adaptive_s / scratch["hundred_plans_s"],
+            "cpu_ratio_adaptive_to_100_from_scratch_by_medians": replanned
+            * replan_cpu_median_s / workers / (100 * scratch["cpu_per_plan_median_s"]),
+            "cpu_median_replan_to_median_scratch_plan": replan_cpu_median_s
+            / scratch["cpu_per_plan_median_s"],
             "worker_s_per_replan_to_scratch_plan": adaptive_s * workers / max(1, replanned)
             / scratch["per_plan_s"],
             "cpu_ratio_adaptive_to_100_from_scratch": replan_cpu_s / workers
@@ -204,7 +211,8 @@ def run_scratch(plan_dir: Path, count: int, samples: int = 500, out: Path = OUT)
         level1 = known["level1"]
         known["level1_vs_from_scratch"] = compared(
             level1["adaptive_wall_s"], level1["workers"], level1["replanned_count"],
-            known["from_scratch"], level1["replan_cpu_s_total"])
+            known["from_scratch"], level1["replan_cpu_s_total"],
+            level1["replan_cpu_s_median_of_replanned"])
     return finish(out, known, Checks())
 
 
@@ -243,6 +251,49 @@ def run_table(plan_dir: Path, samples: int = 100, cells: Sequence[tuple[int, flo
     return figures
 
 
+def table_row(samples: pd.DataFrame, first: int, delta: float = DELTA) -> dict[str, Any]:
+    """One cell of the README's levels x T table from its samples.parquet rows: on the
+    first ``first`` poses (the draw of K = ``first`` for the same seed: a level's positions
+    come first in the draw, so K = 40 is the head of K = 100 with the attitude at its
+    mean), open and closed P(violation) with the closed loop's Clopper-Pearson interval at
+    1 - ``delta``, causes, the share verified at kappa, the poses solved (or kept
+    hopeless) and their re-plan CPU-s."""
+    rows = samples.iloc[:first]
+    closed = violation_probability(rows["closed_robustness"].to_numpy(float), delta)
+    return {"K": len(rows),
+            "open": violation_probability(rows["robustness"].to_numpy(float), delta)[0],
+            "closed": list(closed), **{name: int((rows["cause"] == name).sum())
+                                       for name in CAUSES},
+            "verified": float(rows["success"].mean()),
+            "solved": int((rows["message"] != KEPT_MESSAGE).sum()),
+            "cpu_s": float(rows["replan_cpu_time"].sum())}
+
+
+def markdown_table(samples_dir: Path, first: int) -> str:
+    """The levels x T table (README) over the cells in ``samples_dir`` (`run_table`'s
+    files) that hold at least ``first`` poses, each on its first ``first``."""
+    lines = ["| level (position variance) | T | open P(viol.) | closed P(viol.) [99 % CP] | "
+             "start_violates | proven_unsat. | fell_short | verified at kappa | solved or "
+             "kept hopeless | re-plan CPU-s |", "|---" * 10 + "|"]
+    cells = {}
+    for path in samples_dir.glob("*_T*_K*.parquet"):
+        level, t, k = path.stem.rsplit("_", 2)
+        if int(k[1:]) >= first:
+            cells.setdefault((level, float(t[1:])), path)
+    variances = {mean_attitude(lv).name: lv.uncertainties[0].position_variance[0]
+                 for lv in paper_levels()}
+    for level, t in sorted(cells):
+        r = table_row(pd.read_parquet(cells[level, t]), first)
+        lo, hi = r["closed"][1:]
+        lines.append(
+            f"| {level.split('_')[0].lstrip('p')} ({variances[level]:g} m^2) | {t:g} s | "
+            f"{r['open']:.3f} "
+            f"| {r['closed'][0]:.3f} [{lo:.3f}, {hi:.3f}] | {r['start_violates']} | "
+            f"{r['proven_unsatisfiable']} | {r['fell_short']} | {r['verified']:.3f} | "
+            f"{r['solved']} | {r['cpu_s']:.0f} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("plan", type=Path, help="a plan folder of specs/handover.stl")
@@ -266,7 +317,15 @@ def main() -> None:
     parser.add_argument("--log", type=Path, default=None,
                         help="level1: a JSON line per pose as it comes")
     parser.add_argument("--out", type=Path, default=OUT)
+    parser.add_argument("--table", type=int, default=None, metavar="K",
+                        help="print the levels x T table of the cells in --samples-dir on "
+                             "their first K poses, and exit")
     arguments = parser.parse_args()
+    if arguments.table is not None:
+        if arguments.samples_dir is None:
+            parser.error("--table reads the cells of --samples-dir")
+        print(markdown_table(arguments.samples_dir, arguments.table))
+        return
     times = [float(t) for t in arguments.observe_at.split(",")]
     if arguments.levels == "scratch":
         figures = run_scratch(arguments.plan, arguments.from_scratch, arguments.samples,

@@ -64,7 +64,7 @@ def analyse_adaptive_risk(
     robustness there) instead of being re-planned. ``on_replan(level name, re-plan)``
     is called as each pose's result comes. Returns the result (table with
     ``loop`` = open|closed, ``observe_at`` [s] and ``keep_verified``; samples with open-
-    and closed-loop robustness, success, cause, message) and the re-planned (or kept)
+    and closed-loop robustness, success, cause, message, guess) and the re-planned (or kept)
     trajectories (one row per level, sample and time).
     """
     compiled = mission.compiled
@@ -103,7 +103,8 @@ def analyse_adaptive_risk(
                  "milp_margin": [r.diagnosis.milp_margin for r in replans],
                  "milp_optimal": [r.diagnosis.milp_optimal for r in replans],
                  "replan_time": [r.solve_time for r in replans],
-                 "replan_cpu_time": [r.cpu_time for r in replans]}
+                 "replan_cpu_time": [r.cpu_time for r in replans],
+                 "guess": [r.guess for r in replans]}
         for i, axis in enumerate("xyz"):
             table[f"{frame}_{axis}"] = pose.position[:, i]
         for i, angle in enumerate(("roll", "pitch", "yaw")):

@@ -30,9 +30,10 @@ WORKER_PRELOAD = ("stlmission.experiments.risk.replans",)
 class PoseReplan:
     """One sample's re-plan: closed-loop robustness (exact, against the sampled pose),
     whether it verified at kappa, why it violates (`causes.Diagnosis`), the planner's
-    message, its solve time [s], trajectory, and the CPU time [s] of the whole re-plan
+    message, its solve time [s], trajectory, the CPU time [s] of the whole re-plan
     and diagnosis in its process (every thread; a measure the machine's load does not
-    inflate, unlike the wall clock)."""
+    inflate, unlike the wall clock), and the planner's warm start (`Plan.guess`: which
+    re-plan ran, e.g. "..., held after 3.1 s" for a windowed one; "" when kept)."""
 
     sample: int
     robustness: float
@@ -42,6 +43,7 @@ class PoseReplan:
     solve_time: float
     trajectory: pd.DataFrame
     cpu_time: float = 0.0
+    guess: str = ""
 
 
 # This process's re-planner (built once per worker by `_start_worker`).
@@ -64,7 +66,7 @@ def _replan_one(task: tuple[int, np.ndarray, np.ndarray]) -> PoseReplan:
                          replanner.planner_options, bound)
     return PoseReplan(sample, float(plan.robustness), bool(plan.success), diagnosis,
                       str(plan.message), float(plan.solve_time), plan.trajectory,
-                      time.process_time() - started)
+                      time.process_time() - started, str(plan.guess))
 
 
 KEPT_MESSAGE = "kept: the plan verifies at kappa in this pose"

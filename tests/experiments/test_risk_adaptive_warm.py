@@ -67,3 +67,23 @@ def test_an_untilted_mean_keeps_the_nominal_plan(nominal, mission):
     replanner = _replanner(nominal, mission, mean)
     assert replanner.warm.robustness == pytest.approx(float(nominal[1]["robustness"]))
     assert not replanner.warm.frames
+
+
+@pytest.mark.slow
+def test_the_analysis_records_which_replan_ran(nominal, mission):
+    """`analyse_adaptive_risk` at the handover's own level with the attitude at its mean
+    (as `--rpy-cov 0,0,0`): its poses are re-planned warm from the mean pose's plan, so
+    each takes the window, and samples.parquet says so in `guess`."""
+    from dataclasses import replace
+
+    from stlmission.experiments.risk.adaptive import analyse_adaptive_risk
+    from stlmission.experiments.risk.sampling import RiskLevel
+
+    u = replace(mission.compiled.uncertainties[0], rpy_variance=(0.0, 0.0, 0.0))
+    trajectory, summary = nominal
+    result, _ = analyse_adaptive_risk(mission, trajectory, summary,
+                                      [RiskLevel("p1_attitude_mean", (u,))], 3, seed=0,
+                                      workers=1)
+    samples = result.samples
+    assert samples["success"].all()
+    assert samples["guess"].str.contains("held after").all()

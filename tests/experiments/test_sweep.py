@@ -303,6 +303,14 @@ def _runs_files(out: Path) -> dict[str, float]:
         out / "runs").is_dir() else {}
 
 
+def _finished_runs(out: Path, cells) -> dict[str, float]:
+    """The runs files of the cells that finished (their manifest written): a kill between
+    a cell's runs record and its manifest leaves a cell that --resume rightly runs again."""
+    files = _runs_files(out)
+    return {cell.cell_id: files[cell.cell_id] for cell in cells
+            if cell.cell_id in files and records.cell_state(out, cell).finished}
+
+
 def test_resume_after_sigkill_loses_nothing_and_duplicates_nothing(tmp_path: Path) -> None:
     path = write_config(tmp_path, params='approach = ["left", "front"]',
                         plan="energy_weight = [0.0, 0.5]\nsleep = 0.6", seeds="[0, 1]")
@@ -314,20 +322,20 @@ def test_resume_after_sigkill_loses_nothing_and_duplicates_nothing(tmp_path: Pat
                                stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 120
-        while len(_runs_files(out)) < 2 and time.monotonic() < deadline:
+        while len(_finished_runs(out, cells)) < 2 and time.monotonic() < deadline:
             assert process.poll() is None, process.communicate()
             time.sleep(0.05)
     finally:
         os.killpg(process.pid, signal.SIGKILL)  # the driver and its worker
         process.wait()
-    before = _runs_files(out)
+    before = _finished_runs(out, cells)
     assert 2 <= len(before) < len(cells)
     finished = comparable_records(out)
     resumed = subprocess.run([*command, "--resume"], capture_output=True, text=True,
                              timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     assert f"{len(before)} skipped" in resumed.stdout
-    after = _runs_files(out)
+    after = _finished_runs(out, cells)
     assert set(after) == {c.cell_id for c in cells}
     assert all(after[k] == v for k, v in before.items())  # finished cells were not rerun
     final = comparable_records(out)

@@ -167,6 +167,7 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
         if choices is None:
             choices = tuple(atom_choices(mission, states, table, model.choice_signals(
                 states, model.zero_inputs() if inputs is None else inputs)))
+        solved = (states, floor)
         result = model.solve(request.warm(states, inputs, choices, floor))
         result_choices, choices = choices, None
         solves += 1
@@ -182,22 +183,29 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
         # below kappa (the energy term won): insist on t >= kappa, with the choices of the
         # more robust of the warm start and the best verified trajectory
         floor = kappa
-        if guesses is not None and round_index == rounds:
-            # the old choices do not fit (a moved worker): re-take them from the MILP
-            guess = with_prefix(guesses(), prefix)
-            guesses = None
-            states, inputs = guess.states, guess.inputs
-            table = guess_table = model.table(
-                states, model.zero_inputs() if inputs is None else inputs)
-            guess_rho = None
-            rounds += 1
-            continue
-        if guess_rho is None:
-            guess_rho = float(mission_robustness(mission, guess_table))
-        if guess_rho > best[1][0]:
-            states, inputs, table = guess.states, guess.inputs, guess_table
-        else:  # the verification's table is that of (simulated states, solved inputs)
-            states, inputs, table = best[1][2], best[0].inputs, best[1][3]
+        if guesses is None or round_index < rounds:
+            if guess_rho is None:
+                guess_rho = float(mission_robustness(mission, guess_table))
+            if guess_rho > best[1][0]:
+                following = guess.states, guess.inputs, guess_table
+            else:  # the verification's table is that of (simulated states, solved inputs)
+                following = best[1][2], best[0].inputs, best[1][3]
+            # the next round would repeat this one's solve exactly (the same warm start,
+            # choices read on the same table, the same floor): it cannot do better
+            repeats = following[0] is solved[0] and floor == solved[1]
+            if not repeats:
+                states, inputs, table = following
+                continue
+            if guesses is None:
+                break
+        # the old choices do not fit (a moved worker): re-take them from the MILP, once
+        guess = with_prefix(guesses(), prefix)
+        guesses = None
+        states, inputs = guess.states, guess.inputs
+        table = guess_table = model.table(
+            states, model.zero_inputs() if inputs is None else inputs)
+        guess_rho = None
+        rounds = round_index + 1
     result, (rho, smooth, simulated, table) = best
     margins = mission_margins(mission, table)
     verified = rho >= kappa - KAPPA_TOLERANCE

@@ -199,17 +199,21 @@ class MissionProblem:
         held = window_end(*nlp.selected_margins(guess.states, pose_values(mission),
                                                 choices), kappa, j, steps, mission.steps)
         plan = None
-        for _ in range(WINDOW_ATTEMPTS):
+        for attempt_index in range(WINDOW_ATTEMPTS):
             if held is None or held > mission.steps:
                 break
             if held - j - 1 > steps:
                 guess, choices = carried(held - j - 1)
+            # a window whose optimum falls short of kappa gets one solve when a longer one
+            # follows: its kappa-floor round may be infeasible (IPOPT took 192 iterations to
+            # say so where the longer window took 12)
+            longer = attempt_index < WINDOW_ATTEMPTS - 1 and held + steps <= mission.steps
             attempt = solve_plan(
                 mission, model, "exact", w, kappa, mission.plan.smoothing,
                 replace(guess, source=f"previous plan, carried with the moved frame, held "
                                       f"after {held * mission.step:g} s"),
                 self.options, started, prefix=prefix, choices=choices,
-                accept_verified=True, held_from=held)
+                rounds=1 if longer else None, accept_verified=True, held_from=held)
             if plan is not None:
                 attempt = replace(attempt, iterations=attempt.iterations + plan.iterations,
                                   solves=attempt.solves + plan.solves,

@@ -255,9 +255,10 @@ def test_iteration_limits_and_rounds_bound_the_solves(specs):
     plan = kinematic.plan(options={"max_iter": 1})
     assert not plan.success and plan.iterations == plan.solves
     assert plan.status == "Maximum_Iterations_Exceeded"
-    # an unreachable kappa re-solves until the rounds are spent
-    for rounds in (1, 2):
-        assert kinematic.plan(kappa=5.0, options={"rounds": rounds}).solves == rounds
+    # an unreachable kappa re-solves with kappa as its floor, within the rounds; a third
+    # round would start where the second did, with the same floor, and is not solved
+    assert [kinematic.plan(kappa=5.0, options={"rounds": rounds}).solves
+            for rounds in (1, 2, 3)] == [1, 2, 2]
     smooth = load_mission(specs / "examples" / "reach_avoid.stl").plan(
         method="smooth", options={"smooth_max_iter": 2})
     assert smooth.solves == 1 and smooth.iterations == 2

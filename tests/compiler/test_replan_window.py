@@ -167,6 +167,23 @@ def test_a_window_too_short_for_the_move_falls_back_to_the_full_replan(mission, 
         >= again.kappa - 1e-6
 
 
+def test_a_window_whose_optimum_misses_kappa_is_solved_once_before_the_longer_one(
+        mission, plan):
+    # pose 100 of the closed-loop risk draw at level 1: from the plan for the level's mean
+    # pose, the 6.1 s window's optimum verifies 0.19 < kappa and its kappa-floor round is
+    # infeasible (IPOPT took 192 iterations to say so, twice); the 9.1 s window verifies
+    tilt = rotation_matrix(0.07, 0.07, 0.09)
+    problem = mission_problem(mission.compiled)
+    mean = problem.solve(frames={"operator": FramePose(np.zeros(3), tilt)}, warm=plan)
+    pose = FramePose(np.array([-0.217, 0.482, 0.0]), tilt)
+    again = problem.solve(frames={"operator": pose}, warm=mean)
+    assert again.success
+    assert again.guess == "previous plan, carried with the moved frame, held after 9.1 s"
+    assert again.solves == 2
+    assert mission.robustness(again.trajectory, frames={"operator": pose}) \
+        >= again.kappa - 1e-6
+
+
 @pytest.mark.slow
 def test_windowed_and_full_replans_reproduce_a_plan_from_scratch_for_the_pose(
         mission, plan):

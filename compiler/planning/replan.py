@@ -205,8 +205,8 @@ class MissionProblem:
             if held - j - 1 > steps:
                 guess, choices = carried(held - j - 1)
             # a window whose optimum falls short of kappa gets one solve when a longer one
-            # follows: its kappa-floor round may be infeasible (IPOPT took 192 iterations to
-            # say so where the longer window took 12)
+            # follows: its kappa-floor round may be infeasible in that window, and IPOPT is
+            # slow to say so
             longer = attempt_index < WINDOW_ATTEMPTS - 1 and held + steps <= mission.steps
             attempt = solve_plan(
                 mission, model, "exact", w, kappa, mission.plan.smoothing,

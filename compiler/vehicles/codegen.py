@@ -92,12 +92,16 @@ def compiled_library(name: str, functions: Callable[[], Sequence[casadi.Function
           file=sys.stderr, flush=True)
     started = time.perf_counter()
     with _progress(what, started):
-        return _build(name, functions, flags, directory, library, what, started)
+        built = _build(name, functions, flags, directory, library)
+    # after the ticker has stopped: no "still compiling" line can follow this one
+    if built is not None:
+        print(f"stlmission: compiled {what} in {time.perf_counter() - started:.0f} s "
+              f"(cached in {directory})", file=sys.stderr, flush=True)
+    return built
 
 
 def _build(name: str, functions: Callable[[], Sequence[casadi.Function]],
-           flags: Sequence[str], directory: Path, library: Path, what: str,
-           started: float) -> Path | None:
+           flags: Sequence[str], directory: Path, library: Path) -> Path | None:
     """Generate, compile and move the library into place (`compiled_library`)."""
     try:
         directory.mkdir(parents=True, exist_ok=True)
@@ -115,8 +119,6 @@ def _build(name: str, functions: Callable[[], Sequence[casadi.Function]],
             subprocess.run([os.environ.get("CC", "gcc"), *flags, str(Path(scratch) / f"{name}.c"),
                             "-o", str(built)], check=True, capture_output=True)
             os.replace(built, library)  # atomic: a concurrent process never sees half
-        print(f"stlmission: compiled {what} in {time.perf_counter() - started:.0f} s "
-              f"(cached in {directory})", file=sys.stderr, flush=True)
         return library
     except (OSError, subprocess.CalledProcessError, RuntimeError) as error:
         warnings.warn(f"{name} not compiled ({error}); using CasADi's virtual machine, which "

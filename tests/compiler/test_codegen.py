@@ -1,12 +1,16 @@
 """Generated C: the first build of a library says so on stderr, a cached one is silent."""
 
 import re
+import sys
+import threading
+import time
 
 import casadi
 
 from stlmission.compiler.vehicles.codegen import compiled_library
 
 FLAGS = ("-shared", "-fPIC", "-O0")
+PROGRESS_DEADLINE = 120.0  # [s] ends a hang only: the first progress line comes in 0.02 s
 
 
 def _square() -> list[casadi.Function]:
@@ -24,27 +28,68 @@ def test_a_first_build_prints_a_line_before_and_its_time_after(tmp_path, monkeyp
                         "about a minute) ...")
     assert re.fullmatch(r"stlmission: compiled the vehicle's dynamics in \d+ s "
                         rf"\(cached in {re.escape(str(tmp_path / 'planner'))}\)", lines[-1])
-    assert all(line.startswith("stlmission: still compiling ") for line in lines[2:])
+    # a build slower than PROGRESS_PERIOD (15 s; a loaded machine) has progress lines
+    assert all(line.startswith("stlmission: still compiling ") for line in lines[1:-1])
     assert casadi.external("square", str(library))(3.0) == 9.0
 
     assert compiled_library("square", _square, "square-v1", "planner", FLAGS) == library
     assert capsys.readouterr().err == ""
 
 
-def test_a_long_build_says_it_is_still_compiling(tmp_path, monkeypatch, capsys):
-    import time
+class RecordedStderr:
+    """A stand-in for sys.stderr that keeps what is written and sets `progressed` once a
+    "still compiling" line is complete; ``slow_after`` [s]: each write of the final
+    "compiled" line then takes that long (a slow terminal or pipe)."""
 
+    def __init__(self, slow_after: float = 0.0):
+        self.text = ""
+        self.progressed = threading.Event()
+        self.slow_after = slow_after
+
+    def write(self, text: str) -> int:
+        self.text += text
+        if re.search(r"still compiling .*\n", self.text):
+            self.progressed.set()
+        if self.slow_after and text.startswith("stlmission: compiled"):
+            time.sleep(self.slow_after)  # releases the GIL: a ticker may write meanwhile
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+
+def test_a_long_build_says_it_is_still_compiling(tmp_path, monkeypatch):
     monkeypatch.setenv("STLMISSION_CACHE", str(tmp_path))
     monkeypatch.delenv("STLMISSION_NO_COMPILE", raising=False)
     monkeypatch.setattr("stlmission.compiler.vehicles.codegen.PROGRESS_PERIOD", 0.02)
+    stderr = RecordedStderr()
+    monkeypatch.setattr(sys, "stderr", stderr)
 
     def slow_square() -> list[casadi.Function]:
-        time.sleep(0.3)  # stands for the derivatives' construction
+        # the derivatives' construction lasts until the ticker has spoken (a sleep of a
+        # few periods was not enough on a loaded machine); the deadline only ends a hang
+        assert stderr.progressed.wait(PROGRESS_DEADLINE), "no progress line"
         return _square()
 
     assert compiled_library("square", slow_square, "square-v2", "replanner", FLAGS)
-    lines = capsys.readouterr().err.splitlines()
+    lines = stderr.text.splitlines()
     assert lines[0].startswith("stlmission: compiling the recovery problem (once per machine")
-    assert re.fullmatch(r"stlmission: still compiling the recovery problem \(\d+ s\)",
-                        lines[1])
+    assert lines[1:-1]
+    for line in lines[1:-1]:
+        assert re.fullmatch(r"stlmission: still compiling the recovery problem \(\d+ s\)",
+                            line)
     assert lines[-1].startswith("stlmission: compiled the recovery problem in ")
+
+
+def test_no_progress_line_follows_the_compiled_line(tmp_path, monkeypatch):
+    # the ticker stops before the last line is written: with stderr slow to take that
+    # line (10 periods), a ticker still running would write after it
+    monkeypatch.setenv("STLMISSION_CACHE", str(tmp_path))
+    monkeypatch.delenv("STLMISSION_NO_COMPILE", raising=False)
+    monkeypatch.setattr("stlmission.compiler.vehicles.codegen.PROGRESS_PERIOD", 0.02)
+    stderr = RecordedStderr(slow_after=0.2)
+    monkeypatch.setattr(sys, "stderr", stderr)
+    assert compiled_library("square", _square, "square-v3", "planner", FLAGS)
+    lines = stderr.text.splitlines()
+    assert lines[-1].startswith("stlmission: compiled the vehicle's dynamics in ")
+    assert sum(line.startswith("stlmission: compiled") for line in lines) == 1

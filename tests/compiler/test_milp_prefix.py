@@ -30,7 +30,10 @@ from stlmission.compiler.vehicles.dynamics import initial_state
 
 SPECS = Path(__file__).resolve().parents[2] / "specs"
 MILP_GAP = 0.02  # the point-mass MILP's relative gap
-TIME_LIMIT = 4.0
+# [s] HiGHS's time limit is wall clock, so the planner's 4 s stopped a MILP short of
+# "optimal" on a loaded machine; these tests are about the MILP's result, so the limit
+# only ends a hang
+TIME_LIMIT = 600.0
 
 
 @pytest.fixture(scope="module")
@@ -226,14 +229,14 @@ def test_the_exact_milp_from_its_own_optimal_prefix_keeps_the_proven_optimum():
     mission = compile_file(SPECS / "benchmarks" / "reach_avoid.stl")
     vehicle = mission.vehicle
     x0 = vehicle.start_state(mission.start.position, mission.start.rpy[2])
-    free = linear_vehicle_guess(mission, vehicle, x0, mission.step, mission.steps)
+    free = linear_vehicle_guess(mission, vehicle, x0, mission.step, mission.steps, TIME_LIMIT)
     assert free.global_optimum and free.milp_margin == pytest.approx(0.5, abs=1e-4)
-    own = linear_vehicle_guess(mission, vehicle, x0, mission.step, mission.steps,
+    own = linear_vehicle_guess(mission, vehicle, x0, mission.step, mission.steps, TIME_LIMIT,
                                prefix=free.states[:, :4])
     assert own.global_optimum and own.milp_margin == pytest.approx(0.5, abs=1e-4)
     np.testing.assert_array_equal(own.states[:, :4], free.states[:, :4])
     rest = vehicle.rollout(x0, np.zeros((vehicle.nu, 6)), mission.step)
-    late = linear_vehicle_guess(mission, vehicle, x0, mission.step, mission.steps,
+    late = linear_vehicle_guess(mission, vehicle, x0, mission.step, mission.steps, TIME_LIMIT,
                                 prefix=rest)
     assert late.global_optimum and late.milp_margin < 0.5 - 1e-3
     np.testing.assert_array_equal(late.states[:, :7], rest)

@@ -352,6 +352,10 @@ def test_resume_after_sigkill_loses_nothing_and_duplicates_nothing(tmp_path: Pat
     assert not list(out.rglob("*.tmp")) or all(p.name.startswith(".") for p in out.rglob("*.tmp"))
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_stops_cleanly_and_resume_finishes(tmp_path: Path) -> None:
     path = write_config(tmp_path, params='approach = ["left", "front"]',
                         plan="energy_weight = [0.0, 0.5]\nsleep = 0.8", flights=None)
@@ -359,11 +363,17 @@ def test_ctrl_c_stops_cleanly_and_resume_finishes(tmp_path: Path) -> None:
     out = Path(cells[0].output)
     command = [PYTHON, "-m", "stlmission.experiments.cli.main", "sweep", str(path), "--workers",
                "1", "--no-report", "--no-progress"]
+    # Ctrl-C as in a terminal: a job started in the background of a script (CI, nohup)
+    # inherits SIGINT ignored, and Python then keeps ignoring it (the sweep ran to the end)
     process = subprocess.Popen(command, start_new_session=True, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
+                               stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
     deadline = time.monotonic() + 120
     while len(_runs_files(out)) < 1 and time.monotonic() < deadline:
+        assert process.poll() is None, process.communicate()
         time.sleep(0.05)
+    assert _runs_files(out), "no cell finished in 120 s"
+    # 3 cells of >= 0.8 s each are still to run: the interrupt lands mid-sweep
+    assert process.poll() is None, "the sweep ended before Ctrl-C"
     os.killpg(process.pid, signal.SIGINT)
     _, err = process.communicate(timeout=60)
     assert process.returncode == 130, err

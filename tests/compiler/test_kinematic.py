@@ -15,6 +15,10 @@ from stlmission.experiments.cli.main import main
 from stlmission.mission import load_mission
 from tests.support.paths import SPECS
 
+# HiGHS's time limit is wall clock, and a loaded machine nears the default 30 s
+# (exact_milp_time_limit); these tests are about the plan and its proof, so the limit only
+# ends a hang
+MILP_RESULT = {"exact_milp_time_limit": 600.0}
 SCENARIOS = ("reach_avoid", "either_or", "narrow_passage", "random_multitarget",
              "door_puzzle", "stepping_stones", "nonlinear_reach_avoid")
 
@@ -87,7 +91,7 @@ def test_bad_vehicle_files_name_the_key(tmp_path, text, message):
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_every_stlpy_scenario_plans_verified_with_positive_robustness(specs, name):
     mission = load_mission(specs / "benchmarks" / f"{name}.stl")
-    plan = mission.plan()
+    plan = mission.plan(options=MILP_RESULT)
     assert plan.success, plan.message
     assert plan.robustness > 0
     # the verified trajectory is the re-simulation of the inputs; it keeps the bounds
@@ -105,7 +109,8 @@ def test_every_stlpy_scenario_plans_verified_with_positive_robustness(specs, nam
 
 def test_the_milp_proves_the_reach_avoid_optimum(specs):
     # the goal is 1 m wide: no trajectory is deeper inside it than 0.5 m, and one is
-    plan = load_mission(specs / "benchmarks" / "reach_avoid.stl").plan(energy_weight=0.0)
+    plan = load_mission(specs / "benchmarks" / "reach_avoid.stl").plan(energy_weight=0.0,
+                                                                     options=MILP_RESULT)
     assert plan.global_optimum
     assert plan.guess_robustness == pytest.approx(0.5, abs=1e-6)
     assert plan.robustness == pytest.approx(0.5, abs=1e-4)
@@ -130,7 +135,7 @@ def test_an_unreachable_goal_fails_with_the_proven_optimum_and_the_failing_predi
     path = tmp_path / "far.stl"  # 8.5 m away in 5 s at |v_i| <= 1 m/s
     path.write_text(FAR_GOAL.format(
         vehicle=specs / "benchmarks" / "vehicles" / "double_integrator.toml"))
-    plan = load_mission(path).plan()
+    plan = load_mission(path).plan(options=MILP_RESULT)
     assert not plan.success
     assert plan.global_optimum and plan.guess_robustness < 0
     assert plan.margins["reach"] < 0
@@ -205,7 +210,7 @@ def test_a_spatial_single_integrator_plans_over_a_wall(tmp_path):
                   "velocity_bounds = [-1, 1]\ninput_cost = [1, 1, 1]\n")
     path = tmp_path / "spatial.stl"
     path.write_text(SPATIAL)
-    plan = load_mission(path).plan()
+    plan = load_mission(path).plan(options=MILP_RESULT)
     assert plan.success, plan.message
     # the goal's z extent (0.5 m) caps the robustness at 0.25; the MILP proves it reachable
     assert plan.global_optimum and plan.guess_robustness == pytest.approx(0.25, abs=1e-6)

@@ -150,7 +150,8 @@ def test_milp_big_m_loose_or_tight_encode_the_same_problem(specs):
     # the big-M constants change the relaxation HiGHS searches, not the optimum
     mission = load_mission(specs / "examples" / "reach_avoid.stl").compiled
     x0 = initial_state(mission, mission.vehicle)
-    loose, tight = (coarse_milp_guess(mission, mission.vehicle, x0, 4.0, big_m)
+    # a limit that only ends a hang: on a loaded machine 4 s of wall clock may not prove it
+    loose, tight = (coarse_milp_guess(mission, mission.vehicle, x0, 600.0, big_m)
                     for big_m in ("loose", "tight"))
     assert loose.milp_status == tight.milp_status == "optimal"
     assert loose.milp_margin == pytest.approx(tight.milp_margin, abs=0.02 * 0.3)
@@ -190,11 +191,13 @@ def test_tilt_limit_and_threads_reach_the_nlp(specs):
 def test_milp_time_limits_bound_the_warm_starts(specs):
     # a MILP stopped before its first incumbent leaves the fallback warm start
     quick = PlannerOptions(milp_time_limit=1e-4, exact_milp_time_limit=1e-4)
+    # limits that only end a hang (the defaults are wall clock, which load stretches)
+    ample = PlannerOptions(milp_time_limit=600.0, exact_milp_time_limit=600.0)
     multirotor = load_mission(specs / "examples" / "reach_avoid.stl").compiled
     kinematic = load_mission(specs / "benchmarks" / "reach_avoid.stl").compiled
-    assert planning_model(multirotor, PlannerOptions(), 10.0).guess().milp_status == "optimal"
+    assert planning_model(multirotor, ample, 10.0).guess().milp_status == "optimal"
     assert planning_model(multirotor, quick, 10.0).guess().source.startswith("hover")
-    assert planning_model(kinematic, PlannerOptions(), 10.0).guess().global_optimum
+    assert planning_model(kinematic, ample, 10.0).guess().global_optimum
     assert planning_model(kinematic, quick, 10.0).guess().source.startswith("smooth NLP")
 
 

@@ -14,27 +14,15 @@ from stlmission.compiler.planning.planner import plan_mission
 from stlmission.compiler.planning.replan import mission_problem
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.mission import load_mission
+from tests.support import replan_handover
+from tests.support.replan_handover import HANDOVER, flown_prefix
 
-HANDOVER = "specs/handover.stl"
-
-
-@pytest.fixture(scope="module")
-def mission():
-    return load_mission(HANDOVER)
-
-
-@pytest.fixture(scope="module")
-def plan(mission):
-    return mission.plan()
+mission = replan_handover.mission
+plan = replan_handover.plan
 
 
 def _moved(dx: float, dy: float, yaw_deg: float) -> FramePose:
     return FramePose(np.array([dx, dy, 0.0]), rotation_matrix(0.0, 0.0, np.radians(yaw_deg)))
-
-
-def _prefix(mission, plan, steps: int) -> Prefix:
-    states, inputs = table_states(mission.compiled, plan.trajectory)
-    return Prefix(states[:, : steps + 1], inputs[:, :steps])
 
 
 def test_replan_at_the_nominal_pose_reproduces_the_plan(mission, plan):
@@ -49,7 +37,7 @@ def test_a_flown_trajectory_table_is_a_warm_start(mission, plan):
     # what the runtime has in flight: the active plan's table, not a Plan
     problem = mission_problem(mission.compiled)
     again = problem.solve(frames={"operator": mission.compiled.poses["operator"]},
-                          prefix=_prefix(mission, plan, 20), warm=plan.trajectory)
+                          prefix=flown_prefix(mission, plan, 20), warm=plan.trajectory)
     assert again.success
     assert again.robustness == pytest.approx(plan.robustness, abs=0.01)
     assert again.prefix_steps == 20
@@ -65,7 +53,7 @@ def test_plan_records_its_frames_and_prefix(plan):
 @pytest.mark.slow
 def test_replan_for_a_moved_worker_keeps_the_prefix_and_moves_the_handover(mission, plan):
     moved = _moved(0.3, 0.0, 10.0)
-    prefix = _prefix(mission, plan, 20)  # 2 s flown
+    prefix = flown_prefix(mission, plan, 20)  # 2 s flown
     again = mission.replan(plan, frames={"operator": moved}, prefix=prefix)
     assert again.success
     assert mission.robustness(again.trajectory, frames={"operator": moved}) \

@@ -7,7 +7,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stlmission import Prefix
 from stlmission.compiler import ir
 from stlmission.compiler.language.errors import PlanningError
 from stlmission.compiler.planning.candidates import selectors
@@ -19,30 +18,19 @@ from stlmission.compiler.planning.planner import plan_mission
 from stlmission.compiler.planning.replan import mission_problem, window_end
 from stlmission.compiler.planning.window_nlp import window_choices, window_nlp
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
-from stlmission.mission import load_mission
+from tests.support import replan_handover
+from tests.support.replan_handover import flown_prefix
 
-HANDOVER = "specs/handover.stl"
 FULL = {"replan_window": 0.0}
 
 
-@pytest.fixture(scope="module")
-def mission():
-    return load_mission(HANDOVER)
-
-
-@pytest.fixture(scope="module")
-def plan(mission):
-    return mission.plan()
+mission = replan_handover.mission
+plan = replan_handover.plan
 
 
 def _pose(dx: float, dy: float, yaw_deg: float, roll_deg: float = 0.0) -> FramePose:
     return FramePose(np.array([dx, dy, 0.0]),
                      rotation_matrix(np.radians(roll_deg), 0.0, np.radians(yaw_deg)))
-
-
-def _prefix(mission, plan, steps: int) -> Prefix:
-    states, inputs = table_states(mission.compiled, plan.trajectory)
-    return Prefix(states[:, : steps + 1], inputs[:, :steps])
 
 
 @settings(max_examples=30, deadline=None)
@@ -108,7 +96,7 @@ def test_the_window_nlp_margins_are_the_full_nlp_margins_at_the_same_samples(mis
 def test_a_windowed_replan_verifies_on_the_moved_pose_and_holds_the_carried_tail(
         mission, plan):
     moved = _pose(0.3, 0.0, 10.0)
-    prefix = _prefix(mission, plan, 20)  # 2 s flown, samples 21..50 free, 51.. held
+    prefix = flown_prefix(mission, plan, 20)  # 2 s flown, samples 21..50 free, 51.. held
     again = mission_problem(mission.compiled).solve(frames={"operator": moved},
                                                     prefix=prefix, warm=plan)
     assert again.success
@@ -130,14 +118,14 @@ def test_a_windowed_replan_verifies_on_the_moved_pose_and_holds_the_carried_tail
 def test_a_move_that_tilts_the_frame_replans_the_whole_horizon(mission, plan):
     tilted = _pose(0.1, 0.0, 5.0, roll_deg=3.0)
     again = mission_problem(mission.compiled).solve(
-        frames={"operator": tilted}, prefix=_prefix(mission, plan, 20), warm=plan)
+        frames={"operator": tilted}, prefix=flown_prefix(mission, plan, 20), warm=plan)
     assert again.guess == "previous plan, carried with the moved frame"
     assert again.success
 
 
 def test_a_window_of_zero_replans_the_whole_horizon(mission, plan):
     again = mission_problem(mission.compiled, FULL).solve(
-        frames={"operator": _pose(0.3, 0.0, 10.0)}, prefix=_prefix(mission, plan, 20),
+        frames={"operator": _pose(0.3, 0.0, 10.0)}, prefix=flown_prefix(mission, plan, 20),
         warm=plan)
     assert again.guess == "previous plan, carried with the moved frame"
     assert again.success
@@ -148,7 +136,7 @@ def test_a_carried_tail_that_leaves_the_workspace_gets_a_longer_window(mission, 
     # 3 s window after 2 s cannot reach kappa, twice as long can
     turned = _pose(0.0, 0.0, 30.0)
     again = mission_problem(mission.compiled).solve(
-        frames={"operator": turned}, prefix=_prefix(mission, plan, 20), warm=plan)
+        frames={"operator": turned}, prefix=flown_prefix(mission, plan, 20), warm=plan)
     assert again.guess == "previous plan, carried with the moved frame, held after 8.1 s"
     assert again.success
     assert mission.robustness(again.trajectory, frames={"operator": turned}) \
@@ -159,7 +147,7 @@ def test_a_window_too_short_for_the_move_falls_back_to_the_full_replan(mission, 
     # 0.6 m in 0.2 s (and then 0.4 s) is infeasible: the full re-plan verifies
     aside = _pose(0.6, 0.0, 0.0)
     again = mission_problem(mission.compiled, {"replan_window": 0.2}).solve(
-        frames={"operator": aside}, prefix=_prefix(mission, plan, 20), warm=plan)
+        frames={"operator": aside}, prefix=flown_prefix(mission, plan, 20), warm=plan)
     assert again.success
     assert again.guess == "previous plan, carried with the moved frame"
     assert again.message.startswith("verified; the windowed re-plan before it: ")
@@ -205,7 +193,7 @@ def test_a_timed_pose_is_carried_from_its_final_pose_and_judges_the_prefix_where
     steps = mission.compiled.steps + 1
     timed = FramePose.moved_at(21, nominal, moved, steps)  # stepped aside at 2.1 s
     problem = mission_problem(mission.compiled)
-    prefix = _prefix(mission, plan, 20)
+    prefix = flown_prefix(mission, plan, 20)
     again = problem.solve(frames={"operator": timed}, prefix=prefix, warm=plan.trajectory,
                           warm_frames={"operator": nominal})
     assert again.success

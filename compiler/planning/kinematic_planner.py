@@ -118,7 +118,10 @@ class KinematicModel:
                            elapsed, value)
 
     # -- tables and verification ----------------------------------------------------------
-    def simulate(self, inputs: np.ndarray, prefix: np.ndarray | None = None) -> np.ndarray:
+    verify_substeps = 0  # a kinematic vehicle is its discrete model: nothing to refine
+
+    def simulate(self, inputs: np.ndarray, prefix: np.ndarray | None = None,
+                 substeps: int | None = None) -> np.ndarray:
         if prefix is None:
             return self.vehicle.rollout(self.x0, inputs, self.step)
         j = prefix.shape[1] - 1

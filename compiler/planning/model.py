@@ -36,9 +36,15 @@ class PlanningModel(Protocol):
         """Build and solve one NLP."""
         ...
 
-    def simulate(self, inputs: np.ndarray, prefix: np.ndarray | None = None) -> np.ndarray:
+    # RK4 substeps per sample of `simulate` by default; 0: the vehicle's discrete model is
+    # exact (a re-simulation has no integration error to check)
+    verify_substeps: int
+
+    def simulate(self, inputs: np.ndarray, prefix: np.ndarray | None = None,
+                 substeps: int | None = None) -> np.ndarray:
         """States (nx, N+1) of ``inputs`` re-simulated from x_0 (or from the last of the
-        flown states ``prefix`` (nx, j+1), which are kept): what is verified."""
+        flown states ``prefix`` (nx, j+1), which are kept): what is verified; at
+        ``substeps`` RK4 steps per sample (None: `verify_substeps`)."""
         ...
 
     def table(self, states: np.ndarray, inputs: np.ndarray) -> pd.DataFrame:

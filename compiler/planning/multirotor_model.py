@@ -65,9 +65,14 @@ class MultirotorModel:
             return exact_nlp.solve(request)
         return transcribe.solve(request)
 
-    def simulate(self, inputs: np.ndarray, prefix: np.ndarray | None = None) -> np.ndarray:
-        return multirotor_trajectory.simulate(self.mission, inputs,
-                                              self.options.verify_substeps, prefix)
+    @property
+    def verify_substeps(self) -> int:
+        return self.options.verify_substeps
+
+    def simulate(self, inputs: np.ndarray, prefix: np.ndarray | None = None,
+                 substeps: int | None = None) -> np.ndarray:
+        return multirotor_trajectory.simulate(
+            self.mission, inputs, substeps or self.options.verify_substeps, prefix)
 
     def table(self, states: np.ndarray, inputs: np.ndarray) -> pd.DataFrame:
         return multirotor_trajectory.trajectory_table(self.mission, states, inputs)

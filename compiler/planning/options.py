@@ -23,6 +23,10 @@ class PlannerOptions:
 
     nlp_substeps: int = 2  # RK4 steps per sample in the NLP's dynamics
     verify_substeps: int = 4  # RK4 steps per sample when the plan is re-simulated
+    # the re-simulation's robustness must agree with one at twice the substeps to this;
+    # else the substeps double (up to verify_max_substeps) and the finer one is checked
+    verify_tolerance: float = 1e-3  # (0: not checked)
+    verify_max_substeps: int = 64
     max_iter: int = 1000  # IPOPT iterations of the exact method (and a kinematic vehicle's)
     smooth_max_iter: int = 250  # IPOPT iterations of the smooth method
     rounds: int = 3  # NLP solves of the exact method at most
@@ -109,8 +113,8 @@ def planner_options(plan_block: Iterable[tuple[str, Value]] = (),
 
 _KINDS: dict[str, type] = {f.name: {"int": int, "float": float, "bool": bool, "str": str}[
     str(f.type)] for f in fields(PlannerOptions)}
-_POSITIVE_INT = ("nlp_substeps", "verify_substeps", "max_iter", "smooth_max_iter", "rounds",
-                 "threads")
+_POSITIVE_INT = ("nlp_substeps", "verify_substeps", "verify_max_substeps", "max_iter",
+                 "smooth_max_iter", "rounds", "threads")
 _POSITIVE = ("milp_time_limit", "exact_milp_time_limit", "smooth_heading_epsilon",
              "tol", "replan_tol")
 _CHOICES = {"smooth_floor": SMOOTH_FLOORS, "milp_big_m": MILP_BIG_M}

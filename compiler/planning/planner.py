@@ -65,6 +65,10 @@ class Plan:
     prefix_steps: int = 0  # samples 1..j were fixed (flown) before this plan; 0: from scratch
     # the exact method's discrete choices of the NLP that gave it (a re-plan's first)
     choices: tuple = field(default=(), repr=False)
+    # RK4 substeps per sample of the re-simulation that `robustness` scores (the options'
+    # verify_substeps unless a doubling changed it by more than verify_tolerance; 0: the
+    # vehicle is its discrete model)
+    verified_substeps: int = 0
 
     @property
     def summary(self) -> pd.DataFrame:
@@ -76,7 +80,8 @@ class Plan:
             "solve_time", "total_time", "robustness", "optimizer_robustness",
             "smooth_robustness", "kappa", "energy_weight", "smoothing", "energy",
             "energy_normalised", "peak_rotor_speed", "peak_speed", "path_length", "guess",
-            "guess_time", "guess_robustness", "global_optimum", "solves", "mission_hash")}
+            "guess_time", "guess_robustness", "global_optimum", "solves", "mission_hash",
+            "verified_substeps")}
         row.update({f"margin_{k}": v for k, v in self.margins.items()})
         row.update({f"option_{k}": v for k, v in self.options.items()})
         row.update({f"param_{k}": str(v) for k, v in self.params.items()})
@@ -206,7 +211,9 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
             states, model.zero_inputs() if inputs is None else inputs)
         guess_rho = None
         rounds = round_index + 1
-    result, (rho, smooth, simulated, table) = best
+    result, verified = best
+    (rho, smooth, simulated, table), substeps = _converged(
+        model, mission, result, smoothing, flown, verified, settings)
     margins = mission_margins(mission, table)
     verified = rho >= kappa - KAPPA_TOLERANCE
     success = bool((result.success or accept_verified) and verified)
@@ -226,6 +233,7 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
         solves=solves, mission_hash=mission.content_hash, options=settings.changed(),
         params=mission.params, margins=margins, trajectory=table, choices=best_choices,
         frames=pose_table(mission.poses), prefix_steps=0 if prefix is None else prefix.steps,
+        verified_substeps=substeps,
         **stats,
     )
 
@@ -287,13 +295,35 @@ def _message(result: SolveResult, rho: float, kappa: float, margins: dict[str, f
 
 
 def _verify(model: PlanningModel, mission: CompiledMission, result: SolveResult,
-            smoothing: float, flown: np.ndarray | None = None
+            smoothing: float, flown: np.ndarray | None = None, substeps: int | None = None
             ) -> tuple[float, float, np.ndarray, pd.DataFrame]:
     """(exact, smooth robustness, states, table) of the inputs re-simulated from x_0, or
-    from the last flown state (``flown`` (nx, j+1), kept as it is)."""
-    simulated = model.simulate(result.inputs) if flown is None else model.simulate(
-        result.inputs, flown)
+    from the last flown state (``flown`` (nx, j+1), kept as it is), at ``substeps`` RK4
+    steps per sample (None: the model's)."""
+    simulated = model.simulate(result.inputs, flown, substeps)
     table = model.table(simulated, result.inputs)
     exact = mission_robustness(mission, table)
     smooth = mission_robustness(mission, table, semantics=SmoothSemantics(smoothing))
     return float(exact), float(smooth), simulated, table
+
+
+def _converged(model: PlanningModel, mission: CompiledMission, result: SolveResult,
+               smoothing: float, flown: np.ndarray | None,
+               verified: tuple[float, float, np.ndarray, pd.DataFrame],
+               options: PlannerOptions
+               ) -> tuple[tuple[float, float, np.ndarray, pd.DataFrame], int]:
+    """(the verification, its RK4 substeps per sample): ``verified`` (at the model's
+    substeps) when a re-simulation at twice as many gives a robustness within
+    ``verify_tolerance`` of it; else that finer one, checked the same way, up to
+    ``verify_max_substeps`` (reported unchecked there). Fast dynamics (an arm's joints)
+    make the integration error of a re-simulation as coarse as the NLP's a robustness the
+    true dynamics do not reach."""
+    substeps = model.verify_substeps
+    if substeps == 0 or options.verify_tolerance == 0:
+        return verified, substeps
+    while substeps < options.verify_max_substeps:
+        finer = _verify(model, mission, result, smoothing, flown, 2 * substeps)
+        if abs(finer[0] - verified[0]) <= options.verify_tolerance:
+            break
+        verified, substeps = finer, 2 * substeps
+    return verified, substeps

@@ -138,6 +138,15 @@ def planner_options(mission: Mission, items: list[str] | None) -> PlannerOptions
     return options
 
 
+def _refined(plan) -> str:
+    """Where the verification needed finer re-simulation than the option asks, how fine."""
+    asked = int(plan.options.get("verify_substeps", PlannerOptions().verify_substeps))
+    if plan.verified_substeps <= asked:
+        return ""
+    return (f" (re-simulated at {plan.verified_substeps} RK4 substeps per sample: "
+            f"{asked} were off by more than verify_tolerance)")
+
+
 def describe(plan) -> str:
     """The plan summary as text."""
     lines = [
@@ -146,7 +155,7 @@ def describe(plan) -> str:
         f"time: build {plan.build_time:.2f} s, solve {plan.solve_time:.2f} s, "
         f"total {plan.total_time:.2f} s  (warm start: {plan.guess}, {plan.guess_time:.2f} s"
         f"{_optimum(plan)})",
-        f"robustness: verified exact {plan.robustness:.4f}, optimiser "
+        f"robustness: verified exact {plan.robustness:.4f}{_refined(plan)}, optimiser "
         f"{plan.optimizer_robustness:.4f}, smooth {plan.smooth_robustness:.4f}  "
         f"(kappa {plan.kappa:g})",
         _energy(plan) + f"peak speed {plan.peak_speed:.3f} m/s, path {plan.path_length:.2f} m",

@@ -71,6 +71,7 @@ def folder_plan(summary: pd.Series, trajectory: pd.DataFrame) -> Plan:
         mission_hash=str(value("mission_hash", "")),
         options=prefixed["option"], params=prefixed["param"], margins=prefixed["margin"],
         trajectory=trajectory, prefix_steps=int(value("prefix_steps", 0)),
+        verified_substeps=int(value("verified_substeps", 0)),
         **{name: float(value(name, math.nan)) for name in floats})
 
 

@@ -84,6 +84,9 @@ def test_the_arm_handover_plans_to_a_verified_trajectory(specs: Path) -> None:
     assert plan.success, plan.message
     assert plan.robustness >= plan.kappa - 1e-6
     assert plan.robustness == pytest.approx(mission.robustness(plan.trajectory))
+    # the NLP steps RK4 at 4 substeps, like the default re-simulation, whose integration
+    # error on the arm's fast joints is then 0.007 of robustness: the verification refines
+    assert plan.verified_substeps > 4
     table = plan.trajectory
     assert table["p_z"].min() >= 1.5 + plan.kappa - 1e-6  # the body above the head band
     # the arm pitched down to reach below it: at least 0.5 rad at the shoulder

@@ -1,0 +1,106 @@
+"""The verification's integration check (`planner._converged`, options `verify_tolerance`
+and `verify_max_substeps`): a plan's robustness is that of a re-simulation of its inputs
+that one at twice the RK4 substeps confirms to `verify_tolerance`; docs/planner.md,
+"Verification"."""
+
+import dataclasses
+
+import pandas as pd
+import pytest
+
+from stlmission.compiler.planning.multirotor_trajectory import (
+    simulate,
+    table_states,
+    trajectory_table,
+)
+from stlmission.compiler.semantics.trajectory import mission_robustness
+from stlmission.experiments.cli.plan import describe
+from stlmission.experiments.risk.warm_plan import folder_plan
+from stlmission.mission import load_mission
+from tests.support.paths import SPECS
+
+
+@pytest.fixture(scope="module")
+def reach_avoid():
+    return load_mission(SPECS / "examples" / "reach_avoid.stl")
+
+
+def resimulated(mission, plan, substeps: int) -> float:
+    """The exact robustness of ``plan``'s inputs re-simulated at ``substeps``."""
+    _, inputs = table_states(mission.compiled, plan.trajectory)
+    states = simulate(mission.compiled, inputs, substeps)
+    return float(mission_robustness(mission.compiled,
+                                    trajectory_table(mission.compiled, states, inputs)))
+
+
+@pytest.fixture(scope="module")
+def refined(reach_avoid):
+    # one RK4 step per sample is far from converged: the check must refine it
+    return reach_avoid.plan(options={"verify_substeps": 1, "verify_tolerance": 1e-7})
+
+
+def test_a_converged_re_simulation_keeps_the_asked_substeps(reach_avoid):
+    plan = reach_avoid.plan()
+    assert plan.verified_substeps == 4
+    assert abs(resimulated(reach_avoid, plan, 8) - plan.robustness) <= 1e-3
+
+
+def test_a_coarse_re_simulation_is_refined_until_a_doubling_confirms_it(reach_avoid, refined):
+    n = refined.verified_substeps
+    assert n > 1
+    assert refined.robustness == resimulated(reach_avoid, refined, n)
+    assert abs(resimulated(reach_avoid, refined, 2 * n) - refined.robustness) <= 1e-7
+    # the coarser one was off: refining was needed
+    assert abs(resimulated(reach_avoid, refined, n // 2) - refined.robustness) > 1e-7
+    assert refined.summary["verified_substeps"].iloc[0] == n
+
+
+def test_the_plan_says_when_its_verification_was_refined(refined):
+    text = describe(refined)
+    assert (f"verified exact {refined.robustness:.4f} (re-simulated at "
+            f"{refined.verified_substeps} RK4 substeps per sample: 1 were off by more than "
+            f"verify_tolerance)") in text
+    unrefined = dataclasses.replace(refined, verified_substeps=1)
+    assert "re-simulated at" not in describe(unrefined)
+
+
+def test_the_refinement_stops_at_verify_max_substeps(reach_avoid):
+    plan = reach_avoid.plan(options={"verify_substeps": 1, "verify_tolerance": 1e-12,
+                                     "verify_max_substeps": 2})
+    assert plan.verified_substeps == 2
+    assert plan.robustness == resimulated(reach_avoid, plan, 2)
+
+
+def test_tolerance_zero_turns_the_check_off(reach_avoid):
+    plan = reach_avoid.plan(options={"verify_substeps": 1, "verify_tolerance": 0})
+    assert plan.verified_substeps == 1
+    assert plan.robustness == resimulated(reach_avoid, plan, 1)
+
+
+PLANAR = """mission planar
+vehicle "{vehicle}"
+horizon 10 s
+step 1 s
+start position (0, 0) m
+region goal = box x [7, 8] y [8, 9] m
+spec := eventually[0 s, 10 s] (position in goal)
+plan
+  minimize -robustness
+  robustness >= 0.1
+"""
+
+
+def test_a_kinematic_vehicle_is_its_own_discrete_model(tmp_path, specs):
+    path = tmp_path / "planar.stl"
+    path.write_text(PLANAR.format(vehicle=specs / "vehicles" / "double_integrator_2d.toml"))
+    mission = load_mission(path)
+    plan = mission.plan(options={"verify_tolerance": 1e-12})
+    assert plan.verified_substeps == 0
+    assert plan.success and plan.robustness >= 0.1
+
+
+def test_the_refined_substeps_survive_the_plan_folder(refined, tmp_path):
+    refined.summary.to_parquet(tmp_path / "plan.parquet")
+    summary = pd.read_parquet(tmp_path / "plan.parquet").iloc[0]
+    assert folder_plan(summary, refined.trajectory).verified_substeps == \
+        refined.verified_substeps

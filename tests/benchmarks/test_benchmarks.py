@@ -64,6 +64,9 @@ CASES = (
     Case("urdf", {"repeats": 1, "command": False},
          ("same_rigid_body", "plans_verified_at_least_kappa"),
          ("load_s", "plan_s", "plan_ratio", "load_ratio")),
+    Case("verification", {"repeats": 1},
+         ("handover_confirmed_by_a_doubling", "arm_confirmed_by_a_doubling"),
+         ("missions", "replan_wall_s", "replan_median_ratio_on_to_off")),
     Case("stlpy", {"names": ["reach_avoid"]}, ("stlmission_verified_positive",),
          ("rows", "verdicts"), needs=("stlpy",)),
 )

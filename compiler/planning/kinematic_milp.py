@@ -27,7 +27,8 @@ EXACT_MODEL_GAP = 1e-4
 def linear_vehicle_guess(mission: CompiledMission, vehicle: KinematicVehicle, x0: np.ndarray,
                          step: float, steps: int,
                          time_limit: float = PlannerOptions().exact_milp_time_limit,
-                         prefix: np.ndarray | None = None) -> Guess | None:
+                         prefix: np.ndarray | None = None,
+                         node_limit: int = PlannerOptions().milp_node_limit) -> Guess | None:
     """The MILP of the formula on a linear kinematic vehicle's exact model
     (`kinematic_planner`); None when HiGHS finds no trajectory. ``prefix``: states
     (nx, j+1) fixed at samples 0..j (default: x_0 alone), e.g. a previous plan's; the model
@@ -65,7 +66,7 @@ def linear_vehicle_guess(mission: CompiledMission, vehicle: KinematicVehicle, x0
     encoder.add(X[:, 1:] == A @ X[:, :-1] + B @ U)
     # r alone: any effort term would have to be optimised to the gap too (slow); the
     # NLP that follows trades the running cost
-    status = encoder.solve(0.0, time_limit, EXACT_MODEL_GAP)
+    status = encoder.solve(0.0, time_limit, EXACT_MODEL_GAP, node_limit)
     if encoder.solution is None:
         return None
     return Guess(encoder.value(X), "MILP on the vehicle's model", status,

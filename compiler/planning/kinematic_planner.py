@@ -42,7 +42,8 @@ class KinematicModel:
             from stlmission.compiler.planning.kinematic_milp import linear_vehicle_guess
 
             found = linear_vehicle_guess(self.mission, self.vehicle, self.x0, self.step,
-                                         self.steps, self.options.exact_milp_time_limit)
+                                         self.steps, self.options.exact_milp_time_limit,
+                                         node_limit=self.options.milp_node_limit)
             if found is not None:
                 return found
         rest = np.zeros((self.vehicle.nu, self.steps))

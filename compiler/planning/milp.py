@@ -87,10 +87,11 @@ class PointMassPath:
 def milp_point_mass_guess(mission: CompiledMission, vehicle, x0: np.ndarray,
                           time_limit: float = DEFAULTS.milp_time_limit,
                           big_m: str = DEFAULTS.milp_big_m,
-                          prefix: Prefix | None = None) -> Guess:
+                          prefix: Prefix | None = None,
+                          node_limit: int = DEFAULTS.milp_node_limit) -> Guess:
     """Warm start from the point-mass MILP (`point_mass_path`) on ``mission``'s own clock;
     hover if it fails."""
-    path = point_mass_path(mission, vehicle, x0, time_limit, big_m, prefix)
+    path = point_mass_path(mission, vehicle, x0, time_limit, big_m, prefix, node_limit)
     if path.positions is None:
         positions, velocities = checked_prefix(prefix, x0, mission.steps + 1)
         states = _with_prefix(np.column_stack([x0] * (mission.steps + 1)), positions,
@@ -106,7 +107,8 @@ def milp_point_mass_guess(mission: CompiledMission, vehicle, x0: np.ndarray,
 def point_mass_path(mission: CompiledMission, vehicle, x0: np.ndarray,
                     time_limit: float = DEFAULTS.milp_time_limit,
                     big_m: str = DEFAULTS.milp_big_m,
-                    prefix: Prefix | None = None) -> PointMassPath:
+                    prefix: Prefix | None = None,
+                    node_limit: int = DEFAULTS.milp_node_limit) -> PointMassPath:
     """The point-mass MILP (docs/planner.md) on ``mission``'s own clock. ``prefix`` =
     (positions [m], velocities [m/s]), each (3, j+1): samples 0..j are fixed there (the
     past of a re-plan) and the point mass moves from sample j on, so its margin r is the
@@ -151,7 +153,7 @@ def point_mass_path(mission: CompiledMission, vehicle, x0: np.ndarray,
         encoder.add(change >= offset.variables[:, 1:] - offset.variables[:, :-1])
         encoder.add(change >= offset.variables[:, :-1] - offset.variables[:, 1:])
         penalty = penalty + OFFSET_PENALTY / max(L - 1, 1) * change.sum()
-    status = encoder.solve(penalty, time_limit, gap=0.02)
+    status = encoder.solve(penalty, time_limit, gap=0.02, node_limit=node_limit)
     elapsed = time.perf_counter() - started
     if encoder.solution is None:
         return PointMassPath(None, None, {}, status, elapsed, float("nan"))
@@ -302,13 +304,15 @@ def multirotor_warm_start(mission: CompiledMission,
     options = options or planner_options(getattr(mission.plan, "options", ()))
     vehicle = mission.vehicle
     return coarse_milp_guess(mission, vehicle, initial_state(mission, vehicle),
-                             options.milp_time_limit, options.milp_big_m)
+                             options.milp_time_limit, options.milp_big_m,
+                             node_limit=options.milp_node_limit)
 
 
 def coarse_milp_guess(mission: CompiledMission, vehicle, x0: np.ndarray,
                       time_limit: float = DEFAULTS.milp_time_limit,
                       big_m: str = DEFAULTS.milp_big_m,
-                      prefix: Prefix | None = None) -> Guess:
+                      prefix: Prefix | None = None,
+                      node_limit: int = DEFAULTS.milp_node_limit) -> Guess:
     """The point-mass MILP on the coarsest exact clock (`coarse_factor`), its positions
     and velocities interpolated back to the mission's samples; yaw follows the course.
 
@@ -324,11 +328,12 @@ def coarse_milp_guess(mission: CompiledMission, vehicle, x0: np.ndarray,
     j = positions.shape[1] - 1
     factor = coarse_factor(mission)
     if factor == 1:
-        return milp_point_mass_guess(mission, vehicle, x0, time_limit, big_m, prefix)
+        return milp_point_mass_guess(mission, vehicle, x0, time_limit, big_m, prefix,
+                                     node_limit)
     coarse_prefix = None if prefix is None else (positions[:, ::factor],
                                                  velocities[:, ::factor])
     coarse = point_mass_path(coarse_mission(mission, factor), vehicle, x0, time_limit,
-                             big_m, coarse_prefix)
+                             big_m, coarse_prefix, node_limit)
     if coarse.positions is None:
         states = _with_prefix(np.column_stack([x0] * (N + 1)), positions, velocities)
         return Guess(states, "hover (MILP found no solution)", coarse.status, coarse.time,

@@ -309,7 +309,7 @@ class MilpEncoder:
             return self._face_rows(normals, offsets, pred.scale, pred.expr), []
         return _comparison_rows(pred, self.position, self.v)
 
-    def solve(self, penalty, time_limit: float, gap: float) -> str:
+    def solve(self, penalty, time_limit: float, gap: float, node_limit: int = 0) -> str:
         """Maximise r (<= the cap) minus ``penalty`` (a highspy expression or 0) with the
         formula true at 0, under the vehicle model the caller added; the status: "optimal"
         (within ``gap``), "feasible (<limit>)" when a limit stopped HiGHS with a solution,
@@ -321,6 +321,7 @@ class MilpEncoder:
         the aim fails it aims lower, at cap - each of `AIM_DEPTHS` in turn (those solves
         share one ``time_limit``), and optimises r (from the first level it reaches up to
         the optimum); only when none is reached does it optimise r free, as a last solve.
+        ``node_limit`` > 0 also stops each solve after that many branch-and-bound nodes.
         Above the optimum a level is usually proven out at once (the conflict that caps r
         is linear: two conjuncts on one coordinate); below it the floor keeps propagation
         strong: on specs/handover_arm.stl the free solve took 9 s, the levels 1-2 s.
@@ -331,6 +332,8 @@ class MilpEncoder:
         self.add(self.var(self.mission.formula)[0] == 1)
         model = self.model
         model.setOptionValue("mip_rel_gap", float(gap))
+        if node_limit > 0:
+            model.setOptionValue("mip_max_nodes", int(node_limit))
         self.solution = None
         status = "not run"
         aims = [self.cap - AIM_TOLERANCE] if math.isfinite(self.cap) else []
@@ -418,6 +421,9 @@ def model_status(model: highspy.Highs) -> str:
     name = model.modelStatusToString(status).lower()
     if status == highspy.HighsModelStatus.kOptimal:
         return "optimal"
+    if status == highspy.HighsModelStatus.kSolutionLimit:
+        # HiGHS's "solution limit" covers its node limit, the only such limit set here
+        name = "node limit reached"
     if model.getInfo().primal_solution_status == 2:  # a feasible point
         return f"feasible ({name})"
     return name

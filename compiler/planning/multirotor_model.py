@@ -38,7 +38,7 @@ class MultirotorModel:
         flown = None if prefix is None else (prefix[0:3], prefix[6:9])
         guess = coarse_milp_guess(self.mission, self.vehicle, self.x0,
                                   self.options.milp_time_limit, self.options.milp_big_m,
-                                  prefix=flown)
+                                  prefix=flown, node_limit=self.options.milp_node_limit)
         if self.vehicle.joints and guess.inputs is None:
             # the point mass plans the base; the arm is held at rest by its torques
             guess = replace(guess, inputs=self.zero_inputs())

@@ -38,6 +38,9 @@ class PlannerOptions:
     threads: int = 2  # threads evaluating the per-sample dynamics (1: serial)
     milp_time_limit: float = 4.0  # [s] the point-mass MILP warm start
     milp_big_m: str = "loose"  # the point-mass MILP's big-M constants: loose or tight
+    # branch-and-bound nodes per HiGHS solve (0: none): unlike the time limits, a limit
+    # that stops a MILP at the same point however loaded the machine is
+    milp_node_limit: int = 0
     exact_milp_time_limit: float = 30.0  # [s] the MILP on a linear vehicle's exact model
     smooth_floor: str = "choices"  # how the smooth method keeps robustness >= kappa
     smooth_components: float = 1.0  # log-sum-exp of a predicate's own components (0: exact)
@@ -115,6 +118,7 @@ _KINDS: dict[str, type] = {f.name: {"int": int, "float": float, "bool": bool, "s
     str(f.type)] for f in fields(PlannerOptions)}
 _POSITIVE_INT = ("nlp_substeps", "verify_substeps", "verify_max_substeps", "max_iter",
                  "smooth_max_iter", "rounds", "threads")
+_NONNEGATIVE_INT = ("milp_node_limit",)
 _POSITIVE = ("milp_time_limit", "exact_milp_time_limit", "smooth_heading_epsilon",
              "tol", "replan_tol")
 _CHOICES = {"smooth_floor": SMOOTH_FLOORS, "milp_big_m": MILP_BIG_M}
@@ -125,6 +129,8 @@ def _allowed(name: str) -> str:
         return "one of " + ", ".join(_CHOICES[name])
     if name in _POSITIVE_INT:
         return "an integer >= 1"
+    if name in _NONNEGATIVE_INT:
+        return "an integer >= 0"
     if name in _POSITIVE:
         return "a number > 0"
     if name == "tilt_limit":
@@ -159,7 +165,7 @@ def _check(name: str, value: Any) -> None:
         if name == "tilt_limit":
             ok = 0 < value < math.pi / 2
     elif ok and kind is int:
-        ok = value >= 1
+        ok = value >= (0 if name in _NONNEGATIVE_INT else 1)
     elif ok and kind is str:
         ok = value in _CHOICES[name]
     if not ok:

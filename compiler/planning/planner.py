@@ -69,6 +69,9 @@ class Plan:
     # verify_substeps unless a doubling changed it by more than verify_tolerance; 0: the
     # vehicle is its discrete model)
     verified_substeps: int = 0
+    # the MILP warm start's status ("optimal", "feasible (time limit reached)", ...; "": no
+    # MILP): short of optimal, a plan can differ on a machine more or less loaded
+    guess_status: str = ""
 
     @property
     def summary(self) -> pd.DataFrame:
@@ -81,7 +84,7 @@ class Plan:
             "smooth_robustness", "kappa", "energy_weight", "smoothing", "energy",
             "energy_normalised", "peak_rotor_speed", "peak_speed", "path_length", "guess",
             "guess_time", "guess_robustness", "global_optimum", "solves", "mission_hash",
-            "verified_substeps")}
+            "verified_substeps", "guess_status")}
         row.update({f"margin_{k}": v for k, v in self.margins.items()})
         row.update({f"option_{k}": v for k, v in self.options.items()})
         row.update({f"param_{k}": str(v) for k, v in self.params.items()})
@@ -233,7 +236,7 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
         solves=solves, mission_hash=mission.content_hash, options=settings.changed(),
         params=mission.params, margins=margins, trajectory=table, choices=best_choices,
         frames=pose_table(mission.poses), prefix_steps=0 if prefix is None else prefix.steps,
-        verified_substeps=substeps,
+        verified_substeps=substeps, guess_status=guess.milp_status,
         **stats,
     )
 

@@ -172,7 +172,11 @@ def describe(plan) -> str:
 def _optimum(plan) -> str:
     if plan.global_optimum:
         return f"; its robustness {plan.guess_robustness:.4f} is the proven global optimum"
-    return ""
+    if plan.guess_status in ("", "optimal"):
+        return ""
+    clock = (", so the plan may differ on a machine more or less loaded (a node limit, "
+             "option milp_node_limit, would not)") if "time limit" in plan.guess_status else ""
+    return f"; HiGHS stopped short of optimal: {plan.guess_status}{clock}"
 
 
 def _energy(plan) -> str:

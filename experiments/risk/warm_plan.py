@@ -72,6 +72,7 @@ def folder_plan(summary: pd.Series, trajectory: pd.DataFrame) -> Plan:
         options=prefixed["option"], params=prefixed["param"], margins=prefixed["margin"],
         trajectory=trajectory, prefix_steps=int(value("prefix_steps", 0)),
         verified_substeps=int(value("verified_substeps", 0)),
+        guess_status=str(value("guess_status", "")),
         **{name: float(value(name, math.nan)) for name in floats})
 
 

@@ -1,6 +1,7 @@
 """Planner options: their sources and precedence, their checks, and that each option
 changes what it says it changes."""
 
+import dataclasses
 import math
 
 import casadi
@@ -19,6 +20,7 @@ from stlmission.compiler.semantics.casadi_margins import state_signals
 from stlmission.compiler.semantics.smooth_casadi import SmoothRobustness, hold
 from stlmission.compiler.vehicles.dynamics import initial_state
 from stlmission.experiments.cli.main import main
+from stlmission.experiments.cli.plan import describe
 from stlmission.mission import load_mission
 
 
@@ -31,6 +33,7 @@ from stlmission.mission import load_mission
     ({"tilt_limit": 2.0}, "'tilt_limit' takes an angle in (0, pi/2) rad, got 2.0"),
     ({"input_regularisation": -1.0}, "'input_regularisation' takes a number >= 0"),
     ({"milp_time_limit": 0}, "'milp_time_limit' takes a number > 0, got 0"),
+    ({"milp_node_limit": -1}, "'milp_node_limit' takes an integer >= 0, got -1"),
     ({"substeps": 3}, "unknown planner option 'substeps': use one of nlp_substeps"),
 ])
 def test_a_bad_option_is_one_sentence_naming_it(settings, words):
@@ -199,6 +202,35 @@ def test_milp_time_limits_bound_the_warm_starts(specs):
     assert planning_model(multirotor, quick, 10.0).guess().source.startswith("hover")
     assert planning_model(kinematic, ample, 10.0).guess().global_optimum
     assert planning_model(kinematic, quick, 10.0).guess().source.startswith("smooth NLP")
+
+
+def test_a_milp_node_limit_stops_highs_at_the_same_point_on_every_run(specs):
+    # stlpy's stepping stones: optimal (r = 0.0527, proven) only after branching
+    mission = load_mission(specs / "benchmarks" / "stepping_stones.stl").compiled
+    limited = PlannerOptions(milp_node_limit=1, exact_milp_time_limit=600.0)
+    first, second = (planning_model(mission, limited, 10.0).guess() for _ in range(2))
+    assert first.milp_status == "feasible (node limit reached)"
+    assert not first.global_optimum
+    assert np.array_equal(first.states, second.states)
+    assert np.array_equal(first.inputs, second.inputs)
+    ample = PlannerOptions(exact_milp_time_limit=600.0)
+    proven = planning_model(mission, ample, 10.0).guess()
+    assert proven.milp_status == "optimal" and proven.global_optimum
+
+
+def test_the_plan_reports_its_milp_status(specs):
+    plan = load_mission(specs / "examples" / "reach_avoid.stl").plan(
+        options={"milp_time_limit": 600.0})
+    assert plan.guess_status == "optimal"
+    assert plan.summary["guess_status"].iloc[0] == "optimal"
+    assert "HiGHS stopped" not in describe(plan)
+    stopped = dataclasses.replace(plan, guess_status="feasible (time limit reached)")
+    assert ("HiGHS stopped short of optimal: feasible (time limit reached), so the plan may "
+            "differ on a machine more or less loaded") in describe(stopped)
+    by_nodes = dataclasses.replace(plan, guess_status="feasible (node limit reached)")
+    assert "HiGHS stopped short of optimal: feasible (node limit reached)" in describe(
+        by_nodes)
+    assert "more or less loaded" not in describe(by_nodes)
 
 
 def test_max_wall_time_is_ipopts_limit_and_ends_the_solve(specs):

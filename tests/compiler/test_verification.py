@@ -102,5 +102,6 @@ def test_a_kinematic_vehicle_is_its_own_discrete_model(tmp_path, specs):
 def test_the_refined_substeps_survive_the_plan_folder(refined, tmp_path):
     refined.summary.to_parquet(tmp_path / "plan.parquet")
     summary = pd.read_parquet(tmp_path / "plan.parquet").iloc[0]
-    assert folder_plan(summary, refined.trajectory).verified_substeps == \
-        refined.verified_substeps
+    read = folder_plan(summary, refined.trajectory)
+    assert read.verified_substeps == refined.verified_substeps
+    assert read.guess_status == refined.guess_status == "optimal"

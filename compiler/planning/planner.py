@@ -214,9 +214,9 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
             states, model.zero_inputs() if inputs is None else inputs)
         guess_rho = None
         rounds = round_index + 1
-    result, verified = best
+    result, checked = best
     (rho, smooth, simulated, table), substeps = _converged(
-        model, mission, result, smoothing, flown, verified, settings)
+        model, mission, result, smoothing, flown, checked, settings)
     margins = mission_margins(mission, table)
     verified = rho >= kappa - KAPPA_TOLERANCE
     success = bool((result.success or accept_verified) and verified)

@@ -77,26 +77,12 @@ def test_tolerance_zero_turns_the_check_off(reach_avoid):
     assert plan.robustness == resimulated(reach_avoid, plan, 1)
 
 
-PLANAR = """mission planar
-vehicle "{vehicle}"
-horizon 10 s
-step 1 s
-start position (0, 0) m
-region goal = box x [7, 8] y [8, 9] m
-spec := eventually[0 s, 10 s] (position in goal)
-plan
-  minimize -robustness
-  robustness >= 0.1
-"""
-
-
-def test_a_kinematic_vehicle_is_its_own_discrete_model(tmp_path, specs):
-    path = tmp_path / "planar.stl"
-    path.write_text(PLANAR.format(vehicle=specs / "vehicles" / "double_integrator_2d.toml"))
-    mission = load_mission(path)
-    plan = mission.plan(options={"verify_tolerance": 1e-12})
+def test_a_kinematic_vehicle_is_its_own_discrete_model():
+    # stlpy's reach-avoid on its double integrator (the limit only ends a hang)
+    mission = load_mission(SPECS / "benchmarks" / "reach_avoid.stl")
+    plan = mission.plan(options={"verify_tolerance": 1e-12, "exact_milp_time_limit": 600.0})
     assert plan.verified_substeps == 0
-    assert plan.success and plan.robustness >= 0.1
+    assert plan.success and plan.robustness > 0
 
 
 def test_the_refined_substeps_survive_the_plan_folder(refined, tmp_path):

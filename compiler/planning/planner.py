@@ -215,7 +215,7 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
         guess_rho = None
         rounds = round_index + 1
     result, checked = best
-    (rho, smooth, simulated, table), substeps = _converged(
+    (rho, smooth, simulated, table), substeps, moved = _converged(
         model, mission, result, smoothing, flown, checked, settings)
     margins = mission_margins(mission, table)
     verified = rho >= kappa - KAPPA_TOLERANCE
@@ -223,6 +223,10 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
     message = "verified" if result.success and verified else (
         f"verified; solver status {result.status}: stopped before converging"
         if success else _message(result, rho, kappa, margins, guess))
+    if moved is not None:
+        message += (f"; the re-simulation is not converged: at {substeps} RK4 substeps "
+                    f"(verify_max_substeps) its robustness still moved by {moved:.2g} from "
+                    f"{substeps // 2}, more than verify_tolerance")
     stats = model.summary(simulated, result.inputs)
     return Plan(
         method=method, status=result.status, success=success, message=message,
@@ -314,19 +318,22 @@ def _converged(model: PlanningModel, mission: CompiledMission, result: SolveResu
                smoothing: float, flown: np.ndarray | None,
                verified: tuple[float, float, np.ndarray, pd.DataFrame],
                options: PlannerOptions
-               ) -> tuple[tuple[float, float, np.ndarray, pd.DataFrame], int]:
-    """(the verification, its RK4 substeps per sample): ``verified`` (at the model's
-    substeps) when a re-simulation at twice as many gives a robustness within
-    ``verify_tolerance`` of it; else that finer one, checked the same way, up to
-    ``verify_max_substeps`` (reported unchecked there). Fast dynamics (an arm's joints)
-    make the integration error of a re-simulation as coarse as the NLP's a robustness the
-    true dynamics do not reach."""
+               ) -> tuple[tuple[float, float, np.ndarray, pd.DataFrame], int, float | None]:
+    """(the verification, its RK4 substeps per sample, None or how far its robustness
+    still moved from half the substeps when ``verify_max_substeps`` stopped the check):
+    ``verified`` (at the model's substeps) when a re-simulation at twice as many gives a
+    robustness within ``verify_tolerance`` of it; else that finer one, checked the same
+    way, up to ``verify_max_substeps``. Fast dynamics (an arm's joints) make the
+    integration error of a re-simulation as coarse as the NLP's a robustness the true
+    dynamics do not reach."""
     substeps = model.verify_substeps
     if substeps == 0 or options.verify_tolerance == 0:
-        return verified, substeps
+        return verified, substeps, None
+    moved = None  # stays None when verify_substeps is already verify_max_substeps
     while substeps < options.verify_max_substeps:
         finer = _verify(model, mission, result, smoothing, flown, 2 * substeps)
-        if abs(finer[0] - verified[0]) <= options.verify_tolerance:
-            break
+        moved = abs(finer[0] - verified[0])
+        if moved <= options.verify_tolerance:
+            return verified, substeps, None
         verified, substeps = finer, 2 * substeps
-    return verified, substeps
+    return verified, substeps, moved

@@ -69,6 +69,14 @@ def test_the_refinement_stops_at_verify_max_substeps(reach_avoid):
                                      "verify_max_substeps": 2})
     assert plan.verified_substeps == 2
     assert plan.robustness == resimulated(reach_avoid, plan, 2)
+    moved = abs(plan.robustness - resimulated(reach_avoid, plan, 1))
+    assert plan.message.endswith(
+        f"; the re-simulation is not converged: at 2 RK4 substeps (verify_max_substeps) its "
+        f"robustness still moved by {moved:.2g} from 1, more than verify_tolerance")
+
+
+def test_a_confirmed_re_simulation_says_nothing_of_it(refined):
+    assert refined.message == "verified"
 
 
 def test_tolerance_zero_turns_the_check_off(reach_avoid):

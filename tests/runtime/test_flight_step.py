@@ -5,6 +5,7 @@ the per-period inputs and the clock are the per-period code's numbers."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -27,6 +28,7 @@ from stlmission.runtime.disturbances import (
 from stlmission.runtime.flight_inputs import period_disturbances
 from stlmission.runtime.flight_loop import flight_clock
 from stlmission.runtime.flight_step import FlightStep, Layout, control_period, parameters
+from stlmission.runtime.mission_replanner import MissionReplan, MissionReplanner
 from stlmission.runtime.plant import Plant, from_paper_state
 from stlmission.runtime.reference import Reference, Segment, Trajectory
 from stlmission.runtime.replanner import RecoveryProblem, RecoveryResult
@@ -38,6 +40,7 @@ from stlmission.runtime.simulate import (
 from tests.support.paths import SPECS
 
 DISTURBANCE_FILES = sorted((SPECS / "disturbances").glob("*.toml"))
+REPLAN_SECONDS = 0.5  # [s] charged for each mission re-plan (`FixedReplanTime`)
 
 
 @pytest.fixture(scope="module")
@@ -62,11 +65,28 @@ class OnTime:
         return result
 
 
+class FixedReplanTime:
+    """A `MissionReplanner` whose re-plans are charged ``seconds`` of wall clock and CPU:
+    on the measured clocks a worker's re-plan is adopted at a period that depends on the
+    machine's load, so two flights of one worker move need not adopt it at the same one."""
+
+    def __init__(self, replanner: MissionReplanner, seconds: float) -> None:
+        self.replanner, self.seconds = replanner, seconds
+
+    def solve(self, *args, **kwargs) -> MissionReplan:
+        return dataclasses.replace(self.replanner.solve(*args, **kwargs),
+                                   solve_time=self.seconds, cpu_time=self.seconds)
+
+
 def _both(mission, plan, disturbances, config, python_config, **options):
-    """The flight on the compiled and on the Python backend."""
+    """The flight on the compiled and on the Python backend, with the same time charged
+    for each recovery and each mission re-plan."""
     replanner = OnTime(recovery_problem(mission.compiled, config), config.replanner.t_c)
+    mission_replanner = FixedReplanTime(MissionReplanner(mission.compiled, config.worker),
+                                        REPLAN_SECONDS)
     return tuple(simulate(mission.compiled, plan, disturbances, 0, c, replanner=replanner,
-                          **options) for c in (config, python_config))
+                          mission_replanner=mission_replanner, **options)
+                 for c in (config, python_config))
 
 
 def _same_flight(new, old) -> None:
@@ -185,6 +205,8 @@ def test_every_shipped_disturbance_file_flies_the_same_flight(mission, config,
     disturbances = load_disturbances(path)
     new, old = _both(mission, plan, disturbances, config, python_config)
     _same_flight(new, old)
+    if disturbances.workers:  # the re-plan for the worker's move is part of both flights
+        assert new.summary["mission_replans_adopted"] >= 1
 
 
 def test_the_clock_is_the_plants_clock(mission, config):

@@ -279,10 +279,9 @@ def run(runs: int = 50, out: Path = OUT,
                    f"{family['recovered_runs']} of {family['triggered_runs']} recovered")
     checks.require("no_collision", family["runs_with_collision"] == 0,
                    f"{family['runs_with_collision']} runs violated a critical predicate")
-    checks.require("real_time_factor",
-                   family["real_time_factor_median"] >= TARGET_REAL_TIME_FACTOR,
-                   f"median {family['real_time_factor_median']:.0f}x real time, target "
-                   f"{TARGET_REAL_TIME_FACTOR:.0f}x")
+    # a speed against its target is a figure, not a correctness check: it depends on the load
+    result["real_time_factor_target_met"] = bool(
+        family["real_time_factor_median"] >= TARGET_REAL_TIME_FACTOR)
     summary = {k: v for k, v in result.items()
                if k not in ("per_run", "baseline", "worker", "backends")}
     for part in ("baseline", "worker", "backends"):

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.bench_replan import moved_pose
 from benchmarks.figures import RESULTS, Checks, finish
 from stlmission import Prefix
 from stlmission.compiler.planning.multirotor_trajectory import (
@@ -24,7 +25,6 @@ from stlmission.compiler.planning.multirotor_trajectory import (
     table_states,
     trajectory_table,
 )
-from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.compiler.semantics.trajectory import mission_robustness
 from stlmission.mission import Mission, load_mission
 
@@ -49,15 +49,14 @@ def robustness_by_substeps(mission: Mission) -> dict:
 
 
 def replan_times(mission: Mission, repeats: int, seed: int) -> dict[str, list[float]]:
-    """Wall times [s] of windowed re-plans (worker moved up to 0.4 m and 15 deg, 2 s flown)
-    with ``verify_tolerance`` 0 (off) and the default, interleaved pose by pose."""
+    """Wall times [s] of windowed re-plans (`bench_replan.moved_pose`: the worker moved up to
+    0.6 m and 20 deg; 2 s flown) with ``verify_tolerance`` 0 (off) and the default,
+    interleaved pose by pose."""
     plan = mission.plan()
     states, inputs = table_states(mission.compiled, plan.trajectory)
     prefix = Prefix(states[:, : PREFIX_STEPS + 1], inputs[:, :PREFIX_STEPS])
     rng = np.random.default_rng(seed)
-    poses = [FramePose((*rng.uniform(-0.4, 0.4, 2), 0.0),
-                       rotation_matrix(0.0, 0.0, float(np.deg2rad(rng.uniform(-15, 15)))))
-             for _ in range(POSES)]
+    poses = [moved_pose(rng) for _ in range(POSES)]
     warm = {label: dataclasses.replace(plan, options={**plan.options, "verify_tolerance": tol})
             for label, tol in (("off", 0.0), ("on", 1e-3))}
     for label in warm:  # builds each option set's NLP once, outside the timing

@@ -1,10 +1,11 @@
 """The arm's reference from a plan: the joint angles, rates and torques of an articulated
 vehicle's trajectory table (columns ``q_<joint>`` [rad], ``qd_<joint>`` [rad/s],
 ``tau_<joint>`` [N m]): angles and rates interpolated linearly in time like
-`reference.Trajectory`, torques held over each interval ``[t_k, t_k+1)`` as the planner
-applies its input (its last row is 0 and unused). Before the first sample it holds the
-first; past the last it holds the last angles at rest (zero rates) and says so
-(``resting``), since the plan's torques need not hold the arm still there.
+`reference.Trajectory`, torques held over each interval ``[t_k, t_k+1)`` (the planner's
+torques that give its commanded accelerations at t_k; the last row is 0 and unused).
+Before the first sample it holds the first; past the last it holds the last angles at
+rest (zero rates) and says so (``resting``), since the plan's torques need not hold the arm
+still there.
 """
 
 from __future__ import annotations

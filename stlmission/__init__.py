@@ -10,6 +10,6 @@ from stlmission.compiler.planning.prefix import Prefix
 from stlmission.compiler.semantics.robustness import SmoothSemantics, robustness
 from stlmission.mission import Mission, load_mission
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 __all__ = ["Mission", "MissionError", "Prefix", "SmoothSemantics", "load_mission", "parse_formula",
            "robustness", "__version__"]

@@ -1,7 +1,7 @@
 """The warm start of an articulated vehicle's arm: from the point-mass MILP's base path
 and the points it planned for the arm's frames (`milp`, the base plus a bounded offset),
 the joint angles and yaw that put the frames there (inverse kinematics), the joint rates
-by differences, and the rotor forces and joint torques that hold each configuration still
+and accelerations by differences, and the rotor forces that hold each configuration still
 (Pinocchio's RNEA); docs/vehicles.md, "Articulated vehicles".
 
 The inverse kinematics is a bounded least-squares problem per sample, solved for every
@@ -54,8 +54,8 @@ def arm_guess(vehicle: ArticulatedVehicle, states: np.ndarray,
     Returns:
         The states with yaw, joint angles (`reach`), joint rates and body yaw rate by
         differences (0 at both ends: the plan starts and ends at rest), rotor forces
-        holding each configuration (`holding_wrench`), and the inputs: rotor-force rates
-        by differences and the holding joint torques.
+        holding each configuration (`holding_forces`), and the inputs: rotor-force rates
+        and joint accelerations by differences.
     """
     layout = vehicle.layout
     states = states.copy()
@@ -68,13 +68,12 @@ def arm_guess(vehicle: ArticulatedVehicle, states: np.ndarray,
     rates[:, [0, -1]] = 0.0
     states[layout.joint_rates] = rates
     states[layout.omega.start + 2, 1:-1] = np.gradient(states[5], step)[1:-1]
-    forces, torques = holding_wrench(vehicle, states)
+    forces = holding_forces(vehicle, states)
     states[layout.rotor_forces, 1:] = np.clip(forces[:, 1:], vehicle.force_min,
                                               vehicle.force_max)
     inputs = np.zeros((layout.input_size, states.shape[1] - 1))
     inputs[layout.rotor_force_rates] = np.diff(states[layout.rotor_forces], axis=1) / step
-    effort = np.array([joint.effort for joint in vehicle.joints])[:, None]
-    inputs[layout.joint_torques] = np.clip(torques[:, :-1], -effort, effort)
+    inputs[layout.joint_accelerations] = np.diff(rates, axis=1) / step
     return states, inputs
 
 
@@ -154,27 +153,24 @@ class _Reach:
         return z, cost
 
 
-def holding_wrench(vehicle: ArticulatedVehicle, states: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """(rotor forces [N] (N_p, N+1), joint torques [N m] (n_j, N+1)) that hold each
-    column's configuration still (zero velocities and accelerations): Pinocchio's RNEA on
-    the tree gives the root's wrench and the joints' torques; the rotor forces are the
-    least-squares solution of allocation @ xi = that wrench (exact when the allocation has
-    full rank, as a tilted hexarotor's)."""
+def holding_forces(vehicle: ArticulatedVehicle, states: np.ndarray) -> np.ndarray:
+    """The rotor forces [N] (N_p, N+1) that hold each column's configuration still (zero
+    velocities and accelerations): Pinocchio's RNEA on the tree gives the root's wrench;
+    the rotor forces are the least-squares solution of allocation @ xi = that wrench (exact
+    when the allocation has full rank, as a tilted hexarotor's)."""
     layout = vehicle.layout
     model = _tree_model(vehicle)
     data = model.createData()
     allocation = allocation_matrix(vehicle)  # type: ignore[arg-type]
     zero = np.zeros(model.nv)
-    forces, torques = [], []
+    forces = []
     for x in states.T:
         roll, pitch, yaw = x[layout.euler]
         quaternion = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_quat()  # x y z w
         q = np.concatenate([x[layout.position], quaternion, x[layout.joint_angles]])
         tau = pinocchio.rnea(model, data, q, zero, zero)
         forces.append(np.linalg.lstsq(allocation, tau[:6], rcond=None)[0])
-        torques.append(np.array(tau[6:]))
-    return np.array(forces).T, np.array(torques).T
+    return np.array(forces).T
 
 
 @lru_cache(maxsize=4)

@@ -21,8 +21,10 @@ from stlmission.compiler.planning.candidates import (
 )
 from stlmission.compiler.planning.choices import AtomChoice
 from stlmission.compiler.planning.multirotor_trajectory import (
+    effort_limits,
     final_rest,
     hover_stage_energy,
+    joint_torques,
     nlp_dynamics,
     trajectory_energy,
 )
@@ -69,14 +71,18 @@ class ExactNlp:
         dynamics = casadi.vec(F.map(N, parallelism, options.threads)(X[:, :-1], U)
                               - X[:, 1:])
         final = final_rest(vehicle, X[:, N], U[:, N - 1])
-        self.final_count = int(final.shape[0])
+        torques = joint_torques(vehicle, X, U, options.compile)
+        # the final rest's rows (= 0), then an arm's torques within its efforts
+        self.lower_rows, self.upper_rows = (
+            np.concatenate([np.zeros(final.shape[0]), bound])
+            for bound in effort_limits(vehicle, N))
         self.candidates, pick, margins = margin_rows(
             mission, self.frame_names, X, poses,
             lambda counts: atom_candidates(mission.formula, N + 1, counts))
         self.margin_count = int(margins.shape[0])
         self.row_times = row_times(self.candidates)
         active = casadi.MX.sym("active", self.margin_count)
-        energy = trajectory_energy(X, U, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
+        energy = trajectory_energy(X, torques, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
         regular = options.input_regularisation * casadi.sumsqr(U) / N
         objective = weight * energy - t + regular
         w = casadi.vertcat(casadi.vec(X), casadi.vec(U), t)
@@ -85,7 +91,7 @@ class ExactNlp:
         # an unselected row is the constant 0 with infinite bounds: IPOPT's slack of a
         # free constant row has no barrier term and no residual, so the iterations are
         # those of the NLP of the selected rows alone (docs/planner.md, "Re-planning")
-        g = casadi.vertcat(dynamics, final, active * (margins - t))
+        g = casadi.vertcat(dynamics, final, casadi.vec(torques), active * (margins - t))
         self.nlp = {"x": w, "f": objective, "g": g, "p": p}
         self.solver = self._solver()
         self.margin_values = casadi.Function(
@@ -130,9 +136,9 @@ class ExactNlp:
                               active, pick]),
             lbx=np.concatenate([lbx.ravel(order="F"), lbu.ravel(order="F"), [request.kappa]]),
             ubx=np.concatenate([ubx.ravel(order="F"), ubu.ravel(order="F"), [np.inf]]),
-            lbg=np.concatenate([lbd.ravel(order="F"), np.zeros(self.final_count),
+            lbg=np.concatenate([lbd.ravel(order="F"), self.lower_rows,
                                 np.where(active > 0, 0.0, -np.inf)]),
-            ubg=np.concatenate([ubd.ravel(order="F"), np.zeros(self.final_count),
+            ubg=np.concatenate([ubd.ravel(order="F"), self.upper_rows,
                                 np.full(self.margin_count, np.inf)]))
         solve_time = time.perf_counter() - started
         stats = solver.stats()

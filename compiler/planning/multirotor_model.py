@@ -12,7 +12,7 @@ import pandas as pd
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.planning import exact_nlp, multirotor_trajectory, transcribe
 from stlmission.compiler.planning.choices import Guess
-from stlmission.compiler.planning.multirotor_trajectory import hold_inputs
+from stlmission.compiler.planning.multirotor_trajectory import hold_inputs, joint_torques
 from stlmission.compiler.planning.options import PlannerOptions
 from stlmission.compiler.planning.request import SolveRequest, SolveResult
 from stlmission.compiler.semantics.casadi_margins import signal_matrix, state_signals
@@ -53,8 +53,9 @@ class MultirotorModel:
         # a multirotor's signals are functions of its states (the inputs are rates), but
         # for an arm's joint torques
         layout = self.vehicle.layout
-        matrix = signal_matrix(casadi.DM(states), casadi.DM(inputs)) if layout.n_joints \
-            else casadi.DM(states)
+        matrix = signal_matrix(casadi.DM(states), casadi.DM(
+            joint_torques(self.vehicle, states, inputs, self.options.compile))) \
+            if layout.n_joints else casadi.DM(states)
         return state_signals(matrix, self.mission.rotor_count,
                              self.mission.force_coefficient, layout)
 

@@ -75,12 +75,13 @@ def stepped(f: casadi.Function, layout: StateLayout, step: float,
 
 
 def final_rest(vehicle: Vehicle | ArticulatedVehicle, state, last_input):
-    """CasADi rows that are 0 when the last rotor forces (and the last joint torques,
-    taken from ``last_input``, the input of step N-1) hold the final ``state``: zero linear
-    and angular acceleration, and zero joint accelerations; 6 + n_j rows, so a controller
+    """CasADi rows that are 0 when the last rotor forces hold the final ``state`` and the
+    arm's last commanded accelerations (those of ``last_input``, the input of step N-1)
+    are zero: zero linear, angular and joint accelerations; 6 + n_j rows, so a controller
     can keep hovering after the plan ends."""
     layout = vehicle.layout
-    u = casadi.vertcat(casadi.DM.zeros(layout.n_rotors), last_input[layout.joint_torques])
+    u = casadi.vertcat(casadi.DM.zeros(layout.n_rotors),
+                       last_input[layout.joint_accelerations])
     x_dot = continuous_dynamics(vehicle)(state, u)
     return casadi.vertcat(x_dot[6:12], x_dot[layout.joint_rates])  # x_dot's q_ddot rows
 
@@ -104,23 +105,55 @@ def stage_energy(states, vehicle: Vehicle | ArticulatedVehicle):
     return rotor + kinetic_v + kinetic_w
 
 
-def joint_energy(inputs, vehicle: Vehicle | ArticulatedVehicle):
-    """sum over steps and joints of tau_j^2 [N^2 m^2] of an input matrix (nu, N), CasADi or
-    NumPy: the servos' copper losses up to their constants, so holding the arm against
-    gravity costs too (|tau q_dot|, the mechanical power, would make it free). 0 without
-    joints."""
-    torques = inputs[vehicle.layout.joint_torques, :]
-    if isinstance(inputs, casadi.MX | casadi.SX | casadi.DM):
+def joint_energy(torques):
+    """sum over steps and joints of tau_j^2 [N^2 m^2] of a joint torque matrix (n_j, N)
+    (`joint_torques`), CasADi or NumPy: the servos' copper losses up to their constants, so
+    holding the arm against gravity costs too (|tau q_dot|, the mechanical power, would make
+    it free)."""
+    if isinstance(torques, casadi.MX | casadi.SX | casadi.DM):
         return casadi.sumsqr(torques)
     return float(np.sum(np.asarray(torques) ** 2))
 
 
-def trajectory_energy(states, inputs, vehicle: Vehicle | ArticulatedVehicle):
-    """sum_k l_k (`stage_energy`) + `joint_energy`: the energy term before normalising."""
+def trajectory_energy(states, torques, vehicle: Vehicle | ArticulatedVehicle):
+    """sum_k l_k (`stage_energy`) + `joint_energy` of the joint ``torques`` (n_j, N): the
+    energy term before normalising."""
     stages = stage_energy(states, vehicle)
     total = casadi.sum2(stages) if isinstance(states, casadi.MX | casadi.SX | casadi.DM) \
         else float(np.sum(stages))
-    return total + joint_energy(inputs, vehicle)
+    return total + joint_energy(torques)
+
+
+def joint_torques(vehicle: Vehicle | ArticulatedVehicle, states, inputs,
+                  compile: bool = True):
+    """The joint torques [N m] (n_j, N) that give each step's commanded joint
+    accelerations in its starting state (`articulated.joint_torque_function`) of states
+    (nx, >= N) and inputs (nu, N): CasADi for CasADi arguments (the mapped function,
+    `torque_function`), else NumPy; (0, N) without joints."""
+    N = inputs.shape[1]
+    symbolic = isinstance(inputs, casadi.MX | casadi.SX)
+    if not vehicle.layout.n_joints:
+        return type(inputs)(0, N) if symbolic else np.zeros((0, N))
+    torques = torque_function(vehicle, compile).map(N)(states[:, :N], inputs)
+    return torques if symbolic else np.array(torques)
+
+
+def effort_limits(vehicle: Vehicle | ArticulatedVehicle, steps: int
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) [N m] of ``casadi.vec`` of a (n_j, steps) joint torque matrix: the
+    URDF's efforts; empty without joints."""
+    upper = np.tile([joint.effort for joint in getattr(vehicle, "joints", ())], steps)
+    return -upper, upper
+
+
+@lru_cache(maxsize=8)
+def torque_function(vehicle: ArticulatedVehicle, compile: bool = True) -> casadi.Function:
+    """`articulated.joint_torque_function`, with ``compile`` as generated C with its
+    derivatives when a C compiler works (`dynamics.compiled_with_derivatives`)."""
+    from stlmission.compiler.vehicles.articulated import joint_torque_function
+
+    function = joint_torque_function(vehicle)
+    return (compiled_with_derivatives(function) if compile else None) or function
 
 
 def hover_stage_energy(vehicle: Vehicle | ArticulatedVehicle) -> float:
@@ -130,20 +163,9 @@ def hover_stage_energy(vehicle: Vehicle | ArticulatedVehicle) -> float:
 
 
 def hold_inputs(vehicle: Vehicle | ArticulatedVehicle, steps: int) -> np.ndarray:
-    """Inputs (nu, steps) that keep a hover state at rest: zero rotor-force rates, and the
-    torques holding an arm at its rest angles (`articulated.hover_torques`)."""
-    layout = vehicle.layout
-    inputs = np.zeros((layout.input_size, steps))
-    if layout.n_joints:
-        inputs[layout.joint_torques, :] = _rest_torques(vehicle)[:, None]
-    return inputs
-
-
-@lru_cache(maxsize=8)
-def _rest_torques(vehicle: ArticulatedVehicle) -> np.ndarray:
-    from stlmission.compiler.vehicles.articulated import hover_torques
-
-    return hover_torques(vehicle, vehicle.rest_angles)
+    """Inputs (nu, steps) that keep a hover state at rest: zero rotor-force rates and zero
+    joint accelerations."""
+    return np.zeros((vehicle.layout.input_size, steps))
 
 
 def simulate(mission: CompiledMission, inputs: np.ndarray, substeps: int,
@@ -165,7 +187,9 @@ def simulate(mission: CompiledMission, inputs: np.ndarray, substeps: int,
 def trajectory_table(mission: CompiledMission, states: np.ndarray,
                      inputs: np.ndarray) -> pd.DataFrame:
     """The trajectory columns (README "Trajectory tables") of a state/input sequence: the
-    base's, then an arm's ``q_NAME``, ``qd_NAME``, ``tau_NAME`` per joint."""
+    base's, then an arm's ``q_NAME``, ``qd_NAME``, ``qdd_NAME`` (the commanded
+    acceleration) and ``tau_NAME`` (`joint_torques`) per joint; the inputs' columns of
+    the last sample are 0 (no step follows it)."""
     vehicle = mission.vehicle
     layout = vehicle.layout
     n = layout.n_rotors
@@ -181,8 +205,10 @@ def trajectory_table(mission: CompiledMission, states: np.ndarray,
     u = np.column_stack([inputs, np.zeros((layout.input_size, 1))])  # u_N is not used: 0
     for i, name in enumerate(rotor_columns("u", n)):
         table[name] = u[layout.rotor_force_rates][i]
+    torques = np.column_stack([joint_torques(vehicle, states, inputs),
+                               np.zeros((layout.n_joints, 1))])
     for prefix, rows in (("q", states[layout.joint_angles]), ("qd", states[layout.joint_rates]),
-                         ("tau", u[layout.joint_torques])):
+                         ("qdd", u[layout.joint_accelerations]), ("tau", torques)):
         for i, name in enumerate(joint_columns(prefix, layout.joints)):
             table[name] = rows[i]
     return pd.DataFrame(table)
@@ -195,7 +221,7 @@ def stage_summary(mission: CompiledMission, states: np.ndarray,
     vehicle = mission.vehicle
     energy = float(np.sum(stage_energy(states, vehicle)))
     if inputs is not None:
-        energy += joint_energy(inputs, vehicle)
+        energy += joint_energy(joint_torques(vehicle, states, inputs))
     xi = states[vehicle.layout.rotor_forces]
     speeds = np.sqrt(np.maximum(xi, 0.0) / vehicle.c_f)
     steps = np.diff(states[0:3], axis=1)
@@ -215,7 +241,7 @@ def table_states(mission: CompiledMission, table: pd.DataFrame
     layout = mission.vehicle.layout
     names = [*BASE_COLUMNS, *joint_columns("q", layout.joints),
              *joint_columns("qd", layout.joints), *rotor_columns("xi", layout.n_rotors)]
-    inputs = [*rotor_columns("u", layout.n_rotors), *joint_columns("tau", layout.joints)]
+    inputs = [*rotor_columns("u", layout.n_rotors), *joint_columns("qdd", layout.joints)]
     missing = [name for name in (*names, *inputs) if name not in table.columns]
     if missing:
         raise TrajectoryError(f"the trajectory has no column {missing[0]!r}")

@@ -34,6 +34,10 @@ class PlannerOptions:
     tie_break_weight: float = 0.01  # energy weight used when w = 0 (multirotor)
     kinematic_tie_break_weight: float = 1e-3  # energy weight used when w = 0 (kinematic)
     tilt_limit: float = 1.2  # [rad] bound on |roll| and |pitch|
+    # [rad/s^2] bound on an arm's commanded joint accelerations (a servo's acceleration
+    # profile; the URDF's efforts bound the torques besides): unbounded, IPOPT wanders
+    # on the arm mission (docs/vehicles.md)
+    joint_acceleration_limit: float = 200.0
     compile: bool = True  # the dynamics as generated C (cached); False: CasADi's VM
     threads: int = 2  # threads evaluating the per-sample dynamics (1: serial)
     milp_time_limit: float = 4.0  # [s] the point-mass MILP warm start
@@ -120,7 +124,7 @@ _POSITIVE_INT = ("nlp_substeps", "verify_substeps", "verify_max_substeps", "max_
                  "smooth_max_iter", "rounds", "threads")
 _NONNEGATIVE_INT = ("milp_node_limit",)
 _POSITIVE = ("milp_time_limit", "exact_milp_time_limit", "smooth_heading_epsilon",
-             "tol", "replan_tol")
+             "tol", "replan_tol", "joint_acceleration_limit")
 _CHOICES = {"smooth_floor": SMOOTH_FLOORS, "milp_big_m": MILP_BIG_M}
 
 

@@ -16,9 +16,11 @@ from stlmission.compiler.planning.choices import (
     sliced_components,
 )
 from stlmission.compiler.planning.multirotor_trajectory import (
+    effort_limits,
     final_rest,
     hold_inputs,
     hover_stage_energy,
+    joint_torques,
     nlp_dynamics,
     trajectory_energy,
 )
@@ -102,8 +104,9 @@ def solve(request: SolveRequest) -> SolveResult:
 def variable_bounds(request: SolveRequest) -> tuple[np.ndarray, ...]:
     """The NLP's bounds (lbx, ubx) of the states (nx, N+1), (lbu, ubu) of the inputs
     (nu, N) and (lbd, ubd) of the dynamics rows (nx, N): rotor forces and tilt, an arm's
-    joint angles, rates and torques (its URDF's limits), the final rest, the start or the
-    flown prefix."""
+    joint angles and rates (its URDF's limits; its torques are rows, `effort_limits`) and
+    commanded accelerations (option ``joint_acceleration_limit``), the final rest, the
+    start or the flown prefix."""
     m, options = request.mission, request.options
     vehicle = m.vehicle
     layout = vehicle.layout
@@ -132,9 +135,8 @@ def variable_bounds(request: SolveRequest) -> tuple[np.ndarray, ...]:
     lbx[:, : j + 1] = ubx[:, : j + 1] = flown
     lbu = np.full((nu, N), -np.inf)
     ubu = np.full((nu, N), np.inf)
-    for index, joint in enumerate(vehicle.joints):
-        torque = layout.joint_torques.start + index
-        lbu[torque], ubu[torque] = -joint.effort, joint.effort
+    lbu[layout.joint_accelerations] = -options.joint_acceleration_limit
+    ubu[layout.joint_accelerations] = options.joint_acceleration_limit
     if prefix is not None:
         lbu[:, :j] = ubu[:, :j] = prefix.input_matrix(nu)
     lbd = np.zeros((nx, N))
@@ -178,11 +180,15 @@ def stl_terms(request: SolveRequest) -> StlTerms:
     X = symbol.sym("X", nx, N + 1)
     U = symbol.sym("U", nu, N)
     final = final_rest(vehicle, X[:, N], U[:, N - 1])
-    g = [final]
-    lbg, ubg = [np.zeros(final.shape[0])], [np.zeros(final.shape[0])]
-    energy = trajectory_energy(X, U, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
-    # an arm's joint torques are signals too (inputs under the states, `signal_matrix`)
-    S = signal_matrix(X, U) if layout.n_joints else X
+    # an external (compiled) torque function takes MX only; SX inlines the SX one
+    torques = joint_torques(vehicle, X, U, options.compile and symbol is casadi.MX)
+    effort_lower, effort_upper = effort_limits(vehicle, N)
+    g = [final, casadi.vec(torques)]
+    lbg = [np.zeros(final.shape[0]), effort_lower]
+    ubg = [np.zeros(final.shape[0]), effort_upper]
+    energy = trajectory_energy(X, torques, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
+    # an arm's joint torques are signals too (stacked under the states, `signal_matrix`)
+    S = signal_matrix(X, torques) if layout.n_joints else X
     # keeps w = 0 well posed and the inputs smooth enough to survive re-simulation
     regular = options.input_regularisation * casadi.sumsqr(U) / N
     regions = m.regions

@@ -17,7 +17,9 @@ from stlmission.compiler.planning.candidate_margins import margin_rows
 from stlmission.compiler.planning.candidates import AtomCandidates, selectors
 from stlmission.compiler.planning.choices import AtomChoice
 from stlmission.compiler.planning.multirotor_trajectory import (
+    effort_limits,
     hover_stage_energy,
+    joint_torques,
     nlp_dynamics,
     trajectory_energy,
 )
@@ -65,11 +67,13 @@ class WindowNlp:
             [margins])
         margins = self.margin_values(free, *(poses[name] for name in self.frame_names), pick)
         active = casadi.MX.sym("active", self.margin_count)
-        energy = trajectory_energy(free, U, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
+        torques = joint_torques(vehicle, X, U, options.compile)
+        self.effort_lower, self.effort_upper = effort_limits(vehicle, steps + 1)
+        energy = trajectory_energy(free, torques, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
         regular = options.input_regularisation * casadi.sumsqr(U) / N
         objective = weight * energy - t + regular
         nlp = {"x": casadi.vertcat(casadi.vec(X), casadi.vec(U), t), "f": objective,
-               "g": casadi.vertcat(dynamics, active * (margins - t)),
+               "g": casadi.vertcat(dynamics, casadi.vec(torques), active * (margins - t)),
                "p": casadi.vertcat(weight, *(casadi.vec(poses[name])
                                              for name in self.frame_names), active, pick)}
         from stlmission.compiler.planning.transcribe import ipopt_options
@@ -113,9 +117,9 @@ class WindowNlp:
                                 [request.kappa]]),
             ubx=np.concatenate([ubx.ravel(order="F"), ubu[:, j: held].ravel(order="F"),
                                 [held_margin]]),
-            lbg=np.concatenate([np.zeros(self.nx * (self.steps + 1)),
+            lbg=np.concatenate([np.zeros(self.nx * (self.steps + 1)), self.effort_lower,
                                 np.where(active > 0, 0.0, -np.inf)]),
-            ubg=np.concatenate([np.zeros(self.nx * (self.steps + 1)),
+            ubg=np.concatenate([np.zeros(self.nx * (self.steps + 1)), self.effort_upper,
                                 np.full(self.margin_count, np.inf)]))
         solve_time = time.perf_counter() - started
         stats = self.solver.stats()

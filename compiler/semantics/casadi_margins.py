@@ -138,7 +138,7 @@ def state_signals(states: Symbolic, rotor_count: int, force_coefficient: float,
     p, eta, v (world), omega (body), the joints' q, q_dot, then xi [N]. Rotor speed [Hz] =
     sqrt(xi / c_f), c_f [N/Hz^2]. An articulated vehicle's joints give ``joint.NAME``
     [rad] and ``joint.NAME.rate`` [rad/s], and ``joint.NAME.torque`` [N m] when the
-    matrix has the inputs stacked under the states (`signal_matrix`).
+    matrix has the joint torques stacked under the states (`signal_matrix`).
     """
     layout = layout or StateLayout(rotor_count)
     v = states[layout.velocity, :]
@@ -157,22 +157,22 @@ def state_signals(states: Symbolic, rotor_count: int, force_coefficient: float,
         "rotor_force": xi,
         "rotor_speed": rotor_speed(CASADI, xi, force_coefficient),
     }
-    has_inputs = states.shape[0] >= layout.state_size + layout.input_size
+    has_torques = states.shape[0] >= layout.state_size + layout.n_joints
     for j, name in enumerate(layout.joints):
         signals[f"joint.{name}"] = states[layout.joint_angles.start + j, :]
         signals[f"joint.{name}.rate"] = states[layout.joint_rates.start + j, :]
-        if has_inputs:
-            torque = layout.state_size + layout.joint_torques.start + j
-            signals[f"joint.{name}.torque"] = states[torque, :]
+        if has_torques:
+            signals[f"joint.{name}.torque"] = states[layout.state_size + j, :]
     return signals
 
 
-def signal_matrix(states: Symbolic, inputs: Symbolic) -> Symbolic:
-    """States (nx, N+1) with the inputs (nu, N) stacked under them, the last sample's input
-    0 (as the trajectory table has it): what `state_signals` reads joint torques from."""
-    zero = casadi.DM.zeros(inputs.shape[0], 1) if isinstance(inputs, casadi.DM) else \
-        type(inputs).zeros(inputs.shape[0], 1)
-    return casadi.vertcat(states, casadi.horzcat(inputs, zero))
+def signal_matrix(states: Symbolic, torques: Symbolic) -> Symbolic:
+    """States (nx, N+1) with the joint torques (n_j, N) stacked under them, the last
+    sample's 0 (as the trajectory table has it): what `state_signals` reads joint torques
+    from."""
+    zero = casadi.DM.zeros(torques.shape[0], 1) if isinstance(torques, casadi.DM) else \
+        type(torques).zeros(torques.shape[0], 1)
+    return casadi.vertcat(states, casadi.horzcat(torques, zero))
 
 
 def _rows(value: Symbolic, rows: int) -> Symbolic:

@@ -203,5 +203,5 @@ def joint_column(signal: str) -> str:
 
 
 def joint_columns(prefix: str, joints: tuple[str, ...]) -> tuple[str, ...]:
-    """Column names of a per-joint quantity (``q``, ``qd`` or ``tau``), in joint order."""
+    """Column names of a per-joint quantity (``q``, ``qd``, ``qdd`` or ``tau``), in joint order."""
     return tuple(f"{prefix}_{name}" for name in joints)

@@ -14,7 +14,14 @@ CoM moves with the arm, so its state is about the ROOT LINK's origin (`state_lay
     v      its velocity [m/s], WORLD frame     omega  angular velocity [rad/s], BODY frame
     q      joint angles [rad]                  q_dot  joint rates [rad/s]
     xi     rotor forces [N]
-    u = (xi_dot [N/s], joint torques [N m])
+    u = (xi_dot [N/s], q_ddot: joint accelerations [rad/s^2])
+
+The joints are commanded by acceleration, as a servo's inner loop would, not by torque: an
+arm's links are light (the elbow's 3e-3 kg m^2 against its 2 N m), so a torque held over a
+0.1 s sample moves a joint by radians and the step map is stiff; a held acceleration moves
+it along a parabola. The torques that give the commanded accelerations, with the rotors'
+wrench, are derived over the tree (`joint_torque_function`): the plan bounds them by the
+URDF's efforts, counts their squares in its energy and reports them (``tau_<joint>``).
 """
 
 from __future__ import annotations
@@ -54,6 +61,7 @@ __all__ = [
     "articulated_dynamics",
     "articulated_from_table",
     "hover_torques",
+    "joint_torque_function",
     "load_articulated_vehicle",
     "locked_vehicle",
     "tree_aba_function",
@@ -360,7 +368,8 @@ def tree_aba_function(vehicle: ArticulatedVehicle) -> casadi.Function:
 
 def articulated_dynamics(vehicle: ArticulatedVehicle,
                          tree_aba: casadi.Function | None = None) -> casadi.Function:
-    """x_dot = f(x, u) over the tree (state and input in the module docstring).
+    """x_dot = f(x, u) over the tree (state and input in the module docstring), the joints
+    at their commanded accelerations (`tree_accelerations`).
 
     Pinocchio's free-flyer twist is the root link's body twist ``(R^T v, omega)``; its
     ``a[0:3]`` maps back as ``v_dot = R (a[0:3] + omega x R^T v) + g``. Gravity is added
@@ -374,19 +383,51 @@ def articulated_dynamics(vehicle: ArticulatedVehicle,
     layout = vehicle.layout
     x = casadi.SX.sym("x", layout.state_size)
     u = casadi.SX.sym("u", layout.input_size)
-    p, eta, v, omega = x[layout.position], x[layout.euler], x[layout.velocity], x[layout.omega]
-    q_arm, q_arm_dot = x[layout.joint_angles], x[layout.joint_rates]
-    xi = x[layout.rotor_forces]
+    eta, v, omega = x[layout.euler], x[layout.velocity], x[layout.omega]
     R = rotation_from_euler(eta)
     v_body = R.T @ v
-    # allocation_matrix reads only the rotors and c_tau / c_f: here about the root origin
-    wrench = casadi.DM(allocation_matrix(vehicle)) @ xi  # type: ignore[arg-type]
-    a = aba(casadi.vertcat(p, quaternion_from_euler(eta), q_arm),
-            casadi.vertcat(v_body, omega, q_arm_dot),
-            casadi.vertcat(wrench, u[layout.joint_torques]))
+    a, _ = tree_accelerations(vehicle, aba, x, u)
     gravity = casadi.DM([0.0, 0.0, -vehicle.gravity])
     v_dot = R @ (a[0:3] + casadi.cross(omega, v_body)) + gravity
-    x_dot = casadi.vertcat(v, euler_rates_matrix(eta) @ omega, v_dot, a[3:6], q_arm_dot,
-                           a[6:], u[layout.rotor_force_rates])
+    x_dot = casadi.vertcat(v, euler_rates_matrix(eta) @ omega, v_dot, a[3:6],
+                           x[layout.joint_rates], u[layout.joint_accelerations],
+                           u[layout.rotor_force_rates])
     return casadi.Function("f", [x, u], [x_dot], ["x", "u"], ["x_dot"])
 
+
+def joint_torque_function(vehicle: ArticulatedVehicle,
+                          tree_aba: casadi.Function | None = None) -> casadi.Function:
+    """``tau(x, u) -> tau`` [N m] (n_j,): the joint torques that give u's joint
+    accelerations in state x (`tree_accelerations`), an SX function."""
+    aba = tree_aba or tree_aba_function(vehicle)
+    layout = vehicle.layout
+    x = casadi.SX.sym("x", layout.state_size)
+    u = casadi.SX.sym("u", layout.input_size)
+    _, tau = tree_accelerations(vehicle, aba, x, u)
+    return casadi.Function("joint_torques", [x, u], [tau], ["x", "u"], ["tau"])
+
+
+def tree_accelerations(vehicle: ArticulatedVehicle, aba: casadi.Function, x: casadi.SX,
+                       u: casadi.SX) -> tuple[casadi.SX, casadi.SX]:
+    """(a, tau): the tree's accelerations a = (the root's body-frame a[0:6], the joints'
+    a[6:] = u's q_ddot) and the joint torques tau [N m] that give them, zero gravity.
+
+    The ABA is affine in the generalised forces: a = a0 + M^-1 [0; tau], with a0 the
+    accelerations under the rotors' wrench alone and M^-1's joint columns the ABA at zero
+    velocity of a unit joint torque (zero gravity: no bias there). The joint rows give
+    tau = (M^-1)_jj^-1 (q_ddot - a0_j), which the root's rows then feel.
+    """
+    layout = vehicle.layout
+    n = layout.n_joints
+    p, eta, v, omega = x[layout.position], x[layout.euler], x[layout.velocity], x[layout.omega]
+    q = casadi.vertcat(p, quaternion_from_euler(eta), x[layout.joint_angles])
+    twist = casadi.vertcat(rotation_from_euler(eta).T @ v, omega, x[layout.joint_rates])
+    # allocation_matrix reads only the rotors and c_tau / c_f: here about the root origin
+    wrench = casadi.DM(allocation_matrix(vehicle)) @ x[layout.rotor_forces]  # type: ignore[arg-type]
+    a0 = aba(q, twist, casadi.vertcat(wrench, casadi.DM.zeros(n)))
+    still = casadi.DM.zeros(6 + n)
+    unit = casadi.DM.eye(n)
+    inverse = casadi.horzcat(*(aba(q, still, casadi.vertcat(casadi.DM.zeros(6), unit[:, j]))
+                               for j in range(n)))  # M^-1's joint columns (6 + n, n)
+    tau = casadi.solve(inverse[6:, :], u[layout.joint_accelerations] - a0[6:])
+    return a0 + inverse @ tau, tau

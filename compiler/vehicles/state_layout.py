@@ -1,12 +1,15 @@
 """Where each quantity sits in a multirotor's state and input vectors: the rigid vehicle's
 ``12 + N_p`` states and the articulated vehicle's ``12 + 2 n_j + N_p``, one layout::
 
-    x = (p, eta, v, omega, q, q_dot, xi)      u = (xi_dot, tau)
+    x = (p, eta, v, omega, q, q_dot, xi)      u = (xi_dot, q_ddot)
     p      root position [m], world (a rigid vehicle's root is its CoM)
     eta    roll, pitch, yaw [rad]             v      velocity [m/s], world
     omega  angular velocity [rad/s], body     q      joint angles [rad] (none when rigid)
     q_dot  joint rates [rad/s]                xi     rotor forces [N]
-    xi_dot rotor force rates [N/s]            tau    joint torques [N m]
+    xi_dot rotor force rates [N/s]            q_ddot joint accelerations [rad/s^2]
+
+An arm's joints are commanded by acceleration (servos); the torques that give those
+accelerations are derived (`articulated.joint_torque_function`).
 
 Joints are in the vehicle's order (Pinocchio's: parents first).
 """
@@ -77,7 +80,7 @@ class StateLayout:
         return slice(0, self.n_rotors)
 
     @property
-    def joint_torques(self) -> slice:
+    def joint_accelerations(self) -> slice:
         """Of the input vector."""
         return slice(self.n_rotors, self.n_rotors + self.n_joints)
 

@@ -10,7 +10,7 @@ import casadi
 import numpy as np
 import pytest
 
-from stlmission.compiler.planning.arm_guess import arm_guess, holding_wrench, reach
+from stlmission.compiler.planning.arm_guess import arm_guess, holding_forces, reach
 from stlmission.compiler.planning.milp import coarse_factor, coarse_mission, point_mass_path
 from stlmission.compiler.vehicles.arm_reach import REACH_MARGIN, arm_offsets
 from stlmission.compiler.vehicles.articulated import ArticulatedVehicle
@@ -78,15 +78,13 @@ def test_the_held_configurations_are_equilibria_of_the_tree():
     states = _base(rng.uniform(-1, 1, (3, L)), 0.4)
     states[ARM.layout.joint_angles] = np.vstack([rng.uniform(-0.2, 1.4, L),
                                                  rng.uniform(-1.5, 1.5, L)])
-    forces, torques = holding_wrench(ARM, states)
-    states[ARM.layout.rotor_forces] = forces
+    states[ARM.layout.rotor_forces] = holding_forces(ARM, states)
     f = continuous_dynamics(ARM)
     layout = ARM.layout
     for k in range(L):
-        u = np.concatenate([np.zeros(layout.n_rotors), torques[:, k]])
-        x_dot = np.array(f(casadi.DM(states[:, k]), casadi.DM(u))).ravel()
-        np.testing.assert_allclose(x_dot[6:12], 0.0, atol=1e-9)  # body accelerations
-        np.testing.assert_allclose(x_dot[layout.joint_rates], 0.0, atol=1e-9)
+        # the joints held still (zero commanded accelerations): the body does not move
+        x_dot = np.array(f(casadi.DM(states[:, k]), casadi.DM.zeros(layout.input_size)))
+        np.testing.assert_allclose(x_dot.ravel()[6:12], 0.0, atol=1e-9)
 
 
 @pytest.fixture(scope="module")

@@ -84,14 +84,17 @@ def test_the_arm_handover_plans_to_a_verified_trajectory(specs: Path) -> None:
     assert plan.success, plan.message
     assert plan.robustness >= plan.kappa - 1e-6
     assert plan.robustness == pytest.approx(mission.robustness(plan.trajectory))
-    # the NLP steps RK4 at 4 substeps, like the default re-simulation, whose integration
-    # error on the arm's fast joints is then 0.007 of robustness: the verification refines
-    assert plan.verified_substeps > 4
+    # the joints commanded by acceleration move along parabolas: the NLP's 2 RK4 substeps
+    # need no refinement of the default 4-substep re-simulation that verifies them
+    assert plan.verified_substeps == 4
     table = plan.trajectory
     assert table["p_z"].min() >= 1.5 + plan.kappa - 1e-6  # the body above the head band
     # the arm pitched down to reach below it: at least 0.5 rad at the shoulder
     assert table["q_shoulder"].max() > 0.5
+    # the torques that give the commanded accelerations are within the URDF's efforts
     assert np.all(np.abs(table["tau_shoulder"]) <= 4.0 + 1e-6)
+    assert np.all(np.abs(table["tau_elbow"]) <= 2.0 + 1e-6)
+    assert np.all(np.abs(table[["qdd_shoulder", "qdd_elbow"]].to_numpy()) <= 200.0 + 1e-6)
 
 
 @pytest.mark.slow

@@ -102,13 +102,13 @@ def test_the_casadi_joint_signals_read_the_layout() -> None:
     mission = compile_text(HEAD + "spec := joint.shoulder >= 0 rad\n")
     layout = mission.vehicle.layout
     states = np.arange(layout.state_size * 2, dtype=float).reshape(layout.state_size, 2)
-    inputs = np.array([[0.0]] * layout.n_rotors + [[7.0], [8.0]])
-    signals = state_signals(signal_matrix(casadi.DM(states), casadi.DM(inputs)),
+    torques = np.array([[7.0], [8.0]])
+    signals = state_signals(signal_matrix(casadi.DM(states), casadi.DM(torques)),
                             layout.n_rotors, mission.vehicle.c_f, layout)
     np.testing.assert_array_equal(np.array(signals["joint.elbow"]), states[[13]])
     np.testing.assert_array_equal(np.array(signals["joint.shoulder.rate"]), states[[14]])
     np.testing.assert_array_equal(np.array(signals["joint.elbow.torque"]), [[8.0, 0.0]])
     np.testing.assert_array_equal(np.array(signals["rotor_force"]), states[16:22])
-    # without the inputs under the states there are no torques
+    # without the torques under the states there are none
     assert "joint.elbow.torque" not in state_signals(casadi.DM(states), layout.n_rotors,
                                                      mission.vehicle.c_f, layout)

@@ -33,6 +33,7 @@ from stlmission.mission import load_mission
     ({"tilt_limit": 2.0}, "'tilt_limit' takes an angle in (0, pi/2) rad, got 2.0"),
     ({"input_regularisation": -1.0}, "'input_regularisation' takes a number >= 0"),
     ({"milp_time_limit": 0}, "'milp_time_limit' takes a number > 0, got 0"),
+    ({"joint_acceleration_limit": 0.0}, "'joint_acceleration_limit' takes a number > 0, got 0.0"),
     ({"milp_node_limit": -1}, "'milp_node_limit' takes an integer >= 0, got -1"),
     ({"substeps": 3}, "unknown planner option 'substeps': use one of nlp_substeps"),
 ])

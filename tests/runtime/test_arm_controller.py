@@ -10,6 +10,7 @@ import pytest
 
 from stlmission.compiler.vehicles.articulated import (
     articulated_dynamics,
+    joint_torque_function,
     load_articulated_vehicle,
     locked_vehicle,
 )
@@ -113,11 +114,14 @@ def test_motion_feedforward_tracks_a_reference_without_torques(vehicle):
 
 def _integrated_reference(vehicle, duration: float, step: float, period: float):
     """A reference from the planner's model: RK4 of `articulated_dynamics` from hover at
-    the start pose with smooth rotor-force rates and joint torques (hold + sinusoids of
-    ``period`` [s]), sampled every ``step`` [s]: times, states (planner layout), inputs.
-    The model is open-loop unstable (the arm's reaction tips the body), so the reference is
-    short and gentle: 0.5 m and 0.25 rad of pitch in 1.2 s."""
+    the start pose with smooth rotor-force rates and commanded joint accelerations
+    (sinusoids of ``period`` [s]), sampled every ``step`` [s]: times, states (planner
+    layout), and the rotor-force rates with the torques that give those accelerations
+    (`joint_torque_function`, the plan's ``tau_`` columns). The model is open-loop unstable
+    (the arm's reaction tips the body), so the reference is short and gentle: 0.5 m and
+    0.25 rad of pitch in 1.2 s."""
     f = articulated_dynamics(vehicle)
+    torque = joint_torque_function(vehicle)
     plant = ArticulatedPlant(vehicle, load_runtime_config().plant)
     nj, n = vehicle.n_joints, vehicle.n_rotors
     q0 = np.array([0.6, -0.4])
@@ -128,8 +132,8 @@ def _integrated_reference(vehicle, duration: float, step: float, period: float):
 
     def u_at(time: float) -> np.ndarray:
         rates = 0.2 * np.sin(2.0 * np.pi * time / period) * np.ones(n)
-        torques = hold[6:] + np.array([0.03, 0.015]) * np.sin(2.0 * np.pi * time / period)
-        return np.concatenate([rates, torques])
+        accelerations = np.array([1.0, 1.0]) * np.sin(2.0 * np.pi * time / period)
+        return np.concatenate([rates, accelerations])
 
     def derivative(state: np.ndarray, u: np.ndarray) -> np.ndarray:
         return np.array(f(state, u)).ravel()
@@ -138,6 +142,7 @@ def _integrated_reference(vehicle, duration: float, step: float, period: float):
     states, inputs = [x.copy()], []
     for k in range(times.size - 1):
         u = u_at(times[k])  # held over the interval, as the planner's input
+        inputs.append(np.concatenate([u[:n], np.array(torque(x, u)).ravel()]))
         for _ in range(substeps):
             k1 = derivative(x, u)
             k2 = derivative(x + h / 2 * k1, u)
@@ -145,7 +150,6 @@ def _integrated_reference(vehicle, duration: float, step: float, period: float):
             k4 = derivative(x + h * k3, u)
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         states.append(x.copy())
-        inputs.append(u)
     inputs.append(np.zeros(n + nj))
     return times, np.array(states), np.array(inputs)
 

@@ -172,7 +172,7 @@ def planned_flight(tmp_path_factory):
 
 @pytest.mark.slow  # plans an arm mission: about a minute, the NLP in CasADi's VM
 def test_a_planned_arm_trajectory_flies_to_its_robustness(planned_flight):
-    """Measured: plan 0.1497, flight 0.1471, body tracking error 6.4 mm."""
+    """Measured: plan 0.1495, flight 0.1497, body tracking error 0.2 mm."""
     plan, flight = planned_flight
     assert plan.success and plan.robustness >= 0.1
     assert flight.summary["status"] == "completed"
@@ -181,11 +181,8 @@ def test_a_planned_arm_trajectory_flies_to_its_robustness(planned_flight):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "since 6a22894 (the arm's MILP offsets and IK warm start) the plan swings the elbow "
-    "through its whole range (-1.48 to 1.50 rad) at its 4 rad/s limit, and the flown elbow "
-    "rests on its stop 19 % of the flight: joint tracking median 0.0196 rad (below 0.01 "
-    "before that commit); the objective does not see the arm's motion"))
 def test_a_planned_arm_trajectory_tracks_its_joints_within_a_centiradian(planned_flight):
+    """Measured: median 2.5e-5 rad (0.0196 with the joints commanded by torque, whose plan
+    swung the elbow into its stop)."""
     _, flight = planned_flight
     assert flight.summary["joint_tracking_error_median"] < 0.01

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from stlmission.compiler.vehicles.articulated import (
     articulated_dynamics,
+    joint_torque_function,
     load_articulated_vehicle,
     locked_vehicle,
 )
@@ -55,14 +56,19 @@ def _state(draw_values, vehicle) -> np.ndarray:
 
 @settings(max_examples=60, deadline=None)
 @given(values=st.lists(st.floats(-1.0, 1.0), min_size=22, max_size=22),
-       torques=st.lists(st.floats(-2.0, 2.0), min_size=2, max_size=2))
-def test_accelerations_equal_the_planners_model(vehicle, dynamics, plant, values, torques):
+       accelerations=st.lists(st.floats(-20.0, 20.0), min_size=2, max_size=2))
+def test_accelerations_equal_the_planners_model(vehicle, dynamics, plant, values,
+                                                accelerations):
+    """The plant under the torques the planner derives for its commanded joint
+    accelerations moves as the planner's model does."""
     x = _state(values, vehicle)
     nj = vehicle.n_joints
-    u = np.concatenate([np.zeros(vehicle.n_rotors), torques])
+    u = np.concatenate([np.zeros(vehicle.n_rotors), accelerations])
     expected = np.array(dynamics(x, u)).ravel()
+    torques = np.array(joint_torque_function(vehicle)(x, u)).ravel()
     state = from_articulated_state(x, nj)
-    a = plant.accelerations(state, np.asarray(torques))
+    a = plant.accelerations(state, torques)
+    np.testing.assert_allclose(a[6:], accelerations, atol=1e-9, rtol=0)
     R = rotation_from_euler(x[3:6])
     v_dot = R @ (a[0:3] + np.cross(state.v[3:6], state.v[0:3]))  # body spatial -> world
     np.testing.assert_allclose(v_dot, expected[6:9], atol=1e-9, rtol=0)

@@ -1,6 +1,6 @@
 """Articulated vehicles (vehicle side): the shipped arm hexarotor loads with its joints and
-limits, its dynamics over the tree equal Pinocchio's ABA on the URDF model, and the
-description's errors."""
+limits, its dynamics over the tree (the joints at commanded accelerations, the torques
+derived) equal Pinocchio's ABA on the URDF model, and the description's errors."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from stlmission.compiler.vehicles.articulated import (
     ArticulatedVehicle,
     articulated_dynamics,
+    joint_torque_function,
     load_articulated_vehicle,
     locked_vehicle,
 )
@@ -85,10 +86,16 @@ attitudes = st.tuples(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-3.1
 @settings(max_examples=25, deadline=None)
 @given(p=triples, eta=attitudes, v=triples, omega=triples,
        angles=st.tuples(st.floats(-0.2, 1.4), st.floats(-1.5, 1.5)),
-       rates=st.tuples(small, small), torques=st.tuples(st.floats(-4, 4), st.floats(-2, 2)),
+       rates=st.tuples(small, small),
+       accelerations=st.tuples(st.floats(-50, 50), st.floats(-50, 50)),
        xi=st.lists(st.floats(0.3, 11.5), min_size=6, max_size=6))
-def test_the_tree_dynamics_equal_pinocchios_aba_with_gravity(
-        arm: ArticulatedVehicle, p, eta, v, omega, angles, rates, torques, xi) -> None:
+def test_the_tree_dynamics_at_the_derived_torques_equal_pinocchios_aba_with_gravity(
+        arm: ArticulatedVehicle, p, eta, v, omega, angles, rates, accelerations, xi) -> None:
+    x = np.concatenate([p, eta, v, omega, angles, rates, xi])
+    u = np.concatenate([np.zeros(6), accelerations])
+    torques = np.array(joint_torque_function(arm)(x, u)).ravel()
+
+    # Pinocchio's forward dynamics of the URDF under the rotors' wrench and those torques
     model = urdf_model_with_joints(arm)
     R = rotation_matrices(np.array(eta))
     v_body = R.T @ np.array(v)
@@ -97,14 +104,13 @@ def test_the_tree_dynamics_equal_pinocchios_aba_with_gravity(
     tau = np.concatenate([allocation_matrix(arm) @ np.array(xi), torques])  # type: ignore[arg-type]
     a = pinocchio.aba(model, model.createData(), q, nu, tau)
 
-    x = np.concatenate([p, eta, v, omega, angles, rates, xi])
-    u = np.concatenate([np.zeros(6), torques])
+    np.testing.assert_allclose(a[6:8], accelerations, rtol=0, atol=1e-9)  # as commanded
     x_dot = np.array(articulated_dynamics(arm)(x, u)).ravel()
     np.testing.assert_allclose(x_dot[6:9], R @ (a[:3] + np.cross(omega, v_body)),
                                rtol=0, atol=1e-9)
     np.testing.assert_allclose(x_dot[9:12], a[3:6], rtol=0, atol=1e-9)
     np.testing.assert_allclose(x_dot[12:14], rates, rtol=0, atol=0)
-    np.testing.assert_allclose(x_dot[14:16], a[6:8], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(x_dot[14:16], accelerations, rtol=0, atol=0)
 
 
 def urdf_model_with_joints(arm: ArticulatedVehicle) -> pinocchio.Model:

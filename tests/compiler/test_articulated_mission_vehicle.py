@@ -181,3 +181,22 @@ def test_the_urdf_effort_bounds_the_derived_torques(tmp_path: Path) -> None:
     final = (table["q_shoulder"].iloc[-1], table["q_elbow"].iloc[-1])
     assert final[0] > 0.5  # pitched down from 0
     assert abs(hover_torques(weak, final)[0]) <= 0.5 + 1e-3  # and held there
+
+
+def test_a_torque_predicate_plans_on_the_derived_torques(tmp_path: Path) -> None:
+    # holding the arm straight out takes -0.75 N m at the shoulder; asking >= -0.6 N m
+    # throughout, the plan must pitch the arm down, and the NLP sees the derived torques
+    path = tmp_path / "torque.stl"
+    path.write_text(MISSION.replace("horizon 0.3 s", "horizon 1.5 s").replace(
+        "spec := always[0 s, 0.3 s] joint.shoulder >= -0.1 rad",
+        "spec := always[0 s, 1.5 s] joint.shoulder.torque >= -0.6 N*m")
+        + "plan\n  minimize 0.5 * energy - robustness\n")
+    from stlmission.mission import load_mission
+
+    mission = load_mission(path)
+    plan = mission.plan()
+    assert plan.success, plan.message
+    assert plan.robustness > 0.1
+    assert plan.robustness == pytest.approx(mission.robustness(plan.trajectory))
+    assert plan.trajectory["tau_shoulder"].to_numpy()[:-1].min() >= -0.6 + 0.1
+    assert plan.trajectory["q_shoulder"].iloc[-1] > 0.3  # pitched down from 0

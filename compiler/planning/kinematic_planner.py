@@ -144,6 +144,10 @@ class KinematicModel:
         table.update({name: padded[i] for i, name in enumerate(v.input_columns)})
         return pd.DataFrame(table)
 
+    def limit_excess(self, states: np.ndarray, inputs: np.ndarray,
+                     planned_from: int) -> list[str]:
+        return []  # the verified states are the NLP's, within its bounds
+
     def summary(self, states: np.ndarray, inputs: np.ndarray) -> dict[str, float]:
         """Energy (quadratic cost), peak speed [m/s], path length [m]; no rotors."""
         d = self.vehicle.dimension

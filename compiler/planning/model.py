@@ -51,6 +51,13 @@ class PlanningModel(Protocol):
         """The trajectory table (README "Trajectory tables") of states and inputs."""
         ...
 
+    def limit_excess(self, states: np.ndarray, inputs: np.ndarray,
+                     planned_from: int) -> list[str]:
+        """The vehicle's limits a verified trajectory exceeds from sample ``planned_from``
+        on, one phrase each (`vehicle_limits.limit_excess`; none for a vehicle that is its
+        own discrete model, whose verified states are the NLP's)."""
+        ...
+
     def summary(self, states: np.ndarray, inputs: np.ndarray) -> dict[str, float]:
         """energy, energy_normalised, peak_rotor_speed [Hz], peak_speed [m/s],
         path_length [m] of a trajectory (NaN where the vehicle has no such quantity)."""

@@ -78,6 +78,13 @@ class MultirotorModel:
     def table(self, states: np.ndarray, inputs: np.ndarray) -> pd.DataFrame:
         return multirotor_trajectory.trajectory_table(self.mission, states, inputs)
 
+    def limit_excess(self, states: np.ndarray, inputs: np.ndarray,
+                     planned_from: int) -> list[str]:
+        from stlmission.compiler.planning.vehicle_limits import limit_excess
+
+        return limit_excess(self.vehicle, states, inputs, self.mission.step,
+                            self.options.tilt_limit, planned_from)
+
     def summary(self, states: np.ndarray, inputs: np.ndarray) -> dict[str, float]:
         # the energy of a multirotor lies in its states (rotor forces and velocities) and
         # an arm's torques

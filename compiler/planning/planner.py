@@ -227,6 +227,11 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
         message += (f"; the re-simulation is not converged: at {substeps} RK4 substeps "
                     f"(verify_max_substeps) its robustness still moved by {moved:.2g} from "
                     f"{substeps // 2}, more than verify_tolerance")
+    excess = model.limit_excess(simulated, result.inputs,
+                                1 if prefix is None else prefix.steps + 1)
+    if excess:
+        message += "; the verified trajectory exceeds the vehicle's limits: " + "; ".join(
+            excess)
     stats = model.summary(simulated, result.inputs)
     return Plan(
         method=method, status=result.status, success=success, message=message,

@@ -54,8 +54,8 @@ class MultirotorModel:
         # for an arm's joint torques
         layout = self.vehicle.layout
         matrix = signal_matrix(casadi.DM(states), casadi.DM(
-            joint_torques(self.vehicle, states, inputs, self.options.compile))) \
-            if layout.n_joints else casadi.DM(states)
+            joint_torques(self.vehicle, states, inputs))) if layout.n_joints \
+            else casadi.DM(states)
         return state_signals(matrix, self.mission.rotor_count,
                              self.mission.force_coefficient, layout)
 

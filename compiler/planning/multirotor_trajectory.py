@@ -129,12 +129,15 @@ def joint_torques(vehicle: Vehicle | ArticulatedVehicle, states, inputs,
     """The joint torques [N m] (n_j, N) that give each step's commanded joint
     accelerations in its starting state (`articulated.joint_torque_function`) of states
     (nx, >= N) and inputs (nu, N): CasADi for CasADi arguments (the mapped function,
-    `torque_function`), else NumPy; (0, N) without joints."""
+    `torque_function`; ``compile``: its generated C, for an NLP's derivatives), else
+    NumPy (from the SX function: as fast on a table, and nothing to compile); (0, N)
+    without joints."""
     N = inputs.shape[1]
     symbolic = isinstance(inputs, casadi.MX | casadi.SX)
     if not vehicle.layout.n_joints:
         return type(inputs)(0, N) if symbolic else np.zeros((0, N))
-    torques = torque_function(vehicle, compile).map(N)(states[:, :N], inputs)
+    function = torque_function(vehicle, compile and symbolic)
+    torques = function.map(N)(states[:, :N], inputs)
     return torques if symbolic else np.array(torques)
 
 

@@ -26,6 +26,7 @@ from stlmission.compiler.planning.multirotor_trajectory import (
     hover_stage_energy,
     joint_torques,
     nlp_dynamics,
+    regularisation,
     trajectory_energy,
 )
 from stlmission.compiler.planning.options import PlannerOptions
@@ -83,7 +84,7 @@ class ExactNlp:
         self.row_times = row_times(self.candidates)
         active = casadi.MX.sym("active", self.margin_count)
         energy = trajectory_energy(X, torques, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
-        regular = options.input_regularisation * casadi.sumsqr(U) / N
+        regular = regularisation(vehicle.layout, X, U, options, N)
         objective = weight * energy - t + regular
         w = casadi.vertcat(casadi.vec(X), casadi.vec(U), t)
         p = casadi.vertcat(weight, *(casadi.vec(poses[name]) for name in self.frame_names),

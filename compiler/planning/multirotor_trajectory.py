@@ -32,6 +32,7 @@ from stlmission.compiler.vehicles.multirotor import Vehicle
 from stlmission.compiler.vehicles.state_layout import StateLayout
 
 if TYPE_CHECKING:
+    from stlmission.compiler.planning.options import PlannerOptions
     from stlmission.compiler.vehicles.articulated import ArticulatedVehicle
 
 # the base's columns, in state order (p, eta, v, omega)
@@ -122,6 +123,18 @@ def trajectory_energy(states, torques, vehicle: Vehicle | ArticulatedVehicle):
     total = casadi.sum2(stages) if isinstance(states, casadi.MX | casadi.SX | casadi.DM) \
         else float(np.sum(stages))
     return total + joint_energy(torques)
+
+
+def regularisation(layout: StateLayout, states, inputs, options: PlannerOptions,
+                   steps: int):
+    """The objective's regularisation (CasADi) of a plan of ``steps`` samples, or a
+    window's share of it (its own columns, the same normalisation):
+    ``input_regularisation`` sum(u^2) / steps over the inputs (nu, <= steps) plus
+    ``yaw_rate_regularisation`` sum(omega_z^2) / (steps + 1) over the states' body yaw
+    rates [rad/s] (nx, <= steps + 1)."""
+    yaw_rates = states[layout.omega.start + 2, :]
+    return (options.input_regularisation * casadi.sumsqr(inputs) / steps
+            + options.yaw_rate_regularisation * casadi.sumsqr(yaw_rates) / (steps + 1))
 
 
 def joint_torques(vehicle: Vehicle | ArticulatedVehicle, states, inputs,

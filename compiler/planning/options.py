@@ -31,6 +31,9 @@ class PlannerOptions:
     smooth_max_iter: int = 250  # IPOPT iterations of the smooth method
     rounds: int = 3  # NLP solves of the exact method at most
     input_regularisation: float = 1e-4  # weight of mean(u^2), u in N/s
+    # weight of mean(omega_z^2), the body's yaw rate in rad/s: for a mission that leaves
+    # the heading free, whose plans otherwise turn at random (docs/planner.md)
+    yaw_rate_regularisation: float = 0.0
     tie_break_weight: float = 0.01  # energy weight used when w = 0 (multirotor)
     kinematic_tie_break_weight: float = 1e-3  # energy weight used when w = 0 (kinematic)
     tilt_limit: float = 1.2  # [rad] bound on |roll| and |pitch|

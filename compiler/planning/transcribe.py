@@ -22,6 +22,7 @@ from stlmission.compiler.planning.multirotor_trajectory import (
     hover_stage_energy,
     joint_torques,
     nlp_dynamics,
+    regularisation,
     trajectory_energy,
 )
 from stlmission.compiler.planning.options import PlannerOptions
@@ -189,8 +190,9 @@ def stl_terms(request: SolveRequest) -> StlTerms:
     energy = trajectory_energy(X, torques, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
     # an arm's joint torques are signals too (stacked under the states, `signal_matrix`)
     S = signal_matrix(X, torques) if layout.n_joints else X
-    # keeps w = 0 well posed and the inputs smooth enough to survive re-simulation
-    regular = options.input_regularisation * casadi.sumsqr(U) / N
+    # keeps w = 0 well posed and the inputs smooth enough to survive re-simulation; a
+    # free heading from wandering (option yaw_rate_regularisation)
+    regular = regularisation(layout, X, U, options, N)
     regions = m.regions
     frames = m.frame_poses()
     kappa = request.kappa

@@ -21,6 +21,7 @@ from stlmission.compiler.planning.multirotor_trajectory import (
     hover_stage_energy,
     joint_torques,
     nlp_dynamics,
+    regularisation,
     trajectory_energy,
 )
 from stlmission.compiler.planning.options import PlannerOptions
@@ -70,7 +71,7 @@ class WindowNlp:
         torques = joint_torques(vehicle, X, U, options.compile)
         self.effort_lower, self.effort_upper = effort_limits(vehicle, steps + 1)
         energy = trajectory_energy(free, torques, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
-        regular = options.input_regularisation * casadi.sumsqr(U) / N
+        regular = regularisation(vehicle.layout, free, U, options, N)
         objective = weight * energy - t + regular
         nlp = {"x": casadi.vertcat(casadi.vec(X), casadi.vec(U), t), "f": objective,
                "g": casadi.vertcat(dynamics, casadi.vec(torques), active * (margins - t)),

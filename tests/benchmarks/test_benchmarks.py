@@ -67,6 +67,8 @@ CASES = (
     Case("verification", {"repeats": 1},
          ("handover_confirmed_by_a_doubling", "arm_confirmed_by_a_doubling"),
          ("missions", "replan_wall_s", "replan_median_ratio_on_to_off")),
+    Case("arm_convergence", {"perturbations": ("z_head=1.45 m",)},
+         ("shipped_weight_plans_verified",), ("weights", "summary", "plans")),
     Case("stlpy", {"names": ["reach_avoid"]}, ("stlmission_verified_positive",),
          ("rows", "verdicts"), needs=("stlpy",)),
 )

@@ -32,6 +32,7 @@ from stlmission.mission import load_mission
     ({"milp_big_m": "tiny"}, "'milp_big_m' takes one of loose, tight"),
     ({"tilt_limit": 2.0}, "'tilt_limit' takes an angle in (0, pi/2) rad, got 2.0"),
     ({"input_regularisation": -1.0}, "'input_regularisation' takes a number >= 0"),
+    ({"yaw_rate_regularisation": -0.1}, "'yaw_rate_regularisation' takes a number >= 0"),
     ({"milp_time_limit": 0}, "'milp_time_limit' takes a number > 0, got 0"),
     ({"joint_acceleration_limit": 0.0}, "'joint_acceleration_limit' takes a number > 0, got 0.0"),
     ({"milp_node_limit": -1}, "'milp_node_limit' takes an integer >= 0, got -1"),
@@ -247,28 +248,49 @@ def test_max_wall_time_is_ipopts_limit_and_ends_the_solve(specs):
 
 def test_objective_weights_are_the_options(specs):
     # objective = max(w, tie_break_weight) L - t + input_regularisation mean(u^2)
+    #             + yaw_rate_regularisation mean(omega_z^2)
     from stlmission.compiler.planning.multirotor_trajectory import (
         hover_stage_energy,
         stage_energy,
     )
 
     mission = load_mission(specs / "examples" / "reach_avoid.stl").compiled
-    states = hover_states = np.column_stack(
-        [initial_state(mission, mission.vehicle)] * (mission.steps + 1))
-    inputs = np.random.default_rng(2).standard_normal((6, mission.steps))
-    normalised = float(np.sum(stage_energy(hover_states, mission.vehicle))) / (
+    rng = np.random.default_rng(2)
+    states = np.column_stack([initial_state(mission, mission.vehicle)] * (mission.steps + 1))
+    states[11] = rng.standard_normal(mission.steps + 1)  # the body's yaw rate [rad/s]
+    inputs = rng.standard_normal((6, mission.steps))
+    normalised = float(np.sum(stage_energy(states, mission.vehicle))) / (
         (mission.steps + 1) * hover_stage_energy(mission.vehicle))
     table = trajectory_table(mission, states, inputs)
     choices = tuple(atom_choices(mission, states, table, None))
-    for settings in ({}, {"tie_break_weight": 0.5, "input_regularisation": 0.1}):
+    for settings in ({}, {"tie_break_weight": 0.5, "input_regularisation": 0.1},
+                     {"yaw_rate_regularisation": 0.3}):
         options = PlannerOptions().with_settings(settings)
         request = SolveRequest(mission, "exact", 0.0, -math.inf, 10.0, states, None, choices,
                                options)
         terms = transcribe.stl_terms(request)
         objective = float(terms.function(states, inputs, np.array([0.25]))[0])
         expected = (options.tie_break_weight * normalised - 0.25
-                    + options.input_regularisation * np.mean(inputs**2) * 6)
+                    + options.input_regularisation * np.mean(inputs**2) * 6
+                    + options.yaw_rate_regularisation * np.mean(states[11] ** 2))
         assert objective == pytest.approx(expected, rel=1e-9)
+
+
+def test_a_windows_regularisation_is_its_share_of_the_plans():
+    # the window NLP's objective counts its own columns with the whole plan's normalisation,
+    # so its weights mean what the plan's do: the shares of two windows add up to the plan's
+    from stlmission.compiler.planning.multirotor_trajectory import regularisation
+    from stlmission.compiler.vehicles.state_layout import StateLayout
+
+    layout, N = StateLayout(n_rotors=6, joints=()), 20
+    rng = np.random.default_rng(5)
+    X, U = rng.standard_normal((layout.state_size, N + 1)), rng.standard_normal((6, N))
+    options = PlannerOptions(input_regularisation=0.2, yaw_rate_regularisation=0.7)
+    whole = float(regularisation(layout, X, U, options, N))
+    assert whole == pytest.approx(0.2 * np.sum(U**2) / N + 0.7 * np.sum(X[11] ** 2) / (N + 1))
+    shares = [float(regularisation(layout, X[:, part], U[:, part], options, N))
+              for part in (slice(0, 8), slice(8, None))]
+    assert sum(shares) == pytest.approx(whole, rel=1e-12)
 
 
 def test_nlp_substeps_are_the_nlps_dynamics(specs):

@@ -25,6 +25,17 @@ class SourceSpan:
         return f"{self.file}:{self.line}:{self.column}"
 
 
+def source_lines(text: str) -> list[str]:
+    """The lines of a mission's text as its spans number them: broken at newlines only (a
+    carriage return before one dropped), none after a final newline. `str.splitlines` also
+    breaks at form feeds, U+001C-U+001E, U+0085 and U+2028-U+2029, which neither the
+    parser nor an editor counts."""
+    lines = text.split("\n")
+    if text.endswith("\n"):
+        lines.pop()
+    return [line.removesuffix("\r") for line in lines]
+
+
 class MissionError(Exception):
     """A problem with a mission, at a place in its text."""
 

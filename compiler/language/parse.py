@@ -24,6 +24,7 @@ from stlmission.compiler.language.errors import (
     MissionSyntaxError,
     NumberError,
     SourceSpan,
+    source_lines,
 )
 from stlmission.compiler.language.limits import MAX_FILE_BYTES, MAX_LINE_CHARACTERS
 
@@ -332,7 +333,7 @@ _CLOSER_TERMINALS = {"]": "RSQB", ")": "RPAR", "}": "RBRACE"}
 
 
 def _syntax_error(error: UnexpectedInput, text: str, file: str) -> MissionSyntaxError:
-    lines = text.splitlines()
+    lines = source_lines(text)
     if isinstance(error, UnexpectedCharacters):
         line, column = error.line, error.column
         char = text[error.pos_in_stream] if error.pos_in_stream < len(text) else ""

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from stlmission import __version__
-from stlmission.compiler.language.errors import MissionError, MissionErrors
+from stlmission.compiler.language.errors import MissionError, MissionErrors, source_lines
 
 # Subcommand -> the module that registers it (`register(subparsers)`). Only the module of
 # the command being run is imported, so `stlmission check` does not load CasADi,
@@ -197,7 +197,7 @@ def render_error(error: MissionError) -> str:
     except OSError:
         return text
     # the file may not be UTF-8 (that is the error): show what can be shown
-    lines = raw.decode("utf-8", errors="replace").removeprefix("\ufeff").splitlines()
+    lines = source_lines(raw.decode("utf-8", errors="replace").removeprefix("\ufeff"))
     if not 1 <= span.line <= len(lines):
         return text
     source = lines[span.line - 1]

@@ -15,6 +15,7 @@ from stlmission.compiler.language.errors import (
     FormulaDepthError,
     MissionError,
     MissionFileError,
+    MissionSyntaxError,
     NumberError,
     ParamOverrideError,
 )
@@ -248,3 +249,37 @@ def test_an_error_shows_no_control_characters_and_keeps_the_caret_under_its_colu
     first, source, caret = render_error(caught.value).splitlines()
     assert "\x1b" not in first + source and "\\x1b" in first
     assert source[caret.index("^"):].startswith("include")
+
+
+# str.splitlines breaks at these too; neither the parser nor an editor does
+LINE_LOOKALIKES = ("\x0c", "\x1e", "\x85", "\u2028")
+
+
+@pytest.mark.parametrize("char", LINE_LOOKALIKES, ids=[f"U+{ord(c):04X}" for c in LINE_LOOKALIKES])
+def test_a_line_break_lookalike_in_a_comment_does_not_shift_the_shown_line(char, tmp_path,
+                                                                          capsys):
+    path = tmp_path / "m.stl"
+    path.write_text(f"# a comment{char} that goes on\nmission m\nhorizon 10 q\n")
+    assert main(["check", str(path)]) == 2
+    first, shown, caret = capsys.readouterr().err.splitlines()[:3]
+    assert first.startswith(f"{path}:3:13: error: unexpected end of the file")
+    assert shown == "    horizon 10 q"
+    assert caret == " " * 16 + "^"
+
+
+@pytest.mark.parametrize("char", LINE_LOOKALIKES, ids=[f"U+{ord(c):04X}" for c in LINE_LOOKALIKES])
+def test_the_end_of_a_file_is_placed_on_its_last_newline_counted_line(char):
+    # found by test_mission_fuzz: the end was placed one line below the file's last
+    with pytest.raises(MissionSyntaxError) as caught:
+        compile_text(f"#{char} comment\nmission m\ne", "m.stl")
+    span = caught.value.span
+    assert (span.line, span.column) == (3, 2)
+
+
+def test_a_crlf_file_shows_its_line_without_the_carriage_return(tmp_path, capsys):
+    path = tmp_path / "m.stl"
+    path.write_bytes(b"# windows\r\nmission m\r\nhorizon 10 q\r\n")
+    assert main(["check", str(path)]) == 2
+    first, shown = capsys.readouterr().err.splitlines()[:2]
+    assert first.startswith(f"{path}:3:")
+    assert shown == "    horizon 10 q"

@@ -8,7 +8,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from stlmission.compiler.language.errors import MissionError, SourceSpan
+from stlmission.compiler.language.errors import MissionError, SourceSpan, source_lines
 
 __all__ = ["KeyLocator", "SweepConfigError", "position_of"]
 
@@ -26,7 +26,7 @@ class KeyLocator:
 
     def __init__(self, path: Path, text: str):
         self.path = path
-        self.lines = text.splitlines()
+        self.lines = source_lines(text)
         self.positions: dict[str, tuple[int, int, int]] = {}
         table: list[str] = []
         counters: dict[str, int] = {}
@@ -93,5 +93,5 @@ def position_of(message: str, text: str) -> tuple[int, int]:
     match = re.search(r"line (\d+), column (\d+)", message)
     if match:
         return int(match.group(1)), int(match.group(2))
-    lines = text.rstrip("\n").splitlines() or [""]
+    lines = source_lines(text.rstrip("\n")) or [""]
     return len(lines), len(lines[-1]) + 1

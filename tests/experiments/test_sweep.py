@@ -138,6 +138,10 @@ def test_editing_the_vehicle_file_makes_the_cells_run_again(tmp_path: Path) -> N
     ("[sweep]\nname = x y\nmissions = []\n", 2, "", "not valid TOML"),
     ("[sweep]\nmissions = [\"{m}\"]\n[risk]\nlevels = \"everything\"\n", 4, "risk.levels",
      "not a level set"),
+
+    # a line separator in a comment is not a new line (TOML's lines, and an editor's)
+    ("# notes\u2028more\n[sweep]\nmissions = [\"{m}\"]\n[risk]\nsamples = -3\n", 5,
+     "risk.samples", "positive integer"),
 ])
 def test_config_errors_name_file_line_and_key(tmp_path: Path, body: str, line: int, key: str,
                                               words: str) -> None:

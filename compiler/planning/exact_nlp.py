@@ -23,11 +23,10 @@ from stlmission.compiler.planning.choices import AtomChoice
 from stlmission.compiler.planning.multirotor_trajectory import (
     effort_limits,
     final_rest,
-    hover_stage_energy,
     joint_torques,
     nlp_dynamics,
+    normalised_energy,
     regularisation,
-    trajectory_energy,
 )
 from stlmission.compiler.planning.options import PlannerOptions
 from stlmission.compiler.planning.request import SolveRequest, SolveResult
@@ -83,7 +82,7 @@ class ExactNlp:
         self.margin_count = int(margins.shape[0])
         self.row_times = row_times(self.candidates)
         active = casadi.MX.sym("active", self.margin_count)
-        energy = trajectory_energy(X, torques, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
+        energy = normalised_energy(X, torques, vehicle, N)
         regular = regularisation(vehicle.layout, X, U, options, N)
         objective = weight * energy - t + regular
         w = casadi.vertcat(casadi.vec(X), casadi.vec(U), t)

@@ -125,6 +125,13 @@ def trajectory_energy(states, torques, vehicle: Vehicle | ArticulatedVehicle):
     return total + joint_energy(torques)
 
 
+def normalised_energy(states, torques, vehicle: Vehicle | ArticulatedVehicle, steps: int):
+    """`trajectory_energy` / ((steps + 1) l_hover): 1 for hovering the whole horizon of a
+    plan of ``steps`` steps; a window's share of it for a window's columns."""
+    return trajectory_energy(states, torques, vehicle) / ((steps + 1)
+                                                         * hover_stage_energy(vehicle))
+
+
 def regularisation(layout: StateLayout, states, inputs, options: PlannerOptions,
                    steps: int):
     """The objective's regularisation (CasADi) of a plan of ``steps`` samples, or a

@@ -19,11 +19,10 @@ from stlmission.compiler.planning.multirotor_trajectory import (
     effort_limits,
     final_rest,
     hold_inputs,
-    hover_stage_energy,
     joint_torques,
     nlp_dynamics,
+    normalised_energy,
     regularisation,
-    trajectory_energy,
 )
 from stlmission.compiler.planning.options import PlannerOptions
 from stlmission.compiler.planning.request import SolveRequest, SolveResult
@@ -187,7 +186,7 @@ def stl_terms(request: SolveRequest) -> StlTerms:
     g = [final, casadi.vec(torques)]
     lbg = [np.zeros(final.shape[0]), effort_lower]
     ubg = [np.zeros(final.shape[0]), effort_upper]
-    energy = trajectory_energy(X, torques, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
+    energy = normalised_energy(X, torques, vehicle, N)
     # an arm's joint torques are signals too (stacked under the states, `signal_matrix`)
     S = signal_matrix(X, torques) if layout.n_joints else X
     # keeps w = 0 well posed and the inputs smooth enough to survive re-simulation; a

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stlmission.compiler.planning.multirotor_trajectory import joint_torques
+from stlmission.compiler.planning.multirotor_trajectory import effort_limits, joint_torques
 
 if TYPE_CHECKING:
     from stlmission.compiler.vehicles.articulated import ArticulatedVehicle
@@ -67,7 +67,7 @@ def _limited(vehicle: Vehicle | ArticulatedVehicle, states: np.ndarray, inputs: 
     lower = np.array([[joint.lower] for joint in joints])
     upper = np.array([[joint.upper] for joint in joints])
     velocity = np.array([[joint.velocity] for joint in joints])
-    effort = np.array([[joint.effort] for joint in joints])
+    effort = effort_limits(vehicle, 1)[1][:, None]
     yield (lambda j: f"joint {joints[j].name} angle", "rad", 1,
            planned[layout.joint_angles], lower, upper)
     yield (lambda j: f"joint {joints[j].name} rate", "rad/s", 1,

@@ -18,11 +18,10 @@ from stlmission.compiler.planning.candidates import AtomCandidates, selectors
 from stlmission.compiler.planning.choices import AtomChoice
 from stlmission.compiler.planning.multirotor_trajectory import (
     effort_limits,
-    hover_stage_energy,
     joint_torques,
     nlp_dynamics,
+    normalised_energy,
     regularisation,
-    trajectory_energy,
 )
 from stlmission.compiler.planning.options import PlannerOptions
 from stlmission.compiler.planning.request import SolveRequest, SolveResult
@@ -70,7 +69,7 @@ class WindowNlp:
         active = casadi.MX.sym("active", self.margin_count)
         torques = joint_torques(vehicle, X, U, options.compile)
         self.effort_lower, self.effort_upper = effort_limits(vehicle, steps + 1)
-        energy = trajectory_energy(free, torques, vehicle) / ((N + 1) * hover_stage_energy(vehicle))
+        energy = normalised_energy(free, torques, vehicle, N)
         regular = regularisation(vehicle.layout, free, U, options, N)
         objective = weight * energy - t + regular
         nlp = {"x": casadi.vertcat(casadi.vec(X), casadi.vec(U), t), "f": objective,

@@ -34,7 +34,7 @@ bench: setup
 
 # Regenerate the serialised Pinocchio ABA function (needs g++; about 2 minutes).
 aba: setup
-	bash compiler/vehicles/aba_generator/build.sh
+	bash compiler/vehicles/dynamics_generator/build.sh
 
 clean:
 	rm -rf $(VENV) $(OUT) *.egg-info

@@ -12,7 +12,7 @@ State (paper, Section "System modeling"), size ``12 + N_p``::
 Input ``u = xi_dot`` [N/s], size ``N_p``.
 
 The rigid-body part comes from ``artifacts/freeflyer_aba.casadi``, Pinocchio's ``aba``
-generated on ``casadi::SX`` by ``aba_generator/generate_aba.cpp``. Pinocchio's free-flyer
+generated on ``casadi::SX`` by ``dynamics_generator/generate_aba.cpp``. Pinocchio's free-flyer
 uses ``q = (p, quaternion xyzw)`` and a body-frame twist ``(v_body, omega)``, with
 ``v_body = R^T v``; its output ``a = d/dt (v_body, omega)`` maps back to the world as
 ``v_dot = R (a_lin + omega x v_body) + g``.
@@ -93,7 +93,7 @@ def rotor_force_slice(vehicle: Vehicle | ArticulatedVehicle) -> slice:
 def load_aba_function() -> casadi.Function:
     """The committed ``freeflyer_aba(q[7], v[6], tau[6], inertial[10]) -> a[6]`` function.
 
-    See ``aba_generator/generate_aba.cpp`` for the meaning of each port. Loaded once.
+    See ``dynamics_generator/generate_aba.cpp`` for the meaning of each port. Loaded once.
     """
     return casadi.Function.load(str(ABA_ARTIFACT))
 

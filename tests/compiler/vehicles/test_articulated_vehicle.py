@@ -68,14 +68,13 @@ def test_the_rigid_loader_refuses_the_arm_with_the_joint_named() -> None:
 
 
 def test_the_shipped_arm_has_its_committed_dynamics(arm: ArticulatedVehicle) -> None:
-    import hashlib
-
-    from stlmission.compiler.vehicles.articulated import ARTIFACTS
+    from stlmission.compiler.vehicles.articulated import ARTIFACTS, tree_dynamics_digest
 
     # else the dynamics test below would build the generator (minutes): after editing the
-    # arm, run aba_generator/build_tree.sh on arm.description() into artifacts/
-    digest = hashlib.sha256(arm.description().encode()).hexdigest()[:16]
-    assert (ARTIFACTS / f"tree_aba_{digest}.casadi").exists()
+    # arm or the generator, run dynamics_generator/build_tree.sh on arm.description() into
+    # artifacts/tree_dynamics_<digest>.casadi
+    digest = tree_dynamics_digest(arm.description())
+    assert (ARTIFACTS / f"tree_dynamics_{digest}.casadi").exists()
 
 
 small = st.floats(-1.0, 1.0, allow_nan=False)

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Regenerates compiler/vehicles/artifacts/freeflyer_aba.casadi from generate_aba.cpp.
 #
-# Usage (from the repository root):  bash compiler/vehicles/aba_generator/build.sh
+# Usage (from the repository root):  bash compiler/vehicles/dynamics_generator/build.sh
 #
 # Compiles against the headers shipped by the installed wheels (no system Pinocchio, Boost or
 # Eigen needed): Pinocchio and Boost from `pin`'s cmeel prefix, CasADi and Eigen from the
@@ -11,7 +11,7 @@
 set -euo pipefail
 
 repo_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../../.." && pwd)"
-generator_dir="${repo_root}/compiler/vehicles/aba_generator"
+generator_dir="${repo_root}/compiler/vehicles/dynamics_generator"
 artifact="${repo_root}/compiler/vehicles/artifacts/freeflyer_aba.casadi"
 
 if [[ -z "${PYTHON:-}" ]]; then

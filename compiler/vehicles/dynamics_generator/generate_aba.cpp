@@ -5,7 +5,7 @@
 // Why C++: the `pin` wheel on PyPI has no CasADi Python bindings, but it ships Pinocchio's
 // headers (pinocchio/autodiff/casadi.hpp) and the `casadi` wheel ships libcasadi.so, its
 // headers and Eigen. Compiling this file once and committing its output means users need no
-// compiler. Regenerate with `bash compiler/vehicles/aba_generator/build.sh` from the repository root.
+// compiler. Regenerate with `bash compiler/vehicles/dynamics_generator/build.sh` from the repository root.
 //
 // Function "freeflyer_aba"(q, v, tau, inertial) -> (a):
 //   q        (7)  free-flyer configuration: position [m] of the body origin in the world,

@@ -1,11 +1,11 @@
-// Generates the CasADi ABA of an articulated vehicle: a free-flying root body carrying a tree
-// of revolute joints (an arm), with every inertia a constant read from a description file
-// that compiler/vehicles/articulated.py writes from the URDF's Pinocchio model. The output is
-// a serialised casadi::Function that Python loads with casadi.Function.load.
+// Generates the CasADi dynamics of an articulated vehicle: a free-flying root body carrying a
+// tree of revolute joints (an arm), with every inertia a constant read from a description
+// file that compiler/vehicles/articulated.py writes from the URDF's Pinocchio model. The
+// output is a serialised casadi::Function that Python loads with casadi.Function.load.
 //
-// Why C++: as generate_aba.cpp, Pinocchio's own algorithm on casadi::SX (the `pin` wheel has
+// Why C++: as generate_aba.cpp, Pinocchio's own algorithms on casadi::SX (the `pin` wheel has
 // no CasADi bindings). The program is generic: it is compiled once and run per vehicle.
-// Build and run: bash compiler/vehicles/aba_generator/build_tree.sh DESCRIPTION OUTPUT.casadi
+// Build and run: bash compiler/vehicles/dynamics_generator/build_tree.sh DESCRIPTION OUTPUT.casadi
 //
 // Description (whitespace-separated numbers, SI units):
 //   n                                   number of revolute joints after the free flyer
@@ -17,17 +17,26 @@
 //     the joint frame; R, t: the joint's placement in the parent joint's frame; then the
 //     inertia of the links it carries, in the joint frame.
 //
-// Function "tree_aba"(q[7 + n], v[6 + n], tau[6 + n]) -> (a[6 + n]): Pinocchio's aba with the
-// free flyer's conventions (generate_aba.cpp): q = root position, quaternion (x, y, z, w),
-// joint angles [rad]; v = root body twist (LOCAL), joint rates [rad/s]; tau = root wrench
-// about the root origin in root axes, joint torques [N m]. Gravity is ZERO: for a free-
-// floating tree a uniform field accelerates every body alike and adds exactly R^T g to the
-// root's linear acceleration (the caller adds it), so g stays in the vehicle file.
+// Function "tree_dynamics"(q[7 + n], v[6 + n], wrench[6], qdd[n]) -> (a_base[6], tau[n]):
+// the root's acceleration and the joint torques when the rotors' wrench acts on the root and
+// the joints move at the accelerations qdd, with the free flyer's conventions
+// (generate_aba.cpp): q = root position, quaternion (x, y, z, w), joint angles [rad];
+// v = root body twist (LOCAL), joint rates [rad/s]; wrench about the root origin in root
+// axes [N, N m]; a_base = the root's spatial acceleration (LOCAL) [m/s^2, rad/s^2].
+//
+// With the joints' accelerations given, the equations of motion M a + b = (wrench, tau) are
+// solved by Pinocchio's RNEA at a_base = 0 (which gives b + M[:, joints] qdd) and the root's
+// 6 x 6 block of the CRBA's mass matrix: a_base = M_bb^-1 (wrench - RNEA_b), tau = RNEA_j +
+// M_jb a_base. That is one RNEA and one CRBA where the ABA would need 1 + n calls (the joint
+// torques are unknown); its derivatives are about half the cost. Gravity is ZERO: for a
+// free-floating tree a uniform field accelerates every body alike and adds exactly R^T g to
+// the root's linear acceleration (the caller adds it), so g stays in the vehicle file.
 
 #include <pinocchio/autodiff/casadi.hpp>
 
 #include <pinocchio/multibody.hpp>
-#include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
 
 #include <casadi/casadi.hpp>
 
@@ -114,17 +123,36 @@ int main(int argc, char ** argv)
 
   const casadi::SX q = casadi::SX::sym("q", model.nq);
   const casadi::SX v = casadi::SX::sym("v", model.nv);
-  const casadi::SX tau = casadi::SX::sym("tau", model.nv);
+  const casadi::SX wrench = casadi::SX::sym("wrench", 6);
+  const casadi::SX qdd = casadi::SX::sym("qdd", n);
   ADData data(model);
-  pinocchio::aba(model, data, to_eigen(q), to_eigen(v), to_eigen(tau));
-
-  casadi::SX a(model.nv, 1);
+  ADVector a = ADVector::Zero(model.nv);
+  for (int k = 0; k < n; ++k)
+    a[6 + k] = qdd(k);
+  pinocchio::rnea(model, data, to_eigen(q), to_eigen(v), a);
+  casadi::SX bias(model.nv, 1);
   for (Eigen::DenseIndex k = 0; k < model.nv; ++k)
-    a(k) = data.ddq[k];
-  const casadi::Function aba_function(
-    "tree_aba", casadi::SXVector{q, v, tau}, casadi::SXVector{a},
-    std::vector<std::string>{"q", "v", "tau"}, std::vector<std::string>{"a"});
-  aba_function.save(argv[2]);
-  std::cout << "wrote " << argv[2] << " (" << aba_function.n_nodes() << " SX nodes)\n";
+    bias(k) = data.tau[k];
+  pinocchio::crba(model, data, to_eigen(q)); // the upper triangle of data.M
+  casadi::SX root_block(6, 6);
+  casadi::SX coupling(n, 6); // M_jb
+  for (Eigen::DenseIndex i = 0; i < 6; ++i)
+  {
+    for (Eigen::DenseIndex j = i; j < 6; ++j)
+    {
+      root_block(i, j) = data.M(i, j);
+      root_block(j, i) = data.M(i, j);
+    }
+    for (int k = 0; k < n; ++k)
+      coupling(k, i) = data.M(i, 6 + k);
+  }
+  const casadi::SX a_base = casadi::SX::solve(root_block, wrench - bias(casadi::Slice(0, 6)));
+  const casadi::SX tau = bias(casadi::Slice(6, model.nv)) + casadi::SX::mtimes(coupling, a_base);
+  const casadi::Function dynamics(
+    "tree_dynamics", casadi::SXVector{q, v, wrench, qdd}, casadi::SXVector{a_base, tau},
+    std::vector<std::string>{"q", "v", "wrench", "qdd"},
+    std::vector<std::string>{"a_base", "tau"});
+  dynamics.save(argv[2]);
+  std::cout << "wrote " << argv[2] << " (" << dynamics.n_nodes() << " SX nodes)\n";
   return EXIT_SUCCESS;
 }

@@ -52,7 +52,8 @@ def arm_guess(vehicle: ArticulatedVehicle, states: np.ndarray,
         step: The sample time [s].
 
     Returns:
-        The states with yaw, joint angles (`reach`), joint rates and body yaw rate by
+        The states with yaw (`reach`'s, unwrapped along the path from x_0's), joint angles
+        (`reach`), joint rates and body yaw rate by
         differences (0 at both ends: the plan starts and ends at rest), rotor forces
         holding each configuration (`holding_forces`), and the inputs: rotor-force rates
         and joint accelerations by differences.
@@ -60,7 +61,10 @@ def arm_guess(vehicle: ArticulatedVehicle, states: np.ndarray,
     layout = vehicle.layout
     states = states.copy()
     yaw, angles = reach(vehicle, states, points)
+    # the IK's yaw is a heading, defined up to 2 pi: a jump of 2 pi between samples would
+    # become a 31 rad/s yaw rate in the differences below (and a turn the NLP must undo)
     states[5, 1:] = yaw[1:]
+    states[5] = np.unwrap(states[5])
     states[layout.joint_angles, 1:] = angles[:, 1:]
     rates = np.gradient(states[layout.joint_angles], step, axis=1)
     limits = np.array([joint.velocity for joint in vehicle.joints])[:, None]

@@ -126,3 +126,17 @@ def test_the_arm_guess_follows_the_milp_tool_and_holds_it(handover_arm_path):
     # where the MILP's tool point is reachable the arm is there (within the pulls' mm)
     error = np.linalg.norm(_tool(guessed) - path.frame_points["tool"], axis=0)
     assert np.median(error) < 5e-3
+
+
+def test_the_shipped_arm_missions_guess_turns_continuously():
+    # the IK's yaw is a heading; unwrapped along the path, the guess never jumps by 2 pi
+    # between samples (the shipped mission's IK wraps at sample 26: a 31 rad/s yaw rate)
+    from stlmission.compiler.planning.multirotor_model import MultirotorModel
+    from stlmission.compiler.planning.options import PlannerOptions
+
+    mission = load_mission(SPECS / "handover_arm.stl").compiled
+    states = MultirotorModel(mission, PlannerOptions()).guess().states
+    yaw, yaw_rate = states[5], states[ARM.layout.omega.start + 2]
+    assert np.max(np.abs(np.diff(yaw))) < np.pi
+    np.testing.assert_allclose(yaw_rate[1:-1], np.gradient(yaw, mission.step)[1:-1],
+                               atol=1e-12)

@@ -123,36 +123,44 @@ class _Reach:
         self.lower = np.array([-np.inf, *(joint.lower for joint in vehicle.joints)])[:, None]
         self.upper = np.array([np.inf, *(joint.upper for joint in vehicle.joints)])[:, None]
 
-    def residuals(self, z: np.ndarray) -> np.ndarray:
-        """The residuals (m, B) at z = (yaw, angles) (1 + n_j, B)."""
-        euler = np.vstack([self.tilt, z[:1]])
+    def residuals(self, z: np.ndarray, columns: np.ndarray | slice = slice(None)
+                  ) -> np.ndarray:
+        """The residuals (m, b) at z = (yaw, angles) (1 + n_j, b) of the samples
+        ``columns`` (b of the B)."""
+        euler = np.vstack([self.tilt[:, columns], z[:1]])
         angles = {name: z[1 + i] for i, name in enumerate(self.names)}
-        rows = [self.base + arm_offsets(point, angles, euler) - target
+        rows = [self.base[:, columns] + arm_offsets(point, angles, euler) - target[:, columns]
                 for point, target in self.targets]
-        return np.vstack([*rows, YAW_WEIGHT * (z[:1] - self.course),
+        return np.vstack([*rows, YAW_WEIGHT * (z[:1] - self.course[:, columns]),
                           REST_WEIGHT * (z[1:] - self.rest)])
 
     def solve(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Damped Gauss-Newton from z (1 + n_j, B), steps clipped into the joint limits;
-        (z, cost (B,)) at the end."""
+        """Damped Gauss-Newton from z (1 + n_j, B), steps clipped into the joint limits,
+        each sample until its largest (clipped) step is below `IK_TOLERANCE`; (z, cost (B,))
+        at the end."""
         z = np.clip(z, self.lower, self.upper)
         r = self.residuals(z)
         cost = np.sum(r**2, axis=0)
         damping = np.full(z.shape[1], 1e-3)
+        active = np.arange(z.shape[1])  # the samples still iterating
         for _ in range(IK_ITERATIONS):
-            J = np.stack([(self.residuals(z + IK_STEP * unit[:, None]) - r) / IK_STEP
+            za, ra = z[:, active], r[:, active]
+            J = np.stack([(self.residuals(za + IK_STEP * unit[:, None], active) - ra) / IK_STEP
                           for unit in np.eye(z.shape[0])], axis=-1).transpose(1, 0, 2)
-            normal = J.transpose(0, 2, 1) @ J + damping[:, None, None] * np.eye(z.shape[0])
-            gradient = np.einsum("bmi,mb->bi", J, r)
+            normal = J.transpose(0, 2, 1) @ J + damping[active, None, None] * np.eye(z.shape[0])
+            gradient = np.einsum("bmi,mb->bi", J, ra)
             step = -np.linalg.solve(normal, gradient[..., None])[..., 0].T
-            trial = np.clip(z + step, self.lower, self.upper)
-            trial_r = self.residuals(trial)
+            trial = np.clip(za + step, self.lower, self.upper)
+            trial_r = self.residuals(trial, active)
             trial_cost = np.sum(trial_r**2, axis=0)
-            better = trial_cost < cost
-            z[:, better], r[:, better] = trial[:, better], trial_r[:, better]
-            cost[better] = trial_cost[better]
-            damping = np.where(better, damping / 3.0, damping * 4.0)
-            if np.max(np.abs(step)) < IK_TOLERANCE:
+            better = trial_cost < cost[active]
+            improved = active[better]
+            z[:, improved], r[:, improved] = trial[:, better], trial_r[:, better]
+            cost[improved] = trial_cost[better]
+            damping[active] = np.where(better, damping[active] / 3.0, damping[active] * 4.0)
+            # a step clipped at a joint limit moves nothing there: that is converged too
+            active = active[np.max(np.abs(trial - za), axis=0) >= IK_TOLERANCE]
+            if active.size == 0:
                 break
         return z, cost
 

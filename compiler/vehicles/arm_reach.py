@@ -23,6 +23,7 @@ hypothesis.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import minimize
@@ -84,8 +85,16 @@ def reach_polytope(point: ir.ArmPoint, limits: Mapping[str, tuple[float, float]]
 def _support(point: ir.ArmPoint, limits: Mapping[str, tuple[float, float]], u_h: float,
              u_z: float) -> float:
     """h(u) [m] of the module docstring for u_h = |horizontal part|, u_z, plus the margin."""
+    bounds = tuple((float(limits[link.joint][0]), float(limits[link.joint][1]))
+                   for link in point.chain)
+    return _chain_support(point, bounds, float(u_h), float(u_z))
+
+
+@lru_cache(maxsize=1024)  # a plan's MILP asks for the same supports each time (0.15 s)
+def _chain_support(point: ir.ArmPoint, bounds: tuple[tuple[float, float], ...], u_h: float,
+                   u_z: float) -> float:
+    """`_support` with the chain's joint limits as ``bounds`` (lower, upper) [rad]."""
     names = [link.joint for link in point.chain]
-    bounds = [limits[name] for name in names]
     per_joint = max(2, int(round(GRID_POINTS ** (1.0 / max(len(names), 1)))))
     axes = [np.linspace(lo, hi, per_joint) for lo, hi in bounds]
     grid = np.stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")], axis=1)

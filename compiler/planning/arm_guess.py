@@ -145,8 +145,11 @@ class _Reach:
         active = np.arange(z.shape[1])  # the samples still iterating
         for _ in range(IK_ITERATIONS):
             za, ra = z[:, active], r[:, active]
-            J = np.stack([(self.residuals(za + IK_STEP * unit[:, None], active) - ra) / IK_STEP
-                          for unit in np.eye(z.shape[0])], axis=-1).transpose(1, 0, 2)
+            n, b = za.shape
+            # the forward differences of every unknown in one batched evaluation
+            shifted = np.hstack([za + IK_STEP * unit[:, None] for unit in np.eye(n)])
+            J = ((self.residuals(shifted, np.tile(active, n)).reshape(-1, n, b)
+                  - ra[:, None, :]) / IK_STEP).transpose(2, 0, 1)  # (b, m, n)
             normal = J.transpose(0, 2, 1) @ J + damping[active, None, None] * np.eye(z.shape[0])
             gradient = np.einsum("bmi,mb->bi", J, ra)
             step = -np.linalg.solve(normal, gradient[..., None])[..., 0].T

@@ -18,6 +18,7 @@ Tested against Pinocchio's ``framesForwardKinematics`` and ``getFrameVelocity``
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -64,25 +65,31 @@ def _joint_rotation(algebra: RowAlgebra, rotation: Matrix, link: ir.ArmLink,
                     angle: Any) -> Matrix:
     """R_{i-1} R_p Rot(a, q): Rot = a a^T + (I - a a^T) cos q + [a]x sin q, its constant
     parts folded into R_{i-1} R_p first (zeros skipped)."""
-    placement = np.array(link.rotation, dtype=float).reshape(3, 3)
-    a = np.array(link.axis, dtype=float)
-    along = np.outer(a, a)
-    across = np.eye(3) - along
-    skew = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
     cos, sin = algebra.call("cos", angle), algebra.call("sin", angle)
     out = []
     for i in range(3):
         row = []
         for j in range(3):
             parts = []
-            for coefficients, factor in ((placement @ along, None), (placement @ across, cos),
-                                         (placement @ skew, sin)):
+            for coefficients, factor in zip(_rotation_parts(link), (None, cos, sin),
+                                            strict=True):
                 combined = _combine(rotation[i], coefficients[:, j])
                 if combined is not None:
                     parts.append(combined if factor is None else combined * factor)
             row.append(sum(parts[1:], parts[0]) if parts else 0.0)
         out.append(row)
     return out
+
+
+@lru_cache(maxsize=256)
+def _rotation_parts(link: ir.ArmLink) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """R_p a a^T, R_p (I - a a^T) and R_p [a]x: the constant factors of `_joint_rotation`'s
+    1, cos q and sin q parts."""
+    placement = np.array(link.rotation, dtype=float).reshape(3, 3)
+    a = np.array(link.axis, dtype=float)
+    along = np.outer(a, a)
+    skew = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return placement @ along, placement @ (np.eye(3) - along), placement @ skew
 
 
 def _combine(entries: Sequence[Any], coefficients: np.ndarray) -> Any | None:

@@ -33,6 +33,10 @@ PERTURBATIONS: dict[str, dict[str, str]] = {
     "T_ap=7 s": {"T_ap": "7 s"},
     "z_head=1.45 m": {"z_head": "1.45 m"},
     "v_hold=0.25 m/s": {"v_hold": "0.25 m/s"},
+    "w=0.75": {"w": "0.75"},
+    "T_ap=7.5 s": {"T_ap": "7.5 s"},
+    "z_head=1.55 m": {"z_head": "1.55 m"},
+    "v_hold=0.35 m/s": {"v_hold": "0.35 m/s"},
 }
 KAPPA_TOLERANCE = 1e-6  # IPOPT's tolerance on the verified robustness
 

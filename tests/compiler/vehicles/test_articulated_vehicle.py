@@ -125,6 +125,33 @@ def test_an_unaligned_axis_is_read_from_the_joint(tmp_path: Path) -> None:
     np.testing.assert_allclose(arm.joints[1].axis, (0.0, 0.6, 0.8), atol=1e-15)
 
 
+@pytest.mark.slow  # a new arm's dynamics are generated (the generator's build: 85 s once)
+def test_a_new_arms_dynamics_are_generated_and_equal_pinocchios_aba(tmp_path: Path) -> None:
+    from stlmission.compiler.vehicles.articulated import tree_model
+
+    urdf = ARM_URDF.read_text().replace('<axis xyz="0 1 0"/>\n    <limit lower="-1.5"',
+                                        '<axis xyz="0 0.6 0.8"/>\n    <limit lower="-1.5"')
+    arm = load_articulated_vehicle(_copy(tmp_path, urdf))
+    model = tree_model(arm)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        eta, v, omega = rng.uniform(-0.5, 0.5, 3), rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3)
+        angles, rates = rng.uniform(0.0, 1.0, 2), rng.uniform(-1, 1, 2)
+        xi, accelerations = rng.uniform(1.0, 8.0, 6), rng.uniform(-20, 20, 2)
+        x = np.concatenate([rng.uniform(-1, 1, 3), eta, v, omega, angles, rates, xi])
+        u = np.concatenate([np.zeros(6), accelerations])
+        torques = np.array(joint_torque_function(arm)(x, u)).ravel()
+        R = rotation_matrices(eta)
+        q = np.concatenate([x[:3], np.array(quaternion_from_euler(casadi.DM(eta))).ravel(),
+                            angles])
+        nu = np.concatenate([R.T @ v, omega, rates])
+        tau = np.concatenate([allocation_matrix(arm) @ xi, torques])  # type: ignore[arg-type]
+        a = pinocchio.aba(model, model.createData(), q, nu, tau)
+        np.testing.assert_allclose(a[6:8], accelerations, rtol=0, atol=1e-9)
+        x_dot = np.array(articulated_dynamics(arm)(x, u)).ravel()
+        np.testing.assert_allclose(x_dot[9:12], a[3:6], rtol=0, atol=1e-9)
+
+
 @pytest.mark.parametrize(("old", "new", "message"), [
     ('name="elbow" type="revolute"', 'name="elbow" type="prismatic"',
      "joint 'elbow' is JointModelPY: only revolute joints with limits are supported"),

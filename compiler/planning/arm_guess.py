@@ -53,10 +53,10 @@ def arm_guess(vehicle: ArticulatedVehicle, states: np.ndarray,
 
     Returns:
         The states with yaw (`reach`'s, unwrapped along the path from x_0's), joint angles
-        (`reach`), joint rates and body yaw rate by
-        differences (0 at both ends: the plan starts and ends at rest), rotor forces
-        holding each configuration (`holding_forces`), and the inputs: rotor-force rates
-        and joint accelerations by differences.
+        (`reach`), joint rates and body yaw rate by differences (0 at both ends: the plan
+        starts and ends at rest), rotor forces holding each configuration
+        (`holding_forces`), and the inputs: rotor-force rates and joint accelerations by
+        differences.
     """
     layout = vehicle.layout
     states = states.copy()

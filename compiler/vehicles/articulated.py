@@ -30,6 +30,7 @@ from __future__ import annotations
 import hashlib
 import os
 import subprocess
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -362,8 +363,10 @@ def tree_dynamics_function(vehicle: ArticulatedVehicle) -> casadi.Function:
     described = target.with_suffix(".txt")
     described.write_text(description)
     try:
+        # this interpreter's casadi and pin headers, whichever python is first on PATH
         subprocess.run(["bash", str(GENERATOR_BUILD), str(described), str(target)],
-                       check=True, capture_output=True, env=os.environ.copy())
+                       check=True, capture_output=True,
+                       env={**os.environ, "PYTHON": os.environ.get("PYTHON", sys.executable)})
     except (OSError, subprocess.CalledProcessError) as error:
         raise VehicleError(f"{vehicle.source}: the arm's dynamics could not be generated "
                            f"({error}); see compiler/vehicles/dynamics_generator/build_tree.sh"

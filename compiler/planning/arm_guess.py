@@ -150,7 +150,7 @@ class _Reach:
             shifted = np.hstack([za + IK_STEP * unit[:, None] for unit in np.eye(n)])
             J = ((self.residuals(shifted, np.tile(active, n)).reshape(-1, n, b)
                   - ra[:, None, :]) / IK_STEP).transpose(2, 0, 1)  # (b, m, n)
-            normal = J.transpose(0, 2, 1) @ J + damping[active, None, None] * np.eye(z.shape[0])
+            normal = J.transpose(0, 2, 1) @ J + damping[active, None, None] * np.eye(n)
             gradient = np.einsum("bmi,mb->bi", J, ra)
             step = -np.linalg.solve(normal, gradient[..., None])[..., 0].T
             trial = np.clip(za + step, self.lower, self.upper)

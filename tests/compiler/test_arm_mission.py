@@ -96,7 +96,7 @@ def test_the_arm_handover_plans_to_a_verified_trajectory(specs: Path) -> None:
     assert np.all(np.abs(table["tau_elbow"]) <= 2.0 + 1e-6)
     assert np.all(np.abs(table[["qdd_shoulder", "qdd_elbow"]].to_numpy()) <= 200.0 + 1e-6)
     # the mission leaves the heading free; its yaw-rate weight keeps the body from turning
-    # at random (unweighted, it turned through 21.9 rad): less than half a turn in all
+    # at random (unweighted, it turns through about 20 rad): less than half a turn in all
     assert np.abs(np.diff(table["yaw"].to_numpy())).sum() < np.pi
 
 

@@ -12,7 +12,11 @@ import pandas as pd
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.planning import exact_nlp, multirotor_trajectory, transcribe
 from stlmission.compiler.planning.choices import Guess
-from stlmission.compiler.planning.multirotor_trajectory import hold_inputs, joint_torques
+from stlmission.compiler.planning.multirotor_trajectory import (
+    hold_inputs,
+    joint_torques,
+    reads_torques,
+)
 from stlmission.compiler.planning.options import PlannerOptions
 from stlmission.compiler.planning.request import SolveRequest, SolveResult
 from stlmission.compiler.semantics.casadi_margins import signal_matrix, state_signals
@@ -89,10 +93,3 @@ class MultirotorModel:
         # the energy of a multirotor lies in its states (rotor forces and velocities) and
         # an arm's torques
         return multirotor_trajectory.stage_summary(self.mission, states, inputs)
-
-
-def reads_torques(mission: CompiledMission) -> bool:
-    """Whether the mission's formula reads a joint torque (``joint.NAME.torque``)."""
-    from stlmission.compiler.walk import signal_names
-
-    return any(name.endswith(".torque") for name in signal_names(mission.formula))

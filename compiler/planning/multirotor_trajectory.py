@@ -30,6 +30,7 @@ from stlmission.compiler.vehicles.dynamics import (
 )
 from stlmission.compiler.vehicles.multirotor import Vehicle
 from stlmission.compiler.vehicles.state_layout import StateLayout
+from stlmission.compiler.walk import signal_names
 
 if TYPE_CHECKING:
     from stlmission.compiler.planning.options import PlannerOptions
@@ -159,6 +160,11 @@ def joint_torques(vehicle: Vehicle | ArticulatedVehicle, states, inputs,
     function = torque_function(vehicle, compile and symbolic)
     torques = function.map(N)(states[:, :N], inputs)
     return torques if symbolic else np.array(torques)
+
+
+def reads_torques(mission: CompiledMission) -> bool:
+    """Whether the mission's formula reads a joint torque (``joint.NAME.torque``)."""
+    return any(name.endswith(".torque") for name in signal_names(mission.formula))
 
 
 def effort_limits(vehicle: Vehicle | ArticulatedVehicle, steps: int

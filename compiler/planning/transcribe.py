@@ -22,6 +22,7 @@ from stlmission.compiler.planning.multirotor_trajectory import (
     joint_torques,
     nlp_dynamics,
     normalised_energy,
+    reads_torques,
     regularisation,
 )
 from stlmission.compiler.planning.options import PlannerOptions
@@ -187,8 +188,10 @@ def stl_terms(request: SolveRequest) -> StlTerms:
     lbg = [np.zeros(final.shape[0]), effort_lower]
     ubg = [np.zeros(final.shape[0]), effort_upper]
     energy = normalised_energy(X, torques, vehicle, N)
-    # an arm's joint torques are signals too (stacked under the states, `signal_matrix`)
-    S = signal_matrix(X, torques) if layout.n_joints else X
+    # an arm's joint torques are signals too (stacked under the states, `signal_matrix`);
+    # only when the formula reads one: else CasADi carries the torques' second derivatives
+    # through the margins' Hessian anyway
+    S = signal_matrix(X, torques) if layout.n_joints and reads_torques(m) else X
     # keeps w = 0 well posed and the inputs smooth enough to survive re-simulation; a
     # free heading from wandering (option yaw_rate_regularisation)
     regular = regularisation(layout, X, U, options, N)

@@ -4,7 +4,8 @@ at most 3x the time of the handover (`specs/handover.stl`, the rigid hexarotor).
 Both missions are planned in process, interleaved in the same run after one warm-up plan
 each (compiled dynamics, caches): wall-clock plan time (`Plan.total_time`) and CPU time
 (`time.process_time`, what the plan costs when the machine's queue dominates the wall
-clock). The figures are the medians and the ratios arm / handover. The arm mission is also
+clock). The figures are the medians and the ratios arm / handover, and the median of each
+repeat's own ratio (its two plans ran back to back). The arm mission is also
 planned once with the arm LOCKED at rest (the rigid vehicle of `[lock]`): its verified
 robustness is what the body alone reaches. ``--threads N`` plans both with the planner
 option ``threads = N``; the environment's ``OPENBLAS_NUM_THREADS`` (MUMPS's BLAS) is recorded.
@@ -87,6 +88,13 @@ def run(repeats: int = 3, locked: bool = True, out: Path = OUT,
     }
     figures["wall_ratio"] = figures["plan_wall_s"]["arm"] / figures["plan_wall_s"]["handover"]
     figures["cpu_ratio"] = figures["plan_cpu_s"]["arm"] / figures["plan_cpu_s"]["handover"]
+    # each repeat's two plans ran back to back: their ratio cancels a load that drifts
+    # between repeats, which the ratio of the medians does not
+    figures["pair_ratios"] = {
+        "wall": [a / h for a, h in zip(wall["arm"], wall["handover"], strict=True)],
+        "cpu": [a / h for a, h in zip(cpu["arm"], cpu["handover"], strict=True)]}
+    figures["pair_ratio_median"] = {key: statistics.median(values)
+                                    for key, values in figures["pair_ratios"].items()}
     if locked:
         with tempfile.TemporaryDirectory() as scratch:
             plan = load_mission(locked_mission(Path(scratch))).plan(options=options)
@@ -114,6 +122,8 @@ def main() -> None:
           f"{result['wall_ratio']:.2f}; cpu: arm {cpu['arm']:.2f} s, handover "
           f"{cpu['handover']:.2f} s, ratio {result['cpu_ratio']:.2f} (target <= "
           f"{TARGET_RATIO}); load average {result['load_average']}")
+    pairs = result["pair_ratio_median"]
+    print(f"median of the repeats' own ratios: wall {pairs['wall']:.2f}, cpu {pairs['cpu']:.2f}")
     print(f"arm: {result['iterations']['arm']:g} IPOPT iterations (handover "
           f"{result['iterations']['handover']:g}), MILP {result['guess_wall_s']['arm']:.2f} s "
           f"at r = {result['guess_margin']['arm']:.3f}")

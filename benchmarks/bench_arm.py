@@ -5,10 +5,12 @@ Both missions are planned in process, interleaved in the same run after one warm
 each (compiled dynamics, caches): wall-clock plan time (`Plan.total_time`) and CPU time
 (`time.process_time`, what the plan costs when the machine's queue dominates the wall
 clock). The figures are the medians and the ratios arm / handover, and the median of each
-repeat's own ratio (its two plans ran back to back). The arm mission is also
-planned once with the arm LOCKED at rest (the rigid vehicle of `[lock]`): its verified
-robustness is what the body alone reaches. ``--threads N`` plans both with the planner
-option ``threads = N``; the environment's ``OPENBLAS_NUM_THREADS`` (MUMPS's BLAS) is recorded.
+repeat's own ratio (its two plans ran back to back), with that median's 95 % bootstrap
+interval and a verdict only when the interval lies wholly on one side of the target. The
+arm mission is also planned once with the arm LOCKED at rest (the rigid vehicle of
+`[lock]`): its verified robustness is what the body alone reaches. ``--threads N`` plans
+both with the planner option ``threads = N``; the environment's ``OPENBLAS_NUM_THREADS``
+(MUMPS's BLAS) is recorded.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import time
 from pathlib import Path
 
 from benchmarks.figures import RESULTS, Checks, finish
+from benchmarks.median_interval import median_interval, verdict
 from stlmission.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -95,6 +98,12 @@ def run(repeats: int = 3, locked: bool = True, out: Path = OUT,
         "cpu": [a / h for a, h in zip(cpu["arm"], cpu["handover"], strict=True)]}
     figures["pair_ratio_median"] = {key: statistics.median(values)
                                     for key, values in figures["pair_ratios"].items()}
+    # the target sits near this machine's noise: a verdict only when the median's whole
+    # 95 % interval lies on one side of it (None below 3 repeats)
+    figures["pair_ratio_interval"] = {key: median_interval(values)
+                                      for key, values in figures["pair_ratios"].items()}
+    figures["target"] = {key: verdict(interval, TARGET_RATIO)
+                         for key, interval in figures["pair_ratio_interval"].items()}
     if locked:
         with tempfile.TemporaryDirectory() as scratch:
             plan = load_mission(locked_mission(Path(scratch))).plan(options=options)
@@ -124,6 +133,10 @@ def main() -> None:
           f"{TARGET_RATIO}); load average {result['load_average']}")
     pairs = result["pair_ratio_median"]
     print(f"median of the repeats' own ratios: wall {pairs['wall']:.2f}, cpu {pairs['cpu']:.2f}")
+    for key, interval in result["pair_ratio_interval"].items():
+        spread = "" if interval is None else f" [{interval[0]:.2f}, {interval[1]:.2f}]"
+        print(f"  {key}: 95 % interval of that median{spread}; target "
+              f"{result['target'][key]}")
     print(f"arm: {result['iterations']['arm']:g} IPOPT iterations (handover "
           f"{result['iterations']['handover']:g}), MILP {result['guess_wall_s']['arm']:.2f} s "
           f"at r = {result['guess_margin']['arm']:.3f}")

@@ -28,9 +28,10 @@ from stlmission.runtime.reference import Reference
 __all__ = ["ARM_BACKEND_NOTE", "ARM_RECOVERY_NOTE", "ArmFlight", "arm_flight", "arm_summary",
            "rigid_view"]
 
-ARM_RECOVERY_NOTE = ("not available for articulated vehicles: the recovery problem and the "
-                     "mission re-plan model a rigid multirotor, so the monitor reports "
-                     "triggers (status 'monitor only') and the plan is flown as planned")
+ARM_RECOVERY_NOTE = ("not available for articulated vehicles: the recovery problem models a "
+                     "rigid multirotor and the flight does not switch the arm's joint "
+                     "reference to a re-plan, so the monitor reports triggers (status "
+                     "'monitor only') and the plan is flown as planned")
 ARM_BACKEND_NOTE = ("python: the compiled flight step models a rigid multirotor; an "
                     "articulated vehicle flies Plant and controller period by period")
 

@@ -46,11 +46,12 @@ def carried_states(states: np.ndarray, before: FramePose, after: FramePose, star
     """The multirotor states (nx, N+1) of a plan made for a frame at ``before``, moved
     rigidly with the frame to ``after`` from sample ``start`` on: positions and world
     velocities by the frame's motion, the heading by its change of yaw (roll and pitch
-    stay: gravity does not turn with the frame), body rates and rotor forces as they
-    were. Over ``blend_steps`` samples after ``start`` the carried plan is blended in
-    from the uncarried one shifted to ``junction`` (the state at ``start``, e.g. the
-    prefix's last; default the plan's own), so sample ``start`` is ``junction`` itself.
-    Samples before ``start`` are returned as they were."""
+    stay: gravity does not turn with the frame), body rates, rotor forces and an arm's
+    joint states as they were (they are body-relative). Over ``blend_steps`` samples
+    after ``start`` the carried plan is blended in from the uncarried one shifted to
+    ``junction`` (the state at ``start``, e.g. the prefix's last; default the plan's
+    own), so sample ``start`` is ``junction`` itself. Samples before ``start`` are
+    returned as they were."""
     R = np.asarray(after.rotation, float) @ np.asarray(before.rotation, float).T
     yaw = float(np.arctan2(R[1, 0], R[0, 0]))
     carried = states.copy()

@@ -155,8 +155,9 @@ def joint_torques(vehicle: Vehicle | ArticulatedVehicle, states, inputs,
     without joints."""
     N = inputs.shape[1]
     symbolic = isinstance(inputs, casadi.MX | casadi.SX)
-    if not vehicle.layout.n_joints:
-        return type(inputs)(0, N) if symbolic else np.zeros((0, N))
+    if not vehicle.layout.n_joints or N == 0:  # CasADi maps over at least one step
+        n_j = vehicle.layout.n_joints
+        return type(inputs)(n_j, N) if symbolic else np.zeros((n_j, N))
     function = torque_function(vehicle, compile and symbolic)
     torques = function.map(N)(states[:, :N], inputs)
     return torques if symbolic else np.array(torques)

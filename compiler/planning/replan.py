@@ -62,12 +62,6 @@ class MissionProblem:
         if mission.vehicle_kind in PLANNED_KINDS:
             raise PlanningError(f"re-planning needs a multirotor mission; '{mission.name}' "
                                 f"has a {mission.vehicle_kind} vehicle")
-        if mission.vehicle.layout.joints:
-            # the carried warm start and the prefix bound move a rigid body (docs/planner.md)
-            raise PlanningError(f"re-planning needs a rigid multirotor; '{mission.name}' has "
-                                f"an articulated vehicle (joints "
-                                f"{', '.join(mission.vehicle.layout.joints)}): plan it again "
-                                f"from scratch with `plan`")
         self.mission = mission
         # built now, so that the first re-plan (in flight) does not wait for them
         exact_nlp(mission, self.options)
@@ -248,7 +242,7 @@ class Unsolved:
         return getattr(self.model, name)
 
     def solve(self, request: SolveRequest) -> SolveResult:
-        inputs = np.zeros((self.model.vehicle.n_rotors, request.mission.steps)) \
+        inputs = np.zeros((self.model.vehicle.layout.input_size, request.mission.steps)) \
             if request.inputs is None else request.inputs
         return SolveResult(request.states, inputs, "Not_Solved_Unreachable", False, 0,
                            0.0, 0.0, float("nan"))
@@ -259,8 +253,9 @@ def reachable_bound(mission: CompiledMission, model: MultirotorModel,
     """An upper bound on the robustness of every continuation of the start (or of the flown
     prefix) in the mission's poses (`trajectory.prefix_robustness_bound`)."""
     states = model.x0[:, None] if prefix is None else prefix.states
-    inputs = np.zeros((model.vehicle.n_rotors, states.shape[1] - 1)) if prefix is None \
-        else prefix.input_matrix(model.vehicle.n_rotors)
+    nu = model.vehicle.layout.input_size
+    inputs = np.zeros((nu, states.shape[1] - 1)) if prefix is None \
+        else prefix.input_matrix(nu)
     return float(prefix_robustness_bound(mission, model.table(states, inputs)))
 
 

@@ -165,15 +165,3 @@ def test_a_replan_solves_to_replan_tol_and_a_plan_to_tol(mission):
     assert ipopt_options("exact", PlannerOptions())["tol"] == 1e-8
     with pytest.raises(PlanningError, match="planner option 'replan_tol' takes a number > 0"):
         mission_problem(mission.compiled, {"replan_tol": 0.0})
-
-
-def test_an_articulated_mission_is_refused_with_a_sentence_before_any_build():
-    from stlmission.compiler.planning import exact_nlp
-    from tests.support.paths import SPECS
-
-    arm = load_mission(SPECS / "handover_arm.stl").compiled
-    builds = exact_nlp.build_count()
-    with pytest.raises(PlanningError, match=r"re-planning needs a rigid multirotor; "
-                       r"'handover_arm' has an articulated vehicle \(joints shoulder, elbow\)"):
-        mission_problem(arm)
-    assert exact_nlp.build_count() == builds

@@ -12,20 +12,10 @@ from stlmission.compiler.planning.multirotor_trajectory import joint_torques, ta
 from stlmission.compiler.planning.planner import Plan
 from stlmission.compiler.planning.replan import mission_problem
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
-from stlmission.mission import Mission, load_mission
-from tests.support.replan_handover import flown_prefix
+from stlmission.mission import Mission
+from tests.support.replan_handover import flown_prefix, mission_and_plan
 
-ARM = "specs/handover_arm.stl"
-
-
-@pytest.fixture(scope="module")
-def mission() -> Mission:
-    return load_mission(ARM)
-
-
-@pytest.fixture(scope="module")
-def plan(mission: Mission) -> Plan:
-    return mission.plan()
+mission, plan = mission_and_plan("specs/handover_arm.stl")
 
 
 def _pose(dx: float, dy: float, yaw_deg: float) -> FramePose:

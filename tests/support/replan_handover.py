@@ -1,6 +1,7 @@
 """The handover and its plan from scratch, shared by the re-planning tests, and the flown
 prefix of that plan. A test module takes the fixtures by assigning them
-(``mission = replan_handover.mission``): nothing reaches tests that do not ask."""
+(``mission = replan_handover.mission``): nothing reaches tests that do not ask. Another
+mission's pair comes from `mission_and_plan`."""
 
 from __future__ import annotations
 
@@ -14,14 +15,22 @@ from stlmission.mission import Mission, load_mission
 HANDOVER = "specs/handover.stl"
 
 
-@pytest.fixture(scope="module")
-def mission() -> Mission:
-    return load_mission(HANDOVER)
+def mission_and_plan(path: str):
+    """Module-scoped fixtures (mission, plan): the mission at ``path`` and its plan from
+    scratch, made once per test module that assigns them."""
+
+    @pytest.fixture(scope="module")
+    def mission() -> Mission:
+        return load_mission(path)
+
+    @pytest.fixture(scope="module")
+    def plan(mission: Mission) -> Plan:
+        return mission.plan()
+
+    return mission, plan
 
 
-@pytest.fixture(scope="module")
-def plan(mission: Mission) -> Plan:
-    return mission.plan()
+mission, plan = mission_and_plan(HANDOVER)
 
 
 def flown_prefix(mission: Mission, plan: Plan, steps: int) -> Prefix:

@@ -29,9 +29,9 @@ __all__ = ["ARM_BACKEND_NOTE", "ARM_RECOVERY_NOTE", "ArmFlight", "arm_flight", "
            "rigid_view"]
 
 ARM_RECOVERY_NOTE = ("not available for articulated vehicles: the recovery problem models a "
-                     "rigid multirotor and the flight does not switch the arm's joint "
-                     "reference to a re-plan, so the monitor reports triggers (status "
-                     "'monitor only') and the plan is flown as planned")
+                     "rigid multirotor, so the monitor reports its triggers (status "
+                     "'monitor only') and the plan in force is flown on; a mission re-plan "
+                     "when the worker moves switches the base's and the arm's references")
 ARM_BACKEND_NOTE = ("python: the compiled flight step models a rigid multirotor; an "
                     "articulated vehicle flies Plant and controller period by period")
 
@@ -49,12 +49,12 @@ def rigid_view(vehicle: ArticulatedVehicle) -> Vehicle:
 @dataclass(frozen=True)
 class ArmFlight:
     """The articulated parts of one flight: ``plant``, ``controller`` and ``stepper`` for
-    `flight_loop.FlightParts`, and the arm's reference ``joints``."""
+    `flight_loop.FlightParts` (the arm's reference is the stepper's ``joints``, which an
+    adopted mission re-plan switches)."""
 
     plant: ArticulatedPlant
     controller: ArmController
     stepper: ArmStepper
-    joints: JointReference
 
 
 def arm_flight(vehicle: ArticulatedVehicle, plan: pd.DataFrame, base_start: np.ndarray,
@@ -79,7 +79,7 @@ def arm_flight(vehicle: ArticulatedVehicle, plan: pd.DataFrame, base_start: np.n
     controller = ArmController(vehicle, locked, config.controller, config.arm,
                                config.plant.rotor_time_constant)
     stepper = ArmStepper(plant, controller, reference, joints, disturbances, envelope, config)
-    return ArmFlight(plant, controller, stepper, joints)
+    return ArmFlight(plant, controller, stepper)
 
 
 def arm_summary(table: pd.DataFrame, joints: JointReference, skipped: tuple[str, ...]

@@ -8,6 +8,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import pandas as pd
@@ -28,8 +29,8 @@ from stlmission.runtime.reference import Reference, Segment, Trajectory, hold_tr
 from stlmission.runtime.replanner import RecoveryProblem
 from stlmission.runtime.worker_trigger import PoseChange
 
-__all__ = ["Event", "Flown", "blend_time", "late_adoption", "predict", "predict_path",
-           "replan_mission", "replan_recovery", "unplanned_event"]
+__all__ = ["Event", "Flown", "RigidTrack", "Track", "blend_time", "late_adoption", "predict",
+           "predict_path", "replan_mission", "replan_recovery", "unplanned_event"]
 
 
 @dataclass
@@ -126,9 +127,44 @@ def replan_recovery(index: int, t_l: float, x: np.ndarray, check: Check, plant: 
                  fallback, why, t0, t_reconnect, cpu_time=result.cpu_time)
 
 
+class Track(Protocol):
+    """What a mission re-plan in flight reads of the vehicle's flight and changes in it: a
+    rigid multirotor's (`RigidTrack`) or an articulated one's (`arm_track.ArmTrack`)."""
+
+    def path(self, flown: Flown, t_l: float, times: np.ndarray) -> np.ndarray:
+        """The states (len(times), nx) in the planner's layout at the increasing ``times``
+        [s]: flown (``flown``) up to t_l [s], predicted after it."""
+        ...
+
+    def switch(self, table: pd.DataFrame, t0: float) -> None:
+        """From ``t0`` [s] on, follow the re-plan ``table`` (a trajectory table)."""
+        ...
+
+
+class RigidTrack:
+    """`Track` of a rigid multirotor: its paper state is the planner's; the prediction is
+    `predict_path`'s, the switch the reference's nominal plan's."""
+
+    def __init__(self, plant: Plant, controller: TrackingController,
+                 predictor: Plant | FlightStep, reference: Reference, config: RuntimeConfig):
+        self.plant, self.controller, self.predictor = plant, controller, predictor
+        self.reference, self.config = reference, config
+
+    def path(self, flown: Flown, t_l: float, times: np.ndarray) -> np.ndarray:
+        past = times <= t_l + 1e-9
+        states = np.empty((times.size, self.plant.paper_state().size))
+        states[past] = flown.states_at(times[past])
+        states[~past] = predict_path(self.plant.state, t_l, times[~past], self.controller,
+                                     self.predictor, self.reference, self.config)
+        return states
+
+    def switch(self, table: pd.DataFrame, t0: float) -> None:
+        self.reference.switch_nominal(
+            Trajectory.from_table(table, self.plant.vehicle.n_rotors), t0)
+
+
 def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str, FramePose],
-                   check: Check, flown: Flown, plant: Plant, controller: TrackingController,
-                   predictor: Plant | FlightStep, reference: Reference,
+                   check: Check, flown: Flown, track: Track, reference: Reference,
                    mission: CompiledMission, replanner: MissionReplanner | None,
                    active: tuple[pd.DataFrame, dict[str, FramePose]], config: RuntimeConfig
                    ) -> tuple[Event, pd.DataFrame | None]:
@@ -167,13 +203,7 @@ def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str,
 
     def path(last: int) -> np.ndarray:
         """The flown (up to t_l) and predicted states at the mission's samples 0..last."""
-        times = start + step * np.arange(last + 1)
-        past = times <= t_l + 1e-9
-        states = np.empty((last + 1, plant.paper_state().size))
-        states[past] = flown.states_at(times[past])
-        states[~past] = predict_path(plant.state, t_l, times[~past], controller, predictor,
-                                     reference, config)
-        return states
+        return track.path(flown, t_l, start + step * np.arange(last + 1))
 
     warm, warm_poses = active
     result = replanner.solve(frames, path(j), warm, warm_poses=warm_poses)
@@ -199,7 +229,7 @@ def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str,
                          f"{robustness:.4f} < kappa {mission.plan.kappa:g} (the re-plan "
                          f"from t0 = {t0:.2f} s verified at {result.robustness:.4f})",
                          result, robustness, t_adopt), None
-    reference.switch_nominal(Trajectory.from_table(table, plant.vehicle.n_rotors), t_adopt)
+    track.switch(table, t_adopt)
     return event("adopted", "", result, robustness, t_adopt), table
 
 
@@ -208,7 +238,11 @@ def late_adoption(mission: CompiledMission, table: pd.DataFrame, path: np.ndarra
     """The re-plan ``table`` as the vehicle can fly it when adopted at sample a (after its
     junction): samples 0..a the flown and predicted ``path`` (a+1, nx), then the re-plan
     shifted to the path's state at a, the shift fading out (C1) over `blend_time` (the
-    velocities those of the blended positions)."""
+    velocities, and an arm's joint rates, those of the blended positions and angles). The
+    inputs before a are the path's rotor-force rates (and joint accelerations) by
+    differences; an arm's joint accelerations are so everywhere, since its reference
+    torques come from them."""
+    layout = mission.vehicle.layout
     states, inputs = table_states(mission, table)
     a = path.shape[0] - 1
     out = states.copy()
@@ -222,9 +256,13 @@ def late_adoption(mission: CompiledMission, table: pd.DataFrame, path: np.ndarra
     progress = np.clip(np.arange(states.shape[1] - a) / steps, 0.0, 1.0)
     rate = 6.0 * progress * (1.0 - progress) / (steps * mission.step)  # d weight / dt [1/s]
     out[:, a:] = states[:, a:] + (1.0 - weight) * shift[:, None]
-    out[6:9, a:] -= rate * shift[0:3, None]
+    out[layout.velocity, a:] -= rate * shift[layout.position, None]
+    out[layout.joint_rates, a:] -= rate * shift[layout.joint_angles, None]
     out_inputs = inputs.copy()
-    out_inputs[:, :a] = np.diff(out[12:, : a + 1], axis=1) / mission.step
+    out_inputs[layout.rotor_force_rates, :a] = np.diff(
+        out[layout.rotor_forces, : a + 1], axis=1) / mission.step
+    out_inputs[layout.joint_accelerations] = np.diff(
+        out[layout.joint_rates], axis=1) / mission.step
     return trajectory_table(mission, out, out_inputs)
 
 

@@ -33,6 +33,7 @@ from stlmission.runtime.envelope import Envelope
 from stlmission.runtime.flight_events import (
     Event,
     Flown,
+    Track,
     replan_mission,
     replan_recovery,
     unplanned_event,
@@ -174,6 +175,7 @@ class FlightParts:
     plan_trajectory: pd.DataFrame
     stepper: Stepper
     replan: bool
+    track: Track  # what a mission re-plan reads of the flight and switches
 
 
 @dataclass(frozen=True)
@@ -272,8 +274,7 @@ def _check(p: FlightParts, progress: Progress, t: float, x: np.ndarray) -> None:
     grid = reference.nominal.start + p.mission.step * np.arange(p.mission.steps + 1)
     event, adopted = replan_mission(
         len(events), t, change, p.watch.timed_poses(grid, t, change.observed), check, flown,
-        p.plant, p.controller, p.predictor, reference, p.mission,
-        p.mission_replanner if p.replan else None,
+        p.track, reference, p.mission, p.mission_replanner if p.replan else None,
         (progress.active_plan, dict(p.watch.planned)), config)
     p.watch.requested_for(change, t)
     events.append(event)

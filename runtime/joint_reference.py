@@ -66,6 +66,16 @@ class JointReference:
         return cls(tuple(joints), values[:, 0], values[:, 1:1 + n], values[:, 1 + n:1 + 2 * n],
                    values[:, 1 + 2 * n:])
 
+    def switched(self, plan: JointReference, t0: float) -> JointReference:
+        """This reference before ``t0`` [s], ``plan``'s (a mission re-plan's) from ``t0`` on,
+        as `reference.Reference.switch_nominal` splices the base's."""
+        before, after = self.times < t0 - 1e-9, plan.times >= t0 - 1e-9
+        return JointReference(self.joints, np.concatenate([self.times[before],
+                                                           plan.times[after]]),
+                              *(np.vstack([old[before], new[after]]) for old, new in (
+                                  (self.q, plan.q), (self.qd, plan.qd),
+                                  (self.tau, plan.tau))))
+
     @property
     def end(self) -> float:
         """Last sample time [s]."""

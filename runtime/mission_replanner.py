@@ -21,6 +21,7 @@ from stlmission.compiler.language.errors import PlanningError
 from stlmission.compiler.planning.carried import final_poses
 from stlmission.compiler.planning.prefix import Prefix
 from stlmission.compiler.semantics.geometry import FramePose
+from stlmission.compiler.semantics.signals import TrajectoryError
 from stlmission.runtime.config import WorkerConfig
 
 __all__ = ["MissionReplan", "MissionReplanner", "final_poses"]
@@ -77,6 +78,10 @@ class MissionReplanner:
                                       warm=warm, warm_frames=warm_poses or self.mission.poses)
         except PlanningError as error:
             return MissionReplan(None, math.nan, False, str(error),
+                                 time.perf_counter() - started, time.process_time() - cpu)
+        except TrajectoryError as error:  # e.g. an arm's plan saved without its qdd_ columns
+            return MissionReplan(None, math.nan, False,
+                                 f"the plan in force cannot warm-start a re-plan: {error}",
                                  time.perf_counter() - started, time.process_time() - cpu)
         return MissionReplan(plan.trajectory if plan.success else None,
                              float(plan.robustness), bool(plan.success), str(plan.message),

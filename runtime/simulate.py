@@ -22,13 +22,14 @@ from stlmission.compiler.vehicles.multirotor import Vehicle, load_vehicle
 from stlmission.runtime.arm_controller import ArmController
 from stlmission.runtime.arm_critical import arm_critical_set
 from stlmission.runtime.arm_flight import arm_flight, arm_summary, rigid_view
+from stlmission.runtime.arm_track import ArmTrack
 from stlmission.runtime.articulated_plant import ArticulatedPlant
 from stlmission.runtime.config import PlantConfig, RuntimeConfig, load_runtime_config
 from stlmission.runtime.controller import TrackingController
 from stlmission.runtime.critical_faces import FacedCriticalSet
 from stlmission.runtime.disturbances import Disturbances
 from stlmission.runtime.envelope import Envelope
-from stlmission.runtime.flight_events import Event
+from stlmission.runtime.flight_events import Event, RigidTrack, Track
 from stlmission.runtime.flight_loop import (
     CompiledStepper,
     FlightParts,
@@ -147,7 +148,6 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
     vehicle = _multirotor(mission)
     articulated = mission.vehicle if isinstance(mission.vehicle, ArticulatedVehicle) else None
     if articulated is not None:  # what the flight of an arm cannot do yet (arm_flight)
-        replan, mission_replanner = False, None
         config = config.replace(plant={"backend": "python"})
     n = vehicle.n_rotors
     if callable(disturbances):
@@ -161,7 +161,9 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
     critical = FacedCriticalSet(arm_critical.critical if arm_critical is not None
                                 else CriticalSet.from_mission(mission))
     monitor = Monitor(critical, config.monitor)
-    problem = (replanner or recovery_problem(mission, config)) if replan else None
+    # the recovery problem models a rigid multirotor: an arm's flight has none
+    problem = (replanner or recovery_problem(mission, config)) \
+        if replan and articulated is None else None
     if problem is not None:
         problem.forget()  # one flight's recoveries warm-start each other, not the next's
     start_state = nominal.states[0].copy()
@@ -183,6 +185,8 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
     predictor = (flight_step(vehicle, 1) if compiled and replan else
                  Plant(vehicle, PlantConfig(config.replanner.predict_step,
                                             config.plant.rotor_time_constant)))
+    track: Track = (ArmTrack(arm.stepper, config) if arm is not None else
+                    RigidTrack(plant, controller, predictor, reference, config))
     nominal_frames = mission.frame_poses()
     watch = WorkerTrigger(nominal_frames, config.worker, seed)
     if (mission_replanner is None and replan and config.worker.replan
@@ -202,11 +206,11 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
     record = fly(FlightParts(mission, vehicle, config, disturbances, envelope, critical,
                              monitor, problem, plant, controller, predictor, reference,
                              nominal_frames, watch, mission_replanner, plan_trajectory,
-                             stepper, replan))
+                             stepper, replan, track))
     events, outcome = record.events, record.outcome
     table = flight_table(record.rows, n, vehicle, list(mission.frames))
-    if arm is not None:
-        table = arm_columns(table, arm.stepper.arm_rows, arm.joints)
+    if arm is not None:  # the arm's reference as flown: switched by adopted re-plans
+        table = arm_columns(table, arm.stepper.arm_rows, arm.stepper.joints)
     fill_flown_metrics(events, table, reference.nominal, config)
     robustness = (flown_mission_robustness(mission, table, disturbances, nominal.start)
                   if outcome.status == "completed" else math.nan)
@@ -214,7 +218,7 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
                "mission_satisfied": bool(robustness > 0.0),
                **summarise(events, table, record.checks, config)}
     if arm is not None:
-        summary.update(arm_summary(table, arm.joints,
+        summary.update(arm_summary(table, arm.stepper.joints,
                                    arm_critical.skipped if arm_critical else ()))
     summary["seed"] = seed
     summary["disturbances"] = "; ".join(disturbances.sources) or "none"

@@ -111,11 +111,17 @@ def test_a_gust_triggers_the_monitor_only(mission, hover_plan):
     assert 0.05 < flight.summary["tracking_error_max"] < 0.5
 
 
-def test_a_worker_move_is_recorded_not_replanned(mission, hover_plan):
+def test_a_worker_move_on_a_plan_without_joint_accelerations_is_not_replanned(
+        mission, hover_plan):
+    # the hand-made plan has no qdd_ columns (as arm plans saved by 0.2.0): the re-plan
+    # cannot warm-start from it, says so, and the flight goes on with the plan in force
     flight = simulate(mission, hover_plan, load_disturbances(
         SPECS / "disturbances" / "worker_steps_aside.toml"), 0, load_runtime_config())
-    moves = [e for e in flight.events if e.kind == "mission"]
-    assert len(moves) == 1 and moves[0].status == "monitor only"
+    [move] = [e for e in flight.events if e.kind == "mission"]
+    assert move.status == "not verified"
+    assert move.fallback_reason == ("the plan in force cannot warm-start a re-plan: the "
+                                    "trajectory has no column 'qdd_shoulder'")
+    assert flight.summary["status"] == "completed"
     assert flight.summary["mission_replans_adopted"] == 0
 
 

@@ -1,0 +1,115 @@
+"""A mission re-plan in the flight of an articulated vehicle (`arm_track.ArmTrack`): the
+worker steps aside, the arm mission (specs/handover_arm.stl) is re-planned from the flown
+prefix, joints included, and both references, the base's and the arm's, switch to it; the
+arm's late adoption (`flight_events.late_adoption`) keeps its joint rows consistent."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stlmission.compiler.planning.multirotor_trajectory import table_states
+from stlmission.mission import Mission
+from stlmission.runtime.config import load_runtime_config
+from stlmission.runtime.disturbances import Disturbances, WorkerMove
+from stlmission.runtime.flight_events import late_adoption
+from stlmission.runtime.joint_reference import JointReference
+from stlmission.runtime.simulate import Flight, simulate
+from tests.support.replan_handover import mission_and_plan
+
+mission, plan = mission_and_plan("specs/handover_arm.stl")
+
+# the worker steps 0.2 m to their right at t = 0.5 s; the move is seen at the check at
+# t = 1 s and the re-plan joins the flight at t_l + t_c = 4 s (t_c on the CPU clock, with
+# room for a slower machine: the re-plan takes about 1 s)
+STEP_ASIDE = Disturbances(workers=[WorkerMove("operator", 0.5, (0.0, -0.2, 0.0), 0.0, 0.5)],
+                          sources=["the worker steps 0.2 m to their right"])
+T_C = 3.0
+JUNCTION = 4.0
+
+
+def _fly(mission: Mission, plan, replan: bool) -> Flight:
+    config = load_runtime_config().replace(replanner={"t_c": T_C, "budget_clock": "cpu"})
+    return simulate(mission.compiled, plan.trajectory, STEP_ASIDE, 0, config, replan=replan)
+
+
+@pytest.fixture(scope="module")
+def replanned(mission, plan) -> Flight:
+    return _fly(mission, plan, replan=True)
+
+
+@pytest.fixture(scope="module")
+def flown_on(mission, plan) -> Flight:
+    return _fly(mission, plan, replan=False)
+
+
+def test_the_arm_mission_is_replanned_and_adopted_at_its_junction(replanned, mission):
+    [move] = [e for e in replanned.events if e.kind == "mission"]
+    assert move.status == "adopted"
+    assert move.t_start == pytest.approx(JUNCTION)
+    assert move.robustness >= mission.compiled.plan.kappa
+    assert replanned.summary["mission_replans_adopted"] == 1
+
+
+def test_the_replan_meets_kappa_against_the_moved_worker_where_the_plan_does_not(
+        replanned, flown_on, mission):
+    kappa = mission.compiled.plan.kappa
+    # the flown robustness is judged against where the worker really stood
+    assert flown_on.summary["mission_robustness"] < kappa - 0.05
+    assert replanned.summary["mission_robustness"] >= kappa
+
+
+def test_the_arms_reference_switches_at_the_junction(replanned, flown_on, plan):
+    table, before_table = replanned.table, flown_on.table
+    t = table["t"].to_numpy()
+    # the plan's reference up to its last sample before the junction (from there it runs
+    # to the re-plan's first, as the base's does), the re-plan's from the junction on
+    before, after = t <= JUNCTION - 0.1 + 1e-9, t >= JUNCTION - 1e-9
+    during = after & (t <= plan.trajectory["t"].iloc[-1])
+    for name in ("shoulder", "elbow"):
+        planned = np.interp(t, plan.trajectory["t"], plan.trajectory[f"q_{name}"])
+        reference, flown = table[f"ref_q_{name}"].to_numpy(), table[f"q_{name}"].to_numpy()
+        assert np.allclose(reference[before], planned[before], atol=1e-12)
+        assert np.array_equal(before_table[f"ref_q_{name}"], planned)
+        # where the re-plan moves the arm elsewhere than the plan did, the arm flies the
+        # re-plan: far closer to the re-plan's angles than to the plan's
+        apart = during & (np.abs(reference - planned) > 0.2)  # [rad]
+        assert apart.sum() >= 10
+        assert np.all(np.abs(flown - reference)[apart] < 0.25 * np.abs(flown - planned)[apart])
+
+
+def test_a_late_adoption_keeps_the_arms_rows_consistent(mission, plan):
+    compiled = mission.compiled
+    layout = compiled.vehicle.layout
+    states, _ = table_states(compiled, plan.trajectory)
+    a = 30
+    path = states[:, : a + 1].T.copy()
+    path[:, layout.joint_angles] += 0.05  # the flown arm 0.05 rad off the re-plan's
+    adopted = late_adoption(compiled, plan.trajectory, path, 9.0)
+    out, inputs = table_states(compiled, adopted)
+
+    assert np.array_equal(out[:, : a + 1], path.T)
+    assert np.allclose(out[:, -1], states[:, -1])  # the shift has faded out
+    # joint rates integrate the joint accelerations exactly, as in the planner's model
+    assert np.allclose(np.diff(out[layout.joint_rates], axis=1) / compiled.step,
+                       inputs[layout.joint_accelerations], atol=1e-9)
+    # the fading angle shift's rate is in the rates: the angles' differences match them
+    angle_rate = np.diff(out[layout.joint_angles, a:], axis=1) / compiled.step
+    mean_rate = 0.5 * (out[layout.joint_rates, a:-1] + out[layout.joint_rates, a + 1:])
+    planned_rate = np.diff(states[layout.joint_angles, a:], axis=1) / compiled.step
+    planned_mean = 0.5 * (states[layout.joint_rates, a:-1] + states[layout.joint_rates, a + 1:])
+    assert np.allclose(angle_rate - mean_rate, planned_rate - planned_mean, atol=2e-3)
+
+
+def test_a_switched_joint_reference_splices_the_two_plans():
+    old = JointReference(("j",), np.array([0.0, 1.0, 2.0, 3.0]), np.zeros((4, 1)),
+                         np.zeros((4, 1)), np.zeros((4, 1)))
+    new = JointReference(("j",), np.array([0.0, 1.0, 2.0, 3.0]), np.ones((4, 1)),
+                         np.full((4, 1), 2.0), np.full((4, 1), 3.0))
+    spliced = old.switched(new, 2.0)
+
+    assert spliced.times.tolist() == [0.0, 1.0, 2.0, 3.0]
+    assert spliced.q[:, 0].tolist() == [0.0, 0.0, 1.0, 1.0]
+    assert spliced.qd[:, 0].tolist() == [0.0, 0.0, 2.0, 2.0]
+    assert spliced.tau[:, 0].tolist() == [0.0, 0.0, 3.0, 3.0]
+    assert spliced.sample_many(np.array([1.5])).q[0, 0] == pytest.approx(0.5)

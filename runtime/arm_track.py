@@ -18,7 +18,7 @@ import pandas as pd
 from stlmission.runtime.arm_stepper import ArmStepper
 from stlmission.runtime.config import RuntimeConfig
 from stlmission.runtime.disturbances import Disturbances, Gust
-from stlmission.runtime.flight_events import Flown
+from stlmission.runtime.flight_events import Flown, phases
 from stlmission.runtime.joint_reference import JointReference
 from stlmission.runtime.reference import Trajectory
 
@@ -33,17 +33,18 @@ class ArmTrack:
 
     def path(self, flown: Flown, t_l: float, times: np.ndarray) -> np.ndarray:
         """The states (len(times), 12 + 2 n_j + N_p) at ``times`` [s]: the base's flown
-        rows and the arm's flown periods (both interpolated linearly) up to t_l, the
-        prediction after it."""
-        layout = self.stepper.plant.vehicle.layout
-        past = times <= t_l + 1e-9
-        states = np.empty((times.size, layout.state_size))
+        rows and the arm's flown periods (both interpolated linearly) before t_l, the
+        plant's state at t_l, the prediction after it."""
+        plant = self.stepper.plant
+        past, now, ahead = phases(times, t_l)
+        states = np.empty((times.size, plant.vehicle.layout.state_size))
         if past.any():
             base = flown.states_at(times[past])  # (p, eta, v, omega, xi)
             states[past] = np.hstack([base[:, :12], self._flown_joints(times[past]),
                                       base[:, 12:]])
-        if (~past).any():
-            states[~past] = self._predicted(t_l, times[~past])
+        states[now] = plant.articulated_state()
+        if ahead.any():
+            states[ahead] = self._predicted(t_l, times[ahead])
         return states
 
     def _flown_joints(self, times: np.ndarray) -> np.ndarray:

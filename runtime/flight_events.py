@@ -29,8 +29,8 @@ from stlmission.runtime.reference import Reference, Segment, Trajectory, hold_tr
 from stlmission.runtime.replanner import RecoveryProblem
 from stlmission.runtime.worker_trigger import PoseChange
 
-__all__ = ["Event", "Flown", "RigidTrack", "Track", "blend_time", "late_adoption", "predict",
-           "predict_path", "replan_mission", "replan_recovery", "unplanned_event"]
+__all__ = ["Event", "Flown", "RigidTrack", "Track", "blend_time", "late_adoption", "phases",
+           "predict", "predict_path", "replan_mission", "replan_recovery", "unplanned_event"]
 
 
 @dataclass
@@ -133,7 +133,8 @@ class Track(Protocol):
 
     def path(self, flown: Flown, t_l: float, times: np.ndarray) -> np.ndarray:
         """The states (len(times), nx) in the planner's layout at the increasing ``times``
-        [s]: flown (``flown``) up to t_l [s], predicted after it."""
+        [s]: flown (``flown``) before t_l [s], the vehicle's state at t_l, predicted after
+        it (`phases`)."""
         ...
 
     def switch(self, table: pd.DataFrame, t0: float) -> None:
@@ -151,16 +152,25 @@ class RigidTrack:
         self.reference, self.config = reference, config
 
     def path(self, flown: Flown, t_l: float, times: np.ndarray) -> np.ndarray:
-        past = times <= t_l + 1e-9
+        past, now, ahead = phases(times, t_l)
         states = np.empty((times.size, self.plant.paper_state().size))
         states[past] = flown.states_at(times[past])
-        states[~past] = predict_path(self.plant.state, t_l, times[~past], self.controller,
+        states[now] = self.plant.paper_state()
+        states[ahead] = predict_path(self.plant.state, t_l, times[ahead], self.controller,
                                      self.predictor, self.reference, self.config)
         return states
 
     def switch(self, table: pd.DataFrame, t0: float) -> None:
         self.reference.switch_nominal(
             Trajectory.from_table(table, self.plant.vehicle.n_rotors), t0)
+
+
+def phases(times: np.ndarray, t_l: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Masks of ``times`` [s] before t_l (flown: the recorded rows), at t_l (the state now:
+    the loop records a period's row only once it is flown) and after t_l (predicted)."""
+    now = np.abs(times - t_l) <= 1e-9
+    past = (times < t_l) & ~now
+    return past, now, ~(past | now)
 
 
 def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str, FramePose],
@@ -170,14 +180,14 @@ def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str,
                    ) -> tuple[Event, pd.DataFrame | None]:
     """The mission re-planned for ``frames`` (timed poses: where the worker was believed
     to be before t_l, ``change.observed`` from t_l on) from the mission sample t0 at or
-    after t_l + t_c: the prefix is the flown states at the samples up to t_l and the
-    predicted ones after (up to t0); warm from ``active`` (the plan in force and the poses
-    it ends in). When it verifies it is adopted at the first sample at or after both t0
-    and the end of its solve (t_l + its time on the ``[replanner] budget_clock``): the
-    reference's nominal plan switches there. Adopted late (after t0), the vehicle has flown
-    the old plan up to there: the re-plan is blended in from the state predicted there
-    (`late_adoption`) and adopted only if that verifies at kappa. Returns the event and
-    the adopted plan's table (None if not)."""
+    after t_l + t_c: the prefix is the flown states at the samples before t_l, the state at
+    t_l and the predicted ones after (up to t0; `Track.path`); warm from ``active`` (the
+    plan in force and the poses it ends in). When it verifies it is adopted at the first
+    sample at or after both t0 and the end of its solve (t_l + its time on the
+    ``[replanner] budget_clock``): the track switches to it there. Adopted late (after
+    t0), the vehicle has flown the old plan up to there: the re-plan is blended in from the
+    state predicted there (`late_adoption`) and adopted only if that verifies at kappa.
+    Returns the event and the adopted plan's table (None if not)."""
     start, step = reference.nominal.start, mission.step
     j = math.ceil((t_l + config.replanner.t_c - start) / step - 1e-9)
     t0 = start + j * step

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from stlmission.compiler.planning.multirotor_trajectory import table_states
-from stlmission.mission import Mission
 from stlmission.runtime.config import load_runtime_config
 from stlmission.runtime.disturbances import Disturbances, WorkerMove
 from stlmission.runtime.flight_events import late_adoption
 from stlmission.runtime.joint_reference import JointReference
+from stlmission.runtime.mission_replanner import MissionReplanner
 from stlmission.runtime.simulate import Flight, simulate
 from tests.support.replan_handover import mission_and_plan
 
@@ -28,19 +28,36 @@ T_C = 3.0
 JUNCTION = 4.0
 
 
-def _fly(mission: Mission, plan, replan: bool) -> Flight:
-    config = load_runtime_config().replace(replanner={"t_c": T_C, "budget_clock": "cpu"})
-    return simulate(mission.compiled, plan.trajectory, STEP_ASIDE, 0, config, replan=replan)
+class RecordingReplanner(MissionReplanner):
+    """The real mission re-planner, keeping the prefix of each request."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.prefixes: list[np.ndarray] = []
+
+    def solve(self, frames, prefix, warm, warm_poses=None):
+        self.prefixes.append(np.array(prefix))
+        return super().solve(frames, prefix, warm, warm_poses)
+
+
+def _config():
+    return load_runtime_config().replace(replanner={"t_c": T_C, "budget_clock": "cpu"})
 
 
 @pytest.fixture(scope="module")
-def replanned(mission, plan) -> Flight:
-    return _fly(mission, plan, replan=True)
+def replanner(mission) -> RecordingReplanner:
+    return RecordingReplanner(mission.compiled, _config().worker)
+
+
+@pytest.fixture(scope="module")
+def replanned(mission, plan, replanner) -> Flight:
+    return simulate(mission.compiled, plan.trajectory, STEP_ASIDE, 0, _config(),
+                    mission_replanner=replanner)
 
 
 @pytest.fixture(scope="module")
 def flown_on(mission, plan) -> Flight:
-    return _fly(mission, plan, replan=False)
+    return simulate(mission.compiled, plan.trajectory, STEP_ASIDE, 0, _config(), replan=False)
 
 
 def test_the_arm_mission_is_replanned_and_adopted_at_its_junction(replanned, mission):
@@ -49,6 +66,34 @@ def test_the_arm_mission_is_replanned_and_adopted_at_its_junction(replanned, mis
     assert move.t_start == pytest.approx(JUNCTION)
     assert move.robustness >= mission.compiled.plan.kappa
     assert replanned.summary["mission_replans_adopted"] == 1
+
+
+def _flown_states(flight: Flight, times: np.ndarray) -> np.ndarray:
+    """The flight table's states in the planner's layout (p, eta, v, omega, q, q_dot, xi)
+    at ``times`` [s], interpolated."""
+    table = flight.table
+    columns = ["p_x", "p_y", "p_z", "roll", "pitch", "yaw", "v_x", "v_y", "v_z", "omega_x",
+               "omega_y", "omega_z", "q_shoulder", "q_elbow", "qd_shoulder", "qd_elbow",
+               *(f"xi_{i}" for i in range(1, 7))]
+    return np.column_stack([np.interp(times, table["t"], table[c]) for c in columns])
+
+
+def test_the_prefix_is_the_flown_arm_then_the_prediction_of_its_flight(
+        replanned, replanner, mission):
+    [prefix] = replanner.prefixes
+    step = mission.compiled.step
+    assert prefix.shape == (round(JUNCTION / step) + 1, 22)
+    times = step * np.arange(prefix.shape[0])
+    flown = _flown_states(replanned, times)
+    seen = times <= 1.0 + 1e-9  # the move is seen at the check at t_l = 1 s
+    assert np.allclose(prefix[seen], flown[seen], atol=1e-12)
+    # nothing but the worker moved: the copies of the plant and controller flew what the
+    # vehicle then flew, joints included, but for the observer's force estimate they hold
+    # (up to the sample before the junction: from there the reference runs to the
+    # re-plan's); rotor forces [N] aside, within 5 mm, 5 mrad, 5 mm/s and 5 mrad/s
+    predicted = ~seen & (times <= JUNCTION - step + 1e-9)
+    assert np.abs(prefix[predicted] - flown[predicted])[:, :16].max() < 5e-3
+    assert np.abs(prefix[predicted] - flown[predicted])[:, 16:].max() < 5e-2
 
 
 def test_the_replan_meets_kappa_against_the_moved_worker_where_the_plan_does_not(

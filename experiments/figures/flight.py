@@ -17,6 +17,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
 from stlmission.compiler.semantics.geometry import region_faces  # noqa: E402
+from stlmission.experiments.figures.frame_paths import frame_paths  # noqa: E402
 from stlmission.experiments.figures.region_styles import RegionStyle, region_styles  # noqa: E402
 from stlmission.runtime.simulate import Event, Flight  # noqa: E402
 
@@ -80,8 +81,10 @@ def draw_flight(flight: Flight, mission) -> Figure:
     """Top (x-y) and side (x-z) views: every region in its colour, named by the predicate
     reading it, at the pose the plan assumed (dotted where a frame moved) and where the
     worker really was at the end (solid), the worker's track (purple), nominal plan
-    (dashed), flown path (black), recoveries (magenta), adopted mission re-plans (navy),
-    trigger points (magenta dots); one legend beside the views."""
+    (dashed), flown path (black) and the flown paths of the frames the formula's region
+    predicates read (brown, dashed: ``tool.position in handover``), recoveries (magenta),
+    adopted mission re-plans (navy), trigger points (magenta dots); one legend beside the
+    views."""
     assumed = mission.frame_poses()
     true = flight.final_frames or assumed
     moved = {name for name in assumed if name in true and not (
@@ -90,6 +93,8 @@ def draw_flight(flight: Flight, mission) -> Figure:
     in_moved_frame = {name for name, region in mission.compiled.regions.items()
                       if region.frame in moved}
     table = flight.table
+    # the frames whose region predicates the mission reads (a tool held out, an arm's tip)
+    tracks = frame_paths(mission, table) if len(table) else {}
     fig, axes = plt.subplots(1, 2, figsize=(14, 5.5))
     cols = ["p_x", "p_y", "p_z"]
     views = [((0, 1), ("x", "y"), "top view (x-y)"), ((0, 2), ("x", "z"), "side view (x-z)")]
@@ -119,6 +124,9 @@ def draw_flight(flight: Flight, mission) -> Figure:
         nominal = flight.nominal.states
         ax.plot(nominal[:, i], nominal[:, j], "--", color="gray", label="nominal plan")
         ax.plot(table[cols[i]], table[cols[j]], color="black", lw=1.2, label="flown path")
+        for name, positions in tracks.items():
+            ax.plot(positions[:, i], positions[:, j], "--", color="tab:brown", lw=1,
+                    label=f"{name}'s flown path")
         for k, recovery in enumerate(flight.recoveries.values()):
             ax.plot(recovery.states[:, i], recovery.states[:, j],
                     color=KIND_COLOURS["recovery"], lw=1.5,

@@ -21,6 +21,7 @@ import pandas as pd  # noqa: E402
 
 from stlmission.compiler import ir  # noqa: E402
 from stlmission.compiler.semantics.geometry import frame_pose  # noqa: E402
+from stlmission.experiments.figures.frame_paths import frame_paths, region_signal  # noqa: E402
 from stlmission.experiments.figures.region_styles import region_styles  # noqa: E402
 
 
@@ -70,6 +71,8 @@ def draw_plan(mission: Mission, trajectory: pd.DataFrame):
             label="planned path")
     ax.scatter(*trajectory[["p_x", "p_y", "p_z"]].iloc[0], color="tab:purple", s=12,
                label="start")
+    for name, positions in frame_paths(mission, trajectory).items():
+        ax.plot(*positions.T, "--", color="tab:brown", linewidth=1, label=f"{name} path")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
@@ -97,7 +100,7 @@ def draw_plan(mission: Mission, trajectory: pd.DataFrame):
     windows = _shade_windows(ax, mission, trajectory)
     if windows:  # one legend for the shading of every time series
         fig.legend(handles=windows, loc="upper right", fontsize=8, ncol=len(windows),
-                   title="shaded: the vehicle is inside")
+                   title="shaded: inside")
     fig.suptitle(f"{mission.name}: planned trajectory (robustness "
                  f"{_robustness_text(mission, trajectory)}): path and time series")
     # fixed margins: tight_layout measured every tick label once more (0.6 s of 1.4 s)
@@ -114,8 +117,9 @@ def _robustness_text(mission, trajectory: pd.DataFrame) -> str:
 
 
 def _shade_windows(ax, mission, trajectory) -> list:
-    """Shade when the vehicle is in the stop (visibility) and handover regions; returns
-    a legend handle per shaded region."""
+    """Shade when the stop (visibility) and handover regions hold what the mission's
+    predicate on them puts there (the vehicle, or a frame: ``tool.position in
+    handover``); returns a legend handle per shaded region."""
     from matplotlib.patches import Patch
 
     handles = []
@@ -125,11 +129,13 @@ def _shade_windows(ax, mission, trajectory) -> list:
             mission.ir.region(name)
         except KeyError:
             continue
+        signal = region_signal(mission, name)
         inside = mission.robustness(
-            trajectory, formula=ir.InRegion(ir.SignalRef("position"), name), trace=True) > 0
+            trajectory, formula=ir.InRegion(signal, name), trace=True) > 0
         ax.fill_between(t, 0, 1, where=inside, color=colour, alpha=0.12,
                         transform=ax.get_xaxis_transform(), linewidth=0)
-        handles.append(Patch(color=colour, alpha=0.3, label=f"region {name}"))
+        who = "" if signal.frame is None else f" ({signal.frame.name})"
+        handles.append(Patch(color=colour, alpha=0.3, label=f"region {name}{who}"))
     return handles
 
 

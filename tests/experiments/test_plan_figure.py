@@ -48,3 +48,27 @@ def test_plan_figure_has_a_title_and_a_legend_for_every_colour() -> None:
         assert "inside" in windows.get_title().get_text()
     finally:
         plt.close(figure)
+
+
+def test_a_frame_predicate_draws_the_frames_path_and_shades_by_it() -> None:
+    # specs/handover_tool.stl: `ho := tool.position in handover`, the tool at the offset
+    # (0.78, 0, -0.096) m of the body (its vehicle file); a level body at yaw 0 carries
+    # the tool that far ahead of and below its position
+    mission = load_mission(SPECS / "handover_tool.stl")
+    offset = np.array(mission.compiled.vehicle.frames["tool"].offset)
+    start = np.array([-1.8, 0.0, 1.0])
+    # the body's line ends where the tool is inside the handover box (operator at the
+    # origin, the box x, y in [0.4, 1.6], z in [0.4, 1.6] m) and the body is not
+    trajectory = _line(mission, start, np.array([1.0, 1.0, 1.0]) - offset)
+    figure = draw_plan(mission, trajectory)
+    try:
+        path_axes = figure.axes[0]
+        [tool] = [line for line in path_axes.get_lines() if line.get_label() == "tool path"]
+        x, y, z = tool.get_data_3d()
+        body = trajectory[["p_x", "p_y", "p_z"]].to_numpy()
+        assert np.allclose(np.column_stack([x, y, z]), body + offset, atol=1e-12)
+        (windows,) = figure.legends
+        assert [t.get_text() for t in windows.get_texts()] == ["region stop",
+                                                               "region handover (tool)"]
+    finally:
+        plt.close(figure)

@@ -1,12 +1,14 @@
 """flight.png and solve_times.png say what they show: every region in its own colour,
-named by the predicate that reads it; one bar per replanning solve with its value, the
-count, median and max in the title, for one solve and for many."""
+named by the predicate that reads it, and the flown path of a frame a region predicate
+reads; one bar per replanning solve with its value, the count, median and max in the
+title, for one solve and for many."""
 
 from __future__ import annotations
 
 import math
 
 import matplotlib.pyplot as plt
+import numpy as np
 import pytest
 from matplotlib.colors import to_rgba
 
@@ -16,8 +18,12 @@ from stlmission.experiments.figures.flight import (
     plot_flight,
     plot_solve_times,
 )
-from stlmission.runtime.simulate import Event
+from stlmission.mission import load_mission
+from stlmission.runtime.config import load_runtime_config
+from stlmission.runtime.simulate import Event, simulate
 from tests.experiments.viewer.flights import gust_flight, handover
+from tests.support.arm_plan import swinging_arm_plan
+from tests.support.paths import SPECS
 
 
 def _event(index: int, time: float, solve_time: float, kind: str = "recovery",
@@ -110,3 +116,21 @@ def test_no_replanned_path_shares_a_region_colour():
     regions = {to_rgba(c) for c in (*NAMED_COLOURS.values(), *OTHER_COLOURS)}
     paths = {to_rgba(c) for c in KIND_COLOURS.values()}
     assert len(paths) == len(KIND_COLOURS) and not paths & regions
+
+
+def test_an_arm_flight_draws_the_tools_flown_path():
+    # the arm mission's `ho := tool.position in handover`; its vehicle holds the base at
+    # the start while the arm swings (`swinging_arm_plan`): the tool moves, the body not
+    mission = load_mission(SPECS / "handover_arm.stl")
+    flight = simulate(mission.compiled, swinging_arm_plan(mission.compiled), None, 0,
+                      load_runtime_config())
+    figure = draw_flight(flight, mission)
+    try:
+        top, side = ([line for line in ax.get_lines() if line.get_label() == "tool's flown path"]
+                     for ax in figure.axes[:2])
+        assert len(top) == len(side) == 1
+        _, tool_z = side[0].get_data()
+        assert np.ptp(flight.table["p_z"]) < 0.02  # [m]
+        assert np.ptp(tool_z) > 0.2  # [m]: shoulder 0 -> 0.9 rad swings the tool down
+    finally:
+        plt.close(figure)

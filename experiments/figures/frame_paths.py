@@ -1,0 +1,50 @@
+"""Where the frames a mission's formula reads go (``tool.position``: a point on the body or
+on an arm), for the figures: a region predicate of a frame (``tool.position in
+handover``) is met by that frame's path, not by the vehicle's."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+
+from stlmission.compiler import ir
+from stlmission.compiler.semantics.expressions import NUMPY
+from stlmission.compiler.semantics.frame_signals import frame_signal
+from stlmission.compiler.semantics.trajectory import mission_signal_table
+from stlmission.compiler.walk import predicates
+
+__all__ = ["frame_paths", "region_signal"]
+
+
+def frame_paths(mission, trajectory: pd.DataFrame) -> dict[str, np.ndarray]:
+    """Frame name -> its world positions [m] (L, 3) along ``trajectory`` (a trajectory or
+    flight table), for every frame whose ``position`` the mission's formulas read."""
+    refs = {ref.frame.name: replace(ref, component=None) for ref in _position_refs(mission)}
+    if not refs:
+        return {}
+    table, _ = mission_signal_table(mission.compiled, trajectory)
+    return {name: np.asarray(frame_signal(NUMPY, table, ref), dtype=float)[:, 0].T
+            for name, ref in sorted(refs.items())}
+
+
+def region_signal(mission, region: str) -> ir.SignalRef:
+    """The position signal the mission's first predicate on ``region`` reads (a frame's
+    ``tool.position``, or the vehicle's ``position`` when none names a frame)."""
+    for predicate in predicates(mission.compiled.formula):
+        if (isinstance(predicate, ir.InRegion) and predicate.region == region
+                and isinstance(predicate.expr, ir.SignalRef)):
+            return predicate.expr
+    return ir.SignalRef("position")
+
+
+def _position_refs(mission) -> list[ir.SignalRef]:
+    refs = []
+    for predicate in predicates(mission.compiled.formula):
+        if isinstance(predicate, ir.InRegion) and isinstance(predicate.expr, ir.SignalRef):
+            ref = predicate.expr
+            if ref.frame is not None and ref.name == "position":
+                refs.append(ref)
+    return refs
+

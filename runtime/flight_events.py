@@ -154,10 +154,13 @@ class RigidTrack:
     def path(self, flown: Flown, t_l: float, times: np.ndarray) -> np.ndarray:
         past, now, ahead = phases(times, t_l)
         states = np.empty((times.size, self.plant.paper_state().size))
-        states[past] = flown.states_at(times[past])
+        if past.any():
+            states[past] = flown.states_at(times[past])
         states[now] = self.plant.paper_state()
-        states[ahead] = predict_path(self.plant.state, t_l, times[ahead], self.controller,
-                                     self.predictor, self.reference, self.config)
+        if ahead.any():
+            states[ahead] = predict_path(self.plant.state, t_l, times[ahead],
+                                         self.controller, self.predictor, self.reference,
+                                         self.config)
         return states
 
     def switch(self, table: pd.DataFrame, t0: float) -> None:

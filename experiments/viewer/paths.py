@@ -16,10 +16,11 @@ if TYPE_CHECKING:
     import rerun as rr
 
 # the figures' colours (figures/flight.py): planned purple, nominal gray, flown black,
-# recoveries magenta, mission re-plans navy, a moved frame's track purple
+# recoveries magenta, mission re-plans navy, a moved frame's track purple, the path of a
+# frame a region predicate reads (a tool) brown
 PATH_COLOURS = {"planned": "tab:purple", "nominal": "gray", "flown": "black",
                 "recovery": KIND_COLOURS["recovery"], "replan": KIND_COLOURS["mission"],
-                "worker": "purple"}
+                "worker": "purple", "frame": "tab:brown"}
 
 
 def log_path(recording: rr.RecordingStream, name: str, positions: np.ndarray,

@@ -13,6 +13,7 @@ import pandas as pd
 
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.semantics.signals import TrajectoryError
+from stlmission.experiments.figures.frame_paths import frame_paths
 from stlmission.experiments.trajectory_grid import on_mission_grid
 from stlmission.experiments.viewer import entities
 from stlmission.experiments.viewer.frames import flown_tracks, log_frames, nominal_tracks
@@ -65,6 +66,8 @@ def export_plan(mission: Mission, trajectory: pd.DataFrame, path: Path) -> None:
         log_frames(recording, nominal_tracks(mission, len(times)), times)
         _log_scene(recording, mission, trajectory)
         log_path(recording, "planned", trajectory[POSITION].to_numpy(), "planned")
+        for name, positions in frame_paths(mission, trajectory).items():
+            log_path(recording, f"planned/{name}", positions, "frame")
         _log_margins(recording, times, predicate_traces(mission, trajectory))
 
     write_recording(path, mission.name, _layout(trajectory, PLAN_PANELS), log)
@@ -84,6 +87,8 @@ def export_flight(mission: Mission, plan: pd.DataFrame, flight: Flight, path: Pa
         _log_scene(recording, mission, table)
         log_path(recording, "nominal", plan[POSITION].to_numpy(), "nominal")
         log_path(recording, "flown", table[POSITION].to_numpy(), "flown")
+        for name, positions in frame_paths(mission, table).items():
+            log_path(recording, f"flown/{name}", positions, "frame")
         for track in tracks:
             if np.ptp(track.positions, axis=0).max() > 0.0:
                 log_path(recording, f"worker/{track.name}", track.positions, "worker")

@@ -15,8 +15,10 @@ rr = pytest.importorskip("rerun", reason="the viewer extra (rerun-sdk) is not in
 from stlmission.compiler.semantics.geometry import rotation_matrix  # noqa: E402
 from stlmission.experiments.viewer import entities  # noqa: E402
 from stlmission.experiments.viewer.rerun_export import export_flight, export_plan  # noqa: E402
+from stlmission.mission import load_mission  # noqa: E402
 from tests.experiments.viewer.flights import gust_flight, handover, handover_plan  # noqa: E402
 from tests.experiments.viewer.recordings import Entity, read_recording, single  # noqa: E402
+from tests.support.paths import SPECS  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -181,3 +183,17 @@ def test_the_boxes_move_with_the_worker_and_the_replan_appears(tmp_path):
         later = plan.times >= event.t_start - 1e-9
         np.testing.assert_allclose(np.stack(list(replan.timed["LineStrips3D:strips"][0][0])),
                                    plan.states[later, 0:3], atol=1e-6)
+
+
+def test_a_frame_a_region_predicate_reads_has_its_own_path(tmp_path):
+    # specs/handover_tool.stl reads `tool.position in handover`: the plan's recording holds
+    # the tool's path beside the vehicle's, the body's plus the tool's offset (level, yaw 0)
+    mission = load_mission(SPECS / "handover_tool.stl")
+    offset = np.array(mission.compiled.vehicle.frames["tool"].offset)
+    trajectory = handover_plan().assign(roll=0.0, pitch=0.0, yaw=0.0)
+    path = tmp_path / "tool.rrd"
+    export_plan(mission, trajectory, path)
+    recording = read_recording(path)
+    strip = recording[entities.path("planned/tool")].static["LineStrips3D:strips"]
+    points = np.stack(list(strip[0]))
+    np.testing.assert_allclose(points, trajectory[["p_x", "p_y", "p_z"]] + offset, atol=1e-6)

@@ -5,6 +5,7 @@ handover``) is met by that frame's path, not by the vehicle's."""
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -15,10 +16,13 @@ from stlmission.compiler.semantics.frame_signals import frame_signal
 from stlmission.compiler.semantics.trajectory import mission_signal_table
 from stlmission.compiler.walk import predicates
 
+if TYPE_CHECKING:
+    from stlmission.mission import Mission
+
 __all__ = ["frame_paths", "region_signal"]
 
 
-def frame_paths(mission, trajectory: pd.DataFrame) -> dict[str, np.ndarray]:
+def frame_paths(mission: Mission, trajectory: pd.DataFrame) -> dict[str, np.ndarray]:
     """Frame name -> its world positions [m] (L, 3) along ``trajectory`` (a trajectory or
     flight table), for every frame whose ``position`` the mission's formulas read."""
     refs = {ref.frame.name: replace(ref, component=None) for ref in _position_refs(mission)}
@@ -29,7 +33,7 @@ def frame_paths(mission, trajectory: pd.DataFrame) -> dict[str, np.ndarray]:
             for name, ref in sorted(refs.items())}
 
 
-def region_signal(mission, region: str) -> ir.SignalRef:
+def region_signal(mission: Mission, region: str) -> ir.SignalRef:
     """The position signal the mission's first predicate on ``region`` reads (a frame's
     ``tool.position``, or the vehicle's ``position`` when none names a frame)."""
     for predicate in predicates(mission.compiled.formula):
@@ -39,7 +43,7 @@ def region_signal(mission, region: str) -> ir.SignalRef:
     return ir.SignalRef("position")
 
 
-def _position_refs(mission) -> list[ir.SignalRef]:
+def _position_refs(mission: Mission) -> list[ir.SignalRef]:
     refs = []
     for predicate in predicates(mission.compiled.formula):
         if isinstance(predicate, ir.InRegion) and isinstance(predicate.expr, ir.SignalRef):
@@ -47,4 +51,3 @@ def _position_refs(mission) -> list[ir.SignalRef]:
             if ref.frame is not None and ref.name == "position":
                 refs.append(ref)
     return refs
-

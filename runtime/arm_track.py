@@ -1,5 +1,5 @@
-"""The articulated side of a mission re-plan in flight (`flight_events.Track`): the flown
-and predicted states in the planner's layout, joints included, and the switch of both
+"""The articulated side of a mission re-plan in flight (`flight_events.Track`): the flown,
+current and predicted states in the planner's layout, joints included, and the switch of both
 references, the base's and the arm's, to an adopted re-plan.
 
 The prediction flies copies of the articulated plant and its controller period by period
@@ -18,7 +18,7 @@ import pandas as pd
 from stlmission.runtime.arm_stepper import ArmStepper
 from stlmission.runtime.config import RuntimeConfig
 from stlmission.runtime.disturbances import Disturbances, Gust
-from stlmission.runtime.flight_events import Flown, phases
+from stlmission.runtime.flight_events import Flown
 from stlmission.runtime.joint_reference import JointReference
 from stlmission.runtime.reference import Trajectory
 
@@ -31,21 +31,13 @@ class ArmTrack:
     def __init__(self, stepper: ArmStepper, config: RuntimeConfig):
         self.stepper, self.config = stepper, config
 
-    def path(self, flown: Flown, t_l: float, times: np.ndarray) -> np.ndarray:
-        """The states (len(times), 12 + 2 n_j + N_p) at ``times`` [s]: the base's flown
-        rows and the arm's flown periods (both interpolated linearly) before t_l, the
-        plant's state at t_l, the prediction after it."""
-        plant = self.stepper.plant
-        past, now, ahead = phases(times, t_l)
-        states = np.empty((times.size, plant.vehicle.layout.state_size))
-        if past.any():
-            base = flown.states_at(times[past])  # (p, eta, v, omega, xi)
-            states[past] = np.hstack([base[:, :12], self._flown_joints(times[past]),
-                                      base[:, 12:]])
-        states[now] = plant.articulated_state()
-        if ahead.any():
-            states[ahead] = self._predicted(t_l, times[ahead])
-        return states
+    def flown_states(self, flown: Flown, times: np.ndarray) -> np.ndarray:
+        """The base's flown rows and the arm's flown periods, both interpolated linearly."""
+        base = flown.states_at(times)  # (p, eta, v, omega, xi)
+        return np.hstack([base[:, :12], self._flown_joints(times), base[:, 12:]])
+
+    def current_state(self) -> np.ndarray:
+        return self.stepper.plant.articulated_state()
 
     def _flown_joints(self, times: np.ndarray) -> np.ndarray:
         """The arm's angles and rates (M, 2 n_j) at ``times`` [s] from the stepper's rows
@@ -55,7 +47,7 @@ class ArmTrack:
         return np.column_stack([np.interp(times, rows[:, 0], column)
                                 for column in rows[:, 1:1 + 2 * nj].T])
 
-    def _predicted(self, t_l: float, times: np.ndarray) -> np.ndarray:
+    def predicted_states(self, t_l: float, times: np.ndarray) -> np.ndarray:
         """The planner's states (M, nx) at ``times`` [s] (increasing, after t_l) of copies
         of the plant and controller flown from t_l; a target between two period starts
         takes the nearer."""

@@ -29,8 +29,9 @@ from stlmission.runtime.reference import Reference, Segment, Trajectory, hold_tr
 from stlmission.runtime.replanner import RecoveryProblem
 from stlmission.runtime.worker_trigger import PoseChange
 
-__all__ = ["Event", "Flown", "RigidTrack", "Track", "blend_time", "late_adoption", "phases",
-           "predict", "predict_path", "replan_mission", "replan_recovery", "unplanned_event"]
+__all__ = ["Event", "Flown", "RigidTrack", "Track", "blend_time", "late_adoption", "predict",
+           "predict_path", "replan_mission", "replan_recovery", "track_path",
+           "unplanned_event"]
 
 
 @dataclass
@@ -129,17 +130,42 @@ def replan_recovery(index: int, t_l: float, x: np.ndarray, check: Check, plant: 
 
 class Track(Protocol):
     """What a mission re-plan in flight reads of the vehicle's flight and changes in it: a
-    rigid multirotor's (`RigidTrack`) or an articulated one's (`arm_track.ArmTrack`)."""
+    rigid multirotor's (`RigidTrack`) or an articulated one's (`arm_track.ArmTrack`); all
+    states in the planner's layout (`track_path` puts them together)."""
 
-    def path(self, flown: Flown, t_l: float, times: np.ndarray) -> np.ndarray:
-        """The states (len(times), nx) in the planner's layout at the increasing ``times``
-        [s]: flown (``flown``) before t_l [s], the vehicle's state at t_l, predicted after
-        it (`phases`)."""
+    def flown_states(self, flown: Flown, times: np.ndarray) -> np.ndarray:
+        """The flown states (len(times), nx) at ``times`` [s] before now."""
+        ...
+
+    def current_state(self) -> np.ndarray:
+        """The vehicle's state (nx,) now."""
+        ...
+
+    def predicted_states(self, t_l: float, times: np.ndarray) -> np.ndarray:
+        """The states (len(times), nx) predicted at the increasing ``times`` [s] after t_l
+        [s] (now)."""
         ...
 
     def switch(self, table: pd.DataFrame, t0: float) -> None:
         """From ``t0`` [s] on, follow the re-plan ``table`` (a trajectory table)."""
         ...
+
+
+def track_path(track: Track, flown: Flown, t_l: float, times: np.ndarray) -> np.ndarray:
+    """The states (len(times), nx) at the increasing ``times`` [s]: flown before t_l [s],
+    the vehicle's state at t_l (the loop records a period's row only once it is flown),
+    predicted after it."""
+    now = np.abs(times - t_l) <= 1e-9
+    past = (times < t_l) & ~now
+    ahead = ~(past | now)
+    current = track.current_state()
+    states = np.empty((times.size, current.size))
+    if past.any():
+        states[past] = track.flown_states(flown, times[past])
+    states[now] = current
+    if ahead.any():
+        states[ahead] = track.predicted_states(t_l, times[ahead])
+    return states
 
 
 class RigidTrack:
@@ -151,29 +177,19 @@ class RigidTrack:
         self.plant, self.controller, self.predictor = plant, controller, predictor
         self.reference, self.config = reference, config
 
-    def path(self, flown: Flown, t_l: float, times: np.ndarray) -> np.ndarray:
-        past, now, ahead = phases(times, t_l)
-        states = np.empty((times.size, self.plant.paper_state().size))
-        if past.any():
-            states[past] = flown.states_at(times[past])
-        states[now] = self.plant.paper_state()
-        if ahead.any():
-            states[ahead] = predict_path(self.plant.state, t_l, times[ahead],
-                                         self.controller, self.predictor, self.reference,
-                                         self.config)
-        return states
+    def flown_states(self, flown: Flown, times: np.ndarray) -> np.ndarray:
+        return flown.states_at(times)
+
+    def current_state(self) -> np.ndarray:
+        return self.plant.paper_state()
+
+    def predicted_states(self, t_l: float, times: np.ndarray) -> np.ndarray:
+        return predict_path(self.plant.state, t_l, times, self.controller, self.predictor,
+                            self.reference, self.config)
 
     def switch(self, table: pd.DataFrame, t0: float) -> None:
         self.reference.switch_nominal(
             Trajectory.from_table(table, self.plant.vehicle.n_rotors), t0)
-
-
-def phases(times: np.ndarray, t_l: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Masks of ``times`` [s] before t_l (flown: the recorded rows), at t_l (the state now:
-    the loop records a period's row only once it is flown) and after t_l (predicted)."""
-    now = np.abs(times - t_l) <= 1e-9
-    past = (times < t_l) & ~now
-    return past, now, ~(past | now)
 
 
 def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str, FramePose],
@@ -184,7 +200,7 @@ def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str,
     """The mission re-planned for ``frames`` (timed poses: where the worker was believed
     to be before t_l, ``change.observed`` from t_l on) from the mission sample t0 at or
     after t_l + t_c: the prefix is the flown states at the samples before t_l, the state at
-    t_l and the predicted ones after (up to t0; `Track.path`); warm from ``active`` (the
+    t_l and the predicted ones after (up to t0; `track_path`); warm from ``active`` (the
     plan in force and the poses it ends in). When it verifies it is adopted at the first
     sample at or after both t0 and the end of its solve (t_l + its time on the
     ``[replanner] budget_clock``): the track switches to it there. Adopted late (after
@@ -216,7 +232,7 @@ def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str,
 
     def path(last: int) -> np.ndarray:
         """The flown (up to t_l) and predicted states at the mission's samples 0..last."""
-        return track.path(flown, t_l, start + step * np.arange(last + 1))
+        return track_path(track, flown, t_l, start + step * np.arange(last + 1))
 
     warm, warm_poses = active
     result = replanner.solve(frames, path(j), warm, warm_poses=warm_poses)

@@ -76,12 +76,11 @@ class MissionReplanner:
             plan = self.problem.solve(frames=frames,
                                       prefix=Prefix(np.asarray(prefix, dtype=float).T),
                                       warm=warm, warm_frames=warm_poses or self.mission.poses)
-        except PlanningError as error:
-            return MissionReplan(None, math.nan, False, str(error),
-                                 time.perf_counter() - started, time.process_time() - cpu)
-        except TrajectoryError as error:  # e.g. an arm's plan saved without its qdd_ columns
-            return MissionReplan(None, math.nan, False,
-                                 f"the plan in force cannot warm-start a re-plan: {error}",
+        except (PlanningError, TrajectoryError) as error:
+            # a TrajectoryError: the warm table lacks a column (an arm plan without qdd_)
+            message = str(error) if isinstance(error, PlanningError) else \
+                f"the plan in force cannot warm-start a re-plan: {error}"
+            return MissionReplan(None, math.nan, False, message,
                                  time.perf_counter() - started, time.process_time() - cpu)
         return MissionReplan(plan.trajectory if plan.success else None,
                              float(plan.robustness), bool(plan.success), str(plan.message),

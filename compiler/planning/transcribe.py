@@ -36,7 +36,7 @@ IPOPT_OPTIONS = {"print_level": 0, "mumps_pivot_order": 0, "sb": "yes"}
 # the free barrier update and MUMPS without its own scaling (the margins are already
 # scaled) take fewer iterations on the exact method's NLP; a Hessian regularisation that
 # would pass 1e6 sends IPOPT to its restoration phase instead of factorising on up to 1e20
-# (a tilted re-plan spent 105 s there; docs/planner.md)
+# (docs/planner.md)
 EXACT_IPOPT_OPTIONS = {"mu_strategy": "adaptive", "mumps_scaling": 0,
                        "max_hessian_perturbation": 1e6}
 # the smooth NLP fights its nonconvex objective with an exact Hessian; quasi-Newton SR1

@@ -36,18 +36,19 @@ def frame_paths(mission: Mission, trajectory: pd.DataFrame) -> dict[str, np.ndar
 def region_signal(mission: Mission, region: str) -> ir.SignalRef:
     """The position signal the mission's first predicate on ``region`` reads (a frame's
     ``tool.position``, or the vehicle's ``position`` when none names a frame)."""
-    for predicate in predicates(mission.compiled.formula):
-        if (isinstance(predicate, ir.InRegion) and predicate.region == region
-                and isinstance(predicate.expr, ir.SignalRef)):
-            return predicate.expr
+    for name, ref in _region_refs(mission):
+        if name == region:
+            return ref
     return ir.SignalRef("position")
 
 
 def _position_refs(mission: Mission) -> list[ir.SignalRef]:
-    refs = []
-    for predicate in predicates(mission.compiled.formula):
-        if isinstance(predicate, ir.InRegion) and isinstance(predicate.expr, ir.SignalRef):
-            ref = predicate.expr
-            if ref.frame is not None and ref.name == "position":
-                refs.append(ref)
-    return refs
+    """The frames' position signals of the mission's region predicates."""
+    return [ref for _, ref in _region_refs(mission)
+            if ref.frame is not None and ref.name == "position"]
+
+
+def _region_refs(mission: Mission) -> list[tuple[str, ir.SignalRef]]:
+    """(region, signal) of every region predicate of the formula on a plain signal."""
+    regions = (p for p in predicates(mission.compiled.formula) if isinstance(p, ir.InRegion))
+    return [(p.region, p.expr) for p in regions if isinstance(p.expr, ir.SignalRef)]

@@ -188,7 +188,7 @@ class FlightRecord:
     events: list[Event]
     checks: list[Check]
     recoveries: dict[int, Trajectory]
-    mission_plans: dict[int, Trajectory]
+    mission_plans: dict[int, pd.DataFrame]
     outcome: Outcome
     simulation_time: float
     periods: int
@@ -206,7 +206,7 @@ class Progress:
     events: list[Event] = field(default_factory=list)
     checks: list[Check] = field(default_factory=list)
     recoveries: dict[int, Trajectory] = field(default_factory=dict)
-    mission_plans: dict[int, Trajectory] = field(default_factory=dict)
+    mission_plans: dict[int, pd.DataFrame] = field(default_factory=dict)
     blocks: list[np.ndarray] = field(default_factory=list)
 
 
@@ -281,7 +281,7 @@ def _check(p: FlightParts, progress: Progress, t: float, x: np.ndarray) -> None:
     if adopted is not None:
         p.watch.adopted(change)
         progress.active_plan = adopted
-        progress.mission_plans[event.index] = Trajectory.from_table(adopted, n)
+        progress.mission_plans[event.index] = adopted
         progress.in_fallback = False
 
 

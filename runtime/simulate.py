@@ -95,7 +95,8 @@ class Flight:
         checks: Every monitor check.
         recoveries: The recovery trajectory of each successful event, by event index.
         nominal: The nominal plan flown (switched at each adopted mission re-plan).
-        mission_plans: Each adopted mission re-plan's trajectory, by event index.
+        mission_plans: Each adopted mission re-plan's trajectory table (README "Trajectory
+            tables": an arm's joint columns too), by event index.
         final_frames: The frames' true poses at the flight's last sample.
         summary: status, reason and diverged_at (`Outcome`), then triggers, recoveries,
             fallbacks, min rho_hat, collisions, reconnection error, solve-time percentiles,
@@ -110,7 +111,7 @@ class Flight:
     recoveries: dict[int, Trajectory]
     summary: dict[str, float | int | str]
     nominal: Trajectory = field(repr=False)
-    mission_plans: dict[int, Trajectory] = field(default_factory=dict, repr=False)
+    mission_plans: dict[int, pd.DataFrame] = field(default_factory=dict, repr=False)
     final_frames: dict[str, FramePose] = field(default_factory=dict, repr=False)
     simulation_time: float = math.nan
 

@@ -140,6 +140,9 @@ def run_simulate(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     write_table_atomic(flight.table, args.out / "flight.parquet")
     write_table_atomic(flight.events_table(), args.out / "replans.parquet")
+    replans = [args.out / f"mission_plan_{index}.parquet" for index in flight.mission_plans]
+    for path, table in zip(replans, flight.mission_plans.values(), strict=True):
+        write_table_atomic(table, path)
     (args.out / "summary.json").write_text(summary_json(flight.summary))
     if not args.no_figures:
         from stlmission.experiments.figures.flight import plot_flight, plot_solve_times
@@ -151,6 +154,7 @@ def run_simulate(args: argparse.Namespace) -> int:
 
         export_flight(mission, plan, flight, args.rerun)
     print(f"wrote {args.out}/flight.parquet, replans.parquet, summary.json"
+          + "".join(f", {path.name}" for path in replans)
           + ("" if args.no_figures else ", flight.png, solve_times.png")
           + ("" if args.rerun is None else f", {args.rerun}"))
     return 1 if flight.summary["status"] == "diverged" else 0

@@ -17,7 +17,10 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
 from stlmission.compiler.semantics.geometry import region_faces  # noqa: E402
-from stlmission.experiments.figures.frame_paths import frame_paths  # noqa: E402
+from stlmission.experiments.figures.frame_paths import (  # noqa: E402
+    frame_paths,
+    replanned_paths,
+)
 from stlmission.experiments.figures.region_styles import RegionStyle, region_styles  # noqa: E402
 from stlmission.runtime.simulate import Event, Flight  # noqa: E402
 
@@ -83,8 +86,8 @@ def draw_flight(flight: Flight, mission) -> Figure:
     worker really was at the end (solid), the worker's track (purple), nominal plan
     (dashed), flown path (black) and the flown paths of the frames the formula's region
     predicates read (brown, dashed: ``tool.position in handover``), recoveries (magenta),
-    adopted mission re-plans (navy), trigger points (magenta dots); one legend beside the
-    views."""
+    adopted mission re-plans (navy; their frames' paths dashed), trigger points (magenta
+    dots); one legend beside the views."""
     assumed = mission.frame_poses()
     true = flight.final_frames or assumed
     moved = {name for name in assumed if name in true and not (
@@ -95,6 +98,7 @@ def draw_flight(flight: Flight, mission) -> Figure:
     table = flight.table
     # the frames whose region predicates the mission reads (a tool held out, an arm's tip)
     tracks = frame_paths(mission, table) if len(table) else {}
+    replans = replanned_paths(mission, flight)
     fig, axes = plt.subplots(1, 2, figsize=(14, 5.5))
     cols = ["p_x", "p_y", "p_z"]
     views = [((0, 1), ("x", "y"), "top view (x-y)"), ((0, 2), ("x", "z"), "side view (x-z)")]
@@ -131,11 +135,13 @@ def draw_flight(flight: Flight, mission) -> Figure:
             ax.plot(recovery.states[:, i], recovery.states[:, j],
                     color=KIND_COLOURS["recovery"], lw=1.5,
                     label="recovery" if k == 0 else None)
-        for k, (index, plan) in enumerate(flight.mission_plans.items()):
-            later = plan.times >= flight.events[index].t_start - 1e-9
-            ax.plot(plan.states[later, i], plan.states[later, j],
+        for k, replan in enumerate(replans.values()):
+            ax.plot(replan.vehicle[:, i], replan.vehicle[:, j],
                     color=KIND_COLOURS["mission"], lw=1.5,
                     label="mission re-plan" if k == 0 else None)
+            for name, positions in replan.frames.items():
+                ax.plot(positions[:, i], positions[:, j], "--", color=KIND_COLOURS["mission"],
+                        lw=1, label=f"{name}'s re-planned path" if k == 0 else None)
         for k, event in enumerate(flight.events):
             if not len(table):
                 break

@@ -4,7 +4,7 @@ handover``) is met by that frame's path, not by the vehicle's."""
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -18,8 +18,20 @@ from stlmission.compiler.walk import predicates
 
 if TYPE_CHECKING:
     from stlmission.mission import Mission
+    from stlmission.runtime.simulate import Flight
 
-__all__ = ["frame_paths", "region_signal"]
+__all__ = ["ReplannedPaths", "frame_paths", "region_signal", "replanned_paths"]
+
+POSITION_COLUMNS = ["p_x", "p_y", "p_z"]
+
+
+@dataclass(frozen=True)
+class ReplannedPaths:
+    """An adopted mission re-plan from its junction on: the vehicle's positions [m]
+    (L, 3) and those of the frames the formula's region predicates read (`frame_paths`)."""
+
+    vehicle: np.ndarray
+    frames: dict[str, np.ndarray]
 
 
 def frame_paths(mission: Mission, trajectory: pd.DataFrame) -> dict[str, np.ndarray]:
@@ -31,6 +43,18 @@ def frame_paths(mission: Mission, trajectory: pd.DataFrame) -> dict[str, np.ndar
     table, _ = mission_signal_table(mission.compiled, trajectory)
     return {name: np.asarray(frame_signal(NUMPY, table, ref), dtype=float)[:, 0].T
             for name, ref in sorted(refs.items())}
+
+
+def replanned_paths(mission: Mission, flight: Flight) -> dict[int, ReplannedPaths]:
+    """Event index -> the paths of that event's adopted mission re-plan (its table in
+    ``flight.mission_plans``) from the event's junction (``t_start``) on."""
+    paths = {}
+    for index, plan in flight.mission_plans.items():
+        later = plan["t"].to_numpy(dtype=float) >= flight.events[index].t_start - 1e-9
+        paths[index] = ReplannedPaths(
+            plan.loc[later, POSITION_COLUMNS].to_numpy(dtype=float),
+            {name: positions[later] for name, positions in frame_paths(mission, plan).items()})
+    return paths
 
 
 def region_signal(mission: Mission, region: str) -> ir.SignalRef:

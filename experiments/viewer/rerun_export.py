@@ -13,7 +13,7 @@ import pandas as pd
 
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.semantics.signals import TrajectoryError
-from stlmission.experiments.figures.frame_paths import frame_paths
+from stlmission.experiments.figures.frame_paths import frame_paths, replanned_paths
 from stlmission.experiments.trajectory_grid import on_mission_grid
 from stlmission.experiments.viewer import entities
 from stlmission.experiments.viewer.frames import flown_tracks, log_frames, nominal_tracks
@@ -92,7 +92,7 @@ def export_flight(mission: Mission, plan: pd.DataFrame, flight: Flight, path: Pa
         for track in tracks:
             if np.ptp(track.positions, axis=0).max() > 0.0:
                 log_path(recording, f"worker/{track.name}", track.positions, "worker")
-        _log_replans(recording, flight)
+        _log_replans(recording, mission, flight)
         for column, name in (("rho_hat", "rho_hat: critical margin [m]"),
                              ("deviation", "deviation from the reference [m]")):
             log_series(recording, f"{entities.FLIGHT_SERIES}/{column}", times,
@@ -141,18 +141,19 @@ def _log_margins(recording: rr.RecordingStream, times: np.ndarray,
         log_series(recording, entities.margin(name), times, trace, name)
 
 
-def _log_replans(recording: rr.RecordingStream, flight: Flight) -> None:
-    """Each recovery and adopted mission re-plan as a path from its trigger's time on,
-    and every trigger as a line of the event log."""
+def _log_replans(recording: rr.RecordingStream, mission: Mission, flight: Flight) -> None:
+    """Each recovery and adopted mission re-plan (with the paths of the frames its region
+    predicates read) as a path from its trigger's time on, and every trigger as a line of
+    the event log."""
     rr = require_rerun()
     for index, recovery in flight.recoveries.items():
         log_path(recording, f"recovery/{index}", recovery.states[:, 0:3], "recovery",
                  at=flight.events[index].time)
-    for index, plan in flight.mission_plans.items():
-        event = flight.events[index]
-        later = plan.times >= event.t_start - 1e-9
-        log_path(recording, f"replan/{index}", plan.states[later, 0:3], "replan",
-                 at=event.time)
+    for index, replan in replanned_paths(mission, flight).items():
+        at = flight.events[index].time
+        log_path(recording, f"replan/{index}", replan.vehicle, "replan", at=at)
+        for name, positions in replan.frames.items():
+            log_path(recording, f"replan/{index}/{name}", positions, "replan", at=at)
     for event in flight.events:
         recording.set_time(TIMELINE, duration=float(event.time))
         recording.log(entities.EVENTS, rr.TextLog(event.describe().strip(),

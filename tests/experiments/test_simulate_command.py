@@ -11,8 +11,10 @@ import pytest
 from scipy.ndimage import gaussian_filter1d
 
 from stlmission.experiments.cli.main import main
+from stlmission.experiments.trajectory_grid import read_mission_trajectory
 from stlmission.mission import load_mission
 from stlmission.runtime.simulate import record_reference
+from tests.experiments.viewer.flights import handover, planned_handover
 from tests.support.paths import SPECS
 
 
@@ -135,3 +137,32 @@ def test_one_flag_convention(plan, tmp_path, capsys, flags, sentence):
     err = capsys.readouterr().err
     assert sentence in err
     assert err.count(flags[0] + " ") == 1
+
+
+def test_an_adopted_mission_replan_is_written_as_a_trajectory_table(tmp_path, capsys):
+    # the worker steps 0.6 m aside at t = 2 s: the mission is re-planned and adopted, and
+    # the re-plan the vehicle flew is written beside the flight, a table --plan reads
+    mission = handover()
+    plan = tmp_path / "plan"
+    plan.mkdir()
+    planned_handover().to_parquet(plan / "trajectory.parquet")
+    out = tmp_path / "out"
+    code = main(["simulate", str(SPECS / "handover.stl"), "--plan", str(plan),
+                 "--disturbance", str(SPECS / "disturbances" / "worker_steps_aside.toml"),
+                 "--runtime", "worker.planner_max_wall_time=600", "--no-figures",
+                 "--out", str(out)])
+    assert code == 0
+    events = pd.read_parquet(out / "replans.parquet")
+    [index] = events.index[(events["kind"] == "mission") & (events["status"] == "adopted")]
+    path = out / f"mission_plan_{index}.parquet"
+    assert f"mission_plan_{index}.parquet" in capsys.readouterr().out
+    replan, note = read_mission_trajectory(path, mission)
+    assert note is None  # on the mission's grid as written, nothing resampled
+    np.testing.assert_allclose(replan["t"], mission.compiled.step
+                               * np.arange(mission.compiled.steps + 1), atol=1e-9)
+    # from its junction on it is a plan for where the worker went: away from the old one
+    later = replan["t"].to_numpy() >= events.loc[index, "t_start"] - 1e-9
+    old = planned_handover()[["p_x", "p_y", "p_z"]].to_numpy()[later]
+    assert np.linalg.norm(replan[["p_x", "p_y", "p_z"]].to_numpy()[later] - old, axis=1).max() \
+        > 0.3
+    assert not list(out.glob("mission_plan_*.parquet"))[1:]  # one adopted re-plan, one file

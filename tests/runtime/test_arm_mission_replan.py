@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 from stlmission.compiler.planning.multirotor_trajectory import table_states
+from stlmission.experiments.figures.flight import draw_flight
+from stlmission.experiments.figures.frame_paths import frame_paths
 from stlmission.runtime.config import load_runtime_config
 from stlmission.runtime.disturbances import Disturbances, WorkerMove
 from stlmission.runtime.flight_events import late_adoption
@@ -121,6 +123,53 @@ def test_the_arms_reference_switches_at_the_junction(replanned, flown_on, plan):
         apart = during & (np.abs(reference - planned) > 0.2)  # [rad]
         assert apart.sum() >= 10
         assert np.all(np.abs(flown - reference)[apart] < 0.25 * np.abs(flown - planned)[apart])
+
+
+def test_the_flight_keeps_the_adopted_replans_joints(replanned):
+    [(index, adopted)] = replanned.mission_plans.items()
+    assert replanned.events[index].status == "adopted"
+    table = replanned.table
+    # at the re-plan's samples from the junction on, the arm's reference is the re-plan's
+    # own joint angles: the table kept is the one the arm flew
+    on_grid = adopted["t"].to_numpy() >= JUNCTION - 1e-9
+    rows = np.searchsorted(table["t"].to_numpy(), adopted["t"].to_numpy()[on_grid] - 1e-9)
+    for name in ("shoulder", "elbow"):
+        assert {f"qd_{name}", f"qdd_{name}", f"tau_{name}"} <= set(adopted.columns)
+        np.testing.assert_allclose(table[f"ref_q_{name}"].to_numpy()[rows],
+                                   adopted[f"q_{name}"].to_numpy()[on_grid], atol=1e-9)
+
+
+def test_the_flight_figure_draws_the_tools_replanned_path(replanned, mission):
+    [(index, adopted)] = replanned.mission_plans.items()
+    later = adopted["t"].to_numpy() >= replanned.events[index].t_start - 1e-9
+    tool = frame_paths(mission, adopted)["tool"][later]
+    body = adopted.loc[later, ["p_x", "p_y", "p_z"]].to_numpy()
+    # the arm holds the tool well below the body during the hold (0.44 m or more)
+    assert np.max(body[:, 2] - tool[:, 2]) > 0.4
+    figure = draw_flight(replanned, mission)
+    for ax, (i, j) in zip(figure.axes[:2], [(0, 1), (0, 2)], strict=True):
+        [line] = [line for line in ax.get_lines() if line.get_label() == "tool's re-planned path"]
+        np.testing.assert_allclose(np.column_stack(line.get_data()), tool[:, [i, j]])
+        [base] = [line for line in ax.get_lines() if line.get_label() == "mission re-plan"]
+        np.testing.assert_allclose(np.column_stack(base.get_data()), body[:, [i, j]])
+
+
+def test_the_viewer_records_the_tools_replanned_path(replanned, mission, plan, tmp_path):
+    pytest.importorskip("rerun", reason="the viewer extra (rerun-sdk) is not installed")
+    from stlmission.experiments.viewer import entities
+    from stlmission.experiments.viewer.rerun_export import export_flight
+    from tests.experiments.viewer.recordings import read_recording
+
+    [(index, adopted)] = replanned.mission_plans.items()
+    later = adopted["t"].to_numpy() >= replanned.events[index].t_start - 1e-9
+    path = tmp_path / "arm_replan.rrd"
+    export_flight(mission, plan.trajectory, replanned, path)
+    recording = read_recording(path)
+    strip = recording[entities.path(f"replan/{index}/tool")]
+    (time,) = strip.timed["time"]
+    assert time == pytest.approx(replanned.events[index].time)
+    np.testing.assert_allclose(np.stack(list(strip.timed["LineStrips3D:strips"][0][0])),
+                               frame_paths(mission, adopted)["tool"][later], atol=1e-6)
 
 
 def test_a_late_adoption_keeps_the_arms_rows_consistent(mission, plan):

@@ -180,9 +180,9 @@ def test_the_boxes_move_with_the_worker_and_the_replan_appears(tmp_path):
         replan = recording[entities.path(f"replan/{index}")]
         (time,) = replan.timed["time"]
         assert time == pytest.approx(event.time)
-        later = plan.times >= event.t_start - 1e-9
+        later = plan["t"] >= event.t_start - 1e-9
         np.testing.assert_allclose(np.stack(list(replan.timed["LineStrips3D:strips"][0][0])),
-                                   plan.states[later, 0:3], atol=1e-6)
+                                   plan.loc[later, ["p_x", "p_y", "p_z"]], atol=1e-6)
 
 
 def test_a_frame_a_region_predicate_reads_has_its_own_path(tmp_path):

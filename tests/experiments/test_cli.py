@@ -4,6 +4,7 @@ import pandas as pd
 import pytest
 
 from stlmission.experiments.cli.main import main
+from tests.support.paths import ROOT
 
 FLIGHT = "examples/handover_trajectory.csv"
 
@@ -79,10 +80,16 @@ def test_bad_set_syntax(specs, capsys):
 
 
 def test_version_prints_the_package_version(capsys):
-    from stlmission import __version__
+    # pyproject.toml's version: the one the sweep's records and plan cache keys carry (a
+    # constant in the package once drifted from it and kept naming the old release)
+    import tomllib
 
+    import stlmission
+
+    declared = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    assert stlmission.__version__ == declared
     assert main(["--version"]) == 0
-    assert capsys.readouterr().out == f"stlmission {__version__}\n"
+    assert capsys.readouterr().out == f"stlmission {declared}\n"
 
 
 def test_help_lists_the_exit_codes(capsys):

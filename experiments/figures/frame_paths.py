@@ -13,6 +13,7 @@ import pandas as pd
 from stlmission.compiler import ir
 from stlmission.compiler.semantics.expressions import NUMPY
 from stlmission.compiler.semantics.frame_signals import frame_signal
+from stlmission.compiler.semantics.signals import POSITION_COLUMNS
 from stlmission.compiler.semantics.trajectory import mission_signal_table
 from stlmission.compiler.walk import predicates
 
@@ -21,8 +22,6 @@ if TYPE_CHECKING:
     from stlmission.runtime.simulate import Flight
 
 __all__ = ["ReplannedPaths", "frame_paths", "region_signal", "replanned_paths"]
-
-POSITION_COLUMNS = ["p_x", "p_y", "p_z"]
 
 
 @dataclass(frozen=True)
@@ -52,7 +51,7 @@ def replanned_paths(mission: Mission, flight: Flight) -> dict[int, ReplannedPath
     for index, plan in flight.mission_plans.items():
         later = plan["t"].to_numpy(dtype=float) >= flight.events[index].t_start - 1e-9
         paths[index] = ReplannedPaths(
-            plan.loc[later, POSITION_COLUMNS].to_numpy(dtype=float),
+            plan.loc[later, list(POSITION_COLUMNS)].to_numpy(dtype=float),
             {name: positions[later] for name, positions in frame_paths(mission, plan).items()})
     return paths
 

@@ -165,4 +165,4 @@ def test_an_adopted_mission_replan_is_written_as_a_trajectory_table(tmp_path, ca
     old = planned_handover()[["p_x", "p_y", "p_z"]].to_numpy()[later]
     assert np.linalg.norm(replan[["p_x", "p_y", "p_z"]].to_numpy()[later] - old, axis=1).max() \
         > 0.3
-    assert not list(out.glob("mission_plan_*.parquet"))[1:]  # one adopted re-plan, one file
+    assert len(list(out.glob("mission_plan_*.parquet"))) == 1  # one adopted re-plan

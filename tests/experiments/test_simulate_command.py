@@ -141,7 +141,9 @@ def test_one_flag_convention(plan, tmp_path, capsys, flags, sentence):
 
 def test_an_adopted_mission_replan_is_written_as_a_trajectory_table(tmp_path, capsys):
     # the worker steps 0.6 m aside at t = 2 s: the mission is re-planned and adopted, and
-    # the re-plan the vehicle flew is written beside the flight, a table --plan reads
+    # the re-plan the vehicle flew is written beside the flight, a table --plan reads (the
+    # re-plan's budget on the CPU clock and IPOPT's wall limit raised: a loaded machine
+    # adopts the same re-plan)
     mission = handover()
     plan = tmp_path / "plan"
     plan.mkdir()
@@ -149,7 +151,8 @@ def test_an_adopted_mission_replan_is_written_as_a_trajectory_table(tmp_path, ca
     out = tmp_path / "out"
     code = main(["simulate", str(SPECS / "handover.stl"), "--plan", str(plan),
                  "--disturbance", str(SPECS / "disturbances" / "worker_steps_aside.toml"),
-                 "--runtime", "worker.planner_max_wall_time=600", "--no-figures",
+                 "--runtime", "worker.planner_max_wall_time=600",
+                 "--runtime", "replanner.budget_clock=cpu", "--no-figures",
                  "--out", str(out)])
     assert code == 0
     events = pd.read_parquet(out / "replans.parquet")

@@ -31,7 +31,8 @@ __all__ = ["MissionReplan", "MissionReplanner", "final_poses"]
 class MissionReplan:
     """One mission re-plan: the whole mission's ``trajectory`` table (samples 0..j the
     prefix; None when it failed), its exact ``robustness`` verified against the poses it
-    was planned for, ``success`` (verified >= the mission's kappa), the planner's
+    was planned for (NaN when nothing was solved: the flown prefix rules kappa out, the
+    message gives its bound), ``success`` (verified >= the mission's kappa), the planner's
     ``message``, the wall-clock ``solve_time`` [s] of the request and its ``cpu_time``
     [s] (this process, every thread)."""
 
@@ -82,6 +83,12 @@ class MissionReplanner:
                 f"the plan in force cannot warm-start a re-plan: {error}"
             return MissionReplan(None, math.nan, False, message,
                                  time.perf_counter() - started, time.process_time() - cpu)
+        from stlmission.compiler.planning.replan import UNSOLVED_STATUS
+
+        # unsolved, the planner verifies the carried old plan only to name what fails:
+        # re-simulated open loop from a flown state it diverges (an arm's rolled 10 rad,
+        # robustness -198), a number no re-plan reached
+        robustness = math.nan if plan.status == UNSOLVED_STATUS else float(plan.robustness)
         return MissionReplan(plan.trajectory if plan.success else None,
-                             float(plan.robustness), bool(plan.success), str(plan.message),
+                             robustness, bool(plan.success), str(plan.message),
                              time.perf_counter() - started, time.process_time() - cpu)

@@ -231,6 +231,10 @@ class MissionProblem:
                 for name, pose in warm.frames.items()}
 
 
+# the solver status of a re-plan that `Unsolved` did not solve
+UNSOLVED_STATUS = "Not_Solved_Unreachable"
+
+
 class Unsolved:
     """A planning model whose NLP is not solved: its result is the warm start (for a
     problem that provably cannot reach kappa, verified only to name what fails)."""
@@ -244,7 +248,7 @@ class Unsolved:
     def solve(self, request: SolveRequest) -> SolveResult:
         inputs = np.zeros((self.model.vehicle.layout.input_size, request.mission.steps)) \
             if request.inputs is None else request.inputs
-        return SolveResult(request.states, inputs, "Not_Solved_Unreachable", False, 0,
+        return SolveResult(request.states, inputs, UNSOLVED_STATUS, False, 0,
                            0.0, 0.0, float("nan"))
 
 

@@ -108,3 +108,17 @@ def test_worker_steps_aside_completes_on_the_cpu_budget_clock(mission, planned):
     table = flight.events_table()
     assert {"cpu_time", "t_junction"} <= set(table.columns)
     assert isinstance(table, pd.DataFrame)
+
+
+def test_a_replan_the_flown_prefix_rules_out_reports_no_robustness(mission, planned):
+    # the worker steps 0.4 m and turns -11 deg once the vehicle has flown 13 s near the old
+    # box: no continuation reaches kappa (the prefix bound, as above), so nothing is solved
+    # and no re-plan's robustness exists: the carried old plan's re-simulation is not one
+    compiled = mission.compiled
+    replanner = MissionReplanner(compiled, load_runtime_config().worker)
+    states, _ = table_states(compiled, planned)
+    new = _moved(mission, -0.4, -0.19)
+    result = replanner.solve({"operator": new}, states[:, :131].T, planned)
+    assert not result.success and result.trajectory is None
+    assert np.isnan(result.robustness)
+    assert "bound the robustness by" in result.message

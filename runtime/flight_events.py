@@ -80,9 +80,11 @@ class Event:
                     if self.t_start > self.t_junction + 1e-9 else "")
             outcome = (f"adopted from t={self.t_start:.2f} s{late}" if self.success else
                        f"not adopted ({self.fallback_reason}): the current plan goes on")
+            verified = (f"robustness {self.robustness:.3f}" if math.isfinite(self.robustness)
+                        else "no re-plan solved")
             return (f"t={self.time:6.2f} s  {self.reason}; mission re-plan for "
                     f"({self.pose_x:.2f}, {self.pose_y:.2f}, {self.pose_z:.2f}) m, yaw "
-                    f"{math.degrees(self.pose_yaw):.0f} deg: robustness {self.robustness:.3f}, "
+                    f"{math.degrees(self.pose_yaw):.0f} deg: {verified}, "
                     f"solve {self.solve_time:.2f} s, {outcome}")
         outcome = (f"FALLBACK ({self.fallback_reason}): hold last safe point"
                    if self.fallback else

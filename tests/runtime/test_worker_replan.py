@@ -4,6 +4,9 @@ that pose, and a flown prefix is judged against where the worker was while it wa
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
+
 import casadi
 import numpy as np
 import pandas as pd
@@ -17,6 +20,7 @@ from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.compiler.semantics.trajectory import prefix_robustness_bound
 from stlmission.runtime.config import load_runtime_config
 from stlmission.runtime.disturbances import load_disturbances
+from stlmission.runtime.flight_events import Event
 from stlmission.runtime.mission_replanner import MissionReplanner, final_poses
 from stlmission.runtime.simulate import simulate
 from tests.support.paths import SPECS
@@ -122,3 +126,13 @@ def test_a_replan_the_flown_prefix_rules_out_reports_no_robustness(mission, plan
     assert not result.success and result.trajectory is None
     assert np.isnan(result.robustness)
     assert "bound the robustness by" in result.message
+
+
+def test_a_mission_event_without_a_solved_replan_says_so():
+    event = Event(3, 2.0, "the worker moved", 0.0, 0.4, math.nan, math.nan, 0.0, 0,
+                  "monitor only", False, False, "mission re-planning is off", 2.5, math.nan,
+                  kind="mission", frame="operator", pose_x=0.0, pose_y=0.6, pose_z=0.0,
+                  pose_yaw=0.35, robustness=math.nan)
+    line = event.describe()
+    assert "no re-plan solved" in line and "nan" not in line
+    assert "robustness 0.250" in replace(event, robustness=0.25).describe()

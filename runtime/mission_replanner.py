@@ -86,8 +86,8 @@ class MissionReplanner:
         from stlmission.compiler.planning.replan import UNSOLVED_STATUS
 
         # unsolved, the planner verifies the carried old plan only to name what fails:
-        # re-simulated open loop from a flown state it diverges (an arm's rolled 10 rad,
-        # robustness -198), a number no re-plan reached
+        # re-simulated open loop from a flown state it can diverge, to a number no re-plan
+        # reached
         robustness = math.nan if plan.status == UNSOLVED_STATUS else float(plan.robustness)
         return MissionReplan(plan.trajectory if plan.success else None,
                              robustness, bool(plan.success), str(plan.message),

@@ -157,10 +157,14 @@ class MissionProblem:
                           with_prefix(guess, prefix), self.options, started,
                           prefix=prefix, guesses=fresh, choices=choices, rounds=rounds,
                           accept_verified=True)
-        if bound < kappa:
-            plan = replace(plan, message=f"{plan.message}; the start and the flown prefix "
-                                         f"bound the robustness by {bound:.4f} < kappa "
-                                         f"{kappa:g} in these poses")
+        if bound < kappa:  # the proof first: what follows is of a plan no one solved
+            failing = ", ".join(name for name, margin in plan.margins.items()
+                                if margin < kappa) or "(none named)"
+            plan = replace(plan, message=(
+                f"not solved: the start and the flown prefix bound the robustness by "
+                f"{bound:.4f} < kappa {kappa:g} in these poses; the plan in force, carried "
+                f"and re-simulated from there, verifies at {plan.robustness:.4f} "
+                f"(predicates below kappa: {failing})"))
         return plan
 
     def windowed(self, mission: CompiledMission, model: MultirotorModel,

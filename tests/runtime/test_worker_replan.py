@@ -125,7 +125,9 @@ def test_a_replan_the_flown_prefix_rules_out_reports_no_robustness(mission, plan
     result = replanner.solve({"operator": new}, states[:, :131].T, planned)
     assert not result.success and result.trajectory is None
     assert np.isnan(result.robustness)
-    assert "bound the robustness by" in result.message
+    # the proof first, then what the carried old plan does (no re-plan's robustness)
+    assert result.message.startswith("not solved: the start and the flown prefix bound the "
+                                     "robustness by ")
 
 
 def test_a_mission_event_without_a_solved_replan_says_so():

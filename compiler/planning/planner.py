@@ -285,12 +285,17 @@ def _finite(seconds: float) -> float:
     return seconds if math.isfinite(seconds) else 0.0
 
 
+def predicates_below(margins: Mapping[str, float], kappa: float) -> str:
+    """"predicates below kappa: ..." of a plan's named margins."""
+    failing = [name for name, margin in margins.items() if margin < kappa]
+    return "predicates below kappa: " + (", ".join(failing) if failing else "(none named)")
+
+
 def _message(result: SolveResult, rho: float, kappa: float, margins: dict[str, float],
              guess: Guess) -> str:
     """Why a plan is not a success: a verification that contradicts the optimiser (loud),
     a solve that did not converge, or no plan reaching kappa (with the MILP's proof)."""
-    failing = [k for k, v in margins.items() if v < kappa]
-    below = "predicates below kappa: " + (", ".join(failing) if failing else "(none named)")
+    below = predicates_below(margins, kappa)
     if result.success and result.objective_robustness >= kappa - KAPPA_TOLERANCE:
         return (f"LOUD FAILURE: the solver reports success at robustness "
                 f"{result.objective_robustness:.4f} but the verified exact robustness "

@@ -29,6 +29,7 @@ from stlmission.compiler.planning.options import PlannerOptions
 from stlmission.compiler.planning.planner import (
     Plan,
     checked_options,
+    predicates_below,
     solve_plan,
     with_prefix,
 )
@@ -158,13 +159,11 @@ class MissionProblem:
                           prefix=prefix, guesses=fresh, choices=choices, rounds=rounds,
                           accept_verified=True)
         if bound < kappa:  # the proof first: what follows is of a plan no one solved
-            failing = ", ".join(name for name, margin in plan.margins.items()
-                                if margin < kappa) or "(none named)"
             plan = replace(plan, message=(
                 f"not solved: the start and the flown prefix bound the robustness by "
                 f"{bound:.4f} < kappa {kappa:g} in these poses; the plan in force, carried "
                 f"and re-simulated from there, verifies at {plan.robustness:.4f} "
-                f"(predicates below kappa: {failing})"))
+                f"({predicates_below(plan.margins, kappa)})"))
         return plan
 
     def windowed(self, mission: CompiledMission, model: MultirotorModel,

@@ -5,8 +5,8 @@ stood.
 `specs/handover_arm.stl` is planned once (or ``--plan``: a trajectory.parquet of `stlmission
 plan specs/handover_arm.stl`); each move (`MOVES`: the worker's frame shifted and turned,
 starting at 0.5 s over 0.5 s, seen at the check at 1 s) is flown with the default runtime
-config (``t_c = 0.4 s``, wall clock) and with ``t_c = 3 s`` on the CPU clock (the re-plan
-joins at 4 s), and once with re-planning off. The figures per flight: the re-plan's status,
+config (``[worker] t_c = 0.4 s``, wall clock) and with ``t_c = 3 s`` on the CPU clock (the
+re-plan joins at 4 s), and once with re-planning off. The figures per flight: the re-plan's status,
 junction and adoption time, its solve's wall and CPU time, its verified robustness, and the
 flown mission robustness with and without it.
 """
@@ -35,7 +35,10 @@ MOVES = (("0.2 m right", (0.0, -0.2, 0.0), 0.0),
          ("0.15 m left, 0.1 rad", (0.0, 0.15, 0.0), 0.1),
          ("0.2 m left, 0.15 rad", (0.0, 0.2, 0.0), 0.15),
          ("turned 0.3 rad", (0.0, 0.0, 0.0), 0.3))
-CONFIGS = {"t_c 0.4 s wall (default)": {}, "t_c 3 s cpu": {"t_c": 3.0, "budget_clock": "cpu"}}
+# runtime sections replaced per config (the CLI's --runtime worker.t_c=3
+# --runtime replanner.budget_clock=cpu for the second)
+CONFIGS = {"t_c 0.4 s wall (default)": {},
+           "t_c 3 s cpu": {"worker": {"t_c": 3.0}, "replanner": {"budget_clock": "cpu"}}}
 
 
 def run(plan_path: Path | None, out: Path = OUT) -> dict:
@@ -55,9 +58,8 @@ def run(plan_path: Path | None, out: Path = OUT) -> dict:
                              sources=[label])
         flown_on = simulate(mission.compiled, table, moved, 0, load_runtime_config(),
                             replan=False)
-        for name, replanner in CONFIGS.items():
-            config = load_runtime_config()
-            config = config.replace(replanner=replanner) if replanner else config
+        for name, sections in CONFIGS.items():
+            config = load_runtime_config().replace(**sections)
             clock = time.perf_counter()
             flight = simulate(mission.compiled, table, moved, 0, config)
             wall = time.perf_counter() - clock

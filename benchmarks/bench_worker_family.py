@@ -182,7 +182,7 @@ def run(runs: int = 50, out: Path = OUT, overrides: dict[str, str] | None = None
         plan_path.unlink(missing_ok=True)
     result = {"overrides": overrides, "instant": instant,
               "ranges": dict(config.random["worker"]),
-              "budget_clock": config.replanner.budget_clock, "t_c_s": config.replanner.t_c,
+              "budget_clock": config.replanner.budget_clock, "t_c_s": config.worker.t_c,
               "planner_max_wall_time_s": config.worker.planner_max_wall_time,
               "plan_total_time_s": planned.total_time, "workers": workers,
               "wall_time_s": time.perf_counter() - started, "machine": platform.platform(),

@@ -176,8 +176,12 @@ class WorkerConfig:
     the observed pose of a moving frame differs from the active plan's by more than
     ``position_threshold`` [m] or ``angle_threshold`` [rad]; the observation carries
     Gaussian noise of ``position_noise`` [m] and ``angle_noise`` [rad] (standard
-    deviations, per axis and on the yaw); ``replan = false`` only records the trigger."""
+    deviations, per axis and on the yaw); ``replan = false`` only records the trigger.
+    ``t_c`` [s] is a mission re-plan's budget: it plans from the first mission sample at
+    or after t_l + t_c. Unlike the recovery's t_c it may exceed T_e: a move is re-planned
+    once, and the checks go on meanwhile on the plan in force."""
 
+    t_c: float = field(metadata=POSITIVE)
     position_threshold: float = field(metadata=POSITIVE)
     angle_threshold: float = field(metadata=POSITIVE)
     position_noise: float
@@ -207,7 +211,8 @@ class RuntimeConfig:
 
     def replace(self, **sections: Any) -> RuntimeConfig:
         """A copy with whole sections or fields replaced, e.g.
-        ``config.replace(replanner={"t_c": 1e-4})``."""
+        ``config.replace(replanner={"t_c": 1e-4})``; checked across sections as a file is
+        (`RuntimeConfigError`), so a what-if is one the CLI can also run."""
         changes: dict[str, Any] = {}
         for name, value in sections.items():
             current = getattr(self, name)
@@ -215,7 +220,9 @@ class RuntimeConfig:
                 changes[name] = dataclasses.replace(current, **value)
             else:
                 changes[name] = value
-        return dataclasses.replace(self, **changes)
+        config = dataclasses.replace(self, **changes)
+        _check_sections(vars(config), f"{self.source} (replaced)")
+        return config
 
 
 SECTIONS: dict[str, type] = {
@@ -300,6 +307,8 @@ def _apply_override(table: dict[str, Any], key: str, text: str, source: str,
 # sections that only some vehicles use: when a config leaves one out, the packaged
 # defaults (`DEFAULT_CONFIG_PATH`) fill it in
 OPTIONAL_SECTIONS = ("arm",)
+# keys added after their section: a config written before them takes the packaged default
+ADDED_KEYS = {"worker": ("t_c",)}
 
 
 def runtime_config_from_table(table: Mapping[str, Any], source: str) -> RuntimeConfig:
@@ -322,7 +331,26 @@ def runtime_config_from_table(table: Mapping[str, Any], source: str) -> RuntimeC
         if name not in table or not isinstance(table[name], Mapping):
             raise RuntimeConfigError(f"{source}: {name}: missing section [{name}]")
         sections[name] = from_table(cls, table[name], source, name, RuntimeConfigError,
-                                    SENTENCES)
+                                    SENTENCES, _added_defaults(name))
+    _check_sections(sections, source)
+    random: dict[str, dict[str, float]] = {}
+    for key, value in table.items():
+        if key in RANDOM_TABLES:
+            family = RANDOM_TABLES[key]
+            random[family] = _random_ranges(value, RANDOM_KEYS[family], f"{source}: {key}")
+    return RuntimeConfig(**sections, random=random, source=source)
+
+
+def _added_defaults(section: str) -> dict[str, Any]:
+    """The packaged values of ``section``'s `ADDED_KEYS`."""
+    if section not in ADDED_KEYS:
+        return {}
+    packaged = read_toml(str(DEFAULT_CONFIG_PATH), RuntimeConfigError, "runtime config")
+    return {key: packaged[section][key] for key in ADDED_KEYS[section]}
+
+
+def _check_sections(sections: Mapping[str, Any], source: str) -> None:
+    """The checks across fields and sections (a field's own range is `from_table`'s)."""
     replanner: ReplannerConfig = sections["replanner"]
     if replanner.solver not in SOLVERS:
         raise RuntimeConfigError(
@@ -334,12 +362,6 @@ def runtime_config_from_table(table: Mapping[str, Any], source: str) -> RuntimeC
             f"{source}: replanner.t_c: the budget t_c ({replanner.t_c} s) must be shorter than "
             f"the event period T_e ({monitor.T_e} s)")
     _check_periods(sections, source)
-    random: dict[str, dict[str, float]] = {}
-    for key, value in table.items():
-        if key in RANDOM_TABLES:
-            family = RANDOM_TABLES[key]
-            random[family] = _random_ranges(value, RANDOM_KEYS[family], f"{source}: {key}")
-    return RuntimeConfig(**sections, random=random, source=source)
 
 
 def _check_periods(sections: Mapping[str, Any], source: str) -> None:

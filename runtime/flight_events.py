@@ -201,16 +201,16 @@ def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str,
                    ) -> tuple[Event, pd.DataFrame | None]:
     """The mission re-planned for ``frames`` (timed poses: where the worker was believed
     to be before t_l, ``change.observed`` from t_l on) from the mission sample t0 at or
-    after t_l + t_c: the prefix is the flown states at the samples before t_l, the state at
-    t_l and the predicted ones after (up to t0; `track_path`); warm from ``active`` (the
-    plan in force and the poses it ends in). When it verifies it is adopted at the first
-    sample at or after both t0 and the end of its solve (t_l + its time on the
-    ``[replanner] budget_clock``): the track switches to it there. Adopted late (after
-    t0), the vehicle has flown the old plan up to there: the re-plan is blended in from the
-    state predicted there (`late_adoption`) and adopted only if that verifies at kappa.
-    Returns the event and the adopted plan's table (None if not)."""
+    after t_l + t_c (``[worker] t_c``): the prefix is the flown states at the samples
+    before t_l, the state at t_l and the predicted ones after (up to t0; `track_path`);
+    warm from ``active`` (the plan in force and the poses it ends in). When it verifies
+    it is adopted at the first sample at or after both t0 and the end of its solve (t_l +
+    its time on the ``[replanner] budget_clock``): the track switches to it there. Adopted
+    late (after t0), the vehicle has flown the old plan up to there: the re-plan is
+    blended in from the state predicted there (`late_adoption`) and adopted only if that
+    verifies at kappa. Returns the event and the adopted plan's table (None if not)."""
     start, step = reference.nominal.start, mission.step
-    j = math.ceil((t_l + config.replanner.t_c - start) / step - 1e-9)
+    j = math.ceil((t_l + config.worker.t_c - start) / step - 1e-9)
     t0 = start + j * step
     pose = change.observed[change.frame]
     rotation = np.asarray(pose.rotation)
@@ -255,8 +255,9 @@ def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str,
         robustness = float(mission_robustness(mission, table, frames=frames))
         if robustness < mission.plan.kappa:
             return event("too late", f"the solve took {spent:.2f} s "
-                         f"({config.replanner.budget_clock} clock) > t_c: adopted at t = "
-                         f"{t_adopt:.2f} s from the old plan's path, it verifies at "
+                         f"({config.replanner.budget_clock} clock) > t_c "
+                         f"{config.worker.t_c:g} s: adopted at t = {t_adopt:.2f} s from the "
+                         f"old plan's path, it verifies at "
                          f"{robustness:.4f} < kappa {mission.plan.kappa:g} (the re-plan "
                          f"from t0 = {t0:.2f} s verified at {result.robustness:.4f})",
                          result, robustness, t_adopt), None

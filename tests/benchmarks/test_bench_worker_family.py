@@ -17,7 +17,7 @@ def _row(statuses, reasons, status="completed", collisions=0):
     (_row(["adopted"], [""]), "adopted_flown_short"),
     (_row(["too late"], ["the solve took 9.71 s (cpu clock): ready at t = 18.71 s, after "
                          "the mission's last sample"]), "ready_after_the_end"),
-    (_row(["too late"], ["the solve took 4.35 s (cpu clock) > t_c: adopted at t = 12.90 s "
+    (_row(["too late"], ["the solve took 4.35 s (cpu clock) > t_c 0.4 s: adopted at t = 12.90 s "
                          "from the old plan's path, it verifies at 0.1992 < kappa 0.2"]),
      "late_blend_below_kappa"),
     (_row(["not verified"], ["...; the start and the flown prefix bound the robustness by "

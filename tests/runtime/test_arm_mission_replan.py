@@ -22,8 +22,8 @@ from tests.support.replan_handover import mission_and_plan
 mission, plan = mission_and_plan("specs/handover_arm.stl")
 
 # the worker steps 0.2 m to their right at t = 0.5 s; the move is seen at the check at
-# t = 1 s and the re-plan joins the flight at t_l + t_c = 4 s (t_c on the CPU clock, with
-# room for a slower machine: the re-plan takes about 1 s)
+# t = 1 s and the re-plan joins the flight at t_l + t_c = 4 s (`[worker] t_c` on the CPU
+# clock, with room for a slower machine: the re-plan takes about 1 s)
 STEP_ASIDE = Disturbances(workers=[WorkerMove("operator", 0.5, (0.0, -0.2, 0.0), 0.0, 0.5)],
                           sources=["the worker steps 0.2 m to their right"])
 T_C = 3.0
@@ -43,7 +43,8 @@ class RecordingReplanner(MissionReplanner):
 
 
 def _config():
-    return load_runtime_config().replace(replanner={"t_c": T_C, "budget_clock": "cpu"})
+    return load_runtime_config().replace(worker={"t_c": T_C},
+                                         replanner={"budget_clock": "cpu"})
 
 
 @pytest.fixture(scope="module")

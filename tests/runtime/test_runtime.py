@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -239,6 +240,34 @@ def test_runtime_config_errors():
         load_runtime_config(overrides={"replanner.t_cc": "0.1"})
     with pytest.raises(RuntimeConfigError, match="must be shorter than"):
         load_runtime_config(overrides={"replanner.t_c": "0.6"})
+
+
+def test_a_replaced_config_is_checked_as_a_file_is():
+    # a what-if built in code must be one the CLI can run too
+    with pytest.raises(RuntimeConfigError, match=r"replanner\.t_c: the budget t_c \(0\.6 s\) "
+                       r"must be shorter than the event period T_e \(0\.5 s\)"):
+        load_runtime_config().replace(replanner={"t_c": 0.6})
+    with pytest.raises(RuntimeConfigError, match=r"plant\.step: 0\.01 s is longer than "
+                       r"controller\.period \(0\.005 s\)"):
+        load_runtime_config().replace(plant={"step": 0.01})
+
+
+def test_a_mission_replans_budget_may_exceed_the_event_period():
+    config = load_runtime_config(overrides={"worker.t_c": "3"})
+    assert config.worker.t_c == 3.0 and config.monitor.T_e == 0.5
+    assert config.replace(worker={"t_c": 2.0}).worker.t_c == 2.0
+    with pytest.raises(RuntimeConfigError,
+                       match=r"--runtime worker\.t_c=0: must be positive, got 0"):
+        load_runtime_config(overrides={"worker.t_c": "0"})
+
+
+def test_a_config_from_before_the_mission_replans_budget_takes_the_packaged_one(tmp_path):
+    text = (SPECS / "runtime.toml").read_text()
+    start = text.index("t_c = ", text.index("[worker]"))
+    path = tmp_path / "runtime.toml"
+    path.write_text(text[:start] + text[text.index("\n", start) + 1:])
+    assert "t_c" not in tomllib.loads(path.read_text())["worker"]
+    assert load_runtime_config(path).worker.t_c == load_runtime_config().worker.t_c == 0.4
 
 
 def test_runtime_config_solvers():

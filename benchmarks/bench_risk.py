@@ -18,7 +18,12 @@ import pandas as pd
 
 from benchmarks.figures import RESULTS, Checks, finish
 from stlmission.compiler.semantics.geometry import FramePose
-from stlmission.experiments.risk.analysis import analyse_risk, paper_levels, sample_frame_poses
+from stlmission.experiments.risk.analysis import (
+    analyse_risk,
+    frame_uncertainty,
+    paper_levels,
+    sample_frame_poses,
+)
 from stlmission.experiments.risk.defaults import SAMPLES
 from stlmission.mission import load_mission
 
@@ -34,7 +39,7 @@ def run(samples: int = SAMPLES, repeats: int = 5, loop_subset: int = 300,
     checks the loop gives the same robustness and every run the same risk table."""
     mission = load_mission(ROOT / "specs" / "handover.stl")
     trajectory = pd.read_csv(EXAMPLE)
-    levels = paper_levels()
+    levels = paper_levels(frame_uncertainty(mission.ir, "operator"))
     analyse_risk(mission.compiled, trajectory, samples=200, levels=levels)  # warm caches
 
     times, tables = [], []

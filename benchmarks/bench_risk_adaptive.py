@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.figures import RESULTS, Checks, finish
+from stlmission.compiler import ir
 from stlmission.compiler.planning.planner import plan_mission
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.experiments.risk.adaptive import analyse_adaptive_risk
@@ -27,7 +28,12 @@ from stlmission.experiments.risk.binomial import violation_probability
 from stlmission.experiments.risk.causes import CAUSES
 from stlmission.experiments.risk.defaults import DELTA
 from stlmission.experiments.risk.replans import HOPELESS_MESSAGE, KEPT_MESSAGE, PoseReplan
-from stlmission.experiments.risk.sampling import RiskLevel, paper_levels, sample_frame_poses
+from stlmission.experiments.risk.sampling import (
+    RiskLevel,
+    frame_uncertainty,
+    paper_levels,
+    sample_frame_poses,
+)
 from stlmission.mission import Mission, load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -96,7 +102,7 @@ def run(plan_dir: Path, samples: int = 500, from_scratch: int = 100, workers: in
     poses the plan already satisfies at kappa keep it (not re-planned). ``log``: a JSON
     line per pose as it comes (a run cut short keeps what it did)."""
     mission, trajectory, summary = load_plan(plan_dir)
-    level = mean_attitude(paper_levels()[0])
+    level = mean_attitude(paper_levels(frame_uncertainty(mission.ir, "operator"))[0])
     u = level.uncertainties[0]
 
     start = time.perf_counter()
@@ -203,7 +209,7 @@ def run_scratch(plan_dir: Path, count: int, samples: int = 500, out: Path = OUT)
     """Only the plans from scratch of `run` for a level-1 draw of K = ``samples`` (to run
     beside it, under the same load)."""
     mission, _, _ = load_plan(plan_dir)
-    u = mean_attitude(paper_levels()[0]).uncertainties[0]
+    u = mean_attitude(paper_levels(frame_uncertainty(mission.ir, "operator"))[0]).uncertainties[0]
     poses = sample_frame_poses(u, samples, np.random.default_rng(
         np.random.SeedSequence(0).spawn(1)[0]))
     known = merged(out, "from_scratch", time_from_scratch(mission, poses, count))
@@ -228,7 +234,8 @@ def run_table(plan_dir: Path, samples: int = 100, cells: Sequence[tuple[int, flo
     observation time T [s]), K = ``samples`` poses per cell (seed 0, so a level's poses
     are the same at every time); the file is rewritten after every cell."""
     mission, trajectory, summary = load_plan(plan_dir)
-    levels = [mean_attitude(level) for level in paper_levels()]
+    levels = [mean_attitude(level) for level in paper_levels(
+        frame_uncertainty(mission.ir, "operator"))]
     done: list[dict[str, Any]] = []
     figures: dict[str, Any] = {}
     for number, t in cells:
@@ -280,8 +287,10 @@ def markdown_table(samples_dir: Path, first: int) -> str:
         level, t, k = path.stem.rsplit("_", 2)
         if int(k[1:]) >= first:
             cells.setdefault((level, float(t[1:])), path)
+    # the names and variances only: any frame's levels have them
+    levels = paper_levels(ir.FrameUncertainty("operator", (0.0, 0.0, 0.0)))
     variances = {mean_attitude(lv).name: lv.uncertainties[0].position_variance[0]
-                 for lv in paper_levels()}
+                 for lv in levels}
     for level, t in sorted(cells):
         r = table_row(pd.read_parquet(cells[level, t]), first)
         lo, hi = r["closed"][1:]

@@ -8,7 +8,6 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from stlmission.compiler import ir
 from stlmission.compiler.semantics.signals import TrajectoryError
 from stlmission.experiments.cli.main import UsageError, add_mission_command, parse_overrides
 from stlmission.experiments.cli.risk_output import (
@@ -21,6 +20,7 @@ from stlmission.experiments.risk.adaptive import analyse_adaptive_risk
 from stlmission.experiments.risk.analysis import (
     RiskLevel,
     analyse_risk,
+    frame_uncertainty,
     paper_levels,
     with_position_variance,
 )
@@ -137,7 +137,7 @@ def _position_levels(mission: Mission, args: argparse.Namespace) -> list[RiskLev
         frames = list(declared) or [f.name for f in mission.ir.frames]
         if len(frames) != 1:
             raise UsageError("--levels paper needs exactly one (uncertain) frame in the mission")
-        return list(paper_levels(frames[0]))
+        return list(paper_levels(frame_uncertainty(mission.ir, frames[0])))
     if args.cov is None:
         if not declared:
             raise UsageError("the mission declares no uncertainty; give --cov FRAME:X,Y,Z")
@@ -149,11 +149,10 @@ def _position_levels(mission: Mission, args: argparse.Namespace) -> list[RiskLev
             raise UsageError("--cov without FRAME: needs exactly one declared uncertainty "
                              f"(the mission declares {len(declared)})")
         frame = next(iter(declared))
-    frames = {f.name: f for f in mission.ir.frames}
-    if frame not in frames:
-        raise UsageError(f"--cov: the mission has no frame '{frame}'")
-    base = declared.get(frame) or ir.FrameUncertainty(
-        frame, frames[frame].position, (0.0, 0.0, 0.0), frames[frame].rpy, (0.0, 0.0, 0.0))
+    try:
+        base = frame_uncertainty(mission.ir, frame)
+    except ValueError as error:
+        raise UsageError(f"--cov: {error}") from None
     chosen = with_position_variance(base, variance)
     others = tuple(u for name, u in declared.items() if name != frame)
     return [RiskLevel(f"cov {numbers}", (chosen, *others))]

@@ -26,6 +26,7 @@ from stlmission.experiments.risk.rows import cvar_lower_bound, level_uncertainty
 from stlmission.experiments.risk.sampling import (
     PAPER_POSITION_VARIANCES,
     RiskLevel,
+    frame_uncertainty,
     paper_levels,
     pose_chunks,
     sample_frame_poses,
@@ -45,6 +46,7 @@ __all__ = [
     "analyse_risk",
     "batch_robustness",
     "cvar_lower_bound",
+    "frame_uncertainty",
     "paper_levels",
     "piecewise_linear_trajectory",
     "robustness_support",

@@ -12,9 +12,10 @@ import numpy as np
 from stlmission.compiler import ir
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrices
 
-# Paper eq. humanPoses: x and y position variances [m^2] of the four levels (z: 0).
+# Paper eq. humanPoses: x and y position variances [m^2] of the four levels (z: 0), and the
+# attitude's variance; its means are the paper's worker's (the origin, attitude (0.07, 0.07,
+# 0.09) rad, which specs/handover.stl declares), so a mission's levels keep its own means
 PAPER_POSITION_VARIANCES: tuple[float, ...] = (0.125, 0.25, 0.5, 0.75)
-PAPER_RPY_MEAN: tuple[float, float, float] = (0.07, 0.07, 0.09)  # [rad]
 PAPER_RPY_VARIANCE: tuple[float, float, float] = (0.09, 0.09, 0.52)  # [rad^2]
 
 
@@ -62,16 +63,28 @@ class RiskLevel:
     uncertainties: tuple[ir.FrameUncertainty, ...]
 
 
-def paper_levels(frame: str = "operator") -> tuple[RiskLevel, ...]:
-    """The paper's four levels (eq. humanPoses): x, y position variance 0.125, 0.25, 0.5,
-    0.75 m^2 (z: 0) about the origin; attitude mean (0.07, 0.07, 0.09) rad, variance
-    (0.09, 0.09, 0.52) rad^2."""
+def frame_uncertainty(mission: ir.Mission, frame: str) -> ir.FrameUncertainty:
+    """The uncertainty ``mission`` declares for ``frame``, else the frame's nominal pose
+    with zero variances; ValueError naming the frames when it has none of that name."""
+    for declared in mission.uncertainties:
+        if declared.frame == frame:
+            return declared
+    for nominal in mission.frames:
+        if nominal.name == frame:
+            return ir.FrameUncertainty(frame, nominal.position, (0.0, 0.0, 0.0), nominal.rpy,
+                                       (0.0, 0.0, 0.0))
+    names = ", ".join(f.name for f in mission.frames) or "none"
+    raise ValueError(f"the mission has no frame '{frame}' (its frames: {names})")
+
+
+def paper_levels(base: ir.FrameUncertainty) -> tuple[RiskLevel, ...]:
+    """The paper's four levels (eq. humanPoses) of ``base``'s frame: x, y position variance
+    0.125, 0.25, 0.5, 0.75 m^2 (z: 0) and attitude variance (0.09, 0.09, 0.52) rad^2,
+    about ``base``'s means (`frame_uncertainty`: the paper's worker declares the origin and
+    attitude (0.07, 0.07, 0.09) rad)."""
     return tuple(
-        RiskLevel(
-            f"p{i}_hum",
-            (ir.FrameUncertainty(frame, (0.0, 0.0, 0.0), (v, v, 0.0), PAPER_RPY_MEAN,
-                                 PAPER_RPY_VARIANCE),),
-        )
+        RiskLevel(f"p{i}_hum", (replace(base, position_variance=(v, v, 0.0),
+                                        rpy_variance=PAPER_RPY_VARIANCE),))
         for i, v in enumerate(PAPER_POSITION_VARIANCES, start=1)
     )
 

@@ -39,7 +39,8 @@ MAX_CELLS = 1_000_000
 @dataclass(frozen=True)
 class LevelSpec:
     """One uncertainty level as written in the config; unset parts come from the mission's
-    declared uncertainty of ``frame`` at run time."""
+    declared uncertainty of ``frame`` at run time, else from the frame's nominal pose (zero
+    variances)."""
 
     name: str
     frame: str

@@ -20,7 +20,7 @@ import tempfile
 import threading
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager, suppress
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -261,30 +261,23 @@ def loaded_mission(path: str, params: Mapping[str, str]) -> Mission:
 
 def risk_levels(mission: Mission, settings: RiskSettings) -> Sequence[Any] | None:
     """`RiskLevel` s of ``settings`` for ``mission`` (None: the declared uncertainty)."""
-    from stlmission.compiler import ir
-    from stlmission.experiments.risk.analysis import RiskLevel, paper_levels
+    from stlmission.experiments.risk.analysis import RiskLevel, frame_uncertainty, paper_levels
 
     if settings.levels == DECLARED:
         return None
     if settings.levels == PAPER:
-        return paper_levels(settings.frame)
-    declared = {u.frame: u for u in mission.ir.uncertainties}
+        return paper_levels(frame_uncertainty(mission.ir, settings.frame))
     levels = []
     for spec in settings.levels:
         assert isinstance(spec, LevelSpec)
-        base = declared.get(spec.frame)
-        zero = (0.0, 0.0, 0.0)
-
-        def pick(value, attribute, base=base, zero=zero):
-            if value is not None:
-                return value
-            return getattr(base, attribute) if base is not None else zero
-
-        uncertainty = ir.FrameUncertainty(
-            spec.frame, pick(spec.position_mean, "position_mean"),
-            pick(spec.position_variance, "position_variance"),
-            pick(spec.rpy_mean, "rpy_mean"), pick(spec.rpy_variance, "rpy_variance"))
-        levels.append(RiskLevel(spec.name, (uncertainty,)))
+        # what the level leaves out is the mission's: its declared uncertainty, else the
+        # frame's nominal pose (zero variances)
+        base = frame_uncertainty(mission.ir, spec.frame)
+        given = {name: value for name, value in (
+            ("position_mean", spec.position_mean), ("position_variance", spec.position_variance),
+            ("rpy_mean", spec.rpy_mean), ("rpy_variance", spec.rpy_variance))
+            if value is not None}
+        levels.append(RiskLevel(spec.name, (replace(base, **given),)))
     return levels
 
 

@@ -14,11 +14,14 @@ from stlmission.experiments.risk.analysis import (
     analyse_risk,
     batch_robustness,
     cvar_lower_bound,
+    frame_uncertainty,
     paper_levels,
     robustness_support,
     sample_frame_poses,
 )
 from stlmission.experiments.risk.measures import conditional_value_at_risk_bounds, dkw_epsilon
+from stlmission.experiments.sweep.cells import LevelSpec, RiskSettings
+from stlmission.experiments.sweep.stages import risk_levels
 from stlmission.mission import load_mission
 from tests.support.handover_plan import HANDOVER
 from tests.support.paths import ROOT
@@ -108,8 +111,8 @@ def test_support_is_sound(mission, trajectory):
     assert rho_min == -np.inf  # the plan must be inside regions that move without bound
     # rho <= always ws = min over the trajectory of the workspace margin, and <= ho's 0.6
     assert rho_max <= 0.6 + 1e-12
-    poses = sample_frame_poses(paper_levels()[3].uncertainties[0], 3000,
-                               np.random.default_rng(5))
+    widest = paper_levels(frame_uncertainty(mission.ir, "operator"))[3]
+    poses = sample_frame_poses(widest.uncertainties[0], 3000, np.random.default_rng(5))
     rho = batch_robustness(mission.compiled, trajectory, {"operator": poses})
     assert rho.max() <= rho_max
     # with no uncertain frame the support collapses to the nominal robustness
@@ -145,7 +148,8 @@ def test_same_seed_same_table_other_seed_same_verdict(mission, trajectory):
 
 
 def test_levels_smooth_and_margins(mission, trajectory):
-    result = analyse_risk(mission.compiled, trajectory, samples=500, levels=paper_levels(),
+    levels = paper_levels(frame_uncertainty(mission.ir, "operator"))
+    result = analyse_risk(mission.compiled, trajectory, samples=500, levels=levels,
                           smooth=True, margins=True, betas=(0.8,))
     table = result.table
     assert list(table["level"].unique()) == ["p1_hum", "p2_hum", "p3_hum", "p4_hum"]
@@ -186,6 +190,46 @@ def test_cli_writes_files_and_prints_table(tmp_path, trajectory, capsys):
                  "--levels", "paper", "--out", str(out)]) == 0
     table = pd.read_parquet(out / "risk.parquet")
     assert set(table["plan_id"]) == {"abc123"} and table["level"].nunique() == 4
+
+
+def test_the_paper_levels_keep_the_missions_mean_pose(box_mission, tmp_path):
+    # the person stands at (1, 2, 0) m facing +y: the paper's variances go about that pose,
+    # not about the paper's worker at the origin facing +x
+    levels = paper_levels(frame_uncertainty(box_mission.ir, "person"))
+    assert [u.position_variance for level in levels for u in level.uncertainties] == [
+        (v, v, 0.0) for v in (0.125, 0.25, 0.5, 0.75)]
+    for level in levels:
+        [u] = level.uncertainties
+        assert u.position_mean == (1.0, 2.0, 0.0) and u.rpy_variance == (0.09, 0.09, 0.52)
+        assert u.rpy_mean == pytest.approx((0.0, 0.0, np.pi / 2))
+    path = tmp_path / "still.parquet"
+    pd.DataFrame({"t": np.arange(11) * 0.1, **_still((1.0, 3.0, 1.0))}).to_parquet(path)
+    out = tmp_path / "out"
+    assert main(["risk", str(box_mission.path), "--trajectory", str(path), "--levels",
+                 "paper", "--samples", "400", "--seed", "0", "--out", str(out)]) == 0
+    first = pd.read_parquet(out / "samples.parquet").query("level == 'p1_hum'")
+    sd = np.sqrt(0.125 / len(first))
+    assert abs(first["person_x"].mean() - 1.0) < 4 * sd
+    assert abs(first["person_y"].mean() - 2.0) < 4 * sd
+    assert abs(first["person_yaw"].mean() - np.pi / 2) < 4 * np.sqrt(0.52 / len(first))
+
+
+def test_a_frame_without_declared_uncertainty_is_its_nominal_pose(tmp_path):
+    path = tmp_path / "box.stl"
+    path.write_text(BOX_MISSION.replace("uncertainty person", "# uncertainty person"))
+    mission = load_mission(path)
+    u = frame_uncertainty(mission.ir, "person")
+    assert u.position_mean == (1.0, 2.0, 0.0) and u.position_variance == (0.0, 0.0, 0.0)
+    assert u.rpy_mean == pytest.approx((0.0, 0.0, np.pi / 2)) and u.rpy_variance == (0, 0, 0)
+    with pytest.raises(ValueError, match=r"the mission has no frame 'persn' \(its frames: "
+                       r"person\)"):
+        frame_uncertainty(mission.ir, "persn")
+    # a sweep's level fills in what it leaves out from there, not from the origin
+    [level] = risk_levels(mission, RiskSettings(levels=(
+        LevelSpec("wide", "person", position_variance=(0.5, 0.5, 0.0)),)))
+    [u] = level.uncertainties
+    assert u.position_mean == (1.0, 2.0, 0.0) and u.position_variance == (0.5, 0.5, 0.0)
+    assert u.rpy_mean == pytest.approx((0.0, 0.0, np.pi / 2))
 
 
 @pytest.mark.parametrize("extra", [

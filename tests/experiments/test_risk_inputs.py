@@ -22,6 +22,7 @@ from stlmission.compiler.semantics.geometry import FramePose, rotation_matrices
 from stlmission.experiments.cli.main import main
 from stlmission.experiments.risk.analysis import (
     analyse_risk,
+    frame_uncertainty,
     paper_levels,
     sample_frame_poses,
 )
@@ -67,8 +68,8 @@ def test_pose_chunks_equal_one_draw_for_two_frames():
 
 
 def test_tiny_chunks_give_the_numbers_of_one_chunk(mission, trajectory):
-    kwargs = {"samples": 45, "seed": 4, "levels": paper_levels()[:2], "smooth": True,
-              "margins": True}
+    levels = paper_levels(frame_uncertainty(mission.ir, "operator"))[:2]
+    kwargs = {"samples": 45, "seed": 4, "levels": levels, "smooth": True, "margins": True}
     one = analyse_risk(mission.compiled, trajectory, chunk=1000, **kwargs)
     tiny = analyse_risk(mission.compiled, trajectory, chunk=4, **kwargs)
     pd.testing.assert_frame_equal(one.table, tiny.table)

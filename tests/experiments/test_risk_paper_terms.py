@@ -16,6 +16,7 @@ from stlmission.experiments.cli.main import main
 from stlmission.experiments.risk.analysis import (
     RiskLevel,
     analyse_risk,
+    frame_uncertainty,
     paper_levels,
 )
 from stlmission.experiments.risk.attitude import attitude_levels
@@ -51,7 +52,7 @@ def test_held_attitude_equals_a_mission_declaring_it(mission, trajectory, attitu
 
 
 def test_held_attitude_keeps_the_positions_of_the_sampled_one(mission, trajectory):
-    levels = list(paper_levels("operator"))[:1]
+    levels = list(paper_levels(frame_uncertainty(mission.ir, "operator")))[:1]
     sampled = analyse_risk(mission.compiled, trajectory, samples=200, seed=1, levels=levels)
     held = analyse_risk(mission.compiled, trajectory, samples=200, seed=1,
                         levels=attitude_levels(levels, "mean"))

@@ -36,8 +36,9 @@ IMPLEMENTATIONS = {"blocks": EXACT, "doubling": DoublingExact(), "recursion": Re
 
 def random_trajectories(base: pd.DataFrame, count: int, seed: int, amplitude: float = 0.2
                         ) -> dict[str, np.ndarray]:
-    """``count`` perturbed copies of ``base``: each column plus a random smooth offset of
-    ``amplitude`` times the column's spread (its standard deviation + 0.05)."""
+    """``count`` perturbed copies of ``base``: each column but `t` (the grid, the same for
+    all) plus a random smooth offset of ``amplitude`` times the column's spread (its
+    standard deviation + 0.05)."""
     rng = np.random.default_rng(seed)
     t = base["t"].to_numpy()
     phase = rng.uniform(0, 2 * np.pi, (count, 1))
@@ -46,7 +47,7 @@ def random_trajectories(base: pd.DataFrame, count: int, seed: int, amplitude: fl
         values = base[column].to_numpy()
         scale = amplitude * (np.std(values) + 0.05)
         wave = scale * rng.standard_normal((count, 1)) * np.sin(0.4 * t + phase)
-        out[column] = values[None, :] + wave
+        out[column] = values[None, :] + (0.0 if column == "t" else wave)
     return out
 
 

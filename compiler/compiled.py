@@ -113,7 +113,13 @@ class CompiledMission:
 
     def frame_poses(self, overrides: Mapping[str, FramePose] | None = None
                     ) -> dict[str, FramePose]:
-        """The nominal frame poses, with ``overrides`` (e.g. a batch of sampled poses)."""
+        """The nominal frame poses, with ``overrides`` (e.g. a batch of sampled poses);
+        KeyError naming the mission's frames for an override of no frame of it (a
+        misspelt name would otherwise leave the nominal pose in force, unnoticed)."""
+        for name in overrides or {}:
+            if name not in self.frames:
+                known = ", ".join(self.frames) or "none"
+                raise KeyError(f"the mission has no frame '{name}' (its frames: {known})")
         return {**self.poses, **(overrides or {})}
 
     def with_poses(self, overrides: Mapping[str, FramePose] | None) -> CompiledMission:
@@ -121,9 +127,6 @@ class CompiledMission:
         discrete choices and the verification then use them. KeyError for an unknown frame."""
         if not overrides:
             return self
-        unknown = [name for name in overrides if name not in self.frames]
-        if unknown:
-            raise KeyError(unknown[0])
         return replace(self, poses=MappingProxyType(self.frame_poses(overrides)))
 
 

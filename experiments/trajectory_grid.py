@@ -37,13 +37,12 @@ from stlmission.compiler.semantics.signals import (
     TrajectoryError,
     rotor_columns,
 )
+from stlmission.compiler.semantics.trajectory import GRID_TOLERANCE
 from stlmission.compiler.walk import signal_names
 
 if TYPE_CHECKING:
     from stlmission.mission import Mission
 
-# [steps] a t this close to k * step is sample k (CSV files round t to a few decimals)
-GRID_TOLERANCE = 1e-3
 
 # Angle columns [rad]: unwrapped before interpolating, so a yaw crossing pi is not swept
 # back through 0.

@@ -13,6 +13,7 @@ from stlmission.compiler.language.frontend import compile_file
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.semantics.robustness import EXACT, Semantics
 from stlmission.compiler.semantics.trajectory import (
+    check_mission_samples,
     mission_margins,
     mission_robustness,
     mission_signals,
@@ -85,8 +86,11 @@ class Mission:
         ``trajectory``: a pandas DataFrame, a pyarrow Table, or a dict of arrays with the
         trajectory columns (README, "Trajectory tables"); a dict of (K, N+1) arrays is a
         batch and gives an array of K values. ``frames`` overrides frame poses (e.g. a
-        batch of operator poses for risk analysis).
+        batch of operator poses for risk analysis). MonitorError for a trajectory that is
+        not the mission's samples (`check_mission_samples`), KeyError for a frame the
+        mission does not have.
         """
+        check_mission_samples(self.compiled, trajectory)
         return mission_robustness(self.compiled, trajectory, formula=formula, trace=trace,
                                   frames=frames, semantics=semantics)
 
@@ -118,7 +122,9 @@ class Mission:
                       energy_weight=energy_weight)
 
     def margins(self, trajectory) -> dict[str, float]:
-        """Margin of every named predicate where the spec needs it (see `witness`)."""
+        """Margin of every named predicate where the spec needs it (see `witness`); the
+        trajectory is checked as `robustness` checks it."""
+        check_mission_samples(self.compiled, trajectory)
         return mission_margins(self.compiled, trajectory)
 
 

@@ -211,7 +211,9 @@ class SmoothSemantics:
         weight_a, weight_b = np.exp(l * (a - safe)), np.exp(l * (b - safe))
         finite_a = np.where(np.isfinite(a), a, 0.0)
         finite_b = np.where(np.isfinite(b), b, 0.0)
-        return (finite_a * weight_a + finite_b * weight_b) / (weight_a + weight_b)
+        with np.errstate(invalid="ignore"):
+            mean = (finite_a * weight_a + finite_b * weight_b) / (weight_a + weight_b)
+        return _unbounded_above(mean, high)
 
     # A few operands (an n-ary and/or) without stacking them: the stacked form's operations,
     # its sums over the operands added in their order as NumPy adds an axis of up to
@@ -243,7 +245,9 @@ class SmoothSemantics:
             term = np.where(np.isfinite(trace), trace, 0.0) * weight
             weighted = term if weighted is None else np.add(weighted, term, out=weighted)
             weights = weight if weights is None else np.add(weights, weight, out=weights)
-        return np.divide(weighted, weights, out=weighted)
+        with np.errstate(invalid="ignore"):
+            mean = np.divide(weighted, weights, out=weighted)
+        return _unbounded_above(mean, high)
 
     def _soft_max(self, values: np.ndarray) -> np.ndarray:
         return self._soft_max_about(values, values.max(axis=-1, keepdims=True), False)
@@ -258,7 +262,15 @@ class SmoothSemantics:
         weights *= l
         np.exp(weights, out=weights)
         values = values if finite else np.where(np.isfinite(values), values, 0.0)
-        return (values * weights).sum(axis=-1) / weights.sum(axis=-1)
+        with np.errstate(invalid="ignore"):
+            mean = (values * weights).sum(axis=-1) / weights.sum(axis=-1)
+        return mean if finite else _unbounded_above(mean, high[..., 0])
+
+
+def _unbounded_above(mean: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """The Boltzmann ``mean`` where the true max ``high`` is finite, +inf where it is +inf
+    (the mean's limit; its weights there are inf, and inf * 0 would give nan)."""
+    return np.where(high == np.inf, np.inf, mean)
 
 
 EXACT = ExactSemantics()

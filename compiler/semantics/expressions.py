@@ -18,6 +18,11 @@ class MonitorError(ValueError):
     """Signals that do not fit the formula (missing, wrong shape, unnormalised)."""
 
 
+class DivisionByZero(MonitorError):
+    """An expression's divisor is 0 at a sample the formula reads: its value, and so the
+    robustness, is undefined there (NumPy would give inf or nan, a plausible number)."""
+
+
 class ExpressionAlgebra(Protocol):
     """The operations an expression needs, on one backend's values."""
 
@@ -45,7 +50,14 @@ def expression_value(e: ir.Expr, signals: Mapping[str, Any], algebra: Expression
     if isinstance(e, ir.Binary):
         lhs = expression_value(e.lhs, signals, algebra)
         rhs = expression_value(e.rhs, signals, algebra)
-        return algebra.binary(e.op, lhs, rhs)
+        try:
+            return algebra.binary(e.op, lhs, rhs)
+        except DivisionByZero:
+            from stlmission.compiler.language.unparse import expr_text
+
+            raise DivisionByZero(
+                f"'{expr_text(e)}' divides by zero: '{expr_text(e.rhs)}' is 0 at a sample "
+                "of the trajectory") from None
     if isinstance(e, ir.Call) and e.function in CALLS:
         if e.function == "wrap" and _is_heading_difference(e.args[0]):
             angle = expression_value(e.args[0].lhs, signals, algebra)
@@ -123,6 +135,8 @@ class NumpyAlgebra:
         return np.stack(np.broadcast_arrays(*rows), axis=0)
 
     def binary(self, op: str, lhs: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        if op == "/" and np.any(np.asarray(rhs) == 0.0):
+            raise DivisionByZero("division by zero")
         with np.errstate(divide="ignore", invalid="ignore"):
             return BINARY_OPERATIONS[op](lhs, rhs)
 

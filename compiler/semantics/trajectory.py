@@ -25,6 +25,38 @@ from stlmission.compiler.semantics.robustness import (
 from stlmission.compiler.semantics.signal_table import SignalTable
 from stlmission.compiler.walk import expressions, predicate_expressions, predicates, signal_names
 
+# [steps] a t this close to k * step is sample k (CSV files round t to a few decimals)
+GRID_TOLERANCE = 1e-3
+
+
+def check_mission_samples(mission: CompiledMission, trajectory) -> None:
+    """MonitorError unless ``trajectory`` (one, or a batch) is the mission's samples: at
+    least its N + 1 (fewer only with `extend hold`, whose windows then hold the last one;
+    more are read by a trace only) and, when it has a `t` column, t_k = k * step [s]. The
+    evaluator reads row k as sample k, whatever its t."""
+    columns = trajectory_columns(trajectory)
+    lengths = sorted({np.shape(v)[-1] for v in columns.values() if np.ndim(v)})
+    if len(lengths) > 1:
+        raise MonitorError(f"the trajectory's columns have different lengths: {lengths}")
+    if not lengths:
+        return
+    length, need, step = lengths[0], mission.steps + 1, mission.step
+    if length < need and not mission.extend_hold:
+        raise MonitorError(
+            f"the trajectory has {length} samples; the mission's horizon ({mission.steps} "
+            f"steps of {step:g} s) needs {need} (`extend hold` in the mission would hold the "
+            "last one instead)")
+    if "t" in columns:
+        t = np.atleast_2d(columns["t"])
+        grid = step * np.arange(length)
+        off = np.argwhere(np.abs(t - grid) > GRID_TOLERANCE * step)
+        if off.size:
+            trace, row = (int(i) for i in off[0])
+            raise MonitorError(
+                f"the trajectory's t is off the mission's grid t_k = k * {step:g} s: row "
+                f"{row + 1} has t = {t[trace, row]:g} s, not {grid[row]:g} s (resample it "
+                "on the grid; `stlmission robustness --trajectory` does)")
+
 
 def mission_signals(mission: CompiledMission, trajectory) -> tuple[dict[str, np.ndarray], bool]:
     """Vehicle signals (width, K, N+1) from a trajectory table or dict of arrays, every

@@ -9,8 +9,8 @@ from pathlib import Path
 
 from stlmission.experiments.cli.main import UsageError, parse_overrides
 from stlmission.experiments.cli.plan import check_rerun_file
-from stlmission.experiments.trajectory_grid import read_mission_trajectory
-from stlmission.experiments.trajectory_io import write_table_atomic
+from stlmission.experiments.trajectory_grid import on_mission_grid
+from stlmission.experiments.trajectory_io import read_trajectory, write_table_atomic
 from stlmission.mission import load_mission
 from stlmission.runtime.config import RuntimeConfigError, load_runtime_config
 from stlmission.runtime.disturbance_families import random_gusts
@@ -20,6 +20,7 @@ from stlmission.runtime.disturbances import (
     disturbances_from_table,
     load_disturbances,
 )
+from stlmission.runtime.reference import input_columns, state_columns
 from stlmission.runtime.simulate import simulate, summary_json
 
 
@@ -91,8 +92,14 @@ def run_simulate(args: argparse.Namespace) -> int:
         raise UsageError(f"{plan_path}: no such plan; run `stlmission plan` first or give a "
                          "trajectory file")
     # a plan off the mission's grid (too short, unsorted, a gap) would be flown as if it
-    # were the mission's: the shared check refuses it or resamples a finer grid
-    plan, note = read_mission_trajectory(plan_path, mission.compiled)
+    # were the mission's: the shared check refuses it or resamples a finer grid; it checks
+    # the columns the flight reads too (the state, and the inputs when the file has them),
+    # not only the formula's: a NaN rotor force would be flown as it is
+    table = read_trajectory(plan_path)
+    n = mission.compiled.rotor_count
+    inputs = input_columns(n) if set(input_columns(n)) <= set(table.columns) else []
+    plan, note = on_mission_grid(table, mission.compiled, str(plan_path),
+                                 [*state_columns(n), *inputs])
     if note:
         print(f"stlmission: note: {note}", file=sys.stderr)
     check_rerun_file(args.rerun)

@@ -347,3 +347,28 @@ def test_a_large_batch_of_trajectory_columns_equals_the_whole_batch_at_once():
                      frames=mission.compiled.frame_poses(), chunk=count)
     np.testing.assert_array_equal(mission.robustness(batch), whole)
     assert np.unique(whole).size > 10
+
+
+# -- undefined and unbounded values --------------------------------------------------------
+def test_a_division_by_a_signal_that_reaches_zero_is_an_error_naming_it():
+    # 0 / 0 gave nan and 1 / 0 gave -inf: scores that read as a verdict
+    for x in ([0.5, 0.0, 0.5], [0.5, 1.0, 0.5]):
+        with pytest.raises(MonitorError, match=r"^'x / y' divides by zero: 'y' is 0 at a "
+                           r"sample of the trajectory$"):
+            rho("always[0 s, 2 s] (x / y <= 2)", x=np.array(x), y=np.array([1.0, 0.0, 1.0]))
+    assert rho("always[0 s, 2 s] (x / y <= 2)", x=np.array([0.5, 1.0, 0.5]),
+               y=np.array([1.0, 2.0, 1.0])) == pytest.approx(1.5)
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    ("(x >= 0) until[0 s, 1 s] true", 0.5),
+    ("true release[0 s, 1 s] (x >= 0)", np.inf),
+    ("(x >= 0) or true", np.inf),
+])
+def test_smooth_robustness_of_an_unbounded_operand_is_the_exact_limit(text, expected):
+    # the Boltzmann mean's weight of a +inf operand is inf, and inf * 0 gave nan
+    x = np.array([0.5, 1.0, 2.0])
+    formula = parse_formula(text, ["x"], 1.0)
+    exact = robustness(formula, {"x": x})
+    smooth = robustness(formula, {"x": x}, semantics=SmoothSemantics(10.0))
+    assert exact == expected and smooth == pytest.approx(expected)

@@ -89,6 +89,22 @@ def test_a_plan_that_ends_before_the_horizon_is_refused_before_flying(plan, tmp_
     assert not (tmp_path / "o" / "summary.json").exists()
 
 
+@pytest.mark.parametrize("column", ["xi_1", "omega_x", "u_2"])
+def test_a_nan_in_a_column_the_flight_reads_is_refused_before_flying(plan, tmp_path, capsys,
+                                                                     column):
+    # the formula reads neither the rotor forces nor the body rates, but the flight does:
+    # a NaN there was flown as it was (a trigger and a recovery that no plan asked for)
+    table = pd.read_parquet(plan / "trajectory.parquet")
+    table.loc[50, column] = float("nan")
+    bad = tmp_path / "bad.parquet"
+    table.to_parquet(bad)
+    assert _simulate(bad, tmp_path / "o") == 2
+    assert capsys.readouterr().err == (
+        f"stlmission: error: {bad}: row 51 (t = 5 s): column '{column}' is empty or NaN; a "
+        "trajectory's values must be finite numbers\n")
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
 def test_a_nan_gust_is_bad_input(plan, tmp_path, capsys):
     assert _simulate(plan, tmp_path / "o", "--gust", "nan,0,0,1,1") == 2
     assert capsys.readouterr().err == (

@@ -14,7 +14,7 @@ import numpy as np
 from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.semantics.casadi_margins import predicate_components, state_signals
-from stlmission.compiler.semantics.margins import witness_masks
+from stlmission.compiler.semantics.margins import witness_uses
 from stlmission.compiler.semantics.trajectory import mission_signals
 from stlmission.compiler.walk import children
 
@@ -78,19 +78,22 @@ def atom_choices(mission: CompiledMission, states: np.ndarray, trajectory,
                  signals: Mapping[str, casadi.DM] | None = None) -> list[AtomChoice]:
     """The exact decomposition's choices on a trajectory (docs/planner.md).
 
-    ``trajectory`` is the same trajectory as a table (for `witness_masks`' signals);
+    ``trajectory`` is the same trajectory as a table (for `witness_uses`' signals);
     ``signals`` its NLP-side signals (default: a multirotor's, from ``states``).
     """
     if signals is None:
         signals = state_signals(casadi.DM(states), mission.rotor_count,
                                 mission.force_coefficient)
-    masks = witness_masks(mission.formula, mission_signals(mission, trajectory)[0],
-                          mission.regions, mission.frame_poses())
+    # each atom (a predicate, or a Not(p) node) where it is needed as itself: p is also
+    # walked through where only a Not(p) above it is needed, and asking p >= t there too
+    # would contradict -p >= t
+    uses = witness_uses(mission.formula, mission_signals(mission, trajectory)[0],
+                        mission.regions, mission.frame_poses())
     regions = mission.regions
     frames = mission.frame_poses()
     out = []
     for atom in atoms_of(mission.formula):
-        mask = masks.get(atom)
+        mask = uses[atom][0] if atom in uses else None
         if mask is None or not mask.any():
             continue
         times = np.flatnonzero(mask)

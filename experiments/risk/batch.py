@@ -11,7 +11,7 @@ from stlmission.compiler import ir
 from stlmission.compiler.normalize import intervals_to_steps
 from stlmission.compiler.semantics.bounds import robustness_bounds
 from stlmission.compiler.semantics.geometry import FramePose
-from stlmission.compiler.semantics.margins import witness_masks
+from stlmission.compiler.semantics.margins import signed_margin, witness_uses
 from stlmission.compiler.semantics.robustness import (
     EXACT,
     POSE_CHUNK,
@@ -83,18 +83,23 @@ def definition_margins(
     return pose_robustness(mission, poses, values, margins=witness_times(mission, values))[2]
 
 
+WitnessTimes = tuple[np.ndarray, np.ndarray]
+
+
 def witness_times(mission: Mission, values: Mapping[str, np.ndarray]
-                  ) -> dict[str, np.ndarray | None]:
+                  ) -> dict[str, WitnessTimes | None]:
     """For each named definition, the times (boolean over k) the nominal plan's witness
-    needs it; None where it never does."""
+    needs it as itself and those it needs it negated (`margins.witness_uses`); None where
+    it never does."""
     step = mission.step
     spec = intervals_to_steps(mission.source.spec, step)
-    masks = witness_masks(spec, {k: v[:, :1] for k, v in values.items()}, mission.regions,
-                          mission.frame_poses())
-    out: dict[str, np.ndarray | None] = {}
+    uses = witness_uses(spec, {k: v[:, :1] for k, v in values.items()}, mission.regions,
+                        mission.frame_poses())
+    out: dict[str, WitnessTimes | None] = {}
     for definition in mission.definitions:
-        mask = masks.get(intervals_to_steps(definition.formula, step))
-        out[definition.name] = mask if mask is not None and mask.any() else None
+        pair = uses.get(intervals_to_steps(definition.formula, step))
+        out[definition.name] = pair if pair is not None and (pair[0].any() or pair[1].any()) \
+            else None
     return out
 
 
@@ -104,12 +109,13 @@ def pose_robustness(
     values: Mapping[str, np.ndarray],
     *,
     smooth: Semantics | None = None,
-    margins: Mapping[str, np.ndarray | None] | None = None,
+    margins: Mapping[str, WitnessTimes | None] | None = None,
     chunk: int = POSE_CHUNK,
 ) -> tuple[np.ndarray, np.ndarray | None, dict[str, np.ndarray]]:
     """The exact robustness (K,) of the spec under K poses, its ``smooth`` robustness
-    (None without), and each definition's margin (K,) over its ``margins`` times (see
-    `witness_times`; +inf where None), in one walk per chunk of poses that computes each
+    (None without), and each definition's margin (K,) over its ``margins`` times, in the
+    sense it is needed there (`margins.signed_margin`; see `witness_times`; +inf where
+    None), in one walk per chunk of poses that computes each
     predicate once for all of them."""
     step = mission.step
     requests = [Request(mission.formula)]
@@ -123,6 +129,6 @@ def pose_robustness(
     results = evaluate_all(requests, values, regions=mission.regions,
                            frames=mission.frame_poses(poses), chunk=chunk)
     traces = iter(results[2 if smooth is not None else 1:])
-    out = {name: np.full(K, np.inf) if mask is None else next(traces)[:, mask].min(axis=1)
-           for name, mask in (margins or {}).items()}
+    out = {name: np.full(K, np.inf) if pair is None else signed_margin(next(traces), *pair)
+           for name, pair in (margins or {}).items()}
     return results[0], results[1] if smooth is not None else None, out

@@ -110,7 +110,8 @@ def test_literal_formula_holds_without_ever_reaching_the_handover_box(specs: Pat
     shipped = load_mission(specs / "handover.stl")
 
     assert literal.robustness(flight) == pytest.approx(0.7)
-    assert literal.margins(flight)["ho"] == pytest.approx(-0.7)
+    # ho is needed negated there (`ho -> next ho` holds because ho does not): 0.7 of slack
+    assert literal.margins(flight)["ho"] == pytest.approx(0.7)
     assert shipped.robustness(flight) == pytest.approx(-0.7)
 
 

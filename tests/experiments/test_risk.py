@@ -214,6 +214,20 @@ def test_the_paper_levels_keep_the_missions_mean_pose(box_mission, tmp_path):
     assert abs(first["person_yaw"].mean() - np.pi / 2) < 4 * np.sqrt(0.52 / len(first))
 
 
+def test_a_predicate_needed_negated_has_its_slack_as_margin(tmp_path):
+    # `not inside`: 1.2 m beside the box the margin is how far outside it is, not minus it
+    path = tmp_path / "avoid.stl"
+    path.write_text(BOX_MISSION.replace("spec := always[0 s, 1 s] position in target",
+                                        "inside := position in target\n"
+                                        "spec := always[0 s, 1 s] (not inside)"))
+    mission = load_mission(path)
+    beside = {"t": np.arange(11) * 0.1, **_still((2.2, 3.0, 1.0))}  # 1.2 m along world +x
+    result = analyse_risk(mission.compiled, beside, samples=50, seed=0, margins=True)
+    samples = result.samples
+    assert (samples["robustness"] > 0.5).all()
+    np.testing.assert_allclose(samples["margin_inside"], samples["robustness"], atol=1e-12)
+
+
 def test_a_frame_without_declared_uncertainty_is_its_nominal_pose(tmp_path):
     path = tmp_path / "box.stl"
     path.write_text(BOX_MISSION.replace("uncertainty person", "# uncertainty person"))

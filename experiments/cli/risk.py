@@ -24,7 +24,12 @@ from stlmission.experiments.risk.analysis import (
     paper_levels,
     with_position_variance,
 )
-from stlmission.experiments.risk.attitude import ATTITUDES, SAMPLED, attitude_levels
+from stlmission.experiments.risk.attitude import (
+    ATTITUDES,
+    SAMPLED,
+    attitude_levels,
+    attitude_reading,
+)
 from stlmission.experiments.risk.defaults import BETAS, DELTA, SAMPLES
 from stlmission.experiments.risk.memory import check_means, risk_cost
 from stlmission.experiments.risk.plan_folder import (
@@ -250,7 +255,9 @@ def run_risk(args: argparse.Namespace) -> int:
     table = result.table
     if args.robustness == "smooth":  # the exact rows were a by-product of the evaluation
         table = table[table["semantics"] == "smooth"].reset_index(drop=True)
-    result = replace(result, table=table.assign(attitude=args.attitude))
+    reading = attitude_reading(args.attitude, levels or [
+        RiskLevel("declared", tuple(mission.compiled.uncertainties))])
+    result = replace(result, table=table.assign(attitude=reading))
     write_table_atomic(result.table, out / "risk.parquet")
     plot_histogram(result, out / "risk_histogram.png")
     print(format_table(result, mission, source.plan_id))
@@ -283,7 +290,8 @@ def run_adaptive(args: argparse.Namespace, mission: Mission, source: PlanSource,
         if isinstance(error, TrajectoryError):
             raise
         raise UsageError(str(error)) from None
-    result = replace(result, table=result.table.assign(attitude=args.attitude))
+    result = replace(result, table=result.table.assign(
+        attitude=attitude_reading(args.attitude, levels)))
     out.mkdir(parents=True, exist_ok=True)
     write_table_atomic(result.table, out / "risk.parquet")
     write_table_atomic(result.samples, out / "samples.parquet")

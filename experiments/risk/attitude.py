@@ -35,3 +35,13 @@ def attitude_levels(levels: Sequence[RiskLevel], attitude: str) -> list[RiskLeve
     """Every level with every frame's attitude read as ``attitude`` (names kept)."""
     return [RiskLevel(level.name, tuple(held_attitude(u, attitude) for u in level.uncertainties))
             for level in levels]
+
+
+def attitude_reading(attitude: str, levels: Sequence[RiskLevel]) -> str:
+    """What risk.parquet's `attitude` says of ``levels`` run under the reading
+    ``attitude``: "mean" also when "sampled" meets no attitude spread (every frame's rpy
+    variance 0: `--rpy-cov 0,0,0`, or a mission that declares none), whose draws are
+    then exactly those of "mean"."""
+    spread = any(any(v > 0.0 for v in u.rpy_variance)
+                 for level in levels for u in level.uncertainties)
+    return "mean" if attitude == SAMPLED and not spread else attitude

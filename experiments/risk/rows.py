@@ -53,6 +53,26 @@ def cvar_lower_bound(losses: np.ndarray, beta: float, epsilon: float, z_min: flo
     return float((atom * z_min + np.dot(overlap, z)) / (1.0 - beta))
 
 
+def cvar_upper_bound(losses: np.ndarray, beta: float, epsilon: float, z_max: float) -> float:
+    """Upper confidence bound of ``CVaR_beta(Z)`` that needs only ``Z <= z_max``.
+
+    The exact CVaR of the DKW band's lowest CDF (mass ``epsilon`` moved from the smallest
+    samples to ``z_max``), as `measures.conditional_value_at_risk_bounds` computes it,
+    by the same quantile integral as `cvar_lower_bound`.
+    """
+    z = np.sort(np.asarray(losses, dtype=float))
+    if z[-1] > z_max:
+        raise ValueError("samples lie above the declared support")
+    K = z.size
+    eps = min(float(epsilon), 1.0)
+    # sample i of the sorted losses holds u in [i/K - eps, (i+1)/K - eps) of [0, 1 - eps)
+    starts = np.clip(np.arange(K) / K - eps, 0.0, 1.0 - eps)
+    ends = np.clip(np.arange(1, K + 1) / K - eps, 0.0, 1.0 - eps)
+    overlap = np.clip(ends - np.maximum(starts, beta), 0.0, None)
+    atom = min(eps, 1.0 - beta)
+    return float((atom * z_max + np.dot(overlap, z)) / (1.0 - beta))
+
+
 def risk_rows(kind: str, rho: np.ndarray, rho_min: float, rho_max: float,
           betas: Sequence[float], delta: float, target: float, common: dict) -> list[dict]:
     finite = bool(np.all(np.isfinite(rho)))
@@ -69,9 +89,11 @@ def risk_rows(kind: str, rho: np.ndarray, rho_min: float, rho_max: float,
     for row in table:
         cvar_lower, cvar_upper = row.cvar_lower, row.cvar_upper
         if not both:
-            cvar_upper = math.inf if not math.isfinite(rho_min) else math.nan
+            # each bound needs one end of the support only (docs/risk.md): the upper
+            # z_max = -rho_min, the lower z_min = -rho_max
+            cvar_upper = (cvar_upper_bound(-rho, row.beta, row.epsilon, -rho_min)
+                          if math.isfinite(rho_min) else math.inf)
             if math.isfinite(rho_max):
-                # the lower CVaR bound needs only z_min = -rho_max (docs/risk.md)
                 cvar_lower = cvar_lower_bound(-rho, row.beta, row.epsilon, -rho_max)
             else:
                 cvar_lower = -math.inf

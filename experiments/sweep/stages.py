@@ -150,7 +150,7 @@ class Stages:
         summary), on this worker (``loop`` = open|closed)."""
         from stlmission.experiments.risk.adaptive import analyse_adaptive_risk
         from stlmission.experiments.risk.analysis import RiskLevel, analyse_risk
-        from stlmission.experiments.risk.attitude import attitude_levels
+        from stlmission.experiments.risk.attitude import attitude_levels, attitude_reading
 
         levels = risk_levels(mission, settings)
         if levels is None and mission.compiled.uncertainties:
@@ -174,7 +174,8 @@ class Stages:
                 smooth=settings.smooth, target=settings.target, plan_id=plan_key,
                 margins=True,  # margin_<predicate> per sample: the report's failing predicates
             )
-        return result.table.assign(attitude=settings.attitude), result.samples
+        reading = attitude_reading(settings.attitude, levels) if levels else settings.attitude
+        return result.table.assign(attitude=reading), result.samples
 
     # -- flights ------------------------------------------------------------------------
     def disturbances(self, mission: Mission, flight: FlightSpec, seed: int) -> Any:

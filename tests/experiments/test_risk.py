@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from stlmission.compiler import ir
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrices, rotation_matrix
@@ -20,6 +22,7 @@ from stlmission.experiments.risk.analysis import (
     sample_frame_poses,
 )
 from stlmission.experiments.risk.measures import conditional_value_at_risk_bounds, dkw_epsilon
+from stlmission.experiments.risk.rows import cvar_upper_bound, risk_rows
 from stlmission.experiments.sweep.cells import LevelSpec, RiskSettings
 from stlmission.experiments.sweep.stages import risk_levels
 from stlmission.mission import load_mission
@@ -128,6 +131,30 @@ def test_cvar_lower_bound_matches_risk_measures():
             ours = cvar_lower_bound(z, beta, dkw_epsilon(K, 0.01), -5.0)
             theirs = conditional_value_at_risk_bounds(z, beta, 0.01, (-5.0, 5.0))[0]
             assert ours == pytest.approx(theirs, abs=1e-10)
+
+
+@settings(max_examples=200, deadline=None)
+@given(z=st.lists(st.floats(-3.0, 3.0), min_size=1, max_size=60),
+       beta=st.floats(0.01, 0.99), delta=st.floats(0.001, 0.5))
+def test_cvar_upper_bound_needs_only_the_upper_end_of_the_support(z, beta, delta):
+    # the bound of a support (z_min, z_max) whatever z_min is: a loss with no lower bound
+    # (robustness unbounded above) still gets a finite upper bound of its CVaR
+    losses = np.array(z)
+    ours = cvar_upper_bound(losses, beta, dkw_epsilon(losses.size, delta), 3.0)
+    for z_min in (-3.0, -1e6):
+        theirs = conditional_value_at_risk_bounds(losses, beta, delta, (z_min, 3.0))[1]
+        assert ours == pytest.approx(theirs, abs=1e-9)
+    with pytest.raises(ValueError, match="above the declared support"):
+        cvar_upper_bound(losses, beta, 0.1, float(losses.max()) - 1.0)
+
+
+def test_a_support_bounded_below_only_still_bounds_the_tail_mean():
+    # `always not (position in body)`: rho >= -0.3 m (the body's half-width), no upper end
+    rho = np.random.default_rng(4).uniform(-0.3, 2.0, 400)
+    [row] = risk_rows("exact", rho, -0.3, np.inf, [0.8], 0.05, 0.8, {})
+    expected = cvar_upper_bound(-rho, 0.8, dkw_epsilon(400, 0.05), 0.3)
+    assert row["cvar_upper"] == expected and row["robustness_tail_mean_lower"] == -expected
+    assert row["cvar"] <= expected <= 0.3 and row["cvar_lower"] == -np.inf
 
 
 def test_same_seed_same_table_other_seed_same_verdict(mission, trajectory):
@@ -244,6 +271,22 @@ def test_a_frame_without_declared_uncertainty_is_its_nominal_pose(tmp_path):
     [u] = level.uncertainties
     assert u.position_mean == (1.0, 2.0, 0.0) and u.position_variance == (0.5, 0.5, 0.0)
     assert u.rpy_mean == pytest.approx((0.0, 0.0, np.pi / 2))
+
+
+@pytest.mark.parametrize(("rpy_cov", "reading", "printed"), [
+    ("0,0,0", "mean", "attitude: held at its mean (rpy variance 0)"),
+    ("0.01,0,0", "sampled", "attitude: sampled (roll, pitch, yaw drawn"),
+])
+def test_the_attitude_column_says_what_was_drawn(tmp_path, trajectory, capsys, rpy_cov,
+                                                 reading, printed):
+    # --rpy-cov 0,0,0 draws exactly the poses of --attitude mean: it must not say "sampled"
+    path = tmp_path / "trajectory.parquet"
+    trajectory.to_parquet(path)
+    out = tmp_path / "out"
+    assert main(["risk", str(HANDOVER), "--trajectory", str(path), "--samples", "50",
+                 "--rpy-cov", rpy_cov, "--out", str(out)]) == 0
+    assert printed in capsys.readouterr().out
+    assert set(pd.read_parquet(out / "risk.parquet")["attitude"]) == {reading}
 
 
 @pytest.mark.parametrize("extra", [

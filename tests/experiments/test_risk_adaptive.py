@@ -220,3 +220,8 @@ def test_a_kept_plan_is_verified_or_hopeless(trajectory):
     assert hopeless.robustness == -0.3 and hopeless.diagnosis.prefix_bound == -0.1
     with pytest.raises(ValueError, match="sample 5: a plan below kappa"):
         kept_plan(5, 0.1, 0.4, 0.2, trajectory)
+    # at kappa 0 the tolerance must not turn a violation (-5e-7) into a verified plan
+    assert kept_plan(6, 1e-3, 0.3, 0.0, trajectory).success
+    with pytest.raises(ValueError, match="sample 7: a plan below kappa"):
+        kept_plan(7, -5e-7, 0.3, 0.0, trajectory)
+    assert (kept_plan(8, 0.0, 0.0, 0.0, trajectory).diagnosis.cause == "start_violates")

@@ -27,7 +27,7 @@ from stlmission.experiments.risk.replans import (
     replan_poses,
     replans_table,
 )
-from stlmission.experiments.risk.rows import level_uncertainty_columns, risk_rows
+from stlmission.experiments.risk.rows import level_uncertainty_columns, provenance, risk_rows
 from stlmission.experiments.risk.sampling import RiskLevel, sample_frame_poses, sample_rpy
 from stlmission.experiments.risk.warm_plan import ReplanRequest, observation_steps
 from stlmission.mission import Mission
@@ -71,6 +71,12 @@ def analyse_adaptive_risk(
     if not 0.0 <= observe_at < compiled.horizon:
         raise ValueError(f"observe_at must be in [0, {compiled.horizon:g}) s, got {observe_at}")
     values = fixed_signals(compiled, trajectory)
+    run = provenance(compiled, plan_id, {
+        "K": int(samples), "seed": int(seed), "delta": float(delta), "target": float(target),
+        "betas": [float(b) for b in betas], "observe_at": float(observe_at),
+        "keep_verified": bool(keep_verified), "params": dict(params or {}),
+        "levels": [[level.name, level_uncertainty_columns(level)["uncertainty"]]
+                   for level in levels]})
     children = np.random.SeedSequence(seed).spawn(len(levels))
     rows: list[dict] = []
     sample_tables: list[pd.DataFrame] = []
@@ -95,7 +101,9 @@ def analyse_adaptive_risk(
         closed_rho = np.array([r.robustness for r in replans])
         causes = [r.diagnosis.cause for r in replans]
         rpy = sample_rpy(pose)
-        table = {"level": level.name, "sample": np.arange(samples, dtype=np.int64),
+        table = {"run_id": run["run_id"], "mission_hash": run["mission_hash"],
+                 "plan_id": plan_id, "level": level.name,
+                 "sample": np.arange(samples, dtype=np.int64),
                  "robustness": open_rho, "closed_robustness": closed_rho,
                  "success": [r.success for r in replans], "cause": causes,
                  "message": [r.message for r in replans],
@@ -111,11 +119,9 @@ def analyse_adaptive_risk(
             table[f"{frame}_{angle}"] = rpy[:, i]
         sample_tables.append(pd.DataFrame(table))
         replanned.append(replans_table(replans, level.name))
-        common = {"level": level.name, "K": int(samples), "delta": float(delta),
-                  "seed": int(seed), "mission": compiled.name,
-                  "mission_hash": compiled.content_hash, "plan_id": plan_id,
-                  "observe_at": float(observe_at), "keep_verified": bool(keep_verified),
-                  **level_uncertainty_columns(level)}
+        common = {**run, "level": level.name, "K": int(samples), "delta": float(delta),
+                  "seed": int(seed), "observe_at": float(observe_at),
+                  "keep_verified": bool(keep_verified), **level_uncertainty_columns(level)}
         support = robustness_support(compiled, trajectory, [frame])
         split = cause_split(causes)
         rows += risk_rows("exact", open_rho, *support, betas, delta, target,

@@ -22,7 +22,12 @@ from stlmission.experiments.risk.batch import (
 )
 from stlmission.experiments.risk.defaults import BETAS, DELTA, SAMPLES
 from stlmission.experiments.risk.memory import risk_cost
-from stlmission.experiments.risk.rows import cvar_lower_bound, level_uncertainty_columns, risk_rows
+from stlmission.experiments.risk.rows import (
+    cvar_lower_bound,
+    level_uncertainty_columns,
+    provenance,
+    risk_rows,
+)
 from stlmission.experiments.risk.sampling import (
     PAPER_POSITION_VARIANCES,
     RiskLevel,
@@ -151,6 +156,11 @@ def analyse_risk(
                           len(mission.definitions) if margins else 0,
                           next(iter(values.values())).shape[-1]).chunk
 
+    run = provenance(mission, plan_id, {
+        "K": int(samples), "seed": int(seed), "delta": float(delta), "target": float(target),
+        "betas": [float(b) for b in betas], "smooth": bool(smooth), "margins": bool(margins),
+        "levels": [[level.name, level_uncertainty_columns(level)["uncertainty"]]
+                   for level in levels]})
     times = witness_times(mission, values) if margins else None  # the nominal plan's
     children = np.random.SeedSequence(seed).spawn(len(levels))
     rows: list[dict] = []
@@ -164,7 +174,8 @@ def analyse_risk(
             rho, rho_s, chunk_margins = pose_robustness(mission, poses, values,
                                                         smooth=smooth_sem, margins=times)
             exact_parts.append(rho)
-            table = {"level": level.name,
+            table = {"run_id": run["run_id"], "mission_hash": run["mission_hash"],
+                     "plan_id": plan_id, "level": level.name,
                      "sample": np.arange(start, start + rho.size, dtype=np.int64),
                      "robustness": rho}
             if rho_s is not None:
@@ -190,10 +201,9 @@ def analyse_risk(
             kinds.append(("smooth", np.concatenate(smooth_parts), (-math.inf, support[1])))
         shown = kinds[-1][1]
         histograms[level.name] = np.histogram(shown[np.isfinite(shown)], bins=HISTOGRAM_BINS)
-        common = {"level": level.name, "K": int(samples), "delta": float(delta),
-                  "seed": int(seed), "mission": mission.name,
-                  "mission_hash": mission.content_hash, "plan_id": plan_id,
-                  "loop": "open", "observe_at": math.nan, **level_uncertainty_columns(level)}
+        common = {**run, "level": level.name, "K": int(samples), "delta": float(delta),
+                  "seed": int(seed), "loop": "open", "observe_at": math.nan,
+                  **level_uncertainty_columns(level)}
         for kind, values_k, (rho_min, rho_max) in kinds:
             rows += risk_rows(kind, values_k, rho_min, rho_max, betas, delta, target, common)
     table = pd.DataFrame(rows)

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
+import stlmission
+from stlmission.compiler.compiled import CompiledMission
 from stlmission.experiments.risk.binomial import clopper_pearson_lower, violation_probability
 from stlmission.experiments.risk.paper_quantile import (
     robustness_quantile,
@@ -15,6 +19,20 @@ from stlmission.experiments.risk.paper_quantile import (
 )
 from stlmission.experiments.risk.sampling import RiskLevel
 from stlmission.experiments.risk.table import risk_table
+
+
+def provenance(mission: CompiledMission, plan_id: str, settings: Mapping[str, Any]
+               ) -> dict[str, str]:
+    """The columns every row of a risk run carries (DESIGN "Outputs"): ``run_id``, a hash
+    of the mission's content, the plan and the run's ``settings`` (JSON-able: K, seed,
+    levels ...; the same inputs give the same id), ``mission``, ``mission_hash``,
+    ``plan_id``, ``params`` (the mission's parameter values, JSON) and ``package_version``."""
+    key = json.dumps({"mission_hash": mission.content_hash, "plan_id": plan_id,
+                      **settings}, sort_keys=True, default=str)
+    return {"run_id": hashlib.sha256(key.encode()).hexdigest()[:16], "mission": mission.name,
+            "mission_hash": mission.content_hash, "plan_id": plan_id,
+            "params": json.dumps(mission.params, sort_keys=True, default=str),
+            "package_version": stlmission.__version__}
 
 
 def level_uncertainty_columns(level: RiskLevel) -> dict[str, float | str]:

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import stlmission
 from stlmission.compiler import ir
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrices, rotation_matrix
 from stlmission.compiler.semantics.robustness import SmoothSemantics
@@ -271,6 +274,29 @@ def test_a_frame_without_declared_uncertainty_is_its_nominal_pose(tmp_path):
     [u] = level.uncertainties
     assert u.position_mean == (1.0, 2.0, 0.0) and u.position_variance == (0.5, 0.5, 0.0)
     assert u.rpy_mean == pytest.approx((0.0, 0.0, np.pi / 2))
+
+
+def test_every_risk_row_says_which_run_mission_and_release_it_is(tmp_path, trajectory):
+    path = tmp_path / "trajectory.parquet"
+    trajectory.to_parquet(path)
+
+    def run(out, *extra):
+        assert main(["risk", str(HANDOVER), "--trajectory", str(path), "--samples", "60",
+                     "--out", str(out), *extra]) == 0
+        return pd.read_parquet(out / "risk.parquet"), pd.read_parquet(out / "samples.parquet")
+
+    table, samples = run(tmp_path / "a")
+    mission = load_mission(HANDOVER)
+    [run_id] = set(table["run_id"])
+    assert set(samples["run_id"]) == {run_id} and len(run_id) == 16
+    assert set(table["mission_hash"]) == set(samples["mission_hash"]) == {
+        mission.content_hash}
+    assert set(table["plan_id"]) == set(samples["plan_id"]) and len(set(table["plan_id"])) == 1
+    assert set(table["package_version"]) == {stlmission.__version__}
+    assert json.loads(table["params"].iloc[0]) == json.loads(json.dumps(mission.params))
+    # the same inputs are the same run; another seed is another
+    assert set(run(tmp_path / "b")[0]["run_id"]) == {run_id}
+    assert set(run(tmp_path / "c", "--seed", "1")[0]["run_id"]) != {run_id}
 
 
 @pytest.mark.parametrize(("rpy_cov", "reading", "printed"), [

@@ -45,7 +45,10 @@ def test_held_attitude_equals_a_mission_declaring_it(mission, trajectory, attitu
     held = analyse_risk(mission.compiled, trajectory, samples=300, seed=5,
                         levels=attitude_levels(declared, attitude))
     written = analyse_risk(_mission_with_rpy(rpy), trajectory, samples=300, seed=5)
-    pd.testing.assert_frame_equal(held.samples, written.samples)  # identical draws
+    # identical draws (two missions' texts: their run ids and hashes differ)
+    provenance = ["run_id", "mission_hash"]
+    pd.testing.assert_frame_equal(held.samples.drop(columns=provenance),
+                                  written.samples.drop(columns=provenance))
     risk_columns = ["beta", "var", "var_upper", "cvar", "violation_probability",
                     "paper_var_rho", "paper_var_rho_lower", "paper_var_rho_upper"]
     pd.testing.assert_frame_equal(held.table[risk_columns], written.table[risk_columns])

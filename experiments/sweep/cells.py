@@ -95,9 +95,13 @@ class Cell:
     """One independent unit of work: a mission with param values, planner options and a
     seed, plus the risk and flight settings its later stages use.
 
-    ``cell_id`` is a hash of everything that determines the cell's results (the mission
-    file's bytes, params, options, seed, risk and flight settings, stages), not of the
-    config as a whole: editing an unrelated part of a config keeps finished cells."""
+    ``cell_id`` is a hash of everything that determines the cell's results, not of the
+    config as a whole: the mission (`_mission_hash`), params, options, seed, risk and flight
+    settings, the stages, the package version (``stlmission.__version__``) and the bytes of
+    every other file the cell reads (`cell_inputs`: its scenario files, the runtime config
+    file, the packaged default when none is named, and the stages' source file). Editing an
+    unrelated part of a config keeps finished cells; editing an input, or a new release,
+    makes ``--resume`` run the cell again."""
 
     cell_id: str
     index: int
@@ -193,9 +197,11 @@ def _product(axes: Sequence[tuple[tuple[str, ...], Sequence[tuple[Any, ...]]]]
         yield tuple(pairs)
 
 
-def _mission_hash(path: Path) -> str:
+def _mission_hash(path: Path, choices: Sequence[tuple[str, str]] = ()) -> str:
     """What a finished cell was made from: the mission file's bytes and the mission's
-    content hash (its includes and its vehicle's physical description), so editing an
+    content hash (its includes and its vehicle's physical description, the URDF's numbers
+    included) as compiled with ``choices`` (the cell's values of the mission's choice params,
+    which pick the `when` blocks and so possibly another vehicle file), so editing an
     included file or the vehicle file makes its cells run again. A mission that does not
     compile is hashed by its bytes alone (its cells fail and say why)."""
     from stlmission.compiler.language.errors import MissionError
@@ -203,10 +209,87 @@ def _mission_hash(path: Path) -> str:
 
     text = path.read_bytes()
     try:
-        compiled = load_mission(path).content_hash
+        compiled = load_mission(path, dict(choices)).content_hash
     except (MissionError, ValueError, OSError):
         compiled = ""
     return hashlib.sha256(text + compiled.encode()).hexdigest()[:16]
+
+
+def _choice_params(path: Path) -> frozenset[str]:
+    """The names of the mission's choice params (in `when` blocks too): the params that can
+    change which files the mission reads. Empty when the file does not parse."""
+    from stlmission.compiler.language import syntax
+    from stlmission.compiler.language.declarations import load_declarations
+    from stlmission.compiler.language.errors import MissionError
+
+    try:
+        declarations = load_declarations(path)
+    except (MissionError, ValueError, OSError):
+        return frozenset()
+    names: set[str] = set()
+
+    def visit(entries: Iterable[Any]) -> None:
+        for entry in entries:
+            if isinstance(entry, syntax.WhenBlock):
+                visit(entry.body)
+            elif isinstance(entry, syntax.ChoiceDecl):
+                names.add(entry.name)
+
+    visit(declarations)
+    return frozenset(names)
+
+
+def file_digest(path: str | Path) -> str:
+    """sha256 of a file's bytes; ``"unreadable"`` when it cannot be read (the cell that
+    reads it fails and says why)."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return "unreadable"
+
+
+def stages_source(stages: str | None) -> Path | None:
+    """The source file of ``[sweep] stages``: the ``file.py`` of ``"file.py:attribute"``,
+    the module's file of ``"module:attribute"`` when it is found on ``sys.path`` without
+    importing anything (None otherwise, and for the real stages: the package version
+    stands for them)."""
+    if stages is None:
+        return None
+    location = stages.rpartition(":")[0]
+    if location.endswith(".py"):
+        return Path(location)
+    from importlib.machinery import PathFinder
+
+    search: list[str] | None = None
+    spec = None
+    for part in location.split("."):
+        try:
+            spec = PathFinder.find_spec(part, search)
+        except (ImportError, ValueError):
+            return None
+        if spec is None:
+            return None
+        search = list(spec.submodule_search_locations or [])
+    origin = getattr(spec, "origin", None)
+    return Path(origin) if origin and Path(origin).is_file() else None
+
+
+def cell_inputs(flights: FlightSettings | None, stages: str | None,
+                digest: Any = file_digest) -> dict[str, Any]:
+    """The sha256 of every file a cell reads besides its mission (``digest(path)``): the
+    scenario file of each of its flights, the runtime config file (the packaged default
+    when the config names none) when it flies, and the stages' source file."""
+    inputs: dict[str, Any] = {}
+    if flights is not None:
+        from stlmission.runtime.config import DEFAULT_CONFIG_PATH
+
+        inputs["runtime_config"] = digest(flights.runtime_config or DEFAULT_CONFIG_PATH)
+        inputs["scenarios"] = [digest(flight.scenario) for flight in flights.flights
+                               if flight.scenario is not None]
+    source = stages_source(stages)
+    if source is not None:
+        inputs["stages"] = digest(source)
+    return inputs
 
 
 def count_cells(config: SweepConfig) -> int:
@@ -228,27 +311,48 @@ def iter_cells(config: SweepConfig, output: Path | None = None) -> Iterator[Cell
     seeds (with ``granularity = "task"``: every plan cell first, then the flight cells,
     so workers solve different plans at once and flights find them in the cache). Only
     the cells taken are built (``--dry-run`` of a huge config prints the first ones)."""
+    import stlmission
+
     out_dir = Path(output).resolve() if output is not None else config.output
     plan_cache = config.plan_cache if output is None else (
         config.plan_cache if config.plan_cache != config.output / "plan_cache"
         else out_dir / "plan_cache")
     plan_axes = [((name,), [(v,) for v in values]) for name, values in config.plan_axes]
-    parts = [(part, risk, flights, hashlib.sha256(f"{risk!r}{flights!r}".encode()).hexdigest())
+    digests: dict[str, str] = {}  # path -> sha256, each file read once per expansion
+
+    def digest(path: str | Path) -> str:
+        key = str(path)
+        if key not in digests:
+            digests[key] = file_digest(key)
+        return digests[key]
+
+    parts = [(part, risk, flights, hashlib.sha256(json.dumps(
+                 [repr(risk), repr(flights), cell_inputs(flights, config.stages, digest)],
+                 sort_keys=True).encode()).hexdigest())
              for part, risk, flights in _parts(config)]
     passes = ([parts[:1], parts[1:]] if config.granularity == "task" and len(parts) > 1
               else [parts])
+    version = stlmission.__version__  # a new release runs every cell again
+    mission_hashes: dict[tuple[Path, tuple[tuple[str, str], ...]], str] = {}
+    choices: dict[Path, frozenset[str]] = {}
     index = 0
     for chosen in passes:
         for mission in config.missions:
-            mission_hash = _mission_hash(mission)
+            if mission not in choices:
+                choices[mission] = _choice_params(mission)
             for params in _product(config.param_axes):
+                chosen_choices = tuple((k, str(v)) for k, v in params if k in choices[mission])
+                if (mission, chosen_choices) not in mission_hashes:
+                    mission_hashes[mission, chosen_choices] = _mission_hash(
+                        mission, chosen_choices)
+                mission_hash = mission_hashes[mission, chosen_choices]
                 for options in _product(plan_axes):
                     for seed in config.seeds:
                         for part, risk, flights, settings in chosen:
                             identity = json.dumps({
                                 "mission": mission_hash, "params": params, "plan": options,
                                 "seed": seed, "settings": settings,
-                                "stages": config.stages, "part": part,
+                                "stages": config.stages, "part": part, "version": version,
                             }, sort_keys=True, default=str)
                             yield Cell(
                                 cell_id=hashlib.sha256(identity.encode()).hexdigest()[:16],

@@ -21,7 +21,12 @@ from typing import Any
 from stlmission.compiler.language.errors import SourceSpan
 from stlmission.compiler.toml_schema import Rule, first_unknown, is_number
 from stlmission.experiments.risk.attitude import ATTITUDES
-from stlmission.experiments.sweep.axes import param_axes, plan_axes
+from stlmission.experiments.sweep.axes import (
+    check_plan_keys,
+    param_axes,
+    plan_axes,
+    reject_repeats,
+)
 from stlmission.experiments.sweep.cells import (
     DECLARED,
     MAX_CELLS,
@@ -128,6 +133,8 @@ def load_sweep_config(path: str | Path) -> SweepConfig:
         stages=stages, granularity=granularity,
     )
     _check_size(config, where)
+    if stages is None:  # a config's own stages read [plan] keys of their own
+        check_plan_keys(data, where)
     return config
 
 
@@ -196,12 +203,18 @@ def _missions(sweep: Mapping[str, Any], where: KeyLocator, base: Path) -> tuple[
     values = raw if isinstance(raw, list) else [raw]
     if not values:
         raise where.error(key, "is empty; name at least one mission file")
-    out = []
+    out: list[Path] = []
+    given: dict[Path, Any] = {}  # the file (symlinks resolved) -> how the config names it
     for value in values:
         mission = _path(value, key, where, base)
         if not mission.is_file():
             raise where.error(key, f"mission file '{value}' does not exist "
                                    f"(paths are relative to the config file)")
+        same = given.get(mission.resolve())
+        if same is not None:
+            raise where.error(key, f"lists the mission file '{value}' twice" + (
+                "" if same == value else f" ('{same}' and '{value}' are the same file)"))
+        given[mission.resolve()] = value
         out.append(mission)
     return tuple(out)
 
@@ -288,6 +301,7 @@ def _risk(data: Mapping[str, Any], where: KeyLocator) -> RiskSettings:
     samples, betas, delta, target, smooth, frame, attitude, adaptive, observe_at = (
         values.values())
     betas = betas if isinstance(betas, list) else [betas]
+    reject_repeats(betas, "risk.betas", where)
     if "levels" in risk and "position_variances" in risk:
         raise where.error("risk.position_variances",
                           "give either 'levels' or 'position_variances', not both")
@@ -298,8 +312,18 @@ def _risk(data: Mapping[str, Any], where: KeyLocator) -> RiskSettings:
                 isinstance(v, int | float) and not isinstance(v, bool) and v >= 0 for v in raw):
             raise where.error("risk.position_variances",
                               "must be a non-empty list of non-negative x, y variances [m^2]")
-        levels = tuple(LevelSpec(f"var{float(v):g}", frame, (float(v), float(v), 0.0))
-                       for v in raw)
+        reject_repeats(raw, "risk.position_variances", where)
+        named: dict[str, Any] = {}
+        for v in raw:  # a level is named after its variance, to 6 significant digits
+            name = f"var{float(v):g}"
+            if name in named:
+                raise where.error("risk.position_variances",
+                                  f"{named[name]} and {v} both give the level name '{name}'; "
+                                  f"give variances that differ in their first 6 digits, or "
+                                  f"name the levels with 'levels' tables")
+            named[name] = v
+        levels = tuple(LevelSpec(name, frame, (float(v), float(v), 0.0))
+                       for name, v in named.items())
     elif "levels" in risk:
         raw = risk["levels"]
         if isinstance(raw, str):
@@ -323,7 +347,8 @@ def _risk(data: Mapping[str, Any], where: KeyLocator) -> RiskSettings:
                 specs.append(LevelSpec(level_name, str(level.get("frame", frame)), **triples))
             names = [s.name for s in specs]
             if len(set(names)) != len(names):
-                raise where.error("risk.levels", "two levels have the same name")
+                twice = next(n for i, n in enumerate(names) if n in names[:i])
+                raise where.error("risk.levels", f"two levels have the same name ('{twice}')")
             levels = tuple(specs)
         else:
             raise where.error("risk.levels", "must be \"paper\", \"declared\" or a non-empty "
@@ -335,20 +360,40 @@ def _risk(data: Mapping[str, Any], where: KeyLocator) -> RiskSettings:
 
 
 def _flights(data: Mapping[str, Any], where: KeyLocator, base: Path) -> FlightSettings:
+    """The ``[flights]`` table. Every flight of a cell has its own name (the findings group
+    a plan's flights by it): a scenario's flight is named after its file's stem (two
+    scenario files with the same stem are an error naming both, as is one file listed
+    twice); a family's flights are ``<kind>000``, ``<kind>001``, ... numbered on across the
+    entries of the same kind (``[{kind = "gust", runs = 2}, {kind = "gust", runs = 1}]``:
+    gust000, gust001, gust002); a scenario whose stem is such a name is an error."""
     table = where.table(data, "flights")
     _reject_unknown(table, _FLIGHT_KEYS, "flights", where)
     flights: list[FlightSpec] = []
+    named: dict[str, str] = {}  # flight name -> where it comes from, for the errors
     scenarios = table.get("scenarios", [])
     if not isinstance(scenarios, list):
         raise where.error("flights.scenarios", "must be a list of disturbance files")
+    files: dict[Path, Any] = {}
     for value in scenarios:
         scenario = _path(value, "flights.scenarios", where, base)
         if not scenario.is_file():
             raise where.error("flights.scenarios", f"disturbance file '{value}' does not exist")
+        same = files.get(scenario.resolve())
+        if same is not None:
+            raise where.error("flights.scenarios", f"lists the disturbance file '{value}' "
+                              f"twice" + ("" if same == value else
+                                          f" ('{same}' and '{value}' are the same file)"))
+        files[scenario.resolve()] = value
+        if scenario.stem in named:
+            raise where.error("flights.scenarios", f"'{named[scenario.stem]}' and '{value}' "
+                              f"both give a flight named '{scenario.stem}' (a scenario's "
+                              f"flight is named after its file); rename one of the files")
+        named[scenario.stem] = value
         flights.append(FlightSpec(scenario.stem, scenario=str(scenario)))
     families = table.get("families", [])
     if not isinstance(families, list):
         raise where.error("flights.families", "must be a list of {kind = ..., runs = N}")
+    numbered: dict[str, int] = {}  # kind -> flights of that kind so far
     for index, family in enumerate(families):
         key = f"flights.families.{index}"
         if not isinstance(family, dict) or set(family) - {"kind", "runs"}:
@@ -362,7 +407,15 @@ def _flights(data: Mapping[str, Any], where: KeyLocator, base: Path) -> FlightSe
         if len(flights) + runs > MAX_CELLS:
             raise where.error(f"{key}.runs", f"{len(flights) + runs:,} flights per plan is "
                                              f"more than the limit of {MAX_CELLS:,}")
-        flights += [FlightSpec(f"{kind}{i:03d}", family=kind, index=i) for i in range(runs)]
+        first = numbered.get(kind, 0)
+        numbered[kind] = first + runs
+        members = [FlightSpec(f"{kind}{i:03d}", family=kind, index=i)
+                   for i in range(first, first + runs)]
+        clash = next((m.name for m in members if m.name in named), None)
+        if clash is not None:
+            raise where.error(key, f"its flight '{clash}' has the name of the flight of the "
+                                   f"scenario '{named[clash]}'; rename the file")
+        flights += members
     options = table.get("options", {})
     if not isinstance(options, dict):
         raise where.error("flights.options", "must be a table of simulator settings")

@@ -18,6 +18,7 @@ import shutil
 import sys
 import tempfile
 import threading
+import tomllib
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, replace
@@ -234,10 +235,23 @@ def _file_signature(path: Path | None) -> tuple:
     return (status.st_size, status.st_mtime_ns, status.st_ino)
 
 
+def _vehicle_signature(vehicle: Path | None) -> tuple:
+    """`_file_signature` of a vehicle file and of the URDF it names, if any (a long-lived
+    worker must not keep a mission whose URDF was edited)."""
+    if vehicle is None:
+        return ()
+    try:
+        urdf = tomllib.loads(Path(vehicle).read_text()).get("urdf")
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        urdf = None
+    named = (Path(vehicle).parent / urdf) if isinstance(urdf, str) and urdf else None
+    return (_file_signature(vehicle), _file_signature(named))
+
+
 def loaded_mission(path: str, params: Mapping[str, str]) -> Mission:
     """`load_mission` ``(path, params)``, from this process's memo while the mission file's
-    bytes and its vehicle file's size and mtime are unchanged. A mission that includes
-    other files is compiled every time (its includes are not tracked here)."""
+    bytes and its vehicle file's (and its URDF's) size and mtime are unchanged. A mission
+    that includes other files is compiled every time (its includes are not tracked here)."""
     source = Path(path).resolve()
     text = source.read_bytes()
     key = (str(source), tuple(sorted((str(k), str(v)) for k, v in params.items())))
@@ -245,13 +259,13 @@ def loaded_mission(path: str, params: Mapping[str, str]) -> Mission:
         held = _MISSIONS.get(key)
     if held is not None:
         (digest, vehicle, vehicle_signature), mission = held
-        if digest == hashlib.sha256(text).digest() and vehicle_signature == _file_signature(
+        if digest == hashlib.sha256(text).digest() and vehicle_signature == _vehicle_signature(
                 vehicle):
             return mission
     mission = load_mission(path, dict(params))
     if b"include" not in text:
         vehicle = mission.vehicle_path
-        signature = (hashlib.sha256(text).digest(), vehicle, _file_signature(vehicle))
+        signature = (hashlib.sha256(text).digest(), vehicle, _vehicle_signature(vehicle))
         with _MISSIONS_LOCK:
             _MISSIONS[key] = (signature, mission)
     return mission

@@ -51,3 +51,19 @@ def test_a_mission_with_includes_is_compiled_every_time(tmp_path: Path,
     first = loaded_mission(str(includer), {})
     assert "workspace" in first.compiled.regions
     assert loaded_mission(str(includer), {}) is not first
+
+
+def test_an_edited_urdf_is_compiled_again(tmp_path: Path) -> None:
+    # the URDF is the vehicle's mass and inertia: a long-lived worker must not keep the old
+    shutil.copytree(SPECS / "vehicles", tmp_path / "vehicles")
+    target = tmp_path / "handover_tool.stl"
+    shutil.copy(SPECS / "handover_tool.stl", target)
+    first = loaded_mission(str(target), {})
+    assert loaded_mission(str(target), {}) is first
+    urdf = tmp_path / "vehicles" / "tilted_hexarotor_tool.urdf"
+    text = urdf.read_text()
+    heavier = text.replace('<mass value="0.1"/>', '<mass value="0.12"/>')  # the stick
+    assert heavier != text
+    urdf.write_text(heavier)
+    edited = loaded_mission(str(target), {})
+    assert edited is not first and edited.content_hash != first.content_hash

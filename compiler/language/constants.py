@@ -15,6 +15,7 @@ from stlmission.compiler.language.errors import (
     ParamOverrideError,
     TypeMismatchError,
     UnitMismatchError,
+    suggest,
     unknown_name,
 )
 from stlmission.compiler.language.parse import parse_formula_text
@@ -29,6 +30,7 @@ from stlmission.compiler.language.units import (
     product_dimension,
     same_dimension,
     sqrt_dimension,
+    unknown_unit,
 )
 
 
@@ -127,6 +129,9 @@ class Constants:
                 if isinstance(value, str):
                     raise TypeMismatchError(node.span, f"'{name}' is a choice, not a number")
                 return value
+            case s.Name(name=name, after_unit=True):
+                # `1 m/h`: a name against a unit that names nothing (`1 m/T` divides by T)
+                raise unknown_unit(name, node.span, suggest(name, self.params))
             case s.Name(name=name):
                 raise unknown_name(name, node.span, "param", self.params)
             case s.UnaryOp(op="-", arg=arg):

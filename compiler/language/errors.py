@@ -72,7 +72,8 @@ class UnitMismatchError(MissionError):
 
 
 class IntervalError(MissionError):
-    """A time interval is reversed, negative or off the sample grid."""
+    """A time interval is reversed, negative or off the sample grid, or a value range
+    (``e in [lo, hi]``) is reversed."""
 
 
 class HorizonError(MissionError):

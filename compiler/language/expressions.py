@@ -24,6 +24,7 @@ from stlmission.compiler.language.units import (
     product_dimension,
     same_dimension,
     sqrt_dimension,
+    unknown_unit,
 )
 from stlmission.compiler.language.vehicle_frames import VehicleFrames
 from stlmission.compiler.semantics.arithmetic import BINARY_OPERATIONS
@@ -137,6 +138,8 @@ class Expressions:
                 f"`{name}.velocity`"
             )
         known = {**self.defs, **self.constants.params, **self.signals}
+        if node.after_unit:  # `1 m/h`: written as a unit, and names nothing
+            raise unknown_unit(name, node.span, suggest(name, known))
         raise unknown_name(name, node.span, "name", known)
 
     def _attribute(self, node: s.Attribute) -> Typed:

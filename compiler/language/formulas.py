@@ -20,13 +20,19 @@ from stlmission.compiler.language.errors import (
     UnitMismatchError,
     unknown_name,
 )
-from stlmission.compiler.language.expressions import Expressions, Typed, give_zero
+from stlmission.compiler.language.expressions import (
+    Expressions,
+    Typed,
+    constant_value,
+    give_zero,
+)
 from stlmission.compiler.language.limits import MAX_SAMPLES, MIN_SCALE
 from stlmission.compiler.language.units import (
     DIMENSIONLESS,
     LENGTH,
     TIME,
     Dimension,
+    display_quantity,
     example_unit,
     number_text,
 )
@@ -238,6 +244,7 @@ class Formulas:
             dimension = _compatible(value, lo, node)
             dimension = _compatible(Typed(value.expr, dimension, value.width), hi, node)
             lo, hi = give_zero(lo, dimension), give_zero(hi, dimension)
+            _check_range(node.target, lo, hi, dimension)
             return ir.InRange(value.expr, lo.expr, hi.expr, self._scale(node.scale, dimension),
                               span=node.span)
         region = node.target.name
@@ -251,6 +258,21 @@ class Formulas:
         predicate = ir.InRegion(value.expr, region, self._scale(node.scale, LENGTH),
                                 span=node.span)
         return ir.Not(predicate) if node.outside else predicate
+
+
+def _check_range(node: s.RangeSyntax, lo: Typed, hi: Typed,
+                 dimension: Dimension | None) -> None:
+    """An error at the range if both its bounds are constants and the lower is above the
+    upper: no value is in it, so its robustness could never be positive."""
+    lo_value, hi_value = constant_value(lo.expr), constant_value(hi.expr)
+    if lo_value is None or hi_value is None or lo_value <= hi_value:
+        return
+    dimension = dimension or DIMENSIONLESS
+    raise IntervalError(
+        node.span,
+        f"the range [{display_quantity(lo_value, dimension)}, "
+        f"{display_quantity(hi_value, dimension)}] has its lower bound above its upper bound",
+    )
 
 
 def _operands(cls: type[ir.And] | type[ir.Or], formula: ir.Formula) -> tuple[ir.Formula, ...]:

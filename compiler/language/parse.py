@@ -9,11 +9,15 @@ Python's recursion limit.
 from __future__ import annotations
 
 import math
+import re
+from collections.abc import Iterator
+from dataclasses import replace
 from functools import cache
 from pathlib import Path
 
 from lark import Lark, Token, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, VisitError
+from lark.lark import PostLex
 from lark.visitors import Transformer_NonRecursive
 
 from stlmission.compiler.language import syntax as s
@@ -24,11 +28,66 @@ from stlmission.compiler.language.errors import (
     MissionSyntaxError,
     NumberError,
     SourceSpan,
+    UnitMismatchError,
     source_lines,
 )
 from stlmission.compiler.language.limits import MAX_FILE_BYTES, MAX_LINE_CHARACTERS
+from stlmission.compiler.language.units import UNIT_SYMBOLS, UnitError, parse_unit
 
 _GRAMMAR = Path(__file__).with_name("mission.lark")
+_WORD = re.compile(r"[A-Za-z_][A-Za-z_0-9]*")
+
+
+class _UnknownUnit(Exception):
+    """An unknown unit met while parsing (`_CheckedUnits`), made a `UnitMismatchError` with
+    the file's name by `_run`."""
+
+    def __init__(self, token: Token, error: UnitError):
+        super().__init__(str(error))
+        self.token = token
+        self.error = error
+
+    def mission_error(self, file: str) -> UnitMismatchError:
+        token, error = self.token, self.error
+        column = token.column + error.offset
+        width = len(error.symbol) if error.symbol else len(token)
+        return UnitMismatchError(SourceSpan(file, token.line, column, token.line,
+                                            column + width), str(error))
+
+
+class _CheckedUnits(PostLex):
+    """Checks each unit (`UNIT`) the parser takes. An unknown one is the error as soon as
+    the parser has shifted it (it asks for the next token): before any syntax error it
+    leads to further on (``1 km.5``). One the parser refuses (``box x [0, 1] yfoo``: the
+    lexer offers units after every range, an LALR state shared with ``e in [a, b]``) stays
+    the syntax error it was. A word read as a unit on a later line than its number that is
+    no unit is a name: the next declaration's (``param T = 5`` then ``ws = ...`` is a
+    missing `:`, not a unit 'ws')."""
+
+    always_accept = ()
+
+    def process(self, stream: Iterator[Token]) -> Iterator[Token]:
+        previous = None
+        for token in stream:
+            unknown = None
+            if token.type == "UNIT":
+                token, unknown = _checked_unit(token, previous)
+            previous = token
+            yield token
+            if unknown is not None:  # the parser took the unit and wants the next token
+                raise unknown
+
+
+def _checked_unit(token: Token, previous: Token | None) -> tuple[Token, _UnknownUnit | None]:
+    """The unit token or a name (see `_CheckedUnits`), and the error of an unknown unit."""
+    try:
+        parse_unit(str(token))
+    except UnitError as error:
+        if (previous is not None and token.line > previous.end_line
+                and _WORD.fullmatch(token)):
+            return Token.new_borrow_pos("NAME", str(token), token), None
+        return token, _UnknownUnit(token, error)
+    return token, None
 
 
 @cache
@@ -40,6 +99,7 @@ def _parser() -> Lark:
         start=["start", "formula_only"],
         propagate_positions=True,
         maybe_placeholders=True,
+        postlex=_CheckedUnits(),
     )
 
 
@@ -60,6 +120,8 @@ def _run(text: str, file: str, start: str):
         tree = _parser().parse(text, start=start)
     except UnexpectedInput as error:
         raise _syntax_error(error, text, file) from None
+    except _UnknownUnit as error:
+        raise error.mission_error(file) from None
     try:
         result = _ToSyntax(file).transform(tree)
     except VisitError as error:
@@ -193,7 +255,7 @@ class _ToSyntax(Transformer_NonRecursive):
 
     # shapes ---------------------------------------------------------------------------
     def box_axes(self, meta, c):
-        return s.BoxAxes(c[0], c[1], c[2], str(c[3]) if c[3] else None, self._sp(meta))
+        return s.BoxAxes(c[0], c[1], c[2], _text(c[3]), self._sp(meta))
 
     def box_corners(self, meta, c):
         return s.BoxCorners(c[0], c[1], self._sp(meta))
@@ -213,8 +275,7 @@ class _ToSyntax(Transformer_NonRecursive):
     interval = range
 
     def vector(self, meta, c):
-        unit = c[-1]
-        return s.VectorSyntax(tuple(c[:-1]), str(unit) if unit else None, self._sp(meta))
+        return s.VectorSyntax(tuple(c[:-1]), _text(c[-1]), self._sp(meta))
 
     # expressions ----------------------------------------------------------------------
     def number(self, meta, c):
@@ -231,7 +292,7 @@ class _ToSyntax(Transformer_NonRecursive):
                 _token_span(self.file, c[0]),
                 f"the number {_shortened(str(c[0]))} is too small: it rounds to 0",
             )
-        return s.Number(value, str(c[1]) if c[1] else None, self._sp(meta))
+        return s.Number(value, _text(c[1]), self._sp(meta))
 
     def name(self, meta, c):
         return s.Name(str(c[0]), self._sp(meta))
@@ -247,7 +308,10 @@ class _ToSyntax(Transformer_NonRecursive):
         return s.Bool(False, self._sp(meta))
 
     def binary(self, meta, c):
-        return s.BinaryOp(str(c[1]), c[0], c[2], self._sp(meta))
+        lhs, op, rhs = c
+        if _against_a_unit(lhs, op, rhs):
+            rhs = replace(rhs, after_unit=True)
+        return s.BinaryOp(str(op), lhs, rhs, self._sp(meta))
 
     def negate(self, meta, c):
         return s.UnaryOp("-", c[0], self._sp(meta))
@@ -301,9 +365,30 @@ class _ToSyntax(Transformer_NonRecursive):
         return s.Membership(c[0], s.Name(*self._name(c[1])), True, c[2], self._sp(meta))
 
 
+def _text(token: Token | None) -> str | None:
+    """An optional token's text (a unit, already checked by `_CheckedUnits`)."""
+    return None if token is None else str(token)
+
+
 def _shortened(text: str, keep: int = 40) -> str:
     """``text`` as an error quotes it: at most ``keep`` characters."""
     return text if len(text) <= keep else text[: keep - 3] + "..."
+
+
+def _against_a_unit(lhs: s.Node, op: Token, rhs: s.Node) -> bool:
+    """Whether ``lhs op rhs`` is a name written against a number's unit, without a space:
+    ``1 m/h``, ``2 N*ft`` (the unit token takes only known symbols after `/` and `*`, so
+    that ``2 m/T`` still divides by a param T). A unit symbol there (``1 m/s/s``) is not."""
+    if str(op) not in {"*", "/"} or not isinstance(rhs, s.Name) or rhs.name in UNIT_SYMBOLS:
+        return False
+    last = lhs
+    while isinstance(last, s.BinaryOp | s.UnaryOp):
+        last = last.rhs if isinstance(last, s.BinaryOp) else last.arg
+    if not isinstance(last, s.Number) or last.unit is None:
+        return False
+    # no space (and no parenthesis) between the unit, the operator and the name
+    return ((last.span.end_line, last.span.end_column) == (op.line, op.column)
+            and (op.end_line, op.end_column) == (rhs.span.line, rhs.span.column))
 
 
 # ----------------------------------------------------------------------------- syntax errors

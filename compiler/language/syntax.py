@@ -19,8 +19,12 @@ class Number:
 
 @dataclass(frozen=True, slots=True)
 class Name:
+    """A name; ``after_unit`` when it is written against a unit (``1 m/h``, ``2 N*ft``):
+    then, if it names nothing, it is reported as an unknown unit."""
+
     name: str
     span: SourceSpan
+    after_unit: bool = False
 
 
 @dataclass(frozen=True, slots=True)

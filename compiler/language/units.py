@@ -106,29 +106,52 @@ _FACTOR = re.compile(r"([A-Za-z]+)(?:\^(-?\d+))?")
 
 
 class UnitError(ValueError):
-    """A unit symbol or unit expression the language does not know."""
+    """A unit symbol or unit expression the language does not know. ``symbol`` is the
+    unknown part and ``offset`` where it starts in the unit's text (for the caret)."""
+
+    def __init__(self, message: str, symbol: str | None = None, offset: int = 0):
+        super().__init__(message)
+        self.symbol = symbol
+        self.offset = offset
+
+
+def unknown_unit_message(symbol: str) -> str:
+    """The sentence for a unit symbol the language does not know, listing those it does."""
+    known = list(UNIT_SYMBOLS)
+    return f"unknown unit '{symbol}'; the units are {', '.join(known[:-1])} and {known[-1]}"
+
+
+def unknown_unit(symbol: str, span: SourceSpan, hint: str | None = None) -> UnitMismatchError:
+    """The error for an unknown unit symbol at ``span``."""
+    return UnitMismatchError(span, unknown_unit_message(symbol), hint)
 
 
 def parse_unit(text: str) -> tuple[Dimension, float]:
-    """Dimension and SI factor of a unit expression such as ``m/s^2`` or ``deg``."""
+    """Dimension and SI factor of a unit expression such as ``m/s^2`` or ``deg``; a
+    `UnitError` names the first symbol the language does not know."""
     numerator, _, denominator = text.partition("/")
-    dimension, factor = _product(numerator, text)
+    dimension, factor = _product(numerator, 0)
     if denominator:
-        den_dimension, den_factor = _product(denominator, text)
+        den_dimension, den_factor = _product(denominator, len(numerator) + 1)
         dimension, factor = dimension / den_dimension, factor / den_factor
     return dimension, factor
 
 
-def _product(text: str, whole: str) -> tuple[Dimension, float]:
+def _product(text: str, offset: int) -> tuple[Dimension, float]:
+    """``text`` (a product such as ``N*m``) starts at ``offset`` of the whole unit."""
     dimension, factor = DIMENSIONLESS, 1.0
     for part in text.split("*"):
-        match = _FACTOR.fullmatch(part.strip())
+        symbol = part.strip()
+        start = offset + part.find(symbol) if symbol else offset
+        match = _FACTOR.fullmatch(symbol)
         if match is None or match.group(1) not in UNIT_SYMBOLS:
-            raise UnitError(f"unknown unit '{whole}'")
+            unknown = match.group(1) if match is not None else symbol
+            raise UnitError(unknown_unit_message(unknown), unknown, start)
         base, base_factor = UNIT_SYMBOLS[match.group(1)]
         exponent = int(match.group(2) or 1)
         dimension = dimension * base**exponent
         factor *= base_factor**exponent
+        offset += len(part) + 1
     return dimension, factor
 
 
@@ -219,9 +242,14 @@ def sqrt_dimension(dimension: Dimension | None, span: SourceSpan) -> Dimension |
 
 
 def example_unit(dimension: Dimension) -> str:
-    """A unit to suggest in an error, e.g. ``m/s`` for a velocity."""
-    text = format_quantity(1.0, dimension)
-    return text.split(" ", 1)[1] if " " in text else "(no unit)"
+    """A unit to suggest in an error: the SI unit (``m/s`` for a velocity, ``Hz``, ``N*m``),
+    but degrees for an angle (``deg``, ``deg/s``), as angles are written: the number a
+    user gave without a unit (``rpy (0, 0, 90)``) is meant in degrees, and ``90 rad`` is
+    not a right angle."""
+    unit = si_unit(dimension)
+    if not unit:
+        return "(no unit)"
+    return re.sub(r"\brad\b", "deg", unit) if dimension.angle == 1 else unit
 
 
 def number_text(value: float) -> str:

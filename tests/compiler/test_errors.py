@@ -262,9 +262,9 @@ def test_a_line_break_lookalike_in_a_comment_does_not_shift_the_shown_line(char,
     path.write_text(f"# a comment{char} that goes on\nmission m\nhorizon 10 q\n")
     assert main(["check", str(path)]) == 2
     first, shown, caret = capsys.readouterr().err.splitlines()[:3]
-    assert first.startswith(f"{path}:3:13: error: unexpected end of the file")
+    assert first.startswith(f"{path}:3:12: error: unknown unit 'q'")
     assert shown == "    horizon 10 q"
-    assert caret == " " * 16 + "^"
+    assert caret == " " * 15 + "^"
 
 
 @pytest.mark.parametrize("char", LINE_LOOKALIKES, ids=[f"U+{ord(c):04X}" for c in LINE_LOOKALIKES])

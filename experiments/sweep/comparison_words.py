@@ -35,10 +35,11 @@ def change_words(name: str, unit: str, before: float, after: float, spec: str) -
 
 def overall_sentence(axis: str, value: object, base: object, metrics: Sequence[Metric],
                      changes: Mapping[tuple[object, int], Sequence[tuple[float, float]]],
-                     settings: int) -> str:
+                     settings: int, total: int | None = None) -> str:
     """One sentence for ``value`` vs ``base`` over every setting of the other axes: per
     figure the range of the change. ``changes[(value, m)]`` holds the (before, after)
-    pairs of metric ``m``, one per setting."""
+    pairs of metric ``m``, one per setting of the ``settings`` that have both values (of
+    ``total`` settings; default all)."""
     words = []
     for m, (_, name, unit, _, spec) in enumerate(metrics):
         pairs = [p for p in changes.get((value, m), []) if all(map(math.isfinite, p))]
@@ -58,6 +59,11 @@ def overall_sentence(axis: str, value: object, base: object, metrics: Sequence[M
             words.append(f"{verb} the {name} by {amount} {unit}")
         else:
             words.append(f"changes the {name} by {low:+{spec}} to {high:+{spec}} {unit}")
-    where = f" (in all {settings} settings of the other axes)" if settings > 1 else ""
+    total = settings if total is None else total
+    if total > settings:
+        where = (f" (in {settings} of the {total} settings of the other axes; the others "
+                 f"lack one of the two values)")
+    else:
+        where = f" (in all {settings} settings of the other axes)" if settings > 1 else ""
     return (f"{axis_name(axis)} = {value_text(value)} vs {value_text(base)}{where}: "
             + ", ".join(words) + ".")

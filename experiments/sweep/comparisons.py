@@ -1,6 +1,7 @@
-"""Plans side by side along one axis the sweep varies (w, a param; the uncertainty level
-is `risk_findings`'): the table of every figure per value, the other swept axes fixed, and
-its sentences (`comparison_words`)."""
+"""Plans side by side along one axis the sweep varies (w, the planner method, a param, a
+plan option; the uncertainty level is `risk_findings`'): the table of every figure per
+value, every other axis that tells plans apart (mission, params, method, options, w)
+fixed, and its sentences (`comparison_words`)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from stlmission.experiments.sweep.comparison_words import (
     overall_sentence,
 )
 from stlmission.experiments.sweep.plan_findings import PLAN_METRICS
-from stlmission.experiments.sweep.plan_labels import axis_name, param_columns, value_text
+from stlmission.experiments.sweep.plan_labels import axis_name, identity_columns, value_text
 
 __all__ = ["Comparison", "compare_plans"]
 
@@ -39,20 +40,29 @@ def _metrics(plans: pd.DataFrame) -> list[Metric]:
 
 
 def compare_plans(plans: pd.DataFrame, axis: str, title: str) -> Comparison | None:
-    """Plans (`plan_findings.plan_table`) side by side along ``axis`` (a column), the
-    other swept columns fixed; None when ``axis`` has fewer than two values."""
+    """Plans (`plan_findings.plan_table`) side by side along ``axis`` (a column), every
+    other column that tells plans apart fixed (`plan_labels.identity_columns`); None when
+    ``axis`` has fewer than two values."""
     values = sorted(plans[axis].dropna().unique(), key=str)
     if len(values) < 2:
         return None
-    others = [c for c in (*param_columns(plans), "energy_weight") if c != axis
-              and c in plans and plans[c].nunique() > 1]
+    others = [c for c in identity_columns(plans) if c != axis]
     metrics = _metrics(plans)
     rows, sentences = [], []
     changes: dict[tuple[object, int], list[tuple[float, float]]] = {}
-    groups = plans.groupby(others) if others else [((), plans)]
+    groups = (plans.groupby(others, dropna=False, sort=True) if others
+              else [((), plans)])
     for key, part in groups:
         key = key if isinstance(key, tuple) else (key,)
-        fixed = " ".join(f"{axis_name(c)}={v}" for c, v in zip(others, key, strict=True))
+        fixed = " ".join(f"{axis_name(c)}={value_text(v)}"
+                         for c, v in zip(others, key, strict=True) if not _missing(v))
+        part = part[part[axis].notna()]
+        twins = part[part[axis].duplicated(keep=False)]
+        if len(twins):  # plans the records cannot tell apart (e.g. two package versions)
+            sentences.append(
+                f"{axis_name(axis)}{f' ({fixed})' if fixed else ''}: not compared; the plans "
+                f"{', '.join(map(str, twins['label']))} have the same settings.")
+            continue
         by = part.set_index(axis)
         for column, name, unit, scale, _ in metrics:
             row = {"with": fixed or "all", "figure": f"{name} [{unit}]"}
@@ -73,7 +83,16 @@ def compare_plans(plans: pd.DataFrame, axis: str, title: str) -> Comparison | No
             where = f" ({fixed})" if fixed else ""
             sentences.append(f"{axis_name(axis)} = {value_text(value)} vs "
                              f"{value_text(base)}{where}: " + ", ".join(words) + ".")
+    compared = {value: len(changes.get((value, 0), [])) for value in values[1:]}
     overall = " ".join(
-        overall_sentence(axis, value, values[0], metrics, changes, len(groups))
-        for value in values[1:] if any(key[0] == value for key in changes))
+        overall_sentence(axis, value, values[0], metrics, changes, compared[value],
+                         groups.ngroups if others else 1)
+        for value in values[1:] if compared[value])
     return Comparison(title, pd.DataFrame(rows), tuple(sentences), overall)
+
+
+def _missing(value: object) -> bool:
+    try:
+        return bool(pd.isna(value))
+    except (TypeError, ValueError):
+        return False

@@ -11,7 +11,7 @@ hovering energy over the same horizon; rotor speeds [Hz]; speeds [m/s]; times [s
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import pandas as pd
@@ -24,9 +24,19 @@ from stlmission.experiments.sweep.flight_findings import (
     flight_table,
 )
 from stlmission.experiments.sweep.plan_findings import plan_sentence, plan_table
-from stlmission.experiments.sweep.plan_labels import axis_name, param_columns, plan_labels
+from stlmission.experiments.sweep.plan_labels import (
+    OPTION_PREFIX,
+    axis_name,
+    param_columns,
+    plan_labels,
+)
 from stlmission.experiments.sweep.risk_findings import risk_growth, risk_table
-from stlmission.experiments.sweep.stage_times import duration, stage_sentence, stage_table
+from stlmission.experiments.sweep.stage_times import (
+    duration,
+    session_count,
+    stage_sentence,
+    stage_table,
+)
 
 __all__ = ["Comparison", "Findings", "compute_findings", "duration", "plan_labels"]
 
@@ -42,15 +52,18 @@ class Findings:
     risk: pd.DataFrame | None
     flights: pd.DataFrame | None
     stages: pd.DataFrame | None
-    sweep_wall_time: float  # [s], first cell start to last cell end; NaN if unknown
+    sweep_wall_time: float  # [s], the union of the cells' [start, end]; NaN if unknown
     failing_predicates: pd.DataFrame | None
     comparisons: tuple[Comparison, ...]
     missing: tuple[str, ...] = field(default=())
 
 
-def compute_findings(records: Mapping[str, pd.DataFrame | None]) -> Findings:
+def compute_findings(records: Mapping[str, pd.DataFrame | None],
+                     sessions: Sequence[str] = ()) -> Findings:
     """The findings of the records ``records[kind]`` (kinds of
-    `stlmission.experiments.sweep.records.KINDS`, None where absent)."""
+    `stlmission.experiments.sweep.records.KINDS`, None where absent); ``sessions``: the
+    start times of the sweep's runs into its folder (`manifests.SweepManifest`), when
+    known."""
     runs, plans = records.get("runs"), records.get("plans")
     risk, flights = records.get("risk"), records.get("flights")
     replans, trajectories = records.get("replans"), records.get("trajectories")
@@ -62,8 +75,9 @@ def compute_findings(records: Mapping[str, pd.DataFrame | None]) -> Findings:
     if plans is not None and len(plans):
         plans_found = plan_table(plans, trajectories)
         sentences.append(plan_sentence(plans_found))
-        for axis, title in (("energy_weight", "w"),
-                            *((c, axis_name(c)) for c in param_columns(plans_found))):
+        axes = ["energy_weight", "plan_method", *param_columns(plans_found),
+                *(c for c in plans_found if c.startswith(OPTION_PREFIX))]
+        for axis, title in ((c, axis_name(c)) for c in axes if c in plans_found):
             comparison = compare_plans(plans_found, axis, title)
             if comparison is not None:
                 comparisons.append(comparison)
@@ -97,7 +111,8 @@ def compute_findings(records: Mapping[str, pd.DataFrame | None]) -> Findings:
                            f"flights' mission outcome is not shown.")
     if runs is not None and len(runs):
         stages, wall = stage_table(runs, plans)
-        sentences.append(stage_sentence(runs, stages, wall))
+        sentences.append(stage_sentence(runs, stages, wall,
+                                        session_count(runs, sessions)))
         if "risk_time" not in runs:
             missing.append("The runs records time whole cells (written before they timed "
                            "each stage): the risk stage's own time is inside the plan + "

@@ -24,13 +24,17 @@ def flight_table(flights: pd.DataFrame, replans: pd.DataFrame | None) -> pd.Data
     records carry them."""
     flights = flights.assign(label=plan_labels(flights.drop(columns=["seed"],
                                                             errors="ignore")))
+    # one row per plan: its plan key (a label can name several plans), else its label
+    flights = flights.assign(_plan=flights["plan_key"].fillna(flights["label"])
+                             if "plan_key" in flights else flights["label"])
     keys = ["run_id", "flight"]
     rows = []
     for key, part in flights.groupby(keys, sort=False):
         part = part.sort_values("t") if "t" in part else part
         rho = part["rho_hat"].to_numpy(dtype=float) if "rho_hat" in part else np.array([])
         below = rho < 0.0
-        row = {"label": part["label"].iloc[0], "run_id": key[0], "flight": key[1],
+        row = {"_plan": part["_plan"].iloc[0], "label": part["label"].iloc[0],
+               "run_id": key[0], "flight": key[1],
                "least_rho_hat": float(np.nanmin(rho)) if rho.size else math.nan,
                "collisions": int(below[0]) + int(np.sum(below[1:] & ~below[:-1]))
                if rho.size else math.nan}  # no rho_hat: unknown, not "none"
@@ -52,25 +56,26 @@ def flight_table(flights: pd.DataFrame, replans: pd.DataFrame | None) -> pd.Data
     per_flight = per_flight.merge(counts.reset_index(), on=keys, how="left")
     for column in ("triggers", "recoveries", "fallbacks"):
         per_flight[column] = per_flight[column].fillna(0).astype(int)
-    solved = solved.merge(per_flight[[*keys, "label"]], on=keys)
-    table = per_flight.groupby("label", sort=False).agg(
+    solved = solved.merge(per_flight[[*keys, "_plan"]], on=keys)
+    table = per_flight.groupby("_plan", sort=False).agg(
+        label=("label", "first"),
         flights=("flight", "size"), triggered=("triggers", lambda s: int((s > 0).sum())),
         triggers=("triggers", "sum"), recoveries=("recoveries", "sum"),
         fallbacks=("fallbacks", "sum"),
         collisions=("collisions", lambda s: s.sum(min_count=len(s))),
         least_rho_hat=("least_rho_hat", "min"))
-    times = solved.groupby("label")["solve_time"]
+    times = solved.groupby("_plan")["solve_time"]
     table["solve_time_median_ms"] = times.median() * 1e3
     table["solve_time_max_ms"] = times.max() * 1e3
+    by_plan = per_flight.groupby("_plan")
     if "mission_satisfied" in per_flight:
-        table["mission_satisfied"] = per_flight.groupby("label")["mission_satisfied"].apply(
+        table["mission_satisfied"] = by_plan["mission_satisfied"].apply(
             lambda s: int(s.fillna(False).astype(bool).sum()))
     if "mission_robustness" in per_flight:
-        table["least_mission_robustness"] = per_flight.groupby("label")[
-            "mission_robustness"].min()
+        table["least_mission_robustness"] = by_plan["mission_robustness"].min()
     if "mission_replans" in per_flight:
-        table["mission_replans"] = per_flight.groupby("label")["mission_replans"].sum()
-    return table.sort_index().reset_index()
+        table["mission_replans"] = by_plan["mission_replans"].sum()
+    return table.sort_values("label", kind="stable").reset_index(drop=True)
 
 
 def flight_sentence(table: pd.DataFrame, all_times: pd.Series) -> str:

@@ -2,18 +2,26 @@
 that lists each record file with the sha256 of its bytes and the cell's status. A cell is
 finished when its manifest reads and every file it lists is there with that hash; an
 edited, truncated or corrupt record makes the cell unfinished (``--resume`` runs it again
-and says why), and the report skips such a file by name."""
+and says why), and the report skips such a file by name.
+
+The sweep's own manifest (``out/sweep.json``, `SweepManifest`), written as a sweep starts,
+names the config it runs (sweep name, config hash), every cell of it and the start time of
+each run of it into the folder (``--resume`` adds one): the report takes those cells'
+records only, so the records that earlier configs left in the folder stay out of it."""
 
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 from stlmission.experiments.sweep.atomic_write import file_sha256, write_atomically
 
-__all__ = ["Manifest", "ManifestError", "read_manifest", "write_manifest"]
+__all__ = ["SWEEP_MANIFEST", "Manifest", "ManifestError", "SweepManifest", "read_manifest",
+           "read_sweep_manifest", "write_manifest", "write_sweep_manifest"]
+
+SWEEP_MANIFEST = "sweep.json"  # the sweep's own manifest, in the output folder
 
 
 class ManifestError(ValueError):
@@ -76,4 +84,58 @@ def read_manifest(manifest: Path) -> Manifest:
         raise
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as error:
         raise ManifestError(f"its manifest {manifest} cannot be read "
+                            f"({type(error).__name__})") from None
+
+
+@dataclass(frozen=True)
+class SweepManifest:
+    """What the last sweep into a folder runs: its ``sweep`` name and ``config_hash``,
+    the ids of all its ``cells`` (finished in this session or an earlier one), and the
+    start time (ISO 8601) of each of its ``sessions`` (a run, then every ``--resume``)."""
+
+    sweep: str
+    config_hash: str
+    cells: frozenset[str]
+    sessions: tuple[str, ...]
+
+
+def write_sweep_manifest(out: Path, sweep: str, config_hash: str, cells: Iterable[str],
+                         started_at: str, resume: bool) -> SweepManifest:
+    """Write ``out/sweep.json`` atomically for a run starting at ``started_at``: with
+    ``resume`` the sessions of the manifest already there (if it reads) come first."""
+    path = Path(out) / SWEEP_MANIFEST
+    sessions: tuple[str, ...] = ()
+    if resume:
+        try:
+            sessions = read_sweep_manifest(Path(out)).sessions
+        except (FileNotFoundError, ManifestError):
+            sessions = ()
+    ordered = list(dict.fromkeys(cells))
+    manifest = SweepManifest(sweep, config_hash, frozenset(ordered), (*sessions, started_at))
+    text = json.dumps({"sweep": sweep, "config_hash": config_hash,
+                       "sessions": list(manifest.sessions), "cells": ordered}, indent=1)
+    write_atomically(path, lambda temporary: temporary.write_text(text))
+    return manifest
+
+
+def read_sweep_manifest(out: Path) -> SweepManifest:
+    """The sweep manifest of folder ``out``.
+
+    Raises:
+        FileNotFoundError: there is none (a folder of a sweep older than the manifest).
+        ManifestError: it cannot be read or is not one.
+    """
+    path = Path(out) / SWEEP_MANIFEST
+    try:
+        raw = json.loads(path.read_text())
+        cells = raw["cells"]
+        sessions = raw["sessions"]
+        if not isinstance(cells, list) or not isinstance(sessions, list):
+            raise TypeError
+        return SweepManifest(str(raw["sweep"]), str(raw["config_hash"]),
+                             frozenset(str(c) for c in cells), tuple(str(s) for s in sessions))
+    except FileNotFoundError:
+        raise
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as error:
+        raise ManifestError(f"the sweep manifest {path} cannot be read "
                             f"({type(error).__name__})") from None

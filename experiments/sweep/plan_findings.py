@@ -9,7 +9,12 @@ import math
 import numpy as np
 import pandas as pd
 
-from stlmission.experiments.sweep.plan_labels import param_columns, plan_labels
+from stlmission.experiments.sweep.plan_labels import (
+    OPTION_PREFIX,
+    option_columns,
+    param_columns,
+    plan_labels,
+)
 
 __all__ = ["PLAN_METRICS", "plan_sentence", "plan_table"]
 
@@ -54,23 +59,38 @@ def plan_table(plans: pd.DataFrame, trajectories: pd.DataFrame | None) -> pd.Dat
     robustness [m], margins [m], energy fraction of hovering, peaks, path, smoothness."""
     unique = plans.drop_duplicates("plan_key").copy()
     unique["label"] = plan_labels(unique).to_numpy()
+    options = option_columns(unique)
+    unique = pd.concat([unique, options.drop(columns=[c for c in options if c in unique])],
+                       axis=1)
     unique = unique.merge(_smoothness(trajectories), on="plan_key", how="left")
     margins = sorted(c for c in unique.columns if c.startswith("margin_"))
     unique["verified"] = (unique["success"].fillna(False).astype(bool)
                           & (unique["robustness"] > 0)) if "success" in unique else (
         unique["robustness"] > 0)
     unique["least_margin"] = unique[margins].min(axis=1) if margins else math.nan
-    unique["least_margin_predicate"] = (
-        unique[margins].idxmin(axis=1).str[len("margin_"):]
-        if margins and unique[margins].notna().any(axis=None) else "")
+    unique["least_margin_predicate"] = _least_margin_predicate(unique, margins)
     metrics = [m[0] for m in PLAN_METRICS if m[0] in unique.columns]
     if "energy_normalised" not in metrics and "energy" in unique:
         metrics.insert(1, "energy")  # [J]: no hovering reference recorded
-    columns = ["label", "run_id", "plan_key", *param_columns(unique), "energy_weight",
-               "status", "verified", *metrics, "least_margin", "least_margin_predicate",
-               *margins]
+    columns = ["label", "run_id", "plan_key", "mission", *param_columns(unique),
+               "plan_method", *(c for c in unique.columns if c.startswith(OPTION_PREFIX)),
+               "energy_weight", "status", "verified", *metrics, "least_margin",
+               "least_margin_predicate", *margins]
     return unique[[c for c in dict.fromkeys(columns) if c in unique.columns]
                   ].sort_values("label").reset_index(drop=True)
+
+
+def _least_margin_predicate(plans: pd.DataFrame, margins: list[str]) -> pd.Series:
+    """Per plan the predicate of its least margin ("" for a plan with no margin: its
+    mission names no predicate, or the records of another mission carry the columns)."""
+    names = pd.Series("", index=plans.index, dtype=object)
+    if not margins:
+        return names
+    values = plans[margins].apply(pd.to_numeric, errors="coerce")
+    known = values.notna().any(axis=1)
+    if known.any():
+        names[known] = values[known].idxmin(axis=1).str[len("margin_"):]
+    return names
 
 
 def plan_sentence(table: pd.DataFrame) -> str:

@@ -10,6 +10,7 @@ import hashlib
 import json
 import math
 from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,7 @@ __all__ = [
     "common_columns",
     "finish_cell",
     "manifest_file",
+    "other_files",
     "read_records",
     "record_files",
     "remove_cell",
@@ -230,16 +232,28 @@ def record_files(out: Path, kind: str) -> list[Path]:
     return sorted(folder.glob("*/*.parquet")) if folder.is_dir() else []
 
 
+def other_files(out: Path, cells: AbstractSet[str]) -> list[Path]:
+    """The record files under ``out`` (every kind) of cells not in ``cells`` (cell ids):
+    those an earlier config left in the folder."""
+    return [path for kind in KINDS for path in record_files(out, kind)
+            if path.stem not in cells]
+
+
 def read_records(out: Path, kind: str, columns: Sequence[str] | None = None,
                  prefixes: Sequence[str] = (),
-                 on_skipped: Callable[[Path, str], None] | None = None
-                 ) -> pd.DataFrame | None:
+                 on_skipped: Callable[[Path, str], None] | None = None,
+                 cells: AbstractSet[str] | None = None) -> pd.DataFrame | None:
     """The dataset of ``kind`` under ``out`` (only ``columns`` and the columns starting
     with one of ``prefixes`` when given; missing ones are skipped), or None when there
-    is none. A file that cannot be read as Parquet, or that no longer matches the hash in
-    its cell's manifest, is left out and passed to ``on_skipped(path, reason)``."""
+    is none; with ``cells`` (cell ids) only those cells' files. A file that cannot be read
+    as Parquet, or that no longer matches the hash in its cell's manifest, is left out and
+    passed to ``on_skipped(path, reason)``. Files of different columns are concatenated
+    with every column of each (``pandas.read_parquet(out / kind)`` takes the columns of
+    one file only)."""
     frames = []
     for path in record_files(out, kind):
+        if cells is not None and path.stem not in cells:
+            continue
         try:
             content = path.read_bytes()
         except OSError as error:

@@ -1,14 +1,18 @@
 """`stlmission report FOLDER`: one self-contained HTML file from a sweep's Parquet files.
 
 The report reads only the datasets under the folder (`records`), never a mission or a
-plan. It opens with the findings (`findings.compute_findings`): a few sentences, then per
-plan its verified robustness and margins, the risk in the paper's layout (levels x beta:
-VaR and CVaR with their DKW bounds, P(violation) with its Clopper-Pearson interval), the
-flights' outcome and the wall time by stage; then the comparisons along what the sweep
-varies (w, each param, the level) with the change in words; then the figures (900 px wide):
-risk per level, robustness histograms, planned paths, replanning times; last the raw
-tables, folded (`<details>`), the runs table with one anchor per run id
-(``#run-<run_id>``) that the summary's run ids link to.
+plan, and of them only the cells that ``sweep.json`` names (the last config run into the
+folder, every session of it; `manifests.SweepManifest`); the records other configs left
+there are counted and left out. It opens with the findings (`findings.compute_findings`):
+a few sentences, then per plan (one row each: `plan_labels` names the mission, params,
+method, plan options and w that tell it apart) its verified robustness and margins, the
+risk in the paper's layout (levels x beta: VaR and CVaR with their DKW bounds,
+P(violation) with its Clopper-Pearson interval), the flights' outcome and the wall time by
+stage; then the comparisons along what the sweep varies (w, the method, each param and
+plan option, the level) with the change in words; then the figures (900 px wide): risk
+per level, robustness histograms, planned paths, replanning times; last the raw tables,
+folded (`<details>`), the runs table with one anchor per run id (``#run-<run_id>``) that
+the summary's run ids link to.
 
 Figures are PNG embedded as base64, so the HTML file is all one needs to share.
 """
@@ -21,13 +25,21 @@ import math
 import sys
 from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from stlmission.experiments.sweep.atomic_write import write_atomically
 from stlmission.experiments.sweep.findings import Findings, compute_findings, plan_labels
-from stlmission.experiments.sweep.records import read_records
+from stlmission.experiments.sweep.manifests import (
+    SWEEP_MANIFEST,
+    ManifestError,
+    SweepManifest,
+    read_sweep_manifest,
+)
+from stlmission.experiments.sweep.plan_labels import OPTION_PREFIX
+from stlmission.experiments.sweep.records import other_files, read_records
 from stlmission.experiments.sweep.report_figures import (
     comparison_figure,
     figures_section,
@@ -112,7 +124,9 @@ def _risk_layout(risk: pd.DataFrame) -> str:
     P(violation) [%] with its interval (as in the paper's risk table)."""
     parts = []
     betas = sorted(risk["beta"].unique())
-    for label, part in risk.groupby("label", sort=False):
+    plan = "run_id" if "run_id" in risk else "label"  # a label can name several cells
+    for _, part in risk.groupby(plan, sort=False):
+        label = part["label"].iloc[0]
         head = "".join(f"<th>VaR b={b:g} [m]</th><th>CVaR b={b:g} [m]</th>" for b in betas)
         rows = []
         for level, rows_of_level in part.groupby("level", sort=False):
@@ -146,9 +160,11 @@ def _summary_section(findings: Findings) -> str:
     items = "".join(f"<li>{html.escape(s)}</li>" for s in findings.sentences)
     parts = [f'<section id="summary"><h2>Summary</h2><ul class="findings">{items}</ul>']
     if findings.plans is not None:
-        plans = findings.plans.drop(columns=["plan_key", "status", "energy_weight"],
+        plans = findings.plans.drop(columns=["plan_key", "status", "energy_weight", "mission",
+                                             "plan_method"],
                                     errors="ignore")  # the label names the swept values
-        plans = plans.drop(columns=_param_columns(plans))
+        plans = plans.drop(columns=[*_param_columns(plans),
+                                    *(c for c in plans if c.startswith(OPTION_PREFIX))])
         plans = plans.drop(columns=[c for c in plans if c.startswith("margin_")])
         parts += ["<h3>Plans</h3>", _table_html(plans, link_runs=True)]
         margins = findings.plans[["label", *[c for c in findings.plans
@@ -161,7 +177,7 @@ def _summary_section(findings: Findings) -> str:
     if findings.risk is not None:
         parts.append(_risk_layout(findings.risk))
     if findings.failing_predicates is not None and len(findings.failing_predicates):
-        top = findings.failing_predicates.groupby(["label", "level"], sort=False).head(3)
+        top = findings.failing_predicates.groupby(["run_id", "level"], sort=False).head(3)
         parts += ["<h3>Predicates failing most often in the violating realisations</h3>",
                   _table_html(top.assign(share=100 * top["share"]).rename(
                       columns={"share": "share [%]"}), link_runs=True, float_spec=".1f")]
@@ -207,7 +223,8 @@ def _raw_section(data: Mapping[str, pd.DataFrame | None]) -> str:
     if runs is not None and len(runs):
         counts = runs["status"].value_counts().rename_axis("status").reset_index(name="cells")
         parts.append("<h3>Runs</h3>" + _table_html(counts))
-        columns = ["run_id", "mission", *_param_columns(runs), "energy_weight", "seed",
+        columns = ["run_id", "mission", *_param_columns(runs), "plan_method", "plan_options",
+                   "energy_weight", "seed",
                    "part", "status", "stage", "error", "wall_time", "started_at"]
         fold("Runs: every cell", runs[[c for c in columns if c in runs.columns]], True)
     plans = data.get("plans")
@@ -246,12 +263,41 @@ def _stderr(line: str) -> None:
     print(line, file=sys.stderr)
 
 
+def _sweep_cells(folder: Path, notes: list[str]) -> tuple[SweepManifest | None, set[str] | None]:
+    """The sweep manifest of ``folder`` and the cells the report is about (None: every
+    record in the folder, for a folder without a readable ``sweep.json``); what the report
+    leaves out or cannot tell apart goes to ``notes``."""
+    try:
+        manifest = read_sweep_manifest(folder)
+    except FileNotFoundError:
+        return None, None
+    except ManifestError as error:
+        notes.append(f"{error}: the report reads every record in the folder, whatever "
+                     f"config wrote it.")
+        return None, None
+    others = other_files(folder, manifest.cells)
+    if others:
+        cells = len({path.stem for path in others})
+        notes.append(f"{len(others)} record files of other configs ignored: {cells} "
+                     f"cell{'s' if cells != 1 else ''} that an earlier sweep into this "
+                     f"folder left, not among the cells of sweep '{manifest.sweep}' "
+                     f"(config hash {manifest.config_hash}) that "
+                     f"{folder / SWEEP_MANIFEST} names.")
+    return manifest, set(manifest.cells)
+
+
 def write_report(folder: str | Path, output: str | Path | None = None,
-                 warn: Callable[[str], None] = _stderr) -> Path:
+                 warn: Callable[[str], None] = _stderr,
+                 note: Callable[[str], None] = _stderr) -> Path:
     """Write ``folder/report.html`` (or ``output``; an existing folder there gets
     ``report.html`` inside it) from the Parquet datasets under ``folder``; returns its
     path. A record file that cannot be read, or no longer matches its content hash, is
     one ``warn`` line naming it and is left out (the report says how many).
+
+    Only the records of the cells that ``folder/sweep.json`` names (the last sweep into
+    the folder, all its sessions) are read; the record files of other configs are left
+    out and counted in one ``note`` line. A folder without ``sweep.json`` (written before
+    it) is read whole, and a ``note`` line says so when its runs come from several configs.
 
     Raises:
         OSError: ``output`` cannot be written (nothing is left behind).
@@ -264,19 +310,35 @@ def write_report(folder: str | Path, output: str | Path | None = None,
     if output.is_dir():
         output = output / "report.html"
     skipped: list[Path] = []
+    notes: list[str] = []
 
     def skip(path: Path, reason: str) -> None:
         skipped.append(path)
         warn(f"stlmission: warning: skipped record {path}: it {reason}")
 
-    data = {kind: read_records(folder, kind, on_skipped=skip) for kind in
-            ("runs", "plans", "trajectories", "risk", "replans")}
+    manifest, cells = _sweep_cells(folder, notes)
+
+    def read(kind: str, *args: Any) -> pd.DataFrame | None:
+        return read_records(folder, kind, *args, on_skipped=skip, cells=cells)
+
+    data = {kind: read(kind) for kind in ("runs", "plans", "trajectories", "risk", "replans")}
     # the big ones: only the columns the report draws
-    labels = ("run_id", "mission", "energy_weight", "seed", "plan_key")
-    data["samples"] = read_records(folder, "samples", (*labels, "level", "robustness"),
-                                   ("param_", "margin_"), on_skipped=skip)
-    data["flights"] = read_records(folder, "flights", (*labels, "flight", "t", "rho_hat"),
-                                   ("param_", "mission_"), on_skipped=skip)
+    labels = ("run_id", "mission", "plan_method", "plan_options", "energy_weight", "seed",
+              "plan_key")
+    data["samples"] = read("samples", (*labels, "level", "robustness"),
+                           ("param_", "margin_"))
+    data["flights"] = read("flights", (*labels, "flight", "t", "rho_hat"),
+                           ("param_", "mission_"))
+    runs = data["runs"]
+    if manifest is None and runs is not None and "config_hash" in runs and \
+            runs["config_hash"].nunique() > 1:
+        hashes = sorted(set(runs["config_hash"].dropna()))
+        notes.append(f"The records in this folder come from {len(hashes)} configs (config "
+                     f"hashes {', '.join(hashes)}) and no {SWEEP_MANIFEST} says which cells "
+                     f"the last sweep ran (a folder written before it): the report mixes "
+                     f"them.")
+    for line in notes:
+        note(f"stlmission: warning: {line}")
     sections = []
     meta = {}
     runs = data["runs"]
@@ -285,9 +347,11 @@ def write_report(folder: str | Path, output: str | Path | None = None,
                 "config hash": ", ".join(sorted(set(runs["config_hash"]))),
                 "package version": ", ".join(sorted(set(runs["package_version"]))),
                 "cells": len(runs)}
+    if manifest is not None:
+        meta["cells in the config"] = len(manifest.cells)
     if any(frame is not None and len(frame) for frame in data.values()):
         try:
-            findings = compute_findings(data)
+            findings = compute_findings(data, manifest.sessions if manifest else ())
             sections += [_summary_section(findings), _comparisons_section(findings),
                          figures_section(data, findings)]
         except Exception as error:  # the raw tables must survive a summary that fails
@@ -302,6 +366,10 @@ def write_report(folder: str | Path, output: str | Path | None = None,
                            f"(unreadable or changed since the sweep wrote them; "
                            f"<code>stlmission sweep CONFIG --resume</code> recomputes "
                            f"their cells):</p><ul>{items}</ul>")
+    if notes:
+        items = "".join(f"<li>{html.escape(line)}</li>" for line in notes)
+        sections.insert(0, f'<p><strong>Which records this report reads</strong></p>'
+                           f'<ul class="notes">{items}</ul>')
     header = "".join(f"<li>{html.escape(k)}: {html.escape(str(v))}</li>" for k, v in meta.items())
     text = (f"<!doctype html><html><head><meta charset='utf-8'><title>stlmission report"
             f"</title><style>{_STYLE}</style></head><body><h1>stlmission sweep report</h1>"

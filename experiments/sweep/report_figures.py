@@ -58,11 +58,19 @@ def _finite(values: pd.Series) -> np.ndarray:
     return np.where(np.isfinite(array), array, np.nan)
 
 
+def _by_plan(frame: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
+    """``frame``'s rows per plan (per cell, ``run_id``: a label can name several cells), in
+    the order of their labels, each with its label."""
+    key = "run_id" if "run_id" in frame else "label"
+    parts = [(str(part["label"].iloc[0]), part)
+             for _, part in frame.groupby(key, sort=False)]
+    return sorted(parts, key=lambda item: item[0])
+
+
 def _risk_figure(risk: pd.DataFrame) -> str:
-    labels = list(dict.fromkeys(risk["label"]))
-    figure, axes = _panels(len(labels))
-    for axis, label in zip(axes, labels, strict=True):
-        part = risk[risk["label"] == label]
+    plans = _by_plan(risk)
+    figure, axes = _panels(len(plans))
+    for axis, (label, part) in zip(axes, plans, strict=True):
         levels = list(dict.fromkeys(part["level"]))
         x = np.arange(len(levels))
         for offset, (beta, rows) in enumerate(part.groupby("beta")):
@@ -88,11 +96,9 @@ def _risk_figure(risk: pd.DataFrame) -> str:
 
 
 def _samples_section(samples: pd.DataFrame) -> str:
-    samples = samples.assign(label=plan_labels(samples))
-    labels = sorted(set(samples["label"]))
-    figure, axes = _panels(len(labels))
-    for axis, label in zip(axes, labels, strict=True):
-        part = samples[samples["label"] == label]
+    plans = _by_plan(samples.assign(label=plan_labels(samples)))
+    figure, axes = _panels(len(plans))
+    for axis, (label, part) in zip(axes, plans, strict=True):
         for level, rows in part.groupby("level", sort=False):
             axis.hist(rows["robustness"], bins=50, alpha=0.5, label=str(level))
         axis.axvline(0.0, color="k", linewidth=0.8)

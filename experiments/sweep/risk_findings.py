@@ -39,7 +39,15 @@ def risk_table(risk: pd.DataFrame) -> pd.DataFrame:
                "violation_lower", "violation_upper"]
     table = risk[[c for c in columns if c in risk.columns]].copy()
     table["level_rank"] = table["level"].map(order)
-    return table.sort_values(["label", "level_rank", "beta"]).reset_index(drop=True)
+    keys = ["label", "run_id"] if "run_id" in table else ["label"]
+    return table.sort_values([*keys, "level_rank", "beta"], kind="stable"
+                             ).reset_index(drop=True)
+
+
+def _plan_key(risk: pd.DataFrame) -> str:
+    """The column that tells the plans of a `risk_table` apart: each cell's own risk
+    (``run_id``; labels can repeat), else the label."""
+    return "run_id" if "run_id" in risk else "label"
 
 
 def risk_growth(risk: pd.DataFrame) -> tuple[str, Comparison]:
@@ -48,17 +56,20 @@ def risk_growth(risk: pd.DataFrame) -> tuple[str, Comparison]:
     beta, P(violation))."""
     beta = float(risk["beta"].max())
     top = risk[risk["beta"] == beta]
+    plan = _plan_key(risk)
     growing, shrinking = [], []
-    for label, part in risk.groupby("label"):
+    for _, part in risk.groupby(plan, sort=False):
         ok = all(np.all(np.diff(rows.sort_values("level_rank")[m].to_numpy()) >= 0)
                  for _, rows in part.groupby("beta") for m in ("var", "cvar"))
-        (growing if ok else shrinking).append(label)
-    table = top.pivot_table(index="label", columns="level", values="cvar", sort=False)
+        (growing if ok else shrinking).append(str(part["label"].iloc[0]))
+    index = list(dict.fromkeys(["label", plan]))
+    table = top.pivot_table(index=index, columns="level", values="cvar", sort=False)
     levels = list(dict.fromkeys(top.sort_values("level_rank")["level"]))
     table = table[levels].add_prefix(f"CVaR b={beta:g} [m] ").reset_index()
+    table.columns.name = None
     lo, hi = levels[0], levels[-1]
     first, last = top[top["level"] == lo], top[top["level"] == hi]
-    rise = (last.set_index("label")["cvar"] - first.set_index("label")["cvar"]).dropna()
+    rise = (last.set_index(plan)["cvar"] - first.set_index(plan)["cvar"]).dropna()
     p_lo = first["violation_probability"].mean() * 100
     p_hi = last["violation_probability"].mean() * 100
     if len(levels) < 2:

@@ -8,10 +8,13 @@ problem of the cell itself: an exception or a failed solve becomes the cell's ro
 ``status``, ``stage`` and ``error``; the records of the stages that finished before it
 (e.g. the plan and risk when a flight raised) are kept.
 
-`run_sweep` drives the executor under the output folder's lock: it skips finished cells
-when resuming (runs again, and says so, a cell whose records fail their content check),
-shows a progress bar (done, failed, running, time left), and on Ctrl-C cancels what has not
-started, waits for nothing else, and leaves only complete files behind.
+`run_sweep` drives the executor under the output folder's lock: it writes the sweep's
+manifest (``out/sweep.json``: the config's name and hash, every cell, the start of each
+session; `manifests.write_sweep_manifest`), skips finished cells when resuming (runs
+again, and says so, a cell whose records fail their content check), shows a progress bar
+(done, failed, running, time left), and on Ctrl-C cancels what has not started and waits
+for nothing else (on a cluster it did not start: for its running cells,
+`DaskExecutor.cancel`), and leaves only complete files behind.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ import pandas as pd
 
 from stlmission.experiments.sweep.cells import Cell
 from stlmission.experiments.sweep.lock import output_lock
+from stlmission.experiments.sweep.manifests import write_sweep_manifest
 from stlmission.experiments.sweep.records import (
     COMMON_COLUMNS,
     cell_state,
@@ -238,6 +242,10 @@ def _run_locked(cells: Sequence[Cell], out: Path, executor: Any, resume: bool,
                 warn: Callable[[str], None]) -> SweepResult:
     from tqdm import tqdm
 
+    if cells:  # which cells the report is about (records of other configs stay out)
+        write_sweep_manifest(out, cells[0].sweep, cells[0].config_hash,
+                             (cell.cell_id for cell in cells),
+                             datetime.now(UTC).isoformat(timespec="milliseconds"), resume)
     selection = select_cells(cells, out, resume, retry_failed)
     for cell, problem in selection.damaged:
         warn(f"stlmission: warning: cell {cell.cell_id}: {problem}; running it again")

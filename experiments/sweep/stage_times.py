@@ -1,6 +1,8 @@
-"""Where a sweep's time went, from its runs records: the sweep's wall time (first cell
-start to last cell end) and the cells' time by stage (mission load, plans, risk, flights,
-writing records, the rest of the cell), wall and CPU, summed over the workers [s].
+"""Where a sweep's time went, from its runs records: the sweep's wall time (the time any
+cell was running: the union of the cells' [start, end], so a resumed sweep's pause between
+its sessions is not counted), the most cells running at once, and the cells' time by
+stage (mission load, plans, risk, flights, writing records, the rest of the cell), wall
+and CPU, summed over the workers [s].
 
 Records written before the runs carried per-stage times (``<stage>_time``) are split by
 the kind of cell instead (plan + risk cells, flight cells)."""
@@ -8,13 +10,15 @@ the kind of cell instead (plan + risk cells, flight cells)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
+import numpy as np
 import pandas as pd
 
 from stlmission.experiments.sweep.stage_clock import CELL_STAGES
 
-__all__ = ["STAGE_NAMES", "duration", "stage_sentence", "stage_split", "stage_table",
-           "sweep_wall_time"]
+__all__ = ["STAGE_NAMES", "cell_intervals", "duration", "peak_workers", "session_count",
+           "stage_sentence", "stage_split", "stage_table", "sweep_wall_time"]
 
 # how the table and the sentences name each stage of `stage_clock.CELL_STAGES`
 STAGE_NAMES: dict[str, str] = {"load": "mission load", "plan": "plans", "risk": "risk",
@@ -31,17 +35,80 @@ def duration(seconds: float) -> str:
     return f"{seconds / 60:.1f} min" if seconds < 7200 else f"{seconds / 3600:.1f} h"
 
 
-def sweep_wall_time(runs: pd.DataFrame) -> float:
-    """First cell start to last cell end [s] (``started_at`` + ``wall_time``); NaN when a
-    start time is missing or unreadable."""
-    if "started_at" not in runs or not runs["started_at"].notna().all():
-        return math.nan
+# [s] taken off each end of a cell's [start, end] before counting overlaps: a start time is
+# recorded to the millisecond, so a cell that starts as its worker's last one ends must not
+# look as if both ran at once
+_OVERLAP_SLACK = 0.005
+
+
+def cell_intervals(runs: pd.DataFrame) -> pd.DataFrame | None:
+    """Each cell's ``start`` and ``end`` [s since the epoch] (``started_at`` +
+    ``wall_time``), sorted by start; None when a start time or wall time is missing or
+    unreadable."""
+    if "started_at" not in runs or "wall_time" not in runs or not len(runs) or not (
+            runs["started_at"].notna().all() and runs["wall_time"].notna().all()):
+        return None
     try:
         start = pd.to_datetime(runs["started_at"], utc=True, format="ISO8601")
-        end = start + pd.to_timedelta(runs["wall_time"], unit="s")
+        wall = pd.to_numeric(runs["wall_time"]).to_numpy(dtype=float)
     except (ValueError, TypeError):
+        return None
+    seconds = (start - pd.Timestamp(0, tz="UTC")).dt.total_seconds().to_numpy(dtype=float)
+    frame = pd.DataFrame({"start": seconds, "end": seconds + wall})
+    return frame.sort_values("start", kind="stable").reset_index(drop=True)
+
+
+def sweep_wall_time(runs: pd.DataFrame) -> float:
+    """The time any cell was running [s]: the length of the union of the cells' [start,
+    end] (`cell_intervals`), so the pause between the sessions of a resumed sweep is not
+    counted; NaN when a start time is missing or unreadable."""
+    intervals = cell_intervals(runs)
+    if intervals is None:
         return math.nan
-    return float((end.max() - start.min()).total_seconds())
+    total, reach = 0.0, -math.inf
+    for start, end in zip(intervals["start"], intervals["end"], strict=True):
+        if end > reach:
+            total += end - max(start, reach)
+            reach = end
+    return float(total)
+
+
+def peak_workers(runs: pd.DataFrame) -> int:
+    """The most cells running at once (the workers busy at the sweep's peak; runs records
+    name their worker), or the distinct ``worker`` values when the cells carry no start
+    times; 0 when the records name no worker."""
+    if "worker" not in runs:
+        return 0
+    intervals = cell_intervals(runs)
+    if intervals is None:
+        return int(runs["worker"].nunique())
+    starts = intervals["start"].to_numpy() + _OVERLAP_SLACK
+    ends = np.maximum(intervals["end"].to_numpy() - _OVERLAP_SLACK, starts)
+    # an end before a start at the same instant: touching cells are not running at once
+    events = sorted([(t, 1) for t in starts] + [(t, -1) for t in ends])
+    running = peak = 0
+    for _, step in events:
+        running += step
+        peak = max(peak, running)
+    return peak
+
+
+def session_count(runs: pd.DataFrame, sessions: Sequence[str]) -> int:
+    """How many of the runs of this sweep into the folder (``sessions``: their start
+    times, `manifests.SweepManifest.sessions`) ran at least one of the cells of ``runs``
+    (a cell belongs to the last session started before it; a cell older than every
+    session counts as one more); 1 when not known."""
+    intervals = cell_intervals(runs)
+    if intervals is None or not sessions:
+        return 1
+    try:
+        begun = pd.to_datetime(pd.Series(list(sessions)), utc=True, format="ISO8601")
+    except (ValueError, TypeError):
+        return 1
+    marks = np.sort((begun - pd.Timestamp(0, tz="UTC")).dt.total_seconds().to_numpy())
+    # a session's start is taken before its first cell's: a little slack for the clocks
+    which = np.searchsorted(marks, intervals["start"].to_numpy() + 1.0, side="right")
+    return max(1, len(set(which.tolist())))
 
 
 def _solver_row(plans: pd.DataFrame | None) -> dict[str, float] | None:
@@ -119,14 +186,24 @@ def stage_split(table: pd.DataFrame) -> str:
     return ", ".join(f"{row.stage} {duration(row.total_s)}" for row in shown.itertuples())
 
 
-def stage_sentence(runs: pd.DataFrame, table: pd.DataFrame, wall: float) -> str:
+def stage_sentence(runs: pd.DataFrame, table: pd.DataFrame, wall: float,
+                   sessions: int = 1) -> str:
     """The sweep's cells, its wall time [s] and its workers' time by stage in one sentence
-    (``table``, ``wall``: `stage_table`)."""
-    total = f"{duration(wall)} wall time" if math.isfinite(wall) else \
-        "an unknown wall time (no start times)"
+    (``table``, ``wall``: `stage_table`; ``sessions``: how many runs of the sweep into the
+    folder ran them, `session_count`). The workers are the most cells running at once
+    (`peak_workers`)."""
     failed = int((runs["status"] != "ok").sum()) if "status" in runs else 0
-    workers = runs["worker"].nunique() if "worker" in runs else 0
+    workers = peak_workers(runs)
     on = f" on {workers} worker{'s' if workers != 1 else ''}" if workers else ""
+    if sessions > 1:
+        on = f" in {sessions} sessions (resumed)" + (
+            f", at most {workers} at once," if workers else "")
+        total = (f"{duration(wall)} wall time while cells ran (the pauses between the "
+                 f"sessions not counted)" if math.isfinite(wall) else
+                 "an unknown wall time (no start times)")
+    else:
+        total = f"{duration(wall)} wall time" if math.isfinite(wall) else \
+            "an unknown wall time (no start times)"
     busy = float(runs["wall_time"].sum()) if "wall_time" in runs else math.nan
     cpu = (f", {duration(float(runs['cpu_time'].sum()))} of it on the CPU"
            if "cpu_time" in runs and runs["cpu_time"].notna().all() else "")

@@ -87,10 +87,10 @@ class Mission:
         trajectory columns (README, "Trajectory tables"); a dict of (K, N+1) arrays is a
         batch and gives an array of K values. ``frames`` overrides frame poses (e.g. a
         batch of operator poses for risk analysis). MonitorError for a trajectory that is
-        not the mission's samples (`check_mission_samples`), KeyError for a frame the
+        not the samples the formula reads (`check_mission_samples`), KeyError for a frame the
         mission does not have.
         """
-        check_mission_samples(self.compiled, trajectory)
+        check_mission_samples(self.compiled, trajectory, formula)
         return mission_robustness(self.compiled, trajectory, formula=formula, trace=trace,
                                   frames=frames, semantics=semantics)
 

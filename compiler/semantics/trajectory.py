@@ -23,29 +23,38 @@ from stlmission.compiler.semantics.robustness import (
     evaluate,
 )
 from stlmission.compiler.semantics.signal_table import SignalTable
-from stlmission.compiler.walk import expressions, predicate_expressions, predicates, signal_names
+from stlmission.compiler.walk import (
+    expressions,
+    formula_horizon,
+    predicate_expressions,
+    predicates,
+    signal_names,
+)
 
 # [steps] a t this close to k * step is sample k (CSV files round t to a few decimals)
 GRID_TOLERANCE = 1e-3
 
 
-def check_mission_samples(mission: CompiledMission, trajectory) -> None:
-    """MonitorError unless ``trajectory`` (one, or a batch) is the mission's samples: at
-    least its N + 1 (fewer only with `extend hold`, whose windows then hold the last one;
-    more are read by a trace only) and, when it has a `t` column, t_k = k * step [s]. The
-    evaluator reads row k as sample k, whatever its t."""
+def check_mission_samples(mission: CompiledMission, trajectory,
+                          formula: ir.Formula | None = None) -> None:
+    """MonitorError unless ``trajectory`` (one, or a batch) is the mission's samples for
+    ``formula`` (default the spec; intervals in steps): at least the H + 1 its robustness
+    at 0 reads, H its look-ahead (fewer only with `extend hold`, whose windows then hold the
+    last one; more are read by a trace only) and, when it has a `t` column,
+    t_k = k * step [s]. The evaluator reads row k as sample k, whatever its t."""
     columns = trajectory_columns(trajectory)
     lengths = sorted({np.shape(v)[-1] for v in columns.values() if np.ndim(v)})
     if len(lengths) > 1:
         raise MonitorError(f"the trajectory's columns have different lengths: {lengths}")
     if not lengths:
         return
-    length, need, step = lengths[0], mission.steps + 1, mission.step
-    if length < need and not mission.extend_hold:
+    length, step = lengths[0], mission.step
+    ahead = formula_horizon(formula if formula is not None else mission.formula, step)
+    if length < ahead + 1 and not mission.extend_hold:
         raise MonitorError(
-            f"the trajectory has {length} samples; the mission's horizon ({mission.steps} "
-            f"steps of {step:g} s) needs {need} (`extend hold` in the mission would hold the "
-            "last one instead)")
+            f"the trajectory has {length} samples; the formula looks {ahead} steps of "
+            f"{step:g} s ahead and needs {ahead + 1} (`extend hold` in the mission would hold "
+            "the last one instead)")
     if "t" in columns:
         t = np.atleast_2d(columns["t"])
         grid = step * np.arange(length)

@@ -7,6 +7,8 @@ import math
 import sys
 from pathlib import Path
 
+from stlmission.compiler.vehicles.articulated import ArticulatedVehicle
+from stlmission.compiler.vehicles.multirotor import Vehicle
 from stlmission.experiments.cli.main import UsageError, parse_overrides
 from stlmission.experiments.cli.plan import check_rerun_file
 from stlmission.experiments.trajectory_grid import on_mission_grid
@@ -96,10 +98,13 @@ def run_simulate(args: argparse.Namespace) -> int:
     # the columns the flight reads too (the state, and the inputs when the file has them),
     # not only the formula's: a NaN rotor force would be flown as it is
     table = read_trajectory(plan_path)
-    n = mission.compiled.rotor_count
-    inputs = input_columns(n) if set(input_columns(n)) <= set(table.columns) else []
-    plan, note = on_mission_grid(table, mission.compiled, str(plan_path),
-                                 [*state_columns(n), *inputs])
+    flown: list[str] = []
+    if isinstance(mission.compiled.vehicle, Vehicle | ArticulatedVehicle):
+        # (a kinematic vehicle is refused by the flight itself: it has no rotors)
+        n = mission.compiled.rotor_count
+        inputs = input_columns(n) if set(input_columns(n)) <= set(table.columns) else []
+        flown = [*state_columns(n), *inputs]
+    plan, note = on_mission_grid(table, mission.compiled, str(plan_path), flown)
     if note:
         print(f"stlmission: note: {note}", file=sys.stderr)
     check_rerun_file(args.rerun)

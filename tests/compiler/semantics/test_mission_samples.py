@@ -39,8 +39,8 @@ def _table(x, step=0.1):
 def test_a_table_shorter_than_the_horizon_is_refused_naming_both_lengths(tmp_path):
     mission = _mission(tmp_path)
     # three samples reaching x = 1: scored with the last one held, it read as satisfied
-    with pytest.raises(MonitorError, match=r"^the trajectory has 3 samples; the mission's "
-                       r"horizon \(10 steps of 0\.1 s\) needs 11 "):
+    with pytest.raises(MonitorError, match=r"^the trajectory has 3 samples; the formula "
+                       r"looks 10 steps of 0\.1 s ahead and needs 11 "):
         mission.robustness(_table([0.0, 0.0, 1.0]))
     with pytest.raises(MonitorError, match="has 3 samples"):
         mission.margins(_table([0.0, 0.0, 1.0]))
@@ -48,6 +48,9 @@ def test_a_table_shorter_than_the_horizon_is_refused_naming_both_lengths(tmp_pat
     with pytest.raises(MonitorError, match="has 3 samples"):
         mission.robustness(batch)
     assert mission.robustness(_table(np.linspace(0.0, 1.0, 11))) == pytest.approx(0.5)
+    # a formula that looks less far ahead needs fewer: `position in box` reads sample 0
+    inside = mission.formula.arg
+    assert mission.robustness(_table([1.0]), formula=inside) == pytest.approx(0.5)
 
 
 def test_extend_hold_holds_the_last_sample_of_a_short_table(tmp_path):

@@ -75,9 +75,7 @@ def risk_growth(risk: pd.DataFrame) -> tuple[str, Comparison]:
     if len(levels) < 2:
         sentence = f"Risk is computed at one level only ({lo}): no growth to compare."
         return sentence, Comparison("level", table, (sentence,))
-    amount = (f"{rise.min():.3f} m" if len(rise) == 1 or rise.min() == rise.max()
-              else f"{rise.min():.3f} to {rise.max():.3f} m")
-    span = (f"CVaR at beta = {beta:g} rises by {amount} "
+    span = (f"CVaR at beta = {beta:g} {_change(rise)} "
             f"from {lo} to {hi}, and P(violation) from {p_lo:.1f} % to {p_hi:.1f} % "
             f"(mean over plans)")
     if not shrinking:
@@ -88,3 +86,15 @@ def risk_growth(risk: pd.DataFrame) -> tuple[str, Comparison]:
                     f"{len(growing) + len(shrinking)} plans ({', '.join(shrinking)}): VaR or "
                     f"CVaR falls from one level to a higher one; {span}.")
     return sentence, Comparison("level", table, (sentence,))
+
+
+def _change(rise: pd.Series) -> str:
+    """The plans' change of a value in words: "rises by 0.301 m", "falls by 0.1 m", or
+    "changes by -0.1 to 0.3 m" when the plans differ in sign."""
+    lo, hi = float(rise.min()), float(rise.max())
+    if lo >= 0.0 or hi <= 0.0:
+        verb = "rises" if lo >= 0.0 else "falls"
+        low, high = sorted((abs(lo), abs(hi)))
+        amount = f"{low:.3f} m" if low == high else f"{low:.3f} to {high:.3f} m"
+        return f"{verb} by {amount}"
+    return f"changes by {lo:.3f} to {hi:.3f} m"

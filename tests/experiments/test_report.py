@@ -118,6 +118,12 @@ def test_risk_growth_in_every_plan_and_the_exception_named() -> None:
     falling = compute_findings({"risk": _risk({"left": [1.0, 1.4], "front": [2.0, 1.9]})})
     assert any(s.startswith("Risk does not grow with the covariance in 1 of 2 plans "
                             "(approach=front w=0.5)") for s in falling.sentences)
+    # a CVaR that falls in one plan and rises in another is not said to rise by -0.1 m
+    assert any("CVaR at beta = 0.9 changes by -0.100 to 0.400 m from low to high" in s
+               for s in falling.sentences)
+    lower = compute_findings({"risk": _risk({"left": [1.4, 1.0], "front": [2.0, 1.9]})})
+    assert any("CVaR at beta = 0.9 falls by 0.100 to 0.400 m from low to high" in s
+               for s in lower.sentences)
 
 
 def test_risk_levels_are_ordered_by_variance_not_by_record_order() -> None:

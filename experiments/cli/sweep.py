@@ -104,7 +104,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
                                progress=not args.no_progress and sys.stderr.isatty())
     except KeyboardInterrupt as interrupt:
         done = getattr(interrupt, "sweep_result", None)
-        finished = 0 if done is None else len(done.rows)
+        finished = 0 if done is None else done.saved
         print(f"stlmission: interrupted after {finished} cells of this run; finished cells "
               f"are saved in {out}; run again with --resume", file=sys.stderr)
         return 130

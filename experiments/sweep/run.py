@@ -204,6 +204,9 @@ class SweepResult:
     skipped: int = 0
     interrupted: bool = False
     damaged: int = 0  # cells run again because their records failed the content check
+    # on Ctrl-C: the cells of this run whose records are saved (a cluster's running cells
+    # finish while the interrupted sweep waits for them; their rows never reach it)
+    saved: int = 0
 
     @property
     def failed(self) -> int:
@@ -269,6 +272,7 @@ def _run_locked(cells: Sequence[Cell], out: Path, executor: Any, resume: bool,
     except KeyboardInterrupt as interrupt:
         result.interrupted = True
         executor.cancel()
+        result.saved = sum(1 for cell in selection.todo if cell_state(out, cell).finished)
         bar.close()
         interrupt.sweep_result = result  # type: ignore[attr-defined]
         raise

@@ -155,12 +155,14 @@ def test_ctrl_c_on_a_cluster_releases_the_folder_after_the_running_cell(
     with DaskExecutor(address=scheduler) as executor:
         thread = threading.Thread(target=interrupt, daemon=True)
         thread.start()
-        with pytest.raises(KeyboardInterrupt):
+        with pytest.raises(KeyboardInterrupt) as caught:
             run_sweep(cells, out, executor, progress=False)
         observed["lock"] = (out / LOCK_FILE).exists()
+        # the cell that finished during the wait is counted as saved (the CLI says so)
+        observed["saved"] = caught.value.sweep_result.saved
         observed["finished"] = records.cell_state(out, cells[0]).finished
         thread.join()
-    assert observed == {"lock": False, "finished": True}  # nothing runs once it is released
+    assert observed == {"lock": False, "finished": True, "saved": 1}  # nothing runs after
     err = capsys.readouterr().err
     assert f"waiting for 1 running cell(s) to finish on the cluster before releasing {out}" in err
     assert "the running cells finished" in err

@@ -52,6 +52,20 @@ def load_declarations(path: Path, text: str | None = None) -> list[s.Declaration
     return _expand_includes(parse_mission_text(text, str(path)), path, [])
 
 
+def declared_params(declarations: list[s.Declaration]) -> dict[str, bool]:
+    """The params that ``declarations`` (`load_declarations`') declare, also inside `when`
+    blocks: name -> whether it is a ``choice`` (one that picks `when` blocks)."""
+    names: dict[str, bool] = {}
+    pending = list(declarations)
+    while pending:
+        entry = pending.pop(0)
+        if isinstance(entry, s.WhenBlock):
+            pending[:0] = entry.body
+        elif isinstance(entry, s.ChoiceDecl | s.ParamDecl):
+            names[entry.name] = isinstance(entry, s.ChoiceDecl)
+    return names
+
+
 def _expand_includes(declarations: list[s.Declaration], path: Path,
                      chain: list[Path]) -> list[s.Declaration]:
     out: list[s.Declaration] = []

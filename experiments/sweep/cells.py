@@ -218,25 +218,14 @@ def _mission_hash(path: Path, choices: Sequence[tuple[str, str]] = ()) -> str:
 def _choice_params(path: Path) -> frozenset[str]:
     """The names of the mission's choice params (in `when` blocks too): the params that can
     change which files the mission reads. Empty when the file does not parse."""
-    from stlmission.compiler.language import syntax
-    from stlmission.compiler.language.declarations import load_declarations
+    from stlmission.compiler.language.declarations import declared_params, load_declarations
     from stlmission.compiler.language.errors import MissionError
 
     try:
         declarations = load_declarations(path)
     except (MissionError, ValueError, OSError):
         return frozenset()
-    names: set[str] = set()
-
-    def visit(entries: Iterable[Any]) -> None:
-        for entry in entries:
-            if isinstance(entry, syntax.WhenBlock):
-                visit(entry.body)
-            elif isinstance(entry, syntax.ChoiceDecl):
-                names.add(entry.name)
-
-    visit(declarations)
-    return frozenset(names)
+    return frozenset(name for name, choice in declared_params(declarations).items() if choice)
 
 
 def file_digest(path: str | Path) -> str:

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from stlmission.compiler.language.errors import SourceSpan
-from stlmission.compiler.toml_schema import Rule, first_unknown, is_number
+from stlmission.compiler.toml_schema import Rule, did_you_mean, first_unknown, is_number
 from stlmission.experiments.risk.attitude import ATTITUDES
 from stlmission.experiments.sweep.axes import (
     check_plan_keys,
@@ -133,9 +133,34 @@ def load_sweep_config(path: str | Path) -> SweepConfig:
         stages=stages, granularity=granularity,
     )
     _check_size(config, where)
-    if stages is None:  # a config's own stages read [plan] keys of their own
+    if stages is None:  # a config's own stages read [plan] keys and params of their own
         check_plan_keys(data, where)
+        _check_param_names(data, config.missions, where)
     return config
+
+
+def _check_param_names(data: Mapping[str, Any], missions: Sequence[Path],
+                       where: KeyLocator) -> None:
+    """Every ``[params]`` (and ``[[zip]]``) name is a param of every mission, so a typo is
+    an error when the config is read, not a failure of every cell. A mission that does not
+    parse is left to its cells (they fail and say why)."""
+    from stlmission.compiler.language.declarations import declared_params, load_declarations
+    from stlmission.compiler.language.errors import MissionError
+
+    keys = [(f"params.{name}", name) for name in where.table(data, "params")]
+    for index, table in enumerate(data.get("zip", [])):
+        keys += [(f"zip.{index}.{name}", name) for name in table]
+    for mission in missions:
+        try:
+            declared = declared_params(load_declarations(mission))
+        except (MissionError, ValueError, OSError):
+            continue
+        for key, name in keys:
+            if name not in declared:
+                known = ", ".join(sorted(declared)) or "none"
+                raise where.error(key, f"the mission {mission.name} has no param "
+                                       f"'{name}'{did_you_mean(name, declared)}; its "
+                                       f"params: {known}")
 
 
 def _check_size(config: SweepConfig, where: KeyLocator) -> None:

@@ -139,3 +139,20 @@ def test_a_plan_key_the_planner_does_not_take_is_an_error_at_load(
     # a config's own stages read [plan] keys of their own (the stand-ins' `sleep`)
     path.write_text(HEAD + "[plan]\nenergy_weight = 0.5\nsleep = 0.1\n")
     assert expand_cells(load_sweep_config(path))[0].plan_options_dict["sleep"] == 0.1
+
+
+def test_a_param_the_mission_lacks_is_an_error_at_load(tmp_path: Path) -> None:
+    # with the real stages every cell would fail, "unknown param 'aproach'", at run time
+    head = f'[sweep]\nmissions = ["{MISSION}"]\n'
+    error = _error(tmp_path / "typo.toml", head + '[params]\naproach = ["left", "front"]\n')
+    assert (error.span.line, error.message) == (4, (
+        "params.aproach: the mission handover.stl has no param 'aproach' (did you mean "
+        "'approach'?); its params: T_N, T_ap, T_ho, T_reach, T_vr, approach, f_max, f_min, "
+        "gamma, sigma2_xy, v_max, v_moving, w"))
+    zipped = _error(tmp_path / "zip.toml", head + '[[zip]]\nT_vr = ["5 s"]\nT_x = ["4 s"]\n')
+    assert zipped.span.line == 5  # the T_x line
+    assert zipped.message.startswith("zip.0.T_x: the mission handover.stl has no param 'T_x'")
+    # a config's own stages read params of their own
+    own = tmp_path / "own.toml"
+    own.write_text(HEAD + '[params]\naproach = ["left"]\n')
+    assert load_sweep_config(own).param_axes

@@ -68,6 +68,12 @@ class PlannerOptions:
             value = _coerce(f.name, getattr(self, f.name))
             _check(f.name, value)
             object.__setattr__(self, f.name, value)  # an int where a float is asked
+        if self.verify_max_substeps < 2 * self.verify_substeps:
+            # no doubling would run: the re-simulation's integration would go unchecked
+            raise ValueError(
+                f"planner option 'verify_max_substeps' must be at least twice "
+                f"verify_substeps ({self.verify_substeps}), so that the verification can "
+                f"check its integration at twice the substeps; got {self.verify_max_substeps}")
 
     @classmethod
     def names(cls) -> tuple[str, ...]:

@@ -27,6 +27,13 @@ from stlmission.compiler.semantics.trajectory import mission_margins, mission_ro
 KAPPA_TOLERANCE = 1e-6
 
 
+def meets_kappa(robustness: float, kappa: float) -> bool:
+    """A plan verifies: its exact robustness reaches ``kappa`` (to `KAPPA_TOLERANCE`) and
+    satisfies the mission (> 0: at kappa <= 0 the tolerance alone would verify a
+    violation, e.g. -2e-8, that `stlmission robustness` calls VIOLATED)."""
+    return robustness > 0.0 and robustness >= kappa - KAPPA_TOLERANCE
+
+
 @dataclass(frozen=True)
 class Plan:
     """A planned trajectory and what it achieves (times in s, robustness dimensionless)."""
@@ -186,7 +193,7 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
         if best is None or verified[0] > best[1][0] + 1e-6:
             best = (result, verified)
             best_choices = result_choices
-        if method == "smooth" or best[1][0] >= kappa - KAPPA_TOLERANCE:
+        if method == "smooth" or meets_kappa(best[1][0], kappa):
             break
         # below kappa (the energy term won): insist on t >= kappa, with the choices of the
         # more robust of the warm start and the best verified trajectory
@@ -218,7 +225,7 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
     (rho, smooth, simulated, table), substeps, moved = _converged(
         model, mission, result, smoothing, flown, checked, settings)
     margins = mission_margins(mission, table)
-    verified = rho >= kappa - KAPPA_TOLERANCE
+    verified = meets_kappa(rho, kappa)
     success = bool((result.success or accept_verified) and verified)
     message = "verified" if result.success and verified else (
         f"verified; solver status {result.status}: stopped before converging"
@@ -296,11 +303,11 @@ def _message(result: SolveResult, rho: float, kappa: float, margins: dict[str, f
     """Why a plan is not a success: a verification that contradicts the optimiser (loud),
     a solve that did not converge, or no plan reaching kappa (with the MILP's proof)."""
     below = predicates_below(margins, kappa)
-    if result.success and result.objective_robustness >= kappa - KAPPA_TOLERANCE:
+    if result.success and meets_kappa(result.objective_robustness, kappa):
         return (f"LOUD FAILURE: the solver reports success at robustness "
                 f"{result.objective_robustness:.4f} but the verified exact robustness "
                 f"{rho:.4f} is below kappa {kappa:g}; {below}")
-    if rho >= kappa - KAPPA_TOLERANCE:
+    if meets_kappa(rho, kappa):
         return (f"solver status {result.status}: not converged, although what it found "
                 f"verifies at robustness {rho:.4f} >= kappa")
     proof = ""

@@ -164,7 +164,8 @@ def describe(plan) -> str:
     width = max((len(n) for n in plan.margins), default=0)
     for name, margin in plan.margins.items():
         shown = "not needed" if not math.isfinite(margin) else f"{margin:.4f}"
-        flag = "  <- fails" if math.isfinite(margin) and margin <= 0 else ""
+        flag = ("  <- fails" if margin <= 0 else "  <- below kappa" if margin < plan.kappa
+                else "") if math.isfinite(margin) else ""
         lines.append(f"  {name:<{width}}  {shown}{flag}")
     return "\n".join(lines)
 

@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
+from stlmission.compiler.planning.planner import meets_kappa
 from stlmission.compiler.semantics.geometry import FramePose, rotation_matrix
 from stlmission.experiments.risk.analysis import RiskResult
 from stlmission.experiments.risk.batch import batch_robustness, fixed_signals, robustness_support
@@ -22,7 +23,6 @@ from stlmission.experiments.risk.causes import CAUSES, continuation_bound
 from stlmission.experiments.risk.defaults import BETAS, DELTA
 from stlmission.experiments.risk.replans import (
     PoseReplan,
-    keeps_the_plan,
     kept_plan,
     replan_poses,
     replans_table,
@@ -146,7 +146,7 @@ def kept_plans(mission: CompiledMission, trajectory: pd.DataFrame, frame: str,
     for k in range(robustness.shape[0]):
         bound = continuation_bound(
             mission, {frame: FramePose(poses.position[k], poses.rotation[k])}, prefix)
-        if keeps_the_plan(robustness[k], kappa) or bound <= 0.0:
+        if meets_kappa(robustness[k], kappa) or bound <= 0.0:
             kept[k] = kept_plan(k, robustness[k], bound, kappa, trajectory)
     return kept
 

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from stlmission.compiler.compiled import CompiledMission
-from stlmission.compiler.planning.planner import KAPPA_TOLERANCE
+from stlmission.compiler.planning.planner import meets_kappa
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.experiments.risk.causes import Diagnosis, continuation_bound, diagnose
 from stlmission.experiments.risk.warm_plan import PoseReplanner, ReplanRequest
@@ -64,9 +64,7 @@ def _replan_one(task: tuple[int, np.ndarray, np.ndarray]) -> PoseReplan:
     plan = replanner.solve(pose, bound)
     diagnosis = diagnose(replanner.mission, float(plan.robustness), frames, replanner.prefix,
                          replanner.planner_options, bound)
-    # verified and satisfied: at kappa 0 the planner's tolerance accepts -1e-6, a violation
-    verified = bool(plan.success) and float(plan.robustness) > 0.0
-    return PoseReplan(sample, float(plan.robustness), verified, diagnosis,
+    return PoseReplan(sample, float(plan.robustness), bool(plan.success), diagnosis,
                       str(plan.message), float(plan.solve_time), plan.trajectory,
                       time.process_time() - started, str(plan.guess))
 
@@ -76,19 +74,12 @@ HOPELESS_MESSAGE = ("kept: no continuation of the fixed samples satisfies the mi
                     "this pose")
 
 
-def keeps_the_plan(robustness: float, kappa: float) -> bool:
-    """The plan verifies in a pose: its robustness there reaches ``kappa`` (to
-    `KAPPA_TOLERANCE`) and satisfies the mission (> 0: at kappa 0 a robustness of -1e-7
-    is a violation, not a verified plan)."""
-    return robustness > 0.0 and robustness >= kappa - KAPPA_TOLERANCE
-
-
 def kept_plan(sample: int, robustness: float, bound: float, kappa: float,
               trajectory: pd.DataFrame) -> PoseReplan:
     """The plan itself for a pose where nothing is re-planned: its exact ``robustness``
     there already reaches ``kappa``, or ``bound`` (the continuation bound of its fixed
     samples there) is <= 0, so no re-plan could satisfy the mission (start_violates)."""
-    if keeps_the_plan(robustness, kappa):
+    if meets_kappa(robustness, kappa):
         return PoseReplan(sample, float(robustness), True, Diagnosis("", float(bound)),
                           KEPT_MESSAGE, 0.0, trajectory)
     if bound > 0.0:

@@ -99,3 +99,28 @@ def test_the_refined_substeps_survive_the_plan_folder(refined, tmp_path):
     read = folder_plan(summary, refined.trajectory)
     assert read.verified_substeps == refined.verified_substeps
     assert read.guess_status == refined.guess_status == "optimal"
+
+
+def test_a_plan_verifies_only_if_it_satisfies_the_mission():
+    from stlmission.compiler.planning.planner import meets_kappa
+
+    # at kappa <= 0 the tolerance alone verified -2e-8, which `robustness` calls VIOLATED
+    assert not meets_kappa(-2e-8, 0.0) and not meets_kappa(-0.4, -0.5)
+    assert meets_kappa(1e-9, 0.0) and meets_kappa(0.2 - 5e-7, 0.2)
+    assert not meets_kappa(0.2 - 2e-6, 0.2)
+
+
+def test_the_integration_check_cannot_be_switched_off_by_the_limit(reach_avoid):
+    # verify_max_substeps below twice verify_substeps ran no doubling at all, silently
+    with pytest.raises(ValueError, match=r"^planner option 'verify_max_substeps' must be at "
+                       r"least twice verify_substeps \(4\), .*; got 4$"):
+        reach_avoid.plan(options={"verify_max_substeps": 4})
+
+
+def test_a_margin_below_kappa_is_flagged_in_the_plans_text(refined):
+    # the message names the predicates below kappa; the margins list must show which
+    shown = describe(dataclasses.replace(refined, kappa=0.7, margins={
+        "low": -0.1, "short": 0.5, "clear": 0.8, "unused": float("inf")})).splitlines()
+    assert "  low     -0.1000  <- fails" in shown
+    assert "  short   0.5000  <- below kappa" in shown
+    assert "  clear   0.8000" in shown and "  unused  not needed" in shown

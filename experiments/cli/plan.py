@@ -51,6 +51,7 @@ def run_plan(args: argparse.Namespace) -> int:
     import scipy.ndimage  # noqa: F401
 
     import stlmission.compiler.planning.planner  # noqa: F401
+    from stlmission.experiments.risk.trajectories import trajectory_plan_id
     from stlmission.experiments.trajectory_io import write_table_atomic
     plan = mission.plan(method=args.method, energy_weight=args.energy_weight,
                         kappa=args.kappa, smoothing=args.smoothing,
@@ -58,7 +59,10 @@ def run_plan(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     summary = plan.summary
     summary["mission"] = str(mission.path)
-    summary["plan_id"] = f"{mission.content_hash}-{plan.method}-w{plan.energy_weight:g}"
+    # the trajectory's own hash too: kappa, smoothing and options change the plan, not
+    # the mission, method or w (two plans with one id gave two risk runs one run_id)
+    summary["plan_id"] = (f"{mission.content_hash}-{plan.method}-w{plan.energy_weight:g}-"
+                          f"{trajectory_plan_id(plan.trajectory)[:8]}")
     trajectory = plan.trajectory.copy()
     trajectory["plan_id"] = summary["plan_id"].iloc[0]
     write_table_atomic(trajectory, out / "trajectory.parquet")

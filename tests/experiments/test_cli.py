@@ -288,3 +288,19 @@ def test_a_control_character_in_a_file_name_is_escaped(specs, tmp_path, capsys):
     assert main(["robustness", str(specs / "handover.stl"), "--trajectory", str(path)]) == 2
     err = capsys.readouterr().err
     assert "\x1b" not in err and "flight\\x1b[31m.csv" in err
+
+
+def test_two_plans_of_one_mission_method_and_w_have_two_plan_ids(tmp_path):
+    # kappa changes the plan (not the mission, method or w): risk keys its runs on plan_id
+    mission = str(ROOT / "specs" / "benchmarks" / "reach_avoid.stl")
+    ids = []
+    for kappa in ("0.01", "0.05"):
+        out = tmp_path / kappa
+        main(["plan", mission, "-w", "1000", "--kappa", kappa, "--out", str(out),
+              "--no-figure"])
+        summary = pd.read_parquet(out / "plan.parquet")
+        trajectory = pd.read_parquet(out / "trajectory.parquet")
+        [plan_id] = set(trajectory["plan_id"]) | set(summary["plan_id"])
+        ids.append(plan_id)
+    assert ids[0] != ids[1]
+    assert ids[0].rsplit("-", 1)[0] == ids[1].rsplit("-", 1)[0]  # the same mission, method, w

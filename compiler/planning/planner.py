@@ -170,6 +170,7 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
     request = SolveRequest(mission, method, w, kappa, smoothing, states, inputs,
                            options=settings, prefix=prefix, held_from=held_from)
     floor = -math.inf if method == "exact" else kappa
+    floored_status = ""
     best = None
     iterations = solves = 0
     build = solve_time = 0.0
@@ -184,6 +185,8 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
                 states, model.zero_inputs() if inputs is None else inputs)))
         solved = (states, floor)
         result = model.solve(request.warm(states, inputs, choices, floor))
+        if floor == kappa:
+            floored_status = result.status  # the solve that insisted on robustness >= kappa
         result_choices, choices = choices, None
         solves += 1
         iterations += result.iterations
@@ -229,7 +232,7 @@ def solve_plan(mission: CompiledMission, model: PlanningModel, method: str, w: f
     success = bool((result.success or accept_verified) and verified)
     message = "verified" if result.success and verified else (
         f"verified; solver status {result.status}: stopped before converging"
-        if success else _message(result, rho, kappa, margins, guess))
+        if success else _message(result, rho, kappa, margins, guess, floored_status))
     if moved is not None:
         message += (f"; the re-simulation is not converged: at {substeps} RK4 substeps "
                     f"(verify_max_substeps) its robustness still moved by {moved:.2g} from "
@@ -299,9 +302,11 @@ def predicates_below(margins: Mapping[str, float], kappa: float) -> str:
 
 
 def _message(result: SolveResult, rho: float, kappa: float, margins: dict[str, float],
-             guess: Guess) -> str:
+             guess: Guess, floored_status: str = "") -> str:
     """Why a plan is not a success: a verification that contradicts the optimiser (loud),
-    a solve that did not converge, or no plan reaching kappa (with the MILP's proof)."""
+    a solve that did not converge, or no plan reaching kappa (with the MILP's proof, and
+    ``floored_status``, the status of the solve that insisted on robustness >= kappa when
+    it is not the best plan's: e.g. Infeasible_Problem_Detected)."""
     below = predicates_below(margins, kappa)
     if result.success and meets_kappa(result.objective_robustness, kappa):
         return (f"LOUD FAILURE: the solver reports success at robustness "
@@ -314,8 +319,10 @@ def _message(result: SolveResult, rho: float, kappa: float, margins: dict[str, f
     if guess.global_optimum and guess.milp_margin < kappa:
         proof = (f"; the MILP proves that no trajectory of this vehicle has robustness above "
                  f"{guess.milp_margin:.4f}")
+    floored = (f"; the NLP with robustness >= kappa ended {floored_status}"
+               if floored_status and floored_status != result.status else "")
     return (f"solver status {result.status}: the best verified robustness {rho:.4f} is below "
-            f"kappa {kappa:g}; {below}{proof}")
+            f"kappa {kappa:g}{floored}; {below}{proof}")
 
 
 def _verify(model: PlanningModel, mission: CompiledMission, result: SolveResult,

@@ -124,3 +124,13 @@ def test_a_margin_below_kappa_is_flagged_in_the_plans_text(refined):
     assert "  low     -0.1000  <- fails" in shown
     assert "  short   0.5000  <- below kappa" in shown
     assert "  clear   0.8000" in shown and "  unused  not needed" in shown
+
+
+def test_an_unreachable_kappa_names_the_status_of_the_solve_that_insisted_on_it():
+    # the best plan is the first round's (Solve_Succeeded, no floor); the round with
+    # robustness >= kappa was infeasible, and the message must say so
+    plan = load_mission(SPECS / "benchmarks" / "reach_avoid.stl").plan(kappa=0.6)
+    assert not plan.success and plan.status == "Solve_Succeeded"
+    assert plan.message.startswith(
+        "solver status Solve_Succeeded: the best verified robustness 0.5000 is below kappa "
+        "0.6; the NLP with robustness >= kappa ended Infeasible_Problem_Detected; ")

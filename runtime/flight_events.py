@@ -34,6 +34,9 @@ __all__ = ["Event", "Flown", "RigidTrack", "Track", "blend_time", "late_adoption
            "unplanned_event"]
 
 
+# the reason of a re-try from a fallback's hold at a check that did not trigger
+RESUME = "resume"
+
 @dataclass
 class Event:
     """One trigger and what the replanner did about it (one row of replans.parquet).
@@ -107,7 +110,7 @@ def replan_recovery(index: int, t_l: float, x: np.ndarray, check: Check, plant: 
     x_pred = predict(plant.state, t_l, t0, controller, predictor, reference, config)
     rho_pred = critical.margin(x_pred[0:3], frames, x_pred[3:6])
     result = problem.solve(x_pred, t0, nominal, frames, config.monitor.kappa_crit, force)
-    reason = check.reason if check.triggered else "resume"
+    reason = check.reason if check.triggered else RESUME
     spent = result.solve_time if config.replanner.budget_clock == "wall" else result.cpu_time
     overran = spent > t_c
     fallback = overran or not result.success

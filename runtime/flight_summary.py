@@ -16,7 +16,7 @@ from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.vehicles.multirotor import Vehicle
 from stlmission.runtime.config import RuntimeConfig
-from stlmission.runtime.flight_events import Event
+from stlmission.runtime.flight_events import RESUME, Event
 from stlmission.runtime.monitor import Check
 from stlmission.runtime.reference import KINDS, Trajectory, state_columns
 
@@ -98,7 +98,8 @@ def summarise(events: list[Event], table: pd.DataFrame, checks: list[Check],
               config: RuntimeConfig) -> dict[str, float | int | str]:
     """The flight's summary numbers.
 
-    Keys: triggers (of every kind), recoveries (successful solves within t_c), fallbacks,
+    Keys: triggers (of every kind; not the re-tries from a fallback's hold, which are
+    ``resumes``), recoveries (successful solves within t_c), fallbacks,
     min_rho_hat [m]
     (whole flight), min_rho_hat_recovered [m] (flown, on each recovery after its margin
     ramp), collisions (entries into rho_hat < 0, i.e. leaving the workspace or entering a
@@ -120,7 +121,8 @@ def summarise(events: list[Event], table: pd.DataFrame, checks: list[Check],
     nan = math.nan
     deviation = table["deviation"]
     return {
-        "triggers": len(events),
+        "triggers": sum(1 for e in events if e.reason != RESUME),
+        "resumes": sum(1 for e in events if e.reason == RESUME),
         "recoveries": sum(1 for e in solved if not e.fallback),
         "fallbacks": sum(1 for e in solved if e.fallback),
         "min_rho_hat": float(rho.min()) if rho.size else nan,

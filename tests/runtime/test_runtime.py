@@ -188,6 +188,12 @@ def test_fallback_when_budget_is_tiny(mission, reference):
     assert flight.events[0].fallback_reason.startswith("solve took ")
     assert flight.events[0].fallback_reason.endswith(" ms > t_c = 0 ms")
     assert (flight.table["segment"] == "fallback").any()
+    # the monitor triggered; the later events are the hold's re-tries, not triggers
+    reasons = [e.reason for e in flight.events]
+    assert reasons[0] != "resume" and set(reasons[1:]) == {"resume"} and len(reasons) > 2
+    summary = flight.summary
+    assert (summary["triggers"], summary["resumes"], summary["fallbacks"]) == (
+        1, len(reasons) - 1, len(reasons))
     # holding the last safe point keeps the vehicle out of the critical regions afterwards
     after = flight.table[flight.table["t"] > flight.events[0].t_start + 2.0]
     assert after["rho_hat"].min() > 0.0

@@ -19,22 +19,17 @@ from pathlib import Path
 from typing import Any
 
 from stlmission.compiler.language.errors import SourceSpan
-from stlmission.compiler.toml_schema import Rule, did_you_mean, first_unknown, is_number
-from stlmission.experiments.risk.attitude import ATTITUDES
+from stlmission.compiler.toml_schema import did_you_mean
 from stlmission.experiments.sweep.axes import (
     check_plan_keys,
     param_axes,
     plan_axes,
-    reject_repeats,
 )
 from stlmission.experiments.sweep.cells import (
-    DECLARED,
     MAX_CELLS,
-    PAPER,
     Cell,
     FlightSettings,
     FlightSpec,
-    LevelSpec,
     RiskSettings,
     SweepConfig,
     count_cells,
@@ -42,6 +37,8 @@ from stlmission.experiments.sweep.cells import (
     iter_cells,
 )
 from stlmission.experiments.sweep.keys import KeyLocator, SweepConfigError, position_of
+from stlmission.experiments.sweep.risk_config import risk_settings
+from stlmission.experiments.sweep.table_checks import is_int, reject_unknown
 from stlmission.runtime.disturbance_families import FAMILIES
 
 __all__ = [
@@ -60,10 +57,6 @@ _TOP_TABLES = {"sweep", "params", "zip", "plan", "risk", "flights"}
 _SWEEP_KEYS = {"name", "missions", "mission", "output", "seeds", "plan_cache", "stages",
                "granularity"}
 GRANULARITIES = ("plan", "task")
-_RISK_KEYS = {"samples", "betas", "delta", "levels", "position_variances", "frame",
-              "target", "smooth", "attitude", "adaptive", "observe_at"}
-_LEVEL_KEYS = {"name", "frame", "position_mean", "position_variance", "rpy_mean",
-               "rpy_variance"}
 _FLIGHT_KEYS = {"scenarios", "families", "options", "runtime_config"}
 
 
@@ -91,9 +84,9 @@ def load_sweep_config(path: str | Path) -> SweepConfig:
     base = path.resolve().parent
     _reject_non_finite(data, "", where)
 
-    _reject_unknown(data, _TOP_TABLES, "", where)
+    reject_unknown(data, _TOP_TABLES, "", where)
     sweep = where.table(data, "sweep")
-    _reject_unknown(sweep, _SWEEP_KEYS, "sweep", where)
+    reject_unknown(sweep, _SWEEP_KEYS, "sweep", where)
     name = sweep.get("name", path.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.\-]+", name):
         raise where.error("sweep.name", "must be a name of letters, digits, '_', '-' or '.'")
@@ -122,7 +115,7 @@ def load_sweep_config(path: str | Path) -> SweepConfig:
                                                f"got {granularity!r}")
     params = param_axes(data, where)
     plan = plan_axes(data, where)
-    risk = _risk(data, where) if "risk" in data else None
+    risk = risk_settings(data, where) if "risk" in data else None
     flights = _flights(data, where, base) if "flights" in data else None
     canonical = json.dumps(data, sort_keys=True, default=str)
     config = SweepConfig(
@@ -250,7 +243,7 @@ def _seeds(value: Any, where: KeyLocator) -> Sequence[int]:
         if unknown or "count" not in value:
             raise where.error("sweep.seeds", "a seed range is {start = S, count = N}")
         start, count = value.get("start", 0), value["count"]
-        if not _is_int(start) or not _is_int(count) or count < 1 or start < 0:
+        if not is_int(start) or not is_int(count) or count < 1 or start < 0:
             raise where.error("sweep.seeds", "start and count must be integers, start >= 0 "
                                              "and count >= 1")
         if count > MAX_CELLS:
@@ -258,130 +251,11 @@ def _seeds(value: Any, where: KeyLocator) -> Sequence[int]:
                                              f"limit of {MAX_CELLS:,} cells")
         return range(start, start + count)  # counted, not listed
     values = value if isinstance(value, list) else [value]
-    if not values or not all(_is_int(v) and v >= 0 for v in values):
+    if not values or not all(is_int(v) and v >= 0 for v in values):
         raise where.error("sweep.seeds", "must be a non-negative integer or a list of them")
     if len(set(values)) != len(values):
         raise where.error("sweep.seeds", "lists a seed twice")
     return tuple(values)
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _number_triple(value: Any, key: str, where: KeyLocator) -> tuple[float, float, float]:
-    if (not isinstance(value, list) or len(value) != 3
-            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)):
-        raise where.error(key, "must be a list of three numbers (x, y, z or roll, pitch, yaw)")
-    return (float(value[0]), float(value[1]), float(value[2]))
-
-
-_DEFAULT = RiskSettings()
-# the scalar keys of [risk] in the order they are checked: (default, check)
-_RISK_RULES: dict[str, tuple[Any, Rule]] = {
-    "samples": (_DEFAULT.samples, Rule(lambda v: _is_int(v) and v >= 1,
-                                       "K must be a positive integer, got {raw!r}")),
-    "betas": (list(_DEFAULT.betas), Rule(
-        lambda v: bool(v if isinstance(v, list) else [v]) and all(
-            is_number(b) and 0 < b < 1 for b in (v if isinstance(v, list) else [v])),
-        "every beta must be a number strictly between 0 and 1")),
-    "delta": (_DEFAULT.delta, Rule(lambda v: is_number(v) and 0 < v < 1,
-                                   "delta must be a number strictly between 0 and 1")),
-    "target": (_DEFAULT.target, Rule(lambda v: is_number(v) and 0 <= v <= 1,
-                                     "the target success rate must be in [0, 1]")),
-    "smooth": (_DEFAULT.smooth, Rule(lambda v: isinstance(v, bool), "must be true or false")),
-    "frame": (_DEFAULT.frame, Rule(lambda v: isinstance(v, str) and bool(v),
-                                   "must be a frame name")),
-    "attitude": (_DEFAULT.attitude, Rule(lambda v: v in ATTITUDES,
-                                         f"must be one of {', '.join(ATTITUDES)}")),
-    "adaptive": (_DEFAULT.adaptive, Rule(lambda v: isinstance(v, bool), "must be true or false")),
-    "observe_at": (_DEFAULT.observe_at, Rule(lambda v: is_number(v) and v >= 0,
-                                             "must be a time >= 0 s, got {raw!r}")),
-}
-
-
-def _checked(table: Mapping[str, Any], name: str, default: Any, rule: Rule, prefix: str,
-             where: KeyLocator) -> Any:
-    """``table[name]`` (else ``default``) if it passes ``rule``, else the rule's error."""
-    value = table.get(name, default)
-    if not rule.test(value):
-        raise where.error(f"{prefix}.{name}", rule.sentence.format(raw=value))
-    return value
-
-
-def _reject_unknown(table: Mapping[str, Any], known: set[str], prefix: str,
-                    where: KeyLocator) -> None:
-    key = first_unknown(table, known)
-    if key is not None:
-        raise where.error(f"{prefix}.{key}" if prefix else key,
-                          f"unknown {'key' if prefix else 'table or key'}; expected one of "
-                          f"{', '.join(sorted(known))}")
-
-
-def _risk(data: Mapping[str, Any], where: KeyLocator) -> RiskSettings:
-    risk = where.table(data, "risk")
-    _reject_unknown(risk, _RISK_KEYS, "risk", where)
-    values = {name: _checked(risk, name, default, rule, "risk", where)
-              for name, (default, rule) in _RISK_RULES.items()}
-    samples, betas, delta, target, smooth, frame, attitude, adaptive, observe_at = (
-        values.values())
-    betas = betas if isinstance(betas, list) else [betas]
-    reject_repeats(betas, "risk.betas", where)
-    if "levels" in risk and "position_variances" in risk:
-        raise where.error("risk.position_variances",
-                          "give either 'levels' or 'position_variances', not both")
-    levels: str | tuple[LevelSpec, ...] = DECLARED
-    if "position_variances" in risk:
-        raw = risk["position_variances"]
-        if not isinstance(raw, list) or not raw or not all(
-                isinstance(v, int | float) and not isinstance(v, bool) and v >= 0 for v in raw):
-            raise where.error("risk.position_variances",
-                              "must be a non-empty list of non-negative x, y variances [m^2]")
-        reject_repeats(raw, "risk.position_variances", where)
-        named: dict[str, Any] = {}
-        for v in raw:  # a level is named after its variance, to 6 significant digits
-            name = f"var{float(v):g}"
-            if name in named:
-                raise where.error("risk.position_variances",
-                                  f"{named[name]} and {v} both give the level name '{name}'; "
-                                  f"give variances that differ in their first 6 digits, or "
-                                  f"name the levels with 'levels' tables")
-            named[name] = v
-        levels = tuple(LevelSpec(name, frame, (float(v), float(v), 0.0))
-                       for name, v in named.items())
-    elif "levels" in risk:
-        raw = risk["levels"]
-        if isinstance(raw, str):
-            if raw not in (PAPER, DECLARED):
-                raise where.error("risk.levels", f"'{raw}' is not a level set; use "
-                                                 f"\"paper\", \"declared\" or a list of tables")
-            levels = raw
-        elif isinstance(raw, list) and raw:
-            specs = []
-            for index, level in enumerate(raw):
-                key = f"risk.levels.{index}"
-                if not isinstance(level, dict):
-                    raise where.error("risk.levels", "a level is a table {name = ..., ...}")
-                _reject_unknown(level, _LEVEL_KEYS, key, where)
-                level_name = level.get("name", f"level{index + 1}")
-                if not isinstance(level_name, str):
-                    raise where.error(f"{key}.name", "must be a string")
-                triples = {k: _number_triple(level[k], f"{key}.{k}", where)
-                           for k in ("position_mean", "position_variance", "rpy_mean",
-                                     "rpy_variance") if k in level}
-                specs.append(LevelSpec(level_name, str(level.get("frame", frame)), **triples))
-            names = [s.name for s in specs]
-            if len(set(names)) != len(names):
-                twice = next(n for i, n in enumerate(names) if n in names[:i])
-                raise where.error("risk.levels", f"two levels have the same name ('{twice}')")
-            levels = tuple(specs)
-        else:
-            raise where.error("risk.levels", "must be \"paper\", \"declared\" or a non-empty "
-                                             "list of level tables")
-    return RiskSettings(samples=samples, betas=tuple(float(b) for b in betas),
-                        delta=float(delta), levels=levels, frame=frame,
-                        target=float(target), smooth=smooth, attitude=attitude,
-                        adaptive=adaptive, observe_at=float(observe_at))
 
 
 def _flights(data: Mapping[str, Any], where: KeyLocator, base: Path) -> FlightSettings:
@@ -392,7 +266,7 @@ def _flights(data: Mapping[str, Any], where: KeyLocator, base: Path) -> FlightSe
     entries of the same kind (``[{kind = "gust", runs = 2}, {kind = "gust", runs = 1}]``:
     gust000, gust001, gust002); a scenario whose stem is such a name is an error."""
     table = where.table(data, "flights")
-    _reject_unknown(table, _FLIGHT_KEYS, "flights", where)
+    reject_unknown(table, _FLIGHT_KEYS, "flights", where)
     flights: list[FlightSpec] = []
     named: dict[str, str] = {}  # flight name -> where it comes from, for the errors
     scenarios = table.get("scenarios", [])
@@ -427,7 +301,7 @@ def _flights(data: Mapping[str, Any], where: KeyLocator, base: Path) -> FlightSe
         if not isinstance(kind, str) or kind not in FAMILIES:  # the runtime's seeded families
             raise where.error(f"{key}.kind", f"{kind!r} is not a disturbance family; "
                                              f"families are {', '.join(FAMILIES)}")
-        if not _is_int(runs) or runs < 1:
+        if not is_int(runs) or runs < 1:
             raise where.error(f"{key}.runs", "must be a positive integer")
         if len(flights) + runs > MAX_CELLS:
             raise where.error(f"{key}.runs", f"{len(flights) + runs:,} flights per plan is "

@@ -61,6 +61,9 @@ class Event:
     t_reconnect: float
     reconnection_error: float = math.nan
     rho_hat_flown_recovery: float = math.nan
+    # when a later recovery, fallback or adopted mission re-plan took over before this
+    # recovery reconnected (it then has no reconnection error)
+    t_superseded: float = math.nan
     # "recovery" (the paper's recovery problem) or "mission" (a mission re-plan: the worker
     # moved); a mission re-plan's frame, the pose it planned for [m, rad] and its exact
     # robustness verified against that pose

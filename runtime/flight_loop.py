@@ -7,9 +7,10 @@ controller's state; the periods up to the next check are then flown in one go by
 `Stepper` from the reference sampled for all of them (`Reference.sample_many`, fixed
 between checks: a recovery or a re-plan is spliced in only at a check): the compiled
 step (`flight_step`, the default) or the Python plant and controller period by period
-(``[plant] backend = "python"``, the reference implementation). The window's rows of the
-flight table are recorded together (`flight_rows`) and its states screened against the
-envelope.
+(``[plant] backend = "python"``, the reference implementation). The window's rows are
+computed together (`flight_rows`), one per control period: the summary's flown numbers read
+them all, flight.parquet keeps those on the ``record_step`` grid (`FlightRecord.recorded`).
+The window's states are screened against the envelope.
 """
 
 from __future__ import annotations
@@ -180,11 +181,14 @@ class FlightParts:
 
 @dataclass(frozen=True)
 class FlightRecord:
-    """What the loop produced: the flight table's rows, the events, checks, recoveries and
-    adopted mission re-plans (by event index), how it ended, the wall time [s] of the loop
-    alone (``simulation_time``) and the control periods flown (``periods``)."""
+    """What the loop produced: one row per control period flown (``rows``, `flight_rows`)
+    and which of them flight.parquet records (``recorded``, every ``record_step``), the
+    events, checks, recoveries and adopted mission re-plans (by event index), how it ended,
+    the wall time [s] of the loop alone (``simulation_time``) and the control periods
+    flown (``periods``)."""
 
     rows: np.ndarray
+    recorded: np.ndarray
     events: list[Event]
     checks: list[Check]
     recoveries: dict[int, Trajectory]
@@ -198,7 +202,8 @@ class FlightRecord:
 class Progress:
     """The flight so far, as the loop updates it: the last safe position [m] (the
     fallback's hold), whether it holds it, the plan in force (a table), the events, checks,
-    recoveries, adopted re-plans and the recorded blocks of rows."""
+    recoveries, adopted re-plans, the blocks of rows (one per period) and which rows
+    flight.parquet records."""
 
     last_safe: np.ndarray
     active_plan: pd.DataFrame
@@ -208,15 +213,18 @@ class Progress:
     recoveries: dict[int, Trajectory] = field(default_factory=dict)
     mission_plans: dict[int, pd.DataFrame] = field(default_factory=dict)
     blocks: list[np.ndarray] = field(default_factory=list)
+    recorded: list[np.ndarray] = field(default_factory=list)
 
 
 def fly(parts: FlightParts) -> FlightRecord:
     """Flies the flight of ``parts`` (see the module docstring)."""
     p, config = parts, parts.config
     nominal = p.reference.nominal
-    clock = flight_clock(nominal.start, nominal.end + config.simulation.tail,
-                         config.plant.step, max(1, round(config.controller.period
-                                                         / config.plant.step)),
+    period = config.controller.period
+    # the period starting at end + tail is flown too: the flight's last row is the plan's
+    # end plus the tail (with no tail, the plan's last sample)
+    clock = flight_clock(nominal.start, nominal.end + config.simulation.tail + 0.5 * period,
+                         config.plant.step, max(1, round(period / config.plant.step)),
                          config.monitor.T_e)
     check_ticks = np.flatnonzero(clock.checks)
     started = time.perf_counter()
@@ -239,7 +247,9 @@ def fly(parts: FlightParts) -> FlightRecord:
             outcome = diverged
             break
     rows = np.vstack(progress.blocks) if progress.blocks else np.zeros((0, 0))
-    return FlightRecord(rows, progress.events, progress.checks, progress.recoveries,
+    recorded = (np.concatenate(progress.recorded) if progress.recorded
+                else np.zeros(0, dtype=bool))
+    return FlightRecord(rows, recorded, progress.events, progress.checks, progress.recoveries,
                         progress.mission_plans, outcome, time.perf_counter() - started, k)
 
 
@@ -287,9 +297,9 @@ def _check(p: FlightParts, progress: Progress, t: float, x: np.ndarray) -> None:
 
 def _fly_window(p: FlightParts, progress: Progress, clock: np.ndarray, k: int, end: int
                 ) -> tuple[int, Outcome | None]:
-    """Flies the periods k .. end - 1 (starting at ``clock`` [s]) and records their rows
-    (every ``record_step``); the next period, and the outcome when one of them left the
-    envelope (the flight stops before it)."""
+    """Flies the periods k .. end - 1 (starting at ``clock`` [s]) and keeps their rows,
+    marking those on the ``record_step`` grid; the next period, and the outcome when one of
+    them left the envelope (the flight stops before it)."""
     config, reference = p.config, p.reference
     record_every = max(1, round(config.simulation.record_step / config.controller.period))
     times = clock[k:end]
@@ -297,13 +307,10 @@ def _fly_window(p: FlightParts, progress: Progress, clock: np.ndarray, k: int, e
     states, forces = p.stepper.advance(times, samples)
     violation = first_violation(p.envelope, states[1:])
     flown = len(states) if violation is None else violation[0] + 1
-    keep = np.arange(k, k + flown) % record_every == 0
-    if keep.any():
-        kept = ReferenceSamples(samples.states[:flown][keep], samples.inputs[:flown][keep],
-                                samples.kind[:flown][keep], samples.force[:flown][keep])
-        progress.blocks.append(flight_rows(times[:flown][keep], states[:flown][keep], kept,
-                                           forces[:flown][keep], reference, p.critical,
-                                           p.disturbances, p.nominal_frames, p.mission))
+    progress.blocks.append(flight_rows(times[:flown], states[:flown], samples.head(flown),
+                                       forces[:flown], reference, p.critical,
+                                       p.disturbances, p.nominal_frames, p.mission))
+    progress.recorded.append(np.arange(k, k + flown) % record_every == 0)
     if violation is None:
         return end, None
     return k + flown, Outcome("diverged", violation[1], round(float(times[flown]), 9))

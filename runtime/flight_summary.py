@@ -18,7 +18,7 @@ from stlmission.compiler.vehicles.multirotor import Vehicle
 from stlmission.runtime.config import RuntimeConfig
 from stlmission.runtime.flight_events import RESUME, Event
 from stlmission.runtime.monitor import Check
-from stlmission.runtime.reference import KINDS, Trajectory, state_columns
+from stlmission.runtime.reference import KINDS, Reference, state_columns
 
 __all__ = ["Outcome", "fill_flown_metrics", "flight_columns", "flight_table", "pose_columns",
            "summarise", "summary_json"]
@@ -72,24 +72,32 @@ def flight_table(rows: np.ndarray, n: int, vehicle: Vehicle, frames: list[str]
     return table
 
 
-def fill_flown_metrics(events: list[Event], table: pd.DataFrame, nominal: Trajectory,
+def fill_flown_metrics(events: list[Event], table: pd.DataFrame, reference: Reference,
                        config: RuntimeConfig) -> None:
     """Each successful recovery's flown reconnection error [m] and least rho_hat [m]
-    after its margin ramp, from the flight table."""
+    after its margin ramp until it reconnects, from the flight's rows (``table``, every
+    control period). A recovery cut short by a later segment or an adopted mission re-plan
+    (its segment in ``reference`` ends before t_reconnect) gets ``t_superseded`` instead of
+    a reconnection error, and its margin only while it was followed."""
     t = table["t"].to_numpy()
     positions = table[["p_x", "p_y", "p_z"]].to_numpy()
     rho = table["rho_hat"].to_numpy()
     if not t.size:
         return
+    ends = {s.event: s.end for s in reference.segments if s.kind == "recovery"}
     for event in events:
         if event.fallback or not event.success or math.isnan(event.t_reconnect):
             continue
-        if event.t_reconnect <= t[-1]:
+        end = ends.get(event.index, event.t_reconnect)
+        superseded = end < event.t_reconnect - 1e-9
+        if superseded:
+            event.t_superseded = end
+        elif event.t_reconnect <= t[-1] + 1e-9:
             flown = np.array([np.interp(event.t_reconnect, t, positions[:, i]) for i in range(3)])
-            event.reconnection_error = float(
-                np.linalg.norm(flown - nominal.sample(event.t_reconnect)[0][0:3]))
-        window = (t >= event.t_start + config.replanner.margin_ramp_time) & (
-            t <= event.t_reconnect)
+            event.reconnection_error = float(np.linalg.norm(
+                flown - reference.nominal.sample(event.t_reconnect)[0][0:3]))
+        followed = t < end - 1e-9 if superseded else t <= end + 1e-9
+        window = (t >= event.t_start + config.replanner.margin_ramp_time) & followed
         if window.any():
             event.rho_hat_flown_recovery = float(rho[window].min())
 
@@ -102,10 +110,13 @@ def summarise(events: list[Event], table: pd.DataFrame, checks: list[Check],
     ``resumes``), recoveries (successful solves within t_c), fallbacks,
     min_rho_hat [m]
     (whole flight), min_rho_hat_recovered [m] (flown, on each recovery after its margin
-    ramp), collisions (entries into rho_hat < 0, i.e. leaving the workspace or entering a
-    forbidden region), max/median reconnection_error [m], solve_time p50/p90/max [ms],
+    ramp while it was followed), collisions (entries into rho_hat < 0, i.e. leaving the
+    workspace or entering a forbidden region), max/median reconnection_error [m] (of the
+    recoveries that reconnected), solve_time p50/p90/max [ms],
     max and median tracking error [m] (deviation from the active reference), mission re-plans
     (the worker moved) requested and adopted, their largest wall-clock solve time [s].
+    ``table`` holds a row per control period, so the numbers do not depend on
+    ``record_step``.
     """
     solved = [e for e in events if e.kind == "recovery" and e.status != "monitor only"]
     mission_replans = [e for e in events if e.kind == "mission"]

@@ -231,6 +231,11 @@ class ReferenceSamples:
     kind: np.ndarray
     force: np.ndarray
 
+    def head(self, count: int) -> ReferenceSamples:
+        """The first ``count`` samples."""
+        return ReferenceSamples(self.states[:count], self.inputs[:count], self.kind[:count],
+                                self.force[:count])
+
 
 def trajectory_table(times: np.ndarray, states: np.ndarray, inputs: np.ndarray,
                      c_f: float) -> pd.DataFrame:

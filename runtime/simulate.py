@@ -209,21 +209,24 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
                              nominal_frames, watch, mission_replanner, plan_trajectory,
                              stepper, replan, track))
     events, outcome = record.events, record.outcome
-    table = flight_table(record.rows, n, vehicle, list(mission.frames))
+    # every control period's row: the summary reads these, flight.parquet keeps the
+    # record_step grid
+    periods = flight_table(record.rows, n, vehicle, list(mission.frames))
     if arm is not None:  # the arm's reference as flown: switched by adopted re-plans
-        table = arm_columns(table, arm.stepper.arm_rows, arm.stepper.joints)
-    fill_flown_metrics(events, table, reference.nominal, config)
-    robustness = (flown_mission_robustness(mission, table, disturbances, nominal.start)
+        periods = arm_columns(periods, arm.stepper.arm_rows, arm.stepper.joints)
+    table = periods[record.recorded].reset_index(drop=True)
+    fill_flown_metrics(events, periods, reference, config)
+    robustness = (flown_mission_robustness(mission, periods, disturbances, nominal.start)
                   if outcome.status == "completed" else math.nan)
     summary = {**outcome.summary(), "mission_robustness": robustness,
                "mission_satisfied": bool(robustness > 0.0),
-               **summarise(events, table, record.checks, config)}
+               **summarise(events, periods, record.checks, config)}
     if arm is not None:
-        summary.update(arm_summary(table, arm.stepper.joints,
+        summary.update(arm_summary(periods, arm.stepper.joints,
                                    arm_critical.skipped if arm_critical else ()))
     summary["seed"] = seed
     summary["disturbances"] = "; ".join(disturbances.sources) or "none"
-    last = float(table["t"].iloc[-1]) if len(table) else nominal.start
+    last = float(periods["t"].iloc[-1]) if len(periods) else nominal.start
     summary["simulation_time_s"] = record.simulation_time
     flown = record.periods * config.controller.period  # [s] of flight simulated
     summary["real_time_factor"] = (flown / record.simulation_time

@@ -153,7 +153,8 @@ def test_gust_toward_obstacle_triggers_on_rho_and_recovers(mission, reference, l
     assert critical.margins_along(segment.states[later, 0:3], frames).min() >= kappa - 1e-6
     assert flight.summary["min_rho_hat_recovered"] >= kappa  # and so does the flight
     assert flight.summary["collisions"] == 0
-    assert first.reconnection_error < 0.2
+    # the last recovery reconnects (an earlier one may be superseded by it)
+    assert flight.events[-1].reconnection_error < 0.2
 
 
 def test_recovery_planned_in_a_gust_reconnects_after_the_gust_ends(mission, reference):

@@ -111,7 +111,7 @@ def test_a_flight_holds_every_record_step_and_its_triggers(flight_recording):
     flight = gust_flight()
     table = flight.table
     vehicle = flight_recording[entities.VEHICLE]
-    assert len(vehicle.timed) == len(table) == 1800  # t = 0, 0.01, ..., 17.99 s
+    assert len(vehicle.timed) == len(table) == 1801  # t = 0, 0.01, ..., 18 s (end + tail)
     k = int(np.searchsorted(table["t"], 5.0))
     np.testing.assert_allclose(single(vehicle.at("Transform3D:translation", table["t"][k])),
                                table.loc[k, ["p_x", "p_y", "p_z"]].to_numpy(float), atol=1e-6)

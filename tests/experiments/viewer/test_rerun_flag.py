@@ -70,7 +70,7 @@ def test_simulate_writes_the_flight_recording(plan_folder, tmp_path, capsys):
     assert code == 0
     assert str(recording) in capsys.readouterr().out
     entities = read_recording(recording)
-    assert len(entities["world/vehicle"].timed) == 1800
+    assert len(entities["world/vehicle"].timed) == 1801  # t = 0, 0.01, ..., 18 s (end + tail)
     assert "world/frames/operator/regions/behind" in entities
 
 

@@ -40,12 +40,23 @@ def _running_keys(keys: Sequence[str]) -> list[str]:
         return sorted(_ACTIVE.intersection(keys))
 
 
+def _died(error: Exception) -> str:
+    """A cell's row for Dask's ``KilledWorker``: every worker that ran the cell died."""
+    attempts = error.args[2] + 1 if len(error.args) > 2 else "every"
+    last = getattr(error.args[1], "address", error.args[1]) if len(error.args) > 1 else "?"
+    return (f"the worker process died while running this cell, on each of the {attempts} "
+            f"workers that ran it (Dask's KilledWorker; the last was {last}, whose log says "
+            "why)")
+
+
 class DaskExecutor:
     """Cells as tasks on a Dask distributed cluster.
 
     ``address``: an existing scheduler (``tcp://host:8786``); else a `LocalCluster` of
     ``workers`` single-threaded worker processes (``processes=False``: threads in this
-    process, for tests).
+    process, for tests). On our own cluster a cell whose worker dies runs once more on
+    another worker; after a second death its row says so (`_died`), as on the process
+    pool. On a cluster at ``address`` the scheduler's own ``allowed-failures`` applies.
 
     Every submission gets keys of its own (``cell-<cell id>-<random>``): two sweeps of the
     same config into different folders on one cluster are different tasks (a key that
@@ -66,13 +77,20 @@ class DaskExecutor:
     def __init__(self, address: str | None = None, workers: int = 2, processes: bool = True,
                  security: Any = None, stop_timeout: float = _STOP_TIMEOUT,
                  warn: Callable[[str], None] = say):
+        import dask
         from distributed import Client, LocalCluster
 
         self._cluster = None
         self._processes = processes
         if address is None:
-            self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                         processes=processes, dashboard_address=None)
+            # a cell whose worker dies runs once more, as on the process pool (Dask's
+            # default, 3, lets one bad cell take down four workers, and with each the
+            # results they held for other cells, which then run again); a worker is
+            # given one cell at a time, so a death counts against the cell it ran only
+            with dask.config.set({"distributed.scheduler.allowed-failures": 1,
+                                  "distributed.scheduler.worker-saturation": 1.0}):
+                self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                             processes=processes, dashboard_address=None)
             self._client = Client(self._cluster)
         else:
             self._client = Client(address, security=security)
@@ -95,10 +113,13 @@ class DaskExecutor:
 
     def completed(self, handles: list[Any]) -> Iterator[dict[str, Any]]:
         from distributed import as_completed
+        from distributed.scheduler import KilledWorker
 
         for future in as_completed(handles):
             try:
                 yield future.result()
+            except KilledWorker as error:
+                yield broken_row(self._cells[future.key], _died(error))
             except Exception as error:
                 yield broken_row(self._cells[future.key], error)
             finally:

@@ -1,6 +1,7 @@
 """The executors under faults: a worker process that dies costs only its own cell (the
-process pool), two sweeps of one config on one Dask cluster are different tasks, and
-Ctrl-C on a cluster releases the output folder only when no cell of the sweep runs.
+process pool and our own Dask LocalCluster), two sweeps of one config on one Dask cluster
+are different tasks, and Ctrl-C on a cluster releases the output folder only when no cell
+of the sweep runs.
 
 The planner is the dying stand-in of ``tests/support/crashing_stages.py`` (on top of
 ``tests/support/sweep_standins.py``); the process pool, the Dask cluster (a
@@ -205,3 +206,31 @@ def test_ctrl_c_on_our_own_local_cluster_stops_its_workers(tmp_path: Path) -> No
         _, alive = psutil.wait_procs(workers, timeout=10)
         assert alive == [], [p.pid for p in alive]
     assert not records.cell_state(out, cells[0]).finished
+
+
+def test_a_dead_dask_worker_costs_only_its_own_cell(tmp_path: Path) -> None:
+    """On our own LocalCluster, as on the process pool: the dying cell runs once more on a
+    fresh worker, then its row says the workers died; the other cells finish. (One whose
+    result the dying worker still held runs again, as Dask recomputes a lost result.)"""
+    log, started = tmp_path / "attempts", tmp_path / "started"
+    path = _config(tmp_path, f'{WEIGHTS}\nsleep = 0.3\ndie_at = 0.25\ndie_log = "{log}"\n'
+                             f'started = "{started}"')
+    cells = expand_cells(load_sweep_config(path))
+    out = Path(cells[0].output)
+    (dying,) = [c for c in cells if c.plan_options_dict["energy_weight"] == 0.25]
+    with DaskExecutor(workers=2) as executor:
+        result = run_sweep(cells, out, executor, progress=False)
+    rows = {row["run_id"]: row for row in result.rows}
+    assert len(result.rows) == 4 and result.failed == 1
+    died = rows[dying.cell_id]
+    assert (died["status"], died["stage"]) == ("error", "executor")
+    assert died["error"].startswith("the worker process died while running this cell, on "
+                                    "each of the 2 workers that ran it (Dask's KilledWorker")
+    assert len(list(log.iterdir())) == 2
+    for cell in cells:
+        assert records.cell_state(out, cell).finished == (cell is not dying)
+        if cell is not dying:
+            assert rows[cell.cell_id]["status"] == "ok"
+    # the dying cell started on two different worker processes (markers <weight>-<pid>)
+    pids = {m.name.rpartition("-")[2] for m in started.iterdir() if m.name.startswith("0.25-")}
+    assert len(pids) == 2

@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -34,6 +35,10 @@ NO_COMPILE_VARIABLE = "STLMISSION_NO_COMPILE"
 PROGRESS_PERIOD = 15.0  # [s] between the "still compiling" lines of a build
 
 BUILT_FOR = {"planner": "the vehicle's dynamics", "replanner": "the recovery problem"}
+# a build's scratch folder older than this was left by a killed process (a build takes
+# minutes at most; SIGKILL or SIGTERM skip the folder's clean-up)
+ABANDONED_AFTER = 3600.0  # [s]
+SCRATCH_PREFIX = "build-"
 
 
 def compile_enabled(requested: bool = True) -> bool:
@@ -100,12 +105,30 @@ def compiled_library(name: str, functions: Callable[[], Sequence[casadi.Function
     return built
 
 
+def remove_abandoned_builds(directory: Path, now: float | None = None) -> list[Path]:
+    """Delete the scratch folders in ``directory`` that a killed build left behind (not
+    modified for `ABANDONED_AFTER` seconds before ``now``, a Unix time; default the current
+    time); the folders deleted. Folders named ``tmp*`` are those of builds before 0.3.3."""
+    now = time.time() if now is None else now
+    removed = []
+    for folder in [*directory.glob(f"{SCRATCH_PREFIX}*"), *directory.glob("tmp*")]:
+        try:
+            abandoned = folder.is_dir() and now - folder.stat().st_mtime > ABANDONED_AFTER
+        except OSError:  # removed meanwhile by another process
+            continue
+        if abandoned:
+            shutil.rmtree(folder, ignore_errors=True)
+            removed.append(folder)
+    return removed
+
+
 def _build(name: str, functions: Callable[[], Sequence[casadi.Function]],
            flags: Sequence[str], directory: Path, library: Path) -> Path | None:
     """Generate, compile and move the library into place (`compiled_library`)."""
     try:
         directory.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=directory) as scratch:
+        remove_abandoned_builds(directory)
+        with tempfile.TemporaryDirectory(prefix=SCRATCH_PREFIX, dir=directory) as scratch:
             generator = casadi.CodeGenerator(f"{name}.c")
             for function in functions():
                 generator.add(function)

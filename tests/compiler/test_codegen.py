@@ -1,5 +1,7 @@
-"""Generated C: the first build of a library says so on stderr, a cached one is silent."""
+"""Generated C: the first build of a library says so on stderr, a cached one is silent, and
+a build clears what killed builds left."""
 
+import os
 import re
 import sys
 import threading
@@ -7,7 +9,7 @@ import time
 
 import casadi
 
-from stlmission.compiler.vehicles.codegen import compiled_library
+from stlmission.compiler.vehicles.codegen import ABANDONED_AFTER, compiled_library
 
 FLAGS = ("-shared", "-fPIC", "-O0")
 PROGRESS_DEADLINE = 120.0  # [s] ends a hang only: the first progress line comes in 0.02 s
@@ -93,3 +95,21 @@ def test_no_progress_line_follows_the_compiled_line(tmp_path, monkeypatch):
     lines = stderr.text.splitlines()
     assert lines[-1].startswith("stlmission: compiled the vehicle's dynamics in ")
     assert sum(line.startswith("stlmission: compiled") for line in lines) == 1
+
+
+def test_a_build_removes_the_scratch_folders_that_killed_builds_left(tmp_path, monkeypatch):
+    """A build killed by SIGKILL or SIGTERM leaves its scratch folder in the cache; the next
+    build deletes those untouched for an hour and leaves a running build's alone."""
+    monkeypatch.setenv("STLMISSION_CACHE", str(tmp_path))
+    monkeypatch.delenv("STLMISSION_NO_COMPILE", raising=False)
+    cache = tmp_path / "planner"
+    cache.mkdir()
+    long_ago = time.time() - 2 * ABANDONED_AFTER
+    for name in ("build-old", "tmp7__3uhas", "build-running"):
+        (cache / name).mkdir()
+        (cache / name / "square.c").write_text("int x;")
+    for name in ("build-old", "tmp7__3uhas"):
+        os.utime(cache / name, (long_ago, long_ago))
+    library = compiled_library("square", _square, "square-v2", "planner", FLAGS)
+    assert library is not None
+    assert sorted(p.name for p in cache.iterdir()) == ["build-running", library.name]

@@ -203,18 +203,23 @@ class RigidTrack:
 def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str, FramePose],
                    check: Check, flown: Flown, track: Track, reference: Reference,
                    mission: CompiledMission, replanner: MissionReplanner | None,
-                   active: tuple[pd.DataFrame, dict[str, FramePose]], config: RuntimeConfig
-                   ) -> tuple[Event, pd.DataFrame | None]:
+                   active: tuple[pd.DataFrame, dict[str, FramePose]], config: RuntimeConfig,
+                   solver_free: float = -math.inf
+                   ) -> tuple[Event, pd.DataFrame | None, float]:
     """The mission re-planned for ``frames`` (timed poses: where the worker was believed
     to be before t_l, ``change.observed`` from t_l on) from the mission sample t0 at or
     after t_l + t_c (``[worker] t_c``): the prefix is the flown states at the samples
     before t_l, the state at t_l and the predicted ones after (up to t0; `track_path`);
-    warm from ``active`` (the plan in force and the poses it ends in). When it verifies
-    it is adopted at the first sample at or after both t0 and the end of its solve (t_l +
-    its time on the ``[replanner] budget_clock``): the track switches to it there. Adopted
-    late (after t0), the vehicle has flown the old plan up to there: the re-plan is
-    blended in from the state predicted there (`late_adoption`) and adopted only if that
-    verifies at kappa. Returns the event and the adopted plan's table (None if not)."""
+    warm from ``active`` (the plan that will be in force when the solve starts, and the
+    poses it ends in). The solve starts at t_l or, when the re-planner is still busy with
+    an earlier request, at ``solver_free`` [s] (requests queue: one solver); it is ready
+    at that start plus its time on the ``[replanner] budget_clock``. When it verifies it
+    is adopted at the first sample at or after both t0 and ready: the track switches to
+    it there. Adopted late (after t0), the vehicle has flown the old plan up to there: the
+    re-plan is blended in from the state predicted there (`late_adoption`) and adopted
+    only if that verifies at kappa. Returns the event, the adopted plan's table (None if
+    not) and the time [s] the re-planner is free again (``solver_free`` if nothing was
+    solved)."""
     start, step = reference.nominal.start, mission.step
     j = math.ceil((t_l + config.worker.t_c - start) / step - 1e-9)
     t0 = start + j * step
@@ -225,7 +230,8 @@ def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str,
     def event(status: str, why: str = "", result: MissionReplan | None = None,
               robustness: float = math.nan, t_start: float = t0) -> Event:
         return Event(index, t_l, change.describe(), check.deviation, check.rho_hat,
-                     math.nan, math.nan, 0.0 if result is None else result.solve_time, 0,
+                     math.nan, math.nan, 0.0 if result is None else result.solve_time,
+                     0 if result is None else result.iterations,
                      status, not why, False, why, t_start, math.nan, kind="mission",
                      frame=change.frame, pose_x=float(position[0]),
                      pose_y=float(position[1]), pose_z=float(position[2]),
@@ -234,9 +240,10 @@ def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str,
                      cpu_time=math.nan if result is None else result.cpu_time, t_junction=t0)
 
     if replanner is None:
-        return event("monitor only", "mission re-planning is off"), None
+        return event("monitor only", "mission re-planning is off"), None, solver_free
     if j >= mission.steps:
-        return event("too late", f"t0 = {t0:.2f} s leaves no mission sample to plan"), None
+        return (event("too late", f"t0 = {t0:.2f} s leaves no mission sample to plan"),
+                None, solver_free)
 
     def path(last: int) -> np.ndarray:
         """The flown (up to t_l) and predicted states at the mission's samples 0..last."""
@@ -244,42 +251,52 @@ def replan_mission(index: int, t_l: float, change: PoseChange, frames: dict[str,
 
     warm, warm_poses = active
     result = replanner.solve(frames, path(j), warm, warm_poses=warm_poses)
+    clock = config.replanner.budget_clock
+    spent = result.solve_time if clock == "wall" else result.cpu_time
+    queued = max(t_l, solver_free)  # the solve starts once the earlier one is done
+    ready = queued + spent
     if not result.success or result.trajectory is None:
-        return event("not verified", result.message or "the re-plan did not verify",
-                     result, result.robustness), None
-    spent = result.solve_time if config.replanner.budget_clock == "wall" else result.cpu_time
-    ready = t_l + spent
+        return (event("not verified", result.message or "the re-plan did not verify",
+                      result, result.robustness), None, ready)
+    took = (f"the solve took {spent:.2f} s ({clock} clock"
+            + (f", queued until t = {queued:.2f} s" if queued > t_l + 1e-9 else "") + ")")
     j_adopt = max(j, math.ceil((ready - start) / step - 1e-9))
     t_adopt = start + j_adopt * step
     table, robustness = result.trajectory, result.robustness
     if j_adopt >= mission.steps:
-        return event("too late", f"the solve took {spent:.2f} s ({config.replanner.budget_clock}"
-                     f" clock): ready at t = {ready:.2f} s, after the mission's last sample",
-                     result, robustness), None
+        # adopted at the last sample (or after), nothing of the re-plan would be flown
+        last = start + mission.steps * step
+        where = ("after the mission's last sample" if ready > last + 1e-9
+                 else f"it could take over only at the mission's last sample (t = "
+                      f"{last:.2f} s), leaving nothing of it to fly")
+        return (event("too late", f"{took}: ready at t = {ready:.2f} s, {where}", result,
+                      robustness), None, ready)
     if j_adopt > j:
         table = late_adoption(mission, table, path(j_adopt), config.controller.position_gain)
         robustness = float(mission_robustness(mission, table, frames=frames))
         if robustness < mission.plan.kappa:
-            return event("too late", f"the solve took {spent:.2f} s "
-                         f"({config.replanner.budget_clock} clock) > t_c "
+            return event("too late", f"{took} > t_c "
                          f"{config.worker.t_c:g} s: adopted at t = {t_adopt:.2f} s from the "
                          f"old plan's path, it verifies at "
                          f"{robustness:.4f} < kappa {mission.plan.kappa:g} (the re-plan "
                          f"from t0 = {t0:.2f} s verified at {result.robustness:.4f})",
-                         result, robustness, t_adopt), None
+                         result, robustness, t_adopt), None, ready
     track.switch(table, t_adopt)
-    return event("adopted", "", result, robustness, t_adopt), table
+    return event("adopted", "", result, robustness, t_adopt), table, ready
 
 
 def late_adoption(mission: CompiledMission, table: pd.DataFrame, path: np.ndarray,
                   position_gain: float) -> pd.DataFrame:
     """The re-plan ``table`` as the vehicle can fly it when adopted at sample a (after its
     junction): samples 0..a the flown and predicted ``path`` (a+1, nx), then the re-plan
-    shifted to the path's state at a, the shift fading out (C1) over `blend_time` (the
-    velocities, and an arm's joint rates, those of the blended positions and angles). The
-    inputs before a are the path's rotor-force rates (and joint accelerations) by
-    differences; an arm's joint accelerations are so everywhere, since its reference
-    torques come from them."""
+    shifted to the path's state at a, the shift fading out (C1) over `blend_time`. The
+    position (and an arm's joint angle) gap fades as the cubic Hermite from the gap and
+    the velocity (joint rate) gap at a to zero and zero slope, and the velocities (joint
+    rates) are its derivative, so they are consistent with the positions throughout; the
+    other gaps (attitude, body rates, rotor forces) fade with the smoothstep. The rotor-
+    force rates (inputs) are the blended forces' forward differences, as in the
+    planner's model; an arm's joint accelerations are the joint rates' differences
+    everywhere, since its reference torques come from them."""
     layout = mission.vehicle.layout
     states, inputs = table_states(mission, table)
     a = path.shape[0] - 1
@@ -287,29 +304,41 @@ def late_adoption(mission: CompiledMission, table: pd.DataFrame, path: np.ndarra
     out[:, : a + 1] = path.T
     shift = path[a] - states[:, a]
     shift[5] = math.atan2(math.sin(shift[5]), math.cos(shift[5]))  # the nearer turn of yaw
-    seconds = blend_time(float(np.linalg.norm(shift[0:3])), position_gain,
-                         mission.plan.kappa / 2.0)
+    seconds = blend_time(float(np.linalg.norm(shift[layout.position])), position_gain,
+                         mission.plan.kappa / 2.0,
+                         float(np.linalg.norm(shift[layout.velocity])))
     steps = max(1, round(seconds / mission.step))
-    weight = blend_weights(states.shape[1] - a, steps)
-    progress = np.clip(np.arange(states.shape[1] - a) / steps, 0.0, 1.0)
-    rate = 6.0 * progress * (1.0 - progress) / (steps * mission.step)  # d weight / dt [1/s]
-    out[:, a:] = states[:, a:] + (1.0 - weight) * shift[:, None]
-    out[layout.velocity, a:] -= rate * shift[layout.position, None]
-    out[layout.joint_rates, a:] -= rate * shift[layout.joint_angles, None]
+    span = steps * mission.step  # [s]
+    s = np.clip(np.arange(states.shape[1] - a) / steps, 0.0, 1.0)
+    fade = 1.0 - blend_weights(s.size, steps)  # Hermite h00: 1 -> 0, zero slopes
+    fade_rate = -6.0 * s * (1.0 - s) / span  # d fade / dt [1/s]
+    carry = span * s * (1.0 - s) ** 2  # [s] Hermite h10 T: 0 -> 0, slope 1 -> 0
+    carry_rate = (1.0 - s) * (1.0 - 3.0 * s)  # d carry / dt
+    out[:, a:] = states[:, a:] + fade * shift[:, None]
+    for angle, rate in ((layout.position, layout.velocity),
+                        (layout.joint_angles, layout.joint_rates)):
+        out[angle, a:] += carry * shift[rate, None]
+        out[rate, a:] = (states[rate, a:] + fade_rate * shift[angle, None]
+                         + carry_rate * shift[rate, None])
     out_inputs = inputs.copy()
-    out_inputs[layout.rotor_force_rates, :a] = np.diff(
-        out[layout.rotor_forces, : a + 1], axis=1) / mission.step
+    out_inputs[layout.rotor_force_rates] = np.diff(
+        out[layout.rotor_forces], axis=1) / mission.step
     out_inputs[layout.joint_accelerations] = np.diff(
         out[layout.joint_rates], axis=1) / mission.step
     return trajectory_table(mission, out, out_inputs)
 
 
-def blend_time(gap: float, position_gain: float, tolerance: float) -> float:
-    """[s] over which a position ``gap`` [m] fades out of a reference: at least
-    `carried.BLEND_S`, and long enough that the smoothstep's peak acceleration 6 gap / T^2
-    leaves a tracking error (about that acceleration / ``position_gain`` [1/s^2]) within
-    ``tolerance`` [m]."""
-    return max(BLEND_S, math.sqrt(6.0 * gap / (position_gain * tolerance)))
+def blend_time(gap: float, position_gain: float, tolerance: float,
+               velocity_gap: float = 0.0) -> float:
+    """[s] over which a position ``gap`` [m] and a velocity gap ``velocity_gap`` [m/s]
+    fade out of a reference (`late_adoption`'s Hermite): at least `carried.BLEND_S`, and
+    long enough that the blend's peak acceleration, at most 6 gap / T^2 + 4 velocity_gap
+    / T, leaves a tracking error (about that acceleration / ``position_gain`` [1/s^2])
+    within ``tolerance`` [m]: the positive root of K tol T^2 - 4 dv T - 6 gap = 0."""
+    stiffness = position_gain * tolerance  # [m/s^2]
+    root = (4.0 * velocity_gap + math.sqrt(16.0 * velocity_gap ** 2
+                                           + 24.0 * stiffness * gap)) / (2.0 * stiffness)
+    return max(BLEND_S, root)
 
 
 class Flown:

@@ -48,10 +48,10 @@ from stlmission.runtime.monitor import Check, Monitor
 from stlmission.runtime.plant import Plant
 from stlmission.runtime.reference import Reference, ReferenceSamples, Trajectory
 from stlmission.runtime.replanner import RecoveryProblem
-from stlmission.runtime.worker_trigger import WorkerTrigger
+from stlmission.runtime.worker_trigger import PoseChange, WorkerTrigger
 
-__all__ = ["Clock", "CompiledStepper", "FlightParts", "FlightRecord", "Progress", "PythonStepper",
-           "Stepper", "flight_clock", "fly"]
+__all__ = ["Clock", "CompiledStepper", "FlightParts", "FlightRecord", "PendingReplan",
+           "Progress", "PythonStepper", "Stepper", "flight_clock", "fly"]
 
 
 @dataclass(frozen=True)
@@ -198,16 +198,31 @@ class FlightRecord:
     periods: int
 
 
+@dataclass(frozen=True)
+class PendingReplan:
+    """An adopted mission re-plan not yet in force: its ``table``, the ``change`` it was
+    made for (every frame's observed pose), the poses it ends in (``poses``) and its
+    adoption time ``t_adopt`` [s] (the reference switches to it there)."""
+
+    table: pd.DataFrame
+    change: PoseChange
+    poses: dict[str, FramePose]
+    t_adopt: float
+
+
 @dataclass
 class Progress:
     """The flight so far, as the loop updates it: the last safe position [m] (the
-    fallback's hold), whether it holds it, the plan in force (a table), the events, checks,
-    recoveries, adopted re-plans, the blocks of rows (one per period) and which rows
-    flight.parquet records."""
+    fallback's hold), whether it holds it, the plan in force (a table), the adopted
+    re-plans not yet in force (in adoption order), the time [s] the mission re-planner is
+    free again, the events, checks, recoveries, adopted re-plans, the blocks of rows (one
+    per period) and which rows flight.parquet records."""
 
     last_safe: np.ndarray
     active_plan: pd.DataFrame
     in_fallback: bool = False
+    pending: list[PendingReplan] = field(default_factory=list)
+    solver_free: float = -math.inf
     events: list[Event] = field(default_factory=list)
     checks: list[Check] = field(default_factory=list)
     recoveries: dict[int, Trajectory] = field(default_factory=dict)
@@ -257,6 +272,7 @@ def _check(p: FlightParts, progress: Progress, t: float, x: np.ndarray) -> None:
     """The monitor's check at t [s] from the measured paper state x: a recovery (or a
     fallback, or a resume) on a trigger, a mission re-plan when the worker moved."""
     reference, config, n = p.reference, p.config, p.vehicle.n_rotors
+    _adopt_due(p, progress, t)
     frames = p.disturbances.frame_poses(t, p.nominal_frames)
     x_ref = reference.sample(t)[0]
     ahead = reference.sample_many(t + p.monitor.prediction_offsets()).states[:, 0:3]
@@ -276,23 +292,42 @@ def _check(p: FlightParts, progress: Progress, t: float, x: np.ndarray) -> None:
             progress.recoveries[event.index] = reference.segments[-1].trajectory
     elif check.triggered:
         events.append(unplanned_event(len(events), t, check))
-    change = p.watch.change(p.watch.observe(frames))
+    observed = p.watch.observe(frames)
+    change = p.watch.change(observed)
     if change is None:
+        p.watch.seen(observed, t)
         return
     flown = Flown(list(np.vstack(progress.blocks)) if progress.blocks else [], n,
                   reference.nominal.start)
     grid = reference.nominal.start + p.mission.step * np.arange(p.mission.steps + 1)
-    event, adopted = replan_mission(
+    # a request queues behind an earlier solve; when it starts, the latest adopted re-plan
+    # is known and is the plan the reference will follow: its warm start
+    latest = progress.pending[-1] if progress.pending else None
+    warm = ((progress.active_plan, dict(p.watch.planned)) if latest is None
+            else (latest.table, latest.poses))
+    event, adopted, progress.solver_free = replan_mission(
         len(events), t, change, p.watch.timed_poses(grid, t, change.observed), check, flown,
         p.track, reference, p.mission, p.mission_replanner if p.replan else None,
-        (progress.active_plan, dict(p.watch.planned)), config)
+        warm, config, progress.solver_free)
     p.watch.requested_for(change, t)
     events.append(event)
     if adopted is not None:
-        p.watch.adopted(change)
-        progress.active_plan = adopted
         progress.mission_plans[event.index] = adopted
-        progress.in_fallback = False
+        progress.pending.append(PendingReplan(adopted, change, {**warm[1], **change.observed},
+                                              event.t_start))
+        _adopt_due(p, progress, t)  # in force at once only with t_c = 0
+
+
+def _adopt_due(p: FlightParts, progress: Progress, t: float) -> None:
+    """Puts in force the pending re-plans adopted at or before t [s]: the trigger compares
+    with their poses from now on, and a fallback hold ends with the adoption (the switch
+    cut it) unless a later fallback still holds."""
+    while progress.pending and progress.pending[0].t_adopt <= t + 1e-9:
+        adopted = progress.pending.pop(0)
+        p.watch.adopted(adopted.change)
+        progress.active_plan = adopted.table
+        segment = p.reference.active(t)
+        progress.in_fallback = segment is not None and segment.kind == "fallback"
 
 
 def _fly_window(p: FlightParts, progress: Progress, clock: np.ndarray, k: int, end: int

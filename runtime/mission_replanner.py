@@ -33,8 +33,9 @@ class MissionReplan:
     prefix; None when it failed), its exact ``robustness`` verified against the poses it
     was planned for (NaN when nothing was solved: the flown prefix rules kappa out, the
     message gives its bound), ``success`` (verified >= the mission's kappa), the planner's
-    ``message``, the wall-clock ``solve_time`` [s] of the request and its ``cpu_time``
-    [s] (this process, every thread)."""
+    ``message``, the wall-clock ``solve_time`` [s] of the request, its ``cpu_time``
+    [s] (this process, every thread) and the planner's IPOPT ``iterations`` (every round
+    and window; 0 when nothing was solved)."""
 
     trajectory: pd.DataFrame | None
     robustness: float
@@ -42,6 +43,7 @@ class MissionReplan:
     message: str
     solve_time: float
     cpu_time: float = math.nan
+    iterations: int = 0
 
 
 class MissionReplanner:
@@ -91,4 +93,5 @@ class MissionReplanner:
         robustness = math.nan if plan.status == UNSOLVED_STATUS else float(plan.robustness)
         return MissionReplan(plan.trajectory if plan.success else None,
                              robustness, bool(plan.success), str(plan.message),
-                             time.perf_counter() - started, time.process_time() - cpu)
+                             time.perf_counter() - started, time.process_time() - cpu,
+                             int(plan.iterations))

@@ -59,7 +59,11 @@ class WorkerTrigger:
         self.planned = dict(planned)
         self.nominal = dict(planned)
         self.requested: dict[str, FramePose] = {}
-        # (time [s], observed poses) of each request: where the worker was believed to be
+        # where the runtime believes each frame is: its last observed pose beyond the
+        # thresholds of the one before (a request's, or a return the runtime saw)
+        self.believed: dict[str, FramePose] = dict(planned)
+        # (time [s], poses) from which each belief held: what a re-plan judges the flown
+        # samples against
         self.history: list[tuple[float, dict[str, FramePose]]] = []
         self.config = config
         self.rng = np.random.default_rng([seed, 14])
@@ -98,13 +102,29 @@ class WorkerTrigger:
     def requested_for(self, change: PoseChange, t: float) -> None:
         """Records that a mission re-plan was requested at t [s] for ``change.observed``."""
         self.requested.update(change.observed)
-        self.history.append((t, dict(change.observed)))
+        self._believe(t, dict(change.observed))
+
+    def seen(self, observed: Mapping[str, FramePose], t: float) -> None:
+        """Records the poses observed at a check at t [s] that asked for no re-plan: a frame
+        seen beyond the thresholds of where it was believed to be (back within those of
+        the planned pose after a refused request, or again at a place a request was
+        refused for) is believed there from t on, so a later re-plan judges the samples
+        flown meanwhile where the runtime saw it."""
+        moved = {name: pose for name, pose in observed.items()
+                 if name in self.believed and self._beyond(pose, self.believed[name])}
+        if moved:
+            self._believe(t, moved)
+
+    def _believe(self, t: float, poses: dict[str, FramePose]) -> None:
+        self.believed.update(poses)
+        self.history.append((t, poses))
 
     def timed_poses(self, times: np.ndarray, now: float,
                     observed: Mapping[str, FramePose]) -> dict[str, FramePose]:
         """Each frame's timed pose on the mission grid ``times`` (N+1,) [s] for a re-plan
-        at ``now`` [s]: ``observed`` from ``now`` on; before it, the pose of the last
-        request at or before each sample (the nominal pose before the first)."""
+        at ``now`` [s]: ``observed`` from ``now`` on; before it, the pose believed at each
+        sample (the last request's or seen return's at or before it, the nominal pose
+        before the first)."""
         out = {}
         for name in self.nominal:
             before = [self.nominal[name], *(poses[name] for _, poses in self.history

@@ -104,6 +104,7 @@ def test_worker_steps_aside_completes_on_the_cpu_budget_clock(mission, planned):
     flight = simulate(mission.compiled, planned, steps_aside, 0, config)
     [replan] = [e for e in flight.events if e.kind == "mission"]
     assert replan.status == "adopted" and replan.robustness >= mission.compiled.plan.kappa
+    assert replan.iterations > 0  # the planner's IPOPT iterations, not a placeholder
     assert replan.t_start >= replan.time + replan.cpu_time - 1e-9
     assert replan.t_start >= replan.t_junction
     summary = flight.summary

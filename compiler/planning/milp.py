@@ -22,6 +22,7 @@ from stlmission.compiler.planning.milp_encoding import (
     flat,
     silent_model,
 )
+from stlmission.compiler.planning.milp_rows import affine
 from stlmission.compiler.planning.options import PlannerOptions, planner_options
 from stlmission.compiler.semantics.geometry import FramePose
 from stlmission.compiler.walk import (
@@ -276,9 +277,14 @@ def _interval_bounds(f: ir.Formula) -> list[int]:
 def coarse_factor(mission: CompiledMission, min_steps: int = MIN_COARSE_STEPS) -> int:
     """The largest divisor of N and of every interval bound that leaves at least
     ``min_steps`` coarse steps (1 when there is none): the MILP then sees the same
-    formula on a coarser clock, exactly."""
+    formula on a coarser clock, exactly. A ``next`` reads the following sample, one
+    mission step, which no coarser clock has: 1 unless its argument is
+    `_concave_in_position` (`_coarsen` then under-approximates it soundly)."""
     from math import gcd
 
+    if any(isinstance(g, ir.Next) and not _concave_in_position(g.arg, mission)
+           for g in subformulas(mission.formula)):
+        return 1
     g = mission.steps
     for bound in _interval_bounds(mission.formula):
         g = gcd(g, bound)
@@ -289,10 +295,46 @@ def coarse_factor(mission: CompiledMission, min_steps: int = MIN_COARSE_STEPS) -
 
 
 def _coarsen(f: ir.Formula, factor: int) -> ir.Formula:
+    """``f`` on the clock ``factor`` times coarser: intervals divided; ``next phi`` (the
+    mission step after a coarse sample k, between k and k + 1 on the interpolated path)
+    becomes ``phi and next phi`` on the coarse clock, which, phi being
+    `_concave_in_position`, bounds phi anywhere on the segment from below."""
     if isinstance(f, ir.Always | ir.Eventually | ir.Until | ir.Release):
         f = replace(f, interval=ir.StepInterval(f.interval.lo // factor,
                                                 f.interval.hi // factor))
+    if isinstance(f, ir.Next) and factor > 1:
+        return ir.And((f.arg, f))  # phi has no interval to divide (`coarse_factor`)
     return map_children(f, lambda child: _coarsen(child, factor))
+
+
+def _concave_in_position(f: ir.Formula, mission: CompiledMission) -> bool:
+    """Whether the robustness of ``f`` is a concave function of the vehicle's position
+    alone (a conjunction of: position in a region of a fixed pose, an affine comparison or
+    range of position components, a negated affine comparison), so that its value
+    anywhere on a straight segment is at least the smaller of its ends'."""
+    if isinstance(f, ir.And):
+        return all(_concave_in_position(a, mission) for a in f.args)
+    if isinstance(f, ir.InRegion):
+        region = mission.regions.get(f.region)
+        pose = None if region is None or region.frame is None else mission.poses.get(
+            region.frame)
+        return (region is not None and _plain_position(f.expr) and f.expr.component is None
+                and (pose is None or not (pose.timed or pose.batch is not None)))
+    if isinstance(f, ir.Not):
+        return isinstance(f.arg, ir.Compare) and _concave_in_position(f.arg, mission)
+    if isinstance(f, ir.Compare | ir.InRange):
+        roots = predicate_expressions(f)
+        signals = [e for root in roots for e in expressions(root)
+                   if isinstance(e, ir.SignalRef)]
+        zeros = np.zeros((3, 1))
+        return (all(_plain_position(e) and e.component is not None for e in signals)
+                and all(affine(root, lambda ref: zeros, zeros) is not None
+                        or isinstance(root, ir.Const) for root in roots))
+    return False
+
+
+def _plain_position(e: ir.Expr) -> bool:
+    return isinstance(e, ir.SignalRef) and e.name == "position" and e.frame is None
 
 
 def multirotor_warm_start(mission: CompiledMission,

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import highspy
@@ -15,16 +15,24 @@ import numpy as np
 from stlmission.compiler import ir
 from stlmission.compiler.compiled import CompiledMission
 from stlmission.compiler.language.errors import PlanningError
+from stlmission.compiler.planning.milp_release import encode_release
+from stlmission.compiler.planning.milp_rows import (
+    GENERIC_ROW_BOUND,
+    MARGIN_CAP,
+    POSITION_BOUND,
+    comparison_rows,
+    negated_speed_rows,
+    reads_speed,
+    row_range,
+)
 from stlmission.compiler.semantics.geometry import deepest_margin, region_faces
 from stlmission.compiler.walk import read_windows
 
-POSITION_BOUND = 20.0  # [m] per axis in the MILP (only for big-M constants)
-MARGIN_CAP = 1.0  # the point-mass MILP's common margin is capped here (scaled units)
+__all__ = ["MARGIN_CAP", "POSITION_BOUND", "FrameOffset", "MilpEncoder", "flat",
+           "model_status", "silent_model"]
+
 AIM_TOLERANCE = 1e-7  # the MILP first asks for r >= cap - this (scaled units)
 AIM_DEPTHS = (0.05, 0.1, 0.2, 0.4, 0.8)  # its next aims: r >= cap - each (scaled units)
-# the "loose" big-M: a bound of every row over the position box (three axes of
-# POSITION_BOUND and the cap) with 10 m to spare, deliberately not the least one
-GENERIC_ROW_BOUND = POSITION_BOUND * 3 + MARGIN_CAP + 10.0
 
 
 @dataclass(frozen=True)
@@ -35,42 +43,6 @@ class FrameOffset:
     variables: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
-
-
-Positions = Callable[[ir.SignalRef], np.ndarray]  # a position signal -> its rows (3, L)
-
-
-def _affine(e: ir.Expr, position: Positions, v):
-    """HiGHS expression row (length L) or float for an affine expression of
-    position/velocity components; None otherwise. ``position`` gives a position signal's
-    rows: the point mass's own, or for an arm frame the point mass plus its bounded offset
-    (`MilpEncoder.position`). A frame's velocity and a rigid body's frame read the point
-    mass's own: the NLP moves the vehicle so that the frame meets the predicate
-    (docs/language.md, "Frames of the vehicle")."""
-    if isinstance(e, ir.Const):
-        return float(e.value)
-    if isinstance(e, ir.SignalRef) and e.component is not None:
-        if e.name == "position":
-            return position(e)[e.component, :]
-        if e.name == "velocity":
-            return v[e.component, :]
-        return None
-    if isinstance(e, ir.Negate):
-        inner = _affine(e.arg, position, v)
-        return None if inner is None else -inner
-    if isinstance(e, ir.Binary):
-        lhs, rhs = _affine(e.lhs, position, v), _affine(e.rhs, position, v)
-        if lhs is None or rhs is None:
-            return None
-        if e.op == "+":
-            return lhs + rhs
-        if e.op == "-":
-            return lhs - rhs
-        if e.op == "*" and (isinstance(lhs, float) or isinstance(rhs, float)):
-            return lhs * rhs
-        if e.op == "/" and isinstance(rhs, float):
-            return lhs / rhs
-    return None
 
 
 class MilpEncoder:
@@ -114,6 +86,17 @@ class MilpEncoder:
         self.z: dict[ir.Formula, object] = {}  # formula -> its L indicator variables
         self.times: dict[ir.Formula, set[int]] = {}
         self.solution: np.ndarray | None = None  # every column's value, after `solve`
+        # why the MILP's optimum is not the formula's (an approximated or unconstrained
+        # atom), filled by `encode`; empty: every atom is written exactly
+        self.inexact: set[str] = set()
+        self._columns: tuple[np.ndarray, np.ndarray] | None = None  # bounds, `_tight_rows`
+
+    @property
+    def exact(self) -> bool:
+        """Whether every node the formula reads is written exactly (after `encode`): then,
+        on the vehicle's exact model and position box, r's optimum is the largest
+        robustness min(rho, cap) of any trajectory."""
+        return not self.inexact
 
     def position(self, ref: ir.SignalRef) -> np.ndarray:
         """The rows (dimension, L) of a position signal: p, or p + its offset for an arm
@@ -134,12 +117,12 @@ class MilpEncoder:
     # -- needed times, top-down -----------------------------------------------------------
     def support(self, f: ir.Formula, times: set[int]) -> None:
         """Record the samples at which ``f`` is needed, and, through `walk.read_windows`,
-        those of its subformulas; atoms and release (unconstrained) end the descent."""
+        those of its subformulas; atoms end the descent."""
         new = times - self.times.get(f, set())
         if not new:
             return
         self.times.setdefault(f, set()).update(new)
-        if isinstance(f, (*ir.PREDICATE_TYPES, ir.Not, ir.Release)):
+        if isinstance(f, (*ir.PREDICATE_TYPES, ir.Not)):
             return
         last = self.L - 1
         for child, lo, hi in read_windows(f):
@@ -187,9 +170,14 @@ class MilpEncoder:
                 self.add(z[T] <= self.var(f.arg)[self.clip(T + 1)])
             elif isinstance(f, ir.Until):
                 self._until(f, T, z)
+            elif isinstance(f, ir.Release):
+                encode_release(self, f, T, z)
             elif isinstance(f, (*ir.PREDICATE_TYPES, ir.Not)):
                 self._atom(f, T, z)
-            # Release, true/false and anything else: unconstrained (see docstring)
+            elif isinstance(f, ir.FalseF):
+                self.add(z[T] <= 0.0)
+            elif not isinstance(f, ir.TrueF):  # true: any z (its robustness is +inf)
+                self.inexact.add(f"{type(f).__name__} unconstrained")
 
     def _until(self, f: ir.Until, T: np.ndarray, z) -> None:
         lo, hi = f.interval.lo, f.interval.hi
@@ -226,9 +214,17 @@ class MilpEncoder:
     def _atom(self, f: ir.Formula, T: np.ndarray, z) -> None:
         negated = isinstance(f, ir.Not)
         pred = f.arg if negated else f
-        rows = self._pred_rows(pred)
+        speed = not isinstance(pred, ir.InRegion) and reads_speed(pred)
+        if negated and speed:  # the negation's own inner rows (`negated_speed_rows`)
+            rows, negated = negated_speed_rows(pred, self.position, self.v), False
+            rows = None if rows is None else self._tight_rows(rows)
+        else:
+            rows = self._pred_rows(pred)
         if rows is None:
+            self.inexact.add("a predicate that is not linear is unconstrained")
             return  # not linear: unconstrained
+        if speed:
+            self.inexact.add("speed is written by inner polyhedral approximations")
         conj, disj = rows
         if negated:  # not(all of conj) = any of -conj; not(any of disj) = all of -disj
             conj, disj = ([(-r, -hi, -lo) for r, lo, hi in disj],
@@ -307,7 +303,32 @@ class MilpEncoder:
                 return None
             normals, offsets = region_faces(self.regions[pred.region], self.frames)
             return self._face_rows(normals, offsets, pred.scale, pred.expr), []
-        return _comparison_rows(pred, self.position, self.v)
+        rows = comparison_rows(pred, self.position, self.v)
+        return None if rows is None else self._tight_rows(rows)
+
+    def _tight_rows(self, rows):
+        """(conj, disj) comparison rows with, for the tight big-M, the least and largest
+        value of each row over the model's column bounds (`milp_rows.row_range`) in place
+        of the generic ones, which need not hold for a vehicle with large bounds; a row
+        with an unbounded column keeps the generic bound and makes the encoding inexact."""
+        if not self.tight:
+            return rows
+        if self._columns is None:
+            lp = self.model.getLp()
+            self._columns = (np.asarray(lp.col_lower_, dtype=float),
+                             np.asarray(lp.col_upper_, dtype=float))
+        out = []
+        for part in rows:
+            tight = []
+            for row, lo, hi in part:
+                bounds = row_range(row, *self._columns)
+                if bounds is None:
+                    self.inexact.add("a comparison over unbounded columns")
+                    tight.append((row, lo, hi))
+                else:
+                    tight.append((row, *bounds))
+            out.append(tight)
+        return tuple(out)
 
     def solve(self, penalty, time_limit: float, gap: float, node_limit: int = 0) -> str:
         """Maximise r (<= the cap) minus ``penalty`` (a highspy expression or 0) with the
@@ -371,42 +392,6 @@ def _at(bound, T: np.ndarray):
     return bound[T] if isinstance(bound, np.ndarray) else bound
 
 
-def _comparison_rows(pred: ir.Predicate, position: Positions, v):
-    """`MilpEncoder._pred_rows` of a comparison or range of position, velocity and speed
-    (``position`` as in `_affine`, v: dimension x L highspy array); None when not linear."""
-    M = GENERIC_ROW_BOUND / pred.scale
-    dimension = v.shape[0]
-    sides: list[tuple[ir.Expr, ir.Expr]] = []  # each (big, small): big >= small
-    if isinstance(pred, ir.Compare):
-        sides = [(pred.lhs, pred.rhs)] if pred.op == ">=" else [(pred.rhs, pred.lhs)]
-    elif isinstance(pred, ir.InRange):
-        sides = [(pred.expr, pred.lo), (pred.hi, pred.expr)]
-    else:
-        return None
-    conj: list = []
-    disj: list = []
-    for big, small in sides:
-        if _is_speed(big) and isinstance(small, ir.Const):  # speed >= c
-            if disj:
-                return None
-            c = small.value
-            disj = [((s * v[i, :] - c) / pred.scale, -M, M)
-                    for i in range(dimension) for s in (1, -1)]
-        elif _is_speed(small) and isinstance(big, ir.Const):  # speed <= c
-            c = big.value
-            conj += [((c - np.sqrt(dimension) * s * v[i, :]) / pred.scale, -M, M)
-                     for i in range(dimension) for s in (1, -1)]
-        else:
-            a, b = _affine(big, position, v), _affine(small, position, v)
-            if a is None or b is None or (isinstance(a, float) and isinstance(b, float)):
-                return None
-            bound = M + abs(b if isinstance(b, float) else 0.0) / pred.scale
-            conj.append(((a - b) / pred.scale, -bound, bound))
-    if disj and conj:
-        return None  # "speed in [lo, hi]" with both sides is fine only as pure conj
-    return conj, disj
-
-
 def silent_model() -> highspy.Highs:
     """An empty HiGHS model that prints nothing (not even its banner)."""
     model = highspy.Highs()
@@ -427,10 +412,6 @@ def model_status(model: highspy.Highs) -> str:
     if model.getInfo().primal_solution_status == 2:  # a feasible point
         return f"feasible ({name})"
     return name
-
-
-def _is_speed(e: ir.Expr) -> bool:
-    return isinstance(e, ir.SignalRef) and e.name == "speed"
 
 
 def flat(bounds: np.ndarray) -> list[float]:

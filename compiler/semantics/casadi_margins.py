@@ -204,7 +204,13 @@ def expr_value(e: ir.Expr, signals: Mapping[str, Symbolic],
 
 def _atan2_regular(y: Symbolic, x: Symbolic, epsilon: float = HEADING_EPSILON) -> Symbolic:
     """atan2(y, x) as 2 atan(y / (sqrt(x^2 + y^2 + e^2) + x)): finite derivatives at
-    rest (e = ``epsilon`` m/s); relative error O(e^2 / |v|^2) when moving."""
+    rest (e = ``epsilon`` m/s). With v = (x, y) at angle d: the denominator is
+    |v| (1 + cos d) + e^2 / (2 |v|) + ..., so the error is small, relative O(e^2 / |v|^2),
+    only where |v| (1 + cos d) is large against e^2 / |v|; near a reversed direction
+    (d -> +-pi, 1 + cos d ~ (pi - |d|)^2 / 2) it is governed by |v| (pi - |d|) against e:
+    where |v| (pi - |d|) is not well above e the angle is pulled towards 0, by up to pi
+    (a heading yaw - course near +-pi: at |v_xy| = 9.4 mm/s a heading margin of -3.21
+    here against the exact evaluator's -5.22)."""
     radius = casadi.sqrt(x**2 + y**2 + epsilon**2)
     return 2 * casadi.atan(y / (radius + x))
 

@@ -16,7 +16,8 @@ a CSV's header is row 1).
   interpolation (angle columns unwrapped first), with a note saying so.
 - A coarser grid is refused (it is a gap larger than the step): interpolating it would
   invent the samples between, where a predicate may fail.
-- The columns the mission's formula reads must be present, numeric and finite.
+- The columns the mission's formula reads (an arm's joint columns among them) must be
+  present, numeric and finite.
 """
 
 from __future__ import annotations
@@ -33,8 +34,10 @@ from stlmission.compiler.semantics.signals import (
     ANGULAR_VELOCITY_COLUMNS,
     EULER_COLUMNS,
     POSITION_COLUMNS,
+    SPEED_COLUMN_KINDS,
     VELOCITY_COLUMNS,
     TrajectoryError,
+    joint_column,
     rotor_columns,
 )
 from stlmission.compiler.semantics.trajectory import GRID_TOLERANCE
@@ -96,7 +99,9 @@ def on_mission_grid(table: pd.DataFrame, mission: CompiledMission | Mission, sou
 
 def mission_columns(mission: CompiledMission, available: Iterable[str] = ()) -> list[str]:
     """The trajectory columns the mission's spec and critical formula read; rotor speeds
-    come from `rotor_speed_i` when ``available`` has them all, else from the forces."""
+    come from `rotor_speed_i` when ``available`` has them all, else from the forces; speed
+    from the `speed` column for a unicycle (`signals.SPEED_COLUMN_KINDS`), else from the
+    velocity; an arm's joint signals from their `q_`, `qd_`, `tau_` columns."""
     names = signal_names(mission.source.spec)
     if mission.source.critical is not None:
         names |= signal_names(mission.source.critical)
@@ -111,7 +116,8 @@ def mission_columns(mission: CompiledMission, available: Iterable[str] = ()) -> 
             out += VELOCITY_COLUMNS[:dimension]
         elif name == "acceleration":
             out += ("a_x", "a_y", "a_z")[:dimension]
-        elif name in ("heading", "turn_rate") or (name == "speed" and "speed" in available):
+        elif name in ("heading", "turn_rate") or (
+                name == "speed" and mission.vehicle_kind in SPEED_COLUMN_KINDS):
             out.append(name)
         elif name == "speed":
             out += VELOCITY_COLUMNS[:dimension]
@@ -128,6 +134,8 @@ def mission_columns(mission: CompiledMission, available: Iterable[str] = ()) -> 
         elif name == "rotor_speed":
             speeds = rotor_columns("rotor_speed", rotors)
             out += speeds if available.issuperset(speeds) else rotor_columns("xi", rotors)
+        elif name.startswith("joint."):
+            out.append(joint_column(name))
     return list(dict.fromkeys(out))
 
 

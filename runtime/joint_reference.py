@@ -47,21 +47,41 @@ class JointReference:
     tau: np.ndarray
 
     @classmethod
-    def from_table(cls, table: pd.DataFrame, joints: tuple[str, ...]) -> JointReference:
-        """From a trajectory table with the joint columns of `joint_columns`.
+    def from_table(cls, table: pd.DataFrame, joints: tuple[str, ...],
+                   source: str = "the plan's trajectory table") -> JointReference:
+        """From a trajectory table with the joint columns of `joint_columns` (``t`` [s],
+        ``q_`` [rad], ``qd_`` [rad/s], ``tau_`` [N m]); ``source`` names the table in
+        errors.
 
         Raises:
-            ValueError: A column is missing or a value is not finite.
+            ValueError: A column is missing or a value is not finite; the message names
+                ``source``, the column and the row (counted from 1, as docs/cli.md
+                counts a trajectory's rows) with its t.
         """
         columns = joint_columns(joints)
         missing = [c for c in ["t", *columns] if c not in table.columns]
         if missing:
-            raise ValueError(f"the plan's trajectory table lacks the arm's columns {missing}")
-        values = table[["t", *columns]].to_numpy(dtype=float)
-        if not np.isfinite(values).all():
-            row = int(np.flatnonzero(~np.isfinite(values).all(axis=1))[0])
-            raise ValueError(f"the plan's trajectory table has a non-finite joint value in "
-                             f"row {row}")
+            raise ValueError(f"{source}: the trajectory has no column "
+                             f"{', '.join(repr(c) for c in missing)} (the arm's joints "
+                             f"{', '.join(joints)})")
+        names = ["t", *columns]
+        try:
+            values = table[names].to_numpy(dtype=float)
+        except (TypeError, ValueError):
+            column = next((c for c in names if not pd.api.types.is_numeric_dtype(table[c])),
+                          None)
+            which = f"column '{column}'" if column is not None else "a joint column"
+            raise ValueError(f"{source}: {which} holds something other than numbers"
+                             ) from None
+        bad = ~np.isfinite(values)
+        if bad.any():
+            row, index = (int(i) for i in np.argwhere(bad)[0])
+            value = values[row, index]
+            where = (f"row {row + 1}" if index == 0 or not np.isfinite(values[row, 0])
+                     else f"row {row + 1} (t = {values[row, 0]:g} s)")
+            shown = "empty or NaN" if np.isnan(value) else f"{value:g}"
+            raise ValueError(f"{source}: {where}: column '{names[index]}' is {shown}; a "
+                             "trajectory's values must be finite numbers")
         n = len(joints)
         return cls(tuple(joints), values[:, 0], values[:, 1:1 + n], values[:, 1 + n:1 + 2 * n],
                    values[:, 1 + 2 * n:])

@@ -37,9 +37,11 @@ class SignalTable(LazySignals):
     by key (a frame's signal computed once per table) is kept as given."""
 
     def __init__(self, columns: Mapping[str, np.ndarray], names: Iterable[str],
-                 rotor_count: int, force_coefficient: float | None, dimension: int = 3):
+                 rotor_count: int, force_coefficient: float | None, dimension: int = 3,
+                 kind: str = "multirotor"):
         self._recipes: dict[str, SignalRecipe] = {
-            name: signal_recipe(name, columns, rotor_count, force_coefficient, dimension)
+            name: signal_recipe(name, columns, rotor_count, force_coefficient, dimension,
+                                kind)
             for name in sorted(names)}
         self._columns = {c: column_array(columns[c])
                          for recipe in self._recipes.values() for c in recipe.columns}

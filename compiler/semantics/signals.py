@@ -53,6 +53,11 @@ PLAIN_SIGNAL = SignalKind(DIMENSIONLESS, 1)
 # Vehicle kinds besides the multirotor: planar or spatial integrators and the unicycle.
 PLANNED_KINDS = ("single_integrator", "double_integrator", "unicycle")
 
+# The vehicle kinds whose `speed` signal is the trajectory's `speed` column (the unicycle's
+# forward-speed input [m/s], which has no velocity columns); for every other kind speed is
+# |v| of v_x v_y (v_z), and a `speed` column in the table is just another column.
+SPEED_COLUMN_KINDS = frozenset({"unicycle"})
+
 
 class VehicleKindError(ValueError):
     """A vehicle file of a non-multirotor kind lacks or misstates its dimension."""
@@ -102,21 +107,25 @@ def trajectory_signals(
     rotor_count: int,
     force_coefficient: float | None,
     dimension: int = 3,
+    kind: str = "multirotor",
 ) -> dict[str, np.ndarray]:
     """Vehicle signals of shape (width, K, N+1) from trajectory columns, every one of
     ``names`` built (`signal_table.SignalTable` builds them as they are read).
 
     Columns are arrays of shape (N+1,) or (K, N+1). ``names`` are the signals the formula
     uses; ``dimension`` 2 reads only the x and y columns of position, velocity and
-    acceleration (a_x, a_y). A unicycle's speed and turn rate are its `speed` and
-    `turn_rate` columns, its heading the `heading` column. Derived signals: speed = |v|;
+    acceleration (a_x, a_y). ``kind`` is the vehicle kind: a unicycle's speed and turn
+    rate are its `speed` and `turn_rate` columns (`SPEED_COLUMN_KINDS`), its heading the
+    `heading` column. Derived signals: speed = |v| [m/s] for every other kind (a `speed`
+    column is ignored);
     course = atan2(v_y, v_x) [rad] (0 at rest, NumPy's convention); rotor_speed =
     sqrt(xi / c_f) [Hz] when no rotor_speed_i columns are given (c_f in N/Hz^2 from the
     vehicle file).
     """
     out: dict[str, np.ndarray] = {}
     for name in names:
-        recipe = signal_recipe(name, columns, rotor_count, force_coefficient, dimension)
+        recipe = signal_recipe(name, columns, rotor_count, force_coefficient, dimension,
+                               kind)
         out[name] = recipe.build([column_array(columns[c]) for c in recipe.columns])
     return out
 
@@ -144,9 +153,11 @@ def column_array(values) -> np.ndarray:
 
 
 def signal_recipe(name: str, columns: Mapping[str, np.ndarray], rotor_count: int,
-                  force_coefficient: float | None, dimension: int = 3) -> SignalRecipe:
-    """The recipe of vehicle signal ``name`` from the trajectory ``columns`` (see
-    `trajectory_signals`); TrajectoryError when a column it needs is missing."""
+                  force_coefficient: float | None, dimension: int = 3,
+                  kind: str = "multirotor") -> SignalRecipe:
+    """The recipe of vehicle signal ``name`` from the trajectory ``columns`` of a ``kind``
+    vehicle (see `trajectory_signals`); TrajectoryError when a column it needs is
+    missing."""
 
     def given(*column_names: str, derive=None) -> SignalRecipe:
         missing = [c for c in column_names if c not in columns]
@@ -162,7 +173,7 @@ def signal_recipe(name: str, columns: Mapping[str, np.ndarray], rotor_count: int
         return given(*VELOCITY_COLUMNS[:dimension])
     if name == "acceleration":
         return given(*("a_x", "a_y", "a_z")[:dimension])
-    if name in ("heading", "turn_rate") or (name == "speed" and "speed" in columns):
+    if name in ("heading", "turn_rate") or (name == "speed" and kind in SPEED_COLUMN_KINDS):
         return given(name)
     if name in ("speed", "horizontal_speed"):
         return given(*VELOCITY_COLUMNS[: dimension if name == "speed" else 2],

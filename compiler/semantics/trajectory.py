@@ -83,7 +83,7 @@ def mission_signal_table(mission: CompiledMission, trajectory) -> tuple[SignalTa
     if mission.source.critical is not None:
         names |= signal_names(mission.source.critical)
     values = SignalTable(columns, names, mission.rotor_count, mission.force_coefficient,
-                         mission.dimension)
+                         mission.dimension, mission.vehicle_kind)
     # each frame signal once per table, rather than once per predicate that reads it
     for ref in frame_references(_signal_references(mission)):
         values[frame_signal_key(ref)] = frame_signal(NUMPY, values, ref)

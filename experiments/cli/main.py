@@ -1,8 +1,9 @@
 """The `stlmission` command line. The only place that prints errors and exits.
 
 Subcommands register themselves from their own modules (``register(subparsers)``);
-a mission error prints ``file:line:col: error: message``, the source line and a caret,
-any other bad input one ``stlmission: error:`` sentence, both with exit status 2; any
+a mission error prints ``file:line:col: error: message``, the source line and a caret
+(``stlmission: error: message`` when it is about no place in a text), any other bad
+input one ``stlmission: error:`` sentence, both with exit status 2; any
 other exception one ``stlmission: internal error:`` line and status 3 (docs/cli.md).
 """
 
@@ -187,11 +188,13 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 def render_error(error: MissionError) -> str:
     """``file:line:col: error: message``, the source line and a caret under the span; a
-    long line is cut to ``SHOWN_LINE`` characters around the caret (with ``...``)."""
+    long line is cut to ``SHOWN_LINE`` characters around the caret (with ``...``). An
+    error about no place in a text (a ``--set`` naming no param, a mission file that
+    cannot be read) is one line ``stlmission: error: message``, as every other bad input."""
     text = _printable(str(error))
     span = error.span
     if span is None:
-        return text
+        return f"stlmission: {text}"
     try:
         raw = Path(span.file).read_bytes()
     except OSError:

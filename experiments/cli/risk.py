@@ -8,6 +8,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from stlmission.compiler.language.limits import MAX_COORDINATE
 from stlmission.compiler.semantics.signals import TrajectoryError
 from stlmission.experiments.cli.main import UsageError, add_mission_command, parse_overrides
 from stlmission.experiments.cli.risk_output import (
@@ -34,7 +35,7 @@ from stlmission.experiments.risk.defaults import BETAS, DELTA, SAMPLES
 from stlmission.experiments.risk.memory import check_means, risk_cost
 from stlmission.experiments.risk.plan_folder import (
     PlanSource,
-    plan_mismatch,
+    check_plan_mission,
     read_plan_source,
 )
 from stlmission.experiments.risk.samples_file import SamplesFile
@@ -115,14 +116,25 @@ def _levels(mission: Mission, args: argparse.Namespace) -> list[RiskLevel] | Non
             args.attitude)
     if args.rpy_cov is None:
         return levels
-    variance = _variances(args.rpy_cov, "--rpy-cov", "R,P,Y", "rad^2")
+    variance = _variances(args.rpy_cov, "--rpy-cov", "R,P,Y", "rad^2", MAX_ANGLE_VARIANCE)
     if levels is None:
         levels = [RiskLevel("declared", tuple(mission.compiled.uncertainties))]
     return [RiskLevel(level.name, tuple(replace(u, rpy_variance=tuple(variance))
                                         for u in level.uncertainties)) for level in levels]
 
 
-def _variances(text: str, flag: str, form: str, unit: str) -> list[float]:
+# The largest variances the flags take. A position's: the square of the largest coordinate
+# a mission may hold (`limits.MAX_COORDINATE`, 1e6 m): beyond it the sampled poses and the
+# robustness overflow (1e308 printed NumPy warnings, "std inf" and 150-digit numbers). An
+# angle's: a standard deviation of a full turn (2 pi rad), beyond which the wrapped angle
+# is uniform and a larger variance changes nothing.
+MAX_POSITION_VARIANCE = MAX_COORDINATE**2  # [m^2]
+MAX_ANGLE_VARIANCE = (2 * math.pi) ** 2  # [rad^2]
+
+
+def _variances(text: str, flag: str, form: str, unit: str, limit: float) -> list[float]:
+    """The three variances [``unit``] of ``text`` ("X,Y,Z"), each finite, >= 0 and <=
+    ``limit``; else `UsageError` naming ``flag``."""
     try:
         variance = [float(v) for v in text.split(",")]
     except ValueError:
@@ -131,7 +143,32 @@ def _variances(text: str, flag: str, form: str, unit: str) -> list[float]:
         # a diagonal covariance is positive semi-definite exactly when these are >= 0
         raise UsageError(f"{flag} needs three finite non-negative variances in {unit} (the "
                          f"diagonal of a positive semi-definite covariance), got '{text}'")
+    if max(variance) > limit:
+        raise UsageError(f"{flag}: variance {max(variance):g} {unit} is beyond the largest "
+                         f"this analysis takes, {limit:.6g} {unit} ({_limit_reason(unit)}), "
+                         f"got '{text}'")
     return variance
+
+
+def check_declared_variances(levels: list[RiskLevel]) -> None:
+    """The variances the mission declares (or a --set of its params gives) within the
+    bounds of --cov and --rpy-cov; `UsageError` naming the frame otherwise."""
+    for level in levels:
+        for u in level.uncertainties:
+            for part, values, limit, unit in (
+                    ("position", u.position_variance, MAX_POSITION_VARIANCE, "m^2"),
+                    ("rpy", u.rpy_variance, MAX_ANGLE_VARIANCE, "rad^2")):
+                if max(values) > limit:
+                    raise UsageError(
+                        f"the {part} variance of frame '{u.frame}' ({level.name}): "
+                        f"{max(values):g} {unit} is beyond the largest this analysis takes, "
+                        f"{limit:.6g} {unit} ({_limit_reason(unit)})")
+
+
+def _limit_reason(unit: str) -> str:
+    if unit == "m^2":
+        return f"a standard deviation of {MAX_COORDINATE:g} m, the largest coordinate"
+    return "a standard deviation of a full turn, 2 pi rad"
 
 
 def _position_levels(mission: Mission, args: argparse.Namespace) -> list[RiskLevel] | None:
@@ -148,7 +185,7 @@ def _position_levels(mission: Mission, args: argparse.Namespace) -> list[RiskLev
             raise UsageError("the mission declares no uncertainty; give --cov FRAME:X,Y,Z")
         return None
     frame, sep, numbers = args.cov.rpartition(":")
-    variance = _variances(numbers, "--cov", "[FRAME:]X,Y,Z", "m^2")
+    variance = _variances(numbers, "--cov", "[FRAME:]X,Y,Z", "m^2", MAX_POSITION_VARIANCE)
     if not sep:
         if len(declared) != 1:
             raise UsageError("--cov without FRAME: needs exactly one declared uncertainty "
@@ -201,13 +238,9 @@ def load_scored_plan(args: argparse.Namespace, mission: Mission) -> PlanSource:
     if note is not None:
         print(f"stlmission: note: {note}", file=sys.stderr)
     source = replace(source, trajectory=table)
-    mismatch = plan_mismatch(source.summary, mission.compiled)
-    if mismatch is not None:
-        if not args.allow_mismatch:
-            raise UsageError(f"{mismatch} (give the plan's --set values, or "
-                             "--allow-mismatch to score it anyway)")
-        print(f"stlmission: note: {mismatch}; scored anyway (--allow-mismatch)",
-              file=sys.stderr)
+    note = check_plan_mission(source, mission.compiled, args.allow_mismatch, "score")
+    if note is not None:
+        print(f"stlmission: note: {note}", file=sys.stderr)
     return source
 
 
@@ -226,6 +259,8 @@ def run_risk(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission, parse_overrides(args.set))
     source = load_scored_plan(args, mission)
     levels = _levels(mission, args)
+    check_declared_variances(levels or [
+        RiskLevel("declared", tuple(mission.compiled.uncertainties))])
     out = output_folder(args, mission)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out '{out}' is a file, not a folder")

@@ -7,13 +7,16 @@ import math
 import sys
 from pathlib import Path
 
+import pandas as pd
+
 from stlmission.compiler.vehicles.articulated import ArticulatedVehicle
 from stlmission.compiler.vehicles.multirotor import Vehicle
 from stlmission.experiments.cli.main import UsageError, parse_overrides
 from stlmission.experiments.cli.plan import check_rerun_file
+from stlmission.experiments.risk.plan_folder import check_plan_mission, read_plan_source
 from stlmission.experiments.trajectory_grid import on_mission_grid
 from stlmission.experiments.trajectory_io import read_trajectory, write_table_atomic
-from stlmission.mission import load_mission
+from stlmission.mission import Mission, load_mission
 from stlmission.runtime.config import RuntimeConfigError, load_runtime_config
 from stlmission.runtime.disturbance_families import random_gusts
 from stlmission.runtime.disturbances import (
@@ -22,6 +25,7 @@ from stlmission.runtime.disturbances import (
     disturbances_from_table,
     load_disturbances,
 )
+from stlmission.runtime.joint_reference import joint_columns
 from stlmission.runtime.reference import input_columns, state_columns
 from stlmission.runtime.simulate import simulate, summary_json
 
@@ -39,7 +43,8 @@ def register(subparsers) -> None:
                          help="a gust [N, N, N, s, s] in the world frame; repeatable")
     command.add_argument("--random-gusts", type=int, default=0, metavar="COUNT",
                          help="add COUNT random gusts drawn with --seed")
-    command.add_argument("--seed", type=int, default=0)
+    command.add_argument("--seed", type=int, default=0,
+                         help="random seed (>= 0) of --random-gusts and the flight's random draws")
     command.add_argument("--config", type=Path, metavar="FILE",
                          help="runtime config (default specs/runtime.toml)")
     command.add_argument("--set", action="append", metavar="NAME=VALUE",
@@ -51,6 +56,9 @@ def register(subparsers) -> None:
     command.add_argument("--param", action="append", help=argparse.SUPPRESS)
     command.add_argument("--no-replan", action="store_true",
                          help="monitor only: log triggers, never replan")
+    command.add_argument("--allow-mismatch", action="store_true",
+                         help="fly a plan folder made for other params or another mission "
+                         "text (default: an error naming the differing params)")
     command.add_argument("--no-figures", action="store_true")
     command.add_argument("--out", type=Path, default=Path("simulate_out"), metavar="DIR")
     command.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd",
@@ -88,6 +96,7 @@ def _mission_overrides(args: argparse.Namespace) -> dict[str, str]:
 
 def run_simulate(args: argparse.Namespace) -> int:
     """Run the flight, print events and summary, write tables and figures."""
+    check_numbers(args)
     mission = load_mission(args.mission, _mission_overrides(args))
     plan_path = args.plan / "trajectory.parquet" if args.plan.is_dir() else args.plan
     if not plan_path.exists():
@@ -97,13 +106,16 @@ def run_simulate(args: argparse.Namespace) -> int:
     # were the mission's: the shared check refuses it or resamples a finer grid; it checks
     # the columns the flight reads too (the state, and the inputs when the file has them),
     # not only the formula's: a NaN rotor force would be flown as it is
-    table = read_trajectory(plan_path)
+    table = _plan_table(args, mission, plan_path)
     flown: list[str] = []
     if isinstance(mission.compiled.vehicle, Vehicle | ArticulatedVehicle):
         # (a kinematic vehicle is refused by the flight itself: it has no rotors)
         n = mission.compiled.rotor_count
         inputs = input_columns(n) if set(input_columns(n)) <= set(table.columns) else []
         flown = [*state_columns(n), *inputs]
+        if isinstance(mission.compiled.vehicle, ArticulatedVehicle):
+            # the arm follows the plan's joint angles, rates and torques
+            flown += joint_columns(tuple(j.name for j in mission.compiled.vehicle.joints))
     plan, note = on_mission_grid(table, mission.compiled, str(plan_path), flown)
     if note:
         print(f"stlmission: note: {note}", file=sys.stderr)
@@ -120,8 +132,6 @@ def run_simulate(args: argparse.Namespace) -> int:
             disturbances = disturbances + _gust(text)
     except DisturbanceError as error:
         raise UsageError(str(error)) from None
-    if args.random_gusts < 0:
-        raise UsageError("--random-gusts must be >= 0")
     if args.random_gusts:
         disturbances = disturbances + random_gusts(args.seed, args.random_gusts,
                                                    config.random.get("gusts"))
@@ -170,6 +180,29 @@ def run_simulate(args: argparse.Namespace) -> int:
           + ("" if args.no_figures else ", flight.png, solve_times.png")
           + ("" if args.rerun is None else f", {args.rerun}"))
     return 1 if flight.summary["status"] == "diverged" else 0
+
+
+def check_numbers(args: argparse.Namespace) -> None:
+    """``--seed`` and ``--random-gusts`` in range before anything is read (`UsageError`
+    naming the flag, worded as `risk` words its own)."""
+    if args.seed < 0:
+        raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.random_gusts < 0:
+        raise UsageError(f"--random-gusts must be a non-negative integer, got "
+                         f"{args.random_gusts}")
+
+
+def _plan_table(args: argparse.Namespace, mission: Mission, plan_path: Path) -> pd.DataFrame:
+    """The trajectory of ``--plan``: a plan folder's trajectory.parquet, checked against its
+    plan.parquet (the same plan, made for this mission and params, as `risk` checks it;
+    ``--allow-mismatch`` flies it anyway with a note), or a bare trajectory file as it is."""
+    if not args.plan.is_dir():
+        return read_trajectory(plan_path)
+    source = read_plan_source(args.plan, None)
+    note = check_plan_mission(source, mission.compiled, args.allow_mismatch, "fly")
+    if note is not None:
+        print(f"stlmission: note: {note}", file=sys.stderr)
+    return source.trajectory
 
 
 def _runtime_overrides(items: list[str] | None) -> dict[str, str]:

@@ -245,8 +245,8 @@ def test_parquet_outputs_get_the_mode_of_a_plain_file(tmp_path):
 def test_a_missing_or_directory_mission_is_bad_input(specs, tmp_path, capsys):
     missing = tmp_path / "none.stl"
     assert main(["check", str(missing)]) == 2
-    assert capsys.readouterr().err == (f"error: cannot read '{missing}': No such file or "
-                                       "directory\n")
+    assert capsys.readouterr().err == (f"stlmission: error: cannot read '{missing}': No such "
+                                       "file or directory\n")
     assert main(["check", str(tmp_path)]) == 2
     assert capsys.readouterr().err == (f"stlmission: error: {tmp_path}: is a directory; a "
                                        "mission is a .stl file\n")

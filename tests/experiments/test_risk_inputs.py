@@ -137,7 +137,7 @@ def test_plan_for_other_params_is_refused_naming_them(tmp_path, trajectory, miss
     assert main(argv) == 2
     error = _error(capsys)
     assert "approach = left in the plan, front here" in error
-    assert "v_max = 0.4 in the plan, 0.5 here" in error and "--allow-mismatch" in error
+    assert "v_max = 0.4 m/s in the plan, 0.5 m/s here" in error and "--allow-mismatch" in error
     assert main([*argv, "--allow-mismatch"]) == 0
     captured = capsys.readouterr()
     assert "note: the plan was made for other params" in captured.err

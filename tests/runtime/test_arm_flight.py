@@ -132,7 +132,8 @@ def test_the_compiled_step_refuses_an_articulated_vehicle(mission):
 
 
 def test_a_plan_without_the_arms_columns_is_refused(mission, hover_plan):
-    with pytest.raises(ValueError, match=r"lacks the arm's columns \['q_shoulder'"):
+    with pytest.raises(ValueError, match=r"^the plan's trajectory table: the trajectory has "
+                                         r"no column 'q_shoulder' \(the arm's joints "):
         simulate(mission, hover_plan.drop(columns=["q_shoulder"]), None, 0,
                  load_runtime_config())
 
@@ -140,7 +141,9 @@ def test_a_plan_without_the_arms_columns_is_refused(mission, hover_plan):
 def test_a_non_finite_joint_value_is_refused(mission, hover_plan):
     broken = hover_plan.copy()
     broken.loc[3, "tau_elbow"] = np.nan
-    with pytest.raises(ValueError, match="non-finite joint value in row 3"):
+    # rows counted from 1, as docs/cli.md counts a trajectory's rows
+    with pytest.raises(ValueError, match=r"^the plan's trajectory table: row 4 \(t = [0-9.]+ "
+                                         r"s\): column 'tau_elbow' is empty or NaN; "):
         simulate(mission, broken, None, 0, load_runtime_config())
 
 

@@ -106,12 +106,17 @@ def vehicle_lines(mission: Mission) -> list[str]:
         return [f"vehicle: {vehicle.name} ({where}), a {vehicle.dimension}-D {vehicle.kind}"]
     from stlmission.compiler.vehicles.multirotor import actuation_rank, hover_forces
 
-    hover = hover_forces(vehicle)
+    # an arm's rotors are placed about its root link: its hover is that of the arm locked
+    # at rest, about the whole vehicle's centre of mass (`ArticulatedVehicle.rest_vehicle`;
+    # not imported: it loads CasADi, which `check` does without)
+    articulated = hasattr(vehicle, "rest_vehicle")
+    rigid = vehicle.rest_vehicle() if articulated else vehicle
+    hover = hover_forces(rigid)
     return [
         f"vehicle: {vehicle.name} ({where}), {vehicle.n_rotors} rotors, mass "
         f"{vehicle.mass:.6g} kg, rotor force {vehicle.force_min:.6g}..{vehicle.force_max:.6g}"
-        f" N, allocation rank {actuation_rank(vehicle)}, hover {hover.min():.4g}.."
-        f"{hover.max():.4g} N per rotor",
+        f" N, allocation rank {actuation_rank(rigid)}, hover {hover.min():.4g}.."
+        f"{hover.max():.4g} N per rotor" + (" (the arm at rest)" if articulated else ""),
     ]
 
 

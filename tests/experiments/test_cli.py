@@ -34,6 +34,22 @@ def test_check_lists_the_params_with_units_and_the_vehicle(specs, capsys):
                             "rank 6, hover 3.915..3.915 N per rotor")
 
 
+def test_check_gives_an_arms_hover_about_its_centre_of_mass(specs, capsys):
+    """The arm's equal forces about its root link would leave a pitch torque about the
+    whole vehicle's centre of mass: the hover is that of the arm locked at rest."""
+    from stlmission.compiler.vehicles.multirotor import hover_forces
+    from stlmission.mission import load_mission
+
+    assert main(["check", str(specs / "handover_arm.stl")]) == 0
+    vehicle = next(line for line in capsys.readouterr().out.splitlines()
+                   if line.startswith("vehicle: "))
+    hover = hover_forces(load_mission(specs / "handover_arm.stl").compiled.vehicle
+                         .rest_vehicle())
+    assert hover.max() - hover.min() > 1.0  # [N] the arm's weight is off the root's axis
+    assert vehicle.endswith(f"hover {hover.min():.4g}..{hover.max():.4g} N per rotor "
+                            "(the arm at rest)")
+
+
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
 def test_robustness_of_a_trajectory_file(specs, tmp_path, capsys, suffix):
     flight = pd.read_csv(specs / FLIGHT)

@@ -175,7 +175,9 @@ def run(samples: int = 15_000, repeats: int = 5, loop_subset: int = 300,
 
     subset = min(loop_subset, samples)
     start = time.perf_counter()
-    single = [mission.robustness({k: v[i] for k, v in batch.items()}) for i in range(subset)]
+    # t is one grid (1, N+1) shared by every trace
+    single = [mission.robustness({k: v[i if len(v) > 1 else 0] for k, v in batch.items()})
+              for i in range(subset)]
     loop_time = (time.perf_counter() - start) * samples / subset
 
     formulas, difference = compare({"handover": mission, "wide_until": wide}, batch, repeats)

@@ -2,7 +2,8 @@
 
 The defaults ship inside the package (``runtime/runtime.toml``; ``specs/runtime.toml`` in a
 checkout is a link to it); code never hard-codes those numbers. Errors are
-`RuntimeConfigError` with ``file: key: plain sentence``.
+`RuntimeConfigError` with ``file: key: plain sentence``; the checks across keys, the bounds
+a flight needs and the blame of ``--runtime`` overrides are `runtime.config_checks`.
 """
 
 from __future__ import annotations
@@ -20,11 +21,15 @@ from stlmission.compiler.toml_schema import (
     Rule,
     Sentences,
     did_you_mean,
-    first_unknown,
     from_table,
-    is_number,
     read_toml,
     rules,
+)
+from stlmission.runtime.config_checks import (
+    RuntimeConfigError,
+    blame_overrides,
+    check_sections,
+    random_ranges,
 )
 from stlmission.runtime.disturbance_families import FAMILIES
 from stlmission.runtime.envelope import EnvelopeConfig
@@ -50,10 +55,6 @@ __all__ = [
 
 # package data, so an installed wheel finds its defaults too
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent / "runtime.toml"
-
-
-class RuntimeConfigError(ValueError):
-    """A runtime config file or override is malformed: ``file: key: sentence``."""
 
 
 @dataclass(frozen=True)
@@ -221,7 +222,7 @@ class RuntimeConfig:
             else:
                 changes[name] = value
         config = dataclasses.replace(self, **changes)
-        _check_sections(vars(config), f"{self.source} (replaced)")
+        check_sections(vars(config), f"{self.source} (replaced)")
         return config
 
 
@@ -239,7 +240,6 @@ SECTIONS: dict[str, type] = {
 # `disturbance_families.FAMILIES`)
 RANDOM_TABLES = {f"random_{family.ranges}": family.ranges for family in FAMILIES.values()}
 RANDOM_KEYS = {family.ranges: family.keys for family in FAMILIES.values()}
-SOLVERS = ("sqpmethod", "fatrop", "ipopt")
 # every number of the runtime config is a duration, gain, weight or limit: none is negative,
 # none is infinite or nan
 SENTENCES = Sentences(
@@ -273,13 +273,7 @@ def load_runtime_config(
     try:
         return runtime_config_from_table(table, source)
     except RuntimeConfigError as error:
-        # a bad overridden value is the flag's fault, not the file's: name the flag
-        for key, text in (overrides or {}).items():
-            head = f"{source}: {key}: "
-            if str(error).startswith(head):
-                raise RuntimeConfigError(
-                    f"{flag} {key}={text}: {str(error)[len(head):]}") from None
-        raise
+        raise blame_overrides(error, source, overrides or {}, flag) from None
 
 
 def _apply_override(table: dict[str, Any], key: str, text: str, source: str,
@@ -332,12 +326,12 @@ def runtime_config_from_table(table: Mapping[str, Any], source: str) -> RuntimeC
             raise RuntimeConfigError(f"{source}: {name}: missing section [{name}]")
         sections[name] = from_table(cls, table[name], source, name, RuntimeConfigError,
                                     SENTENCES, _added_defaults(name))
-    _check_sections(sections, source)
+    check_sections(sections, source)
     random: dict[str, dict[str, float]] = {}
     for key, value in table.items():
         if key in RANDOM_TABLES:
             family = RANDOM_TABLES[key]
-            random[family] = _random_ranges(value, RANDOM_KEYS[family], f"{source}: {key}")
+            random[family] = random_ranges(value, RANDOM_KEYS[family], f"{source}: {key}")
     return RuntimeConfig(**sections, random=random, source=source)
 
 
@@ -347,56 +341,3 @@ def _added_defaults(section: str) -> dict[str, Any]:
         return {}
     packaged = read_toml(str(DEFAULT_CONFIG_PATH), RuntimeConfigError, "runtime config")
     return {key: packaged[section][key] for key in ADDED_KEYS[section]}
-
-
-def _check_sections(sections: Mapping[str, Any], source: str) -> None:
-    """The checks across fields and sections (a field's own range is `from_table`'s)."""
-    replanner: ReplannerConfig = sections["replanner"]
-    if replanner.solver not in SOLVERS:
-        raise RuntimeConfigError(
-            f"{source}: replanner.solver: expected one of {list(SOLVERS)}, "
-            f"got {replanner.solver!r}")
-    monitor: MonitorConfig = sections["monitor"]
-    if replanner.t_c >= monitor.T_e:
-        raise RuntimeConfigError(
-            f"{source}: replanner.t_c: the budget t_c ({replanner.t_c} s) must be shorter than "
-            f"the event period T_e ({monitor.T_e} s)")
-    _check_periods(sections, source)
-
-
-def _check_periods(sections: Mapping[str, Any], source: str) -> None:
-    """The nested time steps: plant step <= control period <= event period."""
-    plant, controller = sections["plant"], sections["controller"]
-    monitor = sections["monitor"]
-    pairs = (("plant.step", plant.step, "controller.period", controller.period),
-             ("controller.period", controller.period, "monitor.T_e", monitor.T_e))
-    for name, value, bound_name, bound in pairs:
-        if value > bound:
-            raise RuntimeConfigError(f"{source}: {name}: {value} s is longer than "
-                                     f"{bound_name} ({bound} s); it must not be")
-
-
-def _random_ranges(value: Any, keys: tuple[str, ...], where: str) -> dict[str, float]:
-    """A ``[random_<family>]`` table: exactly ``keys``, finite, non-negative numbers, each
-    ``*_min`` at most its ``*_max``."""
-    if not isinstance(value, Mapping):
-        raise RuntimeConfigError(f"{where}: expected a table")
-    unknown = first_unknown(value, keys)
-    if unknown is not None:
-        raise RuntimeConfigError(f"{where}.{unknown}: unknown key{did_you_mean(unknown, keys)}")
-    missing = next((key for key in keys if key not in value), None)
-    if missing is not None:
-        raise RuntimeConfigError(f"{where}.{missing}: missing key")
-    ranges: dict[str, float] = {}
-    for key, raw in value.items():
-        if not is_number(raw, finite=True):
-            raise RuntimeConfigError(f"{where}.{key}: expected a finite number, got {raw!r}")
-        if raw < 0:
-            raise RuntimeConfigError(f"{where}.{key}: must be >= 0, got {raw}")
-        ranges[key] = float(raw)
-    for key, low in ranges.items():
-        high_key = key.removesuffix("_min") + "_max"
-        if key.endswith("_min") and high_key in ranges and low > ranges[high_key]:
-            raise RuntimeConfigError(f"{where}.{key}: {low:g} is above {high_key} "
-                                     f"({ranges[high_key]:g})")
-    return ranges

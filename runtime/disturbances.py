@@ -9,10 +9,12 @@ and units of each kind are in ``docs/runtime.md``). Errors are `DisturbanceError
 from __future__ import annotations
 
 import math
+import re
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,9 +30,14 @@ from stlmission.compiler.toml_schema import (
 )
 from stlmission.compiler.vehicles.multirotor import Vehicle
 
+if TYPE_CHECKING:  # the runtime config imports the families, which import this module
+    from stlmission.runtime.config import RuntimeConfig
+
 __all__ = [
     "DisturbanceError",
+    "DisturbanceWarning",
     "Disturbances",
+    "FlightSpan",
     "Gust",
     "Impulse",
     "PhysicalRange",
@@ -43,6 +50,11 @@ __all__ = [
 
 class DisturbanceError(ValueError):
     """A disturbance file or description is malformed: ``file: key: sentence``."""
+
+
+class DisturbanceWarning(UserWarning):
+    """A disturbance drawn from a random family that cannot act on this flight (it starts
+    after the flight ends): the flight is flown without it (``file: key: sentence``)."""
 
 
 # the checks of a disturbance file's values (`toml_schema.from_table` reads the fields)
@@ -154,11 +166,20 @@ class Disturbances:
     rotor_losses: list[RotorLoss] = field(default_factory=list)
     workers: list[WorkerMove] = field(default_factory=list)
     sources: list[str] = field(default_factory=list)
+    # the entries drawn from a seeded random family (`disturbance_families`, whose sources
+    # read "random_<family>(seed=...)"): one that cannot act is a warning, not an error
+    drawn: list[Any] = field(default_factory=list, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not self.drawn and self.sources and all(_DRAW.match(s) for s in self.sources):
+            self.drawn = [*self.gusts, *self.impulses, *self.winds, *self.rotor_losses,
+                          *self.workers]
 
     def __add__(self, other: Disturbances) -> Disturbances:
         return Disturbances(self.gusts + other.gusts, self.impulses + other.impulses,
                             self.winds + other.winds, self.rotor_losses + other.rotor_losses,
-                            self.workers + other.workers, self.sources + other.sources)
+                            self.workers + other.workers, self.sources + other.sources,
+                            self.drawn + other.drawn)
 
     def is_empty(self) -> bool:
         """True when nothing disturbs the flight."""
@@ -203,10 +224,18 @@ class Disturbances:
                 turn @ np.asarray(pose.rotation))
         return poses
 
-    def check_against(self, frame_names: Sequence[str], vehicle: Vehicle) -> None:
+    def check_against(self, frame_names: Sequence[str], vehicle: Vehicle,
+                      plan: Any = None, config: RuntimeConfig | None = None) -> None:
         """Raises DisturbanceError for a worker frame the mission lacks, a rotor index the
         vehicle lacks, a value that is not finite, or one beyond the physical range of
-        `PhysicalRange` for this vehicle (the sentence names the limit and its figure)."""
+        `PhysicalRange` for this vehicle (the sentence names the limit and its figure).
+
+        Given the plan (a trajectory table with its ``t`` column [s]) and the runtime
+        ``config``, also one that can never act on the flight (`FlightSpan.check`): it
+        starts at or after the flight's end (the plan's end plus ``[simulation] tail``) or
+        ends before its start, or a gust or wind that lasts less than a control period.
+        Such an entry drawn from a random family is a `DisturbanceWarning` instead: a
+        sweep's draw is flown without it."""
         where = "; ".join(self.sources) or "disturbances"
         for i, move in enumerate(self.workers):
             if move.frame not in frame_names:
@@ -240,6 +269,67 @@ class Disturbances:
                          "the strongest hurricane (|velocity| + |amplitude|)")
             limits.check(f"{where}: wind[{i}].drag", wind.drag * air, limits.force, "N",
                          "10 times the vehicle's weight (drag times the air speed)")
+        span = FlightSpan.of(plan, config)
+        if span is None:
+            return
+        for kind, attribute in ((k, a) for k, (_, a) in _CLASSES.items()):
+            for i, entry in enumerate(getattr(self, attribute)):
+                problem = span.check(entry, kind, f"{where}: {kind}[{i}]")
+                if problem is None:
+                    continue
+                if any(entry is d for d in self.drawn):
+                    warnings.warn(f"{problem}; this draw is flown without it",
+                                  DisturbanceWarning, stacklevel=2)
+                else:
+                    raise DisturbanceError(problem)
+
+
+@dataclass(frozen=True)
+class FlightSpan:
+    """When a flight applies disturbances: from ``start`` [s] (the plan's first sample) to
+    ``end`` [s] (its last sample plus ``tail`` [s]), sampled once per control ``period``
+    [s] (gusts and wind are read at each period's start, so a shorter one may be missed or
+    stretched to a whole period)."""
+
+    start: float
+    end: float
+    tail: float
+    period: float
+
+    @classmethod
+    def of(cls, plan: Any, config: RuntimeConfig | None) -> FlightSpan | None:
+        """The span of flying ``plan`` (a table with ``t`` [s]) with ``config``; None
+        without either (or without a ``t`` column: the flight itself refuses that)."""
+        if plan is None or config is None or "t" not in plan or not len(plan["t"]):
+            return None
+        times = np.asarray(plan["t"], dtype=float)
+        tail = config.simulation.tail
+        return cls(float(times[0]), float(times[-1]) + tail, tail, config.controller.period)
+
+    def check(self, entry: Any, kind: str, where: str) -> str | None:
+        """Why ``entry`` (of ``kind``: gust, impulse, wind, rotor_loss, worker) can never
+        act on this flight (``where.key: sentence``), or None when it can."""
+        name = kind.replace("_", " ")
+        if isinstance(entry, Impulse):
+            key, begins, ends = "time", entry.time, entry.time
+        elif isinstance(entry, Gust | Wind):
+            key, begins, ends = "start", entry.start, entry.start + entry.duration
+        else:  # a rotor loss or a worker move stays from its start on
+            key, begins, ends = "start", entry.start, math.inf
+        if begins >= self.end:
+            verb = "comes" if isinstance(entry, Impulse) else "starts"
+            return (f"{where}.{key}: the {name} {verb} at {begins:g} s, but the flight ends "
+                    f"at {self.end:g} s (the plan's last sample {self.end - self.tail:g} s "
+                    f"+ [simulation] tail {self.tail:g} s): it never acts")
+        if ends < self.start or (ends == self.start and not isinstance(entry, Impulse)):
+            return (f"{where}.{key}: the {name} is over at {ends:g} s, before the flight "
+                    f"starts at {self.start:g} s: it never acts")
+        if isinstance(entry, Gust | Wind) and entry.duration < self.period:
+            return (f"{where}.duration: the {name} lasts {entry.duration:g} s, less than one "
+                    f"control period ({self.period:g} s, at which the flight reads "
+                    "disturbances): it would be missed or stretched to a whole period"
+                    + ("; a short push is an [[impulse]]" if isinstance(entry, Gust) else ""))
+        return None
 
 
 @dataclass(frozen=True)
@@ -301,6 +391,8 @@ _CLASSES: dict[str, tuple[type, str]] = {  # kind -> (class, `Disturbances` list
     "rotor_loss": (RotorLoss, "rotor_losses"), "worker": (WorkerMove, "workers"),
 }
 DEFAULT_WORKER_FRAME = "operator"
+# how `disturbance_families` names a draw: "random_gusts(seed=3, count=1)"
+_DRAW = re.compile(r"random_\w+\(seed=")
 
 
 def load_disturbances(path: str | Path) -> Disturbances:
@@ -315,8 +407,9 @@ def load_disturbances(path: str | Path) -> Disturbances:
 
 
 def disturbances_from_table(table: Mapping[str, Any], source: str) -> Disturbances:
-    """Disturbances from a parsed TOML table; ``source`` names it in errors."""
-    if not table:
+    """Disturbances from a parsed TOML table; ``source`` names it in errors. A table with
+    no entry at all (empty, or only empty arrays such as ``gust = []``) is an error."""
+    if not table or all(isinstance(v, list) and not v for v in table.values()):
         raise DisturbanceError(
             f"{source}: the file describes no disturbance; add e.g. a [[gust]] table")
     out = Disturbances(sources=[source])

@@ -154,7 +154,7 @@ def simulate(mission: CompiledMission, plan_trajectory: pd.DataFrame,
     if callable(disturbances):
         disturbances = disturbances(seed)
     disturbances = disturbances or Disturbances()
-    disturbances.check_against(list(mission.frames), vehicle)
+    disturbances.check_against(list(mission.frames), vehicle, plan_trajectory, config)
 
     nominal = Trajectory.from_table(plan_trajectory, n)
     envelope = Envelope.around(mission, nominal.states[:, 0:3], vehicle, config.envelope)

@@ -162,13 +162,20 @@ def _choice_values(items: list[s.Declaration], overrides: Mapping[str, str | flo
                         f"the default '{value}' is not among the choices ({', '.join(options)})",
                     ))
                 if entry.name in overrides:
-                    value = str(overrides[entry.name]).strip()
-                    if value not in options:
+                    given = str(overrides[entry.name]).strip()
+                    if given in options:
+                        value = given
+                    else:
                         errors.append(ParamOverrideError(
                             entry.name_span,
-                            f"--set {entry.name}={value}: '{value}' is not one of "
+                            f"--set {entry.name}={given}: '{given}' is not one of "
                             f"{', '.join(options)}",
                         ))
+                # an invalid value (already an error) selects no `when` block: the names
+                # declared in them would be unknown everywhere, so the rest of the mission
+                # is checked with a valid option (the default, else the first)
+                if value not in options and options:
+                    value = options[0]
                 found[entry.name] = (value, options)
 
     visit(items)

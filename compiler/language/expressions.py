@@ -28,9 +28,26 @@ from stlmission.compiler.language.units import (
 )
 from stlmission.compiler.language.vehicle_frames import VehicleFrames
 from stlmission.compiler.semantics.arithmetic import BINARY_OPERATIONS
-from stlmission.compiler.semantics.signals import AXES, ROTORS, SignalKind
+from stlmission.compiler.semantics.signals import (
+    AXES,
+    PLANNED_KINDS,
+    ROTORS,
+    VEHICLE_SIGNALS,
+    SignalKind,
+    kind_signals,
+)
 
 FUNCTIONS = {"abs", "wrap", "sqrt", "norm", "sin", "cos"}
+# every signal some vehicle kind has: a name among them depends on the mission's vehicle
+ANY_VEHICLE_SIGNAL = frozenset(VEHICLE_SIGNALS).union(
+    *(kind_signals(kind, {"dimension": 3}, "")[0] for kind in PLANNED_KINDS))
+
+
+class VehicleSignalError(UnknownNameError):
+    """A name only the mission's vehicle can answer (a rotor signal, a frame or joint of
+    the vehicle, a signal of another vehicle kind) that the vehicle in scope lacks. When
+    the vehicle file failed to load (already an error), the resolver drops these: they
+    would blame a vehicle it could not read."""
 
 
 def constant_value(e: ir.Expr) -> float | None:
@@ -123,7 +140,7 @@ class Expressions:
             width = kind.width
             if width == ROTORS:
                 if self.rotor_count == 0:
-                    raise UnknownNameError(
+                    raise VehicleSignalError(
                         node.span, f"'{name}' needs a vehicle with rotors (a `vehicle` line)"
                     )
                 width = self.rotor_count
@@ -140,14 +157,20 @@ class Expressions:
         known = {**self.defs, **self.constants.params, **self.signals}
         if node.after_unit:  # `1 m/h`: written as a unit, and names nothing
             raise unknown_unit(name, node.span, suggest(name, known))
-        raise unknown_name(name, node.span, "name", known)
+        error = unknown_name(name, node.span, "name", known)
+        if name in ANY_VEHICLE_SIGNAL:  # another kind's signal (`heading` of a unicycle)
+            raise VehicleSignalError(error.span, error.message, error.hint)
+        raise error
 
     def _attribute(self, node: s.Attribute) -> Typed:
-        if self.vehicle_frames.names_a_joint(node.base) and "joint" not in self.defs \
-                and "joint" not in self.constants.params:
-            return self.vehicle_frames.joint_signal(node)
-        if isinstance(node.base, s.Name) and self._names_a_frame(node.base.name):
-            return self.vehicle_frames.signal(node.base, node.attribute, node.span)
+        try:
+            if self.vehicle_frames.names_a_joint(node.base) and "joint" not in self.defs \
+                    and "joint" not in self.constants.params:
+                return self.vehicle_frames.joint_signal(node)
+            if isinstance(node.base, s.Name) and self._names_a_frame(node.base.name):
+                return self.vehicle_frames.signal(node.base, node.attribute, node.span)
+        except UnknownNameError as error:  # a frame or joint the vehicle in scope lacks
+            raise VehicleSignalError(error.span, error.message, error.hint) from None
         base = self.expr(node.base)
         if not isinstance(base.expr, ir.SignalRef) or base.width not in (2, 3):
             raise TypeMismatchError(node.span, f"`.{node.attribute}` needs a vector signal")

@@ -3,6 +3,7 @@ options (checked against `PlannerOptions`)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from stlmission.compiler import ir
@@ -11,6 +12,7 @@ from stlmission.compiler.language.constants import Constants
 from stlmission.compiler.language.errors import (
     DuplicateNameError,
     MissionError,
+    ParamOverrideError,
     TypeMismatchError,
     unknown_name,
 )
@@ -107,7 +109,20 @@ class PlanBlock:
                 node.span,
                 "the objective must read `w * energy - robustness` (or `-robustness`)",
             )
-        return terms.get("energy", 0.0) / -robustness
+        weight = terms.get("energy", 0.0) / -robustness
+        if not (math.isfinite(weight) and weight >= 0.0):
+            # a negative weight would maximise the energy: refused, as `-w -1` is
+            sentence = f"the energy weight must be a finite number >= 0, got {weight:g}"
+            overridden = [name for name in _names(node) if name in self.constants.overrides
+                          and isinstance(self.constants.params.get(name), s.ParamDecl)]
+            if overridden:  # the value came from `--set`: name the flag at the param
+                name = overridden[0]
+                raise ParamOverrideError(
+                    self.constants.params[name].name_span,
+                    f"--set {name}={self.constants.overrides[name]}: {sentence}")
+            raise MissionError(node.span, f"{sentence} (the objective reads "
+                               "`w * energy - robustness`)")
+        return weight
 
     def _linear(self, node: s.Node) -> dict[str, float]:
         """The objective as term -> coefficient; anything else is the term "other"."""
@@ -127,6 +142,15 @@ class PlanBlock:
                                                          "an objective weight")
                         return {k: weight * v for k, v in self._linear(term).items()}
         return {"other": 1.0}
+
+
+def _names(node: s.Node) -> list[str]:
+    """The names an expression reads, in the order written."""
+    if isinstance(node, s.Name):
+        return [node.name]
+    return [name for child in (getattr(node, "lhs", None), getattr(node, "rhs", None),
+                               getattr(node, "arg", None)) if child is not None
+            for name in _names(child)]
 
 
 def _mentions_objective(node: s.Node) -> bool:

@@ -29,7 +29,7 @@ from stlmission.compiler.language.errors import (
     SourceSpan,
     raise_collected,
 )
-from stlmission.compiler.language.expressions import Typed
+from stlmission.compiler.language.expressions import Typed, VehicleSignalError
 from stlmission.compiler.language.formulas import Formulas, check_grid, check_samples
 from stlmission.compiler.language.geometry import Geometry
 from stlmission.compiler.language.limits import MAX_DEPTH
@@ -42,9 +42,10 @@ from stlmission.compiler.semantics.signals import (
     PLANNED_KINDS,
     VEHICLE_SIGNALS,
     SignalKind,
+    VehicleKindError,
     kind_signals,
 )
-from stlmission.compiler.vehicles.files import load_vehicle_file
+from stlmission.compiler.vehicles.files import load_vehicle_file, read_vehicle_bytes
 from stlmission.compiler.vehicles.multirotor import VehicleError
 from stlmission.compiler.walk import formula_depth
 
@@ -85,6 +86,9 @@ class _VehicleScope:
     kind: str = "multirotor"  # the vehicle file's `kind`
     dimension: int = 3  # of the space the vehicle moves in: 2 (planar) or 3
     rotor_count: int = 0
+    # the `vehicle` line names a file that did not load (already an error): what depends
+    # on the vehicle (rotor signals, its frames and joints) is not reported again
+    failed: bool = False
 
 
 def _vehicle_scope(file: str, declaration: s.VehicleDecl | None,
@@ -99,21 +103,37 @@ def _vehicle_scope(file: str, declaration: s.VehicleDecl | None,
         scope.vehicle = load_vehicle_file(path)
     except MissionFileError as error:
         errors.append(error)
-        return scope
+        return _failed(scope)
     except (tomllib.TOMLDecodeError, VehicleError) as error:
         errors.append(MissionFileError(declaration.span, f"vehicle file: {error}"))
-        return scope
+        return _failed(scope, path)
     except (OSError, ValueError):  # ValueError: a NUL byte in the path
         errors.append(MissionFileError(
             declaration.span, f"cannot read the vehicle file '{declaration.path}'"
         ))
-        return scope
+        return _failed(scope)
     scope.kind = scope.vehicle.kind
     if scope.kind in PLANNED_KINDS:
         scope.signals, scope.dimension = kind_signals(
             scope.kind, {"dimension": scope.vehicle.dimension}, str(path))
     else:
         scope.rotor_count = len(scope.vehicle.rotors)
+    return scope
+
+
+def _failed(scope: _VehicleScope, path: Path | None = None) -> _VehicleScope:
+    """``scope`` of a vehicle file that did not load (``path``: one that was read); with the
+    signals of its `kind` when it names a kinematic one, so they are not unknown names."""
+    scope.failed = True
+    try:
+        document = tomllib.loads(read_vehicle_bytes(path, str(path), "a vehicle file")
+                                 .decode()) if path is not None else {}
+        kind = document.get("kind")
+        if kind in PLANNED_KINDS:
+            scope.signals, scope.dimension = kind_signals(kind, document, str(path))
+            scope.kind = kind
+    except (OSError, ValueError, VehicleError, VehicleKindError, tomllib.TOMLDecodeError):
+        pass  # the vehicle's error is reported; the scope stays a multirotor's
     return scope
 
 
@@ -163,6 +183,8 @@ class _Mission:
             error = formulas.check_horizon(spec, horizon)
             if error is not None:
                 self.errors.append(error)
+        if vehicle.failed:  # they would blame a vehicle that was never read
+            self.errors[:] = [e for e in self.errors if not isinstance(e, VehicleSignalError)]
         raise_collected(self.errors)
         return compile_mission(ir.Mission(
             name=name,

@@ -296,10 +296,11 @@ def tree_model(vehicle: ArticulatedVehicle) -> pinocchio.Model:
     """The vehicle's URDF on a free flyer, gravity (0, 0, -g): q = (root origin, quaternion
     xyzw, joint angles), v = (the root's body twist, joint rates); what
     `articulated_dynamics` equals."""
+    from stlmission.compiler.vehicles.files import read_vehicle_bytes
     from stlmission.compiler.vehicles.urdf import load_model
 
-    return load_model(Path(vehicle.urdf).read_bytes(), vehicle.gravity, vehicle.urdf,
-                      rigid=False)
+    content = read_vehicle_bytes(Path(vehicle.urdf), vehicle.urdf, "a URDF file")
+    return load_model(content, vehicle.gravity, vehicle.urdf, rigid=False)
 
 
 def hover_torques(vehicle: ArticulatedVehicle, angles: Sequence[float]) -> np.ndarray:

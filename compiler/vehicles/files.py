@@ -11,6 +11,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from stlmission.compiler.language.errors import MissionFileError
+from stlmission.compiler.language.limits import MAX_FILE_BYTES
+from stlmission.compiler.language.source_files import check_regular_file
 from stlmission.compiler.semantics.signals import PLANNED_KINDS
 from stlmission.compiler.toml_schema import read_toml, reject_unknown_keys
 from stlmission.compiler.vehicles.frames import RESERVED_FRAME_NAMES, BodyFrame, BodyFrames
@@ -34,6 +37,7 @@ __all__ = [
     "check_frame_name",
     "load_vehicle_file",
     "read_multirotor",
+    "read_vehicle_bytes",
     "reject_rotor_keys",
     "rotor_constants",
     "rotor_spin",
@@ -87,17 +91,37 @@ def load_vehicle_file(path: str | Path) -> Vehicle | KinematicVehicle | Articula
     The file is read on every call and parsed once per content, so an edited file is
     never answered from the cache."""
     resolved = Path(path).resolve()
-    content = resolved.read_bytes()
+    content = read_vehicle_bytes(resolved, str(resolved), "a vehicle file")
     return _parse(str(resolved), content, _urdf_content(resolved, content))
 
 
+def read_vehicle_bytes(path: Path, where: str, what: str) -> bytes:
+    """The bytes of a file a vehicle names (the vehicle file, its URDF): a regular file of
+    at most `MAX_FILE_BYTES`, as a mission file (`source_files.check_regular_file`), else
+    VehicleError ``where: sentence`` (a device such as /dev/zero would never end). Raises
+    OSError when it cannot be read (a missing file)."""
+    if path.exists():  # a missing file is the caller's OSError
+        try:
+            check_regular_file(path, str(path), None, what)
+        except MissionFileError as error:
+            raise VehicleError(f"{where}: {error.message}") from None
+    with open(path, "rb") as handle:
+        raw = handle.read(MAX_FILE_BYTES + 1)
+    if len(raw) > MAX_FILE_BYTES:  # it grew since the check
+        raise VehicleError(f"{where}: '{path}' has more than {MAX_FILE_BYTES} bytes; a file "
+                           f"may have at most {MAX_FILE_BYTES}")
+    return raw
+
+
 def _urdf_content(path: Path, content: bytes) -> bytes:
-    """The bytes of the URDF a vehicle file names (b"" if none or unreadable: the parse
-    reports it), so that an edited URDF is never answered from the cache either."""
+    """The bytes of the URDF a vehicle file names (b"" if none, unreadable or no regular
+    file of at most 1 MB: the parse reports it), so that an edited URDF is never answered
+    from the cache either."""
     try:
         urdf = tomllib.loads(content.decode()).get("urdf")
-        return (path.parent / urdf).read_bytes() if isinstance(urdf, str) else b""
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError, OSError):
+        return (read_vehicle_bytes(path.parent / urdf, str(path), "a URDF file")
+                if isinstance(urdf, str) else b"")
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError, OSError, ValueError, VehicleError):
         return b""
 
 
@@ -235,10 +259,10 @@ def urdf_path(table: Mapping[str, Any], source: str) -> str:
 
 def read_urdf(table: Mapping[str, Any], source: str) -> tuple[Path, bytes]:
     """The URDF a vehicle file names (resolved) and its bytes; VehicleError naming the
-    vehicle file when it cannot be read."""
+    vehicle file when it cannot be read or is no regular file of at most 1 MB."""
     path = Path(urdf_path(table, source))
     try:
-        return path, path.read_bytes()
+        return path, read_vehicle_bytes(path, f"{source}: urdf", "a URDF file")
     except OSError as error:
         raise VehicleError(f"{source}: urdf: cannot read {path} "
                            f"({error.strerror or error})") from None

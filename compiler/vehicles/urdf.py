@@ -74,7 +74,10 @@ def urdf_model(path: str | Path, gravity: float) -> pinocchio.Model:
     link's body twist. Raises `VehicleError` (naming the URDF and the parser's reason)
     when the file does not load, and for joints other than fixed ones.
     """
-    return load_model(Path(path).read_bytes(), gravity, str(path))
+    from stlmission.compiler.vehicles.files import read_vehicle_bytes  # (imports this)
+
+    return load_model(read_vehicle_bytes(Path(path), str(path), "a URDF file"), gravity,
+                      str(path))
 
 
 def read_rigid_body(table: Mapping[str, Any], rotor_tables: list[Any], source: str,

@@ -283,3 +283,115 @@ def test_a_crlf_file_shows_its_line_without_the_carriage_return(tmp_path, capsys
     first, shown = capsys.readouterr().err.splitlines()[:2]
     assert first.startswith(f"{path}:3:")
     assert shown == "    horizon 10 q"
+
+
+# ------------------------------------------------- one error where one thing is wrong
+# (a vehicle file that does not load, an invalid choice: not a second, false error)
+
+def _errors(path, overrides=None) -> list[MissionError]:
+    with pytest.raises(MissionError) as caught:
+        load_mission(path, overrides)
+    return list(getattr(caught.value, "errors", [caught.value]))
+
+
+def _mission(tmp_path, vehicle: str, spec: str, extra: str = "") -> object:
+    path = tmp_path / "m.stl"
+    path.write_text(f'mission m\nvehicle "{vehicle}"\nhorizon 10 s\nstep 0.1 s\n'
+                    "region goal = box center (3, 0, 1) m size (0.6, 0.6, 0.6) m\n"
+                    f"{extra}spec := eventually[0 s, 8 s] ({spec})\n")
+    return path
+
+
+def test_a_vehicle_that_cannot_lift_itself_is_the_only_error(tmp_path, specs):
+    text = (specs / "vehicles" / "tilted_hexarotor.toml").read_text()
+    (tmp_path / "weak.toml").write_text(text.replace("force_max = 11.5 ", "force_max = 1.15 "))
+    path = _mission(tmp_path, "weak.toml", "position in goal and rotor_speed[2] <= 80 Hz")
+    errors = _errors(path)
+    assert [str(e) for e in errors] == [
+        f"{path}:2:1: error: vehicle file: {tmp_path / 'weak.toml'}: force_max: 6 rotors of "
+        "at most 1.15 N cannot lift the weight m g = 22.07 N"]
+    assert main(["check", str(path)]) == 2
+
+
+def test_a_urdf_vehicle_that_does_not_load_is_the_only_error(tmp_path, specs):
+    text = (specs / "vehicles" / "tilted_hexarotor_tool.toml").read_text()
+    (tmp_path / "tool.toml").write_text(text)  # its URDF is not beside it
+    path = _mission(tmp_path, "tool.toml", "tool.position in goal and joint.elbow <= 1 rad")
+    errors = _errors(path)
+    assert len(errors) == 1 and isinstance(errors[0], MissionFileError)
+    assert "urdf: cannot read" in errors[0].message
+    assert "no frame of a vehicle" not in str(errors[0])
+
+
+def test_a_broken_vehicle_of_another_kind_does_not_make_its_signals_unknown(tmp_path, specs):
+    text = (specs / "benchmarks" / "vehicles" / "unicycle.toml").read_text()
+    (tmp_path / "uni.toml").write_text(text.replace("input_cost = [1e-3, 1e-3]",
+                                                    "input_cost = [1.0]"))
+    path = tmp_path / "m.stl"
+    path.write_text('mission m\nvehicle "uni.toml"\nhorizon 10 s\nstep 0.1 s\n'
+                    "region goal = box x [3, 4] y [0, 1] m\n"
+                    "spec := eventually[0 s, 8 s] (position in goal and heading <= 1 rad)\n")
+    errors = _errors(path)
+    assert len(errors) == 1 and "input_cost: expected 2 numbers >= 0" in errors[0].message
+
+
+def test_real_errors_beside_a_broken_vehicle_are_still_reported(tmp_path, specs):
+    text = (specs / "vehicles" / "tilted_hexarotor.toml").read_text()
+    (tmp_path / "weak.toml").write_text(text.replace("force_max = 11.5 ", "force_max = 1.15 "))
+    path = _mission(tmp_path, "weak.toml", "position in gaol and rotor_speed[2] <= 80 Hz")
+    assert [e.message for e in _errors(path)][1:] == ["unknown region 'gaol'"]
+
+
+def test_rotor_signals_without_a_vehicle_are_still_an_error(tmp_path):
+    path = tmp_path / "m.stl"
+    path.write_text(HEAD + "spec := eventually[0 s, 8 s] (rotor_speed[1] <= 80 Hz)\n")
+    assert [e.message for e in _errors(path)] == [
+        "'rotor_speed' needs a vehicle with rotors (a `vehicle` line)"]
+
+
+def test_an_invalid_choice_is_the_only_error(specs, capsys):
+    errors = _errors(specs / "handover.stl", {"approach": "back"})
+    assert len(errors) == 1 and isinstance(errors[0], ParamOverrideError)
+    assert errors[0].message == "--set approach=back: 'back' is not one of left, front, above"
+    assert main(["check", str(specs / "handover.stl"), "--set", "approach=back"]) == 2
+    assert "corridor1" not in capsys.readouterr().err
+
+
+def test_an_invalid_default_choice_is_the_only_error(tmp_path):
+    path = tmp_path / "m.stl"
+    path.write_text("mission m\nhorizon 10 s\nstep 0.1 s\nchoice side = middle of {left, right}\n"
+                    "when side = left {\n  region goal = box x [3, 4] y [0, 1] z [0, 1] m\n}\n"
+                    "when side = right {\n  region goal = box x [3, 4] y [2, 3] z [0, 1] m\n}\n"
+                    "spec := eventually[0 s, 8 s] (position in goal)\n")
+    assert [e.message for e in _errors(path)] == [
+        "the default 'middle' is not among the choices (left, right)"]
+
+
+# ------------------------------------------------------------- the objective's weight
+
+def test_a_negative_energy_weight_from_set_names_the_flag_at_the_param(specs, capsys,
+                                                                       tmp_path):
+    with pytest.raises(ParamOverrideError) as caught:
+        load_mission(specs / "handover.stl", {"w": "-1"})
+    assert caught.value.message == ("--set w=-1: the energy weight must be a finite number "
+                                    ">= 0, got -1")
+    assert (caught.value.span.line, caught.value.span.column) == (21, 7)
+    assert main(["plan", str(specs / "handover.stl"), "--set", "w=-1", "--no-figure",
+                 "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"{specs / 'handover.stl'}:21:7: error: --set w=-1: the energy "
+                          "weight must be a finite number >= 0, got -1\n")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_zero_energy_weight_is_robustness_only(specs):
+    assert load_mission(specs / "handover.stl", {"w": "0"}).ir.plan.energy_weight == 0.0
+
+
+def test_an_infinite_energy_weight_is_refused_at_the_objective(tmp_path):
+    path = tmp_path / "m.stl"
+    path.write_text(HEAD + SPEC + "plan\n  minimize energy - 1e-310 * robustness\n")
+    with pytest.raises(MissionError, match=r"the energy weight must be a finite number >= 0, "
+                       r"got inf") as caught:
+        load_mission(path)
+    assert (caught.value.span.line, caught.value.span.column) == (7, 12)

@@ -4,6 +4,7 @@ against Pinocchio on the URDF's own model, and the errors."""
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 from pathlib import Path
@@ -15,6 +16,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from stlmission.compiler.language.errors import MissionError, MissionFileError
+from stlmission.compiler.language.limits import MAX_FILE_BYTES
 from stlmission.compiler.vehicles.dynamics import continuous_dynamics, quaternion_from_euler
 from stlmission.compiler.vehicles.files import load_vehicle_file
 from stlmission.compiler.vehicles.kinematics import (
@@ -29,6 +32,7 @@ from stlmission.compiler.vehicles.multirotor import (
     load_vehicle,
 )
 from stlmission.compiler.vehicles.urdf import urdf_model
+from stlmission.mission import load_mission
 from tests.support.paths import VEHICLES
 
 TOOL_TOML = VEHICLES / "tilted_hexarotor_tool.toml"
@@ -320,3 +324,55 @@ def test_a_urdf_without_mass_is_an_error(tmp_path: Path) -> None:
     path = _copy(tmp_path, urdf=urdf)
     assert _error(path) == (f"{path}: urdf: {(tmp_path / TOOL_URDF.name).resolve()}: the "
                             "links have no mass (total 0.0 kg)")
+
+
+# a URDF is read as a mission file is: a regular file of at most 1 MB (README, "Files")
+def _naming(tmp_path: Path, urdf: str) -> Path:
+    path = tmp_path / "v.toml"
+    path.write_text(TOOL_TOML.read_text().replace(f'"{TOOL_URDF.name}"', f'"{urdf}"'))
+    assert f'urdf = "{urdf}"' in path.read_text()
+    return path
+
+
+def test_a_urdf_that_is_a_device_is_refused_without_reading_it(tmp_path: Path) -> None:
+    path = _naming(tmp_path, "/dev/zero")  # read_bytes() of it never ends
+    assert _error(path) == f"{path}: urdf: '/dev/zero' is not a regular file (a device or a pipe)"
+    with pytest.raises(VehicleError, match="'/dev/zero' is not a regular file"):
+        load_vehicle_file(path)
+
+
+def test_a_urdf_that_is_a_pipe_or_a_directory_is_refused(tmp_path: Path) -> None:
+    os.mkfifo(tmp_path / "pipe.urdf")  # no writer: opening it would block forever
+    path = _naming(tmp_path, "pipe.urdf")
+    pipe = (tmp_path / "pipe.urdf").resolve()
+    assert _error(path) == f"{path}: urdf: '{pipe}' is not a regular file (a device or a pipe)"
+    (tmp_path / "folder.urdf").mkdir()
+    path = _naming(tmp_path, "folder.urdf")
+    folder = (tmp_path / "folder.urdf").resolve()
+    assert _error(path) == f"{path}: urdf: '{folder}' is a directory, not a URDF file"
+
+
+def test_a_urdf_over_the_size_limit_is_refused(tmp_path: Path) -> None:
+    big = tmp_path / "big.urdf"
+    big.write_text(TOOL_URDF.read_text() + "<!--" + "x" * MAX_FILE_BYTES + "-->\n")
+    path = _naming(tmp_path, "big.urdf")
+    size = big.stat().st_size
+    assert _error(path) == (f"{path}: urdf: '{big.resolve()}' has {size} bytes; a file may "
+                            f"have at most {MAX_FILE_BYTES}")
+    with pytest.raises(VehicleError, match="a file may have at most"):
+        urdf_model(big, 9.81)
+
+
+def test_a_mission_whose_vehicle_urdf_is_a_device_is_one_error_at_the_vehicle_line(
+        tmp_path: Path) -> None:
+    vehicle = _naming(tmp_path, "/dev/zero")
+    mission = tmp_path / "m.stl"
+    mission.write_text(f'mission m\nvehicle "{vehicle.name}"\nhorizon 10 s\nstep 0.1 s\n'
+                       "region goal = box center (3, 0, 1) m size (0.6, 0.6, 0.6) m\n"
+                       "spec := eventually[0 s, 8 s] (tool.position in goal)\n")
+    with pytest.raises(MissionError) as caught:
+        load_mission(mission)
+    # one error, not "'tool' is no frame of a vehicle" as well (MissionErrors has several)
+    assert isinstance(caught.value, MissionFileError)
+    assert str(caught.value) == (f"{mission}:2:1: error: vehicle file: {vehicle}: urdf: "
+                                 "'/dev/zero' is not a regular file (a device or a pipe)")

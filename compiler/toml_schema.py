@@ -12,12 +12,16 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import os
+import stat
 import tomllib
 import typing
 from collections.abc import Callable, Collection, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from stlmission.compiler.language.limits import MAX_FILE_BYTES
 
 __all__ = [
     "HINT",
@@ -72,9 +76,19 @@ class Sentences:
 
 def read_toml(path: str | Path, error: type[Exception], what: str) -> dict[str, Any]:
     """The parsed TOML file ``path``; ``error("file: cannot read <what>: ...")`` when it
-    cannot be read and ``error("file: invalid TOML: ...")`` when it does not parse."""
+    cannot be read (missing, a directory, a device or a pipe, over `MAX_FILE_BYTES`) and
+    ``error("file: invalid TOML: ...")`` when it does not parse."""
     source = str(path)
     try:
+        info = os.stat(source)
+        if stat.S_ISDIR(info.st_mode):
+            raise error(f"{source}: cannot read {what}: it is a directory")
+        if not stat.S_ISREG(info.st_mode):  # a device or a pipe would never end
+            raise error(f"{source}: cannot read {what}: not a regular file (a device or a "
+                        "pipe)")
+        if info.st_size > MAX_FILE_BYTES:
+            raise error(f"{source}: cannot read {what}: {info.st_size} bytes, over the "
+                        f"{MAX_FILE_BYTES / 1e6:g} MB a {what} may have")
         with open(source, "rb") as stream:
             return tomllib.load(stream)
     except OSError as failure:

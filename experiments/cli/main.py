@@ -13,8 +13,10 @@ import argparse
 import importlib
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TextIO
 
 from stlmission import __version__
 from stlmission.compiler.language.errors import MissionError, MissionErrors, source_lines
@@ -70,12 +72,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; the exit status (`EXIT_CODES`). A pipe closed by the reader
     (``| head``) ends the command quietly with 141, as a process killed by SIGPIPE."""
     try:
-        code = _run(list(sys.argv[1:] if argv is None else argv))
+        with warnings.catch_warnings():
+            warnings.showwarning = show_warning
+            code = _run(list(sys.argv[1:] if argv is None else argv))
         sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
         return code
     except BrokenPipeError:
         _silence_stdout()
         return EXIT_BROKEN_PIPE
+
+
+def show_warning(message: Warning | str, category: type[Warning], filename: str,
+                 lineno: int, file: TextIO | None = None, line: str | None = None) -> None:
+    """A warning during a command as one line on stderr, ``stlmission: warning: ...``
+    (Python's form names our source file and line and repeats the source line)."""
+    text = str(message)
+    print(text if text.startswith("stlmission: ") else f"stlmission: warning: {text}",
+          file=file or sys.stderr)
 
 
 # a file with hundreds of errors shows the first screenful, not a wall of text

@@ -90,3 +90,17 @@ def test_a_huge_declared_variance_is_refused_naming_the_frame(trajectory_file, t
         "is beyond the largest this analysis takes, 1e+12 m^2 (a standard deviation of "
         "1e+06 m, the largest coordinate)\n")
     assert not out.exists()
+
+
+def test_a_warning_is_one_stlmission_line(specs, tmp_path, capsys):
+    """A random draw that cannot act warns; the CLI says so in its own one-line form, not
+    Python's (file:line: Category: text, then the source line)."""
+    code = main(["simulate", str(specs / "handover.stl"), "--plan",
+                 str(specs / "examples" / "handover_trajectory.csv"), "--random-gusts", "1",
+                 "--runtime", "random_gusts.start_min=40", "--runtime",
+                 "random_gusts.start_max=50", "--no-figures", "--no-replan",
+                 "--out", str(tmp_path / "flight")])
+    assert code == 0
+    (line,) = [x for x in capsys.readouterr().err.splitlines() if "never acts" in x]
+    assert line.startswith("stlmission: warning: random_gusts(seed=0, count=1): gust[0].start:")
+    assert line.endswith("it never acts; this draw is flown without it")

@@ -11,7 +11,7 @@ import pandas as pd
 
 from stlmission.compiler.vehicles.articulated import ArticulatedVehicle
 from stlmission.compiler.vehicles.multirotor import Vehicle
-from stlmission.experiments.cli.main import UsageError, parse_overrides
+from stlmission.experiments.cli.main import EXIT_CODES, UsageError, parse_overrides
 from stlmission.experiments.cli.plan import check_rerun_file
 from stlmission.experiments.risk.plan_folder import check_plan_mission, read_plan_source
 from stlmission.experiments.trajectory_grid import on_mission_grid
@@ -33,7 +33,8 @@ from stlmission.runtime.simulate import simulate, summary_json
 def register(subparsers) -> None:
     """Add the ``simulate`` subcommand."""
     command = subparsers.add_parser(
-        "simulate", help="fly a plan in closed loop with disturbances and replanning")
+        "simulate", help="fly a plan in closed loop with disturbances and replanning",
+        epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     command.add_argument("mission", type=Path)
     command.add_argument("--plan", type=Path, required=True, metavar="DIR",
                          help="a plan directory (trajectory.parquet) or a trajectory file")

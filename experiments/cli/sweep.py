@@ -11,7 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from stlmission.experiments.cli.main import UsageError
+from stlmission.experiments.cli.main import EXIT_CODES, UsageError
 
 _SHOWN_FAILURES = 10  # failed cells listed at the end of a sweep
 DRY_RUN_SHOWN = 200  # cells --dry-run lists (it counts them all without building them)
@@ -20,7 +20,8 @@ DRY_RUN_SHOWN = 200  # cells --dry-run lists (it counts them all without buildin
 def register(subparsers) -> None:
     """Add the ``sweep`` and ``report`` subcommands."""
     sweep = subparsers.add_parser(
-        "sweep", help="run a sweep config on a process pool or a Dask cluster")
+        "sweep", help="run a sweep config on a process pool or a Dask cluster",
+        epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     sweep.add_argument("config", type=Path, help="a sweep config (.toml)")
     sweep.add_argument("--dry-run", action="store_true",
                        help=f"print the number of cells and the first {DRY_RUN_SHOWN}, and stop")
@@ -50,7 +51,9 @@ def register(subparsers) -> None:
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
     sweep.set_defaults(run=run_sweep_command)
 
-    report = subparsers.add_parser("report", help="an HTML report of a sweep's results")
+    report = subparsers.add_parser("report", help="an HTML report of a sweep's results",
+                                   epilog=EXIT_CODES,
+                                   formatter_class=argparse.RawDescriptionHelpFormatter)
     report.add_argument("folder", type=Path, help="a sweep output folder")
     report.add_argument("--output", type=Path, default=None, metavar="FILE",
                         help="the HTML file, or a folder for report.html in it "

@@ -108,8 +108,10 @@ def test_version_prints_the_package_version(capsys):
     assert capsys.readouterr().out == f"stlmission {declared}\n"
 
 
-def test_help_lists_the_exit_codes(capsys):
-    assert main(["--help"]) == 0
+@pytest.mark.parametrize("command", [[], ["check"], ["robustness"], ["plan"], ["risk"],
+                                     ["simulate"], ["sweep"], ["report"]])
+def test_help_lists_the_exit_codes(capsys, command):
+    assert main([*command, "--help"]) == 0
     out = capsys.readouterr().out
     assert "exit status:\n  0  ok:" in out
     assert "\n  1  the trajectory violates the mission" in out

@@ -36,7 +36,8 @@ def limit_excess(vehicle: Vehicle | ArticulatedVehicle, states: np.ndarray,
         # column c is sample c + 1 (states) or step c (torques): from step planned_from - 1
         # on, the inputs are planned; from sample planned_from on, the states
         excess[:, : planned_from - 1] = -np.inf
-        slack = LIMIT_TOLERANCE * np.maximum(np.abs(lower), np.abs(upper))
+        # relative, with a floor: against a bound of 0 rounding noise is no excess
+        slack = np.maximum(LIMIT_TOLERANCE * np.maximum(np.abs(lower), np.abs(upper)), 1e-9)
         beyond = excess - slack
         if not (beyond > 0).any():
             continue

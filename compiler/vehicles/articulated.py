@@ -230,6 +230,7 @@ def articulated_from_table(table: Mapping[str, Any], source: str) -> Articulated
         URDF_TOP_LEVEL_KEYS,
         read_urdf,
         reject_rotor_keys,
+        reject_urdf_given_keys,
         rotor_constants,
         rotor_spin,
         rotor_table_list,
@@ -238,6 +239,7 @@ def articulated_from_table(table: Mapping[str, Any], source: str) -> Articulated
     )
     from stlmission.compiler.vehicles.urdf import URDF_ROTOR_KEYS, load_model
 
+    reject_urdf_given_keys(table, source)
     reject_unknown_keys(table, URDF_TOP_LEVEL_KEYS, f"{source}:", VehicleError, separator=" ")
     gravity, force_min, force_max, c_f, c_tau = rotor_constants(table, source)
     urdf, content = read_urdf(table, source)
@@ -327,11 +329,17 @@ def _joint(model: pinocchio.Model, index: int, source: str, urdf: Path) -> ArmJo
     if not (np.isfinite(lower) and np.isfinite(upper) and lower < upper):
         raise VehicleError(f"{source}: urdf: {urdf}: joint {name!r}: needs a <limit> with "
                            f"lower < upper, got [{lower}, {upper}] rad")
+    velocity, effort = float(model.velocityLimit[v]), float(model.effortLimit[v])
+    # a zero limit freezes the joint (it could not even hold the arm against gravity)
+    for key, value, unit in (("velocity", velocity, "rad/s"), ("effort", effort, "N m")):
+        if not (np.isfinite(value) and value > 0.0):
+            raise VehicleError(f"{source}: urdf: {urdf}: joint {name!r}: its <limit> "
+                               f"{key} must be a finite number > 0 {unit}, got {value:g}")
     return ArmJoint(
         name=name, parent=int(model.parents[index]), axis=axis,  # type: ignore[arg-type]
         placement=tuple(float(c) for c in (*placement.rotation.ravel(), *placement.translation)),
         inertia=_inertia(model.inertias[index]), lower=lower, upper=upper,
-        velocity=float(model.velocityLimit[v]), effort=float(model.effortLimit[v]))
+        velocity=velocity, effort=effort)
 
 
 def _inertia(inertia: pinocchio.Inertia) -> tuple[float, ...]:

@@ -173,15 +173,21 @@ def vehicle_from_table(table: Mapping[str, Any], source: str) -> Vehicle:
         return _multirotor(table, source)
 
 
+def reject_urdf_given_keys(table: Mapping[str, Any], source: str) -> None:
+    """A `VehicleError` for a key of a URDF vehicle's file that its URDF gives (`FROM_URDF`:
+    mass, inertia, frames)."""
+    given = [key for key in FROM_URDF if key in table]
+    if given:
+        raise VehicleError(f"{source}: {given[0]}: the URDF gives the mass, inertia and "
+                           f"frames; remove {given[0]} from the vehicle file")
+
+
 def _multirotor(table: Mapping[str, Any], source: str) -> Vehicle:
     if table.get("kind") in PLANNED_KINDS:  # vehicles.kinematic builds those
         raise VehicleError(f"{source}: kind: a {table['kind']} has no rotors; this needs a "
                            "multirotor (only planning and robustness take kinematic vehicles)")
     if "urdf" in table:
-        given = [key for key in FROM_URDF if key in table]
-        if given:
-            raise VehicleError(f"{source}: {given[0]}: the URDF gives the mass, inertia and "
-                               f"frames; remove {given[0]} from the vehicle file")
+        reject_urdf_given_keys(table, source)
     reject_unknown_keys(table, URDF_TOP_LEVEL_KEYS if "urdf" in table else TOP_LEVEL_KEYS,
                         f"{source}:", VehicleError, separator=" ")
 
@@ -359,6 +365,9 @@ def _frames(value: Any, source: str) -> BodyFrames:
     return BodyFrames(frames)
 
 
+RESERVED_PART_NAMES = frozenset({"body", "base", "joint", "rotor"})
+
+
 def check_frame_name(name: Any, source: str, taken: list[str]) -> None:
     """A body frame's name is an ASCII identifier, no vehicle signal's name (it prefixes
     signals such as ``tool.position``) and not in ``taken``; else a `VehicleError`
@@ -367,8 +376,11 @@ def check_frame_name(name: Any, source: str, taken: list[str]) -> None:
         raise VehicleError(f"{source}: frame {name!r}: a frame name must be an identifier "
                            "(letters, digits, underscores)")
     if name in RESERVED_FRAME_NAMES:
-        raise VehicleError(f"{source}: frame {name!r}: the name is a vehicle signal's; "
-                           "rename the frame")
+        what = ("a reserved word of the mission language (body, base, joint and rotor name "
+                "the vehicle's own parts)" if name in RESERVED_PART_NAMES
+                else "a vehicle signal's")
+        raise VehicleError(f"{source}: frame {name!r}: the name is {what}; rename the frame "
+                           "(a URDF link: rename the link)")
     if name in taken:
         raise VehicleError(f"{source}: frame {name!r}: declared twice")
 

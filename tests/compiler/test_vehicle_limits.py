@@ -90,3 +90,20 @@ def test_a_flown_prefixs_torques_are_not_checked_but_the_first_planned_step_is(a
     phrases = limit_excess(arm, states, inputs, STEP, 1.2, planned_from=3)
     assert len(phrases) == 1 and phrases[0].endswith(" N m > 4 N m at t = 0.2 s")
     assert limit_excess(arm, states, inputs, STEP, 1.2, planned_from=4) == []
+
+
+def test_rounding_noise_against_a_bound_of_zero_is_no_excess(arm) -> None:
+    """A tolerance relative to a limit of 0 (a joint rate limit of 0 rad/s, which a
+    loaded URDF is refused for, but a vehicle built in code may have) is zero: 3e-14 rad/s
+    of rounding was named as an excess."""
+    from dataclasses import replace
+
+    shoulder, elbow = arm.joints
+    frozen = replace(arm, joints=(shoulder, replace(elbow, velocity=0.0)))
+    states, inputs = _hover(frozen)
+    rate = frozen.layout.joint_rates.start + 1
+    states[rate, 4] = 3e-14
+    assert limit_excess(frozen, states, inputs, STEP, 1.2) == []
+    states[rate, 4] = 0.01
+    assert limit_excess(frozen, states, inputs, STEP, 1.2) == [
+        "joint elbow rate 0.01 rad/s > 0 rad/s at t = 0.4 s"]

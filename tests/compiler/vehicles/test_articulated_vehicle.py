@@ -166,6 +166,43 @@ def test_joints_other_than_revolute_are_refused(tmp_path: Path, old: str, new: s
     assert str(caught.value) == f"{path}: urdf: {(tmp_path / ARM_URDF.name).resolve()}: {message}"
 
 
+@pytest.mark.parametrize(("limit", "message"), [
+    ('effort="0" velocity="4"', "its <limit> effort must be a finite number > 0 N m, got 0"),
+    ('effort="2" velocity="0"', "its <limit> velocity must be a finite number > 0 rad/s, got 0"),
+])
+def test_a_zero_rate_or_torque_limit_is_refused(tmp_path: Path, limit: str,
+                                                message: str) -> None:
+    """A zero limit freezes the joint (the elbow needs 0.15 N m to hold the arm at rest);
+    Pinocchio reads it as given, and the planner then failed, blaming rounding noise."""
+    path = _copy(tmp_path, ARM_URDF.read_text().replace('effort="2" velocity="4"', limit))
+    with pytest.raises(VehicleError) as caught:
+        load_articulated_vehicle(path)
+    assert str(caught.value) == (f"{path}: urdf: {(tmp_path / ARM_URDF.name).resolve()}: "
+                                 f"joint 'elbow': {message}")
+
+
+def test_a_key_the_urdf_gives_is_named_as_for_a_rigid_urdf_vehicle(tmp_path: Path) -> None:
+    path = _copy(tmp_path, ARM_URDF.read_text())
+    path.write_text("mass = 2.0\n" + path.read_text())
+    with pytest.raises(VehicleError) as caught:
+        load_articulated_vehicle(path)
+    assert str(caught.value) == (f"{path}: mass: the URDF gives the mass, inertia and frames; "
+                                 "remove mass from the vehicle file")
+
+
+@pytest.mark.parametrize(("link", "what"), [
+    ("base", "a reserved word of the mission language (body, base, joint and rotor name the "
+             "vehicle's own parts)"),
+    ("speed", "a vehicle signal's"),
+])
+def test_a_link_with_a_reserved_name_says_why(tmp_path: Path, link: str, what: str) -> None:
+    path = _copy(tmp_path, ARM_URDF.read_text().replace('"tool"', f'"{link}"'))
+    with pytest.raises(VehicleError) as caught:
+        load_articulated_vehicle(path)
+    assert str(caught.value).endswith(f"frame '{link}': the name is {what}; rename the frame "
+                                      "(a URDF link: rename the link)")
+
+
 def test_a_rotor_on_the_arm_is_refused(tmp_path: Path) -> None:
     path = _copy(tmp_path, ARM_URDF.read_text())
     path.write_text(path.read_text().replace('frame = "rotor_5"', 'frame = "forearm"'))

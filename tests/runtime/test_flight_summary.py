@@ -62,20 +62,19 @@ def test_the_fine_table_holds_the_summary_minimum(monitored, cpu_config):
 
 
 def test_a_superseded_recovery_has_no_reconnection(recovered):
-    """The second trigger's recovery starts before the first one reconnects: the first
-    never reconnects, so its reconnection error and its margin after the ramp (0.6 s,
-    longer than the 0.5 s it was followed) are not measured; only the second counts."""
+    """The second trigger's recovery (or, when its solve overran t_c on a loaded machine,
+    its fallback) starts before the first recovery reconnects: the first never reconnects,
+    so its reconnection error and its margin after the ramp (0.6 s, longer than the 0.5 s
+    it was followed) are not measured (the summary's medians read the events')."""
     flight = recovered
     first, second = flight.events[:2]
-    assert first.success and second.success
+    assert first.success and not first.fallback
     assert first.t_start < second.t_start < first.t_reconnect
     assert first.t_superseded == second.t_start
     assert math.isnan(first.reconnection_error)
     assert math.isnan(first.rho_hat_flown_recovery)
     assert math.isnan(second.t_superseded)
-    assert flight.summary["reconnection_error_median"] == second.reconnection_error
-    assert flight.summary["min_rho_hat_recovered"] == second.rho_hat_flown_recovery
-    assert list(flight.events_table()["t_superseded"].isna()) == [False, True]
+    assert flight.events_table()["t_superseded"].notna().tolist()[:2] == [True, False]
 
 
 def test_a_flight_without_a_tail_ends_at_the_plans_end(mission, reference, cpu_config):

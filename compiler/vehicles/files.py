@@ -379,8 +379,7 @@ def check_frame_name(name: Any, source: str, taken: list[str]) -> None:
         what = ("a reserved word of the mission language (body, base, joint and rotor name "
                 "the vehicle's own parts)" if name in RESERVED_PART_NAMES
                 else "a vehicle signal's")
-        raise VehicleError(f"{source}: frame {name!r}: the name is {what}; rename the frame "
-                           "(a URDF link: rename the link)")
+        raise VehicleError(f"{source}: frame {name!r}: the name is {what}; rename the frame")
     if name in taken:
         raise VehicleError(f"{source}: frame {name!r}: declared twice")
 

@@ -199,8 +199,7 @@ def test_a_link_with_a_reserved_name_says_why(tmp_path: Path, link: str, what: s
     path = _copy(tmp_path, ARM_URDF.read_text().replace('"tool"', f'"{link}"'))
     with pytest.raises(VehicleError) as caught:
         load_articulated_vehicle(path)
-    assert str(caught.value).endswith(f"frame '{link}': the name is {what}; rename the frame "
-                                      "(a URDF link: rename the link)")
+    assert str(caught.value).endswith(f"frame '{link}': the name is {what}; rename the frame")
 
 
 def test_a_rotor_on_the_arm_is_refused(tmp_path: Path) -> None:

@@ -201,13 +201,15 @@ class FlightRecord:
 @dataclass(frozen=True)
 class PendingReplan:
     """An adopted mission re-plan not yet in force: its ``table``, the ``change`` it was
-    made for (every frame's observed pose), the poses it ends in (``poses``) and its
-    adoption time ``t_adopt`` [s] (the reference switches to it there)."""
+    made for (every frame's observed pose), the poses it ends in (``poses``), its
+    adoption time ``t_adopt`` [s] (the reference switches to it there) and the index of
+    its event (-1: none recorded)."""
 
     table: pd.DataFrame
     change: PoseChange
     poses: dict[str, FramePose]
     t_adopt: float
+    event: int = -1
 
 
 @dataclass
@@ -261,6 +263,8 @@ def fly(parts: FlightParts) -> FlightRecord:
         if diverged is not None:
             outcome = diverged
             break
+    last = outcome.diverged_at if outcome.status == "diverged" else float(clock.times[-1])
+    _unflown_adoptions(progress, last)
     rows = np.vstack(progress.blocks) if progress.blocks else np.zeros((0, 0))
     recorded = (np.concatenate(progress.recorded) if progress.recorded
                 else np.zeros(0, dtype=bool))
@@ -314,8 +318,21 @@ def _check(p: FlightParts, progress: Progress, t: float, x: np.ndarray) -> None:
     if adopted is not None:
         progress.mission_plans[event.index] = adopted
         progress.pending.append(PendingReplan(adopted, change, {**warm[1], **change.observed},
-                                              event.t_start))
+                                              event.t_start, event.index))
         _adopt_due(p, progress, t)  # in force at once only with t_c = 0
+
+
+def _unflown_adoptions(progress: Progress, end: float) -> None:
+    """The re-plans adopted for a time after the flight's ``end`` [s] (it diverged first)
+    were never flown: their events say so and they are no mission plan of the flight."""
+    for pending in progress.pending:
+        if pending.t_adopt <= end + 1e-9 or pending.event < 0:
+            continue
+        event = progress.events[pending.event]
+        event.status, event.success = "not flown", False
+        event.fallback_reason = (f"adopted from t = {pending.t_adopt:.2f} s, but the flight "
+                                 f"ended at t = {end:.2f} s")
+        progress.mission_plans.pop(pending.event, None)
 
 
 def _adopt_due(p: FlightParts, progress: Progress, t: float) -> None:

@@ -224,3 +224,26 @@ def test_a_late_blend_has_velocities_and_rotor_force_rates_of_its_positions(miss
     assert np.linalg.norm(drift(out) - drift(states)) < 0.002
     np.testing.assert_allclose(inputs[layout.rotor_force_rates],
                                np.diff(out[layout.rotor_forces], axis=1) / step, atol=1e-9)
+
+
+def test_a_replan_adopted_after_the_flight_diverged_was_not_flown(mission, reference):
+    """Adopted at a sample after the flight diverged, a re-plan was never flown: its event
+    says so, and it is no mission plan of the flight (nor counted as adopted)."""
+    from stlmission.runtime.disturbances import Gust
+
+    weight = mission.compiled.vehicle.mass * mission.compiled.vehicle.gravity
+    moved_then_thrown = Disturbances(
+        workers=[WorkerMove("operator", 1.9, (0.0, 0.4, 0.0))],
+        gusts=[Gust((0.0, 0.0, 9.0 * weight), 2.0, 5.0)], sources=["test"])
+    flight = simulate(mission.compiled, reference, moved_then_thrown, 0,
+                      load_runtime_config(overrides=CPU),
+                      mission_replanner=Recorder(verified=True, cpu=0.1))
+    assert flight.summary["status"] == "diverged"
+    (replan,) = [e for e in flight.events if e.kind == "mission"]
+    assert replan.t_start > flight.summary["diverged_at"]
+    assert (replan.status, replan.success) == ("not flown", False)
+    assert replan.fallback_reason == (f"adopted from t = {replan.t_start:.2f} s, but the "
+                                      f"flight ended at t = "
+                                      f"{flight.summary['diverged_at']:.2f} s")
+    assert flight.mission_plans == {}
+    assert flight.summary["mission_replans_adopted"] == 0

@@ -1,5 +1,5 @@
-"""The runtime tests' shared fixtures: the handover mission, the default runtime config
-and a flyable stand-in for a plan."""
+"""The runtime tests' shared fixtures: the handover mission, the default runtime config,
+a flyable stand-in for a plan and the mission's own plan."""
 
 import numpy as np
 import pandas as pd
@@ -29,3 +29,11 @@ def reference(mission, config):
     table = pd.read_csv(SPECS / "examples" / "handover_trajectory.csv")
     table["yaw"] = gaussian_filter1d(np.unwrap(table["yaw"]), 5, mode="nearest")
     return record_reference(mission.compiled, table, config)
+
+
+@pytest.fixture(scope="module")
+def planned(mission):
+    """The mission's plan (robustness 0.6), as a trajectory table."""
+    plan = mission.plan()
+    assert plan.success
+    return plan.trajectory

@@ -50,13 +50,6 @@ def test_a_plan_for_a_timed_pose_records_the_pose_it_ends_in():
     assert final_poses({"f": moved})["f"].position.tolist() == [2.0, 0.0, 0.0]
 
 
-@pytest.fixture(scope="module")
-def planned(mission):
-    plan = mission.plan()
-    assert plan.success
-    return plan.trajectory
-
-
 def _moved(mission, dy: float, yaw: float) -> FramePose:
     nominal = mission.compiled.poses["operator"]
     return FramePose(np.asarray(nominal.position) + [0.0, dy, 0.0],

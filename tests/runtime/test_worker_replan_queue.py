@@ -85,15 +85,6 @@ def test_a_replan_after_a_refused_request_judges_the_flown_path_where_the_worker
     np.testing.assert_allclose(x[60:], np.tile([0.0, 0.4, 0.0], (x.shape[0] - 60, 1)))
 
 
-@pytest.fixture(scope="module")
-def planned(mission):
-    """The mission's plan (robustness 0.6): the stand-in's answer verifies near it."""
-    pytest.importorskip("stlmission.compiler.planning.replan")
-    plan = mission.plan()
-    assert plan.success
-    return plan.trajectory
-
-
 def _two_steps(mission, reference, cpu: float, iterations: int = 0):
     # 0.15 m aside at 0.9 s, 0.15 m further at 1.4 s: requests at the 1.0 s and 1.5 s checks
     steps = Disturbances(workers=[WorkerMove("operator", 0.9, (0.0, 0.15, 0.0)),

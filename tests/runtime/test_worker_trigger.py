@@ -120,14 +120,6 @@ def test_mission_robustness_of_an_undisturbed_flight_is_that_of_its_samples(miss
     assert math.isfinite(expected)
 
 
-@pytest.fixture(scope="module")
-def planned(mission):
-    pytest.importorskip("stlmission.compiler.planning.replan")
-    plan = mission.plan()
-    assert plan.success
-    return plan.trajectory
-
-
 @pytest.mark.slow
 def test_a_worker_five_metres_away_keeps_the_plan_and_records_why(mission, planned):
     far = Disturbances(workers=[WorkerMove("operator", 2.0, (5.0, 0.0, 0.0))],

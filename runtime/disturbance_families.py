@@ -61,7 +61,8 @@ def random_gusts(seed: int, count: int = 1, ranges: Mapping[str, float] | None =
         gusts.append(Gust(tuple(float(f) for f in force),  # type: ignore[arg-type]
                           float(rng.uniform(r["start_min"], r["start_max"])),
                           float(rng.uniform(r["duration_min"], r["duration_max"]))))
-    return Disturbances(gusts=gusts, sources=[f"random_gusts(seed={seed}, count={count})"])
+    return Disturbances(gusts=gusts, sources=[f"random_gusts(seed={seed}, count={count})"],
+                        drawn=list(gusts))
 
 
 def random_impulses(seed: int, count: int = 1, ranges: Mapping[str, float] | None = None
@@ -76,7 +77,8 @@ def random_impulses(seed: int, count: int = 1, ranges: Mapping[str, float] | Non
         impulses.append(Impulse(tuple(float(f) for f in vector),  # type: ignore[arg-type]
                                 float(rng.uniform(r["start_min"], r["start_max"]))))
     return Disturbances(impulses=impulses,
-                        sources=[f"random_impulses(seed={seed}, count={count})"])
+                        sources=[f"random_impulses(seed={seed}, count={count})"],
+                        drawn=list(impulses))
 
 
 def random_wind(seed: int, ranges: Mapping[str, float] | None = None) -> Disturbances:
@@ -89,7 +91,7 @@ def random_wind(seed: int, ranges: Mapping[str, float] | None = None) -> Disturb
                 amplitude=tuple(float(v) for v in rng.uniform(0.0, r["amplitude_max"]) * direction),
                 frequency=float(rng.uniform(0.0, r["frequency_max"])),
                 phase=float(rng.uniform(0.0, 2.0 * math.pi)))  # type: ignore[arg-type]
-    return Disturbances(winds=[wind], sources=[f"random_wind(seed={seed})"])
+    return Disturbances(winds=[wind], sources=[f"random_wind(seed={seed})"], drawn=[wind])
 
 
 def random_rotor_loss(seed: int, n_rotors: int, ranges: Mapping[str, float] | None = None
@@ -100,7 +102,8 @@ def random_rotor_loss(seed: int, n_rotors: int, ranges: Mapping[str, float] | No
     loss = RotorLoss(int(rng.integers(1, n_rotors + 1)),
                      float(rng.uniform(r["efficiency_min"], r["efficiency_max"])),
                      float(rng.uniform(r["start_min"], r["start_max"])))
-    return Disturbances(rotor_losses=[loss], sources=[f"random_rotor_loss(seed={seed})"])
+    return Disturbances(rotor_losses=[loss], sources=[f"random_rotor_loss(seed={seed})"],
+                        drawn=[loss])
 
 
 def random_worker(seed: int, frame: str = DEFAULT_WORKER_FRAME,
@@ -112,7 +115,7 @@ def random_worker(seed: int, frame: str = DEFAULT_WORKER_FRAME,
     move = WorkerMove(frame, float(rng.uniform(r["start_min"], r["start_max"])),
                       tuple(float(v) for v in offset),  # type: ignore[arg-type]
                       float(rng.uniform(-r["yaw_max"], r["yaw_max"])))
-    return Disturbances(workers=[move], sources=[f"random_worker(seed={seed})"])
+    return Disturbances(workers=[move], sources=[f"random_worker(seed={seed})"], drawn=[move])
 
 
 @dataclass(frozen=True)

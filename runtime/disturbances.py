@@ -9,7 +9,6 @@ and units of each kind are in ``docs/runtime.md``). Errors are `DisturbanceError
 from __future__ import annotations
 
 import math
-import re
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -166,14 +165,9 @@ class Disturbances:
     rotor_losses: list[RotorLoss] = field(default_factory=list)
     workers: list[WorkerMove] = field(default_factory=list)
     sources: list[str] = field(default_factory=list)
-    # the entries drawn from a seeded random family (`disturbance_families`, whose sources
-    # read "random_<family>(seed=...)"): one that cannot act is a warning, not an error
+    # the entries drawn from a seeded random family (`disturbance_families` lists them):
+    # one that cannot act is a warning, not an error
     drawn: list[Any] = field(default_factory=list, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        if not self.drawn and self.sources and all(_DRAW.match(s) for s in self.sources):
-            self.drawn = [*self.gusts, *self.impulses, *self.winds, *self.rotor_losses,
-                          *self.workers]
 
     def __add__(self, other: Disturbances) -> Disturbances:
         return Disturbances(self.gusts + other.gusts, self.impulses + other.impulses,
@@ -392,7 +386,6 @@ _CLASSES: dict[str, tuple[type, str]] = {  # kind -> (class, `Disturbances` list
 }
 DEFAULT_WORKER_FRAME = "operator"
 # how `disturbance_families` names a draw: "random_gusts(seed=3, count=1)"
-_DRAW = re.compile(r"random_\w+\(seed=")
 
 
 def load_disturbances(path: str | Path) -> Disturbances:
